@@ -1,0 +1,1 @@
+//! Azimuth thrusters and thrust allocation: from the DSC's τ to per-thruster thrust and angle.

@@ -1,0 +1,20 @@
+//! The crate-level error type: every layer's typed error, wrapped.
+
+pub use crate::ronfile::RonError;
+
+/// Any Flotilla error.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// A RON file failed to load.
+    #[error(transparent)]
+    Ron(#[from] RonError),
+    /// A value is out of range or inconsistent (names the value).
+    #[error("invalid value: {0}")]
+    Invalid(String),
+    /// Writing output failed.
+    #[error("i/o: {0}")]
+    Io(#[from] std::io::Error),
+}
+
+/// Result with [`Error`].
+pub type Result<T, E = Error> = std::result::Result<T, E>;

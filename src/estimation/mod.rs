@@ -1,0 +1,1 @@
+//! Wave filtering: wave-frequency motion models and the passive nonlinear observer.

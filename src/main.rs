@@ -1,0 +1,4 @@
+//! The `flotilla` command line.
+fn main() {
+    println!("flotilla");
+}

@@ -1,0 +1,1 @@
+//! Manoeuvres: reference generator + pre-conditions + invariants + termination (§7).

@@ -1,0 +1,1 @@
+//! The simulated network: per-link latency, jitter, loss, duplication, partitions.

@@ -1,0 +1,144 @@
+//! The types that cross layer boundaries: the set point the manoeuvre layer hands the DSC, the
+//! neighbour state a module last received, the commands into the supervisor and the events out
+//! of it (the seam the protocol automata use).
+
+use crate::math::Vec3;
+use serde::{Deserialize, Serialize};
+
+/// Desired pose, velocity and acceleration in the Earth-fixed frame: η_d, η̇_d, η̈_d (eq. 4).
+/// Units: m, m, rad; m/s, rad/s; m/s², rad/s².
+#[derive(Clone, Copy, Debug, PartialEq, Default, Serialize, Deserialize)]
+pub struct Reference {
+    /// η_d = [x_d, y_d, ψ_d] (m, m, rad).
+    pub eta: Vec3,
+    /// η̇_d (m/s, m/s, rad/s).
+    pub eta_dot: Vec3,
+    /// η̈_d (m/s², m/s², rad/s²).
+    pub eta_ddot: Vec3,
+}
+
+impl Reference {
+    /// A stationary set point at `eta`.
+    pub fn hold(eta: Vec3) -> Self {
+        Self {
+            eta,
+            eta_dot: Vec3::zeros(),
+            eta_ddot: Vec3::zeros(),
+        }
+    }
+}
+
+/// Index of a module in a fleet (0-based, order of the scenario file).
+pub type ModuleIndex = usize;
+
+/// What a module last received from a peer: its (estimated) pose and velocity and the send time.
+#[derive(Clone, Copy, Debug, PartialEq, Default, Serialize, Deserialize)]
+pub struct PeerState {
+    /// η of the peer (m, m, rad), Earth-fixed.
+    pub eta: Vec3,
+    /// ν of the peer (m/s, m/s, rad/s), body-fixed.
+    pub nu: Vec3,
+    /// Simulation time at which the peer sent it (s).
+    pub stamp_s: f64,
+}
+
+/// The six manoeuvre kinds of the paper's manoeuvre-coordination layer (§7).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+pub enum ManoeuvreKind {
+    /// No thrust.
+    Off,
+    /// Individual dynamic positioning (hold a pose).
+    Dp,
+    /// Coordinated DP over the formation graph (eqs 17–19).
+    CoordinatedDp,
+    /// Approach a berth relative to a target module (docking).
+    Assemble,
+    /// Back away from a module to a stand-off, then hold.
+    Separate,
+    /// The formation turns about its centroid to head into the wind.
+    RotateIntoWind,
+}
+
+impl ManoeuvreKind {
+    /// All kinds, in declaration order.
+    pub const ALL: [ManoeuvreKind; 6] = [
+        ManoeuvreKind::Off,
+        ManoeuvreKind::Dp,
+        ManoeuvreKind::CoordinatedDp,
+        ManoeuvreKind::Assemble,
+        ManoeuvreKind::Separate,
+        ManoeuvreKind::RotateIntoWind,
+    ];
+
+    /// Stable lower-case name used in traces and RON (`"dp"`, `"coordinated_dp"`, ...).
+    pub fn name(self) -> &'static str {
+        match self {
+            ManoeuvreKind::Off => "off",
+            ManoeuvreKind::Dp => "dp",
+            ManoeuvreKind::CoordinatedDp => "coordinated_dp",
+            ManoeuvreKind::Assemble => "assemble",
+            ManoeuvreKind::Separate => "separate",
+            ManoeuvreKind::RotateIntoWind => "rotate_into_wind",
+        }
+    }
+}
+
+/// A command into a module's supervisor, sent by a protocol automaton or an operator.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ManoeuvreCommand {
+    /// Name of the manoeuvre spec to start (a file stem under `automata/manoeuvres/`, e.g.
+    /// `"assemble"`), or the kind's default name.
+    pub manoeuvre: String,
+    /// Named peer the manoeuvre is relative to (Assemble, Separate), if any.
+    #[serde(default)]
+    pub target: Option<String>,
+    /// Berth or set-point offset [dx (m), dy (m), dψ (rad)], relative to the target in the
+    /// target's frame (Assemble), or an absolute pose (DP), if any.
+    #[serde(default)]
+    pub offset: Option<[f64; 3]>,
+}
+
+/// Why the active manoeuvre changed.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum SwitchCause {
+    /// A command was accepted.
+    Command,
+    /// The previous manoeuvre's termination condition held; the spec named this one next.
+    Completed,
+    /// An invariant of the previous manoeuvre failed; fell back to DP at the current pose.
+    InvariantViolated(String),
+}
+
+/// An event out of a module's supervisor: what protocol automata react to.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum SupervisorEvent {
+    /// A command was refused because a pre-condition failed (the condition is named).
+    Refused {
+        /// Manoeuvre that was requested.
+        manoeuvre: String,
+        /// The failing pre-condition, rendered readably.
+        condition: String,
+    },
+    /// An invariant of the active manoeuvre failed; the supervisor fell back to DP.
+    InvariantViolated {
+        /// Manoeuvre that was active.
+        manoeuvre: String,
+        /// The failing invariant.
+        condition: String,
+    },
+    /// The active manoeuvre's termination condition held.
+    Complete {
+        /// Manoeuvre that completed.
+        manoeuvre: String,
+    },
+    /// The active manoeuvre changed.
+    Switched {
+        /// Previous manoeuvre name.
+        from: String,
+        /// New manoeuvre name.
+        to: String,
+        /// Why.
+        cause: SwitchCause,
+    },
+}

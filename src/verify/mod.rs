@@ -1,0 +1,1 @@
+//! Explicit-state model checking of the protocol automata with petgraph.
