@@ -1,2 +1,437 @@
-//! Dynamic surface control (DSC): robust (eq 16), adaptive (eqs 21, 25), nonlinear damping
-//! (eqs 36–41) and the coordinated first surface (eqs 17–19).
+//! Dynamic surface control (DSC) of one module, in the three forms of the paper:
+//!
+//! | law | equations | type |
+//! |---|---|---|
+//! | robust | (5), (7), (9), (11), (16) | [`robust::RobustDsc`] |
+//! | adaptive | (5), (10), (11), (14), (21), (25) | [`adaptive::AdaptiveDsc`] |
+//! | nonlinear damping | (33)–(41) | [`nonlinear_damping::NonlinearDampingDsc`] |
+//!
+//! and the coordinated first surface of eqs (17)–(19) ([`coordinated`]), which every law accepts
+//! through [`ControlInput::coupling`]. All laws share one trait, [`Controller`]: measurement and
+//! reference in, body force/moment τ out; internal state (the filter z, the estimates â) inside.
+
+pub mod adaptive;
+pub mod coordinated;
+pub mod filter;
+pub mod nonlinear_damping;
+pub mod robust;
+
+use crate::math::{Mat3, Vec3, all_finite};
+use crate::plant::vessel::{Damping, VesselParams, damping_matrix};
+use crate::types::Reference;
+use serde::{Deserialize, Serialize};
+
+/// What a controller sees each control step.
+#[derive(Clone, Copy, Debug)]
+pub struct ControlInput<'a> {
+    /// Estimated or measured pose η (m, m, rad).
+    pub eta: Vec3,
+    /// Estimated or measured body velocity ν (m/s, m/s, rad/s).
+    pub nu: Vec3,
+    /// Set point η_d, η̇_d, η̈_d from the manoeuvre layer.
+    pub reference: &'a Reference,
+    /// Σ_{j∈N(i)} (η_i − η_j − δ_ij), heading wrapped (eqs 17–19); zero when uncoupled.
+    pub coupling: Vec3,
+    /// Extra body-frame force added to τ (e.g. observer bias feed-forward) [N, N, N·m].
+    pub feedforward: Vec3,
+}
+
+/// The sliding surfaces of the last step, for logging and Lyapunov checks.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Surfaces {
+    /// First surface s1 (eq 5 or 17–19; eq 36 for the nonlinear-damping law).
+    pub s1: Vec3,
+    /// Second surface s2 (eq 11; eq 39).
+    pub s2: Vec3,
+}
+
+/// A controller failure: bad input or a non-finite result.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ControlError {
+    /// An input is NaN or infinite.
+    #[error("controller input {what} is not finite: [{}, {}, {}]", value[0], value[1], value[2])]
+    NonFiniteInput {
+        /// Which input.
+        what: &'static str,
+        /// The offending value.
+        value: [f64; 3],
+    },
+    /// The time step is not positive.
+    #[error("controller time step dt = {0} s must be finite and > 0")]
+    BadStep(f64),
+    /// A gain is invalid.
+    #[error("controller gain {name} = {value} is invalid: {why}")]
+    BadGain {
+        /// Gain name.
+        name: &'static str,
+        /// Offending value.
+        value: f64,
+        /// Why.
+        why: &'static str,
+    },
+}
+
+/// One DSC law: measurement + reference in, body force/moment out.
+pub trait Controller {
+    /// Compute τ for this step and advance internal state (filters, estimates) by `dt`.
+    fn compute(&mut self, input: &ControlInput, dt: f64) -> Result<Vec3, ControlError>;
+    /// Surfaces of the last step.
+    fn surfaces(&self) -> Surfaces;
+    /// Short law name (`"robust"`, `"adaptive"`, `"nonlinear_damping"`).
+    fn name(&self) -> &'static str;
+}
+
+/// Gains shared by the robust and adaptive laws.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DscGains {
+    /// L1 = diag(l1) of eq (7) (1/s).
+    pub l1: [f64; 3],
+    /// K_D = diag(kd) of eq (14)/(16) (N·s/m, N·s/m, N·m·s/rad).
+    pub kd: [f64; 3],
+    /// Filter time constants T_ii of eq (9) (s).
+    pub t_filter_s: [f64; 3],
+    /// Relative-pose gain L_r of eqs (17)–(19) (–); the paper uses L_r = L1 (Fig. 5).
+    #[serde(default)]
+    pub l_r: [f64; 3],
+}
+
+impl DscGains {
+    /// Gains for the 6 ft module: L1 = 0.3 I, K_D = diag(60, 120, 20), T = 0.2 s, L_r = L1.
+    pub fn module_default() -> Self {
+        Self {
+            l1: [0.3; 3],
+            kd: [60.0, 120.0, 20.0],
+            t_filter_s: [0.2; 3],
+            l_r: [0.3; 3],
+        }
+    }
+
+    /// Check every gain is finite and positive (L_r may be zero).
+    pub fn validate(&self) -> Result<(), ControlError> {
+        check_positive("l1", &self.l1)?;
+        check_positive("kd", &self.kd)?;
+        check_positive("t_filter_s", &self.t_filter_s)?;
+        for &v in &self.l_r {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(ControlError::BadGain {
+                    name: "l_r",
+                    value: v,
+                    why: "must be finite and ≥ 0",
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+pub(crate) fn check_positive(name: &'static str, v: &[f64]) -> Result<(), ControlError> {
+    for &x in v {
+        if !(x.is_finite() && x > 0.0) {
+            return Err(ControlError::BadGain {
+                name,
+                value: x,
+                why: "must be finite and > 0",
+            });
+        }
+    }
+    Ok(())
+}
+
+/// How far the controller's model is from the plant (for robustness studies): M and D of the
+/// controller's model are the plant's times these factors.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelError {
+    /// Factor on M (–), e.g. 1.3 for +30 %.
+    pub mass_scale: f64,
+    /// Factor on every damping derivative (–).
+    pub damping_scale: f64,
+}
+
+impl Default for ModelError {
+    fn default() -> Self {
+        Self {
+            mass_scale: 1.0,
+            damping_scale: 1.0,
+        }
+    }
+}
+
+/// What a controller believes about its vessel.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ControllerModel {
+    /// M (possibly wrong).
+    pub m: Mat3,
+    /// Damping derivatives (possibly wrong), used only by the damping feed-forward.
+    pub damping: Damping,
+}
+
+impl ControllerModel {
+    /// The model of `p` distorted by `err`.
+    pub fn from_params(p: &VesselParams, err: &ModelError) -> Result<Self, ControlError> {
+        check_positive("model_error.mass_scale", &[err.mass_scale])?;
+        if !(err.damping_scale.is_finite() && err.damping_scale >= 0.0) {
+            return Err(ControlError::BadGain {
+                name: "model_error.damping_scale",
+                value: err.damping_scale,
+                why: "must be finite and ≥ 0",
+            });
+        }
+        let d = p.damping;
+        let k = err.damping_scale;
+        let damping = Damping {
+            x_u: d.x_u * k,
+            x_uu: d.x_uu * k,
+            x_uuu: d.x_uuu * k,
+            y_v: d.y_v * k,
+            y_vv: d.y_vv * k,
+            y_rv: d.y_rv * k,
+            y_r: d.y_r * k,
+            y_vr: d.y_vr * k,
+            y_rr: d.y_rr * k,
+            n_v: d.n_v * k,
+            n_vv: d.n_vv * k,
+            n_rv: d.n_rv * k,
+            n_r: d.n_r * k,
+            n_vr: d.n_vr * k,
+            n_rr: d.n_rr * k,
+        };
+        Ok(Self {
+            m: p.mass_matrix() * err.mass_scale,
+            damping,
+        })
+    }
+
+    /// D(ν) ν of the model.
+    #[inline]
+    pub fn damping_force(&self, nu: &Vec3) -> Vec3 {
+        damping_matrix(&self.damping, nu) * nu
+    }
+}
+
+/// Gains of the adaptation law (25): Γ = diag per parameter group, with projection bounds.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AdaptationGains {
+    /// Γ for the inertia parameters [m11, m22, m23, m33] (kg²/(N·s) units, see docs).
+    pub gamma_mass: f64,
+    /// Γ for the linear damping parameters [d11, d22, d33] (used only with damping
+    /// feed-forward on).
+    pub gamma_damping: f64,
+    /// Γ for the Earth-fixed bias b = [b_N (N), b_E (N), b_ψ (N·m)].
+    pub gamma_bias: [f64; 3],
+    /// Projection bound on |b̂| per axis [N, N, N·m].
+    pub bias_limit: [f64; 3],
+}
+
+impl Default for AdaptationGains {
+    fn default() -> Self {
+        Self {
+            gamma_mass: 50.0,
+            gamma_damping: 10.0,
+            gamma_bias: [20.0, 20.0, 2.0],
+            bias_limit: [5.0, 5.0, 1.0],
+        }
+    }
+}
+
+/// Gains of the nonlinear-damping DSC, eqs (38)–(41).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NonlinearDampingGains {
+    /// K1 of eq (38) (1/s).
+    pub k1: [f64; 3],
+    /// K2 of eq (41) (1/s).
+    pub k2: [f64; 3],
+    /// Filter constant τ2 of eq (40) (s).
+    pub tau2_s: [f64; 3],
+    /// Bound ρ1 on the kinematic uncertainty |Δf1| (m/s, m/s, rad/s).
+    pub rho1: [f64; 3],
+    /// Bound ρ2 on the acceleration uncertainty |Δf2| (m/s², m/s², rad/s²).
+    pub rho2: [f64; 3],
+    /// Nonlinear-damping tuning parameter ε of eqs (38), (41) (same units as ρ², as the paper).
+    pub epsilon: f64,
+    /// Relative-pose gain L_r of eqs (17)–(19) applied to S1 (–).
+    #[serde(default)]
+    pub l_r: [f64; 3],
+}
+
+impl NonlinearDampingGains {
+    /// Check gains.
+    pub fn validate(&self) -> Result<(), ControlError> {
+        check_positive("k1", &self.k1)?;
+        check_positive("k2", &self.k2)?;
+        check_positive("tau2_s", &self.tau2_s)?;
+        check_positive("epsilon", &[self.epsilon])?;
+        for (name, v) in [
+            ("rho1", &self.rho1),
+            ("rho2", &self.rho2),
+            ("l_r", &self.l_r),
+        ] {
+            for &x in v {
+                if !(x.is_finite() && x >= 0.0) {
+                    return Err(ControlError::BadGain {
+                        name,
+                        value: x,
+                        why: "must be finite and ≥ 0",
+                    });
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The law and its gains, as written in a scenario.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum DscLaw {
+    /// Robust DSC, eq (16).
+    Robust(DscGains),
+    /// Adaptive DSC, eqs (21), (25).
+    Adaptive(DscGains, AdaptationGains),
+    /// Nonlinear-damping DSC, eqs (36)–(41).
+    NonlinearDamping(NonlinearDampingGains),
+}
+
+/// A controller as configured in a scenario file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControllerSpec {
+    /// The law.
+    pub law: DscLaw,
+    /// Add the model's D(ν)ν to τ (off in the paper).
+    #[serde(default)]
+    pub damping_feedforward: bool,
+    /// Per-axis saturation of τ [N, N, N·m], applied when no thrust allocation is configured.
+    pub force_limit: [f64; 3],
+    /// Deliberate error of the controller's model (robustness studies).
+    #[serde(default)]
+    pub model_error: ModelError,
+}
+
+impl Default for ControllerSpec {
+    fn default() -> Self {
+        Self {
+            law: DscLaw::Robust(DscGains::module_default()),
+            damping_feedforward: false,
+            force_limit: [8.0, 8.0, 3.0],
+            model_error: ModelError::default(),
+        }
+    }
+}
+
+/// Any of the three laws (enum dispatch: no boxing in the loop).
+#[derive(Clone, Debug)]
+pub enum Dsc {
+    /// Robust.
+    Robust(robust::RobustDsc),
+    /// Adaptive.
+    Adaptive(adaptive::AdaptiveDsc),
+    /// Nonlinear damping.
+    NonlinearDamping(nonlinear_damping::NonlinearDampingDsc),
+}
+
+impl Dsc {
+    /// Build the controller of `spec` for vessel `p`.
+    pub fn from_spec(spec: &ControllerSpec, p: &VesselParams) -> Result<Self, ControlError> {
+        let model = ControllerModel::from_params(p, &spec.model_error)?;
+        let ff = spec.damping_feedforward;
+        Ok(match &spec.law {
+            DscLaw::Robust(g) => Dsc::Robust(robust::RobustDsc::new(*g, model, ff)?),
+            DscLaw::Adaptive(g, a) => Dsc::Adaptive(adaptive::AdaptiveDsc::new(*g, *a, model, ff)?),
+            DscLaw::NonlinearDamping(g) => {
+                Dsc::NonlinearDamping(nonlinear_damping::NonlinearDampingDsc::new(*g, model, ff)?)
+            }
+        })
+    }
+
+    /// The adaptive law's parameter estimate â, if any.
+    pub fn parameter_estimate(&self) -> Option<&adaptive::Params> {
+        match self {
+            Dsc::Adaptive(a) => Some(a.estimate()),
+            _ => None,
+        }
+    }
+
+    /// L_r of this controller's coordinated surface.
+    pub fn l_r(&self) -> Vec3 {
+        match self {
+            Dsc::Robust(c) => Vec3::from(c.gains().l_r),
+            Dsc::Adaptive(c) => Vec3::from(c.gains().l_r),
+            Dsc::NonlinearDamping(c) => Vec3::from(c.gains().l_r),
+        }
+    }
+}
+
+impl Controller for Dsc {
+    fn compute(&mut self, input: &ControlInput, dt: f64) -> Result<Vec3, ControlError> {
+        match self {
+            Dsc::Robust(c) => c.compute(input, dt),
+            Dsc::Adaptive(c) => c.compute(input, dt),
+            Dsc::NonlinearDamping(c) => c.compute(input, dt),
+        }
+    }
+    fn surfaces(&self) -> Surfaces {
+        match self {
+            Dsc::Robust(c) => c.surfaces(),
+            Dsc::Adaptive(c) => c.surfaces(),
+            Dsc::NonlinearDamping(c) => c.surfaces(),
+        }
+    }
+    fn name(&self) -> &'static str {
+        match self {
+            Dsc::Robust(c) => c.name(),
+            Dsc::Adaptive(c) => c.name(),
+            Dsc::NonlinearDamping(c) => c.name(),
+        }
+    }
+}
+
+/// Reject NaN/∞ inputs and a bad time step (shared by every law).
+pub(crate) fn check_input(input: &ControlInput, dt: f64) -> Result<(), ControlError> {
+    if !(dt.is_finite() && dt > 0.0) {
+        return Err(ControlError::BadStep(dt));
+    }
+    let r = input.reference;
+    for (what, v) in [
+        ("eta", &input.eta),
+        ("nu", &input.nu),
+        ("reference.eta", &r.eta),
+        ("reference.eta_dot", &r.eta_dot),
+        ("reference.eta_ddot", &r.eta_ddot),
+        ("coupling", &input.coupling),
+        ("feedforward", &input.feedforward),
+    ] {
+        if !all_finite(v) {
+            return Err(ControlError::NonFiniteInput {
+                what,
+                value: [v.x, v.y, v.z],
+            });
+        }
+    }
+    Ok(())
+}
+
+/// First surface s1 = η − η_d + L_r · coupling (eq 5; eqs 17–19 when coupled), heading wrapped.
+/// With L_r = 0 the coupling is skipped entirely, so the decoupled law is reproduced bit for bit.
+#[inline]
+pub fn first_surface(eta: &Vec3, eta_d: &Vec3, l_r: &[f64; 3], coupling: &Vec3) -> Vec3 {
+    let mut s1 = crate::math::pose_error(eta, eta_d);
+    for i in 0..3 {
+        if l_r[i] != 0.0 {
+            s1[i] += l_r[i] * coupling[i];
+        }
+    }
+    s1
+}
+
+/// Per-axis saturation of τ.
+#[inline]
+pub fn saturate(tau: &Vec3, limit: &[f64; 3]) -> Vec3 {
+    Vec3::new(
+        tau.x.clamp(-limit[0], limit[0]),
+        tau.y.clamp(-limit[1], limit[1]),
+        tau.z.clamp(-limit[2], limit[2]),
+    )
+}

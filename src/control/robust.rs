@@ -1,0 +1,94 @@
+//! The robust DSC law, eqs (5), (7), (9), (11), (16):
+//!
+//! s1 = η − η_d (5) [+ L_r Σ(η_i − η_j − δ_ij), eqs 17–19];
+//! ν_d = Jᵀ(ψ)(η̇_d − L1 s1) (7); T ż + z = ν_d (9); s2 = ν − z (11);
+//! τ = C(ν)ν + M T⁻¹(ν_d − z) − K_D s2 (16) [+ D(ν)ν if damping feed-forward].
+
+use super::filter::FilterBank;
+use super::{
+    ControlError, ControlInput, Controller, ControllerModel, DscGains, Surfaces, check_input,
+    first_surface,
+};
+use crate::math::{Vec3, rotation};
+use crate::plant::vessel::coriolis;
+
+/// Robust DSC, eq (16).
+#[derive(Clone, Debug)]
+pub struct RobustDsc {
+    gains: DscGains,
+    model: ControllerModel,
+    damping_ff: bool,
+    filter: FilterBank,
+    surfaces: Surfaces,
+}
+
+impl RobustDsc {
+    /// A robust DSC with `gains` and the controller's `model`.
+    pub fn new(
+        gains: DscGains,
+        model: ControllerModel,
+        damping_ff: bool,
+    ) -> Result<Self, ControlError> {
+        gains.validate()?;
+        Ok(Self {
+            filter: FilterBank::new(gains.t_filter_s),
+            gains,
+            model,
+            damping_ff,
+            surfaces: Surfaces::default(),
+        })
+    }
+
+    /// The gains.
+    pub fn gains(&self) -> &DscGains {
+        &self.gains
+    }
+
+    /// The filter state z.
+    pub fn filter_state(&self) -> Vec3 {
+        self.filter.z()
+    }
+}
+
+/// Eq (7): ν_d = Jᵀ(ψ)(η̇_d − L1 s1).
+#[inline]
+pub fn synthetic_velocity(psi: f64, eta_d_dot: &Vec3, l1: &[f64; 3], s1: &Vec3) -> Vec3 {
+    rotation(psi).transpose() * (eta_d_dot - Vec3::from(*l1).component_mul(s1))
+}
+
+/// Eq (16): τ = C(ν)ν + M ż − K_D s2, with ż = T⁻¹(ν_d − z).
+#[inline]
+pub fn robust_law(
+    model: &ControllerModel,
+    nu: &Vec3,
+    zdot: &Vec3,
+    kd: &[f64; 3],
+    s2: &Vec3,
+) -> Vec3 {
+    coriolis(&model.m, nu) * nu + model.m * zdot - Vec3::from(*kd).component_mul(s2)
+}
+
+impl Controller for RobustDsc {
+    fn compute(&mut self, input: &ControlInput, dt: f64) -> Result<Vec3, ControlError> {
+        check_input(input, dt)?;
+        let g = &self.gains;
+        let s1 = first_surface(&input.eta, &input.reference.eta, &g.l_r, &input.coupling);
+        let nu_d = synthetic_velocity(input.eta.z, &input.reference.eta_dot, &g.l1, &s1);
+        let (z, zdot) = self.filter.step(&nu_d, dt);
+        let s2 = input.nu - z;
+        let mut tau = robust_law(&self.model, &input.nu, &zdot, &g.kd, &s2) + input.feedforward;
+        if self.damping_ff {
+            tau += self.model.damping_force(&input.nu);
+        }
+        self.surfaces = Surfaces { s1, s2 };
+        Ok(tau)
+    }
+
+    fn surfaces(&self) -> Surfaces {
+        self.surfaces
+    }
+
+    fn name(&self) -> &'static str {
+        "robust"
+    }
+}
