@@ -21,6 +21,10 @@
 //! | model checking the automata | [`verify`] |
 //! | scenarios, the simulation loop, logs, plots | [`sim`] |
 
+#![warn(missing_docs)]
+// `!(x > 0.0)` is deliberate throughout: it also rejects NaN.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 pub mod allocation;
 pub mod control;
 pub mod error;

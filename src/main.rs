@@ -1,4 +1,142 @@
-//! The `flotilla` command line.
-fn main() {
-    println!("flotilla");
+//! The `flotilla` command line: run scenarios, validate and model-check protocol automata.
+//!
+//! Only this file prints; the library returns typed errors.
+
+use clap::{Parser, Subcommand};
+use flotilla::sim::{LoadedScenario, RunOutput, Simulation, plot};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(
+    name = "flotilla",
+    version,
+    about = "Formation control and supervision of vessel fleets (Girard & Hedrick 2003)"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run a scenario (default: the embedded default scenario) and write CSV, SVG plots, summary.
+    Run {
+        /// Scenario RON file.
+        scenario: Option<PathBuf>,
+        /// Output folder (default: out/<scenario name>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Print the summary as one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        None => run(None, None, false),
+        Some(Command::Run {
+            scenario,
+            out,
+            json,
+        }) => run(scenario.as_deref(), out, json),
+    };
+    match result {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e}");
+            let mut src = std::error::Error::source(e.as_ref());
+            while let Some(s) = src {
+                eprintln!("  caused by: {s}");
+                src = s.source();
+            }
+            ExitCode::FAILURE
+        }
+    }
+}
+
+type AnyResult<T> = Result<T, Box<dyn std::error::Error>>;
+
+fn run(path: Option<&Path>, out: Option<PathBuf>, json: bool) -> AnyResult<ExitCode> {
+    let loaded = match path {
+        Some(p) => LoadedScenario::load(p)?,
+        None => LoadedScenario::default_scenario()?,
+    };
+    let name = loaded.scenario.name.clone();
+    let out = out.unwrap_or_else(|| PathBuf::from("out").join(&name));
+    std::fs::create_dir_all(&out)?;
+    let sim = Simulation::new(loaded)?;
+    let bar = if json {
+        indicatif::ProgressBar::hidden()
+    } else {
+        indicatif::ProgressBar::new(100)
+    };
+    let output = sim.run(|f| bar.set_position((f * 100.0) as u64))?;
+    bar.finish_and_clear();
+    write_outputs(&output, &out, &name)?;
+    if json {
+        println!("{}", serde_json::to_string(&output.summary)?);
+    } else {
+        print_summary(&output, &out);
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn write_outputs(o: &RunOutput, out: &Path, name: &str) -> AnyResult<()> {
+    let csv = std::fs::File::create(out.join("log.csv"))?;
+    o.log.write_csv(std::io::BufWriter::new(csv))?;
+    std::fs::write(
+        out.join("summary.json"),
+        serde_json::to_string_pretty(&o.summary)?,
+    )?;
+    let n = o.log.modules.len().min(3);
+    for m in 0..n {
+        let file = out.join(format!("pose_{}.svg", o.log.modules[m]));
+        plot::pose_vs_time(
+            &o.log,
+            m as u32,
+            &file,
+            &format!("{name}: module {}", o.log.modules[m]),
+        )?;
+    }
+    plot::surge_all(
+        &o.log,
+        &out.join("surge.svg"),
+        &format!("{name}: surge vs time"),
+    )?;
+    Ok(())
+}
+
+fn print_summary(o: &RunOutput, out: &Path) {
+    let s = &o.summary;
+    println!(
+        "scenario {}: {:.1} s simulated in {} steps, {:.3} s wall ({:.0}× real time), {} module(s)",
+        s.scenario, s.duration_s, s.steps, s.wall_s, s.real_time_factor, s.module_count
+    );
+    println!(
+        "{:<8} {:>9} {:>10} {:>10} {:>10} {:>10} {:>8}",
+        "module", "settle_s", "rms_pos_m", "max_pos_m", "rms_yaw°", "max_yaw°", "peak_N"
+    );
+    for m in s.modules.iter().take(20) {
+        let settle = m
+            .settle_time_s
+            .map(|t| format!("{t:.2}"))
+            .unwrap_or_else(|| "never".into());
+        println!(
+            "{:<8} {:>9} {:>10.4} {:>10.4} {:>10.3} {:>10.3} {:>8.2}",
+            m.id,
+            settle,
+            m.rms_pos_error_m,
+            m.max_pos_error_m,
+            m.rms_yaw_error_deg,
+            m.max_yaw_error_deg,
+            m.peak_force_n
+        );
+    }
+    if s.modules.len() > 20 {
+        println!("… {} more modules in summary.json", s.modules.len() - 20);
+    }
+    println!("wrote {}/{{log.csv, summary.json, *.svg}}", out.display());
 }

@@ -16,6 +16,7 @@ fn plant() -> VesselModel {
 }
 
 /// Run `steps` of closed loop under an Earth-fixed constant load; returns the final state.
+#[allow(clippy::too_many_arguments)]
 fn run<C: Controller>(
     c: &mut C,
     model: &VesselModel,
@@ -73,7 +74,7 @@ fn lyapunov_function_decreases_as_eq_15_predicts() {
         Vec3::zeros(),
         20_000,
         h,
-        |s, c, _| {
+        |_s, c, _| {
             let sf = c.surfaces();
             let v = 0.5 * sf.s2.dot(&(model.m * sf.s2));
             let vdot = -sf.s2.dot(&kd.component_mul(&sf.s2));

@@ -1,1 +1,11 @@
-//! Scenarios and the simulation loop.
+//! Scenarios and the simulation loop: load a scenario file, run it, log, plot, summarise.
+
+pub mod log;
+pub mod plot;
+pub mod runner;
+pub mod scenario;
+pub mod summary;
+
+pub use runner::{RunOutput, SimError, Simulation};
+pub use scenario::{LoadedScenario, Scenario, ScenarioError};
+pub use summary::{ModuleSummary, Summary};

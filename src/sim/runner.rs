@@ -1,0 +1,414 @@
+//! The simulation loop: a thin shell around the plant, sensors, controllers and the manoeuvre
+//! layer. Per step, for every module in index order:
+//!
+//! 1. timed events due at t are applied (in file order);
+//! 2. sense: η, ν plus noise (and wave-frequency motion) → estimate;
+//! 3. the manoeuvre layer gives the set point; the coupling Σ(η_i − η_j − δ_ij) of eqs (17)–(19)
+//!    is formed from the neighbour states in the module's inbox;
+//! 4. DSC → τ_cmd → saturation/allocation → τ actually applied;
+//! 5. RK4 step of eqs (1)–(2) under τ + τ_env;
+//! 6. every module publishes its estimate to its neighbours' inboxes.
+//!
+//! Everything random is seeded from the scenario seed and the module index, so a run is
+//! bit-identical from its file and seed.
+
+use super::log::{Log, LogRow};
+use super::scenario::{EventAction, LoadedScenario, TimedEvent};
+use super::summary::{ErrorStats, Summary};
+use crate::control::coordinated::coupling_sum;
+use crate::control::{ControlError, ControlInput, Controller, Dsc, saturate};
+use crate::formation::{Formation, FormationError};
+use crate::math::{Vec3, pose_error, rotation};
+use crate::plant::environment::EnvironmentError;
+use crate::plant::sensor::{Sensor, SensorError};
+use crate::plant::{Environment, HullState, VesselModel, rk4_step};
+use crate::types::{PeerState, Reference};
+use std::time::Instant;
+
+/// A run failed.
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    /// Bad fleet.
+    #[error("fleet: {0}")]
+    Formation(#[from] FormationError),
+    /// Bad controller gains or a non-finite controller input.
+    #[error("module '{module}': {source}")]
+    Control {
+        /// Module name.
+        module: String,
+        /// Cause.
+        #[source]
+        source: ControlError,
+    },
+    /// Bad environment.
+    #[error(transparent)]
+    Environment(#[from] EnvironmentError),
+    /// Bad sensor spec.
+    #[error(transparent)]
+    Sensor(#[from] SensorError),
+    /// Bad vessel.
+    #[error(transparent)]
+    Vessel(#[from] crate::plant::vessel::VesselError),
+    /// An event names a module that does not exist.
+    #[error("event at {at_s} s names unknown module '{module}'")]
+    UnknownModule {
+        /// Event time.
+        at_s: f64,
+        /// Name.
+        module: String,
+    },
+    /// The state diverged (NaN), e.g. from an impossible set point.
+    #[error("module '{module}' state became non-finite at t = {t} s")]
+    Diverged {
+        /// Module name.
+        module: String,
+        /// Time.
+        t: f64,
+    },
+}
+
+/// Distinct seeds per module and per random source, derived from the scenario seed.
+fn sub_seed(seed: u64, module: usize, source: u64) -> u64 {
+    // SplitMix64 finaliser over (seed, module, source).
+    let mut z = seed
+        ^ (module as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
+        ^ source.wrapping_mul(0xD1B5_4A32_D192_ED03);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// A scheduled load on one module.
+#[derive(Clone, Copy, Debug)]
+struct ActiveLoad {
+    until: f64,
+    load: Vec3,
+}
+
+/// One module's simulation state.
+#[derive(Clone, Debug)]
+pub struct ModuleSim {
+    /// Name.
+    pub name: String,
+    /// True LF state.
+    pub hull: HullState,
+    env: Environment,
+    sensor: Sensor,
+    /// The controller.
+    pub ctrl: Dsc,
+    /// Current set point.
+    pub reference: Reference,
+    /// Coordinated coupling on.
+    pub coordinated: bool,
+    /// Thrust enabled.
+    pub thrust_enabled: bool,
+    /// Last applied τ.
+    pub tau: Vec3,
+    /// Estimated state (what the controller and the neighbours see).
+    pub estimate: HullState,
+    /// inbox[k]: last state received from neighbour k (formation.neighbours order).
+    pub inbox: Vec<Option<PeerState>>,
+    loads: Vec<ActiveLoad>,
+    stats: ErrorStats,
+    mode: u16,
+}
+
+/// The output of a run.
+#[derive(Clone, Debug)]
+pub struct RunOutput {
+    /// Summary figures.
+    pub summary: Summary,
+    /// Decimated log.
+    pub log: Log,
+}
+
+/// A simulation ready to run.
+pub struct Simulation {
+    /// The scenario.
+    pub loaded: LoadedScenario,
+    /// The formation.
+    pub formation: Formation,
+    /// The vessel model (plant).
+    pub model: VesselModel,
+    /// Modules.
+    pub modules: Vec<ModuleSim>,
+    events: Vec<(f64, Option<usize>, EventAction)>,
+    next_event: usize,
+    /// Simulation time (s).
+    pub t: f64,
+    /// Steps taken.
+    pub steps: u64,
+    log: Log,
+    /// Formation heading used to rotate δ_ij (rad).
+    pub formation_heading: f64,
+}
+
+/// Manoeuvre names known to the log (index = mode id).
+const MODES: [&str; 2] = ["dp", "coordinated_dp"];
+
+impl Simulation {
+    /// Build every module from the scenario.
+    pub fn new(loaded: LoadedScenario) -> Result<Self, SimError> {
+        let s = &loaded.scenario;
+        let formation = Formation::build(&s.fleet)?;
+        let model = VesselModel::new(loaded.vessel.clone())?;
+        let mut modules = Vec::with_capacity(formation.len());
+        for i in 0..formation.len() {
+            let name = formation.names[i].clone();
+            let ctrl = Dsc::from_spec(&s.controller, &loaded.vessel).map_err(|source| {
+                SimError::Control {
+                    module: name.clone(),
+                    source,
+                }
+            })?;
+            let hull = HullState {
+                eta: formation.starts[i],
+                nu: Vec3::zeros(),
+            };
+            modules.push(ModuleSim {
+                env: Environment::new(s.environment.clone(), sub_seed(s.seed, i, 1))?,
+                sensor: Sensor::new(s.sensors, sub_seed(s.seed, i, 2))?,
+                ctrl,
+                reference: Reference::hold(formation.slots[i]),
+                coordinated: false,
+                thrust_enabled: true,
+                tau: Vec3::zeros(),
+                estimate: hull,
+                inbox: vec![None; formation.neighbours[i].len()],
+                loads: Vec::with_capacity(4),
+                stats: ErrorStats::default(),
+                mode: 0,
+                hull,
+                name,
+            });
+        }
+        let mut events = Vec::with_capacity(s.events.len());
+        for TimedEvent {
+            at_s,
+            module,
+            action,
+        } in &s.events
+        {
+            let idx = match module {
+                None => None,
+                Some(n) => Some(
+                    formation
+                        .index_of(n)
+                        .ok_or_else(|| SimError::UnknownModule {
+                            at_s: *at_s,
+                            module: n.clone(),
+                        })?,
+                ),
+            };
+            events.push((*at_s, idx, action.clone()));
+        }
+        // stable sort: same-time events keep file order
+        events.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let n_log = formation.len().min(s.log.max_modules);
+        let steps_total = (s.duration_s / s.dt_s).round() as usize;
+        let log = Log {
+            modules: formation.names.clone(),
+            modes: MODES.iter().map(|m| m.to_string()).collect(),
+            rows: Vec::with_capacity((steps_total / s.log.every_n_steps + 1) * n_log),
+        };
+        let mut sim = Self {
+            formation_heading: formation.heading0,
+            loaded,
+            formation,
+            model,
+            modules,
+            events,
+            next_event: 0,
+            t: 0.0,
+            steps: 0,
+            log,
+        };
+        sim.exchange();
+        Ok(sim)
+    }
+
+    fn apply_events(&mut self) {
+        while self.next_event < self.events.len() && self.events[self.next_event].0 <= self.t + 1e-9
+        {
+            let (_, target, action) = self.events[self.next_event].clone();
+            let range = match target {
+                Some(i) => i..i + 1,
+                None => 0..self.modules.len(),
+            };
+            for i in range {
+                let m = &mut self.modules[i];
+                match &action {
+                    EventAction::Command(c) => match c.manoeuvre.as_str() {
+                        "coordinated_dp" => {
+                            m.coordinated = true;
+                            m.mode = 1;
+                        }
+                        _ => {
+                            m.coordinated = false;
+                            m.mode = 0;
+                        }
+                    },
+                    EventAction::Disturbance { duration_s, load } => {
+                        m.loads.push(ActiveLoad {
+                            until: self.t + duration_s,
+                            load: Vec3::from(*load),
+                        });
+                    }
+                    EventAction::FailThruster(_)
+                    | EventAction::RestoreThruster(_)
+                    | EventAction::Operator(_) => {}
+                }
+            }
+            self.next_event += 1;
+        }
+    }
+
+    /// Perfect neighbour exchange (the network seam: controllers read only their inbox).
+    fn exchange(&mut self) {
+        for i in 0..self.modules.len() {
+            for k in 0..self.formation.neighbours[i].len() {
+                let j = self.formation.neighbours[i][k].0;
+                let e = self.modules[j].estimate;
+                self.modules[i].inbox[k] = Some(PeerState {
+                    eta: e.eta,
+                    nu: e.nu,
+                    stamp_s: self.t,
+                });
+            }
+        }
+    }
+
+    /// Advance one step.
+    pub fn step(&mut self) -> Result<(), SimError> {
+        self.apply_events();
+        let s = &self.loaded.scenario;
+        let dt = s.dt_s;
+        let band_pos = s.metrics.settle_pos_m;
+        let band_yaw = s.metrics.settle_yaw_deg.to_radians();
+        let log_this = self.steps.is_multiple_of(s.log.every_n_steps as u64);
+        let n_log = s.log.max_modules;
+        let heading = self.formation_heading - self.formation.heading0;
+        for i in 0..self.modules.len() {
+            let neighbours = &self.formation.neighbours[i];
+            let m = &mut self.modules[i];
+            // sense
+            let meas = m.sensor.measure(&m.hull.eta, &m.hull.nu);
+            m.estimate = HullState {
+                eta: meas.eta,
+                nu: meas.nu,
+            };
+            // coordinated coupling from the inbox (eqs 17–19)
+            let coupling = if m.coordinated {
+                let est = m.estimate.eta;
+                coupling_sum(
+                    &est,
+                    neighbours
+                        .iter()
+                        .zip(m.inbox.iter())
+                        .filter_map(|((_, d), p)| {
+                            p.map(|p| (p.eta, Formation::delta_earth(d, heading)))
+                        }),
+                )
+            } else {
+                Vec3::zeros()
+            };
+            let input = ControlInput {
+                eta: m.estimate.eta,
+                nu: m.estimate.nu,
+                reference: &m.reference,
+                coupling,
+                feedforward: Vec3::zeros(),
+            };
+            let tau_cmd = m
+                .ctrl
+                .compute(&input, dt)
+                .map_err(|source| SimError::Control {
+                    module: m.name.clone(),
+                    source,
+                })?;
+            m.tau = if m.thrust_enabled {
+                saturate(&tau_cmd, &s.controller.force_limit)
+            } else {
+                Vec3::zeros()
+            };
+            // metrics on the true LF pose, body-frame error
+            let e = pose_error(&m.hull.eta, &m.reference.eta);
+            let eb = rotation(m.hull.eta.z).transpose() * Vec3::new(e.x, e.y, 0.0);
+            let err = Vec3::new(eb.x, eb.y, e.z);
+            m.stats.record(self.t, &err, &m.tau, band_pos, band_yaw);
+            if log_this && i < n_log {
+                self.log.rows.push(LogRow {
+                    t: self.t,
+                    module: i as u32,
+                    eta: m.hull.eta,
+                    nu: m.hull.nu,
+                    tau: m.tau,
+                    eta_d: m.reference.eta,
+                    err,
+                    mode: m.mode,
+                });
+            }
+            // plant
+            let mut load = m.env.advance(dt);
+            m.loads.retain(|l| l.until > self.t);
+            for l in &m.loads {
+                load += l.load;
+            }
+            let wind = m.env.wind_body(m.hull.eta.z, self.model.params.length_m);
+            let current = m.env.current_earth();
+            m.hull = rk4_step(&self.model, &m.hull, &(m.tau + wind), &load, &current, dt);
+            if !crate::math::all_finite(&m.hull.eta) || !crate::math::all_finite(&m.hull.nu) {
+                return Err(SimError::Diverged {
+                    module: m.name.clone(),
+                    t: self.t,
+                });
+            }
+        }
+        self.steps += 1;
+        self.t = self.steps as f64 * dt;
+        self.exchange();
+        Ok(())
+    }
+
+    /// Run to the end; `progress` is called with the fraction done about 100 times.
+    pub fn run(mut self, mut progress: impl FnMut(f64)) -> Result<RunOutput, SimError> {
+        let s = &self.loaded.scenario;
+        let total = (s.duration_s / s.dt_s).round() as u64;
+        let every = (total / 100).max(1);
+        let start = Instant::now();
+        for k in 0..total {
+            self.step()?;
+            if k % every == 0 {
+                progress(k as f64 / total as f64);
+            }
+        }
+        let wall = start.elapsed().as_secs_f64();
+        Ok(self.finish(wall))
+    }
+
+    fn finish(self, wall_s: f64) -> RunOutput {
+        let s = &self.loaded.scenario;
+        let modules = self
+            .modules
+            .iter()
+            .map(|m| m.stats.summary(&m.name, s.dt_s))
+            .collect();
+        let summary = Summary {
+            scenario: s.name.clone(),
+            duration_s: self.t,
+            steps: self.steps,
+            wall_s,
+            real_time_factor: if wall_s > 0.0 {
+                self.t / wall_s
+            } else {
+                f64::INFINITY
+            },
+            module_count: self.modules.len(),
+            modules,
+        };
+        RunOutput {
+            summary,
+            log: self.log,
+        }
+    }
+}

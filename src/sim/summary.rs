@@ -1,0 +1,130 @@
+//! Run summary: the figures `flotilla run --json` prints. Field names are stable.
+
+use crate::math::Vec3;
+use serde::Serialize;
+
+/// Per-module figures.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ModuleSummary {
+    /// Module name.
+    pub id: String,
+    /// Time after which surge, sway (body frame) and yaw errors stay inside the settle band to
+    /// the end of the run (s); `null` if they never do.
+    pub settle_time_s: Option<f64>,
+    /// RMS horizontal position error after settling (m).
+    pub rms_pos_error_m: f64,
+    /// Max horizontal position error after settling (m).
+    pub max_pos_error_m: f64,
+    /// RMS yaw error after settling (deg).
+    pub rms_yaw_error_deg: f64,
+    /// Max yaw error after settling (deg).
+    pub max_yaw_error_deg: f64,
+    /// Peak |τ| of the horizontal force actually applied over the run (N).
+    pub peak_force_n: f64,
+    /// Peak |M_z| applied (N·m).
+    pub peak_moment_nm: f64,
+}
+
+/// Whole-run figures.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Summary {
+    /// Scenario name.
+    pub scenario: String,
+    /// Simulated duration (s).
+    pub duration_s: f64,
+    /// Steps taken.
+    pub steps: u64,
+    /// Wall-clock time of the simulation loop (s).
+    pub wall_s: f64,
+    /// Simulated time / wall time.
+    pub real_time_factor: f64,
+    /// Modules in the fleet.
+    pub module_count: usize,
+    /// Per module.
+    pub modules: Vec<ModuleSummary>,
+}
+
+/// Online error statistics: accumulators reset at every band violation, so at the end they hold
+/// exactly the statistics after settling (O(1) memory, exact).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct ErrorStats {
+    last_violation: Option<f64>,
+    violating_at_end: bool,
+    n: u64,
+    sum_pos2: f64,
+    max_pos: f64,
+    sum_yaw2: f64,
+    max_yaw: f64,
+    peak_force: f64,
+    peak_moment: f64,
+}
+
+impl ErrorStats {
+    /// Record one sample: body-frame error e = [surge (m), sway (m), yaw (rad)] at time t, the
+    /// applied τ, and the band.
+    #[inline]
+    pub fn record(&mut self, t: f64, e: &Vec3, tau: &Vec3, band_pos: f64, band_yaw: f64) {
+        self.peak_force = self.peak_force.max(tau.x.hypot(tau.y));
+        self.peak_moment = self.peak_moment.max(tau.z.abs());
+        let inside = e.x.abs() <= band_pos && e.y.abs() <= band_pos && e.z.abs() <= band_yaw;
+        if !inside {
+            self.last_violation = Some(t);
+            self.violating_at_end = true;
+            self.n = 0;
+            self.sum_pos2 = 0.0;
+            self.max_pos = 0.0;
+            self.sum_yaw2 = 0.0;
+            self.max_yaw = 0.0;
+            return;
+        }
+        self.violating_at_end = false;
+        let p = e.x.hypot(e.y);
+        self.n += 1;
+        self.sum_pos2 += p * p;
+        self.max_pos = self.max_pos.max(p);
+        self.sum_yaw2 += e.z * e.z;
+        self.max_yaw = self.max_yaw.max(e.z.abs());
+    }
+
+    /// Summarise; `dt` is the sample interval (settle time = first in-band sample).
+    pub fn summary(&self, id: &str, dt: f64) -> ModuleSummary {
+        let settle = if self.violating_at_end || self.n == 0 {
+            None
+        } else {
+            Some(self.last_violation.map(|t| t + dt).unwrap_or(0.0))
+        };
+        let n = self.n.max(1) as f64;
+        ModuleSummary {
+            id: id.to_string(),
+            settle_time_s: settle,
+            rms_pos_error_m: (self.sum_pos2 / n).sqrt(),
+            max_pos_error_m: self.max_pos,
+            rms_yaw_error_deg: (self.sum_yaw2 / n).sqrt().to_degrees(),
+            max_yaw_error_deg: self.max_yaw.to_degrees(),
+            peak_force_n: self.peak_force,
+            peak_moment_nm: self.peak_moment,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn statistics_cover_only_the_time_after_the_last_violation() {
+        let mut s = ErrorStats::default();
+        let z = Vec3::zeros();
+        s.record(0.0, &Vec3::new(0.5, 0.0, 0.0), &z, 0.02, 0.01);
+        s.record(1.0, &Vec3::new(0.01, 0.0, 0.0), &z, 0.02, 0.01);
+        s.record(2.0, &Vec3::new(0.03, 0.0, 0.0), &z, 0.02, 0.01);
+        s.record(3.0, &Vec3::new(0.0, 0.01, 0.0), &z, 0.02, 0.01);
+        s.record(4.0, &Vec3::new(0.0, -0.01, 0.0), &z, 0.02, 0.01);
+        let m = s.summary("a", 1.0);
+        assert_eq!(m.settle_time_s, Some(3.0));
+        assert!((m.rms_pos_error_m - 0.01).abs() < 1e-15);
+        assert!((m.max_pos_error_m - 0.01).abs() < 1e-15);
+        s.record(5.0, &Vec3::new(0.0, 0.0, 0.5), &z, 0.02, 0.01);
+        assert_eq!(s.summary("a", 1.0).settle_time_s, None);
+    }
+}
