@@ -386,6 +386,11 @@ impl Simulation {
         Ok(self.finish(wall))
     }
 
+    /// Stop here and summarise (wall time not measured), for callers that step by hand.
+    pub fn finish_now(self) -> RunOutput {
+        self.finish(0.0)
+    }
+
     fn finish(self, wall_s: f64) -> RunOutput {
         let s = &self.loaded.scenario;
         let modules = self
