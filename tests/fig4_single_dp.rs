@@ -5,7 +5,11 @@ use flotilla::sim::{LoadedScenario, Simulation};
 use std::path::Path;
 
 fn fig4() -> LoadedScenario {
-    LoadedScenario::load(Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/examples/scenarios/fig4_single_dp.ron"))).unwrap()
+    LoadedScenario::load(Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/examples/scenarios/fig4_single_dp.ron"
+    )))
+    .unwrap()
 }
 
 fn run(l: LoadedScenario) -> flotilla::sim::RunOutput {
@@ -20,11 +24,24 @@ fn settles_within_60_s_and_stays_within_2_cm_and_1_degree() {
     assert!(settle <= 60.0, "settled at {settle} s");
     // after settling, every logged surge/sway error within 2 cm and yaw within 1°
     for r in out.log.rows.iter().filter(|r| r.t >= settle) {
-        assert!(r.err.x.abs() <= 0.02 && r.err.y.abs() <= 0.02, "t = {}: {:?}", r.t, r.err);
-        assert!(r.err.z.abs().to_degrees() <= 1.0, "t = {}: yaw {}", r.t, r.err.z.to_degrees());
+        assert!(
+            r.err.x.abs() <= 0.02 && r.err.y.abs() <= 0.02,
+            "t = {}: {:?}",
+            r.t,
+            r.err
+        );
+        assert!(
+            r.err.z.abs().to_degrees() <= 1.0,
+            "t = {}: yaw {}",
+            r.t,
+            r.err.z.to_degrees()
+        );
     }
     assert!(m.rms_pos_error_m < 0.01, "rms {}", m.rms_pos_error_m);
-    println!("fig4: settle {settle:.2} s, rms {:.4} m, max {:.4} m, rms yaw {:.3}°, max yaw {:.3}°", m.rms_pos_error_m, m.max_pos_error_m, m.rms_yaw_error_deg, m.max_yaw_error_deg);
+    println!(
+        "fig4: settle {settle:.2} s, rms {:.4} m, max {:.4} m, rms yaw {:.3}°, max yaw {:.3}°",
+        m.rms_pos_error_m, m.max_pos_error_m, m.rms_yaw_error_deg, m.max_yaw_error_deg
+    );
 }
 
 #[test]
@@ -32,7 +49,10 @@ fn adaptive_law_with_model_off_by_30_percent_meets_the_same_bounds() {
     for (mass, damping) in [(1.3, 0.7), (0.7, 1.3)] {
         let mut l = fig4();
         assert!(matches!(l.scenario.controller.law, DscLaw::Adaptive(..)));
-        l.scenario.controller.model_error = ModelError { mass_scale: mass, damping_scale: damping };
+        l.scenario.controller.model_error = ModelError {
+            mass_scale: mass,
+            damping_scale: damping,
+        };
         let sim = Simulation::new(l).unwrap();
         let mut sim = sim;
         let mut max_est = 0.0f64;
@@ -46,8 +66,14 @@ fn adaptive_law_with_model_off_by_30_percent_meets_the_same_bounds() {
         let out = sim.finish_now();
         let m = &out.summary.modules[0];
         let settle = m.settle_time_s.expect("never settled");
-        assert!(settle <= 60.0, "M×{mass}, D×{damping}: settled at {settle} s");
-        assert!(max_est.is_finite() && max_est < 1000.0, "â unbounded: {max_est}");
+        assert!(
+            settle <= 60.0,
+            "M×{mass}, D×{damping}: settled at {settle} s"
+        );
+        assert!(
+            max_est.is_finite() && max_est < 1000.0,
+            "â unbounded: {max_est}"
+        );
     }
 }
 
@@ -64,17 +90,24 @@ fn a_run_is_bit_identical_from_its_file_and_seed() {
     let mut l = fig4();
     l.scenario.seed += 1;
     let c = run(l);
-    assert_ne!(a.log.rows, c.log.rows, "a different seed must change the noise");
+    assert_ne!(
+        a.log.rows, c.log.rows,
+        "a different seed must change the noise"
+    );
 }
 
 #[test]
 fn malformed_scenario_names_file_line_and_column() {
     let text = "(\n  name: \"x\",\n  duration_s: 1.0,\n  dt_s: 0.01,\n  seed: 1,\n  fleet: Chain(count: 2, spacing_m: 2.0, origin: (x_m: 0.0, y_m: 0.0)),\n  colour: 3,\n)";
-    let e = LoadedScenario::from_str(text, Path::new("bad.ron")).unwrap_err().to_string();
+    let e = LoadedScenario::from_str(text, Path::new("bad.ron"))
+        .unwrap_err()
+        .to_string();
     assert!(e.starts_with("bad.ron:7:"), "{e}");
     assert!(e.contains("colour"), "{e}");
     let text = "(name: \"x\", duration_s: 1.0, dt_s: -0.01, seed: 1, fleet: Chain(count: 2, spacing_m: 2.0, origin: (x_m: 0.0, y_m: 0.0)))";
-    let e = LoadedScenario::from_str(text, Path::new("neg.ron")).unwrap_err().to_string();
+    let e = LoadedScenario::from_str(text, Path::new("neg.ron"))
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("neg.ron") && e.contains("dt_s = -0.01"), "{e}");
 }
 
@@ -86,6 +119,21 @@ fn plots_are_written() {
     let f = dir.join("pose.svg");
     flotilla::sim::plot::pose_vs_time(&out.log, 0, &f, "fig4").unwrap();
     let svg = std::fs::read_to_string(&f).unwrap();
-    assert!(svg.contains("<svg") && svg.contains("surge x (m)") && svg.matches("<polyline").count() >= 6);
+    assert!(
+        svg.contains("<svg")
+            && svg.contains("surge x (m)")
+            && svg.matches("<polyline").count() >= 6
+    );
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn shipped_vessel_files_match_the_built_ins() {
+    let dir = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/examples/vessels"));
+    let cs2 = flotilla::sim::scenario::load_vessel_file(&dir.join("cybership2.ron")).unwrap();
+    assert_eq!(cs2, flotilla::plant::VesselParams::cybership2());
+    let m6 = flotilla::sim::scenario::load_vessel_file(&dir.join("module_6ft.ron")).unwrap();
+    let builtin = flotilla::plant::VesselParams::module_6ft();
+    assert_eq!(m6.mass_matrix(), builtin.mass_matrix());
+    assert_eq!(m6.damping, builtin.damping);
 }

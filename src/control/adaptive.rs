@@ -82,6 +82,7 @@ pub struct AdaptiveDsc {
     lo: Params,
     hi: Params,
     surfaces: Surfaces,
+    saturated: bool,
 }
 
 impl AdaptiveDsc {
@@ -177,6 +178,7 @@ impl AdaptiveDsc {
             lo,
             hi,
             surfaces: Surfaces::default(),
+            saturated: false,
         })
     }
 
@@ -212,11 +214,14 @@ impl Controller for AdaptiveDsc {
         let y = regressor(&input.nu, &zdot, input.eta.z, self.with_damping);
         // eq (21)
         let tau = y * self.a_hat - Vec3::from(g.kd).component_mul(&s2) + input.feedforward;
-        // eq (25), explicit Euler, then projection onto the box.
-        let da = (y.transpose() * s2).component_mul(&self.gamma);
-        self.a_hat -= da * dt;
-        for i in 0..P {
-            self.a_hat[i] = self.a_hat[i].clamp(self.lo[i], self.hi[i]);
+        // eq (25), explicit Euler, then projection onto the box; frozen while the actuators
+        // saturate (conditional integration: the error then is not the model's fault).
+        if !self.saturated {
+            let da = (y.transpose() * s2).component_mul(&self.gamma);
+            self.a_hat -= da * dt;
+            for i in 0..P {
+                self.a_hat[i] = self.a_hat[i].clamp(self.lo[i], self.hi[i]);
+            }
         }
         self.surfaces = Surfaces { s1, s2 };
         Ok(tau)
@@ -228,6 +233,10 @@ impl Controller for AdaptiveDsc {
 
     fn name(&self) -> &'static str {
         "adaptive"
+    }
+
+    fn actuator_saturated(&mut self, saturated: bool) {
+        self.saturated = saturated;
     }
 }
 

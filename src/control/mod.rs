@@ -79,6 +79,9 @@ pub trait Controller {
     fn surfaces(&self) -> Surfaces;
     /// Short law name (`"robust"`, `"adaptive"`, `"nonlinear_damping"`).
     fn name(&self) -> &'static str;
+    /// Tell the law whether the last τ it computed was clipped by the actuators (anti-windup:
+    /// the adaptive law freezes its update while saturated). Default: ignored.
+    fn actuator_saturated(&mut self, _saturated: bool) {}
 }
 
 /// Gains shared by the robust and adaptive laws.
@@ -384,6 +387,11 @@ impl Controller for Dsc {
             Dsc::Robust(c) => c.name(),
             Dsc::Adaptive(c) => c.name(),
             Dsc::NonlinearDamping(c) => c.name(),
+        }
+    }
+    fn actuator_saturated(&mut self, saturated: bool) {
+        if let Dsc::Adaptive(c) = self {
+            c.actuator_saturated(saturated);
         }
     }
 }

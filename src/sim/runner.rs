@@ -13,8 +13,8 @@
 //! bit-identical from its file and seed.
 
 use super::log::{Log, LogRow};
-use super::scenario::{EventAction, LoadedScenario, TimedEvent};
-use super::summary::{ErrorStats, Summary};
+use super::scenario::{EventAction, LoadedScenario, Startup, TimedEvent};
+use super::summary::{EdgeSummary, ErrorStats, Summary};
 use crate::control::coordinated::coupling_sum;
 use crate::control::{ControlError, ControlInput, Controller, Dsc, saturate};
 use crate::formation::{Formation, FormationError};
@@ -141,6 +141,9 @@ pub struct Simulation {
     log: Log,
     /// Formation heading used to rotate δ_ij (rad).
     pub formation_heading: f64,
+    /// Edge list (a, b, δ_ab in the formation frame) and per-edge [peak pos, peak yaw, last pos].
+    edges: Vec<(usize, usize, Vec3)>,
+    edge_stats: Vec<[f64; 3]>,
 }
 
 /// Manoeuvre names known to the log (index = mode id).
@@ -169,7 +172,10 @@ impl Simulation {
                 env: Environment::new(s.environment.clone(), sub_seed(s.seed, i, 1))?,
                 sensor: Sensor::new(s.sensors, sub_seed(s.seed, i, 2))?,
                 ctrl,
-                reference: Reference::hold(formation.slots[i]),
+                reference: Reference::hold(match s.startup {
+                    Startup::DpAtSetpoint => formation.slots[i],
+                    Startup::DpAtStart => formation.starts[i],
+                }),
                 coordinated: false,
                 thrust_enabled: true,
                 tau: Vec3::zeros(),
@@ -211,6 +217,19 @@ impl Simulation {
             modes: MODES.iter().map(|m| m.to_string()).collect(),
             rows: Vec::with_capacity((steps_total / s.log.every_n_steps + 1) * n_log),
         };
+        let edges: Vec<(usize, usize, Vec3)> = formation
+            .graph
+            .edge_indices()
+            .filter_map(|e| {
+                let (a, b) = formation.graph.edge_endpoints(e)?;
+                Some((
+                    formation.graph[a],
+                    formation.graph[b],
+                    formation.graph[e].delta,
+                ))
+            })
+            .collect();
+        let edge_stats = vec![[0.0; 3]; edges.len()];
         let mut sim = Self {
             formation_heading: formation.heading0,
             loaded,
@@ -222,6 +241,8 @@ impl Simulation {
             t: 0.0,
             steps: 0,
             log,
+            edges,
+            edge_stats,
         };
         sim.exchange();
         Ok(sim)
@@ -242,10 +263,14 @@ impl Simulation {
                         "coordinated_dp" => {
                             m.coordinated = true;
                             m.mode = 1;
+                            m.reference = Reference::hold(self.formation.slots[i]);
                         }
                         _ => {
                             m.coordinated = false;
                             m.mode = 0;
+                            if let Some(p) = c.offset {
+                                m.reference = Reference::hold(Vec3::from(p));
+                            }
                         }
                     },
                     EventAction::Disturbance { duration_s, load } => {
@@ -331,6 +356,7 @@ impl Simulation {
             } else {
                 Vec3::zeros()
             };
+            m.ctrl.actuator_saturated(m.tau != tau_cmd);
             // metrics on the true LF pose, body-frame error
             let e = pose_error(&m.hull.eta, &m.reference.eta);
             let eb = rotation(m.hull.eta.z).transpose() * Vec3::new(e.x, e.y, 0.0);
@@ -362,6 +388,19 @@ impl Simulation {
                     module: m.name.clone(),
                     t: self.t,
                 });
+            }
+        }
+        if self.t >= s.metrics.relative_from_s {
+            for (k, &(a, b, d)) in self.edges.iter().enumerate() {
+                let rel = pose_error(
+                    &pose_error(&self.modules[a].hull.eta, &self.modules[b].hull.eta),
+                    &Formation::delta_earth(&d, heading),
+                );
+                let p = rel.x.hypot(rel.y);
+                let st = &mut self.edge_stats[k];
+                st[0] = st[0].max(p);
+                st[1] = st[1].max(rel.z.abs());
+                st[2] = p;
             }
         }
         self.steps += 1;
@@ -410,6 +449,19 @@ impl Simulation {
             },
             module_count: self.modules.len(),
             modules,
+            edges: self
+                .edges
+                .iter()
+                .zip(&self.edge_stats)
+                .map(|(&(a, b, _), st)| EdgeSummary {
+                    a: self.modules[a].name.clone(),
+                    b: self.modules[b].name.clone(),
+                    peak_rel_pos_error_m: st[0],
+                    peak_rel_yaw_error_deg: st[1].to_degrees(),
+                    final_rel_pos_error_m: st[2],
+                })
+                .collect(),
+            peak_relative_pos_error_m: self.edge_stats.iter().map(|s| s[0]).fold(0.0, f64::max),
         };
         RunOutput {
             summary,

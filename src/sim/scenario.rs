@@ -58,6 +58,17 @@ pub struct TimedEvent {
     pub action: EventAction,
 }
 
+/// What every module does at t = 0, before any command.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum Startup {
+    /// Individual DP to the module's set point (its formation slot).
+    #[default]
+    DpAtSetpoint,
+    /// Individual DP holding the start pose (the paper's safety default at start-up); a
+    /// `coordinated_dp` command later takes the modules to their slots.
+    DpAtStart,
+}
+
 /// Settling and error-metric definitions of the summary.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -66,6 +77,9 @@ pub struct MetricsSpec {
     pub settle_pos_m: f64,
     /// Band on the yaw error (deg).
     pub settle_yaw_deg: f64,
+    /// Relative-pose (edge) errors are tracked from this time on (s).
+    #[serde(default)]
+    pub relative_from_s: f64,
 }
 
 impl Default for MetricsSpec {
@@ -74,6 +88,7 @@ impl Default for MetricsSpec {
         Self {
             settle_pos_m: 0.02,
             settle_yaw_deg: 1.0,
+            relative_from_s: 0.0,
         }
     }
 }
@@ -126,6 +141,9 @@ pub struct Scenario {
     pub sensors: SensorSpec,
     /// The fleet and its neighbour graph.
     pub fleet: FleetSpec,
+    /// What the modules do at t = 0.
+    #[serde(default)]
+    pub startup: Startup,
     /// Manoeuvre blend time on every switch (s); 0 = hard switch.
     #[serde(default = "default_blend")]
     pub blend_s: f64,

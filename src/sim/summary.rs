@@ -42,6 +42,25 @@ pub struct Summary {
     pub module_count: usize,
     /// Per module.
     pub modules: Vec<ModuleSummary>,
+    /// Per formation edge (neighbour pair), relative-pose errors |η_i − η_j − δ_ij|.
+    pub edges: Vec<EdgeSummary>,
+    /// Largest edge peak relative position error (m).
+    pub peak_relative_pos_error_m: f64,
+}
+
+/// Relative-pose figures of one formation edge, from `metrics.relative_from_s` on.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct EdgeSummary {
+    /// First module.
+    pub a: String,
+    /// Second module.
+    pub b: String,
+    /// Peak horizontal relative position error (m).
+    pub peak_rel_pos_error_m: f64,
+    /// Peak relative yaw error (deg).
+    pub peak_rel_yaw_error_deg: f64,
+    /// Relative position error at the end of the run (m).
+    pub final_rel_pos_error_m: f64,
 }
 
 /// Online error statistics: accumulators reset at every band violation, so at the end they hold
