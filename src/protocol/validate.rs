@@ -1,0 +1,640 @@
+//! Loading and validating automaton files, with miette diagnostics (file, line, column, snippet).
+//!
+//! Checks: RON syntax and unknown fields (position from the RON parser); unknown state,
+//! message, timer, variable, peer, offset parameter or manoeuvre (manoeuvre names checked against
+//! a caller-supplied list); missing or duplicate names; type errors in guards, payloads and
+//! assignments (all **errors**); unreachable states and timeouts of timers never started
+//! (**warnings**); two transitions from the same state that can fire on the same event (same
+//! trigger, overlapping senders, guards jointly satisfiable): an **error**, because the runtime
+//! would silently pick the first in file order and the checker would explore a different
+//! protocol than the author meant. Guard overlap is decided exactly by enumerating the finite
+//! values of the variables, sender and payload the two guards mention (peer identities over an
+//! abstract domain large enough for equality tests); if that product exceeds 2^16 the pair is
+//! reported as a warning ("could not decide").
+//!
+//! Spans: RON gives no spans for deserialised values, so this module scans the source text
+//! itself (skipping strings and comments, tracking bracket depth) to find the byte range of each
+//! top-level field and of each item of the top-level lists (`states`, `transitions`, ...). A
+//! finding names its item and an offending token; the span is the token's first occurrence
+//! (quoted, then bare) inside that item, or the item itself.
+//!
+//! Exit rule for `flotilla validate`: any error refuses the file (exit status 1); warnings alone
+//! do not (exit status 0). See [`Report::exit_code`].
+
+use super::format::AutomatonSpec;
+use super::semantics::{CmpOp, Compiled, Dom, Event, G, Instance, Locus, MAX_MODULES, MAX_PEERS, Src, Trig, Val};
+use super::semantics::Binding;
+use crate::types::ManoeuvreKind;
+use miette::{Diagnostic, LabeledSpan, NamedSource, Severity, SourceCode, SourceSpan};
+use std::fmt;
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+
+/// The default manoeuvre names (one spec per [`ManoeuvreKind`]).
+pub fn default_manoeuvres() -> Vec<&'static str> {
+    ManoeuvreKind::ALL.iter().map(|k| k.name()).collect()
+}
+
+/// One finding.
+#[derive(Debug, Clone)]
+pub struct Finding {
+    /// Error or warning.
+    pub severity: Severity,
+    /// What is wrong.
+    pub message: String,
+    /// The file.
+    pub path: PathBuf,
+    /// 1-based line of the span start.
+    pub line: usize,
+    /// 1-based column of the span start.
+    pub col: usize,
+    /// The label text under the snippet.
+    pub label: String,
+    /// Optional hint.
+    pub help: Option<String>,
+    /// Source text (for the snippet).
+    pub src: NamedSource<String>,
+    /// Byte span.
+    pub span: SourceSpan,
+}
+
+impl fmt::Display for Finding {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}:{}:{}: {}", self.path.display(), self.line, self.col, self.message)
+    }
+}
+
+impl std::error::Error for Finding {}
+
+impl Diagnostic for Finding {
+    fn severity(&self) -> Option<Severity> {
+        Some(self.severity)
+    }
+    fn help<'a>(&'a self) -> Option<Box<dyn fmt::Display + 'a>> {
+        self.help.as_ref().map(|h| Box::new(h) as Box<dyn fmt::Display>)
+    }
+    fn source_code(&self) -> Option<&dyn SourceCode> {
+        Some(&self.src)
+    }
+    fn labels(&self) -> Option<Box<dyn Iterator<Item = LabeledSpan> + '_>> {
+        Some(Box::new(std::iter::once(LabeledSpan::new_with_span(
+            Some(self.label.clone()),
+            self.span,
+        ))))
+    }
+}
+
+/// All findings of a validation run.
+#[derive(Debug, Default)]
+pub struct Report {
+    /// Errors (the file is refused).
+    pub errors: Vec<Finding>,
+    /// Warnings (the file is accepted).
+    pub warnings: Vec<Finding>,
+}
+
+impl Report {
+    /// True when there is no error.
+    pub fn is_ok(&self) -> bool {
+        self.errors.is_empty()
+    }
+    /// Process exit status: 1 if any error, else 0.
+    pub fn exit_code(&self) -> i32 {
+        if self.errors.is_empty() { 0 } else { 1 }
+    }
+    fn push(&mut self, f: Finding) {
+        match f.severity {
+            Severity::Error => self.errors.push(f),
+            _ => self.warnings.push(f),
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Source scanning.
+
+/// Byte ranges of the top-level fields and of their list items.
+#[derive(Debug, Default)]
+struct Layout {
+    /// (field name, name range, value range, item ranges if the value is a list)
+    fields: Vec<(String, Range<usize>, Range<usize>, Vec<Range<usize>>)>,
+}
+
+fn scan(text: &str) -> Layout {
+    let b = text.as_bytes();
+    let mut depth = 0i32;
+    let mut i = 0;
+    let mut lay = Layout::default();
+    let mut cur_field: Option<usize> = None;
+    let mut item_start: Option<usize> = None;
+    let mut in_list = false;
+    while i < b.len() {
+        let c = b[i];
+        // Comments and strings.
+        if c == b'/' && b.get(i + 1) == Some(&b'/') {
+            while i < b.len() && b[i] != b'\n' {
+                i += 1;
+            }
+            continue;
+        }
+        if c == b'/' && b.get(i + 1) == Some(&b'*') {
+            i += 2;
+            while i + 1 < b.len() && !(b[i] == b'*' && b[i + 1] == b'/') {
+                i += 1;
+            }
+            i += 2;
+            continue;
+        }
+        if c == b'"' {
+            if depth == 2 && in_list && item_start.is_none() {
+                item_start = Some(i);
+            }
+            i += 1;
+            while i < b.len() && b[i] != b'"' {
+                if b[i] == b'\\' {
+                    i += 1;
+                }
+                i += 1;
+            }
+            i += 1;
+            continue;
+        }
+        match c {
+            b'(' | b'[' | b'{' => {
+                if depth == 1 && c == b'['
+                    && let Some(fi) = cur_field
+                    && lay.fields[fi].2.start == usize::MAX
+                {
+                    in_list = true;
+                }
+                if depth == 1
+                    && let Some(fi) = cur_field
+                    && lay.fields[fi].2.start == usize::MAX
+                {
+                    lay.fields[fi].2.start = i;
+                }
+                if depth == 2 && in_list && item_start.is_none() {
+                    item_start = Some(i);
+                }
+                depth += 1;
+            }
+            b')' | b']' | b'}' => {
+                depth -= 1;
+                if depth == 1 && in_list {
+                    if let (Some(s), Some(fi)) = (item_start.take(), cur_field) {
+                        lay.fields[fi].3.push(s..i);
+                    }
+                    in_list = false;
+                }
+                if depth == 1
+                    && let Some(fi) = cur_field
+                {
+                    lay.fields[fi].2.end = i + 1;
+                }
+            }
+            b',' => {
+                if depth == 2 && in_list {
+                    if let (Some(s), Some(fi)) = (item_start.take(), cur_field) {
+                        lay.fields[fi].3.push(s..i);
+                    }
+                } else if depth == 1 {
+                    cur_field = None;
+                }
+            }
+            _ if depth == 1 && (c.is_ascii_alphabetic() || c == b'_') && cur_field.is_none() => {
+                let s = i;
+                while i < b.len() && (b[i].is_ascii_alphanumeric() || b[i] == b'_') {
+                    i += 1;
+                }
+                let name = &text[s..i];
+                lay.fields.push((name.to_string(), s..i, usize::MAX..usize::MAX, vec![]));
+                cur_field = Some(lay.fields.len() - 1);
+                continue;
+            }
+            _ => {
+                if depth == 2 && in_list && item_start.is_none() && !c.is_ascii_whitespace() {
+                    item_start = Some(i);
+                }
+                if depth == 1
+                    && let Some(fi) = cur_field
+                    && lay.fields[fi].2.start == usize::MAX
+                    && !c.is_ascii_whitespace()
+                    && c != b':'
+                {
+                    lay.fields[fi].2.start = i;
+                }
+                if depth == 1
+                    && let Some(fi) = cur_field
+                    && !c.is_ascii_whitespace()
+                    && c != b':'
+                {
+                    lay.fields[fi].2.end = i + 1;
+                }
+            }
+        }
+        i += 1;
+    }
+    for f in &mut lay.fields {
+        if f.2.start == usize::MAX {
+            f.2 = f.1.clone();
+        }
+    }
+    lay
+}
+
+fn find_token(text: &str, within: Range<usize>, token: &str) -> Option<Range<usize>> {
+    let hay = text.get(within.clone())?;
+    let quoted = format!("\"{token}\"");
+    if let Some(p) = hay.find(&quoted) {
+        return Some(within.start + p + 1..within.start + p + 1 + token.len());
+    }
+    let bytes = hay.as_bytes();
+    let mut from = 0;
+    while let Some(p) = hay[from..].find(token) {
+        let s = from + p;
+        let e = s + token.len();
+        let ident = |c: u8| c.is_ascii_alphanumeric() || c == b'_';
+        let before_ok = s == 0 || !ident(bytes[s - 1]);
+        let after_ok = e >= bytes.len() || !ident(bytes[e]);
+        if before_ok && after_ok {
+            return Some(within.start + s..within.start + e);
+        }
+        from = e;
+    }
+    None
+}
+
+fn line_col(text: &str, offset: usize) -> (usize, usize) {
+    let before = &text[..offset.min(text.len())];
+    let line = before.matches('\n').count() + 1;
+    let col = before.rfind('\n').map(|p| offset - p).unwrap_or(offset + 1);
+    (line, col)
+}
+
+fn offset_of(text: &str, line: usize, col: usize) -> usize {
+    let mut off = 0;
+    for (i, l) in text.split_inclusive('\n').enumerate() {
+        if i + 1 == line {
+            return (off + col.saturating_sub(1)).min(text.len());
+        }
+        off += l.len();
+    }
+    text.len()
+}
+
+struct Src2<'a> {
+    text: &'a str,
+    path: &'a Path,
+    layout: Layout,
+}
+
+impl Src2<'_> {
+    fn range(&self, locus: &Locus, token: Option<&str>) -> Range<usize> {
+        let (field, item) = match locus {
+            Locus::Field(f) => (*f, None),
+            Locus::Item(f, i) => (*f, Some(*i)),
+        };
+        let fld = self.layout.fields.iter().find(|x| x.0 == field);
+        let within = match (fld, item) {
+            (Some(f), Some(i)) => f.3.get(i).cloned().unwrap_or(f.2.clone()),
+            (Some(f), None) => f.2.clone(),
+            (None, _) => 0..self.text.len().min(1),
+        };
+        if let Some(t) = token
+            && let Some(r) = find_token(self.text, within.clone(), t)
+        {
+            return r;
+        }
+        // The item's first line.
+        let end = self.text[within.clone()].find('\n').map(|p| within.start + p).unwrap_or(within.end);
+        within.start..end.max(within.start)
+    }
+
+    fn finding(&self, severity: Severity, message: String, span: Range<usize>, label: &str, help: Option<String>) -> Finding {
+        let (line, col) = line_col(self.text, span.start);
+        Finding {
+            severity,
+            message,
+            path: self.path.to_path_buf(),
+            line,
+            col,
+            label: label.to_string(),
+            help,
+            src: NamedSource::new(self.path.display().to_string(), self.text.to_string()),
+            span: (span.start, span.end - span.start).into(),
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+
+/// Parse, compile and analyse one automaton text. Returns the compiled automaton (if there are
+/// no errors) and every finding.
+pub fn validate_str(text: &str, path: &Path, manoeuvres: &[&str]) -> (Option<(AutomatonSpec, Compiled)>, Report) {
+    let mut report = Report::default();
+    let src = Src2 {
+        text,
+        path,
+        layout: scan(text),
+    };
+    let spec: AutomatonSpec = match crate::ronfile::options().from_str(text) {
+        Ok(s) => s,
+        Err(e) => {
+            let s = offset_of(text, e.span.start.line, e.span.start.col);
+            let t = offset_of(text, e.span.end.line, e.span.end.col).max(s + 1).min(text.len());
+            report.push(src.finding(Severity::Error, format!("invalid automaton file: {}", e.code), s..t.max(s), "here", None));
+            return (None, report);
+        }
+    };
+    let compiled = match Compiled::compile(&spec, manoeuvres) {
+        Ok(c) => c,
+        Err(e) => {
+            for p in e.problems {
+                let r = src.range(&p.locus, p.token.as_deref());
+                let label = p.token.clone().map(|t| format!("`{t}`")).unwrap_or_else(|| "here".into());
+                report.push(src.finding(Severity::Error, p.message, r, &label, None));
+            }
+            return (None, report);
+        }
+    };
+    analyse(&compiled, &src, &mut report);
+    if report.is_ok() {
+        (Some((spec, compiled)), report)
+    } else {
+        (None, report)
+    }
+}
+
+/// Read and validate one file.
+pub fn validate_file(path: &Path, manoeuvres: &[&str]) -> (Option<(AutomatonSpec, Compiled)>, Report) {
+    match std::fs::read_to_string(path) {
+        Ok(text) => validate_str(&text, path, manoeuvres),
+        Err(e) => {
+            let mut r = Report::default();
+            r.errors.push(Finding {
+                severity: Severity::Error,
+                message: format!("cannot read file: {e}"),
+                path: path.to_path_buf(),
+                line: 0,
+                col: 0,
+                label: String::new(),
+                help: None,
+                src: NamedSource::new(path.display().to_string(), String::new()),
+                span: (0, 0).into(),
+            });
+            (None, r)
+        }
+    }
+}
+
+/// Validate several files against the default manoeuvre names: every finding of every file.
+pub fn validate_files<P: AsRef<Path>>(paths: &[P]) -> Report {
+    let m = default_manoeuvres();
+    let mut all = Report::default();
+    for p in paths {
+        let (_, r) = validate_file(p.as_ref(), &m);
+        all.errors.extend(r.errors);
+        all.warnings.extend(r.warnings);
+    }
+    all
+}
+
+/// Load one automaton for running: the compiled automaton plus its warnings, or the report.
+pub fn load(path: &Path, manoeuvres: &[&str]) -> Result<(Compiled, Vec<Finding>), Report> {
+    match validate_file(path, manoeuvres) {
+        (Some((_, c)), r) => Ok((c, r.warnings)),
+        (None, r) => Err(r),
+    }
+}
+
+fn triggers_overlap(c: &Compiled, a: &Trig, b: &Trig) -> bool {
+    match (a, b) {
+        (Trig::Receive { msg: m1, from: f1 }, Trig::Receive { msg: m2, from: f2 }) => {
+            m1 == m2
+                && match (f1, f2) {
+                    (Src::Any, _) | (_, Src::Any) => true,
+                    (Src::Role(x), Src::Role(y)) => x == y,
+                    (Src::Peer(x), Src::Peer(y)) => x == y,
+                    (Src::Peer(p), Src::Role(r)) | (Src::Role(r), Src::Peer(p)) => c.peers[*p as usize].1 == *r,
+                }
+        }
+        (Trig::Timeout(x), Trig::Timeout(y)) => x == y,
+        (Trig::Supervisor { kind: k1, manoeuvre: m1 }, Trig::Supervisor { kind: k2, manoeuvre: m2 }) => {
+            k1 == k2 && (m1.is_none() || m2.is_none() || m1 == m2)
+        }
+        (Trig::Operator(x), Trig::Operator(y)) => x == y,
+        (Trig::Condition(x), Trig::Condition(y)) => x == y,
+        _ => false,
+    }
+}
+
+#[derive(Clone, Copy, PartialEq)]
+enum Atom {
+    Var(u8),
+    Sender,
+    Payload,
+}
+
+fn atoms(g: &G, out: &mut Vec<Atom>) {
+    let mut add = |v: &Val| {
+        let a = match v {
+            Val::Var(i) | Val::Next(i) => Atom::Var(*i),
+            Val::Sender => Atom::Sender,
+            Val::Payload => Atom::Payload,
+            _ => return,
+        };
+        if !out.contains(&a) {
+            out.push(a);
+        }
+    };
+    match g {
+        G::True => {}
+        G::Cmp(_, l, r) => {
+            add(l);
+            add(r);
+        }
+        G::And(v) | G::Or(v) => v.iter().for_each(|g| atoms(g, out)),
+        G::Not(g) => atoms(g, out),
+    }
+}
+
+/// Some(true) = jointly satisfiable, Some(false) = exclusive, None = too large to decide.
+fn jointly_satisfiable(c: &Compiled, ta: &super::semantics::Transition, tb: &super::semantics::Transition) -> Option<bool> {
+    let mut at = vec![];
+    atoms(&ta.guard, &mut at);
+    atoms(&tb.guard, &mut at);
+    let n_peer_atoms = at
+        .iter()
+        .filter(|a| match a {
+            Atom::Sender => true,
+            Atom::Var(i) => matches!(c.vars[*i as usize].dom, Dom::Peer(_)),
+            Atom::Payload => false,
+        })
+        .count();
+    // Abstract module identities: peers are 0..npeers, the rest fresh; NOBODY = -1.
+    let peer_hi = (c.peers.len() + n_peer_atoms) as i8;
+    let msg = match ta.trigger {
+        Trig::Receive { msg, .. } => Some(msg),
+        _ => None,
+    };
+    let fixed_sender = [ta.trigger, tb.trigger].iter().find_map(|t| match t {
+        Trig::Receive { from: Src::Peer(p), .. } => Some(*p as i8),
+        _ => None,
+    });
+    let doms: Vec<(i8, i8)> = at
+        .iter()
+        .map(|a| match a {
+            Atom::Var(i) => match &c.vars[*i as usize].dom {
+                Dom::Bool => (0, 1),
+                Dom::Range(lo, hi) => (*lo, *hi),
+                Dom::Enum(s) => (0, s.len() as i8 - 1),
+                Dom::Peer(_) => (-1, peer_hi),
+            },
+            Atom::Sender => match fixed_sender {
+                Some(p) => (p, p),
+                None => (0, peer_hi),
+            },
+            Atom::Payload => match msg.and_then(|m| c.messages[m as usize].1.clone()) {
+                Some(Dom::Range(lo, hi)) => (lo, hi),
+                Some(Dom::Bool) => (0, 1),
+                Some(Dom::Enum(s)) => (0, s.len() as i8 - 1),
+                Some(Dom::Peer(_)) => (-1, peer_hi),
+                None => (0, 0),
+            },
+        })
+        .collect();
+    let total: u64 = doms.iter().map(|(l, h)| (*h as i64 - *l as i64 + 1) as u64).product();
+    if total > 1 << 16 {
+        return None;
+    }
+    let mut peers = [0u8; MAX_PEERS];
+    for (i, p) in peers.iter_mut().enumerate() {
+        *p = i as u8;
+    }
+    let b = Binding {
+        module: (MAX_MODULES - 1) as u8,
+        peers,
+        role_of: [0; MAX_MODULES],
+        n_modules: MAX_MODULES as u8,
+    };
+    let mut cur: Vec<i8> = doms.iter().map(|d| d.0).collect();
+    loop {
+        let mut inst = Instance::default();
+        let (mut from, mut payload) = (0i8, 0i8);
+        for (a, v) in at.iter().zip(&cur) {
+            match a {
+                Atom::Var(i) => inst.vars[*i as usize] = *v,
+                Atom::Sender => from = *v,
+                Atom::Payload => payload = *v,
+            }
+        }
+        let ev = match msg {
+            Some(m) => Event::Receive {
+                msg: m,
+                from: from as u8,
+                payload,
+            },
+            None => Event::Operator(0),
+        };
+        if c.guard_holds(&b, &inst, &ev, &ta.guard) && c.guard_holds(&b, &inst, &ev, &tb.guard) {
+            return Some(true);
+        }
+        // Next assignment.
+        let mut k = 0;
+        loop {
+            if k == cur.len() {
+                return Some(false);
+            }
+            if cur[k] < doms[k].1 {
+                cur[k] += 1;
+                break;
+            }
+            cur[k] = doms[k].0;
+            k += 1;
+        }
+    }
+}
+
+fn analyse(c: &Compiled, src: &Src2, report: &mut Report) {
+    // Overlapping transitions.
+    for (s, list) in c.by_state.iter().enumerate() {
+        for (x, &i) in list.iter().enumerate() {
+            for &j in &list[x + 1..] {
+                let (ta, tb) = (&c.transitions[i as usize], &c.transitions[j as usize]);
+                if !triggers_overlap(c, &ta.trigger, &tb.trigger) {
+                    continue;
+                }
+                let verdict = jointly_satisfiable(c, ta, tb);
+                if verdict == Some(false) {
+                    continue;
+                }
+                let r = src.range(&Locus::Item("transitions", j as usize), None);
+                let (line_i, _) = line_col(src.text, src.range(&Locus::Item("transitions", i as usize), None).start);
+                let (sev, msg) = match verdict {
+                    Some(_) => (
+                        Severity::Error,
+                        format!(
+                            "in state `{}`, transitions #{} (line {line_i}) and #{} can both fire on the same event (guards not mutually exclusive)",
+                            c.states[s], i, j
+                        ),
+                    ),
+                    None => (
+                        Severity::Warning,
+                        format!("in state `{}`, could not decide whether transitions #{i} and #{j} are exclusive (guard domain too large)", c.states[s]),
+                    ),
+                };
+                report.push(src.finding(sev, msg, r, "overlaps an earlier transition", Some("make the guards exclusive, e.g. add the negation of the other guard".into())));
+            }
+        }
+    }
+    // Reachability (ignoring guards).
+    let mut seen = vec![false; c.states.len()];
+    let mut stack = vec![c.initial];
+    while let Some(s) = stack.pop() {
+        if std::mem::replace(&mut seen[s as usize], true) {
+            continue;
+        }
+        for &ti in &c.by_state[s as usize] {
+            if let Some(t) = c.transitions[ti as usize].to
+                && !seen[t as usize]
+            {
+                stack.push(t);
+            }
+        }
+    }
+    for (i, s) in c.states.iter().enumerate() {
+        if !seen[i] {
+            let r = src.range(&Locus::Item("states", i), Some(s));
+            report.push(src.finding(Severity::Warning, format!("state `{s}` is unreachable from the initial state `{}`", c.states[c.initial as usize]), r, "unreachable", None));
+        }
+    }
+    // Timeouts of timers nobody starts.
+    for (ti, t) in c.transitions.iter().enumerate() {
+        if let Trig::Timeout(k) = t.trigger {
+            let started = c.transitions.iter().any(|t| t.actions.iter().any(|a| matches!(a, super::semantics::Act::Start(x) if *x == k)));
+            if !started {
+                let name = &c.timers[k as usize].0;
+                let r = src.range(&Locus::Item("transitions", ti), Some(name));
+                report.push(src.finding(Severity::Warning, format!("timer `{name}` is never started: this transition can never fire"), r, "never started", None));
+            }
+        }
+    }
+    let _ = CmpOp::Eq;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn scanner_finds_items() {
+        let t = "(\n  name: \"x\", // c\n  states: [\"A\", \"B\"],\n  transitions: [ (from: \"A\"), (from: \"B\") ],\n)";
+        let l = scan(t);
+        let st = l.fields.iter().find(|f| f.0 == "states").unwrap();
+        assert_eq!(st.3.len(), 2);
+        assert_eq!(&t[st.3[1].clone()], "\"B\"");
+        let tr = l.fields.iter().find(|f| f.0 == "transitions").unwrap();
+        assert_eq!(tr.3.len(), 2);
+        assert_eq!(&t[tr.3[1].clone()], "(from: \"B\")");
+    }
+}
