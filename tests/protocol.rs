@@ -114,3 +114,265 @@ fn unreachable_state_is_a_warning_only() {
     assert_eq!((r.warnings[0].line, r.warnings[0].col), (8, 25));
     assert_eq!(r.exit_code(), 0);
 }
+
+// ---------------------------------------------------------------------------------------------
+// Engine runs over the simulated network with a mock supervisor.
+
+use flotilla::network::{Delivery, LinkSpec, Network};
+use flotilla::protocol::engine::{Engine, NoConditions, StepInput, StepOutput, TraceEntry, TraceEvent, TriggerRecord};
+use flotilla::protocol::semantics::{InstanceSpec, System, WireMessage};
+use flotilla::types::SupervisorEvent;
+use std::collections::BTreeMap;
+
+struct Run {
+    engine: Engine,
+    /// Messages sent, in order: (from, to, name, payload).
+    trace: Vec<TraceEntry>,
+}
+
+fn system(movers: &[&str]) -> System {
+    let m = default_manoeuvres();
+    let st = flotilla::protocol::validate::load(Path::new(STATIONARY), &m).unwrap().0;
+    let mv = flotilla::protocol::validate::load(Path::new(MOVING), &m).unwrap().0;
+    let mut modules = vec!["centre".to_string()];
+    modules.extend(movers.iter().map(|s| s.to_string()));
+    let mut inst = vec![InstanceSpec {
+        module: "centre".into(),
+        automaton: "docking_stationary".into(),
+        peers: BTreeMap::new(),
+        offsets: BTreeMap::new(),
+    }];
+    for (k, mv) in movers.iter().enumerate() {
+        inst.push(InstanceSpec {
+            module: mv.to_string(),
+            automaton: "docking_moving".into(),
+            peers: [("station".to_string(), "centre".to_string())].into(),
+            offsets: [("berth".to_string(), [if k == 0 { -6.0 } else { 6.0 }, 0.0, 0.0])].into(),
+        });
+    }
+    System::bind(vec![st, mv], &modules, &inst).unwrap()
+}
+
+/// Run to `t_end` (s) at 0.1 s steps. `ops`: (time, module, command). The mock supervisor
+/// completes `assemble` `assemble_s` after it is commanded (never, if `None`).
+/// After every step, the safety invariants are asserted.
+fn run(movers: &[&str], link: LinkSpec, seed: u64, ops: &[(f64, usize, &str)], assemble_s: Option<f64>, t_end: f64) -> Run {
+    let sys = system(movers);
+    let n = sys.modules.len();
+    let mut engine = Engine::new(sys);
+    let mut net: Network<WireMessage> = Network::uniform(n, link, seed).unwrap();
+    let mut out = StepOutput::default();
+    let mut delivered: Vec<Delivery<WireMessage>> = vec![];
+    let mut completes: Vec<(f64, usize)> = vec![];
+    let steps = (t_end / 0.1).round() as usize;
+    for k in 0..=steps {
+        let t = k as f64 * 0.1;
+        delivered.clear();
+        net.deliver_until(t, &mut delivered);
+        let mut sup = vec![];
+        completes.retain(|&(tc, m)| {
+            if tc <= t + 1e-9 {
+                sup.push((m, SupervisorEvent::Complete { manoeuvre: "assemble".into() }));
+                false
+            } else {
+                true
+            }
+        });
+        let op: Vec<(usize, String)> = ops.iter().filter(|o| (o.0 - t).abs() < 0.05).map(|o| (o.1, o.2.to_string())).collect();
+        engine.step(t, &StepInput { delivered: &delivered, supervisor: &sup, operator: &op }, &NoConditions, &mut out);
+        for s in &out.sends {
+            let outcome = net.send(t, s.from, s.to, s.msg).unwrap();
+            engine.record_send(t, s, outcome);
+        }
+        for (m, c) in &out.commands {
+            if c.manoeuvre == "assemble"
+                && let Some(d) = assemble_s
+            {
+                completes.push((t + d, *m));
+            }
+        }
+        check_invariants(&engine, n);
+    }
+    let trace = engine.trace().to_vec();
+    Run { engine, trace }
+}
+
+/// Nobody is in Approach/Join unless the station is blocked for it; at most one is.
+fn check_invariants(e: &Engine, n: usize) {
+    let blocked = e.var_of(0, "blocked_for").unwrap();
+    let mut active = 0;
+    for m in 1..n {
+        let s = e.state_of(m).unwrap();
+        if s == "Approach" || s == "Join" {
+            active += 1;
+            assert_eq!(blocked, m as i8, "module {m} in {s} but station blocked for {blocked}");
+        }
+    }
+    assert!(active <= 1, "{active} movers approaching at once");
+}
+
+fn sent_messages(trace: &[TraceEntry]) -> Vec<String> {
+    let mut v = vec![];
+    for e in trace {
+        if let TraceEvent::Transition { sent, .. } = &e.event {
+            for s in sent {
+                v.push(format!("{}>{}:{}", e.module, s.to, s.message));
+            }
+        }
+    }
+    v
+}
+
+fn fast_link() -> LinkSpec {
+    LinkSpec {
+        latency_s: 0.2,
+        jitter_s: 0.1,
+        ..LinkSpec::default()
+    }
+}
+
+#[test]
+fn nominal_docking_follows_the_handshake() {
+    let r = run(&["left"], fast_link(), 1, &[(1.0, 0, "make_available"), (2.0, 1, "dock")], Some(20.0), 40.0);
+    assert_eq!(r.engine.state_of(0), Some("Coord"));
+    assert_eq!(r.engine.state_of(1), Some("Coord"));
+    assert_eq!(
+        sent_messages(&r.trace),
+        [
+            "left>centre:Request",
+            "centre>left:Grant",
+            "left>centre:Joining",
+            "centre>left:Welcome",
+            "left>centre:Joined"
+        ]
+    );
+    // The assemble command targets the granting platform with this mover's berth.
+    let cmd = r.trace.iter().find_map(|e| match &e.event {
+        TraceEvent::Transition { commands, .. } => commands.iter().find(|c| c.manoeuvre == "assemble").cloned(),
+        _ => None,
+    });
+    let cmd = cmd.unwrap();
+    assert_eq!(cmd.target.as_deref(), Some("centre"));
+    assert_eq!(cmd.offset, Some([-6.0, 0.0, 0.0]));
+    insta::assert_ron_snapshot!("nominal_docking", r.trace);
+}
+
+#[test]
+fn refused_request_returns_the_mover_to_indep() {
+    // left is granted first; right asks while the station is blocked for left.
+    let r = run(&["left", "right"], fast_link(), 2, &[(1.0, 0, "make_available"), (2.0, 1, "dock"), (5.0, 2, "dock")], Some(20.0), 12.0);
+    assert_eq!(r.engine.state_of(1), Some("Approach"));
+    assert_eq!(r.engine.state_of(2), Some("Indep"));
+    let s = sent_messages(&r.trace);
+    assert!(s.contains(&"centre>right:Refuse".to_string()), "{s:?}");
+    insta::assert_ron_snapshot!("refused_request", r.trace);
+}
+
+#[test]
+fn time_out_aborts_when_station_never_available() {
+    // The station is never made available: it ignores requests (Fig. 6: "a time-out occurs").
+    let r = run(&["left"], fast_link(), 3, &[(2.0, 1, "dock")], Some(20.0), 40.0);
+    let s = sent_messages(&r.trace);
+    let requests = s.iter().filter(|x| x.ends_with(":Request")).count();
+    assert_eq!(requests, 4, "1 request + 3 retries: {s:?}");
+    assert!(s.contains(&"left>centre:Abort".to_string()));
+    assert!(s.contains(&"centre>left:AbortAck".to_string()));
+    assert_eq!(r.engine.state_of(1), Some("Indep"));
+    assert_eq!(r.engine.state_of(0), Some("Indep"));
+    // Wait -> Abort exactly 4 × 5 s after the request (t = 2 + 20 = 22 s).
+    let abort_t = r
+        .trace
+        .iter()
+        .find(|e| matches!(&e.event, TraceEvent::Transition { to, .. } if to == "Abort"))
+        .map(|e| e.t_s)
+        .unwrap();
+    assert!((abort_t - 22.0).abs() < 0.05, "{abort_t}");
+    insta::assert_ron_snapshot!("time_out_abort", r.trace);
+}
+
+#[test]
+fn lossy_link_docks_with_retries() {
+    let link = LinkSpec {
+        loss: 0.3,
+        ..fast_link()
+    };
+    let r = run(&["left"], link, 11, &[(1.0, 0, "make_available"), (2.0, 1, "dock")], Some(20.0), 120.0);
+    let dropped = r.trace.iter().filter(|e| matches!(e.event, TraceEvent::Dropped { .. })).count();
+    assert!(dropped > 0, "seed should lose something");
+    assert_eq!(r.engine.state_of(0), Some("Coord"));
+    assert_eq!(r.engine.state_of(1), Some("Coord"));
+    insta::assert_ron_snapshot!("lossy_docking", r.trace);
+}
+
+#[test]
+fn lossy_runs_never_get_stuck() {
+    // Over many seeds at 30 % loss: every run ends docked, or back in Indep with the station
+    // not blocked; never stuck half-way (invariants are asserted at every step inside `run`).
+    let link = LinkSpec {
+        loss: 0.3,
+        ..fast_link()
+    };
+    let mut docked = 0;
+    for seed in 0..40 {
+        let r = run(&["left"], link.clone(), seed, &[(1.0, 0, "make_available"), (2.0, 1, "dock")], Some(20.0), 150.0);
+        let (s, m) = (r.engine.state_of(0).unwrap(), r.engine.state_of(1).unwrap());
+        match (s, m) {
+            ("Coord", "Coord") => docked += 1,
+            ("AvailableToJoin", "Indep") => {}
+            other => panic!("seed {seed}: ended in {other:?}"),
+        }
+    }
+    assert!(docked >= 30, "{docked}/40 docked");
+}
+
+#[test]
+fn two_competing_movers_one_granted_then_the_other() {
+    let r = run(
+        &["left", "right"],
+        fast_link(),
+        5,
+        &[(1.0, 0, "make_available"), (2.0, 1, "dock"), (2.0, 2, "dock"), (40.0, 2, "dock")],
+        Some(20.0),
+        80.0,
+    );
+    let s = sent_messages(&r.trace);
+    // Both asked at the same instant: exactly one grant, one refusal.
+    let first_grants: Vec<_> = s.iter().take_while(|x| !x.ends_with(":Joining")).filter(|x| x.ends_with(":Grant")).collect();
+    assert_eq!(first_grants.len(), 1, "{s:?}");
+    assert!(s.iter().any(|x| x.ends_with(":Refuse")), "{s:?}");
+    // The refused one asks again later and docks too (the station is available from Coord).
+    assert_eq!(r.engine.state_of(0), Some("Coord"));
+    assert_eq!(r.engine.state_of(1), Some("Coord"));
+    assert_eq!(r.engine.state_of(2), Some("Coord"));
+    // Nobody is told Welcome unless the station was blocked for it (checked every step too).
+    insta::assert_ron_snapshot!("competing_movers", r.trace);
+}
+
+#[test]
+fn traces_are_deterministic_and_replayable() {
+    let go = || run(&["left"], LinkSpec { loss: 0.3, ..fast_link() }, 11, &[(1.0, 0, "make_available"), (2.0, 1, "dock")], Some(20.0), 120.0);
+    let a = flotilla::ronfile::to_string(&go().trace).unwrap();
+    let b = flotilla::ronfile::to_string(&go().trace).unwrap();
+    assert_eq!(a, b);
+    // Replaying the run's triggers (transitions and ignored events) reproduces its transitions.
+    let r = go();
+    let steps = r
+        .trace
+        .iter()
+        .filter_map(|e| match &e.event {
+            TraceEvent::Transition { trigger, .. } | TraceEvent::Ignored { trigger, .. } => Some(flotilla::protocol::engine::ReplayStep {
+                t_s: e.t_s,
+                module: e.module.clone(),
+                trigger: trigger.clone(),
+            }),
+            _ => None,
+        })
+        .collect();
+    let replay = flotilla::protocol::engine::Replay { steps };
+    let text = flotilla::ronfile::to_string(&replay).unwrap();
+    let back: flotilla::protocol::engine::Replay = flotilla::ronfile::from_str(&text, Path::new("replay.ron")).unwrap();
+    let re = Engine::replay(system(&["left"]), &back).unwrap();
+    let only_moves = |t: &[TraceEntry]| t.iter().filter(|e| !matches!(e.event, TraceEvent::Dropped { .. } | TraceEvent::Duplicated { .. })).cloned().collect::<Vec<_>>();
+    assert_eq!(only_moves(&re), only_moves(&r.trace));
+    let _ = TriggerRecord::Operator(String::new());
+}
