@@ -1,6 +1,8 @@
 //! Protocol automata: validation of shipped and broken files, engine runs over the network.
 
-use flotilla::protocol::validate::{default_manoeuvres, validate_file, validate_files, validate_str};
+use flotilla::protocol::validate::{
+    default_manoeuvres, validate_file, validate_files, validate_str,
+};
 use std::path::Path;
 
 const STATIONARY: &str = "automata/docking/stationary.ron";
@@ -17,7 +19,10 @@ fn shipped_automata_validate_cleanly() {
     assert_eq!(r.exit_code(), 0);
     let (c, _) = validate_file(Path::new(MOVING), &default_manoeuvres());
     let (_, c) = c.unwrap();
-    assert_eq!(c.states, ["Indep", "Wait", "Approach", "Join", "Coord", "Abort"]);
+    assert_eq!(
+        c.states,
+        ["Indep", "Wait", "Approach", "Join", "Coord", "Abort"]
+    );
     let _ = validate_str;
 }
 
@@ -47,29 +52,71 @@ fn check(text: &str) -> flotilla::protocol::validate::Report {
 #[test]
 fn base_file_is_clean() {
     let r = check(BASE);
-    assert!(r.errors.is_empty() && r.warnings.is_empty(), "{:?}", r.errors);
+    assert!(
+        r.errors.is_empty() && r.warnings.is_empty(),
+        "{:?}",
+        r.errors
+    );
 }
 
 /// Replace `from` by `to` in BASE, validate, and return (message, line) of the first error.
 fn first_error(from: &str, to: &str) -> (String, usize) {
     assert!(BASE.contains(from), "{from}");
     let r = check(&BASE.replacen(from, to, 1));
-    let f = r.errors.first().unwrap_or_else(|| panic!("no error for {to}"));
+    let f = r
+        .errors
+        .first()
+        .unwrap_or_else(|| panic!("no error for {to}"));
     (f.message.clone(), f.line)
 }
 
 #[test]
 fn validator_names_the_bad_item_and_line() {
     let cases: [(&str, &str, &str, usize); 9] = [
-        (r#"to: "B"),"#, r#"to: "Nowhere"),"#, "unknown state `Nowhere`", 12),
-        (r#"message: "Ping""#, r#"message: "Pang""#, "unknown message `Pang`", 11),
-        (r#"Timeout("tm")"#, r#"Timeout("tx")"#, "unknown timer `tx`", 13),
+        (
+            r#"to: "B"),"#,
+            r#"to: "Nowhere"),"#,
+            "unknown state `Nowhere`",
+            12,
+        ),
+        (
+            r#"message: "Ping""#,
+            r#"message: "Pang""#,
+            "unknown message `Pang`",
+            11,
+        ),
+        (
+            r#"Timeout("tm")"#,
+            r#"Timeout("tx")"#,
+            "unknown timer `tx`",
+            13,
+        ),
         (r#"Var("v")"#, r#"Var("w")"#, "unknown variable `w`", 11),
         (r#"Peer("p")"#, r#"Peer("q")"#, "unknown peer `q`", 11),
-        (r#"manoeuvre: "dp""#, r#"manoeuvre: "dance""#, "unknown manoeuvre `dance`", 13),
-        (r#"states: ["A", "B"]"#, r#"states: ["A", "B", "A"]"#, "duplicate name `A`", 8),
-        (r#"initial: "A""#, r#"initial: "Z""#, "unknown initial state `Z`", 9),
-        (r#"to: Sender)"#, r#"to: Sender, payload: Int(1))"#, "carries no payload", 12),
+        (
+            r#"manoeuvre: "dp""#,
+            r#"manoeuvre: "dance""#,
+            "unknown manoeuvre `dance`",
+            13,
+        ),
+        (
+            r#"states: ["A", "B"]"#,
+            r#"states: ["A", "B", "A"]"#,
+            "duplicate name `A`",
+            8,
+        ),
+        (
+            r#"initial: "A""#,
+            r#"initial: "Z""#,
+            "unknown initial state `Z`",
+            9,
+        ),
+        (
+            r#"to: Sender)"#,
+            r#"to: Sender, payload: Int(1))"#,
+            "carries no payload",
+            12,
+        ),
     ];
     for (from, to, want, line) in cases {
         let (msg, l) = first_error(from, to);
@@ -82,10 +129,20 @@ fn validator_names_the_bad_item_and_line() {
 fn ron_syntax_error_has_position() {
     let r = check(&BASE.replacen(r#"initial: "A","#, r#"initial: "A""#, 1));
     let f = &r.errors[0];
-    assert!(f.message.contains("invalid automaton file"), "{}", f.message);
+    assert!(
+        f.message.contains("invalid automaton file"),
+        "{}",
+        f.message
+    );
     assert_eq!(f.line, 10, "{}", f.message);
     let r = check(&BASE.replacen("initial:", "inital:", 1));
-    assert!(r.errors[0].message.contains("inital"), "{} {}:{}", r.errors[0].message, r.errors[0].line, r.errors[0].col);
+    assert!(
+        r.errors[0].message.contains("inital"),
+        "{} {}:{}",
+        r.errors[0].message,
+        r.errors[0].line,
+        r.errors[0].col
+    );
     // The first `initial:` is the variable's, on line 6.
     assert_eq!(r.errors[0].line, 6, "{}", r.errors[0].message);
 }
@@ -96,7 +153,11 @@ fn overlapping_transitions_are_errors_exclusive_guards_are_not() {
     ],"#;
     let r = check(&BASE.replacen("    ],", extra, 1));
     assert_eq!(r.errors.len(), 1, "{:?}", r.errors);
-    assert!(r.errors[0].message.contains("can both fire"), "{}", r.errors[0].message);
+    assert!(
+        r.errors[0].message.contains("can both fire"),
+        "{}",
+        r.errors[0].message
+    );
     assert_eq!(r.errors[0].line, 14);
     assert_eq!(r.exit_code(), 1);
     let exclusive = r#"        (from: "A", on: Receive(message: "Ping", from: Role("r")), guard: Ne(Var("v"), Payload), do: [], to: "A"),
@@ -119,7 +180,9 @@ fn unreachable_state_is_a_warning_only() {
 // Engine runs over the simulated network with a mock supervisor.
 
 use flotilla::network::{Delivery, LinkSpec, Network};
-use flotilla::protocol::engine::{Engine, NoConditions, StepInput, StepOutput, TraceEntry, TraceEvent, TriggerRecord};
+use flotilla::protocol::engine::{
+    Engine, NoConditions, StepInput, StepOutput, TraceEntry, TraceEvent, TriggerRecord,
+};
 use flotilla::protocol::semantics::{InstanceSpec, System, WireMessage};
 use flotilla::types::SupervisorEvent;
 use std::collections::BTreeMap;
@@ -132,8 +195,12 @@ struct Run {
 
 fn system(movers: &[&str]) -> System {
     let m = default_manoeuvres();
-    let st = flotilla::protocol::validate::load(Path::new(STATIONARY), &m).unwrap().0;
-    let mv = flotilla::protocol::validate::load(Path::new(MOVING), &m).unwrap().0;
+    let st = flotilla::protocol::validate::load(Path::new(STATIONARY), &m)
+        .unwrap()
+        .0;
+    let mv = flotilla::protocol::validate::load(Path::new(MOVING), &m)
+        .unwrap()
+        .0;
     let mut modules = vec!["centre".to_string()];
     modules.extend(movers.iter().map(|s| s.to_string()));
     let mut inst = vec![InstanceSpec {
@@ -147,7 +214,11 @@ fn system(movers: &[&str]) -> System {
             module: mv.to_string(),
             automaton: "docking_moving".into(),
             peers: [("station".to_string(), "centre".to_string())].into(),
-            offsets: [("berth".to_string(), [if k == 0 { -6.0 } else { 6.0 }, 0.0, 0.0])].into(),
+            offsets: [(
+                "berth".to_string(),
+                [if k == 0 { -6.0 } else { 6.0 }, 0.0, 0.0],
+            )]
+            .into(),
         });
     }
     System::bind(vec![st, mv], &modules, &inst).unwrap()
@@ -156,7 +227,14 @@ fn system(movers: &[&str]) -> System {
 /// Run to `t_end` (s) at 0.1 s steps. `ops`: (time, module, command). The mock supervisor
 /// completes `assemble` `assemble_s` after it is commanded (never, if `None`).
 /// After every step, the safety invariants are asserted.
-fn run(movers: &[&str], link: LinkSpec, seed: u64, ops: &[(f64, usize, &str)], assemble_s: Option<f64>, t_end: f64) -> Run {
+fn run(
+    movers: &[&str],
+    link: LinkSpec,
+    seed: u64,
+    ops: &[(f64, usize, &str)],
+    assemble_s: Option<f64>,
+    t_end: f64,
+) -> Run {
     let sys = system(movers);
     let n = sys.modules.len();
     let mut engine = Engine::new(sys);
@@ -172,14 +250,32 @@ fn run(movers: &[&str], link: LinkSpec, seed: u64, ops: &[(f64, usize, &str)], a
         let mut sup = vec![];
         completes.retain(|&(tc, m)| {
             if tc <= t + 1e-9 {
-                sup.push((m, SupervisorEvent::Complete { manoeuvre: "assemble".into() }));
+                sup.push((
+                    m,
+                    SupervisorEvent::Complete {
+                        manoeuvre: "assemble".into(),
+                    },
+                ));
                 false
             } else {
                 true
             }
         });
-        let op: Vec<(usize, String)> = ops.iter().filter(|o| (o.0 - t).abs() < 0.05).map(|o| (o.1, o.2.to_string())).collect();
-        engine.step(t, &StepInput { delivered: &delivered, supervisor: &sup, operator: &op }, &NoConditions, &mut out);
+        let op: Vec<(usize, String)> = ops
+            .iter()
+            .filter(|o| (o.0 - t).abs() < 0.05)
+            .map(|o| (o.1, o.2.to_string()))
+            .collect();
+        engine.step(
+            t,
+            &StepInput {
+                delivered: &delivered,
+                supervisor: &sup,
+                operator: &op,
+            },
+            &NoConditions,
+            &mut out,
+        );
         for s in &out.sends {
             let outcome = net.send(t, s.from, s.to, s.msg).unwrap();
             engine.record_send(t, s, outcome);
@@ -205,7 +301,10 @@ fn check_invariants(e: &Engine, n: usize) {
         let s = e.state_of(m).unwrap();
         if s == "Approach" || s == "Join" {
             active += 1;
-            assert_eq!(blocked, m as i8, "module {m} in {s} but station blocked for {blocked}");
+            assert_eq!(
+                blocked, m as i8,
+                "module {m} in {s} but station blocked for {blocked}"
+            );
         }
     }
     assert!(active <= 1, "{active} movers approaching at once");
@@ -233,7 +332,14 @@ fn fast_link() -> LinkSpec {
 
 #[test]
 fn nominal_docking_follows_the_handshake() {
-    let r = run(&["left"], fast_link(), 1, &[(1.0, 0, "make_available"), (2.0, 1, "dock")], Some(20.0), 40.0);
+    let r = run(
+        &["left"],
+        fast_link(),
+        1,
+        &[(1.0, 0, "make_available"), (2.0, 1, "dock")],
+        Some(20.0),
+        40.0,
+    );
     assert_eq!(r.engine.state_of(0), Some("Coord"));
     assert_eq!(r.engine.state_of(1), Some("Coord"));
     assert_eq!(
@@ -248,7 +354,9 @@ fn nominal_docking_follows_the_handshake() {
     );
     // The assemble command targets the granting platform with this mover's berth.
     let cmd = r.trace.iter().find_map(|e| match &e.event {
-        TraceEvent::Transition { commands, .. } => commands.iter().find(|c| c.manoeuvre == "assemble").cloned(),
+        TraceEvent::Transition { commands, .. } => {
+            commands.iter().find(|c| c.manoeuvre == "assemble").cloned()
+        }
         _ => None,
     });
     let cmd = cmd.unwrap();
@@ -260,7 +368,18 @@ fn nominal_docking_follows_the_handshake() {
 #[test]
 fn refused_request_returns_the_mover_to_indep() {
     // left is granted first; right asks while the station is blocked for left.
-    let r = run(&["left", "right"], fast_link(), 2, &[(1.0, 0, "make_available"), (2.0, 1, "dock"), (5.0, 2, "dock")], Some(20.0), 12.0);
+    let r = run(
+        &["left", "right"],
+        fast_link(),
+        2,
+        &[
+            (1.0, 0, "make_available"),
+            (2.0, 1, "dock"),
+            (5.0, 2, "dock"),
+        ],
+        Some(20.0),
+        12.0,
+    );
     assert_eq!(r.engine.state_of(1), Some("Approach"));
     assert_eq!(r.engine.state_of(2), Some("Indep"));
     let s = sent_messages(&r.trace);
@@ -271,7 +390,14 @@ fn refused_request_returns_the_mover_to_indep() {
 #[test]
 fn time_out_aborts_when_station_never_available() {
     // The station is never made available: it ignores requests (Fig. 6: "a time-out occurs").
-    let r = run(&["left"], fast_link(), 3, &[(2.0, 1, "dock")], Some(20.0), 40.0);
+    let r = run(
+        &["left"],
+        fast_link(),
+        3,
+        &[(2.0, 1, "dock")],
+        Some(20.0),
+        40.0,
+    );
     let s = sent_messages(&r.trace);
     let requests = s.iter().filter(|x| x.ends_with(":Request")).count();
     assert_eq!(requests, 4, "1 request + 3 retries: {s:?}");
@@ -296,8 +422,19 @@ fn lossy_link_docks_with_retries() {
         loss: 0.3,
         ..fast_link()
     };
-    let r = run(&["left"], link, 11, &[(1.0, 0, "make_available"), (2.0, 1, "dock")], Some(20.0), 120.0);
-    let dropped = r.trace.iter().filter(|e| matches!(e.event, TraceEvent::Dropped { .. })).count();
+    let r = run(
+        &["left"],
+        link,
+        11,
+        &[(1.0, 0, "make_available"), (2.0, 1, "dock")],
+        Some(20.0),
+        120.0,
+    );
+    let dropped = r
+        .trace
+        .iter()
+        .filter(|e| matches!(e.event, TraceEvent::Dropped { .. }))
+        .count();
     assert!(dropped > 0, "seed should lose something");
     assert_eq!(r.engine.state_of(0), Some("Coord"));
     assert_eq!(r.engine.state_of(1), Some("Coord"));
@@ -314,7 +451,14 @@ fn lossy_runs_never_get_stuck() {
     };
     let mut docked = 0;
     for seed in 0..40 {
-        let r = run(&["left"], link.clone(), seed, &[(1.0, 0, "make_available"), (2.0, 1, "dock")], Some(20.0), 150.0);
+        let r = run(
+            &["left"],
+            link.clone(),
+            seed,
+            &[(1.0, 0, "make_available"), (2.0, 1, "dock")],
+            Some(20.0),
+            150.0,
+        );
         let (s, m) = (r.engine.state_of(0).unwrap(), r.engine.state_of(1).unwrap());
         match (s, m) {
             ("Coord", "Coord") => docked += 1,
@@ -331,13 +475,22 @@ fn two_competing_movers_one_granted_then_the_other() {
         &["left", "right"],
         fast_link(),
         5,
-        &[(1.0, 0, "make_available"), (2.0, 1, "dock"), (2.0, 2, "dock"), (40.0, 2, "dock")],
+        &[
+            (1.0, 0, "make_available"),
+            (2.0, 1, "dock"),
+            (2.0, 2, "dock"),
+            (40.0, 2, "dock"),
+        ],
         Some(20.0),
         80.0,
     );
     let s = sent_messages(&r.trace);
     // Both asked at the same instant: exactly one grant, one refusal.
-    let first_grants: Vec<_> = s.iter().take_while(|x| !x.ends_with(":Joining")).filter(|x| x.ends_with(":Grant")).collect();
+    let first_grants: Vec<_> = s
+        .iter()
+        .take_while(|x| !x.ends_with(":Joining"))
+        .filter(|x| x.ends_with(":Grant"))
+        .collect();
     assert_eq!(first_grants.len(), 1, "{s:?}");
     assert!(s.iter().any(|x| x.ends_with(":Refuse")), "{s:?}");
     // The refused one asks again later and docks too (the station is available from Coord).
@@ -350,7 +503,19 @@ fn two_competing_movers_one_granted_then_the_other() {
 
 #[test]
 fn traces_are_deterministic_and_replayable() {
-    let go = || run(&["left"], LinkSpec { loss: 0.3, ..fast_link() }, 11, &[(1.0, 0, "make_available"), (2.0, 1, "dock")], Some(20.0), 120.0);
+    let go = || {
+        run(
+            &["left"],
+            LinkSpec {
+                loss: 0.3,
+                ..fast_link()
+            },
+            11,
+            &[(1.0, 0, "make_available"), (2.0, 1, "dock")],
+            Some(20.0),
+            120.0,
+        )
+    };
     let a = flotilla::ronfile::to_string(&go().trace).unwrap();
     let b = flotilla::ronfile::to_string(&go().trace).unwrap();
     assert_eq!(a, b);
@@ -360,19 +525,32 @@ fn traces_are_deterministic_and_replayable() {
         .trace
         .iter()
         .filter_map(|e| match &e.event {
-            TraceEvent::Transition { trigger, .. } | TraceEvent::Ignored { trigger, .. } => Some(flotilla::protocol::engine::ReplayStep {
-                t_s: e.t_s,
-                module: e.module.clone(),
-                trigger: trigger.clone(),
-            }),
+            TraceEvent::Transition { trigger, .. } | TraceEvent::Ignored { trigger, .. } => {
+                Some(flotilla::protocol::engine::ReplayStep {
+                    t_s: e.t_s,
+                    module: e.module.clone(),
+                    trigger: trigger.clone(),
+                })
+            }
             _ => None,
         })
         .collect();
     let replay = flotilla::protocol::engine::Replay { steps };
     let text = flotilla::ronfile::to_string(&replay).unwrap();
-    let back: flotilla::protocol::engine::Replay = flotilla::ronfile::from_str(&text, Path::new("replay.ron")).unwrap();
+    let back: flotilla::protocol::engine::Replay =
+        flotilla::ronfile::from_str(&text, Path::new("replay.ron")).unwrap();
     let re = Engine::replay(system(&["left"]), &back).unwrap();
-    let only_moves = |t: &[TraceEntry]| t.iter().filter(|e| !matches!(e.event, TraceEvent::Dropped { .. } | TraceEvent::Duplicated { .. })).cloned().collect::<Vec<_>>();
+    let only_moves = |t: &[TraceEntry]| {
+        t.iter()
+            .filter(|e| {
+                !matches!(
+                    e.event,
+                    TraceEvent::Dropped { .. } | TraceEvent::Duplicated { .. }
+                )
+            })
+            .cloned()
+            .collect::<Vec<_>>()
+    };
     assert_eq!(only_moves(&re), only_moves(&r.trace));
     let _ = TriggerRecord::Operator(String::new());
 }

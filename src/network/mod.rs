@@ -268,7 +268,11 @@ impl<P: Clone> Network<P> {
     }
 
     /// Build from a scenario's network section; `modules` are the module names in index order.
-    pub fn from_spec(spec: &NetworkSpec, modules: &[String], seed: u64) -> Result<Self, NetworkError> {
+    pub fn from_spec(
+        spec: &NetworkSpec,
+        modules: &[String],
+        seed: u64,
+    ) -> Result<Self, NetworkError> {
         let mut net = Self::uniform(modules.len(), spec.default.clone(), seed)?;
         let idx = |name: &str| {
             modules
@@ -288,7 +292,12 @@ impl<P: Clone> Network<P> {
     }
 
     /// Replace the parameters of link `from → to`.
-    pub fn set_link(&mut self, from: ModuleIndex, to: ModuleIndex, link: LinkSpec) -> Result<(), NetworkError> {
+    pub fn set_link(
+        &mut self,
+        from: ModuleIndex,
+        to: ModuleIndex,
+        link: LinkSpec,
+    ) -> Result<(), NetworkError> {
         self.check(from)?;
         self.check(to)?;
         link.validate(&format!("{from} -> {to}"))?;
@@ -300,7 +309,10 @@ impl<P: Clone> Network<P> {
         if i < self.n {
             Ok(())
         } else {
-            Err(NetworkError::BadIndex { index: i, n: self.n })
+            Err(NetworkError::BadIndex {
+                index: i,
+                n: self.n,
+            })
         }
     }
 
@@ -325,7 +337,13 @@ impl<P: Clone> Network<P> {
     }
 
     /// Send `payload` from `from` to `to` at time `t_s` (s).
-    pub fn send(&mut self, t_s: f64, from: ModuleIndex, to: ModuleIndex, payload: P) -> Result<SendOutcome, NetworkError> {
+    pub fn send(
+        &mut self,
+        t_s: f64,
+        from: ModuleIndex,
+        to: ModuleIndex,
+        payload: P,
+    ) -> Result<SendOutcome, NetworkError> {
         self.check(from)?;
         self.check(to)?;
         self.stats.sent += 1;
@@ -446,7 +464,15 @@ mod tests {
             assert!((0.2..=0.3).contains(&delay), "delay {delay}");
         }
         // Nothing due before the latency has elapsed.
-        let mut net2 = Network::uniform(2, LinkSpec { latency_s: 0.5, ..LinkSpec::default() }, 1).unwrap();
+        let mut net2 = Network::uniform(
+            2,
+            LinkSpec {
+                latency_s: 0.5,
+                ..LinkSpec::default()
+            },
+            1,
+        )
+        .unwrap();
         net2.send(0.0, 0, 1, 9).unwrap();
         assert!(drain(&mut net2, 0.49).is_empty());
         assert_eq!(drain(&mut net2, 0.5).len(), 1);
@@ -486,7 +512,8 @@ mod tests {
         let run = |seed| {
             let mut net = Network::uniform(3, link.clone(), seed).unwrap();
             for i in 0..300u32 {
-                net.send(i as f64 * 0.05, (i % 3) as usize, ((i + 1) % 3) as usize, i).unwrap();
+                net.send(i as f64 * 0.05, (i % 3) as usize, ((i + 1) % 3) as usize, i)
+                    .unwrap();
             }
             drain(&mut net, 1e9)
                 .into_iter()
@@ -495,7 +522,10 @@ mod tests {
         };
         assert_eq!(run(42), run(42));
         assert_ne!(run(42), run(43));
-        assert!(run(42).iter().any(|x| x.4), "some duplicate expected at 10 %");
+        assert!(
+            run(42).iter().any(|x| x.4),
+            "some duplicate expected at 10 %"
+        );
     }
 
     #[test]
@@ -515,11 +545,26 @@ mod tests {
         };
         let names = vec!["a".to_string(), "b".to_string()];
         let mut net = Network::from_spec(&spec, &names, 0).unwrap();
-        assert_eq!(net.send(5.0, 0, 1, 1).unwrap(), SendOutcome::Queued { copies: 1 });
-        assert_eq!(net.send(9.7, 0, 1, 2).unwrap(), SendOutcome::Queued { copies: 1 }); // arrives 10.2
-        assert_eq!(net.send(15.0, 0, 1, 3).unwrap(), SendOutcome::Dropped(DropReason::Partition));
-        assert_eq!(net.send(15.0, 1, 0, 4).unwrap(), SendOutcome::Queued { copies: 1 }); // reverse ok
-        assert_eq!(net.send(20.0, 0, 1, 5).unwrap(), SendOutcome::Queued { copies: 1 });
+        assert_eq!(
+            net.send(5.0, 0, 1, 1).unwrap(),
+            SendOutcome::Queued { copies: 1 }
+        );
+        assert_eq!(
+            net.send(9.7, 0, 1, 2).unwrap(),
+            SendOutcome::Queued { copies: 1 }
+        ); // arrives 10.2
+        assert_eq!(
+            net.send(15.0, 0, 1, 3).unwrap(),
+            SendOutcome::Dropped(DropReason::Partition)
+        );
+        assert_eq!(
+            net.send(15.0, 1, 0, 4).unwrap(),
+            SendOutcome::Queued { copies: 1 }
+        ); // reverse ok
+        assert_eq!(
+            net.send(20.0, 0, 1, 5).unwrap(),
+            SendOutcome::Queued { copies: 1 }
+        );
         let got: Vec<u32> = drain(&mut net, 100.0).iter().map(|d| d.payload).collect();
         assert_eq!(got, vec![1, 4, 5]);
         assert_eq!(net.stats().dropped, 2);
@@ -527,13 +572,27 @@ mod tests {
 
     #[test]
     fn bad_parameters_are_named() {
-        let e = Network::<u8>::uniform(2, LinkSpec { loss: 1.5, ..LinkSpec::default() }, 0)
-            .err()
-            .unwrap();
+        let e = Network::<u8>::uniform(
+            2,
+            LinkSpec {
+                loss: 1.5,
+                ..LinkSpec::default()
+            },
+            0,
+        )
+        .err()
+        .unwrap();
         assert!(e.to_string().contains("loss = 1.5"), "{e}");
-        let e = Network::<u8>::uniform(2, LinkSpec { latency_s: f64::NAN, ..LinkSpec::default() }, 0)
-            .err()
-            .unwrap();
+        let e = Network::<u8>::uniform(
+            2,
+            LinkSpec {
+                latency_s: f64::NAN,
+                ..LinkSpec::default()
+            },
+            0,
+        )
+        .err()
+        .unwrap();
         assert!(e.to_string().contains("latency_s"), "{e}");
         let mut net = Network::<u8>::uniform(2, LinkSpec::default(), 0).unwrap();
         assert!(net.send(0.0, 0, 5, 1).is_err());

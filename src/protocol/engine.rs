@@ -219,7 +219,9 @@ fn kind_of(e: &SupervisorEvent) -> Option<(SupervisorKind, &str)> {
     match e {
         SupervisorEvent::Complete { manoeuvre } => Some((SupervisorKind::Complete, manoeuvre)),
         SupervisorEvent::Refused { manoeuvre, .. } => Some((SupervisorKind::Refused, manoeuvre)),
-        SupervisorEvent::InvariantViolated { manoeuvre, .. } => Some((SupervisorKind::InvariantViolated, manoeuvre)),
+        SupervisorEvent::InvariantViolated { manoeuvre, .. } => {
+            Some((SupervisorKind::InvariantViolated, manoeuvre))
+        }
         SupervisorEvent::Switched { .. } => None,
     }
 }
@@ -273,7 +275,11 @@ impl Engine {
 
     /// Name of a global message id.
     pub fn message_name(&self, w: WireMessage) -> &str {
-        self.sys.messages.get(w.msg as usize).map(String::as_str).unwrap_or("?")
+        self.sys
+            .messages
+            .get(w.msg as usize)
+            .map(String::as_str)
+            .unwrap_or("?")
     }
 
     /// Record what the network did with a send (drops and duplicates are traced).
@@ -292,7 +298,10 @@ impl Engine {
             },
             SendOutcome::Queued { .. } => return,
         };
-        let Some(i) = u8::try_from(o.from).ok().and_then(|m| self.sys.instance_of_module(m)) else {
+        let Some(i) = u8::try_from(o.from)
+            .ok()
+            .and_then(|m| self.sys.instance_of_module(m))
+        else {
             return;
         };
         self.trace.push(TraceEntry {
@@ -304,7 +313,11 @@ impl Engine {
     }
 
     fn module_name(&self, m: ModuleIndex) -> String {
-        self.sys.modules.get(m).cloned().unwrap_or_else(|| format!("#{m}"))
+        self.sys
+            .modules
+            .get(m)
+            .cloned()
+            .unwrap_or_else(|| format!("#{m}"))
     }
 
     fn record(&self, i: usize, ev: &Event) -> TriggerRecord {
@@ -318,7 +331,9 @@ impl Engine {
             Event::Timeout(t) => TriggerRecord::Timeout(a.timers[t as usize].0.clone()),
             Event::Supervisor { kind, manoeuvre } => TriggerRecord::Supervisor {
                 event: kind,
-                manoeuvre: manoeuvre.map(|m| a.manoeuvres[m as usize].clone()).unwrap_or_default(),
+                manoeuvre: manoeuvre
+                    .map(|m| a.manoeuvres[m as usize].clone())
+                    .unwrap_or_default(),
             },
             Event::Operator(o) => TriggerRecord::Operator(a.operators[o as usize].clone()),
             Event::Condition(c) => TriggerRecord::Condition(a.conditions[c as usize].clone()),
@@ -362,12 +377,20 @@ impl Engine {
         }
         for o in step.outputs.as_slice() {
             match *o {
-                Output::StartTimer(t) => self.deadlines[i][t as usize] = t_s + a.timers[t as usize].1,
+                Output::StartTimer(t) => {
+                    self.deadlines[i][t as usize] = t_s + a.timers[t as usize].1
+                }
                 Output::CancelTimer(t) => self.deadlines[i][t as usize] = f64::INFINITY,
-                Output::Command { manoeuvre, target, offset } => {
+                Output::Command {
+                    manoeuvre,
+                    target,
+                    offset,
+                } => {
                     let offset = offset.map(|k| match &a.offsets[k as usize] {
                         super::semantics::Offset::Fixed(v) => *v,
-                        super::semantics::Offset::Param(p) => self.sys.instances[i].offsets[*p as usize],
+                        super::semantics::Offset::Param(p) => {
+                            self.sys.instances[i].offsets[*p as usize]
+                        }
                     });
                     let cmd = ManoeuvreCommand {
                         manoeuvre: a.manoeuvres[manoeuvre as usize].clone(),
@@ -411,8 +434,12 @@ impl Engine {
         }
         // 2. messages
         for d in input.delivered {
-            let (Ok(to), Ok(from)) = (u8::try_from(d.to), u8::try_from(d.from)) else { continue };
-            let Some(i) = self.sys.instance_of_module(to) else { continue };
+            let (Ok(to), Ok(from)) = (u8::try_from(d.to), u8::try_from(d.from)) else {
+                continue;
+            };
+            let Some(i) = self.sys.instance_of_module(to) else {
+                continue;
+            };
             match self.sys.receive_event(i, from, d.payload) {
                 Some(ev) => {
                     self.offer(t_s, i, &ev, out);
@@ -437,8 +464,15 @@ impl Engine {
         }
         // 3. supervisor events
         for (m, e) in input.supervisor {
-            let Some((kind, name)) = kind_of(e) else { continue };
-            let Some(i) = u8::try_from(*m).ok().and_then(|m| self.sys.instance_of_module(m)) else { continue };
+            let Some((kind, name)) = kind_of(e) else {
+                continue;
+            };
+            let Some(i) = u8::try_from(*m)
+                .ok()
+                .and_then(|m| self.sys.instance_of_module(m))
+            else {
+                continue;
+            };
             let ev = Event::Supervisor {
                 kind,
                 manoeuvre: self.sys.automaton(i).manoeuvre_id(name),
@@ -447,7 +481,12 @@ impl Engine {
         }
         // 4. operator commands
         for (m, name) in input.operator {
-            let Some(i) = u8::try_from(*m).ok().and_then(|m| self.sys.instance_of_module(m)) else { continue };
+            let Some(i) = u8::try_from(*m)
+                .ok()
+                .and_then(|m| self.sys.instance_of_module(m))
+            else {
+                continue;
+            };
             match self.sys.automaton(i).operator_id(name) {
                 Some(o) => {
                     self.offer(t_s, i, &Event::Operator(o), out);
@@ -480,7 +519,12 @@ impl Engine {
             let module = self.sys.instances[i].module as usize;
             let hit = self.conds.iter().copied().find(|&c| {
                 host.condition(module, &a.conditions[c as usize])
-                    && a.enabled(&self.sys.instances[i].binding, &self.insts[i], &Event::Condition(c)).is_some()
+                    && a.enabled(
+                        &self.sys.instances[i].binding,
+                        &self.insts[i],
+                        &Event::Condition(c),
+                    )
+                    .is_some()
             });
             if let Some(c) = hit {
                 self.offer(t_s, i, &Event::Condition(c), out);
@@ -490,14 +534,24 @@ impl Engine {
 
     /// Apply one replay step directly (no network, no timer check: a replayed `Timeout` of a
     /// running timer fires; of a stopped timer it is ignored). Outputs go to `out` (cleared).
-    pub fn replay_step(&mut self, index: usize, s: &ReplayStep, out: &mut StepOutput) -> Result<(), ReplayError> {
+    pub fn replay_step(
+        &mut self,
+        index: usize,
+        s: &ReplayStep,
+        out: &mut StepOutput,
+    ) -> Result<(), ReplayError> {
         out.sends.clear();
         out.commands.clear();
         let merr = || ReplayError::Module {
             step: index,
             module: s.module.clone(),
         };
-        let m = self.sys.modules.iter().position(|x| x == &s.module).ok_or_else(merr)?;
+        let m = self
+            .sys
+            .modules
+            .iter()
+            .position(|x| x == &s.module)
+            .ok_or_else(merr)?;
         let i = self.sys.instance_of_module(m as u8).ok_or_else(merr)?;
         let a = self.sys.automaton(i);
         let nerr = |what, name: &str| ReplayError::Name {
@@ -507,22 +561,40 @@ impl Engine {
             name: name.to_string(),
         };
         let ev = match &s.trigger {
-            TriggerRecord::Receive { message, from, payload } => {
-                let msg = a.message_id(message).ok_or_else(|| nerr("message", message))?;
-                let f = self.sys.modules.iter().position(|x| x == from).ok_or_else(|| nerr("module", from))?;
+            TriggerRecord::Receive {
+                message,
+                from,
+                payload,
+            } => {
+                let msg = a
+                    .message_id(message)
+                    .ok_or_else(|| nerr("message", message))?;
+                let f = self
+                    .sys
+                    .modules
+                    .iter()
+                    .position(|x| x == from)
+                    .ok_or_else(|| nerr("module", from))?;
                 Event::Receive {
                     msg,
                     from: f as u8,
                     payload: *payload,
                 }
             }
-            TriggerRecord::Timeout(t) => Event::Timeout(a.timer_id(t).ok_or_else(|| nerr("timer", t))?),
+            TriggerRecord::Timeout(t) => {
+                Event::Timeout(a.timer_id(t).ok_or_else(|| nerr("timer", t))?)
+            }
             TriggerRecord::Supervisor { event, manoeuvre } => Event::Supervisor {
                 kind: *event,
                 manoeuvre: a.manoeuvre_id(manoeuvre),
             },
-            TriggerRecord::Operator(o) => Event::Operator(a.operator_id(o).ok_or_else(|| nerr("operator command", o))?),
-            TriggerRecord::Condition(c) => Event::Condition(a.condition_id(c).ok_or_else(|| nerr("condition", c))?),
+            TriggerRecord::Operator(o) => Event::Operator(
+                a.operator_id(o)
+                    .ok_or_else(|| nerr("operator command", o))?,
+            ),
+            TriggerRecord::Condition(c) => {
+                Event::Condition(a.condition_id(c).ok_or_else(|| nerr("condition", c))?)
+            }
         };
         if let Event::Timeout(t) = ev {
             self.deadlines[i][t as usize] = f64::INFINITY;

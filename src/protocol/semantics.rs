@@ -25,8 +25,8 @@
 //! - **Sending** to a peer variable holding `Nobody` sends nothing.
 
 use super::format::{
-    ActionSpec, AutomatonSpec, Dest, Domain, Guard, OffsetSpec, Source, SupervisorKind, TriggerSpec,
-    Value,
+    ActionSpec, AutomatonSpec, Dest, Domain, Guard, OffsetSpec, Source, SupervisorKind,
+    TriggerSpec, Value,
 };
 
 /// Maximum variables per automaton.
@@ -432,7 +432,10 @@ impl Compiled {
 
     /// Local id of a message name.
     pub fn message_id(&self, name: &str) -> Option<u8> {
-        self.messages.iter().position(|m| m.0 == name).map(|i| i as u8)
+        self.messages
+            .iter()
+            .position(|m| m.0 == name)
+            .map(|i| i as u8)
     }
     /// Id of a state name.
     pub fn state_id(&self, name: &str) -> Option<u8> {
@@ -440,23 +443,38 @@ impl Compiled {
     }
     /// Id of a timer name.
     pub fn timer_id(&self, name: &str) -> Option<u8> {
-        self.timers.iter().position(|m| m.0 == name).map(|i| i as u8)
+        self.timers
+            .iter()
+            .position(|m| m.0 == name)
+            .map(|i| i as u8)
     }
     /// Id of a variable name.
     pub fn var_id(&self, name: &str) -> Option<u8> {
-        self.vars.iter().position(|m| m.name == name).map(|i| i as u8)
+        self.vars
+            .iter()
+            .position(|m| m.name == name)
+            .map(|i| i as u8)
     }
     /// Local id of a manoeuvre name.
     pub fn manoeuvre_id(&self, name: &str) -> Option<u8> {
-        self.manoeuvres.iter().position(|m| m == name).map(|i| i as u8)
+        self.manoeuvres
+            .iter()
+            .position(|m| m == name)
+            .map(|i| i as u8)
     }
     /// Id of an operator command.
     pub fn operator_id(&self, name: &str) -> Option<u8> {
-        self.operators.iter().position(|m| m == name).map(|i| i as u8)
+        self.operators
+            .iter()
+            .position(|m| m == name)
+            .map(|i| i as u8)
     }
     /// Id of a condition.
     pub fn condition_id(&self, name: &str) -> Option<u8> {
-        self.conditions.iter().position(|m| m == name).map(|i| i as u8)
+        self.conditions
+            .iter()
+            .position(|m| m == name)
+            .map(|i| i as u8)
     }
     /// Local id of a role.
     pub fn role_id(&self, name: &str) -> Option<u8> {
@@ -522,7 +540,12 @@ impl Compiled {
     /// Does trigger `t` match event `ev` (ignoring guards)?
     pub fn trigger_matches(&self, b: &Binding, t: &Trig, ev: &Event) -> bool {
         match (t, ev) {
-            (Trig::Receive { msg, from }, Event::Receive { msg: m, from: f, .. }) => {
+            (
+                Trig::Receive { msg, from },
+                Event::Receive {
+                    msg: m, from: f, ..
+                },
+            ) => {
                 msg == m
                     && match from {
                         Src::Any => true,
@@ -531,9 +554,13 @@ impl Compiled {
                     }
             }
             (Trig::Timeout(a), Event::Timeout(e)) => a == e,
-            (Trig::Supervisor { kind, manoeuvre }, Event::Supervisor { kind: k, manoeuvre: m }) => {
-                kind == k && (manoeuvre.is_none() || manoeuvre == m)
-            }
+            (
+                Trig::Supervisor { kind, manoeuvre },
+                Event::Supervisor {
+                    kind: k,
+                    manoeuvre: m,
+                },
+            ) => kind == k && (manoeuvre.is_none() || manoeuvre == m),
             (Trig::Operator(a), Event::Operator(e)) => a == e,
             (Trig::Condition(a), Event::Condition(e)) => a == e,
             _ => false,
@@ -585,12 +612,20 @@ impl Compiled {
                         DestC::Peer(s) => Some(b.peers[s as usize]),
                         DestC::Var(v) => u8::try_from(next.vars[v as usize]).ok(),
                         DestC::Role(role) => {
-                            outputs.push(Output::Broadcast { msg, role, payload: p });
+                            outputs.push(Output::Broadcast {
+                                msg,
+                                role,
+                                payload: p,
+                            });
                             None
                         }
                     };
                     if let Some(to) = dest {
-                        outputs.push(Output::Send { msg, to, payload: p });
+                        outputs.push(Output::Send {
+                            msg,
+                            to,
+                            payload: p,
+                        });
                     }
                 }
                 Act::Command {
@@ -708,11 +743,19 @@ impl Cx<'_> {
             }
             Domain::Enum(s) => {
                 if s.is_empty() || s.len() > 127 {
-                    self.err(locus.clone(), Some("Enum"), "Enum needs 1..=127 symbols".into());
+                    self.err(
+                        locus.clone(),
+                        Some("Enum"),
+                        "Enum needs 1..=127 symbols".into(),
+                    );
                 }
                 for (i, x) in s.iter().enumerate() {
                     if s[..i].contains(x) {
-                        self.err(locus.clone(), Some(x), format!("duplicate enum symbol `{x}`"));
+                        self.err(
+                            locus.clone(),
+                            Some(x),
+                            format!("duplicate enum symbol `{x}`"),
+                        );
                     }
                 }
                 Dom::Enum(s.clone())
@@ -733,15 +776,28 @@ impl Cx<'_> {
     fn var(&mut self, name: &str, locus: &Locus) -> Option<u8> {
         let r = self.out.var_id(name);
         if r.is_none() {
-            self.err(locus.clone(), Some(name), format!("unknown variable `{name}`"));
+            self.err(
+                locus.clone(),
+                Some(name),
+                format!("unknown variable `{name}`"),
+            );
         }
         r
     }
 
     fn peer(&mut self, name: &str, locus: &Locus) -> Option<u8> {
-        let r = self.out.peers.iter().position(|p| p.0 == name).map(|i| i as u8);
+        let r = self
+            .out
+            .peers
+            .iter()
+            .position(|p| p.0 == name)
+            .map(|i| i as u8);
         if r.is_none() {
-            self.err(locus.clone(), Some(name), format!("unknown peer `{name}` (declare it under `peers`)"));
+            self.err(
+                locus.clone(),
+                Some(name),
+                format!("unknown peer `{name}` (declare it under `peers`)"),
+            );
         }
         r
     }
@@ -751,18 +807,32 @@ impl Cx<'_> {
         Some(match v {
             Value::Var(n) => {
                 let i = self.var(n, locus)?;
-                (Val::Var(i), Self::ty_of_dom(&self.out.vars[i as usize].dom, i))
+                (
+                    Val::Var(i),
+                    Self::ty_of_dom(&self.out.vars[i as usize].dom, i),
+                )
             }
             Value::Next(n) => {
                 let i = self.var(n, locus)?;
                 if matches!(self.out.vars[i as usize].dom, Dom::Peer(_)) {
-                    self.err(locus.clone(), Some(n), format!("Next(`{n}`): peer variables have no successor"));
+                    self.err(
+                        locus.clone(),
+                        Some(n),
+                        format!("Next(`{n}`): peer variables have no successor"),
+                    );
                 }
-                (Val::Next(i), Self::ty_of_dom(&self.out.vars[i as usize].dom, i))
+                (
+                    Val::Next(i),
+                    Self::ty_of_dom(&self.out.vars[i as usize].dom, i),
+                )
             }
             Value::Int(x) => {
                 if !(-127..=127).contains(x) {
-                    self.err(locus.clone(), Some(&x.to_string()), format!("integer {x} outside -127..=127"));
+                    self.err(
+                        locus.clone(),
+                        Some(&x.to_string()),
+                        format!("integer {x} outside -127..=127"),
+                    );
                     return None;
                 }
                 (Val::Lit(*x as i8), Ty::Int(*x as i8, *x as i8))
@@ -773,7 +843,11 @@ impl Cx<'_> {
             Value::Peer(p) => (Val::Peer(self.peer(p, locus)?), Ty::Peer),
             Value::Sender => {
                 if msg.is_none() {
-                    self.err(locus.clone(), Some("Sender"), "`Sender` is only defined in a transition triggered by Receive".into());
+                    self.err(
+                        locus.clone(),
+                        Some("Sender"),
+                        "`Sender` is only defined in a transition triggered by Receive".into(),
+                    );
                     return None;
                 }
                 (Val::Sender, Ty::Peer)
@@ -783,13 +857,21 @@ impl Cx<'_> {
                     Some(d) => (Val::Payload, Self::payload_ty(&d)),
                     None => {
                         let name = self.out.messages[m as usize].0.clone();
-                        self.err(locus.clone(), Some("Payload"), format!("message `{name}` carries no payload"));
+                        self.err(
+                            locus.clone(),
+                            Some("Payload"),
+                            format!("message `{name}` carries no payload"),
+                        );
                         return None;
                     }
                 },
                 Some(None) => return None,
                 None => {
-                    self.err(locus.clone(), Some("Payload"), "`Payload` is only defined in a transition triggered by Receive".into());
+                    self.err(
+                        locus.clone(),
+                        Some("Payload"),
+                        "`Payload` is only defined in a transition triggered by Receive".into(),
+                    );
                     return None;
                 }
             },
@@ -806,7 +888,17 @@ impl Cx<'_> {
     }
 
     /// Resolve `Sym` literals against the other side and check compatibility.
-    fn unify(&mut self, l: &Value, lv: &mut Val, lt: Ty, r: &Value, rv: &mut Val, rt: Ty, locus: &Locus) {
+    #[allow(clippy::too_many_arguments)]
+    fn unify(
+        &mut self,
+        l: &Value,
+        lv: &mut Val,
+        lt: Ty,
+        r: &Value,
+        rv: &mut Val,
+        rt: Ty,
+        locus: &Locus,
+    ) {
         let resolve = |this: &mut Self, sym: &Value, v: &mut Val, other: Ty| {
             if let Value::Sym(s) = sym {
                 if let Ty::Enum(var) = other
@@ -814,10 +906,21 @@ impl Cx<'_> {
                 {
                     match names.iter().position(|n| n == s) {
                         Some(i) => *v = Val::Lit(i as i8),
-                        None => this.err(locus.clone(), Some(s), format!("`{s}` is not a symbol of `{}`", this.out.vars[var as usize].name)),
+                        None => this.err(
+                            locus.clone(),
+                            Some(s),
+                            format!(
+                                "`{s}` is not a symbol of `{}`",
+                                this.out.vars[var as usize].name
+                            ),
+                        ),
                     }
                 } else {
-                    this.err(locus.clone(), Some(s), format!("symbol `{s}` compared with a non-enum value"));
+                    this.err(
+                        locus.clone(),
+                        Some(s),
+                        format!("symbol `{s}` compared with a non-enum value"),
+                    );
                 }
             }
         };
@@ -825,10 +928,18 @@ impl Cx<'_> {
         resolve(self, r, rv, lt);
         let compatible = matches!(
             (lt, rt),
-            (Ty::Bool, Ty::Bool) | (Ty::Int(..), Ty::Int(..)) | (Ty::Peer, Ty::Peer) | (Ty::Sym, _) | (_, Ty::Sym)
+            (Ty::Bool, Ty::Bool)
+                | (Ty::Int(..), Ty::Int(..))
+                | (Ty::Peer, Ty::Peer)
+                | (Ty::Sym, _)
+                | (_, Ty::Sym)
         ) || matches!((lt, rt), (Ty::Enum(a), Ty::Enum(b)) if a == b);
         if !compatible {
-            self.err(locus.clone(), None, format!("cannot compare {l:?} with {r:?} (different domains)"));
+            self.err(
+                locus.clone(),
+                None,
+                format!("cannot compare {l:?} with {r:?} (different domains)"),
+            );
         }
     }
 
@@ -838,7 +949,11 @@ impl Cx<'_> {
             Guard::Is(n) => match self.var(n, locus) {
                 Some(i) => {
                     if self.out.vars[i as usize].dom != Dom::Bool {
-                        self.err(locus.clone(), Some(n), format!("Is(`{n}`) needs a Bool variable"));
+                        self.err(
+                            locus.clone(),
+                            Some(n),
+                            format!("Is(`{n}`) needs a Bool variable"),
+                        );
                     }
                     G::Cmp(CmpOp::Eq, Val::Var(i), Val::Lit(1))
                 }
@@ -851,11 +966,15 @@ impl Cx<'_> {
                     Guard::Lt(..) => CmpOp::Lt,
                     _ => CmpOp::Le,
                 };
-                let (Some((mut lv, lt)), Some((mut rv, rt))) = (self.value(l, msg, locus), self.value(r, msg, locus)) else {
+                let (Some((mut lv, lt)), Some((mut rv, rt))) =
+                    (self.value(l, msg, locus), self.value(r, msg, locus))
+                else {
                     return G::True;
                 };
                 self.unify(l, &mut lv, lt, r, &mut rv, rt, locus);
-                if matches!(op, CmpOp::Lt | CmpOp::Le) && !(matches!(lt, Ty::Int(..)) && matches!(rt, Ty::Int(..))) {
+                if matches!(op, CmpOp::Lt | CmpOp::Le)
+                    && !(matches!(lt, Ty::Int(..)) && matches!(rt, Ty::Int(..)))
+                {
                     self.err(locus.clone(), None, "Lt/Le compare integers only".into());
                 }
                 G::Cmp(op, lv, rv)
@@ -871,7 +990,9 @@ impl Cx<'_> {
         let ok = match (t, d) {
             (Ty::Bool, Dom::Bool) | (Ty::Peer, Dom::Peer(_)) => true,
             (Ty::Int(a, b), Dom::Range(lo, hi)) => a >= *lo && b <= *hi,
-            (Ty::Enum(var), Dom::Enum(names)) => matches!(&self.out.vars[var as usize].dom, Dom::Enum(n) if n == names),
+            (Ty::Enum(var), Dom::Enum(names)) => {
+                matches!(&self.out.vars[var as usize].dom, Dom::Enum(n) if n == names)
+            }
             (Ty::Sym, Dom::Enum(names)) => match v {
                 Value::Sym(s) => match names.iter().position(|n| n == s) {
                     Some(i) => {
@@ -885,14 +1006,22 @@ impl Cx<'_> {
             _ => false,
         };
         if !ok {
-            self.err(locus.clone(), None, format!("{what}: value {v:?} does not fit domain {d:?}"));
+            self.err(
+                locus.clone(),
+                None,
+                format!("{what}: value {v:?} does not fit domain {d:?}"),
+            );
         }
     }
 
     fn manoeuvre(&mut self, name: &str, locus: &Locus) -> u8 {
         if !self.known_manoeuvres.contains(&name) {
             let list = self.known_manoeuvres.join(", ");
-            self.err(locus.clone(), Some(name), format!("unknown manoeuvre `{name}` (known: {list})"));
+            self.err(
+                locus.clone(),
+                Some(name),
+                format!("unknown manoeuvre `{name}` (known: {list})"),
+            );
         }
         intern(&mut self.out.manoeuvres, name)
     }
@@ -911,9 +1040,17 @@ impl Cx<'_> {
 fn dup_check(cx: &mut Cx, field: &'static str, names: &[&str]) {
     for (i, n) in names.iter().enumerate() {
         if n.is_empty() {
-            cx.err(Locus::Item(field, i), None, format!("empty name in `{field}`"));
+            cx.err(
+                Locus::Item(field, i),
+                None,
+                format!("empty name in `{field}`"),
+            );
         } else if names[..i].contains(n) {
-            cx.err(Locus::Item(field, i), Some(n), format!("duplicate name `{n}` in `{field}`"));
+            cx.err(
+                Locus::Item(field, i),
+                Some(n),
+                format!("duplicate name `{n}` in `{field}`"),
+            );
         }
     }
 }
@@ -962,31 +1099,89 @@ impl Compiled {
         ];
         for (f, n, max) in limits {
             if n > max {
-                cx.err(Locus::Field(f), None, format!("{n} {f} declared, at most {max} supported"));
+                cx.err(
+                    Locus::Field(f),
+                    None,
+                    format!("{n} {f} declared, at most {max} supported"),
+                );
                 return Err(CompileError {
                     name: spec.name.clone(),
                     problems: cx.problems,
                 });
             }
         }
-        dup_check(&mut cx, "states", &spec.states.iter().map(String::as_str).collect::<Vec<_>>());
-        dup_check(&mut cx, "messages", &spec.messages.iter().map(|m| m.name.as_str()).collect::<Vec<_>>());
-        dup_check(&mut cx, "variables", &spec.variables.iter().map(|m| m.name.as_str()).collect::<Vec<_>>());
-        dup_check(&mut cx, "timers", &spec.timers.iter().map(|m| m.name.as_str()).collect::<Vec<_>>());
-        dup_check(&mut cx, "peers", &spec.peers.iter().map(|m| m.name.as_str()).collect::<Vec<_>>());
-        dup_check(&mut cx, "offset_params", &spec.offset_params.iter().map(String::as_str).collect::<Vec<_>>());
+        dup_check(
+            &mut cx,
+            "states",
+            &spec.states.iter().map(String::as_str).collect::<Vec<_>>(),
+        );
+        dup_check(
+            &mut cx,
+            "messages",
+            &spec
+                .messages
+                .iter()
+                .map(|m| m.name.as_str())
+                .collect::<Vec<_>>(),
+        );
+        dup_check(
+            &mut cx,
+            "variables",
+            &spec
+                .variables
+                .iter()
+                .map(|m| m.name.as_str())
+                .collect::<Vec<_>>(),
+        );
+        dup_check(
+            &mut cx,
+            "timers",
+            &spec
+                .timers
+                .iter()
+                .map(|m| m.name.as_str())
+                .collect::<Vec<_>>(),
+        );
+        dup_check(
+            &mut cx,
+            "peers",
+            &spec
+                .peers
+                .iter()
+                .map(|m| m.name.as_str())
+                .collect::<Vec<_>>(),
+        );
+        dup_check(
+            &mut cx,
+            "offset_params",
+            &spec
+                .offset_params
+                .iter()
+                .map(String::as_str)
+                .collect::<Vec<_>>(),
+        );
 
         for p in &spec.peers {
             let r = intern(&mut cx.out.roles, &p.role);
             cx.out.peers.push((p.name.clone(), r));
         }
         for (i, m) in spec.messages.iter().enumerate() {
-            let d = m.payload.as_ref().map(|d| cx.dom(d, Locus::Item("messages", i)));
+            let d = m
+                .payload
+                .as_ref()
+                .map(|d| cx.dom(d, Locus::Item("messages", i)));
             cx.out.messages.push((m.name.clone(), d));
         }
         for (i, t) in spec.timers.iter().enumerate() {
             if !(t.duration_s.is_finite() && t.duration_s > 0.0) {
-                cx.err(Locus::Item("timers", i), Some(&t.name), format!("timer `{}`: duration_s = {} must be finite and > 0", t.name, t.duration_s));
+                cx.err(
+                    Locus::Item("timers", i),
+                    Some(&t.name),
+                    format!(
+                        "timer `{}`: duration_s = {} must be finite and > 0",
+                        t.name, t.duration_s
+                    ),
+                );
             }
             cx.out.timers.push((t.name.clone(), t.duration_s));
         }
@@ -1005,13 +1200,27 @@ impl Compiled {
                 init: default,
             });
             if let Some(init) = &v.initial {
-                let ok_literal = matches!(init, Value::Int(_) | Value::Bool(_) | Value::Sym(_) | Value::Nobody);
+                let ok_literal = matches!(
+                    init,
+                    Value::Int(_) | Value::Bool(_) | Value::Sym(_) | Value::Nobody
+                );
                 if !ok_literal {
-                    cx.err(locus.clone(), Some(&v.name), format!("initial value of `{}` must be a literal", v.name));
+                    cx.err(
+                        locus.clone(),
+                        Some(&v.name),
+                        format!("initial value of `{}` must be a literal", v.name),
+                    );
                     continue;
                 }
                 if let Some((mut val, t)) = cx.value(init, None, &locus) {
-                    cx.fits(init, &mut val, t, &dom, &format!("initial value of `{}`", v.name), &locus);
+                    cx.fits(
+                        init,
+                        &mut val,
+                        t,
+                        &dom,
+                        &format!("initial value of `{}`", v.name),
+                        &locus,
+                    );
                     if let Val::Lit(x) = val {
                         cx.out.vars[i].init = x;
                     }
@@ -1020,12 +1229,23 @@ impl Compiled {
         }
         match cx.out.state_id(&spec.initial) {
             Some(i) => cx.out.initial = i,
-            None => cx.err(Locus::Field("initial"), Some(&spec.initial), format!("unknown initial state `{}`", spec.initial)),
+            None => cx.err(
+                Locus::Field("initial"),
+                Some(&spec.initial),
+                format!("unknown initial state `{}`", spec.initial),
+            ),
         }
-        for (field, list) in [("final_states", &spec.final_states), ("home_states", &spec.home_states)] {
+        for (field, list) in [
+            ("final_states", &spec.final_states),
+            ("home_states", &spec.home_states),
+        ] {
             for (i, s) in list.iter().enumerate() {
                 let id = cx.state(s, &Locus::Item(field, i));
-                if let Some(flags) = if field == "final_states" { cx.out.final_states.get_mut(id as usize) } else { cx.out.home_states.get_mut(id as usize) } {
+                if let Some(flags) = if field == "final_states" {
+                    cx.out.final_states.get_mut(id as usize)
+                } else {
+                    cx.out.home_states.get_mut(id as usize)
+                } {
                     *flags = true;
                 }
             }
@@ -1043,7 +1263,11 @@ impl Compiled {
                 TriggerSpec::Receive { message, from } => {
                     let m = cx.out.message_id(message);
                     if m.is_none() {
-                        cx.err(locus.clone(), Some(message), format!("unknown message `{message}`"));
+                        cx.err(
+                            locus.clone(),
+                            Some(message),
+                            format!("unknown message `{message}`"),
+                        );
                     }
                     msg = Some(m);
                     let src = match from {
@@ -1051,7 +1275,10 @@ impl Compiled {
                         Source::Role(r) => Src::Role(intern(&mut cx.out.roles, r)),
                         Source::Peer(p) => Src::Peer(cx.peer(p, &locus).unwrap_or(0)),
                     };
-                    Trig::Receive { msg: m.unwrap_or(0), from: src }
+                    Trig::Receive {
+                        msg: m.unwrap_or(0),
+                        from: src,
+                    }
                 }
                 TriggerSpec::Timeout(n) => match cx.out.timer_id(n) {
                     Some(i) => Trig::Timeout(i),
@@ -1067,30 +1294,60 @@ impl Compiled {
                 TriggerSpec::Operator(o) => Trig::Operator(intern(&mut cx.out.operators, o)),
                 TriggerSpec::Condition(c) => Trig::Condition(intern(&mut cx.out.conditions, c)),
             };
-            let guard = t.guard.as_ref().map(|g| cx.guard(g, msg, &locus)).unwrap_or(G::True);
+            let guard = t
+                .guard
+                .as_ref()
+                .map(|g| cx.guard(g, msg, &locus))
+                .unwrap_or(G::True);
             if t.actions.len() > MAX_ACTIONS {
-                cx.err(locus.clone(), None, format!("{} actions, at most {MAX_ACTIONS} per transition", t.actions.len()));
+                cx.err(
+                    locus.clone(),
+                    None,
+                    format!(
+                        "{} actions, at most {MAX_ACTIONS} per transition",
+                        t.actions.len()
+                    ),
+                );
             }
             let mut actions = vec![];
             for a in &t.actions {
                 match a {
-                    ActionSpec::Send { message, to, payload } => {
+                    ActionSpec::Send {
+                        message,
+                        to,
+                        payload,
+                    } => {
                         let Some(m) = cx.out.message_id(message) else {
-                            cx.err(locus.clone(), Some(message), format!("unknown message `{message}`"));
+                            cx.err(
+                                locus.clone(),
+                                Some(message),
+                                format!("unknown message `{message}`"),
+                            );
                             continue;
                         };
                         let dest = match to {
                             Dest::Sender => {
                                 if msg.is_none() {
-                                    cx.err(locus.clone(), Some("Sender"), "`to: Sender` needs a Receive trigger".into());
+                                    cx.err(
+                                        locus.clone(),
+                                        Some("Sender"),
+                                        "`to: Sender` needs a Receive trigger".into(),
+                                    );
                                 }
                                 DestC::Sender
                             }
                             Dest::Peer(p) => DestC::Peer(cx.peer(p, &locus).unwrap_or(0)),
                             Dest::Var(v) => {
                                 let i = cx.var(v, &locus).unwrap_or(0);
-                                if !matches!(cx.out.vars.get(i as usize).map(|v| &v.dom), Some(Dom::Peer(_))) {
-                                    cx.err(locus.clone(), Some(v), format!("`to: Var({v})` needs a Peer variable"));
+                                if !matches!(
+                                    cx.out.vars.get(i as usize).map(|v| &v.dom),
+                                    Some(Dom::Peer(_))
+                                ) {
+                                    cx.err(
+                                        locus.clone(),
+                                        Some(v),
+                                        format!("`to: Var({v})` needs a Peer variable"),
+                                    );
                                 }
                                 DestC::Var(i)
                             }
@@ -1100,26 +1357,53 @@ impl Compiled {
                         let payload = match (payload, pd) {
                             (None, None) => None,
                             (Some(_), None) => {
-                                cx.err(locus.clone(), Some(message), format!("message `{message}` carries no payload"));
+                                cx.err(
+                                    locus.clone(),
+                                    Some(message),
+                                    format!("message `{message}` carries no payload"),
+                                );
                                 None
                             }
                             (None, Some(_)) => {
-                                cx.err(locus.clone(), Some(message), format!("message `{message}` needs a payload"));
+                                cx.err(
+                                    locus.clone(),
+                                    Some(message),
+                                    format!("message `{message}` needs a payload"),
+                                );
                                 None
                             }
                             (Some(v), Some(d)) => cx.value(v, msg, &locus).map(|(mut val, ty)| {
-                                cx.fits(v, &mut val, ty, &d, &format!("payload of `{message}`"), &locus);
+                                cx.fits(
+                                    v,
+                                    &mut val,
+                                    ty,
+                                    &d,
+                                    &format!("payload of `{message}`"),
+                                    &locus,
+                                );
                                 val
                             }),
                         };
-                        actions.push(Act::Send { msg: m, to: dest, payload });
+                        actions.push(Act::Send {
+                            msg: m,
+                            to: dest,
+                            payload,
+                        });
                     }
-                    ActionSpec::Command { manoeuvre, target, offset } => {
+                    ActionSpec::Command {
+                        manoeuvre,
+                        target,
+                        offset,
+                    } => {
                         let mi = cx.manoeuvre(manoeuvre, &locus);
                         let target = target.as_ref().and_then(|v| {
                             let (val, ty) = cx.value(v, msg, &locus)?;
                             if ty != Ty::Peer {
-                                cx.err(locus.clone(), None, format!("Command target {v:?} is not a peer"));
+                                cx.err(
+                                    locus.clone(),
+                                    None,
+                                    format!("Command target {v:?} is not a peer"),
+                                );
                             }
                             Some(val)
                         });
@@ -1142,14 +1426,26 @@ impl Compiled {
                             cx.out.offsets.push(off);
                             (cx.out.offsets.len() - 1) as u8
                         });
-                        actions.push(Act::Command { manoeuvre: mi, target, offset });
+                        actions.push(Act::Command {
+                            manoeuvre: mi,
+                            target,
+                            offset,
+                        });
                     }
-                    ActionSpec::StartTimer(n) | ActionSpec::CancelTimer(n) => match cx.out.timer_id(n) {
-                        Some(i) => actions.push(if matches!(a, ActionSpec::StartTimer(_)) { Act::Start(i) } else { Act::Cancel(i) }),
-                        None => cx.err(locus.clone(), Some(n), format!("unknown timer `{n}`")),
-                    },
+                    ActionSpec::StartTimer(n) | ActionSpec::CancelTimer(n) => {
+                        match cx.out.timer_id(n) {
+                            Some(i) => actions.push(if matches!(a, ActionSpec::StartTimer(_)) {
+                                Act::Start(i)
+                            } else {
+                                Act::Cancel(i)
+                            }),
+                            None => cx.err(locus.clone(), Some(n), format!("unknown timer `{n}`")),
+                        }
+                    }
                     ActionSpec::Set(var, v) => {
-                        let Some(i) = cx.var(var, &locus) else { continue };
+                        let Some(i) = cx.var(var, &locus) else {
+                            continue;
+                        };
                         let dom = cx.out.vars[i as usize].dom.clone();
                         if let Some((mut val, ty)) = cx.value(v, msg, &locus) {
                             cx.fits(v, &mut val, ty, &dom, &format!("Set(`{var}`)"), &locus);
@@ -1163,7 +1459,13 @@ impl Compiled {
                     l.push(ti as u16);
                 }
             }
-            cx.out.transitions.push(Transition { from, trigger, guard, actions, to });
+            cx.out.transitions.push(Transition {
+                from,
+                trigger,
+                guard,
+                actions,
+                to,
+            });
         }
         let _ = cx.spec;
         if cx.problems.is_empty() {
@@ -1282,11 +1584,23 @@ pub struct System {
 
 impl System {
     /// Bind `instances` (scenario order) onto `modules` (names by index).
-    pub fn bind(automata: Vec<Compiled>, modules: &[String], instances: &[InstanceSpec]) -> Result<System, BindError> {
+    pub fn bind(
+        automata: Vec<Compiled>,
+        modules: &[String],
+        instances: &[InstanceSpec],
+    ) -> Result<System, BindError> {
         if modules.len() > MAX_MODULES {
-            return Err(BindError::Limit(format!("{} modules, at most {MAX_MODULES}", modules.len())));
+            return Err(BindError::Limit(format!(
+                "{} modules, at most {MAX_MODULES}",
+                modules.len()
+            )));
         }
-        let midx = |n: &str| modules.iter().position(|m| m == n).ok_or_else(|| BindError::UnknownModule(n.to_string()));
+        let midx = |n: &str| {
+            modules
+                .iter()
+                .position(|m| m == n)
+                .ok_or_else(|| BindError::UnknownModule(n.to_string()))
+        };
         let mut messages: Vec<String> = vec![];
         for a in &automata {
             for (m, _) in &a.messages {
@@ -1299,10 +1613,13 @@ impl System {
         let mut runs: Vec<Option<usize>> = vec![None; modules.len()];
         for i in instances {
             let m = midx(&i.module)?;
-            let a = automata.iter().position(|a| a.name == i.automaton).ok_or_else(|| BindError::UnknownAutomaton {
-                module: i.module.clone(),
-                automaton: i.automaton.clone(),
-            })?;
+            let a = automata
+                .iter()
+                .position(|a| a.name == i.automaton)
+                .ok_or_else(|| BindError::UnknownAutomaton {
+                    module: i.module.clone(),
+                    automaton: i.automaton.clone(),
+                })?;
             if runs[m].replace(a).is_some() {
                 return Err(BindError::DuplicateModule(i.module.clone()));
             }
@@ -1325,13 +1642,19 @@ impl System {
                     slot: slot.clone(),
                     why,
                 };
-                let target = i.peers.get(slot).ok_or_else(|| perr("not bound (add it under `peers`)".into()))?;
+                let target = i
+                    .peers
+                    .get(slot)
+                    .ok_or_else(|| perr("not bound (add it under `peers`)".into()))?;
                 let pm = midx(target)?;
                 if pm == m {
                     return Err(perr("bound to the module itself".into()));
                 }
                 if role_of[pm] != *role {
-                    return Err(perr(format!("module `{target}` does not play role `{}`", a.roles[*role as usize])));
+                    return Err(perr(format!(
+                        "module `{target}` does not play role `{}`",
+                        a.roles[*role as usize]
+                    )));
                 }
                 peers[k] = pm as u8;
             }
@@ -1360,7 +1683,11 @@ impl System {
                 }
                 offsets.push(*v);
             }
-            let to_global: Vec<u16> = a.messages.iter().map(|(n, _)| messages.iter().position(|x| x == n).unwrap_or(0) as u16).collect();
+            let to_global: Vec<u16> = a
+                .messages
+                .iter()
+                .map(|(n, _)| messages.iter().position(|x| x == n).unwrap_or(0) as u16)
+                .collect();
             let from_global = messages.iter().map(|n| a.message_id(n)).collect();
             out.push(Bound {
                 module: m as u8,
@@ -1391,7 +1718,9 @@ impl System {
 
     /// Initial instance states, in instance order.
     pub fn initial(&self) -> Vec<Instance> {
-        (0..self.instances.len()).map(|i| self.automaton(i).initial_instance()).collect()
+        (0..self.instances.len())
+            .map(|i| self.automaton(i).initial_instance())
+            .collect()
     }
 
     /// Instance running on module `m`.
@@ -1417,7 +1746,11 @@ impl System {
 
     /// The messages a step's outputs send, as (to module, wire message), broadcasts expanded in
     /// ascending module order.
-    pub fn sends<'a>(&'a self, i: usize, outputs: &'a Outputs) -> impl Iterator<Item = (u8, WireMessage)> + 'a {
+    pub fn sends<'a>(
+        &'a self,
+        i: usize,
+        outputs: &'a Outputs,
+    ) -> impl Iterator<Item = (u8, WireMessage)> + 'a {
         let b = &self.instances[i];
         outputs.as_slice().iter().flat_map(move |o| {
             let (msg, payload, single, role) = match *o {

@@ -22,8 +22,10 @@
 //! do not (exit status 0). See [`Report::exit_code`].
 
 use super::format::AutomatonSpec;
-use super::semantics::{CmpOp, Compiled, Dom, Event, G, Instance, Locus, MAX_MODULES, MAX_PEERS, Src, Trig, Val};
 use super::semantics::Binding;
+use super::semantics::{
+    CmpOp, Compiled, Dom, Event, G, Instance, Locus, MAX_MODULES, MAX_PEERS, Src, Trig, Val,
+};
 use crate::types::ManoeuvreKind;
 use miette::{Diagnostic, LabeledSpan, NamedSource, Severity, SourceCode, SourceSpan};
 use std::fmt;
@@ -60,7 +62,14 @@ pub struct Finding {
 
 impl fmt::Display for Finding {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}:{}:{}: {}", self.path.display(), self.line, self.col, self.message)
+        write!(
+            f,
+            "{}:{}:{}: {}",
+            self.path.display(),
+            self.line,
+            self.col,
+            self.message
+        )
     }
 }
 
@@ -71,7 +80,9 @@ impl Diagnostic for Finding {
         Some(self.severity)
     }
     fn help<'a>(&'a self) -> Option<Box<dyn fmt::Display + 'a>> {
-        self.help.as_ref().map(|h| Box::new(h) as Box<dyn fmt::Display>)
+        self.help
+            .as_ref()
+            .map(|h| Box::new(h) as Box<dyn fmt::Display>)
     }
     fn source_code(&self) -> Option<&dyn SourceCode> {
         Some(&self.src)
@@ -113,11 +124,13 @@ impl Report {
 // ---------------------------------------------------------------------------------------------
 // Source scanning.
 
+/// (field name, name range, value range, item ranges if the value is a list)
+type FieldLayout = (String, Range<usize>, Range<usize>, Vec<Range<usize>>);
+
 /// Byte ranges of the top-level fields and of their list items.
 #[derive(Debug, Default)]
 struct Layout {
-    /// (field name, name range, value range, item ranges if the value is a list)
-    fields: Vec<(String, Range<usize>, Range<usize>, Vec<Range<usize>>)>,
+    fields: Vec<FieldLayout>,
 }
 
 fn scan(text: &str) -> Layout {
@@ -161,7 +174,8 @@ fn scan(text: &str) -> Layout {
         }
         match c {
             b'(' | b'[' | b'{' => {
-                if depth == 1 && c == b'['
+                if depth == 1
+                    && c == b'['
                     && let Some(fi) = cur_field
                     && lay.fields[fi].2.start == usize::MAX
                 {
@@ -207,7 +221,8 @@ fn scan(text: &str) -> Layout {
                     i += 1;
                 }
                 let name = &text[s..i];
-                lay.fields.push((name.to_string(), s..i, usize::MAX..usize::MAX, vec![]));
+                lay.fields
+                    .push((name.to_string(), s..i, usize::MAX..usize::MAX, vec![]));
                 cur_field = Some(lay.fields.len() - 1);
                 continue;
             }
@@ -306,11 +321,21 @@ impl Src2<'_> {
             return r;
         }
         // The item's first line.
-        let end = self.text[within.clone()].find('\n').map(|p| within.start + p).unwrap_or(within.end);
+        let end = self.text[within.clone()]
+            .find('\n')
+            .map(|p| within.start + p)
+            .unwrap_or(within.end);
         within.start..end.max(within.start)
     }
 
-    fn finding(&self, severity: Severity, message: String, span: Range<usize>, label: &str, help: Option<String>) -> Finding {
+    fn finding(
+        &self,
+        severity: Severity,
+        message: String,
+        span: Range<usize>,
+        label: &str,
+        help: Option<String>,
+    ) -> Finding {
         let (line, col) = line_col(self.text, span.start);
         Finding {
             severity,
@@ -330,7 +355,11 @@ impl Src2<'_> {
 
 /// Parse, compile and analyse one automaton text. Returns the compiled automaton (if there are
 /// no errors) and every finding.
-pub fn validate_str(text: &str, path: &Path, manoeuvres: &[&str]) -> (Option<(AutomatonSpec, Compiled)>, Report) {
+pub fn validate_str(
+    text: &str,
+    path: &Path,
+    manoeuvres: &[&str],
+) -> (Option<(AutomatonSpec, Compiled)>, Report) {
     let mut report = Report::default();
     let src = Src2 {
         text,
@@ -341,8 +370,16 @@ pub fn validate_str(text: &str, path: &Path, manoeuvres: &[&str]) -> (Option<(Au
         Ok(s) => s,
         Err(e) => {
             let s = offset_of(text, e.span.start.line, e.span.start.col);
-            let t = offset_of(text, e.span.end.line, e.span.end.col).max(s + 1).min(text.len());
-            report.push(src.finding(Severity::Error, format!("invalid automaton file: {}", e.code), s..t.max(s), "here", None));
+            let t = offset_of(text, e.span.end.line, e.span.end.col)
+                .max(s + 1)
+                .min(text.len());
+            report.push(src.finding(
+                Severity::Error,
+                format!("invalid automaton file: {}", e.code),
+                s..t.max(s),
+                "here",
+                None,
+            ));
             return (None, report);
         }
     };
@@ -351,7 +388,11 @@ pub fn validate_str(text: &str, path: &Path, manoeuvres: &[&str]) -> (Option<(Au
         Err(e) => {
             for p in e.problems {
                 let r = src.range(&p.locus, p.token.as_deref());
-                let label = p.token.clone().map(|t| format!("`{t}`")).unwrap_or_else(|| "here".into());
+                let label = p
+                    .token
+                    .clone()
+                    .map(|t| format!("`{t}`"))
+                    .unwrap_or_else(|| "here".into());
                 report.push(src.finding(Severity::Error, p.message, r, &label, None));
             }
             return (None, report);
@@ -366,7 +407,10 @@ pub fn validate_str(text: &str, path: &Path, manoeuvres: &[&str]) -> (Option<(Au
 }
 
 /// Read and validate one file.
-pub fn validate_file(path: &Path, manoeuvres: &[&str]) -> (Option<(AutomatonSpec, Compiled)>, Report) {
+pub fn validate_file(
+    path: &Path,
+    manoeuvres: &[&str],
+) -> (Option<(AutomatonSpec, Compiled)>, Report) {
     match std::fs::read_to_string(path) {
         Ok(text) => validate_str(&text, path, manoeuvres),
         Err(e) => {
@@ -415,13 +459,22 @@ fn triggers_overlap(c: &Compiled, a: &Trig, b: &Trig) -> bool {
                     (Src::Any, _) | (_, Src::Any) => true,
                     (Src::Role(x), Src::Role(y)) => x == y,
                     (Src::Peer(x), Src::Peer(y)) => x == y,
-                    (Src::Peer(p), Src::Role(r)) | (Src::Role(r), Src::Peer(p)) => c.peers[*p as usize].1 == *r,
+                    (Src::Peer(p), Src::Role(r)) | (Src::Role(r), Src::Peer(p)) => {
+                        c.peers[*p as usize].1 == *r
+                    }
                 }
         }
         (Trig::Timeout(x), Trig::Timeout(y)) => x == y,
-        (Trig::Supervisor { kind: k1, manoeuvre: m1 }, Trig::Supervisor { kind: k2, manoeuvre: m2 }) => {
-            k1 == k2 && (m1.is_none() || m2.is_none() || m1 == m2)
-        }
+        (
+            Trig::Supervisor {
+                kind: k1,
+                manoeuvre: m1,
+            },
+            Trig::Supervisor {
+                kind: k2,
+                manoeuvre: m2,
+            },
+        ) => k1 == k2 && (m1.is_none() || m2.is_none() || m1 == m2),
         (Trig::Operator(x), Trig::Operator(y)) => x == y,
         (Trig::Condition(x), Trig::Condition(y)) => x == y,
         _ => false,
@@ -459,7 +512,11 @@ fn atoms(g: &G, out: &mut Vec<Atom>) {
 }
 
 /// Some(true) = jointly satisfiable, Some(false) = exclusive, None = too large to decide.
-fn jointly_satisfiable(c: &Compiled, ta: &super::semantics::Transition, tb: &super::semantics::Transition) -> Option<bool> {
+fn jointly_satisfiable(
+    c: &Compiled,
+    ta: &super::semantics::Transition,
+    tb: &super::semantics::Transition,
+) -> Option<bool> {
     let mut at = vec![];
     atoms(&ta.guard, &mut at);
     atoms(&tb.guard, &mut at);
@@ -478,7 +535,9 @@ fn jointly_satisfiable(c: &Compiled, ta: &super::semantics::Transition, tb: &sup
         _ => None,
     };
     let fixed_sender = [ta.trigger, tb.trigger].iter().find_map(|t| match t {
-        Trig::Receive { from: Src::Peer(p), .. } => Some(*p as i8),
+        Trig::Receive {
+            from: Src::Peer(p), ..
+        } => Some(*p as i8),
         _ => None,
     });
     let doms: Vec<(i8, i8)> = at
@@ -503,7 +562,10 @@ fn jointly_satisfiable(c: &Compiled, ta: &super::semantics::Transition, tb: &sup
             },
         })
         .collect();
-    let total: u64 = doms.iter().map(|(l, h)| (*h as i64 - *l as i64 + 1) as u64).product();
+    let total: u64 = doms
+        .iter()
+        .map(|(l, h)| (*h as i64 - *l as i64 + 1) as u64)
+        .product();
     if total > 1 << 16 {
         return None;
     }
@@ -569,7 +631,11 @@ fn analyse(c: &Compiled, src: &Src2, report: &mut Report) {
                     continue;
                 }
                 let r = src.range(&Locus::Item("transitions", j as usize), None);
-                let (line_i, _) = line_col(src.text, src.range(&Locus::Item("transitions", i as usize), None).start);
+                let (line_i, _) = line_col(
+                    src.text,
+                    src.range(&Locus::Item("transitions", i as usize), None)
+                        .start,
+                );
                 let (sev, msg) = match verdict {
                     Some(_) => (
                         Severity::Error,
@@ -580,10 +646,24 @@ fn analyse(c: &Compiled, src: &Src2, report: &mut Report) {
                     ),
                     None => (
                         Severity::Warning,
-                        format!("in state `{}`, could not decide whether transitions #{i} and #{j} are exclusive (guard domain too large)", c.states[s]),
+                        format!(
+                            "in state `{}`, could not decide whether transitions #{i} and #{j} are exclusive (guard domain too large)",
+                            c.states[s]
+                        ),
                     ),
                 };
-                report.push(src.finding(sev, msg, r, "overlaps an earlier transition", Some("make the guards exclusive, e.g. add the negation of the other guard".into())));
+                report.push(
+                    src.finding(
+                        sev,
+                        msg,
+                        r,
+                        "overlaps an earlier transition",
+                        Some(
+                            "make the guards exclusive, e.g. add the negation of the other guard"
+                                .into(),
+                        ),
+                    ),
+                );
             }
         }
     }
@@ -605,17 +685,36 @@ fn analyse(c: &Compiled, src: &Src2, report: &mut Report) {
     for (i, s) in c.states.iter().enumerate() {
         if !seen[i] {
             let r = src.range(&Locus::Item("states", i), Some(s));
-            report.push(src.finding(Severity::Warning, format!("state `{s}` is unreachable from the initial state `{}`", c.states[c.initial as usize]), r, "unreachable", None));
+            report.push(src.finding(
+                Severity::Warning,
+                format!(
+                    "state `{s}` is unreachable from the initial state `{}`",
+                    c.states[c.initial as usize]
+                ),
+                r,
+                "unreachable",
+                None,
+            ));
         }
     }
     // Timeouts of timers nobody starts.
     for (ti, t) in c.transitions.iter().enumerate() {
         if let Trig::Timeout(k) = t.trigger {
-            let started = c.transitions.iter().any(|t| t.actions.iter().any(|a| matches!(a, super::semantics::Act::Start(x) if *x == k)));
+            let started = c.transitions.iter().any(|t| {
+                t.actions
+                    .iter()
+                    .any(|a| matches!(a, super::semantics::Act::Start(x) if *x == k))
+            });
             if !started {
                 let name = &c.timers[k as usize].0;
                 let r = src.range(&Locus::Item("transitions", ti), Some(name));
-                report.push(src.finding(Severity::Warning, format!("timer `{name}` is never started: this transition can never fire"), r, "never started", None));
+                report.push(src.finding(
+                    Severity::Warning,
+                    format!("timer `{name}` is never started: this transition can never fire"),
+                    r,
+                    "never started",
+                    None,
+                ));
             }
         }
     }
