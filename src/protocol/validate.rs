@@ -133,6 +133,13 @@ struct Layout {
     fields: Vec<FieldLayout>,
 }
 
+fn trim_end(b: &[u8], s: usize, mut e: usize) -> usize {
+    while e > s && b[e - 1].is_ascii_whitespace() {
+        e -= 1;
+    }
+    e
+}
+
 fn scan(text: &str) -> Layout {
     let b = text.as_bytes();
     let mut depth = 0i32;
@@ -196,7 +203,7 @@ fn scan(text: &str) -> Layout {
                 depth -= 1;
                 if depth == 1 && in_list {
                     if let (Some(s), Some(fi)) = (item_start.take(), cur_field) {
-                        lay.fields[fi].3.push(s..i);
+                        lay.fields[fi].3.push(s..trim_end(b, s, i));
                     }
                     in_list = false;
                 }
@@ -209,7 +216,7 @@ fn scan(text: &str) -> Layout {
             b',' => {
                 if depth == 2 && in_list {
                     if let (Some(s), Some(fi)) = (item_start.take(), cur_field) {
-                        lay.fields[fi].3.push(s..i);
+                        lay.fields[fi].3.push(s..trim_end(b, s, i));
                     }
                 } else if depth == 1 {
                     cur_field = None;
