@@ -31,6 +31,12 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Validate protocol automata (RON files or folders of them); errors refuse, warnings don't.
+    Validate {
+        /// Files or folders.
+        #[arg(required = true)]
+        paths: Vec<PathBuf>,
+    },
 }
 
 fn main() -> ExitCode {
@@ -42,6 +48,7 @@ fn main() -> ExitCode {
             out,
             json,
         }) => run(scenario.as_deref(), out, json),
+        Some(Command::Validate { paths }) => validate(&paths),
     };
     match result {
         Ok(code) => code,
@@ -58,6 +65,43 @@ fn main() -> ExitCode {
 }
 
 type AnyResult<T> = Result<T, Box<dyn std::error::Error>>;
+
+/// Expand folders into their `*.ron` files (sorted, so output order is stable).
+fn expand(paths: &[PathBuf]) -> AnyResult<Vec<PathBuf>> {
+    let mut out = Vec::new();
+    for p in paths {
+        if p.is_dir() {
+            let mut v: Vec<PathBuf> = std::fs::read_dir(p)?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|f| f.extension().is_some_and(|x| x == "ron"))
+                .collect();
+            v.sort();
+            out.extend(v);
+        } else {
+            out.push(p.clone());
+        }
+    }
+    Ok(out)
+}
+
+fn validate(paths: &[PathBuf]) -> AnyResult<ExitCode> {
+    let files = expand(paths)?;
+    let report = flotilla::protocol::validate::validate_files(&files);
+    for f in report.errors.iter().chain(report.warnings.iter()) {
+        eprintln!("{:?}", miette::Report::new(f.clone()));
+    }
+    println!(
+        "{} file(s): {} error(s), {} warning(s)",
+        files.len(),
+        report.errors.len(),
+        report.warnings.len()
+    );
+    Ok(if report.is_ok() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    })
+}
 
 fn run(path: Option<&Path>, out: Option<PathBuf>, json: bool) -> AnyResult<ExitCode> {
     let loaded = match path {
