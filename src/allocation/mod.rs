@@ -1,1 +1,526 @@
 //! Azimuth thrusters and thrust allocation: from the DSC's τ to per-thruster thrust and angle.
+//!
+//! - [`thruster`]: [`ThrusterSpec`], [`ThrusterState`] and the actuator bank [`Thrusters`]
+//!   (first-order thrust lag, rate and slew limits, failures, wear counters).
+//! - [`pseudo_inverse`]: extended thrust configuration, weighted pseudo-inverse with saturation,
+//!   redistribution and a documented axis priority (the fast default).
+//! - [`qp`]: constrained QP with clarabel (thrust polygons, rate limits, slack on τ).
+//!
+//! [`Allocator`] picks one from an [`AllocatorConfig`] read from RON. See docs/allocation.md.
+
+pub mod pseudo_inverse;
+pub mod qp;
+pub mod thruster;
+
+pub use pseudo_inverse::PseudoInverseAllocator;
+pub use qp::{PolygonFit, QpAllocator, QpParams};
+pub use thruster::{
+    MAX_THRUSTERS, ThrusterCommand, ThrusterSpec, ThrusterState, ThrusterWear, Thrusters,
+};
+
+use crate::math::{Vec3, all_finite};
+use serde::{Deserialize, Serialize};
+
+/// Errors of the thruster and allocation layer.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum AllocError {
+    /// A thruster parameter is out of range.
+    #[error("thruster {index}: {field} = {value}: {reason}")]
+    InvalidSpec {
+        /// Thruster index (0-based).
+        index: usize,
+        /// Offending field.
+        field: &'static str,
+        /// Its value.
+        value: f64,
+        /// What is required.
+        reason: &'static str,
+    },
+    /// An allocator parameter is out of range.
+    #[error("allocator {field} = {value}: {reason}")]
+    InvalidConfig {
+        /// Offending field.
+        field: &'static str,
+        /// Its value.
+        value: f64,
+        /// What is required.
+        reason: &'static str,
+    },
+    /// No thrusters given.
+    #[error("no thrusters given")]
+    NoThrusters,
+    /// More than [`MAX_THRUSTERS`] thrusters.
+    #[error("{count} thrusters given, at most {max} supported")]
+    TooManyThrusters {
+        /// How many were given.
+        count: usize,
+        /// The capacity.
+        max: usize,
+    },
+    /// A thruster index past the end.
+    #[error("thruster index {index} out of range (module has {count})")]
+    IndexOutOfRange {
+        /// The index asked for.
+        index: usize,
+        /// Number of thrusters.
+        count: usize,
+    },
+    /// A slice has the wrong length.
+    #[error("expected {expected} thruster entries, got {got}")]
+    LengthMismatch {
+        /// Number of thrusters.
+        expected: usize,
+        /// Length given.
+        got: usize,
+    },
+    /// A non-finite input value.
+    #[error("{what}[{index}] is not finite: {value}")]
+    NonFinite {
+        /// Which input.
+        what: &'static str,
+        /// Component or thruster index.
+        index: usize,
+        /// The value (NaN or ±inf).
+        value: f64,
+    },
+    /// Time step not finite and positive.
+    #[error("time step dt = {0} s must be finite and > 0")]
+    InvalidTimeStep(f64),
+    /// The QP solver did not return a solution.
+    #[error("QP allocation failed: solver status {status}")]
+    Solver {
+        /// Clarabel's status.
+        status: String,
+    },
+}
+
+fn default_polygon_sides() -> usize {
+    16
+}
+fn default_slack_weight() -> f64 {
+    1e6
+}
+fn default_delta_weight() -> f64 {
+    1.0
+}
+
+/// Which allocator to use, as written in RON, e.g. `PseudoInverse(weights: [])` or
+/// `Qp(polygon_sides: 16, slack_weight: 1e6, delta_weight: 1.0)`. All fields have defaults.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub enum AllocatorConfig {
+    /// Weighted pseudo-inverse with saturation and redistribution (the default).
+    PseudoInverse {
+        /// Per-thruster weights w_i in Σ w_i F_i² (dimensionless, > 0); empty = all 1.
+        #[serde(default)]
+        weights: Vec<f64>,
+    },
+    /// Constrained QP solved with clarabel.
+    Qp {
+        /// Sides of the thrust-circle polygon (≥ 3, default 16).
+        #[serde(default = "default_polygon_sides")]
+        polygon_sides: usize,
+        /// Inscribed (default) or circumscribed polygon.
+        #[serde(default)]
+        polygon: PolygonFit,
+        /// Weight on the τ slack ‖s‖² relative to Σ F² (1/N², default 1e6).
+        #[serde(default = "default_slack_weight")]
+        slack_weight: f64,
+        /// Weight on ‖f − f_prev‖² relative to Σ F² (default 1.0).
+        #[serde(default = "default_delta_weight")]
+        delta_weight: f64,
+    },
+}
+
+impl Default for AllocatorConfig {
+    fn default() -> Self {
+        Self::PseudoInverse {
+            weights: Vec::new(),
+        }
+    }
+}
+
+/// The result of one allocation: commands per thruster, the τ they give, a saturation flag.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Allocation {
+    count: usize,
+    commands: [ThrusterCommand; MAX_THRUSTERS],
+    /// τ the commanded thrusts and angles give (body frame, N, N, N·m) once the actuators reach
+    /// them.
+    pub achieved_tau: Vec3,
+    /// True when a thruster limit bound or the demand could not be met exactly.
+    pub saturated: bool,
+}
+
+impl Allocation {
+    /// One command per thruster (failed thrusters get F = 0 at their present angle).
+    pub fn commands(&self) -> &[ThrusterCommand] {
+        &self.commands[..self.count]
+    }
+}
+
+enum Engine {
+    Pi(PseudoInverseAllocator),
+    Qp(Box<QpAllocator>),
+}
+
+/// Thrust allocation for one module, built from an [`AllocatorConfig`] and the thruster specs.
+pub struct Allocator {
+    count: usize,
+    specs: [ThrusterSpec; MAX_THRUSTERS],
+    failed: [bool; MAX_THRUSTERS],
+    engine: Engine,
+    out: Allocation,
+}
+
+impl std::fmt::Debug for Allocator {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Allocator")
+            .field("count", &self.count)
+            .field("failed", &&self.failed[..self.count])
+            .field(
+                "engine",
+                &match self.engine {
+                    Engine::Pi(_) => "PseudoInverse",
+                    Engine::Qp(_) => "Qp",
+                },
+            )
+            .finish()
+    }
+}
+
+/// Thrust below which a thruster keeps its present angle instead of pointing along a
+/// numerically meaningless direction (N).
+pub const ANGLE_HOLD_THRUST_N: f64 = 1e-6;
+
+impl Allocator {
+    /// Build the allocator `config` names for `specs` (1..=[`MAX_THRUSTERS`] thrusters).
+    pub fn new(config: &AllocatorConfig, specs: &[ThrusterSpec]) -> Result<Self, AllocError> {
+        let spec_arr = thruster::spec_array(specs)?;
+        let engine = match config {
+            AllocatorConfig::PseudoInverse { weights } => {
+                Engine::Pi(PseudoInverseAllocator::new(specs, weights)?)
+            }
+            AllocatorConfig::Qp {
+                polygon_sides,
+                polygon,
+                slack_weight,
+                delta_weight,
+            } => Engine::Qp(Box::new(QpAllocator::new(
+                specs,
+                QpParams {
+                    polygon_sides: *polygon_sides,
+                    polygon: *polygon,
+                    slack_weight: *slack_weight,
+                    delta_weight: *delta_weight,
+                },
+            )?)),
+        };
+        Ok(Self {
+            count: specs.len(),
+            specs: spec_arr,
+            failed: [false; MAX_THRUSTERS],
+            engine,
+            out: Allocation {
+                count: specs.len(),
+                commands: [ThrusterCommand::default(); MAX_THRUSTERS],
+                achieved_tau: Vec3::zeros(),
+                saturated: false,
+            },
+        })
+    }
+
+    /// Number of thrusters.
+    pub fn len(&self) -> usize {
+        self.count
+    }
+
+    /// True when there are no thrusters (never after a successful `new`).
+    pub fn is_empty(&self) -> bool {
+        self.count == 0
+    }
+
+    /// Remove thruster `i` from the allocation (`true`) or put it back; the pseudo-inverse /
+    /// QP matrices are rebuilt here, not per step.
+    pub fn set_failed(&mut self, i: usize, failed: bool) -> Result<(), AllocError> {
+        match &mut self.engine {
+            Engine::Pi(a) => a.set_failed(i, failed)?,
+            Engine::Qp(a) => a.set_failed(i, failed)?,
+        }
+        self.failed[i] = failed;
+        Ok(())
+    }
+
+    /// The last allocation.
+    pub fn last(&self) -> &Allocation {
+        &self.out
+    }
+
+    /// Allocate the body-frame demand `tau` (N, N, N·m). `current` is each thruster's present
+    /// state (angles are kept for thrusters commanded ~0 N; the QP uses it for rate limits and
+    /// the change penalty); `dt` (s) is the control step. NaN or infinite τ is an error naming
+    /// the component. The pseudo-inverse path does not allocate.
+    pub fn allocate(
+        &mut self,
+        tau: Vec3,
+        current: &[ThrusterState],
+        dt: f64,
+    ) -> Result<&Allocation, AllocError> {
+        if !all_finite(&tau) {
+            let index = tau.iter().position(|v| !v.is_finite()).unwrap_or(0);
+            return Err(AllocError::NonFinite {
+                what: "tau",
+                index,
+                value: tau[index],
+            });
+        }
+        thruster::check_len(self.count, current.len())?;
+        thruster::check_dt(dt)?;
+        for (i, s) in current.iter().enumerate() {
+            if !(s.thrust_n.is_finite() && s.angle_rad.is_finite()) {
+                return Err(AllocError::NonFinite {
+                    what: "current thruster state",
+                    index: i,
+                    value: if s.thrust_n.is_finite() {
+                        s.angle_rad
+                    } else {
+                        s.thrust_n
+                    },
+                });
+            }
+        }
+        let (f, saturated) = match &mut self.engine {
+            Engine::Pi(a) => {
+                let o = a.solve(&tau);
+                (o.f, o.saturated)
+            }
+            Engine::Qp(a) => a.solve(&tau, current, dt)?,
+        };
+        let mut achieved = Vec3::zeros();
+        for i in 0..self.count {
+            let thrust = f[i].norm();
+            let cmd = if self.failed[i] || thrust < ANGLE_HOLD_THRUST_N {
+                ThrusterCommand {
+                    thrust_n: 0.0,
+                    angle_rad: current[i].angle_rad,
+                }
+            } else {
+                ThrusterCommand {
+                    thrust_n: thrust,
+                    angle_rad: f[i].y.atan2(f[i].x),
+                }
+            };
+            achieved += self.specs[i].tau(cmd.thrust_n, cmd.angle_rad);
+            self.out.commands[i] = cmd;
+        }
+        self.out.achieved_tau = achieved;
+        self.out.saturated = saturated;
+        Ok(&self.out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cost(a: &Allocation) -> f64 {
+        a.commands().iter().map(|c| c.thrust_n * c.thrust_n).sum()
+    }
+
+    fn qp(polygon: PolygonFit, delta_weight: f64) -> AllocatorConfig {
+        AllocatorConfig::Qp {
+            polygon_sides: 16,
+            polygon,
+            slack_weight: 1e8,
+            delta_weight,
+        }
+    }
+
+    const REST: [ThrusterState; 4] = [ThrusterState {
+        thrust_n: 0.0,
+        angle_rad: 0.0,
+    }; 4];
+
+    #[test]
+    fn config_from_ron() {
+        let p = std::path::Path::new("t.ron");
+        let c: AllocatorConfig = crate::ronfile::from_str("PseudoInverse()", p).unwrap();
+        assert_eq!(c, AllocatorConfig::default());
+        let c: AllocatorConfig =
+            crate::ronfile::from_str("Qp(polygon_sides: 8, delta_weight: 0.5)", p).unwrap();
+        assert_eq!(
+            c,
+            AllocatorConfig::Qp {
+                polygon_sides: 8,
+                polygon: PolygonFit::Inscribed,
+                slack_weight: 1e6,
+                delta_weight: 0.5
+            }
+        );
+        assert!(crate::ronfile::from_str::<AllocatorConfig>("Qp(sides: 8)", p).is_err());
+        let s: Vec<ThrusterSpec> = crate::ronfile::from_str(
+            "[(x_m: 0.8, y_m: 0.17, max_thrust_n: 2.0, thrust_rate_n_per_s: 4.0, \
+             slew_rate_rad_per_s: 2.0, time_constant_s: 0.1)]",
+            p,
+        )
+        .unwrap();
+        assert_eq!(s[0], ThrusterSpec::module_corners()[0]);
+    }
+
+    #[test]
+    fn nan_tau_is_an_error_naming_the_value() {
+        let mut a =
+            Allocator::new(&AllocatorConfig::default(), &ThrusterSpec::module_corners()).unwrap();
+        let e = a
+            .allocate(Vec3::new(0.0, f64::NAN, 0.0), &REST, 0.01)
+            .unwrap_err();
+        assert!(matches!(
+            e,
+            AllocError::NonFinite {
+                what: "tau",
+                index: 1,
+                ..
+            }
+        ));
+        assert!(
+            e.to_string().contains("tau[1]") && e.to_string().contains("NaN"),
+            "{e}"
+        );
+        assert!(a.allocate(Vec3::zeros(), &REST[..3], 0.01).is_err());
+        assert!(a.allocate(Vec3::zeros(), &REST, f64::NAN).is_err());
+    }
+
+    #[test]
+    fn pseudo_inverse_achieved_tau_and_angle_hold() {
+        let mut a =
+            Allocator::new(&AllocatorConfig::default(), &ThrusterSpec::module_corners()).unwrap();
+        let tau = Vec3::new(0.4, -0.7, 0.15);
+        let out = a.allocate(tau, &REST, 0.01).unwrap();
+        assert!((out.achieved_tau - tau).norm() < 1e-9);
+        assert!(!out.saturated);
+        // Zero demand: every thruster keeps its present angle.
+        let cur = [ThrusterState {
+            thrust_n: 0.3,
+            angle_rad: 1.234,
+        }; 4];
+        let out = a.allocate(Vec3::zeros(), &cur, 0.01).unwrap();
+        for c in out.commands() {
+            assert_eq!(
+                *c,
+                ThrusterCommand {
+                    thrust_n: 0.0,
+                    angle_rad: 1.234
+                }
+            );
+        }
+    }
+
+    #[test]
+    fn failed_thruster_via_allocator() {
+        let mut a =
+            Allocator::new(&AllocatorConfig::default(), &ThrusterSpec::module_corners()).unwrap();
+        a.set_failed(3, true).unwrap();
+        let tau = Vec3::new(0.5, 0.5, -0.1);
+        let out = a.allocate(tau, &REST, 0.01).unwrap();
+        assert_eq!(out.commands()[3].thrust_n, 0.0);
+        assert!((out.achieved_tau - tau).norm() < 1e-9);
+        assert!(a.set_failed(4, true).is_err());
+    }
+
+    #[test]
+    fn qp_matches_pseudo_inverse_when_unconstrained() {
+        let specs = ThrusterSpec::module_corners();
+        let mut pi = Allocator::new(&AllocatorConfig::default(), &specs).unwrap();
+        let mut q = Allocator::new(&qp(PolygonFit::Inscribed, 0.0), &specs).unwrap();
+        let tau = Vec3::new(0.5, -0.3, 0.1);
+        let cp = cost(pi.allocate(tau, &REST, 10.0).unwrap());
+        let out = q.allocate(tau, &REST, 10.0).unwrap();
+        assert!(
+            (out.achieved_tau - tau).norm() < 1e-5,
+            "{}",
+            out.achieved_tau
+        );
+        assert!(cost(out) <= cp + 1e-6, "qp {} pi {cp}", cost(out));
+        assert!((cost(out) - cp).abs() < 1e-5);
+    }
+
+    #[test]
+    fn qp_cost_not_above_pseudo_inverse_when_redistributing() {
+        let specs = ThrusterSpec::module_corners();
+        let mut pi = Allocator::new(&AllocatorConfig::default(), &specs).unwrap();
+        let mut q = Allocator::new(&qp(PolygonFit::Circumscribed, 0.0), &specs).unwrap();
+        let tau = Vec3::new(4.5, 4.5, 1.8);
+        let p_out = *pi.allocate(tau, &REST, 10.0).unwrap();
+        assert!(p_out.saturated && (p_out.achieved_tau - tau).norm() < 1e-9);
+        let out = q.allocate(tau, &REST, 10.0).unwrap();
+        assert!(
+            (out.achieved_tau - tau).norm() < 1e-4,
+            "{}",
+            out.achieved_tau
+        );
+        assert!(
+            cost(out) <= cost(&p_out) + 1e-6,
+            "qp {} pi {}",
+            cost(out),
+            cost(&p_out)
+        );
+    }
+
+    #[test]
+    fn qp_respects_thrust_and_rate_limits() {
+        let specs = ThrusterSpec::module_corners();
+        let mut q = Allocator::new(
+            &AllocatorConfig::Qp {
+                polygon_sides: 16,
+                polygon: PolygonFit::Inscribed,
+                slack_weight: 1e6,
+                delta_weight: 1.0,
+            },
+            &specs,
+        )
+        .unwrap();
+        // Infeasible demand from rest with dt = 0.1 s: each F ≤ 4 N/s·0.1 s = 0.4 N.
+        let out = q.allocate(Vec3::new(20.0, 5.0, 1.0), &REST, 0.1).unwrap();
+        assert!(out.saturated);
+        for c in out.commands() {
+            assert!(c.thrust_n <= 0.4 + 1e-6, "{c:?}");
+        }
+        // Long step: thrust limited by the inscribed polygon, never above F_max.
+        let out = q.allocate(Vec3::new(20.0, 5.0, 1.0), &REST, 10.0).unwrap();
+        for c in out.commands() {
+            assert!(c.thrust_n <= 2.0 + 1e-9, "{c:?}");
+        }
+        assert!(out.achieved_tau.x > 6.0, "{}", out.achieved_tau);
+    }
+
+    #[test]
+    fn qp_with_one_failed_reproduces() {
+        let specs = ThrusterSpec::module_corners();
+        let mut q = Allocator::new(&qp(PolygonFit::Inscribed, 0.0), &specs).unwrap();
+        q.set_failed(0, true).unwrap();
+        let tau = Vec3::new(0.5, 0.4, 0.1);
+        let out = q.allocate(tau, &REST, 10.0).unwrap();
+        assert_eq!(out.commands()[0].thrust_n, 0.0);
+        assert!(
+            (out.achieved_tau - tau).norm() < 1e-5,
+            "{}",
+            out.achieved_tau
+        );
+    }
+
+    #[test]
+    fn bad_config_is_an_error() {
+        let specs = ThrusterSpec::module_corners();
+        let e = Allocator::new(
+            &AllocatorConfig::Qp {
+                polygon_sides: 2,
+                polygon: PolygonFit::Inscribed,
+                slack_weight: 1.0,
+                delta_weight: 0.0,
+            },
+            &specs,
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("polygon_sides"), "{e}");
+    }
+}
