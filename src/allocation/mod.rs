@@ -159,6 +159,8 @@ impl Allocation {
     }
 }
 
+// The pseudo-inverse is inline (hot path, no indirection); the QP is boxed.
+#[allow(clippy::large_enum_variant)]
 enum Engine {
     Pi(PseudoInverseAllocator),
     Qp(Box<QpAllocator>),

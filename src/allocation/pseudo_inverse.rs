@@ -14,6 +14,9 @@
 //! force (X, Y) is scaled by one common factor s_F ∈ [0, 1] (its direction kept), both the
 //! largest values for which no thruster exceeds F_max.
 
+// Index loops over the fixed-capacity arrays read more clearly than zipped iterators here.
+#![allow(clippy::needless_range_loop)]
+
 use super::AllocError;
 use super::thruster::{MAX_THRUSTERS, ThrusterSpec};
 use crate::math::{Mat3, Vec3};
@@ -221,6 +224,7 @@ impl PseudoInverseAllocator {
         f
     }
 
+    #[cfg(test)]
     /// The extended thrust configuration T (3 × 2n) times f: the τ the Cartesian thrusts give.
     pub(crate) fn tau_of(&self, f: &Cart) -> Vec3 {
         (0..self.count)
@@ -249,10 +253,10 @@ fn well_conditioned(g: &Mat3) -> bool {
 
 /// Inverse of a symmetric positive semi-definite 3×3; damped when (nearly) singular.
 fn invert_psd(g: &Mat3) -> Mat3 {
-    if well_conditioned(g) {
-        if let Some(inv) = g.try_inverse() {
-            return inv;
-        }
+    if well_conditioned(g)
+        && let Some(inv) = g.try_inverse()
+    {
+        return inv;
     }
     let mu = 1e-9 * g.trace().max(1e-12);
     (g + mu * Mat3::identity())

@@ -23,6 +23,8 @@
 //! clarabel allocates its workspace inside every `solve`; this optional allocator is therefore
 //! not allocation-free per step (the pseudo-inverse default is).
 
+#![allow(clippy::needless_range_loop)]
+
 use super::AllocError;
 use super::pseudo_inverse::Cart;
 use super::thruster::{MAX_THRUSTERS, ThrusterSpec, ThrusterState};

@@ -163,10 +163,10 @@ impl WaveSpec {
         if self.components == 0 || self.components > MAX_WAVE_COMPONENTS {
             return bad("components", self.components as f64, "must be in 1..=64");
         }
-        if let WaveModel::ShapingFilter { lambda } = self.model {
-            if !(lambda.is_finite() && lambda > 0.0 && lambda <= 1.0) {
-                return bad("lambda", lambda, "must be in (0, 1]");
-            }
+        if let WaveModel::ShapingFilter { lambda } = self.model
+            && !(lambda.is_finite() && lambda > 0.0 && lambda <= 1.0)
+        {
+            return bad("lambda", lambda, "must be in (0, 1]");
         }
         for (name, v) in [
             ("rao.horizontal_m_per_m", self.rao.horizontal_m_per_m),
@@ -190,6 +190,8 @@ pub struct WaveSample {
     pub pose: Vec3,
 }
 
+// Fixed arrays keep sampling allocation-free; the size difference is intended.
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Debug)]
 enum Kind {
     Jonswap {
