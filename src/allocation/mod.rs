@@ -307,12 +307,16 @@ impl Allocator {
                     angle_rad: current[i].angle_rad,
                 }
             } else {
+                // F cos α = F_x, F sin α = F_y: the achieved τ follows from f directly
+                // (vessel-models.md E), without a sin/cos per thruster.
+                let (fx, fy) = (f[i].x, f[i].y);
+                let s = &self.specs[i];
+                achieved += Vec3::new(fx, fy, s.x_m * fy - s.y_m * fx);
                 ThrusterCommand {
                     thrust_n: thrust,
-                    angle_rad: f[i].y.atan2(f[i].x),
+                    angle_rad: fy.atan2(fx),
                 }
             };
-            achieved += self.specs[i].tau(cmd.thrust_n, cmd.angle_rad);
             self.out.commands[i] = cmd;
         }
         self.out.achieved_tau = achieved;

@@ -199,6 +199,8 @@ enum Kind {
         omega: [f64; MAX_WAVE_COMPONENTS],
         amp: [f64; MAX_WAVE_COMPONENTS],
         phase: [f64; MAX_WAVE_COMPONENTS],
+        /// Phasor cache for fixed-step sampling (see `sample`).
+        cache: Box<PhasorCache>,
     },
     Filter {
         x1: f64,
@@ -210,6 +212,23 @@ enum Kind {
         rng: Box<ChaCha8Rng>,
     },
 }
+
+/// cos/sin of ω_k t + φ_k at the last sample time, and the rotation e^{iω_k Δt} for the last
+/// step length, so equal steps cost a complex multiply per component instead of a sin/cos.
+#[derive(Clone, Debug)]
+struct PhasorCache {
+    valid: bool,
+    t: f64,
+    dt: f64,
+    steps_since_sync: u32,
+    cos: [f64; MAX_WAVE_COMPONENTS],
+    sin: [f64; MAX_WAVE_COMPONENTS],
+    rot_cos: [f64; MAX_WAVE_COMPONENTS],
+    rot_sin: [f64; MAX_WAVE_COMPONENTS],
+}
+
+/// Re-evaluate the phasors directly after this many rotated steps (bounds round-off drift).
+const PHASOR_RESYNC_STEPS: u32 = 4096;
 
 /// A seeded wave-frequency motion generator (see the module docs).
 #[derive(Clone, Debug)]
@@ -243,6 +262,16 @@ impl WaveMotion {
                     omega,
                     amp,
                     phase,
+                    cache: Box::new(PhasorCache {
+                        valid: false,
+                        t: 0.0,
+                        dt: 0.0,
+                        steps_since_sync: 0,
+                        cos: [0.0; MAX_WAVE_COMPONENTS],
+                        sin: [0.0; MAX_WAVE_COMPONENTS],
+                        rot_cos: [0.0; MAX_WAVE_COMPONENTS],
+                        rot_sin: [0.0; MAX_WAVE_COMPONENTS],
+                    }),
                 }
             }
             WaveModel::ShapingFilter { lambda } => {
@@ -274,6 +303,7 @@ impl WaveMotion {
                 omega,
                 amp,
                 phase,
+                ..
             } => (&omega[..*n], &amp[..*n], &phase[..*n]),
             Kind::Filter { .. } => (&[], &[], &[]),
         }
@@ -303,12 +333,45 @@ impl WaveMotion {
                 omega,
                 amp,
                 phase,
+                cache,
             } => {
+                let n = *n;
+                let c = cache.as_mut();
+                let dt = t - c.t;
+                let same_step = c.valid
+                    && c.steps_since_sync < PHASOR_RESYNC_STEPS
+                    && (dt - c.dt).abs() <= 1e-9 * c.dt.abs()
+                    && c.dt > 0.0;
+                if same_step {
+                    // Rotate: e^{i(θ + ωΔt)} = e^{iθ} e^{iωΔt}.
+                    for k in 0..n {
+                        let (co, si) = (c.cos[k], c.sin[k]);
+                        c.cos[k] = co * c.rot_cos[k] - si * c.rot_sin[k];
+                        c.sin[k] = si * c.rot_cos[k] + co * c.rot_sin[k];
+                    }
+                    c.steps_since_sync += 1;
+                } else {
+                    for k in 0..n {
+                        let (si, co) = (omega[k] * t + phase[k]).sin_cos();
+                        c.cos[k] = co;
+                        c.sin[k] = si;
+                    }
+                    if c.valid && dt > 0.0 && (dt - c.dt).abs() > 1e-9 * c.dt.abs() {
+                        for k in 0..n {
+                            let (si, co) = (omega[k] * dt).sin_cos();
+                            c.rot_cos[k] = co;
+                            c.rot_sin[k] = si;
+                        }
+                        c.dt = dt;
+                    }
+                    c.steps_since_sync = 0;
+                    c.valid = true;
+                }
+                c.t = t;
                 let (mut z, mut q) = (0.0, 0.0);
-                for k in 0..*n {
-                    let (s, c) = (omega[k] * t + phase[k]).sin_cos();
-                    z += amp[k] * c;
-                    q += amp[k] * s;
+                for k in 0..n {
+                    z += amp[k] * c.cos[k];
+                    q += amp[k] * c.sin[k];
                 }
                 (z, q)
             }
@@ -406,6 +469,32 @@ mod tests {
         }
         let var_t = sz / n as f64;
         assert!((var_t / var_c - 1.0).abs() < 0.1, "{var_t} vs {var_c}");
+    }
+
+    #[test]
+    fn phasor_stepping_matches_direct_evaluation() {
+        let spec = WaveSpec::default();
+        let mut stepped = WaveMotion::new(&spec, 9).unwrap();
+        let (om, amp, ph) = {
+            let (a, b, c) = stepped.components();
+            (a.to_vec(), b.to_vec(), c.to_vec())
+        };
+        for k in 0..20_000 {
+            let t = k as f64 * 0.01;
+            let s = stepped.sample(t, 0.0).unwrap();
+            let direct: f64 = (0..om.len())
+                .map(|j| amp[j] * (om[j] * t + ph[j]).cos())
+                .sum();
+            assert!(
+                (s.elevation_m - direct).abs() < 1e-12,
+                "t = {t}: {} vs {direct}",
+                s.elevation_m
+            );
+        }
+        // Going back in time falls back to direct evaluation.
+        let s = stepped.sample(1.0, 0.0).unwrap();
+        let direct: f64 = (0..om.len()).map(|j| amp[j] * (om[j] + ph[j]).cos()).sum();
+        assert!((s.elevation_m - direct).abs() < 1e-15);
     }
 
     #[test]
