@@ -119,6 +119,9 @@ impl QpAllocator {
         let settings = DefaultSettings {
             verbose: false,
             max_iter: 200,
+            // Halves the solve time on this small, well-scaled problem (measured: 13 iterations
+            // either way, solution equal to 1e-8).
+            iterative_refinement_enable: false,
             ..DefaultSettings::default()
         };
         let mut s = Self {

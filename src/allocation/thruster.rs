@@ -133,6 +133,10 @@ pub struct Thrusters {
     failed: [bool; MAX_THRUSTERS],
     wear: ThrusterWear,
     tau: Vec3,
+    /// dt the lag factors below were computed for (s); NaN = none yet.
+    lag_dt: f64,
+    /// 1 − e^{−dt/T} per thruster for `lag_dt` (1 when T = 0).
+    lag_factor: [f64; MAX_THRUSTERS],
 }
 
 const ZERO_SPEC: ThrusterSpec = ThrusterSpec {
@@ -175,6 +179,8 @@ impl Thrusters {
             failed: [false; MAX_THRUSTERS],
             wear: ThrusterWear::default(),
             tau: Vec3::zeros(),
+            lag_dt: f64::NAN,
+            lag_factor: [1.0; MAX_THRUSTERS],
         })
     }
 
@@ -270,6 +276,13 @@ impl Thrusters {
                 });
             }
         }
+        if dt != self.lag_dt {
+            for i in 0..self.count {
+                let t = self.specs[i].time_constant_s;
+                self.lag_factor[i] = if t > 0.0 { 1.0 - (-dt / t).exp() } else { 1.0 };
+            }
+            self.lag_dt = dt;
+        }
         let mut tau = Vec3::zeros();
         for (i, c) in commands.iter().enumerate() {
             if self.failed[i] {
@@ -278,11 +291,7 @@ impl Thrusters {
             let spec = &self.specs[i];
             let st = &mut self.states[i];
             let target = c.thrust_n.clamp(0.0, spec.max_thrust_n);
-            let lagged = if spec.time_constant_s > 0.0 {
-                (target - st.thrust_n) * (1.0 - (-dt / spec.time_constant_s).exp())
-            } else {
-                target - st.thrust_n
-            };
+            let lagged = (target - st.thrust_n) * self.lag_factor[i];
             let max_df = spec.thrust_rate_n_per_s * dt;
             let df = lagged.clamp(-max_df, max_df);
             let max_da = spec.slew_rate_rad_per_s * dt;

@@ -22,6 +22,9 @@
 //!
 //! Construction allocates nothing beyond the fixed arrays; sampling never allocates.
 
+// Index loops over the fixed component arrays (several arrays per index).
+#![allow(clippy::needless_range_loop)]
+
 use super::EstimationError;
 use crate::math::Vec3;
 use rand::{RngExt, SeedableRng};
