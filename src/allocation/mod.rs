@@ -515,6 +515,26 @@ mod tests {
     }
 
     #[test]
+    fn allocator_and_actuators_converge_to_demand() {
+        // Closed chain allocate → step at 100 Hz: the real τ reaches the demand once the
+        // actuators have slewed (≤ π rad at 2 rad/s: ≤ 1.6 s) and ramped (lag 0.1 s).
+        for config in [AllocatorConfig::default(), qp(PolygonFit::Inscribed, 1.0)] {
+            let specs = ThrusterSpec::module_corners();
+            let mut a = Allocator::new(&config, &specs).unwrap();
+            let mut th = Thrusters::new(&specs).unwrap();
+            let tau = Vec3::new(-0.6, 0.9, 0.2);
+            let mut real = Vec3::zeros();
+            for _ in 0..500 {
+                let cmds = *a.allocate(tau, th.states(), 0.01).unwrap();
+                real = th.step(cmds.commands(), 0.01).unwrap();
+            }
+            assert!((real - tau).norm() < 1e-4, "{config:?}: {real}");
+            let w = th.wear();
+            assert!(w.peak_thrust_n <= 2.0 && w.angle_travel_rad > 0.0);
+        }
+    }
+
+    #[test]
     fn bad_config_is_an_error() {
         let specs = ThrusterSpec::module_corners();
         let e = Allocator::new(
