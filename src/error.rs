@@ -11,6 +11,12 @@ pub enum Error {
     /// A value is out of range or inconsistent (names the value).
     #[error("invalid value: {0}")]
     Invalid(String),
+    /// Thrust allocation or thruster model failure.
+    #[error(transparent)]
+    Alloc(#[from] crate::allocation::AllocError),
+    /// Wave or observer failure.
+    #[error(transparent)]
+    Estimation(#[from] crate::estimation::EstimationError),
     /// Writing output failed.
     #[error("i/o: {0}")]
     Io(#[from] std::io::Error),
