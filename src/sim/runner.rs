@@ -13,10 +13,12 @@
 //! bit-identical from its file and seed.
 
 use super::log::{Log, LogRow};
-use super::scenario::{EventAction, LoadedScenario, Startup, TimedEvent};
+use super::scenario::{EstimatorSpec, EventAction, LoadedScenario, Startup, TimedEvent};
 use super::summary::{EdgeSummary, ErrorStats, Summary};
+use crate::allocation::{AllocError, Allocator, ThrusterSpec, Thrusters};
 use crate::control::coordinated::coupling_sum;
 use crate::control::{ControlError, ControlInput, Controller, Dsc, saturate};
+use crate::estimation::{EstimationError, PassiveObserver, WaveMotion};
 use crate::formation::{Formation, FormationError};
 use crate::math::{Vec3, pose_error, rotation};
 use crate::plant::environment::EnvironmentError;
@@ -57,6 +59,24 @@ pub enum SimError {
         /// Name.
         module: String,
     },
+    /// Thrusters or allocation failed.
+    #[error("module '{module}': {source}")]
+    Alloc {
+        /// Module name.
+        module: String,
+        /// Cause.
+        #[source]
+        source: AllocError,
+    },
+    /// Waves or observer failed (e.g. a NaN measurement).
+    #[error("module '{module}': {source}")]
+    Estimation {
+        /// Module name.
+        module: String,
+        /// Cause.
+        #[source]
+        source: EstimationError,
+    },
     /// The state diverged (NaN), e.g. from an impossible set point.
     #[error("module '{module}' state became non-finite at t = {t} s")]
     Diverged {
@@ -86,7 +106,7 @@ struct ActiveLoad {
 }
 
 /// One module's simulation state.
-#[derive(Clone, Debug)]
+#[derive(Debug)]
 pub struct ModuleSim {
     /// Name.
     pub name: String,
@@ -111,6 +131,21 @@ pub struct ModuleSim {
     loads: Vec<ActiveLoad>,
     stats: ErrorStats,
     mode: u16,
+    /// Thrusters and their allocator (None: per-axis saturation).
+    pub actuation: Option<Actuation>,
+    waves: Option<WaveMotion>,
+    last_wave: Option<Vec3>,
+    observer: Option<PassiveObserver>,
+    bias_ff: bool,
+}
+
+/// A module's thrusters and allocator (they do not share state: failures go to both).
+#[derive(Debug)]
+pub struct Actuation {
+    /// The actuator bank (what the plant receives).
+    pub thrusters: Thrusters,
+    /// The allocator.
+    pub allocator: Allocator,
 }
 
 /// The output of a run.
@@ -168,6 +203,47 @@ impl Simulation {
                 eta: formation.starts[i],
                 nu: Vec3::zeros(),
             };
+            let actuation = match &s.thrusters {
+                None => None,
+                Some(setup) => {
+                    let specs: Vec<ThrusterSpec> = if setup.specs.is_empty() {
+                        ThrusterSpec::module_corners().to_vec()
+                    } else {
+                        setup.specs.clone()
+                    };
+                    let alloc_err = |source| SimError::Alloc {
+                        module: name.clone(),
+                        source,
+                    };
+                    Some(Actuation {
+                        thrusters: Thrusters::new(&specs).map_err(alloc_err)?,
+                        allocator: Allocator::new(&setup.allocator, &specs).map_err(alloc_err)?,
+                    })
+                }
+            };
+            let est_err = |source| SimError::Estimation {
+                module: name.clone(),
+                source,
+            };
+            let waves = match &s.waves {
+                None => None,
+                Some(w) => Some(WaveMotion::new(w, sub_seed(s.seed, i, 3)).map_err(est_err)?),
+            };
+            let (observer, bias_ff) = match &s.estimator {
+                EstimatorSpec::Raw => (None, false),
+                EstimatorSpec::Observer {
+                    gains,
+                    bias_feedforward,
+                } => {
+                    let me = &s.controller.model_error;
+                    let m = loaded.vessel.mass_matrix() * me.mass_scale;
+                    let d = loaded.vessel.linear_damping() * me.damping_scale;
+                    (
+                        Some(PassiveObserver::new(gains, m, d, hull.eta).map_err(est_err)?),
+                        *bias_feedforward,
+                    )
+                }
+            };
             modules.push(ModuleSim {
                 env: Environment::new(s.environment.clone(), sub_seed(s.seed, i, 1))?,
                 sensor: Sensor::new(s.sensors, sub_seed(s.seed, i, 2))?,
@@ -184,6 +260,11 @@ impl Simulation {
                 loads: Vec::with_capacity(4),
                 stats: ErrorStats::default(),
                 mode: 0,
+                actuation,
+                waves,
+                last_wave: None,
+                observer,
+                bias_ff,
                 hull,
                 name,
             });
@@ -248,7 +329,7 @@ impl Simulation {
         Ok(sim)
     }
 
-    fn apply_events(&mut self) {
+    fn apply_events(&mut self) -> Result<(), SimError> {
         while self.next_event < self.events.len() && self.events[self.next_event].0 <= self.t + 1e-9
         {
             let (_, target, action) = self.events[self.next_event].clone();
@@ -279,13 +360,23 @@ impl Simulation {
                             load: Vec3::from(*load),
                         });
                     }
-                    EventAction::FailThruster(_)
-                    | EventAction::RestoreThruster(_)
-                    | EventAction::Operator(_) => {}
+                    EventAction::FailThruster(k) | EventAction::RestoreThruster(k) => {
+                        let failed = matches!(action, EventAction::FailThruster(_));
+                        if let Some(a) = &mut m.actuation {
+                            let alloc_err = |source| SimError::Alloc {
+                                module: m.name.clone(),
+                                source,
+                            };
+                            a.thrusters.set_failed(*k, failed).map_err(alloc_err)?;
+                            a.allocator.set_failed(*k, failed).map_err(alloc_err)?;
+                        }
+                    }
+                    EventAction::Operator(_) => {}
                 }
             }
             self.next_event += 1;
         }
+        Ok(())
     }
 
     /// Perfect neighbour exchange (the network seam: controllers read only their inbox).
@@ -305,7 +396,7 @@ impl Simulation {
 
     /// Advance one step.
     pub fn step(&mut self) -> Result<(), SimError> {
-        self.apply_events();
+        self.apply_events()?;
         let s = &self.loaded.scenario;
         let dt = s.dt_s;
         let band_pos = s.metrics.settle_pos_m;
@@ -316,11 +407,43 @@ impl Simulation {
         for i in 0..self.modules.len() {
             let neighbours = &self.formation.neighbours[i];
             let m = &mut self.modules[i];
-            // sense
-            let meas = m.sensor.measure(&m.hull.eta, &m.hull.nu);
-            m.estimate = HullState {
-                eta: meas.eta,
-                nu: meas.nu,
+            // sense: LF state + wave-frequency motion + noise, then the estimator
+            let est_err = |source| SimError::Estimation {
+                module: m.name.clone(),
+                source,
+            };
+            let (wave_pose, wave_vel) = match &mut m.waves {
+                None => (Vec3::zeros(), Vec3::zeros()),
+                Some(w) => {
+                    let p = w.sample(self.t, m.hull.eta.z).map_err(est_err)?.pose;
+                    // body-frame wave-frequency velocity, by difference of the wave pose
+                    let v = m
+                        .last_wave
+                        .map(|q| rotation(m.hull.eta.z).transpose() * (p - q) / dt)
+                        .unwrap_or_else(Vec3::zeros);
+                    m.last_wave = Some(p);
+                    (p, v)
+                }
+            };
+            let meas = m
+                .sensor
+                .measure(&(m.hull.eta + wave_pose), &(m.hull.nu + wave_vel));
+            let mut feedforward = Vec3::zeros();
+            m.estimate = match &mut m.observer {
+                None => HullState {
+                    eta: meas.eta,
+                    nu: meas.nu,
+                },
+                Some(o) => {
+                    let e = o.step(meas.eta, m.tau, dt).map_err(est_err)?;
+                    if m.bias_ff {
+                        feedforward = -(rotation(e.eta.z).transpose() * e.bias);
+                    }
+                    HullState {
+                        eta: e.eta,
+                        nu: e.nu,
+                    }
+                }
             };
             // coordinated coupling from the inbox (eqs 17–19)
             let coupling = if m.coordinated {
@@ -342,7 +465,7 @@ impl Simulation {
                 nu: m.estimate.nu,
                 reference: &m.reference,
                 coupling,
-                feedforward: Vec3::zeros(),
+                feedforward,
             };
             let tau_cmd = m
                 .ctrl
@@ -351,17 +474,35 @@ impl Simulation {
                     module: m.name.clone(),
                     source,
                 })?;
-            m.tau = if m.thrust_enabled {
-                saturate(&tau_cmd, &s.controller.force_limit)
+            let demand = if m.thrust_enabled {
+                tau_cmd
             } else {
                 Vec3::zeros()
             };
-            m.ctrl.actuator_saturated(m.tau != tau_cmd);
+            let saturated = match &mut m.actuation {
+                None => {
+                    m.tau = saturate(&demand, &s.controller.force_limit);
+                    m.tau != demand
+                }
+                Some(a) => {
+                    let alloc_err = |source| SimError::Alloc {
+                        module: m.name.clone(),
+                        source,
+                    };
+                    let alloc = *a
+                        .allocator
+                        .allocate(demand, a.thrusters.states(), dt)
+                        .map_err(alloc_err)?;
+                    m.tau = a.thrusters.step(alloc.commands(), dt).map_err(alloc_err)?;
+                    alloc.saturated
+                }
+            };
+            m.ctrl.actuator_saturated(saturated);
             // metrics on the true LF pose, body-frame error
             let e = pose_error(&m.hull.eta, &m.reference.eta);
             let eb = rotation(m.hull.eta.z).transpose() * Vec3::new(e.x, e.y, 0.0);
             let err = Vec3::new(eb.x, eb.y, e.z);
-            m.stats.record(self.t, &err, &m.tau, band_pos, band_yaw);
+            m.stats.record(self.t, dt, &err, &m.tau, band_pos, band_yaw);
             if log_this && i < n_log {
                 self.log.rows.push(LogRow {
                     t: self.t,
@@ -435,7 +576,16 @@ impl Simulation {
         let modules = self
             .modules
             .iter()
-            .map(|m| m.stats.summary(&m.name, s.dt_s))
+            .map(|m| {
+                let mut sum = m.stats.summary(&m.name, s.dt_s);
+                if let Some(a) = &m.actuation {
+                    let w = a.thrusters.wear();
+                    sum.peak_thrust_n = w.peak_thrust_n;
+                    sum.thruster_travel_rad = w.angle_travel_rad;
+                    sum.thrust_travel_n = w.thrust_travel_n;
+                }
+                sum
+            })
             .collect();
         let summary = Summary {
             scenario: s.name.clone(),

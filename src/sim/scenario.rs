@@ -58,6 +58,34 @@ pub struct TimedEvent {
     pub action: EventAction,
 }
 
+/// Azimuth thrusters and their allocation (replaces per-axis saturation).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct ThrusterSetup {
+    /// The thrusters; empty = the default four corner azimuths (`ThrusterSpec::module_corners`).
+    #[serde(default)]
+    pub specs: Vec<crate::allocation::ThrusterSpec>,
+    /// The allocator (default: weighted pseudo-inverse).
+    #[serde(default)]
+    pub allocator: crate::allocation::AllocatorConfig,
+}
+
+/// Where the controller's η, ν come from.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
+pub enum EstimatorSpec {
+    /// The raw measurement (pose and velocity, with any wave-frequency motion).
+    #[default]
+    Raw,
+    /// The passive nonlinear observer of Fossen & Strand (1999).
+    Observer {
+        /// Observer gains.
+        gains: crate::estimation::ObserverGains,
+        /// Feed the bias estimate forward: τ_ff = −Jᵀ(ψ̂) b̂.
+        #[serde(default)]
+        bias_feedforward: bool,
+    },
+}
+
 /// What every module does at t = 0, before any command.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
 pub enum Startup {
@@ -139,6 +167,15 @@ pub struct Scenario {
     /// Sensor noise.
     #[serde(default)]
     pub sensors: SensorSpec,
+    /// Waves: wave-frequency motion added to the measurement (none by default).
+    #[serde(default)]
+    pub waves: Option<crate::estimation::WaveSpec>,
+    /// State estimation.
+    #[serde(default)]
+    pub estimator: EstimatorSpec,
+    /// Thrusters and allocation; without them τ is saturated per axis.
+    #[serde(default)]
+    pub thrusters: Option<ThrusterSetup>,
     /// The fleet and its neighbour graph.
     pub fleet: FleetSpec,
     /// What the modules do at t = 0.

@@ -23,6 +23,14 @@ pub struct ModuleSummary {
     pub peak_force_n: f64,
     /// Peak |M_z| applied (N·m).
     pub peak_moment_nm: f64,
+    /// Peak rate of change of the applied force, max over surge and sway (N/s).
+    pub peak_thrust_rate_n_per_s: f64,
+    /// Peak thrust of any one thruster (N); 0 without thrusters.
+    pub peak_thrust_n: f64,
+    /// Σ|Δα| over every thruster and step (rad); 0 without thrusters.
+    pub thruster_travel_rad: f64,
+    /// Σ|ΔF| over every thruster and step (N); 0 without thrusters.
+    pub thrust_travel_n: f64,
 }
 
 /// Whole-run figures.
@@ -76,14 +84,21 @@ pub struct ErrorStats {
     max_yaw: f64,
     peak_force: f64,
     peak_moment: f64,
+    peak_rate: f64,
+    last_tau: Option<Vec3>,
 }
 
 impl ErrorStats {
     /// Record one sample: body-frame error e = [surge (m), sway (m), yaw (rad)] at time t, the
     /// applied τ, and the band.
     #[inline]
-    pub fn record(&mut self, t: f64, e: &Vec3, tau: &Vec3, band_pos: f64, band_yaw: f64) {
+    pub fn record(&mut self, t: f64, dt: f64, e: &Vec3, tau: &Vec3, band_pos: f64, band_yaw: f64) {
         self.peak_force = self.peak_force.max(tau.x.hypot(tau.y));
+        if let Some(prev) = self.last_tau {
+            let rate = (tau.x - prev.x).abs().max((tau.y - prev.y).abs()) / dt;
+            self.peak_rate = self.peak_rate.max(rate);
+        }
+        self.last_tau = Some(*tau);
         self.peak_moment = self.peak_moment.max(tau.z.abs());
         let inside = e.x.abs() <= band_pos && e.y.abs() <= band_pos && e.z.abs() <= band_yaw;
         if !inside {
@@ -122,6 +137,10 @@ impl ErrorStats {
             max_yaw_error_deg: self.max_yaw.to_degrees(),
             peak_force_n: self.peak_force,
             peak_moment_nm: self.peak_moment,
+            peak_thrust_rate_n_per_s: self.peak_rate,
+            peak_thrust_n: 0.0,
+            thruster_travel_rad: 0.0,
+            thrust_travel_n: 0.0,
         }
     }
 }
@@ -134,16 +153,16 @@ mod tests {
     fn statistics_cover_only_the_time_after_the_last_violation() {
         let mut s = ErrorStats::default();
         let z = Vec3::zeros();
-        s.record(0.0, &Vec3::new(0.5, 0.0, 0.0), &z, 0.02, 0.01);
-        s.record(1.0, &Vec3::new(0.01, 0.0, 0.0), &z, 0.02, 0.01);
-        s.record(2.0, &Vec3::new(0.03, 0.0, 0.0), &z, 0.02, 0.01);
-        s.record(3.0, &Vec3::new(0.0, 0.01, 0.0), &z, 0.02, 0.01);
-        s.record(4.0, &Vec3::new(0.0, -0.01, 0.0), &z, 0.02, 0.01);
+        s.record(0.0, 1.0, &Vec3::new(0.5, 0.0, 0.0), &z, 0.02, 0.01);
+        s.record(1.0, 1.0, &Vec3::new(0.01, 0.0, 0.0), &z, 0.02, 0.01);
+        s.record(2.0, 1.0, &Vec3::new(0.03, 0.0, 0.0), &z, 0.02, 0.01);
+        s.record(3.0, 1.0, &Vec3::new(0.0, 0.01, 0.0), &z, 0.02, 0.01);
+        s.record(4.0, 1.0, &Vec3::new(0.0, -0.01, 0.0), &z, 0.02, 0.01);
         let m = s.summary("a", 1.0);
         assert_eq!(m.settle_time_s, Some(3.0));
         assert!((m.rms_pos_error_m - 0.01).abs() < 1e-15);
         assert!((m.max_pos_error_m - 0.01).abs() < 1e-15);
-        s.record(5.0, &Vec3::new(0.0, 0.0, 0.5), &z, 0.02, 0.01);
+        s.record(5.0, 1.0, &Vec3::new(0.0, 0.0, 0.5), &z, 0.02, 0.01);
         assert_eq!(s.summary("a", 1.0).settle_time_s, None);
     }
 }
