@@ -1,0 +1,966 @@
+//! The typed condition vocabulary of manoeuvre specs (pre-conditions, invariants, termination).
+//!
+//! Every condition carries an `enabled` switch (default `true`); **a disabled condition is
+//! treated as satisfied** (it evaluates to `true` and its sub-conditions are not evaluated; their
+//! `HeldFor` timers are reset). So `Not(condition: X(enabled: false))` is *false*, and disabling
+//! a whole `All`/`Any` switches the group off.
+//!
+//! Evaluation walks the whole tree without short-circuiting, so every `HeldFor` timer advances
+//! each step. `HeldFor` timers live outside the tree, in a fixed-size [`Timers`] array owned by
+//! the active manoeuvre (its state-local data), numbered in pre-order.
+
+use super::{ManoeuvreContext, ManoeuvreError};
+use crate::math::{Vec3, pose_error, rotation, wrap_angle};
+use crate::types::PeerState;
+use serde::{Deserialize, Serialize};
+use std::fmt::Write as _;
+
+/// Maximum number of `HeldFor` nodes in one condition list (validated on load).
+pub const MAX_TIMERS: usize = 8;
+
+/// `HeldFor` timers of one condition list (s held so far), numbered in pre-order.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct Timers(pub [f64; MAX_TIMERS]);
+
+/// The peer a condition is about.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum PeerRef {
+    /// The manoeuvre's target peer (from the command or the spec's parameters).
+    Target,
+    /// A peer by name.
+    Named(String),
+}
+
+fn yes() -> bool {
+    true
+}
+
+/// One condition of the vocabulary. All thresholds are strict (`<`, `>`) unless said otherwise.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub enum Condition {
+    /// Own pose within `pos_m` (planar distance) and `yaw_rad` of the manoeuvre's goal pose (the
+    /// end point of its reference: the DP set point, the berth, the slot, ...).
+    PoseErrorBelow {
+        /// Position tolerance (m).
+        pos_m: f64,
+        /// Heading tolerance (rad).
+        yaw_rad: f64,
+        /// Switch; disabled = satisfied.
+        #[serde(default = "yes")]
+        enabled: bool,
+    },
+    /// Own planar speed √(u²+v²) below `m_per_s` and |r| below `yaw_rate_rad_per_s`.
+    SpeedBelow {
+        /// Planar speed bound (m/s).
+        m_per_s: f64,
+        /// Yaw-rate bound (rad/s).
+        yaw_rate_rad_per_s: f64,
+        /// Switch; disabled = satisfied.
+        #[serde(default = "yes")]
+        enabled: bool,
+    },
+    /// `condition` has held continuously for at least `duration_s` (≥). The timer advances by
+    /// `dt` while the inner condition holds and resets to 0 when it does not.
+    HeldFor {
+        /// The inner condition.
+        condition: Box<Condition>,
+        /// Required duration (s).
+        duration_s: f64,
+        /// Switch; disabled = satisfied.
+        #[serde(default = "yes")]
+        enabled: bool,
+    },
+    /// Time since the manoeuvre was entered is above `s`.
+    TimeInManoeuvreAbove {
+        /// Time (s).
+        s: f64,
+        /// Switch; disabled = satisfied.
+        #[serde(default = "yes")]
+        enabled: bool,
+    },
+    /// Time since the manoeuvre was entered is below `s`.
+    TimeInManoeuvreBelow {
+        /// Time (s).
+        s: f64,
+        /// Switch; disabled = satisfied.
+        #[serde(default = "yes")]
+        enabled: bool,
+    },
+    /// Planar distance between own centre and the peer's last received centre above `m`.
+    /// False when nothing was received from the peer.
+    SeparationFromPeerAbove {
+        /// The peer.
+        peer: PeerRef,
+        /// Distance (m).
+        m: f64,
+        /// Switch; disabled = satisfied.
+        #[serde(default = "yes")]
+        enabled: bool,
+    },
+    /// Own pose within `pos_m` / `yaw_rad` of the peer's pose composed with `offset` (in the
+    /// peer's frame): desired = [p + R(ψ_p)·offset_xy, ψ_p + offset_ψ]. `offset` defaults to the
+    /// manoeuvre's berth offset. False when nothing was received from the peer.
+    RelativePoseErrorBelow {
+        /// The peer.
+        peer: PeerRef,
+        /// Offset [dx (m), dy (m), dψ (rad)] in the peer's frame; `None` = the berth offset.
+        #[serde(default)]
+        offset: Option<[f64; 3]>,
+        /// Position tolerance (m).
+        pos_m: f64,
+        /// Heading tolerance (rad).
+        yaw_rad: f64,
+        /// Switch; disabled = satisfied.
+        #[serde(default = "yes")]
+        enabled: bool,
+    },
+    /// The last state received from the peer is younger than `s` (t − stamp < s). False when
+    /// nothing was received.
+    CommsFresherThan {
+        /// The peer.
+        peer: PeerRef,
+        /// Age bound (s).
+        s: f64,
+        /// Switch; disabled = satisfied.
+        #[serde(default = "yes")]
+        enabled: bool,
+    },
+    /// The wind comes from within `rad` of own heading: |wrap(wind_from − ψ)| ≤ `rad` (heading
+    /// into the wind).
+    WindDirectionWithin {
+        /// Angle bound (rad).
+        rad: f64,
+        /// Switch; disabled = satisfied.
+        #[serde(default = "yes")]
+        enabled: bool,
+    },
+    /// Every condition of `of` holds (empty: true).
+    All {
+        /// The conditions.
+        of: Vec<Condition>,
+        /// Switch; disabled = satisfied.
+        #[serde(default = "yes")]
+        enabled: bool,
+    },
+    /// At least one condition of `of` holds (empty: false).
+    Any {
+        /// The conditions.
+        of: Vec<Condition>,
+        /// Switch; disabled = satisfied.
+        #[serde(default = "yes")]
+        enabled: bool,
+    },
+    /// `condition` does not hold.
+    Not {
+        /// The negated condition.
+        condition: Box<Condition>,
+        /// Switch; disabled = satisfied.
+        #[serde(default = "yes")]
+        enabled: bool,
+    },
+}
+
+/// What a condition is evaluated against: the step context plus the manoeuvre's own data.
+#[derive(Clone, Copy, Debug)]
+pub struct EvalEnv<'a> {
+    /// The step context.
+    pub ctx: &'a ManoeuvreContext<'a>,
+    /// Time since the manoeuvre was entered (s); 0 for pre-conditions.
+    pub time_in_manoeuvre_s: f64,
+    /// The manoeuvre's goal pose (m, m, rad).
+    pub goal: Vec3,
+    /// The manoeuvre's target peer, if any.
+    pub target: Option<&'a str>,
+    /// The manoeuvre's berth offset in the target's frame (m, m, rad).
+    pub berth_offset: Vec3,
+}
+
+impl EvalEnv<'_> {
+    fn peer_name<'s>(&'s self, p: &'s PeerRef) -> Result<&'s str, ManoeuvreError> {
+        match p {
+            PeerRef::Target => self.target.ok_or(ManoeuvreError::NoTarget),
+            PeerRef::Named(n) => Ok(n.as_str()),
+        }
+    }
+    fn peer<'s>(&'s self, p: &'s PeerRef) -> Result<(&'s str, Option<PeerState>), ManoeuvreError> {
+        let name = self.peer_name(p)?;
+        let v = self
+            .ctx
+            .peer(name)
+            .ok_or_else(|| ManoeuvreError::UnknownPeer(name.to_string()))?;
+        Ok((name, v.state))
+    }
+}
+
+/// Result of a leaf test: satisfied, and a measured value for the explanation.
+enum Measure {
+    /// Nothing received from the named peer.
+    NoPeer,
+    /// One measured number.
+    One(f64, &'static str),
+    /// Two measured numbers.
+    Two(f64, &'static str, f64, &'static str),
+}
+
+impl Condition {
+    /// The `enabled` switch.
+    pub fn enabled(&self) -> bool {
+        match self {
+            Condition::PoseErrorBelow { enabled, .. }
+            | Condition::SpeedBelow { enabled, .. }
+            | Condition::HeldFor { enabled, .. }
+            | Condition::TimeInManoeuvreAbove { enabled, .. }
+            | Condition::TimeInManoeuvreBelow { enabled, .. }
+            | Condition::SeparationFromPeerAbove { enabled, .. }
+            | Condition::RelativePoseErrorBelow { enabled, .. }
+            | Condition::CommsFresherThan { enabled, .. }
+            | Condition::WindDirectionWithin { enabled, .. }
+            | Condition::All { enabled, .. }
+            | Condition::Any { enabled, .. }
+            | Condition::Not { enabled, .. } => *enabled,
+        }
+    }
+
+    /// Number of `HeldFor` nodes in this tree (timers it needs).
+    pub fn timer_count(&self) -> usize {
+        match self {
+            Condition::HeldFor { condition, .. } => 1 + condition.timer_count(),
+            Condition::Not { condition, .. } => condition.timer_count(),
+            Condition::All { of, .. } | Condition::Any { of, .. } => {
+                of.iter().map(Condition::timer_count).sum()
+            }
+            _ => 0,
+        }
+    }
+
+    /// True if the tree contains a `HeldFor` node.
+    pub fn has_timer(&self) -> bool {
+        self.timer_count() > 0
+    }
+
+    /// True if the tree refers to [`PeerRef::Target`].
+    pub fn uses_target(&self) -> bool {
+        match self {
+            Condition::SeparationFromPeerAbove { peer, .. }
+            | Condition::RelativePoseErrorBelow { peer, .. }
+            | Condition::CommsFresherThan { peer, .. } => *peer == PeerRef::Target,
+            Condition::HeldFor { condition, .. } | Condition::Not { condition, .. } => {
+                condition.uses_target()
+            }
+            Condition::All { of, .. } | Condition::Any { of, .. } => {
+                of.iter().any(Condition::uses_target)
+            }
+            _ => false,
+        }
+    }
+
+    /// Check the values (finite, non-negative, at most [`MAX_TIMERS`] timers). `at` names the
+    /// position in the file (e.g. `invariants[0]`); the error message names the value.
+    pub fn validate(&self, at: &str) -> Result<(), String> {
+        if self.timer_count() > MAX_TIMERS {
+            return Err(format!(
+                "{at}: {} HeldFor nodes (at most {MAX_TIMERS})",
+                self.timer_count()
+            ));
+        }
+        self.validate_values(at)
+    }
+
+    fn validate_values(&self, at: &str) -> Result<(), String> {
+        let nonneg = |field: &str, v: f64| {
+            if v.is_finite() && v >= 0.0 {
+                Ok(())
+            } else {
+                Err(format!(
+                    "{at}.{}.{field} = {v} (must be finite and ≥ 0)",
+                    self.tag()
+                ))
+            }
+        };
+        let peer_ok = |p: &PeerRef| match p {
+            PeerRef::Named(n) if n.trim().is_empty() => {
+                Err(format!("{at}.{}.peer: empty peer name", self.tag()))
+            }
+            _ => Ok(()),
+        };
+        match self {
+            Condition::PoseErrorBelow { pos_m, yaw_rad, .. } => {
+                nonneg("pos_m", *pos_m)?;
+                nonneg("yaw_rad", *yaw_rad)
+            }
+            Condition::SpeedBelow {
+                m_per_s,
+                yaw_rate_rad_per_s,
+                ..
+            } => {
+                nonneg("m_per_s", *m_per_s)?;
+                nonneg("yaw_rate_rad_per_s", *yaw_rate_rad_per_s)
+            }
+            Condition::HeldFor {
+                condition,
+                duration_s,
+                ..
+            } => {
+                nonneg("duration_s", *duration_s)?;
+                condition.validate_values(&format!("{at}.HeldFor.condition"))
+            }
+            Condition::TimeInManoeuvreAbove { s, .. } | Condition::TimeInManoeuvreBelow { s, .. } => {
+                nonneg("s", *s)
+            }
+            Condition::SeparationFromPeerAbove { peer, m, .. } => {
+                peer_ok(peer)?;
+                nonneg("m", *m)
+            }
+            Condition::RelativePoseErrorBelow {
+                peer,
+                offset,
+                pos_m,
+                yaw_rad,
+                ..
+            } => {
+                peer_ok(peer)?;
+                if let Some(o) = offset
+                    && let Some(x) = o.iter().find(|x| !x.is_finite())
+                {
+                    return Err(format!(
+                        "{at}.RelativePoseErrorBelow.offset contains {x} (must be finite)"
+                    ));
+                }
+                nonneg("pos_m", *pos_m)?;
+                nonneg("yaw_rad", *yaw_rad)
+            }
+            Condition::CommsFresherThan { peer, s, .. } => {
+                peer_ok(peer)?;
+                nonneg("s", *s)
+            }
+            Condition::WindDirectionWithin { rad, .. } => nonneg("rad", *rad),
+            Condition::All { of, .. } | Condition::Any { of, .. } => {
+                for (i, c) in of.iter().enumerate() {
+                    c.validate_values(&format!("{at}.{}.of[{i}]", self.tag()))?;
+                }
+                Ok(())
+            }
+            Condition::Not { condition, .. } => {
+                condition.validate_values(&format!("{at}.Not.condition"))
+            }
+        }
+    }
+
+    fn tag(&self) -> &'static str {
+        match self {
+            Condition::PoseErrorBelow { .. } => "PoseErrorBelow",
+            Condition::SpeedBelow { .. } => "SpeedBelow",
+            Condition::HeldFor { .. } => "HeldFor",
+            Condition::TimeInManoeuvreAbove { .. } => "TimeInManoeuvreAbove",
+            Condition::TimeInManoeuvreBelow { .. } => "TimeInManoeuvreBelow",
+            Condition::SeparationFromPeerAbove { .. } => "SeparationFromPeerAbove",
+            Condition::RelativePoseErrorBelow { .. } => "RelativePoseErrorBelow",
+            Condition::CommsFresherThan { .. } => "CommsFresherThan",
+            Condition::WindDirectionWithin { .. } => "WindDirectionWithin",
+            Condition::All { .. } => "All",
+            Condition::Any { .. } => "Any",
+            Condition::Not { .. } => "Not",
+        }
+    }
+
+    /// Evaluate, advancing `HeldFor` timers by `env.ctx.dt_s`. Errors: a named peer the host
+    /// does not list, or `Target` when the manoeuvre has none.
+    pub fn evaluate(&self, env: &EvalEnv<'_>, timers: &mut Timers) -> Result<bool, ManoeuvreError> {
+        let mut cursor = 0;
+        self.eval(env, &mut timers.0, &mut cursor)
+    }
+
+    fn eval(
+        &self,
+        env: &EvalEnv<'_>,
+        timers: &mut [f64; MAX_TIMERS],
+        cursor: &mut usize,
+    ) -> Result<bool, ManoeuvreError> {
+        if !self.enabled() {
+            let n = self.timer_count();
+            for t in timers.iter_mut().skip(*cursor).take(n) {
+                *t = 0.0;
+            }
+            *cursor += n;
+            return Ok(true);
+        }
+        match self {
+            Condition::HeldFor {
+                condition,
+                duration_s,
+                ..
+            } => {
+                let me = *cursor;
+                *cursor += 1;
+                let inner = condition.eval(env, timers, cursor)?;
+                let slot = timers.get_mut(me).ok_or_else(|| {
+                    ManoeuvreError::Invalid(format!("more than {MAX_TIMERS} HeldFor timers"))
+                })?;
+                *slot = if inner { *slot + env.ctx.dt_s } else { 0.0 };
+                // Tolerance of a millionth of a step against float accumulation.
+                Ok(*slot >= *duration_s - 1e-6 * env.ctx.dt_s)
+            }
+            Condition::All { of, .. } => {
+                let mut all = true;
+                for c in of {
+                    all &= c.eval(env, timers, cursor)?;
+                }
+                Ok(all)
+            }
+            Condition::Any { of, .. } => {
+                let mut any = false;
+                for c in of {
+                    any |= c.eval(env, timers, cursor)?;
+                }
+                Ok(any)
+            }
+            Condition::Not { condition, .. } => Ok(!condition.eval(env, timers, cursor)?),
+            leaf => Ok(leaf.leaf(env)?.0),
+        }
+    }
+
+    /// Evaluate a leaf: (satisfied, measurement).
+    fn leaf(&self, env: &EvalEnv<'_>) -> Result<(bool, Measure), ManoeuvreError> {
+        let ctx = env.ctx;
+        Ok(match self {
+            Condition::PoseErrorBelow { pos_m, yaw_rad, .. } => {
+                let e = pose_error(&ctx.eta, &env.goal);
+                let d = e.x.hypot(e.y);
+                (
+                    d < *pos_m && e.z.abs() < *yaw_rad,
+                    Measure::Two(d, "m", e.z.abs(), "rad"),
+                )
+            }
+            Condition::SpeedBelow {
+                m_per_s,
+                yaw_rate_rad_per_s,
+                ..
+            } => {
+                let s = ctx.nu.x.hypot(ctx.nu.y);
+                let r = ctx.nu.z.abs();
+                (
+                    s < *m_per_s && r < *yaw_rate_rad_per_s,
+                    Measure::Two(s, "m/s", r, "rad/s"),
+                )
+            }
+            Condition::TimeInManoeuvreAbove { s, .. } => (
+                env.time_in_manoeuvre_s > *s,
+                Measure::One(env.time_in_manoeuvre_s, "s"),
+            ),
+            Condition::TimeInManoeuvreBelow { s, .. } => (
+                env.time_in_manoeuvre_s < *s,
+                Measure::One(env.time_in_manoeuvre_s, "s"),
+            ),
+            Condition::SeparationFromPeerAbove { peer, m, .. } => match env.peer(peer)?.1 {
+                None => (false, Measure::NoPeer),
+                Some(p) => {
+                    let d = (ctx.eta.x - p.eta.x).hypot(ctx.eta.y - p.eta.y);
+                    (d > *m, Measure::One(d, "m"))
+                }
+            },
+            Condition::RelativePoseErrorBelow {
+                peer,
+                offset,
+                pos_m,
+                yaw_rad,
+                ..
+            } => match env.peer(peer)?.1 {
+                None => (false, Measure::NoPeer),
+                Some(p) => {
+                    let off = offset.map(Vec3::from).unwrap_or(env.berth_offset);
+                    let desired = compose(&p.eta, &off);
+                    let e = pose_error(&ctx.eta, &desired);
+                    let d = e.x.hypot(e.y);
+                    (
+                        d < *pos_m && e.z.abs() < *yaw_rad,
+                        Measure::Two(d, "m", e.z.abs(), "rad"),
+                    )
+                }
+            },
+            Condition::CommsFresherThan { peer, s, .. } => match env.peer(peer)?.1 {
+                None => (false, Measure::NoPeer),
+                Some(p) => {
+                    let age = ctx.t_s - p.stamp_s;
+                    (age < *s, Measure::One(age, "s old"))
+                }
+            },
+            Condition::WindDirectionWithin { rad, .. } => {
+                let a = wrap_angle(ctx.wind_from_rad - ctx.eta.z).abs();
+                (a <= *rad, Measure::One(a, "rad off the bow"))
+            }
+            // Combinators are handled by `eval`; treated as satisfied here.
+            _ => (true, Measure::One(0.0, "")),
+        })
+    }
+
+    /// Render the first failing leaf readably (for `Refused` / `InvariantViolated` events), or
+    /// `None` if the condition holds. Reads the timers without advancing them: call after
+    /// [`Condition::evaluate`]. Allocates: use only when reporting.
+    pub fn explain(&self, env: &EvalEnv<'_>, timers: &Timers) -> Result<Option<String>, ManoeuvreError> {
+        let mut cursor = 0;
+        let mut out = String::new();
+        let ok = self.explain_into(env, &timers.0, &mut cursor, &mut out)?;
+        Ok(if ok { None } else { Some(out) })
+    }
+
+    fn explain_into(
+        &self,
+        env: &EvalEnv<'_>,
+        timers: &[f64; MAX_TIMERS],
+        cursor: &mut usize,
+        out: &mut String,
+    ) -> Result<bool, ManoeuvreError> {
+        if !self.enabled() {
+            *cursor += self.timer_count();
+            return Ok(true);
+        }
+        match self {
+            Condition::HeldFor {
+                condition,
+                duration_s,
+                ..
+            } => {
+                let held = timers.get(*cursor).copied().unwrap_or(0.0);
+                *cursor += 1;
+                let mut inner = String::new();
+                let inner_ok = condition.explain_into(env, timers, cursor, &mut inner)?;
+                let ok = held >= *duration_s - 1e-6 * env.ctx.dt_s;
+                if !ok {
+                    let _ = write!(out, "HeldFor(duration_s: {duration_s}): held {held:.3} s");
+                    if !inner_ok {
+                        let _ = write!(out, "; {inner}");
+                    }
+                }
+                Ok(ok)
+            }
+            Condition::All { of, .. } => {
+                let mut all = true;
+                for c in of {
+                    let mut s = String::new();
+                    let ok = c.explain_into(env, timers, cursor, &mut s)?;
+                    if !ok && all {
+                        out.push_str(&s);
+                    }
+                    all &= ok;
+                }
+                Ok(all)
+            }
+            Condition::Any { of, .. } => {
+                let mut any = false;
+                let mut parts = Vec::new();
+                for c in of {
+                    let mut s = String::new();
+                    let ok = c.explain_into(env, timers, cursor, &mut s)?;
+                    any |= ok;
+                    parts.push(s);
+                }
+                if !any {
+                    let _ = write!(out, "Any: none of [{}]", parts.join("; "));
+                }
+                Ok(any)
+            }
+            Condition::Not { condition, .. } => {
+                let mut s = String::new();
+                let inner_ok = condition.explain_into(env, timers, cursor, &mut s)?;
+                if inner_ok {
+                    let _ = write!(out, "Not: {} holds", condition.render());
+                }
+                Ok(!inner_ok)
+            }
+            leaf => {
+                let (ok, m) = leaf.leaf(env)?;
+                if !ok {
+                    out.push_str(&leaf.render_with_env(env));
+                    match m {
+                        Measure::NoPeer => out.push_str(": nothing received from the peer"),
+                        Measure::One(a, ua) => {
+                            let _ = write!(out, ": {a:.4} {ua}");
+                        }
+                        Measure::Two(a, ua, b, ub) => {
+                            let _ = write!(out, ": {a:.4} {ua}, {b:.4} {ub}");
+                        }
+                    }
+                }
+                Ok(ok)
+            }
+        }
+    }
+
+    fn render_with_env(&self, env: &EvalEnv<'_>) -> String {
+        let peer = |p: &PeerRef| match p {
+            PeerRef::Target => format!("Target({})", env.target.unwrap_or("?")),
+            PeerRef::Named(n) => format!("\"{n}\""),
+        };
+        match self {
+            Condition::SeparationFromPeerAbove { peer: p, m, .. } => {
+                format!("SeparationFromPeerAbove(peer: {}, m: {m})", peer(p))
+            }
+            Condition::RelativePoseErrorBelow {
+                peer: p,
+                pos_m,
+                yaw_rad,
+                ..
+            } => format!(
+                "RelativePoseErrorBelow(peer: {}, pos_m: {pos_m}, yaw_rad: {yaw_rad})",
+                peer(p)
+            ),
+            Condition::CommsFresherThan { peer: p, s, .. } => {
+                format!("CommsFresherThan(peer: {}, s: {s})", peer(p))
+            }
+            other => other.render(),
+        }
+    }
+
+    /// A short readable rendering of the condition (RON-like, without `enabled`).
+    pub fn render(&self) -> String {
+        match self {
+            Condition::PoseErrorBelow { pos_m, yaw_rad, .. } => {
+                format!("PoseErrorBelow(pos_m: {pos_m}, yaw_rad: {yaw_rad})")
+            }
+            Condition::SpeedBelow {
+                m_per_s,
+                yaw_rate_rad_per_s,
+                ..
+            } => format!("SpeedBelow(m_per_s: {m_per_s}, yaw_rate_rad_per_s: {yaw_rate_rad_per_s})"),
+            Condition::HeldFor {
+                condition,
+                duration_s,
+                ..
+            } => format!("HeldFor({}, duration_s: {duration_s})", condition.render()),
+            Condition::TimeInManoeuvreAbove { s, .. } => format!("TimeInManoeuvreAbove(s: {s})"),
+            Condition::TimeInManoeuvreBelow { s, .. } => format!("TimeInManoeuvreBelow(s: {s})"),
+            Condition::SeparationFromPeerAbove { peer, m, .. } => {
+                format!("SeparationFromPeerAbove(peer: {peer:?}, m: {m})")
+            }
+            Condition::RelativePoseErrorBelow {
+                peer, pos_m, yaw_rad, ..
+            } => format!("RelativePoseErrorBelow(peer: {peer:?}, pos_m: {pos_m}, yaw_rad: {yaw_rad})"),
+            Condition::CommsFresherThan { peer, s, .. } => {
+                format!("CommsFresherThan(peer: {peer:?}, s: {s})")
+            }
+            Condition::WindDirectionWithin { rad, .. } => format!("WindDirectionWithin(rad: {rad})"),
+            Condition::All { of, .. } => format!(
+                "All[{}]",
+                of.iter().map(Condition::render).collect::<Vec<_>>().join(", ")
+            ),
+            Condition::Any { of, .. } => format!(
+                "Any[{}]",
+                of.iter().map(Condition::render).collect::<Vec<_>>().join(", ")
+            ),
+            Condition::Not { condition, .. } => format!("Not({})", condition.render()),
+        }
+    }
+}
+
+/// Compose a pose with an offset in its own frame: [p + R(ψ)·o_xy, ψ + o_ψ] (heading wrapped).
+pub fn compose(pose: &Vec3, offset: &Vec3) -> Vec3 {
+    let r = rotation(pose.z) * Vec3::new(offset.x, offset.y, 0.0);
+    Vec3::new(pose.x + r.x, pose.y + r.y, wrap_angle(pose.z + offset.z))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::manoeuvre::PeerView;
+
+    fn ctx<'a>(peers: &'a [PeerView<'a>]) -> ManoeuvreContext<'a> {
+        ManoeuvreContext {
+            t_s: 10.0,
+            dt_s: 0.1,
+            eta: Vec3::new(1.0, 2.0, 0.1),
+            nu: Vec3::new(0.03, 0.04, 0.002),
+            peers,
+            wind_from_rad: 0.3,
+            wind_speed_m_per_s: 5.0,
+            slot: None,
+        }
+    }
+    fn env<'a>(c: &'a ManoeuvreContext<'a>) -> EvalEnv<'a> {
+        EvalEnv {
+            ctx: c,
+            time_in_manoeuvre_s: 4.0,
+            goal: Vec3::new(1.0, 2.03, 0.1),
+            target: Some("m2"),
+            berth_offset: Vec3::new(-2.0, 0.0, 0.0),
+        }
+    }
+    fn eval1(c: &Condition, e: &EvalEnv<'_>) -> bool {
+        c.evaluate(e, &mut Timers::default()).unwrap()
+    }
+    fn peers() -> Vec<PeerView<'static>> {
+        vec![
+            PeerView {
+                name: "m2",
+                // Peer at (4, 2) heading π/2: berth offset (−2, 0) in its frame is (4, 0).
+                state: Some(PeerState {
+                    eta: Vec3::new(4.0, 2.0, std::f64::consts::FRAC_PI_2),
+                    nu: Vec3::zeros(),
+                    stamp_s: 9.5,
+                }),
+            },
+            PeerView {
+                name: "m3",
+                state: None,
+            },
+        ]
+    }
+
+    #[test]
+    fn pose_error_below() {
+        let p = peers();
+        let c = ctx(&p);
+        let e = env(&c);
+        // Error to goal is 0.03 m, 0 rad.
+        let on = |pos_m| Condition::PoseErrorBelow {
+            pos_m,
+            yaw_rad: 0.01,
+            enabled: true,
+        };
+        assert!(eval1(&on(0.031), &e));
+        assert!(!eval1(&on(0.029), &e));
+        let s = on(0.02).explain(&e, &Timers::default()).unwrap().unwrap();
+        assert!(s.contains("PoseErrorBelow") && s.contains("0.0300 m"), "{s}");
+    }
+
+    #[test]
+    fn speed_below() {
+        let p = peers();
+        let c = ctx(&p);
+        let e = env(&c);
+        // Speed √(0.03² + 0.04²) = 0.05 m/s, r = 0.002.
+        let on = |v, r| Condition::SpeedBelow {
+            m_per_s: v,
+            yaw_rate_rad_per_s: r,
+            enabled: true,
+        };
+        assert!(eval1(&on(0.051, 0.003), &e));
+        assert!(!eval1(&on(0.049, 0.003), &e));
+        assert!(!eval1(&on(0.051, 0.001), &e));
+    }
+
+    #[test]
+    fn held_for_needs_continuous_holding() {
+        let p = peers();
+        let mut c = ctx(&p);
+        let c_ok = Condition::HeldFor {
+            condition: Box::new(Condition::SpeedBelow {
+                m_per_s: 0.1,
+                yaw_rate_rad_per_s: 0.1,
+                enabled: true,
+            }),
+            duration_s: 0.35,
+            enabled: true,
+        };
+        let mut t = Timers::default();
+        // dt 0.1: held 0.1, 0.2, 0.3 → false, then 0.4 ≥ 0.35 → true.
+        for k in 0..3 {
+            assert!(!c_ok.evaluate(&env(&c), &mut t).unwrap(), "step {k}");
+        }
+        assert!(c_ok.evaluate(&env(&c), &mut t).unwrap());
+        let s = c_ok.explain(&env(&c), &t).unwrap();
+        assert_eq!(s, None);
+        // A fast step resets the timer.
+        c.nu = Vec3::new(1.0, 0.0, 0.0);
+        assert!(!c_ok.evaluate(&env(&c), &mut t).unwrap());
+        assert_eq!(t.0[0], 0.0);
+        c.nu = Vec3::zeros();
+        assert!(!c_ok.evaluate(&env(&c), &mut t).unwrap());
+        assert!((t.0[0] - 0.1).abs() < 1e-12);
+        let s = c_ok.explain(&env(&c), &t).unwrap().unwrap();
+        assert!(s.contains("held 0.100 s"), "{s}");
+    }
+
+    #[test]
+    fn time_in_manoeuvre() {
+        let p = peers();
+        let c = ctx(&p);
+        let e = env(&c); // 4 s in
+        let above = |s| Condition::TimeInManoeuvreAbove { s, enabled: true };
+        let below = |s| Condition::TimeInManoeuvreBelow { s, enabled: true };
+        assert!(eval1(&above(3.9), &e));
+        assert!(!eval1(&above(4.1), &e));
+        assert!(eval1(&below(4.1), &e));
+        assert!(!eval1(&below(3.9), &e));
+    }
+
+    #[test]
+    fn separation_from_peer() {
+        let p = peers();
+        let c = ctx(&p);
+        let e = env(&c);
+        // Own (1, 2), m2 at (4, 2): 3 m.
+        let sep = |peer: PeerRef, m| Condition::SeparationFromPeerAbove {
+            peer,
+            m,
+            enabled: true,
+        };
+        assert!(eval1(&sep(PeerRef::Target, 2.9), &e));
+        assert!(!eval1(&sep(PeerRef::Named("m2".into()), 3.1), &e));
+        // Nothing received from m3: false, explained.
+        let c3 = sep(PeerRef::Named("m3".into()), 1.0);
+        assert!(!eval1(&c3, &e));
+        let s = c3.explain(&e, &Timers::default()).unwrap().unwrap();
+        assert!(s.contains("m3") && s.contains("nothing received"), "{s}");
+        // Unknown peer: an error naming it.
+        let err = sep(PeerRef::Named("zz".into()), 1.0)
+            .evaluate(&e, &mut Timers::default())
+            .unwrap_err();
+        assert!(err.to_string().contains("zz"));
+        // Target without a target: error.
+        let mut e2 = e;
+        e2.target = None;
+        assert!(matches!(
+            sep(PeerRef::Target, 1.0).evaluate(&e2, &mut Timers::default()),
+            Err(ManoeuvreError::NoTarget)
+        ));
+    }
+
+    #[test]
+    fn relative_pose_error() {
+        let p = peers();
+        let mut c = ctx(&p);
+        // Berth: m2 at (4, 2, π/2) ⊕ (−2, 0, 0) = (4, 0, π/2).
+        c.eta = Vec3::new(4.01, 0.0, std::f64::consts::FRAC_PI_2 + 0.005);
+        let e = env(&c);
+        let rel = |offset, pos_m| Condition::RelativePoseErrorBelow {
+            peer: PeerRef::Target,
+            offset,
+            pos_m,
+            yaw_rad: 0.01,
+            enabled: true,
+        };
+        assert!(eval1(&rel(None, 0.011), &e));
+        assert!(!eval1(&rel(None, 0.009), &e));
+        // Explicit offset (0, 2, 0) in m2's frame → (2, 2): far away.
+        assert!(!eval1(&rel(Some([0.0, 2.0, 0.0]), 0.5), &e));
+    }
+
+    #[test]
+    fn comms_fresher_than() {
+        let p = peers();
+        let c = ctx(&p);
+        let e = env(&c);
+        // t 10, stamp 9.5: 0.5 s old.
+        let f = |s| Condition::CommsFresherThan {
+            peer: PeerRef::Target,
+            s,
+            enabled: true,
+        };
+        assert!(eval1(&f(0.6), &e));
+        assert!(!eval1(&f(0.4), &e));
+    }
+
+    #[test]
+    fn wind_direction_within() {
+        let p = peers();
+        let c = ctx(&p);
+        let e = env(&c);
+        // Wind from 0.3, heading 0.1: 0.2 off the bow.
+        let w = |rad| Condition::WindDirectionWithin { rad, enabled: true };
+        assert!(eval1(&w(0.21), &e));
+        assert!(!eval1(&w(0.19), &e));
+        // Wrapping: wind from −3.1, heading 3.1 → 0.083 off.
+        let mut c2 = c;
+        c2.wind_from_rad = -3.1;
+        c2.eta.z = 3.1;
+        assert!(eval1(&w(0.09), &env(&c2)));
+    }
+
+    #[test]
+    fn combinators_and_enabled_switch() {
+        let p = peers();
+        let c = ctx(&p);
+        let e = env(&c);
+        let t = Condition::TimeInManoeuvreAbove {
+            s: 1.0,
+            enabled: true,
+        };
+        let f = Condition::TimeInManoeuvreAbove {
+            s: 100.0,
+            enabled: true,
+        };
+        let f_off = Condition::TimeInManoeuvreAbove {
+            s: 100.0,
+            enabled: false,
+        };
+        let all = |of: Vec<Condition>| Condition::All { of, enabled: true };
+        let any = |of: Vec<Condition>| Condition::Any { of, enabled: true };
+        let not = |c: Condition| Condition::Not {
+            condition: Box::new(c),
+            enabled: true,
+        };
+        assert!(eval1(&all(vec![t.clone(), t.clone()]), &e));
+        assert!(!eval1(&all(vec![t.clone(), f.clone()]), &e));
+        assert!(eval1(&all(vec![]), &e));
+        assert!(eval1(&any(vec![f.clone(), t.clone()]), &e));
+        assert!(!eval1(&any(vec![f.clone(), f.clone()]), &e));
+        assert!(!eval1(&any(vec![]), &e));
+        assert!(eval1(&not(f.clone()), &e));
+        assert!(!eval1(&not(t.clone()), &e));
+        // Disabled = satisfied.
+        assert!(eval1(&f_off, &e));
+        assert!(eval1(&all(vec![t.clone(), f_off.clone()]), &e));
+        assert!(!eval1(&not(f_off), &e));
+        let g_off = Condition::All {
+            of: vec![f.clone()],
+            enabled: false,
+        };
+        assert!(eval1(&g_off, &e));
+        // Explanations name the failing leaf.
+        let s = all(vec![t.clone(), f.clone()])
+            .explain(&e, &Timers::default())
+            .unwrap()
+            .unwrap();
+        assert_eq!(s, "TimeInManoeuvreAbove(s: 100): 4.0000 s");
+        let s = not(t).explain(&e, &Timers::default()).unwrap().unwrap();
+        assert!(s.starts_with("Not: TimeInManoeuvreAbove(s: 1)"), "{s}");
+    }
+
+    #[test]
+    fn timers_numbered_in_preorder_and_disabled_subtrees_reset() {
+        let p = peers();
+        let c = ctx(&p);
+        let e = env(&c);
+        let held = |enabled| Condition::HeldFor {
+            condition: Box::new(Condition::TimeInManoeuvreAbove {
+                s: 0.0,
+                enabled: true,
+            }),
+            duration_s: 1.0,
+            enabled,
+        };
+        let tree = Condition::All {
+            of: vec![held(true), held(false), held(true)],
+            enabled: true,
+        };
+        assert_eq!(tree.timer_count(), 3);
+        let mut t = Timers::default();
+        t.0[1] = 5.0;
+        tree.evaluate(&e, &mut t).unwrap();
+        assert!((t.0[0] - 0.1).abs() < 1e-12);
+        assert_eq!(t.0[1], 0.0);
+        assert!((t.0[2] - 0.1).abs() < 1e-12);
+    }
+
+    #[test]
+    fn ron_round_trip_and_validation() {
+        let text = "All(of: [HeldFor(condition: RelativePoseErrorBelow(peer: Target, pos_m: 0.02, yaw_rad: 0.01), duration_s: 5.0), SpeedBelow(m_per_s: 0.1, yaw_rate_rad_per_s: 0.01, enabled: false)])";
+        let c: Condition = crate::ronfile::from_str(text, std::path::Path::new("x.ron")).unwrap();
+        assert!(c.uses_target());
+        assert_eq!(c.timer_count(), 1);
+        assert!(c.validate("termination").is_ok());
+        let bad: Condition = crate::ronfile::from_str(
+            "SpeedBelow(m_per_s: -1.0, yaw_rate_rad_per_s: 0.1)",
+            std::path::Path::new("x.ron"),
+        )
+        .unwrap();
+        let msg = bad.validate("invariants[0]").unwrap_err();
+        assert!(msg.contains("invariants[0].SpeedBelow.m_per_s = -1"), "{msg}");
+        let unknown = crate::ronfile::from_str::<Condition>(
+            "SpeedBelow(m_per_s: 1.0, yaw_rate_rad_per_s: 0.1, bogus: 1)",
+            std::path::Path::new("x.ron"),
+        );
+        assert!(unknown.is_err());
+    }
+}
