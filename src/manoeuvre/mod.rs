@@ -13,11 +13,13 @@
 pub mod condition;
 pub mod generators;
 pub mod reference;
+pub mod spec;
 
 
 pub use condition::{Condition, EvalEnv, PeerRef, Timers};
-pub use generators::Generator;
+pub use generators::{Generate, Generator};
 pub use reference::{Blend, MinJerkSegment, SegmentLimits};
+pub use spec::{ManoeuvreLibrary, ManoeuvreSpec, Parameters};
 
 
 use crate::math::Vec3;

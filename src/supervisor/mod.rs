@@ -1,1 +1,1 @@
-//! The manoeuvre supervisor: a statig hierarchical state machine, one per module.
+pub mod table;
