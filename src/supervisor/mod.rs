@@ -1,1 +1,214 @@
+//! The manoeuvre supervisor: a statig hierarchical state machine, one per module (§7 of the
+//! paper: "only one manoeuvre is active at any given time").
+//!
+//! Semantics (see `docs/manoeuvres.md`):
+//! - a command whose transition is not in [`table::TRANSITIONS`], whose generator cannot be
+//!   built (unknown or silent target, no formation slot) or whose pre-conditions fail is
+//!   **refused**: a [`SupervisorEvent::Refused`] naming the failing condition, state unchanged;
+//! - an **invariant** violation falls back to DP at the current pose and raises
+//!   [`SupervisorEvent::InvariantViolated`];
+//! - **termination** raises [`SupervisorEvent::Complete`] (once) and switches to the spec's
+//!   `next` (if its pre-conditions hold; else `Refused` for `next` and the manoeuvre stays);
+//! - every switch raises [`SupervisorEvent::Switched`], is logged ([`SwitchRecord`]) in statig's
+//!   `after_transition`, and is checked against the table: an unexpected one is an error;
+//! - on every switch the reference blends from the old generator to the new one over the new
+//!   spec's `blend_s` (quintic weight, C²); the DSC filter state is the host's and is not reset.
+
+mod machine;
 pub mod table;
+
+pub use table::{CauseKind, TRANSITIONS, transition_allowed, transition_table_dot};
+
+use crate::manoeuvre::{ManoeuvreContext, ManoeuvreError, ManoeuvreLibrary};
+use crate::types::{ManoeuvreCommand, ManoeuvreKind, Reference, SupervisorEvent, SwitchCause};
+use machine::{Event, Hsm, StepCtx};
+use serde::{Deserialize, Serialize};
+use statig::prelude::*;
+use std::sync::Arc;
+
+/// What the supervisor hands the host each step.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Setpoint {
+    /// η_d, η̇_d, η̈_d for the DSC (eq. 4), blended.
+    pub reference: Reference,
+    /// False in Off: the host must command no thrust.
+    pub thrust_enabled: bool,
+    /// True in the coordinated modes: the host applies the neighbour coupling L_r of eqs 17–19.
+    pub coupling: bool,
+    /// Formation rotation θ (rad): the host rotates the formation offsets δ_ij by θ
+    /// (`math::rotate_offset`). Changed only by RotateIntoWind; sticky otherwise.
+    pub formation_rotation_rad: f64,
+    /// Kind of the active manoeuvre.
+    pub kind: ManoeuvreKind,
+    /// Library index of the active spec (name: [`Supervisor::active`]).
+    pub spec: usize,
+    /// True while a blend from the previous manoeuvre is in progress.
+    pub blending: bool,
+}
+
+/// One manoeuvre switch, as recorded in `after_transition`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SwitchRecord {
+    /// Simulation time (s).
+    pub t_s: f64,
+    /// Previous spec name.
+    pub from: String,
+    /// New spec name.
+    pub to: String,
+    /// Why.
+    pub cause: SwitchCause,
+}
+
+/// Errors of the supervisor (bugs in the caller or the specs, not refusals).
+#[derive(Debug, thiserror::Error)]
+pub enum SupervisorError {
+    /// A command names no spec of the library.
+    #[error("no manoeuvre spec named '{0}'")]
+    UnknownManoeuvre(String),
+    /// A command carries a bad value.
+    #[error("invalid command: {0}")]
+    InvalidCommand(String),
+    /// A transition happened that the declared table does not allow.
+    #[error("unexpected transition {from} -> {to} (cause {cause}) not in the transition table")]
+    UnexpectedTransition {
+        /// From spec.
+        from: String,
+        /// To spec.
+        to: String,
+        /// The cause.
+        cause: String,
+    },
+    /// A condition or context error.
+    #[error(transparent)]
+    Manoeuvre(#[from] ManoeuvreError),
+    /// The configuration is invalid.
+    #[error("invalid supervisor config: {0}")]
+    Config(String),
+}
+
+/// Where the supervisor starts.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum StartIn {
+    /// Off (no thrust) until commanded.
+    #[default]
+    Off,
+    /// DP at the pose of the first step (logged as an `off -> dp` command switch at t₀).
+    Dp,
+}
+
+/// Supervisor configuration.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SupervisorConfig {
+    /// Blend time for specs without `blend_s` (s), ≥ 0 (0 = hard switch).
+    pub default_blend_s: f64,
+    /// Starting state.
+    #[serde(default)]
+    pub start: StartIn,
+}
+
+impl Default for SupervisorConfig {
+    fn default() -> Self {
+        Self {
+            default_blend_s: 3.0,
+            start: StartIn::Off,
+        }
+    }
+}
+
+/// One module's manoeuvre supervisor.
+pub struct Supervisor {
+    sm: StateMachine<Hsm>,
+    start_cmd: Option<ManoeuvreCommand>,
+}
+
+impl Supervisor {
+    /// A supervisor over `library`.
+    pub fn new(library: Arc<ManoeuvreLibrary>, config: SupervisorConfig) -> Result<Self, SupervisorError> {
+        if !(config.default_blend_s.is_finite() && config.default_blend_s >= 0.0) {
+            return Err(SupervisorError::Config(format!(
+                "default_blend_s = {} (must be finite and ≥ 0)",
+                config.default_blend_s
+            )));
+        }
+        let start_cmd = match config.start {
+            StartIn::Off => None,
+            StartIn::Dp => Some(ManoeuvreCommand {
+                manoeuvre: library.get(library.dp_index()).spec.name.clone(),
+                target: None,
+                offset: None,
+            }),
+        };
+        Ok(Self {
+            sm: Hsm::new(library, config.default_blend_s).state_machine(),
+            start_cmd,
+        })
+    }
+
+    /// One control step: apply `commands` in order, evaluate invariants and termination, and
+    /// return the set point. Events are appended to `events` (not cleared; reuse the Vec).
+    pub fn step(
+        &mut self,
+        ctx: &ManoeuvreContext<'_>,
+        commands: &[ManoeuvreCommand],
+        events: &mut Vec<SupervisorEvent>,
+    ) -> Result<Setpoint, SupervisorError> {
+        ctx.validate()?;
+        let mut sc = StepCtx {
+            ctx,
+            events,
+            out: Setpoint {
+                reference: Reference::hold(ctx.eta),
+                thrust_enabled: false,
+                coupling: false,
+                formation_rotation_rad: 0.0,
+                kind: ManoeuvreKind::Off,
+                spec: 0,
+                blending: false,
+            },
+            error: None,
+        };
+        if let Some(c) = self.start_cmd.take() {
+            self.sm.handle_with_context(&Event::Command(&c), &mut sc);
+            if let Some(e) = sc.error.take() {
+                return Err(e);
+            }
+        }
+        for c in commands {
+            self.sm.handle_with_context(&Event::Command(c), &mut sc);
+            if let Some(e) = sc.error.take() {
+                return Err(e);
+            }
+        }
+        self.sm.handle_with_context(&Event::Tick, &mut sc);
+        if let Some(e) = sc.error.take() {
+            return Err(e);
+        }
+        self.sm.handle_with_context(&Event::Output, &mut sc);
+        if let Some(e) = sc.error.take() {
+            return Err(e);
+        }
+        Ok(sc.out)
+    }
+
+    /// Name of the active spec.
+    pub fn active(&self) -> &str {
+        let h = self.sm.inner();
+        &h.lib.get(h.active_spec).spec.name
+    }
+
+    /// Kind of the active manoeuvre.
+    pub fn active_kind(&self) -> ManoeuvreKind {
+        self.sm.inner().active_kind
+    }
+
+    /// Every switch so far.
+    pub fn switch_log(&self) -> &[SwitchRecord] {
+        &self.sm.inner().log
+    }
+
+    /// The spec library.
+    pub fn library(&self) -> &ManoeuvreLibrary {
+        &self.sm.inner().lib
+    }
+}

@@ -1,0 +1,615 @@
+//! The statig hierarchical state machine behind [`super::Supervisor`].
+//!
+//! ```text
+//! top
+//! ├── off                                  (no thrust)
+//! └── engaged                              (thrust on; handles every command: abort to off/dp, ...)
+//!     ├── dp
+//!     ├── assemble
+//!     ├── separate
+//!     └── coordinated                      (neighbour coupling of eqs 17–19 on)
+//!         ├── coordinated_dp
+//!         └── rotate_into_wind
+//! ```
+//!
+//! Each leaf owns an [`Active`] as state-local data: its spec index, its typed generator, its
+//! target peer and berth, and the `HeldFor` timers of its invariants and termination. Three
+//! events per step, in order: every `Command`, one `Tick` (invariants, then termination), one
+//! `Output` (reference + blend; superstates add the thrust and coupling flags on the way up).
+
+#![allow(missing_docs)] // statig generates the `State`/`Superstate` enums.
+
+use super::table::{CauseKind, transition_allowed};
+use super::{Setpoint, SupervisorError, SwitchRecord};
+use crate::manoeuvre::condition::{EvalEnv, Timers, compose};
+use crate::manoeuvre::generators::{
+    AssembleGen, Generate, Generator, HoldGen, OffGen, RotateGen, SeparateGen,
+};
+use crate::manoeuvre::reference::Blend;
+use crate::manoeuvre::spec::Parameters;
+use crate::manoeuvre::{ManoeuvreContext, ManoeuvreLibrary};
+use crate::math::Vec3;
+use crate::types::{ManoeuvreCommand, ManoeuvreKind, Reference, SupervisorEvent, SwitchCause};
+use statig::prelude::*;
+use std::sync::Arc;
+
+/// Sentinel spec index of the initial Off state (resolved to the library's `off`).
+const INITIAL_OFF: usize = usize::MAX;
+
+/// Events into the machine.
+pub(crate) enum Event<'a> {
+    /// A command from a protocol automaton or an operator.
+    Command(&'a ManoeuvreCommand),
+    /// Evaluate invariants and termination.
+    Tick,
+    /// Produce the set point.
+    Output,
+}
+
+/// The per-step context handed to statig.
+pub(crate) struct StepCtx<'a> {
+    pub ctx: &'a ManoeuvreContext<'a>,
+    pub events: &'a mut Vec<SupervisorEvent>,
+    pub out: Setpoint,
+    pub error: Option<SupervisorError>,
+}
+
+/// State-local data of an active manoeuvre.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Active<G> {
+    pub spec: usize,
+    pub generator: G,
+    pub target: Option<String>,
+    pub berth: Vec3,
+    pub inv: Timers,
+    pub term: Timers,
+    pub completed: bool,
+}
+
+impl<G> Active<G> {
+    fn new(spec: usize, generator: G, target: Option<String>, berth: Vec3) -> Self {
+        Self {
+            spec,
+            generator,
+            target,
+            berth,
+            inv: Timers::default(),
+            term: Timers::default(),
+            completed: false,
+        }
+    }
+}
+
+/// What the blend keeps of the previous manoeuvre.
+#[derive(Clone, Debug)]
+enum OldRef {
+    /// The previous generator, still running.
+    Gen(Generator),
+    /// A snapshot of the last output, extrapolated as p + v·τ + ½a·τ² (used when the previous
+    /// manoeuvre was itself still blending, or was Off).
+    Snapshot { r: Reference, t: f64 },
+}
+
+impl OldRef {
+    fn sample(&mut self, ctx: &ManoeuvreContext<'_>) -> Reference {
+        match self {
+            OldRef::Gen(g) => g.reference(ctx),
+            OldRef::Snapshot { r, t } => {
+                let tau = ctx.t_s - *t;
+                let p = r.eta + r.eta_dot * tau + r.eta_ddot * (0.5 * tau * tau);
+                Reference {
+                    eta: Vec3::new(p.x, p.y, crate::math::wrap_angle(p.z)),
+                    eta_dot: r.eta_dot + r.eta_ddot * tau,
+                    eta_ddot: r.eta_ddot,
+                }
+            }
+        }
+    }
+}
+
+/// Shared storage of the machine.
+pub(crate) struct Hsm {
+    pub lib: Arc<ManoeuvreLibrary>,
+    pub default_blend_s: f64,
+    pub log: Vec<SwitchRecord>,
+    pending: Option<SwitchCause>,
+    pub active_spec: usize,
+    pub active_kind: ManoeuvreKind,
+    entered_t: f64,
+    blend: Option<(Blend, OldRef)>,
+    last_output: Option<(Reference, f64)>,
+    theta: f64,
+}
+
+impl Hsm {
+    pub fn new(lib: Arc<ManoeuvreLibrary>, default_blend_s: f64) -> Self {
+        let off = lib.off_index();
+        Self {
+            lib,
+            default_blend_s,
+            log: Vec::with_capacity(64),
+            pending: None,
+            active_spec: off,
+            active_kind: ManoeuvreKind::Off,
+            entered_t: 0.0,
+            blend: None,
+            last_output: None,
+            theta: 0.0,
+        }
+    }
+
+    fn resolve(&self, spec: usize) -> usize {
+        if spec == INITIAL_OFF {
+            self.lib.off_index()
+        } else {
+            spec
+        }
+    }
+}
+
+#[state_machine(
+    initial = "State::off(Active::new(INITIAL_OFF, OffGen::default(), None, Vec3::zeros()))",
+    state(derive(Debug, Clone)),
+    after_transition = "Self::after_transition"
+)]
+impl Hsm {
+    /// Off: no thrust; accepts commands through the table.
+    #[state]
+    fn off(
+        &mut self,
+        m: &mut Active<OffGen>,
+        context: &mut StepCtx<'_>,
+        event: &Event<'_>,
+    ) -> Outcome<State> {
+        match event {
+            Event::Command(c) => self.command(c, context),
+            Event::Tick => Handled,
+            Event::Output => {
+                self.output(m, context);
+                Handled
+            }
+        }
+    }
+
+    /// Engaged: every thrusting mode. Handles commands for all of them (abort to Off or DP is a
+    /// command like any other, checked against the table).
+    #[superstate]
+    fn engaged(&mut self, context: &mut StepCtx<'_>, event: &Event<'_>) -> Outcome<State> {
+        match event {
+            Event::Command(c) => self.command(c, context),
+            Event::Output => {
+                context.out.thrust_enabled = true;
+                Handled
+            }
+            Event::Tick => Handled,
+        }
+    }
+
+    /// Coordinated: modes that use the neighbour coupling (eqs 17–19).
+    #[superstate(superstate = "engaged")]
+    fn coordinated(context: &mut StepCtx<'_>, event: &Event<'_>) -> Outcome<State> {
+        if let Event::Output = event {
+            context.out.coupling = true;
+        }
+        Super
+    }
+
+    #[state(superstate = "engaged")]
+    fn dp(&mut self, m: &mut Active<HoldGen>, context: &mut StepCtx<'_>, event: &Event<'_>) -> Outcome<State> {
+        self.leaf(m, context, event)
+    }
+
+    #[state(superstate = "engaged")]
+    fn assemble(
+        &mut self,
+        m: &mut Active<AssembleGen>,
+        context: &mut StepCtx<'_>,
+        event: &Event<'_>,
+    ) -> Outcome<State> {
+        self.leaf(m, context, event)
+    }
+
+    #[state(superstate = "engaged")]
+    fn separate(
+        &mut self,
+        m: &mut Active<SeparateGen>,
+        context: &mut StepCtx<'_>,
+        event: &Event<'_>,
+    ) -> Outcome<State> {
+        self.leaf(m, context, event)
+    }
+
+    #[state(superstate = "coordinated")]
+    fn coordinated_dp(
+        &mut self,
+        m: &mut Active<HoldGen>,
+        context: &mut StepCtx<'_>,
+        event: &Event<'_>,
+    ) -> Outcome<State> {
+        self.leaf(m, context, event)
+    }
+
+    #[state(superstate = "coordinated")]
+    fn rotate_into_wind(
+        &mut self,
+        m: &mut Active<RotateGen>,
+        context: &mut StepCtx<'_>,
+        event: &Event<'_>,
+    ) -> Outcome<State> {
+        self.leaf(m, context, event)
+    }
+}
+
+/// The parts of a state conditions are evaluated against.
+struct Parts<'s> {
+    spec: usize,
+    kind: ManoeuvreKind,
+    goal: Vec3,
+    target: Option<&'s str>,
+    berth: Vec3,
+}
+
+impl State {
+    fn parts(&self) -> Parts<'_> {
+        fn p<G: Generate>(kind: ManoeuvreKind, m: &Active<G>) -> Parts<'_> {
+            Parts {
+                spec: m.spec,
+                kind,
+                goal: m.generator.goal(),
+                target: m.target.as_deref(),
+                berth: m.berth,
+            }
+        }
+        match self {
+            State::Off { m } => p(ManoeuvreKind::Off, m),
+            State::Dp { m } => p(ManoeuvreKind::Dp, m),
+            State::Assemble { m } => p(ManoeuvreKind::Assemble, m),
+            State::Separate { m } => p(ManoeuvreKind::Separate, m),
+            State::CoordinatedDp { m } => p(ManoeuvreKind::CoordinatedDp, m),
+            State::RotateIntoWind { m } => p(ManoeuvreKind::RotateIntoWind, m),
+        }
+    }
+
+    fn generator(&self) -> Option<Generator> {
+        match self {
+            State::Off { .. } => None,
+            State::Dp { m } | State::CoordinatedDp { m } => Some(Generator::Hold(m.generator)),
+            State::Assemble { m } => Some(Generator::Assemble(m.generator.clone())),
+            State::Separate { m } => Some(Generator::Separate(m.generator)),
+            State::RotateIntoWind { m } => Some(Generator::Rotate(m.generator)),
+        }
+    }
+}
+
+fn refuse(context: &mut StepCtx<'_>, manoeuvre: &str, condition: String) -> Outcome<State> {
+    context.events.push(SupervisorEvent::Refused {
+        manoeuvre: manoeuvre.to_string(),
+        condition,
+    });
+    Handled
+}
+
+impl Hsm {
+    /// A command: table check, generator construction, pre-conditions; refused with a reason or
+    /// accepted as a transition.
+    fn command(&mut self, cmd: &ManoeuvreCommand, context: &mut StepCtx<'_>) -> Outcome<State> {
+        let lib = self.lib.clone();
+        let Some(idx) = lib.index_of(&cmd.manoeuvre) else {
+            context.error = Some(SupervisorError::UnknownManoeuvre(cmd.manoeuvre.clone()));
+            return Handled;
+        };
+        if let Some(o) = cmd.offset
+            && o.iter().any(|x| !x.is_finite())
+        {
+            context.error = Some(SupervisorError::InvalidCommand(format!(
+                "{}: offset {o:?} is not finite",
+                cmd.manoeuvre
+            )));
+            return Handled;
+        }
+        let spec = lib.get(idx);
+        let to = spec.spec.kind;
+        if !transition_allowed(self.active_kind, to, CauseKind::Command) {
+            return refuse(
+                context,
+                &cmd.manoeuvre,
+                format!(
+                    "transition {} -> {} by command is not in the transition table",
+                    self.active_kind.name(),
+                    to.name()
+                ),
+            );
+        }
+        let candidate = match self.build(idx, Some(cmd), context.ctx) {
+            Ok(s) => s,
+            Err(reason) => return refuse(context, &cmd.manoeuvre, reason),
+        };
+        let verdict = {
+            let parts = candidate.parts();
+            let env = EvalEnv {
+                ctx: context.ctx,
+                time_in_manoeuvre_s: 0.0,
+                goal: parts.goal,
+                target: parts.target,
+                berth_offset: parts.berth,
+            };
+            let mut timers = Timers::default();
+            spec.pre.evaluate(&env, &mut timers).and_then(|ok| {
+                if ok {
+                    Ok(None)
+                } else {
+                    spec.pre.explain(&env, &timers)
+                }
+            })
+        };
+        match verdict {
+            Err(e) => {
+                context.error = Some(e.into());
+                Handled
+            }
+            Ok(Some(why)) => refuse(context, &cmd.manoeuvre, why),
+            Ok(None) => {
+                self.pending = Some(SwitchCause::Command);
+                Transition(candidate)
+            }
+        }
+    }
+
+    /// Build the state for spec `idx` (a command may give target and offset). `Err` is the
+    /// reason to refuse.
+    fn build(
+        &self,
+        idx: usize,
+        cmd: Option<&ManoeuvreCommand>,
+        ctx: &ManoeuvreContext<'_>,
+    ) -> Result<State, String> {
+        let spec = self.lib.get(idx);
+        let name = &spec.spec.name;
+        let offset = cmd.and_then(|c| c.offset).map(Vec3::from);
+        let target_of = |default: &Option<String>| -> Result<(String, Vec3), String> {
+            let t = cmd
+                .and_then(|c| c.target.clone())
+                .or_else(|| default.clone())
+                .ok_or_else(|| format!("{name}: no target peer given"))?;
+            let view = ctx
+                .peer(&t)
+                .ok_or_else(|| format!("{name}: unknown peer '{t}'"))?;
+            let st = view
+                .state
+                .ok_or_else(|| format!("{name}: nothing received from peer '{t}'"))?;
+            Ok((t, st.eta))
+        };
+        let e = |err: crate::manoeuvre::ManoeuvreError| format!("{name}: {err}");
+        Ok(match &spec.parameters {
+            Parameters::Off => State::off(Active::new(idx, OffGen::default(), None, Vec3::zeros())),
+            Parameters::Dp(p) => {
+                let pose = offset
+                    .or(p.pose.map(Vec3::from))
+                    .unwrap_or(ctx.eta);
+                State::dp(Active::new(idx, HoldGen { pose }, None, Vec3::zeros()))
+            }
+            Parameters::CoordinatedDp => {
+                let slot = ctx
+                    .slot
+                    .ok_or_else(|| format!("{name}: module has no formation slot"))?;
+                let frame = Vec3::new(slot.centroid.x, slot.centroid.y, slot.heading_rad);
+                let pose = compose(&frame, &slot.offset);
+                State::coordinated_dp(Active::new(idx, HoldGen { pose }, None, Vec3::zeros()))
+            }
+            Parameters::Assemble(p) => {
+                let (t, pose) = target_of(&p.target)?;
+                let berth = offset
+                    .or(p.berth_offset.map(Vec3::from))
+                    .ok_or_else(|| format!("{name}: no berth offset given"))?;
+                let g = AssembleGen::new(ctx, &t, pose, berth, p).map_err(e)?;
+                State::assemble(Active::new(idx, g, Some(t), berth))
+            }
+            Parameters::Separate(p) => {
+                let (t, pose) = target_of(&p.target)?;
+                let g = SeparateGen::new(ctx, pose, p).map_err(e)?;
+                State::separate(Active::new(idx, g, Some(t), Vec3::zeros()))
+            }
+            Parameters::RotateIntoWind(p) => {
+                let g = RotateGen::new(ctx, self.theta, p).map_err(e)?;
+                State::rotate_into_wind(Active::new(idx, g, None, Vec3::zeros()))
+            }
+        })
+    }
+
+    /// Leaf behaviour shared by every engaged manoeuvre.
+    fn leaf<G: Generate>(
+        &mut self,
+        m: &mut Active<G>,
+        context: &mut StepCtx<'_>,
+        event: &Event<'_>,
+    ) -> Outcome<State> {
+        match event {
+            Event::Command(_) => Super,
+            Event::Tick => self.tick(m, context),
+            Event::Output => {
+                self.output(m, context);
+                Super
+            }
+        }
+    }
+
+    /// Invariants (violation → DP at the current pose), then termination (→ Complete, `next`).
+    fn tick<G: Generate>(&mut self, m: &mut Active<G>, context: &mut StepCtx<'_>) -> Outcome<State> {
+        let lib = self.lib.clone();
+        let spec = lib.get(m.spec);
+        let ctx = context.ctx;
+        let env = EvalEnv {
+            ctx,
+            time_in_manoeuvre_s: ctx.t_s - self.entered_t,
+            goal: m.generator.goal(),
+            target: m.target.as_deref(),
+            berth_offset: m.berth,
+        };
+        let inv = spec.invariants.evaluate(&env, &mut m.inv).and_then(|ok| {
+            if ok {
+                Ok(None)
+            } else {
+                spec.invariants.explain(&env, &m.inv)
+            }
+        });
+        match inv {
+            Err(e) => {
+                context.error = Some(e.into());
+                return Handled;
+            }
+            Ok(Some(why)) => {
+                context.events.push(SupervisorEvent::InvariantViolated {
+                    manoeuvre: spec.spec.name.clone(),
+                    condition: why.clone(),
+                });
+                self.pending = Some(SwitchCause::InvariantViolated(why));
+                let dp = lib.dp_index();
+                return Transition(State::dp(Active::new(
+                    dp,
+                    HoldGen { pose: ctx.eta },
+                    None,
+                    Vec3::zeros(),
+                )));
+            }
+            Ok(None) => {}
+        }
+        let Some(term) = &spec.spec.termination else {
+            return Handled;
+        };
+        match term.evaluate(&env, &mut m.term) {
+            Err(e) => {
+                context.error = Some(e.into());
+                Handled
+            }
+            Ok(false) => Handled,
+            Ok(true) if m.completed => Handled,
+            Ok(true) => {
+                m.completed = true;
+                context.events.push(SupervisorEvent::Complete {
+                    manoeuvre: spec.spec.name.clone(),
+                });
+                let Some(next) = spec.next else {
+                    return Handled;
+                };
+                let next_name = &lib.get(next).spec.name;
+                match self.build(next, None, ctx) {
+                    Err(reason) => refuse(context, next_name, reason),
+                    Ok(st) => {
+                        let verdict = {
+                            let parts = st.parts();
+                            let env = EvalEnv {
+                                ctx,
+                                time_in_manoeuvre_s: 0.0,
+                                goal: parts.goal,
+                                target: parts.target,
+                                berth_offset: parts.berth,
+                            };
+                            let pre = &lib.get(next).pre;
+                            let mut timers = Timers::default();
+                            pre.evaluate(&env, &mut timers).and_then(|ok| {
+                                if ok { Ok(None) } else { pre.explain(&env, &timers) }
+                            })
+                        };
+                        match verdict {
+                            Err(e) => {
+                                context.error = Some(e.into());
+                                Handled
+                            }
+                            Ok(Some(why)) => refuse(context, next_name, why),
+                            Ok(None) => {
+                                self.pending = Some(SwitchCause::Completed);
+                                Transition(st)
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// The set point: the generator's reference, blended from the previous manoeuvre's.
+    fn output<G: Generate>(&mut self, m: &mut Active<G>, context: &mut StepCtx<'_>) {
+        let ctx = context.ctx;
+        let t = ctx.t_s;
+        let new = m.generator.reference(ctx);
+        if let Some(th) = m.generator.theta(t) {
+            self.theta = th;
+        }
+        let mut blending = false;
+        let r = match &mut self.blend {
+            Some((b, old)) if b.active(t) => {
+                blending = true;
+                let o = old.sample(ctx);
+                b.apply(t, &o, &new)
+            }
+            _ => {
+                self.blend = None;
+                new
+            }
+        };
+        self.last_output = Some((r, t));
+        context.out = Setpoint {
+            reference: r,
+            thrust_enabled: false,
+            coupling: false,
+            formation_rotation_rad: self.theta,
+            kind: self.active_kind,
+            spec: self.resolve(m.spec),
+            blending,
+        };
+    }
+
+    /// Record every transition (source and target are right in `after_transition`, unlike
+    /// `before_transition` in statig 0.4.1, issue #76), check it against the table, set up the
+    /// blend.
+    fn after_transition(&mut self, source: &State, target: &State, context: &mut StepCtx<'_>) {
+        let t = context.ctx.t_s;
+        let from = source.parts();
+        let to = target.parts();
+        let (from_spec, to_spec) = (self.resolve(from.spec), self.resolve(to.spec));
+        let from_name = self.lib.get(from_spec).spec.name.clone();
+        let to_name = self.lib.get(to_spec).spec.name.clone();
+        let cause = self.pending.take();
+        let ok = cause
+            .as_ref()
+            .is_some_and(|c| transition_allowed(from.kind, to.kind, CauseKind::of(c)));
+        if !ok && context.error.is_none() {
+            context.error = Some(SupervisorError::UnexpectedTransition {
+                from: from_name.clone(),
+                to: to_name.clone(),
+                cause: format!("{cause:?}"),
+            });
+        }
+        let cause = cause.unwrap_or(SwitchCause::Command);
+        self.log.push(SwitchRecord {
+            t_s: t,
+            from: from_name.clone(),
+            to: to_name.clone(),
+            cause: cause.clone(),
+        });
+        context.events.push(SupervisorEvent::Switched {
+            from: from_name,
+            to: to_name,
+            cause,
+        });
+        let dur = self
+            .lib
+            .get(to_spec)
+            .spec
+            .blend_s
+            .unwrap_or(self.default_blend_s);
+        let still_blending = self.blend.as_ref().is_some_and(|(b, _)| b.active(t));
+        let old = match (source.generator(), self.last_output) {
+            (Some(g), _) if !still_blending => Some(OldRef::Gen(g)),
+            (_, Some((r, lt))) => Some(OldRef::Snapshot { r, t: lt }),
+            (g, None) => g.map(OldRef::Gen),
+        };
+        self.blend = match old {
+            Some(old) if dur > 0.0 => Some((Blend { t0: t, duration_s: dur }, old)),
+            _ => None,
+        };
+        self.active_spec = to_spec;
+        self.active_kind = to.kind;
+        self.entered_t = t;
+    }
+}
