@@ -305,9 +305,8 @@ impl Condition {
                 nonneg("duration_s", *duration_s)?;
                 condition.validate_values(&format!("{at}.HeldFor.condition"))
             }
-            Condition::TimeInManoeuvreAbove { s, .. } | Condition::TimeInManoeuvreBelow { s, .. } => {
-                nonneg("s", *s)
-            }
+            Condition::TimeInManoeuvreAbove { s, .. }
+            | Condition::TimeInManoeuvreBelow { s, .. } => nonneg("s", *s),
             Condition::SeparationFromPeerAbove { peer, m, .. } => {
                 peer_ok(peer)?;
                 nonneg("m", *m)
@@ -497,7 +496,11 @@ impl Condition {
     /// Render the first failing leaf readably (for `Refused` / `InvariantViolated` events), or
     /// `None` if the condition holds. Reads the timers without advancing them: call after
     /// [`Condition::evaluate`]. Allocates: use only when reporting.
-    pub fn explain(&self, env: &EvalEnv<'_>, timers: &Timers) -> Result<Option<String>, ManoeuvreError> {
+    pub fn explain(
+        &self,
+        env: &EvalEnv<'_>,
+        timers: &Timers,
+    ) -> Result<Option<String>, ManoeuvreError> {
         let mut cursor = 0;
         let mut out = String::new();
         let ok = self.explain_into(env, &timers.0, &mut cursor, &mut out)?;
@@ -622,7 +625,9 @@ impl Condition {
                 m_per_s,
                 yaw_rate_rad_per_s,
                 ..
-            } => format!("SpeedBelow(m_per_s: {m_per_s}, yaw_rate_rad_per_s: {yaw_rate_rad_per_s})"),
+            } => {
+                format!("SpeedBelow(m_per_s: {m_per_s}, yaw_rate_rad_per_s: {yaw_rate_rad_per_s})")
+            }
             Condition::HeldFor {
                 condition,
                 duration_s,
@@ -634,19 +639,32 @@ impl Condition {
                 format!("SeparationFromPeerAbove(peer: {peer:?}, m: {m})")
             }
             Condition::RelativePoseErrorBelow {
-                peer, pos_m, yaw_rad, ..
-            } => format!("RelativePoseErrorBelow(peer: {peer:?}, pos_m: {pos_m}, yaw_rad: {yaw_rad})"),
+                peer,
+                pos_m,
+                yaw_rad,
+                ..
+            } => format!(
+                "RelativePoseErrorBelow(peer: {peer:?}, pos_m: {pos_m}, yaw_rad: {yaw_rad})"
+            ),
             Condition::CommsFresherThan { peer, s, .. } => {
                 format!("CommsFresherThan(peer: {peer:?}, s: {s})")
             }
-            Condition::WindDirectionWithin { rad, .. } => format!("WindDirectionWithin(rad: {rad})"),
+            Condition::WindDirectionWithin { rad, .. } => {
+                format!("WindDirectionWithin(rad: {rad})")
+            }
             Condition::All { of, .. } => format!(
                 "All[{}]",
-                of.iter().map(Condition::render).collect::<Vec<_>>().join(", ")
+                of.iter()
+                    .map(Condition::render)
+                    .collect::<Vec<_>>()
+                    .join(", ")
             ),
             Condition::Any { of, .. } => format!(
                 "Any[{}]",
-                of.iter().map(Condition::render).collect::<Vec<_>>().join(", ")
+                of.iter()
+                    .map(Condition::render)
+                    .collect::<Vec<_>>()
+                    .join(", ")
             ),
             Condition::Not { condition, .. } => format!("Not({})", condition.render()),
         }
@@ -720,7 +738,10 @@ mod tests {
         assert!(eval1(&on(0.031), &e));
         assert!(!eval1(&on(0.029), &e));
         let s = on(0.02).explain(&e, &Timers::default()).unwrap().unwrap();
-        assert!(s.contains("PoseErrorBelow") && s.contains("0.0300 m"), "{s}");
+        assert!(
+            s.contains("PoseErrorBelow") && s.contains("0.0300 m"),
+            "{s}"
+        );
     }
 
     #[test]
@@ -956,7 +977,10 @@ mod tests {
         )
         .unwrap();
         let msg = bad.validate("invariants[0]").unwrap_err();
-        assert!(msg.contains("invariants[0].SpeedBelow.m_per_s = -1"), "{msg}");
+        assert!(
+            msg.contains("invariants[0].SpeedBelow.m_per_s = -1"),
+            "{msg}"
+        );
         let unknown = crate::ronfile::from_str::<Condition>(
             "SpeedBelow(m_per_s: 1.0, yaw_rate_rad_per_s: 0.1, bogus: 1)",
             std::path::Path::new("x.ron"),

@@ -165,7 +165,9 @@ impl AssembleGen {
         berth_offset: Vec3,
         p: &AssembleParams,
     ) -> Result<Self, ManoeuvreError> {
-        if berth_offset.x.hypot(berth_offset.y) < 1e-9 || !berth_offset.iter().all(|x| x.is_finite()) {
+        if berth_offset.x.hypot(berth_offset.y) < 1e-9
+            || !berth_offset.iter().all(|x| x.is_finite())
+        {
             return Err(ManoeuvreError::Invalid(format!(
                 "berth offset [{}, {}, {}] (planar part must be finite and non-zero)",
                 berth_offset.x, berth_offset.y, berth_offset.z
@@ -247,7 +249,11 @@ pub struct SeparateGen {
 
 impl SeparateGen {
     /// Start at `ctx.t_s` from the current pose, away from `peer_pose` (frozen).
-    pub fn new(ctx: &ManoeuvreContext<'_>, peer_pose: Vec3, p: &SeparateParams) -> Result<Self, ManoeuvreError> {
+    pub fn new(
+        ctx: &ManoeuvreContext<'_>,
+        peer_pose: Vec3,
+        p: &SeparateParams,
+    ) -> Result<Self, ManoeuvreError> {
         let dx = ctx.eta.x - peer_pose.x;
         let dy = ctx.eta.y - peer_pose.y;
         let d = dx.hypot(dy);
@@ -293,7 +299,11 @@ pub struct RotateGen {
 
 impl RotateGen {
     /// Start at `ctx.t_s`; `theta0` is the formation rotation already applied (sticky θ).
-    pub fn new(ctx: &ManoeuvreContext<'_>, theta0: f64, p: &RotateParams) -> Result<Self, ManoeuvreError> {
+    pub fn new(
+        ctx: &ManoeuvreContext<'_>,
+        theta0: f64,
+        p: &RotateParams,
+    ) -> Result<Self, ManoeuvreError> {
         let slot = ctx.slot.ok_or_else(|| {
             ManoeuvreError::Invalid("rotate_into_wind: module has no formation slot".into())
         })?;
@@ -344,7 +354,10 @@ impl Generate for RotateGen {
     }
     fn goal(&self) -> Vec3 {
         let h = self.heading0 + self.rot.delta;
-        compose(&Vec3::new(self.centroid.x, self.centroid.y, h), &self.offset)
+        compose(
+            &Vec3::new(self.centroid.x, self.centroid.y, h),
+            &self.offset,
+        )
     }
     fn theta(&self, t: f64) -> Option<f64> {
         Some(self.theta0 + self.rot.sample(t).0)
@@ -495,7 +508,9 @@ mod tests {
     #[test]
     fn rotate_into_wind_keeps_the_offset_and_reports_theta() {
         let peers: [PeerView; 0] = [];
-        let p = RotateParams { limits: limits(0.5) };
+        let p = RotateParams {
+            limits: limits(0.5),
+        };
         let c = ctx(0.0, Vec3::new(12.0, 5.0, 0.0), &peers);
         let mut g = RotateGen::new(&c, 0.1, &p).unwrap();
         // Δ = π/2 at 0.05 rad/s: T = 15/8·(π/2)/0.05 = 58.9 s.

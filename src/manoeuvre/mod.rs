@@ -15,12 +15,10 @@ pub mod generators;
 pub mod reference;
 pub mod spec;
 
-
 pub use condition::{Condition, EvalEnv, PeerRef, Timers};
 pub use generators::{Generate, Generator};
 pub use reference::{Blend, MinJerkSegment, SegmentLimits};
 pub use spec::{ManoeuvreLibrary, ManoeuvreSpec, Parameters};
-
 
 use crate::math::Vec3;
 use crate::types::PeerState;
@@ -104,7 +102,12 @@ impl<'a> ManoeuvreContext<'a> {
             }
         }
         if let Some(s) = &self.slot {
-            for x in s.offset.iter().chain(s.centroid.iter()).chain([&s.heading_rad]) {
+            for x in s
+                .offset
+                .iter()
+                .chain(s.centroid.iter())
+                .chain([&s.heading_rad])
+            {
                 if !x.is_finite() {
                     return Err(bad("slot", *x));
                 }

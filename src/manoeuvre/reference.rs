@@ -106,7 +106,12 @@ pub struct MinJerkSegment {
 impl MinJerkSegment {
     /// The segment from `start` to `end` starting at `t0`, with the shortest duration the limits
     /// allow.
-    pub fn new(start: Vec3, end: Vec3, t0: f64, limits: &SegmentLimits) -> Result<Self, ManoeuvreError> {
+    pub fn new(
+        start: Vec3,
+        end: Vec3,
+        t0: f64,
+        limits: &SegmentLimits,
+    ) -> Result<Self, ManoeuvreError> {
         for v in start.iter().chain(end.iter()).chain([&t0]) {
             if !v.is_finite() {
                 return Err(ManoeuvreError::NonFinite {
@@ -171,7 +176,11 @@ impl MinJerkScalar {
     /// (value, rate, acceleration) at `t`.
     pub fn sample(&self, t: f64) -> (f64, f64, f64) {
         let (s, ds, dds) = quintic_in_time(t, self.t0, self.duration);
-        (self.start + self.delta * s, self.delta * ds, self.delta * dds)
+        (
+            self.start + self.delta * s,
+            self.delta * ds,
+            self.delta * dds,
+        )
     }
 }
 
@@ -244,7 +253,8 @@ mod tests {
     #[test]
     fn segment_respects_speed_limit_and_does_not_overshoot() {
         // 10 m at 0.5 m/s: T = 15/8·10/0.5 = 37.5 s (accel: √(5.77·10/0.2) = 17 s).
-        let seg = MinJerkSegment::new(Vec3::zeros(), Vec3::new(6.0, 8.0, 0.0), 2.0, &limits()).unwrap();
+        let seg =
+            MinJerkSegment::new(Vec3::zeros(), Vec3::new(6.0, 8.0, 0.0), 2.0, &limits()).unwrap();
         assert!((seg.duration() - 37.5).abs() < 1e-12);
         let mut peak_v: f64 = 0.0;
         let mut last_d = 0.0;
@@ -254,7 +264,10 @@ mod tests {
             let v = r.eta_dot.x.hypot(r.eta_dot.y);
             peak_v = peak_v.max(v);
             let d = r.eta.x.hypot(r.eta.y);
-            assert!(d >= last_d - 1e-12 && d <= 10.0 + 1e-12, "monotone, no overshoot");
+            assert!(
+                d >= last_d - 1e-12 && d <= 10.0 + 1e-12,
+                "monotone, no overshoot"
+            );
             last_d = d;
         }
         assert!(peak_v <= 0.5 + 1e-9 && peak_v > 0.499, "{peak_v}");
@@ -264,8 +277,13 @@ mod tests {
 
     #[test]
     fn segment_heading_takes_the_short_way() {
-        let seg = MinJerkSegment::new(Vec3::new(0.0, 0.0, 3.0), Vec3::new(0.0, 0.0, -3.0), 0.0, &limits())
-            .unwrap();
+        let seg = MinJerkSegment::new(
+            Vec3::new(0.0, 0.0, 3.0),
+            Vec3::new(0.0, 0.0, -3.0),
+            0.0,
+            &limits(),
+        )
+        .unwrap();
         // Δψ = 2π − 6 = 0.283 rad, positive (through π).
         let mid = seg.sample(seg.duration() / 2.0);
         assert!(mid.eta_dot.z > 0.0);
@@ -275,7 +293,10 @@ mod tests {
 
     #[test]
     fn segment_rejects_nan_and_bad_limits() {
-        assert!(MinJerkSegment::new(Vec3::new(f64::NAN, 0.0, 0.0), Vec3::zeros(), 0.0, &limits()).is_err());
+        assert!(
+            MinJerkSegment::new(Vec3::new(f64::NAN, 0.0, 0.0), Vec3::zeros(), 0.0, &limits())
+                .is_err()
+        );
         let mut l = limits();
         l.max_speed_m_per_s = 0.0;
         let e = MinJerkSegment::new(Vec3::zeros(), Vec3::zeros(), 0.0, &l).unwrap_err();
@@ -284,8 +305,13 @@ mod tests {
 
     #[test]
     fn segment_derivatives_match_finite_differences() {
-        let seg = MinJerkSegment::new(Vec3::new(1.0, -2.0, 0.3), Vec3::new(4.0, 2.0, -0.2), 0.0, &limits())
-            .unwrap();
+        let seg = MinJerkSegment::new(
+            Vec3::new(1.0, -2.0, 0.3),
+            Vec3::new(4.0, 2.0, -0.2),
+            0.0,
+            &limits(),
+        )
+        .unwrap();
         let h = 1e-4;
         for k in 1..20 {
             let t = seg.duration() * k as f64 / 20.0;
@@ -341,7 +367,10 @@ mod tests {
 
     #[test]
     fn hard_switch_is_the_new_reference() {
-        let b = Blend { t0: 1.0, duration_s: 0.0 };
+        let b = Blend {
+            t0: 1.0,
+            duration_s: 0.0,
+        };
         let old = Reference::hold(Vec3::zeros());
         let new = Reference::hold(Vec3::new(1.0, 0.0, 0.0));
         assert_eq!(b.apply(1.0, &old, &new), new);

@@ -172,7 +172,10 @@ impl ManoeuvreLibrary {
             if spec.name != stem {
                 return Err(ManoeuvreError::Spec {
                     file: p.clone(),
-                    message: format!("name \"{}\" differs from the file stem \"{stem}\"", spec.name),
+                    message: format!(
+                        "name \"{}\" differs from the file stem \"{stem}\"",
+                        spec.name
+                    ),
                 });
             }
             specs.push((spec, p));
@@ -218,7 +221,11 @@ impl ManoeuvreLibrary {
         };
         let off = find("off", ManoeuvreKind::Off)?;
         let dp = find("dp", ManoeuvreKind::Dp)?;
-        Ok(Self { specs: out, off, dp })
+        Ok(Self {
+            specs: out,
+            off,
+            dp,
+        })
     }
 
     /// Index of the spec named `name`.
@@ -367,7 +374,14 @@ mod tests {
         let names: Vec<&str> = lib.specs().iter().map(|s| s.spec.name.as_str()).collect();
         assert_eq!(
             names,
-            ["assemble", "coordinated_dp", "dp", "off", "rotate_into_wind", "separate"]
+            [
+                "assemble",
+                "coordinated_dp",
+                "dp",
+                "off",
+                "rotate_into_wind",
+                "separate"
+            ]
         );
         let a = lib.get(lib.index_of("assemble").unwrap());
         assert_eq!(a.next, lib.index_of("coordinated_dp"));
@@ -389,12 +403,30 @@ mod tests {
         let cases = [
             ("(name: \"x\", kind: Dp, blend_s: -1.0)", "blend_s = -1"),
             ("(name: \"x\", kind: Assemble)", "needs parameters"),
-            ("(name: \"x\", kind: Dp, parameters: Off)", "parameters are for Off"),
-            ("(name: \"x\", kind: Dp, invariants: [SpeedBelow(m_per_s: 1.0, yaw_rate_rad_per_s: 1.0)])", "cannot have invariants"),
-            ("(name: \"x\", kind: CoordinatedDp, pre_conditions: [CommsFresherThan(peer: Target, s: 1.0)])", "no target peer"),
-            ("(name: \"x\", kind: CoordinatedDp, pre_conditions: [HeldFor(condition: SpeedBelow(m_per_s: 1.0, yaw_rate_rad_per_s: 1.0), duration_s: 1.0)])", "HeldFor is not allowed"),
-            ("(name: \"x\", kind: CoordinatedDp, termination: TimeInManoeuvreAbove(s: 1.0), next: \"off\")", "not in the transition table"),
-            ("(name: \"x\", kind: Separate, parameters: Separate((standoff_m: 0.0, limits: (max_speed_m_per_s: 0.2, max_accel_m_per_s2: 0.05, max_yaw_rate_rad_per_s: 0.05, min_duration_s: 1.0))))", "parameters.standoff_m = 0"),
+            (
+                "(name: \"x\", kind: Dp, parameters: Off)",
+                "parameters are for Off",
+            ),
+            (
+                "(name: \"x\", kind: Dp, invariants: [SpeedBelow(m_per_s: 1.0, yaw_rate_rad_per_s: 1.0)])",
+                "cannot have invariants",
+            ),
+            (
+                "(name: \"x\", kind: CoordinatedDp, pre_conditions: [CommsFresherThan(peer: Target, s: 1.0)])",
+                "no target peer",
+            ),
+            (
+                "(name: \"x\", kind: CoordinatedDp, pre_conditions: [HeldFor(condition: SpeedBelow(m_per_s: 1.0, yaw_rate_rad_per_s: 1.0), duration_s: 1.0)])",
+                "HeldFor is not allowed",
+            ),
+            (
+                "(name: \"x\", kind: CoordinatedDp, termination: TimeInManoeuvreAbove(s: 1.0), next: \"off\")",
+                "not in the transition table",
+            ),
+            (
+                "(name: \"x\", kind: Separate, parameters: Separate((standoff_m: 0.0, limits: (max_speed_m_per_s: 0.2, max_accel_m_per_s2: 0.05, max_yaw_rate_rad_per_s: 0.05, min_duration_s: 1.0))))",
+                "parameters.standoff_m = 0",
+            ),
         ];
         for (text, want) in cases {
             let mut s = base();
@@ -417,7 +449,10 @@ mod tests {
 
     #[test]
     fn missing_dp_is_an_error() {
-        let s = vec![(parse("(name: \"off\", kind: Off)"), PathBuf::from("off.ron"))];
+        let s = vec![(
+            parse("(name: \"off\", kind: Off)"),
+            PathBuf::from("off.ron"),
+        )];
         let e = ManoeuvreLibrary::from_specs(s).unwrap_err().to_string();
         assert!(e.contains("\"dp\""), "{e}");
     }

@@ -85,22 +85,44 @@ impl<G> Active<G> {
 enum OldRef {
     /// The previous generator, still running.
     Gen(Generator),
-    /// A snapshot of the last output, extrapolated as p + v·τ + ½a·τ² (used when the previous
-    /// manoeuvre was itself still blending, or was Off).
-    Snapshot { r: Reference, t: f64 },
+    /// A snapshot (p₀, v₀, a₀) of the last output at `t`, continued as a C² stop over `h` s:
+    /// p₀ + v₀·g₁(τ) + a₀·g₂(τ), see [`braking`]. Used when the previous manoeuvre was itself
+    /// still blending, or was Off.
+    Snapshot { r: Reference, t: f64, h: f64 },
+}
+
+/// The braking continuation of a snapshot over horizon `h`, x = min(τ/h, 1):
+/// g₁ = h(x − x³ + x⁴/2) (g₁' = 1 − 3x² + 2x³ falls from 1 to 0, g₁'' = 0 at both ends),
+/// g₂ = h²(x²/2 − x³ + 3x⁴/4 − x⁵/5) (g₂'' = (1 − x)²(1 − 4x) from 1 to 0, g₂' = 0 at both ends).
+/// Returns (g₁, g₁', g₁'', g₂, g₂', g₂''). The continuation matches position, velocity and
+/// acceleration at τ = 0 and comes to rest at τ = h (travel v₀·h/2 + a₀·h²/20).
+pub(crate) fn braking(tau: f64, h: f64) -> [f64; 6] {
+    if h <= 0.0 {
+        return [0.0; 6];
+    }
+    let x = (tau / h).clamp(0.0, 1.0);
+    let (x2, x3) = (x * x, x * x * x);
+    [
+        h * (x - x3 + 0.5 * x2 * x2),
+        1.0 - 3.0 * x2 + 2.0 * x3,
+        (-6.0 * x + 6.0 * x2) / h,
+        h * h * (0.5 * x2 - x3 + 0.75 * x2 * x2 - 0.2 * x2 * x3),
+        h * (x - 3.0 * x2 + 3.0 * x3 - x2 * x2),
+        1.0 - 6.0 * x + 9.0 * x2 - 4.0 * x3,
+    ]
 }
 
 impl OldRef {
     fn sample(&mut self, ctx: &ManoeuvreContext<'_>) -> Reference {
         match self {
             OldRef::Gen(g) => g.reference(ctx),
-            OldRef::Snapshot { r, t } => {
-                let tau = ctx.t_s - *t;
-                let p = r.eta + r.eta_dot * tau + r.eta_ddot * (0.5 * tau * tau);
+            OldRef::Snapshot { r, t, h } => {
+                let [g1, g1d, g1dd, g2, g2d, g2dd] = braking(ctx.t_s - *t, *h);
+                let p = r.eta + r.eta_dot * g1 + r.eta_ddot * g2;
                 Reference {
                     eta: Vec3::new(p.x, p.y, crate::math::wrap_angle(p.z)),
-                    eta_dot: r.eta_dot + r.eta_ddot * tau,
-                    eta_ddot: r.eta_ddot,
+                    eta_dot: r.eta_dot * g1d + r.eta_ddot * g2d,
+                    eta_ddot: r.eta_dot * g1dd + r.eta_ddot * g2dd,
                 }
             }
         }
@@ -195,7 +217,12 @@ impl Hsm {
     }
 
     #[state(superstate = "engaged")]
-    fn dp(&mut self, m: &mut Active<HoldGen>, context: &mut StepCtx<'_>, event: &Event<'_>) -> Outcome<State> {
+    fn dp(
+        &mut self,
+        m: &mut Active<HoldGen>,
+        context: &mut StepCtx<'_>,
+        event: &Event<'_>,
+    ) -> Outcome<State> {
         self.leaf(m, context, event)
     }
 
@@ -383,9 +410,7 @@ impl Hsm {
         Ok(match &spec.parameters {
             Parameters::Off => State::off(Active::new(idx, OffGen::default(), None, Vec3::zeros())),
             Parameters::Dp(p) => {
-                let pose = offset
-                    .or(p.pose.map(Vec3::from))
-                    .unwrap_or(ctx.eta);
+                let pose = offset.or(p.pose.map(Vec3::from)).unwrap_or(ctx.eta);
                 State::dp(Active::new(idx, HoldGen { pose }, None, Vec3::zeros()))
             }
             Parameters::CoordinatedDp => {
@@ -434,7 +459,11 @@ impl Hsm {
     }
 
     /// Invariants (violation → DP at the current pose), then termination (→ Complete, `next`).
-    fn tick<G: Generate>(&mut self, m: &mut Active<G>, context: &mut StepCtx<'_>) -> Outcome<State> {
+    fn tick<G: Generate>(
+        &mut self,
+        m: &mut Active<G>,
+        context: &mut StepCtx<'_>,
+    ) -> Outcome<State> {
         let lib = self.lib.clone();
         let spec = lib.get(m.spec);
         let ctx = context.ctx;
@@ -507,7 +536,11 @@ impl Hsm {
                             let pre = &lib.get(next).pre;
                             let mut timers = Timers::default();
                             pre.evaluate(&env, &mut timers).and_then(|ok| {
-                                if ok { Ok(None) } else { pre.explain(&env, &timers) }
+                                if ok {
+                                    Ok(None)
+                                } else {
+                                    pre.explain(&env, &timers)
+                                }
                             })
                         };
                         match verdict {
@@ -601,15 +634,57 @@ impl Hsm {
         let still_blending = self.blend.as_ref().is_some_and(|(b, _)| b.active(t));
         let old = match (source.generator(), self.last_output) {
             (Some(g), _) if !still_blending => Some(OldRef::Gen(g)),
-            (_, Some((r, lt))) => Some(OldRef::Snapshot { r, t: lt }),
+            (_, Some((r, lt))) => Some(OldRef::Snapshot {
+                r,
+                t: lt,
+                h: dur + (t - lt),
+            }),
             (g, None) => g.map(OldRef::Gen),
         };
         self.blend = match old {
-            Some(old) if dur > 0.0 => Some((Blend { t0: t, duration_s: dur }, old)),
+            Some(old) if dur > 0.0 => Some((
+                Blend {
+                    t0: t,
+                    duration_s: dur,
+                },
+                old,
+            )),
             _ => None,
         };
         self.active_spec = to_spec;
         self.active_kind = to.kind;
         self.entered_t = t;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::braking;
+
+    #[test]
+    fn braking_matches_at_start_and_stops() {
+        let h = 4.0;
+        let g = braking(0.0, h);
+        assert_eq!(
+            [g[0], g[1], g[2], g[3], g[4], g[5]],
+            [0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
+        );
+        let e = braking(h, h);
+        assert!((e[0] - h / 2.0).abs() < 1e-12 && (e[3] - h * h / 20.0).abs() < 1e-12);
+        for v in [e[1], e[2], e[4], e[5]] {
+            assert!(v.abs() < 1e-12);
+        }
+        // Derivatives are consistent.
+        let d = 1e-5;
+        for k in 1..10 {
+            let t = h * k as f64 / 10.0;
+            let (a, b, c) = (braking(t - d, h), braking(t, h), braking(t + d, h));
+            for (i, j) in [(0, 1), (1, 2), (3, 4), (4, 5)] {
+                assert!(
+                    ((c[i] - a[i]) / (2.0 * d) - b[j]).abs() < 1e-6,
+                    "{i} at {t}"
+                );
+            }
+        }
     }
 }

@@ -124,7 +124,10 @@ pub struct Supervisor {
 
 impl Supervisor {
     /// A supervisor over `library`.
-    pub fn new(library: Arc<ManoeuvreLibrary>, config: SupervisorConfig) -> Result<Self, SupervisorError> {
+    pub fn new(
+        library: Arc<ManoeuvreLibrary>,
+        config: SupervisorConfig,
+    ) -> Result<Self, SupervisorError> {
         if !(config.default_blend_s.is_finite() && config.default_blend_s >= 0.0) {
             return Err(SupervisorError::Config(format!(
                 "default_blend_s = {} (must be finite and ≥ 0)",

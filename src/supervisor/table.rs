@@ -73,16 +73,19 @@ pub const TRANSITIONS: &[(ManoeuvreKind, ManoeuvreKind, CauseKind)] = &[
 
 /// True if (from, to, cause) is in [`TRANSITIONS`].
 pub fn transition_allowed(from: ManoeuvreKind, to: ManoeuvreKind, cause: CauseKind) -> bool {
-    TRANSITIONS.iter().any(|&(f, t, c)| f == from && t == to && c == cause)
+    TRANSITIONS
+        .iter()
+        .any(|&(f, t, c)| f == from && t == to && c == cause)
 }
 
 /// The transition table as a Graphviz DOT digraph (nodes = kinds, one edge per row, labelled by
 /// the cause; commands solid, completions bold, invariant fallbacks dashed red).
 pub fn transition_table_dot() -> String {
-    let mut s = String::from(
-        "digraph manoeuvres {\n  rankdir=LR;\n  node [shape=box, style=rounded];\n",
+    let mut s =
+        String::from("digraph manoeuvres {\n  rankdir=LR;\n  node [shape=box, style=rounded];\n");
+    s.push_str(
+        "  subgraph cluster_engaged {\n    label=\"engaged\";\n    dp; assemble; separate;\n",
     );
-    s.push_str("  subgraph cluster_engaged {\n    label=\"engaged\";\n    dp; assemble; separate;\n");
     s.push_str(
         "    subgraph cluster_coordinated {\n      label=\"coordinated\";\n      coordinated_dp; rotate_into_wind;\n    }\n  }\n",
     );
@@ -93,7 +96,13 @@ pub fn transition_table_dot() -> String {
             CauseKind::Completed => ", style=bold",
             CauseKind::InvariantViolated => ", style=dashed, color=red",
         };
-        let _ = writeln!(s, "  {} -> {} [label=\"{}\"{style}];", f.name(), t.name(), c.name());
+        let _ = writeln!(
+            s,
+            "  {} -> {} [label=\"{}\"{style}];",
+            f.name(),
+            t.name(),
+            c.name()
+        );
     }
     s.push_str("}\n");
     s
