@@ -178,6 +178,7 @@ fn sup(lib: Arc<ManoeuvreLibrary>, start: StartIn) -> Supervisor {
         lib,
         SupervisorConfig {
             default_blend_s: 2.0,
+            blend_override_s: None,
             start,
         },
     )
@@ -368,10 +369,13 @@ fn every_allowed_transition_is_exercised_and_nothing_else_happens() {
     assert!(seen.is_subset(&table));
 }
 
+/// (time, from, to, cause) of one switch.
+type TraceRow = (String, String, String, String);
+
 #[test]
 fn switch_trace_snapshot() {
     let logs = tour();
-    let trace: Vec<(String, Vec<(String, String, String, String)>)> = logs
+    let trace: Vec<(String, Vec<TraceRow>)> = logs
         .into_iter()
         .map(|(n, log)| {
             (
@@ -578,4 +582,33 @@ fn blended_assemble_does_not_overshoot_the_berth() {
         let d = (w[1].reference.eta - w[0].reference.eta).norm();
         assert!(d < 0.05, "jump {d}");
     }
+}
+
+#[test]
+fn blend_override_makes_every_switch_hard() {
+    let mut s = Supervisor::new(
+        shipped(),
+        SupervisorConfig {
+            default_blend_s: 2.0,
+            blend_override_s: Some(0.0),
+            start: StartIn::Dp,
+        },
+    )
+    .unwrap();
+    let mut w = World::new(Vec3::zeros());
+    w.run(&mut s, 1.0);
+    let jump = ManoeuvreCommand {
+        manoeuvre: "dp".into(),
+        target: None,
+        offset: Some([1.0, 0.0, 0.0]),
+    };
+    let sp = w.step(&mut s, &[jump]).unwrap();
+    assert!(!sp.blending);
+    assert_eq!(sp.reference.eta, Vec3::new(1.0, 0.0, 0.0));
+    let bad = SupervisorConfig {
+        default_blend_s: 2.0,
+        blend_override_s: Some(f64::NAN),
+        start: StartIn::Off,
+    };
+    assert!(Supervisor::new(shipped(), bad).is_err());
 }

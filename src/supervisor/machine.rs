@@ -133,6 +133,7 @@ impl OldRef {
 pub(crate) struct Hsm {
     pub lib: Arc<ManoeuvreLibrary>,
     pub default_blend_s: f64,
+    pub blend_override_s: Option<f64>,
     pub log: Vec<SwitchRecord>,
     pending: Option<SwitchCause>,
     pub active_spec: usize,
@@ -144,11 +145,16 @@ pub(crate) struct Hsm {
 }
 
 impl Hsm {
-    pub fn new(lib: Arc<ManoeuvreLibrary>, default_blend_s: f64) -> Self {
+    pub fn new(
+        lib: Arc<ManoeuvreLibrary>,
+        default_blend_s: f64,
+        blend_override_s: Option<f64>,
+    ) -> Self {
         let off = lib.off_index();
         Self {
             lib,
             default_blend_s,
+            blend_override_s,
             log: Vec::with_capacity(64),
             pending: None,
             active_spec: off,
@@ -626,10 +632,8 @@ impl Hsm {
             cause,
         });
         let dur = self
-            .lib
-            .get(to_spec)
-            .spec
-            .blend_s
+            .blend_override_s
+            .or(self.lib.get(to_spec).spec.blend_s)
             .unwrap_or(self.default_blend_s);
         let still_blending = self.blend.as_ref().is_some_and(|(b, _)| b.active(t));
         let old = match (source.generator(), self.last_output) {

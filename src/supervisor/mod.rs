@@ -102,6 +102,10 @@ pub enum StartIn {
 pub struct SupervisorConfig {
     /// Blend time for specs without `blend_s` (s), ≥ 0 (0 = hard switch).
     pub default_blend_s: f64,
+    /// Blend time for every switch, overriding the specs' `blend_s` (s), ≥ 0; `None` = use the
+    /// specs'. The scenario's single knob: `Some(0.0)` makes every switch hard.
+    #[serde(default)]
+    pub blend_override_s: Option<f64>,
     /// Starting state.
     #[serde(default)]
     pub start: StartIn,
@@ -111,6 +115,7 @@ impl Default for SupervisorConfig {
     fn default() -> Self {
         Self {
             default_blend_s: 3.0,
+            blend_override_s: None,
             start: StartIn::Off,
         }
     }
@@ -134,6 +139,13 @@ impl Supervisor {
                 config.default_blend_s
             )));
         }
+        if let Some(b) = config.blend_override_s
+            && !(b.is_finite() && b >= 0.0)
+        {
+            return Err(SupervisorError::Config(format!(
+                "blend_override_s = {b} (must be finite and ≥ 0)"
+            )));
+        }
         let start_cmd = match config.start {
             StartIn::Off => None,
             StartIn::Dp => Some(ManoeuvreCommand {
@@ -143,7 +155,7 @@ impl Supervisor {
             }),
         };
         Ok(Self {
-            sm: Hsm::new(library, config.default_blend_s).state_machine(),
+            sm: Hsm::new(library, config.default_blend_s, config.blend_override_s).state_machine(),
             start_cmd,
         })
     }
