@@ -612,3 +612,8 @@ fn blend_override_makes_every_switch_hard() {
     };
     assert!(Supervisor::new(shipped(), bad).is_err());
 }
+
+#[test]
+fn dot_snapshot() {
+    insta::assert_snapshot!(transition_table_dot());
+}
