@@ -617,3 +617,80 @@ fn blend_override_makes_every_switch_hard() {
 fn dot_snapshot() {
     insta::assert_snapshot!(transition_table_dot());
 }
+
+/// Counts allocations made by the current thread (tests run on parallel threads).
+mod counting {
+    use std::alloc::{GlobalAlloc, Layout, System};
+    use std::cell::Cell;
+
+    thread_local! {
+        pub static COUNT: Cell<usize> = const { Cell::new(0) };
+    }
+
+    pub struct Counting;
+
+    unsafe impl GlobalAlloc for Counting {
+        unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+            let _ = COUNT.try_with(|c| c.set(c.get() + 1));
+            unsafe { System.alloc(layout) }
+        }
+        unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+            unsafe { System.dealloc(ptr, layout) }
+        }
+    }
+
+    pub fn count() -> usize {
+        COUNT.with(|c| c.get())
+    }
+}
+
+#[global_allocator]
+static ALLOC: counting::Counting = counting::Counting;
+
+#[test]
+fn steady_state_steps_do_not_allocate() {
+    let mut w = World::new(Vec3::new(-8.0, 1.0, 0.0));
+    w.events.reserve(16);
+    let mut s = sup(shipped(), StartIn::Off);
+    let measure = |w: &mut World, s: &mut Supervisor, what: &str| {
+        let before = counting::count();
+        for _ in 0..200 {
+            w.step(s, &[]).unwrap();
+        }
+        assert_eq!(
+            counting::count() - before,
+            0,
+            "allocations in steady {what}"
+        );
+    };
+    measure(&mut w, &mut s, "off");
+    // A switch does allocate (event and log strings): the counter is live.
+    let before = counting::count();
+    w.step(&mut s, &[cmd("dp")]).unwrap();
+    assert!(counting::count() > before);
+    measure(&mut w, &mut s, "dp (blending, then holding)");
+    w.step(&mut s, &[cmd_to("assemble", "c")]).unwrap();
+    assert_eq!(s.active(), "assemble");
+    measure(&mut w, &mut s, "assemble");
+}
+
+/// Not a test of speed (no timed assertion): prints ns per steady-state step. Run with
+/// `cargo test --release --test supervisor step_cost -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn step_cost() {
+    let mut w = World::new(Vec3::new(-8.0, 1.0, 0.0));
+    let mut s = sup(shipped(), StartIn::Dp);
+    w.run(&mut s, 1.0);
+    w.step(&mut s, &[cmd_to("assemble", "c")]).unwrap();
+    let n = 200_000;
+    let t0 = std::time::Instant::now();
+    for _ in 0..n {
+        w.step(&mut s, &[]).unwrap();
+    }
+    let dt = t0.elapsed();
+    eprintln!(
+        "{:.1} ns per step (assemble, incl. test world)",
+        dt.as_nanos() as f64 / n as f64
+    );
+}
