@@ -551,7 +551,14 @@ fn dp_to_assemble(blend: Option<f64>) -> Vec<Setpoint> {
 fn blending_cuts_peak_reference_acceleration() {
     let dt = 0.1;
     let (hard_fd, hard_an) = peaks(&dp_jump(Some(0.0)), dt);
-    let (soft_fd, soft_an) = peaks(&dp_jump(Some(4.0)), dt);
+    let soft = dp_jump(Some(4.0));
+    let (soft_fd, soft_an) = peaks(&soft, dt);
+    // No overshoot of the new set point (1, 0.5): monotone in x, never past it.
+    for w in soft.windows(2) {
+        assert!(w[1].reference.eta.x >= w[0].reference.eta.x - 1e-12);
+        assert!(w[1].reference.eta.x <= 1.0 + 1e-12 && w[1].reference.eta.y <= 0.5 + 1e-12);
+    }
+    assert!((soft.last().unwrap().reference.eta - Vec3::new(1.0, 0.5, 0.0)).norm() < 1e-12);
     eprintln!(
         "dp jump: hard fd {hard_fd:.4} (analytic {hard_an:.4}), blended fd {soft_fd:.4} (analytic {soft_an:.4}) m/s²"
     );
