@@ -235,7 +235,7 @@ impl ManoeuvreLibrary {
             .ok()
     }
 
-    /// The spec at `index` (panics never: indices come from this library; out of range gives
+    /// The spec at `index` (never panics: indices come from this library; an out-of-range index gives
     /// the `dp` spec).
     pub fn get(&self, index: usize) -> &CompiledSpec {
         self.specs.get(index).unwrap_or(&self.specs[self.dp])
