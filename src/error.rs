@@ -17,6 +17,12 @@ pub enum Error {
     /// Wave or observer failure.
     #[error(transparent)]
     Estimation(#[from] crate::estimation::EstimationError),
+    /// Manoeuvre specs or conditions.
+    #[error(transparent)]
+    Manoeuvre(#[from] crate::manoeuvre::ManoeuvreError),
+    /// Supervisor failure (a caller or spec bug, not a refusal).
+    #[error(transparent)]
+    Supervisor(#[from] crate::supervisor::SupervisorError),
     /// Writing output failed.
     #[error("i/o: {0}")]
     Io(#[from] std::io::Error),
