@@ -238,3 +238,35 @@ fn non_finite_measurement_is_an_error_not_a_panic() {
     let e = c.compute(&input, 0.01).unwrap_err().to_string();
     assert!(e.contains("eta") && e.contains("NaN"), "{e}");
 }
+
+#[test]
+fn zero_l_r_ignores_the_coupling_bit_for_bit() {
+    // eqs (17)–(19) with L_r = 0 are the decoupled law (5): identical τ to the last bit,
+    // whatever the neighbours report.
+    let p = VesselParams::module_6ft();
+    let mut g = DscGains::module_default();
+    g.l_r = [0.0; 3];
+    let mut a = RobustDsc::new(g, nominal_model(&p), false).unwrap();
+    let mut b = RobustDsc::new(g, nominal_model(&p), false).unwrap();
+    let r = Reference::hold(Vec3::new(8.0, 5.55, 0.1));
+    for k in 0..500 {
+        let eta = Vec3::new(7.9 + 0.001 * k as f64, 5.5, 0.05);
+        let nu = Vec3::new(0.01, -0.02, 0.003);
+        let coupled = ControlInput {
+            eta,
+            nu,
+            reference: &r,
+            coupling: Vec3::new(0.3, -0.7, 0.2),
+            feedforward: Vec3::zeros(),
+        };
+        let single = ControlInput {
+            coupling: Vec3::zeros(),
+            ..coupled
+        };
+        let (ta, tb) = (
+            a.compute(&coupled, H).unwrap(),
+            b.compute(&single, H).unwrap(),
+        );
+        assert_eq!(ta.map(f64::to_bits), tb.map(f64::to_bits));
+    }
+}

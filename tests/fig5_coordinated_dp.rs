@@ -38,14 +38,20 @@ fn after_the_switch_errors_converge_exponentially_into_2_cm_and_1_degree() {
             m.id
         );
     }
-    // fleet error norm √(Σ_i |e_i|²) after the switch stays under an exponential envelope
-    // 1.2 e(t0) exp(−(t − t0)/4 s) + 2 cm (noise, drift and the coupling transient).
+    // Fleet distance to the formation slots √(Σ_i |η_i − slot_i|²). The reference blends from
+    // the held start pose to the slot over the spec's 5 s; from the end of the blend the
+    // distance stays under an exponential envelope 1.2 e(t1) exp(−(t − t1)/4 s) + 2 cm.
+    let slots =
+        flotilla::formation::Formation::build(&load("fig5_coordinated_dp.ron").scenario.fleet)
+            .unwrap()
+            .slots;
     let n = out.summary.modules.len() as u32;
     let norm_at = |t: f64| {
         (0..n)
             .map(|i| {
                 let r = out.log.module_rows(i).find(|r| r.t >= t - 1e-9).unwrap();
-                r.err.x * r.err.x + r.err.y * r.err.y
+                let s = slots[i as usize];
+                (r.eta.x - s.x).powi(2) + (r.eta.y - s.y).powi(2)
             })
             .sum::<f64>()
             .sqrt()
@@ -55,15 +61,21 @@ fn after_the_switch_errors_converge_exponentially_into_2_cm_and_1_degree() {
         e0 > 0.1,
         "the switch must start from a visible offset, got {e0}"
     );
-    for k in 1..=80 {
+    let t1 = t_switch + 5.0;
+    let e1 = norm_at(t1);
+    assert!(e1 < e0, "no progress during the blend: {e1} vs {e0}");
+    for k in 1..=70 {
         let dt = k as f64 * 0.5;
-        let e = norm_at(t_switch + dt);
-        let bound = 1.2 * e0 * (-dt / 4.0).exp() + 0.02;
-        assert!(e <= bound, "at +{dt} s: {e} above the envelope {bound}");
+        let e = norm_at(t1 + dt);
+        let bound = 1.2 * e1 * (-dt / 4.0).exp() + 0.02;
+        assert!(
+            e <= bound,
+            "at +{dt} s after the blend: {e} above the envelope {bound}"
+        );
     }
     assert!(
-        norm_at(t_switch + 20.0) < 0.01,
-        "not within 1 cm 20 s after the switch"
+        norm_at(t1 + 20.0) < 0.01,
+        "not within 1 cm 20 s after the blend"
     );
 }
 
@@ -89,6 +101,7 @@ fn zero_coupling_reproduces_the_decoupled_law_bit_for_bit() {
     // L_r = 0 with coordination on must equal individual DP to the same set points.
     let mut coord = load("fig5_coordinated_dp.ron");
     set_l_r(&mut coord, 0.0);
+    coord.scenario.blend_s = Some(3.0); // same blend for both switches
     // the individual run: at the switch time, each module gets DP at its slot instead
     let slots = flotilla::formation::Formation::build(&coord.scenario.fleet)
         .unwrap()

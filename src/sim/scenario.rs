@@ -86,6 +86,46 @@ pub enum EstimatorSpec {
     },
 }
 
+/// Which manoeuvre specs the supervisors use.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
+pub enum ManoeuvreSource {
+    /// The shipped `automata/manoeuvres/*.ron`, embedded in the binary.
+    #[default]
+    Builtin,
+    /// Every `*.ron` of a folder (relative to the scenario file).
+    Dir(String),
+}
+
+/// Which protocol automata the protocol engine runs.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum AutomataSource {
+    /// The shipped docking automata (`automata/docking/{stationary,moving}.ron`), embedded.
+    BuiltinDocking,
+    /// Automaton files (relative to the scenario file).
+    Files(Vec<String>),
+}
+
+/// Protocol automata bound to modules, and the network they talk over.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ProtocolSetup {
+    /// The automata.
+    pub automata: AutomataSource,
+    /// One instance per module that runs a protocol.
+    pub instances: Vec<crate::protocol::semantics::InstanceSpec>,
+    /// Links (latency, jitter, loss, duplication, partitions); protocol messages and neighbour
+    /// state both cross it.
+    #[serde(default)]
+    pub network: crate::network::NetworkSpec,
+    /// Period of the neighbour-state broadcast over the network (s).
+    #[serde(default = "default_state_period")]
+    pub state_period_s: f64,
+}
+
+fn default_state_period() -> f64 {
+    0.1
+}
+
 /// What every module does at t = 0, before any command.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
 pub enum Startup {
@@ -181,9 +221,16 @@ pub struct Scenario {
     /// What the modules do at t = 0.
     #[serde(default)]
     pub startup: Startup,
-    /// Manoeuvre blend time on every switch (s); 0 = hard switch.
-    #[serde(default = "default_blend")]
-    pub blend_s: f64,
+    /// Manoeuvre blend time on every switch (s), overriding the specs' `blend_s`; 0 = every
+    /// switch hard; absent = each spec's own.
+    #[serde(default)]
+    pub blend_s: Option<f64>,
+    /// Manoeuvre specs.
+    #[serde(default)]
+    pub manoeuvres: ManoeuvreSource,
+    /// Protocol automata and the network (none: perfect neighbour exchange every step).
+    #[serde(default)]
+    pub protocol: Option<ProtocolSetup>,
     /// Timed events.
     #[serde(default)]
     pub events: Vec<TimedEvent>,
@@ -193,10 +240,6 @@ pub struct Scenario {
     /// Logging.
     #[serde(default)]
     pub log: LogSpec,
-}
-
-fn default_blend() -> f64 {
-    5.0
 }
 
 /// A scenario that loaded but is inconsistent, or whose referenced files fail.
@@ -275,8 +318,18 @@ impl LoadedScenario {
         if !(s.duration_s.is_finite() && s.duration_s > 0.0) {
             return Err(self.invalid(format!("duration_s = {} must be > 0", s.duration_s)));
         }
-        if !(s.blend_s.is_finite() && s.blend_s >= 0.0) {
-            return Err(self.invalid(format!("blend_s = {} must be ≥ 0", s.blend_s)));
+        if let Some(b) = s.blend_s
+            && !(b.is_finite() && b >= 0.0)
+        {
+            return Err(self.invalid(format!("blend_s = {b} must be ≥ 0")));
+        }
+        if let Some(p) = &s.protocol
+            && !(p.state_period_s.is_finite() && p.state_period_s > 0.0)
+        {
+            return Err(self.invalid(format!(
+                "protocol.state_period_s = {} must be > 0",
+                p.state_period_s
+            )));
         }
         for (i, l) in s.controller.force_limit.iter().enumerate() {
             if !(l.is_finite() && *l > 0.0) {

@@ -31,6 +31,12 @@ pub struct ModuleSummary {
     pub thruster_travel_rad: f64,
     /// Σ|ΔF| over every thruster and step (N); 0 without thrusters.
     pub thrust_travel_n: f64,
+    /// Number of manoeuvre switches.
+    pub manoeuvre_switches: usize,
+    /// Manoeuvre active at the end.
+    pub final_manoeuvre: String,
+    /// Protocol automaton state at the end, if the module runs one.
+    pub protocol_state: Option<String>,
 }
 
 /// Whole-run figures.
@@ -54,6 +60,11 @@ pub struct Summary {
     pub edges: Vec<EdgeSummary>,
     /// Largest edge peak relative position error (m).
     pub peak_relative_pos_error_m: f64,
+    /// Smallest centre-to-centre distance between any two modules over the run (m); only
+    /// computed for protocol scenarios (small fleets).
+    pub min_separation_m: Option<f64>,
+    /// Network counters (protocol scenarios).
+    pub network: Option<crate::network::NetworkStats>,
 }
 
 /// Relative-pose figures of one formation edge, from `metrics.relative_from_s` on.
@@ -141,6 +152,9 @@ impl ErrorStats {
             peak_thrust_n: 0.0,
             thruster_travel_rad: 0.0,
             thrust_travel_n: 0.0,
+            manoeuvre_switches: 0,
+            final_manoeuvre: String::new(),
+            protocol_state: None,
         }
     }
 }
