@@ -129,6 +129,7 @@ fn run(path: Option<&Path>, out: Option<PathBuf>, json: bool) -> AnyResult<ExitC
 }
 
 fn write_outputs(o: &RunOutput, out: &Path, name: &str) -> AnyResult<()> {
+    std::fs::write(out.join("trace.ron"), o.trace_ron()?)?;
     let csv = std::fs::File::create(out.join("log.csv"))?;
     o.log.write_csv(std::io::BufWriter::new(csv))?;
     std::fs::write(

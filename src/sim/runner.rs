@@ -171,8 +171,9 @@ pub struct ModuleSim {
     pub tau: Vec3,
     /// Estimated state (what the controller and the neighbours see).
     pub estimate: HullState,
-    /// inbox[k]: last state received from neighbour k (formation.neighbours order).
-    pub inbox: Vec<Option<PeerState>>,
+    /// inbox[k]: last state received from neighbour k (formation.neighbours order), and
+    /// whether that neighbour reported itself in a coordinated mode.
+    pub inbox: Vec<Option<(PeerState, bool)>>,
     /// Thrusters and their allocator (None: per-axis saturation).
     pub actuation: Option<Actuation>,
     /// Slot offset from the formation centroid, in the formation frame.
@@ -193,8 +194,8 @@ pub struct ModuleSim {
 pub enum Payload {
     /// A protocol automaton message.
     Protocol(WireMessage),
-    /// A neighbour-state broadcast.
-    State(PeerState),
+    /// A neighbour-state broadcast, with the sender's "in a coordinated mode" flag.
+    State(PeerState, bool),
 }
 
 /// The protocol engine and its network.
@@ -216,6 +217,34 @@ pub struct ModuleSwitch {
     pub module: String,
     /// The switch.
     pub switch: SwitchRecord,
+}
+
+/// The discrete trace of a run: manoeuvre switches and the protocol trace (serialisable,
+/// deterministic: byte-identical RON run to run).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct RunTrace<'a> {
+    /// Scenario name.
+    pub scenario: &'a str,
+    /// Every manoeuvre switch, in time order.
+    pub switches: &'a [ModuleSwitch],
+    /// Protocol transitions, messages sent, received, ignored, dropped.
+    pub protocol: &'a [TraceEntry],
+}
+
+impl RunOutput {
+    /// The discrete trace.
+    pub fn trace(&self) -> RunTrace<'_> {
+        RunTrace {
+            scenario: &self.summary.scenario,
+            switches: &self.switches,
+            protocol: &self.protocol_trace,
+        }
+    }
+
+    /// The discrete trace as pretty RON.
+    pub fn trace_ron(&self) -> Result<String, ron::Error> {
+        crate::ronfile::to_string(&self.trace())
+    }
 }
 
 /// The output of a run.
@@ -536,11 +565,15 @@ impl Simulation {
             for k in 0..self.formation.neighbours[i].len() {
                 let j = self.formation.neighbours[i][k].0;
                 let e = self.modules[j].estimate;
-                self.modules[i].inbox[k] = Some(PeerState {
-                    eta: e.eta,
-                    nu: e.nu,
-                    stamp_s: self.t,
-                });
+                let c = self.modules[j].coordinated;
+                self.modules[i].inbox[k] = Some((
+                    PeerState {
+                        eta: e.eta,
+                        nu: e.nu,
+                        stamp_s: self.t,
+                    },
+                    c,
+                ));
             }
         }
     }
@@ -555,15 +588,15 @@ impl Simulation {
         p.proto_in.clear();
         for d in &p.delivered {
             match d.payload {
-                Payload::State(st) => {
+                Payload::State(st, c) => {
                     if let Some(k) = self.formation.neighbours[d.to]
                         .iter()
                         .position(|(j, _)| *j == d.from)
                     {
                         let slot = &mut self.modules[d.to].inbox[k];
                         // keep the newest (jitter may reorder when links are not FIFO)
-                        if slot.is_none_or(|old| old.stamp_s <= st.stamp_s) {
-                            *slot = Some(st);
+                        if slot.is_none_or(|(old, _)| old.stamp_s <= st.stamp_s) {
+                            *slot = Some((st, c));
                         }
                     }
                 }
@@ -657,7 +690,7 @@ impl Simulation {
             for (k, ((j, _), st)) in neighbours.iter().zip(m.inbox.iter()).enumerate() {
                 views[k] = PeerView {
                     name: &self.formation.names[*j],
-                    state: *st,
+                    state: st.map(|(p, _)| p),
                 };
             }
             let heading = heading0 + m.rotation;
@@ -698,13 +731,15 @@ impl Simulation {
             // coordinated coupling from the inbox (eqs 17–19), δ_ij rotated with the formation
             let heading = heading0 + m.rotation;
             let coupling = if m.coordinated {
+                // only neighbours that are themselves in a coordinated mode are in the formation
                 coupling_sum(
                     &m.estimate.eta,
                     neighbours
                         .iter()
                         .zip(m.inbox.iter())
                         .filter_map(|((_, d), p)| {
-                            p.map(|p| (p.eta, Formation::delta_earth(d, heading)))
+                            p.filter(|(_, c)| *c)
+                                .map(|(p, _)| (p.eta, Formation::delta_earth(d, heading)))
                         }),
                 )
             } else {
@@ -824,8 +859,9 @@ impl Simulation {
                             nu: e.nu,
                             stamp_s: self.t,
                         };
+                        let c = self.modules[i].coordinated;
                         for &(j, _) in &self.formation.neighbours[i] {
-                            p.net.send(self.t, i, j, Payload::State(st))?;
+                            p.net.send(self.t, i, j, Payload::State(st, c))?;
                         }
                     }
                 }
@@ -922,6 +958,7 @@ impl Simulation {
                 .min_separation
                 .is_finite()
                 .then_some(self.min_separation),
+            final_spacing_error_m: self.edge_stats.iter().map(|s| s[2]).fold(0.0, f64::max),
             network: self.protocol.as_ref().map(|p| p.net.stats()),
         };
         let protocol_trace = self

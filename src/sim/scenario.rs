@@ -259,9 +259,9 @@ pub enum ScenarioError {
 }
 
 /// The default scenario, embedded so `flotilla run` works from any directory.
-pub const DEFAULT_SCENARIO: &str = include_str!("../../examples/scenarios/fig4_single_dp.ron");
+pub const DEFAULT_SCENARIO: &str = include_str!("../../examples/scenarios/fig9_docking.ron");
 /// Name under which the embedded default is reported.
-pub const DEFAULT_SCENARIO_PATH: &str = "examples/scenarios/fig4_single_dp.ron";
+pub const DEFAULT_SCENARIO_PATH: &str = "examples/scenarios/fig9_docking.ron";
 
 /// A loaded scenario with the directory its relative paths resolve against.
 #[derive(Clone, Debug)]

@@ -63,6 +63,8 @@ pub struct Summary {
     /// Smallest centre-to-centre distance between any two modules over the run (m); only
     /// computed for protocol scenarios (small fleets).
     pub min_separation_m: Option<f64>,
+    /// Largest relative position error over the formation edges at the end of the run (m).
+    pub final_spacing_error_m: f64,
     /// Network counters (protocol scenarios).
     pub network: Option<crate::network::NetworkStats>,
 }

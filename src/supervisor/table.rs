@@ -56,6 +56,8 @@ pub const TRANSITIONS: &[(ManoeuvreKind, ManoeuvreKind, CauseKind)] = &[
     (CoordinatedDp, Separate, Cmd),
     (Assemble, Off, Cmd),
     (Assemble, Dp, Cmd),
+    // abort an approach by backing off (the docking automaton's Abort path)
+    (Assemble, Separate, Cmd),
     (Separate, Off, Cmd),
     (Separate, Dp, Cmd),
     (RotateIntoWind, Off, Cmd),

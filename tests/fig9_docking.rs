@@ -1,0 +1,196 @@
+//! The paper's Figs 8–9: two-step docking of three modules through the Figs 6–7 handshake,
+//! closed loop (plant, DSC, supervisor, protocol engine, network).
+
+use flotilla::network::LinkSpec;
+use flotilla::protocol::engine::{TraceEvent, TriggerRecord};
+use flotilla::sim::{LoadedScenario, RunOutput, Simulation};
+use std::path::Path;
+
+/// Hull length 1.83 m: centre-to-centre distance below which hulls would touch, plus 5 cm.
+const SAFETY_M: f64 = 1.83 + 0.05;
+const SPACING_M: f64 = 2.1;
+
+fn fig9() -> LoadedScenario {
+    LoadedScenario::load(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/scenarios/fig9_docking.ron"),
+    )
+    .unwrap()
+}
+
+fn run(l: LoadedScenario) -> RunOutput {
+    Simulation::new(l).unwrap().run(|_| {}).unwrap()
+}
+
+/// (t, module, from, to, trigger) of every protocol transition.
+fn transitions(o: &RunOutput) -> Vec<(f64, String, String, String, String)> {
+    o.protocol_trace
+        .iter()
+        .filter_map(|e| match &e.event {
+            TraceEvent::Transition {
+                from, to, trigger, ..
+            } => {
+                let trig = match trigger {
+                    TriggerRecord::Receive { message, .. } => format!("recv {message}"),
+                    other => format!("{other:?}"),
+                };
+                Some((e.t_s, e.module.clone(), from.clone(), to.clone(), trig))
+            }
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn nominal_docking_follows_the_paper_and_is_safe() {
+    let out = run(fig9());
+    let tr = transitions(&out);
+    // each mover: Indep → Wait → Approach → Join → Coord, in that order, and the station
+    // Blocked for it before it approached; the station ends in Coord
+    for mover in ["m1", "m3"] {
+        let seq: Vec<&str> = tr
+            .iter()
+            .filter(|t| t.1 == mover && t.2 != t.3)
+            .map(|t| t.3.as_str())
+            .collect();
+        let pos = |s: &str| {
+            seq.iter()
+                .rposition(|x| *x == s)
+                .unwrap_or_else(|| panic!("{mover} never reached {s}: {seq:?}"))
+        };
+        assert!(
+            pos("Wait") < pos("Approach")
+                && pos("Approach") < pos("Join")
+                && pos("Join") < pos("Coord"),
+            "{mover}: {seq:?}"
+        );
+        let approach_t = tr
+            .iter()
+            .rfind(|t| t.1 == mover && t.3 == "Approach")
+            .unwrap()
+            .0;
+        let blocked_t = tr
+            .iter()
+            .filter(|t| t.1 == "m2" && t.3 == "Blocked" && t.0 <= approach_t)
+            .map(|t| t.0)
+            .next_back();
+        assert!(
+            blocked_t.is_some(),
+            "{mover} approached before the station blocked"
+        );
+    }
+    let s = &out.summary;
+    for m in &s.modules {
+        assert_eq!(m.protocol_state.as_deref(), Some("Coord"), "{}", m.id);
+        assert_eq!(m.final_manoeuvre, "coordinated_dp", "{}", m.id);
+    }
+    let min_sep = s.min_separation_m.unwrap();
+    assert!(min_sep >= SAFETY_M, "hulls came within {min_sep} m");
+    assert!(
+        s.final_spacing_error_m <= 0.02,
+        "final spacing error {}",
+        s.final_spacing_error_m
+    );
+    // no overshoot of the final spacing, and the closing speed at the end ≤ 2 cm/s
+    for (mover, side) in [(0u32, -1.0), (2u32, 1.0)] {
+        let rows: Vec<_> = out.log.module_rows(mover).collect();
+        let centre: Vec<_> = out.log.module_rows(1).collect();
+        let mut min_gap = f64::INFINITY;
+        for (r, c) in rows.iter().zip(&centre) {
+            let gap = side * (r.eta.x - c.eta.x);
+            min_gap = min_gap.min(gap);
+        }
+        assert!(
+            min_gap >= SPACING_M - 0.02,
+            "module {mover}: spacing overshot to {min_gap} m"
+        );
+        // closing speed over the last 2 cm of the approach
+        let near: Vec<_> = rows
+            .iter()
+            .zip(&centre)
+            .filter(|(r, c)| (side * (r.eta.x - c.eta.x) - SPACING_M).abs() < 0.02)
+            .collect();
+        assert!(!near.is_empty());
+        for (r, c) in near {
+            let closing = (r.nu.x - c.nu.x).abs();
+            assert!(
+                closing <= 0.02,
+                "module {mover} closing at {closing} m/s near the berth (t = {})",
+                r.t
+            );
+        }
+    }
+    println!(
+        "fig9: min separation {min_sep:.3} m, final spacing error {:.4} m",
+        s.final_spacing_error_m
+    );
+}
+
+#[test]
+fn docking_trace_snapshot() {
+    let out = run(fig9());
+    let lines: Vec<String> = transitions(&out)
+        .iter()
+        .map(|(t, m, f, to, trig)| format!("{t:8.2} {m}: {f} -> {to} on {trig}"))
+        .collect();
+    insta::assert_snapshot!("fig9_protocol_transitions", lines.join("\n"));
+    let switches: Vec<String> = out
+        .switches
+        .iter()
+        .map(|s| {
+            format!(
+                "{:8.2} {}: {} -> {} ({:?})",
+                s.switch.t_s, s.module, s.switch.from, s.switch.to, s.switch.cause
+            )
+        })
+        .collect();
+    insta::assert_snapshot!("fig9_manoeuvre_switches", switches.join("\n"));
+}
+
+#[test]
+fn the_run_trace_is_byte_identical_run_to_run() {
+    let a = run(fig9()).trace_ron().unwrap();
+    let b = run(fig9()).trace_ron().unwrap();
+    assert_eq!(a, b);
+}
+
+#[test]
+fn with_30_percent_loss_docking_completes_or_aborts_safely() {
+    for seed in [1u64, 2, 3] {
+        let mut l = fig9();
+        l.scenario.seed = seed;
+        let p = l.scenario.protocol.as_mut().unwrap();
+        p.network.default = LinkSpec {
+            latency_s: 0.1,
+            jitter_s: 0.02,
+            loss: 0.3,
+            ..Default::default()
+        };
+        let out = run(l);
+        let s = &out.summary;
+        let min_sep = s.min_separation_m.unwrap();
+        assert!(
+            min_sep >= SAFETY_M,
+            "seed {seed}: hulls came within {min_sep} m"
+        );
+        let net = s.network.unwrap();
+        assert!(net.dropped > 0, "seed {seed}: no loss happened");
+        // never stuck: every automaton ends in a home state of its automaton
+        for m in &s.modules {
+            let st = m.protocol_state.as_deref().unwrap();
+            assert!(
+                ["Indep", "AvailableToJoin", "Coord"].contains(&st),
+                "seed {seed}: {} stuck in {st}",
+                m.id
+            );
+        }
+        let coord = s
+            .modules
+            .iter()
+            .filter(|m| m.protocol_state.as_deref() == Some("Coord"))
+            .count();
+        println!(
+            "seed {seed}: {} dropped of {} sent, {coord} of 3 in Coord, min separation {min_sep:.3} m",
+            net.dropped, net.sent
+        );
+    }
+}
