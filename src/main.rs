@@ -121,7 +121,7 @@ fn run(path: Option<&Path>, out: Option<PathBuf>, json: bool) -> AnyResult<ExitC
     bar.finish_and_clear();
     write_outputs(&output, &out, &name)?;
     if json {
-        println!("{}", serde_json::to_string(&output.summary)?);
+        emit(&format!("{}\n", serde_json::to_string(&output.summary)?));
     } else {
         print_summary(&output, &out);
     }
@@ -154,34 +154,80 @@ fn write_outputs(o: &RunOutput, out: &Path, name: &str) -> AnyResult<()> {
     Ok(())
 }
 
+/// Print without panicking on a closed pipe (`flotilla run | head`).
+fn emit(text: &str) {
+    use std::io::Write;
+    let _ = std::io::stdout().lock().write_all(text.as_bytes());
+}
+
 fn print_summary(o: &RunOutput, out: &Path) {
+    use std::fmt::Write;
     let s = &o.summary;
-    println!(
+    let mut t = String::new();
+    let _ = writeln!(
+        t,
         "scenario {}: {:.1} s simulated in {} steps, {:.3} s wall ({:.0}× real time), {} module(s)",
         s.scenario, s.duration_s, s.steps, s.wall_s, s.real_time_factor, s.module_count
     );
-    println!(
-        "{:<8} {:>9} {:>10} {:>10} {:>10} {:>10} {:>8}",
-        "module", "settle_s", "rms_pos_m", "max_pos_m", "rms_yaw°", "max_yaw°", "peak_N"
+    let _ = writeln!(
+        t,
+        "{:<8} {:>9} {:>10} {:>10} {:>9} {:>9} {:>8} {:>16} {:>16}",
+        "module",
+        "settle_s",
+        "rms_pos_m",
+        "max_pos_m",
+        "rms_yaw°",
+        "max_yaw°",
+        "peak_N",
+        "manoeuvre",
+        "protocol"
     );
     for m in s.modules.iter().take(20) {
         let settle = m
             .settle_time_s
             .map(|t| format!("{t:.2}"))
             .unwrap_or_else(|| "never".into());
-        println!(
-            "{:<8} {:>9} {:>10.4} {:>10.4} {:>10.3} {:>10.3} {:>8.2}",
+        let _ = writeln!(
+            t,
+            "{:<8} {:>9} {:>10.4} {:>10.4} {:>9.3} {:>9.3} {:>8.2} {:>16} {:>16}",
             m.id,
             settle,
             m.rms_pos_error_m,
             m.max_pos_error_m,
             m.rms_yaw_error_deg,
             m.max_yaw_error_deg,
-            m.peak_force_n
+            m.peak_force_n,
+            m.final_manoeuvre,
+            m.protocol_state.as_deref().unwrap_or("-")
         );
     }
     if s.modules.len() > 20 {
-        println!("… {} more modules in summary.json", s.modules.len() - 20);
+        let _ = writeln!(t, "… {} more modules in summary.json", s.modules.len() - 20);
     }
-    println!("wrote {}/{{log.csv, summary.json, *.svg}}", out.display());
+    if !s.edges.is_empty() {
+        let _ = writeln!(
+            t,
+            "formation: peak relative error {:.4} m, final spacing error {:.4} m",
+            s.peak_relative_pos_error_m, s.final_spacing_error_m
+        );
+    }
+    if let Some(d) = s.min_separation_m {
+        let _ = writeln!(
+            t,
+            "closest approach between modules (centre to centre): {d:.3} m"
+        );
+    }
+    if let Some(n) = &s.network {
+        let _ = writeln!(
+            t,
+            "network: {} sent, {} dropped, {} duplicated, {} delivered",
+            n.sent, n.dropped, n.duplicated, n.delivered
+        );
+    }
+    let _ = writeln!(
+        t,
+        "wrote {}/{{log.csv, trace.ron, summary.json, *.svg}}",
+        out.display()
+    );
+    emit(&t);
 }
