@@ -20,6 +20,7 @@ pub use thruster::{
 
 use crate::math::{Vec3, all_finite};
 use serde::{Deserialize, Serialize};
+use std::f64::consts::{FRAC_PI_2, PI};
 
 /// Errors of the thruster and allocation layer.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -114,6 +115,16 @@ pub enum AllocatorConfig {
         /// Per-thruster weights w_i in Σ w_i F_i² (dimensionless, > 0); empty = all 1.
         #[serde(default)]
         weights: Vec<f64>,
+        /// Thrust bias (N, ≥ 0, default 0 = none): a null-space pattern (thrusters pushing
+        /// outwards against each other, zero net τ) added to every unsaturated allocation,
+        /// so small sign-changing demands change thrust magnitudes, not angles.
+        #[serde(default)]
+        bias_n: f64,
+        /// Time constant of a first-order low-pass on the demanded τ before allocation (s,
+        /// ≥ 0, default 0 = none). It keeps step-to-step measurement noise in τ_cmd out of the
+        /// thruster angles (which cannot follow it: slew-rate limit) at the price of that lag.
+        #[serde(default)]
+        demand_filter_s: f64,
     },
     /// Constrained QP solved with clarabel.
     Qp {
@@ -129,6 +140,11 @@ pub enum AllocatorConfig {
         /// Weight on ‖f − f_prev‖² relative to Σ F² (default 1.0).
         #[serde(default = "default_delta_weight")]
         delta_weight: f64,
+        /// Time constant of a first-order low-pass on the demanded τ before allocation (s,
+        /// ≥ 0, default 0 = none). It keeps step-to-step measurement noise in τ_cmd out of the
+        /// thruster angles (which cannot follow it: slew-rate limit) at the price of that lag.
+        #[serde(default)]
+        demand_filter_s: f64,
     },
 }
 
@@ -136,6 +152,8 @@ impl Default for AllocatorConfig {
     fn default() -> Self {
         Self::PseudoInverse {
             weights: Vec::new(),
+            bias_n: 0.0,
+            demand_filter_s: 0.0,
         }
     }
 }
@@ -173,6 +191,9 @@ pub struct Allocator {
     failed: [bool; MAX_THRUSTERS],
     engine: Engine,
     out: Allocation,
+    /// Demand low-pass time constant (s; 0 = off) and its state (None until the first step).
+    filter_s: f64,
+    tau_f: Option<Vec3>,
 }
 
 impl std::fmt::Debug for Allocator {
@@ -195,19 +216,72 @@ impl std::fmt::Debug for Allocator {
 /// numerically meaningless direction (N).
 pub const ANGLE_HOLD_THRUST_N: f64 = 1e-6;
 
+/// Turn a Cartesian thrust (f_x, f_y) (N), of norm `thrust`, into a command for a thruster
+/// now at `current`:
+///
+/// - angle: α = atan2(f_y, f_x); if the thruster is `reversible` and α is more than 90° from the
+///   present angle, α + π with negative thrust instead (the same force, at most a 90° turn);
+/// - thrust: the projection of f on the *present* direction, F = f·(cos α_now, sin α_now),
+///   clamped at ≥ 0 for a non-reversible thruster, so while the thruster slews it only pushes
+///   with the useful component and never the wrong way. Once it points along α this is ±‖f‖.
+#[inline]
+fn steer(
+    fx: f64,
+    fy: f64,
+    thrust: f64,
+    current: &ThrusterState,
+    reversible: bool,
+) -> ThrusterCommand {
+    let mut angle = fy.atan2(fx);
+    if reversible && crate::math::wrap_angle(angle - current.angle_rad).abs() > FRAC_PI_2 {
+        angle = crate::math::wrap_angle(angle + PI);
+    }
+    let (s, c) = current.angle_rad.sin_cos();
+    let along = fx * c + fy * s;
+    let thrust_n = if reversible {
+        along.clamp(-thrust, thrust)
+    } else {
+        along.clamp(0.0, thrust)
+    };
+    ThrusterCommand {
+        thrust_n,
+        angle_rad: angle,
+    }
+}
+
 impl Allocator {
     /// Build the allocator `config` names for `specs` (1..=[`MAX_THRUSTERS`] thrusters).
     pub fn new(config: &AllocatorConfig, specs: &[ThrusterSpec]) -> Result<Self, AllocError> {
         let spec_arr = thruster::spec_array(specs)?;
+        let filter_s = match config {
+            AllocatorConfig::PseudoInverse {
+                demand_filter_s, ..
+            }
+            | AllocatorConfig::Qp {
+                demand_filter_s, ..
+            } => *demand_filter_s,
+        };
+        if !(filter_s.is_finite() && filter_s >= 0.0) {
+            return Err(AllocError::InvalidConfig {
+                field: "demand_filter_s",
+                value: filter_s,
+                reason: "must be finite and >= 0",
+            });
+        }
         let engine = match config {
-            AllocatorConfig::PseudoInverse { weights } => {
-                Engine::Pi(PseudoInverseAllocator::new(specs, weights)?)
+            AllocatorConfig::PseudoInverse {
+                weights, bias_n, ..
+            } => {
+                let mut a = PseudoInverseAllocator::new(specs, weights)?;
+                a.set_bias(*bias_n)?;
+                Engine::Pi(a)
             }
             AllocatorConfig::Qp {
                 polygon_sides,
                 polygon,
                 slack_weight,
                 delta_weight,
+                ..
             } => Engine::Qp(Box::new(QpAllocator::new(
                 specs,
                 QpParams {
@@ -229,6 +303,8 @@ impl Allocator {
                 achieved_tau: Vec3::zeros(),
                 saturated: false,
             },
+            filter_s,
+            tau_f: None,
         })
     }
 
@@ -291,6 +367,16 @@ impl Allocator {
                 });
             }
         }
+        let tau = if self.filter_s > 0.0 {
+            // exact discretisation of τ̇_f = (τ − τ_f)/T
+            let prev = self.tau_f.unwrap_or(tau);
+            let k = 1.0 - (-dt / self.filter_s).exp();
+            let tf = prev + (tau - prev) * k;
+            self.tau_f = Some(tf);
+            tf
+        } else {
+            tau
+        };
         let (f, saturated) = match &mut self.engine {
             Engine::Pi(a) => {
                 let o = a.solve(&tau);
@@ -312,10 +398,7 @@ impl Allocator {
                 let (fx, fy) = (f[i].x, f[i].y);
                 let s = &self.specs[i];
                 achieved += Vec3::new(fx, fy, s.x_m * fy - s.y_m * fx);
-                ThrusterCommand {
-                    thrust_n: thrust,
-                    angle_rad: fy.atan2(fx),
-                }
+                steer(fx, fy, thrust, &current[i], s.reversible)
             };
             self.out.commands[i] = cmd;
         }

@@ -36,6 +36,9 @@ pub struct PseudoInverseAllocator {
     inv_weights: [f64; MAX_THRUSTERS],
     active: [bool; MAX_THRUSTERS],
     gains: [Matrix2x3<f64>; MAX_THRUSTERS],
+    /// Null-space bias pattern (N), largest thruster at `bias_n`; zeros when `bias_n` = 0.
+    bias: Cart,
+    bias_n: f64,
 }
 
 /// Result of one pseudo-inverse allocation in Cartesian form.
@@ -83,9 +86,36 @@ impl PseudoInverseAllocator {
             inv_weights,
             active,
             gains: [Matrix2x3::zeros(); MAX_THRUSTERS],
+            bias: [Vector2::zeros(); MAX_THRUSTERS],
+            bias_n: 0.0,
         };
         a.rebuild();
         Ok(a)
+    }
+
+    /// Set the thrust bias (N, finite, ≥ 0, below the smallest F_max): a null-space pattern
+    /// added to every unsaturated allocation so that small, sign-changing demands change the
+    /// thrusters' magnitudes instead of swinging their angles. 0 = no bias.
+    pub fn set_bias(&mut self, bias_n: f64) -> Result<(), AllocError> {
+        let fmin = self.specs[..self.count]
+            .iter()
+            .map(|s| s.max_thrust_n)
+            .fold(f64::INFINITY, f64::min);
+        if !(bias_n.is_finite() && bias_n >= 0.0 && bias_n < fmin) {
+            return Err(AllocError::InvalidConfig {
+                field: "bias_n",
+                value: bias_n,
+                reason: "must be finite, >= 0 and below the smallest max_thrust_n",
+            });
+        }
+        self.bias_n = bias_n;
+        self.rebuild();
+        Ok(())
+    }
+
+    /// The null-space bias pattern per thruster (N); T·bias = 0 (vessel-models.md E).
+    pub fn bias_pattern(&self) -> &[Vector2<f64>] {
+        &self.bias[..self.count]
     }
 
     /// Mark thruster `i` failed (removed from the allocation) or back in service; recomputes
@@ -105,6 +135,62 @@ impl PseudoInverseAllocator {
     fn rebuild(&mut self) {
         let active = self.active;
         self.gains = self.subset_gains(&active);
+        self.bias = [Vector2::zeros(); MAX_THRUSTERS];
+        if self.bias_n <= 0.0 {
+            return;
+        }
+        // Start from every working thruster pointing radially outwards (T·f = 0 for a layout
+        // symmetric about the origin), then remove what T still sees (needed when a thruster
+        // has failed): b = f_r − W⁻¹Tᵀ G⁻¹ T f_r, so T b = 0 exactly. Scale the largest to bias_n.
+        let n = self.count;
+        let mut tau_r = Vec3::zeros();
+        for i in 0..n {
+            if active[i] {
+                let r = Vector2::new(self.specs[i].x_m, self.specs[i].y_m);
+                let norm = r.norm();
+                self.bias[i] = if norm > 0.0 {
+                    r / norm
+                } else {
+                    Vector2::zeros()
+                };
+                tau_r += block(&self.specs[i]) * self.bias[i];
+            }
+        }
+        let mut largest: f64 = 0.0;
+        for i in 0..n {
+            if active[i] {
+                self.bias[i] -= self.gains[i] * tau_r;
+                largest = largest.max(self.bias[i].norm());
+            }
+        }
+        let scale = if largest > 1e-9 {
+            self.bias_n / largest
+        } else {
+            0.0
+        };
+        for b in self.bias.iter_mut().take(n) {
+            *b *= scale;
+        }
+    }
+
+    /// Add s·bias with the largest s ∈ [0, 1] that keeps every thruster within F_max.
+    fn add_bias(&self, f: &mut Cart) {
+        let mut s: f64 = 1.0;
+        for i in 0..self.count {
+            let b = self.bias[i];
+            let bb = b.norm_squared();
+            if bb > 0.0 {
+                // |f + s b|² ≤ F_max²: bb s² + 2 (f·b) s + (|f|² − F_max²) ≤ 0
+                let fmax = self.specs[i].max_thrust_n;
+                let fb = f[i].dot(&b);
+                let c = (f[i].norm_squared() - fmax * fmax).min(0.0);
+                let root = (-fb + (fb * fb - bb * c).max(0.0).sqrt()) / bb;
+                s = s.min(root.max(0.0));
+            }
+        }
+        for i in 0..self.count {
+            f[i] += s * self.bias[i];
+        }
     }
 
     /// Gains w_i⁻¹ T_iᵀ G⁻¹ for the thrusters in `set` (zero for the others). When G is singular
@@ -135,6 +221,9 @@ impl PseudoInverseAllocator {
             f[i] = self.gains[i] * tau;
         }
         if (0..n).all(|i| !self.over(i, &f[i])) {
+            if self.bias_n > 0.0 {
+                self.add_bias(&mut f);
+            }
             return PiOutcome {
                 f,
                 saturated: false,

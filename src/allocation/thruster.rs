@@ -26,6 +26,16 @@ pub struct ThrusterSpec {
     pub slew_rate_rad_per_s: f64,
     /// Time constant of the first-order thrust lag Ḟ = (F_cmd − F)/T (s); 0 = no lag.
     pub time_constant_s: f64,
+    /// The propeller can run astern: thrust F ∈ [−F_max, F_max] (symmetric, a simplification:
+    /// real propellers give somewhat less astern). Default `true` (model-scale azimuths are
+    /// driven by reversible electric motors). The allocator then turns a thruster at most 90°
+    /// and reverses the thrust instead of slewing through 180° (docs/allocation.md).
+    #[serde(default = "default_reversible")]
+    pub reversible: bool,
+}
+
+fn default_reversible() -> bool {
+    ThrusterSpec::MODULE_REVERSIBLE
 }
 
 impl ThrusterSpec {
@@ -37,6 +47,8 @@ impl ThrusterSpec {
     pub const MODULE_THRUST_RATE_N_PER_S: f64 = 4.0;
     /// Default thrust lag (s): assumed, see docs/allocation.md.
     pub const MODULE_TIME_CONSTANT_S: f64 = 0.1;
+    /// Default: thrusters can reverse (see [`ThrusterSpec::reversible`]).
+    pub const MODULE_REVERSIBLE: bool = true;
     /// Corner positions of the default layout: ±0.80 m fore/aft, ±0.17 m port/starboard (a
     /// 1.83 m × 0.42 m hull with the azimuths inset 0.115 m and 0.04 m from the edges).
     pub const MODULE_CORNER_X_M: f64 = 0.80;
@@ -54,6 +66,7 @@ impl ThrusterSpec {
             thrust_rate_n_per_s: Self::MODULE_THRUST_RATE_N_PER_S,
             slew_rate_rad_per_s: Self::MODULE_SLEW_RATE_RAD_PER_S,
             time_constant_s: Self::MODULE_TIME_CONSTANT_S,
+            reversible: Self::MODULE_REVERSIBLE,
         })
     }
 
@@ -99,7 +112,8 @@ impl ThrusterSpec {
     }
 }
 
-/// What one thruster is doing: thrust (N, ≥ 0) and azimuth angle (rad, wrapped to (−π, π]).
+/// What one thruster is doing: thrust (N; ≥ 0, or in [−F_max, F_max] when the spec is
+/// `reversible`, negative = astern) and azimuth angle (rad, wrapped to (−π, π]).
 #[derive(Clone, Copy, Debug, PartialEq, Default, Serialize, Deserialize)]
 pub struct ThrusterState {
     /// Thrust F (N).
@@ -118,7 +132,7 @@ pub struct ThrusterWear {
     pub thrust_travel_n: f64,
     /// Σ over steps and thrusters of |Δα| (rad).
     pub angle_travel_rad: f64,
-    /// Largest thrust any thruster produced (N).
+    /// Largest |thrust| any thruster produced (N).
     pub peak_thrust_n: f64,
 }
 
@@ -146,6 +160,7 @@ const ZERO_SPEC: ThrusterSpec = ThrusterSpec {
     thrust_rate_n_per_s: 1.0,
     slew_rate_rad_per_s: 1.0,
     time_constant_s: 0.0,
+    reversible: false,
 };
 
 /// Copy validated specs into a fixed array.
@@ -254,7 +269,8 @@ impl Thrusters {
     /// Advance the actuators by `dt` (s) towards `commands` (one per thruster) and return the
     /// generalised force they really produce at the end of the step, body frame (N, N, N·m).
     ///
-    /// Thrust: commanded F clamped to [0, F_max], first-order lag (exact discretisation
+    /// Thrust: commanded F clamped to [0, F_max] ([−F_max, F_max] if reversible), first-order
+    /// lag (exact discretisation
     /// F += (F_cmd − F)(1 − e^{−dt/T})), then |ΔF| ≤ thrust_rate·dt. Angle: shortest way
     /// round, |Δα| ≤ slew_rate·dt, wrapped to (−π, π]. Failed thrusters stay at F = 0.
     pub fn step(&mut self, commands: &[ThrusterCommand], dt: f64) -> Result<Vec3, AllocError> {
@@ -290,17 +306,22 @@ impl Thrusters {
             }
             let spec = &self.specs[i];
             let st = &mut self.states[i];
-            let target = c.thrust_n.clamp(0.0, spec.max_thrust_n);
+            let f_min = if spec.reversible {
+                -spec.max_thrust_n
+            } else {
+                0.0
+            };
+            let target = c.thrust_n.clamp(f_min, spec.max_thrust_n);
             let lagged = (target - st.thrust_n) * self.lag_factor[i];
             let max_df = spec.thrust_rate_n_per_s * dt;
             let df = lagged.clamp(-max_df, max_df);
             let max_da = spec.slew_rate_rad_per_s * dt;
             let da = wrap_angle(c.angle_rad - st.angle_rad).clamp(-max_da, max_da);
-            st.thrust_n = (st.thrust_n + df).clamp(0.0, spec.max_thrust_n);
+            st.thrust_n = (st.thrust_n + df).clamp(f_min, spec.max_thrust_n);
             st.angle_rad = wrap_angle(st.angle_rad + da);
             self.wear.thrust_travel_n += df.abs();
             self.wear.angle_travel_rad += da.abs();
-            self.wear.peak_thrust_n = self.wear.peak_thrust_n.max(st.thrust_n);
+            self.wear.peak_thrust_n = self.wear.peak_thrust_n.max(st.thrust_n.abs());
             tau += spec.tau(st.thrust_n, st.angle_rad);
         }
         self.tau = tau;
@@ -335,6 +356,7 @@ mod tests {
             thrust_rate_n_per_s: 4.0,
             slew_rate_rad_per_s: 2.0,
             time_constant_s,
+            reversible: false,
         }])
         .unwrap()
     }
