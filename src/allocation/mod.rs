@@ -422,6 +422,7 @@ mod tests {
             polygon,
             slack_weight: 1e8,
             delta_weight,
+            demand_filter_s: 0.0,
         }
     }
 
@@ -443,7 +444,8 @@ mod tests {
                 polygon_sides: 8,
                 polygon: PolygonFit::Inscribed,
                 slack_weight: 1e6,
-                delta_weight: 0.5
+                delta_weight: 0.5,
+                demand_filter_s: 0.0,
             }
         );
         assert!(crate::ronfile::from_str::<AllocatorConfig>("Qp(sides: 8)", p).is_err());
@@ -564,6 +566,7 @@ mod tests {
                 polygon: PolygonFit::Inscribed,
                 slack_weight: 1e6,
                 delta_weight: 1.0,
+                demand_filter_s: 0.0,
             },
             &specs,
         )
@@ -626,6 +629,7 @@ mod tests {
                 polygon: PolygonFit::Inscribed,
                 slack_weight: 1.0,
                 delta_weight: 0.0,
+                demand_filter_s: 0.0,
             },
             &specs,
         )
