@@ -432,6 +432,91 @@ mod tests {
     }; 4];
 
     #[test]
+    fn reversible_steering_turns_at_most_90_degrees_and_projects_thrust() {
+        let now = ThrusterState {
+            thrust_n: 0.3,
+            angle_rad: 0.0,
+        };
+        // Demand 0.5 N straight astern: reverse at angle 0 (α + π wrapped), F = −0.5 N.
+        let c = steer(-0.5, 0.0, 0.5, &now, true);
+        assert!(
+            c.angle_rad.abs() < 1e-12 && (c.thrust_n + 0.5).abs() < 1e-12,
+            "{c:?}"
+        );
+        // Not reversible: slew to π, and push nothing until the thruster points within 90°.
+        let c = steer(-0.5, 0.0, 0.5, &now, false);
+        assert!(
+            (c.angle_rad - PI).abs() < 1e-12 && c.thrust_n == 0.0,
+            "{c:?}"
+        );
+        // 0.4 N at 60° from the present angle: F = 0.4 cos 60° = 0.2 N while slewing.
+        let (fx, fy) = (0.4 * (PI / 3.0).cos(), 0.4 * (PI / 3.0).sin());
+        let c = steer(fx, fy, 0.4, &now, true);
+        assert!((c.angle_rad - PI / 3.0).abs() < 1e-12 && (c.thrust_n - 0.2).abs() < 1e-12);
+    }
+
+    #[test]
+    fn thrust_bias_is_in_the_null_space_even_with_a_failure() {
+        let specs = ThrusterSpec::module_corners();
+        let cfg = AllocatorConfig::PseudoInverse {
+            weights: vec![],
+            bias_n: 0.2,
+            demand_filter_s: 0.0,
+        };
+        let mut a = Allocator::new(&cfg, &specs).unwrap();
+        for failed in [None, Some(1)] {
+            if let Some(k) = failed {
+                a.set_failed(k, true).unwrap();
+            }
+            let tau = Vec3::new(0.1, -0.05, 0.02);
+            let out = *a.allocate(tau, &REST, 0.01).unwrap();
+            assert!((out.achieved_tau - tau).norm() < 1e-9, "{failed:?}");
+            let Engine::Pi(pi) = &a.engine else { panic!() };
+            let b = pi.bias_pattern();
+            let largest = b.iter().map(|v| v.norm()).fold(0.0, f64::max);
+            assert!((largest - 0.2).abs() < 1e-12);
+            let tb: Vec3 = specs
+                .iter()
+                .zip(b)
+                .map(|(s, v)| Vec3::new(v.x, v.y, s.x_m * v.y - s.y_m * v.x))
+                .sum();
+            assert!(tb.norm() < 1e-12, "{failed:?}: T b = {tb}");
+        }
+        // Four corners: radial outward, 0.2 N each (|r| equal).
+        let bad = AllocatorConfig::PseudoInverse {
+            weights: vec![],
+            bias_n: 2.5,
+            demand_filter_s: 0.0,
+        };
+        assert!(
+            Allocator::new(&bad, &specs)
+                .unwrap_err()
+                .to_string()
+                .contains("bias_n")
+        );
+    }
+
+    #[test]
+    fn demand_filter_is_a_first_order_lag() {
+        let cfg = AllocatorConfig::PseudoInverse {
+            weights: vec![],
+            bias_n: 0.0,
+            demand_filter_s: 0.5,
+        };
+        let mut a = Allocator::new(&cfg, &ThrusterSpec::module_corners()).unwrap();
+        a.allocate(Vec3::zeros(), &REST, 0.01).unwrap();
+        let mut got = Vec3::zeros();
+        for _ in 0..50 {
+            got = a
+                .allocate(Vec3::new(1.0, 0.0, 0.0), &REST, 0.01)
+                .unwrap()
+                .achieved_tau;
+        }
+        // after 0.5 s = T: 1 − e^{−1}
+        assert!((got.x - (1.0 - (-1.0f64).exp())).abs() < 1e-9, "{got}");
+    }
+
+    #[test]
     fn config_from_ron() {
         let p = std::path::Path::new("t.ron");
         let c: AllocatorConfig = crate::ronfile::from_str("PseudoInverse()", p).unwrap();
