@@ -9,7 +9,7 @@ use std::path::Path;
 const WAVES: &str = "examples/scenarios/waves_observer.ron";
 const FAILURE: &str = "examples/scenarios/thruster_failure.ron";
 const OBSERVER: &str = "Observer(gains: (t_b_s: 1000.0, k4: (30.0, 30.0, 3.0), k3_scale: 0.5), bias_feedforward: false)";
-const PI_ALLOC: &str = "PseudoInverse(weights: [], bias_n: 0.2, demand_filter_s: 0.3)";
+const PI_ALLOC: &str = "PseudoInverse(weights: [], bias_n: 0.3, demand_filter_s: 0.3)";
 
 /// The scenario text at `path` with each (from, to) replaced (each `from` must occur).
 fn scenario(path: &str, edits: &[(&str, &str)]) -> LoadedScenario {
@@ -55,6 +55,10 @@ fn observer_cuts_thruster_wear_at_least_five_fold_and_holds_dp() {
     println!(
         "observer: settle {:?} s, rms/max pos {:.4}/{:.4} m, max yaw {:.3} deg",
         obs.settle_time_s, obs.rms_pos_error_m, obs.max_pos_error_m, obs.max_yaw_error_deg
+    );
+    println!(
+        "raw: settle {:?} s, rms/max pos {:.4}/{:.4} m, max yaw {:.3} deg",
+        raw.settle_time_s, raw.rms_pos_error_m, raw.max_pos_error_m, raw.max_yaw_error_deg
     );
     assert!(thrust_ratio >= 5.0, "thrust wear ratio {thrust_ratio}");
     assert!(angle_ratio >= 5.0, "angle wear ratio {angle_ratio}");
