@@ -58,6 +58,7 @@ fn allocation(c: &mut Criterion) {
             polygon: PolygonFit::Inscribed,
             slack_weight: 1e6,
             delta_weight: 1.0,
+            demand_filter_s: 0.0,
         },
         &specs,
     )
