@@ -400,19 +400,21 @@ fn time_out_aborts_when_station_never_available() {
     );
     let s = sent_messages(&r.trace);
     let requests = s.iter().filter(|x| x.ends_with(":Request")).count();
-    assert_eq!(requests, 4, "1 request + 3 retries: {s:?}");
+    // One request; its time-out aborts the attempt (the request retries were removed so that
+    // the model checker can explore three movers, see docs/model-checking.md).
+    assert_eq!(requests, 1, "{s:?}");
     assert!(s.contains(&"left>centre:Abort".to_string()));
     assert!(s.contains(&"centre>left:AbortAck".to_string()));
     assert_eq!(r.engine.state_of(1), Some("Indep"));
     assert_eq!(r.engine.state_of(0), Some("Indep"));
-    // Wait -> Abort exactly 4 × 5 s after the request (t = 2 + 20 = 22 s).
+    // Wait -> Abort exactly one wait_t (5 s) after the request (t = 2 + 5 = 7 s).
     let abort_t = r
         .trace
         .iter()
         .find(|e| matches!(&e.event, TraceEvent::Transition { to, .. } if to == "Abort"))
         .map(|e| e.t_s)
         .unwrap();
-    assert!((abort_t - 22.0).abs() < 0.05, "{abort_t}");
+    assert!((abort_t - 7.0).abs() < 0.05, "{abort_t}");
     insta::assert_ron_snapshot!("time_out_abort", r.trace);
 }
 
@@ -425,8 +427,13 @@ fn lossy_link_docks_with_retries() {
     let r = run(
         &["left"],
         link,
-        11,
-        &[(1.0, 0, "make_available"), (2.0, 1, "dock")],
+        16,
+        &[
+            (1.0, 0, "make_available"),
+            (2.0, 1, "dock"),
+            (40.0, 1, "dock"),
+            (80.0, 1, "dock"),
+        ],
         Some(20.0),
         120.0,
     );
@@ -455,7 +462,14 @@ fn lossy_runs_never_get_stuck() {
             &["left"],
             link.clone(),
             seed,
-            &[(1.0, 0, "make_available"), (2.0, 1, "dock")],
+            // The operator re-issues `dock` (ignored unless the mover is back in Indep): a
+            // failed attempt aborts cleanly and is tried again.
+            &[
+                (1.0, 0, "make_available"),
+                (2.0, 1, "dock"),
+                (50.0, 1, "dock"),
+                (100.0, 1, "dock"),
+            ],
             Some(20.0),
             150.0,
         );

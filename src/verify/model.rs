@@ -1,0 +1,852 @@
+//! The checker's transition system: instances + bounded FIFO channels, a compact byte encoding,
+//! successor enumeration with labels, and symmetry canonicalisation.
+//!
+//! Semantics (see `docs/model-checking.md`):
+//! - a global step is one instance reacting to one event: a spontaneous event (a running
+//!   timer's time-out, or a supervisor / operator / condition trigger of its current state), or
+//!   the message at the head of one of its inbound channels (consumed even when ignored);
+//! - the step's sends are appended to the per ordered pair FIFO channel; each send is, as a
+//!   nondeterministic choice, queued, lost (`lossy`) or queued twice (`duplicating`);
+//! - a send into a full channel is dropped (`Overflow`), in lossless mode too: capacity is the
+//!   buffer of a real link, and blocking the sender would add deadlocks that a real link does
+//!   not have.
+
+use crate::protocol::semantics::{
+    Act, DestC, Dom, Event, Instance, MAX_MODULES, Output, System, WireMessage,
+};
+
+use super::VerifyError;
+
+/// Maximum instances in a checked system.
+pub const MAX_INST: usize = 8;
+/// Maximum channels.
+pub const MAX_CH: usize = 16;
+/// Maximum channel capacity.
+pub const MAX_CAP: usize = 4;
+/// Maximum sends (after broadcast expansion) of one step.
+pub const MAX_SENDS: usize = 16;
+/// Maximum nondeterministic network outcomes of one step.
+const MAX_COMBOS: usize = 4096;
+
+/// One FIFO channel: message codes (1-based, see [`Model::code`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub struct Chan {
+    /// Number of queued messages.
+    pub len: u8,
+    /// Queued codes, head first.
+    pub items: [u16; MAX_CAP],
+}
+
+/// An unpacked global state.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct St {
+    /// Instance states (only the first `n_inst` are used).
+    pub inst: [Instance; MAX_INST],
+    /// Channels (only the first `n_ch` are used).
+    pub ch: [Chan; MAX_CH],
+}
+
+/// What happened to one send.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+pub enum Fate {
+    /// Appended to the channel.
+    Queued,
+    /// Lost by the network.
+    Lost,
+    /// Appended twice (the network duplicated it).
+    Duplicated,
+    /// Dropped: the channel was full.
+    Overflow,
+    /// Dropped: no instance runs on the receiving module.
+    NoReceiver,
+}
+
+/// What caused a step.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Cause {
+    /// A spontaneous event.
+    Spont(Event),
+    /// The head of channel `ch`, code `code`, was consumed.
+    Recv {
+        /// Channel.
+        ch: u8,
+        /// Message code.
+        code: u16,
+    },
+}
+
+/// A labelled step.
+#[derive(Clone, Copy, Debug)]
+pub struct Label {
+    /// Moving instance.
+    pub inst: u8,
+    /// Trigger.
+    pub cause: Cause,
+    /// Transition fired (None: ignored).
+    pub transition: Option<u16>,
+    /// Number of sends.
+    pub nsend: u8,
+    /// Sends: (receiving module, code, fate).
+    pub sends: [(u8, u16, Fate); MAX_SENDS],
+}
+
+/// Network options of the model.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct NetOptions {
+    /// Channel capacity (messages per ordered pair).
+    pub capacity: usize,
+    /// A send may be lost.
+    pub lossy: bool,
+    /// A send may be duplicated.
+    pub duplicating: bool,
+}
+
+/// The transition system.
+#[derive(Clone, Debug)]
+pub struct Model {
+    /// The bound automata.
+    pub sys: System,
+    /// Number of instances.
+    pub n_inst: usize,
+    /// Channels as (from instance, to instance).
+    pub chans: Vec<(u8, u8)>,
+    /// `chan_idx[from][to]` (u8::MAX: none).
+    chan_idx: Vec<[u8; MAX_INST]>,
+    /// Inbound channels per instance.
+    inbound: Vec<Vec<u8>>,
+    /// Instance of each module (u8::MAX: none).
+    inst_of_module: [u8; MAX_MODULES],
+    /// Network options.
+    pub net: NetOptions,
+    /// Per global message: (first code, lowest payload, number of payload values, payload is a
+    /// module identity).
+    msg_codes: Vec<(u16, i8, u16, bool)>,
+    /// Code → wire message.
+    decode: Vec<WireMessage>,
+    /// Per instance: (number of timer bytes, number of variables).
+    layout: Vec<(u8, u8)>,
+    /// Bytes per packed state.
+    pub stride: usize,
+    /// Bytes per message code (1 or 2).
+    code_bytes: usize,
+    /// Symmetric groups of instances (each sorted ascending), when symmetry is on.
+    pub groups: Vec<Vec<u8>>,
+    /// Per instance, variable indices whose domain is a module identity.
+    peer_vars: Vec<Vec<u8>>,
+}
+
+fn dom_values(d: &Dom, n_modules: usize) -> (i8, u16, bool) {
+    match d {
+        Dom::Bool => (0, 2, false),
+        Dom::Range(lo, hi) => (*lo, (*hi as i16 - *lo as i16 + 1) as u16, false),
+        Dom::Enum(s) => (0, s.len().max(1) as u16, false),
+        Dom::Peer(_) => (-1, n_modules as u16 + 1, true),
+    }
+}
+
+impl Model {
+    /// Build the model of `sys` (every module must run an instance or be a silent receiver).
+    pub fn new(sys: System, net: NetOptions, symmetry: bool) -> Result<Model, VerifyError> {
+        let n = sys.instances.len();
+        if n == 0 || n > MAX_INST {
+            return Err(VerifyError::Limit(format!(
+                "{n} instances; the checker handles 1..={MAX_INST}"
+            )));
+        }
+        if net.capacity == 0 || net.capacity > MAX_CAP {
+            return Err(VerifyError::Limit(format!(
+                "channel capacity {} is invalid; use 1..={MAX_CAP}",
+                net.capacity
+            )));
+        }
+        let mut inst_of_module = [u8::MAX; MAX_MODULES];
+        for (i, b) in sys.instances.iter().enumerate() {
+            inst_of_module[b.module as usize] = i as u8;
+        }
+        for i in 0..n {
+            let a = sys.automaton(i);
+            if a.timers.len() > 16 || a.vars.len() > 8 || a.states.len() > 64 {
+                return Err(VerifyError::Limit(format!(
+                    "automaton `{}` exceeds the checker's limits (16 timers, 8 variables, 64 states)",
+                    a.name
+                )));
+            }
+        }
+        // May-send relation (fixpoint: `Sender` answers whoever may send to us).
+        let mut can = vec![[false; MAX_INST]; n];
+        loop {
+            let mut changed = false;
+            for i in 0..n {
+                let a = sys.automaton(i);
+                let b = &sys.instances[i].binding;
+                for t in &a.transitions {
+                    for act in &t.actions {
+                        let Act::Send { to, .. } = act else { continue };
+                        let mut dests: Vec<u8> = vec![];
+                        match *to {
+                            DestC::Peer(s) => dests.push(b.peers[s as usize]),
+                            DestC::Role(r) => dests.extend(b.recipients(r)),
+                            DestC::Var(v) => {
+                                if let Dom::Peer(r) = a.vars[v as usize].dom {
+                                    dests.extend(b.recipients(r));
+                                }
+                            }
+                            DestC::Sender => {
+                                for (j, row) in can.iter().enumerate() {
+                                    if row[i] {
+                                        dests.push(sys.instances[j].module);
+                                    }
+                                }
+                            }
+                        }
+                        for m in dests {
+                            let j = inst_of_module[m as usize];
+                            if j != u8::MAX && j as usize != i && !can[i][j as usize] {
+                                can[i][j as usize] = true;
+                                changed = true;
+                            }
+                        }
+                    }
+                }
+            }
+            if !changed {
+                break;
+            }
+        }
+        let mut chans = vec![];
+        let mut chan_idx = vec![[u8::MAX; MAX_INST]; n];
+        let mut inbound = vec![vec![]; n];
+        for to in 0..n {
+            for (from, row) in can.iter().enumerate() {
+                if row[to] {
+                    if chans.len() >= MAX_CH {
+                        return Err(VerifyError::Limit(format!(
+                            "more than {MAX_CH} channels"
+                        )));
+                    }
+                    chan_idx[from][to] = chans.len() as u8;
+                    inbound[to].push(chans.len() as u8);
+                    chans.push((from as u8, to as u8));
+                }
+            }
+        }
+        // Message codes.
+        let nm = sys.modules.len();
+        let mut msg_codes = vec![];
+        let mut decode = vec![WireMessage { msg: 0, payload: 0 }]; // code 0 = empty
+        for (g, name) in sys.messages.iter().enumerate() {
+            let mut lo = 0i8;
+            let mut cnt = 1u16;
+            let mut peer = false;
+            let mut first = true;
+            for a in &sys.automata {
+                if let Some((_, Some(d))) = a.messages.iter().find(|m| &m.0 == name) {
+                    let (l, c, p) = dom_values(d, nm);
+                    let hi = l as i16 + c as i16 - 1;
+                    if first {
+                        (lo, cnt, peer) = (l, c, p);
+                        first = false;
+                    } else {
+                        let nlo = lo.min(l);
+                        let nhi = (lo as i16 + cnt as i16 - 1).max(hi);
+                        lo = nlo;
+                        cnt = (nhi - nlo as i16 + 1) as u16;
+                        peer |= p;
+                    }
+                }
+            }
+            msg_codes.push((decode.len() as u16, lo, cnt, peer));
+            for k in 0..cnt {
+                decode.push(WireMessage {
+                    msg: g as u16,
+                    payload: (lo as i16 + k as i16) as i8,
+                });
+            }
+        }
+        let code_bytes = if decode.len() <= 256 { 1 } else { 2 };
+        let mut layout = vec![];
+        let mut stride = 0;
+        let mut peer_vars = vec![];
+        for i in 0..n {
+            let a = sys.automaton(i);
+            let tb = if a.timers.len() > 8 { 2 } else { 1 };
+            layout.push((tb as u8, a.vars.len() as u8));
+            stride += 1 + tb + a.vars.len();
+            peer_vars.push(
+                a.vars
+                    .iter()
+                    .enumerate()
+                    .filter(|v| matches!(v.1.dom, Dom::Peer(_)))
+                    .map(|v| v.0 as u8)
+                    .collect(),
+            );
+        }
+        stride += chans.len() * net.capacity * code_bytes;
+        let mut m = Model {
+            sys,
+            n_inst: n,
+            chans,
+            chan_idx,
+            inbound,
+            inst_of_module,
+            net,
+            msg_codes,
+            decode,
+            layout,
+            stride,
+            code_bytes,
+            groups: vec![],
+            peer_vars,
+        };
+        if symmetry {
+            m.groups = m.symmetric_groups();
+        }
+        Ok(m)
+    }
+
+    /// Groups of interchangeable instances: same automaton, same peer bindings, peers outside
+    /// the group, and a channel structure invariant under swapping members.
+    fn symmetric_groups(&self) -> Vec<Vec<u8>> {
+        let mut groups: Vec<Vec<u8>> = vec![];
+        for i in 0..self.n_inst {
+            let bi = &self.sys.instances[i];
+            let a = self.sys.automaton(i);
+            let mut placed = false;
+            for g in groups.iter_mut() {
+                let j = g[0] as usize;
+                let bj = &self.sys.instances[j];
+                if bj.automaton == bi.automaton
+                    && bj.binding.peers[..a.peers.len()] == bi.binding.peers[..a.peers.len()]
+                {
+                    g.push(i as u8);
+                    placed = true;
+                    break;
+                }
+            }
+            if !placed {
+                groups.push(vec![i as u8]);
+            }
+        }
+        groups.retain(|g| {
+            if g.len() < 2 {
+                return false;
+            }
+            let mods: Vec<u8> = g
+                .iter()
+                .map(|&i| self.sys.instances[i as usize].module)
+                .collect();
+            let a = self.sys.automaton(g[0] as usize);
+            let peers_outside = a.peers.iter().enumerate().all(|(k, _)| {
+                !mods.contains(&self.sys.instances[g[0] as usize].binding.peers[k])
+            });
+            // Channel structure: every member talks to the same outsiders, and members talk
+            // to each other all-or-nothing.
+            let c0 = g[0] as usize;
+            let same = g.iter().all(|&x| {
+                (0..self.n_inst).all(|o| {
+                    g.contains(&(o as u8))
+                        || (self.chan_idx[x as usize][o] == u8::MAX)
+                            == (self.chan_idx[c0][o] == u8::MAX)
+                            && (self.chan_idx[o][x as usize] == u8::MAX)
+                                == (self.chan_idx[o][c0] == u8::MAX)
+                })
+            });
+            let inner: Vec<bool> = g
+                .iter()
+                .flat_map(|&x| {
+                    g.iter()
+                        .filter(move |&&y| y != x)
+                        .map(move |&y| self.chan_idx[x as usize][y as usize] != u8::MAX)
+                })
+                .collect();
+            let inner_ok = inner.iter().all(|&b| b) || inner.iter().all(|&b| !b);
+            // Nobody outside the group names a member in a peer slot.
+            let unnamed = (0..self.n_inst).all(|o| {
+                g.contains(&(o as u8)) || {
+                    let np = self.sys.automaton(o).peers.len();
+                    self.sys.instances[o].binding.peers[..np]
+                        .iter()
+                        .all(|p| !mods.contains(p))
+                }
+            });
+            peers_outside && same && inner_ok && unnamed
+        });
+        groups
+    }
+
+    /// Message code of a wire message.
+    pub fn code(&self, w: WireMessage) -> Result<u16, VerifyError> {
+        let (base, lo, cnt, _) = *self
+            .msg_codes
+            .get(w.msg as usize)
+            .ok_or_else(|| VerifyError::Internal(format!("message id {}", w.msg)))?;
+        let k = w.payload as i16 - lo as i16;
+        if k < 0 || k >= cnt as i16 {
+            return Err(VerifyError::Internal(format!(
+                "payload {} of `{}` outside its declared domain",
+                w.payload, self.sys.messages[w.msg as usize]
+            )));
+        }
+        Ok(base + k as u16)
+    }
+
+    /// Wire message of a code.
+    pub fn wire(&self, code: u16) -> WireMessage {
+        self.decode[code as usize]
+    }
+
+    /// Instance running on module `m`, if any.
+    pub fn inst_of(&self, m: u8) -> Option<usize> {
+        let i = *self.inst_of_module.get(m as usize)?;
+        (i != u8::MAX).then_some(i as usize)
+    }
+
+    /// The initial state.
+    pub fn initial(&self) -> St {
+        let mut s = St {
+            inst: [Instance::default(); MAX_INST],
+            ch: [Chan::default(); MAX_CH],
+        };
+        for (i, x) in self.sys.initial().into_iter().enumerate() {
+            s.inst[i] = x;
+        }
+        s
+    }
+
+    /// Pack `s` into `out` (`stride` bytes).
+    #[inline]
+    pub fn pack(&self, s: &St, out: &mut [u8]) {
+        let mut k = 0;
+        for i in 0..self.n_inst {
+            let x = &s.inst[i];
+            let (tb, nv) = self.layout[i];
+            out[k] = x.state;
+            out[k + 1] = x.running as u8;
+            if tb == 2 {
+                out[k + 2] = (x.running >> 8) as u8;
+            }
+            k += 1 + tb as usize;
+            for v in 0..nv as usize {
+                out[k] = x.vars[v] as u8;
+                k += 1;
+            }
+        }
+        let cap = self.net.capacity;
+        for c in &s.ch[..self.chans.len()] {
+            for slot in 0..cap {
+                let code = if slot < c.len as usize {
+                    c.items[slot]
+                } else {
+                    0
+                };
+                out[k] = code as u8;
+                if self.code_bytes == 2 {
+                    out[k + 1] = (code >> 8) as u8;
+                }
+                k += self.code_bytes;
+            }
+        }
+    }
+
+    /// Unpack `bytes` into a state.
+    #[inline]
+    pub fn unpack(&self, bytes: &[u8], s: &mut St) {
+        let mut k = 0;
+        for i in 0..self.n_inst {
+            let (tb, nv) = self.layout[i];
+            let x = &mut s.inst[i];
+            x.state = bytes[k];
+            x.running = bytes[k + 1] as u16;
+            if tb == 2 {
+                x.running |= (bytes[k + 2] as u16) << 8;
+            }
+            k += 1 + tb as usize;
+            for v in 0..nv as usize {
+                x.vars[v] = bytes[k] as i8;
+                k += 1;
+            }
+        }
+        let cap = self.net.capacity;
+        for c in s.ch[..self.chans.len()].iter_mut() {
+            c.len = 0;
+            for slot in 0..cap {
+                let mut code = bytes[k] as u16;
+                if self.code_bytes == 2 {
+                    code |= (bytes[k + 1] as u16) << 8;
+                }
+                k += self.code_bytes;
+                c.items[slot] = code;
+                if code != 0 {
+                    c.len = slot as u8 + 1;
+                }
+            }
+        }
+    }
+
+    /// Are all channels empty?
+    pub fn channels_empty(&self, s: &St) -> bool {
+        s.ch[..self.chans.len()].iter().all(|c| c.len == 0)
+    }
+
+    /// Every instance in a home state (an automaton without home states: its initial state),
+    /// and every channel empty.
+    pub fn is_home(&self, s: &St) -> bool {
+        self.channels_empty(s)
+            && (0..self.n_inst).all(|i| {
+                let a = self.sys.automaton(i);
+                let st = s.inst[i].state;
+                if a.home_states.iter().any(|&h| h) {
+                    a.home_states[st as usize]
+                } else {
+                    st == a.initial
+                }
+            })
+    }
+
+    /// Every instance in a final or home state and every channel empty (a state allowed to
+    /// have no successor).
+    pub fn is_final(&self, s: &St) -> bool {
+        self.channels_empty(s)
+            && (0..self.n_inst).all(|i| {
+                let a = self.sys.automaton(i);
+                let st = s.inst[i].state as usize;
+                a.final_states[st] || a.home_states[st]
+            })
+    }
+
+    /// Enumerate the successors of `s`, calling `f(label, successor)` for each.
+    pub fn successors<F: FnMut(&Label, &St)>(
+        &self,
+        s: &St,
+        evs: &mut Vec<Event>,
+        mut f: F,
+    ) -> Result<(), VerifyError> {
+        for i in 0..self.n_inst {
+            let inst = s.inst[i];
+            let a = self.sys.automaton(i);
+            evs.clear();
+            a.spontaneous_events(&inst, evs);
+            for ev in evs.iter() {
+                let step = self.sys.fire(i, &inst, ev);
+                if step.transition.is_none() && step.next == inst {
+                    continue;
+                }
+                let mut s1 = *s;
+                s1.inst[i] = step.next;
+                self.emit(i, Cause::Spont(*ev), step.transition, &step.outputs, &s1, &mut f)?;
+            }
+            for &c in &self.inbound[i] {
+                let ch = &s.ch[c as usize];
+                if ch.len == 0 {
+                    continue;
+                }
+                let code = ch.items[0];
+                let mut s1 = *s;
+                {
+                    let q = &mut s1.ch[c as usize];
+                    q.items.copy_within(1.., 0);
+                    q.items[MAX_CAP - 1] = 0;
+                    q.len -= 1;
+                }
+                let from = self.sys.instances[self.chans[c as usize].0 as usize].module;
+                let cause = Cause::Recv { ch: c, code };
+                match self.sys.receive_event(i, from, self.wire(code)) {
+                    None => {
+                        let empty = Default::default();
+                        self.emit(i, cause, None, &empty, &s1, &mut f)?
+                    }
+                    Some(ev) => {
+                        let step = self.sys.fire(i, &inst, &ev);
+                        s1.inst[i] = step.next;
+                        self.emit(i, cause, step.transition, &step.outputs, &s1, &mut f)?;
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn emit<F: FnMut(&Label, &St)>(
+        &self,
+        i: usize,
+        cause: Cause,
+        transition: Option<u16>,
+        outputs: &crate::protocol::semantics::Outputs,
+        s1: &St,
+        f: &mut F,
+    ) -> Result<(), VerifyError> {
+        let mut label = Label {
+            inst: i as u8,
+            cause,
+            transition,
+            nsend: 0,
+            sends: [(0, 0, Fate::Queued); MAX_SENDS],
+        };
+        let b = &self.sys.instances[i];
+        let push = |to: u8, msg: u8, payload: i8, label: &mut Label| {
+            if label.nsend as usize >= MAX_SENDS {
+                return Err(VerifyError::Limit(format!(
+                    "a step sends more than {MAX_SENDS} messages"
+                )));
+            }
+            let code = self.code(WireMessage {
+                msg: b.to_global[msg as usize],
+                payload,
+            })?;
+            label.sends[label.nsend as usize] = (to, code, Fate::Queued);
+            label.nsend += 1;
+            Ok(())
+        };
+        for o in outputs.as_slice() {
+            match *o {
+                Output::Send { msg, to, payload } => push(to, msg, payload, &mut label)?,
+                Output::Broadcast { msg, role, payload } => {
+                    for m in b.binding.recipients(role) {
+                        push(m, msg, payload, &mut label)?;
+                    }
+                }
+                _ => {}
+            }
+        }
+        let n = label.nsend as usize;
+        if n == 0 {
+            f(&label, s1);
+            return Ok(());
+        }
+        let mut opts = [Fate::Queued; 3];
+        let mut r = 1;
+        if self.net.lossy {
+            opts[r] = Fate::Lost;
+            r += 1;
+        }
+        if self.net.duplicating {
+            opts[r] = Fate::Duplicated;
+            r += 1;
+        }
+        let mut combos = 1usize;
+        for _ in 0..n {
+            combos = combos.saturating_mul(r);
+        }
+        if combos > MAX_COMBOS {
+            return Err(VerifyError::Limit(format!(
+                "a step has {combos} network outcomes (at most {MAX_COMBOS})"
+            )));
+        }
+        for mut combo in 0..combos {
+            let mut s2 = *s1;
+            let mut l = label;
+            for k in 0..n {
+                let choice = opts[combo % r];
+                combo /= r;
+                let (to, code, _) = l.sends[k];
+                let fate = match self.inst_of(to) {
+                    None => Fate::NoReceiver,
+                    Some(j) => {
+                        let c = self.chan_idx[i][j];
+                        if c == u8::MAX {
+                            return Err(VerifyError::Internal(format!(
+                                "unexpected channel {} -> {}",
+                                self.sys.modules[b.module as usize], self.sys.modules[to as usize]
+                            )));
+                        }
+                        let q = &mut s2.ch[c as usize];
+                        let cap = self.net.capacity as u8;
+                        match choice {
+                            Fate::Lost => Fate::Lost,
+                            _ if q.len >= cap => Fate::Overflow,
+                            Fate::Duplicated if q.len + 2 <= cap => {
+                                q.items[q.len as usize] = code;
+                                q.items[q.len as usize + 1] = code;
+                                q.len += 2;
+                                Fate::Duplicated
+                            }
+                            _ => {
+                                q.items[q.len as usize] = code;
+                                q.len += 1;
+                                Fate::Queued
+                            }
+                        }
+                    }
+                };
+                l.sends[k].2 = fate;
+            }
+            f(&l, &s2);
+        }
+        Ok(())
+    }
+
+    /// Canonical representative of `s` under the symmetric groups (identity without them):
+    /// members of each group sorted by [`Model::member_key`], module identities remapped.
+    pub fn canon(&self, s: &St) -> St {
+        if self.groups.is_empty() {
+            return *s;
+        }
+        let mut perm = [0u8; MAX_INST]; // new instance index -> old instance index
+        for (k, x) in perm.iter_mut().enumerate() {
+            *x = k as u8;
+        }
+        let mut moved = false;
+        for g in &self.groups {
+            let mut order: [u8; MAX_INST] = [0; MAX_INST];
+            order[..g.len()].copy_from_slice(g);
+            order[..g.len()].sort_by_key(|&x| self.member_key(s, g, x as usize));
+            for (p, &old) in order[..g.len()].iter().enumerate() {
+                perm[g[p] as usize] = old;
+                moved |= g[p] != old;
+            }
+        }
+        if !moved {
+            return *s;
+        }
+        self.apply_perm(s, &perm)
+    }
+
+    /// Apply an instance permutation (`perm[new] = old`, within symmetric groups only).
+    pub fn apply_perm(&self, s: &St, perm: &[u8; MAX_INST]) -> St {
+        let mut out = *s;
+        let mut map = [0u8; MAX_MODULES]; // old module -> new module
+        for (m, x) in map.iter_mut().enumerate() {
+            *x = m as u8;
+        }
+        let mut inv = [0u8; MAX_INST]; // old instance -> new instance
+        for new in 0..self.n_inst {
+            let old = perm[new] as usize;
+            inv[old] = new as u8;
+            map[self.sys.instances[old].module as usize] = self.sys.instances[new].module;
+        }
+        for new in 0..self.n_inst {
+            let old = perm[new] as usize;
+            out.inst[new] = s.inst[old];
+        }
+        for new in 0..self.n_inst {
+            for &v in &self.peer_vars[new] {
+                let x = out.inst[new].vars[v as usize];
+                if x >= 0 && (x as usize) < MAX_MODULES {
+                    out.inst[new].vars[v as usize] = map[x as usize] as i8;
+                }
+            }
+        }
+        for (c, &(from, to)) in self.chans.iter().enumerate() {
+            let nc = self.chan_idx[inv[from as usize] as usize][inv[to as usize] as usize];
+            let mut q = s.ch[c];
+            for item in q.items[..q.len as usize].iter_mut() {
+                *item = self.remap_code(*item, &map);
+            }
+            if nc != u8::MAX {
+                out.ch[nc as usize] = q;
+            }
+        }
+        out
+    }
+
+    /// Number of distinct states in the orbit of `s` under the symmetric groups (`None` if the
+    /// group is too large to enumerate, more than 5040 permutations).
+    pub fn orbit_size(&self, s: &St, buf: &mut Vec<u8>, seen: &mut Vec<Vec<u8>>) -> Option<u64> {
+        let total: usize = self
+            .groups
+            .iter()
+            .map(|g| (1..=g.len()).product::<usize>())
+            .product();
+        if total > 5040 {
+            return None;
+        }
+        seen.clear();
+        let mut perm = [0u8; MAX_INST];
+        for (k, x) in perm.iter_mut().enumerate() {
+            *x = k as u8;
+        }
+        // Mixed-radix enumeration of one permutation per group (Lehmer codes).
+        let sizes: Vec<usize> = self.groups.iter().map(|g| g.len()).collect();
+        for mut idx in 0..total {
+            for (g, &n) in self.groups.iter().zip(&sizes) {
+                let f: usize = (1..=n).product();
+                let mut code = idx % f;
+                idx /= f;
+                let mut pool: Vec<u8> = g.clone();
+                for (p, &slot) in g.iter().enumerate() {
+                    let fact: usize = (1..n - p).product();
+                    let k = code / fact;
+                    code %= fact;
+                    perm[slot as usize] = pool.remove(k);
+                }
+            }
+            let t = self.apply_perm(s, &perm);
+            buf.resize(self.stride, 0);
+            self.pack(&t, buf);
+            if !seen.iter().any(|x| x == buf) {
+                seen.push(buf.clone());
+            }
+        }
+        Some(seen.len() as u64)
+    }
+
+    fn remap_code(&self, code: u16, map: &[u8; MAX_MODULES]) -> u16 {
+        let w = self.decode[code as usize];
+        let (base, lo, _, peer) = self.msg_codes[w.msg as usize];
+        if !peer || w.payload < 0 {
+            return code;
+        }
+        let p = map[w.payload as usize] as i16;
+        base + (p - lo as i16) as u16
+    }
+
+    /// Sort key of group member `x`: its instance (module-valued variables that name group
+    /// members masked) and its channels to and from outsiders.
+    fn member_key(&self, s: &St, g: &[u8], x: usize) -> [u64; 5] {
+        let mut h = [0u64; 5];
+        // Which outsiders' module-valued variables name `x` (so that members with equal keys
+        // are interchangeable and the representative is unique).
+        let me = self.sys.instances[x].module as i8;
+        for o in 0..self.n_inst {
+            if g.contains(&(o as u8)) {
+                continue;
+            }
+            for &v in &self.peer_vars[o] {
+                if s.inst[o].vars[v as usize] == me {
+                    h[4] |= 1 << ((o * 8 + v as usize) % 64);
+                }
+            }
+        }
+        let inst = s.inst[x];
+        let mods_in_group = |v: i8| {
+            v >= 0
+                && g.iter()
+                    .any(|&m| self.sys.instances[m as usize].module as i8 == v)
+        };
+        let mut vars = inst.vars;
+        for &v in &self.peer_vars[x] {
+            if mods_in_group(vars[v as usize]) {
+                vars[v as usize] = 0x7f;
+            }
+        }
+        h[0] = (inst.state as u64) << 56 | (inst.running as u64) << 40;
+        h[1] = u64::from_be_bytes(vars.map(|v| v as u8));
+        let mut acc: u64 = 0;
+        let mut acc2: u64 = 0;
+        for o in 0..self.n_inst {
+            if g.contains(&(o as u8)) {
+                continue;
+            }
+            for (c, a) in [
+                (self.chan_idx[x][o], &mut acc),
+                (self.chan_idx[o][x], &mut acc2),
+            ] {
+                if c == u8::MAX {
+                    continue;
+                }
+                let q = &s.ch[c as usize];
+                for slot in 0..self.net.capacity {
+                    let code = if slot < q.len as usize {
+                        q.items[slot]
+                    } else {
+                        0
+                    };
+                    *a = a.wrapping_mul(0x1_0001).wrapping_add(code as u64 + 1);
+                }
+            }
+        }
+        h[2] = acc;
+        h[3] = acc2;
+        h
+    }
+}

@@ -1,0 +1,524 @@
+//! The property language (RON), its validation and its compiled form.
+//!
+//! A property file is `(properties: [(name: "...", check: ...), ...])`. A check is
+//! `Invariant(P)` (P holds in every reachable state), `Reachable(P)` (some reachable state
+//! satisfies P), `AlwaysReachable(P)` (from every reachable state a P-state is reachable), or
+//! `ForEach(var: "m", role: "moving", check: ...)` (the check for every instance of the role).
+//! Predicates: `True`, `False`, `InState(who, states)`, `VarEq(who, var, value)`,
+//! `PeerIs(who, slot, peer)`, `AtMost(n, var, role, pred)` (= `Count(...) <= n`),
+//! `AtLeast(n, var, role, pred)`, `ForAll(var, role, pred)`, `Exists(var, role, pred)`,
+//! `And([..])`, `Or([..])`, `Not(P)`, `Implies(P, Q)`, `ChannelsEmpty`, `Home`.
+//! `who` is a bound variable or a module name. Quantifiers range over the instances whose
+//! automaton plays `role`, and are expanded when the file is compiled.
+
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+use super::model::{Model, St};
+use crate::protocol::semantics::Dom;
+
+/// A property file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PropertyFile {
+    /// The declared properties.
+    pub properties: Vec<PropertySpec>,
+}
+
+/// One declared property.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PropertySpec {
+    /// Unique name (reported).
+    pub name: String,
+    /// Free text.
+    #[serde(default)]
+    pub description: String,
+    /// What must hold.
+    pub check: CheckSpec,
+}
+
+/// The kind of property.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum CheckSpec {
+    /// Holds in every reachable state.
+    Invariant(Pred),
+    /// Holds in at least one reachable state.
+    Reachable(Pred),
+    /// From every reachable state, a state where it holds is reachable.
+    AlwaysReachable(Pred),
+    /// The inner check for every instance of `role`, with `var` bound to it.
+    ForEach {
+        /// Bound variable.
+        var: String,
+        /// Role quantified over.
+        role: String,
+        /// Inner check.
+        check: Box<CheckSpec>,
+    },
+}
+
+/// A state predicate.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum Pred {
+    /// Always.
+    True,
+    /// Never.
+    False,
+    /// `who` is in one of `states`.
+    InState {
+        /// Bound variable or module name.
+        who: String,
+        /// State names of its automaton.
+        states: Vec<String>,
+    },
+    /// Variable `var` of `who` equals `value`.
+    VarEq {
+        /// Bound variable or module name.
+        who: String,
+        /// Variable name.
+        var: String,
+        /// Value.
+        value: PValue,
+    },
+    /// Peer slot `slot` of `who` is bound to `peer` (static).
+    PeerIs {
+        /// Bound variable or module name.
+        who: String,
+        /// Peer slot name.
+        slot: String,
+        /// Bound variable or module name.
+        peer: String,
+    },
+    /// At most `n` instances of `role` satisfy `pred` (`Count(..) <= n`).
+    AtMost {
+        /// Bound.
+        n: u8,
+        /// Bound variable.
+        var: String,
+        /// Role.
+        role: String,
+        /// Predicate over `var`.
+        pred: Box<Pred>,
+    },
+    /// At least `n` instances of `role` satisfy `pred`.
+    AtLeast {
+        /// Bound.
+        n: u8,
+        /// Bound variable.
+        var: String,
+        /// Role.
+        role: String,
+        /// Predicate over `var`.
+        pred: Box<Pred>,
+    },
+    /// Every instance of `role` satisfies `pred`.
+    ForAll {
+        /// Bound variable.
+        var: String,
+        /// Role.
+        role: String,
+        /// Predicate over `var`.
+        pred: Box<Pred>,
+    },
+    /// Some instance of `role` satisfies `pred`.
+    Exists {
+        /// Bound variable.
+        var: String,
+        /// Role.
+        role: String,
+        /// Predicate over `var`.
+        pred: Box<Pred>,
+    },
+    /// Conjunction.
+    And(Vec<Pred>),
+    /// Disjunction.
+    Or(Vec<Pred>),
+    /// Negation.
+    Not(Box<Pred>),
+    /// Implication.
+    Implies(Box<Pred>, Box<Pred>),
+    /// No message in flight.
+    ChannelsEmpty,
+    /// Every instance in a home state and no message in flight.
+    Home,
+}
+
+/// A value in [`Pred::VarEq`].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum PValue {
+    /// Integer (Range variables).
+    Int(i8),
+    /// Boolean.
+    Bool(bool),
+    /// Enum symbol.
+    Sym(String),
+    /// No module (peer variables).
+    Nobody,
+    /// The module of a bound variable or module name (peer variables).
+    Module(String),
+}
+
+/// A property file is invalid.
+#[derive(Debug, thiserror::Error)]
+pub enum PropError {
+    /// Parse failure.
+    #[error(transparent)]
+    Ron(#[from] crate::ronfile::RonError),
+    /// Semantic problem.
+    #[error("{path}: property `{property}`: {message}")]
+    Invalid {
+        /// File.
+        path: PathBuf,
+        /// Property name.
+        property: String,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+/// A compiled predicate over instance indices.
+#[derive(Clone, Debug, PartialEq)]
+pub enum CP {
+    /// Constant.
+    Const(bool),
+    /// Instance state in mask.
+    InState(u8, u64),
+    /// Instance variable equals value.
+    VarEq(u8, u8, i8),
+    /// All.
+    And(Vec<CP>),
+    /// Any.
+    Or(Vec<CP>),
+    /// Negation.
+    Not(Box<CP>),
+    /// At most n of.
+    AtMost(u8, Vec<CP>),
+    /// At least n of.
+    AtLeast(u8, Vec<CP>),
+    /// No message in flight.
+    ChannelsEmpty,
+    /// Home.
+    Home,
+}
+
+impl CP {
+    /// Evaluate on a state.
+    pub fn eval(&self, m: &Model, s: &St) -> bool {
+        match self {
+            CP::Const(b) => *b,
+            CP::InState(i, mask) => mask & (1u64 << s.inst[*i as usize].state) != 0,
+            CP::VarEq(i, v, x) => s.inst[*i as usize].vars[*v as usize] == *x,
+            CP::And(v) => v.iter().all(|p| p.eval(m, s)),
+            CP::Or(v) => v.iter().any(|p| p.eval(m, s)),
+            CP::Not(p) => !p.eval(m, s),
+            CP::AtMost(n, v) => v.iter().filter(|p| p.eval(m, s)).count() <= *n as usize,
+            CP::AtLeast(n, v) => v.iter().filter(|p| p.eval(m, s)).count() >= *n as usize,
+            CP::ChannelsEmpty => m.channels_empty(s),
+            CP::Home => m.is_home(s),
+        }
+    }
+}
+
+/// Kind of a compiled property.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Kind {
+    /// Every goal holds everywhere.
+    Invariant,
+    /// Every goal holds somewhere.
+    Reachable,
+    /// Every goal is reachable from everywhere.
+    AlwaysReachable,
+}
+
+/// A compiled property: a kind and one predicate per goal (several after `ForEach`).
+#[derive(Clone, Debug)]
+pub struct Compiled {
+    /// Name.
+    pub name: String,
+    /// Kind.
+    pub kind: Kind,
+    /// Goals with their labels (the instance a `ForEach` bound, or empty).
+    pub goals: Vec<(String, CP)>,
+}
+
+struct Cx<'a> {
+    m: &'a Model,
+    path: &'a Path,
+    name: &'a str,
+    symmetry: bool,
+}
+
+impl Cx<'_> {
+    fn err(&self, message: String) -> PropError {
+        PropError::Invalid {
+            path: self.path.to_path_buf(),
+            property: self.name.to_string(),
+            message,
+        }
+    }
+
+    fn role_instances(&self, role: &str) -> Result<Vec<u8>, PropError> {
+        let roles: Vec<&str> = (0..self.m.n_inst)
+            .map(|i| self.m.sys.automaton(i).roles[0].as_str())
+            .collect();
+        if !roles.contains(&role) {
+            let mut known: Vec<&str> = roles.clone();
+            known.sort();
+            known.dedup();
+            return Err(self.err(format!(
+                "unknown role `{role}` (the system has: {})",
+                known.join(", ")
+            )));
+        }
+        Ok((0..self.m.n_inst as u8)
+            .filter(|&i| roles[i as usize] == role)
+            .collect())
+    }
+
+    fn who(&self, env: &[(String, u8)], who: &str) -> Result<u8, PropError> {
+        if let Some((_, i)) = env.iter().rev().find(|(v, _)| v == who) {
+            return Ok(*i);
+        }
+        let Some(i) = (0..self.m.n_inst).find(|&i| {
+            self.m.sys.modules[self.m.sys.instances[i].module as usize] == who
+        }) else {
+            let mods: Vec<&str> = (0..self.m.n_inst)
+                .map(|i| self.m.sys.modules[self.m.sys.instances[i].module as usize].as_str())
+                .collect();
+            return Err(self.err(format!(
+                "`{who}` is neither a bound variable nor a module (modules: {})",
+                mods.join(", ")
+            )));
+        };
+        if self.symmetry && self.m.groups.iter().any(|g| g.contains(&(i as u8))) {
+            return Err(self.err(format!(
+                "names module `{who}`, one of several identical instances: with symmetry \
+                 reduction, quantify over its role instead (ForAll/Exists/ForEach)"
+            )));
+        }
+        Ok(i as u8)
+    }
+
+    fn pred(&self, env: &mut Vec<(String, u8)>, p: &Pred) -> Result<CP, PropError> {
+        Ok(match p {
+            Pred::True => CP::Const(true),
+            Pred::False => CP::Const(false),
+            Pred::InState { who, states } => {
+                let i = self.who(env, who)?;
+                let a = self.m.sys.automaton(i as usize);
+                let mut mask = 0u64;
+                if states.is_empty() {
+                    return Err(self.err(format!("InState of `{who}` lists no state")));
+                }
+                for s in states {
+                    let id = a.state_id(s).ok_or_else(|| {
+                        self.err(format!(
+                            "automaton `{}` has no state `{s}` (states: {})",
+                            a.name,
+                            a.states.join(", ")
+                        ))
+                    })?;
+                    mask |= 1 << id;
+                }
+                CP::InState(i, mask)
+            }
+            Pred::VarEq { who, var, value } => {
+                let i = self.who(env, who)?;
+                let a = self.m.sys.automaton(i as usize);
+                let v = a.var_id(var).ok_or_else(|| {
+                    let names: Vec<&str> = a.vars.iter().map(|v| v.name.as_str()).collect();
+                    self.err(format!(
+                        "automaton `{}` has no variable `{var}` (variables: {})",
+                        a.name,
+                        names.join(", ")
+                    ))
+                })?;
+                let dom = &a.vars[v as usize].dom;
+                let x = match (dom, value) {
+                    (Dom::Bool, PValue::Bool(b)) => *b as i8,
+                    (Dom::Range(lo, hi), PValue::Int(x)) if x >= lo && x <= hi => *x,
+                    (Dom::Enum(syms), PValue::Sym(s)) => {
+                        syms.iter().position(|x| x == s).ok_or_else(|| {
+                            self.err(format!(
+                                "`{s}` is not a symbol of `{var}` ({})",
+                                syms.join(", ")
+                            ))
+                        })? as i8
+                    }
+                    (Dom::Peer(_), PValue::Nobody) => crate::protocol::semantics::NOBODY,
+                    (Dom::Peer(_), PValue::Module(w)) => {
+                        let j = self.who(env, w)?;
+                        self.m.sys.instances[j as usize].module as i8
+                    }
+                    (d, v) => {
+                        return Err(self.err(format!(
+                            "value {v:?} does not fit variable `{var}` of domain {d:?}"
+                        )));
+                    }
+                };
+                CP::VarEq(i, v, x)
+            }
+            Pred::PeerIs { who, slot, peer } => {
+                let i = self.who(env, who)?;
+                let j = self.who(env, peer)?;
+                let a = self.m.sys.automaton(i as usize);
+                let k = a.peers.iter().position(|p| &p.0 == slot).ok_or_else(|| {
+                    self.err(format!("automaton `{}` has no peer slot `{slot}`", a.name))
+                })?;
+                CP::Const(
+                    self.m.sys.instances[i as usize].binding.peers[k]
+                        == self.m.sys.instances[j as usize].module,
+                )
+            }
+            Pred::AtMost { n, var, role, pred }
+            | Pred::AtLeast { n, var, role, pred } => {
+                let v = self.expand(env, var, role, pred)?;
+                if matches!(p, Pred::AtMost { .. }) {
+                    CP::AtMost(*n, v)
+                } else {
+                    CP::AtLeast(*n, v)
+                }
+            }
+            Pred::ForAll { var, role, pred } => CP::And(self.expand(env, var, role, pred)?),
+            Pred::Exists { var, role, pred } => CP::Or(self.expand(env, var, role, pred)?),
+            Pred::And(v) => CP::And(
+                v.iter()
+                    .map(|p| self.pred(env, p))
+                    .collect::<Result<_, _>>()?,
+            ),
+            Pred::Or(v) => CP::Or(
+                v.iter()
+                    .map(|p| self.pred(env, p))
+                    .collect::<Result<_, _>>()?,
+            ),
+            Pred::Not(p) => CP::Not(Box::new(self.pred(env, p)?)),
+            Pred::Implies(a, b) => CP::Or(vec![
+                CP::Not(Box::new(self.pred(env, a)?)),
+                self.pred(env, b)?,
+            ]),
+            Pred::ChannelsEmpty => CP::ChannelsEmpty,
+            Pred::Home => CP::Home,
+        })
+    }
+
+    fn expand(
+        &self,
+        env: &mut Vec<(String, u8)>,
+        var: &str,
+        role: &str,
+        pred: &Pred,
+    ) -> Result<Vec<CP>, PropError> {
+        let mut out = vec![];
+        for i in self.role_instances(role)? {
+            env.push((var.to_string(), i));
+            let r = self.pred(env, pred);
+            env.pop();
+            out.push(r?);
+        }
+        Ok(out)
+    }
+
+    fn check(
+        &self,
+        env: &mut Vec<(String, u8)>,
+        c: &CheckSpec,
+        label: String,
+        out: &mut Vec<(Kind, String, CP)>,
+    ) -> Result<(), PropError> {
+        match c {
+            CheckSpec::Invariant(p) => out.push((Kind::Invariant, label, self.pred(env, p)?)),
+            CheckSpec::Reachable(p) => out.push((Kind::Reachable, label, self.pred(env, p)?)),
+            CheckSpec::AlwaysReachable(p) => {
+                out.push((Kind::AlwaysReachable, label, self.pred(env, p)?))
+            }
+            CheckSpec::ForEach { var, role, check } => {
+                let insts = self.role_instances(role)?;
+                let sym = self.symmetry
+                    && insts.len() > 1
+                    && self.m.groups.iter().any(|g| g.contains(&insts[0]));
+                if sym {
+                    // By symmetry one representative member decides: Reachable(P(m)) for
+                    // every m iff Reachable(Exists m. P(m)); Invariant likewise with ForAll.
+                    match &**check {
+                        CheckSpec::Invariant(p) => out.push((
+                            Kind::Invariant,
+                            label,
+                            CP::And(self.expand(env, var, role, p)?),
+                        )),
+                        CheckSpec::Reachable(p) => out.push((
+                            Kind::Reachable,
+                            label,
+                            CP::Or(self.expand(env, var, role, p)?),
+                        )),
+                        _ => {
+                            return Err(self.err(format!(
+                                "ForEach over the identical instances of `{role}` supports only \
+                                 Invariant and Reachable with symmetry reduction"
+                            )));
+                        }
+                    }
+                } else {
+                    for i in insts {
+                        env.push((var.clone(), i));
+                        let mname = self.m.sys.modules
+                            [self.m.sys.instances[i as usize].module as usize]
+                            .clone();
+                        let l = if label.is_empty() {
+                            mname
+                        } else {
+                            format!("{label},{mname}")
+                        };
+                        let r = self.check(env, check, l, out);
+                        env.pop();
+                        r?;
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Compile a parsed property file against a model.
+pub fn compile(
+    file: &PropertyFile,
+    path: &Path,
+    m: &Model,
+    symmetry: bool,
+) -> Result<Vec<Compiled>, PropError> {
+    let mut out: Vec<Compiled> = vec![];
+    for p in &file.properties {
+        let cx = Cx {
+            m,
+            path,
+            name: &p.name,
+            symmetry,
+        };
+        if p.name.is_empty() {
+            return Err(cx.err("empty property name".into()));
+        }
+        if out.iter().any(|c| c.name == p.name)
+            || ["deadlock_freedom", "recoverability"].contains(&p.name.as_str())
+        {
+            return Err(cx.err("duplicate property name (or a built-in's name)".into()));
+        }
+        let mut goals = vec![];
+        cx.check(&mut vec![], &p.check, String::new(), &mut goals)?;
+        let kind = goals.first().map(|g| g.0).unwrap_or(Kind::Invariant);
+        if goals.iter().any(|g| g.0 != kind) {
+            return Err(cx.err("ForEach must wrap a single kind of check".into()));
+        }
+        out.push(Compiled {
+            name: p.name.clone(),
+            kind,
+            goals: goals.into_iter().map(|g| (g.1, g.2)).collect(),
+        });
+    }
+    Ok(out)
+}
+
+/// Parse a property file.
+pub fn parse(text: &str, path: &Path) -> Result<PropertyFile, PropError> {
+    Ok(crate::ronfile::from_str(text, path)?)
+}
