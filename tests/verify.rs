@@ -1,10 +1,192 @@
-//! Model checking the docking automata.
+//! Model checking the docking automata: pinned state counts, every property on the shipped
+//! protocol, and the deliberately broken variants under tests/automata/ caught with the expected
+//! counterexample (insta snapshots of the readable form), replayed by the protocol engine.
 
-use flotilla::verify::{CheckOptions, run_check};
+use flotilla::protocol::engine::{Engine, TraceEvent};
+use flotilla::verify::{CheckOptions, CheckReport, prepare, run_check};
 use std::path::PathBuf;
 
+const STATIONARY: &str = "automata/docking/stationary.ron";
+const MOVING: &str = "automata/docking/moving.ron";
+const PROPS: &str = "automata/docking/properties.ron";
+
+fn opts(paths: &[&str], k: usize, lossy: bool, symmetry: bool) -> CheckOptions {
+    CheckOptions {
+        paths: paths.iter().map(PathBuf::from).collect(),
+        movers: k,
+        capacity: 1,
+        lossy,
+        duplicating: false,
+        symmetry,
+        max_states: 5_000_000,
+        recoverability: true,
+    }
+}
+
+fn check(o: &CheckOptions) -> CheckReport {
+    run_check(o, &mut |_| {}).unwrap()
+}
+
+fn shipped(k: usize, lossy: bool, symmetry: bool) -> CheckReport {
+    check(&opts(&["automata/docking"], k, lossy, symmetry))
+}
+
+fn assert_all_hold(r: &CheckReport) {
+    for p in &r.properties {
+        assert!(p.holds, "{} fails:\n{r}", p.name);
+    }
+}
+
+/// Pinned reachable-state counts (stateright-style): any change to the automata or to the
+/// checker's semantics shows here. (states, transitions, max depth).
+#[test]
+fn pinned_counts_k1_k2() {
+    let cases = [
+        (1, false, (210, 626, 18)),
+        (1, true, (218, 1134, 15)),
+        (2, false, (17874, 90252, 32)),
+        (2, true, (18802, 169156, 27)),
+    ];
+    for (k, lossy, want) in cases {
+        let r = shipped(k, lossy, false);
+        assert_all_hold(&r);
+        assert_eq!((r.states, r.transitions, r.max_depth), want, "K={k} lossy={lossy}");
+    }
+}
+
+/// K = 3 with symmetry reduction; the unreduced count (sum of orbit sizes) is pinned too.
+#[test]
+fn pinned_counts_k3_symmetric() {
+    for (lossy, want) in [(false, (228210, 1331058)), (true, (241898, 1411794))] {
+        let r = shipped(3, lossy, true);
+        assert_all_hold(&r);
+        assert_eq!((r.reduced_states.unwrap(), r.full_states.unwrap()), want, "lossy={lossy}");
+        assert_eq!(r.states, want.0);
+    }
+}
+
+/// Symmetry reduction is exact: the orbit sizes of the reduced states add up to the count of
+/// the unreduced exploration, and the verdicts agree.
+#[test]
+fn symmetry_reduction_is_exact() {
+    for lossy in [false, true] {
+        let full = shipped(2, lossy, false);
+        let red = shipped(2, lossy, true);
+        assert_eq!(red.full_states, Some(full.states));
+        assert!(red.states < full.states);
+        let v = |r: &CheckReport| r.properties.iter().map(|p| (p.name.clone(), p.holds)).collect::<Vec<_>>();
+        assert_eq!(v(&full), v(&red));
+    }
+}
+
+#[test]
+fn shipped_protocol_passes_with_duplication_and_capacity_2() {
+    let mut o = opts(&["automata/docking"], 2, true, true);
+    o.duplicating = true;
+    assert_all_hold(&check(&o));
+    let mut o = opts(&["automata/docking"], 2, true, true);
+    o.capacity = 2;
+    assert_all_hold(&check(&o));
+}
+
+/// The first failing property of a broken variant, its readable counterexample, and a check
+/// that the protocol engine replays the counterexample to the same transitions.
+fn caught(paths: &[&str], k: usize, lossy: bool, property: &str) -> String {
+    let o = opts(paths, k, lossy, false);
+    let r = check(&o);
+    let p = r
+        .properties
+        .iter()
+        .find(|p| p.name == property)
+        .unwrap_or_else(|| panic!("no property {property}"));
+    assert!(!p.holds, "{property} should fail:\n{r}");
+    let c = p.counterexample.as_ref().unwrap();
+    // Replay in the engine: the same sequence of (module, from, to).
+    let sys = prepare(&o).unwrap().model.sys;
+    let trace = Engine::replay(sys, &c.replay).unwrap();
+    let replayed: Vec<(String, String, String)> = trace
+        .iter()
+        .filter_map(|e| match &e.event {
+            TraceEvent::Transition { from, to, .. } => {
+                Some((e.module.clone(), from.clone(), to.clone()))
+            }
+            _ => None,
+        })
+        .collect();
+    let expected: Vec<(String, String, String)> = c
+        .steps
+        .iter()
+        .filter(|s| s.fired)
+        .map(|s| (s.module.clone(), s.from.clone(), s.to.clone()))
+        .collect();
+    assert_eq!(replayed, expected);
+    format!("{}: {}\n{c}", p.name, p.message)
+}
+
+#[test]
+fn broken_no_block_is_caught() {
+    let text = caught(
+        &["tests/automata/no_block_stationary.ron", MOVING, PROPS],
+        2,
+        false,
+        "exclusive_docking",
+    );
+    insta::assert_snapshot!("no_block", text);
+}
+
+#[test]
+fn broken_late_grant_is_caught() {
+    let text = caught(
+        &[STATIONARY, "tests/automata/late_grant_moving.ron", PROPS],
+        1,
+        false,
+        "join_implies_blocked",
+    );
+    insta::assert_snapshot!("late_grant", text);
+}
+
+#[test]
+fn broken_abort_never_acknowledged_is_caught() {
+    let text = caught(
+        &["tests/automata/no_abort_ack_stationary.ron", MOVING, PROPS],
+        1,
+        false,
+        "recoverability",
+    );
+    insta::assert_snapshot!("no_abort_ack", text);
+}
+
+#[test]
+fn state_bound_is_a_clear_error() {
+    let mut o = opts(&["automata/docking"], 2, false, false);
+    o.max_states = 100;
+    let e = run_check(&o, &mut |_| {}).unwrap_err();
+    assert!(e.to_string().contains("more than 100 reachable states"), "{e}");
+}
+
+#[test]
+fn json_report_has_the_documented_keys() {
+    let r = shipped(2, false, false);
+    let v = serde_json::to_value(&r).unwrap();
+    for k in [
+        "states",
+        "transitions",
+        "max_depth",
+        "wall_s",
+        "states_per_s",
+        "bytes_per_state",
+        "properties",
+    ] {
+        assert!(v.get(k).is_some(), "{k}");
+    }
+    assert_eq!(v["properties"][0]["name"], "deadlock_freedom");
+    assert!(v["properties"][0]["holds"].as_bool().unwrap());
+    assert!(r.bytes_per_state <= 64.0, "{}", r.bytes_per_state);
+}
+
 /// Ad-hoc exploration driven by environment variables (VERIFY_PATH, VERIFY_K, VERIFY_CAP,
-/// VERIFY_LOSSY, VERIFY_SYM, VERIFY_REC); `cargo test --test verify explore_env -- --ignored`.
+/// VERIFY_LOSSY, VERIFY_DUP, VERIFY_SYM, VERIFY_REC):
+/// `cargo test --release --test verify explore_env -- --ignored --nocapture`.
 #[test]
 #[ignore]
 fn explore_env() {
