@@ -50,7 +50,11 @@ fn pinned_counts_k1_k2() {
     for (k, lossy, want) in cases {
         let r = shipped(k, lossy, false);
         assert_all_hold(&r);
-        assert_eq!((r.states, r.transitions, r.max_depth), want, "K={k} lossy={lossy}");
+        assert_eq!(
+            (r.states, r.transitions, r.max_depth),
+            want,
+            "K={k} lossy={lossy}"
+        );
     }
 }
 
@@ -60,7 +64,11 @@ fn pinned_counts_k3_symmetric() {
     for (lossy, want) in [(false, (228210, 1331058)), (true, (241898, 1411794))] {
         let r = shipped(3, lossy, true);
         assert_all_hold(&r);
-        assert_eq!((r.reduced_states.unwrap(), r.full_states.unwrap()), want, "lossy={lossy}");
+        assert_eq!(
+            (r.reduced_states.unwrap(), r.full_states.unwrap()),
+            want,
+            "lossy={lossy}"
+        );
         assert_eq!(r.states, want.0);
     }
 }
@@ -74,7 +82,12 @@ fn symmetry_reduction_is_exact() {
         let red = shipped(2, lossy, true);
         assert_eq!(red.full_states, Some(full.states));
         assert!(red.states < full.states);
-        let v = |r: &CheckReport| r.properties.iter().map(|p| (p.name.clone(), p.holds)).collect::<Vec<_>>();
+        let v = |r: &CheckReport| {
+            r.properties
+                .iter()
+                .map(|p| (p.name.clone(), p.holds))
+                .collect::<Vec<_>>()
+        };
         assert_eq!(v(&full), v(&red));
     }
 }
@@ -161,7 +174,10 @@ fn state_bound_is_a_clear_error() {
     let mut o = opts(&["automata/docking"], 2, false, false);
     o.max_states = 100;
     let e = run_check(&o, &mut |_| {}).unwrap_err();
-    assert!(e.to_string().contains("more than 100 reachable states"), "{e}");
+    assert!(
+        e.to_string().contains("more than 100 reachable states"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -203,4 +219,28 @@ fn explore_env() {
     };
     let r = run_check(&o, &mut |_| {}).unwrap();
     println!("{r}");
+}
+
+#[test]
+fn dot_output() {
+    let (c, _) = flotilla::protocol::validate::load(
+        std::path::Path::new(MOVING),
+        &flotilla::protocol::validate::default_manoeuvres(),
+    )
+    .unwrap();
+    let d = flotilla::verify::automaton_dot(&c);
+    assert!(d.starts_with("digraph \"docking_moving\""));
+    assert!(
+        d.contains("\"Wait\" -> \"Approach\" [label=\"#1 Receive(Grant)\"]"),
+        "{d}"
+    );
+    let small =
+        flotilla::verify::reachable_dot(&opts(&["automata/docking"], 1, false, false)).unwrap();
+    assert_eq!(small.matches(" [label=").count(), 210);
+    let e =
+        flotilla::verify::reachable_dot(&opts(&["automata/docking"], 2, false, false)).unwrap_err();
+    assert!(
+        matches!(e, flotilla::verify::VerifyError::GraphTooLarge { .. }),
+        "{e}"
+    );
 }

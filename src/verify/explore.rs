@@ -8,7 +8,7 @@ use super::VerifyError;
 use super::model::{Label, Model, St};
 use super::props::{Compiled as Prop, Kind};
 
-const EMPTY: u32 = u32::MAX;
+const EMPTY: u64 = u64::MAX;
 
 /// Fast hash of a packed state (FxHash-style word mixing).
 #[inline]
@@ -34,7 +34,8 @@ pub struct Store {
     pub stride: usize,
     /// Packed states.
     pub arena: Vec<u8>,
-    table: Vec<u32>,
+    /// Slots: `tag << 32 | id` (tag = high hash bits, so most mismatches skip the arena).
+    table: Vec<u64>,
     bits: u32,
     /// Number of states.
     pub len: usize,
@@ -42,7 +43,7 @@ pub struct Store {
 
 impl Store {
     fn new(stride: usize) -> Store {
-        let bits = 12;
+        let bits = 10;
         Store {
             stride,
             arena: Vec::new(),
@@ -70,18 +71,20 @@ impl Store {
             self.grow();
         }
         let mask = self.table.len() - 1;
-        let mut k = self.slot(hash(bytes));
+        let h = hash(bytes);
+        let tag = h >> 32;
+        let mut k = self.slot(h);
         loop {
             let e = self.table[k];
             if e == EMPTY {
                 let id = self.len as u32;
-                self.table[k] = id;
+                self.table[k] = tag << 32 | id as u64;
                 self.arena.extend_from_slice(bytes);
                 self.len += 1;
                 return (id, true);
             }
-            if self.get(e as usize) == bytes {
-                return (e, false);
+            if e >> 32 == tag && self.get((e & 0xffff_ffff) as usize) == bytes {
+                return ((e & 0xffff_ffff) as u32, false);
             }
             k = (k + 1) & mask;
         }
@@ -90,14 +93,15 @@ impl Store {
     /// Look up without inserting.
     pub fn find(&self, bytes: &[u8]) -> Option<u32> {
         let mask = self.table.len() - 1;
-        let mut k = self.slot(hash(bytes));
+        let h = hash(bytes);
+        let mut k = self.slot(h);
         loop {
             let e = self.table[k];
             if e == EMPTY {
                 return None;
             }
-            if self.get(e as usize) == bytes {
-                return Some(e);
+            if e >> 32 == h >> 32 && self.get((e & 0xffff_ffff) as usize) == bytes {
+                return Some((e & 0xffff_ffff) as u32);
             }
             k = (k + 1) & mask;
         }
@@ -108,17 +112,18 @@ impl Store {
         self.table = vec![EMPTY; 1 << self.bits];
         let mask = self.table.len() - 1;
         for id in 0..self.len {
-            let mut k = self.slot(hash(self.get(id)));
+            let h = hash(self.get(id));
+            let mut k = self.slot(h);
             while self.table[k] != EMPTY {
                 k = (k + 1) & mask;
             }
-            self.table[k] = id as u32;
+            self.table[k] = (h >> 32) << 32 | id as u64;
         }
     }
 
     /// Bytes used by the visited set (arena + table).
     pub fn bytes(&self) -> usize {
-        self.arena.len() + self.table.len() * 4
+        self.arena.len() + self.table.len() * 8
     }
 }
 
@@ -196,11 +201,11 @@ pub fn explore(
         v[w] |= 1 << (id % 64);
     };
     let on_new = |id: u32,
-                      st: &St,
-                      found: &mut Vec<Vec<Option<u32>>>,
-                      targets: &mut Vec<Vec<Vec<u64>>>,
-                      home: &mut Vec<u64>,
-                      states_seen: &mut Vec<u64>| {
+                  st: &St,
+                  found: &mut Vec<Vec<Option<u32>>>,
+                  targets: &mut Vec<Vec<Vec<u64>>>,
+                  home: &mut Vec<u64>,
+                  states_seen: &mut Vec<u64>| {
         for i in 0..m.n_inst {
             states_seen[m.sys.instances[i].automaton] |= 1 << st.inst[i].state;
         }
@@ -229,9 +234,15 @@ pub fn explore(
             }
         }
     };
-    on_new(0, &init, &mut found, &mut targets, &mut home, &mut states_seen);
-    let mut graph: Option<Graph<(), (), petgraph::Directed, u32>> =
-        need_edges.then(Graph::default);
+    on_new(
+        0,
+        &init,
+        &mut found,
+        &mut targets,
+        &mut home,
+        &mut states_seen,
+    );
+    let mut graph: Option<Graph<(), (), petgraph::Directed, u32>> = need_edges.then(Graph::default);
     let mut transitions = 0u64;
     let mut deadlock = None;
     let mut evs = Vec::with_capacity(32);
@@ -240,12 +251,10 @@ pub fn explore(
     let mut next_report = 1usize << 14;
     let mut err: Option<VerifyError> = None;
     let mut full: Option<u64> = (!m.groups.is_empty()).then_some(0);
-    let mut obuf = vec![];
-    let mut oseen = vec![];
     while cur < store.len {
         m.unpack(store.get(cur), &mut s);
         if let Some(f) = full.as_mut() {
-            match m.orbit_size(&s, &mut obuf, &mut oseen) {
+            match m.orbit_size(&s) {
                 Some(n) => *f += n,
                 None => full = None,
             }
@@ -269,7 +278,14 @@ pub fn explore(
                     return;
                 }
                 parent.push(cur as u32);
-                on_new(id, &c, &mut found, &mut targets, &mut home, &mut states_seen);
+                on_new(
+                    id,
+                    &c,
+                    &mut found,
+                    &mut targets,
+                    &mut home,
+                    &mut states_seen,
+                );
             }
             if need_edges {
                 succ.push(id);

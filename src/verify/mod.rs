@@ -335,7 +335,9 @@ pub fn build_system(automata: Vec<Compiled>, movers: usize) -> Result<System, Ve
 }
 
 /// Load property files (concatenated).
-pub fn load_properties(files: &[PathBuf]) -> Result<Vec<(PathBuf, props::PropertyFile)>, VerifyError> {
+pub fn load_properties(
+    files: &[PathBuf],
+) -> Result<Vec<(PathBuf, props::PropertyFile)>, VerifyError> {
     let mut out = vec![];
     for f in files {
         let text = std::fs::read_to_string(f).map_err(|source| VerifyError::Io {
@@ -405,8 +407,7 @@ pub fn check_prepared(
     progress: &mut dyn FnMut(u64),
 ) -> Result<CheckReport, VerifyError> {
     let m = &p.model;
-    let need_edges =
-        recoverability || p.props.iter().any(|q| q.kind == Kind::AlwaysReachable);
+    let need_edges = recoverability || p.props.iter().any(|q| q.kind == Kind::AlwaysReachable);
     let t0 = Instant::now();
     let ex = explore::explore(m, &p.props, need_edges, max_states, progress)?;
     let wall_s = t0.elapsed().as_secs_f64();
@@ -465,30 +466,24 @@ pub fn check_prepared(
                 format!(" [{label}]")
             };
             match (q.kind, f) {
-                (Kind::Invariant, Some(id)) | (Kind::AlwaysReachable, Some(id)) => {
-                    if holds {
-                        holds = false;
-                        message = if q.kind == Kind::Invariant {
-                            format!("violated{at} in the last state of the counterexample")
-                        } else {
-                            format!("goal{at} unreachable from the last state of the counterexample")
-                        };
-                        ce = Some(cex(id)?);
-                    }
+                (Kind::Invariant, Some(id)) | (Kind::AlwaysReachable, Some(id)) if holds => {
+                    holds = false;
+                    message = if q.kind == Kind::Invariant {
+                        format!("violated{at} in the last state of the counterexample")
+                    } else {
+                        format!("goal{at} unreachable from the last state of the counterexample")
+                    };
+                    ce = Some(cex(id)?);
                 }
-                (Kind::Reachable, None) => {
-                    if holds {
-                        holds = false;
-                        message = format!("no reachable state satisfies the goal{at}");
-                        ce = None;
-                    }
+                (Kind::Reachable, None) if holds => {
+                    holds = false;
+                    message = format!("no reachable state satisfies the goal{at}");
+                    ce = None;
                 }
-                (Kind::Reachable, Some(id)) => {
-                    if holds && ce.is_none() {
-                        message = "reachable; the counterexample field holds a shortest witness"
-                            .to_string();
-                        ce = Some(cex(id)?);
-                    }
+                (Kind::Reachable, Some(id)) if holds && ce.is_none() => {
+                    message =
+                        "reachable; the counterexample field holds a shortest witness".to_string();
+                    ce = Some(cex(id)?);
                 }
                 _ => {}
             }
@@ -553,7 +548,11 @@ fn module_name(m: &Model, i: usize) -> String {
 /// `#index from-states on trigger -> to`.
 fn describe_transition(a: &Compiled, t: usize) -> String {
     let tr = &a.transitions[t];
-    let from: Vec<&str> = tr.from.iter().map(|&s| a.states[s as usize].as_str()).collect();
+    let from: Vec<&str> = tr
+        .from
+        .iter()
+        .map(|&s| a.states[s as usize].as_str())
+        .collect();
     let trig = match tr.trigger {
         Trig::Receive { msg, .. } => format!("Receive({})", a.messages[msg as usize].0),
         Trig::Timeout(x) => format!("Timeout({})", a.timers[x as usize].0),
@@ -712,7 +711,11 @@ fn counterexample(
         let known = match l.cause {
             Cause::Recv { code, ch } => m
                 .sys
-                .receive_event(i, m.sys.instances[m.chans[ch as usize].0 as usize].module, m.wire(code))
+                .receive_event(
+                    i,
+                    m.sys.instances[m.chans[ch as usize].0 as usize].module,
+                    m.wire(code),
+                )
                 .is_some(),
             Cause::Spont(_) => true,
         };
@@ -779,7 +782,13 @@ impl fmt::Display for Counterexample {
             } else {
                 format!("{} (ignored)", s.from)
             };
-            write!(f, "  {:>3}. {}: {what} on {}", k + 1, s.module, trigger_text(&s.trigger))?;
+            write!(
+                f,
+                "  {:>3}. {}: {what} on {}",
+                k + 1,
+                s.module,
+                trigger_text(&s.trigger)
+            )?;
             let sent: Vec<String> = s
                 .sent
                 .iter()
@@ -891,7 +900,13 @@ pub fn automaton_dot(a: &Compiled) -> String {
     }
     for (t, tr) in a.transitions.iter().enumerate() {
         let d = describe_transition(a, t);
-        let label = d.split(" on ").nth(1).unwrap_or("").split(" -> ").next().unwrap_or("");
+        let label = d
+            .split(" on ")
+            .nth(1)
+            .unwrap_or("")
+            .split(" -> ")
+            .next()
+            .unwrap_or("");
         for &from in &tr.from {
             let to = tr.to.unwrap_or(from);
             s += &format!(
@@ -925,8 +940,15 @@ pub fn reachable_dot(opts: &CheckOptions) -> Result<String, VerifyError> {
     for id in 0..ex.store.len {
         m.unpack(ex.store.get(id), &mut st);
         let label = describe_state(m, &st).join("\\n");
-        let extra = if m.is_home(&st) { ", peripheries=2" } else { "" };
-        s += &format!("  s{id} [label=\"{}\"{extra}];\n", dot_escape(&label).replace("\\\\n", "\\n"));
+        let extra = if m.is_home(&st) {
+            ", peripheries=2"
+        } else {
+            ""
+        };
+        s += &format!(
+            "  s{id} [label=\"{}\"{extra}];\n",
+            dot_escape(&label).replace("\\\\n", "\\n")
+        );
     }
     if let Some(g) = &ex.graph {
         for e in g.raw_edges() {

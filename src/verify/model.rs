@@ -220,9 +220,7 @@ impl Model {
             for (from, row) in can.iter().enumerate() {
                 if row[to] {
                     if chans.len() >= MAX_CH {
-                        return Err(VerifyError::Limit(format!(
-                            "more than {MAX_CH} channels"
-                        )));
+                        return Err(VerifyError::Limit(format!("more than {MAX_CH} channels")));
                     }
                     chan_idx[from][to] = chans.len() as u8;
                     inbound[to].push(chans.len() as u8);
@@ -336,9 +334,10 @@ impl Model {
                 .map(|&i| self.sys.instances[i as usize].module)
                 .collect();
             let a = self.sys.automaton(g[0] as usize);
-            let peers_outside = a.peers.iter().enumerate().all(|(k, _)| {
-                !mods.contains(&self.sys.instances[g[0] as usize].binding.peers[k])
-            });
+            let peers_outside =
+                a.peers.iter().enumerate().all(|(k, _)| {
+                    !mods.contains(&self.sys.instances[g[0] as usize].binding.peers[k])
+                });
             // Channel structure: every member talks to the same outsiders, and members talk
             // to each other all-or-nothing.
             let c0 = g[0] as usize;
@@ -533,7 +532,14 @@ impl Model {
                 }
                 let mut s1 = *s;
                 s1.inst[i] = step.next;
-                self.emit(i, Cause::Spont(*ev), step.transition, &step.outputs, &s1, &mut f)?;
+                self.emit(
+                    i,
+                    Cause::Spont(*ev),
+                    step.transition,
+                    &step.outputs,
+                    &s1,
+                    &mut f,
+                )?;
             }
             for &c in &self.inbound[i] {
                 let ch = &s.ch[c as usize];
@@ -709,13 +715,10 @@ impl Model {
             *x = m as u8;
         }
         let mut inv = [0u8; MAX_INST]; // old instance -> new instance
-        for new in 0..self.n_inst {
-            let old = perm[new] as usize;
+        for (new, &old) in perm[..self.n_inst].iter().enumerate() {
+            let old = old as usize;
             inv[old] = new as u8;
             map[self.sys.instances[old].module as usize] = self.sys.instances[new].module;
-        }
-        for new in 0..self.n_inst {
-            let old = perm[new] as usize;
             out.inst[new] = s.inst[old];
         }
         for new in 0..self.n_inst {
@@ -739,45 +742,53 @@ impl Model {
         out
     }
 
-    /// Number of distinct states in the orbit of `s` under the symmetric groups (`None` if the
-    /// group is too large to enumerate, more than 5040 permutations).
-    pub fn orbit_size(&self, s: &St, buf: &mut Vec<u8>, seen: &mut Vec<Vec<u8>>) -> Option<u64> {
-        let total: usize = self
-            .groups
-            .iter()
-            .map(|g| (1..=g.len()).product::<usize>())
-            .product();
+    /// Number of distinct states in the orbit of `s` under the symmetric groups: the group
+    /// order divided by the order of the stabiliser of `s` (`None` beyond 5040 permutations).
+    pub fn orbit_size(&self, s: &St) -> Option<u64> {
+        let mut total = 1usize;
+        for g in &self.groups {
+            total = total.saturating_mul((1..=g.len()).product::<usize>());
+        }
         if total > 5040 {
             return None;
         }
-        seen.clear();
-        let mut perm = [0u8; MAX_INST];
-        for (k, x) in perm.iter_mut().enumerate() {
-            *x = k as u8;
+        let mut a = [0u8; 256];
+        let mut b = [0u8; 256];
+        if self.stride > a.len() {
+            return None;
         }
-        // Mixed-radix enumeration of one permutation per group (Lehmer codes).
-        let sizes: Vec<usize> = self.groups.iter().map(|g| g.len()).collect();
+        self.pack(s, &mut a[..self.stride]);
+        let mut perm = [0u8; MAX_INST];
+        let mut fixed = 0u64;
         for mut idx in 0..total {
-            for (g, &n) in self.groups.iter().zip(&sizes) {
+            for (k, x) in perm.iter_mut().enumerate() {
+                *x = k as u8;
+            }
+            // Lehmer code of one permutation per group.
+            for g in &self.groups {
+                let n = g.len();
                 let f: usize = (1..=n).product();
                 let mut code = idx % f;
                 idx /= f;
-                let mut pool: Vec<u8> = g.clone();
+                let mut pool = [0u8; MAX_INST];
+                pool[..n].copy_from_slice(g);
+                let mut left = n;
                 for (p, &slot) in g.iter().enumerate() {
                     let fact: usize = (1..n - p).product();
                     let k = code / fact;
                     code %= fact;
-                    perm[slot as usize] = pool.remove(k);
+                    perm[slot as usize] = pool[k];
+                    pool.copy_within(k + 1..left, k);
+                    left -= 1;
                 }
             }
             let t = self.apply_perm(s, &perm);
-            buf.resize(self.stride, 0);
-            self.pack(&t, buf);
-            if !seen.iter().any(|x| x == buf) {
-                seen.push(buf.clone());
+            self.pack(&t, &mut b[..self.stride]);
+            if a[..self.stride] == b[..self.stride] {
+                fixed += 1;
             }
         }
-        Some(seen.len() as u64)
+        Some(total as u64 / fixed.max(1))
     }
 
     fn remap_code(&self, code: u16, map: &[u8; MAX_MODULES]) -> u16 {
@@ -848,5 +859,60 @@ impl Model {
         h[2] = acc;
         h[3] = acc2;
         h
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::verify::{CheckOptions, prepare};
+
+    fn model(k: usize, symmetry: bool) -> Model {
+        let o = CheckOptions {
+            paths: vec!["automata/docking".into()],
+            movers: k,
+            capacity: 2,
+            symmetry,
+            ..CheckOptions::default()
+        };
+        prepare(&o).unwrap().model
+    }
+
+    #[test]
+    fn layout_and_pack_roundtrip() {
+        let m = model(2, false);
+        // 2 movers (state, timers, session) + station (state, timers, 3 vars), 4 channels of 2.
+        assert_eq!(m.stride, 2 * 3 + 5 + 4 * 2);
+        assert_eq!(m.chans.len(), 4);
+        let mut s = m.initial();
+        s.inst[0].state = 3;
+        s.inst[2].vars[0] = 1;
+        s.ch[1].len = 2;
+        s.ch[1].items[0] = 5;
+        s.ch[1].items[1] = 7;
+        let mut b = vec![0u8; m.stride];
+        m.pack(&s, &mut b);
+        let mut t = m.initial();
+        m.unpack(&b, &mut t);
+        assert_eq!(s, t);
+    }
+
+    #[test]
+    fn canon_sorts_movers_and_remaps_identities() {
+        let m = model(2, true);
+        assert_eq!(m.groups, vec![vec![0u8, 1]]);
+        let st = m.sys.instance_of_module(2).unwrap();
+        let blocked = m.sys.automaton(st).var_id("blocked_for").unwrap() as usize;
+        // moving1 (module 0) in Approach, moving2 in Indep, station blocked for moving1.
+        let mut s = m.initial();
+        s.inst[0].state = 2;
+        s.inst[st].vars[blocked] = 0;
+        let c = m.canon(&s);
+        // Sorted: the Indep mover comes first; the block follows moving1 to slot 1.
+        assert_eq!((c.inst[0].state, c.inst[1].state), (0, 2));
+        assert_eq!(c.inst[st].vars[blocked], 1);
+        assert_eq!(m.canon(&c), c);
+        assert_eq!(m.orbit_size(&s), Some(2));
+        assert_eq!(m.orbit_size(&m.initial()), Some(1));
     }
 }

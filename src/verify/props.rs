@@ -280,9 +280,9 @@ impl Cx<'_> {
         if let Some((_, i)) = env.iter().rev().find(|(v, _)| v == who) {
             return Ok(*i);
         }
-        let Some(i) = (0..self.m.n_inst).find(|&i| {
-            self.m.sys.modules[self.m.sys.instances[i].module as usize] == who
-        }) else {
+        let Some(i) = (0..self.m.n_inst)
+            .find(|&i| self.m.sys.modules[self.m.sys.instances[i].module as usize] == who)
+        else {
             let mods: Vec<&str> = (0..self.m.n_inst)
                 .map(|i| self.m.sys.modules[self.m.sys.instances[i].module as usize].as_str())
                 .collect();
@@ -371,8 +371,7 @@ impl Cx<'_> {
                         == self.m.sys.instances[j as usize].module,
                 )
             }
-            Pred::AtMost { n, var, role, pred }
-            | Pred::AtLeast { n, var, role, pred } => {
+            Pred::AtMost { n, var, role, pred } | Pred::AtLeast { n, var, role, pred } => {
                 let v = self.expand(env, var, role, pred)?;
                 if matches!(p, Pred::AtMost { .. }) {
                     CP::AtMost(*n, v)
@@ -521,4 +520,101 @@ pub fn compile(
 /// Parse a property file.
 pub fn parse(text: &str, path: &Path) -> Result<PropertyFile, PropError> {
     Ok(crate::ronfile::from_str(text, path)?)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::verify::{CheckOptions, prepare};
+
+    fn model(symmetry: bool) -> Model {
+        let o = CheckOptions {
+            paths: vec![
+                "automata/docking/stationary.ron".into(),
+                "automata/docking/moving.ron".into(),
+            ],
+            movers: 2,
+            symmetry,
+            ..CheckOptions::default()
+        };
+        prepare(&o).unwrap().model
+    }
+
+    fn compile_str(text: &str, symmetry: bool) -> Result<Vec<Compiled>, PropError> {
+        let m = model(symmetry);
+        let f = parse(text, Path::new("p.ron"))?;
+        compile(&f, Path::new("p.ron"), &m, symmetry)
+    }
+
+    fn err(text: &str, symmetry: bool) -> String {
+        compile_str(text, symmetry).unwrap_err().to_string()
+    }
+
+    #[test]
+    fn errors_name_the_bad_item() {
+        let e = err(
+            r#"(properties: [(name: "a", check: Invariant(InState(who: "m9", states: ["Join"])))])"#,
+            false,
+        );
+        assert!(
+            e.contains("`m9` is neither a bound variable nor a module"),
+            "{e}"
+        );
+        let e = err(
+            r#"(properties: [(name: "a", check: Invariant(ForAll(var: "m", role: "moving", pred: InState(who: "m", states: ["Joinn"]))))])"#,
+            false,
+        );
+        assert!(e.contains("no state `Joinn`"), "{e}");
+        let e = err(
+            r#"(properties: [(name: "a", check: Invariant(ForAll(var: "m", role: "mover", pred: True)))])"#,
+            false,
+        );
+        assert!(e.contains("unknown role `mover`"), "{e}");
+        let e = err(
+            r#"(properties: [(name: "a", check: Invariant(VarEq(who: "stationary", var: "docked", value: Int(3))))])"#,
+            false,
+        );
+        assert!(e.contains("does not fit variable `docked`"), "{e}");
+        let e = err(
+            r#"(properties: [(name: "a", check: Invariant(True)), (name: "a", check: Invariant(True))])"#,
+            false,
+        );
+        assert!(e.contains("duplicate property name"), "{e}");
+        let e = err(
+            r#"(properties: [(name: "a", chek: Invariant(True))])"#,
+            false,
+        );
+        assert!(e.contains("p.ron:1:"), "{e}");
+        // Naming one of several identical instances is refused under symmetry only.
+        let t = r#"(properties: [(name: "a", check: Invariant(InState(who: "moving1", states: ["Join"])))])"#;
+        assert!(compile_str(t, false).is_ok());
+        assert!(err(t, true).contains("quantify over its role"));
+    }
+
+    #[test]
+    fn quantifiers_expand_over_instances() {
+        let c = compile_str(
+            r#"(properties: [(name: "a", check: ForEach(var: "m", role: "moving", check: Reachable(InState(who: "m", states: ["Coord"]))))])"#,
+            false,
+        )
+        .unwrap();
+        assert_eq!(c[0].goals.len(), 2);
+        assert_eq!(c[0].goals[0].0, "moving1");
+        // Under symmetry: one goal, Exists over the members.
+        let c = compile_str(
+            r#"(properties: [(name: "a", check: ForEach(var: "m", role: "moving", check: Reachable(InState(who: "m", states: ["Coord"]))))])"#,
+            true,
+        )
+        .unwrap();
+        assert_eq!(c[0].goals.len(), 1);
+        assert!(matches!(&c[0].goals[0].1, CP::Or(v) if v.len() == 2));
+        // AtMost counts: in the initial state no mover is in Join.
+        let m = model(false);
+        let c = compile_str(
+            r#"(properties: [(name: "a", check: Invariant(AtMost(n: 0, var: "m", role: "moving", pred: InState(who: "m", states: ["Indep"]))))])"#,
+            false,
+        )
+        .unwrap();
+        assert!(!c[0].goals[0].1.eval(&m, &m.initial()));
+    }
 }

@@ -1,0 +1,65 @@
+//! Model-checker throughput: states/s (single thread) and bytes per stored state for the
+//! docking protocol, K = 1..4 movers, capacity 1 and 2, lossless and lossy.
+//!
+//! `cargo bench --bench verify` prints one summary line per configuration (exploration only,
+//! no edge graph, no symmetry, declared properties evaluated on every state), then lets
+//! criterion time the smaller configurations.
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use flotilla::verify::{CheckOptions, check_prepared, prepare};
+use std::path::PathBuf;
+use std::time::Duration;
+
+fn opts(k: usize, cap: usize, lossy: bool) -> CheckOptions {
+    CheckOptions {
+        paths: vec![PathBuf::from("automata/docking")],
+        movers: k,
+        capacity: cap,
+        lossy,
+        duplicating: false,
+        symmetry: false,
+        max_states: 200_000_000,
+        recoverability: false,
+    }
+}
+
+fn summary() {
+    for k in 1..=4 {
+        for cap in [1, 2] {
+            for lossy in [false, true] {
+                if k == 4 && (cap == 2 || lossy) && std::env::var("VERIFY_BENCH_ALL").is_err() {
+                    continue;
+                }
+                let p = prepare(&opts(k, cap, lossy)).expect("docking automata load");
+                let r = check_prepared(&p, false, 200_000_000, &mut |_| {}).expect("explores");
+                eprintln!(
+                    "K={k} cap={cap} lossy={lossy:<5} states={:>10} transitions={:>11} depth={:>3} \
+                     time={:>7.3}s states/s={:>10.0} bytes/state={:>5.1} (packed {} B)",
+                    r.states,
+                    r.transitions,
+                    r.max_depth,
+                    r.wall_s,
+                    r.states_per_s,
+                    r.bytes_per_state,
+                    r.state_bytes
+                );
+            }
+        }
+    }
+}
+
+fn bench(c: &mut Criterion) {
+    summary();
+    let mut g = c.benchmark_group("verify");
+    g.sample_size(10).measurement_time(Duration::from_secs(5));
+    for (k, cap, lossy) in [(2, 1, false), (2, 1, true), (3, 1, false)] {
+        let p = prepare(&opts(k, cap, lossy)).expect("docking automata load");
+        g.bench_function(format!("explore_k{k}_cap{cap}_lossy{lossy}"), |b| {
+            b.iter(|| check_prepared(&p, false, 200_000_000, &mut |_| {}).expect("explores"))
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
