@@ -1,5 +1,5 @@
 //! Model-checker throughput: states/s (single thread) and bytes per stored state for the
-//! docking protocol, K = 1..4 movers, capacity 1 and 2, lossless and lossy.
+//! docking protocol, K = 1..4 movers (K = 4 with symmetry reduction unless VERIFY_BENCH_ALL=1), capacity 1 and 2, lossless and lossy.
 //!
 //! `cargo bench --bench verify` prints one summary line per configuration (exploration only,
 //! no edge graph, no symmetry, declared properties evaluated on every state), then lets
@@ -11,40 +11,56 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 fn opts(k: usize, cap: usize, lossy: bool) -> CheckOptions {
+    opts_sym(k, cap, lossy, false)
+}
+
+fn opts_sym(k: usize, cap: usize, lossy: bool, symmetry: bool) -> CheckOptions {
     CheckOptions {
         paths: vec![PathBuf::from("automata/docking")],
         movers: k,
         capacity: cap,
         lossy,
         duplicating: false,
-        symmetry: false,
+        symmetry,
         max_states: 200_000_000,
         recoverability: false,
     }
 }
 
+/// One summary line per configuration. K = 3 at capacity 2 and K = 4 without symmetry take
+/// minutes and gigabytes: only with `VERIFY_BENCH_ALL=1`.
 fn summary() {
+    let all = std::env::var("VERIFY_BENCH_ALL").is_ok();
+    let mut configs = vec![];
     for k in 1..=4 {
         for cap in [1, 2] {
             for lossy in [false, true] {
-                if k == 4 && (cap == 2 || lossy) && std::env::var("VERIFY_BENCH_ALL").is_err() {
-                    continue;
+                let big = (k == 3 && cap == 2) || k == 4;
+                if !big || all {
+                    configs.push((k, cap, lossy, false));
                 }
-                let p = prepare(&opts(k, cap, lossy)).expect("docking automata load");
-                let r = check_prepared(&p, false, 200_000_000, &mut |_| {}).expect("explores");
-                eprintln!(
-                    "K={k} cap={cap} lossy={lossy:<5} states={:>10} transitions={:>11} depth={:>3} \
-                     time={:>7.3}s states/s={:>10.0} bytes/state={:>5.1} (packed {} B)",
-                    r.states,
-                    r.transitions,
-                    r.max_depth,
-                    r.wall_s,
-                    r.states_per_s,
-                    r.bytes_per_state,
-                    r.state_bytes
-                );
             }
         }
+    }
+    configs.push((3, 1, false, true));
+    configs.push((3, 1, true, true));
+    configs.push((4, 1, false, true));
+    for (k, cap, lossy, sym) in configs {
+        let p = prepare(&opts_sym(k, cap, lossy, sym)).expect("docking automata load");
+        let r = check_prepared(&p, false, 400_000_000, &mut |_| {}).expect("explores");
+        eprintln!(
+            "K={k} cap={cap} lossy={lossy:<5} sym={sym:<5} states={:>10} (full {:>10}) \
+             transitions={:>11} depth={:>3} time={:>7.3}s states/s={:>10.0} \
+             bytes/state={:>5.1} (packed {} B)",
+            r.states,
+            r.full_states.unwrap_or(r.states),
+            r.transitions,
+            r.max_depth,
+            r.wall_s,
+            r.states_per_s,
+            r.bytes_per_state,
+            r.state_bytes
+        );
     }
 }
 

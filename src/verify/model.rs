@@ -743,8 +743,62 @@ impl Model {
     }
 
     /// Number of distinct states in the orbit of `s` under the symmetric groups: the group
-    /// order divided by the order of the stabiliser of `s` (`None` beyond 5040 permutations).
+    /// order divided by the order of the stabiliser of `s`.
+    ///
+    /// A permutation that fixes `s` maps each member to one with the same sort key, so the
+    /// stabiliser lives inside the classes of equal keys; when every adjacent transposition
+    /// inside every class fixes `s`, it is the full product of the classes' symmetric groups.
+    /// Otherwise (a key collision), the permutations are enumerated (`None` beyond 5040).
     pub fn orbit_size(&self, s: &St) -> Option<u64> {
+        let mut a = [0u8; 256];
+        let mut b = [0u8; 256];
+        if self.stride > a.len() {
+            return None;
+        }
+        self.pack(s, &mut a[..self.stride]);
+        let mut order: u64 = 1;
+        let mut stab: u64 = 1;
+        for g in &self.groups {
+            order = order.saturating_mul((1..=g.len() as u64).product::<u64>());
+            let mut keys = [[0u64; 5]; MAX_INST];
+            for (k, &x) in g.iter().enumerate() {
+                keys[k] = self.member_key(s, g, x as usize);
+            }
+            let mut done = [false; MAX_INST];
+            for i in 0..g.len() {
+                if done[i] {
+                    continue;
+                }
+                let mut class = [0usize; MAX_INST];
+                let mut n = 0;
+                for j in i..g.len() {
+                    if keys[j] == keys[i] {
+                        class[n] = j;
+                        n += 1;
+                        done[j] = true;
+                    }
+                }
+                let class = &class[..n];
+                for w in class.windows(2) {
+                    let mut perm = [0u8; MAX_INST];
+                    for (k, x) in perm.iter_mut().enumerate() {
+                        *x = k as u8;
+                    }
+                    perm.swap(g[w[0]] as usize, g[w[1]] as usize);
+                    let t = self.apply_perm(s, &perm);
+                    self.pack(&t, &mut b[..self.stride]);
+                    if a[..self.stride] != b[..self.stride] {
+                        return self.orbit_size_enum(s);
+                    }
+                }
+                stab = stab.saturating_mul((1..=class.len() as u64).product::<u64>());
+            }
+        }
+        Some(order / stab.max(1))
+    }
+
+    /// [`Model::orbit_size`] by enumerating every permutation (`None` beyond 5040).
+    fn orbit_size_enum(&self, s: &St) -> Option<u64> {
         let mut total = 1usize;
         for g in &self.groups {
             total = total.saturating_mul((1..=g.len()).product::<usize>());
