@@ -133,6 +133,10 @@ pub struct Model {
     pub groups: Vec<Vec<u8>>,
     /// Per instance, variable indices whose domain is a module identity.
     peer_vars: Vec<Vec<u8>>,
+    /// Per group member: its channels to, then from, instances outside its group.
+    key_chans: Vec<(Vec<u8>, Vec<u8>)>,
+    /// Per group: (outsider instance, peer variable) pairs that may name a member.
+    outsider_refs: Vec<Vec<(u8, u8)>>,
 }
 
 fn dom_values(d: &Dom, n_modules: usize) -> (i8, u16, bool) {
@@ -295,9 +299,33 @@ impl Model {
             code_bytes,
             groups: vec![],
             peer_vars,
+            key_chans: vec![],
+            outsider_refs: vec![],
         };
         if symmetry {
             m.groups = m.symmetric_groups();
+            m.key_chans = vec![(vec![], vec![]); n];
+            for g in &m.groups {
+                let mut refs = vec![];
+                for o in 0..n {
+                    if g.contains(&(o as u8)) {
+                        continue;
+                    }
+                    for &v in &m.peer_vars[o] {
+                        refs.push((o as u8, v));
+                    }
+                    for &x in g {
+                        let (out, inn) = (m.chan_idx[x as usize][o], m.chan_idx[o][x as usize]);
+                        if out != u8::MAX {
+                            m.key_chans[x as usize].0.push(out);
+                        }
+                        if inn != u8::MAX {
+                            m.key_chans[x as usize].1.push(inn);
+                        }
+                    }
+                }
+                m.outsider_refs.push(refs);
+            }
         }
         Ok(m)
     }
@@ -693,10 +721,20 @@ impl Model {
         }
         let mut moved = false;
         for g in &self.groups {
-            let mut order: [u8; MAX_INST] = [0; MAX_INST];
-            order[..g.len()].copy_from_slice(g);
-            order[..g.len()].sort_by_key(|&x| self.member_key(s, g, x as usize));
-            for (p, &old) in order[..g.len()].iter().enumerate() {
+            // Keys computed once; insertion sort of (key, member) (groups are small).
+            let n = g.len();
+            let mut keyed = [([0u64; 5], 0u8); MAX_INST];
+            for (k, &x) in g.iter().enumerate() {
+                keyed[k] = (self.member_key(s, g, x as usize), x);
+            }
+            for i in 1..n {
+                let mut j = i;
+                while j > 0 && keyed[j - 1] > keyed[j] {
+                    keyed.swap(j - 1, j);
+                    j -= 1;
+                }
+            }
+            for (p, &(_, old)) in keyed[..n].iter().enumerate() {
                 perm[g[p] as usize] = old;
                 moved |= g[p] != old;
             }
@@ -859,59 +897,47 @@ impl Model {
     /// members masked) and its channels to and from outsiders.
     fn member_key(&self, s: &St, g: &[u8], x: usize) -> [u64; 5] {
         let mut h = [0u64; 5];
+        let gi = self
+            .groups
+            .iter()
+            .position(|q| q.as_ptr() == g.as_ptr())
+            .unwrap_or(0);
         // Which outsiders' module-valued variables name `x` (so that members with equal keys
         // are interchangeable and the representative is unique).
         let me = self.sys.instances[x].module as i8;
-        for o in 0..self.n_inst {
-            if g.contains(&(o as u8)) {
-                continue;
-            }
-            for &v in &self.peer_vars[o] {
-                if s.inst[o].vars[v as usize] == me {
-                    h[4] |= 1 << ((o * 8 + v as usize) % 64);
+        if let Some(refs) = self.outsider_refs.get(gi) {
+            for (k, &(o, v)) in refs.iter().enumerate() {
+                if s.inst[o as usize].vars[v as usize] == me {
+                    h[4] |= 1 << (k % 64);
                 }
             }
         }
         let inst = s.inst[x];
-        let mods_in_group = |v: i8| {
-            v >= 0
-                && g.iter()
-                    .any(|&m| self.sys.instances[m as usize].module as i8 == v)
-        };
         let mut vars = inst.vars;
         for &v in &self.peer_vars[x] {
-            if mods_in_group(vars[v as usize]) {
+            let val = vars[v as usize];
+            if val >= 0
+                && g.iter()
+                    .any(|&m| self.sys.instances[m as usize].module as i8 == val)
+            {
                 vars[v as usize] = 0x7f;
             }
         }
         h[0] = (inst.state as u64) << 56 | (inst.running as u64) << 40;
         h[1] = u64::from_be_bytes(vars.map(|v| v as u8));
-        let mut acc: u64 = 0;
-        let mut acc2: u64 = 0;
-        for o in 0..self.n_inst {
-            if g.contains(&(o as u8)) {
-                continue;
-            }
-            for (c, a) in [
-                (self.chan_idx[x][o], &mut acc),
-                (self.chan_idx[o][x], &mut acc2),
-            ] {
-                if c == u8::MAX {
-                    continue;
+        if let Some((out, inn)) = self.key_chans.get(x) {
+            for (list, slot) in [(out, 2usize), (inn, 3usize)] {
+                let mut acc: u64 = 0;
+                for &c in list {
+                    let q = &s.ch[c as usize];
+                    for k in 0..self.net.capacity {
+                        let code = if k < q.len as usize { q.items[k] } else { 0 };
+                        acc = acc.wrapping_mul(0x1_0001).wrapping_add(code as u64 + 1);
+                    }
                 }
-                let q = &s.ch[c as usize];
-                for slot in 0..self.net.capacity {
-                    let code = if slot < q.len as usize {
-                        q.items[slot]
-                    } else {
-                        0
-                    };
-                    *a = a.wrapping_mul(0x1_0001).wrapping_add(code as u64 + 1);
-                }
+                h[slot] = acc;
             }
         }
-        h[2] = acc;
-        h[3] = acc2;
         h
     }
 }
