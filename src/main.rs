@@ -31,6 +31,51 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Model-check protocol automata (a folder or files; `properties.ron` declares properties).
+    Check {
+        /// Folder or files (automata and property files).
+        #[arg(required = true)]
+        paths: Vec<PathBuf>,
+        /// Instances of each replicated role (the movers).
+        #[arg(long, default_value_t = 2)]
+        movers: usize,
+        /// Capacity of every channel (1..=4).
+        #[arg(long, default_value_t = 1)]
+        capacity: usize,
+        /// A send may be lost.
+        #[arg(long)]
+        lossy: bool,
+        /// A send may be duplicated.
+        #[arg(long)]
+        duplicating: bool,
+        /// Symmetry reduction over identical instances.
+        #[arg(long)]
+        symmetry: bool,
+        /// Give up beyond this many states.
+        #[arg(long, default_value_t = 20_000_000)]
+        max_states: usize,
+        /// Skip the recoverability check (no edge graph: faster, less memory).
+        #[arg(long)]
+        no_recoverability: bool,
+        /// Print the report as JSON.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Graphviz DOT: an automaton, the reachable graph of a protocol (`--reachable`), or the
+    /// manoeuvre transition table (`--manoeuvres`).
+    Dot {
+        /// An automaton file, or with --reachable the folder/files to explore.
+        paths: Vec<PathBuf>,
+        /// Render the reachable state graph (small protocols only).
+        #[arg(long)]
+        reachable: bool,
+        /// Instances of each replicated role, with --reachable.
+        #[arg(long, default_value_t = 1)]
+        movers: usize,
+        /// Render the supervisor's manoeuvre transition table.
+        #[arg(long)]
+        manoeuvres: bool,
+    },
     /// Validate protocol automata (RON files or folders of them); errors refuse, warnings don't.
     Validate {
         /// Files or folders.
@@ -49,6 +94,35 @@ fn main() -> ExitCode {
             json,
         }) => run(scenario.as_deref(), out, json),
         Some(Command::Validate { paths }) => validate(&paths),
+        Some(Command::Check {
+            paths,
+            movers,
+            capacity,
+            lossy,
+            duplicating,
+            symmetry,
+            max_states,
+            no_recoverability,
+            json,
+        }) => {
+            let opts = flotilla::verify::CheckOptions {
+                paths,
+                movers,
+                capacity,
+                lossy,
+                duplicating,
+                symmetry,
+                max_states,
+                recoverability: !no_recoverability,
+            };
+            check(&opts, json)
+        }
+        Some(Command::Dot {
+            paths,
+            reachable,
+            movers,
+            manoeuvres,
+        }) => dot(&paths, reachable, movers, manoeuvres),
     };
     match result {
         Ok(code) => code,
@@ -82,6 +156,72 @@ fn expand(paths: &[PathBuf]) -> AnyResult<Vec<PathBuf>> {
         }
     }
     Ok(out)
+}
+
+fn check(opts: &flotilla::verify::CheckOptions, json: bool) -> AnyResult<ExitCode> {
+    let bar = if json {
+        indicatif::ProgressBar::hidden()
+    } else {
+        let b = indicatif::ProgressBar::new_spinner();
+        b.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{spinner} exploring: {pos} states ({per_sec}) {elapsed}",
+            )
+            .expect("static template"),
+        );
+        b
+    };
+    let report = match flotilla::verify::run_check(opts, &mut |n| bar.set_position(n)) {
+        Ok(r) => r,
+        Err(e) => {
+            bar.finish_and_clear();
+            eprintln!("error: {e}");
+            return Ok(ExitCode::from(2));
+        }
+    };
+    bar.finish_and_clear();
+    if json {
+        emit(&format!("{}\n", serde_json::to_string_pretty(&report)?));
+    } else {
+        emit(&format!("{report}"));
+    }
+    Ok(if report.all_hold() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    })
+}
+
+fn dot(paths: &[PathBuf], reachable: bool, movers: usize, manoeuvres: bool) -> AnyResult<ExitCode> {
+    if manoeuvres {
+        emit(&flotilla::supervisor::transition_table_dot());
+        return Ok(ExitCode::SUCCESS);
+    }
+    if paths.is_empty() {
+        return Err("give an automaton file (or --manoeuvres)".into());
+    }
+    if reachable {
+        let opts = flotilla::verify::CheckOptions {
+            paths: paths.to_vec(),
+            movers,
+            ..Default::default()
+        };
+        emit(&flotilla::verify::reachable_dot(&opts)?);
+        return Ok(ExitCode::SUCCESS);
+    }
+    for p in expand(paths)? {
+        let names = flotilla::protocol::validate::default_manoeuvres();
+        match flotilla::protocol::validate::load(&p, &names) {
+            Ok((c, _)) => emit(&flotilla::verify::automaton_dot(&c)),
+            Err(report) => {
+                for f in &report.errors {
+                    eprintln!("{:?}", miette::Report::new(f.clone()));
+                }
+                return Ok(ExitCode::FAILURE);
+            }
+        }
+    }
+    Ok(ExitCode::SUCCESS)
 }
 
 fn validate(paths: &[PathBuf]) -> AnyResult<ExitCode> {

@@ -165,6 +165,17 @@ fn with_30_percent_loss_docking_completes_or_aborts_safely() {
             loss: 0.3,
             ..Default::default()
         };
+        // the automata give up after one unanswered request; the operator asks again every
+        // 20 s (ignored by a module that is not in Indep)
+        for k in 1..18 {
+            for m in ["m1", "m3"] {
+                l.scenario.events.push(flotilla::sim::scenario::TimedEvent {
+                    at_s: 5.0 + 20.0 * k as f64,
+                    module: Some(m.into()),
+                    action: flotilla::sim::scenario::EventAction::Operator("dock".into()),
+                });
+            }
+        }
         let out = run(l);
         let s = &out.summary;
         let min_sep = s.min_separation_m.unwrap();
@@ -188,6 +199,11 @@ fn with_30_percent_loss_docking_completes_or_aborts_safely() {
             .iter()
             .filter(|m| m.protocol_state.as_deref() == Some("Coord"))
             .count();
+        // with the operator's retries every seed measured so far docks completely
+        assert_eq!(
+            coord, 3,
+            "seed {seed}: only {coord} of 3 modules reached Coord"
+        );
         println!(
             "seed {seed}: {} dropped of {} sent, {coord} of 3 in Coord, min separation {min_sep:.3} m",
             net.dropped, net.sent
