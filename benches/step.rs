@@ -63,5 +63,56 @@ fn module_step(c: &mut Criterion) {
     }
 }
 
-criterion_group!(benches, module_step);
+/// The full per-module pipeline with thrusters: passive observer → adaptive DSC → weighted
+/// pseudo-inverse allocation → thruster dynamics → plant RK4.
+fn module_step_with_thrusters(c: &mut Criterion) {
+    use flotilla::allocation::{Allocator, AllocatorConfig, ThrusterSpec, Thrusters};
+    use flotilla::estimation::{ObserverGains, PassiveObserver};
+    let p = VesselParams::module_6ft();
+    let model = VesselModel::new(p.clone()).unwrap();
+    let spec = ControllerSpec {
+        law: DscLaw::Adaptive(DscGains::module_default(), Default::default()),
+        ..Default::default()
+    };
+    let mut ctrl = Dsc::from_spec(&spec, &p).unwrap();
+    let specs = ThrusterSpec::module_corners();
+    let mut thrusters = Thrusters::new(&specs).unwrap();
+    let mut alloc = Allocator::new(&AllocatorConfig::default(), &specs).unwrap();
+    let mut obs = PassiveObserver::new(
+        &ObserverGains::default(),
+        p.mass_matrix(),
+        p.linear_damping(),
+        Vec3::new(7.9, 5.5, 0.05),
+    )
+    .unwrap();
+    let r = Reference::hold(Vec3::new(8.0, 5.55, 0.0));
+    let mut s = HullState {
+        eta: Vec3::new(7.9, 5.5, 0.05),
+        nu: Vec3::zeros(),
+    };
+    let mut tau = Vec3::zeros();
+    let load = Vec3::new(0.1, -0.1, 0.01);
+    c.bench_function(
+        "module_step/observer+adaptive+pseudo_inverse+thrusters",
+        |b| {
+            b.iter(|| {
+                let e = obs.step(s.eta, tau, 0.01).unwrap();
+                let input = ControlInput {
+                    eta: e.eta,
+                    nu: e.nu,
+                    reference: &r,
+                    coupling: Vec3::zeros(),
+                    feedforward: Vec3::zeros(),
+                };
+                let cmd = ctrl.compute(black_box(&input), 0.01).unwrap();
+                let a = *alloc.allocate(cmd, thrusters.states(), 0.01).unwrap();
+                tau = thrusters.step(a.commands(), 0.01).unwrap();
+                s = rk4_step(&model, &s, &tau, &load, &Vec3::zeros(), 0.01);
+                black_box(&s);
+            })
+        },
+    );
+}
+
+criterion_group!(benches, module_step, module_step_with_thrusters);
 criterion_main!(benches);
