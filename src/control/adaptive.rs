@@ -22,10 +22,10 @@
 //! `bias_limit`), which keeps V̇ ≤ −s2ᵀ K_D s2 of eq (26) and â bounded under noise.
 
 use super::filter::FilterBank;
-use super::robust::synthetic_velocity;
+use super::robust::dsc_surfaces;
 use super::{
     AdaptationGains, ControlError, ControlInput, Controller, ControllerModel, DscGains, Surfaces,
-    check_input, check_positive, first_surface,
+    check_input, check_positive,
 };
 use crate::math::{Vec3, rotation};
 use nalgebra::{SMatrix, SVector};
@@ -207,10 +207,7 @@ impl Controller for AdaptiveDsc {
     fn compute(&mut self, input: &ControlInput, dt: f64) -> Result<Vec3, ControlError> {
         check_input(input, dt)?;
         let g = &self.gains;
-        let s1 = first_surface(&input.eta, &input.reference.eta, &g.l_r, &input.coupling);
-        let nu_d = synthetic_velocity(input.eta.z, &input.reference.eta_dot, &g.l1, &s1);
-        let (z, zdot) = self.filter.step(&nu_d, dt);
-        let s2 = input.nu - z;
+        let (s1, zdot, s2) = dsc_surfaces(input, g, &mut self.filter, dt);
         let y = regressor(&input.nu, &zdot, input.eta.z, self.with_damping);
         // eq (21)
         let tau = y * self.a_hat - Vec3::from(g.kd).component_mul(&s2) + input.feedforward;

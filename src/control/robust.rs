@@ -56,6 +56,21 @@ pub fn synthetic_velocity(psi: f64, eta_d_dot: &Vec3, l1: &[f64; 3], s1: &Vec3) 
     rotation(psi).transpose() * (eta_d_dot - Vec3::from(*l1).component_mul(s1))
 }
 
+/// The part of the law shared by the robust and adaptive forms: s1 (eq 5, or eqs 17–19 when
+/// coupled), ν_d (eq 7), the filter step (eqs 9–10) and s2 = ν − z (eq 11). Returns (s1, ż, s2).
+#[inline]
+pub(crate) fn dsc_surfaces(
+    input: &ControlInput,
+    g: &DscGains,
+    filter: &mut FilterBank,
+    dt: f64,
+) -> (Vec3, Vec3, Vec3) {
+    let s1 = first_surface(&input.eta, &input.reference.eta, &g.l_r, &input.coupling);
+    let nu_d = synthetic_velocity(input.eta.z, &input.reference.eta_dot, &g.l1, &s1);
+    let (z, zdot) = filter.step(&nu_d, dt);
+    (s1, zdot, input.nu - z)
+}
+
 /// Eq (16): τ = C(ν)ν + M ż − K_D s2, with ż = T⁻¹(ν_d − z).
 #[inline]
 pub fn robust_law(
@@ -72,10 +87,7 @@ impl Controller for RobustDsc {
     fn compute(&mut self, input: &ControlInput, dt: f64) -> Result<Vec3, ControlError> {
         check_input(input, dt)?;
         let g = &self.gains;
-        let s1 = first_surface(&input.eta, &input.reference.eta, &g.l_r, &input.coupling);
-        let nu_d = synthetic_velocity(input.eta.z, &input.reference.eta_dot, &g.l1, &s1);
-        let (z, zdot) = self.filter.step(&nu_d, dt);
-        let s2 = input.nu - z;
+        let (s1, zdot, s2) = dsc_surfaces(input, g, &mut self.filter, dt);
         let mut tau = robust_law(&self.model, &input.nu, &zdot, &g.kd, &s2) + input.feedforward;
         if self.damping_ff {
             tau += self.model.damping_force(&input.nu);
