@@ -210,3 +210,40 @@ fn with_30_percent_loss_docking_completes_or_aborts_safely() {
         );
     }
 }
+
+#[test]
+fn a_named_condition_makes_the_station_available() {
+    // No operator: the station becomes available when the host's `aligned` condition (DP error
+    // below 5 cm / 0.02 rad, held 5 s) holds.
+    let mut l = fig9();
+    l.scenario.events.retain(|e| !matches!(&e.action, flotilla::sim::scenario::EventAction::Operator(c) if c == "make_available"));
+    for e in &mut l.scenario.events {
+        if e.at_s == 5.0 {
+            e.at_s = 10.0;
+        }
+    }
+    let aligned: flotilla::manoeuvre::Condition = flotilla::ronfile::from_str(
+        "HeldFor(condition: PoseErrorBelow(pos_m: 0.05, yaw_rad: 0.02), duration_s: 5.0)",
+        Path::new("<test>"),
+    )
+    .unwrap();
+    l.scenario
+        .protocol
+        .as_mut()
+        .unwrap()
+        .conditions
+        .insert("aligned".into(), aligned);
+    let out = run(l);
+    let tr = transitions(&out);
+    let avail = tr
+        .iter()
+        .find(|t| t.1 == "m2" && t.3 == "AvailableToJoin")
+        .expect("station never available");
+    assert!(
+        avail.4.contains("aligned") && avail.0 >= 5.0 && avail.0 < 10.0,
+        "{avail:?}"
+    );
+    for m in &out.summary.modules {
+        assert_eq!(m.protocol_state.as_deref(), Some("Coord"), "{}", m.id);
+    }
+}

@@ -24,13 +24,14 @@ use crate::control::coordinated::coupling_sum;
 use crate::control::{ControlError, ControlInput, Controller, Dsc, saturate};
 use crate::estimation::{EstimationError, PassiveObserver, WaveMotion};
 use crate::formation::{Formation, FormationError};
+use crate::manoeuvre::{Condition, EvalEnv, ManoeuvreError, Timers};
 use crate::manoeuvre::{FormationSlot, ManoeuvreContext, ManoeuvreLibrary, PeerView};
 use crate::math::{Vec3, pose_error, rotate_offset, rotation};
 use crate::network::{Delivery, Network, NetworkError};
 use crate::plant::environment::EnvironmentError;
 use crate::plant::sensor::{Sensor, SensorError};
 use crate::plant::{Environment, HullState, VesselModel, rk4_step};
-use crate::protocol::engine::{Engine, NoConditions, StepInput, StepOutput, TraceEntry};
+use crate::protocol::engine::{Engine, Host, StepInput, StepOutput, TraceEntry};
 use crate::protocol::semantics::{BindError, System, WireMessage};
 use crate::supervisor::{StartIn, Supervisor, SupervisorConfig, SupervisorError, SwitchRecord};
 use crate::types::{ManoeuvreCommand, ModuleIndex, PeerState, Reference, SupervisorEvent};
@@ -108,6 +109,15 @@ pub enum SimError {
         at_s: f64,
         /// What is wrong.
         what: String,
+    },
+    /// A named protocol condition could not be evaluated.
+    #[error("module '{module}': protocol condition: {source}")]
+    Condition {
+        /// Module name.
+        module: String,
+        /// Cause.
+        #[source]
+        source: ManoeuvreError,
     },
     /// A module has more neighbours than supported.
     #[error("module '{0}' has more than {MAX_NEIGHBOURS} neighbours")]
@@ -208,6 +218,27 @@ struct ProtocolRuntime {
     sup_events: Vec<(ModuleIndex, SupervisorEvent)>,
     operator: Vec<(ModuleIndex, String)>,
     state_every: u64,
+    /// Named conditions for `Condition(name)` triggers, their HeldFor timers and last values
+    /// (per module × condition).
+    conditions: Vec<(String, Condition)>,
+    timers: Vec<Timers>,
+    held: Vec<bool>,
+}
+
+/// The simulator's side of named conditions: the values computed in the last step.
+struct ConditionHost<'a> {
+    conditions: &'a [(String, Condition)],
+    held: &'a [bool],
+}
+
+impl Host for ConditionHost<'_> {
+    fn condition(&self, module: ModuleIndex, name: &str) -> bool {
+        let n = self.conditions.len();
+        self.conditions
+            .iter()
+            .position(|(c, _)| c == name)
+            .is_some_and(|k| self.held[module * n + k])
+    }
 }
 
 /// One manoeuvre switch of one module, for traces.
@@ -461,6 +492,13 @@ impl Simulation {
                     sup_events: Vec::with_capacity(16),
                     operator: Vec::with_capacity(4),
                     state_every: ((p.state_period_s / s.dt_s).round() as u64).max(1),
+                    conditions: p
+                        .conditions
+                        .iter()
+                        .map(|(k, c)| (k.clone(), c.clone()))
+                        .collect(),
+                    timers: vec![Timers::default(); formation.len() * p.conditions.len()],
+                    held: vec![false; formation.len() * p.conditions.len()],
                 })
             }
         };
@@ -616,7 +654,11 @@ impl Simulation {
             supervisor: &p.sup_events,
             operator: &p.operator,
         };
-        p.engine.step(self.t, &input, &NoConditions, &mut p.out);
+        let host = ConditionHost {
+            conditions: &p.conditions,
+            held: &p.held,
+        };
+        p.engine.step(self.t, &input, &host, &mut p.out);
         p.sup_events.clear();
         p.operator.clear();
         for o in &p.out.sends {
@@ -709,6 +751,25 @@ impl Simulation {
                 wind_speed_m_per_s: wind.speed_m_per_s,
                 slot: Some(slot),
             };
+            // named protocol conditions, on this module's estimate (goal: its current set point)
+            if let Some(p) = &mut self.protocol {
+                let n = p.conditions.len();
+                for (k, (_, c)) in p.conditions.iter().enumerate() {
+                    let env = EvalEnv {
+                        ctx: &ctx,
+                        time_in_manoeuvre_s: 0.0,
+                        goal: m.reference.eta,
+                        target: None,
+                        berth_offset: Vec3::zeros(),
+                    };
+                    p.held[i * n + k] =
+                        c.evaluate(&env, &mut p.timers[i * n + k])
+                            .map_err(|source| SimError::Condition {
+                                module: m.name.clone(),
+                                source,
+                            })?;
+                }
+            }
             let first_event = m.events.len();
             let sp = m
                 .supervisor

@@ -120,6 +120,11 @@ pub struct ProtocolSetup {
     /// Period of the neighbour-state broadcast over the network (s).
     #[serde(default = "default_state_period")]
     pub state_period_s: f64,
+    /// Named conditions for the automata's `Condition(name)` triggers, in the manoeuvre
+    /// vocabulary, evaluated for each module on its own estimate (goal = its current set point).
+    /// A name that is not defined never holds.
+    #[serde(default)]
+    pub conditions: std::collections::BTreeMap<String, crate::manoeuvre::Condition>,
 }
 
 fn default_state_period() -> f64 {
@@ -330,6 +335,12 @@ impl LoadedScenario {
                 "protocol.state_period_s = {} must be > 0",
                 p.state_period_s
             )));
+        }
+        if let Some(p) = &s.protocol {
+            for (name, c) in &p.conditions {
+                c.validate(&format!("protocol.conditions[{name}]"))
+                    .map_err(|e| self.invalid(e))?;
+            }
         }
         for (i, l) in s.controller.force_limit.iter().enumerate() {
             if !(l.is_finite() && *l > 0.0) {
