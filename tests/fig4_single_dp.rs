@@ -22,21 +22,30 @@ fn settles_within_60_s_and_stays_within_2_cm_and_1_degree() {
     let m = &out.summary.modules[0];
     let settle = m.settle_time_s.expect("never settled");
     assert!(settle <= 60.0, "settled at {settle} s");
-    // after settling, every logged surge/sway error within 2 cm and yaw within 1°
-    for r in out.log.rows.iter().filter(|r| r.t >= settle) {
+    // Independent of the summary's settle computation and of the blended reference: from
+    // t = 60 s on, every logged pose is within 2 cm (surge, sway, body frame) and 1° of the
+    // fixed target (8 m, 5.55 m, 0°).
+    let target = flotilla::math::Vec3::new(8.0, 5.55, 0.0);
+    let mut n = 0;
+    for r in out.log.rows.iter().filter(|r| r.t >= 60.0) {
+        let e = flotilla::math::pose_error(&r.eta, &target);
+        let b = flotilla::math::rotation(r.eta.z).transpose()
+            * flotilla::math::Vec3::new(e.x, e.y, 0.0);
         assert!(
-            r.err.x.abs() <= 0.02 && r.err.y.abs() <= 0.02,
-            "t = {}: {:?}",
+            b.x.abs() <= 0.02 && b.y.abs() <= 0.02,
+            "t = {}: surge/sway error {:?}",
             r.t,
-            r.err
+            b
         );
         assert!(
-            r.err.z.abs().to_degrees() <= 1.0,
+            e.z.abs().to_degrees() <= 1.0,
             "t = {}: yaw {}",
             r.t,
-            r.err.z.to_degrees()
+            e.z.to_degrees()
         );
+        n += 1;
     }
+    assert!(n > 3000, "only {n} samples after 60 s");
     assert!(m.rms_pos_error_m < 0.01, "rms {}", m.rms_pos_error_m);
     println!(
         "fig4: settle {settle:.2} s, rms {:.4} m, max {:.4} m, rms yaw {:.3}°, max yaw {:.3}°",

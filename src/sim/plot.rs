@@ -67,22 +67,21 @@ pub fn pose_vs_time(log: &Log, module: u32, path: &Path, title: &str) -> Result<
             .y_desc(*label)
             .draw()
             .map_err(perr(path))?;
-        chart
-            .draw_series(LineSeries::new(
-                rows.iter().map(|r| (r.t, get(r).1)),
-                ShapeStyle::from(&RED).stroke_width(1),
-            ))
-            .map_err(perr(path))?
-            .label("reference")
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], RED));
-        chart
-            .draw_series(LineSeries::new(
-                rows.iter().map(|r| (r.t, get(r).0)),
-                ShapeStyle::from(&BLUE).stroke_width(1),
-            ))
-            .map_err(perr(path))?
-            .label("module")
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE));
+        // (value index in `get`, legend, colour): reference first, the module over it
+        for (k, name, colour) in [(1usize, "reference", RED), (0, "module", BLUE)] {
+            let value = |r: &&super::log::LogRow| {
+                let (a, b) = get(r);
+                if k == 0 { a } else { b }
+            };
+            chart
+                .draw_series(LineSeries::new(
+                    rows.iter().map(|r| (r.t, value(r))),
+                    ShapeStyle::from(&colour).stroke_width(1),
+                ))
+                .map_err(perr(path))?
+                .label(name)
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour));
+        }
         chart
             .configure_series_labels()
             .background_style(WHITE.mix(0.8))

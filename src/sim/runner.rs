@@ -338,6 +338,7 @@ impl Simulation {
             },
         };
         let dp_name = library.get(library.dp_index()).spec.name.clone();
+        let centroid = formation.slot_centroid();
         let mut modules = Vec::with_capacity(formation.len());
         for i in 0..formation.len() {
             let name = formation.names[i].clone();
@@ -401,7 +402,6 @@ impl Simulation {
                     )
                 }
             };
-            let centroid = formation.slot_centroid();
             let d = formation.slots[i] - centroid;
             let slot_offset = rotate_offset(
                 &Vec3::new(d.x, d.y, crate::math::wrap_angle(d.z)),
@@ -526,7 +526,6 @@ impl Simulation {
             })
             .collect();
         let edge_stats = vec![[0.0; 3]; edges.len()];
-        let centroid = formation.slot_centroid();
         let mut sim = Self {
             loaded,
             formation,
