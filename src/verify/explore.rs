@@ -1,53 +1,93 @@
-//! Explicit-state breadth-first exploration: packed state arena, hand-written open-addressing
-//! visited set, BFS parents, optional petgraph edge graph.
+//! Explicit-state breadth-first exploration: bit-packed keys ([`Packed`]), a hand-written
+//! open-addressing visited set holding the keys inline, BFS parents, optional petgraph edge
+//! graph.
 
 use petgraph::graph::{Graph, NodeIndex};
 use petgraph::visit::{Dfs, Reversed, VisitMap};
 
 use super::VerifyError;
-use super::model::{Label, Model, St};
+use super::model::{Model, St};
+use super::packed::Packed;
 use super::props::{Compiled as Prop, Kind};
 
-const EMPTY: u64 = u64::MAX;
-
-/// Fast hash of a packed state (FxHash-style word mixing).
+/// Fast hash of a packed key (FxHash-style word mixing).
 #[inline]
-fn hash(b: &[u8]) -> u64 {
+fn hash<const W: usize>(k: &[u64; W]) -> u64 {
     let mut h: u64 = 0x243f_6a88_85a3_08d3;
-    let mut chunks = b.chunks_exact(8);
-    for c in &mut chunks {
-        let w = u64::from_le_bytes([c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]]);
+    for &w in k {
         h = (h.rotate_left(5) ^ w).wrapping_mul(0x517c_c1b7_2722_0a95);
     }
-    let r = chunks.remainder();
-    if !r.is_empty() {
-        let mut buf = [0u8; 8];
-        buf[..r.len()].copy_from_slice(r);
-        h = (h.rotate_left(5) ^ u64::from_le_bytes(buf)).wrapping_mul(0x517c_c1b7_2722_0a95);
-    }
-    h
+    h ^ (h >> 29)
 }
 
-/// The visited set: states packed back to back, ids in BFS order.
-pub struct Store {
-    /// Bytes per state.
-    pub stride: usize,
-    /// Packed states.
-    pub arena: Vec<u8>,
-    /// Slots: `tag << 32 | id` (tag = high hash bits, so most mismatches skip the arena).
-    table: Vec<u64>,
+/// The visited set: an open-addressing table (linear probing, load ≤ 0.7) holding the packed
+/// keys themselves, so that a lookup touches one cache line and no arena. The all-ones key
+/// marks an empty slot ([`Packed`] keeps one bit of every key zero). State ids are only kept
+/// (`ids`) when edges are needed: without edges a hit needs no id.
+struct Table<const W: usize> {
+    slots: Slots,
+    n_slots: usize,
+    ids: Vec<u32>,
+    with_ids: bool,
     bits: u32,
-    /// Number of states.
-    pub len: usize,
+    len: usize,
 }
 
-impl Store {
-    fn new(stride: usize) -> Store {
+const EMPTY_WORD: u64 = u64::MAX;
+/// `same` marks of a batch: the successor is the expanded state itself / new to the batch.
+const SELF: u32 = u32::MAX - 1;
+const UNIQUE: u32 = u32::MAX;
+
+/// Backing memory of the table. Large tables are anonymous mappings advised for transparent
+/// huge pages: the probes are random, and with 4 KiB pages each one is also a TLB miss.
+enum Slots {
+    Map(memmap2::MmapMut),
+    Vec(Vec<u64>),
+}
+
+impl Slots {
+    fn filled(words: usize) -> Slots {
+        if words * 8 >= 4 << 20
+            && let Ok(mut map) = memmap2::MmapMut::map_anon(words * 8)
+        {
+            #[cfg(target_os = "linux")]
+            let _ = map.advise(memmap2::Advice::HugePage); // a hint; without it, 4 KiB pages
+            bytemuck::cast_slice_mut::<u8, u64>(&mut map[..]).fill(EMPTY_WORD);
+            return Slots::Map(map);
+        }
+        Slots::Vec(vec![EMPTY_WORD; words])
+    }
+
+    #[inline]
+    fn get<const W: usize>(&self) -> &[[u64; W]] {
+        match self {
+            Slots::Map(m) => bytemuck::cast_slice(&m[..]),
+            Slots::Vec(v) => bytemuck::cast_slice(v),
+        }
+    }
+
+    #[inline]
+    fn get_mut<const W: usize>(&mut self) -> &mut [[u64; W]] {
+        match self {
+            Slots::Map(m) => bytemuck::cast_slice_mut(&mut m[..]),
+            Slots::Vec(v) => bytemuck::cast_slice_mut(v),
+        }
+    }
+}
+
+#[inline]
+fn is_empty<const W: usize>(k: &[u64; W]) -> bool {
+    k.iter().all(|&w| w == EMPTY_WORD)
+}
+
+impl<const W: usize> Table<W> {
+    fn new(with_ids: bool) -> Table<W> {
         let bits = 10;
-        Store {
-            stride,
-            arena: Vec::new(),
-            table: vec![EMPTY; 1 << bits],
+        Table {
+            slots: Slots::filled(W << bits),
+            n_slots: 1 << bits,
+            ids: if with_ids { vec![0; 1 << bits] } else { vec![] },
+            with_ids,
             bits,
             len: 0,
         }
@@ -58,79 +98,81 @@ impl Store {
         (h.wrapping_mul(0x9e37_79b9_7f4a_7c15) >> (64 - self.bits)) as usize
     }
 
-    /// State `id`'s bytes.
+    /// Read the home slot of `h` (issued ahead of the inserts of a batch, so that the cache
+    /// misses of a state's successors overlap).
     #[inline]
-    pub fn get(&self, id: usize) -> &[u8] {
-        &self.arena[id * self.stride..(id + 1) * self.stride]
+    fn touch(&self, h: u64) -> u64 {
+        self.slots.get::<W>()[self.slot(h)][0]
     }
 
-    /// Insert; returns (id, newly inserted).
+    /// Insert `k` with id `id`; returns `None` if it was new, else the stored id (`u32::MAX`
+    /// without ids).
     #[inline]
-    fn insert(&mut self, bytes: &[u8]) -> (u32, bool) {
-        if (self.len + 1) * 10 > self.table.len() * 7 {
+    fn insert(&mut self, k: &[u64; W], h: u64, id: u32) -> Option<u32> {
+        if (self.len + 1) * 10 > self.n_slots * 7 {
             self.grow();
         }
-        let mask = self.table.len() - 1;
-        let h = hash(bytes);
-        let tag = h >> 32;
-        let mut k = self.slot(h);
+        let mask = self.n_slots - 1;
+        let mut i = self.slot(h);
+        let slots = self.slots.get_mut::<W>();
         loop {
-            let e = self.table[k];
-            if e == EMPTY {
-                let id = self.len as u32;
-                self.table[k] = tag << 32 | id as u64;
-                self.arena.extend_from_slice(bytes);
+            let e = &slots[i];
+            if e == k {
+                return Some(if self.with_ids { self.ids[i] } else { u32::MAX });
+            }
+            if e[0] == EMPTY_WORD && is_empty(e) {
+                slots[i] = *k;
+                if self.with_ids {
+                    self.ids[i] = id;
+                }
                 self.len += 1;
-                return (id, true);
-            }
-            if e >> 32 == tag && self.get((e & 0xffff_ffff) as usize) == bytes {
-                return ((e & 0xffff_ffff) as u32, false);
-            }
-            k = (k + 1) & mask;
-        }
-    }
-
-    /// Look up without inserting.
-    pub fn find(&self, bytes: &[u8]) -> Option<u32> {
-        let mask = self.table.len() - 1;
-        let h = hash(bytes);
-        let mut k = self.slot(h);
-        loop {
-            let e = self.table[k];
-            if e == EMPTY {
                 return None;
             }
-            if e >> 32 == h >> 32 && self.get((e & 0xffff_ffff) as usize) == bytes {
-                return Some((e & 0xffff_ffff) as u32);
-            }
-            k = (k + 1) & mask;
+            i = (i + 1) & mask;
         }
     }
 
     fn grow(&mut self) {
         self.bits += 1;
-        self.table = vec![EMPTY; 1 << self.bits];
-        let mask = self.table.len() - 1;
-        for id in 0..self.len {
-            let h = hash(self.get(id));
-            let mut k = self.slot(h);
-            while self.table[k] != EMPTY {
-                k = (k + 1) & mask;
+        self.n_slots = 1 << self.bits;
+        let old = std::mem::replace(&mut self.slots, Slots::filled(W * self.n_slots));
+        let old_ids = std::mem::take(&mut self.ids);
+        if self.with_ids {
+            self.ids = vec![0; self.n_slots];
+        }
+        let mask = self.n_slots - 1;
+        let bits = self.bits;
+        let slots = self.slots.get_mut::<W>();
+        for (j, k) in old.get::<W>().iter().enumerate() {
+            if is_empty(k) {
+                continue;
             }
-            self.table[k] = (h >> 32) << 32 | id as u64;
+            let mut i = (hash(k).wrapping_mul(0x9e37_79b9_7f4a_7c15) >> (64 - bits)) as usize;
+            while !is_empty(&slots[i]) {
+                i = (i + 1) & mask;
+            }
+            slots[i] = *k;
+            if self.with_ids {
+                self.ids[i] = old_ids[j];
+            }
         }
     }
 
-    /// Bytes used by the visited set (arena + table).
-    pub fn bytes(&self) -> usize {
-        self.arena.len() + self.table.len() * 8
+    fn bytes(&self) -> usize {
+        self.n_slots * W * 8 + self.ids.len() * 4
     }
 }
 
 /// Result of an exploration.
 pub struct Exploration {
-    /// The states.
-    pub store: Store,
+    /// The key layout (and the memoised tables).
+    pub packed: Packed,
+    /// Packed keys in BFS order (`packed.words` words each).
+    pub keys: Vec<u64>,
+    /// Number of states.
+    pub len: usize,
+    /// Bytes of the visited set at the end (table + keys).
+    pub store_bytes: usize,
     /// BFS parent of every state (root: itself).
     pub parent: Vec<u32>,
     /// First state id of each BFS level.
@@ -154,6 +196,21 @@ pub struct Exploration {
     pub full_states: Option<u64>,
 }
 
+impl Exploration {
+    /// The packed key of state `id`.
+    pub fn key(&self, id: usize) -> &[u64] {
+        let w = self.packed.words;
+        &self.keys[id * w..(id + 1) * w]
+    }
+
+    /// State `id`, unpacked.
+    pub fn state(&self, m: &Model, id: usize) -> St {
+        let mut s = m.initial();
+        self.packed.decode(m, self.key(id), &mut s);
+        s
+    }
+}
+
 /// Explore `m` breadth-first.
 pub fn explore(
     m: &Model,
@@ -162,23 +219,45 @@ pub fn explore(
     max_states: usize,
     progress: &mut dyn FnMut(u64),
 ) -> Result<Exploration, VerifyError> {
-    let mut store = Store::new(m.stride);
+    let packed = Packed::new(m)?;
+    macro_rules! go {
+        ($($w:literal)*) => {
+            $(if packed.words <= $w {
+                return explore_w::<$w>(m, packed, props, need_edges, max_states, progress);
+            })*
+        };
+    }
+    go!(1 2 3 4 6 8 12 16 24 32);
+    Err(VerifyError::Limit(format!(
+        "a state needs {} words of 64 bits",
+        packed.words
+    )))
+}
+
+fn explore_w<const W: usize>(
+    m: &Model,
+    mut packed: Packed,
+    props: &[Prop],
+    need_edges: bool,
+    max_states: usize,
+    progress: &mut dyn FnMut(u64),
+) -> Result<Exploration, VerifyError> {
+    let mut table: Table<W> = Table::new(need_edges);
+    let mut keys: Vec<u64> = vec![];
     let mut parent: Vec<u32> = vec![];
     let mut levels = vec![];
-    let mut buf = vec![0u8; m.stride];
-    let mut s = m.initial();
-    let init = m.canon(&s);
-    m.pack(&init, &mut buf);
-    store.insert(&buf);
+    let mut st = m.initial();
+    let mut k0 = [0u64; W];
+    packed.encode(m, &st, &mut k0)?;
+    packed.canon(m, &mut k0);
+    let mut init = st;
+    packed.decode(m, &k0, &mut init);
+    table.insert(&k0, hash(&k0), 0);
+    keys.extend_from_slice(&k0);
     parent.push(0);
+    let mut len = 1usize;
     let n_aut = m.sys.automata.len();
     let mut states_seen = vec![0u64; n_aut];
-    let mut fired: Vec<Vec<bool>> = m
-        .sys
-        .automata
-        .iter()
-        .map(|a| vec![false; a.transitions.len()])
-        .collect();
     let mut found: Vec<Vec<Option<u32>>> =
         props.iter().map(|p| vec![None; p.goals.len()]).collect();
     // Bitsets of goal states for AlwaysReachable goals, and home states.
@@ -200,17 +279,12 @@ pub fn explore(
         }
         v[w] |= 1 << (id % 64);
     };
-    let on_new = |id: u32,
-                  st: &St,
-                  found: &mut Vec<Vec<Option<u32>>>,
-                  targets: &mut Vec<Vec<Vec<u64>>>,
-                  home: &mut Vec<u64>,
-                  states_seen: &mut Vec<u64>| {
+    let mut on_new = |id: u32, st: &St| {
         for i in 0..m.n_inst {
             states_seen[m.sys.instances[i].automaton] |= 1 << st.inst[i].state;
         }
         if need_edges && m.is_home(st) {
-            set_bit(home, id);
+            set_bit(&mut home, id);
         }
         for (k, p) in props.iter().enumerate() {
             for (g, (_, cp)) in p.goals.iter().enumerate() {
@@ -234,72 +308,101 @@ pub fn explore(
             }
         }
     };
-    on_new(
-        0,
-        &init,
-        &mut found,
-        &mut targets,
-        &mut home,
-        &mut states_seen,
-    );
+    on_new(0, &init);
     let mut graph: Option<Graph<(), (), petgraph::Directed, u32>> = need_edges.then(Graph::default);
     let mut transitions = 0u64;
     let mut deadlock = None;
-    let mut evs = Vec::with_capacity(32);
+    let mut batch: Vec<[u64; W]> = Vec::with_capacity(64);
+    let mut hashes: Vec<u64> = Vec::with_capacity(64);
+    let mut same: Vec<u32> = Vec::with_capacity(64);
     let mut succ: Vec<u32> = Vec::with_capacity(64);
     let mut cur = 0usize;
     let mut next_report = 1usize << 14;
-    let mut err: Option<VerifyError> = None;
     let mut full: Option<u64> = (!m.groups.is_empty()).then_some(0);
-    while cur < store.len {
-        m.unpack(store.get(cur), &mut s);
+    while cur < len {
+        let mut key = [0u64; W];
+        key.copy_from_slice(&keys[cur * W..(cur + 1) * W]);
         if let Some(f) = full.as_mut() {
-            match m.orbit_size(&s) {
+            match packed.orbit_size(m, &key) {
                 Some(n) => *f += n,
                 None => full = None,
             }
         }
+        batch.clear();
+        packed.successors(m, &key, &mut batch)?;
+        // A successor equal to the (canonical) state itself, or to an earlier successor of
+        // the same batch, needs no canonical form and no lookup: same id. For the others,
+        // canonical forms and hashes first, then one read of each home slot, so that the
+        // table's cache misses overlap; then the inserts, in generation order.
+        same.clear();
+        hashes.clear();
+        for j in 0..batch.len() {
+            let k = batch[j];
+            let s = if k == key {
+                SELF
+            } else {
+                batch[..j]
+                    .iter()
+                    .position(|x| *x == k)
+                    .map_or(UNIQUE, |p| p as u32)
+            };
+            same.push(s);
+            if s == UNIQUE {
+                packed.canon(m, &mut batch[j]);
+                hashes.push(hash(&batch[j]));
+            }
+        }
+        let mut sink = 0u64;
+        for &h in &hashes {
+            sink ^= table.touch(h);
+        }
+        std::hint::black_box(sink);
         succ.clear();
-        let mut nsucc = 0usize;
-        m.successors(&s, &mut evs, |l: &Label, s2: &St| {
-            if err.is_some() {
-                return;
-            }
-            nsucc += 1;
-            if let Some(t) = l.transition {
-                fired[m.sys.instances[l.inst as usize].automaton][t as usize] = true;
-            }
-            let c = m.canon(s2);
-            m.pack(&c, &mut buf);
-            let (id, new) = store.insert(&buf);
-            if new {
-                if store.len > max_states {
-                    err = Some(VerifyError::StateBound { limit: max_states });
-                    return;
+        let mut hs = hashes.iter();
+        for j in 0..batch.len() {
+            let id = match same[j] {
+                SELF => cur as u32,
+                UNIQUE => {
+                    let k = &batch[j];
+                    let h = hs.next().copied().unwrap_or_else(|| hash(k));
+                    match table.insert(k, h, len as u32) {
+                        Some(id) => id,
+                        None => {
+                            let id = len as u32;
+                            len += 1;
+                            if len > max_states {
+                                return Err(VerifyError::StateBound { limit: max_states });
+                            }
+                            keys.extend_from_slice(k);
+                            parent.push(cur as u32);
+                            packed.decode(m, k, &mut st);
+                            on_new(id, &st);
+                            id
+                        }
+                    }
                 }
-                parent.push(cur as u32);
-                on_new(
-                    id,
-                    &c,
-                    &mut found,
-                    &mut targets,
-                    &mut home,
-                    &mut states_seen,
-                );
-            }
+                first => {
+                    if need_edges {
+                        succ[first as usize]
+                    } else {
+                        0
+                    }
+                }
+            };
             if need_edges {
                 succ.push(id);
             }
-        })?;
-        if let Some(e) = err {
-            return Err(e);
         }
+        let nsucc = batch.len();
         transitions += nsucc as u64;
-        if nsucc == 0 && deadlock.is_none() && !m.is_final(&s) {
-            deadlock = Some(cur as u32);
+        if nsucc == 0 && deadlock.is_none() {
+            packed.decode(m, &key, &mut st);
+            if !m.is_final(&st) {
+                deadlock = Some(cur as u32);
+            }
         }
         if let Some(g) = graph.as_mut() {
-            while g.node_count() < store.len {
+            while g.node_count() < len {
                 g.add_node(());
             }
             succ.sort_unstable();
@@ -309,39 +412,42 @@ pub fn explore(
             }
         }
         cur += 1;
-        if cur == store.len {
-            break;
-        }
         if cur >= next_report {
-            progress(store.len as u64);
+            progress(len as u64);
             next_report = cur + (1 << 14);
         }
     }
     // Levels from parents: depth(id) = depth(parent) + 1, ids are in BFS order.
-    let mut depth: Vec<u32> = Vec::with_capacity(store.len);
+    let mut depth: Vec<u32> = Vec::with_capacity(len);
     levels.push(0u32);
     depth.push(0);
-    for id in 1..store.len {
+    for id in 1..len {
         let d = depth[parent[id] as usize] + 1;
         if d as usize >= levels.len() {
             levels.push(id as u32);
         }
         depth.push(d);
     }
-    progress(store.len as u64);
+    progress(len as u64);
     let mut unrecoverable = None;
     if let Some(g) = graph.as_ref() {
-        unrecoverable = not_coreachable(g, &home, store.len);
+        unrecoverable = not_coreachable(g, &home, len);
         for (k, p) in props.iter().enumerate() {
             if p.kind == Kind::AlwaysReachable {
                 for g2 in 0..p.goals.len() {
-                    found[k][g2] = not_coreachable(g, &targets[k][g2], store.len);
+                    found[k][g2] = not_coreachable(g, &targets[k][g2], len);
                 }
             }
         }
     }
+    let store_bytes = table.bytes() + keys.len() * 8;
+    drop(table);
+    let fired = std::mem::take(&mut packed.fired);
     Ok(Exploration {
-        store,
+        packed,
+        keys,
+        len,
+        store_bytes,
         parent,
         levels,
         transitions,

@@ -11,6 +11,7 @@
 
 pub mod explore;
 pub mod model;
+pub mod packed;
 pub mod props;
 
 use std::fmt;
@@ -411,7 +412,7 @@ pub fn check_prepared(
     let t0 = Instant::now();
     let ex = explore::explore(m, &p.props, need_edges, max_states, progress)?;
     let wall_s = t0.elapsed().as_secs_f64();
-    let n = ex.store.len;
+    let n = ex.len;
     let mut properties = vec![];
     let cex = |id: u32| counterexample(m, &ex, id);
     properties.push(match ex.deadlock {
@@ -521,7 +522,7 @@ pub fn check_prepared(
             transitions,
         });
     }
-    let bytes = ex.store.bytes() + ex.parent.len() * 4;
+    let bytes = ex.store_bytes + ex.parent.len() * 4;
     Ok(CheckReport {
         instances: (0..m.n_inst)
             .map(|i| format!("{}: {}", module_name(m, i), m.sys.automaton(i).name))
@@ -533,7 +534,7 @@ pub fn check_prepared(
         wall_s,
         states_per_s: n as f64 / wall_s.max(1e-9),
         bytes_per_state: bytes as f64 / n as f64,
-        state_bytes: m.stride,
+        state_bytes: ex.packed.words * 8,
         full_states: ex.full_states,
         reduced_states: (!m.groups.is_empty()).then_some(n as u64),
         properties,
@@ -689,19 +690,27 @@ fn counterexample(
     let mut steps = vec![];
     let mut replay = Replay::default();
     let mut evs = vec![];
-    let mut buf = vec![0u8; m.stride];
+    let mut buf = vec![0u64; ex.packed.words];
+    let mut bad = None;
     for (k, &next) in path.iter().enumerate().skip(1) {
-        let target = ex.store.get(next as usize);
+        let target = ex.key(next as usize);
         let mut chosen: Option<(Label, St)> = None;
         m.successors(&cur, &mut evs, |l, s2| {
             if chosen.is_some() {
                 return;
             }
-            m.pack(&m.canon(s2), &mut buf);
+            if let Err(e) = ex.packed.encode(m, s2, &mut buf) {
+                bad = Some(e);
+                return;
+            }
+            ex.packed.canon(m, &mut buf);
             if buf == target {
                 chosen = Some((*l, *s2));
             }
         })?;
+        if let Some(e) = bad.take() {
+            return Err(e);
+        }
         let (l, s2) = chosen.ok_or_else(|| {
             VerifyError::Internal(format!("counterexample step {k} cannot be reproduced"))
         })?;
@@ -936,9 +945,8 @@ pub fn reachable_dot(opts: &CheckOptions) -> Result<String, VerifyError> {
         e => e,
     })?;
     let mut s = String::from("digraph reachable {\n  node [shape=box, fontsize=9];\n");
-    let mut st = m.initial();
-    for id in 0..ex.store.len {
-        m.unpack(ex.store.get(id), &mut st);
+    for id in 0..ex.len {
+        let st = ex.state(m, id);
         let label = describe_state(m, &st).join("\\n");
         let extra = if m.is_home(&st) {
             ", peripheries=2"

@@ -1,5 +1,6 @@
 //! The checker's transition system: instances + bounded FIFO channels, a compact byte encoding,
-//! successor enumeration with labels, and symmetry canonicalisation.
+//! successor enumeration with labels, and the symmetric groups (canonicalisation itself works on
+//! packed keys, in `packed.rs`).
 //!
 //! Semantics (see `docs/model-checking.md`):
 //! - a global step is one instance reacting to one event: a spontaneous event (a running
@@ -111,35 +112,35 @@ pub struct Model {
     /// Channels as (from instance, to instance).
     pub chans: Vec<(u8, u8)>,
     /// `chan_idx[from][to]` (u8::MAX: none).
-    chan_idx: Vec<[u8; MAX_INST]>,
+    pub(super) chan_idx: Vec<[u8; MAX_INST]>,
     /// Inbound channels per instance.
-    inbound: Vec<Vec<u8>>,
+    pub(super) inbound: Vec<Vec<u8>>,
     /// Instance of each module (u8::MAX: none).
-    inst_of_module: [u8; MAX_MODULES],
+    pub(super) inst_of_module: [u8; MAX_MODULES],
     /// Network options.
     pub net: NetOptions,
     /// Per global message: (first code, lowest payload, number of payload values, payload is a
     /// module identity).
-    msg_codes: Vec<(u16, i8, u16, bool)>,
+    pub(super) msg_codes: Vec<(u16, i8, u16, bool)>,
     /// Code → wire message.
-    decode: Vec<WireMessage>,
+    pub(super) decode: Vec<WireMessage>,
     /// Per instance: (number of timer bytes, number of variables).
-    layout: Vec<(u8, u8)>,
+    pub(super) layout: Vec<(u8, u8)>,
     /// Bytes per packed state.
     pub stride: usize,
     /// Bytes per message code (1 or 2).
-    code_bytes: usize,
+    pub(super) code_bytes: usize,
     /// Symmetric groups of instances (each sorted ascending), when symmetry is on.
     pub groups: Vec<Vec<u8>>,
     /// Per instance, variable indices whose domain is a module identity.
-    peer_vars: Vec<Vec<u8>>,
+    pub(super) peer_vars: Vec<Vec<u8>>,
     /// Per group member: its channels to, then from, instances outside its group.
-    key_chans: Vec<(Vec<u8>, Vec<u8>)>,
+    pub(super) key_chans: Vec<(Vec<u8>, Vec<u8>)>,
     /// Per group: (outsider instance, peer variable) pairs that may name a member.
-    outsider_refs: Vec<Vec<(u8, u8)>>,
+    pub(super) outsider_refs: Vec<Vec<(u8, u8)>>,
 }
 
-fn dom_values(d: &Dom, n_modules: usize) -> (i8, u16, bool) {
+pub(super) fn dom_values(d: &Dom, n_modules: usize) -> (i8, u16, bool) {
     match d {
         Dom::Bool => (0, 2, false),
         Dom::Range(lo, hi) => (*lo, (*hi as i16 - *lo as i16 + 1) as u16, false),
@@ -709,181 +710,8 @@ impl Model {
         Ok(())
     }
 
-    /// Canonical representative of `s` under the symmetric groups (identity without them):
-    /// members of each group sorted by [`Model::member_key`], module identities remapped.
-    pub fn canon(&self, s: &St) -> St {
-        if self.groups.is_empty() {
-            return *s;
-        }
-        let mut perm = [0u8; MAX_INST]; // new instance index -> old instance index
-        for (k, x) in perm.iter_mut().enumerate() {
-            *x = k as u8;
-        }
-        let mut moved = false;
-        for g in &self.groups {
-            // Keys computed once; insertion sort of (key, member) (groups are small).
-            let n = g.len();
-            let mut keyed = [([0u64; 5], 0u8); MAX_INST];
-            for (k, &x) in g.iter().enumerate() {
-                keyed[k] = (self.member_key(s, g, x as usize), x);
-            }
-            for i in 1..n {
-                let mut j = i;
-                while j > 0 && keyed[j - 1] > keyed[j] {
-                    keyed.swap(j - 1, j);
-                    j -= 1;
-                }
-            }
-            for (p, &(_, old)) in keyed[..n].iter().enumerate() {
-                perm[g[p] as usize] = old;
-                moved |= g[p] != old;
-            }
-        }
-        if !moved {
-            return *s;
-        }
-        self.apply_perm(s, &perm)
-    }
-
-    /// Apply an instance permutation (`perm[new] = old`, within symmetric groups only).
-    pub fn apply_perm(&self, s: &St, perm: &[u8; MAX_INST]) -> St {
-        let mut out = *s;
-        let mut map = [0u8; MAX_MODULES]; // old module -> new module
-        for (m, x) in map.iter_mut().enumerate() {
-            *x = m as u8;
-        }
-        let mut inv = [0u8; MAX_INST]; // old instance -> new instance
-        for (new, &old) in perm[..self.n_inst].iter().enumerate() {
-            let old = old as usize;
-            inv[old] = new as u8;
-            map[self.sys.instances[old].module as usize] = self.sys.instances[new].module;
-            out.inst[new] = s.inst[old];
-        }
-        for new in 0..self.n_inst {
-            for &v in &self.peer_vars[new] {
-                let x = out.inst[new].vars[v as usize];
-                if x >= 0 && (x as usize) < MAX_MODULES {
-                    out.inst[new].vars[v as usize] = map[x as usize] as i8;
-                }
-            }
-        }
-        for (c, &(from, to)) in self.chans.iter().enumerate() {
-            let nc = self.chan_idx[inv[from as usize] as usize][inv[to as usize] as usize];
-            let mut q = s.ch[c];
-            for item in q.items[..q.len as usize].iter_mut() {
-                *item = self.remap_code(*item, &map);
-            }
-            if nc != u8::MAX {
-                out.ch[nc as usize] = q;
-            }
-        }
-        out
-    }
-
-    /// Number of distinct states in the orbit of `s` under the symmetric groups: the group
-    /// order divided by the order of the stabiliser of `s`.
-    ///
-    /// A permutation that fixes `s` maps each member to one with the same sort key, so the
-    /// stabiliser lives inside the classes of equal keys; when every adjacent transposition
-    /// inside every class fixes `s`, it is the full product of the classes' symmetric groups.
-    /// Otherwise (a key collision), the permutations are enumerated (`None` beyond 5040).
-    pub fn orbit_size(&self, s: &St) -> Option<u64> {
-        let mut a = [0u8; 256];
-        let mut b = [0u8; 256];
-        if self.stride > a.len() {
-            return None;
-        }
-        self.pack(s, &mut a[..self.stride]);
-        let mut order: u64 = 1;
-        let mut stab: u64 = 1;
-        for g in &self.groups {
-            order = order.saturating_mul((1..=g.len() as u64).product::<u64>());
-            let mut keys = [[0u64; 5]; MAX_INST];
-            for (k, &x) in g.iter().enumerate() {
-                keys[k] = self.member_key(s, g, x as usize);
-            }
-            let mut done = [false; MAX_INST];
-            for i in 0..g.len() {
-                if done[i] {
-                    continue;
-                }
-                let mut class = [0usize; MAX_INST];
-                let mut n = 0;
-                for j in i..g.len() {
-                    if keys[j] == keys[i] {
-                        class[n] = j;
-                        n += 1;
-                        done[j] = true;
-                    }
-                }
-                let class = &class[..n];
-                for w in class.windows(2) {
-                    let mut perm = [0u8; MAX_INST];
-                    for (k, x) in perm.iter_mut().enumerate() {
-                        *x = k as u8;
-                    }
-                    perm.swap(g[w[0]] as usize, g[w[1]] as usize);
-                    let t = self.apply_perm(s, &perm);
-                    self.pack(&t, &mut b[..self.stride]);
-                    if a[..self.stride] != b[..self.stride] {
-                        return self.orbit_size_enum(s);
-                    }
-                }
-                stab = stab.saturating_mul((1..=class.len() as u64).product::<u64>());
-            }
-        }
-        Some(order / stab.max(1))
-    }
-
-    /// [`Model::orbit_size`] by enumerating every permutation (`None` beyond 5040).
-    fn orbit_size_enum(&self, s: &St) -> Option<u64> {
-        let mut total = 1usize;
-        for g in &self.groups {
-            total = total.saturating_mul((1..=g.len()).product::<usize>());
-        }
-        if total > 5040 {
-            return None;
-        }
-        let mut a = [0u8; 256];
-        let mut b = [0u8; 256];
-        if self.stride > a.len() {
-            return None;
-        }
-        self.pack(s, &mut a[..self.stride]);
-        let mut perm = [0u8; MAX_INST];
-        let mut fixed = 0u64;
-        for mut idx in 0..total {
-            for (k, x) in perm.iter_mut().enumerate() {
-                *x = k as u8;
-            }
-            // Lehmer code of one permutation per group.
-            for g in &self.groups {
-                let n = g.len();
-                let f: usize = (1..=n).product();
-                let mut code = idx % f;
-                idx /= f;
-                let mut pool = [0u8; MAX_INST];
-                pool[..n].copy_from_slice(g);
-                let mut left = n;
-                for (p, &slot) in g.iter().enumerate() {
-                    let fact: usize = (1..n - p).product();
-                    let k = code / fact;
-                    code %= fact;
-                    perm[slot as usize] = pool[k];
-                    pool.copy_within(k + 1..left, k);
-                    left -= 1;
-                }
-            }
-            let t = self.apply_perm(s, &perm);
-            self.pack(&t, &mut b[..self.stride]);
-            if a[..self.stride] == b[..self.stride] {
-                fixed += 1;
-            }
-        }
-        Some(total as u64 / fixed.max(1))
-    }
-
-    fn remap_code(&self, code: u16, map: &[u8; MAX_MODULES]) -> u16 {
+    /// Re-encode a message code with its module-identity payload mapped by `map`.
+    pub(super) fn remap_code(&self, code: u16, map: &[u8; MAX_MODULES]) -> u16 {
         let w = self.decode[code as usize];
         let (base, lo, _, peer) = self.msg_codes[w.msg as usize];
         if !peer || w.payload < 0 {
@@ -891,54 +719,6 @@ impl Model {
         }
         let p = map[w.payload as usize] as i16;
         base + (p - lo as i16) as u16
-    }
-
-    /// Sort key of group member `x`: its instance (module-valued variables that name group
-    /// members masked) and its channels to and from outsiders.
-    fn member_key(&self, s: &St, g: &[u8], x: usize) -> [u64; 5] {
-        let mut h = [0u64; 5];
-        let gi = self
-            .groups
-            .iter()
-            .position(|q| q.as_ptr() == g.as_ptr())
-            .unwrap_or(0);
-        // Which outsiders' module-valued variables name `x` (so that members with equal keys
-        // are interchangeable and the representative is unique).
-        let me = self.sys.instances[x].module as i8;
-        if let Some(refs) = self.outsider_refs.get(gi) {
-            for (k, &(o, v)) in refs.iter().enumerate() {
-                if s.inst[o as usize].vars[v as usize] == me {
-                    h[4] |= 1 << (k % 64);
-                }
-            }
-        }
-        let inst = s.inst[x];
-        let mut vars = inst.vars;
-        for &v in &self.peer_vars[x] {
-            let val = vars[v as usize];
-            if val >= 0
-                && g.iter()
-                    .any(|&m| self.sys.instances[m as usize].module as i8 == val)
-            {
-                vars[v as usize] = 0x7f;
-            }
-        }
-        h[0] = (inst.state as u64) << 56 | (inst.running as u64) << 40;
-        h[1] = u64::from_be_bytes(vars.map(|v| v as u8));
-        if let Some((out, inn)) = self.key_chans.get(x) {
-            for (list, slot) in [(out, 2usize), (inn, 3usize)] {
-                let mut acc: u64 = 0;
-                for &c in list {
-                    let q = &s.ch[c as usize];
-                    for k in 0..self.net.capacity {
-                        let code = if k < q.len as usize { q.items[k] } else { 0 };
-                        acc = acc.wrapping_mul(0x1_0001).wrapping_add(code as u64 + 1);
-                    }
-                }
-                h[slot] = acc;
-            }
-        }
-        h
     }
 }
 
@@ -975,24 +755,5 @@ mod tests {
         let mut t = m.initial();
         m.unpack(&b, &mut t);
         assert_eq!(s, t);
-    }
-
-    #[test]
-    fn canon_sorts_movers_and_remaps_identities() {
-        let m = model(2, true);
-        assert_eq!(m.groups, vec![vec![0u8, 1]]);
-        let st = m.sys.instance_of_module(2).unwrap();
-        let blocked = m.sys.automaton(st).var_id("blocked_for").unwrap() as usize;
-        // moving1 (module 0) in Approach, moving2 in Indep, station blocked for moving1.
-        let mut s = m.initial();
-        s.inst[0].state = 2;
-        s.inst[st].vars[blocked] = 0;
-        let c = m.canon(&s);
-        // Sorted: the Indep mover comes first; the block follows moving1 to slot 1.
-        assert_eq!((c.inst[0].state, c.inst[1].state), (0, 2));
-        assert_eq!(c.inst[st].vars[blocked], 1);
-        assert_eq!(m.canon(&c), c);
-        assert_eq!(m.orbit_size(&s), Some(2));
-        assert_eq!(m.orbit_size(&m.initial()), Some(1));
     }
 }

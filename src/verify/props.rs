@@ -203,6 +203,79 @@ pub enum CP {
 }
 
 impl CP {
+    /// Fold the constants that static facts (`PeerIs`, quantifier expansion) leave behind:
+    /// `And`/`Or` lose neutral members and collapse on absorbing ones, counts absorb constant
+    /// members into their bound. The result evaluates to the same value on every state.
+    pub fn simplify(self) -> CP {
+        match self {
+            CP::And(v) => {
+                let mut out = vec![];
+                for p in v.into_iter().map(CP::simplify) {
+                    match p {
+                        CP::Const(true) => {}
+                        CP::Const(false) => return CP::Const(false),
+                        p => out.push(p),
+                    }
+                }
+                match out.len() {
+                    0 => CP::Const(true),
+                    1 => out.pop().unwrap_or(CP::Const(true)),
+                    _ => CP::And(out),
+                }
+            }
+            CP::Or(v) => {
+                let mut out = vec![];
+                for p in v.into_iter().map(CP::simplify) {
+                    match p {
+                        CP::Const(false) => {}
+                        CP::Const(true) => return CP::Const(true),
+                        p => out.push(p),
+                    }
+                }
+                match out.len() {
+                    0 => CP::Const(false),
+                    1 => out.pop().unwrap_or(CP::Const(false)),
+                    _ => CP::Or(out),
+                }
+            }
+            CP::Not(p) => match p.simplify() {
+                CP::Const(b) => CP::Const(!b),
+                p => CP::Not(Box::new(p)),
+            },
+            CP::AtMost(n, v) => {
+                let (t, rest) = Self::split_counts(v);
+                match (n as usize).checked_sub(t) {
+                    None => CP::Const(false),
+                    Some(r) if r >= rest.len() => CP::Const(true),
+                    Some(r) => CP::AtMost(r as u8, rest),
+                }
+            }
+            CP::AtLeast(n, v) => {
+                let (t, rest) = Self::split_counts(v);
+                match (n as usize).checked_sub(t) {
+                    None | Some(0) => CP::Const(true),
+                    Some(r) if r > rest.len() => CP::Const(false),
+                    Some(r) => CP::AtLeast(r as u8, rest),
+                }
+            }
+            p => p,
+        }
+    }
+
+    /// Simplified members of a count: (number of constant-true members, the others).
+    fn split_counts(v: Vec<CP>) -> (usize, Vec<CP>) {
+        let mut t = 0;
+        let mut rest = vec![];
+        for p in v.into_iter().map(CP::simplify) {
+            match p {
+                CP::Const(true) => t += 1,
+                CP::Const(false) => {}
+                p => rest.push(p),
+            }
+        }
+        (t, rest)
+    }
+
     /// Evaluate on a state.
     pub fn eval(&self, m: &Model, s: &St) -> bool {
         match self {
@@ -511,7 +584,7 @@ pub fn compile(
         out.push(Compiled {
             name: p.name.clone(),
             kind,
-            goals: goals.into_iter().map(|g| (g.1, g.2)).collect(),
+            goals: goals.into_iter().map(|g| (g.1, g.2.simplify())).collect(),
         });
     }
     Ok(out)

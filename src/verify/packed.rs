@@ -1,0 +1,1115 @@
+//! The checker's fast path: global states bit-packed into a few `u64` words, and memoised local
+//! transition tables.
+//!
+//! An automaton's step depends only on its own local state (state, running timers, variables)
+//! and the event, never on the rest of the system. So every (instance, local state) is stepped
+//! through [`System::fire`](crate::protocol::semantics::System::fire) once, the first time the
+//! exploration meets it, and the result is stored as a [`Move`]: the next local state, the
+//! transition, and the sends already resolved to (channel, message code). Successor
+//! generation is then field surgery on the packed key: read the instance's field, look up its
+//! moves, write the new field, pop the head of a channel field, append codes to channel fields,
+//! with one combination per network outcome. The results are exactly those of
+//! [`Model::successors`] (the label-producing path that counterexamples use), in the same order,
+//! so state ids, BFS parents and counterexamples do not depend on which path explored.
+//!
+//! Layout: every instance is one field (state id, then one bit per timer, then each variable
+//! as an offset into its domain); every channel is one field of `capacity` slots of
+//! `code_bits` bits, head in the low bits, 0 = empty. Fields never straddle a word. At least
+//! one bit of the key is always zero, so the all-ones key is free to mark an empty table slot.
+
+use std::collections::HashMap;
+
+use crate::protocol::semantics::{Event, Instance, MAX_MODULES, MAX_VARS, Output, WireMessage};
+
+use super::VerifyError;
+use super::model::{Chan, MAX_CAP, MAX_CH, MAX_INST, MAX_SENDS, Model, St, dom_values};
+
+/// Largest key, in 64-bit words.
+pub const MAX_WORDS: usize = 32;
+/// Local state widths up to this many bits get a dense lookup table.
+const DENSE_BITS: u32 = 16;
+const NONE: u32 = u32::MAX;
+/// `SendT::ch` of a send to a module that runs no instance.
+const NO_RECEIVER: u8 = u8::MAX;
+/// Maximum nondeterministic network outcomes of one step (as [`Model::successors`]).
+const MAX_COMBOS: usize = 4096;
+
+/// A bit field of a packed key.
+#[derive(Clone, Copy, Debug, Default)]
+struct Field {
+    word: u16,
+    shift: u8,
+    mask: u64,
+}
+
+impl Field {
+    #[inline]
+    fn get(self, k: &[u64]) -> u64 {
+        (k[self.word as usize] >> self.shift) & self.mask
+    }
+
+    #[inline]
+    fn set(self, k: &mut [u64], v: u64) {
+        let w = &mut k[self.word as usize];
+        *w = (*w & !(self.mask << self.shift)) | (v << self.shift);
+    }
+}
+
+/// Bits needed for values `0..n`.
+fn bits_for(n: u64) -> u32 {
+    if n <= 1 {
+        0
+    } else {
+        64 - (n - 1).leading_zeros()
+    }
+}
+
+/// One variable inside an instance's local field.
+#[derive(Clone, Copy, Debug, Default)]
+struct VarEnc {
+    shift: u8,
+    mask: u64,
+    lo: i16,
+}
+
+/// An instance's local field and its sub-layout.
+#[derive(Clone, Debug)]
+struct InstLayout {
+    field: Field,
+    width: u32,
+    smask: u64,
+    sbits: u8,
+    tmask: u64,
+    vars: Vec<VarEnc>,
+}
+
+/// What one step does, memoised per (instance, local state, event).
+#[derive(Clone, Copy, Debug)]
+struct Move {
+    /// Next local state (packed).
+    next: u64,
+    /// Transition fired (`u16::MAX`: ignored).
+    transition: u16,
+    /// Sends: `sends[start..start + n]`.
+    send_start: u32,
+    nsend: u8,
+}
+
+/// A resolved send: channel (or [`NO_RECEIVER`]) and message code.
+#[derive(Clone, Copy, Debug)]
+struct SendT {
+    ch: u8,
+    code: u16,
+}
+
+/// Memoised moves of one local state.
+#[derive(Clone, Copy, Debug)]
+struct Entry {
+    spont_start: u32,
+    spont_len: u16,
+    /// Base index into `InstTables::recv` (`n_inbound * n_codes` slots).
+    recv_base: u32,
+}
+
+#[derive(Clone, Debug, Default)]
+struct InstTables {
+    /// Local state → entry (dense, when the local field is narrow).
+    dense: Vec<u32>,
+    /// Local state → entry (wide local fields).
+    sparse: HashMap<u64, u32>,
+    entries: Vec<Entry>,
+    /// Per entry, inbound channel and code: move index (`NONE`: not computed yet).
+    recv: Vec<u32>,
+}
+
+/// Packed layout and memoised transition tables of a [`Model`].
+#[derive(Clone, Debug)]
+pub struct Packed {
+    /// Words per key.
+    pub words: usize,
+    /// Bits used by a key.
+    pub bits: u32,
+    inst: Vec<InstLayout>,
+    ch: Vec<Field>,
+    code_bits: u32,
+    code_mask: u64,
+    n_codes: usize,
+    /// Does any message code carry a module identity (needs remapping under symmetry)?
+    peer_codes: bool,
+    tables: Vec<InstTables>,
+    /// Per instance: encodings of its peer-typed variables.
+    peer_vars: Vec<Vec<VarEnc>>,
+    /// Symmetric groups with their sort-key layouts.
+    groups: Vec<GroupLayout>,
+    /// Bits of a channel field.
+    chan_width: u32,
+    moves: Vec<Move>,
+    sends: Vec<SendT>,
+    spont: Vec<u32>,
+    /// Per automaton: transitions fired.
+    pub fired: Vec<Vec<bool>>,
+    evs: Vec<Event>,
+}
+
+impl Packed {
+    /// Lay out the keys of `m`.
+    pub fn new(m: &Model) -> Result<Packed, VerifyError> {
+        let nm = m.sys.modules.len();
+        let mut word = 0usize;
+        let mut bit = 0u32;
+        let mut place = |width: u32| -> Field {
+            if bit + width > 64 {
+                word += 1;
+                bit = 0;
+            }
+            let f = Field {
+                word: word as u16,
+                shift: bit as u8,
+                mask: if width == 64 {
+                    u64::MAX
+                } else {
+                    (1u64 << width) - 1
+                },
+            };
+            bit += width;
+            f
+        };
+        let mut inst = vec![];
+        let mut used = 0u32;
+        for i in 0..m.n_inst {
+            let a = m.sys.automaton(i);
+            let sbits = bits_for(a.states.len() as u64);
+            let tbits = a.timers.len() as u32;
+            let mut w = sbits + tbits;
+            let mut vars = vec![];
+            for v in &a.vars {
+                let (lo, cnt, _) = dom_values(&v.dom, nm);
+                let vb = bits_for(cnt as u64);
+                vars.push(VarEnc {
+                    shift: w as u8,
+                    mask: (1u64 << vb) - 1,
+                    lo: lo as i16,
+                });
+                w += vb;
+            }
+            if w > 64 {
+                return Err(VerifyError::Limit(format!(
+                    "automaton `{}` needs {w} bits of local state; the checker handles 64",
+                    a.name
+                )));
+            }
+            used += w;
+            inst.push(InstLayout {
+                field: place(w),
+                width: w,
+                smask: (1u64 << sbits) - 1,
+                sbits: sbits as u8,
+                tmask: (1u64 << tbits) - 1,
+                vars,
+            });
+        }
+        let n_codes = m.decode.len();
+        let code_bits = bits_for(n_codes as u64).max(1);
+        let cap = m.net.capacity as u32;
+        if code_bits * cap > 64 {
+            return Err(VerifyError::Limit(format!(
+                "{n_codes} message codes x capacity {cap} do not fit a 64-bit channel field"
+            )));
+        }
+        let ch: Vec<Field> = (0..m.chans.len())
+            .map(|_| {
+                used += code_bits * cap;
+                place(code_bits * cap)
+            })
+            .collect();
+        let mut words = word + usize::from(bit > 0);
+        if words == 0 || used == 64 * words as u32 {
+            words += 1; // keep one bit zero: the all-ones key marks empty table slots
+        }
+        if words > MAX_WORDS {
+            return Err(VerifyError::Limit(format!(
+                "a state needs {words} words of 64 bits; the checker handles {MAX_WORDS}"
+            )));
+        }
+        let tables = inst
+            .iter()
+            .map(|l| InstTables {
+                dense: if l.width <= DENSE_BITS {
+                    vec![NONE; 1 << l.width]
+                } else {
+                    vec![]
+                },
+                ..InstTables::default()
+            })
+            .collect();
+        let peer_codes = m.msg_codes.iter().any(|c| c.3);
+        let mut p = Packed {
+            words,
+            bits: used,
+            inst,
+            ch,
+            code_bits,
+            code_mask: (1u64 << code_bits) - 1,
+            n_codes,
+            peer_codes,
+            tables,
+            peer_vars: vec![],
+            groups: vec![],
+            chan_width: 0,
+            moves: vec![],
+            sends: vec![],
+            spont: vec![],
+            fired: m
+                .sys
+                .automata
+                .iter()
+                .map(|a| vec![false; a.transitions.len()])
+                .collect(),
+            evs: Vec::with_capacity(32),
+        };
+        p.group_layouts(m);
+        Ok(p)
+    }
+
+    fn encode_local(&self, i: usize, x: &Instance) -> Result<u64, VerifyError> {
+        let l = &self.inst[i];
+        let mut v = x.state as u64 & l.smask;
+        if v != x.state as u64 || x.running as u64 & !l.tmask != 0 {
+            return Err(VerifyError::Internal(format!(
+                "instance {i}: state {} / timers {:#x} outside the layout",
+                x.state, x.running
+            )));
+        }
+        v |= (x.running as u64) << l.sbits;
+        for (j, e) in l.vars.iter().enumerate() {
+            let off = x.vars[j] as i16 - e.lo;
+            if off < 0 || off as u64 > e.mask {
+                return Err(VerifyError::Internal(format!(
+                    "instance {i}: variable {j} = {} outside its domain",
+                    x.vars[j]
+                )));
+            }
+            v |= (off as u64) << e.shift;
+        }
+        Ok(v)
+    }
+
+    #[inline]
+    fn decode_local(&self, i: usize, v: u64) -> Instance {
+        let l = &self.inst[i];
+        let mut vars = [0i8; MAX_VARS];
+        for (j, e) in l.vars.iter().enumerate() {
+            vars[j] = (((v >> e.shift) & e.mask) as i16 + e.lo) as i8;
+        }
+        Instance {
+            state: (v & l.smask) as u8,
+            running: ((v >> l.sbits) & l.tmask) as u16,
+            vars,
+        }
+    }
+
+    /// Number of messages in a channel field.
+    #[inline]
+    fn chan_len(&self, v: u64) -> u32 {
+        if v == 0 {
+            0
+        } else {
+            (64 - v.leading_zeros()).div_ceil(self.code_bits)
+        }
+    }
+
+    /// Pack `s` into `key` (`words` words).
+    pub fn encode(&self, m: &Model, s: &St, key: &mut [u64]) -> Result<(), VerifyError> {
+        key.fill(0);
+        for i in 0..m.n_inst {
+            let v = self.encode_local(i, &s.inst[i])?;
+            self.inst[i].field.set(key, v);
+        }
+        for (c, f) in self.ch.iter().enumerate() {
+            let q = &s.ch[c];
+            let mut v = 0u64;
+            for (k, &code) in q.items[..q.len as usize].iter().enumerate() {
+                v |= (code as u64) << (k as u32 * self.code_bits);
+            }
+            f.set(key, v);
+        }
+        Ok(())
+    }
+
+    /// Unpack `key` into `s` (unused instance and channel slots are left as they are).
+    pub fn decode(&self, m: &Model, key: &[u64], s: &mut St) {
+        for i in 0..m.n_inst {
+            s.inst[i] = self.decode_local(i, self.inst[i].field.get(key));
+        }
+        for (c, f) in self.ch.iter().enumerate() {
+            s.ch[c] = self.decode_chan(f.get(key));
+        }
+    }
+
+    #[inline]
+    fn decode_chan(&self, mut v: u64) -> Chan {
+        let mut q = Chan::default();
+        while v != 0 && (q.len as usize) < MAX_CAP {
+            q.items[q.len as usize] = (v & self.code_mask) as u16;
+            q.len += 1;
+            v >>= self.code_bits;
+        }
+        q
+    }
+
+    /// The memoised entry of instance `i` in local state `loc`.
+    fn entry(&mut self, m: &Model, i: usize, loc: u64) -> Result<Entry, VerifyError> {
+        let t = &self.tables[i];
+        let known = if t.dense.is_empty() {
+            t.sparse.get(&loc).copied().unwrap_or(NONE)
+        } else {
+            t.dense[loc as usize]
+        };
+        if known != NONE {
+            return Ok(t.entries[known as usize]);
+        }
+        let inst = self.decode_local(i, loc);
+        let a = m.sys.automaton(i);
+        self.evs.clear();
+        a.spontaneous_events(&inst, &mut self.evs);
+        let spont_start = self.spont.len() as u32;
+        let evs = std::mem::take(&mut self.evs);
+        for ev in &evs {
+            let step = m.sys.fire(i, &inst, ev);
+            if step.transition.is_none() && step.next == inst {
+                continue;
+            }
+            let mv = self.make_move(m, i, step.transition, &step.next, &step.outputs)?;
+            self.spont.push(mv);
+        }
+        self.evs = evs;
+        let spont_len = (self.spont.len() as u32 - spont_start) as u16;
+        let t = &mut self.tables[i];
+        let n_in = m.inbound[i].len();
+        let e = Entry {
+            spont_start,
+            spont_len,
+            recv_base: t.recv.len() as u32,
+        };
+        t.recv
+            .extend(std::iter::repeat_n(NONE, n_in * self.n_codes));
+        let id = t.entries.len() as u32;
+        t.entries.push(e);
+        if t.dense.is_empty() {
+            t.sparse.insert(loc, id);
+        } else {
+            t.dense[loc as usize] = id;
+        }
+        Ok(e)
+    }
+
+    /// The memoised move of instance `i` (entry `e`, local state `loc`) receiving `code` on
+    /// its `k`-th inbound channel.
+    fn recv_move(
+        &mut self,
+        m: &Model,
+        i: usize,
+        e: Entry,
+        loc: u64,
+        k: usize,
+        code: u16,
+    ) -> Result<u32, VerifyError> {
+        let slot = e.recv_base as usize + k * self.n_codes + code as usize;
+        let known = self.tables[i].recv[slot];
+        if known != NONE {
+            return Ok(known);
+        }
+        let c = m.inbound[i][k];
+        let from = m.sys.instances[m.chans[c as usize].0 as usize].module;
+        let mv = match m.sys.receive_event(i, from, m.wire(code)) {
+            None => {
+                let inst = self.decode_local(i, loc);
+                self.make_move(m, i, None, &inst, &Default::default())?
+            }
+            Some(ev) => {
+                let inst = self.decode_local(i, loc);
+                let step = m.sys.fire(i, &inst, &ev);
+                self.make_move(m, i, step.transition, &step.next, &step.outputs)?
+            }
+        };
+        self.tables[i].recv[slot] = mv;
+        Ok(mv)
+    }
+
+    fn make_move(
+        &mut self,
+        m: &Model,
+        i: usize,
+        transition: Option<u16>,
+        next: &Instance,
+        outputs: &crate::protocol::semantics::Outputs,
+    ) -> Result<u32, VerifyError> {
+        let b = &m.sys.instances[i];
+        let send_start = self.sends.len() as u32;
+        let push = |to: u8, msg: u8, payload: i8, sends: &mut Vec<SendT>| {
+            if sends.len() - send_start as usize >= MAX_SENDS {
+                return Err(VerifyError::Limit(format!(
+                    "a step sends more than {MAX_SENDS} messages"
+                )));
+            }
+            let code = m.code(WireMessage {
+                msg: b.to_global[msg as usize],
+                payload,
+            })?;
+            let ch = match m.inst_of(to) {
+                None => NO_RECEIVER,
+                Some(j) => {
+                    let c = m.chan_idx[i][j];
+                    if c == u8::MAX {
+                        return Err(VerifyError::Internal(format!(
+                            "unexpected channel {} -> {}",
+                            m.sys.modules[b.module as usize], m.sys.modules[to as usize]
+                        )));
+                    }
+                    c
+                }
+            };
+            sends.push(SendT { ch, code });
+            Ok(())
+        };
+        for o in outputs.as_slice() {
+            match *o {
+                Output::Send { msg, to, payload } => push(to, msg, payload, &mut self.sends)?,
+                Output::Broadcast { msg, role, payload } => {
+                    for to in b.binding.recipients(role) {
+                        push(to, msg, payload, &mut self.sends)?;
+                    }
+                }
+                _ => {}
+            }
+        }
+        let mv = Move {
+            next: self.encode_local(i, next)?,
+            transition: transition.unwrap_or(u16::MAX),
+            send_start,
+            nsend: (self.sends.len() as u32 - send_start) as u8,
+        };
+        self.moves.push(mv);
+        Ok(self.moves.len() as u32 - 1)
+    }
+
+    /// Successors of `key`, in the order of [`Model::successors`]; `out` receives each one
+    /// (network outcomes included). Marks fired transitions in [`Packed::fired`].
+    pub fn successors<const W: usize>(
+        &mut self,
+        m: &Model,
+        key: &[u64; W],
+        out: &mut Vec<[u64; W]>,
+    ) -> Result<(), VerifyError> {
+        for i in 0..m.n_inst {
+            let f = self.inst[i].field;
+            let loc = f.get(key);
+            let e = self.entry(m, i, loc)?;
+            let aut = m.sys.instances[i].automaton;
+            for s in 0..e.spont_len as usize {
+                let mv = self.moves[self.spont[e.spont_start as usize + s] as usize];
+                let mut k1 = *key;
+                f.set(&mut k1, mv.next);
+                self.emit(m, aut, &k1, &mv, out)?;
+            }
+            for k in 0..m.inbound[i].len() {
+                let c = m.inbound[i][k] as usize;
+                let cf = self.ch[c];
+                let v = cf.get(key);
+                if v == 0 {
+                    continue;
+                }
+                let code = (v & self.code_mask) as u16;
+                let mut k1 = *key;
+                cf.set(&mut k1, v >> self.code_bits);
+                let mi = self.recv_move(m, i, e, loc, k, code)?;
+                let mv = self.moves[mi as usize];
+                f.set(&mut k1, mv.next);
+                self.emit(m, aut, &k1, &mv, out)?;
+            }
+        }
+        Ok(())
+    }
+
+    #[inline]
+    fn emit<const W: usize>(
+        &mut self,
+        m: &Model,
+        aut: usize,
+        k1: &[u64; W],
+        mv: &Move,
+        out: &mut Vec<[u64; W]>,
+    ) -> Result<(), VerifyError> {
+        if mv.transition != u16::MAX {
+            self.fired[aut][mv.transition as usize] = true;
+        }
+        let n = mv.nsend as usize;
+        if n == 0 {
+            out.push(*k1);
+            return Ok(());
+        }
+        // Outcome digits: 0 queued, then lost (lossy), then duplicated (duplicating).
+        let lost = if m.net.lossy { 1 } else { usize::MAX };
+        let dup = match (m.net.lossy, m.net.duplicating) {
+            (_, false) => usize::MAX,
+            (true, true) => 2,
+            (false, true) => 1,
+        };
+        let r = 1 + usize::from(m.net.lossy) + usize::from(m.net.duplicating);
+        let combos = r.saturating_pow(n as u32);
+        if combos > MAX_COMBOS {
+            return Err(VerifyError::Limit(format!(
+                "a step has {combos} network outcomes (at most {MAX_COMBOS})"
+            )));
+        }
+        let cap = m.net.capacity as u32;
+        let sends = &self.sends[mv.send_start as usize..mv.send_start as usize + n];
+        for combo in 0..combos {
+            let mut k2 = *k1;
+            let mut c = combo;
+            for s in sends {
+                let choice = c % r;
+                c /= r;
+                if s.ch == NO_RECEIVER || choice == lost {
+                    continue;
+                }
+                let f = self.ch[s.ch as usize];
+                let mut v = f.get(&k2);
+                let len = self.chan_len(v);
+                if len >= cap {
+                    continue; // overflow: dropped
+                }
+                let code = s.code as u64;
+                v |= code << (len * self.code_bits);
+                if choice == dup && len + 2 <= cap {
+                    v |= code << ((len + 1) * self.code_bits);
+                }
+                f.set(&mut k2, v);
+            }
+            out.push(k2);
+        }
+        Ok(())
+    }
+
+    /// Replace `key` by its canonical representative under the symmetric groups (identity
+    /// without them): the members of each group sorted by their [`Packed::member_key`], then
+    /// the permutation applied to instance fields, channels and module identities.
+    #[inline]
+    pub fn canon(&self, m: &Model, key: &mut [u64]) {
+        if self.groups.is_empty() {
+            return;
+        }
+        let mut perm = IDENTITY;
+        let mut moved = false;
+        for g in &self.groups {
+            let n = g.members.len();
+            if g.key_bits <= 56 {
+                // One word per member: key << 8 | position, sorted as plain integers.
+                let mut keyed = [0u64; MAX_INST];
+                for (k, kk) in keyed[..n].iter_mut().enumerate() {
+                    *kk = self.member_key1(g, k, key) << 8 | k as u64;
+                }
+                for i in 1..n {
+                    let mut j = i;
+                    while j > 0 && keyed[j - 1] > keyed[j] {
+                        keyed.swap(j - 1, j);
+                        j -= 1;
+                    }
+                }
+                for (p, &kk) in keyed[..n].iter().enumerate() {
+                    let old = g.members[(kk & 0xff) as usize];
+                    perm[g.members[p] as usize] = old;
+                    moved |= g.members[p] != old;
+                }
+                continue;
+            }
+            let mut keyed = [([0u64; KEY_WORDS], 0u8); MAX_INST];
+            for (k, &x) in g.members.iter().enumerate() {
+                keyed[k] = (self.member_key(g, k, key), x);
+            }
+            for i in 1..n {
+                let mut j = i;
+                while j > 0 && keyed[j - 1].0 > keyed[j].0 {
+                    keyed.swap(j - 1, j);
+                    j -= 1;
+                }
+            }
+            for (p, &(_, old)) in keyed[..n].iter().enumerate() {
+                perm[g.members[p] as usize] = old;
+                moved |= g.members[p] != old;
+            }
+        }
+        if moved {
+            self.apply_perm(m, key, &perm);
+        }
+    }
+
+    /// Sort key of the `k`-th member of group `g`: its local field (peer variables that name
+    /// a member of the group replaced by a marker), which outsiders' peer variables name it,
+    /// and its channels to and from outsiders, bit-packed into [`KEY_WORDS`] words (beyond,
+    /// folded by hashing). Two members with equal keys are interchangeable unless a message
+    /// payload names a member (see `docs/model-checking.md`).
+    #[inline]
+    fn member_key(&self, g: &GroupLayout, k: usize, key: &[u64]) -> [u64; KEY_WORDS] {
+        let ml = &g.layout[k];
+        let mut w = KeyWriter::default();
+        let loc = self.inst[g.members[k] as usize].field.get(key);
+        w.put(loc & ml.local_keep, g.local_width);
+        for e in &ml.peer_vars {
+            let enc = (loc >> e.shift) & e.mask;
+            let val = enc as i16 + e.lo;
+            let bits = 64 - e.mask.leading_zeros() + 1;
+            if val >= 0 && g.module_mask & (1 << val) != 0 {
+                w.put(1 << (bits - 1), bits);
+            } else {
+                w.put(enc, bits);
+            }
+        }
+        for &(f, e, expect) in &ml.refs {
+            let enc = (f.get(key) >> e.shift) & e.mask;
+            w.put(u64::from(enc == expect), 1);
+        }
+        for &c in &ml.chans {
+            w.put(self.ch[c as usize].get(key), self.chan_width);
+        }
+        w.words
+    }
+
+    /// [`Packed::member_key`] when it fits one word (`key_bits` ≤ 64), without the writer.
+    #[inline]
+    fn member_key1(&self, g: &GroupLayout, k: usize, key: &[u64]) -> u64 {
+        let ml = &g.layout[k];
+        let loc = self.inst[g.members[k] as usize].field.get(key);
+        let mut v = loc & ml.local_keep;
+        let mut b = g.local_width;
+        for e in &ml.peer_vars {
+            let enc = (loc >> e.shift) & e.mask;
+            let val = enc as i16 + e.lo;
+            let bits = 65 - e.mask.leading_zeros();
+            let piece = if val >= 0 && g.module_mask & (1 << val) != 0 {
+                1 << (bits - 1)
+            } else {
+                enc
+            };
+            v |= piece << b;
+            b += bits;
+        }
+        for &(f, e, expect) in &ml.refs {
+            let enc = (f.get(key) >> e.shift) & e.mask;
+            v |= u64::from(enc == expect) << b;
+            b += 1;
+        }
+        for &c in &ml.chans {
+            v |= self.ch[c as usize].get(key) << b;
+            b += self.chan_width;
+        }
+        v
+    }
+
+    /// Apply an instance permutation (`perm[new] = old`, within symmetric groups) to `key`:
+    /// instance fields move, channel fields move with their endpoints, and every value that
+    /// holds a module identity (peer variables, peer-typed payloads) is remapped.
+    fn apply_perm(&self, m: &Model, key: &mut [u64], perm: &[u8; MAX_INST]) {
+        let mut map = [0u8; MAX_MODULES]; // old module -> new module
+        for (k, x) in map.iter_mut().enumerate() {
+            *x = k as u8;
+        }
+        let mut inv = [0u8; MAX_INST]; // old instance -> new instance
+        let mut loc = [0u64; MAX_INST];
+        for (new, &old) in perm[..m.n_inst].iter().enumerate() {
+            inv[old as usize] = new as u8;
+            map[m.sys.instances[old as usize].module as usize] = m.sys.instances[new].module;
+            loc[new] = self.inst[old as usize].field.get(key);
+        }
+        for (new, &l) in loc[..m.n_inst].iter().enumerate() {
+            let mut v = l;
+            for e in &self.peer_vars[new] {
+                let enc = (v >> e.shift) & e.mask;
+                let val = enc as i16 + e.lo;
+                if val >= 0 && (val as usize) < MAX_MODULES {
+                    let enc2 = ((map[val as usize] as i16 - e.lo) as u64) & e.mask;
+                    v = (v & !(e.mask << e.shift)) | (enc2 << e.shift);
+                }
+            }
+            self.inst[new].field.set(key, v);
+        }
+        let mut chv = [0u64; MAX_CH];
+        for (c, f) in self.ch.iter().enumerate() {
+            chv[c] = f.get(key);
+        }
+        for (c, &(from, to)) in m.chans.iter().enumerate() {
+            let nc = m.chan_idx[inv[from as usize] as usize][inv[to as usize] as usize];
+            if nc == u8::MAX {
+                continue;
+            }
+            let mut v = chv[c];
+            if self.peer_codes && v != 0 {
+                let mut r = 0u64;
+                let mut k = 0;
+                while v != 0 {
+                    let code = m.remap_code((v & self.code_mask) as u16, &map);
+                    r |= (code as u64) << (k * self.code_bits);
+                    v >>= self.code_bits;
+                    k += 1;
+                }
+                v = r;
+            }
+            self.ch[nc as usize].set(key, v);
+        }
+    }
+
+    /// Number of distinct states in the orbit of `key` under the symmetric groups: the group
+    /// order divided by the order of the stabiliser.
+    ///
+    /// A permutation that fixes the state maps each member to one with the same sort key, so
+    /// the stabiliser lives inside the classes of equal keys; when every adjacent
+    /// transposition inside every class fixes the state, it is the full product of the
+    /// classes' symmetric groups. Otherwise the permutations are enumerated (`None` beyond
+    /// 5040).
+    pub fn orbit_size(&self, m: &Model, key: &[u64]) -> Option<u64> {
+        let mut order: u64 = 1;
+        let mut stab: u64 = 1;
+        let mut t = [0u64; MAX_WORDS];
+        let t = &mut t[..key.len()];
+        for g in &self.groups {
+            let n = g.members.len();
+            order = order.saturating_mul((1..=n as u64).product::<u64>());
+            let mut keys = [[0u64; KEY_WORDS]; MAX_INST];
+            for (k, kk) in keys[..n].iter_mut().enumerate() {
+                *kk = self.member_key(g, k, key);
+            }
+            let mut done = [false; MAX_INST];
+            for i in 0..n {
+                if done[i] {
+                    continue;
+                }
+                let mut prev = i;
+                let mut size = 1u64;
+                done[i] = true;
+                for j in i + 1..n {
+                    if done[j] || keys[j] != keys[i] {
+                        continue;
+                    }
+                    done[j] = true;
+                    size += 1;
+                    let mut perm = IDENTITY;
+                    perm.swap(g.members[prev] as usize, g.members[j] as usize);
+                    t.copy_from_slice(key);
+                    self.apply_perm(m, t, &perm);
+                    if t != key {
+                        return self.orbit_size_enum(m, key);
+                    }
+                    prev = j;
+                }
+                stab = stab.saturating_mul((1..=size).product::<u64>());
+            }
+        }
+        Some(order / stab.max(1))
+    }
+
+    /// [`Packed::orbit_size`] by enumerating every permutation (`None` beyond 5040).
+    fn orbit_size_enum(&self, m: &Model, key: &[u64]) -> Option<u64> {
+        let mut total = 1usize;
+        for g in &self.groups {
+            total = total.saturating_mul((1..=g.members.len()).product::<usize>());
+        }
+        if total > 5040 {
+            return None;
+        }
+        let mut t = [0u64; MAX_WORDS];
+        let t = &mut t[..key.len()];
+        let mut fixed = 0u64;
+        for mut idx in 0..total {
+            let mut perm = IDENTITY;
+            // Lehmer code of one permutation per group.
+            for g in &self.groups {
+                let gm = &g.members;
+                let n = gm.len();
+                let f: usize = (1..=n).product();
+                let mut code = idx % f;
+                idx /= f;
+                let mut pool = [0u8; MAX_INST];
+                pool[..n].copy_from_slice(gm);
+                let mut left = n;
+                for (p, &slot) in gm.iter().enumerate() {
+                    let fact: usize = (1..n - p).product();
+                    let k = code / fact;
+                    code %= fact;
+                    perm[slot as usize] = pool[k];
+                    pool.copy_within(k + 1..left, k);
+                    left -= 1;
+                }
+            }
+            t.copy_from_slice(key);
+            self.apply_perm(m, t, &perm);
+            if t == key {
+                fixed += 1;
+            }
+        }
+        Some(total as u64 / fixed.max(1))
+    }
+}
+
+/// Words of a member sort key.
+const KEY_WORDS: usize = 4;
+
+const IDENTITY: [u8; MAX_INST] = {
+    let mut p = [0u8; MAX_INST];
+    let mut i = 0;
+    while i < MAX_INST {
+        p[i] = i as u8;
+        i += 1;
+    }
+    p
+};
+
+/// Appends bit fields to a member sort key; what does not fit is folded into the last word.
+#[derive(Default)]
+struct KeyWriter {
+    words: [u64; KEY_WORDS],
+    bit: u32,
+}
+
+impl KeyWriter {
+    #[inline]
+    fn put(&mut self, v: u64, width: u32) {
+        if width == 0 {
+            return;
+        }
+        let w = (self.bit / 64) as usize;
+        let b = self.bit % 64;
+        if w >= KEY_WORDS {
+            let x = &mut self.words[KEY_WORDS - 1];
+            *x = (x.rotate_left(7) ^ v).wrapping_mul(0x9e37_79b9_7f4a_7c15);
+        } else {
+            self.words[w] |= v << b;
+            if b + width > 64 && w + 1 < KEY_WORDS {
+                self.words[w + 1] |= v >> (64 - b);
+            }
+        }
+        self.bit += width;
+    }
+}
+
+/// Sort-key layout of one member of a symmetric group.
+#[derive(Clone, Debug)]
+struct MemberLayout {
+    /// Local-field bits kept as they are (all but the peer variables).
+    local_keep: u64,
+    /// Its peer variables.
+    peer_vars: Vec<VarEnc>,
+    /// Outsider peer variables that may name it: (outsider field, variable, encoding of this
+    /// member's module).
+    refs: Vec<(Field, VarEnc, u64)>,
+    /// Its channels to, then from, outsiders.
+    chans: Vec<u8>,
+}
+
+/// A symmetric group and the sort-key layout of its members.
+#[derive(Clone, Debug)]
+struct GroupLayout {
+    members: Vec<u8>,
+    /// Bit `m` set when module `m` is a member.
+    module_mask: u32,
+    /// Bits of a member sort key.
+    key_bits: u32,
+    local_width: u32,
+    layout: Vec<MemberLayout>,
+}
+
+impl Packed {
+    fn group_layouts(&mut self, m: &Model) {
+        self.peer_vars = (0..m.n_inst)
+            .map(|i| {
+                m.peer_vars[i]
+                    .iter()
+                    .map(|&v| self.inst[i].vars[v as usize])
+                    .collect()
+            })
+            .collect();
+        self.chan_width = self.code_bits * m.net.capacity as u32;
+        self.groups = m
+            .groups
+            .iter()
+            .enumerate()
+            .map(|(gi, g)| {
+                let module_mask = g
+                    .iter()
+                    .fold(0u32, |a, &x| a | 1 << m.sys.instances[x as usize].module);
+                let layout = g
+                    .iter()
+                    .map(|&x| {
+                        let x = x as usize;
+                        let mut local_keep = self.inst[x].field.mask;
+                        for e in &self.peer_vars[x] {
+                            local_keep &= !(e.mask << e.shift);
+                        }
+                        let me = m.sys.instances[x].module as i16;
+                        let refs = m.outsider_refs[gi]
+                            .iter()
+                            .map(|&(o, v)| {
+                                let e = self.inst[o as usize].vars[v as usize];
+                                (self.inst[o as usize].field, e, (me - e.lo) as u64)
+                            })
+                            .collect();
+                        let (outs, ins) = &m.key_chans[x];
+                        MemberLayout {
+                            local_keep,
+                            peer_vars: self.peer_vars[x].clone(),
+                            refs,
+                            chans: outs.iter().chain(ins).copied().collect(),
+                        }
+                    })
+                    .collect();
+                let x = g[0] as usize;
+                let key_bits = self.inst[x].width
+                    + self.peer_vars[x]
+                        .iter()
+                        .map(|e| 65 - e.mask.leading_zeros())
+                        .sum::<u32>()
+                    + m.outsider_refs[gi].len() as u32
+                    + (m.key_chans[x].0.len() + m.key_chans[x].1.len()) as u32 * self.chan_width;
+                GroupLayout {
+                    members: g.clone(),
+                    module_mask,
+                    key_bits,
+                    local_width: self.inst[g[0] as usize].width,
+                    layout,
+                }
+            })
+            .collect();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::verify::{CheckOptions, prepare};
+
+    fn model(k: usize, capacity: usize, symmetry: bool) -> Model {
+        let o = CheckOptions {
+            paths: vec!["automata/docking".into()],
+            movers: k,
+            capacity,
+            lossy: true,
+            duplicating: true,
+            symmetry,
+            ..CheckOptions::default()
+        };
+        prepare(&o).unwrap().model
+    }
+
+    fn key(p: &Packed, m: &Model, s: &St) -> [u64; 2] {
+        let mut k = [0u64; 2];
+        p.encode(m, s, &mut k[..p.words]).unwrap();
+        k
+    }
+
+    /// The fast path agrees with the label-producing one ([`Model::successors`]), successor
+    /// by successor, over the first few thousand states of a lossy, duplicating K = 3 run.
+    #[test]
+    fn agrees_with_the_model_successors() {
+        let m = model(3, 2, false);
+        let mut p = Packed::new(&m).unwrap();
+        assert!(p.words <= 2, "{} bits", p.bits);
+        let mut frontier = vec![m.initial()];
+        let mut seen = std::collections::HashSet::new();
+        let mut evs = vec![];
+        let mut fast = vec![];
+        let mut st = m.initial();
+        while let Some(s) = frontier.pop() {
+            if seen.len() > 3000 {
+                break;
+            }
+            let k = key(&p, &m, &s);
+            p.decode(&m, &k[..p.words], &mut st);
+            assert_eq!(st, s);
+            let mut slow = vec![];
+            m.successors(&s, &mut evs, |_, s2| slow.push(*s2)).unwrap();
+            fast.clear();
+            p.successors(&m, &k, &mut fast).unwrap();
+            assert_eq!(slow.len(), fast.len());
+            for (a, b) in slow.iter().zip(&fast) {
+                assert_eq!(&key(&p, &m, a), b);
+                if seen.insert(*b) {
+                    frontier.push(*a);
+                }
+            }
+        }
+        assert!(seen.len() > 3000);
+    }
+
+    /// Every permutation of the movers of a state has the same canonical form, and the orbit
+    /// size is the number of distinct permuted states (K = 3, capacity 2, lossy).
+    #[test]
+    fn canon_is_a_canonical_form() {
+        let m = model(3, 2, true);
+        let mut p = Packed::new(&m).unwrap();
+        let perms: [[u8; 3]; 6] = [
+            [0, 1, 2],
+            [0, 2, 1],
+            [1, 0, 2],
+            [1, 2, 0],
+            [2, 0, 1],
+            [2, 1, 0],
+        ];
+        let mut frontier = vec![key(&p, &m, &m.initial())];
+        let mut seen = std::collections::HashSet::new();
+        let mut succ = vec![];
+        let mut orbit_sizes = std::collections::BTreeSet::new();
+        while let Some(k) = frontier.pop() {
+            if seen.len() > 2000 {
+                break;
+            }
+            let mut c = k;
+            p.canon(&m, &mut c[..p.words]);
+            let mut images = std::collections::HashSet::new();
+            for q in &perms {
+                let mut perm = IDENTITY;
+                perm[..3].copy_from_slice(q);
+                let mut t = k;
+                p.apply_perm(&m, &mut t[..p.words], &perm);
+                images.insert(t);
+                p.canon(&m, &mut t[..p.words]);
+                assert_eq!(t, c);
+            }
+            let n = p.orbit_size(&m, &c[..p.words]).unwrap();
+            assert_eq!(n, images.len() as u64);
+            orbit_sizes.insert(n);
+            succ.clear();
+            p.successors(&m, &k, &mut succ).unwrap();
+            for s2 in &succ {
+                if seen.insert(*s2) {
+                    frontier.push(*s2);
+                }
+            }
+        }
+        assert_eq!(orbit_sizes.into_iter().collect::<Vec<_>>(), vec![1, 3, 6]);
+    }
+
+    #[test]
+    fn canon_sorts_movers_and_remaps_identities() {
+        let m = model(2, 2, true);
+        let p = Packed::new(&m).unwrap();
+        assert_eq!(m.groups, vec![vec![0u8, 1]]);
+        let st = m.sys.instance_of_module(2).unwrap();
+        let blocked = m.sys.automaton(st).var_id("blocked_for").unwrap() as usize;
+        // moving1 (module 0) in Approach, moving2 in Indep, station blocked for moving1.
+        let mut s = m.initial();
+        s.inst[0].state = 2;
+        s.inst[st].vars[blocked] = 0;
+        let mut k = key(&p, &m, &s);
+        p.canon(&m, &mut k[..p.words]);
+        let mut c = m.initial();
+        p.decode(&m, &k[..p.words], &mut c);
+        // Sorted: the Indep mover comes first; the block follows moving1 to slot 1.
+        assert_eq!((c.inst[0].state, c.inst[1].state), (0, 2));
+        assert_eq!(c.inst[st].vars[blocked], 1);
+        let mut k2 = k;
+        p.canon(&m, &mut k2[..p.words]);
+        assert_eq!(k2, k);
+        assert_eq!(p.orbit_size(&m, &k[..p.words]), Some(2));
+        let k0 = key(&p, &m, &m.initial());
+        assert_eq!(p.orbit_size(&m, &k0[..p.words]), Some(1));
+    }
+}
