@@ -24,6 +24,7 @@ fn opts_sym(k: usize, cap: usize, lossy: bool, symmetry: bool) -> CheckOptions {
         symmetry,
         max_states: 200_000_000,
         recoverability: false,
+        instances: None,
     }
 }
 

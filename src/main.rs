@@ -57,6 +57,10 @@ enum Command {
         /// Skip the recoverability check (no edge graph: faster, less memory).
         #[arg(long)]
         no_recoverability: bool,
+        /// An explicit instance mix (RON `(instances: [(module, automaton, peers), ..])`)
+        /// instead of one instance per role and `--movers` movers.
+        #[arg(long, conflicts_with = "movers")]
+        instances: Option<PathBuf>,
         /// Print the report as JSON.
         #[arg(long)]
         json: bool,
@@ -103,6 +107,7 @@ fn main() -> ExitCode {
             symmetry,
             max_states,
             no_recoverability,
+            instances,
             json,
         }) => {
             let opts = flotilla::verify::CheckOptions {
@@ -114,6 +119,7 @@ fn main() -> ExitCode {
                 symmetry,
                 max_states,
                 recoverability: !no_recoverability,
+                instances,
             };
             check(&opts, json)
         }

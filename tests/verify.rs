@@ -20,6 +20,7 @@ fn opts(paths: &[&str], k: usize, lossy: bool, symmetry: bool) -> CheckOptions {
         symmetry,
         max_states: 5_000_000,
         recoverability: true,
+        instances: None,
     }
 }
 
@@ -89,6 +90,95 @@ fn symmetry_reduction_is_exact() {
                 .collect::<Vec<_>>()
         };
         assert_eq!(v(&full), v(&red));
+    }
+}
+
+fn write_system(name: &str, text: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("flotilla-verify-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let f = dir.join(name);
+    std::fs::write(&f, text).unwrap();
+    f
+}
+
+/// An explicit instance mix: spelled out, the default system of K = 2 gives the pinned K = 2
+/// counts; a second, idle platform multiplies them by its own reachable states; symmetry over
+/// the movers of one platform stays exact; and the shipped example (two platforms, three
+/// movers) binds.
+#[test]
+fn explicit_instance_mix() {
+    let base = |sym: bool, f: &PathBuf| CheckOptions {
+        instances: Some(f.clone()),
+        ..opts(&["automata/docking"], 1, false, sym)
+    };
+    let k2 = write_system(
+        "k2.ron",
+        r#"(instances: [
+            (module: "moving1", automaton: "docking_moving", peers: {"station": "stationary"}),
+            (module: "moving2", automaton: "docking_moving", peers: {"station": "stationary"}),
+            (module: "stationary", automaton: "docking_stationary"),
+        ])"#,
+    );
+    let r = check(&base(false, &k2));
+    assert_all_hold(&r);
+    assert_eq!((r.states, r.transitions), (17874, 90252));
+    let two = write_system(
+        "two.ron",
+        r#"(instances: [
+            (module: "east", automaton: "docking_stationary"),
+            (module: "west", automaton: "docking_stationary"),
+            (module: "m1", automaton: "docking_moving", peers: {"station": "east"}),
+            (module: "m2", automaton: "docking_moving", peers: {"station": "east"}),
+        ])"#,
+    );
+    let full = check(&base(false, &two));
+    assert_all_hold(&full);
+    assert_eq!(full.states % 17874, 0, "{} states", full.states);
+    assert!(full.states > 17874);
+    let red = check(&base(true, &two));
+    assert_all_hold(&red);
+    assert_eq!(red.full_states, Some(full.states));
+    assert!(red.states < full.states);
+    let shipped = prepare(&base(
+        true,
+        &PathBuf::from("examples/systems/two_stations.ron"),
+    ))
+    .unwrap()
+    .model;
+    assert_eq!(shipped.n_inst, 5);
+    assert_eq!(shipped.groups, vec![vec![2u8, 3]]);
+}
+
+#[test]
+fn a_bad_instance_mix_names_the_file_and_the_problem() {
+    let cases = [
+        (
+            "unknown.ron",
+            r#"(instances: [(module: "a", automaton: "docking_mover")])"#,
+            "unknown automaton `docking_mover`",
+        ),
+        (
+            "twice.ron",
+            r#"(instances: [(module: "a", automaton: "docking_stationary"),
+                            (module: "a", automaton: "docking_stationary")])"#,
+            "module `a` is listed twice",
+        ),
+        (
+            "syntax.ron",
+            "(instances: [(module: \"a\", automaton: \"docking_stationary\", colour: 1)])",
+            "syntax.ron:1:",
+        ),
+    ];
+    for (name, text, want) in cases {
+        let f = write_system(name, text);
+        let mut o = opts(&["automata/docking"], 1, false, false);
+        o.instances = Some(f.clone());
+        let e = run_check(&o, &mut |_| {})
+            .err()
+            .expect("refused")
+            .to_string();
+        assert!(e.contains(want), "{name}: {e}");
+        assert!(e.contains(name), "{name}: {e}");
     }
 }
 
@@ -201,7 +291,7 @@ fn json_report_has_the_documented_keys() {
 }
 
 /// Ad-hoc exploration driven by environment variables (VERIFY_PATH, VERIFY_K, VERIFY_CAP,
-/// VERIFY_LOSSY, VERIFY_DUP, VERIFY_SYM, VERIFY_REC):
+/// VERIFY_LOSSY, VERIFY_DUP, VERIFY_SYM, VERIFY_REC, VERIFY_INSTANCES):
 /// `cargo test --release --test verify explore_env -- --ignored --nocapture`.
 #[test]
 #[ignore]
@@ -216,6 +306,7 @@ fn explore_env() {
         symmetry: env("VERIFY_SYM", "0") == "1",
         recoverability: env("VERIFY_REC", "1") == "1",
         max_states: 30_000_000,
+        instances: std::env::var("VERIFY_INSTANCES").ok().map(PathBuf::from),
     };
     let r = run_check(&o, &mut |_| {}).unwrap();
     println!("{r}");

@@ -96,6 +96,32 @@ pub struct CheckOptions {
     pub max_states: usize,
     /// Check recoverability (needs the edge graph; on by default).
     pub recoverability: bool,
+    /// An explicit mix of instances (a [`SystemSpec`] RON file) instead of "every role once,
+    /// the movers `movers` times": any number of instances of any role, each peer slot bound
+    /// by name.
+    pub instances: Option<PathBuf>,
+}
+
+/// An explicit instance mix for the checker (`flotilla check --instances FILE`): which
+/// modules run which automaton and how their peer slots are bound. Offset parameters are
+/// irrelevant to the protocol and may be omitted (bound to zero).
+///
+/// ```ron
+/// (
+///     instances: [
+///         (module: "east", automaton: "docking_stationary"),
+///         (module: "west", automaton: "docking_stationary"),
+///         (module: "m1", automaton: "docking_moving", peers: {"station": "east"}),
+///         (module: "m2", automaton: "docking_moving", peers: {"station": "east"}),
+///         (module: "m3", automaton: "docking_moving", peers: {"station": "west"}),
+///     ],
+/// )
+/// ```
+#[derive(Clone, Debug, PartialEq, Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SystemSpec {
+    /// The instances, in module order.
+    pub instances: Vec<InstanceSpec>,
 }
 
 impl Default for CheckOptions {
@@ -109,6 +135,7 @@ impl Default for CheckOptions {
             symmetry: false,
             max_states: 20_000_000,
             recoverability: true,
+            instances: None,
         }
     }
 }
@@ -335,6 +362,45 @@ pub fn build_system(automata: Vec<Compiled>, movers: usize) -> Result<System, Ve
     System::bind(automata, &modules, &insts).map_err(|e| VerifyError::Bind(e.to_string()))
 }
 
+/// Bind automata into a checked system from an explicit [`SystemSpec`] (`origin` names its
+/// file in errors). Missing offset parameters are bound to zero.
+pub fn build_system_from(
+    automata: Vec<Compiled>,
+    spec: &SystemSpec,
+    origin: &Path,
+) -> Result<System, VerifyError> {
+    let err = |msg: String| VerifyError::Bind(format!("{}: {msg}", origin.display()));
+    if spec.instances.is_empty() {
+        return Err(err("no instances".into()));
+    }
+    let mut modules: Vec<String> = vec![];
+    let mut insts = vec![];
+    for inst in &spec.instances {
+        if modules.contains(&inst.module) {
+            return Err(err(format!("module `{}` is listed twice", inst.module)));
+        }
+        modules.push(inst.module.clone());
+        let a = automata
+            .iter()
+            .find(|a| a.name == inst.automaton)
+            .ok_or_else(|| {
+                let names: Vec<&str> = automata.iter().map(|a| a.name.as_str()).collect();
+                err(format!(
+                    "module `{}` runs unknown automaton `{}` (loaded: {})",
+                    inst.module,
+                    inst.automaton,
+                    names.join(", ")
+                ))
+            })?;
+        let mut i = inst.clone();
+        for p in &a.offset_params {
+            i.offsets.entry(p.clone()).or_insert([0.0; 3]);
+        }
+        insts.push(i);
+    }
+    System::bind(automata, &modules, &insts).map_err(|e| err(e.to_string()))
+}
+
 /// Load property files (concatenated).
 pub fn load_properties(
     files: &[PathBuf],
@@ -362,7 +428,16 @@ pub struct Prepared {
 pub fn prepare(opts: &CheckOptions) -> Result<Prepared, VerifyError> {
     let (autos, propf) = collect_files(&opts.paths)?;
     let automata = load_automata(&autos)?;
-    let sys = build_system(automata, opts.movers)?;
+    let sys = match &opts.instances {
+        None => build_system(automata, opts.movers)?,
+        Some(f) => {
+            let spec: SystemSpec = crate::ronfile::load(f).map_err(|e| match e {
+                crate::ronfile::RonError::Io { path, source } => VerifyError::Io { path, source },
+                e => VerifyError::Bind(e.to_string()),
+            })?;
+            build_system_from(automata, &spec, f)?
+        }
+    };
     let model = Model::new(
         sys,
         NetOptions {

@@ -506,28 +506,59 @@ impl Cx<'_> {
             }
             CheckSpec::ForEach { var, role, check } => {
                 let insts = self.role_instances(role)?;
-                let sym = self.symmetry
-                    && insts.len() > 1
-                    && self.m.groups.iter().any(|g| g.contains(&insts[0]));
+                // Under symmetry, the instances of the role fall into parts: the members of
+                // one symmetric group, or a single instance. Within a part one representative
+                // decides: Reachable(P(m)) for every m of the part iff Reachable(Exists m in
+                // the part. P(m)); Invariant likewise with ForAll.
+                let mut parts: Vec<Vec<u8>> = vec![];
+                for &i in &insts {
+                    let g = self.m.groups.iter().position(|g| g.contains(&i));
+                    match parts.iter_mut().find(|p| {
+                        g.is_some() && self.m.groups.iter().position(|q| q.contains(&p[0])) == g
+                    }) {
+                        Some(p) => p.push(i),
+                        None => parts.push(vec![i]),
+                    }
+                }
+                let sym = self.symmetry && parts.iter().any(|p| p.len() > 1);
                 if sym {
-                    // By symmetry one representative member decides: Reachable(P(m)) for
-                    // every m iff Reachable(Exists m. P(m)); Invariant likewise with ForAll.
-                    match &**check {
-                        CheckSpec::Invariant(p) => out.push((
-                            Kind::Invariant,
-                            label,
-                            CP::And(self.expand(env, var, role, p)?),
-                        )),
-                        CheckSpec::Reachable(p) => out.push((
-                            Kind::Reachable,
-                            label,
-                            CP::Or(self.expand(env, var, role, p)?),
-                        )),
-                        _ => {
-                            return Err(self.err(format!(
-                                "ForEach over the identical instances of `{role}` supports only \
-                                 Invariant and Reachable with symmetry reduction"
-                            )));
+                    for part in &parts {
+                        let names: Vec<&str> = part
+                            .iter()
+                            .map(|&i| {
+                                self.m.sys.modules[self.m.sys.instances[i as usize].module as usize]
+                                    .as_str()
+                            })
+                            .collect();
+                        let l = match (label.is_empty(), parts.len()) {
+                            (true, 1) => String::new(),
+                            (true, _) => names.join("|"),
+                            (false, 1) => label.clone(),
+                            (false, _) => format!("{label},{}", names.join("|")),
+                        };
+                        let mut each = |p: &Pred| -> Result<Vec<CP>, PropError> {
+                            let mut v = vec![];
+                            for &i in part {
+                                env.push((var.to_string(), i));
+                                let r = self.pred(env, p);
+                                env.pop();
+                                v.push(r?);
+                            }
+                            Ok(v)
+                        };
+                        match &**check {
+                            CheckSpec::Invariant(p) => {
+                                out.push((Kind::Invariant, l, CP::And(each(p)?)))
+                            }
+                            CheckSpec::Reachable(p) => {
+                                out.push((Kind::Reachable, l, CP::Or(each(p)?)))
+                            }
+                            _ => {
+                                return Err(self.err(format!(
+                                    "ForEach over the identical instances of `{role}` supports \
+                                     only Invariant and Reachable with symmetry reduction"
+                                )));
+                            }
                         }
                     }
                 } else {
