@@ -173,10 +173,10 @@ fn a_bad_instance_mix_names_the_file_and_the_problem() {
         let f = write_system(name, text);
         let mut o = opts(&["automata/docking"], 1, false, false);
         o.instances = Some(f.clone());
-        let e = run_check(&o, &mut |_| {})
-            .err()
-            .expect("refused")
-            .to_string();
+        let Err(e) = run_check(&o, &mut |_| {}) else {
+            panic!("{name}: accepted");
+        };
+        let e = e.to_string();
         assert!(e.contains(want), "{name}: {e}");
         assert!(e.contains(name), "{name}: {e}");
     }
