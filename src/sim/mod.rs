@@ -1,5 +1,6 @@
 //! Scenarios and the simulation loop: load a scenario file, run it, log, plot, summarise.
 
+pub mod counterexample;
 pub mod library;
 pub mod log;
 pub mod plot;
