@@ -28,8 +28,11 @@ fn opts() -> CheckOptions {
     }
 }
 
+/// Each module's protocol state at the end.
+type FinalStates = Vec<(String, Option<String>)>;
+
 /// (closest approach of the two movers (m), modules that reached Approach, final states).
-fn replay_in_the_loop(broken: bool) -> (f64, Vec<String>, Vec<(String, Option<String>)>) {
+fn replay_in_the_loop(broken: bool) -> (f64, Vec<String>, FinalStates) {
     let report = run_check(&opts(), &mut |_| {}).unwrap();
     let p = report
         .properties
