@@ -312,7 +312,7 @@ fn explore_w<const W: usize>(
     let mut graph: Option<Graph<(), (), petgraph::Directed, u32>> = need_edges.then(Graph::default);
     let mut transitions = 0u64;
     let mut deadlock = None;
-    let mut batch: Vec<[u64; W]> = Vec::with_capacity(64);
+    let mut batch: Vec<([u64; W], u8)> = Vec::with_capacity(64);
     let mut hashes: Vec<u64> = Vec::with_capacity(64);
     let mut same: Vec<u32> = Vec::with_capacity(64);
     let mut succ: Vec<u32> = Vec::with_capacity(64);
@@ -336,20 +336,21 @@ fn explore_w<const W: usize>(
         // table's cache misses overlap; then the inserts, in generation order.
         same.clear();
         hashes.clear();
+        let ctx = packed.moved_context(&key);
         for j in 0..batch.len() {
-            let k = batch[j];
+            let (k, mover) = batch[j];
             let s = if k == key {
                 SELF
             } else {
                 batch[..j]
                     .iter()
-                    .position(|x| *x == k)
+                    .position(|x| x.0 == k)
                     .map_or(UNIQUE, |p| p as u32)
             };
             same.push(s);
             if s == UNIQUE {
-                packed.canon(m, &mut batch[j]);
-                hashes.push(hash(&batch[j]));
+                packed.canon_moved(m, &mut batch[j].0, ctx.as_ref(), mover);
+                hashes.push(hash(&batch[j].0));
             }
         }
         let mut sink = 0u64;
@@ -363,7 +364,7 @@ fn explore_w<const W: usize>(
             let id = match same[j] {
                 SELF => cur as u32,
                 UNIQUE => {
-                    let k = &batch[j];
+                    let k = &batch[j].0;
                     let h = hs.next().copied().unwrap_or_else(|| hash(k));
                     match table.insert(k, h, len as u32) {
                         Some(id) => id,

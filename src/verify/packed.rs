@@ -499,7 +499,7 @@ impl Packed {
         &mut self,
         m: &Model,
         key: &[u64; W],
-        out: &mut Vec<[u64; W]>,
+        out: &mut Vec<([u64; W], u8)>,
     ) -> Result<(), VerifyError> {
         for i in 0..m.n_inst {
             let f = self.inst[i].field;
@@ -510,7 +510,7 @@ impl Packed {
                 let mv = self.moves[self.spont[e.spont_start as usize + s] as usize];
                 let mut k1 = *key;
                 f.set(&mut k1, mv.next);
-                self.emit(m, aut, &k1, &mv, out)?;
+                self.emit(m, i, aut, &k1, &mv, out)?;
             }
             for k in 0..m.inbound[i].len() {
                 let c = m.inbound[i][k] as usize;
@@ -525,7 +525,7 @@ impl Packed {
                 let mi = self.recv_move(m, i, e, loc, k, code)?;
                 let mv = self.moves[mi as usize];
                 f.set(&mut k1, mv.next);
-                self.emit(m, aut, &k1, &mv, out)?;
+                self.emit(m, i, aut, &k1, &mv, out)?;
             }
         }
         Ok(())
@@ -535,17 +535,18 @@ impl Packed {
     fn emit<const W: usize>(
         &mut self,
         m: &Model,
+        inst: usize,
         aut: usize,
         k1: &[u64; W],
         mv: &Move,
-        out: &mut Vec<[u64; W]>,
+        out: &mut Vec<([u64; W], u8)>,
     ) -> Result<(), VerifyError> {
         if mv.transition != u16::MAX {
             self.fired[aut][mv.transition as usize] = true;
         }
         let n = mv.nsend as usize;
         if n == 0 {
-            out.push(*k1);
+            out.push((*k1, inst as u8));
             return Ok(());
         }
         // Outcome digits: 0 queued, then lost (lossy), then duplicated (duplicating).
@@ -586,7 +587,7 @@ impl Packed {
                 }
                 f.set(&mut k2, v);
             }
-            out.push(k2);
+            out.push((k2, inst as u8));
         }
         Ok(())
     }
@@ -642,6 +643,49 @@ impl Packed {
         if moved {
             self.apply_perm(m, key, &perm);
         }
+    }
+
+    /// Context for [`Packed::canon_moved`]: the sort keys of the members of a canonical state,
+    /// when the fast path applies (one symmetric group, one-word keys, no channels between
+    /// members).
+    pub fn moved_context(&self, key: &[u64]) -> Option<[u64; MAX_INST]> {
+        let [g] = self.groups.as_slice() else {
+            return None;
+        };
+        if g.key_bits > 56 || g.intra {
+            return None;
+        }
+        let mut pk = [0u64; MAX_INST];
+        for (k, x) in pk[..g.members.len()].iter_mut().enumerate() {
+            *x = self.member_key1(g, k, key);
+        }
+        Some(pk)
+    }
+
+    /// [`Packed::canon`] of a successor of a canonical state whose member keys are `ctx`, made
+    /// by a step of instance `mover`. A step of a member changes only its own sort key (its
+    /// local field and its channels to and from outsiders; nobody else's variables), so if
+    /// that key still sits between its neighbours' the state is already canonical; otherwise,
+    /// and for steps of outsiders, the full canonicalisation runs.
+    #[inline]
+    pub fn canon_moved(
+        &self,
+        m: &Model,
+        key: &mut [u64],
+        ctx: Option<&[u64; MAX_INST]>,
+        mover: u8,
+    ) {
+        if let (Some(pk), [g]) = (ctx, self.groups.as_slice()) {
+            let p = g.position[mover as usize];
+            if p != u8::MAX {
+                let p = p as usize;
+                let nk = self.member_key1(g, p, key);
+                if (p == 0 || pk[p - 1] <= nk) && (p + 1 == g.members.len() || nk <= pk[p + 1]) {
+                    return;
+                }
+            }
+        }
+        self.canon(m, key);
     }
 
     /// Sort key of the `k`-th member of group `g`: its local field (peer variables that name
@@ -776,7 +820,11 @@ impl Packed {
             order = order.saturating_mul((1..=n as u64).product::<u64>());
             let mut keys = [[0u64; KEY_WORDS]; MAX_INST];
             for (k, kk) in keys[..n].iter_mut().enumerate() {
-                *kk = self.member_key(g, k, key);
+                if g.key_bits <= 64 {
+                    kk[0] = self.member_key1(g, k, key);
+                } else {
+                    *kk = self.member_key(g, k, key);
+                }
             }
             let mut done = [false; MAX_INST];
             for i in 0..n {
@@ -792,6 +840,9 @@ impl Packed {
                     }
                     done[j] = true;
                     size += 1;
+                    if g.exact {
+                        continue; // equal keys: the transposition fixes the state
+                    }
                     let mut perm = IDENTITY;
                     perm.swap(g.members[prev] as usize, g.members[j] as usize);
                     t.copy_from_slice(key);
@@ -913,6 +964,14 @@ struct GroupLayout {
     module_mask: u32,
     /// Bits of a member sort key.
     key_bits: u32,
+    /// Do members have channels between them (not part of the sort key)?
+    intra: bool,
+    /// Does the sort key describe a member completely (no channels between members, no peer
+    /// variables in members, no payload naming a module, no folding)? Then members with
+    /// equal keys are interchangeable: swapping them fixes the state.
+    exact: bool,
+    /// Per instance: its position in `members` (`u8::MAX`: not a member).
+    position: [u8; MAX_INST],
     local_width: u32,
     layout: Vec<MemberLayout>,
 }
@@ -969,10 +1028,25 @@ impl Packed {
                         .sum::<u32>()
                     + m.outsider_refs[gi].len() as u32
                     + (m.key_chans[x].0.len() + m.key_chans[x].1.len()) as u32 * self.chan_width;
+                let mut position = [u8::MAX; MAX_INST];
+                for (k, &x) in g.iter().enumerate() {
+                    position[x as usize] = k as u8;
+                }
+                let intra = g.iter().any(|&a| {
+                    g.iter()
+                        .any(|&b| a != b && m.chan_idx[a as usize][b as usize] != u8::MAX)
+                });
+                let exact = !intra
+                    && !self.peer_codes
+                    && self.peer_vars[x].is_empty()
+                    && key_bits <= 64 * KEY_WORDS as u32;
                 GroupLayout {
                     members: g.clone(),
                     module_mask,
                     key_bits,
+                    intra,
+                    exact,
+                    position,
                     local_width: self.inst[g[0] as usize].width,
                     layout,
                 }
@@ -1029,7 +1103,7 @@ mod tests {
             fast.clear();
             p.successors(&m, &k, &mut fast).unwrap();
             assert_eq!(slow.len(), fast.len());
-            for (a, b) in slow.iter().zip(&fast) {
+            for (a, (b, _)) in slow.iter().zip(&fast) {
                 assert_eq!(&key(&p, &m, a), b);
                 if seen.insert(*b) {
                     frontier.push(*a);
@@ -1078,10 +1152,20 @@ mod tests {
             orbit_sizes.insert(n);
             succ.clear();
             p.successors(&m, &k, &mut succ).unwrap();
-            for s2 in &succ {
-                if seen.insert(*s2) {
-                    frontier.push(*s2);
+            let ctx = p.moved_context(&c[..p.words]);
+            for &(s2, _) in &succ {
+                if seen.insert(s2) {
+                    frontier.push(s2);
                 }
+            }
+            // Successors of the canonical state: the fast path agrees with the full one.
+            succ.clear();
+            p.successors(&m, &c, &mut succ).unwrap();
+            for &(s2, mover) in &succ {
+                let (mut a, mut b) = (s2, s2);
+                p.canon(&m, &mut a[..p.words]);
+                p.canon_moved(&m, &mut b[..p.words], ctx.as_ref(), mover);
+                assert_eq!(a, b);
             }
         }
         assert_eq!(orbit_sizes.into_iter().collect::<Vec<_>>(), vec![1, 3, 6]);
