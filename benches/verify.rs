@@ -1,5 +1,6 @@
 //! Model-checker throughput: states/s (single thread) and bytes per stored state for the
-//! docking protocol, K = 1..4 movers (K = 4 with symmetry reduction unless VERIFY_BENCH_ALL=1), capacity 1 and 2, lossless and lossy.
+//! docking protocol, K = 1..4 movers (K = 4 with symmetry reduction unless VERIFY_BENCH_ALL=1),
+//! capacity 1 and 2, lossless and lossy, and the explicit two-platform mix (printed as K=0).
 //!
 //! `cargo bench --bench verify` prints one summary line per configuration (exploration only,
 //! no edge graph, no symmetry, declared properties evaluated on every state), then lets
@@ -46,8 +47,14 @@ fn summary() {
     configs.push((3, 1, false, true));
     configs.push((3, 1, true, true));
     configs.push((4, 1, false, true));
+    // K = 0: the explicit mix examples/systems/two_stations.ron (2 platforms, 3 movers).
+    configs.push((0, 1, false, true));
     for (k, cap, lossy, sym) in configs {
-        let p = prepare(&opts_sym(k, cap, lossy, sym)).expect("docking automata load");
+        let mut o = opts_sym(k.max(1), cap, lossy, sym);
+        if k == 0 {
+            o.instances = Some(PathBuf::from("examples/systems/two_stations.ron"));
+        }
+        let p = prepare(&o).expect("docking automata load");
         let r = check_prepared(&p, false, 400_000_000, &mut |_| {}).expect("explores");
         eprintln!(
             "K={k} cap={cap} lossy={lossy:<5} sym={sym:<5} states={:>10} (full {:>10}) \

@@ -72,21 +72,42 @@ struct VarEnc {
     lo: i16,
 }
 
-/// An instance's local field and its sub-layout.
+/// An instance's local field and its sub-layout. The *raw* local state is bit-structured
+/// (state, timers, variables); the field holds it as is, or, with a [`Codec`], its index in the
+/// set of local states the automaton can reach at all.
 #[derive(Clone, Debug)]
 struct InstLayout {
     field: Field,
+    /// Bits of the raw local state.
     width: u32,
+    /// Bits of the field.
+    fw: u32,
+    /// Index into `Packed::codecs`.
+    codec: Option<usize>,
     smask: u64,
     sbits: u8,
     tmask: u64,
     vars: Vec<VarEnc>,
 }
 
+/// Raw local state ↔ dense index, over the local states an automaton can reach with any
+/// input: every spontaneous event and every message code from every inbound channel, from
+/// its initial state (an over-approximation of what it reaches in any system).
+#[derive(Clone, Debug)]
+struct Codec {
+    raw_to_id: Vec<u32>,
+    id_to_raw: Vec<u64>,
+}
+
+/// Most local states a [`Codec`] enumerates.
+const MAX_CODEC: usize = 1 << 16;
+/// Widest raw local state a [`Codec`] maps densely.
+const CODEC_RAW_BITS: u32 = 20;
+
 /// What one step does, memoised per (instance, local state, event).
 #[derive(Clone, Copy, Debug)]
 struct Move {
-    /// Next local state (packed).
+    /// Next local state (field value).
     next: u64,
     /// Transition fired (`u16::MAX`: ignored).
     transition: u16,
@@ -95,7 +116,7 @@ struct Move {
     nsend: u8,
 }
 
-/// A resolved send: channel (or [`NO_RECEIVER`]) and message code.
+/// A resolved send: channel (or [`NO_RECEIVER`]) and message code (channel-local).
 #[derive(Clone, Copy, Debug)]
 struct SendT {
     ch: u8,
@@ -130,10 +151,17 @@ pub struct Packed {
     /// Bits used by a key.
     pub bits: u32,
     inst: Vec<InstLayout>,
+    codecs: Vec<Codec>,
     ch: Vec<Field>,
-    code_bits: u32,
-    code_mask: u64,
+    /// Per channel: bits of one slot.
+    cw: Vec<u32>,
+    /// Per channel: channel-local code → global code (index 0: empty).
+    alpha: Vec<Vec<u16>>,
+    /// Per channel: global code → channel-local code (0: never sent on this channel).
+    to_local: Vec<Vec<u16>>,
     n_codes: usize,
+    /// Channel capacity.
+    cap: u32,
     /// Does any message code carry a module identity (needs remapping under symmetry)?
     peer_codes: bool,
     tables: Vec<InstTables>,
@@ -141,8 +169,6 @@ pub struct Packed {
     peer_vars: Vec<Vec<VarEnc>>,
     /// Symmetric groups with their sort-key layouts.
     groups: Vec<GroupLayout>,
-    /// Bits of a channel field.
-    chan_width: u32,
     moves: Vec<Move>,
     sends: Vec<SendT>,
     spont: Vec<u32>,
@@ -155,27 +181,7 @@ impl Packed {
     /// Lay out the keys of `m`.
     pub fn new(m: &Model) -> Result<Packed, VerifyError> {
         let nm = m.sys.modules.len();
-        let mut word = 0usize;
-        let mut bit = 0u32;
-        let mut place = |width: u32| -> Field {
-            if bit + width > 64 {
-                word += 1;
-                bit = 0;
-            }
-            let f = Field {
-                word: word as u16,
-                shift: bit as u8,
-                mask: if width == 64 {
-                    u64::MAX
-                } else {
-                    (1u64 << width) - 1
-                },
-            };
-            bit += width;
-            f
-        };
         let mut inst = vec![];
-        let mut used = 0u32;
         for i in 0..m.n_inst {
             let a = m.sys.automaton(i);
             let sbits = bits_for(a.states.len() as u64);
@@ -198,10 +204,11 @@ impl Packed {
                     a.name
                 )));
             }
-            used += w;
             inst.push(InstLayout {
-                field: place(w),
+                field: Field::default(),
                 width: w,
+                fw: w,
+                codec: None,
                 smask: (1u64 << sbits) - 1,
                 sbits: sbits as u8,
                 tmask: (1u64 << tbits) - 1,
@@ -209,19 +216,65 @@ impl Packed {
             });
         }
         let n_codes = m.decode.len();
-        let code_bits = bits_for(n_codes as u64).max(1);
-        let cap = m.net.capacity as u32;
-        if code_bits * cap > 64 {
-            return Err(VerifyError::Limit(format!(
-                "{n_codes} message codes x capacity {cap} do not fit a 64-bit channel field"
-            )));
+        let (codecs, alpha_sets) = closures(m, &mut inst);
+        // Channel alphabets, shared by the channels between the same two automata (a
+        // symmetry permutation moves channel contents between them); all codes when a payload
+        // names a module (remapping may produce any of them).
+        let peer_codes = m.msg_codes.iter().any(|c| c.3);
+        let mut alpha = vec![];
+        let mut to_local = vec![];
+        let mut cw = vec![];
+        for c in 0..m.chans.len() {
+            let mut codes: Vec<u16> = if peer_codes {
+                (1..n_codes as u16).collect()
+            } else {
+                alpha_sets[c].iter().copied().collect()
+            };
+            codes.insert(0, 0);
+            let mut back = vec![0u16; n_codes];
+            for (k, &g) in codes.iter().enumerate() {
+                back[g as usize] = k as u16;
+            }
+            cw.push(bits_for(codes.len() as u64).max(1));
+            alpha.push(codes);
+            to_local.push(back);
         }
-        let ch: Vec<Field> = (0..m.chans.len())
-            .map(|_| {
-                used += code_bits * cap;
-                place(code_bits * cap)
-            })
-            .collect();
+        // Fields never straddle a word.
+        let mut word = 0usize;
+        let mut bit = 0u32;
+        let mut used = 0u32;
+        let mut place = |width: u32| -> Field {
+            if bit + width > 64 {
+                word += 1;
+                bit = 0;
+            }
+            let f = Field {
+                word: word as u16,
+                shift: bit as u8,
+                mask: if width == 64 {
+                    u64::MAX
+                } else {
+                    (1u64 << width) - 1
+                },
+            };
+            bit += width;
+            used += width;
+            f
+        };
+        for l in inst.iter_mut() {
+            l.field = place(l.fw);
+        }
+        let cap = m.net.capacity as u32;
+        let mut ch = vec![];
+        for (c, &w) in cw.iter().enumerate() {
+            if w * cap > 64 {
+                return Err(VerifyError::Limit(format!(
+                    "{} message codes x capacity {cap} do not fit a 64-bit channel field",
+                    alpha[c].len() - 1
+                )));
+            }
+            ch.push(place(w * cap));
+        }
         let mut words = word + usize::from(bit > 0);
         if words == 0 || used == 64 * words as u32 {
             words += 1; // keep one bit zero: the all-ones key marks empty table slots
@@ -234,28 +287,29 @@ impl Packed {
         let tables = inst
             .iter()
             .map(|l| InstTables {
-                dense: if l.width <= DENSE_BITS {
-                    vec![NONE; 1 << l.width]
+                dense: if l.fw <= DENSE_BITS {
+                    vec![NONE; 1 << l.fw]
                 } else {
                     vec![]
                 },
                 ..InstTables::default()
             })
             .collect();
-        let peer_codes = m.msg_codes.iter().any(|c| c.3);
         let mut p = Packed {
             words,
             bits: used,
             inst,
+            codecs,
             ch,
-            code_bits,
-            code_mask: (1u64 << code_bits) - 1,
+            cw,
+            alpha,
+            to_local,
             n_codes,
+            cap,
             peer_codes,
             tables,
             peer_vars: vec![],
             groups: vec![],
-            chan_width: 0,
             moves: vec![],
             sends: vec![],
             spont: vec![],
@@ -272,49 +326,56 @@ impl Packed {
     }
 
     fn encode_local(&self, i: usize, x: &Instance) -> Result<u64, VerifyError> {
-        let l = &self.inst[i];
-        let mut v = x.state as u64 & l.smask;
-        if v != x.state as u64 || x.running as u64 & !l.tmask != 0 {
-            return Err(VerifyError::Internal(format!(
-                "instance {i}: state {} / timers {:#x} outside the layout",
-                x.state, x.running
-            )));
-        }
-        v |= (x.running as u64) << l.sbits;
-        for (j, e) in l.vars.iter().enumerate() {
-            let off = x.vars[j] as i16 - e.lo;
-            if off < 0 || off as u64 > e.mask {
-                return Err(VerifyError::Internal(format!(
-                    "instance {i}: variable {j} = {} outside its domain",
-                    x.vars[j]
-                )));
-            }
-            v |= (off as u64) << e.shift;
-        }
-        Ok(v)
+        raw_encode(&self.inst[i], x).ok_or_else(|| {
+            VerifyError::Internal(format!(
+                "instance {i}: local state {x:?} outside its variables' domains"
+            ))
+        })
     }
 
     #[inline]
     fn decode_local(&self, i: usize, v: u64) -> Instance {
-        let l = &self.inst[i];
-        let mut vars = [0i8; MAX_VARS];
-        for (j, e) in l.vars.iter().enumerate() {
-            vars[j] = (((v >> e.shift) & e.mask) as i16 + e.lo) as i8;
-        }
-        Instance {
-            state: (v & l.smask) as u8,
-            running: ((v >> l.sbits) & l.tmask) as u16,
-            vars,
+        raw_decode(&self.inst[i], v)
+    }
+
+    /// Raw local state of a field value.
+    #[inline]
+    fn raw_of(&self, i: usize, fv: u64) -> u64 {
+        match self.inst[i].codec {
+            Some(c) => self.codecs[c].id_to_raw[fv as usize],
+            None => fv,
         }
     }
 
-    /// Number of messages in a channel field.
+    /// Field value of a raw local state (`None`: outside the codec's set).
     #[inline]
-    fn chan_len(&self, v: u64) -> u32 {
+    fn fv_of(&self, i: usize, raw: u64) -> Option<u64> {
+        match self.inst[i].codec {
+            Some(c) => match self.codecs[c].raw_to_id.get(raw as usize) {
+                Some(&id) if id != NONE => Some(id as u64),
+                _ => None,
+            },
+            None => Some(raw),
+        }
+    }
+
+    /// Field value of a local state.
+    fn field_value(&self, i: usize, x: &Instance) -> Result<u64, VerifyError> {
+        let raw = self.encode_local(i, x)?;
+        self.fv_of(i, raw).ok_or_else(|| {
+            VerifyError::Internal(format!(
+                "instance {i}: local state {x:?} outside the automaton's local closure"
+            ))
+        })
+    }
+
+    /// Number of messages in the field `v` of channel `c`.
+    #[inline]
+    fn chan_len(&self, c: usize, v: u64) -> u32 {
         if v == 0 {
             0
         } else {
-            (64 - v.leading_zeros()).div_ceil(self.code_bits)
+            (64 - v.leading_zeros()).div_ceil(self.cw[c])
         }
     }
 
@@ -322,14 +383,20 @@ impl Packed {
     pub fn encode(&self, m: &Model, s: &St, key: &mut [u64]) -> Result<(), VerifyError> {
         key.fill(0);
         for i in 0..m.n_inst {
-            let v = self.encode_local(i, &s.inst[i])?;
+            let v = self.field_value(i, &s.inst[i])?;
             self.inst[i].field.set(key, v);
         }
         for (c, f) in self.ch.iter().enumerate() {
             let q = &s.ch[c];
             let mut v = 0u64;
             for (k, &code) in q.items[..q.len as usize].iter().enumerate() {
-                v |= (code as u64) << (k as u32 * self.code_bits);
+                let local = self.to_local[c].get(code as usize).copied().unwrap_or(0);
+                if local == 0 {
+                    return Err(VerifyError::Internal(format!(
+                        "message code {code} never sent on channel {c}"
+                    )));
+                }
+                v |= (local as u64) << (k as u32 * self.cw[c]);
             }
             f.set(key, v);
         }
@@ -339,20 +406,21 @@ impl Packed {
     /// Unpack `key` into `s` (unused instance and channel slots are left as they are).
     pub fn decode(&self, m: &Model, key: &[u64], s: &mut St) {
         for i in 0..m.n_inst {
-            s.inst[i] = self.decode_local(i, self.inst[i].field.get(key));
+            s.inst[i] = self.decode_local(i, self.raw_of(i, self.inst[i].field.get(key)));
         }
         for (c, f) in self.ch.iter().enumerate() {
-            s.ch[c] = self.decode_chan(f.get(key));
+            s.ch[c] = self.decode_chan(c, f.get(key));
         }
     }
 
     #[inline]
-    fn decode_chan(&self, mut v: u64) -> Chan {
+    fn decode_chan(&self, c: usize, mut v: u64) -> Chan {
         let mut q = Chan::default();
+        let mask = (1u64 << self.cw[c]) - 1;
         while v != 0 && (q.len as usize) < MAX_CAP {
-            q.items[q.len as usize] = (v & self.code_mask) as u16;
+            q.items[q.len as usize] = self.alpha[c][(v & mask) as usize];
             q.len += 1;
-            v >>= self.code_bits;
+            v >>= self.cw[c];
         }
         q
     }
@@ -368,7 +436,7 @@ impl Packed {
         if known != NONE {
             return Ok(t.entries[known as usize]);
         }
-        let inst = self.decode_local(i, loc);
+        let inst = self.decode_local(i, self.raw_of(i, loc));
         let a = m.sys.automaton(i);
         self.evs.clear();
         a.spontaneous_events(&inst, &mut self.evs);
@@ -423,11 +491,11 @@ impl Packed {
         let from = m.sys.instances[m.chans[c as usize].0 as usize].module;
         let mv = match m.sys.receive_event(i, from, m.wire(code)) {
             None => {
-                let inst = self.decode_local(i, loc);
+                let inst = self.decode_local(i, self.raw_of(i, loc));
                 self.make_move(m, i, None, &inst, &Default::default())?
             }
             Some(ev) => {
-                let inst = self.decode_local(i, loc);
+                let inst = self.decode_local(i, self.raw_of(i, loc));
                 let step = m.sys.fire(i, &inst, &ev);
                 self.make_move(m, i, step.transition, &step.next, &step.outputs)?
             }
@@ -469,6 +537,18 @@ impl Packed {
                     c
                 }
             };
+            let code = if ch == NO_RECEIVER {
+                code
+            } else {
+                match self.to_local[ch as usize].get(code as usize) {
+                    Some(&l) if l != 0 => l,
+                    _ => {
+                        return Err(VerifyError::Internal(format!(
+                            "message code {code} outside the alphabet of channel {ch}"
+                        )));
+                    }
+                }
+            };
             sends.push(SendT { ch, code });
             Ok(())
         };
@@ -484,7 +564,7 @@ impl Packed {
             }
         }
         let mv = Move {
-            next: self.encode_local(i, next)?,
+            next: self.field_value(i, next)?,
             transition: transition.unwrap_or(u16::MAX),
             send_start,
             nsend: (self.sends.len() as u32 - send_start) as u8,
@@ -519,9 +599,10 @@ impl Packed {
                 if v == 0 {
                     continue;
                 }
-                let code = (v & self.code_mask) as u16;
+                let w = self.cw[c];
+                let code = self.alpha[c][(v & ((1u64 << w) - 1)) as usize];
                 let mut k1 = *key;
-                cf.set(&mut k1, v >> self.code_bits);
+                cf.set(&mut k1, v >> w);
                 let mi = self.recv_move(m, i, e, loc, k, code)?;
                 let mv = self.moves[mi as usize];
                 f.set(&mut k1, mv.next);
@@ -576,14 +657,16 @@ impl Packed {
                 }
                 let f = self.ch[s.ch as usize];
                 let mut v = f.get(&k2);
-                let len = self.chan_len(v);
+                let ch = s.ch as usize;
+                let len = self.chan_len(ch, v);
+                let w = self.cw[ch];
                 if len >= cap {
                     continue; // overflow: dropped
                 }
                 let code = s.code as u64;
-                v |= code << (len * self.code_bits);
+                v |= code << (len * w);
                 if choice == dup && len + 2 <= cap {
-                    v |= code << ((len + 1) * self.code_bits);
+                    v |= code << ((len + 1) * w);
                 }
                 f.set(&mut k2, v);
             }
@@ -606,9 +689,9 @@ impl Packed {
             let n = g.members.len();
             if g.key_bits <= 56 {
                 // One word per member: key << 8 | position, sorted as plain integers.
-                let mut keyed = [0u64; MAX_INST];
+                let mut keyed = self.member_keys1(g, key);
                 for (k, kk) in keyed[..n].iter_mut().enumerate() {
-                    *kk = self.member_key1(g, k, key) << 8 | k as u64;
+                    *kk = *kk << 8 | k as u64;
                 }
                 for i in 1..n {
                     let mut j = i;
@@ -655,11 +738,7 @@ impl Packed {
         if g.key_bits > 56 || g.intra {
             return None;
         }
-        let mut pk = [0u64; MAX_INST];
-        for (k, x) in pk[..g.members.len()].iter_mut().enumerate() {
-            *x = self.member_key1(g, k, key);
-        }
-        Some(pk)
+        Some(self.member_keys1(g, key))
     }
 
     /// [`Packed::canon`] of a successor of a canonical state whose member keys are `ctx`, made
@@ -697,7 +776,7 @@ impl Packed {
     fn member_key(&self, g: &GroupLayout, k: usize, key: &[u64]) -> [u64; KEY_WORDS] {
         let ml = &g.layout[k];
         let mut w = KeyWriter::default();
-        let loc = self.inst[g.members[k] as usize].field.get(key);
+        let loc = self.member_local(g, k, key);
         w.put(loc & ml.local_keep, g.local_width);
         for e in &ml.peer_vars {
             let enc = (loc >> e.shift) & e.mask;
@@ -709,21 +788,61 @@ impl Packed {
                 w.put(enc, bits);
             }
         }
-        for &(f, e, expect) in &ml.refs {
-            let enc = (f.get(key) >> e.shift) & e.mask;
+        for &(o, e, expect) in &ml.refs {
+            let enc = (self.raw_of(o, self.inst[o].field.get(key)) >> e.shift) & e.mask;
             w.put(u64::from(enc == expect), 1);
         }
         for &c in &ml.chans {
-            w.put(self.ch[c as usize].get(key), self.chan_width);
+            w.put(self.ch[c as usize].get(key), self.cw[c as usize] * self.cap);
         }
         w.words
+    }
+
+    /// The local part of member `k`'s sort key: its field value, or its raw local state when
+    /// peer variables must be masked.
+    #[inline]
+    fn member_local(&self, g: &GroupLayout, k: usize, key: &[u64]) -> u64 {
+        let x = g.members[k] as usize;
+        let fv = self.inst[x].field.get(key);
+        if g.local_raw { self.raw_of(x, fv) } else { fv }
     }
 
     /// [`Packed::member_key`] when it fits one word (`key_bits` ≤ 64), without the writer.
     #[inline]
     fn member_key1(&self, g: &GroupLayout, k: usize, key: &[u64]) -> u64 {
+        let mut refbits = 0u64;
+        for (r, &(o, e, expect)) in g.layout[k].refs.iter().enumerate() {
+            let enc = (self.raw_of(o, self.inst[o].field.get(key)) >> e.shift) & e.mask;
+            refbits |= u64::from(enc == expect) << r;
+        }
+        self.member_key1_with(g, k, key, refbits)
+    }
+
+    /// [`Packed::member_key1`] of every member at once (the outsiders' references read once).
+    #[inline]
+    fn member_keys1(&self, g: &GroupLayout, key: &[u64]) -> [u64; MAX_INST] {
+        let mut refbits = [0u64; MAX_INST];
+        for (r, &(o, e)) in g.refs.iter().enumerate() {
+            let enc = (self.raw_of(o, self.inst[o].field.get(key)) >> e.shift) & e.mask;
+            let val = enc as i16 + e.lo;
+            if val >= 0 {
+                let p = g.position_of_module[val as usize];
+                if p != u8::MAX {
+                    refbits[p as usize] |= 1 << r;
+                }
+            }
+        }
+        let mut out = [0u64; MAX_INST];
+        for (k, x) in out[..g.members.len()].iter_mut().enumerate() {
+            *x = self.member_key1_with(g, k, key, refbits[k]);
+        }
+        out
+    }
+
+    #[inline]
+    fn member_key1_with(&self, g: &GroupLayout, k: usize, key: &[u64], refbits: u64) -> u64 {
         let ml = &g.layout[k];
-        let loc = self.inst[g.members[k] as usize].field.get(key);
+        let loc = self.member_local(g, k, key);
         let mut v = loc & ml.local_keep;
         let mut b = g.local_width;
         for e in &ml.peer_vars {
@@ -738,14 +857,11 @@ impl Packed {
             v |= piece << b;
             b += bits;
         }
-        for &(f, e, expect) in &ml.refs {
-            let enc = (f.get(key) >> e.shift) & e.mask;
-            v |= u64::from(enc == expect) << b;
-            b += 1;
-        }
+        v |= refbits << b;
+        b += ml.refs.len() as u32;
         for &c in &ml.chans {
             v |= self.ch[c as usize].get(key) << b;
-            b += self.chan_width;
+            b += self.cw[c as usize] * self.cap;
         }
         v
     }
@@ -765,17 +881,22 @@ impl Packed {
             map[m.sys.instances[old as usize].module as usize] = m.sys.instances[new].module;
             loc[new] = self.inst[old as usize].field.get(key);
         }
-        for (new, &l) in loc[..m.n_inst].iter().enumerate() {
-            let mut v = l;
-            for e in &self.peer_vars[new] {
-                let enc = (v >> e.shift) & e.mask;
-                let val = enc as i16 + e.lo;
-                if val >= 0 && (val as usize) < MAX_MODULES {
-                    let enc2 = ((map[val as usize] as i16 - e.lo) as u64) & e.mask;
-                    v = (v & !(e.mask << e.shift)) | (enc2 << e.shift);
+        for (new, &fv) in loc[..m.n_inst].iter().enumerate() {
+            let mut out = fv;
+            if !self.peer_vars[new].is_empty() {
+                let mut v = self.raw_of(new, fv);
+                for e in &self.peer_vars[new] {
+                    let enc = (v >> e.shift) & e.mask;
+                    let val = enc as i16 + e.lo;
+                    if val >= 0 && (val as usize) < MAX_MODULES {
+                        let enc2 = ((map[val as usize] as i16 - e.lo) as u64) & e.mask;
+                        v = (v & !(e.mask << e.shift)) | (enc2 << e.shift);
+                    }
                 }
+                // The codec's set is closed under the groups' swaps, so the image is in it.
+                out = self.fv_of(new, v).unwrap_or(fv);
             }
-            self.inst[new].field.set(key, v);
+            self.inst[new].field.set(key, out);
         }
         let mut chv = [0u64; MAX_CH];
         for (c, f) in self.ch.iter().enumerate() {
@@ -791,9 +912,11 @@ impl Packed {
                 let mut r = 0u64;
                 let mut k = 0;
                 while v != 0 {
-                    let code = m.remap_code((v & self.code_mask) as u16, &map);
-                    r |= (code as u64) << (k * self.code_bits);
-                    v >>= self.code_bits;
+                    let w = self.cw[c];
+                    let g = self.alpha[c][(v & ((1u64 << w) - 1)) as usize];
+                    let code = self.to_local[nc as usize][m.remap_code(g, &map) as usize];
+                    r |= (code as u64) << (k * w);
+                    v >>= w;
                     k += 1;
                 }
                 v = r;
@@ -819,11 +942,11 @@ impl Packed {
             let n = g.members.len();
             order = order.saturating_mul((1..=n as u64).product::<u64>());
             let mut keys = [[0u64; KEY_WORDS]; MAX_INST];
+            let one = (g.key_bits <= 64).then(|| self.member_keys1(g, key));
             for (k, kk) in keys[..n].iter_mut().enumerate() {
-                if g.key_bits <= 64 {
-                    kk[0] = self.member_key1(g, k, key);
-                } else {
-                    *kk = self.member_key(g, k, key);
+                match &one {
+                    Some(o) => kk[0] = o[k],
+                    None => *kk = self.member_key(g, k, key),
                 }
             }
             let mut done = [false; MAX_INST];
@@ -949,9 +1072,9 @@ struct MemberLayout {
     local_keep: u64,
     /// Its peer variables.
     peer_vars: Vec<VarEnc>,
-    /// Outsider peer variables that may name it: (outsider field, variable, encoding of this
-    /// member's module).
-    refs: Vec<(Field, VarEnc, u64)>,
+    /// Outsider peer variables that may name it: (outsider instance, variable, encoding of
+    /// this member's module).
+    refs: Vec<(usize, VarEnc, u64)>,
     /// Its channels to, then from, outsiders.
     chans: Vec<u8>,
 }
@@ -964,6 +1087,9 @@ struct GroupLayout {
     module_mask: u32,
     /// Bits of a member sort key.
     key_bits: u32,
+    /// Sort on raw local states (members have peer variables to mask) rather than field
+    /// values.
+    local_raw: bool,
     /// Do members have channels between them (not part of the sort key)?
     intra: bool,
     /// Does the sort key describe a member completely (no channels between members, no peer
@@ -972,6 +1098,10 @@ struct GroupLayout {
     exact: bool,
     /// Per instance: its position in `members` (`u8::MAX`: not a member).
     position: [u8; MAX_INST],
+    /// Per module: its position in `members` (`u8::MAX`: not a member).
+    position_of_module: [u8; MAX_MODULES],
+    /// Outsider peer variables that may name a member: (outsider instance, variable).
+    refs: Vec<(usize, VarEnc)>,
     local_width: u32,
     layout: Vec<MemberLayout>,
 }
@@ -986,7 +1116,6 @@ impl Packed {
                     .collect()
             })
             .collect();
-        self.chan_width = self.code_bits * m.net.capacity as u32;
         self.groups = m
             .groups
             .iter()
@@ -999,7 +1128,15 @@ impl Packed {
                     .iter()
                     .map(|&x| {
                         let x = x as usize;
-                        let mut local_keep = self.inst[x].field.mask;
+                        // Raw local state with the peer variables masked, or the whole
+                        // field value when there are none.
+                        let raw = !self.peer_vars[x].is_empty();
+                        let w = if raw {
+                            self.inst[x].width
+                        } else {
+                            self.inst[x].fw
+                        };
+                        let mut local_keep = if w == 64 { u64::MAX } else { (1u64 << w) - 1 };
                         for e in &self.peer_vars[x] {
                             local_keep &= !(e.mask << e.shift);
                         }
@@ -1008,7 +1145,7 @@ impl Packed {
                             .iter()
                             .map(|&(o, v)| {
                                 let e = self.inst[o as usize].vars[v as usize];
-                                (self.inst[o as usize].field, e, (me - e.lo) as u64)
+                                (o as usize, e, (me - e.lo) as u64)
                             })
                             .collect();
                         let (outs, ins) = &m.key_chans[x];
@@ -1021,17 +1158,34 @@ impl Packed {
                     })
                     .collect();
                 let x = g[0] as usize;
-                let key_bits = self.inst[x].width
+                let local_raw = !self.peer_vars[x].is_empty();
+                let local_width = if local_raw {
+                    self.inst[x].width
+                } else {
+                    self.inst[x].fw
+                };
+                let key_bits = local_width
                     + self.peer_vars[x]
                         .iter()
                         .map(|e| 65 - e.mask.leading_zeros())
                         .sum::<u32>()
                     + m.outsider_refs[gi].len() as u32
-                    + (m.key_chans[x].0.len() + m.key_chans[x].1.len()) as u32 * self.chan_width;
+                    + m.key_chans[x]
+                        .0
+                        .iter()
+                        .chain(&m.key_chans[x].1)
+                        .map(|&c| self.cw[c as usize] * self.cap)
+                        .sum::<u32>();
                 let mut position = [u8::MAX; MAX_INST];
+                let mut position_of_module = [u8::MAX; MAX_MODULES];
                 for (k, &x) in g.iter().enumerate() {
                     position[x as usize] = k as u8;
+                    position_of_module[m.sys.instances[x as usize].module as usize] = k as u8;
                 }
+                let refs = m.outsider_refs[gi]
+                    .iter()
+                    .map(|&(o, v)| (o as usize, self.inst[o as usize].vars[v as usize]))
+                    .collect();
                 let intra = g.iter().any(|&a| {
                     g.iter()
                         .any(|&b| a != b && m.chan_idx[a as usize][b as usize] != u8::MAX)
@@ -1046,13 +1200,198 @@ impl Packed {
                     key_bits,
                     intra,
                     exact,
+                    position_of_module,
+                    refs,
                     position,
-                    local_width: self.inst[g[0] as usize].width,
+                    local_width,
+                    local_raw,
                     layout,
                 }
             })
             .collect();
     }
+}
+
+fn raw_encode(l: &InstLayout, x: &Instance) -> Option<u64> {
+    let mut v = x.state as u64;
+    if v & !l.smask != 0 || x.running as u64 & !l.tmask != 0 {
+        return None;
+    }
+    v |= (x.running as u64) << l.sbits;
+    for (j, e) in l.vars.iter().enumerate() {
+        let off = x.vars[j] as i16 - e.lo;
+        if off < 0 || off as u64 > e.mask {
+            return None;
+        }
+        v |= (off as u64) << e.shift;
+    }
+    Some(v)
+}
+
+fn raw_decode(l: &InstLayout, v: u64) -> Instance {
+    let mut vars = [0i8; MAX_VARS];
+    for (j, e) in l.vars.iter().enumerate() {
+        vars[j] = (((v >> e.shift) & e.mask) as i16 + e.lo) as i8;
+    }
+    Instance {
+        state: (v & l.smask) as u8,
+        running: ((v >> l.sbits) & l.tmask) as u16,
+        vars,
+    }
+}
+
+/// The local closures: for every automaton, the raw local states its instances reach from
+/// their initial state under every spontaneous event and every message code on every inbound
+/// channel (closed under the symmetric groups' module swaps for peer variables), made into a
+/// [`Codec`] when that narrows the field; and per channel, the codes its sender can put on it,
+/// pooled over the channels between the same two automata. Steps that fail here (a value out
+/// of its domain) are skipped: the exploration reports them if they are reachable.
+fn closures(
+    m: &Model,
+    inst: &mut [InstLayout],
+) -> (Vec<Codec>, Vec<std::collections::BTreeSet<u16>>) {
+    use std::collections::{BTreeSet, HashSet};
+    let n_aut = m.sys.automata.len();
+    let mut sets: Vec<Option<HashSet<u64>>> = vec![Some(HashSet::new()); n_aut];
+    let mut class_codes: HashMap<(usize, usize), BTreeSet<u16>> = HashMap::new();
+    let class = |c: usize| {
+        let (f, t) = m.chans[c];
+        (
+            m.sys.instances[f as usize].automaton,
+            m.sys.instances[t as usize].automaton,
+        )
+    };
+    let mut evs = vec![];
+    for i in 0..m.n_inst {
+        let aut = m.sys.instances[i].automaton;
+        let l = &inst[i];
+        let b = &m.sys.instances[i];
+        let Some(start) = raw_encode(l, &m.sys.automaton(i).initial_instance()) else {
+            sets[aut] = None;
+            continue;
+        };
+        let mut seen: HashSet<u64> = HashSet::from([start]);
+        let mut queue = vec![start];
+        let mut too_big = false;
+        while let Some(raw) = queue.pop() {
+            let x = raw_decode(l, raw);
+            evs.clear();
+            m.sys.automaton(i).spontaneous_events(&x, &mut evs);
+            for &c in &m.inbound[i] {
+                let from = m.sys.instances[m.chans[c as usize].0 as usize].module;
+                for code in 1..m.decode.len() as u16 {
+                    if let Some(ev) = m.sys.receive_event(i, from, m.wire(code)) {
+                        evs.push(ev);
+                    }
+                }
+            }
+            for ev in &evs {
+                let step = m.sys.fire(i, &x, ev);
+                for (to, w) in m.sys.sends(i, &step.outputs) {
+                    if let (Some(j), Ok(code)) = (m.inst_of(to), m.code(w)) {
+                        let c = m.chan_idx[i][j];
+                        if c != u8::MAX {
+                            class_codes
+                                .entry(class(c as usize))
+                                .or_default()
+                                .insert(code);
+                        }
+                    }
+                }
+                let _ = b;
+                if let Some(r) = raw_encode(l, &step.next)
+                    && seen.insert(r)
+                {
+                    queue.push(r);
+                }
+            }
+            if seen.len() > MAX_CODEC {
+                too_big = true;
+                break;
+            }
+        }
+        match (&mut sets[aut], too_big) {
+            (Some(s), false) => s.extend(seen),
+            (s, _) => *s = None,
+        }
+    }
+    // Closed under swapping two members of a symmetric group in peer variables.
+    for (aut, set) in sets.iter_mut().enumerate() {
+        let Some(set) = set.as_mut() else { continue };
+        let Some(i) = (0..m.n_inst).find(|&i| m.sys.instances[i].automaton == aut) else {
+            continue;
+        };
+        if m.peer_vars[i].is_empty() {
+            continue;
+        }
+        let l = &inst[i];
+        loop {
+            let mut add = vec![];
+            for &raw in set.iter() {
+                for g in &m.groups {
+                    for (p, &a) in g.iter().enumerate() {
+                        for &b in &g[p + 1..] {
+                            let ma = m.sys.instances[a as usize].module as i8;
+                            let mb = m.sys.instances[b as usize].module as i8;
+                            let mut x = raw_decode(l, raw);
+                            for &v in &m.peer_vars[i] {
+                                let val = &mut x.vars[v as usize];
+                                if *val == ma {
+                                    *val = mb;
+                                } else if *val == mb {
+                                    *val = ma;
+                                }
+                            }
+                            if let Some(r) = raw_encode(l, &x)
+                                && !set.contains(&r)
+                            {
+                                add.push(r);
+                            }
+                        }
+                    }
+                }
+            }
+            if add.is_empty() {
+                break;
+            }
+            set.extend(add);
+        }
+    }
+    let mut codecs = vec![];
+    let mut codec_of: Vec<Option<usize>> = vec![None; n_aut];
+    for (aut, set) in sets.into_iter().enumerate() {
+        let Some(set) = set else { continue };
+        let Some(i) = (0..m.n_inst).find(|&i| m.sys.instances[i].automaton == aut) else {
+            continue;
+        };
+        let width = inst[i].width;
+        let fw = bits_for(set.len() as u64);
+        if width > CODEC_RAW_BITS || fw >= width {
+            continue;
+        }
+        let mut id_to_raw: Vec<u64> = set.into_iter().collect();
+        id_to_raw.sort_unstable();
+        let mut raw_to_id = vec![NONE; 1 << width];
+        for (k, &r) in id_to_raw.iter().enumerate() {
+            raw_to_id[r as usize] = k as u32;
+        }
+        codec_of[aut] = Some(codecs.len());
+        codecs.push(Codec {
+            raw_to_id,
+            id_to_raw,
+        });
+    }
+    for (i, l) in inst.iter_mut().enumerate() {
+        let aut = m.sys.instances[i].automaton;
+        if let Some(c) = codec_of[aut] {
+            l.codec = Some(c);
+            l.fw = bits_for(codecs[c].id_to_raw.len() as u64);
+        }
+    }
+    let alpha = (0..m.chans.len())
+        .map(|c| class_codes.get(&class(c)).cloned().unwrap_or_default())
+        .collect();
+    (codecs, alpha)
 }
 
 #[cfg(test)]
@@ -1178,9 +1517,13 @@ mod tests {
         assert_eq!(m.groups, vec![vec![0u8, 1]]);
         let st = m.sys.instance_of_module(2).unwrap();
         let blocked = m.sys.automaton(st).var_id("blocked_for").unwrap() as usize;
-        // moving1 (module 0) in Approach, moving2 in Indep, station blocked for moving1.
+        // moving1 (module 0) in Approach, moving2 in Indep, station Blocked for moving1 (its
+        // lease running).
+        let a = m.sys.automaton(st);
         let mut s = m.initial();
         s.inst[0].state = 2;
+        s.inst[st].state = a.state_id("Blocked").unwrap();
+        s.inst[st].running = 1 << a.timer_id("lease_t").unwrap();
         s.inst[st].vars[blocked] = 0;
         let mut k = key(&p, &m, &s);
         p.canon(&m, &mut k[..p.words]);
