@@ -224,11 +224,11 @@ impl Packed {
         let mut alpha = vec![];
         let mut to_local = vec![];
         let mut cw = vec![];
-        for c in 0..m.chans.len() {
+        for set in &alpha_sets {
             let mut codes: Vec<u16> = if peer_codes {
                 (1..n_codes as u16).collect()
             } else {
-                alpha_sets[c].iter().copied().collect()
+                set.iter().copied().collect()
             };
             codes.insert(0, 0);
             let mut back = vec![0u16; n_codes];
@@ -1262,10 +1262,8 @@ fn closures(
         )
     };
     let mut evs = vec![];
-    for i in 0..m.n_inst {
+    for (i, l) in inst.iter().enumerate() {
         let aut = m.sys.instances[i].automaton;
-        let l = &inst[i];
-        let b = &m.sys.instances[i];
         let Some(start) = raw_encode(l, &m.sys.automaton(i).initial_instance()) else {
             sets[aut] = None;
             continue;
@@ -1298,7 +1296,6 @@ fn closures(
                         }
                     }
                 }
-                let _ = b;
                 if let Some(r) = raw_encode(l, &step.next)
                     && seen.insert(r)
                 {
