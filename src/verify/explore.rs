@@ -2,8 +2,12 @@
 //! open-addressing visited set holding the keys inline, BFS parents, optional petgraph edge
 //! graph.
 
-use petgraph::graph::{Graph, NodeIndex};
-use petgraph::visit::{Dfs, Reversed, VisitMap};
+use petgraph::csr::Csr;
+use petgraph::visit::{Dfs, VisitMap};
+
+/// The reachable graph: one node per state (its id), one edge per distinct successor,
+/// compressed sparse rows (4 bytes per edge).
+pub type StateGraph = Csr<(), (), petgraph::Directed, u32>;
 
 use super::VerifyError;
 use super::model::{Model, St};
@@ -105,11 +109,17 @@ impl<const W: usize> Table<W> {
         self.slots.get::<W>()[self.slot(h)][0]
     }
 
-    /// Insert `k` with id `id`; returns `None` if it was new, else the stored id (`u32::MAX`
-    /// without ids).
+    /// Will the next insert grow the table (and move every slot)?
     #[inline]
-    fn insert(&mut self, k: &[u64; W], h: u64, id: u32) -> Option<u32> {
-        if (self.len + 1) * 10 > self.n_slots * 7 {
+    fn will_grow(&self) -> bool {
+        (self.len + 1) * 10 > self.n_slots * 7
+    }
+
+    /// Insert `k` with id `id`; returns `None` if it was new, else the slot that holds it
+    /// (its id is `ids[slot]`, read later so that those misses overlap too).
+    #[inline]
+    fn insert(&mut self, k: &[u64; W], h: u64, id: u32) -> Option<usize> {
+        if self.will_grow() {
             self.grow();
         }
         let mask = self.n_slots - 1;
@@ -118,7 +128,7 @@ impl<const W: usize> Table<W> {
         loop {
             let e = &slots[i];
             if e == k {
-                return Some(if self.with_ids { self.ids[i] } else { u32::MAX });
+                return Some(i);
             }
             if e[0] == EMPTY_WORD && is_empty(e) {
                 slots[i] = *k;
@@ -180,7 +190,7 @@ pub struct Exploration {
     /// Generated transitions (state, successor) pairs, duplicates included.
     pub transitions: u64,
     /// The reachable graph (when a property needs edges).
-    pub graph: Option<Graph<(), (), petgraph::Directed, u32>>,
+    pub graph: Option<StateGraph>,
     /// First state without successor that is not final.
     pub deadlock: Option<u32>,
     /// Per property, per goal: first violating state (Invariant) or first satisfying state
@@ -309,13 +319,14 @@ fn explore_w<const W: usize>(
         }
     };
     on_new(0, &init);
-    let mut graph: Option<Graph<(), (), petgraph::Directed, u32>> = need_edges.then(Graph::default);
+    let mut edges: Vec<(u32, u32)> = vec![];
     let mut transitions = 0u64;
     let mut deadlock = None;
     let mut batch: Vec<([u64; W], u8)> = Vec::with_capacity(64);
     let mut hashes: Vec<u64> = Vec::with_capacity(64);
     let mut same: Vec<u32> = Vec::with_capacity(64);
-    let mut succ: Vec<u32> = Vec::with_capacity(64);
+    // Successor ids, or `PENDING | slot` until the ids of the table hits are read.
+    let mut succ: Vec<u64> = Vec::with_capacity(64);
     let mut cur = 0usize;
     let mut next_report = 1usize << 14;
     let mut full: Option<u64> = (!m.groups.is_empty()).then_some(0);
@@ -362,12 +373,15 @@ fn explore_w<const W: usize>(
         let mut hs = hashes.iter();
         for j in 0..batch.len() {
             let id = match same[j] {
-                SELF => cur as u32,
+                SELF => cur as u64,
                 UNIQUE => {
                     let k = &batch[j].0;
                     let h = hs.next().copied().unwrap_or_else(|| hash(k));
+                    if need_edges && table.will_grow() {
+                        resolve(&mut succ, &table.ids);
+                    }
                     match table.insert(k, h, len as u32) {
-                        Some(id) => id,
+                        Some(slot) => PENDING | slot as u64,
                         None => {
                             let id = len as u32;
                             len += 1;
@@ -378,7 +392,7 @@ fn explore_w<const W: usize>(
                             parent.push(cur as u32);
                             packed.decode(m, k, &mut st);
                             on_new(id, &st);
-                            id
+                            id as u64
                         }
                     }
                 }
@@ -394,6 +408,9 @@ fn explore_w<const W: usize>(
                 succ.push(id);
             }
         }
+        if need_edges {
+            resolve(&mut succ, &table.ids);
+        }
         let nsucc = batch.len();
         transitions += nsucc as u64;
         if nsucc == 0 && deadlock.is_none() {
@@ -402,15 +419,10 @@ fn explore_w<const W: usize>(
                 deadlock = Some(cur as u32);
             }
         }
-        if let Some(g) = graph.as_mut() {
-            while g.node_count() < len {
-                g.add_node(());
-            }
+        if need_edges {
             succ.sort_unstable();
             succ.dedup();
-            for &t in &succ {
-                g.add_edge(NodeIndex::new(cur), NodeIndex::new(t as usize), ());
-            }
+            edges.extend(succ.iter().map(|&t| (cur as u32, t as u32)));
         }
         cur += 1;
         if cur >= next_report {
@@ -431,15 +443,27 @@ fn explore_w<const W: usize>(
     }
     progress(len as u64);
     let mut unrecoverable = None;
-    if let Some(g) = graph.as_ref() {
-        unrecoverable = not_coreachable(g, &home, len);
+    let mut graph = None;
+    if need_edges {
+        // Edges were generated in source order, targets sorted: the forward rows directly;
+        // the reverse rows (for co-reachability) by a counting sort on the target.
+        let rev = reversed(&edges, len)?;
+        unrecoverable = not_coreachable(&rev, &home, len);
         for (k, p) in props.iter().enumerate() {
             if p.kind == Kind::AlwaysReachable {
                 for g2 in 0..p.goals.len() {
-                    found[k][g2] = not_coreachable(g, &targets[k][g2], len);
+                    found[k][g2] = not_coreachable(&rev, &targets[k][g2], len);
                 }
             }
         }
+        drop(rev);
+        let mut g = StateGraph::from_sorted_edges(&edges)
+            .map_err(|_| VerifyError::Internal("edges out of order".into()))?;
+        drop(edges);
+        while g.node_count() < len {
+            g.add_node(());
+        }
+        graph = Some(g);
     }
     let store_bytes = table.bytes() + keys.len() * 8;
     drop(table);
@@ -462,28 +486,58 @@ fn explore_w<const W: usize>(
     })
 }
 
-/// Lowest state id from which no state of `set` is reachable (reverse DFS from the set).
-fn not_coreachable(
-    g: &Graph<(), (), petgraph::Directed, u32>,
-    set: &[u64],
-    n: usize,
-) -> Option<u32> {
-    let r = Reversed(g);
-    let mut dfs = Dfs::empty(r);
+/// Marks a successor whose id is still in the table slot it names.
+const PENDING: u64 = 1 << 63;
+
+/// Read the ids of the pending successors (independent loads: their misses overlap).
+#[inline]
+fn resolve(succ: &mut [u64], ids: &[u32]) {
+    for x in succ.iter_mut() {
+        if *x & PENDING != 0 {
+            *x = ids[(*x & !PENDING) as usize] as u64;
+        }
+    }
+}
+
+/// The reverse of the sorted edge list `edges` over `n` nodes, as compressed sparse rows.
+fn reversed(edges: &[(u32, u32)], n: usize) -> Result<StateGraph, VerifyError> {
+    let mut start = vec![0usize; n + 1];
+    for &(_, t) in edges {
+        start[t as usize + 1] += 1;
+    }
+    for i in 0..n {
+        start[i + 1] += start[i];
+    }
+    let mut rev = vec![(0u32, 0u32); edges.len()];
+    for &(f, t) in edges {
+        let k = &mut start[t as usize];
+        rev[*k] = (t, f);
+        *k += 1;
+    }
+    let mut g = StateGraph::from_sorted_edges(&rev)
+        .map_err(|_| VerifyError::Internal("reversed edges out of order".into()))?;
+    while g.node_count() < n {
+        g.add_node(());
+    }
+    Ok(g)
+}
+
+/// Lowest state id from which no state of `set` is reachable: a DFS from the set over the
+/// reversed graph `rev`.
+fn not_coreachable(rev: &StateGraph, set: &[u64], n: usize) -> Option<u32> {
+    let mut dfs = Dfs::empty(rev);
     for (w, &bits) in set.iter().enumerate() {
         let mut b = bits;
         while b != 0 {
             let k = b.trailing_zeros() as usize;
             b &= b - 1;
-            let id = NodeIndex::new(w * 64 + k);
-            if id.index() < n {
+            let id = w * 64 + k;
+            if id < n {
                 // Dfs marks a node discovered when it pops it.
-                dfs.stack.push(id);
+                dfs.stack.push(id as u32);
             }
         }
     }
-    while dfs.next(r).is_some() {}
-    (0..n)
-        .find(|&i| !dfs.discovered.is_visited(&NodeIndex::<u32>::new(i)))
-        .map(|i| i as u32)
+    while dfs.next(rev).is_some() {}
+    (0..n as u32).find(|i| !dfs.discovered.is_visited(i))
 }

@@ -1034,8 +1034,10 @@ pub fn reachable_dot(opts: &CheckOptions) -> Result<String, VerifyError> {
         );
     }
     if let Some(g) = &ex.graph {
-        for e in g.raw_edges() {
-            s += &format!("  s{} -> s{};\n", e.source().index(), e.target().index());
+        for a in 0..g.node_count() as u32 {
+            for b in g.neighbors_slice(a) {
+                s += &format!("  s{a} -> s{b};\n");
+            }
         }
     }
     s += "}\n";
