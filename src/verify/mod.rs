@@ -224,10 +224,13 @@ pub struct CheckReport {
     pub wall_s: f64,
     /// States per second.
     pub states_per_s: f64,
-    /// Bytes per stored state (packed state + visited-set slot + parent), edges excluded.
+    /// Bytes per stored state (visited-set table + arena + BFS parent, plus the table's state
+    /// ids when edges are kept), the edges themselves excluded.
     pub bytes_per_state: f64,
-    /// Packed state size (bytes).
+    /// Packed state size (bytes: whole 64-bit words).
     pub state_bytes: usize,
+    /// Bits of a packed state that carry information.
+    pub state_bits: u32,
     /// Unreduced state count (symmetry on).
     pub full_states: Option<u64>,
     /// Reduced state count (symmetry on).
@@ -236,6 +239,9 @@ pub struct CheckReport {
     pub properties: Vec<PropertyResult>,
     /// Dead logic per automaton.
     pub dead_logic: Vec<DeadLogic>,
+    /// The packed state layout, one line per instance and channel (bits, and the size of the
+    /// local closure or channel alphabet that sets them).
+    pub layout: Vec<String>,
 }
 
 impl CheckReport {
@@ -610,10 +616,12 @@ pub fn check_prepared(
         states_per_s: n as f64 / wall_s.max(1e-9),
         bytes_per_state: bytes as f64 / n as f64,
         state_bytes: ex.packed.words * 8,
+        state_bits: ex.packed.bits,
         full_states: ex.full_states,
         reduced_states: (!m.groups.is_empty()).then_some(n as u64),
         properties,
         dead_logic,
+        layout: ex.packed.describe(m),
     })
 }
 
@@ -923,9 +931,10 @@ impl fmt::Display for CheckReport {
         writeln!(f, "max depth: {}", self.max_depth)?;
         writeln!(
             f,
-            "time: {:.3} s ({:.0} states/s), {:.1} bytes/state ({} B packed)",
-            self.wall_s, self.states_per_s, self.bytes_per_state, self.state_bytes
+            "time: {:.3} s ({:.0} states/s), {:.1} bytes/state ({} B packed, {} bits used)",
+            self.wall_s, self.states_per_s, self.bytes_per_state, self.state_bytes, self.state_bits
         )?;
+        writeln!(f, "state layout: {}", self.layout.join("; "))?;
         for p in &self.properties {
             writeln!(
                 f,

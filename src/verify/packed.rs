@@ -325,6 +325,35 @@ impl Packed {
         Ok(p)
     }
 
+    /// One line per instance and channel: its bits and what sets them.
+    pub fn describe(&self, m: &Model) -> Vec<String> {
+        let name = |i: usize| m.sys.modules[m.sys.instances[i].module as usize].clone();
+        let mut out = vec![];
+        for (i, l) in self.inst.iter().enumerate() {
+            out.push(match l.codec {
+                Some(c) => format!(
+                    "{} {} bits ({} local states of {} raw bits)",
+                    name(i),
+                    l.fw,
+                    self.codecs[c].id_to_raw.len(),
+                    l.width
+                ),
+                None => format!("{} {} bits", name(i), l.fw),
+            });
+        }
+        for (c, &(f, t)) in m.chans.iter().enumerate() {
+            out.push(format!(
+                "{}->{} {}x{} bits ({} codes)",
+                name(f as usize),
+                name(t as usize),
+                self.cap,
+                self.cw[c],
+                self.alpha[c].len() - 1
+            ));
+        }
+        out
+    }
+
     fn encode_local(&self, i: usize, x: &Instance) -> Result<u64, VerifyError> {
         raw_encode(&self.inst[i], x).ok_or_else(|| {
             VerifyError::Internal(format!(
