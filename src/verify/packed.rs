@@ -791,6 +791,22 @@ impl Packed {
                 if (p == 0 || pk[p - 1] <= nk) && (p + 1 == g.members.len() || nk <= pk[p + 1]) {
                     return;
                 }
+                // Out of order: the others stay sorted, the mover goes where (key, position)
+                // puts it, exactly as the full sort would.
+                let n = g.members.len();
+                let q = (0..n).filter(|&j| j != p && (pk[j], j) < (nk, p)).count();
+                let mut perm = IDENTITY;
+                let mut others = (0..n).filter(|&j| j != p);
+                for slot in 0..n {
+                    let old = if slot == q {
+                        p
+                    } else {
+                        others.next().unwrap_or(p)
+                    };
+                    perm[g.members[slot] as usize] = g.members[old];
+                }
+                self.apply_perm(m, key, &perm);
+                return;
             }
         }
         self.canon(m, key);
@@ -899,6 +915,14 @@ impl Packed {
     /// instance fields move, channel fields move with their endpoints, and every value that
     /// holds a module identity (peer variables, peer-typed payloads) is remapped.
     fn apply_perm(&self, m: &Model, key: &mut [u64], perm: &[u8; MAX_INST]) {
+        match self.groups.as_slice() {
+            [g] if g.fast_perm => self.apply_perm_group(g, key, perm),
+            _ => self.apply_perm_general(m, key, perm),
+        }
+    }
+
+    /// [`Packed::apply_perm`] for any groups.
+    fn apply_perm_general(&self, m: &Model, key: &mut [u64], perm: &[u8; MAX_INST]) {
         let mut map = [0u8; MAX_MODULES]; // old module -> new module
         for (k, x) in map.iter_mut().enumerate() {
             *x = k as u8;
@@ -951,6 +975,50 @@ impl Packed {
                 v = r;
             }
             self.ch[nc as usize].set(key, v);
+        }
+    }
+
+    /// [`Packed::apply_perm`] for one exact group whose members have no peer variables, no
+    /// channels between them and no payload naming a module: the members' fields and their
+    /// channels to and from outsiders move as they are (every member has the same outsiders,
+    /// in the same order), and only the outsiders' peer variables that name a member change.
+    fn apply_perm_group(&self, g: &GroupLayout, key: &mut [u64], perm: &[u8; MAX_INST]) {
+        let n = g.members.len();
+        let nch = g.layout[0].chans.len(); // the same for every member
+        let mut loc = [0u64; MAX_INST];
+        let mut chv = [0u64; MAX_CH]; // member k's channels at k * nch (distinct channels)
+        for k in 0..n {
+            loc[k] = self.inst[g.members[k] as usize].field.get(key);
+            for (t, &c) in g.layout[k].chans.iter().enumerate() {
+                chv[k * nch + t] = self.ch[c as usize].get(key);
+            }
+        }
+        let mut to_slot = [0u8; MAX_INST]; // old position -> new position
+        for slot in 0..n {
+            let old = g.position[perm[g.members[slot] as usize] as usize] as usize;
+            to_slot[old] = slot as u8;
+            self.inst[g.members[slot] as usize].field.set(key, loc[old]);
+            for (t, &c) in g.layout[slot].chans.iter().enumerate() {
+                self.ch[c as usize].set(key, chv[old * nch + t]);
+            }
+        }
+        for &(o, e) in &g.refs {
+            let f = self.inst[o].field;
+            let fv = f.get(key);
+            let raw = self.raw_of(o, fv);
+            let val = ((raw >> e.shift) & e.mask) as i16 + e.lo;
+            if val < 0 {
+                continue;
+            }
+            let old = g.position_of_module[val as usize];
+            if old == u8::MAX {
+                continue;
+            }
+            let new_module = g.modules[to_slot[old as usize] as usize] as i16;
+            let enc = ((new_module - e.lo) as u64) & e.mask;
+            let raw2 = (raw & !(e.mask << e.shift)) | (enc << e.shift);
+            // The codec's set is closed under the group's swaps, so the image is in it.
+            f.set(key, self.fv_of(o, raw2).unwrap_or(fv));
         }
     }
 
@@ -1129,6 +1197,10 @@ struct GroupLayout {
     position: [u8; MAX_INST],
     /// Per module: its position in `members` (`u8::MAX`: not a member).
     position_of_module: [u8; MAX_MODULES],
+    /// Module of each member.
+    modules: Vec<u8>,
+    /// [`Packed::apply_perm_group`] applies (the only group, exact, no peer payloads).
+    fast_perm: bool,
     /// Outsider peer variables that may name a member: (outsider instance, variable).
     refs: Vec<(usize, VarEnc)>,
     local_width: u32,
@@ -1230,6 +1302,11 @@ impl Packed {
                     intra,
                     exact,
                     position_of_module,
+                    modules: g
+                        .iter()
+                        .map(|&x| m.sys.instances[x as usize].module)
+                        .collect(),
+                    fast_perm: exact && m.groups.len() == 1 && !self.peer_codes,
                     refs,
                     position,
                     local_width,
@@ -1534,6 +1611,44 @@ mod tests {
             }
         }
         assert_eq!(orbit_sizes.into_iter().collect::<Vec<_>>(), vec![1, 3, 6]);
+    }
+
+    /// The group fast path of a permutation agrees with the general one.
+    #[test]
+    fn group_permutation_agrees_with_the_general_one() {
+        let m = model(3, 2, true);
+        let p = Packed::new(&m).unwrap();
+        let [g] = p.groups.as_slice() else {
+            panic!("one group expected");
+        };
+        assert!(g.fast_perm);
+        let mut q = p.clone();
+        let mut frontier = vec![key(&p, &m, &m.initial())];
+        let mut seen = std::collections::HashSet::new();
+        let mut succ = vec![];
+        let mut moved = 0;
+        while let Some(k) = frontier.pop() {
+            if seen.len() > 2000 {
+                break;
+            }
+            for perm3 in [[0u8, 2, 1], [1, 0, 2], [1, 2, 0], [2, 0, 1], [2, 1, 0]] {
+                let mut perm = IDENTITY;
+                perm[..3].copy_from_slice(&perm3);
+                let (mut a, mut b) = (k, k);
+                p.apply_perm_group(g, &mut a[..p.words], &perm);
+                p.apply_perm_general(&m, &mut b[..p.words], &perm);
+                assert_eq!(a, b);
+                moved += usize::from(a != k);
+            }
+            succ.clear();
+            q.successors(&m, &k, &mut succ).unwrap();
+            for &(s2, _) in &succ {
+                if seen.insert(s2) {
+                    frontier.push(s2);
+                }
+            }
+        }
+        assert!(moved > 500, "{moved}");
     }
 
     #[test]
