@@ -47,6 +47,7 @@ fn summary() {
     configs.push((3, 1, false, true));
     configs.push((3, 1, true, true));
     configs.push((4, 1, false, true));
+    configs.push((4, 1, true, true));
     // K = 0: the explicit mix examples/systems/two_stations.ron (2 platforms, 3 movers).
     configs.push((0, 1, false, true));
     for (k, cap, lossy, sym) in configs {
