@@ -601,6 +601,59 @@ impl Model {
         Ok(())
     }
 
+    /// The channel from instance `i` to module `to` (`None`: no instance runs there, the
+    /// message is dropped); a send the channel analysis did not foresee is an internal error.
+    pub(super) fn channel_to(&self, i: usize, to: u8) -> Result<Option<u8>, VerifyError> {
+        let Some(j) = self.inst_of(to) else {
+            return Ok(None);
+        };
+        match self.chan_idx[i][j] {
+            u8::MAX => Err(VerifyError::Internal(format!(
+                "unexpected channel {} -> {}",
+                self.sys.modules[self.sys.instances[i].module as usize],
+                self.sys.modules[to as usize]
+            ))),
+            c => Ok(Some(c)),
+        }
+    }
+
+    /// The sends of a step's `outputs` as (receiving module, message code), broadcasts
+    /// expanded in ascending module order, in action order; more than [`MAX_SENDS`] is an error.
+    pub(super) fn for_each_send(
+        &self,
+        i: usize,
+        outputs: &crate::protocol::semantics::Outputs,
+        mut f: impl FnMut(u8, u16) -> Result<(), VerifyError>,
+    ) -> Result<(), VerifyError> {
+        let b = &self.sys.instances[i];
+        let mut n = 0;
+        let mut one = |to: u8, msg: u8, payload: i8| {
+            if n >= MAX_SENDS {
+                return Err(VerifyError::Limit(format!(
+                    "a step sends more than {MAX_SENDS} messages"
+                )));
+            }
+            n += 1;
+            let code = self.code(WireMessage {
+                msg: b.to_global[msg as usize],
+                payload,
+            })?;
+            f(to, code)
+        };
+        for o in outputs.as_slice() {
+            match *o {
+                Output::Send { msg, to, payload } => one(to, msg, payload)?,
+                Output::Broadcast { msg, role, payload } => {
+                    for to in b.binding.recipients(role) {
+                        one(to, msg, payload)?;
+                    }
+                }
+                _ => {}
+            }
+        }
+        Ok(())
+    }
+
     fn emit<F: FnMut(&Label, &St)>(
         &self,
         i: usize,
@@ -617,32 +670,11 @@ impl Model {
             nsend: 0,
             sends: [(0, 0, Fate::Queued); MAX_SENDS],
         };
-        let b = &self.sys.instances[i];
-        let push = |to: u8, msg: u8, payload: i8, label: &mut Label| {
-            if label.nsend as usize >= MAX_SENDS {
-                return Err(VerifyError::Limit(format!(
-                    "a step sends more than {MAX_SENDS} messages"
-                )));
-            }
-            let code = self.code(WireMessage {
-                msg: b.to_global[msg as usize],
-                payload,
-            })?;
+        self.for_each_send(i, outputs, |to, code| {
             label.sends[label.nsend as usize] = (to, code, Fate::Queued);
             label.nsend += 1;
             Ok(())
-        };
-        for o in outputs.as_slice() {
-            match *o {
-                Output::Send { msg, to, payload } => push(to, msg, payload, &mut label)?,
-                Output::Broadcast { msg, role, payload } => {
-                    for m in b.binding.recipients(role) {
-                        push(m, msg, payload, &mut label)?;
-                    }
-                }
-                _ => {}
-            }
-        }
+        })?;
         let n = label.nsend as usize;
         if n == 0 {
             f(&label, s1);
@@ -674,16 +706,9 @@ impl Model {
                 let choice = opts[combo % r];
                 combo /= r;
                 let (to, code, _) = l.sends[k];
-                let fate = match self.inst_of(to) {
+                let fate = match self.channel_to(i, to)? {
                     None => Fate::NoReceiver,
-                    Some(j) => {
-                        let c = self.chan_idx[i][j];
-                        if c == u8::MAX {
-                            return Err(VerifyError::Internal(format!(
-                                "unexpected channel {} -> {}",
-                                self.sys.modules[b.module as usize], self.sys.modules[to as usize]
-                            )));
-                        }
+                    Some(c) => {
                         let q = &mut s2.ch[c as usize];
                         let cap = self.net.capacity as u8;
                         match choice {

@@ -19,10 +19,10 @@
 
 use std::collections::HashMap;
 
-use crate::protocol::semantics::{Event, Instance, MAX_MODULES, MAX_VARS, Output, WireMessage};
+use crate::protocol::semantics::{Event, Instance, MAX_MODULES, MAX_VARS};
 
 use super::VerifyError;
-use super::model::{Chan, MAX_CAP, MAX_CH, MAX_INST, MAX_SENDS, Model, St, dom_values};
+use super::model::{Chan, MAX_CAP, MAX_CH, MAX_INST, Model, St, dom_values};
 
 /// Largest key, in 64-bit words.
 pub const MAX_WORDS: usize = 32;
@@ -541,35 +541,14 @@ impl Packed {
         next: &Instance,
         outputs: &crate::protocol::semantics::Outputs,
     ) -> Result<u32, VerifyError> {
-        let b = &m.sys.instances[i];
         let send_start = self.sends.len() as u32;
-        let push = |to: u8, msg: u8, payload: i8, sends: &mut Vec<SendT>| {
-            if sends.len() - send_start as usize >= MAX_SENDS {
-                return Err(VerifyError::Limit(format!(
-                    "a step sends more than {MAX_SENDS} messages"
-                )));
-            }
-            let code = m.code(WireMessage {
-                msg: b.to_global[msg as usize],
-                payload,
-            })?;
-            let ch = match m.inst_of(to) {
-                None => NO_RECEIVER,
-                Some(j) => {
-                    let c = m.chan_idx[i][j];
-                    if c == u8::MAX {
-                        return Err(VerifyError::Internal(format!(
-                            "unexpected channel {} -> {}",
-                            m.sys.modules[b.module as usize], m.sys.modules[to as usize]
-                        )));
-                    }
-                    c
-                }
-            };
+        let (to_local, sends) = (&self.to_local, &mut self.sends);
+        m.for_each_send(i, outputs, |to, code| {
+            let ch = m.channel_to(i, to)?.unwrap_or(NO_RECEIVER);
             let code = if ch == NO_RECEIVER {
                 code
             } else {
-                match self.to_local[ch as usize].get(code as usize) {
+                match to_local[ch as usize].get(code as usize) {
                     Some(&l) if l != 0 => l,
                     _ => {
                         return Err(VerifyError::Internal(format!(
@@ -580,18 +559,7 @@ impl Packed {
             };
             sends.push(SendT { ch, code });
             Ok(())
-        };
-        for o in outputs.as_slice() {
-            match *o {
-                Output::Send { msg, to, payload } => push(to, msg, payload, &mut self.sends)?,
-                Output::Broadcast { msg, role, payload } => {
-                    for to in b.binding.recipients(role) {
-                        push(to, msg, payload, &mut self.sends)?;
-                    }
-                }
-                _ => {}
-            }
-        }
+        })?;
         let mv = Move {
             next: self.field_value(i, next)?,
             transition: transition.unwrap_or(u16::MAX),
