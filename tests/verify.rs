@@ -195,7 +195,11 @@ fn shipped_protocol_passes_with_duplication_and_capacity_2() {
 /// The first failing property of a broken variant, its readable counterexample, and a check
 /// that the protocol engine replays the counterexample to the same transitions.
 fn caught(paths: &[&str], k: usize, lossy: bool, property: &str) -> String {
-    let o = opts(paths, k, lossy, false);
+    caught_with(paths, k, lossy, false, property)
+}
+
+fn caught_with(paths: &[&str], k: usize, lossy: bool, symmetry: bool, property: &str) -> String {
+    let o = opts(paths, k, lossy, symmetry);
     let r = check(&o);
     let p = r
         .properties
@@ -224,6 +228,25 @@ fn caught(paths: &[&str], k: usize, lossy: bool, property: &str) -> String {
         .collect();
     assert_eq!(replayed, expected);
     format!("{}: {}\n{c}", p.name, p.message)
+}
+
+/// Under symmetry reduction the stored states are canonical representatives: the
+/// counterexample is rebuilt through concrete successors whose canonical forms follow the BFS
+/// parents, is just as short, and replays in the engine.
+#[test]
+fn counterexamples_are_rebuilt_under_symmetry() {
+    let paths = &["tests/automata/no_block_stationary.ron", MOVING, PROPS];
+    let plain = caught(paths, 2, false, "exclusive_docking");
+    let sym = caught_with(paths, 2, false, true, "exclusive_docking");
+    let steps = |t: &str| {
+        t.lines()
+            .filter(|l| l.trim_start().starts_with(|c: char| c.is_ascii_digit()))
+            .count()
+    };
+    assert_eq!(steps(&sym), 7, "{sym}");
+    assert_eq!(steps(&plain), steps(&sym));
+    let sym3 = caught_with(paths, 3, true, true, "exclusive_docking");
+    assert_eq!(steps(&sym3), 7, "{sym3}");
 }
 
 #[test]
