@@ -141,7 +141,7 @@ pub struct Formation {
     pub heading0: f64,
     /// Neighbour graph; node weight = module index.
     pub graph: UnGraph<usize, Link>,
-    /// neighbours[i] = [(j, δ_ij in the formation frame)], in a deterministic order.
+    /// `neighbours[i]` = `[(j, δ_ij in the formation frame)]`, in a deterministic order.
     pub neighbours: Vec<Vec<(usize, Vec3)>>,
 }
 

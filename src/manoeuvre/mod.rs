@@ -3,7 +3,7 @@
 //! a basic manoeuvre. All these conditions can be enabled or disabled.").
 //!
 //! - [`condition`]: the typed RON condition vocabulary and its evaluation;
-//! - [`reference`]: minimum-jerk segments and the C² set-point blend;
+//! - [`reference`](mod@reference): minimum-jerk segments and the C² set-point blend;
 //! - [`generators`]: the six reference generators (Off, Dp, CoordinatedDp, Assemble, Separate,
 //!   RotateIntoWind);
 //! - [`spec`]: manoeuvre specs in RON (`automata/manoeuvres/*.ron`) and the validated library.

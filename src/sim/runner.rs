@@ -181,7 +181,7 @@ pub struct ModuleSim {
     pub tau: Vec3,
     /// Estimated state (what the controller and the neighbours see).
     pub estimate: HullState,
-    /// inbox[k]: last state received from neighbour k (formation.neighbours order), and
+    /// `inbox[k]`: last state received from neighbour k (formation.neighbours order), and
     /// whether that neighbour reported itself in a coordinated mode.
     pub inbox: Vec<Option<(PeerState, bool)>>,
     /// Thrusters and their allocator (None: per-axis saturation).

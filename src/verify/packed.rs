@@ -4,7 +4,7 @@
 //! An automaton's step depends only on its own local state (state, running timers, variables)
 //! and the event, never on the rest of the system. So every (instance, local state) is stepped
 //! through [`System::fire`](crate::protocol::semantics::System::fire) once, the first time the
-//! exploration meets it, and the result is stored as a [`Move`]: the next local state, the
+//! exploration meets it, and the result is stored as a `Move`: the next local state, the
 //! transition, and the sends already resolved to (channel, message code). Successor
 //! generation is then field surgery on the packed key: read the instance's field, look up its
 //! moves, write the new field, pop the head of a channel field, append codes to channel fields,
@@ -12,10 +12,17 @@
 //! [`Model::successors`] (the label-producing path that counterexamples use), in the same order,
 //! so state ids, BFS parents and counterexamples do not depend on which path explored.
 //!
-//! Layout: every instance is one field (state id, then one bit per timer, then each variable
-//! as an offset into its domain); every channel is one field of `capacity` slots of
-//! `code_bits` bits, head in the low bits, 0 = empty. Fields never straddle a word. At least
+//! Layout: every instance is one field holding its local state, either raw (state id, then one
+//! bit per timer, then each variable as an offset into its domain) or, through a `Codec`, as
+//! an index into the automaton's *local closure* (the local states it reaches under every
+//! event and every message code: an over-approximation computed before the search); every
+//! channel is one field of `capacity` slots, each a code of the channel's alphabet (the codes
+//! its sender can emit), head in the low bits, 0 = empty. Fields never straddle a word. At least
 //! one bit of the key is always zero, so the all-ones key is free to mark an empty table slot.
+//!
+//! Symmetry reduction works on the keys too: [`Packed::canon`] sorts the members of each
+//! symmetric group by a sort key and applies the permutation; [`Packed::canon_moved`] is the
+//! shortcut for a step of one member; [`Packed::orbit_size`] gives the unreduced count.
 
 use std::collections::HashMap;
 
@@ -673,7 +680,7 @@ impl Packed {
     }
 
     /// Replace `key` by its canonical representative under the symmetric groups (identity
-    /// without them): the members of each group sorted by their [`Packed::member_key`], then
+    /// without them): the members of each group sorted by their sort key, then
     /// the permutation applied to instance fields, channels and module identities.
     #[inline]
     pub fn canon(&self, m: &Model, key: &mut [u64]) {
