@@ -106,6 +106,80 @@ struct Codec {
     id_to_raw: Vec<u64>,
 }
 
+/// The contents of a channel as one number: a queue of `l` codes `c_0 … c_{l-1}` (head first,
+/// each in `1..=a`) is `off[l] + Σ (c_k − 1)·a^k`, with `off[l] = Σ_{j<l} a^j`, so that the
+/// `Σ_{l≤cap} a^l` possible contents take as few bits as they can (7 bits for two slots of 10
+/// codes, where two 4-bit slots take 8). With capacity 1 the number is the code itself.
+#[derive(Clone, Copy, Debug)]
+struct ChanCodec {
+    a: u64,
+    cap: u32,
+    off: [u64; MAX_CAP + 2],
+    pow: [u64; MAX_CAP + 1],
+    /// Bits of the field.
+    bits: u32,
+}
+
+impl ChanCodec {
+    fn new(a: u64, cap: usize) -> ChanCodec {
+        let a = a.max(1);
+        let mut off = [0u64; MAX_CAP + 2];
+        let mut pow = [1u64; MAX_CAP + 1];
+        for l in 1..=cap + 1 {
+            off[l] = off[l - 1].saturating_add(pow[l - 1]);
+            if l <= cap {
+                pow[l] = pow[l - 1].saturating_mul(a);
+            }
+        }
+        let bits = if off[cap + 1] == u64::MAX {
+            65
+        } else {
+            bits_for(off[cap + 1]).max(1)
+        };
+        ChanCodec {
+            a,
+            cap: cap as u32,
+            off,
+            pow,
+            bits,
+        }
+    }
+
+    /// Number of queued codes.
+    #[inline]
+    fn len(&self, v: u64) -> u32 {
+        if self.cap == 1 {
+            return u32::from(v != 0);
+        }
+        let mut l = 0;
+        while l < self.cap && v >= self.off[l as usize + 1] {
+            l += 1;
+        }
+        l
+    }
+
+    /// (head code, rest) of a non-empty queue.
+    #[inline]
+    fn pop(&self, v: u64) -> (u64, u64) {
+        if self.cap == 1 {
+            return (v, 0);
+        }
+        let l = self.len(v) as usize;
+        let x = v - self.off[l];
+        (x % self.a + 1, self.off[l - 1] + x / self.a)
+    }
+
+    /// Append `code` to a queue that is not full.
+    #[inline]
+    fn push(&self, v: u64, code: u64) -> u64 {
+        if self.cap == 1 {
+            return code;
+        }
+        let l = self.len(v) as usize;
+        self.off[l + 1] + (v - self.off[l]) + (code - 1) * self.pow[l]
+    }
+}
+
 /// Most local states a [`Codec`] enumerates.
 const MAX_CODEC: usize = 1 << 16;
 /// Widest raw local state a [`Codec`] maps densely.
@@ -160,8 +234,10 @@ pub struct Packed {
     inst: Vec<InstLayout>,
     codecs: Vec<Codec>,
     ch: Vec<Field>,
-    /// Per channel: bits of one slot.
-    cw: Vec<u32>,
+    /// Per channel: the contents encoding (alphabet size, offsets).
+    cc: Vec<ChanCodec>,
+    /// Per channel: bits of the field.
+    chw: Vec<u32>,
     /// Per channel: channel-local code → global code (index 0: empty).
     alpha: Vec<Vec<u16>>,
     /// Per channel: global code → channel-local code (0: never sent on this channel).
@@ -230,7 +306,7 @@ impl Packed {
         let peer_codes = m.msg_codes.iter().any(|c| c.3);
         let mut alpha = vec![];
         let mut to_local = vec![];
-        let mut cw = vec![];
+        let mut cc: Vec<ChanCodec> = vec![];
         for set in &alpha_sets {
             let mut codes: Vec<u16> = if peer_codes {
                 (1..n_codes as u16).collect()
@@ -242,7 +318,7 @@ impl Packed {
             for (k, &g) in codes.iter().enumerate() {
                 back[g as usize] = k as u16;
             }
-            cw.push(bits_for(codes.len() as u64).max(1));
+            cc.push(ChanCodec::new(codes.len() as u64 - 1, m.net.capacity));
             alpha.push(codes);
             to_local.push(back);
         }
@@ -273,14 +349,17 @@ impl Packed {
         }
         let cap = m.net.capacity as u32;
         let mut ch = vec![];
-        for (c, &w) in cw.iter().enumerate() {
-            if w * cap > 64 {
+        let mut chw = vec![];
+        for (c, q) in cc.iter().enumerate() {
+            let w = q.bits;
+            if w > 64 {
                 return Err(VerifyError::Limit(format!(
                     "{} message codes x capacity {cap} do not fit a 64-bit channel field",
                     alpha[c].len() - 1
                 )));
             }
-            ch.push(place(w * cap));
+            chw.push(w);
+            ch.push(place(w));
         }
         let mut words = word + usize::from(bit > 0);
         if words == 0 || used == 64 * words as u32 {
@@ -308,7 +387,8 @@ impl Packed {
             inst,
             codecs,
             ch,
-            cw,
+            cc,
+            chw,
             alpha,
             to_local,
             n_codes,
@@ -350,12 +430,12 @@ impl Packed {
         }
         for (c, &(f, t)) in m.chans.iter().enumerate() {
             out.push(format!(
-                "{}->{} {}x{} bits ({} codes)",
+                "{}->{} {} bits ({} codes, capacity {})",
                 name(f as usize),
                 name(t as usize),
-                self.cap,
-                self.cw[c],
-                self.alpha[c].len() - 1
+                self.chw[c],
+                self.alpha[c].len() - 1,
+                self.cap
             ));
         }
         out
@@ -405,16 +485,6 @@ impl Packed {
         })
     }
 
-    /// Number of messages in the field `v` of channel `c`.
-    #[inline]
-    fn chan_len(&self, c: usize, v: u64) -> u32 {
-        if v == 0 {
-            0
-        } else {
-            (64 - v.leading_zeros()).div_ceil(self.cw[c])
-        }
-    }
-
     /// Pack `s` into `key` (`words` words).
     pub fn encode(&self, m: &Model, s: &St, key: &mut [u64]) -> Result<(), VerifyError> {
         key.fill(0);
@@ -425,14 +495,14 @@ impl Packed {
         for (c, f) in self.ch.iter().enumerate() {
             let q = &s.ch[c];
             let mut v = 0u64;
-            for (k, &code) in q.items[..q.len as usize].iter().enumerate() {
+            for &code in &q.items[..q.len as usize] {
                 let local = self.to_local[c].get(code as usize).copied().unwrap_or(0);
                 if local == 0 {
                     return Err(VerifyError::Internal(format!(
                         "message code {code} never sent on channel {c}"
                     )));
                 }
-                v |= (local as u64) << (k as u32 * self.cw[c]);
+                v = self.cc[c].push(v, local as u64);
             }
             f.set(key, v);
         }
@@ -452,11 +522,11 @@ impl Packed {
     #[inline]
     fn decode_chan(&self, c: usize, mut v: u64) -> Chan {
         let mut q = Chan::default();
-        let mask = (1u64 << self.cw[c]) - 1;
         while v != 0 && (q.len as usize) < MAX_CAP {
-            q.items[q.len as usize] = self.alpha[c][(v & mask) as usize];
+            let (head, rest) = self.cc[c].pop(v);
+            q.items[q.len as usize] = self.alpha[c][head as usize];
             q.len += 1;
-            v >>= self.cw[c];
+            v = rest;
         }
         q
     }
@@ -603,10 +673,10 @@ impl Packed {
                 if v == 0 {
                     continue;
                 }
-                let w = self.cw[c];
-                let code = self.alpha[c][(v & ((1u64 << w) - 1)) as usize];
+                let (head, rest) = self.cc[c].pop(v);
+                let code = self.alpha[c][head as usize];
                 let mut k1 = *key;
-                cf.set(&mut k1, v >> w);
+                cf.set(&mut k1, rest);
                 let mi = self.recv_move(m, i, e, loc, k, code)?;
                 let mv = self.moves[mi as usize];
                 f.set(&mut k1, mv.next);
@@ -661,16 +731,15 @@ impl Packed {
                 }
                 let f = self.ch[s.ch as usize];
                 let mut v = f.get(&k2);
-                let ch = s.ch as usize;
-                let len = self.chan_len(ch, v);
-                let w = self.cw[ch];
+                let q = &self.cc[s.ch as usize];
+                let len = q.len(v);
                 if len >= cap {
                     continue; // overflow: dropped
                 }
                 let code = s.code as u64;
-                v |= code << (len * w);
+                v = q.push(v, code);
                 if choice == dup && len + 2 <= cap {
-                    v |= code << ((len + 1) * w);
+                    v = q.push(v, code);
                 }
                 f.set(&mut k2, v);
             }
@@ -813,7 +882,7 @@ impl Packed {
             w.put(u64::from(enc == expect), 1);
         }
         for &c in &ml.chans {
-            w.put(self.ch[c as usize].get(key), self.cw[c as usize] * self.cap);
+            w.put(self.ch[c as usize].get(key), self.chw[c as usize]);
         }
         w.words
     }
@@ -881,7 +950,7 @@ impl Packed {
         b += ml.refs.len() as u32;
         for &c in &ml.chans {
             v |= self.ch[c as usize].get(key) << b;
-            b += self.cw[c as usize] * self.cap;
+            b += self.chw[c as usize];
         }
         v
     }
@@ -938,14 +1007,12 @@ impl Packed {
             let mut v = chv[c];
             if self.peer_codes && v != 0 {
                 let mut r = 0u64;
-                let mut k = 0;
                 while v != 0 {
-                    let w = self.cw[c];
-                    let g = self.alpha[c][(v & ((1u64 << w) - 1)) as usize];
+                    let (head, rest) = self.cc[c].pop(v);
+                    let g = self.alpha[c][head as usize];
                     let code = self.to_local[nc as usize][m.remap_code(g, &map) as usize];
-                    r |= (code as u64) << (k * w);
-                    v >>= w;
-                    k += 1;
+                    r = self.cc[nc as usize].push(r, code as u64);
+                    v = rest;
                 }
                 v = r;
             }
@@ -1250,7 +1317,7 @@ impl Packed {
                         .0
                         .iter()
                         .chain(&m.key_chans[x].1)
-                        .map(|&c| self.cw[c as usize] * self.cap)
+                        .map(|&c| self.chw[c as usize])
                         .sum::<u32>();
                 let mut position = [u8::MAX; MAX_INST];
                 let mut position_of_module = [u8::MAX; MAX_MODULES];
@@ -1586,6 +1653,43 @@ mod tests {
             }
         }
         assert_eq!(orbit_sizes.into_iter().collect::<Vec<_>>(), vec![1, 3, 6]);
+    }
+
+    /// Channel contents as one number: every queue up to the capacity round-trips, the
+    /// numbers are dense, and two 10-code slots take 7 bits.
+    #[test]
+    fn channel_contents_round_trip() {
+        for cap in 1..=MAX_CAP {
+            for a in [1u64, 2, 3, 8, 10] {
+                let q = ChanCodec::new(a, cap);
+                let mut seen = std::collections::BTreeSet::new();
+                // Every queue of length ≤ cap over 1..=a, built by pushes.
+                let mut frontier = vec![(0u64, vec![])];
+                while let Some((v, items)) = frontier.pop() {
+                    assert!(seen.insert(v), "a={a} cap={cap}: {items:?} collides");
+                    assert_eq!(q.len(v) as usize, items.len());
+                    let (mut w, mut back) = (v, vec![]);
+                    while w != 0 {
+                        let (h, r) = q.pop(w);
+                        back.push(h);
+                        w = r;
+                    }
+                    assert_eq!(back, items);
+                    if items.len() < cap {
+                        for c in 1..=a {
+                            let mut next = items.clone();
+                            next.push(c);
+                            frontier.push((q.push(v, c), next));
+                        }
+                    }
+                }
+                let total = seen.len() as u64;
+                assert_eq!(*seen.last().unwrap(), total - 1, "dense");
+                assert_eq!(q.bits, bits_for(total).max(1));
+            }
+        }
+        assert_eq!(ChanCodec::new(10, 2).bits, 7);
+        assert_eq!(ChanCodec::new(10, 1).bits, 4);
     }
 
     /// The group fast path of a permutation agrees with the general one.
