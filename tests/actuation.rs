@@ -31,20 +31,17 @@ fn error(sim: &Simulation) -> Vec3 {
 
 #[test]
 fn observer_cuts_thruster_wear_at_least_five_fold_and_holds_dp() {
-    let obs = Simulation::new(scenario(WAVES, &[]))
-        .unwrap()
-        .run(|_| {})
-        .unwrap()
-        .summary
-        .modules[0]
-        .clone();
-    let raw = Simulation::new(scenario(WAVES, &[(OBSERVER, "Raw")]))
-        .unwrap()
-        .run(|_| {})
-        .unwrap()
-        .summary
-        .modules[0]
-        .clone();
+    let run = |edits: &[(&str, &str)]| {
+        Simulation::new(scenario(WAVES, edits))
+            .unwrap()
+            .run(|_| {})
+            .unwrap()
+            .summary
+            .modules[0]
+            .clone()
+    };
+    let obs = run(&[]);
+    let raw = run(&[(OBSERVER, "Raw")]);
     let thrust_ratio = raw.thrust_travel_n / obs.thrust_travel_n;
     let angle_ratio = raw.thruster_travel_rad / obs.thruster_travel_rad;
     println!(

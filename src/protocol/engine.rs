@@ -92,6 +92,34 @@ pub enum TriggerRecord {
     Condition(String),
 }
 
+impl TriggerRecord {
+    /// The readable form of event `ev` offered to instance `i` of `sys` (names instead of
+    /// ids; a module index without a name shows as `#m`).
+    pub fn of(sys: &System, i: usize, ev: &Event) -> TriggerRecord {
+        let a = sys.automaton(i);
+        match *ev {
+            Event::Receive { msg, from, payload } => TriggerRecord::Receive {
+                message: a.messages[msg as usize].0.clone(),
+                from: sys
+                    .modules
+                    .get(from as usize)
+                    .cloned()
+                    .unwrap_or_else(|| format!("#{from}")),
+                payload,
+            },
+            Event::Timeout(t) => TriggerRecord::Timeout(a.timers[t as usize].0.clone()),
+            Event::Supervisor { kind, manoeuvre } => TriggerRecord::Supervisor {
+                event: kind,
+                manoeuvre: manoeuvre
+                    .map(|m| a.manoeuvres[m as usize].clone())
+                    .unwrap_or_default(),
+            },
+            Event::Operator(o) => TriggerRecord::Operator(a.operators[o as usize].clone()),
+            Event::Condition(c) => TriggerRecord::Condition(a.conditions[c as usize].clone()),
+        }
+    }
+}
+
 /// A message sent by a transition.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SentRecord {
@@ -321,23 +349,7 @@ impl Engine {
     }
 
     fn record(&self, i: usize, ev: &Event) -> TriggerRecord {
-        let a = self.sys.automaton(i);
-        match *ev {
-            Event::Receive { msg, from, payload } => TriggerRecord::Receive {
-                message: a.messages[msg as usize].0.clone(),
-                from: self.module_name(from as usize),
-                payload,
-            },
-            Event::Timeout(t) => TriggerRecord::Timeout(a.timers[t as usize].0.clone()),
-            Event::Supervisor { kind, manoeuvre } => TriggerRecord::Supervisor {
-                event: kind,
-                manoeuvre: manoeuvre
-                    .map(|m| a.manoeuvres[m as usize].clone())
-                    .unwrap_or_default(),
-            },
-            Event::Operator(o) => TriggerRecord::Operator(a.operators[o as usize].clone()),
-            Event::Condition(c) => TriggerRecord::Condition(a.conditions[c as usize].clone()),
-        }
+        TriggerRecord::of(&self.sys, i, ev)
     }
 
     /// Offer one event to instance `i` at `t_s`, apply it, trace it, and emit its effects.

@@ -21,7 +21,7 @@ use std::time::Instant;
 use serde::Serialize;
 
 use crate::protocol::engine::{Replay, ReplayStep, TriggerRecord};
-use crate::protocol::semantics::{Compiled, Event, InstanceSpec, System, Trig};
+use crate::protocol::semantics::{Compiled, InstanceSpec, System, Trig};
 use crate::protocol::validate;
 
 use model::{Cause, Fate, Label, Model, NetOptions, St};
@@ -657,7 +657,6 @@ fn describe_transition(a: &Compiled, t: usize) -> String {
 }
 
 fn trigger_record(m: &Model, i: usize, cause: &Cause) -> TriggerRecord {
-    let a = m.sys.automaton(i);
     match *cause {
         Cause::Recv { ch, code } => {
             let w = m.wire(code);
@@ -667,22 +666,7 @@ fn trigger_record(m: &Model, i: usize, cause: &Cause) -> TriggerRecord {
                 payload: w.payload,
             }
         }
-        Cause::Spont(ev) => match ev {
-            Event::Timeout(t) => TriggerRecord::Timeout(a.timers[t as usize].0.clone()),
-            Event::Supervisor { kind, manoeuvre } => TriggerRecord::Supervisor {
-                event: kind,
-                manoeuvre: manoeuvre
-                    .map(|x| a.manoeuvres[x as usize].clone())
-                    .unwrap_or_default(),
-            },
-            Event::Operator(o) => TriggerRecord::Operator(a.operators[o as usize].clone()),
-            Event::Condition(c) => TriggerRecord::Condition(a.conditions[c as usize].clone()),
-            Event::Receive { msg, from, payload } => TriggerRecord::Receive {
-                message: a.messages[msg as usize].0.clone(),
-                from: m.sys.modules[from as usize].clone(),
-                payload,
-            },
-        },
+        Cause::Spont(ev) => TriggerRecord::of(&m.sys, i, &ev),
     }
 }
 

@@ -1,4 +1,4 @@
-//! The checker's transition system: instances + bounded FIFO channels, a compact byte encoding,
+//! The checker's transition system: instances + bounded FIFO channels, message codes,
 //! successor enumeration with labels, and the symmetric groups (canonicalisation itself works on
 //! packed keys, in `packed.rs`).
 //!
@@ -124,12 +124,6 @@ pub struct Model {
     pub(super) msg_codes: Vec<(u16, i8, u16, bool)>,
     /// Code → wire message.
     pub(super) decode: Vec<WireMessage>,
-    /// Per instance: (number of timer bytes, number of variables).
-    pub(super) layout: Vec<(u8, u8)>,
-    /// Bytes per packed state.
-    pub stride: usize,
-    /// Bytes per message code (1 or 2).
-    pub(super) code_bytes: usize,
     /// Symmetric groups of instances (each sorted ascending), when symmetry is on.
     pub groups: Vec<Vec<u8>>,
     /// Per instance, variable indices whose domain is a module identity.
@@ -266,15 +260,9 @@ impl Model {
                 });
             }
         }
-        let code_bytes = if decode.len() <= 256 { 1 } else { 2 };
-        let mut layout = vec![];
-        let mut stride = 0;
         let mut peer_vars = vec![];
         for i in 0..n {
             let a = sys.automaton(i);
-            let tb = if a.timers.len() > 8 { 2 } else { 1 };
-            layout.push((tb as u8, a.vars.len() as u8));
-            stride += 1 + tb + a.vars.len();
             peer_vars.push(
                 a.vars
                     .iter()
@@ -284,7 +272,6 @@ impl Model {
                     .collect(),
             );
         }
-        stride += chans.len() * net.capacity * code_bytes;
         let mut m = Model {
             sys,
             n_inst: n,
@@ -295,9 +282,6 @@ impl Model {
             net,
             msg_codes,
             decode,
-            layout,
-            stride,
-            code_bytes,
             groups: vec![],
             peer_vars,
             key_chans: vec![],
@@ -439,76 +423,6 @@ impl Model {
             s.inst[i] = x;
         }
         s
-    }
-
-    /// Pack `s` into `out` (`stride` bytes).
-    #[inline]
-    pub fn pack(&self, s: &St, out: &mut [u8]) {
-        let mut k = 0;
-        for i in 0..self.n_inst {
-            let x = &s.inst[i];
-            let (tb, nv) = self.layout[i];
-            out[k] = x.state;
-            out[k + 1] = x.running as u8;
-            if tb == 2 {
-                out[k + 2] = (x.running >> 8) as u8;
-            }
-            k += 1 + tb as usize;
-            for v in 0..nv as usize {
-                out[k] = x.vars[v] as u8;
-                k += 1;
-            }
-        }
-        let cap = self.net.capacity;
-        for c in &s.ch[..self.chans.len()] {
-            for slot in 0..cap {
-                let code = if slot < c.len as usize {
-                    c.items[slot]
-                } else {
-                    0
-                };
-                out[k] = code as u8;
-                if self.code_bytes == 2 {
-                    out[k + 1] = (code >> 8) as u8;
-                }
-                k += self.code_bytes;
-            }
-        }
-    }
-
-    /// Unpack `bytes` into a state.
-    #[inline]
-    pub fn unpack(&self, bytes: &[u8], s: &mut St) {
-        let mut k = 0;
-        for i in 0..self.n_inst {
-            let (tb, nv) = self.layout[i];
-            let x = &mut s.inst[i];
-            x.state = bytes[k];
-            x.running = bytes[k + 1] as u16;
-            if tb == 2 {
-                x.running |= (bytes[k + 2] as u16) << 8;
-            }
-            k += 1 + tb as usize;
-            for v in 0..nv as usize {
-                x.vars[v] = bytes[k] as i8;
-                k += 1;
-            }
-        }
-        let cap = self.net.capacity;
-        for c in s.ch[..self.chans.len()].iter_mut() {
-            c.len = 0;
-            for slot in 0..cap {
-                let mut code = bytes[k] as u16;
-                if self.code_bytes == 2 {
-                    code |= (bytes[k + 1] as u16) << 8;
-                }
-                k += self.code_bytes;
-                c.items[slot] = code;
-                if code != 0 {
-                    c.len = slot as u8 + 1;
-                }
-            }
-        }
     }
 
     /// Are all channels empty?
@@ -764,21 +678,12 @@ mod tests {
     }
 
     #[test]
-    fn layout_and_pack_roundtrip() {
+    fn channels_follow_the_sends() {
         let m = model(2, false);
-        // 2 movers (state, timers, session) + station (state, timers, 3 vars), 4 channels of 2.
-        assert_eq!(m.stride, 2 * 3 + 5 + 4 * 2);
+        // Each mover talks to the platform and back; the movers never talk to each other.
         assert_eq!(m.chans.len(), 4);
-        let mut s = m.initial();
-        s.inst[0].state = 3;
-        s.inst[2].vars[0] = 1;
-        s.ch[1].len = 2;
-        s.ch[1].items[0] = 5;
-        s.ch[1].items[1] = 7;
-        let mut b = vec![0u8; m.stride];
-        m.pack(&s, &mut b);
-        let mut t = m.initial();
-        m.unpack(&b, &mut t);
-        assert_eq!(s, t);
+        let st = m.sys.instance_of_module(2).unwrap() as u8;
+        assert!(m.chans.iter().all(|&(f, t)| (f == st) != (t == st)));
+        assert_eq!(m.inbound[st as usize].len(), 2);
     }
 }
