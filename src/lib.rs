@@ -27,12 +27,12 @@
 
 pub mod allocation;
 pub mod control;
-pub mod error;
 pub mod estimation;
 pub mod formation;
 pub mod manoeuvre;
 pub mod math;
 pub mod network;
+pub mod onboard;
 pub mod plant;
 pub mod protocol;
 pub mod ronfile;
@@ -40,6 +40,6 @@ pub mod sim;
 pub mod supervisor;
 pub mod types;
 pub mod verify;
+pub mod world;
 
-pub use error::{Error, Result};
 pub use math::{Mat3, Vec3};

@@ -30,6 +30,10 @@ enum Command {
         /// Print the summary as one JSON object.
         #[arg(long)]
         json: bool,
+        /// Threads for stepping large fleets (default: every core; results are identical for
+        /// any count).
+        #[arg(long)]
+        threads: Option<usize>,
     },
     /// Model-check protocol automata (a folder or files; `properties.ron` declares properties).
     Check {
@@ -91,12 +95,13 @@ enum Command {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        None => run(None, None, false),
+        None => run(None, None, false, None),
         Some(Command::Run {
             scenario,
             out,
             json,
-        }) => run(scenario.as_deref(), out, json),
+            threads,
+        }) => run(scenario.as_deref(), out, json, threads),
         Some(Command::Validate { paths }) => validate(&paths),
         Some(Command::Check {
             paths,
@@ -249,7 +254,12 @@ fn validate(paths: &[PathBuf]) -> AnyResult<ExitCode> {
     })
 }
 
-fn run(path: Option<&Path>, out: Option<PathBuf>, json: bool) -> AnyResult<ExitCode> {
+fn run(
+    path: Option<&Path>,
+    out: Option<PathBuf>,
+    json: bool,
+    threads: Option<usize>,
+) -> AnyResult<ExitCode> {
     let loaded = match path {
         Some(p) => LoadedScenario::load(p)?,
         None => LoadedScenario::default_scenario()?,
@@ -257,7 +267,10 @@ fn run(path: Option<&Path>, out: Option<PathBuf>, json: bool) -> AnyResult<ExitC
     let name = loaded.scenario.name.clone();
     let out = out.unwrap_or_else(|| PathBuf::from("out").join(&name));
     std::fs::create_dir_all(&out)?;
-    let sim = Simulation::new(loaded)?;
+    let threads = threads.unwrap_or_else(|| {
+        std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
+    });
+    let sim = Simulation::new(loaded)?.with_threads(threads)?;
     let bar = if json {
         indicatif::ProgressBar::hidden()
     } else {

@@ -23,9 +23,9 @@ fn scenario(path: &str, edits: &[(&str, &str)]) -> LoadedScenario {
 
 /// Body-frame error [surge (m), sway (m), yaw (rad)] of the true LF pose.
 fn error(sim: &Simulation) -> Vec3 {
-    let m = &sim.modules[0];
-    let e = pose_error(&m.hull.eta, &m.reference.eta);
-    let eb = rotation(m.hull.eta.z).transpose() * Vec3::new(e.x, e.y, 0.0);
+    let eta = sim.hull(0).unwrap().state().eta;
+    let e = pose_error(&eta, &sim.stack(0).unwrap().reference().eta);
+    let eb = rotation(eta.z).transpose() * Vec3::new(e.x, e.y, 0.0);
     Vec3::new(eb.x, eb.y, e.z)
 }
 
@@ -83,9 +83,9 @@ fn one_failed_thruster_of_four_still_holds_dp() {
             }
         }
     }
-    let a = sim.modules[0].actuation.as_ref().unwrap();
-    assert!(a.thrusters.is_failed(0));
-    assert_eq!(a.thrusters.states()[0].thrust_n, 0.0);
+    let thrusters = sim.hull(0).unwrap().thrusters().unwrap();
+    assert!(thrusters.is_failed(0));
+    assert_eq!(thrusters.states()[0].thrust_n, 0.0);
     let s = &sim.finish_now().summary.modules[0];
     println!(
         "thruster 0 failed at {fail_at} s: peak error after it surge {:.4} m, sway {:.4} m, \
@@ -145,11 +145,11 @@ fn plant_force_rises_no_faster_than_the_thrust_rate_limit() {
     ))
     .unwrap();
     let dt = sim.loaded.scenario.dt_s;
-    let total_rate: f64 = sim.modules[0]
-        .actuation
-        .as_ref()
+    let total_rate: f64 = sim
+        .hull(0)
         .unwrap()
-        .thrusters
+        .thrusters()
+        .unwrap()
         .specs()
         .iter()
         .map(|s| s.thrust_rate_n_per_s)
@@ -159,10 +159,10 @@ fn plant_force_rises_no_faster_than_the_thrust_rate_limit() {
     let mut demand_jump: f64 = 0.0;
     for k in 0..50 {
         sim.step().unwrap();
-        let m = &sim.modules[0];
-        let a = m.actuation.as_ref().unwrap();
-        for (i, st) in a.thrusters.states().iter().enumerate() {
-            let rate = a.thrusters.specs()[i].thrust_rate_n_per_s;
+        let hull = sim.hull(0).unwrap();
+        let thrusters = hull.thrusters().unwrap();
+        for (i, st) in thrusters.states().iter().enumerate() {
+            let rate = thrusters.specs()[i].thrust_rate_n_per_s;
             assert!(
                 (st.thrust_n - prev[i]).abs() <= rate * dt + 1e-12,
                 "step {k}, thruster {i}: ΔF {} N > {} N",
@@ -173,20 +173,25 @@ fn plant_force_rises_no_faster_than_the_thrust_rate_limit() {
         }
         // The plant's τ is the thrusters' real output: |τ_xy| ≤ Σ|F_i| ≤ 16 N/s · t from rest.
         let t = (k + 1) as f64 * dt;
-        let applied = m.tau;
+        let applied = hull.tau();
         assert!(
             applied.x.hypot(applied.y) <= total_rate * t + 1e-12,
             "t = {t}: {applied}"
         );
-        let real: Vec3 = a
-            .thrusters
+        let real: Vec3 = thrusters
             .specs()
             .iter()
-            .zip(a.thrusters.states())
+            .zip(thrusters.states())
             .map(|(sp, st)| sp.tau(st.thrust_n, st.angle_rad))
             .sum();
         assert!((real - applied).norm() < 1e-12);
-        let demanded = a.allocator.last().achieved_tau;
+        let demanded = sim
+            .stack(0)
+            .unwrap()
+            .allocator()
+            .unwrap()
+            .last()
+            .achieved_tau;
         demand_jump = demand_jump.max(demanded.x.hypot(demanded.y));
     }
     // The limit really binds: the allocator asked for more than the thrusters gave at first.

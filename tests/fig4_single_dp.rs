@@ -68,7 +68,7 @@ fn adaptive_law_with_model_off_by_30_percent_meets_the_same_bounds() {
         let steps = (sim.loaded.scenario.duration_s / sim.loaded.scenario.dt_s).round() as u64;
         for _ in 0..steps {
             sim.step().unwrap();
-            if let Some(a) = sim.modules[0].ctrl.parameter_estimate() {
+            if let Some(a) = sim.stack(0).unwrap().controller().parameter_estimate() {
                 max_est = max_est.max(a.amax());
             }
         }
@@ -120,6 +120,7 @@ fn malformed_scenario_names_file_line_and_column() {
     assert!(e.contains("neg.ron") && e.contains("dt_s = -0.01"), "{e}");
 }
 
+#[cfg(feature = "plots")]
 #[test]
 fn plots_are_written() {
     let out = run(fig4());

@@ -493,6 +493,8 @@ fn two_competing_movers_one_granted_then_the_other() {
             (1.0, 0, "make_available"),
             (2.0, 1, "dock"),
             (2.0, 2, "dock"),
+            // whichever was refused asks again (the docked one ignores it)
+            (40.0, 1, "dock"),
             (40.0, 2, "dock"),
         ],
         Some(20.0),

@@ -14,8 +14,10 @@
 //!   `fifo: false` jitter may reorder messages.
 //!
 //! Deliveries come out of [`Network::deliver_until`] ordered by (delivery time, send sequence).
-//! All randomness comes from one `ChaCha8Rng` seeded at construction, drawn in send order, so a
-//! run is reproducible bit for bit.
+//! Each sending module has its own `ChaCha8Rng`, seeded at construction from the network seed
+//! and the sender's index and drawn in that sender's send order: what happens to a module's
+//! messages does not depend on how the sends of different modules interleave (so a vessel's own
+//! process can apply the same model on its send path), and a run is reproducible bit for bit.
 
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -241,13 +243,25 @@ impl<P> Ord for Queued<P> {
     }
 }
 
+/// The seed of sender `from`'s random stream (SplitMix64 finaliser over the network seed and
+/// the index).
+pub fn sender_seed(seed: u64, from: ModuleIndex) -> u64 {
+    let mut z = seed
+        ^ (from as u64)
+            .wrapping_add(1)
+            .wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
 /// A seeded simulated network between `n` modules.
 pub struct Network<P: Clone> {
     n: usize,
     links: Vec<LinkSpec>,
     last_delivery: Vec<f64>,
     queue: BinaryHeap<Queued<P>>,
-    rng: ChaCha8Rng,
+    rngs: Vec<ChaCha8Rng>,
     seq: u64,
     stats: NetworkStats,
 }
@@ -261,7 +275,9 @@ impl<P: Clone> Network<P> {
             links: vec![link; n * n],
             last_delivery: vec![f64::NEG_INFINITY; n * n],
             queue: BinaryHeap::new(),
-            rng: ChaCha8Rng::seed_from_u64(seed),
+            rngs: (0..n)
+                .map(|from| ChaCha8Rng::seed_from_u64(sender_seed(seed, from)))
+                .collect(),
             seq: 0,
             stats: NetworkStats::default(),
         })
@@ -350,10 +366,11 @@ impl<P: Clone> Network<P> {
         let li = from * self.n + to;
         // Draw all random numbers unconditionally, in a fixed order, so that one link's
         // parameters do not shift another link's random stream differently per branch.
-        let u_loss: f64 = self.rng.random();
-        let u_dup: f64 = self.rng.random();
-        let u_j1: f64 = self.rng.random();
-        let u_j2: f64 = self.rng.random();
+        let rng = &mut self.rngs[from];
+        let u_loss: f64 = rng.random();
+        let u_dup: f64 = rng.random();
+        let u_j1: f64 = rng.random();
+        let u_j2: f64 = rng.random();
         let link = &self.links[li];
         if link.partitioned(t_s) {
             self.stats.dropped += 1;

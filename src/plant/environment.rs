@@ -66,18 +66,6 @@ pub struct WindSpec {
 /// Air density ρ_a (kg/m³).
 pub const RHO_AIR: f64 = 1.224;
 
-/// A force step applied to one module over a time window (Earth-fixed).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct DisturbanceStep {
-    /// Start time (s).
-    pub start_s: f64,
-    /// Duration (s).
-    pub duration_s: f64,
-    /// Earth-fixed load [N, N, N·m].
-    pub load: [f64; 3],
-}
-
 /// All environmental parameters of a scenario.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields)]

@@ -1,11 +1,15 @@
-//! Protocol automata in RON (Figs 6–7): format, validation, pure semantics, runtime engine.
+//! Protocol automata in RON (Figs 6–7): format, validation, pure semantics, runtime.
 //!
 //! - [`format`](mod@format): the RON file types (see `docs/protocol-format.md`);
 //! - [`validate`]: load + check files, miette diagnostics with spans;
 //! - [`semantics`]: the pure step function shared with the model checker;
-//! - [`engine`]: the runtime on the simulation clock, traces and replay.
+//! - [`instance`]: one vessel's protocol instance (what its onboard stack runs);
+//! - [`engine`]: all instances of a fleet on one clock (scripted tests, replay);
+//! - [`trace`]: the trace and replay records.
 
 pub mod engine;
 pub mod format;
+pub mod instance;
 pub mod semantics;
+pub mod trace;
 pub mod validate;

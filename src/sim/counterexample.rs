@@ -20,6 +20,7 @@
 
 use std::collections::BTreeMap;
 
+use crate::math::Vec3;
 use crate::protocol::engine::{Replay, TriggerRecord};
 use crate::protocol::semantics::System;
 
@@ -172,9 +173,8 @@ pub fn run_closest_approach(
     b: &str,
 ) -> Result<ClosestApproach, CounterexampleError> {
     let find = |name: &str, sim: &Simulation| {
-        sim.modules
-            .iter()
-            .position(|m| m.name == name)
+        sim.formation
+            .index_of(name)
             .ok_or_else(|| CounterexampleError::NoModule(name.to_string()))
     };
     let (ia, ib) = (find(a, &sim)?, find(b, &sim)?);
@@ -182,16 +182,17 @@ pub fn run_closest_approach(
     let (mut distance_m, mut at_s) = (f64::INFINITY, 0.0);
     for _ in 0..total {
         sim.step().map_err(Box::new)?;
-        let d = sim.modules[ia].hull.eta - sim.modules[ib].hull.eta;
+        let pose = |i: usize| sim.hull(i).map_or(Vec3::zeros(), |h| h.state().eta);
+        let d = pose(ia) - pose(ib);
         let dist = d.x.hypot(d.y);
         if dist < distance_m {
             (distance_m, at_s) = (dist, sim.t);
         }
     }
-    let final_states = (0..sim.modules.len())
+    let final_states = (0..sim.module_count())
         .map(|i| {
             (
-                sim.modules[i].name.clone(),
+                sim.formation.names[i].clone(),
                 sim.protocol_state(i).map(str::to_string),
             )
         })

@@ -1,8 +1,10 @@
 //! Scenarios and the simulation loop: load a scenario file, run it, log, plot, summarise.
 
+mod assemble;
 pub mod counterexample;
 pub mod library;
 pub mod log;
+#[cfg(feature = "plots")]
 pub mod plot;
 pub mod runner;
 pub mod scenario;

@@ -1,0 +1,467 @@
+//! One vessel's onboard software as one value: everything that runs on that vessel's computer.
+//!
+//! An [`OnboardStack`] holds the estimator (raw measurement or the passive observer), the
+//! manoeuvre supervisor (statig machine), the vessel's *own* protocol instance, the DSC with the
+//! coordinated coupling of eqs (17)–(19) formed from its own inbox of neighbour states, and the
+//! thrust allocation. A host calls [`OnboardStack::step`] once per control period with
+//! [`Inputs`] (measurement, actuator feedback, delivered messages, operator commands) and carries
+//! the [`Outputs`] (actuator command, messages to send, events, trace) to the actuators and the
+//! network.
+//!
+//! The stack does no I/O, reads no clock, draws no random numbers and does not allocate in
+//! steady state (events and trace entries allocate when they happen); given the same inputs it
+//! produces the same outputs. The simulator ([`crate::sim`]) runs N stacks against a simulated
+//! world; the same stack can run in its own process on a vessel.
+//!
+//! Order of one step at time `t`:
+//! 1. neighbour states in `messages` go into the inbox (newest per neighbour kept);
+//! 2. the protocol instance: expired timers, delivered protocol messages (delivery order), the
+//!    supervisor's events of the previous step, operator commands, then named conditions as
+//!    evaluated in the previous step; its manoeuvre commands follow `inputs.commands`;
+//! 3. the estimator turns the measurement into η̂, ν̂ (and a bias feed-forward);
+//! 4. named protocol conditions are evaluated on the estimate;
+//! 5. the supervisor turns commands and conditions into a (blended) set point;
+//! 6. the coupling Σ(η_i − η_j − δ_ij) over coordinated neighbours, the DSC law, and the
+//!    allocation to thrusters (or per-axis saturation) give the actuator command.
+
+mod estimator;
+mod io;
+
+pub use estimator::Estimator;
+pub use io::{ActuatorCommand, ActuatorFeedback, Incoming, Inputs, Outputs, Payload, Status};
+
+use std::sync::Arc;
+
+use crate::allocation::{AllocError, Allocator, MAX_THRUSTERS, ThrusterCommand};
+use crate::control::coordinated::coupling_sum;
+use crate::control::{ControlError, ControlInput, Controller, Dsc, saturate};
+use crate::estimation::EstimationError;
+use crate::formation::Formation;
+use crate::manoeuvre::{
+    Condition, EvalEnv, FormationSlot, ManoeuvreContext, ManoeuvreError, PeerView, Timers,
+};
+use crate::math::Vec3;
+use crate::plant::HullState;
+use crate::protocol::engine::StepOutput;
+use crate::protocol::instance::ProtocolInstance;
+use crate::supervisor::{Supervisor, SupervisorError};
+use crate::types::{ManoeuvreCommand, ModuleIndex, PeerState, Reference, SupervisorEvent};
+
+/// Most neighbours a module may have (fixed-size peer views: no allocation per step).
+pub const MAX_NEIGHBOURS: usize = 8;
+
+/// A step failed. The host adds the module's name.
+#[derive(Debug, thiserror::Error)]
+pub enum OnboardError {
+    /// A non-finite controller input or bad gains.
+    #[error(transparent)]
+    Control(#[from] ControlError),
+    /// The supervisor failed (a spec or caller bug, not a refusal).
+    #[error("supervisor: {0}")]
+    Supervisor(#[from] SupervisorError),
+    /// Allocation failed.
+    #[error(transparent)]
+    Alloc(#[from] AllocError),
+    /// The estimator failed (e.g. a NaN measurement).
+    #[error(transparent)]
+    Estimation(#[from] EstimationError),
+    /// A named protocol condition could not be evaluated.
+    #[error("protocol condition: {0}")]
+    Condition(#[source] ManoeuvreError),
+    /// More neighbours than [`MAX_NEIGHBOURS`].
+    #[error("{0} neighbours, at most {MAX_NEIGHBOURS}")]
+    TooManyNeighbours(usize),
+}
+
+/// A neighbour in the formation graph, as this module knows it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Neighbour {
+    /// Its module index (the sender id on its messages).
+    pub module: ModuleIndex,
+    /// Its name (the manoeuvre layer's peer name).
+    pub name: String,
+    /// δ_ij of eqs (17)–(19) in the formation frame (m, m, rad).
+    pub delta: Vec3,
+}
+
+/// The formation this module belongs to, as fixed at start-up.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FormationFrame {
+    /// Heading the formation's offsets are written at (rad).
+    pub heading0_rad: f64,
+    /// Formation centroid at start-up (m, m, -).
+    pub centroid: Vec3,
+    /// This module's slot offset from the centroid in the formation frame (m, m, rad).
+    pub slot_offset: Vec3,
+}
+
+/// The wind as the vessel's anemometer reports it (RotateIntoWind).
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct WindReading {
+    /// Direction the wind comes from (rad, NED).
+    pub from_rad: f64,
+    /// Speed (m/s).
+    pub speed_m_per_s: f64,
+}
+
+/// Named protocol conditions shared by a fleet (`Condition(name)` triggers).
+pub type NamedConditions = Arc<[(String, Condition)]>;
+
+/// The actuators the stack commands.
+#[derive(Debug)]
+pub enum Actuation {
+    /// τ clipped per axis to `limit` (N, N, N·m).
+    Saturation {
+        /// Per-axis limit.
+        limit: [f64; 3],
+    },
+    /// Thrust allocation to azimuth thrusters.
+    Thrusters(Box<Allocator>),
+}
+
+/// The protocol part of a stack: its instance and the named conditions it can ask about.
+#[derive(Debug)]
+pub struct ProtocolPart {
+    /// The instance on this module.
+    pub instance: ProtocolInstance,
+    /// The conditions (same list for every module of the fleet).
+    pub conditions: NamedConditions,
+}
+
+/// Everything needed to build a stack (the resolved scenario's view of one module).
+pub struct StackConfig {
+    /// Module index.
+    pub module: ModuleIndex,
+    /// Control period (s), > 0.
+    pub dt_s: f64,
+    /// Pose at start-up (m, m, rad): the estimate and set point until the first step.
+    pub start: Vec3,
+    /// Neighbours in the formation graph.
+    pub neighbours: Vec<Neighbour>,
+    /// The formation frame.
+    pub formation: FormationFrame,
+    /// Wind reading.
+    pub wind: WindReading,
+    /// The estimator.
+    pub estimator: Estimator,
+    /// The feedback law.
+    pub controller: Dsc,
+    /// The manoeuvre supervisor.
+    pub supervisor: Supervisor,
+    /// The actuators.
+    pub actuation: Actuation,
+    /// The protocol instance, if the module runs one.
+    pub protocol: Option<ProtocolPart>,
+    /// Commands queued for the first step (e.g. DP to the set point at t = 0).
+    pub initial_commands: Vec<ManoeuvreCommand>,
+}
+
+/// One vessel's onboard software.
+pub struct OnboardStack {
+    module: ModuleIndex,
+    dt: f64,
+    neighbours: Vec<Neighbour>,
+    frame: FormationFrame,
+    wind: WindReading,
+    estimator: Estimator,
+    ctrl: Dsc,
+    supervisor: Supervisor,
+    actuation: Actuation,
+    protocol: Option<ProtocolPart>,
+    // state
+    inbox: Vec<Option<(PeerState, bool)>>,
+    estimate: HullState,
+    reference: Reference,
+    coordinated: bool,
+    rotation: f64,
+    commands: Vec<ManoeuvreCommand>,
+    pending_events: Vec<SupervisorEvent>,
+    proto_out: StepOutput,
+    cond_timers: Vec<Timers>,
+    cond_held: Vec<bool>,
+}
+
+impl OnboardStack {
+    /// Build the stack.
+    pub fn new(c: StackConfig) -> Result<Self, OnboardError> {
+        if c.neighbours.len() > MAX_NEIGHBOURS {
+            return Err(OnboardError::TooManyNeighbours(c.neighbours.len()));
+        }
+        let n_cond = c.protocol.as_ref().map_or(0, |p| p.conditions.len());
+        let mut commands = Vec::with_capacity(8 + c.initial_commands.len());
+        commands.extend(c.initial_commands);
+        let hull = HullState {
+            eta: c.start,
+            nu: Vec3::zeros(),
+        };
+        Ok(Self {
+            module: c.module,
+            dt: c.dt_s,
+            inbox: vec![None; c.neighbours.len()],
+            neighbours: c.neighbours,
+            frame: c.formation,
+            wind: c.wind,
+            estimator: c.estimator,
+            ctrl: c.controller,
+            supervisor: c.supervisor,
+            actuation: c.actuation,
+            protocol: c.protocol,
+            estimate: hull,
+            reference: Reference::hold(c.start),
+            coordinated: false,
+            rotation: 0.0,
+            commands,
+            pending_events: Vec::with_capacity(8),
+            proto_out: StepOutput {
+                sends: Vec::with_capacity(16),
+                commands: Vec::with_capacity(8),
+            },
+            cond_timers: vec![Timers::default(); n_cond],
+            cond_held: vec![false; n_cond],
+        })
+    }
+
+    /// Module index.
+    pub fn module(&self) -> ModuleIndex {
+        self.module
+    }
+
+    /// The estimate of the last step (the start pose before the first).
+    pub fn estimate(&self) -> HullState {
+        self.estimate
+    }
+
+    /// The current (blended) set point.
+    pub fn reference(&self) -> &Reference {
+        &self.reference
+    }
+
+    /// In a coordinated mode (coupling on)?
+    pub fn coordinated(&self) -> bool {
+        self.coordinated
+    }
+
+    /// The feedback law (e.g. the adaptive law's parameter estimate).
+    pub fn controller(&self) -> &Dsc {
+        &self.ctrl
+    }
+
+    /// The manoeuvre supervisor (active manoeuvre, switch log).
+    pub fn supervisor(&self) -> &Supervisor {
+        &self.supervisor
+    }
+
+    /// The allocator, when the module has thrusters.
+    pub fn allocator(&self) -> Option<&Allocator> {
+        match &self.actuation {
+            Actuation::Thrusters(a) => Some(a),
+            Actuation::Saturation { .. } => None,
+        }
+    }
+
+    /// The protocol instance, if the module runs one.
+    pub fn protocol(&self) -> Option<&ProtocolInstance> {
+        self.protocol.as_ref().map(|p| &p.instance)
+    }
+
+    /// Name of the protocol state, if the module runs a protocol.
+    pub fn protocol_state(&self) -> Option<&str> {
+        self.protocol().map(|p| p.state_name())
+    }
+
+    /// The state this module would broadcast now (its estimate, stamped `t_s`) and whether it
+    /// is in a coordinated mode.
+    pub fn broadcast(&self, t_s: f64) -> (PeerState, bool) {
+        (
+            PeerState {
+                eta: self.estimate.eta,
+                nu: self.estimate.nu,
+                stamp_s: t_s,
+            },
+            self.coordinated,
+        )
+    }
+
+    /// One control period at time `now` (s): see the module docs for the order.
+    pub fn step(
+        &mut self,
+        now: f64,
+        inputs: &Inputs,
+        out: &mut Outputs,
+    ) -> Result<(), OnboardError> {
+        out.messages.clear();
+        out.events.clear();
+        out.trace.clear();
+        let dt = self.dt;
+        // 1. inbox
+        for m in inputs.messages {
+            if let Payload::State(st, c) = m.payload
+                && let Some(k) = self.neighbours.iter().position(|n| n.module == m.from)
+            {
+                let slot = &mut self.inbox[k];
+                // keep the newest (jitter may reorder when links are not FIFO)
+                if slot.is_none_or(|(old, _)| old.stamp_s <= st.stamp_s) {
+                    *slot = Some((st, c));
+                }
+            }
+        }
+        for &(k, failed) in inputs.thruster_faults {
+            if let Actuation::Thrusters(a) = &mut self.actuation {
+                a.set_failed(k, failed)?;
+            }
+        }
+        self.commands.extend_from_slice(inputs.commands);
+        // 2. protocol
+        if let Some(p) = &mut self.protocol {
+            let po = &mut self.proto_out;
+            po.clear();
+            let inst = &mut p.instance;
+            inst.expire_timers(now, po, &mut out.trace);
+            for m in inputs.messages {
+                if let Payload::Protocol(w) = m.payload {
+                    inst.receive(now, m.from, w, po, &mut out.trace);
+                }
+            }
+            for e in &self.pending_events {
+                inst.supervisor_event(now, e, po, &mut out.trace);
+            }
+            for o in inputs.operator {
+                inst.operator(now, o, po, &mut out.trace);
+            }
+            let (conds, held) = (&p.conditions, &self.cond_held);
+            inst.check_conditions(
+                now,
+                |name| {
+                    conds
+                        .iter()
+                        .position(|(c, _)| c == name)
+                        .is_some_and(|k| held[k])
+                },
+                po,
+                &mut out.trace,
+            );
+            out.messages.extend_from_slice(&po.sends);
+            for (_, c) in po.commands.drain(..) {
+                self.commands.push(c);
+            }
+        }
+        self.pending_events.clear();
+        // 3. estimator
+        let (estimate, feedforward) =
+            self.estimator
+                .update(&inputs.measurement, &inputs.feedback.tau, dt)?;
+        self.estimate = estimate;
+        // the manoeuvre layer's view
+        let mut views = [PeerView {
+            name: "",
+            state: None,
+        }; MAX_NEIGHBOURS];
+        for (k, (n, st)) in self.neighbours.iter().zip(self.inbox.iter()).enumerate() {
+            views[k] = PeerView {
+                name: &n.name,
+                state: st.map(|(p, _)| p),
+            };
+        }
+        let slot = FormationSlot {
+            offset: self.frame.slot_offset,
+            centroid: self.frame.centroid,
+            heading_rad: self.frame.heading0_rad + self.rotation,
+        };
+        let ctx = ManoeuvreContext {
+            t_s: now,
+            dt_s: dt,
+            eta: self.estimate.eta,
+            nu: self.estimate.nu,
+            peers: &views[..self.neighbours.len()],
+            wind_from_rad: self.wind.from_rad,
+            wind_speed_m_per_s: self.wind.speed_m_per_s,
+            slot: Some(slot),
+        };
+        // 4. named protocol conditions (goal: the current set point)
+        if let Some(p) = &self.protocol {
+            for (k, (_, c)) in p.conditions.iter().enumerate() {
+                let env = EvalEnv {
+                    ctx: &ctx,
+                    time_in_manoeuvre_s: 0.0,
+                    goal: self.reference.eta,
+                    target: None,
+                    berth_offset: Vec3::zeros(),
+                };
+                self.cond_held[k] = c
+                    .evaluate(&env, &mut self.cond_timers[k])
+                    .map_err(OnboardError::Condition)?;
+            }
+        }
+        // 5. supervisor
+        let sp = self
+            .supervisor
+            .step(&ctx, &self.commands, &mut out.events)?;
+        self.commands.clear();
+        if self.protocol.is_some() {
+            self.pending_events.extend_from_slice(&out.events);
+        }
+        self.reference = sp.reference;
+        self.coordinated = sp.coupling;
+        self.rotation = sp.formation_rotation_rad;
+        // 6. coupling (eqs 17–19, δ_ij rotated with the formation), DSC, allocation
+        let heading = self.frame.heading0_rad + self.rotation;
+        let coupling = if self.coordinated {
+            // only neighbours that are themselves in a coordinated mode are in the formation
+            coupling_sum(
+                &self.estimate.eta,
+                self.neighbours
+                    .iter()
+                    .zip(self.inbox.iter())
+                    .filter_map(|(n, p)| {
+                        p.filter(|(_, c)| *c)
+                            .map(|(p, _)| (p.eta, Formation::delta_earth(&n.delta, heading)))
+                    }),
+            )
+        } else {
+            Vec3::zeros()
+        };
+        let input = ControlInput {
+            eta: self.estimate.eta,
+            nu: self.estimate.nu,
+            reference: &self.reference,
+            coupling,
+            feedforward,
+        };
+        let tau_cmd = self.ctrl.compute(&input, dt)?;
+        let demand = if sp.thrust_enabled {
+            tau_cmd
+        } else {
+            Vec3::zeros()
+        };
+        let saturated = match &mut self.actuation {
+            Actuation::Saturation { limit } => {
+                let tau = saturate(&demand, limit);
+                out.actuator = ActuatorCommand::Force(tau);
+                tau != demand
+            }
+            Actuation::Thrusters(a) => {
+                let alloc = a.allocate(demand, inputs.feedback.thrusters, dt)?;
+                let mut commands = [ThrusterCommand::default(); MAX_THRUSTERS];
+                let c = alloc.commands();
+                commands[..c.len()].copy_from_slice(c);
+                out.actuator = ActuatorCommand::Thrusters {
+                    count: c.len(),
+                    commands,
+                };
+                alloc.saturated
+            }
+        };
+        self.ctrl
+            .actuator_saturated(saturated || !sp.thrust_enabled);
+        out.status = Status {
+            estimate: self.estimate,
+            reference: self.reference,
+            spec: sp.spec,
+            coordinated: self.coordinated,
+            rotation_rad: self.rotation,
+            tau_command: tau_cmd,
+            saturated,
+        };
+        Ok(())
+    }
+}

@@ -1,0 +1,344 @@
+//! One vessel's protocol instance: its automaton's state, variables and timers on the vessel's
+//! clock. This is the part of the protocol runtime that runs on board ([`crate::onboard`]); the
+//! fleet-wide [`Engine`](super::engine::Engine) is a vector of these, used for scripted tests
+//! and replay.
+//!
+//! Every method offers one kind of event ([`Event`]) and appends what it causes to a
+//! [`StepOutput`] (messages to send, manoeuvre commands) and a trace. The automaton step itself
+//! is the pure [`System::fire`], shared with the model checker.
+
+use std::sync::Arc;
+
+use super::engine::{
+    Outgoing, SentRecord, StepOutput, TraceEntry, TraceEvent, TriggerRecord, supervisor_kind,
+};
+use super::semantics::{
+    Event, Instance, MAX_TIMERS, Offset, Output, Step, System, Trig, WireMessage,
+};
+use crate::network::SendOutcome;
+use crate::types::{ManoeuvreCommand, ModuleIndex, SupervisorEvent};
+
+/// The protocol instance running on one module.
+#[derive(Clone, Debug)]
+pub struct ProtocolInstance {
+    sys: Arc<System>,
+    index: usize,
+    module: ModuleIndex,
+    state: Instance,
+    deadlines: [f64; MAX_TIMERS],
+    conds: Vec<u8>,
+}
+
+impl ProtocolInstance {
+    /// Instance `index` of `sys`, in its initial state with no timer running.
+    ///
+    /// # Panics
+    /// Never for an index below `sys.instances.len()`; callers get indices from
+    /// [`ProtocolInstance::on_module`] or by iterating the system's instances.
+    fn new(sys: Arc<System>, index: usize) -> Self {
+        let state = sys.automaton(index).initial_instance();
+        let module = sys.instances[index].module as ModuleIndex;
+        Self {
+            sys,
+            index,
+            module,
+            state,
+            deadlines: [f64::INFINITY; MAX_TIMERS],
+            conds: Vec::with_capacity(MAX_TIMERS),
+        }
+    }
+
+    /// The instance that `sys` runs on `module`, if it runs one there.
+    pub fn on_module(sys: &Arc<System>, module: ModuleIndex) -> Option<Self> {
+        let m = u8::try_from(module).ok()?;
+        let i = sys.instance_of_module(m)?;
+        Some(Self::new(sys.clone(), i))
+    }
+
+    /// Every instance of `sys`, in the system's instance order.
+    pub fn all(sys: &Arc<System>) -> Vec<Self> {
+        (0..sys.instances.len())
+            .map(|i| Self::new(sys.clone(), i))
+            .collect()
+    }
+
+    /// The bound system this instance belongs to.
+    pub fn system(&self) -> &System {
+        &self.sys
+    }
+
+    /// The module it runs on.
+    pub fn module(&self) -> ModuleIndex {
+        self.module
+    }
+
+    /// Its automaton's name.
+    pub fn automaton_name(&self) -> &str {
+        &self.sys.automaton(self.index).name
+    }
+
+    /// Current state, variables and running timers.
+    pub fn state(&self) -> &Instance {
+        &self.state
+    }
+
+    /// Name of the current state.
+    pub fn state_name(&self) -> &str {
+        &self.sys.automaton(self.index).states[self.state.state as usize]
+    }
+
+    /// Value of variable `var`.
+    pub fn var(&self, var: &str) -> Option<i8> {
+        let v = self.sys.automaton(self.index).var_id(var)?;
+        Some(self.state.vars[v as usize])
+    }
+
+    fn module_name(&self, m: ModuleIndex) -> String {
+        self.sys
+            .modules
+            .get(m)
+            .cloned()
+            .unwrap_or_else(|| format!("#{m}"))
+    }
+
+    fn message_name(&self, w: WireMessage) -> &str {
+        self.sys
+            .messages
+            .get(w.msg as usize)
+            .map(String::as_str)
+            .unwrap_or("?")
+    }
+
+    fn ignored(&self, t_s: f64, trigger: TriggerRecord, trace: &mut Vec<TraceEntry>) {
+        let a = self.sys.automaton(self.index);
+        trace.push(TraceEntry {
+            t_s,
+            module: self.module_name(self.module),
+            automaton: a.name.clone(),
+            event: TraceEvent::Ignored {
+                state: a.states[self.state.state as usize].clone(),
+                trigger,
+            },
+        });
+    }
+
+    /// Offer one event at `t_s`, apply it, trace it and emit its effects.
+    pub(crate) fn offer(
+        &mut self,
+        t_s: f64,
+        ev: &Event,
+        out: &mut StepOutput,
+        trace: &mut Vec<TraceEntry>,
+    ) -> Step {
+        let i = self.index;
+        let before = self.state;
+        let step = self.sys.fire(i, &before, ev);
+        let sys = self.sys.clone();
+        let a = sys.automaton(i);
+        let trigger = TriggerRecord::of(&sys, i, ev);
+        self.state = step.next;
+        if step.transition.is_none() {
+            trace.push(TraceEntry {
+                t_s,
+                module: self.module_name(self.module),
+                automaton: a.name.clone(),
+                event: TraceEvent::Ignored {
+                    state: a.states[before.state as usize].clone(),
+                    trigger,
+                },
+            });
+            return step;
+        }
+        let mut sent = vec![];
+        let mut commands = vec![];
+        for (to, w) in sys.sends(i, &step.outputs) {
+            sent.push(SentRecord {
+                to: self.module_name(to as usize),
+                message: sys.messages[w.msg as usize].clone(),
+                payload: w.payload,
+            });
+            out.sends.push(Outgoing {
+                from: self.module,
+                to: to as usize,
+                msg: w,
+            });
+        }
+        for o in step.outputs.as_slice() {
+            match *o {
+                Output::StartTimer(t) => self.deadlines[t as usize] = t_s + a.timers[t as usize].1,
+                Output::CancelTimer(t) => self.deadlines[t as usize] = f64::INFINITY,
+                Output::Command {
+                    manoeuvre,
+                    target,
+                    offset,
+                } => {
+                    let offset = offset.map(|k| match &a.offsets[k as usize] {
+                        Offset::Fixed(v) => *v,
+                        Offset::Param(p) => sys.instances[i].offsets[*p as usize],
+                    });
+                    let cmd = ManoeuvreCommand {
+                        manoeuvre: a.manoeuvres[manoeuvre as usize].clone(),
+                        target: target.map(|m| self.module_name(m as usize)),
+                        offset,
+                    };
+                    commands.push(cmd.clone());
+                    out.commands.push((self.module, cmd));
+                }
+                _ => {}
+            }
+        }
+        trace.push(TraceEntry {
+            t_s,
+            module: self.module_name(self.module),
+            automaton: a.name.clone(),
+            event: TraceEvent::Transition {
+                from: a.states[before.state as usize].clone(),
+                to: a.states[step.next.state as usize].clone(),
+                trigger,
+                sent,
+                commands,
+            },
+        });
+        step
+    }
+
+    /// Fire every running timer whose deadline is at or before `t_s`, in timer-id order.
+    pub fn expire_timers(&mut self, t_s: f64, out: &mut StepOutput, trace: &mut Vec<TraceEntry>) {
+        let n = self.sys.automaton(self.index).timers.len();
+        for t in 0..n {
+            if self.state.running & (1 << t) != 0 && self.deadlines[t] <= t_s {
+                self.deadlines[t] = f64::INFINITY;
+                self.offer(t_s, &Event::Timeout(t as u8), out, trace);
+            }
+        }
+    }
+
+    /// A protocol message `msg` from module `from` arrived.
+    pub fn receive(
+        &mut self,
+        t_s: f64,
+        from: ModuleIndex,
+        msg: WireMessage,
+        out: &mut StepOutput,
+        trace: &mut Vec<TraceEntry>,
+    ) {
+        let ev = u8::try_from(from)
+            .ok()
+            .and_then(|f| self.sys.receive_event(self.index, f, msg));
+        match ev {
+            Some(ev) => {
+                self.offer(t_s, &ev, out, trace);
+            }
+            None => {
+                let trigger = TriggerRecord::Receive {
+                    message: self.message_name(msg).to_string(),
+                    from: self.module_name(from),
+                    payload: msg.payload,
+                };
+                self.ignored(t_s, trigger, trace);
+            }
+        }
+    }
+
+    /// The module's supervisor reported `e` (switches are not protocol events and are skipped).
+    pub fn supervisor_event(
+        &mut self,
+        t_s: f64,
+        e: &SupervisorEvent,
+        out: &mut StepOutput,
+        trace: &mut Vec<TraceEntry>,
+    ) {
+        let Some((kind, name)) = supervisor_kind(e) else {
+            return;
+        };
+        let ev = Event::Supervisor {
+            kind,
+            manoeuvre: self.sys.automaton(self.index).manoeuvre_id(name),
+        };
+        self.offer(t_s, &ev, out, trace);
+    }
+
+    /// The operator issued command `name`.
+    pub fn operator(
+        &mut self,
+        t_s: f64,
+        name: &str,
+        out: &mut StepOutput,
+        trace: &mut Vec<TraceEntry>,
+    ) {
+        match self.sys.automaton(self.index).operator_id(name) {
+            Some(o) => {
+                self.offer(t_s, &Event::Operator(o), out, trace);
+            }
+            None => self.ignored(t_s, TriggerRecord::Operator(name.to_string()), trace),
+        }
+    }
+
+    /// The `Condition` triggers of the current state, in file order: the first that `holds`
+    /// reports true and that enables a transition fires (at most one per step).
+    pub fn check_conditions(
+        &mut self,
+        t_s: f64,
+        holds: impl Fn(&str) -> bool,
+        out: &mut StepOutput,
+        trace: &mut Vec<TraceEntry>,
+    ) {
+        let sys = self.sys.clone();
+        let a = sys.automaton(self.index);
+        self.conds.clear();
+        for &ti in &a.by_state[self.state.state as usize] {
+            if let Trig::Condition(c) = a.transitions[ti as usize].trigger
+                && !self.conds.contains(&c)
+            {
+                self.conds.push(c);
+            }
+        }
+        let binding = &sys.instances[self.index].binding;
+        let hit = self.conds.iter().copied().find(|&c| {
+            holds(&a.conditions[c as usize])
+                && a.enabled(binding, &self.state, &Event::Condition(c))
+                    .is_some()
+        });
+        if let Some(c) = hit {
+            self.offer(t_s, &Event::Condition(c), out, trace);
+        }
+    }
+
+    /// Stop timer `t` without firing it (replay of a `Timeout`).
+    pub(crate) fn clear_deadline(&mut self, t: u8) {
+        if let Some(d) = self.deadlines.get_mut(t as usize) {
+            *d = f64::INFINITY;
+        }
+    }
+
+    /// Record what the network did with a send of this instance (drops and duplicates are
+    /// traced; a plain delivery is not).
+    pub fn record_send(
+        &self,
+        t_s: f64,
+        o: &Outgoing,
+        outcome: SendOutcome,
+        trace: &mut Vec<TraceEntry>,
+    ) {
+        let event = match outcome {
+            SendOutcome::Dropped(reason) => TraceEvent::Dropped {
+                to: self.module_name(o.to),
+                message: self.message_name(o.msg).to_string(),
+                payload: o.msg.payload,
+                reason,
+            },
+            SendOutcome::Queued { copies } if copies > 1 => TraceEvent::Duplicated {
+                to: self.module_name(o.to),
+                message: self.message_name(o.msg).to_string(),
+                payload: o.msg.payload,
+            },
+            SendOutcome::Queued { .. } => return,
+        };
+        trace.push(TraceEntry {
+            t_s,
+            module: self.module_name(o.from),
+            automaton: self.automaton_name().to_string(),
+            event,
+        });
+    }
+}

@@ -1,0 +1,274 @@
+//! Building a simulation from a loaded scenario: the world (one [`Hull`] per module, the
+//! network) and one [`OnboardStack`] per module. Every name in the file is resolved here, once:
+//! module names to indices, manoeuvre names to library specs, automata to a bound protocol
+//! system; nothing is looked up by name while the simulation runs except inside traces.
+
+use std::sync::Arc;
+
+use super::library;
+use super::runner::SimError;
+use super::scenario::{EstimatorSpec, EventAction, LoadedScenario, Startup, TimedEvent};
+use crate::allocation::{Allocator, ThrusterSpec};
+use crate::control::Dsc;
+use crate::estimation::{PassiveObserver, WaveMotion};
+use crate::formation::Formation;
+use crate::manoeuvre::ManoeuvreLibrary;
+use crate::math::{Vec3, rotate_offset, wrap_angle};
+use crate::network::Network;
+use crate::onboard::{
+    Actuation, Estimator, FormationFrame, Neighbour, OnboardStack, Payload, ProtocolPart,
+    StackConfig, WindReading,
+};
+use crate::plant::sensor::Sensor;
+use crate::plant::{Environment, VesselModel};
+use crate::protocol::instance::ProtocolInstance;
+use crate::protocol::semantics::System;
+use crate::supervisor::{StartIn, Supervisor, SupervisorConfig};
+use crate::types::{ManoeuvreCommand, ModuleIndex};
+use crate::world::Hull;
+
+/// Distinct seeds per module and per random source, derived from the scenario seed.
+pub(crate) fn sub_seed(seed: u64, module: usize, source: u64) -> u64 {
+    // SplitMix64 finaliser over (seed, module, source).
+    let mut z = seed
+        ^ (module as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
+        ^ source.wrapping_mul(0xD1B5_4A32_D192_ED03);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// A scenario event with its module resolved to an index.
+#[derive(Clone, Debug)]
+pub(crate) struct ResolvedEvent {
+    pub at_s: f64,
+    pub module: Option<ModuleIndex>,
+    pub action: EventAction,
+}
+
+/// The parts of a simulation, built.
+pub(crate) struct Assembled {
+    pub formation: Formation,
+    pub model: VesselModel,
+    pub library: Arc<ManoeuvreLibrary>,
+    pub hulls: Vec<Hull>,
+    pub stacks: Vec<OnboardStack>,
+    pub events: Vec<ResolvedEvent>,
+    pub network: Option<(Network<Payload>, u64)>,
+}
+
+pub(crate) fn assemble(loaded: &LoadedScenario) -> Result<Assembled, SimError> {
+    let s = &loaded.scenario;
+    let base = loaded
+        .origin
+        .parent()
+        .unwrap_or(std::path::Path::new("."))
+        .to_path_buf();
+    let formation = Formation::build(&s.fleet)?;
+    let model = VesselModel::new(loaded.vessel.clone())?;
+    let library = Arc::new(library::manoeuvres(&s.manoeuvres, &base)?);
+    let sup_config = SupervisorConfig {
+        default_blend_s: 3.0,
+        blend_override_s: s.blend_s,
+        start: match s.startup {
+            Startup::DpAtStart => StartIn::Dp,
+            Startup::DpAtSetpoint => StartIn::Off,
+        },
+    };
+    let dp_name = library.get(library.dp_index()).spec.name.clone();
+    let centroid = formation.slot_centroid();
+    let thruster_specs: Option<Vec<ThrusterSpec>> = s.thrusters.as_ref().map(|setup| {
+        if setup.specs.is_empty() {
+            ThrusterSpec::module_corners().to_vec()
+        } else {
+            setup.specs.clone()
+        }
+    });
+    // the protocol: automata bound to the fleet once, one instance per module that runs one
+    let (system, network) = match &s.protocol {
+        None => (None, None),
+        Some(p) => {
+            let names: Vec<&str> = library
+                .specs()
+                .iter()
+                .map(|c| c.spec.name.as_str())
+                .collect();
+            let automata = library::automata(&p.automata, &base, &names)?;
+            let sys = Arc::new(System::bind(automata, &formation.names, &p.instances)?);
+            let net = Network::from_spec(
+                &p.network,
+                &formation.names,
+                sub_seed(s.seed, usize::MAX, 4),
+            )?;
+            let state_every = ((p.state_period_s / s.dt_s).round() as u64).max(1);
+            let conditions: crate::onboard::NamedConditions = p
+                .conditions
+                .iter()
+                .map(|(k, c)| (k.clone(), c.clone()))
+                .collect();
+            (Some((sys, conditions)), Some((net, state_every)))
+        }
+    };
+    let mut hulls = Vec::with_capacity(formation.len());
+    let mut stacks = Vec::with_capacity(formation.len());
+    for i in 0..formation.len() {
+        let name = formation.names[i].clone();
+        let control_err = |source| SimError::Control {
+            module: name.clone(),
+            source,
+        };
+        let alloc_err = |source| SimError::Alloc {
+            module: name.clone(),
+            source,
+        };
+        let est_err = |source| SimError::Estimation {
+            module: name.clone(),
+            source,
+        };
+        let start = formation.starts[i];
+        // the world side
+        let waves = match &s.waves {
+            None => None,
+            Some(w) => Some(WaveMotion::new(w, sub_seed(s.seed, i, 3)).map_err(est_err)?),
+        };
+        let hull = Hull::new(
+            start,
+            Environment::new(s.environment.clone(), sub_seed(s.seed, i, 1))?,
+            Sensor::new(s.sensors, sub_seed(s.seed, i, 2))?,
+            waves,
+            thruster_specs.as_deref(),
+        )
+        .map_err(|source| SimError::World {
+            module: name.clone(),
+            source,
+        })?;
+        // the onboard side
+        let controller = Dsc::from_spec(&s.controller, &loaded.vessel).map_err(control_err)?;
+        let supervisor = Supervisor::new(library.clone(), sup_config).map_err(|source| {
+            SimError::Supervisor {
+                module: name.clone(),
+                source,
+            }
+        })?;
+        let actuation = match (&s.thrusters, &thruster_specs) {
+            (Some(setup), Some(specs)) => Actuation::Thrusters(Box::new(
+                Allocator::new(&setup.allocator, specs).map_err(alloc_err)?,
+            )),
+            _ => Actuation::Saturation {
+                limit: s.controller.force_limit,
+            },
+        };
+        let estimator = match &s.estimator {
+            EstimatorSpec::Raw => Estimator::Raw,
+            EstimatorSpec::Observer {
+                gains,
+                bias_feedforward,
+            } => {
+                let me = &s.controller.model_error;
+                let m = loaded.vessel.mass_matrix() * me.mass_scale;
+                let d = loaded.vessel.linear_damping() * me.damping_scale;
+                Estimator::Observer {
+                    observer: Box::new(PassiveObserver::new(gains, m, d, start).map_err(est_err)?),
+                    bias_feedforward: *bias_feedforward,
+                }
+            }
+        };
+        let d = formation.slots[i] - centroid;
+        let slot_offset = rotate_offset(&Vec3::new(d.x, d.y, wrap_angle(d.z)), -formation.heading0);
+        // Fig. 4 style start: DP to the set point, commanded at t = 0.
+        let mut initial_commands = Vec::new();
+        if s.startup == Startup::DpAtSetpoint {
+            let p = formation.slots[i];
+            initial_commands.push(ManoeuvreCommand {
+                manoeuvre: dp_name.clone(),
+                target: None,
+                offset: Some([p.x, p.y, p.z]),
+            });
+        }
+        let protocol = system.as_ref().and_then(|(sys, conditions)| {
+            ProtocolInstance::on_module(sys, i).map(|instance| ProtocolPart {
+                instance,
+                conditions: conditions.clone(),
+            })
+        });
+        let config = StackConfig {
+            module: i,
+            dt_s: s.dt_s,
+            start,
+            neighbours: formation.neighbours[i]
+                .iter()
+                .map(|&(j, delta)| Neighbour {
+                    module: j,
+                    name: formation.names[j].clone(),
+                    delta,
+                })
+                .collect(),
+            formation: FormationFrame {
+                heading0_rad: formation.heading0,
+                centroid,
+                slot_offset,
+            },
+            wind: WindReading {
+                from_rad: s.environment.wind.from_rad,
+                speed_m_per_s: s.environment.wind.speed_m_per_s,
+            },
+            estimator,
+            controller,
+            supervisor,
+            actuation,
+            protocol,
+            initial_commands,
+        };
+        let stack = OnboardStack::new(config).map_err(|source| SimError::Onboard {
+            module: name.clone(),
+            source,
+        })?;
+        hulls.push(hull);
+        stacks.push(stack);
+    }
+    let mut events = Vec::with_capacity(s.events.len());
+    for TimedEvent {
+        at_s,
+        module,
+        action,
+    } in &s.events
+    {
+        let bad = |what: String| SimError::BadEvent { at_s: *at_s, what };
+        let idx = match module {
+            None => None,
+            Some(n) => Some(
+                formation
+                    .index_of(n)
+                    .ok_or_else(|| bad(format!("unknown module '{n}'")))?,
+            ),
+        };
+        if let EventAction::Command(c) = action
+            && library.index_of(&c.manoeuvre).is_none()
+        {
+            return Err(bad(format!("unknown manoeuvre '{}'", c.manoeuvre)));
+        }
+        if let EventAction::Operator(cmd) = action
+            && network.is_none()
+        {
+            return Err(bad(format!(
+                "operator command '{cmd}' but the scenario has no protocol"
+            )));
+        }
+        events.push(ResolvedEvent {
+            at_s: *at_s,
+            module: idx,
+            action: action.clone(),
+        });
+    }
+    // stable sort: same-time events keep file order
+    events.sort_by(|a, b| a.at_s.total_cmp(&b.at_s));
+    Ok(Assembled {
+        formation,
+        model,
+        library,
+        hulls,
+        stacks,
+        events,
+        network,
+    })
+}

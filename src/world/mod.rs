@@ -1,0 +1,175 @@
+//! The world the onboard stacks live in: each hull's low-frequency dynamics (eqs 1–3), its
+//! environment (current, drift, wind, scheduled loads), its sensors with their noise and
+//! wave-frequency motion, and its actuators (azimuth thrusters with their dynamics, or a force
+//! applied as commanded). Everything here is physics and measurement; everything a vessel
+//! computes is in [`crate::onboard`].
+//!
+//! Per control period a host calls, for each hull: [`Hull::sense`] (what the sensors read now),
+//! then, with the stack's command, [`Hull::actuate`] (the τ the actuators produce) and
+//! [`Hull::integrate`] (RK4 of eqs 1–2 over the period).
+
+use crate::allocation::{AllocError, ThrusterSpec, Thrusters};
+use crate::estimation::{EstimationError, WaveMotion};
+use crate::math::{Vec3, all_finite, rotation};
+use crate::onboard::{ActuatorCommand, ActuatorFeedback};
+use crate::plant::sensor::{Measurement, Sensor};
+use crate::plant::{Environment, HullState, VesselModel, rk4_step};
+
+/// A world-side failure.
+#[derive(Debug, thiserror::Error)]
+pub enum WorldError {
+    /// Thruster dynamics or a thruster index.
+    #[error(transparent)]
+    Thrusters(#[from] AllocError),
+    /// Wave motion failed.
+    #[error(transparent)]
+    Waves(#[from] EstimationError),
+    /// A thruster command for a hull without thrusters, or the reverse.
+    #[error("actuator command does not match the hull's actuators ({0})")]
+    ActuatorMismatch(&'static str),
+}
+
+/// A scheduled load on one hull.
+#[derive(Clone, Copy, Debug)]
+struct ActiveLoad {
+    until: f64,
+    load: Vec3,
+}
+
+/// One hull in the world: true state, environment, sensors, actuators.
+#[derive(Debug)]
+pub struct Hull {
+    state: HullState,
+    env: Environment,
+    sensor: Sensor,
+    waves: Option<WaveMotion>,
+    last_wave: Option<Vec3>,
+    thrusters: Option<Thrusters>,
+    loads: Vec<ActiveLoad>,
+    tau: Vec3,
+}
+
+impl Hull {
+    /// A hull at rest at `eta`.
+    pub fn new(
+        eta: Vec3,
+        env: Environment,
+        sensor: Sensor,
+        waves: Option<WaveMotion>,
+        thrusters: Option<&[ThrusterSpec]>,
+    ) -> Result<Self, WorldError> {
+        Ok(Self {
+            state: HullState {
+                eta,
+                nu: Vec3::zeros(),
+            },
+            env,
+            sensor,
+            waves,
+            last_wave: None,
+            thrusters: thrusters.map(Thrusters::new).transpose()?,
+            loads: Vec::with_capacity(4),
+            tau: Vec3::zeros(),
+        })
+    }
+
+    /// The true low-frequency state.
+    pub fn state(&self) -> &HullState {
+        &self.state
+    }
+
+    /// τ the actuators applied over the last period (N, N, N·m).
+    pub fn tau(&self) -> Vec3 {
+        self.tau
+    }
+
+    /// The thruster bank, if the hull has thrusters.
+    pub fn thrusters(&self) -> Option<&Thrusters> {
+        self.thrusters.as_ref()
+    }
+
+    /// What the actuators report to the onboard stack.
+    pub fn feedback(&self) -> ActuatorFeedback<'_> {
+        ActuatorFeedback {
+            tau: self.tau,
+            thrusters: self.thrusters.as_ref().map_or(&[], |t| t.states()),
+        }
+    }
+
+    /// Add a load `load` (body frame; N, N, N·m) until `until_s`.
+    pub fn add_load(&mut self, until_s: f64, load: Vec3) {
+        self.loads.push(ActiveLoad {
+            until: until_s,
+            load,
+        });
+    }
+
+    /// Fail or restore thruster `k` (no-op for a hull without thrusters).
+    pub fn set_thruster_failed(&mut self, k: usize, failed: bool) -> Result<(), WorldError> {
+        if let Some(t) = &mut self.thrusters {
+            t.set_failed(k, failed)?;
+        }
+        Ok(())
+    }
+
+    /// The sensors' reading at `t_s`: LF state + wave-frequency motion + noise. `dt` is the
+    /// sampling period (the wave-frequency velocity is the difference of the wave pose).
+    pub fn sense(&mut self, t_s: f64, dt: f64) -> Result<Measurement, WorldError> {
+        let (wave_pose, wave_vel) = match &mut self.waves {
+            None => (Vec3::zeros(), Vec3::zeros()),
+            Some(w) => {
+                let p = w.sample(t_s, self.state.eta.z)?.pose;
+                // body-frame wave-frequency velocity, by difference of the wave pose
+                let v = self
+                    .last_wave
+                    .map(|q| rotation(self.state.eta.z).transpose() * (p - q) / dt)
+                    .unwrap_or_else(Vec3::zeros);
+                self.last_wave = Some(p);
+                (p, v)
+            }
+        };
+        Ok(self
+            .sensor
+            .measure(&(self.state.eta + wave_pose), &(self.state.nu + wave_vel)))
+    }
+
+    /// Apply the stack's command for one period; returns τ applied.
+    pub fn actuate(&mut self, cmd: &ActuatorCommand, dt: f64) -> Result<Vec3, WorldError> {
+        self.tau = match (cmd, &mut self.thrusters) {
+            (ActuatorCommand::Force(tau), None) => *tau,
+            (ActuatorCommand::Thrusters { .. }, Some(t)) => t.step(cmd.thruster_commands(), dt)?,
+            (ActuatorCommand::Force(_), Some(_)) => {
+                return Err(WorldError::ActuatorMismatch(
+                    "force command, hull has thrusters",
+                ));
+            }
+            (ActuatorCommand::Thrusters { .. }, None) => {
+                return Err(WorldError::ActuatorMismatch(
+                    "thruster command, hull has none",
+                ));
+            }
+        };
+        Ok(self.tau)
+    }
+
+    /// Integrate eqs (1)–(2) over `dt` from `t_s` with the applied τ, wind, current and loads.
+    /// Returns false if the state became non-finite.
+    pub fn integrate(&mut self, model: &VesselModel, t_s: f64, dt: f64) -> bool {
+        let mut load = self.env.advance(dt);
+        self.loads.retain(|l| l.until > t_s);
+        for l in &self.loads {
+            load += l.load;
+        }
+        let wind_body = self.env.wind_body(self.state.eta.z, model.params.length_m);
+        let current = self.env.current_earth();
+        self.state = rk4_step(
+            model,
+            &self.state,
+            &(self.tau + wind_body),
+            &load,
+            &current,
+            dt,
+        );
+        all_finite(&self.state.eta) && all_finite(&self.state.nu)
+    }
+}

@@ -1,0 +1,155 @@
+//! The onboard-stack seam: the simulator is world + N stacks. Steady-state steps allocate
+//! nothing, parallel stepping is bit-identical to one thread, and a stack is driven by its
+//! inputs alone.
+
+use flotilla::sim::{LoadedScenario, RunOutput, Simulation};
+use std::path::Path;
+
+/// Counts allocations made by the current thread (tests run on parallel threads).
+mod counting {
+    use std::alloc::{GlobalAlloc, Layout, System};
+    use std::cell::Cell;
+
+    thread_local! {
+        pub static COUNT: Cell<usize> = const { Cell::new(0) };
+    }
+
+    pub struct Counting;
+
+    unsafe impl GlobalAlloc for Counting {
+        unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+            let _ = COUNT.try_with(|c| c.set(c.get() + 1));
+            unsafe { System.alloc(layout) }
+        }
+        unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+            unsafe { System.dealloc(ptr, layout) }
+        }
+    }
+
+    pub fn count() -> usize {
+        COUNT.with(|c| c.get())
+    }
+}
+
+#[global_allocator]
+static ALLOC: counting::Counting = counting::Counting;
+
+fn scenario(path: &str, edits: &[(&str, &str)]) -> LoadedScenario {
+    let mut text = std::fs::read_to_string(path).unwrap();
+    for (from, to) in edits {
+        assert!(text.contains(from), "{path} has no {from:?}");
+        text = text.replace(from, to);
+    }
+    LoadedScenario::from_str(&text, Path::new(path)).unwrap()
+}
+
+/// Steps `from..to` of `sim` (by step count) must not allocate on this thread.
+fn assert_no_alloc(sim: &mut Simulation, warm: u64, measured: u64, what: &str) {
+    while sim.steps < warm {
+        sim.step().unwrap();
+    }
+    let before = counting::count();
+    for _ in 0..measured {
+        sim.step().unwrap();
+    }
+    assert_eq!(
+        counting::count() - before,
+        0,
+        "allocations in {measured} steady steps of {what}"
+    );
+}
+
+#[test]
+fn steady_state_steps_do_not_allocate() {
+    // raw measurement, per-axis saturation, no protocol
+    let mut sim = Simulation::new(scenario("examples/scenarios/fig4_single_dp.ron", &[])).unwrap();
+    assert_no_alloc(&mut sim, 20_000, 2_000, "fig4 (DP)");
+    // the passive observer, waves, four azimuth thrusters and the pseudo-inverse allocation
+    let mut sim = Simulation::new(scenario("examples/scenarios/waves_observer.ron", &[])).unwrap();
+    assert_no_alloc(
+        &mut sim,
+        10_000,
+        2_000,
+        "waves_observer (observer + thrusters)",
+    );
+    // protocol instances, state broadcasts over the network, coordinated DP of three modules
+    let mut sim = Simulation::new(scenario("examples/scenarios/fig9_docking.ron", &[])).unwrap();
+    let end = (sim.loaded.scenario.duration_s / sim.loaded.scenario.dt_s) as u64;
+    assert_no_alloc(
+        &mut sim,
+        end - 3_000,
+        2_000,
+        "fig9 after docking (coordinated DP)",
+    );
+    assert_eq!(sim.protocol_state(1), Some("Coord"));
+    // the counter is live: a run from the start allocates (switches, trace entries)
+    let mut sim = Simulation::new(scenario("examples/scenarios/fig9_docking.ron", &[])).unwrap();
+    let before = counting::count();
+    for _ in 0..1_000 {
+        sim.step().unwrap();
+    }
+    assert!(counting::count() > before);
+}
+
+fn csv(out: &RunOutput) -> Vec<u8> {
+    let mut v = vec![];
+    out.log.write_csv(&mut v).unwrap();
+    v
+}
+
+/// Summary as JSON, without the wall-clock figures.
+fn summary_json(out: &RunOutput) -> serde_json::Value {
+    let mut v = serde_json::to_value(&out.summary).unwrap();
+    let o = v.as_object_mut().unwrap();
+    o.remove("wall_s");
+    o.remove("real_time_factor");
+    v
+}
+
+#[test]
+fn parallel_stepping_is_bit_identical_for_any_thread_count() {
+    let chain = |threads: usize| {
+        let l = scenario(
+            "examples/scenarios/chain_1000.ron",
+            &[
+                ("count: 1000", "count: 200"),
+                ("duration_s: 60.0", "duration_s: 3.0"),
+                ("every_n_steps: 100", "every_n_steps: 10"),
+                ("max_modules: 3", "max_modules: 200"),
+            ],
+        );
+        Simulation::new(l)
+            .unwrap()
+            .with_threads(threads)
+            .unwrap()
+            .run(|_| {})
+            .unwrap()
+    };
+    let one = chain(1);
+    assert!(one.summary.module_count >= flotilla::sim::runner::PARALLEL_MIN_MODULES);
+    assert!(one.log.rows.len() > 1_000);
+    for threads in [2, 3] {
+        let many = chain(threads);
+        assert!(
+            csv(&one) == csv(&many),
+            "log.csv differs with {threads} threads"
+        );
+        assert_eq!(summary_json(&one), summary_json(&many), "{threads} threads");
+    }
+}
+
+#[test]
+fn protocol_fleet_is_identical_with_threads_requested() {
+    // small fleets stay on one thread; asking for more changes nothing
+    let run = |threads| {
+        Simulation::new(scenario("examples/scenarios/fig9_docking.ron", &[]))
+            .unwrap()
+            .with_threads(threads)
+            .unwrap()
+            .run(|_| {})
+            .unwrap()
+    };
+    let (a, b) = (run(1), run(2));
+    assert!(csv(&a) == csv(&b));
+    assert_eq!(a.trace_ron().unwrap(), b.trace_ron().unwrap());
+}
