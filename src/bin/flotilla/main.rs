@@ -1,6 +1,6 @@
 //! The `flotilla` command-line program. Each subcommand is a thin shell over the library; new
 //! subcommands live in their own file beside this one (one `mod` line and one enum variant here).
-
+//!
 //! The `flotilla` command line: run scenarios, validate and model-check protocol automata.
 //!
 //! Only this file prints; the library returns typed errors.
