@@ -72,6 +72,10 @@ pub struct QpAllocator {
     q: Vec<f64>,
     b: Vec<f64>,
     settings: DefaultSettings<f64>,
+    /// The solver of the current failure set, kept between steps: only q and b change from
+    /// step to step, so its equilibration and KKT structure are reused (`None` until the first
+    /// solve after a rebuild).
+    solver: Option<Box<DefaultSolver<f64>>>,
 }
 
 impl std::fmt::Debug for QpAllocator {
@@ -122,6 +126,10 @@ impl QpAllocator {
             // Halves the solve time on this small, well-scaled problem (measured: 13 iterations
             // either way, solution equal to 1e-8).
             iterative_refinement_enable: false,
+            // data updates between steps need both off (no bound here is infinite, so presolve
+            // would remove nothing)
+            presolve_enable: false,
+            input_sparse_dropzeros: false,
             ..DefaultSettings::default()
         };
         let mut s = Self {
@@ -137,6 +145,7 @@ impl QpAllocator {
             q: Vec::new(),
             b: Vec::new(),
             settings,
+            solver: None,
         };
         s.rebuild();
         Ok(s)
@@ -243,6 +252,7 @@ impl QpAllocator {
         ];
         self.q = vec![0.0; nvar];
         self.b = vec![0.0; row];
+        self.solver = None;
     }
 
     /// Solve for τ given the thrusters' present state and the step `dt` (s).
@@ -293,17 +303,28 @@ impl QpAllocator {
         for v in nf..nf + 3 {
             self.q[v] = 0.0;
         }
-        let mut solver = DefaultSolver::new(
-            &self.p,
-            &self.q,
-            &self.a,
-            &self.b,
-            &self.cones,
-            self.settings.clone(),
-        )
-        .map_err(|e| AllocError::Solver {
+        let setup_err = |e: &dyn std::fmt::Debug| AllocError::Solver {
             status: format!("setup: {e:?}"),
-        })?;
+        };
+        // taken out for the solve and put back after (a failed solve drops it: rebuilt next step)
+        let mut solver = match self.solver.take() {
+            Some(mut solver) => {
+                solver.update_q(&self.q).map_err(|e| setup_err(&e))?;
+                solver.update_b(&self.b).map_err(|e| setup_err(&e))?;
+                solver
+            }
+            None => Box::new(
+                DefaultSolver::new(
+                    &self.p,
+                    &self.q,
+                    &self.a,
+                    &self.b,
+                    &self.cones,
+                    self.settings.clone(),
+                )
+                .map_err(|e| setup_err(&e))?,
+            ),
+        };
         solver.solve();
         let sol = &solver.solution;
         match sol.status {
@@ -334,6 +355,7 @@ impl QpAllocator {
         if slack.norm() > 1e-4 * (1.0 + tau.norm()) {
             saturated = true;
         }
+        self.solver = Some(solver);
         Ok((f, saturated))
     }
 }
