@@ -14,6 +14,7 @@ pub mod condition;
 pub mod generators;
 pub mod reference;
 pub mod spec;
+pub mod transitions;
 
 pub use condition::{Condition, EvalEnv, PeerRef, Timers};
 pub use generators::{Generate, Generator};

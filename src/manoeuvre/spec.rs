@@ -9,7 +9,7 @@
 use super::ManoeuvreError;
 use super::condition::Condition;
 use super::generators::{AssembleParams, DpParams, RotateParams, SeparateParams};
-use crate::supervisor::table::{CauseKind, transition_allowed};
+use super::transitions::{CauseKind, transition_allowed};
 use crate::types::ManoeuvreKind;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};

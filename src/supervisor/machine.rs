@@ -19,7 +19,6 @@
 
 #![allow(missing_docs)] // statig generates the `State`/`Superstate` enums.
 
-use super::table::{CauseKind, transition_allowed};
 use super::{Setpoint, SupervisorError, SwitchRecord};
 use crate::manoeuvre::condition::{EvalEnv, Timers, compose};
 use crate::manoeuvre::generators::{
@@ -27,6 +26,7 @@ use crate::manoeuvre::generators::{
 };
 use crate::manoeuvre::reference::Blend;
 use crate::manoeuvre::spec::Parameters;
+use crate::manoeuvre::transitions::{CauseKind, transition_allowed};
 use crate::manoeuvre::{ManoeuvreContext, ManoeuvreLibrary};
 use crate::math::Vec3;
 use crate::types::{ManoeuvreCommand, ManoeuvreKind, Reference, SupervisorEvent, SwitchCause};

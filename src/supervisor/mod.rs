@@ -2,7 +2,7 @@
 //! paper: "only one manoeuvre is active at any given time").
 //!
 //! Semantics (see `docs/manoeuvres.md`):
-//! - a command whose transition is not in [`table::TRANSITIONS`], whose generator cannot be
+//! - a command whose transition is not in [`TRANSITIONS`], whose generator cannot be
 //!   built (unknown or silent target, no formation slot) or whose pre-conditions fail is
 //!   **refused**: a [`SupervisorEvent::Refused`] naming the failing condition, state unchanged;
 //! - an **invariant** violation falls back to DP at the current pose and raises
@@ -15,9 +15,10 @@
 //!   spec's `blend_s` (quintic weight, C²); the DSC filter state is the host's and is not reset.
 
 mod machine;
-pub mod table;
 
-pub use table::{CauseKind, TRANSITIONS, transition_allowed, transition_table_dot};
+pub use crate::manoeuvre::transitions::{
+    CauseKind, TRANSITIONS, transition_allowed, transition_table_dot,
+};
 
 use crate::manoeuvre::{ManoeuvreContext, ManoeuvreError, ManoeuvreLibrary};
 use crate::types::{ManoeuvreCommand, ManoeuvreKind, Reference, SupervisorEvent, SwitchCause};

@@ -1,0 +1,797 @@
+//! Compilation of a RON automaton ([`AutomatonSpec`]) to its [`Compiled`] form: name
+//! resolution and type checks. Every problem is collected; none panics.
+
+use super::format::{
+    ActionSpec, AutomatonSpec, Dest, Domain, Guard, OffsetSpec, Source, TriggerSpec, Value,
+};
+use super::ir::*;
+
+// ---------------------------------------------------------------------------------------------
+// Compilation (name resolution + type checks). Every problem is collected, none panics.
+
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+enum Ty {
+    Bool,
+    Int(i8, i8),
+    Enum(u8), // variable whose domain it is
+    Peer,
+    Sym,
+}
+
+struct Cx<'a> {
+    spec: &'a AutomatonSpec,
+    out: Compiled,
+    problems: Vec<Problem>,
+    known_manoeuvres: &'a [&'a str],
+}
+
+fn intern(v: &mut Vec<String>, s: &str) -> u8 {
+    if let Some(i) = v.iter().position(|x| x == s) {
+        i as u8
+    } else {
+        v.push(s.to_string());
+        (v.len() - 1) as u8
+    }
+}
+
+impl Cx<'_> {
+    fn err(&mut self, locus: Locus, token: Option<&str>, message: String) {
+        self.problems.push(Problem {
+            locus,
+            token: token.map(str::to_string),
+            message,
+        });
+    }
+
+    fn dom(&mut self, d: &Domain, locus: Locus) -> Dom {
+        match d {
+            Domain::Bool => Dom::Bool,
+            Domain::Range(lo, hi) => {
+                if !(-127..=127).contains(lo) || !(-127..=127).contains(hi) || lo > hi {
+                    self.err(
+                        locus,
+                        Some("Range"),
+                        format!("Range({lo}, {hi}) must satisfy -127 <= lo <= hi <= 127"),
+                    );
+                    Dom::Range(0, 0)
+                } else {
+                    Dom::Range(*lo as i8, *hi as i8)
+                }
+            }
+            Domain::Enum(s) => {
+                if s.is_empty() || s.len() > 127 {
+                    self.err(
+                        locus.clone(),
+                        Some("Enum"),
+                        "Enum needs 1..=127 symbols".into(),
+                    );
+                }
+                for (i, x) in s.iter().enumerate() {
+                    if s[..i].contains(x) {
+                        self.err(
+                            locus.clone(),
+                            Some(x),
+                            format!("duplicate enum symbol `{x}`"),
+                        );
+                    }
+                }
+                Dom::Enum(s.clone())
+            }
+            Domain::Peer(role) => Dom::Peer(intern(&mut self.out.roles, role)),
+        }
+    }
+
+    fn ty_of_dom(d: &Dom, var: u8) -> Ty {
+        match d {
+            Dom::Bool => Ty::Bool,
+            Dom::Range(a, b) => Ty::Int(*a, *b),
+            Dom::Enum(_) => Ty::Enum(var),
+            Dom::Peer(_) => Ty::Peer,
+        }
+    }
+
+    fn var(&mut self, name: &str, locus: &Locus) -> Option<u8> {
+        let r = self.out.var_id(name);
+        if r.is_none() {
+            self.err(
+                locus.clone(),
+                Some(name),
+                format!("unknown variable `{name}`"),
+            );
+        }
+        r
+    }
+
+    fn peer(&mut self, name: &str, locus: &Locus) -> Option<u8> {
+        let r = self
+            .out
+            .peers
+            .iter()
+            .position(|p| p.0 == name)
+            .map(|i| i as u8);
+        if r.is_none() {
+            self.err(
+                locus.clone(),
+                Some(name),
+                format!("unknown peer `{name}` (declare it under `peers`)"),
+            );
+        }
+        r
+    }
+
+    /// Resolve a value; `msg` is the triggering message (for Sender/Payload).
+    fn value(&mut self, v: &Value, msg: Option<Option<u8>>, locus: &Locus) -> Option<(Val, Ty)> {
+        Some(match v {
+            Value::Var(n) => {
+                let i = self.var(n, locus)?;
+                (
+                    Val::Var(i),
+                    Self::ty_of_dom(&self.out.vars[i as usize].dom, i),
+                )
+            }
+            Value::Next(n) => {
+                let i = self.var(n, locus)?;
+                if matches!(self.out.vars[i as usize].dom, Dom::Peer(_)) {
+                    self.err(
+                        locus.clone(),
+                        Some(n),
+                        format!("Next(`{n}`): peer variables have no successor"),
+                    );
+                }
+                (
+                    Val::Next(i),
+                    Self::ty_of_dom(&self.out.vars[i as usize].dom, i),
+                )
+            }
+            Value::Int(x) => {
+                if !(-127..=127).contains(x) {
+                    self.err(
+                        locus.clone(),
+                        Some(&x.to_string()),
+                        format!("integer {x} outside -127..=127"),
+                    );
+                    return None;
+                }
+                (Val::Lit(*x as i8), Ty::Int(*x as i8, *x as i8))
+            }
+            Value::Bool(b) => (Val::Lit(*b as i8), Ty::Bool),
+            Value::Sym(_) => (Val::Lit(0), Ty::Sym),
+            Value::Nobody => (Val::Lit(NOBODY), Ty::Peer),
+            Value::Peer(p) => (Val::Peer(self.peer(p, locus)?), Ty::Peer),
+            Value::Sender => {
+                if msg.is_none() {
+                    self.err(
+                        locus.clone(),
+                        Some("Sender"),
+                        "`Sender` is only defined in a transition triggered by Receive".into(),
+                    );
+                    return None;
+                }
+                (Val::Sender, Ty::Peer)
+            }
+            Value::Payload => match msg {
+                Some(Some(m)) => match self.out.messages[m as usize].1.clone() {
+                    Some(d) => (Val::Payload, Self::payload_ty(&d)),
+                    None => {
+                        let name = self.out.messages[m as usize].0.clone();
+                        self.err(
+                            locus.clone(),
+                            Some("Payload"),
+                            format!("message `{name}` carries no payload"),
+                        );
+                        return None;
+                    }
+                },
+                Some(None) => return None,
+                None => {
+                    self.err(
+                        locus.clone(),
+                        Some("Payload"),
+                        "`Payload` is only defined in a transition triggered by Receive".into(),
+                    );
+                    return None;
+                }
+            },
+        })
+    }
+
+    fn payload_ty(d: &Dom) -> Ty {
+        match d {
+            Dom::Bool => Ty::Bool,
+            Dom::Range(a, b) => Ty::Int(*a, *b),
+            Dom::Enum(_) => Ty::Sym, // payload enums compare by symbol index
+            Dom::Peer(_) => Ty::Peer,
+        }
+    }
+
+    /// Resolve `Sym` literals against the other side and check compatibility.
+    #[allow(clippy::too_many_arguments)]
+    fn unify(
+        &mut self,
+        l: &Value,
+        lv: &mut Val,
+        lt: Ty,
+        r: &Value,
+        rv: &mut Val,
+        rt: Ty,
+        locus: &Locus,
+    ) {
+        let resolve = |this: &mut Self, sym: &Value, v: &mut Val, other: Ty| {
+            if let Value::Sym(s) = sym {
+                if let Ty::Enum(var) = other
+                    && let Dom::Enum(names) = &this.out.vars[var as usize].dom
+                {
+                    match names.iter().position(|n| n == s) {
+                        Some(i) => *v = Val::Lit(i as i8),
+                        None => this.err(
+                            locus.clone(),
+                            Some(s),
+                            format!(
+                                "`{s}` is not a symbol of `{}`",
+                                this.out.vars[var as usize].name
+                            ),
+                        ),
+                    }
+                } else {
+                    this.err(
+                        locus.clone(),
+                        Some(s),
+                        format!("symbol `{s}` compared with a non-enum value"),
+                    );
+                }
+            }
+        };
+        resolve(self, l, lv, rt);
+        resolve(self, r, rv, lt);
+        let compatible = matches!(
+            (lt, rt),
+            (Ty::Bool, Ty::Bool)
+                | (Ty::Int(..), Ty::Int(..))
+                | (Ty::Peer, Ty::Peer)
+                | (Ty::Sym, _)
+                | (_, Ty::Sym)
+        ) || matches!((lt, rt), (Ty::Enum(a), Ty::Enum(b)) if a == b);
+        if !compatible {
+            self.err(
+                locus.clone(),
+                None,
+                format!("cannot compare {l:?} with {r:?} (different domains)"),
+            );
+        }
+    }
+
+    fn guard(&mut self, g: &Guard, msg: Option<Option<u8>>, locus: &Locus) -> G {
+        match g {
+            Guard::True => G::True,
+            Guard::Is(n) => match self.var(n, locus) {
+                Some(i) => {
+                    if self.out.vars[i as usize].dom != Dom::Bool {
+                        self.err(
+                            locus.clone(),
+                            Some(n),
+                            format!("Is(`{n}`) needs a Bool variable"),
+                        );
+                    }
+                    G::Cmp(CmpOp::Eq, Val::Var(i), Val::Lit(1))
+                }
+                None => G::True,
+            },
+            Guard::Eq(l, r) | Guard::Ne(l, r) | Guard::Lt(l, r) | Guard::Le(l, r) => {
+                let op = match g {
+                    Guard::Eq(..) => CmpOp::Eq,
+                    Guard::Ne(..) => CmpOp::Ne,
+                    Guard::Lt(..) => CmpOp::Lt,
+                    _ => CmpOp::Le,
+                };
+                let (Some((mut lv, lt)), Some((mut rv, rt))) =
+                    (self.value(l, msg, locus), self.value(r, msg, locus))
+                else {
+                    return G::True;
+                };
+                self.unify(l, &mut lv, lt, r, &mut rv, rt, locus);
+                if matches!(op, CmpOp::Lt | CmpOp::Le)
+                    && !(matches!(lt, Ty::Int(..)) && matches!(rt, Ty::Int(..)))
+                {
+                    self.err(locus.clone(), None, "Lt/Le compare integers only".into());
+                }
+                G::Cmp(op, lv, rv)
+            }
+            Guard::And(v) => G::And(v.iter().map(|g| self.guard(g, msg, locus)).collect()),
+            Guard::Or(v) => G::Or(v.iter().map(|g| self.guard(g, msg, locus)).collect()),
+            Guard::Not(g) => G::Not(Box::new(self.guard(g, msg, locus))),
+        }
+    }
+
+    /// Check that a value of type `t` (from `v`) fits domain `d`; resolves symbols.
+    fn fits(&mut self, v: &Value, val: &mut Val, t: Ty, d: &Dom, what: &str, locus: &Locus) {
+        let ok = match (t, d) {
+            (Ty::Bool, Dom::Bool) | (Ty::Peer, Dom::Peer(_)) => true,
+            (Ty::Int(a, b), Dom::Range(lo, hi)) => a >= *lo && b <= *hi,
+            (Ty::Enum(var), Dom::Enum(names)) => {
+                matches!(&self.out.vars[var as usize].dom, Dom::Enum(n) if n == names)
+            }
+            (Ty::Sym, Dom::Enum(names)) => match v {
+                Value::Sym(s) => match names.iter().position(|n| n == s) {
+                    Some(i) => {
+                        *val = Val::Lit(i as i8);
+                        true
+                    }
+                    None => false,
+                },
+                _ => true, // enum payload copied into enum
+            },
+            _ => false,
+        };
+        if !ok {
+            self.err(
+                locus.clone(),
+                None,
+                format!("{what}: value {v:?} does not fit domain {d:?}"),
+            );
+        }
+    }
+
+    fn manoeuvre(&mut self, name: &str, locus: &Locus) -> u8 {
+        if !self.known_manoeuvres.contains(&name) {
+            let list = self.known_manoeuvres.join(", ");
+            self.err(
+                locus.clone(),
+                Some(name),
+                format!("unknown manoeuvre `{name}` (known: {list})"),
+            );
+        }
+        intern(&mut self.out.manoeuvres, name)
+    }
+
+    fn state(&mut self, name: &str, locus: &Locus) -> u8 {
+        match self.out.state_id(name) {
+            Some(i) => i,
+            None => {
+                self.err(locus.clone(), Some(name), format!("unknown state `{name}`"));
+                0
+            }
+        }
+    }
+}
+
+fn dup_check(cx: &mut Cx, field: &'static str, names: &[&str]) {
+    for (i, n) in names.iter().enumerate() {
+        if n.is_empty() {
+            cx.err(
+                Locus::Item(field, i),
+                None,
+                format!("empty name in `{field}`"),
+            );
+        } else if names[..i].contains(n) {
+            cx.err(
+                Locus::Item(field, i),
+                Some(n),
+                format!("duplicate name `{n}` in `{field}`"),
+            );
+        }
+    }
+}
+
+impl Compiled {
+    /// Resolve and type-check `spec`. `manoeuvres` is the list of known manoeuvre spec names.
+    /// All problems are returned together.
+    pub fn compile(spec: &AutomatonSpec, manoeuvres: &[&str]) -> Result<Compiled, CompileError> {
+        let out = Compiled {
+            name: spec.name.clone(),
+            roles: vec![spec.role.clone()],
+            peers: vec![],
+            messages: vec![],
+            vars: vec![],
+            timers: vec![],
+            states: spec.states.clone(),
+            initial: 0,
+            final_states: vec![false; spec.states.len()],
+            home_states: vec![false; spec.states.len()],
+            manoeuvres: vec![],
+            operators: vec![],
+            conditions: vec![],
+            offsets: vec![],
+            offset_params: spec.offset_params.clone(),
+            transitions: vec![],
+            by_state: vec![vec![]; spec.states.len()],
+        };
+        let mut cx = Cx {
+            spec,
+            out,
+            problems: vec![],
+            known_manoeuvres: manoeuvres,
+        };
+        if spec.name.is_empty() {
+            cx.err(Locus::Field("name"), None, "automaton name is empty".into());
+        }
+        if spec.states.is_empty() {
+            cx.err(Locus::Field("states"), None, "no states declared".into());
+        }
+        let limits: [(&'static str, usize, usize); 5] = [
+            ("states", spec.states.len(), MAX_STATES),
+            ("variables", spec.variables.len(), MAX_VARS),
+            ("timers", spec.timers.len(), MAX_TIMERS),
+            ("peers", spec.peers.len(), MAX_PEERS),
+            ("messages", spec.messages.len(), 255),
+        ];
+        for (f, n, max) in limits {
+            if n > max {
+                cx.err(
+                    Locus::Field(f),
+                    None,
+                    format!("{n} {f} declared, at most {max} supported"),
+                );
+                return Err(CompileError {
+                    name: spec.name.clone(),
+                    problems: cx.problems,
+                });
+            }
+        }
+        dup_check(
+            &mut cx,
+            "states",
+            &spec.states.iter().map(String::as_str).collect::<Vec<_>>(),
+        );
+        dup_check(
+            &mut cx,
+            "messages",
+            &spec
+                .messages
+                .iter()
+                .map(|m| m.name.as_str())
+                .collect::<Vec<_>>(),
+        );
+        dup_check(
+            &mut cx,
+            "variables",
+            &spec
+                .variables
+                .iter()
+                .map(|m| m.name.as_str())
+                .collect::<Vec<_>>(),
+        );
+        dup_check(
+            &mut cx,
+            "timers",
+            &spec
+                .timers
+                .iter()
+                .map(|m| m.name.as_str())
+                .collect::<Vec<_>>(),
+        );
+        dup_check(
+            &mut cx,
+            "peers",
+            &spec
+                .peers
+                .iter()
+                .map(|m| m.name.as_str())
+                .collect::<Vec<_>>(),
+        );
+        dup_check(
+            &mut cx,
+            "offset_params",
+            &spec
+                .offset_params
+                .iter()
+                .map(String::as_str)
+                .collect::<Vec<_>>(),
+        );
+
+        for p in &spec.peers {
+            let r = intern(&mut cx.out.roles, &p.role);
+            cx.out.peers.push((p.name.clone(), r));
+        }
+        for (i, m) in spec.messages.iter().enumerate() {
+            let d = m
+                .payload
+                .as_ref()
+                .map(|d| cx.dom(d, Locus::Item("messages", i)));
+            cx.out.messages.push((m.name.clone(), d));
+        }
+        for (i, t) in spec.timers.iter().enumerate() {
+            if !(t.duration_s.is_finite() && t.duration_s > 0.0) {
+                cx.err(
+                    Locus::Item("timers", i),
+                    Some(&t.name),
+                    format!(
+                        "timer `{}`: duration_s = {} must be finite and > 0",
+                        t.name, t.duration_s
+                    ),
+                );
+            }
+            cx.out.timers.push((t.name.clone(), t.duration_s));
+        }
+        for (i, v) in spec.variables.iter().enumerate() {
+            let locus = Locus::Item("variables", i);
+            let dom = cx.dom(&v.domain, locus.clone());
+            let default = match &dom {
+                Dom::Bool => 0,
+                Dom::Range(lo, _) => *lo,
+                Dom::Enum(_) => 0,
+                Dom::Peer(_) => NOBODY,
+            };
+            cx.out.vars.push(VarInfo {
+                name: v.name.clone(),
+                dom: dom.clone(),
+                init: default,
+            });
+            if let Some(init) = &v.initial {
+                let ok_literal = matches!(
+                    init,
+                    Value::Int(_) | Value::Bool(_) | Value::Sym(_) | Value::Nobody
+                );
+                if !ok_literal {
+                    cx.err(
+                        locus.clone(),
+                        Some(&v.name),
+                        format!("initial value of `{}` must be a literal", v.name),
+                    );
+                    continue;
+                }
+                if let Some((mut val, t)) = cx.value(init, None, &locus) {
+                    cx.fits(
+                        init,
+                        &mut val,
+                        t,
+                        &dom,
+                        &format!("initial value of `{}`", v.name),
+                        &locus,
+                    );
+                    if let Val::Lit(x) = val {
+                        cx.out.vars[i].init = x;
+                    }
+                }
+            }
+        }
+        match cx.out.state_id(&spec.initial) {
+            Some(i) => cx.out.initial = i,
+            None => cx.err(
+                Locus::Field("initial"),
+                Some(&spec.initial),
+                format!("unknown initial state `{}`", spec.initial),
+            ),
+        }
+        for (field, list) in [
+            ("final_states", &spec.final_states),
+            ("home_states", &spec.home_states),
+        ] {
+            for (i, s) in list.iter().enumerate() {
+                let id = cx.state(s, &Locus::Item(field, i));
+                if let Some(flags) = if field == "final_states" {
+                    cx.out.final_states.get_mut(id as usize)
+                } else {
+                    cx.out.home_states.get_mut(id as usize)
+                } {
+                    *flags = true;
+                }
+            }
+        }
+
+        for (ti, t) in spec.transitions.iter().enumerate() {
+            let locus = Locus::Item("transitions", ti);
+            let from: Vec<u8> = t.from.names().iter().map(|s| cx.state(s, &locus)).collect();
+            if from.is_empty() {
+                cx.err(locus.clone(), None, "transition has no source state".into());
+            }
+            let to = t.to.as_ref().map(|s| cx.state(s, &locus));
+            let mut msg: Option<Option<u8>> = None;
+            let trigger = match &t.on {
+                TriggerSpec::Receive { message, from } => {
+                    let m = cx.out.message_id(message);
+                    if m.is_none() {
+                        cx.err(
+                            locus.clone(),
+                            Some(message),
+                            format!("unknown message `{message}`"),
+                        );
+                    }
+                    msg = Some(m);
+                    let src = match from {
+                        Source::Any => Src::Any,
+                        Source::Role(r) => Src::Role(intern(&mut cx.out.roles, r)),
+                        Source::Peer(p) => Src::Peer(cx.peer(p, &locus).unwrap_or(0)),
+                    };
+                    Trig::Receive {
+                        msg: m.unwrap_or(0),
+                        from: src,
+                    }
+                }
+                TriggerSpec::Timeout(n) => match cx.out.timer_id(n) {
+                    Some(i) => Trig::Timeout(i),
+                    None => {
+                        cx.err(locus.clone(), Some(n), format!("unknown timer `{n}`"));
+                        Trig::Timeout(0)
+                    }
+                },
+                TriggerSpec::Supervisor { event, manoeuvre } => Trig::Supervisor {
+                    kind: *event,
+                    manoeuvre: manoeuvre.as_ref().map(|m| cx.manoeuvre(m, &locus)),
+                },
+                TriggerSpec::Operator(o) => Trig::Operator(intern(&mut cx.out.operators, o)),
+                TriggerSpec::Condition(c) => Trig::Condition(intern(&mut cx.out.conditions, c)),
+            };
+            let guard = t
+                .guard
+                .as_ref()
+                .map(|g| cx.guard(g, msg, &locus))
+                .unwrap_or(G::True);
+            if t.actions.len() > MAX_ACTIONS {
+                cx.err(
+                    locus.clone(),
+                    None,
+                    format!(
+                        "{} actions, at most {MAX_ACTIONS} per transition",
+                        t.actions.len()
+                    ),
+                );
+            }
+            let mut actions = vec![];
+            for a in &t.actions {
+                match a {
+                    ActionSpec::Send {
+                        message,
+                        to,
+                        payload,
+                    } => {
+                        let Some(m) = cx.out.message_id(message) else {
+                            cx.err(
+                                locus.clone(),
+                                Some(message),
+                                format!("unknown message `{message}`"),
+                            );
+                            continue;
+                        };
+                        let dest = match to {
+                            Dest::Sender => {
+                                if msg.is_none() {
+                                    cx.err(
+                                        locus.clone(),
+                                        Some("Sender"),
+                                        "`to: Sender` needs a Receive trigger".into(),
+                                    );
+                                }
+                                DestC::Sender
+                            }
+                            Dest::Peer(p) => DestC::Peer(cx.peer(p, &locus).unwrap_or(0)),
+                            Dest::Var(v) => {
+                                let i = cx.var(v, &locus).unwrap_or(0);
+                                if !matches!(
+                                    cx.out.vars.get(i as usize).map(|v| &v.dom),
+                                    Some(Dom::Peer(_))
+                                ) {
+                                    cx.err(
+                                        locus.clone(),
+                                        Some(v),
+                                        format!("`to: Var({v})` needs a Peer variable"),
+                                    );
+                                }
+                                DestC::Var(i)
+                            }
+                            Dest::Role(r) => DestC::Role(intern(&mut cx.out.roles, r)),
+                        };
+                        let pd = cx.out.messages[m as usize].1.clone();
+                        let payload = match (payload, pd) {
+                            (None, None) => None,
+                            (Some(_), None) => {
+                                cx.err(
+                                    locus.clone(),
+                                    Some(message),
+                                    format!("message `{message}` carries no payload"),
+                                );
+                                None
+                            }
+                            (None, Some(_)) => {
+                                cx.err(
+                                    locus.clone(),
+                                    Some(message),
+                                    format!("message `{message}` needs a payload"),
+                                );
+                                None
+                            }
+                            (Some(v), Some(d)) => cx.value(v, msg, &locus).map(|(mut val, ty)| {
+                                cx.fits(
+                                    v,
+                                    &mut val,
+                                    ty,
+                                    &d,
+                                    &format!("payload of `{message}`"),
+                                    &locus,
+                                );
+                                val
+                            }),
+                        };
+                        actions.push(Act::Send {
+                            msg: m,
+                            to: dest,
+                            payload,
+                        });
+                    }
+                    ActionSpec::Command {
+                        manoeuvre,
+                        target,
+                        offset,
+                    } => {
+                        let mi = cx.manoeuvre(manoeuvre, &locus);
+                        let target = target.as_ref().and_then(|v| {
+                            let (val, ty) = cx.value(v, msg, &locus)?;
+                            if ty != Ty::Peer {
+                                cx.err(
+                                    locus.clone(),
+                                    None,
+                                    format!("Command target {v:?} is not a peer"),
+                                );
+                            }
+                            Some(val)
+                        });
+                        let offset = offset.as_ref().map(|o| {
+                            let off = match o {
+                                OffsetSpec::Fixed(x, y, p) => {
+                                    if ![x, y, p].iter().all(|v| v.is_finite()) {
+                                        cx.err(locus.clone(), None, format!("offset ({x}, {y}, {p}) is not finite"));
+                                    }
+                                    Offset::Fixed([*x, *y, *p])
+                                }
+                                OffsetSpec::Param(n) => match cx.out.offset_params.iter().position(|p| p == n) {
+                                    Some(i) => Offset::Param(i as u8),
+                                    None => {
+                                        cx.err(locus.clone(), Some(n), format!("unknown offset parameter `{n}` (declare it in `offset_params`)"));
+                                        Offset::Param(0)
+                                    }
+                                },
+                            };
+                            cx.out.offsets.push(off);
+                            (cx.out.offsets.len() - 1) as u8
+                        });
+                        actions.push(Act::Command {
+                            manoeuvre: mi,
+                            target,
+                            offset,
+                        });
+                    }
+                    ActionSpec::StartTimer(n) | ActionSpec::CancelTimer(n) => {
+                        match cx.out.timer_id(n) {
+                            Some(i) => actions.push(if matches!(a, ActionSpec::StartTimer(_)) {
+                                Act::Start(i)
+                            } else {
+                                Act::Cancel(i)
+                            }),
+                            None => cx.err(locus.clone(), Some(n), format!("unknown timer `{n}`")),
+                        }
+                    }
+                    ActionSpec::Set(var, v) => {
+                        let Some(i) = cx.var(var, &locus) else {
+                            continue;
+                        };
+                        let dom = cx.out.vars[i as usize].dom.clone();
+                        if let Some((mut val, ty)) = cx.value(v, msg, &locus) {
+                            cx.fits(v, &mut val, ty, &dom, &format!("Set(`{var}`)"), &locus);
+                            actions.push(Act::Set(i, val));
+                        }
+                    }
+                }
+            }
+            for &f in &from {
+                if let Some(l) = cx.out.by_state.get_mut(f as usize) {
+                    l.push(ti as u16);
+                }
+            }
+            cx.out.transitions.push(Transition {
+                from,
+                trigger,
+                guard,
+                actions,
+                to,
+            });
+        }
+        let _ = cx.spec;
+        if cx.problems.is_empty() {
+            Ok(cx.out)
+        } else {
+            Err(CompileError {
+                name: spec.name.clone(),
+                problems: cx.problems,
+            })
+        }
+    }
+}

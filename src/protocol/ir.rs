@@ -1,0 +1,393 @@
+//! The compiled form of an automaton: every name interned to a small integer, the dynamic
+//! state of one instance ([`Instance`]), its binding to a fleet ([`Binding`]), the events it
+//! reacts to and the outputs a step emits. Built by [`compile`](super::compile), stepped by
+//! [`step`](super::step).
+
+use super::format::SupervisorKind;
+
+/// Maximum variables per automaton.
+pub const MAX_VARS: usize = 8;
+/// Maximum timers per automaton.
+pub const MAX_TIMERS: usize = 16;
+/// Maximum actions per transition.
+pub const MAX_ACTIONS: usize = 8;
+/// Maximum peer slots per automaton.
+pub const MAX_PEERS: usize = 4;
+/// Maximum modules in a system.
+pub const MAX_MODULES: usize = 16;
+/// Maximum states per automaton.
+pub const MAX_STATES: usize = 64;
+/// The `Nobody` peer value.
+pub const NOBODY: i8 = -1;
+/// Role id of a module that runs no automaton (in [`Binding::role_of`]).
+pub const NO_ROLE: u8 = u8::MAX;
+
+/// A resolved finite domain.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Dom {
+    /// 0/1.
+    Bool,
+    /// `lo..=hi`.
+    Range(i8, i8),
+    /// Symbol indices `0..n` (names kept).
+    Enum(Vec<String>),
+    /// Module of the (local) role id, or [`NOBODY`].
+    Peer(u8),
+}
+
+/// A resolved value expression.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Val {
+    /// Variable index.
+    Var(u8),
+    /// Literal (`Nobody` is `Lit(NOBODY)`).
+    Lit(i8),
+    /// Sender module of the received message.
+    Sender,
+    /// Payload of the received message.
+    Payload,
+    /// Module bound to peer slot.
+    Peer(u8),
+    /// Variable + 1, wrapping in its range.
+    Next(u8),
+}
+
+/// Comparison operator.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum CmpOp {
+    /// ==
+    Eq,
+    /// !=
+    Ne,
+    /// <
+    Lt,
+    /// <=
+    Le,
+}
+
+/// A resolved guard.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum G {
+    /// Always.
+    True,
+    /// Comparison.
+    Cmp(CmpOp, Val, Val),
+    /// Conjunction.
+    And(Vec<G>),
+    /// Disjunction.
+    Or(Vec<G>),
+    /// Negation.
+    Not(Box<G>),
+}
+
+/// A resolved message source filter.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Src {
+    /// Anyone.
+    Any,
+    /// Local role id.
+    Role(u8),
+    /// Peer slot.
+    Peer(u8),
+}
+
+/// A resolved trigger.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Trig {
+    /// Message (local id) from a source.
+    Receive {
+        /// Local message id.
+        msg: u8,
+        /// Source filter.
+        from: Src,
+    },
+    /// Timer id.
+    Timeout(u8),
+    /// Supervisor event, optionally for one manoeuvre (local id).
+    Supervisor {
+        /// Kind.
+        kind: SupervisorKind,
+        /// Manoeuvre filter.
+        manoeuvre: Option<u8>,
+    },
+    /// Operator command id.
+    Operator(u8),
+    /// Condition id.
+    Condition(u8),
+}
+
+/// A resolved destination.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DestC {
+    /// Sender of the received message.
+    Sender,
+    /// Peer slot.
+    Peer(u8),
+    /// Peer variable.
+    Var(u8),
+    /// Every other module of this local role id.
+    Role(u8),
+}
+
+/// A resolved action.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Act {
+    /// Send.
+    Send {
+        /// Local message id.
+        msg: u8,
+        /// Destination.
+        to: DestC,
+        /// Payload.
+        payload: Option<Val>,
+    },
+    /// Manoeuvre command.
+    Command {
+        /// Local manoeuvre id.
+        manoeuvre: u8,
+        /// Target peer value.
+        target: Option<Val>,
+        /// Offset id (index into [`Compiled::offsets`]).
+        offset: Option<u8>,
+    },
+    /// Start timer.
+    Start(u8),
+    /// Cancel timer.
+    Cancel(u8),
+    /// Assign.
+    Set(u8, Val),
+}
+
+/// A resolved offset.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Offset {
+    /// Fixed (m, m, rad).
+    Fixed([f64; 3]),
+    /// Index into [`Compiled::offset_params`].
+    Param(u8),
+}
+
+/// A resolved transition.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Transition {
+    /// Source states.
+    pub from: Vec<u8>,
+    /// Trigger.
+    pub trigger: Trig,
+    /// Guard.
+    pub guard: G,
+    /// Actions.
+    pub actions: Vec<Act>,
+    /// Target state (`None`: stay in the current state).
+    pub to: Option<u8>,
+}
+
+/// A variable.
+#[derive(Clone, Debug, PartialEq)]
+pub struct VarInfo {
+    /// Name.
+    pub name: String,
+    /// Domain.
+    pub dom: Dom,
+    /// Initial value.
+    pub init: i8,
+}
+
+/// A compiled automaton.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Compiled {
+    /// Automaton name.
+    pub name: String,
+    /// Roles by local id; id 0 is this automaton's own role.
+    pub roles: Vec<String>,
+    /// Peer slots: (name, local role id).
+    pub peers: Vec<(String, u8)>,
+    /// Message names and payload domains, by local id.
+    pub messages: Vec<(String, Option<Dom>)>,
+    /// Variables.
+    pub vars: Vec<VarInfo>,
+    /// Timers: (name, duration s).
+    pub timers: Vec<(String, f64)>,
+    /// State names.
+    pub states: Vec<String>,
+    /// Initial state.
+    pub initial: u8,
+    /// Final flags per state.
+    pub final_states: Vec<bool>,
+    /// Home flags per state.
+    pub home_states: Vec<bool>,
+    /// Manoeuvre names used, by local id.
+    pub manoeuvres: Vec<String>,
+    /// Operator command names, by id.
+    pub operators: Vec<String>,
+    /// Condition names, by id.
+    pub conditions: Vec<String>,
+    /// Offsets used by commands.
+    pub offsets: Vec<Offset>,
+    /// Offset parameter names.
+    pub offset_params: Vec<String>,
+    /// Transitions in file order.
+    pub transitions: Vec<Transition>,
+    /// Per state, transition indices in file order.
+    pub by_state: Vec<Vec<u16>>,
+}
+
+/// Where in the spec a problem lies (validate.rs turns this into a source span).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Locus {
+    /// A top-level field.
+    Field(&'static str),
+    /// Item `i` of a top-level list field.
+    Item(&'static str, usize),
+}
+
+/// A problem found while compiling (all of them are errors).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Problem {
+    /// Where.
+    pub locus: Locus,
+    /// The offending name or token (for locating the span), if any.
+    pub token: Option<String>,
+    /// What is wrong.
+    pub message: String,
+}
+
+/// Compilation failed.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("automaton {name}: {} problem(s), first: {}", problems.len(), problems.first().map(|p| p.message.as_str()).unwrap_or(""))]
+pub struct CompileError {
+    /// Automaton name.
+    pub name: String,
+    /// Every problem found.
+    pub problems: Vec<Problem>,
+}
+
+/// The dynamic state of one instance.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Default)]
+pub struct Instance {
+    /// Current state id.
+    pub state: u8,
+    /// Bit `i` set while timer `i` runs.
+    pub running: u16,
+    /// Variable values (unused slots 0).
+    pub vars: [i8; MAX_VARS],
+}
+
+/// How an instance is bound to the fleet.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Binding {
+    /// The module the instance runs on.
+    pub module: u8,
+    /// Module bound to each peer slot.
+    pub peers: [u8; MAX_PEERS],
+    /// For every module, its role as a *local* role id of this automaton ([`NO_ROLE`] if the
+    /// module plays a role this automaton never names).
+    pub role_of: [u8; MAX_MODULES],
+    /// Number of modules.
+    pub n_modules: u8,
+}
+
+impl Binding {
+    /// Modules (other than this one) of local role id `role`, ascending.
+    pub fn recipients(&self, role: u8) -> impl Iterator<Item = u8> + '_ {
+        (0..self.n_modules).filter(move |&m| m != self.module && self.role_of[m as usize] == role)
+    }
+}
+
+/// An event offered to an instance.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Event {
+    /// Message `msg` (local id) from module `from` with `payload` (0 if none).
+    Receive {
+        /// Local message id.
+        msg: u8,
+        /// Sending module.
+        from: u8,
+        /// Payload value.
+        payload: i8,
+    },
+    /// Timer expiry.
+    Timeout(u8),
+    /// Supervisor event; `manoeuvre` is the local id, or `None` for a manoeuvre this automaton
+    /// does not name.
+    Supervisor {
+        /// Kind.
+        kind: SupervisorKind,
+        /// Local manoeuvre id.
+        manoeuvre: Option<u8>,
+    },
+    /// Operator command id.
+    Operator(u8),
+    /// Condition id (it holds).
+    Condition(u8),
+}
+
+/// An effect of firing.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Output {
+    /// Placeholder for unused buffer slots.
+    #[default]
+    None,
+    /// Send `msg` (local id) to `to` with `payload`.
+    Send {
+        /// Local message id.
+        msg: u8,
+        /// Receiving module.
+        to: u8,
+        /// Payload (0 if none).
+        payload: i8,
+    },
+    /// Send to every other module of local role id `role` (see [`Binding::recipients`]).
+    Broadcast {
+        /// Local message id.
+        msg: u8,
+        /// Local role id.
+        role: u8,
+        /// Payload.
+        payload: i8,
+    },
+    /// Command a manoeuvre.
+    Command {
+        /// Local manoeuvre id.
+        manoeuvre: u8,
+        /// Target module.
+        target: Option<u8>,
+        /// Offset id.
+        offset: Option<u8>,
+    },
+    /// Timer (re)started.
+    StartTimer(u8),
+    /// Timer cancelled.
+    CancelTimer(u8),
+}
+
+/// Fixed-capacity output buffer.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub struct Outputs {
+    len: u8,
+    items: [Output; MAX_ACTIONS],
+}
+
+impl Outputs {
+    pub(crate) fn push(&mut self, o: Output) {
+        if (self.len as usize) < MAX_ACTIONS {
+            self.items[self.len as usize] = o;
+            self.len += 1;
+        }
+    }
+    /// The outputs in order.
+    pub fn as_slice(&self) -> &[Output] {
+        &self.items[..self.len as usize]
+    }
+}
+
+/// Result of offering an event.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Step {
+    /// The transition that fired, or `None` if the event was ignored.
+    pub transition: Option<u16>,
+    /// The next instance state.
+    pub next: Instance,
+    /// Effects, in action order.
+    pub outputs: Outputs,
+}
