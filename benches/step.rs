@@ -114,5 +114,62 @@ fn module_step_with_thrusters(c: &mut Criterion) {
     );
 }
 
-criterion_group!(benches, module_step, module_step_with_thrusters);
+/// The same pipeline as one onboard stack and one world hull, as the simulator runs it: the
+/// world senses (noise), the stack steps (observer → supervisor → adaptive DSC → pseudo-inverse),
+/// the world applies the thruster commands and integrates. Reports the whole module-step and
+/// the stack's step alone.
+fn onboard_stack_step(c: &mut Criterion) {
+    use flotilla::onboard::{Inputs, Outputs};
+    use flotilla::sim::{LoadedScenario, Simulation};
+    use std::time::{Duration, Instant};
+    let text = std::fs::read_to_string("examples/scenarios/waves_observer.ron")
+        .unwrap()
+        .replace("waves: (hs_m: 0.03, tp_s: 1.0, heading_rad: 0.5),", "");
+    let loaded =
+        LoadedScenario::from_str(&text, std::path::Path::new("waves_observer.ron")).unwrap();
+    let dt = loaded.scenario.dt_s;
+    let (mut hulls, mut stacks) = Simulation::new(loaded).unwrap().into_parts();
+    let (mut hull, mut stack) = (hulls.remove(0), stacks.remove(0));
+    let model = VesselModel::new(VesselParams::module_6ft()).unwrap();
+    let mut out = Outputs::default();
+    let mut t = 0.0;
+    let mut step = |stack_only: &mut Duration| {
+        let meas = hull.sense(t, dt).unwrap();
+        let inputs = Inputs {
+            measurement: meas,
+            feedback: hull.feedback(),
+            ..Default::default()
+        };
+        let t0 = Instant::now();
+        stack.step(t, &inputs, &mut out).unwrap();
+        *stack_only += t0.elapsed();
+        hull.actuate(&out.actuator, dt).unwrap();
+        hull.integrate(&model, t, dt);
+        t += dt;
+    };
+    // settle into steady DP first
+    let mut sink = Duration::ZERO;
+    for _ in 0..3_000 {
+        step(&mut sink);
+    }
+    c.bench_function("module_step/onboard_stack+world_hull", |b| {
+        b.iter(|| step(&mut sink))
+    });
+    c.bench_function("onboard_stack_step_alone", |b| {
+        b.iter_custom(|iters| {
+            let mut stack_only = Duration::ZERO;
+            for _ in 0..iters {
+                step(&mut stack_only);
+            }
+            stack_only
+        })
+    });
+}
+
+criterion_group!(
+    benches,
+    module_step,
+    module_step_with_thrusters,
+    onboard_stack_step
+);
 criterion_main!(benches);

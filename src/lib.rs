@@ -19,7 +19,36 @@
 //! | protocol automata in RON | [`protocol`] |
 //! | simulated lossy network | [`network`] |
 //! | model checking the automata | [`verify`] |
-//! | scenarios, the simulation loop, logs, plots | [`sim`] |
+//! | one vessel's onboard software (estimator → supervisor → protocol → DSC → allocation) | [`onboard`] |
+//! | the world the vessels live in (hulls, environment, sensors, actuators) | [`world`] |
+//! | scenarios, the simulation loop (world + N onboard stacks), logs, plots | [`sim`] |
+//!
+//! `docs/architecture.md` draws how they fit together.
+//!
+//! # Example
+//!
+//! One module in dynamic positioning, from a scenario written in code, run to the end:
+//!
+//! ```
+//! use flotilla::prelude::*;
+//! use std::path::Path;
+//!
+//! let text = r#"(
+//!     name: "one_module",
+//!     duration_s: 60.0,
+//!     dt_s: 0.01,
+//!     seed: 7,
+//!     fleet: Modules(modules: [
+//!         (name: "m1", start: (x_m: 0.5, y_m: -0.3, yaw_deg: 5.0), setpoint: (x_m: 0.0, y_m: 0.0)),
+//!     ]),
+//! )"#;
+//! let mut loaded = LoadedScenario::from_str(text, Path::new("one_module.ron"))?;
+//! loaded.scenario.duration_s = 90.0; // the parsed scenario is a plain struct
+//! let out = Simulation::new(loaded)?.run(|_| {})?;
+//! let m1 = &out.summary.modules[0];
+//! assert!(m1.settle_time_s.is_some_and(|t| t < 40.0), "{m1:?}");
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
 
 #![warn(missing_docs)]
 // `!(x > 0.0)` is deliberate throughout: it also rejects NaN.
@@ -43,3 +72,14 @@ pub mod verify;
 pub mod world;
 
 pub use math::{Mat3, Vec3};
+
+/// The types most programs need: scenarios and the simulator, the onboard stack and its I/O,
+/// the world's hulls, the control laws.
+pub mod prelude {
+    pub use crate::control::{Controller, ControllerSpec, Dsc, DscGains, DscLaw};
+    pub use crate::math::{Mat3, Vec3};
+    pub use crate::onboard::{ActuatorCommand, Inputs, OnboardStack, Outputs};
+    pub use crate::sim::{LoadedScenario, RunOutput, Scenario, SimError, Simulation, Summary};
+    pub use crate::types::{ManoeuvreCommand, Reference};
+    pub use crate::world::Hull;
+}

@@ -425,6 +425,12 @@ impl Simulation {
         self.stacks.get(i)
     }
 
+    /// Take the simulation apart into the world's hulls and the onboard stacks, for a host that
+    /// steps them itself (a benchmark, a process per vessel).
+    pub fn into_parts(self) -> (Vec<Hull>, Vec<OnboardStack>) {
+        (self.hulls, self.stacks)
+    }
+
     /// The protocol state of a module's automaton, if it runs one.
     pub fn protocol_state(&self, module: usize) -> Option<&str> {
         self.stacks.get(module)?.protocol_state()
