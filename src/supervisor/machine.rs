@@ -616,7 +616,7 @@ impl Hsm {
             context.error = Some(SupervisorError::UnexpectedTransition {
                 from: from_name.clone(),
                 to: to_name.clone(),
-                cause: format!("{cause:?}"),
+                cause: cause.clone(),
             });
         }
         let cause = cause.unwrap_or(SwitchCause::Command);

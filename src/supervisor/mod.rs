@@ -70,14 +70,14 @@ pub enum SupervisorError {
     #[error("invalid command: {0}")]
     InvalidCommand(String),
     /// A transition happened that the declared table does not allow.
-    #[error("unexpected transition {from} -> {to} (cause {cause}) not in the transition table")]
+    #[error("unexpected transition {from} -> {to} (cause {cause:?}) not in the transition table")]
     UnexpectedTransition {
         /// From spec.
         from: String,
         /// To spec.
         to: String,
-        /// The cause.
-        cause: String,
+        /// The cause, if one was pending.
+        cause: Option<SwitchCause>,
     },
     /// A condition or context error.
     #[error(transparent)]

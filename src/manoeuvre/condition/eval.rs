@@ -1,6 +1,6 @@
 //! Evaluating a condition on one step's context: leaf tests, combinators, `HeldFor` timers.
 
-use super::{Condition, MAX_TIMERS, PeerRef, Timers};
+use super::{Condition, MAX_HELD_FOR, PeerRef, Timers};
 use crate::manoeuvre::{ManoeuvreContext, ManoeuvreError};
 use crate::math::{Vec3, pose_error, rotation, wrap_angle};
 use crate::types::PeerState;
@@ -58,7 +58,7 @@ impl Condition {
     fn eval(
         &self,
         env: &EvalEnv<'_>,
-        timers: &mut [f64; MAX_TIMERS],
+        timers: &mut [f64; MAX_HELD_FOR],
         cursor: &mut usize,
     ) -> Result<bool, ManoeuvreError> {
         if !self.enabled() {
@@ -79,7 +79,7 @@ impl Condition {
                 *cursor += 1;
                 let inner = condition.eval(env, timers, cursor)?;
                 let slot = timers.get_mut(me).ok_or_else(|| {
-                    ManoeuvreError::Invalid(format!("more than {MAX_TIMERS} HeldFor timers"))
+                    ManoeuvreError::Invalid(format!("more than {MAX_HELD_FOR} HeldFor timers"))
                 })?;
                 *slot = if inner { *slot + env.ctx.dt_s } else { 0.0 };
                 // Tolerance of a millionth of a step against float accumulation.

@@ -2,7 +2,7 @@
 //! `Refused` / `InvariantViolated` events), and a short rendering of any condition.
 
 use super::eval::{EvalEnv, Measure};
-use super::{Condition, MAX_TIMERS, PeerRef, Timers};
+use super::{Condition, MAX_HELD_FOR, PeerRef, Timers};
 use crate::manoeuvre::ManoeuvreError;
 use std::fmt::Write as _;
 
@@ -24,7 +24,7 @@ impl Condition {
     fn explain_into(
         &self,
         env: &EvalEnv<'_>,
-        timers: &[f64; MAX_TIMERS],
+        timers: &[f64; MAX_HELD_FOR],
         cursor: &mut usize,
         out: &mut String,
     ) -> Result<bool, ManoeuvreError> {

@@ -12,11 +12,11 @@
 use serde::{Deserialize, Serialize};
 
 /// Maximum number of `HeldFor` nodes in one condition list (validated on load).
-pub const MAX_TIMERS: usize = 8;
+pub const MAX_HELD_FOR: usize = 8;
 
 /// `HeldFor` timers of one condition list (s held so far), numbered in pre-order.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
-pub struct Timers(pub [f64; MAX_TIMERS]);
+pub struct Timers(pub [f64; MAX_HELD_FOR]);
 
 /// The peer a condition is about.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -209,12 +209,12 @@ impl Condition {
         }
     }
 
-    /// Check the values (finite, non-negative, at most [`MAX_TIMERS`] timers). `at` names the
+    /// Check the values (finite, non-negative, at most [`MAX_HELD_FOR`] timers). `at` names the
     /// position in the file (e.g. `invariants[0]`); the error message names the value.
     pub fn validate(&self, at: &str) -> Result<(), String> {
-        if self.timer_count() > MAX_TIMERS {
+        if self.timer_count() > MAX_HELD_FOR {
             return Err(format!(
-                "{at}: {} HeldFor nodes (at most {MAX_TIMERS})",
+                "{at}: {} HeldFor nodes (at most {MAX_HELD_FOR})",
                 self.timer_count()
             ));
         }
