@@ -179,6 +179,8 @@ pub struct OnboardStack {
     proto_out: StepOutput,
     cond_timers: Vec<Timers>,
     cond_held: Vec<bool>,
+    /// The automaton's condition id → index into the named conditions (resolved once).
+    cond_of_automaton: Vec<Option<usize>>,
 }
 
 impl OnboardStack {
@@ -188,6 +190,13 @@ impl OnboardStack {
             return Err(OnboardError::TooManyNeighbours(c.neighbours.len()));
         }
         let n_cond = c.protocol.as_ref().map_or(0, |p| p.conditions.len());
+        let cond_of_automaton = c.protocol.as_ref().map_or_else(Vec::new, |p| {
+            p.instance
+                .condition_names()
+                .iter()
+                .map(|name| p.conditions.iter().position(|(c, _)| c == name))
+                .collect()
+        });
         let mut commands = Vec::with_capacity(8 + c.initial_commands.len());
         commands.extend(c.initial_commands);
         let hull = HullState {
@@ -218,6 +227,7 @@ impl OnboardStack {
             },
             cond_timers: vec![Timers::default(); n_cond],
             cond_held: vec![false; n_cond],
+            cond_of_automaton,
         })
     }
 
@@ -328,13 +338,13 @@ impl OnboardStack {
             for o in inputs.operator {
                 inst.operator(now, o, po, &mut out.trace);
             }
-            let (conds, held) = (&p.conditions, &self.cond_held);
+            let (map, held) = (&self.cond_of_automaton, &self.cond_held);
             inst.check_conditions(
                 now,
-                |name| {
-                    conds
-                        .iter()
-                        .position(|(c, _)| c == name)
+                |id, _| {
+                    map.get(id as usize)
+                        .copied()
+                        .flatten()
                         .is_some_and(|k| held[k])
                 },
                 po,

@@ -182,7 +182,7 @@ impl Engine {
         }
         for inst in &mut self.insts {
             let module = inst.module();
-            inst.check_conditions(t_s, |c| host.condition(module, c), out, trace);
+            inst.check_conditions(t_s, |_, c| host.condition(module, c), out, trace);
         }
     }
 

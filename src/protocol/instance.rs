@@ -274,12 +274,19 @@ impl ProtocolInstance {
         }
     }
 
+    /// The names of the conditions the automaton refers to, by condition id (the id `holds`
+    /// is asked about in [`ProtocolInstance::check_conditions`]).
+    pub fn condition_names(&self) -> &[String] {
+        &self.sys.automaton(self.index).conditions
+    }
+
     /// The `Condition` triggers of the current state, in file order: the first that `holds`
-    /// reports true and that enables a transition fires (at most one per step).
+    /// reports true (asked with the condition's id and name) and that enables a transition
+    /// fires (at most one per step).
     pub fn check_conditions(
         &mut self,
         t_s: f64,
-        holds: impl Fn(&str) -> bool,
+        holds: impl Fn(u8, &str) -> bool,
         out: &mut StepOutput,
         trace: &mut Vec<TraceEntry>,
     ) {
@@ -295,7 +302,7 @@ impl ProtocolInstance {
         }
         let binding = &sys.instances[self.index].binding;
         let hit = self.conds.iter().copied().find(|&c| {
-            holds(&a.conditions[c as usize])
+            holds(c, &a.conditions[c as usize])
                 && a.enabled(binding, &self.state, &Event::Condition(c))
                     .is_some()
         });
