@@ -15,10 +15,10 @@
 
 use std::sync::Arc;
 
-use super::instance::ProtocolInstance;
+pub use super::instance::{Outgoing, ProtocolInstance, StepOutput};
 use super::semantics::{Event, Instance, System, WireMessage};
 use crate::network::{Delivery, SendOutcome};
-use crate::types::{ManoeuvreCommand, ModuleIndex, SupervisorEvent};
+use crate::types::{ModuleIndex, SupervisorEvent};
 
 pub use super::trace::{
     Replay, ReplayError, ReplayStep, SentRecord, TraceEntry, TraceEvent, TriggerRecord,
@@ -49,34 +49,6 @@ pub struct StepInput<'a> {
     pub supervisor: &'a [(ModuleIndex, SupervisorEvent)],
     /// Operator commands, per module.
     pub operator: &'a [(ModuleIndex, String)],
-}
-
-/// A message to send.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Outgoing {
-    /// Sender module.
-    pub from: ModuleIndex,
-    /// Receiver module.
-    pub to: ModuleIndex,
-    /// The message.
-    pub msg: WireMessage,
-}
-
-/// What the protocol wants done (outputs).
-#[derive(Default, Debug)]
-pub struct StepOutput {
-    /// Messages to hand to the network, in order.
-    pub sends: Vec<Outgoing>,
-    /// Manoeuvre commands, in order, with the module they are for.
-    pub commands: Vec<(ModuleIndex, ManoeuvreCommand)>,
-}
-
-impl StepOutput {
-    /// Empty both lists (keeps their capacity).
-    pub fn clear(&mut self) {
-        self.sends.clear();
-        self.commands.clear();
-    }
 }
 
 /// The fleet-wide protocol engine.

@@ -9,14 +9,40 @@
 
 use std::sync::Arc;
 
-use super::engine::{
-    Outgoing, SentRecord, StepOutput, TraceEntry, TraceEvent, TriggerRecord, supervisor_kind,
-};
 use super::semantics::{
     Event, Instance, MAX_TIMERS, Offset, Output, Step, System, Trig, WireMessage,
 };
+use super::trace::{SentRecord, TraceEntry, TraceEvent, TriggerRecord, supervisor_kind};
 use crate::network::SendOutcome;
 use crate::types::{ManoeuvreCommand, ModuleIndex, SupervisorEvent};
+
+/// A message to send.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Outgoing {
+    /// Sender module.
+    pub from: ModuleIndex,
+    /// Receiver module.
+    pub to: ModuleIndex,
+    /// The message.
+    pub msg: WireMessage,
+}
+
+/// What the protocol wants done (outputs).
+#[derive(Default, Debug)]
+pub struct StepOutput {
+    /// Messages to hand to the network, in order.
+    pub sends: Vec<Outgoing>,
+    /// Manoeuvre commands, in order, with the module they are for.
+    pub commands: Vec<(ModuleIndex, ManoeuvreCommand)>,
+}
+
+impl StepOutput {
+    /// Empty both lists (keeps their capacity).
+    pub fn clear(&mut self) {
+        self.sends.clear();
+        self.commands.clear();
+    }
+}
 
 /// The protocol instance running on one module.
 #[derive(Clone, Debug)]

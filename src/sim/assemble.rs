@@ -5,8 +5,8 @@
 
 use std::sync::Arc;
 
+use super::error::SimError;
 use super::library;
-use super::runner::SimError;
 use super::scenario::{EstimatorSpec, EventAction, LoadedScenario, Startup, TimedEvent};
 use crate::allocation::{Allocator, ThrusterSpec};
 use crate::control::Dsc;

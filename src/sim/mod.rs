@@ -2,6 +2,7 @@
 
 mod assemble;
 pub mod counterexample;
+pub mod error;
 pub mod library;
 pub mod log;
 #[cfg(feature = "plots")]
@@ -10,6 +11,7 @@ pub mod runner;
 pub mod scenario;
 pub mod summary;
 
-pub use runner::{RunOutput, SimError, Simulation};
+pub use error::SimError;
+pub use runner::{RunOutput, Simulation};
 pub use scenario::{LoadedScenario, Scenario, ScenarioError};
 pub use summary::{ModuleSummary, Summary};
