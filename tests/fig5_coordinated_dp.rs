@@ -1,6 +1,5 @@
 //! The paper's Fig. 5 (coordinated DP of three modules) and string stability of long chains.
 
-use flotilla::control::DscLaw;
 use flotilla::sim::{LoadedScenario, RunOutput, Simulation};
 use std::path::Path;
 
@@ -18,10 +17,7 @@ fn run(l: LoadedScenario) -> RunOutput {
 }
 
 fn set_l_r(l: &mut LoadedScenario, v: f64) {
-    match &mut l.scenario.controller.law {
-        DscLaw::Robust(g) | DscLaw::Adaptive(g, _) => g.l_r = [v; 3],
-        DscLaw::NonlinearDamping(g) => g.l_r = [v; 3],
-    }
+    *l.scenario.controller.law.l_r_mut() = [v; 3];
 }
 
 #[test]

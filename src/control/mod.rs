@@ -5,6 +5,7 @@
 //! | robust | (5), (7), (9), (11), (16) | [`robust::RobustDsc`] |
 //! | adaptive | (5), (10), (11), (14), (21), (25) | [`adaptive::AdaptiveDsc`] |
 //! | nonlinear damping | (33)–(41) | [`nonlinear_damping::NonlinearDampingDsc`] |
+//! | baseline: nonlinear PID (Fossen 2021, ch. 15) | — | [`pid::PidDp`] |
 //!
 //! and the coordinated first surface of eqs (17)–(19) ([`coordinated`]), which every law accepts
 //! through [`ControlInput::coupling`]. All laws share one trait, [`Controller`]: measurement and
@@ -14,6 +15,7 @@ pub mod adaptive;
 pub mod coordinated;
 pub mod filter;
 pub mod nonlinear_damping;
+pub mod pid;
 pub mod robust;
 
 use crate::math::{Mat3, Vec3, all_finite};
@@ -108,6 +110,36 @@ impl DscGains {
             t_filter_s: [0.2; 3],
             l_r: [0.3; 3],
         }
+    }
+
+    /// The DSC tuning rule (docs/control-comparison.md): per axis, outer pole λ = ω_n, inner
+    /// pole ρ ω_n through K_D = ρ m_ii ω_n, filter T = τ_ω / ω_n. Linearised about a set point
+    /// (T → 0, C(ν)ν ≈ 0), eqs (7), (11), (16) give τ = −K_D λ η̃ − (K_D + mλ) ν, so the closed
+    /// loop is m s² + (d + K_D + mλ) s + K_D λ = 0, with roots ≈ λ and K_D/m + d/m: ρ = 1 is
+    /// the critically damped double pole at ω_n, the same linear closed loop as the PID rule
+    /// with ζ = 1 (`pid::PidTuning`). `m` is the controller model's mass matrix (diagonal used).
+    pub fn pole_placement(
+        m: &Mat3,
+        omega_n: [f64; 3],
+        inner_ratio: [f64; 3],
+        t_omega: [f64; 3],
+        l_r: [f64; 3],
+    ) -> Result<Self, ControlError> {
+        check_positive("omega_n", &omega_n)?;
+        check_positive("inner_ratio", &inner_ratio)?;
+        check_positive("t_omega", &t_omega)?;
+        let mut g = Self {
+            l1: omega_n,
+            kd: [0.0; 3],
+            t_filter_s: [0.0; 3],
+            l_r,
+        };
+        for i in 0..3 {
+            g.kd[i] = inner_ratio[i] * m[(i, i)] * omega_n[i];
+            g.t_filter_s[i] = t_omega[i] / omega_n[i];
+        }
+        g.validate()?;
+        Ok(g)
     }
 
     /// Check every gain is finite and positive (L_r may be zero).
@@ -206,6 +238,12 @@ impl ControllerModel {
         })
     }
 
+    /// The linear damping matrix of the model: [[−X_u, 0, 0], [0, −Y_v, −Y_r], [0, −N_v, −N_r]].
+    pub fn linear_damping(&self) -> Mat3 {
+        let d = &self.damping;
+        Mat3::new(-d.x_u, 0.0, 0.0, 0.0, -d.y_v, -d.y_r, 0.0, -d.n_v, -d.n_r)
+    }
+
     /// D(ν) ν of the model.
     #[inline]
     pub fn damping_force(&self, nu: &Vec3) -> Vec3 {
@@ -295,6 +333,30 @@ pub enum DscLaw {
     Adaptive(DscGains, AdaptationGains),
     /// Nonlinear-damping DSC, eqs (36)–(41).
     NonlinearDamping(NonlinearDampingGains),
+    /// The industry baseline: nonlinear PID DP with reference feed-forward and anti-windup
+    /// (Fossen 2021, ch. 15; [`pid`]). In a scenario: `Pid(PolePlacement((omega_n: (..),
+    /// zeta: (..))))` or `Pid(Gains((kp: (..), kd: (..), ki: (..))))`.
+    Pid(pid::PidSpec),
+}
+
+impl DscLaw {
+    /// L_r of the law's coordinated surface (eqs 17–19).
+    pub fn l_r(&self) -> [f64; 3] {
+        match self {
+            DscLaw::Robust(g) | DscLaw::Adaptive(g, _) => g.l_r,
+            DscLaw::NonlinearDamping(g) => g.l_r,
+            DscLaw::Pid(p) => p.l_r(),
+        }
+    }
+
+    /// Mutable L_r (for ablations such as L_r = 0).
+    pub fn l_r_mut(&mut self) -> &mut [f64; 3] {
+        match self {
+            DscLaw::Robust(g) | DscLaw::Adaptive(g, _) => &mut g.l_r,
+            DscLaw::NonlinearDamping(g) => &mut g.l_r,
+            DscLaw::Pid(p) => p.l_r_mut(),
+        }
+    }
 }
 
 /// A controller as configured in a scenario file.
@@ -324,7 +386,8 @@ impl Default for ControllerSpec {
     }
 }
 
-/// Any of the three laws (enum dispatch: no boxing in the loop).
+/// Any of the laws (enum dispatch: no boxing in the loop). The name is historical: the PID
+/// baseline is one of its variants too ([`FeedbackLaw`] is an alias).
 #[derive(Clone, Debug)]
 pub enum Dsc {
     /// Robust.
@@ -333,7 +396,12 @@ pub enum Dsc {
     Adaptive(adaptive::AdaptiveDsc),
     /// Nonlinear damping.
     NonlinearDamping(nonlinear_damping::NonlinearDampingDsc),
+    /// The nonlinear PID baseline.
+    Pid(pid::PidDp),
 }
+
+/// Any feedback law of [`DscLaw`] (the same type as [`Dsc`]).
+pub type FeedbackLaw = Dsc;
 
 impl Dsc {
     /// Build the controller of `spec` for vessel `p`.
@@ -345,6 +413,10 @@ impl Dsc {
             DscLaw::Adaptive(g, a) => Dsc::Adaptive(adaptive::AdaptiveDsc::new(*g, *a, model, ff)?),
             DscLaw::NonlinearDamping(g) => {
                 Dsc::NonlinearDamping(nonlinear_damping::NonlinearDampingDsc::new(*g, model, ff)?)
+            }
+            DscLaw::Pid(p) => {
+                let g = p.resolve(&model)?;
+                Dsc::Pid(pid::PidDp::new(g, model, ff)?)
             }
         })
     }
@@ -363,6 +435,7 @@ impl Dsc {
             Dsc::Robust(c) => Vec3::from(c.gains().l_r),
             Dsc::Adaptive(c) => Vec3::from(c.gains().l_r),
             Dsc::NonlinearDamping(c) => Vec3::from(c.gains().l_r),
+            Dsc::Pid(c) => Vec3::from(c.gains().l_r),
         }
     }
 }
@@ -373,6 +446,7 @@ impl Controller for Dsc {
             Dsc::Robust(c) => c.compute(input, dt),
             Dsc::Adaptive(c) => c.compute(input, dt),
             Dsc::NonlinearDamping(c) => c.compute(input, dt),
+            Dsc::Pid(c) => c.compute(input, dt),
         }
     }
     fn surfaces(&self) -> Surfaces {
@@ -380,6 +454,7 @@ impl Controller for Dsc {
             Dsc::Robust(c) => c.surfaces(),
             Dsc::Adaptive(c) => c.surfaces(),
             Dsc::NonlinearDamping(c) => c.surfaces(),
+            Dsc::Pid(c) => c.surfaces(),
         }
     }
     fn name(&self) -> &'static str {
@@ -387,11 +462,14 @@ impl Controller for Dsc {
             Dsc::Robust(c) => c.name(),
             Dsc::Adaptive(c) => c.name(),
             Dsc::NonlinearDamping(c) => c.name(),
+            Dsc::Pid(c) => c.name(),
         }
     }
     fn actuator_saturated(&mut self, saturated: bool) {
-        if let Dsc::Adaptive(c) = self {
-            c.actuator_saturated(saturated);
+        match self {
+            Dsc::Adaptive(c) => c.actuator_saturated(saturated),
+            Dsc::Pid(c) => c.actuator_saturated(saturated),
+            _ => {}
         }
     }
 }

@@ -11,13 +11,18 @@ pub struct ModuleSummary {
     /// Time after which surge, sway (body frame) and yaw errors stay inside the settle band to
     /// the end of the run (s); `null` if they never do.
     pub settle_time_s: Option<f64>,
-    /// RMS horizontal position error after settling (m).
+    /// RMS horizontal position error after settling (m); NaN in Rust and `null` in JSON/RON
+    /// if the run never settles (there is no "after settling").
+    #[serde(serialize_with = "nan_as_null")]
     pub rms_pos_error_m: f64,
-    /// Max horizontal position error after settling (m).
+    /// Max horizontal position error after settling (m); NaN / `null` if never settled.
+    #[serde(serialize_with = "nan_as_null")]
     pub max_pos_error_m: f64,
-    /// RMS yaw error after settling (deg).
+    /// RMS yaw error after settling (deg); NaN / `null` if never settled.
+    #[serde(serialize_with = "nan_as_null")]
     pub rms_yaw_error_deg: f64,
-    /// Max yaw error after settling (deg).
+    /// Max yaw error after settling (deg); NaN / `null` if never settled.
+    #[serde(serialize_with = "nan_as_null")]
     pub max_yaw_error_deg: f64,
     /// Peak |τ| of the horizontal force actually applied over the run (N).
     pub peak_force_n: f64,
@@ -37,6 +42,15 @@ pub struct ModuleSummary {
     pub final_manoeuvre: String,
     /// Protocol automaton state at the end, if the module runs one.
     pub protocol_state: Option<String>,
+}
+
+/// Serialise a NaN statistic (no samples to compute it from) as `null`, anything else as itself.
+fn nan_as_null<S: serde::Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
+    if v.is_nan() {
+        s.serialize_none()
+    } else {
+        s.serialize_some(v)
+    }
 }
 
 /// Whole-run figures.
@@ -140,14 +154,25 @@ impl ErrorStats {
         } else {
             Some(self.last_violation.map(|t| t + dt).unwrap_or(0.0))
         };
-        let n = self.n.max(1) as f64;
+        // never settled: there are no samples "after settling", so no statistic (NaN, not 0)
+        let (rms_pos, max_pos, rms_yaw, max_yaw) = if settle.is_none() {
+            (f64::NAN, f64::NAN, f64::NAN, f64::NAN)
+        } else {
+            let n = self.n as f64;
+            (
+                (self.sum_pos2 / n).sqrt(),
+                self.max_pos,
+                (self.sum_yaw2 / n).sqrt().to_degrees(),
+                self.max_yaw.to_degrees(),
+            )
+        };
         ModuleSummary {
             id: id.to_string(),
             settle_time_s: settle,
-            rms_pos_error_m: (self.sum_pos2 / n).sqrt(),
-            max_pos_error_m: self.max_pos,
-            rms_yaw_error_deg: (self.sum_yaw2 / n).sqrt().to_degrees(),
-            max_yaw_error_deg: self.max_yaw.to_degrees(),
+            rms_pos_error_m: rms_pos,
+            max_pos_error_m: max_pos,
+            rms_yaw_error_deg: rms_yaw,
+            max_yaw_error_deg: max_yaw,
             peak_force_n: self.peak_force,
             peak_moment_nm: self.peak_moment,
             peak_thrust_rate_n_per_s: self.peak_rate,
@@ -179,6 +204,36 @@ mod tests {
         assert!((m.rms_pos_error_m - 0.01).abs() < 1e-15);
         assert!((m.max_pos_error_m - 0.01).abs() < 1e-15);
         s.record(5.0, 1.0, &Vec3::new(0.0, 0.0, 0.5), &z, 0.02, 0.01);
-        assert_eq!(s.summary("a", 1.0).settle_time_s, None);
+        let m = s.summary("a", 1.0);
+        assert_eq!(m.settle_time_s, None);
+        // never settled: no statistic, and `null` (not 0) in JSON
+        assert!(m.rms_pos_error_m.is_nan() && m.max_pos_error_m.is_nan());
+        assert!(m.rms_yaw_error_deg.is_nan() && m.max_yaw_error_deg.is_nan());
+        let j = serde_json::to_value(&m).unwrap();
+        for k in [
+            "rms_pos_error_m",
+            "max_pos_error_m",
+            "rms_yaw_error_deg",
+            "max_yaw_error_deg",
+        ] {
+            assert!(j[k].is_null(), "{k}: {}", j[k]);
+        }
+        assert!(j["peak_force_n"].is_number());
+    }
+
+    #[test]
+    fn a_settled_run_serialises_its_statistics_as_numbers() {
+        let mut s = ErrorStats::default();
+        s.record(
+            0.0,
+            1.0,
+            &Vec3::new(0.01, 0.0, 0.0),
+            &Vec3::zeros(),
+            0.02,
+            0.01,
+        );
+        let j = serde_json::to_value(s.summary("a", 1.0)).unwrap();
+        assert_eq!(j["rms_pos_error_m"].as_f64(), Some(0.01));
+        assert_eq!(j["settle_time_s"].as_f64(), Some(0.0));
     }
 }
