@@ -146,3 +146,50 @@ fn shipped_vessel_files_match_the_built_ins() {
     assert_eq!(m6.mass_matrix(), builtin.mass_matrix());
     assert_eq!(m6.damping, builtin.damping);
 }
+
+/// The PID baseline of `examples/laws/pid.ron` (what `--example compare` runs as `pid`).
+fn pid_law() -> DscLaw {
+    flotilla::ronfile::from_str(
+        include_str!("../examples/laws/pid.ron"),
+        Path::new("examples/laws/pid.ron"),
+    )
+    .unwrap()
+}
+
+#[test]
+fn calm_thrust_the_applied_force_varies_less_than_twice_the_mean_need() {
+    // Issue 13: the shipped Fig. 4 runs the observer pipeline; after 60 s the standard deviation
+    // of the applied horizontal force is at most 2× the magnitude of its mean (the drift need).
+    let mut l = fig4();
+    l.scenario.log.every_n_steps = 1;
+    let out = run(l);
+    let rows: Vec<_> = out.log.rows.iter().filter(|r| r.t >= 60.0).collect();
+    let n = rows.len() as f64;
+    let (mx, my) = (
+        rows.iter().map(|r| r.tau.x).sum::<f64>() / n,
+        rows.iter().map(|r| r.tau.y).sum::<f64>() / n,
+    );
+    let var = rows
+        .iter()
+        .map(|r| (r.tau.x - mx).powi(2) + (r.tau.y - my).powi(2))
+        .sum::<f64>()
+        / n;
+    let (std, need) = (var.sqrt(), mx.hypot(my));
+    println!("fig4 after 60 s: force std {std:.3} N, mean need {need:.3} N");
+    assert!(need > 0.1, "the drift needs a mean force, got {need}");
+    assert!(std <= 2.0 * need, "force std {std} vs mean need {need}");
+}
+
+#[test]
+fn the_pid_baseline_also_holds_fig4_within_2_cm_and_1_degree() {
+    let mut l = fig4();
+    l.scenario.controller.law = pid_law();
+    let out = run(l);
+    let m = &out.summary.modules[0];
+    let settle = m.settle_time_s.expect("PID never settled");
+    assert!(settle <= 60.0, "PID settled at {settle} s");
+    assert!(
+        m.rms_pos_error_m < 0.01 && m.max_yaw_error_deg <= 1.0,
+        "{m:?}"
+    );
+}

@@ -158,3 +158,32 @@ fn a_chain_of_20_is_string_stable() {
         assert!(*r <= 1.0, "link {} → {}: amplification {r}", k + 1, k + 2);
     }
 }
+
+#[test]
+fn the_pid_baseline_coordinates_too() {
+    // The same coordinated surface (eqs 17-19) inside the PID's error: coupling still at least
+    // halves the relative error after the disturbance.
+    let pid: flotilla::control::DscLaw = flotilla::ronfile::from_str(
+        include_str!("../examples/laws/pid.ron"),
+        Path::new("examples/laws/pid.ron"),
+    )
+    .unwrap();
+    let mut l = load("fig5_coordinated_dp.ron");
+    l.scenario.controller.law = pid;
+    set_l_r(&mut l, 1.0);
+    let mut d = l.clone();
+    set_l_r(&mut d, 0.0);
+    let (coupled, decoupled) = (run(l), run(d));
+    for m in &coupled.summary.modules {
+        assert!(m.settle_time_s.is_some(), "{} never settled", m.id);
+    }
+    let (a, b) = (
+        coupled.summary.peak_relative_pos_error_m,
+        decoupled.summary.peak_relative_pos_error_m,
+    );
+    println!(
+        "PID: peak relative error L_r = 1: {a:.4} m, L_r = 0: {b:.4} m ({:.0} % lower)",
+        100.0 * (1.0 - a / b)
+    );
+    assert!(a <= 0.5 * b, "coupled {a} vs decoupled {b}");
+}

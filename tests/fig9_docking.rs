@@ -247,3 +247,26 @@ fn a_named_condition_makes_the_station_available() {
         assert_eq!(m.protocol_state.as_deref(), Some("Coord"), "{}", m.id);
     }
 }
+
+#[test]
+fn the_pid_baseline_docks_safely_too() {
+    let mut l = fig9();
+    l.scenario.controller.law = flotilla::ronfile::from_str(
+        include_str!("../examples/laws/pid.ron"),
+        Path::new("examples/laws/pid.ron"),
+    )
+    .unwrap();
+    *l.scenario.controller.law.l_r_mut() = [1.0; 3];
+    let out = run(l);
+    let s = &out.summary;
+    for m in &s.modules {
+        assert_eq!(m.protocol_state.as_deref(), Some("Coord"), "{}", m.id);
+    }
+    let min_sep = s.min_separation_m.unwrap();
+    assert!(min_sep >= SAFETY_M, "hulls came within {min_sep} m");
+    assert!(
+        s.final_spacing_error_m <= 0.02,
+        "{}",
+        s.final_spacing_error_m
+    );
+}
