@@ -594,3 +594,33 @@ fn dsc_tuning_rule_places_a_double_pole() {
     let t = t_half.unwrap();
     assert!((2.8..4.0).contains(&t), "half-time {t} s");
 }
+
+#[test]
+fn coupling_filter_is_an_exact_first_order_lag_and_off_by_default() {
+    use flotilla::control::CouplingFilter;
+    let mut off = CouplingFilter::new(0.0).unwrap();
+    let c = Vec3::new(0.1, -0.2, 0.3);
+    assert_eq!(off.step(&c, H), c);
+    let mut f = CouplingFilter::new(2.0).unwrap();
+    let mut y = Vec3::zeros();
+    for _ in 0..200 {
+        y = f.step(&c, H);
+    }
+    // after 2 s = one time constant: 1 − e^{−1}
+    assert!((y - c * (1.0 - (-1.0f64).exp())).norm() < 1e-12, "{y:?}");
+    for bad in [-1.0, f64::NAN, f64::INFINITY] {
+        assert!(matches!(
+            CouplingFilter::new(bad),
+            Err(ControlError::BadGain {
+                name: "coupling_filter_s",
+                ..
+            })
+        ));
+    }
+    let p = VesselParams::module_6ft();
+    let spec = ControllerSpec {
+        coupling_filter_s: -0.5,
+        ..ControllerSpec::default()
+    };
+    assert!(Dsc::from_spec(&spec, &p).is_err());
+}

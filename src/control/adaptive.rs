@@ -82,10 +82,16 @@ pub struct AdaptiveDsc {
     lo: Params,
     hi: Params,
     surfaces: Surfaces,
+    coupling_lp: super::CouplingFilter,
     saturated: bool,
 }
 
 impl AdaptiveDsc {
+    /// Low-pass the coupling sum before L_r (see [`super::CouplingFilter`]); default off.
+    pub fn set_coupling_filter(&mut self, f: super::CouplingFilter) {
+        self.coupling_lp = f;
+    }
+
     /// An adaptive DSC starting from the controller's model as â(0) and b̂(0) = 0.
     pub fn new(
         gains: DscGains,
@@ -178,6 +184,7 @@ impl AdaptiveDsc {
             lo,
             hi,
             surfaces: Surfaces::default(),
+            coupling_lp: super::CouplingFilter::default(),
             saturated: false,
         })
     }
@@ -206,6 +213,11 @@ impl AdaptiveDsc {
 impl Controller for AdaptiveDsc {
     fn compute(&mut self, input: &ControlInput, dt: f64) -> Result<Vec3, ControlError> {
         check_input(input, dt)?;
+        let filtered = ControlInput {
+            coupling: self.coupling_lp.step(&input.coupling, dt),
+            ..*input
+        };
+        let input = &filtered;
         let g = &self.gains;
         let (s1, zdot, s2) = dsc_surfaces(input, g, &mut self.filter, dt);
         let y = regressor(&input.nu, &zdot, input.eta.z, self.with_damping);

@@ -373,6 +373,13 @@ pub struct ControllerSpec {
     /// Deliberate error of the controller's model (robustness studies).
     #[serde(default)]
     pub model_error: ModelError,
+    /// Time constant of a first-order low-pass on the coupling sum Σ(η_i − η_j − δ_ij) of eqs
+    /// (17)–(19) before L_r is applied (s); 0 (default) = the paper's law, unfiltered. An
+    /// extension, not in the paper: the neighbours' estimates arrive over the network at the
+    /// state period with latency and their noise adds to the module's own (see
+    /// docs/control-comparison.md, Fig. 9).
+    #[serde(default)]
+    pub coupling_filter_s: f64,
 }
 
 impl Default for ControllerSpec {
@@ -382,6 +389,7 @@ impl Default for ControllerSpec {
             damping_feedforward: false,
             force_limit: [8.0, 8.0, 3.0],
             model_error: ModelError::default(),
+            coupling_filter_s: 0.0,
         }
     }
 }
@@ -408,7 +416,8 @@ impl Dsc {
     pub fn from_spec(spec: &ControllerSpec, p: &VesselParams) -> Result<Self, ControlError> {
         let model = ControllerModel::from_params(p, &spec.model_error)?;
         let ff = spec.damping_feedforward;
-        Ok(match &spec.law {
+        let lp = CouplingFilter::new(spec.coupling_filter_s)?;
+        let mut law = match &spec.law {
             DscLaw::Robust(g) => Dsc::Robust(robust::RobustDsc::new(*g, model, ff)?),
             DscLaw::Adaptive(g, a) => Dsc::Adaptive(adaptive::AdaptiveDsc::new(*g, *a, model, ff)?),
             DscLaw::NonlinearDamping(g) => {
@@ -418,7 +427,14 @@ impl Dsc {
                 let g = p.resolve(&model)?;
                 Dsc::Pid(pid::PidDp::new(g, model, ff)?)
             }
-        })
+        };
+        match &mut law {
+            Dsc::Robust(c) => c.set_coupling_filter(lp),
+            Dsc::Adaptive(c) => c.set_coupling_filter(lp),
+            Dsc::NonlinearDamping(c) => c.set_coupling_filter(lp),
+            Dsc::Pid(c) => c.set_coupling_filter(lp),
+        }
+        Ok(law)
     }
 
     /// The adaptive law's parameter estimate â, if any.
@@ -510,6 +526,49 @@ pub fn first_surface(eta: &Vec3, eta_d: &Vec3, l_r: &[f64; 3], coupling: &Vec3) 
         }
     }
     s1
+}
+
+/// Optional first-order low-pass T ċ_f + c_f = c on the coupling sum of eqs (17)–(19)
+/// ([`ControllerSpec::coupling_filter_s`]); with T = 0 the input passes through unchanged (bit for
+/// bit). Discretised exactly for an input held over the step; the state starts at zero, so the
+/// coupling also engages smoothly when coordinated DP starts.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct CouplingFilter {
+    t_s: f64,
+    state: Vec3,
+    dt: f64,
+    alpha: f64,
+}
+
+impl CouplingFilter {
+    /// A filter with time constant `t_s` (s, finite and ≥ 0; 0 = pass-through).
+    pub fn new(t_s: f64) -> Result<Self, ControlError> {
+        if !(t_s.is_finite() && t_s >= 0.0) {
+            return Err(ControlError::BadGain {
+                name: "coupling_filter_s",
+                value: t_s,
+                why: "must be finite and ≥ 0",
+            });
+        }
+        Ok(Self {
+            t_s,
+            ..Self::default()
+        })
+    }
+
+    /// Filter one sample of the coupling sum over a step `dt` (s).
+    #[inline]
+    pub fn step(&mut self, c: &Vec3, dt: f64) -> Vec3 {
+        if self.t_s == 0.0 {
+            return *c;
+        }
+        if dt != self.dt {
+            self.dt = dt;
+            self.alpha = 1.0 - (-dt / self.t_s).exp();
+        }
+        self.state += self.alpha * (c - self.state);
+        self.state
+    }
 }
 
 /// Per-axis saturation of τ.

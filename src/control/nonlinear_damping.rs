@@ -25,9 +25,15 @@ pub struct NonlinearDampingDsc {
     x2d_bar: Vec3,
     initialised: bool,
     surfaces: Surfaces,
+    coupling_lp: super::CouplingFilter,
 }
 
 impl NonlinearDampingDsc {
+    /// Low-pass the coupling sum before L_r (see [`super::CouplingFilter`]); default off.
+    pub fn set_coupling_filter(&mut self, f: super::CouplingFilter) {
+        self.coupling_lp = f;
+    }
+
     /// A nonlinear-damping DSC.
     pub fn new(
         gains: NonlinearDampingGains,
@@ -42,6 +48,7 @@ impl NonlinearDampingDsc {
             x2d_bar: Vec3::zeros(),
             initialised: false,
             surfaces: Surfaces::default(),
+            coupling_lp: super::CouplingFilter::default(),
         })
     }
 
@@ -54,6 +61,11 @@ impl NonlinearDampingDsc {
 impl Controller for NonlinearDampingDsc {
     fn compute(&mut self, input: &ControlInput, dt: f64) -> Result<Vec3, ControlError> {
         check_input(input, dt)?;
+        let filtered = ControlInput {
+            coupling: self.coupling_lp.step(&input.coupling, dt),
+            ..*input
+        };
+        let input = &filtered;
         let g = &self.gains;
         let two_eps = 2.0 * g.epsilon;
         let s1 = first_surface(&input.eta, &input.reference.eta, &g.l_r, &input.coupling);

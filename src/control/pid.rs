@@ -217,9 +217,15 @@ pub struct PidDp {
     q_max: Vec3,
     saturated: bool,
     surfaces: Surfaces,
+    coupling_lp: super::CouplingFilter,
 }
 
 impl PidDp {
+    /// Low-pass the coupling sum before L_r (see [`super::CouplingFilter`]); default off.
+    pub fn set_coupling_filter(&mut self, f: super::CouplingFilter) {
+        self.coupling_lp = f;
+    }
+
     /// A PID with `gains` and the controller's `model` (used by the feed-forward terms);
     /// `damping_ff` adds D(ν)ν of the model (as for the DSC laws).
     pub fn new(
@@ -242,6 +248,7 @@ impl PidDp {
             q_max,
             saturated: false,
             surfaces: Surfaces::default(),
+            coupling_lp: super::CouplingFilter::default(),
         })
     }
 
@@ -264,6 +271,11 @@ impl PidDp {
 impl Controller for PidDp {
     fn compute(&mut self, input: &ControlInput, dt: f64) -> Result<Vec3, ControlError> {
         check_input(input, dt)?;
+        let filtered = ControlInput {
+            coupling: self.coupling_lp.step(&input.coupling, dt),
+            ..*input
+        };
+        let input = &filtered;
         let g = &self.gains;
         let r = input.reference;
         let e = first_surface(&input.eta, &r.eta, &g.l_r, &input.coupling);

@@ -20,9 +20,15 @@ pub struct RobustDsc {
     damping_ff: bool,
     filter: FilterBank,
     surfaces: Surfaces,
+    coupling_lp: super::CouplingFilter,
 }
 
 impl RobustDsc {
+    /// Low-pass the coupling sum before L_r (see [`super::CouplingFilter`]); default off.
+    pub fn set_coupling_filter(&mut self, f: super::CouplingFilter) {
+        self.coupling_lp = f;
+    }
+
     /// A robust DSC with `gains` and the controller's `model`.
     pub fn new(
         gains: DscGains,
@@ -36,6 +42,7 @@ impl RobustDsc {
             model,
             damping_ff,
             surfaces: Surfaces::default(),
+            coupling_lp: super::CouplingFilter::default(),
         })
     }
 
@@ -86,6 +93,11 @@ pub fn robust_law(
 impl Controller for RobustDsc {
     fn compute(&mut self, input: &ControlInput, dt: f64) -> Result<Vec3, ControlError> {
         check_input(input, dt)?;
+        let filtered = ControlInput {
+            coupling: self.coupling_lp.step(&input.coupling, dt),
+            ..*input
+        };
+        let input = &filtered;
         let g = &self.gains;
         let (s1, zdot, s2) = dsc_surfaces(input, g, &mut self.filter, dt);
         let mut tau = robust_law(&self.model, &input.nu, &zdot, &g.kd, &s2) + input.feedforward;
