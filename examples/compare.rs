@@ -23,7 +23,10 @@
 //! `--tune` is the fair tuning procedure of docs/control-comparison.md: for each law, a grid over
 //! the pole-placement parameters, on the given (tuning) seeds, keeping the candidates whose RMS
 //! thrust rate and RMS moment rate are within the same budgets for both laws, and choosing the
-//! lowest RMS position error (surge/sway grid) and RMS yaw error (yaw grid).
+//! lowest RMS position error (surge/sway grid) and RMS yaw error (yaw grid). The PID is tuned
+//! first, within `--budget-force` / `--budget-moment`; the DSC is then tuned within the rates the
+//! chosen PID actually reached, so it never gets more thrust chatter than the baseline. A
+//! candidate must also settle within `--robust-settle-s` with its model off by ±30 %.
 
 use clap::Parser;
 use flotilla::control::pid::{PidSpec, PidTuning};
@@ -67,6 +70,21 @@ struct Args {
     /// Tuning budget on the RMS moment rate after settling (N·m/s).
     #[arg(long, default_value_t = 0.1)]
     budget_moment: f64,
+    /// Tuning: a candidate must settle within this time (s) with the model off by ±30 %.
+    #[arg(long, default_value_t = 60.0)]
+    robust_settle_s: f64,
+    /// Tuning grid: natural frequencies ω (rad/s), comma-separated.
+    #[arg(long, default_value = "0.15,0.2,0.3,0.4,0.5,0.7,1.0")]
+    grid_omega: String,
+    /// Tuning grid: PID relative damping ζ.
+    #[arg(long, default_value = "0.8,1.0")]
+    grid_zeta: String,
+    /// Tuning grid: DSC inner-pole ratio ρ.
+    #[arg(long, default_value = "1,2,4")]
+    grid_rho: String,
+    /// Tuning grid: DSC filter T ω.
+    #[arg(long, default_value = "0.05,0.2,0.5")]
+    grid_t_omega: String,
 }
 
 /// Figures of one module in one run.
@@ -448,9 +466,24 @@ fn tune(
             ..pid_base
         }))
     };
+    // a candidate is admissible only if it also settles within `robust_settle_s` with the
+    // controller's (and observer's) model off by ±30 % (M×1.3, D×0.7 and M×0.7, D×1.3, first
+    // seed), as tests/fig4_single_dp.rs demands of the shipped law
     let eval = |law: &DscLaw| -> Result<Metrics, Box<dyn std::error::Error>> {
         let (m, _) = run_law(base, law, seeds, args.from, args.raw)?;
-        Ok(m[0].clone())
+        let mut m = m[0].clone();
+        for (mass_scale, damping_scale) in [(1.3, 0.7), (0.7, 1.3)] {
+            let mut b = base.clone();
+            b.scenario.controller.model_error = flotilla::control::ModelError {
+                mass_scale,
+                damping_scale,
+            };
+            let (r, _) = run_law(&b, law, &seeds[..1], args.from, args.raw)?;
+            if r[0].settle_s.is_none_or(|t| t > args.robust_settle_s) {
+                m.settle_s = None;
+            }
+        }
+        Ok(m)
     };
     let ok = |m: &Metrics| {
         m.settle_s.is_some()
@@ -461,10 +494,18 @@ fn tune(
         "tuning on seeds {seeds:?}, budgets: RMS dF/dt ≤ {} N/s, RMS dN/dt ≤ {} N·m/s, window from {} s",
         args.budget_force, args.budget_moment, args.from
     );
-    let ws = [0.15, 0.2, 0.3, 0.4, 0.5, 0.7, 1.0];
+    let list = |s: &str| -> Result<Vec<f64>, Box<dyn std::error::Error>> {
+        Ok(s.split(',')
+            .map(|x| x.trim().parse::<f64>())
+            .collect::<Result<_, _>>()?)
+    };
+    let ws = list(&args.grid_omega)?;
+    let zetas = list(&args.grid_zeta)?;
+    let rhos = list(&args.grid_rho)?;
+    let tws = list(&args.grid_t_omega)?;
     // --- PID: ζ ∈ {0.8, 1}, ω_n surge/sway then yaw
     let mut best_p: Option<([f64; 3], [f64; 3], Metrics)> = None;
-    for &z in &[0.8, 1.0] {
+    for &z in &zetas {
         for &w in &ws {
             let (wv, zv) = ([w, w, 0.5], [z, z, 1.0]);
             let m = eval(&pid(wv, zv))?;
@@ -488,7 +529,7 @@ fn tune(
     }
     let (mut pw, mut pz, _) = best_p.ok_or("no PID candidate within the force budget")?;
     let mut best_yaw: Option<(f64, f64, Metrics)> = None;
-    for &z in &[0.8, 1.0] {
+    for &z in &zetas {
         for &w in &ws {
             let m = eval(&pid([pw[0], pw[1], w], [pz[0], pz[1], z]))?;
             println!(
@@ -515,10 +556,17 @@ fn tune(
         "PID chosen: omega_n: {pw:?}, zeta: {pz:?} → rms pos {:.3} mm, rms yaw {:.4}°, dF/dt {:.3} N/s, dN/dt {:.4} N·m/s",
         pm.rms_pos_mm, pm.rms_yaw_deg, pm.rms_rate_n_s, pm.rms_moment_rate_nm_s
     );
-    // --- DSC: ω (λ), ρ (inner pole ratio), τ_ω (T ω)
+    // --- DSC: ω (λ), ρ (inner pole ratio), τ_ω (T ω), within the PID's *achieved* rates: the
+    // DSC never gets more thrust chatter than the baseline (conservative for the DSC)
+    let (bf, bm) = (pm.rms_rate_n_s, pm.rms_moment_rate_nm_s);
+    println!(
+        "DSC budgets = the PID's achieved rates: RMS dF/dt ≤ {bf:.3} N/s, RMS dN/dt ≤ {bm:.4} N·m/s"
+    );
+    let dok =
+        |m: &Metrics| m.settle_s.is_some() && m.rms_rate_n_s <= bf && m.rms_moment_rate_nm_s <= bm;
     let mut best_d: Option<(f64, f64, f64, Metrics)> = None;
-    for &rho in &[1.0, 2.0, 4.0] {
-        for &tw in &[0.05, 0.2, 0.5] {
+    for &rho in &rhos {
+        for &tw in &tws {
             for &w in &ws {
                 let m = eval(&dsc([w, w, 0.5], [rho, rho, 2.0], [tw, tw, 0.2])?)?;
                 println!(
@@ -527,10 +575,10 @@ fn tune(
                     m.rms_yaw_deg,
                     m.rms_rate_n_s,
                     m.rms_moment_rate_nm_s,
-                    if ok(&m) { "ok" } else { "-" }
+                    if dok(&m) { "ok" } else { "-" }
                 );
                 if m.settle_s.is_some()
-                    && m.rms_rate_n_s <= args.budget_force
+                    && m.rms_rate_n_s <= bf
                     && best_d
                         .as_ref()
                         .is_none_or(|b| m.rms_pos_mm < b.3.rms_pos_mm)
@@ -542,8 +590,8 @@ fn tune(
     }
     let (dw, drho, dtw, _) = best_d.ok_or("no DSC candidate within the force budget")?;
     let mut best_dy: Option<(f64, f64, f64, Metrics)> = None;
-    for &rho in &[1.0, 2.0, 4.0] {
-        for &tw in &[0.05, 0.2, 0.5] {
+    for &rho in &rhos {
+        for &tw in &tws {
             for &w in &ws {
                 let m = eval(&dsc([dw, dw, w], [drho, drho, rho], [dtw, dtw, tw])?)?;
                 println!(
@@ -552,9 +600,9 @@ fn tune(
                     m.rms_moment_rate_nm_s,
                     m.rms_pos_mm,
                     m.rms_rate_n_s,
-                    if ok(&m) { "ok" } else { "-" }
+                    if dok(&m) { "ok" } else { "-" }
                 );
-                if ok(&m)
+                if dok(&m)
                     && best_dy
                         .as_ref()
                         .is_none_or(|b| m.rms_yaw_deg < b.3.rms_yaw_deg)
