@@ -1,5 +1,6 @@
 //! One module step: plant RK4 (eqs 1–2) + DSC (robust eq 16, adaptive eqs 21/25, nonlinear
-//! damping eqs 36–41); and a whole-fleet step of the simulation loop.
+//! damping eqs 36–41) or the nonlinear PID baseline (Fossen 2021 ch. 15); and a whole-fleet
+//! step of the simulation loop.
 //!
 //! Run: `cargo bench --bench step`.
 
@@ -32,6 +33,14 @@ fn module_step(c: &mut Criterion) {
                 epsilon: 0.1,
                 l_r: [0.0; 3],
             }),
+        ),
+        (
+            "pid",
+            flotilla::ronfile::from_str(
+                include_str!("../examples/laws/pid.ron"),
+                std::path::Path::new("examples/laws/pid.ron"),
+            )
+            .unwrap(),
         ),
     ];
     for (name, law) in laws {

@@ -373,9 +373,9 @@ fn overlay(
         let series: Vec<(String, Series)> = runs
             .iter()
             .map(|(name, out)| {
-                // decimate to ≤ 4000 points per line
+                // decimate to ≤ 1500 points per line
                 let rows: Vec<_> = out.log.module_rows(module).collect();
-                let step = (rows.len() / 4000).max(1);
+                let step = (rows.len() / 1500).max(1);
                 let pts = rows.iter().step_by(step).map(|r| (r.t, get(r))).collect();
                 (name.clone(), pts)
             })
