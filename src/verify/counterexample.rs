@@ -1,0 +1,294 @@
+//! Counterexamples: shortest paths rebuilt from BFS parents, readable and as engine replays.
+
+use std::fmt;
+
+use serde::Serialize;
+
+use crate::protocol::engine::{Replay, ReplayStep, TriggerRecord};
+
+use super::model::{Cause, Fate, Label, Model, St};
+use super::{VerifyError, explore, module_name};
+
+/// One message sent by a counterexample step.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct SentStep {
+    /// Receiver module.
+    pub to: String,
+    /// Message name.
+    pub message: String,
+    /// Payload.
+    pub payload: i8,
+    /// What the network did with it.
+    pub fate: Fate,
+}
+
+/// One step of a counterexample.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct CexStep {
+    /// Module that moved.
+    pub module: String,
+    /// State before.
+    pub from: String,
+    /// State after.
+    pub to: String,
+    /// What it reacted to.
+    pub trigger: TriggerRecord,
+    /// A transition fired (false: the event was consumed and ignored).
+    pub fired: bool,
+    /// Messages sent.
+    pub sent: Vec<SentStep>,
+}
+
+/// A shortest path from the initial state.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Counterexample {
+    /// The steps.
+    pub steps: Vec<CexStep>,
+    /// The last state, readable (`module: State {vars} | channels`).
+    pub last_state: Vec<String>,
+    /// The same run as a protocol-engine replay.
+    pub replay: Replay,
+}
+
+fn trigger_record(m: &Model, i: usize, cause: &Cause) -> TriggerRecord {
+    match *cause {
+        Cause::Recv { ch, code } => {
+            let w = m.wire(code);
+            TriggerRecord::Receive {
+                message: m.sys.messages[w.msg as usize].clone(),
+                from: module_name(m, m.chans[ch as usize].0 as usize),
+                payload: w.payload,
+            }
+        }
+        Cause::Spont(ev) => TriggerRecord::of(&m.sys, i, &ev),
+    }
+}
+
+/// Describe a state: one line per instance, then the non-empty channels.
+pub fn describe_state(m: &Model, s: &St) -> Vec<String> {
+    let mut out = vec![];
+    for i in 0..m.n_inst {
+        let a = m.sys.automaton(i);
+        let x = &s.inst[i];
+        let mut parts = vec![];
+        for (v, info) in a.vars.iter().enumerate() {
+            let val = x.vars[v];
+            let shown = match &info.dom {
+                crate::protocol::semantics::Dom::Bool => (val != 0).to_string(),
+                crate::protocol::semantics::Dom::Enum(syms) => syms
+                    .get(val as usize)
+                    .cloned()
+                    .unwrap_or_else(|| val.to_string()),
+                crate::protocol::semantics::Dom::Peer(_) => {
+                    if val < 0 {
+                        "Nobody".into()
+                    } else {
+                        m.sys
+                            .modules
+                            .get(val as usize)
+                            .cloned()
+                            .unwrap_or_else(|| val.to_string())
+                    }
+                }
+                _ => val.to_string(),
+            };
+            parts.push(format!("{}={shown}", info.name));
+        }
+        let timers: Vec<&str> = a
+            .timers
+            .iter()
+            .enumerate()
+            .filter(|(t, _)| x.running & (1 << t) != 0)
+            .map(|(_, t)| t.0.as_str())
+            .collect();
+        if !timers.is_empty() {
+            parts.push(format!("timers: {}", timers.join(" ")));
+        }
+        out.push(format!(
+            "{}: {} {{{}}}",
+            module_name(m, i),
+            a.states[x.state as usize],
+            parts.join(", ")
+        ));
+    }
+    for (c, &(f, t)) in m.chans.iter().enumerate() {
+        let q = &s.ch[c];
+        if q.len > 0 {
+            let msgs: Vec<String> = q.items[..q.len as usize]
+                .iter()
+                .map(|&code| {
+                    let w = m.wire(code);
+                    format!("{}({})", m.sys.messages[w.msg as usize], w.payload)
+                })
+                .collect();
+            out.push(format!(
+                "{} -> {}: [{}]",
+                module_name(m, f as usize),
+                module_name(m, t as usize),
+                msgs.join(", ")
+            ));
+        }
+    }
+    out
+}
+
+/// Rebuild the shortest concrete path to stored state `id`: follow BFS parents, then replay
+/// from the concrete initial state choosing at each step a successor whose canonical form is
+/// the next stored state (with symmetry off, the successor itself).
+pub(crate) fn counterexample(
+    m: &Model,
+    ex: &explore::Exploration,
+    id: u32,
+) -> Result<Counterexample, VerifyError> {
+    let mut path = vec![id];
+    let mut x = id;
+    while x != 0 {
+        x = ex.parent[x as usize];
+        path.push(x);
+    }
+    path.reverse();
+    let mut cur = m.initial();
+    let mut steps = vec![];
+    let mut replay = Replay::default();
+    let mut evs = vec![];
+    let mut buf = vec![0u64; ex.packed.words];
+    let mut bad = None;
+    for (k, &next) in path.iter().enumerate().skip(1) {
+        let target = ex.key(next as usize);
+        let mut chosen: Option<(Label, St)> = None;
+        m.successors(&cur, &mut evs, |l, s2| {
+            if chosen.is_some() {
+                return;
+            }
+            if let Err(e) = ex.packed.encode(m, s2, &mut buf) {
+                bad = Some(e);
+                return;
+            }
+            ex.packed.canon(m, &mut buf);
+            if buf == target {
+                chosen = Some((*l, *s2));
+            }
+        })?;
+        if let Some(e) = bad.take() {
+            return Err(e);
+        }
+        let (l, s2) = chosen.ok_or_else(|| {
+            VerifyError::Internal(format!("counterexample step {k} cannot be reproduced"))
+        })?;
+        let i = l.inst as usize;
+        let a = m.sys.automaton(i);
+        let trigger = trigger_record(m, i, &l.cause);
+        let known = match l.cause {
+            Cause::Recv { code, ch } => m
+                .sys
+                .receive_event(
+                    i,
+                    m.sys.instances[m.chans[ch as usize].0 as usize].module,
+                    m.wire(code),
+                )
+                .is_some(),
+            Cause::Spont(_) => true,
+        };
+        if known {
+            replay.steps.push(ReplayStep {
+                t_s: replay.steps.len() as f64,
+                module: module_name(m, i),
+                trigger: trigger.clone(),
+            });
+        }
+        steps.push(CexStep {
+            module: module_name(m, i),
+            from: a.states[cur.inst[i].state as usize].clone(),
+            to: a.states[s2.inst[i].state as usize].clone(),
+            trigger,
+            fired: l.transition.is_some(),
+            sent: l.sends[..l.nsend as usize]
+                .iter()
+                .map(|&(to, code, fate)| {
+                    let w = m.wire(code);
+                    SentStep {
+                        to: m.sys.modules[to as usize].clone(),
+                        message: m.sys.messages[w.msg as usize].clone(),
+                        payload: w.payload,
+                        fate,
+                    }
+                })
+                .collect(),
+        });
+        cur = s2;
+    }
+    Ok(Counterexample {
+        steps,
+        last_state: describe_state(m, &cur),
+        replay,
+    })
+}
+
+fn trigger_text(t: &TriggerRecord) -> String {
+    match t {
+        TriggerRecord::Receive {
+            message,
+            from,
+            payload,
+        } => format!("receives {message}({payload}) from {from}"),
+        TriggerRecord::Timeout(x) => format!("time-out {x}"),
+        TriggerRecord::Supervisor { event, manoeuvre } => {
+            if manoeuvre.is_empty() {
+                format!("supervisor {event:?}")
+            } else {
+                format!("supervisor {event:?} ({manoeuvre})")
+            }
+        }
+        TriggerRecord::Operator(o) => format!("operator {o}"),
+        TriggerRecord::Condition(c) => format!("condition {c}"),
+    }
+}
+
+impl fmt::Display for Counterexample {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        for (k, s) in self.steps.iter().enumerate() {
+            let what = if s.fired {
+                format!("{} -> {}", s.from, s.to)
+            } else {
+                format!("{} (ignored)", s.from)
+            };
+            write!(
+                f,
+                "  {:>3}. {}: {what} on {}",
+                k + 1,
+                s.module,
+                trigger_text(&s.trigger)
+            )?;
+            let sent: Vec<String> = s
+                .sent
+                .iter()
+                .map(|x| {
+                    let fate = match x.fate {
+                        Fate::Queued => "",
+                        Fate::Lost => " LOST",
+                        Fate::Duplicated => " DUPLICATED",
+                        Fate::Overflow => " DROPPED (channel full)",
+                        Fate::NoReceiver => " DROPPED (no receiver)",
+                    };
+                    format!("{}({}) -> {}{fate}", x.message, x.payload, x.to)
+                })
+                .collect();
+            if !sent.is_empty() {
+                write!(f, "; sends {}", sent.join(", "))?;
+            }
+            writeln!(f)?;
+        }
+        writeln!(f, "  state reached:")?;
+        for l in &self.last_state {
+            writeln!(f, "    {l}")?;
+        }
+        Ok(())
+    }
+}
+
+impl Counterexample {
+    /// The replay as pretty RON.
+    pub fn replay_ron(&self) -> String {
+        crate::ronfile::to_string(&self.replay).unwrap_or_default()
+    }
+}

@@ -1,0 +1,71 @@
+//! What to check: [`CheckOptions`] and explicit instance mixes ([`SystemSpec`]).
+
+use std::path::PathBuf;
+
+use serde::Serialize;
+
+use crate::protocol::semantics::InstanceSpec;
+
+/// What to check.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CheckOptions {
+    /// A directory (every `*.ron` in it) or files. Files named `properties.ron` or ending in
+    /// `.props.ron` are property files, the others automata.
+    pub paths: Vec<PathBuf>,
+    /// Instances of each replicated role (automata that declare peer slots), ≥ 1.
+    pub movers: usize,
+    /// Capacity of every channel (messages per ordered pair of instances), 1..=4.
+    pub capacity: usize,
+    /// A send may be lost.
+    pub lossy: bool,
+    /// A send may be duplicated.
+    pub duplicating: bool,
+    /// Symmetry reduction over identical instances.
+    pub symmetry: bool,
+    /// Abort with [`VerifyError::StateBound`] beyond this many states.
+    pub max_states: usize,
+    /// Check recoverability (needs the edge graph; on by default).
+    pub recoverability: bool,
+    /// An explicit mix of instances (a [`SystemSpec`] RON file) instead of "every role once,
+    /// the movers `movers` times": any number of instances of any role, each peer slot bound
+    /// by name.
+    pub instances: Option<PathBuf>,
+}
+
+/// An explicit instance mix for the checker (`flotilla check --instances FILE`): which
+/// modules run which automaton and how their peer slots are bound. Offset parameters are
+/// irrelevant to the protocol and may be omitted (bound to zero).
+///
+/// ```ron
+/// (
+///     instances: [
+///         (module: "east", automaton: "docking_stationary"),
+///         (module: "west", automaton: "docking_stationary"),
+///         (module: "m1", automaton: "docking_moving", peers: {"station": "east"}),
+///         (module: "m2", automaton: "docking_moving", peers: {"station": "east"}),
+///         (module: "m3", automaton: "docking_moving", peers: {"station": "west"}),
+///     ],
+/// )
+/// ```
+#[derive(Clone, Debug, PartialEq, Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SystemSpec {
+    /// The instances, in module order.
+    pub instances: Vec<InstanceSpec>,
+}
+
+impl Default for CheckOptions {
+    fn default() -> Self {
+        CheckOptions {
+            paths: vec![PathBuf::from("automata/docking")],
+            movers: 2,
+            capacity: 1,
+            lossy: false,
+            duplicating: false,
+            symmetry: false,
+            max_states: 20_000_000,
+            recoverability: true,
+            instances: None,
+        }
+    }
+}

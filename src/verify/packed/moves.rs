@@ -1,0 +1,262 @@
+//! Memoised local moves: every (instance, local state, event) stepped once through the
+//! automaton semantics, and successor generation as field surgery on packed keys.
+
+use super::*;
+
+/// What one step does, memoised per (instance, local state, event).
+#[derive(Clone, Copy, Debug)]
+pub(super) struct Move {
+    /// Next local state (field value).
+    pub(super) next: u64,
+    /// Transition fired (`u16::MAX`: ignored).
+    pub(super) transition: u16,
+    /// Sends: `sends[start..start + n]`.
+    pub(super) send_start: u32,
+    pub(super) nsend: u8,
+}
+
+/// A resolved send: channel (or [`NO_RECEIVER`]) and message code (channel-local).
+#[derive(Clone, Copy, Debug)]
+pub(super) struct SendT {
+    pub(super) ch: u8,
+    pub(super) code: u16,
+}
+
+/// Memoised moves of one local state.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct Entry {
+    pub(super) spont_start: u32,
+    pub(super) spont_len: u16,
+    /// Base index into `InstTables::recv` (`n_inbound * n_codes` slots).
+    pub(super) recv_base: u32,
+}
+
+#[derive(Clone, Debug, Default)]
+pub(super) struct InstTables {
+    /// Local state → entry (dense, when the local field is narrow).
+    pub(super) dense: Vec<u32>,
+    /// Local state → entry (wide local fields).
+    pub(super) sparse: HashMap<u64, u32>,
+    pub(super) entries: Vec<Entry>,
+    /// Per entry, inbound channel and code: move index (`NONE`: not computed yet).
+    pub(super) recv: Vec<u32>,
+}
+
+impl Packed {
+    /// The memoised entry of instance `i` in local state `loc`.
+    pub(super) fn entry(&mut self, m: &Model, i: usize, loc: u64) -> Result<Entry, VerifyError> {
+        let t = &self.tables[i];
+        let known = if t.dense.is_empty() {
+            t.sparse.get(&loc).copied().unwrap_or(NONE)
+        } else {
+            t.dense[loc as usize]
+        };
+        if known != NONE {
+            return Ok(t.entries[known as usize]);
+        }
+        let inst = self.decode_local(i, self.raw_of(i, loc));
+        let a = m.sys.automaton(i);
+        self.evs.clear();
+        a.spontaneous_events(&inst, &mut self.evs);
+        let spont_start = self.spont.len() as u32;
+        let evs = std::mem::take(&mut self.evs);
+        for ev in &evs {
+            let step = m.sys.fire(i, &inst, ev);
+            if step.transition.is_none() && step.next == inst {
+                continue;
+            }
+            let mv = self.make_move(m, i, step.transition, &step.next, &step.outputs)?;
+            self.spont.push(mv);
+        }
+        self.evs = evs;
+        let spont_len = (self.spont.len() as u32 - spont_start) as u16;
+        let t = &mut self.tables[i];
+        let n_in = m.inbound[i].len();
+        let e = Entry {
+            spont_start,
+            spont_len,
+            recv_base: t.recv.len() as u32,
+        };
+        t.recv
+            .extend(std::iter::repeat_n(NONE, n_in * self.n_codes));
+        let id = t.entries.len() as u32;
+        t.entries.push(e);
+        if t.dense.is_empty() {
+            t.sparse.insert(loc, id);
+        } else {
+            t.dense[loc as usize] = id;
+        }
+        Ok(e)
+    }
+
+    /// The memoised move of instance `i` (entry `e`, local state `loc`) receiving `code` on
+    /// its `k`-th inbound channel.
+    pub(super) fn recv_move(
+        &mut self,
+        m: &Model,
+        i: usize,
+        e: Entry,
+        loc: u64,
+        k: usize,
+        code: u16,
+    ) -> Result<u32, VerifyError> {
+        let slot = e.recv_base as usize + k * self.n_codes + code as usize;
+        let known = self.tables[i].recv[slot];
+        if known != NONE {
+            return Ok(known);
+        }
+        let c = m.inbound[i][k];
+        let from = m.sys.instances[m.chans[c as usize].0 as usize].module;
+        let mv = match m.sys.receive_event(i, from, m.wire(code)) {
+            None => {
+                let inst = self.decode_local(i, self.raw_of(i, loc));
+                self.make_move(m, i, None, &inst, &Default::default())?
+            }
+            Some(ev) => {
+                let inst = self.decode_local(i, self.raw_of(i, loc));
+                let step = m.sys.fire(i, &inst, &ev);
+                self.make_move(m, i, step.transition, &step.next, &step.outputs)?
+            }
+        };
+        self.tables[i].recv[slot] = mv;
+        Ok(mv)
+    }
+
+    pub(super) fn make_move(
+        &mut self,
+        m: &Model,
+        i: usize,
+        transition: Option<u16>,
+        next: &Instance,
+        outputs: &crate::protocol::semantics::Outputs,
+    ) -> Result<u32, VerifyError> {
+        let send_start = self.sends.len() as u32;
+        let (to_local, sends) = (&self.to_local, &mut self.sends);
+        m.for_each_send(i, outputs, |to, code| {
+            let ch = m.channel_to(i, to)?.unwrap_or(NO_RECEIVER);
+            let code = if ch == NO_RECEIVER {
+                code
+            } else {
+                match to_local[ch as usize].get(code as usize) {
+                    Some(&l) if l != 0 => l,
+                    _ => {
+                        return Err(VerifyError::Internal(format!(
+                            "message code {code} outside the alphabet of channel {ch}"
+                        )));
+                    }
+                }
+            };
+            sends.push(SendT { ch, code });
+            Ok(())
+        })?;
+        let mv = Move {
+            next: self.field_value(i, next)?,
+            transition: transition.unwrap_or(u16::MAX),
+            send_start,
+            nsend: (self.sends.len() as u32 - send_start) as u8,
+        };
+        self.moves.push(mv);
+        Ok(self.moves.len() as u32 - 1)
+    }
+
+    /// Successors of `key`, in the order of [`Model::successors`]; `out` receives each one
+    /// (network outcomes included). Marks fired transitions in [`Packed::fired`].
+    pub fn successors<const W: usize>(
+        &mut self,
+        m: &Model,
+        key: &[u64; W],
+        out: &mut Vec<([u64; W], u8)>,
+    ) -> Result<(), VerifyError> {
+        for i in 0..m.n_inst {
+            let f = self.inst[i].field;
+            let loc = f.get(key);
+            let e = self.entry(m, i, loc)?;
+            let aut = m.sys.instances[i].automaton;
+            for s in 0..e.spont_len as usize {
+                let mv = self.moves[self.spont[e.spont_start as usize + s] as usize];
+                let mut k1 = *key;
+                f.set(&mut k1, mv.next);
+                self.emit(m, i, aut, &k1, &mv, out)?;
+            }
+            for k in 0..m.inbound[i].len() {
+                let c = m.inbound[i][k] as usize;
+                let cf = self.ch[c];
+                let v = cf.get(key);
+                if v == 0 {
+                    continue;
+                }
+                let (head, rest) = self.cc[c].pop(v);
+                let code = self.alpha[c][head as usize];
+                let mut k1 = *key;
+                cf.set(&mut k1, rest);
+                let mi = self.recv_move(m, i, e, loc, k, code)?;
+                let mv = self.moves[mi as usize];
+                f.set(&mut k1, mv.next);
+                self.emit(m, i, aut, &k1, &mv, out)?;
+            }
+        }
+        Ok(())
+    }
+
+    #[inline]
+    pub(super) fn emit<const W: usize>(
+        &mut self,
+        m: &Model,
+        inst: usize,
+        aut: usize,
+        k1: &[u64; W],
+        mv: &Move,
+        out: &mut Vec<([u64; W], u8)>,
+    ) -> Result<(), VerifyError> {
+        if mv.transition != u16::MAX {
+            self.fired[aut][mv.transition as usize] = true;
+        }
+        let n = mv.nsend as usize;
+        if n == 0 {
+            out.push((*k1, inst as u8));
+            return Ok(());
+        }
+        // Outcome digits: 0 queued, then lost (lossy), then duplicated (duplicating).
+        let lost = if m.net.lossy { 1 } else { usize::MAX };
+        let dup = match (m.net.lossy, m.net.duplicating) {
+            (_, false) => usize::MAX,
+            (true, true) => 2,
+            (false, true) => 1,
+        };
+        let r = 1 + usize::from(m.net.lossy) + usize::from(m.net.duplicating);
+        let combos = r.saturating_pow(n as u32);
+        if combos > MAX_COMBOS {
+            return Err(VerifyError::Limit(format!(
+                "a step has {combos} network outcomes (at most {MAX_COMBOS})"
+            )));
+        }
+        let cap = m.net.capacity as u32;
+        let sends = &self.sends[mv.send_start as usize..mv.send_start as usize + n];
+        for combo in 0..combos {
+            let mut k2 = *k1;
+            let mut c = combo;
+            for s in sends {
+                let choice = c % r;
+                c /= r;
+                if s.ch == NO_RECEIVER || choice == lost {
+                    continue;
+                }
+                let f = self.ch[s.ch as usize];
+                let mut v = f.get(&k2);
+                let q = &self.cc[s.ch as usize];
+                let len = q.len(v);
+                if len >= cap {
+                    continue; // overflow: dropped
+                }
+                let code = s.code as u64;
+                v = q.push(v, code);
+                if choice == dup && len + 2 <= cap {
+                    v = q.push(v, code);
+                }
+                f.set(&mut k2, v);
+            }
+            out.push((k2, inst as u8));
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,220 @@
+//! Tests of the packed fast path against the label-producing model.
+
+use super::*;
+use crate::verify::{CheckOptions, prepare};
+
+fn model(k: usize, capacity: usize, symmetry: bool) -> Model {
+    let o = CheckOptions {
+        paths: vec!["automata/docking".into()],
+        movers: k,
+        capacity,
+        lossy: true,
+        duplicating: true,
+        symmetry,
+        ..CheckOptions::default()
+    };
+    prepare(&o).unwrap().model
+}
+
+fn key(p: &Packed, m: &Model, s: &St) -> [u64; 2] {
+    let mut k = [0u64; 2];
+    p.encode(m, s, &mut k[..p.words]).unwrap();
+    k
+}
+
+/// The fast path agrees with the label-producing one ([`Model::successors`]), successor
+/// by successor, over the first few thousand states of a lossy, duplicating K = 3 run.
+#[test]
+fn agrees_with_the_model_successors() {
+    let m = model(3, 2, false);
+    let mut p = Packed::new(&m).unwrap();
+    assert!(p.words <= 2, "{} bits", p.bits);
+    let mut frontier = vec![m.initial()];
+    let mut seen = std::collections::HashSet::new();
+    let mut evs = vec![];
+    let mut fast = vec![];
+    let mut st = m.initial();
+    while let Some(s) = frontier.pop() {
+        if seen.len() > 3000 {
+            break;
+        }
+        let k = key(&p, &m, &s);
+        p.decode(&m, &k[..p.words], &mut st);
+        assert_eq!(st, s);
+        let mut slow = vec![];
+        m.successors(&s, &mut evs, |_, s2| slow.push(*s2)).unwrap();
+        fast.clear();
+        p.successors(&m, &k, &mut fast).unwrap();
+        assert_eq!(slow.len(), fast.len());
+        for (a, (b, _)) in slow.iter().zip(&fast) {
+            assert_eq!(&key(&p, &m, a), b);
+            if seen.insert(*b) {
+                frontier.push(*a);
+            }
+        }
+    }
+    assert!(seen.len() > 3000);
+}
+
+/// Every permutation of the movers of a state has the same canonical form, and the orbit
+/// size is the number of distinct permuted states (K = 3, capacity 2, lossy).
+#[test]
+fn canon_is_a_canonical_form() {
+    let m = model(3, 2, true);
+    let mut p = Packed::new(&m).unwrap();
+    let perms: [[u8; 3]; 6] = [
+        [0, 1, 2],
+        [0, 2, 1],
+        [1, 0, 2],
+        [1, 2, 0],
+        [2, 0, 1],
+        [2, 1, 0],
+    ];
+    let mut frontier = vec![key(&p, &m, &m.initial())];
+    let mut seen = std::collections::HashSet::new();
+    let mut succ = vec![];
+    let mut orbit_sizes = std::collections::BTreeSet::new();
+    while let Some(k) = frontier.pop() {
+        if seen.len() > 2000 {
+            break;
+        }
+        let mut c = k;
+        p.canon(&m, &mut c[..p.words]);
+        let mut images = std::collections::HashSet::new();
+        for q in &perms {
+            let mut perm = IDENTITY;
+            perm[..3].copy_from_slice(q);
+            let mut t = k;
+            p.apply_perm(&m, &mut t[..p.words], &perm);
+            images.insert(t);
+            p.canon(&m, &mut t[..p.words]);
+            assert_eq!(t, c);
+        }
+        let n = p.orbit_size(&m, &c[..p.words]).unwrap();
+        assert_eq!(n, images.len() as u64);
+        orbit_sizes.insert(n);
+        succ.clear();
+        p.successors(&m, &k, &mut succ).unwrap();
+        let ctx = p.moved_context(&c[..p.words]);
+        for &(s2, _) in &succ {
+            if seen.insert(s2) {
+                frontier.push(s2);
+            }
+        }
+        // Successors of the canonical state: the fast path agrees with the full one.
+        succ.clear();
+        p.successors(&m, &c, &mut succ).unwrap();
+        for &(s2, mover) in &succ {
+            let (mut a, mut b) = (s2, s2);
+            p.canon(&m, &mut a[..p.words]);
+            p.canon_moved(&m, &mut b[..p.words], ctx.as_ref(), mover);
+            assert_eq!(a, b);
+        }
+    }
+    assert_eq!(orbit_sizes.into_iter().collect::<Vec<_>>(), vec![1, 3, 6]);
+}
+
+/// Channel contents as one number: every queue up to the capacity round-trips, the
+/// numbers are dense, and two 10-code slots take 7 bits.
+#[test]
+fn channel_contents_round_trip() {
+    for cap in 1..=MAX_CAP {
+        for a in [1u64, 2, 3, 8, 10] {
+            let q = ChanCodec::new(a, cap);
+            let mut seen = std::collections::BTreeSet::new();
+            // Every queue of length ≤ cap over 1..=a, built by pushes.
+            let mut frontier = vec![(0u64, vec![])];
+            while let Some((v, items)) = frontier.pop() {
+                assert!(seen.insert(v), "a={a} cap={cap}: {items:?} collides");
+                assert_eq!(q.len(v) as usize, items.len());
+                let (mut w, mut back) = (v, vec![]);
+                while w != 0 {
+                    let (h, r) = q.pop(w);
+                    back.push(h);
+                    w = r;
+                }
+                assert_eq!(back, items);
+                if items.len() < cap {
+                    for c in 1..=a {
+                        let mut next = items.clone();
+                        next.push(c);
+                        frontier.push((q.push(v, c), next));
+                    }
+                }
+            }
+            let total = seen.len() as u64;
+            assert_eq!(*seen.last().unwrap(), total - 1, "dense");
+            assert_eq!(q.bits, bits_for(total).max(1));
+        }
+    }
+    assert_eq!(ChanCodec::new(10, 2).bits, 7);
+    assert_eq!(ChanCodec::new(10, 1).bits, 4);
+}
+
+/// The group fast path of a permutation agrees with the general one.
+#[test]
+fn group_permutation_agrees_with_the_general_one() {
+    let m = model(3, 2, true);
+    let p = Packed::new(&m).unwrap();
+    let [g] = p.groups.as_slice() else {
+        panic!("one group expected");
+    };
+    assert!(g.fast_perm);
+    let mut q = p.clone();
+    let mut frontier = vec![key(&p, &m, &m.initial())];
+    let mut seen = std::collections::HashSet::new();
+    let mut succ = vec![];
+    let mut moved = 0;
+    while let Some(k) = frontier.pop() {
+        if seen.len() > 2000 {
+            break;
+        }
+        for perm3 in [[0u8, 2, 1], [1, 0, 2], [1, 2, 0], [2, 0, 1], [2, 1, 0]] {
+            let mut perm = IDENTITY;
+            perm[..3].copy_from_slice(&perm3);
+            let (mut a, mut b) = (k, k);
+            p.apply_perm_group(g, &mut a[..p.words], &perm);
+            p.apply_perm_general(&m, &mut b[..p.words], &perm);
+            assert_eq!(a, b);
+            moved += usize::from(a != k);
+        }
+        succ.clear();
+        q.successors(&m, &k, &mut succ).unwrap();
+        for &(s2, _) in &succ {
+            if seen.insert(s2) {
+                frontier.push(s2);
+            }
+        }
+    }
+    assert!(moved > 500, "{moved}");
+}
+
+#[test]
+fn canon_sorts_movers_and_remaps_identities() {
+    let m = model(2, 2, true);
+    let p = Packed::new(&m).unwrap();
+    assert_eq!(m.groups, vec![vec![0u8, 1]]);
+    let st = m.sys.instance_of_module(2).unwrap();
+    let blocked = m.sys.automaton(st).var_id("blocked_for").unwrap() as usize;
+    // moving1 (module 0) in Approach, moving2 in Indep, station Blocked for moving1 (its
+    // lease running).
+    let a = m.sys.automaton(st);
+    let mut s = m.initial();
+    s.inst[0].state = 2;
+    s.inst[st].state = a.state_id("Blocked").unwrap();
+    s.inst[st].running = 1 << a.timer_id("lease_t").unwrap();
+    s.inst[st].vars[blocked] = 0;
+    let mut k = key(&p, &m, &s);
+    p.canon(&m, &mut k[..p.words]);
+    let mut c = m.initial();
+    p.decode(&m, &k[..p.words], &mut c);
+    // Sorted: the Indep mover comes first; the block follows moving1 to slot 1.
+    assert_eq!((c.inst[0].state, c.inst[1].state), (0, 2));
+    assert_eq!(c.inst[st].vars[blocked], 1);
+    let mut k2 = k;
+    p.canon(&m, &mut k2[..p.words]);
+    assert_eq!(k2, k);
+    assert_eq!(p.orbit_size(&m, &k[..p.words]), Some(2));
+    let k0 = key(&p, &m, &m.initial());
+    assert_eq!(p.orbit_size(&m, &k0[..p.words]), Some(1));
+}

@@ -1,0 +1,162 @@
+//! The result of a check: verdicts, counts, dead logic, and its text form.
+
+use std::fmt;
+
+use serde::Serialize;
+
+use crate::protocol::semantics::{Compiled, Trig};
+
+use super::Counterexample;
+
+/// One property's verdict.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct PropertyResult {
+    /// Property name.
+    pub name: String,
+    /// `deadlock_freedom`, `recoverability`, `invariant`, `reachable`, `always_reachable`.
+    pub kind: String,
+    /// Verdict.
+    pub holds: bool,
+    /// Explanation.
+    pub message: String,
+    /// Shortest counterexample (or, for `reachable`, the shortest witness when it holds).
+    pub counterexample: Option<Counterexample>,
+}
+
+/// Dead logic of one automaton.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct DeadLogic {
+    /// Automaton name.
+    pub automaton: String,
+    /// States never reached.
+    pub states: Vec<String>,
+    /// Transitions never fired (`#index from on trigger`).
+    pub transitions: Vec<String>,
+}
+
+/// The result of [`run_check`].
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct CheckReport {
+    /// Instances, `module: automaton`.
+    pub instances: Vec<String>,
+    /// Reachable states (reduced when symmetry is on).
+    pub states: u64,
+    /// Generated transitions.
+    pub transitions: u64,
+    /// Stored edges (deduplicated), when the edge graph was built.
+    pub edges: Option<u64>,
+    /// BFS depth of the deepest state.
+    pub max_depth: u64,
+    /// Wall time (s).
+    pub wall_s: f64,
+    /// States per second.
+    pub states_per_s: f64,
+    /// Bytes per stored state (visited-set table + arena + BFS parent, plus the table's state
+    /// ids when edges are kept), the edges themselves excluded.
+    pub bytes_per_state: f64,
+    /// Packed state size (bytes: whole 64-bit words).
+    pub state_bytes: usize,
+    /// Bits of a packed state that carry information.
+    pub state_bits: u32,
+    /// Unreduced state count (symmetry on).
+    pub full_states: Option<u64>,
+    /// Reduced state count (symmetry on).
+    pub reduced_states: Option<u64>,
+    /// Verdicts.
+    pub properties: Vec<PropertyResult>,
+    /// Dead logic per automaton.
+    pub dead_logic: Vec<DeadLogic>,
+    /// The packed state layout, one line per instance and channel (bits, and the size of the
+    /// local closure or channel alphabet that sets them).
+    pub layout: Vec<String>,
+}
+
+impl CheckReport {
+    /// Every property holds.
+    pub fn all_hold(&self) -> bool {
+        self.properties.iter().all(|p| p.holds)
+    }
+}
+
+/// `#index from-states on trigger -> to`.
+pub(crate) fn describe_transition(a: &Compiled, t: usize) -> String {
+    let tr = &a.transitions[t];
+    let from: Vec<&str> = tr
+        .from
+        .iter()
+        .map(|&s| a.states[s as usize].as_str())
+        .collect();
+    let trig = match tr.trigger {
+        Trig::Receive { msg, .. } => format!("Receive({})", a.messages[msg as usize].0),
+        Trig::Timeout(x) => format!("Timeout({})", a.timers[x as usize].0),
+        Trig::Supervisor { kind, manoeuvre } => format!(
+            "Supervisor({kind:?}{})",
+            manoeuvre
+                .map(|m| format!(", {}", a.manoeuvres[m as usize]))
+                .unwrap_or_default()
+        ),
+        Trig::Operator(o) => format!("Operator({})", a.operators[o as usize]),
+        Trig::Condition(c) => format!("Condition({})", a.conditions[c as usize]),
+    };
+    let to = tr
+        .to
+        .map(|s| a.states[s as usize].clone())
+        .unwrap_or_else(|| "(stay)".into());
+    format!("#{t} [{}] on {trig} -> {to}", from.join(", "))
+}
+
+impl fmt::Display for CheckReport {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        writeln!(f, "instances: {}", self.instances.join(", "))?;
+        write!(f, "states: {}", self.states)?;
+        if let (Some(full), Some(red)) = (self.full_states, self.reduced_states) {
+            write!(f, " (symmetry-reduced; {full} unreduced, {red} reduced)")?;
+        }
+        writeln!(f)?;
+        write!(f, "transitions: {}", self.transitions)?;
+        if let Some(e) = self.edges {
+            write!(f, " ({e} distinct edges stored)")?;
+        }
+        writeln!(f)?;
+        writeln!(f, "max depth: {}", self.max_depth)?;
+        writeln!(
+            f,
+            "time: {:.3} s ({:.0} states/s), {:.1} bytes/state ({} B packed, {} bits used)",
+            self.wall_s, self.states_per_s, self.bytes_per_state, self.state_bytes, self.state_bits
+        )?;
+        writeln!(f, "state layout: {}", self.layout.join("; "))?;
+        for p in &self.properties {
+            writeln!(
+                f,
+                "{} {} ({}): {}",
+                if p.holds { "PASS" } else { "FAIL" },
+                p.name,
+                p.kind,
+                p.message
+            )?;
+            if let Some(c) = &p.counterexample
+                && !p.holds
+            {
+                write!(f, "{c}")?;
+                writeln!(f, "  replay:")?;
+                for l in c.replay_ron().lines() {
+                    writeln!(f, "    {l}")?;
+                }
+            }
+        }
+        for d in &self.dead_logic {
+            if d.states.is_empty() && d.transitions.is_empty() {
+                writeln!(f, "dead logic in {}: none", d.automaton)?;
+                continue;
+            }
+            writeln!(f, "dead logic in {}:", d.automaton)?;
+            for s in &d.states {
+                writeln!(f, "  state never reached: {s}")?;
+            }
+            for t in &d.transitions {
+                writeln!(f, "  transition never fired: {t}")?;
+            }
+        }
+        Ok(())
+    }
+}
