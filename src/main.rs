@@ -181,7 +181,7 @@ fn check(opts: &flotilla::verify::CheckOptions, json: bool) -> AnyResult<ExitCod
         Ok(r) => r,
         Err(e) => {
             bar.finish_and_clear();
-            eprintln!("error: {e}");
+            eprintln!("{:?}", miette::Report::new(e));
             return Ok(ExitCode::from(2));
         }
     };

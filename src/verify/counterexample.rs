@@ -6,7 +6,8 @@ use serde::Serialize;
 
 use crate::protocol::engine::{Replay, ReplayStep, TriggerRecord};
 
-use super::model::{Cause, Fate, Label, Model, St};
+use super::error::Internal;
+use super::model::{Cause, Fate, Label, Model, State};
 use super::{VerifyError, explore, module_name};
 
 /// One message sent by a counterexample step.
@@ -65,7 +66,7 @@ fn trigger_record(m: &Model, i: usize, cause: &Cause) -> TriggerRecord {
 }
 
 /// Describe a state: one line per instance, then the non-empty channels.
-pub fn describe_state(m: &Model, s: &St) -> Vec<String> {
+pub fn describe_state(m: &Model, s: &State) -> Vec<String> {
     let mut out = vec![];
     for i in 0..m.n_inst {
         let a = m.sys.automaton(i);
@@ -155,7 +156,7 @@ pub(crate) fn counterexample(
     let mut bad = None;
     for (k, &next) in path.iter().enumerate().skip(1) {
         let target = ex.key(next as usize);
-        let mut chosen: Option<(Label, St)> = None;
+        let mut chosen: Option<(Label, State)> = None;
         m.successors(&cur, &mut evs, |l, s2| {
             if chosen.is_some() {
                 return;
@@ -172,9 +173,7 @@ pub(crate) fn counterexample(
         if let Some(e) = bad.take() {
             return Err(e);
         }
-        let (l, s2) = chosen.ok_or_else(|| {
-            VerifyError::Internal(format!("counterexample step {k} cannot be reproduced"))
-        })?;
+        let (l, s2) = chosen.ok_or_else(|| VerifyError::Internal(Internal::Counterexample(k)))?;
         let i = l.inst as usize;
         let a = m.sys.automaton(i);
         let trigger = trigger_record(m, i, &l.cause);

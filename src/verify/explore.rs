@@ -10,9 +10,10 @@ use petgraph::visit::{Dfs, VisitMap};
 pub type StateGraph = Csr<(), (), petgraph::Directed, u32>;
 
 use super::VerifyError;
-use super::model::{Model, St};
+use super::error::{Internal, Limit};
+use super::model::{Model, State};
 use super::packed::Packed;
-use super::props::{Compiled as Prop, Kind};
+use super::props::{CheckKind, CompiledProperty};
 
 /// Fast hash of a packed key (FxHash-style word mixing).
 #[inline]
@@ -214,7 +215,7 @@ impl Exploration {
     }
 
     /// State `id`, unpacked.
-    pub fn state(&self, m: &Model, id: usize) -> St {
+    pub fn state(&self, m: &Model, id: usize) -> State {
         let mut s = m.initial();
         self.packed.decode(m, self.key(id), &mut s);
         s
@@ -224,7 +225,7 @@ impl Exploration {
 /// Explore `m` breadth-first.
 pub fn explore(
     m: &Model,
-    props: &[Prop],
+    props: &[CompiledProperty],
     need_edges: bool,
     max_states: usize,
     progress: &mut dyn FnMut(u64),
@@ -238,16 +239,13 @@ pub fn explore(
         };
     }
     go!(1 2 3 4 6 8 12 16 24 32);
-    Err(VerifyError::Limit(format!(
-        "a state needs {} words of 64 bits",
-        packed.words
-    )))
+    Err(Limit::Words(packed.words).into())
 }
 
 fn explore_w<const W: usize>(
     m: &Model,
     mut packed: Packed,
-    props: &[Prop],
+    props: &[CompiledProperty],
     need_edges: bool,
     max_states: usize,
     progress: &mut dyn FnMut(u64),
@@ -274,7 +272,7 @@ fn explore_w<const W: usize>(
     let mut targets: Vec<Vec<Vec<u64>>> = props
         .iter()
         .map(|p| {
-            if p.kind == Kind::AlwaysReachable {
+            if p.kind == CheckKind::AlwaysReachable {
                 vec![vec![]; p.goals.len()]
             } else {
                 vec![]
@@ -289,7 +287,7 @@ fn explore_w<const W: usize>(
         }
         v[w] |= 1 << (id % 64);
     };
-    let mut on_new = |id: u32, st: &St| {
+    let mut on_new = |id: u32, st: &State| {
         for i in 0..m.n_inst {
             states_seen[m.sys.instances[i].automaton] |= 1 << st.inst[i].state;
         }
@@ -299,17 +297,17 @@ fn explore_w<const W: usize>(
         for (k, p) in props.iter().enumerate() {
             for (g, (_, cp)) in p.goals.iter().enumerate() {
                 match p.kind {
-                    Kind::Invariant => {
+                    CheckKind::Invariant => {
                         if found[k][g].is_none() && !cp.eval(m, st) {
                             found[k][g] = Some(id);
                         }
                     }
-                    Kind::Reachable => {
+                    CheckKind::Reachable => {
                         if found[k][g].is_none() && cp.eval(m, st) {
                             found[k][g] = Some(id);
                         }
                     }
-                    Kind::AlwaysReachable => {
+                    CheckKind::AlwaysReachable => {
                         if cp.eval(m, st) {
                             set_bit(&mut targets[k][g], id);
                         }
@@ -450,7 +448,7 @@ fn explore_w<const W: usize>(
         let rev = reversed(&edges, len)?;
         unrecoverable = not_coreachable(&rev, &home, len);
         for (k, p) in props.iter().enumerate() {
-            if p.kind == Kind::AlwaysReachable {
+            if p.kind == CheckKind::AlwaysReachable {
                 for g2 in 0..p.goals.len() {
                     found[k][g2] = not_coreachable(&rev, &targets[k][g2], len);
                 }
@@ -458,7 +456,7 @@ fn explore_w<const W: usize>(
         }
         drop(rev);
         let mut g = StateGraph::from_sorted_edges(&edges)
-            .map_err(|_| VerifyError::Internal("edges out of order".into()))?;
+            .map_err(|_| VerifyError::Internal(Internal::EdgesOutOfOrder))?;
         drop(edges);
         while g.node_count() < len {
             g.add_node(());
@@ -515,7 +513,7 @@ fn reversed(edges: &[(u32, u32)], n: usize) -> Result<StateGraph, VerifyError> {
         *k += 1;
     }
     let mut g = StateGraph::from_sorted_edges(&rev)
-        .map_err(|_| VerifyError::Internal("reversed edges out of order".into()))?;
+        .map_err(|_| VerifyError::Internal(Internal::EdgesOutOfOrder))?;
     while g.node_count() < n {
         g.add_node(());
     }

@@ -22,9 +22,9 @@ mod report;
 
 pub use counterexample::{CexStep, Counterexample, SentStep, describe_state};
 pub use dot::{DOT_MAX_STATES, automaton_dot, reachable_dot};
-pub use error::VerifyError;
+pub use error::{InstancesProblem, Internal, Limit, VerifyError};
 pub use options::{CheckOptions, SystemSpec};
-pub use report::{CheckReport, DeadLogic, PropertyResult};
+pub use report::{CheckReport, DeadLogic, PropertyKind, PropertyResult};
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -34,7 +34,7 @@ use crate::protocol::validate;
 
 use counterexample::counterexample;
 use model::{Model, NetOptions};
-use props::Kind;
+use props::CheckKind;
 use report::describe_transition;
 
 /// Automata and property files found under `paths`.
@@ -86,8 +86,10 @@ pub fn load_automata(files: &[PathBuf]) -> Result<Vec<Compiled>, VerifyError> {
         match validate::load(f, &m) {
             Ok((c, _)) => out.push(c),
             Err(r) => {
-                let msgs: Vec<String> = r.errors.iter().map(|e| e.to_string()).collect();
-                return Err(VerifyError::Automaton(msgs.join("\n")));
+                return Err(VerifyError::Automaton {
+                    path: f.clone(),
+                    findings: r.errors,
+                });
             }
         }
     }
@@ -102,7 +104,7 @@ pub fn load_automata(files: &[PathBuf]) -> Result<Vec<Compiled>, VerifyError> {
 /// bound to the single instance of its role.
 pub fn build_system(automata: Vec<Compiled>, movers: usize) -> Result<System, VerifyError> {
     if movers == 0 {
-        return Err(VerifyError::Limit("movers must be at least 1".into()));
+        return Err(VerifyError::Limit(Limit::NoMovers));
     }
     let mut modules: Vec<String> = vec![];
     let mut specs: Vec<(usize, String)> = vec![];
@@ -130,12 +132,12 @@ pub fn build_system(automata: Vec<Compiled>, movers: usize) -> Result<System, Ve
                 .map(|(_, m)| m)
                 .collect();
             if cands.len() != 1 {
-                return Err(VerifyError::Bind(format!(
-                    "peer slot `{slot}` of `{}` needs exactly one instance of role `{role}`, \
-                     found {}",
-                    a.name,
-                    cands.len()
-                )));
+                return Err(VerifyError::PeerSlot {
+                    automaton: a.name.clone(),
+                    slot: slot.clone(),
+                    role: role.clone(),
+                    found: cands.len(),
+                });
             }
             peers.insert(slot.clone(), cands[0].clone());
         }
@@ -151,7 +153,7 @@ pub fn build_system(automata: Vec<Compiled>, movers: usize) -> Result<System, Ve
             offsets,
         });
     }
-    System::bind(automata, &modules, &insts).map_err(|e| VerifyError::Bind(e.to_string()))
+    Ok(System::bind(automata, &modules, &insts)?)
 }
 
 /// Bind automata into a checked system from an explicit [`SystemSpec`] (`origin` names its
@@ -161,28 +163,29 @@ pub fn build_system_from(
     spec: &SystemSpec,
     origin: &Path,
 ) -> Result<System, VerifyError> {
-    let err = |msg: String| VerifyError::Bind(format!("{}: {msg}", origin.display()));
+    let err = |problem: InstancesProblem| VerifyError::Instances {
+        path: origin.to_path_buf(),
+        problem,
+    };
     if spec.instances.is_empty() {
-        return Err(err("no instances".into()));
+        return Err(err(InstancesProblem::Empty));
     }
     let mut modules: Vec<String> = vec![];
     let mut insts = vec![];
     for inst in &spec.instances {
         if modules.contains(&inst.module) {
-            return Err(err(format!("module `{}` is listed twice", inst.module)));
+            return Err(err(InstancesProblem::DuplicateModule(inst.module.clone())));
         }
         modules.push(inst.module.clone());
         let a = automata
             .iter()
             .find(|a| a.name == inst.automaton)
             .ok_or_else(|| {
-                let names: Vec<&str> = automata.iter().map(|a| a.name.as_str()).collect();
-                err(format!(
-                    "module `{}` runs unknown automaton `{}` (loaded: {})",
-                    inst.module,
-                    inst.automaton,
-                    names.join(", ")
-                ))
+                err(InstancesProblem::UnknownAutomaton {
+                    module: inst.module.clone(),
+                    automaton: inst.automaton.clone(),
+                    loaded: automata.iter().map(|a| a.name.clone()).collect(),
+                })
             })?;
         let mut i = inst.clone();
         for p in &a.offset_params {
@@ -190,7 +193,7 @@ pub fn build_system_from(
         }
         insts.push(i);
     }
-    System::bind(automata, &modules, &insts).map_err(|e| err(e.to_string()))
+    System::bind(automata, &modules, &insts).map_err(|e| err(InstancesProblem::Bind(e)))
 }
 
 /// Load property files (concatenated).
@@ -213,7 +216,7 @@ pub struct Prepared {
     /// The model.
     pub model: Model,
     /// Declared properties.
-    pub props: Vec<props::Compiled>,
+    pub props: Vec<props::CompiledProperty>,
 }
 
 /// Load files and build the model and properties.
@@ -225,7 +228,10 @@ pub fn prepare(opts: &CheckOptions) -> Result<Prepared, VerifyError> {
         Some(f) => {
             let spec: SystemSpec = crate::ronfile::load(f).map_err(|e| match e {
                 crate::ronfile::RonError::Io { path, source } => VerifyError::Io { path, source },
-                e => VerifyError::Bind(e.to_string()),
+                e => VerifyError::Instances {
+                    path: f.clone(),
+                    problem: InstancesProblem::Ron(e.to_string()),
+                },
             })?;
             build_system_from(automata, &spec, f)?
         }
@@ -243,7 +249,10 @@ pub fn prepare(opts: &CheckOptions) -> Result<Prepared, VerifyError> {
     for (path, f) in load_properties(&propf)? {
         let mut c = props::compile(&f, &path, &model, opts.symmetry)?;
         for p in &c {
-            if cp.iter().any(|q: &props::Compiled| q.name == p.name) {
+            if cp
+                .iter()
+                .any(|q: &props::CompiledProperty| q.name == p.name)
+            {
                 return Err(props::PropError::Invalid {
                     path: path.clone(),
                     property: p.name.clone(),
@@ -275,7 +284,7 @@ pub fn check_prepared(
     progress: &mut dyn FnMut(u64),
 ) -> Result<CheckReport, VerifyError> {
     let m = &p.model;
-    let need_edges = recoverability || p.props.iter().any(|q| q.kind == Kind::AlwaysReachable);
+    let need_edges = recoverability || p.props.iter().any(|q| q.kind == CheckKind::AlwaysReachable);
     let t0 = Instant::now();
     let ex = explore::explore(m, &p.props, need_edges, max_states, progress)?;
     let wall_s = t0.elapsed().as_secs_f64();
@@ -285,14 +294,14 @@ pub fn check_prepared(
     properties.push(match ex.deadlock {
         None => PropertyResult {
             name: "deadlock_freedom".into(),
-            kind: "deadlock_freedom".into(),
+            kind: PropertyKind::DeadlockFreedom,
             holds: true,
             message: "every reachable state has a successor or is final".into(),
             counterexample: None,
         },
         Some(id) => PropertyResult {
             name: "deadlock_freedom".into(),
-            kind: "deadlock_freedom".into(),
+            kind: PropertyKind::DeadlockFreedom,
             holds: false,
             message: "a reachable state has no successor and is not final".into(),
             counterexample: Some(cex(id)?),
@@ -302,14 +311,14 @@ pub fn check_prepared(
         properties.push(match ex.unrecoverable {
             None => PropertyResult {
                 name: "recoverability".into(),
-                kind: "recoverability".into(),
+                kind: PropertyKind::Recoverability,
                 holds: true,
                 message: "a home state is reachable from every reachable state".into(),
                 counterexample: None,
             },
             Some(id) => PropertyResult {
                 name: "recoverability".into(),
-                kind: "recoverability".into(),
+                kind: PropertyKind::Recoverability,
                 holds: false,
                 message: "from the last state of the counterexample no home state is reachable"
                     .into(),
@@ -319,9 +328,9 @@ pub fn check_prepared(
     }
     for (k, q) in p.props.iter().enumerate() {
         let kind = match q.kind {
-            Kind::Invariant => "invariant",
-            Kind::Reachable => "reachable",
-            Kind::AlwaysReachable => "always_reachable",
+            CheckKind::Invariant => PropertyKind::Invariant,
+            CheckKind::Reachable => PropertyKind::Reachable,
+            CheckKind::AlwaysReachable => PropertyKind::AlwaysReachable,
         };
         let mut holds = true;
         let mut message = String::new();
@@ -334,21 +343,23 @@ pub fn check_prepared(
                 format!(" [{label}]")
             };
             match (q.kind, f) {
-                (Kind::Invariant, Some(id)) | (Kind::AlwaysReachable, Some(id)) if holds => {
+                (CheckKind::Invariant, Some(id)) | (CheckKind::AlwaysReachable, Some(id))
+                    if holds =>
+                {
                     holds = false;
-                    message = if q.kind == Kind::Invariant {
+                    message = if q.kind == CheckKind::Invariant {
                         format!("violated{at} in the last state of the counterexample")
                     } else {
                         format!("goal{at} unreachable from the last state of the counterexample")
                     };
                     ce = Some(cex(id)?);
                 }
-                (Kind::Reachable, None) if holds => {
+                (CheckKind::Reachable, None) if holds => {
                     holds = false;
                     message = format!("no reachable state satisfies the goal{at}");
                     ce = None;
                 }
-                (Kind::Reachable, Some(id)) if holds && ce.is_none() => {
+                (CheckKind::Reachable, Some(id)) if holds && ce.is_none() => {
                     message =
                         "reachable; the counterexample field holds a shortest witness".to_string();
                     ce = Some(cex(id)?);
@@ -358,13 +369,13 @@ pub fn check_prepared(
         }
         if holds && message.is_empty() {
             message = match q.kind {
-                Kind::Invariant => "holds in every reachable state".into(),
+                CheckKind::Invariant => "holds in every reachable state".into(),
                 _ => "holds".into(),
             };
         }
         properties.push(PropertyResult {
             name: q.name.clone(),
-            kind: kind.into(),
+            kind,
             holds,
             message,
             counterexample: ce,

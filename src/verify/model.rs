@@ -17,6 +17,7 @@ use crate::protocol::semantics::{
 };
 
 use super::VerifyError;
+use super::error::{Internal, Limit};
 
 /// Maximum instances in a checked system.
 pub const MAX_INST: usize = 8;
@@ -40,7 +41,7 @@ pub struct Chan {
 
 /// An unpacked global state.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct St {
+pub struct State {
     /// Instance states (only the first `n_inst` are used).
     pub inst: [Instance; MAX_INST],
     /// Channels (only the first `n_ch` are used).
@@ -148,15 +149,10 @@ impl Model {
     pub fn new(sys: System, net: NetOptions, symmetry: bool) -> Result<Model, VerifyError> {
         let n = sys.instances.len();
         if n == 0 || n > MAX_INST {
-            return Err(VerifyError::Limit(format!(
-                "{n} instances; the checker handles 1..={MAX_INST}"
-            )));
+            return Err(VerifyError::Limit(Limit::Instances(n)));
         }
         if net.capacity == 0 || net.capacity > MAX_CAP {
-            return Err(VerifyError::Limit(format!(
-                "channel capacity {} is invalid; use 1..={MAX_CAP}",
-                net.capacity
-            )));
+            return Err(VerifyError::Limit(Limit::Capacity(net.capacity)));
         }
         let mut inst_of_module = [u8::MAX; MAX_MODULES];
         for (i, b) in sys.instances.iter().enumerate() {
@@ -165,10 +161,7 @@ impl Model {
         for i in 0..n {
             let a = sys.automaton(i);
             if a.timers.len() > 16 || a.vars.len() > 8 || a.states.len() > 64 {
-                return Err(VerifyError::Limit(format!(
-                    "automaton `{}` exceeds the checker's limits (16 timers, 8 variables, 64 states)",
-                    a.name
-                )));
+                return Err(VerifyError::Limit(Limit::Automaton(a.name.clone())));
             }
         }
         // May-send relation (fixpoint: `Sender` answers whoever may send to us).
@@ -219,7 +212,7 @@ impl Model {
             for (from, row) in can.iter().enumerate() {
                 if row[to] {
                     if chans.len() >= MAX_CH {
-                        return Err(VerifyError::Limit(format!("more than {MAX_CH} channels")));
+                        return Err(VerifyError::Limit(Limit::Channels));
                     }
                     chan_idx[from][to] = chans.len() as u8;
                     inbound[to].push(chans.len() as u8);
@@ -391,13 +384,13 @@ impl Model {
         let (base, lo, cnt, _) = *self
             .msg_codes
             .get(w.msg as usize)
-            .ok_or_else(|| VerifyError::Internal(format!("message id {}", w.msg)))?;
+            .ok_or(VerifyError::Internal(Internal::MessageId(w.msg)))?;
         let k = w.payload as i16 - lo as i16;
         if k < 0 || k >= cnt as i16 {
-            return Err(VerifyError::Internal(format!(
-                "payload {} of `{}` outside its declared domain",
-                w.payload, self.sys.messages[w.msg as usize]
-            )));
+            return Err(VerifyError::Internal(Internal::Payload {
+                message: self.sys.messages[w.msg as usize].clone(),
+                payload: w.payload,
+            }));
         }
         Ok(base + k as u16)
     }
@@ -414,8 +407,8 @@ impl Model {
     }
 
     /// The initial state.
-    pub fn initial(&self) -> St {
-        let mut s = St {
+    pub fn initial(&self) -> State {
+        let mut s = State {
             inst: [Instance::default(); MAX_INST],
             ch: [Chan::default(); MAX_CH],
         };
@@ -426,13 +419,13 @@ impl Model {
     }
 
     /// Are all channels empty?
-    pub fn channels_empty(&self, s: &St) -> bool {
+    pub fn channels_empty(&self, s: &State) -> bool {
         s.ch[..self.chans.len()].iter().all(|c| c.len == 0)
     }
 
     /// Every instance in a home state (an automaton without home states: its initial state),
     /// and every channel empty.
-    pub fn is_home(&self, s: &St) -> bool {
+    pub fn is_home(&self, s: &State) -> bool {
         self.channels_empty(s)
             && (0..self.n_inst).all(|i| {
                 let a = self.sys.automaton(i);
@@ -447,7 +440,7 @@ impl Model {
 
     /// Every instance in a final or home state and every channel empty (a state allowed to
     /// have no successor).
-    pub fn is_final(&self, s: &St) -> bool {
+    pub fn is_final(&self, s: &State) -> bool {
         self.channels_empty(s)
             && (0..self.n_inst).all(|i| {
                 let a = self.sys.automaton(i);
@@ -457,9 +450,9 @@ impl Model {
     }
 
     /// Enumerate the successors of `s`, calling `f(label, successor)` for each.
-    pub fn successors<F: FnMut(&Label, &St)>(
+    pub fn successors<F: FnMut(&Label, &State)>(
         &self,
-        s: &St,
+        s: &State,
         evs: &mut Vec<Event>,
         mut f: F,
     ) -> Result<(), VerifyError> {
@@ -522,11 +515,10 @@ impl Model {
             return Ok(None);
         };
         match self.chan_idx[i][j] {
-            u8::MAX => Err(VerifyError::Internal(format!(
-                "unexpected channel {} -> {}",
-                self.sys.modules[self.sys.instances[i].module as usize],
-                self.sys.modules[to as usize]
-            ))),
+            u8::MAX => Err(VerifyError::Internal(Internal::Channel {
+                from: self.sys.modules[self.sys.instances[i].module as usize].clone(),
+                to: self.sys.modules[to as usize].clone(),
+            })),
             c => Ok(Some(c)),
         }
     }
@@ -543,9 +535,7 @@ impl Model {
         let mut n = 0;
         let mut one = |to: u8, msg: u8, payload: i8| {
             if n >= MAX_SENDS {
-                return Err(VerifyError::Limit(format!(
-                    "a step sends more than {MAX_SENDS} messages"
-                )));
+                return Err(VerifyError::Limit(Limit::Sends));
             }
             n += 1;
             let code = self.code(WireMessage {
@@ -568,13 +558,13 @@ impl Model {
         Ok(())
     }
 
-    fn emit<F: FnMut(&Label, &St)>(
+    fn emit<F: FnMut(&Label, &State)>(
         &self,
         i: usize,
         cause: Cause,
         transition: Option<u16>,
         outputs: &crate::protocol::semantics::Outputs,
-        s1: &St,
+        s1: &State,
         f: &mut F,
     ) -> Result<(), VerifyError> {
         let mut label = Label {
@@ -609,9 +599,7 @@ impl Model {
             combos = combos.saturating_mul(r);
         }
         if combos > MAX_COMBOS {
-            return Err(VerifyError::Limit(format!(
-                "a step has {combos} network outcomes (at most {MAX_COMBOS})"
-            )));
+            return Err(VerifyError::Limit(Limit::NetworkOutcomes(combos)));
         }
         for mut combo in 0..combos {
             let mut s2 = *s1;

@@ -14,7 +14,7 @@
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
-use super::model::{Model, St};
+use super::model::{Model, State};
 use crate::protocol::semantics::Dom;
 
 /// A property file.
@@ -42,11 +42,11 @@ pub struct PropertySpec {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub enum CheckSpec {
     /// Holds in every reachable state.
-    Invariant(Pred),
+    Invariant(PredicateSpec),
     /// Holds in at least one reachable state.
-    Reachable(Pred),
+    Reachable(PredicateSpec),
     /// From every reachable state, a state where it holds is reachable.
-    AlwaysReachable(Pred),
+    AlwaysReachable(PredicateSpec),
     /// The inner check for every instance of `role`, with `var` bound to it.
     ForEach {
         /// Bound variable.
@@ -60,7 +60,7 @@ pub enum CheckSpec {
 
 /// A state predicate.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub enum Pred {
+pub enum PredicateSpec {
     /// Always.
     True,
     /// Never.
@@ -79,7 +79,7 @@ pub enum Pred {
         /// Variable name.
         var: String,
         /// Value.
-        value: PValue,
+        value: ValueSpec,
     },
     /// Peer slot `slot` of `who` is bound to `peer` (static).
     PeerIs {
@@ -98,8 +98,8 @@ pub enum Pred {
         var: String,
         /// Role.
         role: String,
-        /// Predicate over `var`.
-        pred: Box<Pred>,
+        /// CompiledPredicate over `var`.
+        pred: Box<PredicateSpec>,
     },
     /// At least `n` instances of `role` satisfy `pred`.
     AtLeast {
@@ -109,8 +109,8 @@ pub enum Pred {
         var: String,
         /// Role.
         role: String,
-        /// Predicate over `var`.
-        pred: Box<Pred>,
+        /// CompiledPredicate over `var`.
+        pred: Box<PredicateSpec>,
     },
     /// Every instance of `role` satisfies `pred`.
     ForAll {
@@ -118,8 +118,8 @@ pub enum Pred {
         var: String,
         /// Role.
         role: String,
-        /// Predicate over `var`.
-        pred: Box<Pred>,
+        /// CompiledPredicate over `var`.
+        pred: Box<PredicateSpec>,
     },
     /// Some instance of `role` satisfies `pred`.
     Exists {
@@ -127,26 +127,26 @@ pub enum Pred {
         var: String,
         /// Role.
         role: String,
-        /// Predicate over `var`.
-        pred: Box<Pred>,
+        /// CompiledPredicate over `var`.
+        pred: Box<PredicateSpec>,
     },
     /// Conjunction.
-    And(Vec<Pred>),
+    And(Vec<PredicateSpec>),
     /// Disjunction.
-    Or(Vec<Pred>),
+    Or(Vec<PredicateSpec>),
     /// Negation.
-    Not(Box<Pred>),
+    Not(Box<PredicateSpec>),
     /// Implication.
-    Implies(Box<Pred>, Box<Pred>),
+    Implies(Box<PredicateSpec>, Box<PredicateSpec>),
     /// No message in flight.
     ChannelsEmpty,
     /// Every instance in a home state and no message in flight.
     Home,
 }
 
-/// A value in [`Pred::VarEq`].
+/// A value in [`PredicateSpec::VarEq`].
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub enum PValue {
+pub enum ValueSpec {
     /// Integer (Range variables).
     Int(i8),
     /// Boolean.
@@ -179,7 +179,7 @@ pub enum PropError {
 
 /// A compiled predicate over instance indices.
 #[derive(Clone, Debug, PartialEq)]
-pub enum CP {
+pub enum CompiledPredicate {
     /// Constant.
     Const(bool),
     /// Instance state in mask.
@@ -187,75 +187,75 @@ pub enum CP {
     /// Instance variable equals value.
     VarEq(u8, u8, i8),
     /// All.
-    And(Vec<CP>),
+    And(Vec<CompiledPredicate>),
     /// Any.
-    Or(Vec<CP>),
+    Or(Vec<CompiledPredicate>),
     /// Negation.
-    Not(Box<CP>),
+    Not(Box<CompiledPredicate>),
     /// At most n of.
-    AtMost(u8, Vec<CP>),
+    AtMost(u8, Vec<CompiledPredicate>),
     /// At least n of.
-    AtLeast(u8, Vec<CP>),
+    AtLeast(u8, Vec<CompiledPredicate>),
     /// No message in flight.
     ChannelsEmpty,
     /// Home.
     Home,
 }
 
-impl CP {
+impl CompiledPredicate {
     /// Fold the constants that static facts (`PeerIs`, quantifier expansion) leave behind:
     /// `And`/`Or` lose neutral members and collapse on absorbing ones, counts absorb constant
     /// members into their bound. The result evaluates to the same value on every state.
-    pub fn simplify(self) -> CP {
+    pub fn simplify(self) -> CompiledPredicate {
         match self {
-            CP::And(v) => {
+            CompiledPredicate::And(v) => {
                 let mut out = vec![];
-                for p in v.into_iter().map(CP::simplify) {
+                for p in v.into_iter().map(CompiledPredicate::simplify) {
                     match p {
-                        CP::Const(true) => {}
-                        CP::Const(false) => return CP::Const(false),
+                        CompiledPredicate::Const(true) => {}
+                        CompiledPredicate::Const(false) => return CompiledPredicate::Const(false),
                         p => out.push(p),
                     }
                 }
                 match out.len() {
-                    0 => CP::Const(true),
-                    1 => out.pop().unwrap_or(CP::Const(true)),
-                    _ => CP::And(out),
+                    0 => CompiledPredicate::Const(true),
+                    1 => out.pop().unwrap_or(CompiledPredicate::Const(true)),
+                    _ => CompiledPredicate::And(out),
                 }
             }
-            CP::Or(v) => {
+            CompiledPredicate::Or(v) => {
                 let mut out = vec![];
-                for p in v.into_iter().map(CP::simplify) {
+                for p in v.into_iter().map(CompiledPredicate::simplify) {
                     match p {
-                        CP::Const(false) => {}
-                        CP::Const(true) => return CP::Const(true),
+                        CompiledPredicate::Const(false) => {}
+                        CompiledPredicate::Const(true) => return CompiledPredicate::Const(true),
                         p => out.push(p),
                     }
                 }
                 match out.len() {
-                    0 => CP::Const(false),
-                    1 => out.pop().unwrap_or(CP::Const(false)),
-                    _ => CP::Or(out),
+                    0 => CompiledPredicate::Const(false),
+                    1 => out.pop().unwrap_or(CompiledPredicate::Const(false)),
+                    _ => CompiledPredicate::Or(out),
                 }
             }
-            CP::Not(p) => match p.simplify() {
-                CP::Const(b) => CP::Const(!b),
-                p => CP::Not(Box::new(p)),
+            CompiledPredicate::Not(p) => match p.simplify() {
+                CompiledPredicate::Const(b) => CompiledPredicate::Const(!b),
+                p => CompiledPredicate::Not(Box::new(p)),
             },
-            CP::AtMost(n, v) => {
+            CompiledPredicate::AtMost(n, v) => {
                 let (t, rest) = Self::split_counts(v);
                 match (n as usize).checked_sub(t) {
-                    None => CP::Const(false),
-                    Some(r) if r >= rest.len() => CP::Const(true),
-                    Some(r) => CP::AtMost(r as u8, rest),
+                    None => CompiledPredicate::Const(false),
+                    Some(r) if r >= rest.len() => CompiledPredicate::Const(true),
+                    Some(r) => CompiledPredicate::AtMost(r as u8, rest),
                 }
             }
-            CP::AtLeast(n, v) => {
+            CompiledPredicate::AtLeast(n, v) => {
                 let (t, rest) = Self::split_counts(v);
                 match (n as usize).checked_sub(t) {
-                    None | Some(0) => CP::Const(true),
-                    Some(r) if r > rest.len() => CP::Const(false),
-                    Some(r) => CP::AtLeast(r as u8, rest),
+                    None | Some(0) => CompiledPredicate::Const(true),
+                    Some(r) if r > rest.len() => CompiledPredicate::Const(false),
+                    Some(r) => CompiledPredicate::AtLeast(r as u8, rest),
                 }
             }
             p => p,
@@ -263,13 +263,13 @@ impl CP {
     }
 
     /// Simplified members of a count: (number of constant-true members, the others).
-    fn split_counts(v: Vec<CP>) -> (usize, Vec<CP>) {
+    fn split_counts(v: Vec<CompiledPredicate>) -> (usize, Vec<CompiledPredicate>) {
         let mut t = 0;
         let mut rest = vec![];
-        for p in v.into_iter().map(CP::simplify) {
+        for p in v.into_iter().map(CompiledPredicate::simplify) {
             match p {
-                CP::Const(true) => t += 1,
-                CP::Const(false) => {}
+                CompiledPredicate::Const(true) => t += 1,
+                CompiledPredicate::Const(false) => {}
                 p => rest.push(p),
             }
         }
@@ -277,25 +277,29 @@ impl CP {
     }
 
     /// Evaluate on a state.
-    pub fn eval(&self, m: &Model, s: &St) -> bool {
+    pub fn eval(&self, m: &Model, s: &State) -> bool {
         match self {
-            CP::Const(b) => *b,
-            CP::InState(i, mask) => mask & (1u64 << s.inst[*i as usize].state) != 0,
-            CP::VarEq(i, v, x) => s.inst[*i as usize].vars[*v as usize] == *x,
-            CP::And(v) => v.iter().all(|p| p.eval(m, s)),
-            CP::Or(v) => v.iter().any(|p| p.eval(m, s)),
-            CP::Not(p) => !p.eval(m, s),
-            CP::AtMost(n, v) => v.iter().filter(|p| p.eval(m, s)).count() <= *n as usize,
-            CP::AtLeast(n, v) => v.iter().filter(|p| p.eval(m, s)).count() >= *n as usize,
-            CP::ChannelsEmpty => m.channels_empty(s),
-            CP::Home => m.is_home(s),
+            CompiledPredicate::Const(b) => *b,
+            CompiledPredicate::InState(i, mask) => mask & (1u64 << s.inst[*i as usize].state) != 0,
+            CompiledPredicate::VarEq(i, v, x) => s.inst[*i as usize].vars[*v as usize] == *x,
+            CompiledPredicate::And(v) => v.iter().all(|p| p.eval(m, s)),
+            CompiledPredicate::Or(v) => v.iter().any(|p| p.eval(m, s)),
+            CompiledPredicate::Not(p) => !p.eval(m, s),
+            CompiledPredicate::AtMost(n, v) => {
+                v.iter().filter(|p| p.eval(m, s)).count() <= *n as usize
+            }
+            CompiledPredicate::AtLeast(n, v) => {
+                v.iter().filter(|p| p.eval(m, s)).count() >= *n as usize
+            }
+            CompiledPredicate::ChannelsEmpty => m.channels_empty(s),
+            CompiledPredicate::Home => m.is_home(s),
         }
     }
 }
 
-/// Kind of a compiled property.
+/// CheckKind of a compiled property.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Kind {
+pub enum CheckKind {
     /// Every goal holds everywhere.
     Invariant,
     /// Every goal holds somewhere.
@@ -306,23 +310,23 @@ pub enum Kind {
 
 /// A compiled property: a kind and one predicate per goal (several after `ForEach`).
 #[derive(Clone, Debug)]
-pub struct Compiled {
+pub struct CompiledProperty {
     /// Name.
     pub name: String,
-    /// Kind.
-    pub kind: Kind,
+    /// CheckKind.
+    pub kind: CheckKind,
     /// Goals with their labels (the instance a `ForEach` bound, or empty).
-    pub goals: Vec<(String, CP)>,
+    pub goals: Vec<(String, CompiledPredicate)>,
 }
 
-struct Cx<'a> {
+struct CompileContext<'a> {
     m: &'a Model,
     path: &'a Path,
     name: &'a str,
     symmetry: bool,
 }
 
-impl Cx<'_> {
+impl CompileContext<'_> {
     fn err(&self, message: String) -> PropError {
         PropError::Invalid {
             path: self.path.to_path_buf(),
@@ -373,11 +377,15 @@ impl Cx<'_> {
         Ok(i as u8)
     }
 
-    fn pred(&self, env: &mut Vec<(String, u8)>, p: &Pred) -> Result<CP, PropError> {
+    fn pred(
+        &self,
+        env: &mut Vec<(String, u8)>,
+        p: &PredicateSpec,
+    ) -> Result<CompiledPredicate, PropError> {
         Ok(match p {
-            Pred::True => CP::Const(true),
-            Pred::False => CP::Const(false),
-            Pred::InState { who, states } => {
+            PredicateSpec::True => CompiledPredicate::Const(true),
+            PredicateSpec::False => CompiledPredicate::Const(false),
+            PredicateSpec::InState { who, states } => {
                 let i = self.who(env, who)?;
                 let a = self.m.sys.automaton(i as usize);
                 let mut mask = 0u64;
@@ -394,9 +402,9 @@ impl Cx<'_> {
                     })?;
                     mask |= 1 << id;
                 }
-                CP::InState(i, mask)
+                CompiledPredicate::InState(i, mask)
             }
-            Pred::VarEq { who, var, value } => {
+            PredicateSpec::VarEq { who, var, value } => {
                 let i = self.who(env, who)?;
                 let a = self.m.sys.automaton(i as usize);
                 let v = a.var_id(var).ok_or_else(|| {
@@ -409,9 +417,9 @@ impl Cx<'_> {
                 })?;
                 let dom = &a.vars[v as usize].dom;
                 let x = match (dom, value) {
-                    (Dom::Bool, PValue::Bool(b)) => *b as i8,
-                    (Dom::Range(lo, hi), PValue::Int(x)) if x >= lo && x <= hi => *x,
-                    (Dom::Enum(syms), PValue::Sym(s)) => {
+                    (Dom::Bool, ValueSpec::Bool(b)) => *b as i8,
+                    (Dom::Range(lo, hi), ValueSpec::Int(x)) if x >= lo && x <= hi => *x,
+                    (Dom::Enum(syms), ValueSpec::Sym(s)) => {
                         syms.iter().position(|x| x == s).ok_or_else(|| {
                             self.err(format!(
                                 "`{s}` is not a symbol of `{var}` ({})",
@@ -419,8 +427,8 @@ impl Cx<'_> {
                             ))
                         })? as i8
                     }
-                    (Dom::Peer(_), PValue::Nobody) => crate::protocol::semantics::NOBODY,
-                    (Dom::Peer(_), PValue::Module(w)) => {
+                    (Dom::Peer(_), ValueSpec::Nobody) => crate::protocol::semantics::NOBODY,
+                    (Dom::Peer(_), ValueSpec::Module(w)) => {
                         let j = self.who(env, w)?;
                         self.m.sys.instances[j as usize].module as i8
                     }
@@ -430,47 +438,52 @@ impl Cx<'_> {
                         )));
                     }
                 };
-                CP::VarEq(i, v, x)
+                CompiledPredicate::VarEq(i, v, x)
             }
-            Pred::PeerIs { who, slot, peer } => {
+            PredicateSpec::PeerIs { who, slot, peer } => {
                 let i = self.who(env, who)?;
                 let j = self.who(env, peer)?;
                 let a = self.m.sys.automaton(i as usize);
                 let k = a.peers.iter().position(|p| &p.0 == slot).ok_or_else(|| {
                     self.err(format!("automaton `{}` has no peer slot `{slot}`", a.name))
                 })?;
-                CP::Const(
+                CompiledPredicate::Const(
                     self.m.sys.instances[i as usize].binding.peers[k]
                         == self.m.sys.instances[j as usize].module,
                 )
             }
-            Pred::AtMost { n, var, role, pred } | Pred::AtLeast { n, var, role, pred } => {
+            PredicateSpec::AtMost { n, var, role, pred }
+            | PredicateSpec::AtLeast { n, var, role, pred } => {
                 let v = self.expand(env, var, role, pred)?;
-                if matches!(p, Pred::AtMost { .. }) {
-                    CP::AtMost(*n, v)
+                if matches!(p, PredicateSpec::AtMost { .. }) {
+                    CompiledPredicate::AtMost(*n, v)
                 } else {
-                    CP::AtLeast(*n, v)
+                    CompiledPredicate::AtLeast(*n, v)
                 }
             }
-            Pred::ForAll { var, role, pred } => CP::And(self.expand(env, var, role, pred)?),
-            Pred::Exists { var, role, pred } => CP::Or(self.expand(env, var, role, pred)?),
-            Pred::And(v) => CP::And(
+            PredicateSpec::ForAll { var, role, pred } => {
+                CompiledPredicate::And(self.expand(env, var, role, pred)?)
+            }
+            PredicateSpec::Exists { var, role, pred } => {
+                CompiledPredicate::Or(self.expand(env, var, role, pred)?)
+            }
+            PredicateSpec::And(v) => CompiledPredicate::And(
                 v.iter()
                     .map(|p| self.pred(env, p))
                     .collect::<Result<_, _>>()?,
             ),
-            Pred::Or(v) => CP::Or(
+            PredicateSpec::Or(v) => CompiledPredicate::Or(
                 v.iter()
                     .map(|p| self.pred(env, p))
                     .collect::<Result<_, _>>()?,
             ),
-            Pred::Not(p) => CP::Not(Box::new(self.pred(env, p)?)),
-            Pred::Implies(a, b) => CP::Or(vec![
-                CP::Not(Box::new(self.pred(env, a)?)),
+            PredicateSpec::Not(p) => CompiledPredicate::Not(Box::new(self.pred(env, p)?)),
+            PredicateSpec::Implies(a, b) => CompiledPredicate::Or(vec![
+                CompiledPredicate::Not(Box::new(self.pred(env, a)?)),
                 self.pred(env, b)?,
             ]),
-            Pred::ChannelsEmpty => CP::ChannelsEmpty,
-            Pred::Home => CP::Home,
+            PredicateSpec::ChannelsEmpty => CompiledPredicate::ChannelsEmpty,
+            PredicateSpec::Home => CompiledPredicate::Home,
         })
     }
 
@@ -479,8 +492,8 @@ impl Cx<'_> {
         env: &mut Vec<(String, u8)>,
         var: &str,
         role: &str,
-        pred: &Pred,
-    ) -> Result<Vec<CP>, PropError> {
+        pred: &PredicateSpec,
+    ) -> Result<Vec<CompiledPredicate>, PropError> {
         let mut out = vec![];
         for i in self.role_instances(role)? {
             env.push((var.to_string(), i));
@@ -496,13 +509,13 @@ impl Cx<'_> {
         env: &mut Vec<(String, u8)>,
         c: &CheckSpec,
         label: String,
-        out: &mut Vec<(Kind, String, CP)>,
+        out: &mut Vec<(CheckKind, String, CompiledPredicate)>,
     ) -> Result<(), PropError> {
         match c {
-            CheckSpec::Invariant(p) => out.push((Kind::Invariant, label, self.pred(env, p)?)),
-            CheckSpec::Reachable(p) => out.push((Kind::Reachable, label, self.pred(env, p)?)),
+            CheckSpec::Invariant(p) => out.push((CheckKind::Invariant, label, self.pred(env, p)?)),
+            CheckSpec::Reachable(p) => out.push((CheckKind::Reachable, label, self.pred(env, p)?)),
             CheckSpec::AlwaysReachable(p) => {
-                out.push((Kind::AlwaysReachable, label, self.pred(env, p)?))
+                out.push((CheckKind::AlwaysReachable, label, self.pred(env, p)?))
             }
             CheckSpec::ForEach { var, role, check } => {
                 let insts = self.role_instances(role)?;
@@ -536,22 +549,25 @@ impl Cx<'_> {
                             (false, 1) => label.clone(),
                             (false, _) => format!("{label},{}", names.join("|")),
                         };
-                        let mut each = |p: &Pred| -> Result<Vec<CP>, PropError> {
-                            let mut v = vec![];
-                            for &i in part {
-                                env.push((var.to_string(), i));
-                                let r = self.pred(env, p);
-                                env.pop();
-                                v.push(r?);
-                            }
-                            Ok(v)
-                        };
+                        let mut each =
+                            |p: &PredicateSpec| -> Result<Vec<CompiledPredicate>, PropError> {
+                                let mut v = vec![];
+                                for &i in part {
+                                    env.push((var.to_string(), i));
+                                    let r = self.pred(env, p);
+                                    env.pop();
+                                    v.push(r?);
+                                }
+                                Ok(v)
+                            };
                         match &**check {
-                            CheckSpec::Invariant(p) => {
-                                out.push((Kind::Invariant, l, CP::And(each(p)?)))
-                            }
+                            CheckSpec::Invariant(p) => out.push((
+                                CheckKind::Invariant,
+                                l,
+                                CompiledPredicate::And(each(p)?),
+                            )),
                             CheckSpec::Reachable(p) => {
-                                out.push((Kind::Reachable, l, CP::Or(each(p)?)))
+                                out.push((CheckKind::Reachable, l, CompiledPredicate::Or(each(p)?)))
                             }
                             _ => {
                                 return Err(self.err(format!(
@@ -589,10 +605,10 @@ pub fn compile(
     path: &Path,
     m: &Model,
     symmetry: bool,
-) -> Result<Vec<Compiled>, PropError> {
-    let mut out: Vec<Compiled> = vec![];
+) -> Result<Vec<CompiledProperty>, PropError> {
+    let mut out: Vec<CompiledProperty> = vec![];
     for p in &file.properties {
-        let cx = Cx {
+        let cx = CompileContext {
             m,
             path,
             name: &p.name,
@@ -608,11 +624,11 @@ pub fn compile(
         }
         let mut goals = vec![];
         cx.check(&mut vec![], &p.check, String::new(), &mut goals)?;
-        let kind = goals.first().map(|g| g.0).unwrap_or(Kind::Invariant);
+        let kind = goals.first().map(|g| g.0).unwrap_or(CheckKind::Invariant);
         if goals.iter().any(|g| g.0 != kind) {
             return Err(cx.err("ForEach must wrap a single kind of check".into()));
         }
-        out.push(Compiled {
+        out.push(CompiledProperty {
             name: p.name.clone(),
             kind,
             goals: goals.into_iter().map(|g| (g.1, g.2.simplify())).collect(),
@@ -644,7 +660,7 @@ mod tests {
         prepare(&o).unwrap().model
     }
 
-    fn compile_str(text: &str, symmetry: bool) -> Result<Vec<Compiled>, PropError> {
+    fn compile_str(text: &str, symmetry: bool) -> Result<Vec<CompiledProperty>, PropError> {
         let m = model(symmetry);
         let f = parse(text, Path::new("p.ron"))?;
         compile(&f, Path::new("p.ron"), &m, symmetry)
@@ -711,7 +727,7 @@ mod tests {
         )
         .unwrap();
         assert_eq!(c[0].goals.len(), 1);
-        assert!(matches!(&c[0].goals[0].1, CP::Or(v) if v.len() == 2));
+        assert!(matches!(&c[0].goals[0].1, CompiledPredicate::Or(v) if v.len() == 2));
         // AtMost counts: in the initial state no mover is in Join.
         let m = model(false);
         let c = compile_str(

@@ -8,13 +8,49 @@ use crate::protocol::semantics::{Compiled, Trig};
 
 use super::Counterexample;
 
+/// The kind of a checked property (serialised as `deadlock_freedom`, `recoverability`,
+/// `invariant`, `reachable`, `always_reachable`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PropertyKind {
+    /// Built-in: no reachable non-final state without successor.
+    DeadlockFreedom,
+    /// Built-in: a home state is reachable from every reachable state.
+    Recoverability,
+    /// Declared `Invariant`.
+    Invariant,
+    /// Declared `Reachable`.
+    Reachable,
+    /// Declared `AlwaysReachable`.
+    AlwaysReachable,
+}
+
+impl PropertyKind {
+    /// The name used in reports.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            PropertyKind::DeadlockFreedom => "deadlock_freedom",
+            PropertyKind::Recoverability => "recoverability",
+            PropertyKind::Invariant => "invariant",
+            PropertyKind::Reachable => "reachable",
+            PropertyKind::AlwaysReachable => "always_reachable",
+        }
+    }
+}
+
+impl fmt::Display for PropertyKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
 /// One property's verdict.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct PropertyResult {
     /// Property name.
     pub name: String,
-    /// `deadlock_freedom`, `recoverability`, `invariant`, `reachable`, `always_reachable`.
-    pub kind: String,
+    /// What kind of property it is.
+    pub kind: PropertyKind,
     /// Verdict.
     pub holds: bool,
     /// Explanation.

@@ -164,10 +164,10 @@ impl Packed {
                 w += vb;
             }
             if w > 64 {
-                return Err(VerifyError::Limit(format!(
-                    "automaton `{}` needs {w} bits of local state; the checker handles 64",
-                    a.name
-                )));
+                return Err(VerifyError::Limit(Limit::LocalStateBits {
+                    automaton: a.name.clone(),
+                    bits: w,
+                }));
             }
             inst.push(InstLayout {
                 field: Field::default(),
@@ -188,7 +188,7 @@ impl Packed {
         let peer_codes = m.msg_codes.iter().any(|c| c.3);
         let mut alpha = vec![];
         let mut to_local = vec![];
-        let mut cc: Vec<ChanCodec> = vec![];
+        let mut chan_codecs: Vec<ChanCodec> = vec![];
         for set in &alpha_sets {
             let mut codes: Vec<u16> = if peer_codes {
                 (1..n_codes as u16).collect()
@@ -200,7 +200,7 @@ impl Packed {
             for (k, &g) in codes.iter().enumerate() {
                 back[g as usize] = k as u16;
             }
-            cc.push(ChanCodec::new(codes.len() as u64 - 1, m.net.capacity));
+            chan_codecs.push(ChanCodec::new(codes.len() as u64 - 1, m.net.capacity));
             alpha.push(codes);
             to_local.push(back);
         }
@@ -231,16 +231,16 @@ impl Packed {
         }
         let cap = m.net.capacity as u32;
         let mut ch = vec![];
-        let mut chw = vec![];
-        for (c, q) in cc.iter().enumerate() {
+        let mut chan_bits = vec![];
+        for (c, q) in chan_codecs.iter().enumerate() {
             let w = q.bits;
             if w > 64 {
-                return Err(VerifyError::Limit(format!(
-                    "{} message codes x capacity {cap} do not fit a 64-bit channel field",
-                    alpha[c].len() - 1
-                )));
+                return Err(VerifyError::Limit(Limit::ChannelField {
+                    codes: alpha[c].len() - 1,
+                    capacity: cap,
+                }));
             }
-            chw.push(w);
+            chan_bits.push(w);
             ch.push(place(w));
         }
         let mut words = word + usize::from(bit > 0);
@@ -248,9 +248,7 @@ impl Packed {
             words += 1; // keep one bit zero: the all-ones key marks empty table slots
         }
         if words > MAX_WORDS {
-            return Err(VerifyError::Limit(format!(
-                "a state needs {words} words of 64 bits; the checker handles {MAX_WORDS}"
-            )));
+            return Err(VerifyError::Limit(Limit::Words(words)));
         }
         let tables = inst
             .iter()
@@ -269,8 +267,8 @@ impl Packed {
             inst,
             codecs,
             ch,
-            cc,
-            chw,
+            chan_codecs,
+            chan_bits,
             alpha,
             to_local,
             n_codes,
@@ -315,7 +313,7 @@ impl Packed {
                 "{}->{} {} bits ({} codes, capacity {})",
                 name(f as usize),
                 name(t as usize),
-                self.chw[c],
+                self.chan_bits[c],
                 self.alpha[c].len() - 1,
                 self.cap
             ));
@@ -325,9 +323,11 @@ impl Packed {
 
     pub(super) fn encode_local(&self, i: usize, x: &Instance) -> Result<u64, VerifyError> {
         raw_encode(&self.inst[i], x).ok_or_else(|| {
-            VerifyError::Internal(format!(
-                "instance {i}: local state {x:?} outside its variables' domains"
-            ))
+            VerifyError::Internal(Internal::LocalState {
+                instance: i,
+                state: format!("{x:?}"),
+                what: "its variables' domains",
+            })
         })
     }
 
@@ -361,14 +361,16 @@ impl Packed {
     pub(super) fn field_value(&self, i: usize, x: &Instance) -> Result<u64, VerifyError> {
         let raw = self.encode_local(i, x)?;
         self.fv_of(i, raw).ok_or_else(|| {
-            VerifyError::Internal(format!(
-                "instance {i}: local state {x:?} outside the automaton's local closure"
-            ))
+            VerifyError::Internal(Internal::LocalState {
+                instance: i,
+                state: format!("{x:?}"),
+                what: "the automaton's local closure",
+            })
         })
     }
 
     /// Pack `s` into `key` (`words` words).
-    pub fn encode(&self, m: &Model, s: &St, key: &mut [u64]) -> Result<(), VerifyError> {
+    pub fn encode(&self, m: &Model, s: &State, key: &mut [u64]) -> Result<(), VerifyError> {
         key.fill(0);
         for i in 0..m.n_inst {
             let v = self.field_value(i, &s.inst[i])?;
@@ -380,11 +382,12 @@ impl Packed {
             for &code in &q.items[..q.len as usize] {
                 let local = self.to_local[c].get(code as usize).copied().unwrap_or(0);
                 if local == 0 {
-                    return Err(VerifyError::Internal(format!(
-                        "message code {code} never sent on channel {c}"
-                    )));
+                    return Err(VerifyError::Internal(Internal::Alphabet {
+                        code,
+                        channel: c,
+                    }));
                 }
-                v = self.cc[c].push(v, local as u64);
+                v = self.chan_codecs[c].push(v, local as u64);
             }
             f.set(key, v);
         }
@@ -392,7 +395,7 @@ impl Packed {
     }
 
     /// Unpack `key` into `s` (unused instance and channel slots are left as they are).
-    pub fn decode(&self, m: &Model, key: &[u64], s: &mut St) {
+    pub fn decode(&self, m: &Model, key: &[u64], s: &mut State) {
         for i in 0..m.n_inst {
             s.inst[i] = self.decode_local(i, self.raw_of(i, self.inst[i].field.get(key)));
         }
@@ -405,7 +408,7 @@ impl Packed {
     pub(super) fn decode_chan(&self, c: usize, mut v: u64) -> Chan {
         let mut q = Chan::default();
         while v != 0 && (q.len as usize) < MAX_CAP {
-            let (head, rest) = self.cc[c].pop(v);
+            let (head, rest) = self.chan_codecs[c].pop(v);
             q.items[q.len as usize] = self.alpha[c][head as usize];
             q.len += 1;
             v = rest;

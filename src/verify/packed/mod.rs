@@ -36,7 +36,8 @@ use std::collections::HashMap;
 use crate::protocol::semantics::{Event, Instance, MAX_MODULES, MAX_VARS};
 
 use super::VerifyError;
-use super::model::{Chan, MAX_CAP, MAX_CH, MAX_INST, Model, St, dom_values};
+use super::error::{Internal, Limit};
+use super::model::{Chan, MAX_CAP, MAX_CH, MAX_INST, Model, State, dom_values};
 
 use closure::*;
 use layout::*;
@@ -64,9 +65,9 @@ pub struct Packed {
     codecs: Vec<Codec>,
     ch: Vec<Field>,
     /// Per channel: the contents encoding (alphabet size, offsets).
-    cc: Vec<ChanCodec>,
+    chan_codecs: Vec<ChanCodec>,
     /// Per channel: bits of the field.
-    chw: Vec<u32>,
+    chan_bits: Vec<u32>,
     /// Per channel: channel-local code → global code (index 0: empty).
     alpha: Vec<Vec<u16>>,
     /// Per channel: global code → channel-local code (0: never sent on this channel).

@@ -140,9 +140,10 @@ impl Packed {
                 match to_local[ch as usize].get(code as usize) {
                     Some(&l) if l != 0 => l,
                     _ => {
-                        return Err(VerifyError::Internal(format!(
-                            "message code {code} outside the alphabet of channel {ch}"
-                        )));
+                        return Err(VerifyError::Internal(Internal::Alphabet {
+                            code,
+                            channel: ch as usize,
+                        }));
                     }
                 }
             };
@@ -185,7 +186,7 @@ impl Packed {
                 if v == 0 {
                     continue;
                 }
-                let (head, rest) = self.cc[c].pop(v);
+                let (head, rest) = self.chan_codecs[c].pop(v);
                 let code = self.alpha[c][head as usize];
                 let mut k1 = *key;
                 cf.set(&mut k1, rest);
@@ -226,9 +227,7 @@ impl Packed {
         let r = 1 + usize::from(m.net.lossy) + usize::from(m.net.duplicating);
         let combos = r.saturating_pow(n as u32);
         if combos > MAX_COMBOS {
-            return Err(VerifyError::Limit(format!(
-                "a step has {combos} network outcomes (at most {MAX_COMBOS})"
-            )));
+            return Err(VerifyError::Limit(Limit::NetworkOutcomes(combos)));
         }
         let cap = m.net.capacity as u32;
         let sends = &self.sends[mv.send_start as usize..mv.send_start as usize + n];
@@ -243,7 +242,7 @@ impl Packed {
                 }
                 let f = self.ch[s.ch as usize];
                 let mut v = f.get(&k2);
-                let q = &self.cc[s.ch as usize];
+                let q = &self.chan_codecs[s.ch as usize];
                 let len = q.len(v);
                 if len >= cap {
                     continue; // overflow: dropped

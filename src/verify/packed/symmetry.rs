@@ -138,7 +138,7 @@ impl Packed {
             w.put(u64::from(enc == expect), 1);
         }
         for &c in &ml.chans {
-            w.put(self.ch[c as usize].get(key), self.chw[c as usize]);
+            w.put(self.ch[c as usize].get(key), self.chan_bits[c as usize]);
         }
         w.words
     }
@@ -212,7 +212,7 @@ impl Packed {
         b += ml.refs.len() as u32;
         for &c in &ml.chans {
             v |= self.ch[c as usize].get(key) << b;
-            b += self.chw[c as usize];
+            b += self.chan_bits[c as usize];
         }
         v
     }
@@ -270,10 +270,10 @@ impl Packed {
             if self.peer_codes && v != 0 {
                 let mut r = 0u64;
                 while v != 0 {
-                    let (head, rest) = self.cc[c].pop(v);
+                    let (head, rest) = self.chan_codecs[c].pop(v);
                     let g = self.alpha[c][head as usize];
                     let code = self.to_local[nc as usize][m.remap_code(g, &map) as usize];
-                    r = self.cc[nc as usize].push(r, code as u64);
+                    r = self.chan_codecs[nc as usize].push(r, code as u64);
                     v = rest;
                 }
                 v = r;
@@ -579,7 +579,7 @@ impl Packed {
                         .0
                         .iter()
                         .chain(&m.key_chans[x].1)
-                        .map(|&c| self.chw[c as usize])
+                        .map(|&c| self.chan_bits[c as usize])
                         .sum::<u32>();
                 let mut position = [u8::MAX; MAX_INST];
                 let mut position_of_module = [u8::MAX; MAX_MODULES];

@@ -16,7 +16,7 @@ fn model(k: usize, capacity: usize, symmetry: bool) -> Model {
     prepare(&o).unwrap().model
 }
 
-fn key(p: &Packed, m: &Model, s: &St) -> [u64; 2] {
+fn key(p: &Packed, m: &Model, s: &State) -> [u64; 2] {
     let mut k = [0u64; 2];
     p.encode(m, s, &mut k[..p.words]).unwrap();
     k
