@@ -173,7 +173,7 @@ pub(crate) fn counterexample(
         if let Some(e) = bad.take() {
             return Err(e);
         }
-        let (l, s2) = chosen.ok_or_else(|| VerifyError::Internal(Internal::Counterexample(k)))?;
+        let (l, s2) = chosen.ok_or(VerifyError::Internal(Internal::Counterexample(k)))?;
         let i = l.inst as usize;
         let a = m.sys.automaton(i);
         let trigger = trigger_record(m, i, &l.cause);
