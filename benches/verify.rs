@@ -7,7 +7,7 @@
 //! criterion time the smaller configurations.
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use flotilla::verify::{CheckOptions, check_prepared, prepare};
+use flotilla::verify::{CheckOptions, Limits, check_prepared, prepare};
 use std::path::PathBuf;
 use std::time::Duration;
 
@@ -24,6 +24,7 @@ fn opts_sym(k: usize, cap: usize, lossy: bool, symmetry: bool) -> CheckOptions {
         duplicating: false,
         symmetry,
         max_states: 200_000_000,
+        max_seconds: None,
         recoverability: false,
         instances: None,
     }
@@ -56,7 +57,8 @@ fn summary() {
             o.instances = Some(PathBuf::from("examples/systems/two_stations.ron"));
         }
         let p = prepare(&o).expect("docking automata load");
-        let r = check_prepared(&p, false, 400_000_000, &mut |_| {}).expect("explores");
+        let r =
+            check_prepared(&p, false, Limits::states(400_000_000), &mut |_| {}).expect("explores");
         eprintln!(
             "K={k} cap={cap} lossy={lossy:<5} sym={sym:<5} states={:>10} (full {:>10}) \
              transitions={:>11} depth={:>3} time={:>7.3}s states/s={:>10.0} \
@@ -80,7 +82,10 @@ fn bench(c: &mut Criterion) {
     for (k, cap, lossy) in [(2, 1, false), (2, 1, true), (3, 1, false)] {
         let p = prepare(&opts(k, cap, lossy)).expect("docking automata load");
         g.bench_function(format!("explore_k{k}_cap{cap}_lossy{lossy}"), |b| {
-            b.iter(|| check_prepared(&p, false, 200_000_000, &mut |_| {}).expect("explores"))
+            b.iter(|| {
+                check_prepared(&p, false, Limits::states(200_000_000), &mut |_| {})
+                    .expect("explores")
+            })
         });
     }
     g.finish();

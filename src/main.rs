@@ -51,9 +51,13 @@ enum Command {
         /// Symmetry reduction over identical instances.
         #[arg(long)]
         symmetry: bool,
-        /// Give up beyond this many states.
+        /// Stop after this many states (violations found so far are still reported; what is
+        /// not decided is "inconclusive", exit status 3).
         #[arg(long, default_value_t = 20_000_000)]
         max_states: usize,
+        /// Stop after this many seconds of search (as --max-states).
+        #[arg(long)]
+        max_seconds: Option<f64>,
         /// Skip the recoverability check (no edge graph: faster, less memory).
         #[arg(long)]
         no_recoverability: bool,
@@ -106,6 +110,7 @@ fn main() -> ExitCode {
             duplicating,
             symmetry,
             max_states,
+            max_seconds,
             no_recoverability,
             instances,
             json,
@@ -118,6 +123,7 @@ fn main() -> ExitCode {
                 duplicating,
                 symmetry,
                 max_states,
+                max_seconds,
                 recoverability: !no_recoverability,
                 instances,
             };
@@ -168,16 +174,27 @@ fn check(opts: &flotilla::verify::CheckOptions, json: bool) -> AnyResult<ExitCod
     let bar = if json {
         indicatif::ProgressBar::hidden()
     } else {
-        let b = indicatif::ProgressBar::new_spinner();
+        let b = indicatif::ProgressBar::new(opts.max_states as u64);
         b.set_style(
             indicatif::ProgressStyle::with_template(
-                "{spinner} exploring: {pos} states ({per_sec}) {elapsed}",
+                "{elapsed_precise} [{bar:30}] {pos}/{len} states, {msg}",
             )
-            .expect("static template"),
+            .expect("static template")
+            .progress_chars("=> "),
         );
         b
     };
-    let report = match flotilla::verify::run_check(opts, &mut |n| bar.set_position(n)) {
+    let mut last = (0u64, 0.0f64);
+    let mut on_progress = |p: &flotilla::verify::Progress| {
+        let dt = p.elapsed_s - last.1;
+        if dt > 0.0 {
+            let rate = (p.states - last.0) as f64 / dt;
+            bar.set_message(format!("depth {}, {:.2} M states/s", p.depth, rate / 1e6));
+            last = (p.states, p.elapsed_s);
+        }
+        bar.set_position(p.states);
+    };
+    let report = match flotilla::verify::run_check(opts, &mut on_progress) {
         Ok(r) => r,
         Err(e) => {
             bar.finish_and_clear();
@@ -191,11 +208,9 @@ fn check(opts: &flotilla::verify::CheckOptions, json: bool) -> AnyResult<ExitCod
     } else {
         emit(&format!("{report}"));
     }
-    Ok(if report.all_hold() {
-        ExitCode::SUCCESS
-    } else {
-        ExitCode::FAILURE
-    })
+    // 0 verified, 1 violated, 3 inconclusive (stopped early, nothing violated); 2 is an
+    // error (above, and clap's own usage errors).
+    Ok(ExitCode::from(report.outcome.exit_code()))
 }
 
 fn dot(paths: &[PathBuf], reachable: bool, movers: usize, manoeuvres: bool) -> AnyResult<ExitCode> {

@@ -3,7 +3,7 @@
 //! counterexample (insta snapshots of the readable form), replayed by the protocol engine.
 
 use flotilla::protocol::engine::{Engine, TraceEvent};
-use flotilla::verify::{CheckOptions, CheckReport, prepare, run_check};
+use flotilla::verify::{CheckOptions, CheckReport, Outcome, Stop, Verdict, prepare, run_check};
 use std::path::PathBuf;
 
 const STATIONARY: &str = "automata/docking/stationary.ron";
@@ -19,6 +19,7 @@ fn opts(paths: &[&str], k: usize, lossy: bool, symmetry: bool) -> CheckOptions {
         duplicating: false,
         symmetry,
         max_states: 5_000_000,
+        max_seconds: None,
         recoverability: true,
         instances: None,
     }
@@ -282,15 +283,44 @@ fn broken_abort_never_acknowledged_is_caught() {
     insta::assert_snapshot!("no_abort_ack", text);
 }
 
+/// A state bound that stops the search makes the check inconclusive, not an error: what was
+/// not decided says how far the search got, and nothing is claimed to hold.
 #[test]
-fn state_bound_is_a_clear_error() {
+fn state_bound_makes_the_check_inconclusive() {
     let mut o = opts(&["automata/docking"], 2, false, false);
     o.max_states = 100;
-    let e = run_check(&o, &mut |_| {}).unwrap_err();
-    assert!(
-        e.to_string().contains("more than 100 reachable states"),
-        "{e}"
+    let r = run_check(&o, &mut |_| {}).unwrap();
+    assert_eq!(r.outcome, Outcome::Inconclusive);
+    assert_eq!(r.outcome.exit_code(), 3);
+    assert_eq!(r.states, 100);
+    assert_eq!(r.stopped, Some(Stop::StateBound { limit: 100 }));
+    assert!(r.complete_depth > 0 && r.complete_depth < 32, "{r}");
+    let inv = r
+        .properties
+        .iter()
+        .find(|p| p.name == "exclusive_docking")
+        .unwrap();
+    assert_eq!(inv.verdict, Verdict::Inconclusive);
+    assert_eq!(
+        inv.message,
+        format!(
+            "no violation in the first 100 states, depth {}",
+            r.complete_depth
+        )
     );
+    let rec = r
+        .properties
+        .iter()
+        .find(|p| p.name == "recoverability")
+        .unwrap();
+    assert_eq!(rec.verdict, Verdict::Inconclusive);
+    assert!(!r.all_hold());
+    let text = r.to_string();
+    assert!(
+        text.contains("stopped: state bound of 100 states hit"),
+        "{text}"
+    );
+    assert!(text.contains("UNKNOWN exclusive_docking"), "{text}");
 }
 
 #[test]
@@ -329,6 +359,7 @@ fn explore_env() {
         symmetry: env("VERIFY_SYM", "0") == "1",
         recoverability: env("VERIFY_REC", "1") == "1",
         max_states: 30_000_000,
+        max_seconds: None,
         instances: std::env::var("VERIFY_INSTANCES").ok().map(PathBuf::from),
     };
     let r = run_check(&o, &mut |_| {}).unwrap();

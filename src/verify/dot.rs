@@ -56,13 +56,19 @@ pub const DOT_MAX_STATES: usize = 2000;
 pub fn reachable_dot(opts: &CheckOptions) -> Result<String, VerifyError> {
     let p = prepare(opts)?;
     let m = &p.model;
-    let ex = explore::explore(m, &[], true, DOT_MAX_STATES, &mut |_| {}).map_err(|e| match e {
-        VerifyError::StateBound { .. } => VerifyError::GraphTooLarge {
+    let ex = explore::explore(
+        m,
+        &[],
+        true,
+        explore::Limits::states(DOT_MAX_STATES),
+        &mut |_| {},
+    )?;
+    if ex.stopped.is_some() {
+        return Err(VerifyError::GraphTooLarge {
             states: DOT_MAX_STATES + 1,
             limit: DOT_MAX_STATES,
-        },
-        e => e,
-    })?;
+        });
+    }
     let mut s = String::from("digraph reachable {\n  node [shape=box, fontsize=9];\n");
     for id in 0..ex.len {
         let st = ex.state(m, id);

@@ -9,6 +9,8 @@ use petgraph::visit::{Dfs, VisitMap};
 /// compressed sparse rows (4 bytes per edge).
 pub type StateGraph = Csr<(), (), petgraph::Directed, u32>;
 
+use serde::Serialize;
+
 use super::VerifyError;
 use super::error::{Internal, Limit};
 use super::model::{Model, State};
@@ -174,6 +176,54 @@ impl<const W: usize> Table<W> {
     }
 }
 
+/// When an exploration gives up before it has seen every reachable state.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Stop {
+    /// The state bound was reached.
+    StateBound {
+        /// The bound.
+        limit: usize,
+    },
+    /// The time limit was reached.
+    TimeLimit {
+        /// The limit (s).
+        seconds: f64,
+    },
+}
+
+/// How far an exploration may go.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Limits {
+    /// Stop after storing this many states.
+    pub max_states: usize,
+    /// Stop after this much wall time (s).
+    pub max_seconds: Option<f64>,
+}
+
+impl Limits {
+    /// A state bound only.
+    pub fn states(max_states: usize) -> Limits {
+        Limits {
+            max_states,
+            max_seconds: None,
+        }
+    }
+}
+
+/// Progress of a running exploration.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Progress {
+    /// States stored (each one checked against the invariants).
+    pub states: u64,
+    /// States expanded.
+    pub expanded: u64,
+    /// BFS depth of the state being expanded.
+    pub depth: u64,
+    /// Wall time since the start (s).
+    pub elapsed_s: f64,
+}
+
 /// Result of an exploration.
 pub struct Exploration {
     /// The key layout (and the memoised tables).
@@ -205,6 +255,13 @@ pub struct Exploration {
     pub fired: Vec<Vec<bool>>,
     /// Sum of orbit sizes (the unreduced state count), with symmetry.
     pub full_states: Option<u64>,
+    /// Why the exploration stopped early (`None`: every reachable state was explored).
+    pub stopped: Option<Stop>,
+    /// States expanded (all of them when complete).
+    pub expanded: usize,
+    /// Every state within this many steps of the initial state is among the stored ones
+    /// (when complete: the maximum depth).
+    pub complete_depth: u64,
 }
 
 impl Exploration {
@@ -223,18 +280,23 @@ impl Exploration {
 }
 
 /// Explore `m` breadth-first.
+///
+/// Invariants and `Reachable` goals are evaluated on every new state and deadlocks on every
+/// expanded state, so when `limits` stop the search early the violations found so far are in
+/// the result (with BFS parents: shortest counterexamples) and [`Exploration::stopped`] says
+/// why it stopped. `progress` is called every 16 384 expanded states and at the end.
 pub fn explore(
     m: &Model,
     props: &[CompiledProperty],
     need_edges: bool,
-    max_states: usize,
-    progress: &mut dyn FnMut(u64),
+    limits: Limits,
+    progress: &mut dyn FnMut(&Progress),
 ) -> Result<Exploration, VerifyError> {
     let packed = Packed::new(m)?;
     macro_rules! go {
         ($($w:literal)*) => {
             $(if packed.words <= $w {
-                return explore_w::<$w>(m, packed, props, need_edges, max_states, progress);
+                return explore_w::<$w>(m, packed, props, need_edges, limits, progress);
             })*
         };
     }
@@ -247,9 +309,11 @@ fn explore_w<const W: usize>(
     mut packed: Packed,
     props: &[CompiledProperty],
     need_edges: bool,
-    max_states: usize,
-    progress: &mut dyn FnMut(u64),
+    limits: Limits,
+    progress: &mut dyn FnMut(&Progress),
 ) -> Result<Exploration, VerifyError> {
+    let t0 = std::time::Instant::now();
+    let max_states = limits.max_states.max(1);
     let mut table: Table<W> = Table::new(need_edges);
     let mut keys: Vec<u64> = vec![];
     let mut parent: Vec<u32> = vec![];
@@ -328,7 +392,24 @@ fn explore_w<const W: usize>(
     let mut cur = 0usize;
     let mut next_report = 1usize << 14;
     let mut full: Option<u64> = (!m.groups.is_empty()).then_some(0);
-    while cur < len {
+    let mut stopped = None;
+    let mut bfs_depth = 0u64;
+    let mut next_level = 1usize;
+    let mut next_clock = 1usize << 10;
+    'search: while cur < len {
+        if cur == next_level {
+            bfs_depth += 1;
+            next_level = len;
+        }
+        if cur >= next_clock {
+            next_clock = cur + (1 << 10);
+            if let Some(s) = limits.max_seconds
+                && t0.elapsed().as_secs_f64() >= s
+            {
+                stopped = Some(Stop::TimeLimit { seconds: s });
+                break 'search;
+            }
+        }
         let mut key = [0u64; W];
         key.copy_from_slice(&keys[cur * W..(cur + 1) * W]);
         if let Some(f) = full.as_mut() {
@@ -381,11 +462,12 @@ fn explore_w<const W: usize>(
                     match table.insert(k, h, len as u32) {
                         Some(slot) => PENDING | slot as u64,
                         None => {
+                            if len >= max_states {
+                                stopped = Some(Stop::StateBound { limit: max_states });
+                                break 'search;
+                            }
                             let id = len as u32;
                             len += 1;
-                            if len > max_states {
-                                return Err(VerifyError::StateBound { limit: max_states });
-                            }
                             keys.extend_from_slice(k);
                             parent.push(cur as u32);
                             packed.decode(m, k, &mut st);
@@ -424,7 +506,12 @@ fn explore_w<const W: usize>(
         }
         cur += 1;
         if cur >= next_report {
-            progress(len as u64);
+            progress(&Progress {
+                states: len as u64,
+                expanded: cur as u64,
+                depth: bfs_depth,
+                elapsed_s: t0.elapsed().as_secs_f64(),
+            });
             next_report = cur + (1 << 14);
         }
     }
@@ -439,10 +526,20 @@ fn explore_w<const W: usize>(
         }
         depth.push(d);
     }
-    progress(len as u64);
+    let max_depth = (levels.len() - 1) as u64;
+    progress(&Progress {
+        states: len as u64,
+        expanded: cur as u64,
+        depth: if stopped.is_some() {
+            bfs_depth
+        } else {
+            max_depth
+        },
+        elapsed_s: t0.elapsed().as_secs_f64(),
+    });
     let mut unrecoverable = None;
     let mut graph = None;
-    if need_edges {
+    if need_edges && stopped.is_none() {
         // Edges were generated in source order, targets sorted: the forward rows directly;
         // the reverse rows (for co-reachability) by a counting sort on the target.
         let rev = reversed(&edges, len)?;
@@ -480,7 +577,14 @@ fn explore_w<const W: usize>(
         unrecoverable,
         states_seen,
         fired,
-        full_states: full,
+        full_states: if stopped.is_some() { None } else { full },
+        stopped,
+        expanded: cur,
+        complete_depth: if stopped.is_some() {
+            bfs_depth
+        } else {
+            max_depth
+        },
     })
 }
 

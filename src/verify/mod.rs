@@ -23,8 +23,9 @@ mod report;
 pub use counterexample::{CexStep, Counterexample, SentStep, describe_state};
 pub use dot::{DOT_MAX_STATES, automaton_dot, reachable_dot};
 pub use error::{InstancesProblem, Internal, Limit, VerifyError};
+pub use explore::{Limits, Progress, Stop};
 pub use options::{CheckOptions, SystemSpec};
-pub use report::{CheckReport, DeadLogic, PropertyKind, PropertyResult};
+pub use report::{CheckReport, DeadLogic, Outcome, PropertyKind, PropertyResult, Verdict};
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -266,64 +267,101 @@ pub fn prepare(opts: &CheckOptions) -> Result<Prepared, VerifyError> {
     Ok(Prepared { model, props: cp })
 }
 
-/// Run the model checker (the `flotilla check` command). `progress` is called with the number
-/// of states found so far, every 16 384 expanded states and at the end.
+/// Run the model checker (the `flotilla check` command). `progress` is called every 16 384
+/// expanded states and at the end.
 pub fn run_check(
     opts: &CheckOptions,
-    progress: &mut dyn FnMut(u64),
+    progress: &mut dyn FnMut(&Progress),
 ) -> Result<CheckReport, VerifyError> {
     let p = prepare(opts)?;
-    check_prepared(&p, opts.recoverability, opts.max_states, progress)
+    check_prepared(
+        &p,
+        opts.recoverability,
+        Limits {
+            max_states: opts.max_states,
+            max_seconds: opts.max_seconds,
+        },
+        progress,
+    )
 }
 
-/// Run a prepared check.
+/// Run a prepared check. When `limits` stop the exploration early the report says so
+/// ([`CheckReport::stopped`], [`Outcome::Inconclusive`]) and still gives every violation
+/// found in the states explored, each with its shortest counterexample.
 pub fn check_prepared(
     p: &Prepared,
     recoverability: bool,
-    max_states: usize,
-    progress: &mut dyn FnMut(u64),
+    limits: Limits,
+    progress: &mut dyn FnMut(&Progress),
 ) -> Result<CheckReport, VerifyError> {
     let m = &p.model;
     let need_edges = recoverability || p.props.iter().any(|q| q.kind == CheckKind::AlwaysReachable);
     let t0 = Instant::now();
-    let ex = explore::explore(m, &p.props, need_edges, max_states, progress)?;
+    let ex = explore::explore(m, &p.props, need_edges, limits, progress)?;
     let wall_s = t0.elapsed().as_secs_f64();
     let n = ex.len;
+    let complete = ex.stopped.is_none();
+    let depth = ex.complete_depth;
     let mut properties = vec![];
     let cex = |id: u32| counterexample(m, &ex, id);
-    properties.push(match ex.deadlock {
-        None => PropertyResult {
-            name: "deadlock_freedom".into(),
-            kind: PropertyKind::DeadlockFreedom,
-            holds: true,
-            message: "every reachable state has a successor or is final".into(),
-            counterexample: None,
-        },
-        Some(id) => PropertyResult {
-            name: "deadlock_freedom".into(),
-            kind: PropertyKind::DeadlockFreedom,
-            holds: false,
-            message: "a reachable state has no successor and is not final".into(),
-            counterexample: Some(cex(id)?),
-        },
+    let result = |name: &str, kind, verdict, message: String, counterexample| PropertyResult {
+        name: name.into(),
+        kind,
+        holds: verdict == Verdict::Holds,
+        verdict,
+        message,
+        counterexample,
+    };
+    properties.push(match (ex.deadlock, complete) {
+        (Some(id), _) => result(
+            "deadlock_freedom",
+            PropertyKind::DeadlockFreedom,
+            Verdict::Violated,
+            "a reachable state has no successor and is not final".into(),
+            Some(cex(id)?),
+        ),
+        (None, true) => result(
+            "deadlock_freedom",
+            PropertyKind::DeadlockFreedom,
+            Verdict::Holds,
+            "every reachable state has a successor or is final".into(),
+            None,
+        ),
+        (None, false) => result(
+            "deadlock_freedom",
+            PropertyKind::DeadlockFreedom,
+            Verdict::Inconclusive,
+            format!(
+                "no deadlock in the first {} expanded states, depth {}",
+                ex.expanded,
+                depth.saturating_sub(1)
+            ),
+            None,
+        ),
     });
     if recoverability {
-        properties.push(match ex.unrecoverable {
-            None => PropertyResult {
-                name: "recoverability".into(),
-                kind: PropertyKind::Recoverability,
-                holds: true,
-                message: "a home state is reachable from every reachable state".into(),
-                counterexample: None,
-            },
-            Some(id) => PropertyResult {
-                name: "recoverability".into(),
-                kind: PropertyKind::Recoverability,
-                holds: false,
-                message: "from the last state of the counterexample no home state is reachable"
-                    .into(),
-                counterexample: Some(cex(id)?),
-            },
+        properties.push(match (ex.unrecoverable, complete) {
+            (_, false) => result(
+                "recoverability",
+                PropertyKind::Recoverability,
+                Verdict::Inconclusive,
+                "not decided: needs the complete reachable graph".into(),
+                None,
+            ),
+            (None, true) => result(
+                "recoverability",
+                PropertyKind::Recoverability,
+                Verdict::Holds,
+                "a home state is reachable from every reachable state".into(),
+                None,
+            ),
+            (Some(id), true) => result(
+                "recoverability",
+                PropertyKind::Recoverability,
+                Verdict::Violated,
+                "from the last state of the counterexample no home state is reachable".into(),
+                Some(cex(id)?),
+            ),
         });
     }
     for (k, q) in p.props.iter().enumerate() {
@@ -332,7 +370,7 @@ pub fn check_prepared(
             CheckKind::Reachable => PropertyKind::Reachable,
             CheckKind::AlwaysReachable => PropertyKind::AlwaysReachable,
         };
-        let mut holds = true;
+        let mut verdict = Verdict::Holds;
         let mut message = String::new();
         let mut ce = None;
         for (g, (label, _)) in q.goals.iter().enumerate() {
@@ -342,24 +380,40 @@ pub fn check_prepared(
             } else {
                 format!(" [{label}]")
             };
+            if verdict == Verdict::Violated {
+                break;
+            }
             match (q.kind, f) {
-                (CheckKind::Invariant, Some(id)) | (CheckKind::AlwaysReachable, Some(id))
-                    if holds =>
-                {
-                    holds = false;
-                    message = if q.kind == CheckKind::Invariant {
-                        format!("violated{at} in the last state of the counterexample")
-                    } else {
-                        format!("goal{at} unreachable from the last state of the counterexample")
-                    };
+                (CheckKind::Invariant, Some(id)) => {
+                    verdict = Verdict::Violated;
+                    message = format!("violated{at} in the last state of the counterexample");
                     ce = Some(cex(id)?);
                 }
-                (CheckKind::Reachable, None) if holds => {
-                    holds = false;
+                (CheckKind::AlwaysReachable, _) if !complete => {
+                    verdict = Verdict::Inconclusive;
+                    message = "not decided: needs the complete reachable graph".into();
+                }
+                (CheckKind::AlwaysReachable, Some(id)) => {
+                    verdict = Verdict::Violated;
+                    message =
+                        format!("goal{at} unreachable from the last state of the counterexample");
+                    ce = Some(cex(id)?);
+                }
+                (CheckKind::Reachable, None) if complete => {
+                    verdict = Verdict::Violated;
                     message = format!("no reachable state satisfies the goal{at}");
                     ce = None;
                 }
-                (CheckKind::Reachable, Some(id)) if holds && ce.is_none() => {
+                (CheckKind::Reachable, None) => {
+                    verdict = Verdict::Inconclusive;
+                    message = format!("no witness{at} in the first {n} states, depth {depth}");
+                    ce = None;
+                }
+                (CheckKind::Invariant, None) if !complete => {
+                    verdict = Verdict::Inconclusive;
+                    message = format!("no violation in the first {n} states, depth {depth}");
+                }
+                (CheckKind::Reachable, Some(id)) if verdict == Verdict::Holds && ce.is_none() => {
                     message =
                         "reachable; the counterexample field holds a shortest witness".to_string();
                     ce = Some(cex(id)?);
@@ -367,19 +421,13 @@ pub fn check_prepared(
                 _ => {}
             }
         }
-        if holds && message.is_empty() {
+        if verdict == Verdict::Holds && message.is_empty() {
             message = match q.kind {
                 CheckKind::Invariant => "holds in every reachable state".into(),
                 _ => "holds".into(),
             };
         }
-        properties.push(PropertyResult {
-            name: q.name.clone(),
-            kind,
-            holds,
-            message,
-            counterexample: ce,
-        });
+        properties.push(result(&q.name, kind, verdict, message, ce));
     }
     let mut dead_logic = vec![];
     for (ai, a) in m.sys.automata.iter().enumerate() {
@@ -409,6 +457,9 @@ pub fn check_prepared(
         transitions: ex.transitions,
         edges: ex.graph.as_ref().map(|g| g.edge_count() as u64),
         max_depth: (ex.levels.len() - 1) as u64,
+        expanded: ex.expanded as u64,
+        complete_depth: ex.complete_depth,
+        stopped: ex.stopped,
         wall_s,
         states_per_s: n as f64 / wall_s.max(1e-9),
         bytes_per_state: bytes as f64 / n as f64,
@@ -416,6 +467,7 @@ pub fn check_prepared(
         state_bits: ex.packed.bits,
         full_states: ex.full_states,
         reduced_states: (!m.groups.is_empty()).then_some(n as u64),
+        outcome: Outcome::of(&properties),
         properties,
         dead_logic,
         layout: ex.packed.describe(m),

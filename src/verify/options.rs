@@ -24,6 +24,9 @@ pub struct CheckOptions {
     pub symmetry: bool,
     /// Abort with [`VerifyError::StateBound`] beyond this many states.
     pub max_states: usize,
+    /// Stop after this much wall time (s): the report is then inconclusive for what was not
+    /// decided in the states explored so far.
+    pub max_seconds: Option<f64>,
     /// Check recoverability (needs the edge graph; on by default).
     pub recoverability: bool,
     /// An explicit mix of instances (a [`SystemSpec`] RON file) instead of "every role once,
@@ -64,6 +67,7 @@ impl Default for CheckOptions {
             duplicating: false,
             symmetry: false,
             max_states: 20_000_000,
+            max_seconds: None,
             recoverability: true,
             instances: None,
         }

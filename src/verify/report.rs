@@ -7,6 +7,7 @@ use serde::Serialize;
 use crate::protocol::semantics::{Compiled, Trig};
 
 use super::Counterexample;
+use super::explore::Stop;
 
 /// The kind of a checked property (serialised as `deadlock_freedom`, `recoverability`,
 /// `invariant`, `reachable`, `always_reachable`).
@@ -44,6 +45,56 @@ impl fmt::Display for PropertyKind {
     }
 }
 
+/// The verdict on one property.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Verdict {
+    /// Proved over the whole reachable state space.
+    Holds,
+    /// A counterexample was found (or, for `Reachable`, the complete search found no witness).
+    Violated,
+    /// The search stopped early (state bound or time limit) before deciding it.
+    Inconclusive,
+}
+
+/// The outcome of a whole check, and the process exit status of `flotilla check`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Outcome {
+    /// Every property holds (exit status 0).
+    Verified,
+    /// Some property is violated (exit status 1), whether or not the search completed.
+    Violated,
+    /// No violation found, but the search stopped early (exit status 3).
+    Inconclusive,
+}
+
+impl Outcome {
+    /// Violated if any property is, else inconclusive if any property is, else verified.
+    pub fn of(properties: &[PropertyResult]) -> Outcome {
+        if properties.iter().any(|p| p.verdict == Verdict::Violated) {
+            Outcome::Violated
+        } else if properties
+            .iter()
+            .any(|p| p.verdict == Verdict::Inconclusive)
+        {
+            Outcome::Inconclusive
+        } else {
+            Outcome::Verified
+        }
+    }
+
+    /// Exit status of `flotilla check`: 0 verified, 1 violated, 3 inconclusive (2 is an error
+    /// before or outside the search: bad files, bad arguments).
+    pub fn exit_code(self) -> u8 {
+        match self {
+            Outcome::Verified => 0,
+            Outcome::Violated => 1,
+            Outcome::Inconclusive => 3,
+        }
+    }
+}
+
 /// One property's verdict.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct PropertyResult {
@@ -51,8 +102,10 @@ pub struct PropertyResult {
     pub name: String,
     /// What kind of property it is.
     pub kind: PropertyKind,
-    /// Verdict.
+    /// The property holds (`verdict == Verdict::Holds`).
     pub holds: bool,
+    /// Verdict: holds, violated, or not decided in the states explored.
+    pub verdict: Verdict,
     /// Explanation.
     pub message: String,
     /// Shortest counterexample (or, for `reachable`, the shortest witness when it holds).
@@ -83,6 +136,14 @@ pub struct CheckReport {
     pub edges: Option<u64>,
     /// BFS depth of the deepest state.
     pub max_depth: u64,
+    /// States expanded (equal to `states` when the search completed).
+    pub expanded: u64,
+    /// Every state within this many steps of the initial state was found and checked.
+    pub complete_depth: u64,
+    /// Why the search stopped early (`None`: complete).
+    pub stopped: Option<Stop>,
+    /// Overall outcome.
+    pub outcome: Outcome,
     /// Wall time (s).
     pub wall_s: f64,
     /// States per second.
@@ -155,6 +216,21 @@ impl fmt::Display for CheckReport {
         }
         writeln!(f)?;
         writeln!(f, "max depth: {}", self.max_depth)?;
+        match self.stopped {
+            None => {}
+            Some(Stop::StateBound { limit }) => writeln!(
+                f,
+                "stopped: state bound of {limit} states hit (raise --max-states); {} states \
+                 expanded, every state within {} steps checked",
+                self.expanded, self.complete_depth
+            )?,
+            Some(Stop::TimeLimit { seconds }) => writeln!(
+                f,
+                "stopped: time limit of {seconds} s hit (raise --max-seconds); {} states \
+                 expanded, every state within {} steps checked",
+                self.expanded, self.complete_depth
+            )?,
+        }
         writeln!(
             f,
             "time: {:.3} s ({:.0} states/s), {:.1} bytes/state ({} B packed, {} bits used)",
@@ -165,13 +241,17 @@ impl fmt::Display for CheckReport {
             writeln!(
                 f,
                 "{} {} ({}): {}",
-                if p.holds { "PASS" } else { "FAIL" },
+                match p.verdict {
+                    Verdict::Holds => "PASS",
+                    Verdict::Violated => "FAIL",
+                    Verdict::Inconclusive => "UNKNOWN",
+                },
                 p.name,
                 p.kind,
                 p.message
             )?;
             if let Some(c) = &p.counterexample
-                && !p.holds
+                && p.verdict == Verdict::Violated
             {
                 write!(f, "{c}")?;
                 writeln!(f, "  replay:")?;
@@ -193,6 +273,15 @@ impl fmt::Display for CheckReport {
                 writeln!(f, "  transition never fired: {t}")?;
             }
         }
+        writeln!(
+            f,
+            "outcome: {}",
+            match self.outcome {
+                Outcome::Verified => "verified",
+                Outcome::Violated => "violated",
+                Outcome::Inconclusive => "inconclusive (the search stopped early)",
+            }
+        )?;
         Ok(())
     }
 }
