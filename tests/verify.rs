@@ -44,10 +44,10 @@ fn assert_all_hold(r: &CheckReport) {
 #[test]
 fn pinned_counts_k1_k2() {
     let cases = [
-        (1, false, (210, 626, 18)),
-        (1, true, (218, 1134, 15)),
-        (2, false, (17874, 90252, 32)),
-        (2, true, (18802, 169156, 27)),
+        (1, false, (366, 1044, 30)),
+        (1, true, (378, 1887, 22)),
+        (2, false, (46611, 229140, 46)),
+        (2, true, (48699, 425988, 38)),
     ];
     for (k, lossy, want) in cases {
         let r = shipped(k, lossy, false);
@@ -63,7 +63,7 @@ fn pinned_counts_k1_k2() {
 /// K = 3 with symmetry reduction; the unreduced count (sum of orbit sizes) is pinned too.
 #[test]
 fn pinned_counts_k3_symmetric() {
-    for (lossy, want) in [(false, (228210, 1331058)), (true, (241898, 1411794))] {
+    for (lossy, want) in [(false, (869936, 5114556)), (true, (915872, 5387040))] {
         let r = shipped(3, lossy, true);
         assert_all_hold(&r);
         assert_eq!(
@@ -122,7 +122,7 @@ fn explicit_instance_mix() {
     );
     let r = check(&base(false, &k2));
     assert_all_hold(&r);
-    assert_eq!((r.states, r.transitions), (17874, 90252));
+    assert_eq!((r.states, r.transitions), (46611, 229140));
     let two = write_system(
         "two.ron",
         r#"(instances: [
@@ -134,8 +134,8 @@ fn explicit_instance_mix() {
     );
     let full = check(&base(false, &two));
     assert_all_hold(&full);
-    assert_eq!(full.states % 17874, 0, "{} states", full.states);
-    assert!(full.states > 17874);
+    assert_eq!(full.states % 46611, 0, "{} states", full.states);
+    assert!(full.states > 46611);
     let red = check(&base(true, &two));
     assert_all_hold(&red);
     assert_eq!(red.full_states, Some(full.states));
@@ -183,14 +183,32 @@ fn a_bad_instance_mix_names_the_file_and_the_problem() {
     }
 }
 
+/// The shipped protocol on lossy, duplicating links, with recoverability, in the configurations
+/// of docs/model-checking.md that fit CI time: (movers, capacity, symmetry) -> (states stored,
+/// unreduced states). (At capacity 1 a duplicate never fits, so K = 3 at capacity 1 is the
+/// lossy count; the duplicating capacity-2 runs for K >= 2 take minutes: see the docs.)
 #[test]
-fn shipped_protocol_passes_with_duplication_and_capacity_2() {
-    let mut o = opts(&["automata/docking"], 2, true, true);
-    o.duplicating = true;
-    assert_all_hold(&check(&o));
-    let mut o = opts(&["automata/docking"], 2, true, true);
-    o.capacity = 2;
-    assert_all_hold(&check(&o));
+fn shipped_protocol_verdicts_on_lossy_duplicating_links() {
+    let cases = [
+        (1, 2, false, (1722, 1722)),
+        (2, 1, true, (24465, 48699)),
+        (3, 1, true, (915872, 5387040)),
+    ];
+    for (k, cap, sym, want) in cases {
+        let o = CheckOptions {
+            capacity: cap,
+            duplicating: true,
+            ..opts(&["automata/docking"], k, true, sym)
+        };
+        let r = check(&o);
+        assert_eq!(r.outcome, Outcome::Verified, "K={k} cap={cap}:\n{r}");
+        assert_all_hold(&r);
+        assert_eq!(
+            (r.states, r.full_states.unwrap_or(r.states)),
+            want,
+            "K={k} cap={cap}"
+        );
+    }
 }
 
 /// The first failing property of a broken variant, its readable counterexample, and a check
@@ -200,8 +218,12 @@ fn caught(paths: &[&str], k: usize, lossy: bool, property: &str) -> String {
 }
 
 fn caught_with(paths: &[&str], k: usize, lossy: bool, symmetry: bool, property: &str) -> String {
-    let o = opts(paths, k, lossy, symmetry);
-    let r = check(&o);
+    caught_opts(&opts(paths, k, lossy, symmetry), property).0
+}
+
+/// [`caught_with`] for any options; also returns the report.
+fn caught_opts(o: &CheckOptions, property: &str) -> (String, CheckReport) {
+    let r = check(o);
     let p = r
         .properties
         .iter()
@@ -210,7 +232,7 @@ fn caught_with(paths: &[&str], k: usize, lossy: bool, symmetry: bool, property: 
     assert!(!p.holds, "{property} should fail:\n{r}");
     let c = p.counterexample.as_ref().unwrap();
     // Replay in the engine: the same sequence of (module, from, to).
-    let sys = prepare(&o).unwrap().model.sys;
+    let sys = prepare(o).unwrap().model.sys;
     let trace = Engine::replay(sys, &c.replay).unwrap();
     let replayed: Vec<(String, String, String)> = trace
         .iter()
@@ -228,7 +250,56 @@ fn caught_with(paths: &[&str], k: usize, lossy: bool, symmetry: bool, property: 
         .map(|s| (s.module.clone(), s.from.clone(), s.to.clone()))
         .collect();
     assert_eq!(replayed, expected);
-    format!("{}: {}\n{c}", p.name, p.message)
+    (format!("{}: {}\n{c}", p.name, p.message), r.clone())
+}
+
+/// Counterexample steps in a readable counterexample.
+fn steps(text: &str) -> usize {
+    text.lines()
+        .filter(|l| l.trim_start().starts_with(|c: char| c.is_ascii_digit()))
+        .count()
+}
+
+const ONE_BIT: [&str; 3] = [
+    "tests/automata/one_bit/moving.ron",
+    "tests/automata/one_bit/stationary.ron",
+    PROPS,
+];
+
+/// Two movers, capacity 2, duplicating links, symmetry, no edge graph, a bound of 3 M states
+/// (the violations lie at depth 29: about 2.6 M states).
+fn duplicating_k2_cap2(paths: &[&str]) -> CheckOptions {
+    CheckOptions {
+        capacity: 2,
+        duplicating: true,
+        recoverability: false,
+        max_states: 3_000_000,
+        ..opts(paths, 2, false, true)
+    }
+}
+
+/// Issue 14 regression: the automata as shipped before, with one-bit sessions, are unsafe on
+/// duplicating links. The checker finds the violation before the state bound (which it hits:
+/// the whole space is about 282 M states), reports it with its shortest counterexample, and
+/// the run is "violated", not "inconclusive".
+#[test]
+fn one_bit_sessions_fail_under_duplication() {
+    let (text, r) = caught_opts(&duplicating_k2_cap2(&ONE_BIT), "join_implies_blocked");
+    assert_eq!(steps(&text), 29, "{text}");
+    assert_eq!(r.stopped, Some(Stop::StateBound { limit: 3_000_000 }));
+    assert_eq!(r.outcome, Outcome::Violated);
+    assert_eq!(r.outcome.exit_code(), 1);
+    insta::assert_snapshot!("one_bit_duplication", text);
+    // The same search over the shipped (three-session) automata finds nothing.
+    let shipped = check(&duplicating_k2_cap2(&["automata/docking"]));
+    assert_eq!(shipped.outcome, Outcome::Inconclusive, "{shipped}");
+    assert!(
+        shipped
+            .properties
+            .iter()
+            .all(|p| p.verdict != Verdict::Violated),
+        "{shipped}"
+    );
 }
 
 /// Under symmetry reduction the stored states are canonical representatives: the
@@ -239,11 +310,6 @@ fn counterexamples_are_rebuilt_under_symmetry() {
     let paths = &["tests/automata/no_block_stationary.ron", MOVING, PROPS];
     let plain = caught(paths, 2, false, "exclusive_docking");
     let sym = caught_with(paths, 2, false, true, "exclusive_docking");
-    let steps = |t: &str| {
-        t.lines()
-            .filter(|l| l.trim_start().starts_with(|c: char| c.is_ascii_digit()))
-            .count()
-    };
     assert_eq!(steps(&sym), 7, "{sym}");
     assert_eq!(steps(&plain), steps(&sym));
     let sym3 = caught_with(paths, 3, true, true, "exclusive_docking");
@@ -381,7 +447,7 @@ fn dot_output() {
     );
     let small =
         flotilla::verify::reachable_dot(&opts(&["automata/docking"], 1, false, false)).unwrap();
-    assert_eq!(small.matches(" [label=").count(), 210);
+    assert_eq!(small.matches(" [label=").count(), 366);
     let e =
         flotilla::verify::reachable_dot(&opts(&["automata/docking"], 2, false, false)).unwrap_err();
     assert!(
