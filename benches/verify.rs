@@ -25,6 +25,7 @@ fn opts_sym(k: usize, cap: usize, lossy: bool, symmetry: bool) -> CheckOptions {
         symmetry,
         max_states: 200_000_000,
         max_seconds: None,
+        threads: 1,
         recoverability: false,
         instances: None,
     }

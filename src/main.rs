@@ -58,6 +58,10 @@ enum Command {
         /// Stop after this many seconds of search (as --max-states).
         #[arg(long)]
         max_seconds: Option<f64>,
+        /// Search threads (default: the machine's cores); any number gives the same counts
+        /// and counterexamples.
+        #[arg(long)]
+        threads: Option<usize>,
         /// Skip the recoverability check (no edge graph: faster, less memory).
         #[arg(long)]
         no_recoverability: bool,
@@ -111,6 +115,7 @@ fn main() -> ExitCode {
             symmetry,
             max_states,
             max_seconds,
+            threads,
             no_recoverability,
             instances,
             json,
@@ -124,6 +129,8 @@ fn main() -> ExitCode {
                 symmetry,
                 max_states,
                 max_seconds,
+                threads: threads
+                    .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
                 recoverability: !no_recoverability,
                 instances,
             };

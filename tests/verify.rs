@@ -20,6 +20,7 @@ fn opts(paths: &[&str], k: usize, lossy: bool, symmetry: bool) -> CheckOptions {
         symmetry,
         max_states: 5_000_000,
         max_seconds: None,
+        threads: 1,
         recoverability: true,
         instances: None,
     }
@@ -186,13 +187,13 @@ fn a_bad_instance_mix_names_the_file_and_the_problem() {
 /// The shipped protocol on lossy, duplicating links, with recoverability, in the configurations
 /// of docs/model-checking.md that fit CI time: (movers, capacity, symmetry) -> (states stored,
 /// unreduced states). (At capacity 1 a duplicate never fits, so K = 3 at capacity 1 is the
-/// lossy count; the duplicating capacity-2 runs for K >= 2 take minutes: see the docs.)
+/// lossy count pinned in `pinned_counts_k3_symmetric`; the duplicating capacity-2 runs for
+/// K >= 2 take minutes: see the docs.)
 #[test]
 fn shipped_protocol_verdicts_on_lossy_duplicating_links() {
     let cases = [
         (1, 2, false, (1722, 1722)),
         (2, 1, true, (24465, 48699)),
-        (3, 1, true, (915872, 5387040)),
     ];
     for (k, cap, sym, want) in cases {
         let o = CheckOptions {
@@ -426,6 +427,7 @@ fn explore_env() {
         recoverability: env("VERIFY_REC", "1") == "1",
         max_states: 30_000_000,
         max_seconds: None,
+        threads: env("VERIFY_THREADS", "1").parse().unwrap(),
         instances: std::env::var("VERIFY_INSTANCES").ok().map(PathBuf::from),
     };
     let r = run_check(&o, &mut |_| {}).unwrap();
@@ -454,4 +456,46 @@ fn dot_output() {
         matches!(e, flotilla::verify::VerifyError::GraphTooLarge { .. }),
         "{e}"
     );
+}
+
+/// The parallel search (`threads` > 1) merges successors in state order: the same states,
+/// transitions, edges, depths, orbit sums, verdicts and counterexamples as one thread, also
+/// when the state bound stops it.
+#[test]
+fn parallel_search_is_identical() {
+    let summary = |r: &CheckReport| {
+        (
+            r.states,
+            r.transitions,
+            r.edges,
+            r.max_depth,
+            r.full_states,
+            r.complete_depth,
+            r.properties
+                .iter()
+                .map(|p| (p.name.clone(), p.verdict, p.counterexample.clone()))
+                .collect::<Vec<_>>(),
+            r.dead_logic.clone(),
+        )
+    };
+    let no_block = ["tests/automata/no_block_stationary.ron", MOVING, PROPS];
+    let configs = [
+        opts(&["automata/docking"], 2, true, false),
+        opts(&["automata/docking"], 2, true, true),
+        opts(&no_block, 2, true, true),
+        CheckOptions {
+            max_states: 200_000,
+            ..duplicating_k2_cap2(&ONE_BIT)
+        },
+    ];
+    for o in configs {
+        let one = check(&o);
+        for threads in [2, 3] {
+            let many = check(&CheckOptions {
+                threads,
+                ..o.clone()
+            });
+            assert_eq!(summary(&one), summary(&many), "threads={threads}: {o:?}");
+        }
+    }
 }

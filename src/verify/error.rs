@@ -213,6 +213,9 @@ pub enum Internal {
     /// A counterexample step could not be rebuilt.
     #[error("counterexample step {0} cannot be reproduced")]
     Counterexample(usize),
+    /// A worker thread of the parallel search panicked.
+    #[error("a search thread panicked")]
+    Worker,
 }
 
 impl From<Limit> for VerifyError {

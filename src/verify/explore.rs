@@ -192,13 +192,18 @@ pub enum Stop {
     },
 }
 
-/// How far an exploration may go.
+/// How far an exploration may go, and on how many threads.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Limits {
     /// Stop after storing this many states.
     pub max_states: usize,
     /// Stop after this much wall time (s).
     pub max_seconds: Option<f64>,
+    /// Threads: with more than one, successor generation (local moves, canonical forms,
+    /// hashes) runs on `threads` workers while the calling thread merges the previous run
+    /// into the visited set, in state order, so that ids, parents, counts and counterexamples
+    /// are those of one thread.
+    pub threads: usize,
 }
 
 impl Limits {
@@ -207,6 +212,7 @@ impl Limits {
         Limits {
             max_states,
             max_seconds: None,
+            threads: 1,
         }
     }
 }
@@ -304,6 +310,305 @@ pub fn explore(
     Err(Limit::Words(packed.words).into())
 }
 
+/// Successors of a run of consecutive states, canonicalised and hashed: the part of an
+/// expansion that does not touch the visited set, so that it can run on another thread while
+/// the previous run is merged.
+struct Generated<const W: usize> {
+    /// Per state: end index (exclusive) of its successors in `succ`.
+    ends: Vec<u32>,
+    /// Successor keys, in generation order (canonical where `same` is `UNIQUE`).
+    succ: Vec<[u64; W]>,
+    /// Per successor: `SELF`, `UNIQUE`, or the index (within its state's successors) of an
+    /// earlier equal successor.
+    same: Vec<u32>,
+    /// Per successor: hash of the canonical key (`UNIQUE` ones only; 0 otherwise).
+    hashes: Vec<u64>,
+    /// Sum of the states' orbit sizes (`None`: some orbit unknown, or no symmetry).
+    orbits: Option<u64>,
+}
+
+impl<const W: usize> Generated<W> {
+    fn new() -> Generated<W> {
+        Generated {
+            ends: vec![],
+            succ: vec![],
+            same: vec![],
+            hashes: vec![],
+            orbits: None,
+        }
+    }
+
+    fn len(&self) -> usize {
+        self.ends.len()
+    }
+}
+
+/// Generate the successors of the states whose keys are `keys` (consecutive, `W` words each).
+/// A successor equal to the (canonical) state itself, or to an earlier successor of the same
+/// state, needs no canonical form and no lookup: same id.
+fn generate<const W: usize>(
+    m: &Model,
+    packed: &mut Packed,
+    keys: &[u64],
+    orbits: bool,
+    out: &mut Generated<W>,
+) -> Result<(), VerifyError> {
+    out.ends.clear();
+    out.succ.clear();
+    out.same.clear();
+    out.hashes.clear();
+    out.orbits = orbits.then_some(0);
+    let mut batch: Vec<([u64; W], u8)> = Vec::with_capacity(64);
+    for chunk in keys.chunks_exact(W) {
+        let mut key = [0u64; W];
+        key.copy_from_slice(chunk);
+        if let Some(f) = out.orbits.as_mut() {
+            match packed.orbit_size(m, &key) {
+                Some(n) => *f += n,
+                None => out.orbits = None,
+            }
+        }
+        batch.clear();
+        packed.successors(m, &key, &mut batch)?;
+        let ctx = packed.moved_context(&key);
+        for j in 0..batch.len() {
+            let (mut k, mover) = batch[j];
+            let s = if k == key {
+                SELF
+            } else {
+                batch[..j]
+                    .iter()
+                    .position(|x| x.0 == k)
+                    .map_or(UNIQUE, |p| p as u32)
+            };
+            if s == UNIQUE {
+                packed.canon_moved(m, &mut k, ctx.as_ref(), mover);
+                out.hashes.push(hash(&k));
+            } else {
+                out.hashes.push(0);
+            }
+            out.succ.push(k);
+            out.same.push(s);
+        }
+        out.ends.push(out.succ.len() as u32);
+    }
+    Ok(())
+}
+
+/// [`generate`] split over the packed tables of several workers (threads), the results
+/// concatenated in state order.
+fn generate_split<const W: usize>(
+    m: &Model,
+    workers: &mut [Packed],
+    keys: &[u64],
+    orbits: bool,
+    parts: &mut [Generated<W>],
+) -> Result<(), VerifyError> {
+    let n = keys.len() / W;
+    let per = n.div_ceil(workers.len()).max(1);
+    let results: Vec<Result<(), VerifyError>> = std::thread::scope(|s| {
+        let handles: Vec<_> = workers
+            .iter_mut()
+            .zip(parts.iter_mut())
+            .zip(keys.chunks(per * W))
+            .map(|((p, out), ks)| s.spawn(move || generate(m, p, ks, orbits, out)))
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| {
+                h.join()
+                    .unwrap_or(Err(VerifyError::Internal(Internal::Worker)))
+            })
+            .collect()
+    });
+    // Parts beyond the keys stay empty.
+    for p in parts.iter_mut().skip(n.div_ceil(per)) {
+        p.ends.clear();
+        p.succ.clear();
+        p.same.clear();
+        p.hashes.clear();
+        p.orbits = orbits.then_some(0);
+    }
+    results.into_iter().collect()
+}
+
+/// The sequential half of the search: the visited set, the arena of keys, BFS parents, edges,
+/// and the properties evaluated on every new state. Merging the generated successors in state
+/// order gives exactly the ids (and so the parents and counterexamples) of a one-thread search.
+struct Merge<'a, const W: usize> {
+    m: &'a Model,
+    props: &'a [CompiledProperty],
+    need_edges: bool,
+    max_states: usize,
+    max_seconds: Option<f64>,
+    t0: std::time::Instant,
+    table: Table<W>,
+    keys: Vec<u64>,
+    parent: Vec<u32>,
+    len: usize,
+    cur: usize,
+    st: State,
+    states_seen: Vec<u64>,
+    found: Vec<Vec<Option<u32>>>,
+    targets: Vec<Vec<Vec<u64>>>,
+    home: Vec<u64>,
+    edges: Vec<(u32, u32)>,
+    transitions: u64,
+    deadlock: Option<u32>,
+    full: Option<u64>,
+    stopped: Option<Stop>,
+    bfs_depth: u64,
+    next_level: usize,
+    next_clock: usize,
+    /// Successor ids, or `PENDING | slot` until the ids of the table hits are read.
+    succ: Vec<u64>,
+}
+
+fn set_bit(v: &mut Vec<u64>, id: u32) {
+    let w = id as usize / 64;
+    if v.len() <= w {
+        v.resize(w + 1, 0);
+    }
+    v[w] |= 1 << (id % 64);
+}
+
+impl<const W: usize> Merge<'_, W> {
+    /// A new state: dead-logic marks, home set, properties.
+    fn on_new(&mut self, id: u32) {
+        let (m, st) = (self.m, &self.st);
+        for i in 0..m.n_inst {
+            self.states_seen[m.sys.instances[i].automaton] |= 1 << st.inst[i].state;
+        }
+        if self.need_edges && m.is_home(st) {
+            set_bit(&mut self.home, id);
+        }
+        for (k, p) in self.props.iter().enumerate() {
+            for (g, (_, cp)) in p.goals.iter().enumerate() {
+                match p.kind {
+                    CheckKind::Invariant => {
+                        if self.found[k][g].is_none() && !cp.eval(m, st) {
+                            self.found[k][g] = Some(id);
+                        }
+                    }
+                    CheckKind::Reachable => {
+                        if self.found[k][g].is_none() && cp.eval(m, st) {
+                            self.found[k][g] = Some(id);
+                        }
+                    }
+                    CheckKind::AlwaysReachable => {
+                        if cp.eval(m, st) {
+                            set_bit(&mut self.targets[k][g], id);
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// Merge the successors of the states `cur..cur + g.len()`. Stops (setting `stopped`) at
+    /// the state bound or the time limit.
+    fn merge(&mut self, packed: &Packed, g: &Generated<W>) {
+        let m = self.m;
+        let mut start = 0usize;
+        for n in 0..g.len() {
+            let cur = self.cur;
+            if cur == self.next_level {
+                self.bfs_depth += 1;
+                self.next_level = self.len;
+            }
+            if cur >= self.next_clock {
+                self.next_clock = cur + (1 << 10);
+                if let Some(s) = self.max_seconds
+                    && self.t0.elapsed().as_secs_f64() >= s
+                {
+                    self.stopped = Some(Stop::TimeLimit { seconds: s });
+                    return;
+                }
+            }
+            let end = g.ends[n] as usize;
+            // One read of each home slot first, so that the table's cache misses overlap;
+            // then the inserts, in generation order.
+            let mut sink = 0u64;
+            for j in start..end {
+                if g.same[j] == UNIQUE {
+                    sink ^= self.table.touch(g.hashes[j]);
+                }
+            }
+            std::hint::black_box(sink);
+            self.succ.clear();
+            for j in start..end {
+                let id = match g.same[j] {
+                    SELF => cur as u64,
+                    UNIQUE => {
+                        let k = &g.succ[j];
+                        if self.need_edges && self.table.will_grow() {
+                            resolve(&mut self.succ, &self.table.ids);
+                        }
+                        match self.table.insert(k, g.hashes[j], self.len as u32) {
+                            Some(slot) => PENDING | slot as u64,
+                            None => {
+                                if self.len >= self.max_states {
+                                    self.stopped = Some(Stop::StateBound {
+                                        limit: self.max_states,
+                                    });
+                                    return;
+                                }
+                                let id = self.len as u32;
+                                self.len += 1;
+                                self.keys.extend_from_slice(k);
+                                self.parent.push(cur as u32);
+                                packed.decode(m, k, &mut self.st);
+                                self.on_new(id);
+                                id as u64
+                            }
+                        }
+                    }
+                    first => {
+                        if self.need_edges {
+                            self.succ[first as usize]
+                        } else {
+                            0
+                        }
+                    }
+                };
+                if self.need_edges {
+                    self.succ.push(id);
+                }
+            }
+            if self.need_edges {
+                resolve(&mut self.succ, &self.table.ids);
+            }
+            let nsucc = end - start;
+            self.transitions += nsucc as u64;
+            if nsucc == 0 && self.deadlock.is_none() {
+                let key = &self.keys[cur * W..(cur + 1) * W];
+                packed.decode(m, key, &mut self.st);
+                if !m.is_final(&self.st) {
+                    self.deadlock = Some(cur as u32);
+                }
+            }
+            if self.need_edges {
+                self.succ.sort_unstable();
+                self.succ.dedup();
+                self.edges
+                    .extend(self.succ.iter().map(|&t| (cur as u32, t as u32)));
+            }
+            self.cur += 1;
+            start = end;
+        }
+        match (self.full.as_mut(), g.orbits) {
+            (Some(f), Some(o)) => *f += o,
+            _ => self.full = None,
+        }
+    }
+}
+
+/// States per generated run with one thread (small: the merge reads their keys while they
+/// are still in cache).
+const RUN_1: usize = 64;
+/// States per generated run and worker with several threads.
+const RUN_N: usize = 2048;
+
 fn explore_w<const W: usize>(
     m: &Model,
     mut packed: Packed,
@@ -315,206 +620,153 @@ fn explore_w<const W: usize>(
     let t0 = std::time::Instant::now();
     let max_states = limits.max_states.max(1);
     let mut table: Table<W> = Table::new(need_edges);
-    let mut keys: Vec<u64> = vec![];
-    let mut parent: Vec<u32> = vec![];
-    let mut levels = vec![];
-    let mut st = m.initial();
+    let st = m.initial();
     let mut k0 = [0u64; W];
     packed.encode(m, &st, &mut k0)?;
     packed.canon(m, &mut k0);
-    let mut init = st;
-    packed.decode(m, &k0, &mut init);
     table.insert(&k0, hash(&k0), 0);
-    keys.extend_from_slice(&k0);
-    parent.push(0);
-    let mut len = 1usize;
     let n_aut = m.sys.automata.len();
-    let mut states_seen = vec![0u64; n_aut];
-    let mut found: Vec<Vec<Option<u32>>> =
-        props.iter().map(|p| vec![None; p.goals.len()]).collect();
-    // Bitsets of goal states for AlwaysReachable goals, and home states.
-    let mut targets: Vec<Vec<Vec<u64>>> = props
-        .iter()
-        .map(|p| {
-            if p.kind == CheckKind::AlwaysReachable {
-                vec![vec![]; p.goals.len()]
-            } else {
-                vec![]
-            }
-        })
-        .collect();
-    let mut home: Vec<u64> = vec![];
-    let set_bit = |v: &mut Vec<u64>, id: u32| {
-        let w = id as usize / 64;
-        if v.len() <= w {
-            v.resize(w + 1, 0);
-        }
-        v[w] |= 1 << (id % 64);
-    };
-    let mut on_new = |id: u32, st: &State| {
-        for i in 0..m.n_inst {
-            states_seen[m.sys.instances[i].automaton] |= 1 << st.inst[i].state;
-        }
-        if need_edges && m.is_home(st) {
-            set_bit(&mut home, id);
-        }
-        for (k, p) in props.iter().enumerate() {
-            for (g, (_, cp)) in p.goals.iter().enumerate() {
-                match p.kind {
-                    CheckKind::Invariant => {
-                        if found[k][g].is_none() && !cp.eval(m, st) {
-                            found[k][g] = Some(id);
-                        }
-                    }
-                    CheckKind::Reachable => {
-                        if found[k][g].is_none() && cp.eval(m, st) {
-                            found[k][g] = Some(id);
-                        }
-                    }
-                    CheckKind::AlwaysReachable => {
-                        if cp.eval(m, st) {
-                            set_bit(&mut targets[k][g], id);
-                        }
-                    }
+    let mut x = Merge {
+        m,
+        props,
+        need_edges,
+        max_states,
+        max_seconds: limits.max_seconds,
+        t0,
+        table,
+        keys: k0.to_vec(),
+        parent: vec![0],
+        len: 1,
+        cur: 0,
+        st,
+        states_seen: vec![0u64; n_aut],
+        found: props.iter().map(|p| vec![None; p.goals.len()]).collect(),
+        // Bitsets of goal states for AlwaysReachable goals.
+        targets: props
+            .iter()
+            .map(|p| {
+                if p.kind == CheckKind::AlwaysReachable {
+                    vec![vec![]; p.goals.len()]
+                } else {
+                    vec![]
                 }
-            }
-        }
+            })
+            .collect(),
+        home: vec![],
+        edges: vec![],
+        transitions: 0,
+        deadlock: None,
+        full: (!m.groups.is_empty()).then_some(0),
+        stopped: None,
+        bfs_depth: 0,
+        next_level: 1,
+        next_clock: 1 << 10,
+        succ: Vec::with_capacity(64),
     };
-    on_new(0, &init);
-    let mut edges: Vec<(u32, u32)> = vec![];
-    let mut transitions = 0u64;
-    let mut deadlock = None;
-    let mut batch: Vec<([u64; W], u8)> = Vec::with_capacity(64);
-    let mut hashes: Vec<u64> = Vec::with_capacity(64);
-    let mut same: Vec<u32> = Vec::with_capacity(64);
-    // Successor ids, or `PENDING | slot` until the ids of the table hits are read.
-    let mut succ: Vec<u64> = Vec::with_capacity(64);
-    let mut cur = 0usize;
+    packed.decode(m, &k0, &mut x.st);
+    x.on_new(0);
+    let orbits = x.full.is_some();
+    let threads = limits.threads.max(1);
     let mut next_report = 1usize << 14;
-    let mut full: Option<u64> = (!m.groups.is_empty()).then_some(0);
-    let mut stopped = None;
-    let mut bfs_depth = 0u64;
-    let mut next_level = 1usize;
-    let mut next_clock = 1usize << 10;
-    'search: while cur < len {
-        if cur == next_level {
-            bfs_depth += 1;
-            next_level = len;
-        }
-        if cur >= next_clock {
-            next_clock = cur + (1 << 10);
-            if let Some(s) = limits.max_seconds
-                && t0.elapsed().as_secs_f64() >= s
-            {
-                stopped = Some(Stop::TimeLimit { seconds: s });
-                break 'search;
+    // Generation: the calling thread with one thread; `threads` workers (each with its own
+    // memoised tables) while the calling thread merges the previous run, with more.
+    let mut workers: Vec<Packed> = (0..threads).map(|_| packed.clone()).collect();
+    let mut ready: Vec<Generated<W>> = (0..threads).map(|_| Generated::new()).collect();
+    let mut next: Vec<Generated<W>> = (0..threads).map(|_| Generated::new()).collect();
+    let mut gen_next = 0usize; // first state not generated yet
+    let mut have_ready = false;
+    let mut buf: Vec<u64> = vec![];
+    while x.stopped.is_none() {
+        if threads == 1 {
+            if x.cur >= x.len {
+                break;
             }
-        }
-        let mut key = [0u64; W];
-        key.copy_from_slice(&keys[cur * W..(cur + 1) * W]);
-        if let Some(f) = full.as_mut() {
-            match packed.orbit_size(m, &key) {
-                Some(n) => *f += n,
-                None => full = None,
+            let end = (x.cur + RUN_1).min(x.len);
+            generate(
+                m,
+                &mut workers[0],
+                &x.keys[x.cur * W..end * W],
+                orbits,
+                &mut ready[0],
+            )?;
+            x.merge(&packed, &ready[0]);
+        } else {
+            if !have_ready {
+                if gen_next >= x.len {
+                    break;
+                }
+                let end = (gen_next + RUN_N * threads).min(x.len);
+                buf.clear();
+                buf.extend_from_slice(&x.keys[gen_next * W..end * W]);
+                generate_split(m, &mut workers, &buf, orbits, &mut ready)?;
+                gen_next = end;
+                have_ready = true;
+                continue;
             }
-        }
-        batch.clear();
-        packed.successors(m, &key, &mut batch)?;
-        // A successor equal to the (canonical) state itself, or to an earlier successor of
-        // the same batch, needs no canonical form and no lookup: same id. For the others,
-        // canonical forms and hashes first, then one read of each home slot, so that the
-        // table's cache misses overlap; then the inserts, in generation order.
-        same.clear();
-        hashes.clear();
-        let ctx = packed.moved_context(&key);
-        for j in 0..batch.len() {
-            let (k, mover) = batch[j];
-            let s = if k == key {
-                SELF
-            } else {
-                batch[..j]
-                    .iter()
-                    .position(|x| x.0 == k)
-                    .map_or(UNIQUE, |p| p as u32)
-            };
-            same.push(s);
-            if s == UNIQUE {
-                packed.canon_moved(m, &mut batch[j].0, ctx.as_ref(), mover);
-                hashes.push(hash(&batch[j].0));
-            }
-        }
-        let mut sink = 0u64;
-        for &h in &hashes {
-            sink ^= table.touch(h);
-        }
-        std::hint::black_box(sink);
-        succ.clear();
-        let mut hs = hashes.iter();
-        for j in 0..batch.len() {
-            let id = match same[j] {
-                SELF => cur as u64,
-                UNIQUE => {
-                    let k = &batch[j].0;
-                    let h = hs.next().copied().unwrap_or_else(|| hash(k));
-                    if need_edges && table.will_grow() {
-                        resolve(&mut succ, &table.ids);
-                    }
-                    match table.insert(k, h, len as u32) {
-                        Some(slot) => PENDING | slot as u64,
-                        None => {
-                            if len >= max_states {
-                                stopped = Some(Stop::StateBound { limit: max_states });
-                                break 'search;
-                            }
-                            let id = len as u32;
-                            len += 1;
-                            keys.extend_from_slice(k);
-                            parent.push(cur as u32);
-                            packed.decode(m, k, &mut st);
-                            on_new(id, &st);
-                            id as u64
-                        }
+            // Generate the next run (states already stored) while merging the ready one.
+            let end = (gen_next + RUN_N * threads).min(x.len);
+            buf.clear();
+            buf.extend_from_slice(&x.keys[gen_next * W..end * W]);
+            let (generated, ()) = std::thread::scope(|s| {
+                let h = (end > gen_next)
+                    .then(|| s.spawn(|| generate_split(m, &mut workers, &buf, orbits, &mut next)));
+                for g in &ready {
+                    if x.stopped.is_none() {
+                        x.merge(&packed, g);
                     }
                 }
-                first => {
-                    if need_edges {
-                        succ[first as usize]
-                    } else {
-                        0
-                    }
+                let r = h.map(|h| {
+                    h.join()
+                        .unwrap_or(Err(VerifyError::Internal(Internal::Worker)))
+                });
+                (r, ())
+            });
+            match generated {
+                Some(r) => {
+                    r?;
+                    std::mem::swap(&mut ready, &mut next);
+                    gen_next = end;
                 }
-            };
-            if need_edges {
-                succ.push(id);
+                None => have_ready = false,
             }
         }
-        if need_edges {
-            resolve(&mut succ, &table.ids);
-        }
-        let nsucc = batch.len();
-        transitions += nsucc as u64;
-        if nsucc == 0 && deadlock.is_none() {
-            packed.decode(m, &key, &mut st);
-            if !m.is_final(&st) {
-                deadlock = Some(cur as u32);
-            }
-        }
-        if need_edges {
-            succ.sort_unstable();
-            succ.dedup();
-            edges.extend(succ.iter().map(|&t| (cur as u32, t as u32)));
-        }
-        cur += 1;
-        if cur >= next_report {
+        if x.cur >= next_report {
             progress(&Progress {
-                states: len as u64,
-                expanded: cur as u64,
-                depth: bfs_depth,
+                states: x.len as u64,
+                expanded: x.cur as u64,
+                depth: x.bfs_depth,
                 elapsed_s: t0.elapsed().as_secs_f64(),
             });
-            next_report = cur + (1 << 14);
+            next_report = x.cur + (1 << 14);
         }
     }
+    for w in &workers {
+        for (a, f) in w.fired.iter().enumerate() {
+            for (t, &b) in f.iter().enumerate() {
+                packed.fired[a][t] |= b;
+            }
+        }
+    }
+    drop(workers);
+    let Merge {
+        table,
+        keys,
+        parent,
+        len,
+        cur,
+        states_seen,
+        mut found,
+        targets,
+        home,
+        edges,
+        transitions,
+        deadlock,
+        full,
+        stopped,
+        bfs_depth,
+        ..
+    } = x;
+    let mut levels = vec![];
     // Levels from parents: depth(id) = depth(parent) + 1, ids are in BFS order.
     let mut depth: Vec<u32> = Vec::with_capacity(len);
     levels.push(0u32);

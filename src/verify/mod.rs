@@ -280,6 +280,7 @@ pub fn run_check(
         Limits {
             max_states: opts.max_states,
             max_seconds: opts.max_seconds,
+            threads: opts.threads,
         },
         progress,
     )

@@ -27,6 +27,9 @@ pub struct CheckOptions {
     /// Stop after this much wall time (s): the report is then inconclusive for what was not
     /// decided in the states explored so far.
     pub max_seconds: Option<f64>,
+    /// Search threads (1: sequential; more: parallel successor generation, the same counts
+    /// and counterexamples).
+    pub threads: usize,
     /// Check recoverability (needs the edge graph; on by default).
     pub recoverability: bool,
     /// An explicit mix of instances (a [`SystemSpec`] RON file) instead of "every role once,
@@ -68,6 +71,7 @@ impl Default for CheckOptions {
             symmetry: false,
             max_states: 20_000_000,
             max_seconds: None,
+            threads: 1,
             recoverability: true,
             instances: None,
         }
