@@ -1,29 +1,45 @@
-//! Model-checker throughput: states/s (single thread) and bytes per stored state for the
-//! docking protocol, K = 1..4 movers (K = 4 with symmetry reduction unless VERIFY_BENCH_ALL=1),
-//! capacity 1 and 2, lossless and lossy, and the explicit two-platform mix (printed as K=0).
+//! Model-checker throughput for the docking protocol: states, transitions, time, states/s and
+//! bytes per stored state, K = 1..4 movers, capacity 1 and 2, lossless / lossy / lossy and
+//! duplicating links, with and without symmetry reduction, on 1 and 2 threads.
 //!
-//! `cargo bench --bench verify` prints one summary line per configuration (exploration only,
-//! no edge graph, no symmetry, declared properties evaluated on every state), then lets
-//! criterion time the smaller configurations.
+//! `cargo bench --bench verify` prints one markdown table row per configuration (exploration
+//! with the declared properties evaluated on every state, no edge graph), then lets criterion
+//! time the smaller configurations. The multi-minute, multi-gigabyte configurations (K = 2 and
+//! K = 3 at capacity 2 with duplication, K = 3 at capacity 2, K = 4 lossy) run only with
+//! `VERIFY_BENCH_ALL=1`; `VERIFY_BENCH_QUICK=1` skips K = 4.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use flotilla::verify::{CheckOptions, Limits, check_prepared, prepare};
 use std::path::PathBuf;
 use std::time::Duration;
 
-fn opts(k: usize, cap: usize, lossy: bool) -> CheckOptions {
-    opts_sym(k, cap, lossy, false)
+/// Links: lossless, lossy, lossy and duplicating.
+#[derive(Clone, Copy)]
+enum Net {
+    Lossless,
+    Lossy,
+    LossyDup,
 }
 
-fn opts_sym(k: usize, cap: usize, lossy: bool, symmetry: bool) -> CheckOptions {
+impl Net {
+    fn name(self) -> &'static str {
+        match self {
+            Net::Lossless => "lossless",
+            Net::Lossy => "lossy",
+            Net::LossyDup => "lossy+dup",
+        }
+    }
+}
+
+fn opts(k: usize, cap: usize, net: Net, symmetry: bool) -> CheckOptions {
     CheckOptions {
         paths: vec![PathBuf::from("automata/docking")],
         movers: k,
         capacity: cap,
-        lossy,
-        duplicating: false,
+        lossy: !matches!(net, Net::Lossless),
+        duplicating: matches!(net, Net::LossyDup),
         symmetry,
-        max_states: 200_000_000,
+        max_states: 400_000_000,
         max_seconds: None,
         threads: 1,
         recoverability: false,
@@ -31,48 +47,67 @@ fn opts_sym(k: usize, cap: usize, lossy: bool, symmetry: bool) -> CheckOptions {
     }
 }
 
-/// One summary line per configuration. K = 3 at capacity 2 and K = 4 without symmetry take
-/// minutes and gigabytes: only with `VERIFY_BENCH_ALL=1`.
+/// One table row per configuration and thread count.
 fn summary() {
     let all = std::env::var("VERIFY_BENCH_ALL").is_ok();
-    let mut configs = vec![];
-    for k in 1..=4 {
-        for cap in [1, 2] {
-            for lossy in [false, true] {
-                let big = (k == 3 && cap == 2) || k == 4;
-                if !big || all {
-                    configs.push((k, cap, lossy, false));
-                }
-            }
+    let quick = std::env::var("VERIFY_BENCH_QUICK").is_ok();
+    let mut configs: Vec<(usize, usize, Net, bool, &[usize])> = vec![];
+    for cap in [1, 2] {
+        for net in [Net::Lossless, Net::Lossy, Net::LossyDup] {
+            configs.push((1, cap, net, false, &[1]));
         }
     }
-    configs.push((3, 1, false, true));
-    configs.push((3, 1, true, true));
-    configs.push((4, 1, false, true));
-    configs.push((4, 1, true, true));
-    // K = 0: the explicit mix examples/systems/two_stations.ron (2 platforms, 3 movers).
-    configs.push((0, 1, false, true));
-    for (k, cap, lossy, sym) in configs {
-        let mut o = opts_sym(k.max(1), cap, lossy, sym);
-        if k == 0 {
-            o.instances = Some(PathBuf::from("examples/systems/two_stations.ron"));
+    for net in [Net::Lossless, Net::Lossy, Net::LossyDup] {
+        for sym in [false, true] {
+            configs.push((2, 1, net, sym, &[1, 2]));
         }
+    }
+    for net in [Net::Lossless, Net::Lossy] {
+        for sym in [false, true] {
+            configs.push((2, 2, net, sym, &[1, 2]));
+        }
+    }
+    for net in [Net::Lossless, Net::Lossy] {
+        for sym in [false, true] {
+            configs.push((3, 1, net, sym, &[1, 2]));
+        }
+    }
+    if !quick {
+        configs.push((4, 1, Net::Lossless, true, &[1, 2]));
+    }
+    if all {
+        configs.push((4, 1, Net::Lossy, true, &[1, 2]));
+        configs.push((2, 2, Net::LossyDup, true, &[1, 2]));
+        configs.push((3, 2, Net::Lossless, true, &[2]));
+    }
+    eprintln!(
+        "| K | cap | network | symmetry | threads | states (unreduced) | transitions | time (s) \
+         | states/s | bytes/state |"
+    );
+    eprintln!("|---|---|---|---|---|---|---|---|---|---|");
+    for (k, cap, net, sym, threads) in configs {
+        let o = opts(k, cap, net, sym);
         let p = prepare(&o).expect("docking automata load");
-        let r =
-            check_prepared(&p, false, Limits::states(400_000_000), &mut |_| {}).expect("explores");
-        eprintln!(
-            "K={k} cap={cap} lossy={lossy:<5} sym={sym:<5} states={:>10} (full {:>10}) \
-             transitions={:>11} depth={:>3} time={:>7.3}s states/s={:>10.0} \
-             bytes/state={:>5.1} (packed {} B)",
-            r.states,
-            r.full_states.unwrap_or(r.states),
-            r.transitions,
-            r.max_depth,
-            r.wall_s,
-            r.states_per_s,
-            r.bytes_per_state,
-            r.state_bytes
-        );
+        for &t in threads {
+            let limits = Limits {
+                threads: t,
+                ..Limits::states(o.max_states)
+            };
+            let r = check_prepared(&p, false, limits, &mut |_| {}).expect("explores");
+            let states = match r.full_states {
+                Some(f) if sym => format!("{} ({f})", r.states),
+                _ => r.states.to_string(),
+            };
+            eprintln!(
+                "| {k} | {cap} | {} | {} | {t} | {states} | {} | {:.3} | {:.2} M | {:.1} |",
+                net.name(),
+                if sym { "yes" } else { "no" },
+                r.transitions,
+                r.wall_s,
+                r.states_per_s / 1e6,
+                r.bytes_per_state
+            );
+        }
     }
 }
 
@@ -80,14 +115,22 @@ fn bench(c: &mut Criterion) {
     summary();
     let mut g = c.benchmark_group("verify");
     g.sample_size(10).measurement_time(Duration::from_secs(5));
-    for (k, cap, lossy) in [(2, 1, false), (2, 1, true), (3, 1, false)] {
-        let p = prepare(&opts(k, cap, lossy)).expect("docking automata load");
-        g.bench_function(format!("explore_k{k}_cap{cap}_lossy{lossy}"), |b| {
-            b.iter(|| {
-                check_prepared(&p, false, Limits::states(200_000_000), &mut |_| {})
-                    .expect("explores")
-            })
-        });
+    for (k, net, sym) in [
+        (2, Net::Lossless, false),
+        (2, Net::Lossy, false),
+        (3, Net::Lossy, true),
+    ] {
+        let p = prepare(&opts(k, 1, net, sym)).expect("docking automata load");
+        for t in [1, 2] {
+            let limits = Limits {
+                threads: t,
+                ..Limits::states(400_000_000)
+            };
+            g.bench_function(
+                format!("explore_k{k}_{}_sym{sym}_threads{t}", net.name()),
+                |b| b.iter(|| check_prepared(&p, false, limits, &mut |_| {}).expect("explores")),
+            );
+        }
     }
     g.finish();
 }

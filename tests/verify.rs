@@ -191,10 +191,7 @@ fn a_bad_instance_mix_names_the_file_and_the_problem() {
 /// K >= 2 take minutes: see the docs.)
 #[test]
 fn shipped_protocol_verdicts_on_lossy_duplicating_links() {
-    let cases = [
-        (1, 2, false, (1722, 1722)),
-        (2, 1, true, (24465, 48699)),
-    ];
+    let cases = [(1, 2, false, (1722, 1722)), (2, 1, true, (24465, 48699))];
     for (k, cap, sym, want) in cases {
         let o = CheckOptions {
             capacity: cap,
