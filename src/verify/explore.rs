@@ -200,9 +200,9 @@ pub struct Limits {
     /// Stop after this much wall time (s).
     pub max_seconds: Option<f64>,
     /// Threads: with more than one, successor generation (local moves, canonical forms,
-    /// hashes) runs on `threads` workers while the calling thread merges the previous run
-    /// into the visited set, in state order, so that ids, parents, counts and counterexamples
-    /// are those of one thread.
+    /// hashes) runs on `threads - 1` workers while the calling thread merges the previous
+    /// run into the visited set, in state order, so that ids, parents, counts and
+    /// counterexamples are those of one thread.
     pub threads: usize,
 }
 
@@ -668,11 +668,12 @@ fn explore_w<const W: usize>(
     let orbits = x.full.is_some();
     let threads = limits.threads.max(1);
     let mut next_report = 1usize << 14;
-    // Generation: the calling thread with one thread; `threads` workers (each with its own
-    // memoised tables) while the calling thread merges the previous run, with more.
-    let mut workers: Vec<Packed> = (0..threads).map(|_| packed.clone()).collect();
-    let mut ready: Vec<Generated<W>> = (0..threads).map(|_| Generated::new()).collect();
-    let mut next: Vec<Generated<W>> = (0..threads).map(|_| Generated::new()).collect();
+    // Generation: the calling thread with one thread; with more, `threads - 1` workers (each
+    // with its own memoised tables) while the calling thread merges the previous run.
+    let n_workers = threads.saturating_sub(1).max(1);
+    let mut workers: Vec<Packed> = (0..n_workers).map(|_| packed.clone()).collect();
+    let mut ready: Vec<Generated<W>> = (0..n_workers).map(|_| Generated::new()).collect();
+    let mut next: Vec<Generated<W>> = (0..n_workers).map(|_| Generated::new()).collect();
     let mut gen_next = 0usize; // first state not generated yet
     let mut have_ready = false;
     let mut buf: Vec<u64> = vec![];
@@ -695,7 +696,7 @@ fn explore_w<const W: usize>(
                 if gen_next >= x.len {
                     break;
                 }
-                let end = (gen_next + RUN_N * threads).min(x.len);
+                let end = (gen_next + RUN_N * n_workers).min(x.len);
                 buf.clear();
                 buf.extend_from_slice(&x.keys[gen_next * W..end * W]);
                 generate_split(m, &mut workers, &buf, orbits, &mut ready)?;
@@ -704,7 +705,7 @@ fn explore_w<const W: usize>(
                 continue;
             }
             // Generate the next run (states already stored) while merging the ready one.
-            let end = (gen_next + RUN_N * threads).min(x.len);
+            let end = (gen_next + RUN_N * n_workers).min(x.len);
             buf.clear();
             buf.extend_from_slice(&x.keys[gen_next * W..end * W]);
             let (generated, ()) = std::thread::scope(|s| {
