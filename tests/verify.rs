@@ -399,9 +399,15 @@ fn json_report_has_the_documented_keys() {
         "states_per_s",
         "bytes_per_state",
         "properties",
+        "outcome",
+        "stopped",
+        "complete_depth",
     ] {
         assert!(v.get(k).is_some(), "{k}");
     }
+    assert_eq!(v["outcome"], "verified");
+    assert_eq!(v["properties"][0]["verdict"], "holds");
+    assert_eq!(v["properties"][0]["kind"], "deadlock_freedom");
     assert_eq!(v["properties"][0]["name"], "deadlock_freedom");
     assert!(v["properties"][0]["holds"].as_bool().unwrap());
     assert!(r.bytes_per_state <= 64.0, "{}", r.bytes_per_state);
