@@ -26,6 +26,7 @@ fn opts_sym(k: usize, cap: usize, lossy: bool, symmetry: bool) -> CheckOptions {
         max_states: 200_000_000,
         recoverability: false,
         instances: None,
+        replicate: Vec::new(),
     }
 }
 

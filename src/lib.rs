@@ -40,6 +40,8 @@ pub mod sim;
 pub mod supervisor;
 pub mod types;
 pub mod verify;
+#[cfg(feature = "viewer")]
+pub mod viewer;
 pub mod world;
 
 pub use math::{Mat3, Vec3};

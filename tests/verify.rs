@@ -21,6 +21,7 @@ fn opts(paths: &[&str], k: usize, lossy: bool, symmetry: bool) -> CheckOptions {
         max_states: 5_000_000,
         recoverability: true,
         instances: None,
+        replicate: Vec::new(),
     }
 }
 
@@ -330,6 +331,7 @@ fn explore_env() {
         recoverability: env("VERIFY_REC", "1") == "1",
         max_states: 30_000_000,
         instances: std::env::var("VERIFY_INSTANCES").ok().map(PathBuf::from),
+        replicate: Vec::new(),
     };
     let r = run_check(&o, &mut |_| {}).unwrap();
     println!("{r}");

@@ -237,7 +237,9 @@ impl Engine {
             TriggerRecord::Timeout(t) => {
                 Event::Timeout(a.timer_id(t).ok_or_else(|| nerr("timer", t))?)
             }
-            TriggerRecord::Supervisor { event, manoeuvre } => Event::Supervisor {
+            TriggerRecord::Supervisor {
+                event, manoeuvre, ..
+            } => Event::Supervisor {
                 kind: *event,
                 manoeuvre: a.manoeuvre_id(manoeuvre),
             },

@@ -255,7 +255,20 @@ impl ProtocolInstance {
             kind,
             manoeuvre: self.sys.automaton(self.index).manoeuvre_id(name),
         };
+        let first = trace.len();
         self.offer(t_s, &ev, out, trace);
+        // The semantic event has no room for text: the trace entries it produced get the
+        // failing condition the supervisor named.
+        if let Some(c) = super::trace::supervisor_condition(e) {
+            for entry in &mut trace[first..] {
+                if let TraceEvent::Transition { trigger, .. } | TraceEvent::Ignored { trigger, .. } =
+                    &mut entry.event
+                    && let TriggerRecord::Supervisor { condition, .. } = trigger
+                {
+                    *condition = Some(c.to_string());
+                }
+            }
+        }
     }
 
     /// The operator issued command `name`.

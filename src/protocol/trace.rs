@@ -27,6 +27,10 @@ pub enum TriggerRecord {
         event: SupervisorKind,
         /// Manoeuvre name.
         manoeuvre: String,
+        /// For `Refused` and `InvariantViolated`: the failing pre-condition or invariant, as the
+        /// supervisor rendered it (absent in older traces and in checker replays).
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        condition: Option<String>,
     },
     /// An operator command.
     Operator(String),
@@ -55,6 +59,7 @@ impl TriggerRecord {
                 manoeuvre: manoeuvre
                     .map(|m| a.manoeuvres[m as usize].clone())
                     .unwrap_or_default(),
+                condition: None,
             },
             Event::Operator(o) => TriggerRecord::Operator(a.operators[o as usize].clone()),
             Event::Condition(c) => TriggerRecord::Condition(a.conditions[c as usize].clone()),
@@ -174,6 +179,15 @@ pub enum ReplayError {
         /// The name.
         name: String,
     },
+}
+
+/// The failing condition a supervisor event names (refusals and invariant violations).
+pub fn supervisor_condition(e: &SupervisorEvent) -> Option<&str> {
+    match e {
+        SupervisorEvent::Refused { condition, .. }
+        | SupervisorEvent::InvariantViolated { condition, .. } => Some(condition),
+        _ => None,
+    }
 }
 
 /// The protocol-event kind of a supervisor event and the manoeuvre it names (`None` for

@@ -744,3 +744,357 @@ mod tests {
         assert_eq!(&t[tr.3[1].clone()], "(from: \"B\")");
     }
 }
+
+// ---------------------------------------------------------------------------------------------
+// Property files, validated against the automata's names.
+
+/// Validate a property file's text against `automata` (names only, no model is built): RON
+/// syntax and unknown fields; unknown role, state, variable, symbol or peer slot; a `who` that
+/// is neither a bound variable nor a module of the default system (`<role>` for a role without
+/// peer slots, `<role><k>` for a replicated one); duplicate or built-in property names. Every
+/// finding has a span (the offending name inside its property).
+pub fn validate_properties_str(text: &str, path: &Path, automata: &[Compiled]) -> Report {
+    use crate::verify::props::PropertyFile;
+    let mut report = Report::default();
+    let src = Src2 {
+        text,
+        path,
+        layout: scan(text),
+    };
+    let file: PropertyFile = match crate::ronfile::options().from_str(text) {
+        Ok(f) => f,
+        Err(e) => {
+            let s = offset_of(text, e.span.start.line, e.span.start.col);
+            let t = offset_of(text, e.span.end.line, e.span.end.col)
+                .max(s + 1)
+                .min(text.len());
+            report.push(src.finding(
+                Severity::Error,
+                format!("invalid property file: {}", e.code),
+                s..t.max(s),
+                "here",
+                None,
+            ));
+            return report;
+        }
+    };
+    // Each property's text: from its name literal to the next property's.
+    let mut starts = vec![];
+    let mut from = 0;
+    for p in &file.properties {
+        let q = format!("\"{}\"", p.name);
+        let at = text[from..]
+            .find(&q)
+            .map(|x| from + x)
+            .unwrap_or(from.min(text.len()));
+        starts.push(at);
+        from = (at + q.len()).min(text.len());
+    }
+    let mut seen: Vec<&str> = vec![];
+    for (k, p) in file.properties.iter().enumerate() {
+        let within = starts[k]..starts.get(k + 1).copied().unwrap_or(text.len());
+        let mut cx = PropCx {
+            automata,
+            src: &src,
+            within,
+            prop: &p.name,
+            env: vec![],
+            report: &mut report,
+        };
+        if p.name.is_empty() {
+            cx.error("empty property name".into(), None);
+        } else if seen.contains(&p.name.as_str())
+            || ["deadlock_freedom", "recoverability"].contains(&p.name.as_str())
+        {
+            cx.error(
+                format!(
+                    "duplicate property name `{}` (or a built-in's name)",
+                    p.name
+                ),
+                Some(&p.name),
+            );
+        }
+        seen.push(&p.name);
+        cx.check(&p.check);
+    }
+    report
+}
+
+struct PropCx<'a, 'r> {
+    automata: &'a [Compiled],
+    src: &'a Src2<'a>,
+    within: Range<usize>,
+    prop: &'a str,
+    env: Vec<(String, usize)>,
+    report: &'r mut Report,
+}
+
+impl PropCx<'_, '_> {
+    fn error(&mut self, message: String, token: Option<&str>) {
+        let r = token
+            .and_then(|t| find_token(self.src.text, self.within.clone(), t))
+            .unwrap_or_else(|| {
+                let s = self.within.start.min(self.src.text.len());
+                s..(s + 1).min(self.src.text.len()).max(s)
+            });
+        let label = token
+            .map(|t| format!("`{t}`"))
+            .unwrap_or_else(|| "here".into());
+        let f = self.src.finding(
+            Severity::Error,
+            format!("property `{}`: {message}", self.prop),
+            r,
+            &label,
+            None,
+        );
+        self.report.push(f);
+    }
+
+    fn role(&mut self, role: &str) -> Option<usize> {
+        let i = self.automata.iter().position(|a| a.roles[0] == role);
+        if i.is_none() {
+            let known: Vec<&str> = self.automata.iter().map(|a| a.roles[0].as_str()).collect();
+            self.error(
+                format!("unknown role `{role}` (roles: {})", known.join(", ")),
+                Some(role),
+            );
+        }
+        i
+    }
+
+    fn who(&mut self, who: &str) -> Option<usize> {
+        if let Some((_, a)) = self.env.iter().rev().find(|(v, _)| v == who) {
+            return Some(*a);
+        }
+        let found = self.automata.iter().position(|a| {
+            let r = &a.roles[0];
+            who == r
+                || (!a.peers.is_empty()
+                    && who.len() > r.len()
+                    && who.starts_with(r.as_str())
+                    && who[r.len()..].bytes().all(|b| b.is_ascii_digit()))
+        });
+        if found.is_none() {
+            let bound: Vec<&str> = self.env.iter().map(|(v, _)| v.as_str()).collect();
+            self.error(
+                format!(
+                    "`{who}` is neither a bound variable ({}) nor a module of a role",
+                    if bound.is_empty() {
+                        "none in scope".to_string()
+                    } else {
+                        bound.join(", ")
+                    }
+                ),
+                Some(who),
+            );
+        }
+        found
+    }
+
+    fn check(&mut self, c: &crate::verify::props::CheckSpec) {
+        use crate::verify::props::CheckSpec;
+        match c {
+            CheckSpec::Invariant(p) | CheckSpec::Reachable(p) | CheckSpec::AlwaysReachable(p) => {
+                self.pred(p)
+            }
+            CheckSpec::ForEach { var, role, check } => {
+                if let Some(a) = self.role(role) {
+                    self.env.push((var.clone(), a));
+                    self.check(check);
+                    self.env.pop();
+                }
+            }
+        }
+    }
+
+    fn pred(&mut self, p: &crate::verify::props::Pred) {
+        use crate::verify::props::{PValue, Pred};
+        match p {
+            Pred::True | Pred::False | Pred::ChannelsEmpty | Pred::Home => {}
+            Pred::InState { who, states } => {
+                if states.is_empty() {
+                    self.error(format!("InState of `{who}` lists no state"), Some(who));
+                }
+                if let Some(a) = self.who(who) {
+                    let a = &self.automata[a];
+                    for s in states {
+                        if a.state_id(s).is_none() {
+                            let msg = format!(
+                                "automaton `{}` has no state `{s}` (states: {})",
+                                a.name,
+                                a.states.join(", ")
+                            );
+                            self.error(msg, Some(s));
+                        }
+                    }
+                }
+            }
+            Pred::VarEq { who, var, value } => {
+                let Some(ai) = self.who(who) else { return };
+                let a = &self.automata[ai];
+                let Some(v) = a.vars.iter().find(|v| &v.name == var) else {
+                    let names: Vec<&str> = a.vars.iter().map(|v| v.name.as_str()).collect();
+                    let msg = format!(
+                        "automaton `{}` has no variable `{var}` (variables: {})",
+                        a.name,
+                        names.join(", ")
+                    );
+                    self.error(msg, Some(var));
+                    return;
+                };
+                let dom = v.dom.clone();
+                let ok = match (&dom, value) {
+                    (Dom::Bool, PValue::Bool(_)) => true,
+                    (Dom::Range(lo, hi), PValue::Int(x)) => x >= lo && x <= hi,
+                    (Dom::Enum(syms), PValue::Sym(s)) => syms.contains(s),
+                    (Dom::Peer(_), PValue::Nobody) => true,
+                    (Dom::Peer(_), PValue::Module(w)) => {
+                        self.who(w);
+                        true
+                    }
+                    _ => false,
+                };
+                if !ok {
+                    self.error(
+                        format!("value {value:?} does not fit variable `{var}` of domain {dom:?}"),
+                        Some(var),
+                    );
+                }
+            }
+            Pred::PeerIs { who, slot, peer } => {
+                if let Some(ai) = self.who(who) {
+                    let a = &self.automata[ai];
+                    if !a.peers.iter().any(|p| &p.0 == slot) {
+                        let msg = format!("automaton `{}` has no peer slot `{slot}`", a.name);
+                        self.error(msg, Some(slot));
+                    }
+                }
+                self.who(peer);
+            }
+            Pred::AtMost {
+                var, role, pred, ..
+            }
+            | Pred::AtLeast {
+                var, role, pred, ..
+            }
+            | Pred::ForAll { var, role, pred }
+            | Pred::Exists { var, role, pred } => {
+                if let Some(a) = self.role(role) {
+                    self.env.push((var.clone(), a));
+                    self.pred(pred);
+                    self.env.pop();
+                }
+            }
+            Pred::And(v) | Pred::Or(v) => {
+                for p in v {
+                    self.pred(p);
+                }
+            }
+            Pred::Not(p) => self.pred(p),
+            Pred::Implies(a, b) => {
+                self.pred(a);
+                self.pred(b);
+            }
+        }
+    }
+}
+
+/// Validate files and folders by kind: automata (every `*.ron` that is not a property file)
+/// against the default manoeuvre names, then property files (`properties.ron`, `*.props.ron`)
+/// against the names of the automata given with them. Returns the number of files read and
+/// every finding.
+pub fn validate_paths<P: AsRef<Path>>(paths: &[P]) -> (usize, Report) {
+    let is_prop = |p: &Path| {
+        let n = p.file_name().and_then(|n| n.to_str()).unwrap_or("");
+        n == "properties.ron" || n.ends_with(".props.ron")
+    };
+    let mut autos = vec![];
+    let mut props = vec![];
+    let mut all = Report::default();
+    for p in paths {
+        let p = p.as_ref();
+        if p.is_dir() {
+            match std::fs::read_dir(p) {
+                Ok(rd) => {
+                    let mut v: Vec<PathBuf> = rd
+                        .filter_map(|e| e.ok().map(|e| e.path()))
+                        .filter(|f| f.extension().is_some_and(|x| x == "ron"))
+                        .collect();
+                    v.sort();
+                    for f in v {
+                        if is_prop(&f) {
+                            props.push(f)
+                        } else {
+                            autos.push(f)
+                        }
+                    }
+                }
+                Err(e) => all.errors.push(read_error(p, &e)),
+            }
+        } else if is_prop(p) {
+            props.push(p.to_path_buf());
+        } else {
+            autos.push(p.to_path_buf());
+        }
+    }
+    let m = default_manoeuvres();
+    let mut compiled = vec![];
+    for f in &autos {
+        let (c, r) = validate_file(f, &m);
+        if let Some((_, c)) = c {
+            compiled.push(c);
+        }
+        all.errors.extend(r.errors);
+        all.warnings.extend(r.warnings);
+    }
+    let automata_ok = all.errors.is_empty();
+    for f in &props {
+        match std::fs::read_to_string(f) {
+            Ok(text) => {
+                if !automata_ok || compiled.is_empty() {
+                    // Names cannot be checked without valid automata: syntax only.
+                    let r = validate_properties_str(&text, f, &[]);
+                    all.errors.extend(r.errors.into_iter().filter(|e| {
+                        e.message.starts_with("invalid property file")
+                            || e.message.contains("duplicate property")
+                    }));
+                    if compiled.is_empty() && automata_ok {
+                        all.warnings.push(Finding {
+                            severity: Severity::Warning,
+                            message: "no automaton given with this property file: only its \
+                                      syntax was checked"
+                                .into(),
+                            path: f.clone(),
+                            line: 1,
+                            col: 1,
+                            label: "here".into(),
+                            help: Some("pass the automata's folder or files too".into()),
+                            src: NamedSource::new(f.display().to_string(), text.clone()),
+                            span: (0, 0).into(),
+                        });
+                    }
+                } else {
+                    let r = validate_properties_str(&text, f, &compiled);
+                    all.errors.extend(r.errors);
+                    all.warnings.extend(r.warnings);
+                }
+            }
+            Err(e) => all.errors.push(read_error(f, &e)),
+        }
+    }
+    (autos.len() + props.len(), all)
+}
+
+fn read_error(path: &Path, e: &std::io::Error) -> Finding {
+    Finding {
+        severity: Severity::Error,
+        message: format!("cannot read: {e}"),
+        path: path.to_path_buf(),
+        line: 0,
+        col: 0,
+        label: String::new(),
+        help: None,
+        src: NamedSource::new(path.display().to_string(), String::new()),
+        span: (0, 0).into(),
+    }
+}

@@ -105,12 +105,31 @@ pub fn automata(
         }
         AutomataSource::Files(list) => {
             for f in list {
-                let path = base.join(f);
-                let text = std::fs::read_to_string(&path).map_err(|source| LibraryError::Io {
-                    path: path.clone(),
-                    source,
-                })?;
-                files.push((path.display().to_string(), text));
+                files.push(read(&base.join(f))?);
+            }
+        }
+        AutomataSource::Dir(d) => {
+            let dir = base.join(d);
+            let rd = std::fs::read_dir(&dir).map_err(|source| LibraryError::Io {
+                path: dir.clone(),
+                source,
+            })?;
+            let mut paths: Vec<PathBuf> = rd
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|f| f.extension().is_some_and(|x| x == "ron") && !is_property_file(f))
+                .collect();
+            paths.sort();
+            if paths.is_empty() {
+                return Err(LibraryError::Io {
+                    path: dir,
+                    source: std::io::Error::new(
+                        std::io::ErrorKind::NotFound,
+                        "no automaton (*.ron other than properties) in this folder",
+                    ),
+                });
+            }
+            for p in paths {
+                files.push(read(&p)?);
             }
         }
     }
@@ -122,6 +141,20 @@ pub fn automata(
         }
     }
     Ok(out)
+}
+
+/// A property file, by name (`properties.ron` or `*.props.ron`), not an automaton.
+pub fn is_property_file(p: &Path) -> bool {
+    let n = p.file_name().and_then(|n| n.to_str()).unwrap_or("");
+    n == "properties.ron" || n.ends_with(".props.ron")
+}
+
+fn read(path: &Path) -> Result<(String, String), LibraryError> {
+    let text = std::fs::read_to_string(path).map_err(|source| LibraryError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    Ok((path.display().to_string(), text))
 }
 
 fn first_error(path: &str, r: &Report) -> LibraryError {

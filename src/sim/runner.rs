@@ -634,6 +634,7 @@ impl Simulation {
                 sum.manoeuvre_switches = stack.supervisor().switch_log().len();
                 sum.final_manoeuvre = stack.supervisor().active().to_string();
                 sum.protocol_state = stack.protocol_state().map(str::to_string);
+                sum.refusals = stack.supervisor().refusals().to_vec();
                 sum
             })
             .collect();

@@ -103,6 +103,9 @@ pub enum AutomataSource {
     BuiltinDocking,
     /// Automaton files (relative to the scenario file).
     Files(Vec<String>),
+    /// Every automaton in a folder (relative to the scenario file): its `*.ron` files in name
+    /// order, except property files (`properties.ron`, `*.props.ron`).
+    Dir(String),
 }
 
 /// Protocol automata bound to modules, and the network they talk over.

@@ -37,6 +37,8 @@ pub struct ModuleSummary {
     pub final_manoeuvre: String,
     /// Protocol automaton state at the end, if the module runs one.
     pub protocol_state: Option<String>,
+    /// Commands the supervisor refused, each with the pre-condition that failed.
+    pub refusals: Vec<crate::supervisor::Refusal>,
 }
 
 /// Whole-run figures.
@@ -157,6 +159,7 @@ impl ErrorStats {
             manoeuvre_switches: 0,
             final_manoeuvre: String::new(),
             protocol_state: None,
+            refusals: Vec::new(),
         }
     }
 }

@@ -121,10 +121,23 @@ impl Default for SupervisorConfig {
     }
 }
 
+/// A refused command: when, what, and the pre-condition that failed (run summaries).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Refusal {
+    /// Simulation time (s).
+    pub t_s: f64,
+    /// The manoeuvre that was commanded.
+    pub manoeuvre: String,
+    /// The failing pre-condition, rendered readably.
+    pub condition: String,
+}
+
 /// One module's manoeuvre supervisor.
 pub struct Supervisor {
     sm: StateMachine<Hsm>,
     start_cmd: Option<ManoeuvreCommand>,
+    refusals: Vec<Refusal>,
 }
 
 impl Supervisor {
@@ -157,6 +170,7 @@ impl Supervisor {
         Ok(Self {
             sm: Hsm::new(library, config.default_blend_s, config.blend_override_s).state_machine(),
             start_cmd,
+            refusals: Vec::new(),
         })
     }
 
@@ -169,6 +183,30 @@ impl Supervisor {
         events: &mut Vec<SupervisorEvent>,
     ) -> Result<Setpoint, SupervisorError> {
         ctx.validate()?;
+        let first = events.len();
+        let out = self.step_inner(ctx, commands, events);
+        for e in &events[first..] {
+            if let SupervisorEvent::Refused {
+                manoeuvre,
+                condition,
+            } = e
+            {
+                self.refusals.push(Refusal {
+                    t_s: ctx.t_s,
+                    manoeuvre: manoeuvre.clone(),
+                    condition: condition.clone(),
+                });
+            }
+        }
+        out
+    }
+
+    fn step_inner(
+        &mut self,
+        ctx: &ManoeuvreContext<'_>,
+        commands: &[ManoeuvreCommand],
+        events: &mut Vec<SupervisorEvent>,
+    ) -> Result<Setpoint, SupervisorError> {
         let mut sc = StepCtx {
             ctx,
             events,
@@ -215,6 +253,11 @@ impl Supervisor {
     /// Kind of the active manoeuvre.
     pub fn active_kind(&self) -> ManoeuvreKind {
         self.sm.inner().active_kind
+    }
+
+    /// Every refused command so far, with the failing pre-condition.
+    pub fn refusals(&self) -> &[Refusal] {
+        &self.refusals
     }
 
     /// Every switch so far.

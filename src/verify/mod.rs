@@ -100,6 +100,10 @@ pub struct CheckOptions {
     /// the movers `movers` times": any number of instances of any role, each peer slot bound
     /// by name.
     pub instances: Option<PathBuf>,
+    /// Per-role instance counts (`flotilla check --replicate ROLE=K`), overriding the default
+    /// for the roles named: a role not named runs `movers` times if its automaton declares
+    /// peer slots, once otherwise.
+    pub replicate: Vec<(String, usize)>,
 }
 
 /// An explicit instance mix for the checker (`flotilla check --instances FILE`): which
@@ -136,6 +140,7 @@ impl Default for CheckOptions {
             max_states: 20_000_000,
             recoverability: true,
             instances: None,
+            replicate: Vec::new(),
         }
     }
 }
@@ -315,18 +320,49 @@ pub fn load_automata(files: &[PathBuf]) -> Result<Vec<Compiled>, VerifyError> {
 /// times (modules `<role>1..K`), the others run once (module `<role>`); every peer slot is
 /// bound to the single instance of its role.
 pub fn build_system(automata: Vec<Compiled>, movers: usize) -> Result<System, VerifyError> {
+    build_system_replicated(automata, movers, &[])
+}
+
+/// [`build_system`] with per-role counts: a role named in `replicate` runs that many times
+/// (modules `<role>1..K`; `<role>` when K = 1 and the role declares no peer slot), the others
+/// as in [`build_system`]. An unknown role or a zero count is an error.
+pub fn build_system_replicated(
+    automata: Vec<Compiled>,
+    movers: usize,
+    replicate: &[(String, usize)],
+) -> Result<System, VerifyError> {
     if movers == 0 {
         return Err(VerifyError::Limit("movers must be at least 1".into()));
+    }
+    for (r, k) in replicate {
+        if !automata.iter().any(|a| &a.roles[0] == r) {
+            let known: Vec<&str> = automata.iter().map(|a| a.roles[0].as_str()).collect();
+            return Err(VerifyError::Bind(format!(
+                "--replicate names unknown role `{r}` (roles: {})",
+                known.join(", ")
+            )));
+        }
+        if *k == 0 {
+            return Err(VerifyError::Limit(format!(
+                "--replicate {r}=0: a role needs at least one instance"
+            )));
+        }
     }
     let mut modules: Vec<String> = vec![];
     let mut specs: Vec<(usize, String)> = vec![];
     for (ai, a) in automata.iter().enumerate() {
         let role = &a.roles[0];
-        if a.peers.is_empty() {
+        let count = replicate
+            .iter()
+            .rev()
+            .find(|(r, _)| r == role)
+            .map(|(_, k)| *k)
+            .unwrap_or(if a.peers.is_empty() { 1 } else { movers });
+        if count == 1 && a.peers.is_empty() {
             modules.push(role.clone());
             specs.push((ai, role.clone()));
         } else {
-            for k in 1..=movers {
+            for k in 1..=count {
                 modules.push(format!("{role}{k}"));
                 specs.push((ai, format!("{role}{k}")));
             }
@@ -435,6 +471,9 @@ pub fn prepare(opts: &CheckOptions) -> Result<Prepared, VerifyError> {
     let (autos, propf) = collect_files(&opts.paths)?;
     let automata = load_automata(&autos)?;
     let sys = match &opts.instances {
+        None if !opts.replicate.is_empty() => {
+            build_system_replicated(automata, opts.movers, &opts.replicate)?
+        }
         None => build_system(automata, opts.movers)?,
         Some(f) => {
             let spec: SystemSpec = crate::ronfile::load(f).map_err(|e| match e {
@@ -838,7 +877,9 @@ fn trigger_text(t: &TriggerRecord) -> String {
             payload,
         } => format!("receives {message}({payload}) from {from}"),
         TriggerRecord::Timeout(x) => format!("time-out {x}"),
-        TriggerRecord::Supervisor { event, manoeuvre } => {
+        TriggerRecord::Supervisor {
+            event, manoeuvre, ..
+        } => {
             if manoeuvre.is_empty() {
                 format!("supervisor {event:?}")
             } else {

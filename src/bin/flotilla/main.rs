@@ -10,6 +10,8 @@ use flotilla::sim::{LoadedScenario, RunOutput, Simulation, plot};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
+mod view;
+
 #[derive(Parser)]
 #[command(
     name = "flotilla",
@@ -37,13 +39,30 @@ enum Command {
         /// any count).
         #[arg(long)]
         threads: Option<usize>,
+        /// Also write `replay.html`, a self-contained replay viewer of the run.
+        #[arg(long)]
+        html: bool,
+    },
+    /// Write `replay.html` for a finished run folder (reads its `replay.json`).
+    View {
+        /// The run's output folder.
+        out_dir: PathBuf,
     },
     /// Model-check protocol automata (a folder or files; `properties.ron` declares properties).
+    ///
+    /// Exit status: 0 every property holds; 1 some property fails (counterexample printed);
+    /// 2 the check could not run (invalid files, binding error, state bound hit).
     Check {
         /// Folder or files (automata and property files).
         #[arg(required = true)]
         paths: Vec<PathBuf>,
-        /// Instances of each replicated role (the movers).
+        /// Instances of ROLE (repeatable: `--replicate moving=3 --replicate stationary=1`).
+        /// Roles not named run `--movers` times if their automaton declares peer slots, once
+        /// otherwise.
+        #[arg(long, value_name = "ROLE=K", value_parser = parse_replicate)]
+        replicate: Vec<(String, usize)>,
+        /// Shorthand: instances of every role whose automaton declares peer slots (for the
+        /// docking automata, the `moving` role).
         #[arg(long, default_value_t = 2)]
         movers: usize,
         /// Capacity of every channel (1..=4).
@@ -71,6 +90,9 @@ enum Command {
         /// Print the report as JSON.
         #[arg(long)]
         json: bool,
+        /// Also write the counterexamples as a message sequence chart (HTML) to this file.
+        #[arg(long, value_name = "FILE")]
+        html: Option<PathBuf>,
     },
     /// Graphviz DOT: an automaton, the reachable graph of a protocol (`--reachable`), or the
     /// manoeuvre transition table (`--manoeuvres`).
@@ -98,13 +120,15 @@ enum Command {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        None => run(None, None, false, None),
+        None => run(None, None, false, None, false),
         Some(Command::Run {
             scenario,
             out,
             json,
             threads,
-        }) => run(scenario.as_deref(), out, json, threads),
+            html,
+        }) => run(scenario.as_deref(), out, json, threads, html),
+        Some(Command::View { out_dir }) => view::view(&out_dir),
         Some(Command::Validate { paths }) => validate(&paths),
         Some(Command::Check {
             paths,
@@ -117,6 +141,8 @@ fn main() -> ExitCode {
             no_recoverability,
             instances,
             json,
+            replicate,
+            html,
         }) => {
             let opts = flotilla::verify::CheckOptions {
                 paths,
@@ -128,8 +154,9 @@ fn main() -> ExitCode {
                 max_states,
                 recoverability: !no_recoverability,
                 instances,
+                replicate,
             };
-            check(&opts, json)
+            check(&opts, json, html.as_deref())
         }
         Some(Command::Dot {
             paths,
@@ -154,6 +181,21 @@ fn main() -> ExitCode {
 
 type AnyResult<T> = Result<T, Box<dyn std::error::Error>>;
 
+/// `ROLE=K` for `--replicate`.
+fn parse_replicate(s: &str) -> Result<(String, usize), String> {
+    let (r, k) = s
+        .split_once('=')
+        .ok_or_else(|| format!("`{s}`: expected ROLE=K, e.g. moving=3"))?;
+    let k: usize = k
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{s}`: K must be a whole number"))?;
+    if r.trim().is_empty() || k == 0 {
+        return Err(format!("`{s}`: expected a role name and K ≥ 1"));
+    }
+    Ok((r.trim().to_string(), k))
+}
+
 /// Expand folders into their `*.ron` files (sorted, so output order is stable).
 fn expand(paths: &[PathBuf]) -> AnyResult<Vec<PathBuf>> {
     let mut out = Vec::new();
@@ -172,20 +214,31 @@ fn expand(paths: &[PathBuf]) -> AnyResult<Vec<PathBuf>> {
     Ok(out)
 }
 
-fn check(opts: &flotilla::verify::CheckOptions, json: bool) -> AnyResult<ExitCode> {
+fn check(
+    opts: &flotilla::verify::CheckOptions,
+    json: bool,
+    html: Option<&Path>,
+) -> AnyResult<ExitCode> {
     let bar = if json {
         indicatif::ProgressBar::hidden()
     } else {
         let b = indicatif::ProgressBar::new_spinner();
         b.set_style(
             indicatif::ProgressStyle::with_template(
-                "{spinner} exploring: {pos} states ({per_sec}) {elapsed}",
+                "{spinner} model checking: {human_pos} states found{msg}, {elapsed} elapsed",
             )
             .expect("static template"),
         );
         b
     };
-    let report = match flotilla::verify::run_check(opts, &mut |n| bar.set_position(n)) {
+    let started = std::time::Instant::now();
+    let report = match flotilla::verify::run_check(opts, &mut |n| {
+        bar.set_position(n);
+        let s = started.elapsed().as_secs_f64();
+        if s > 0.5 {
+            bar.set_message(format!(" ({:.0} k states/s)", n as f64 / s / 1000.0));
+        }
+    }) {
         Ok(r) => r,
         Err(e) => {
             bar.finish_and_clear();
@@ -198,6 +251,12 @@ fn check(opts: &flotilla::verify::CheckOptions, json: bool) -> AnyResult<ExitCod
         emit(&format!("{}\n", serde_json::to_string_pretty(&report)?));
     } else {
         emit(&format!("{report}"));
+    }
+    if let Some(f) = html {
+        std::fs::write(f, flotilla::viewer::check_html(&report))?;
+        if !json {
+            eprintln!("wrote {}", f.display());
+        }
     }
     Ok(if report.all_hold() {
         ExitCode::SUCCESS
@@ -223,10 +282,16 @@ fn dot(paths: &[PathBuf], reachable: bool, movers: usize, manoeuvres: bool) -> A
         emit(&flotilla::verify::reachable_dot(&opts)?);
         return Ok(ExitCode::SUCCESS);
     }
-    for p in expand(paths)? {
-        let names = flotilla::protocol::validate::default_manoeuvres();
+    // Automata only (a folder's property files are not automata); render everything before
+    // printing anything, so a bad file leaves no partial output.
+    let names = flotilla::protocol::validate::default_manoeuvres();
+    let mut text = String::new();
+    for p in expand(paths)?
+        .into_iter()
+        .filter(|p| !flotilla::sim::library::is_property_file(p))
+    {
         match flotilla::protocol::validate::load(&p, &names) {
-            Ok((c, _)) => emit(&flotilla::verify::automaton_dot(&c)),
+            Ok((c, _)) => text.push_str(&flotilla::verify::automaton_dot(&c)),
             Err(report) => {
                 for f in &report.errors {
                     eprintln!("{:?}", miette::Report::new(f.clone()));
@@ -235,18 +300,18 @@ fn dot(paths: &[PathBuf], reachable: bool, movers: usize, manoeuvres: bool) -> A
             }
         }
     }
+    emit(&text);
     Ok(ExitCode::SUCCESS)
 }
 
 fn validate(paths: &[PathBuf]) -> AnyResult<ExitCode> {
-    let files = expand(paths)?;
-    let report = flotilla::protocol::validate::validate_files(&files);
+    let (n, report) = flotilla::protocol::validate::validate_paths(paths);
     for f in report.errors.iter().chain(report.warnings.iter()) {
         eprintln!("{:?}", miette::Report::new(f.clone()));
     }
     println!(
         "{} file(s): {} error(s), {} warning(s)",
-        files.len(),
+        n,
         report.errors.len(),
         report.warnings.len()
     );
@@ -262,6 +327,7 @@ fn run(
     out: Option<PathBuf>,
     json: bool,
     threads: Option<usize>,
+    html: bool,
 ) -> AnyResult<ExitCode> {
     let loaded = match path {
         Some(p) => LoadedScenario::load(p)?,
@@ -274,14 +340,36 @@ fn run(
         std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
     });
     let sim = Simulation::new(loaded)?.with_threads(threads)?;
+    let extras = flotilla::viewer::RunExtras::of(&sim);
+    let duration = sim.loaded.scenario.duration_s;
     let bar = if json {
         indicatif::ProgressBar::hidden()
     } else {
-        indicatif::ProgressBar::new(100)
+        let b = indicatif::ProgressBar::new(1000);
+        b.set_style(
+            indicatif::ProgressStyle::with_template(
+                "simulating {msg} [{bar:30}] {percent:>3}%, {elapsed} elapsed, about {eta} left",
+            )
+            .expect("static template")
+            .progress_chars("=> "),
+        );
+        b.set_message(format!("{name} ({duration:.0} s)"));
+        b
     };
-    let output = sim.run(|f| bar.set_position((f * 100.0) as u64))?;
+    let output = sim.run(|f| bar.set_position((f * 1000.0) as u64))?;
     bar.finish_and_clear();
     write_outputs(&output, &out, &name)?;
+    let data = view::write_replay_json(&output, &extras, &out)?;
+    if html {
+        let size = view::write_html(&data, &out)?;
+        if !json {
+            eprintln!(
+                "wrote {} ({:.1} MB)",
+                out.join("replay.html").display(),
+                size as f64 / 1e6
+            );
+        }
+    }
     if json {
         emit(&format!("{}\n", serde_json::to_string(&output.summary)?));
     } else {
@@ -388,7 +476,7 @@ fn print_summary(o: &RunOutput, out: &Path) {
     }
     let _ = writeln!(
         t,
-        "wrote {}/{{log.csv, trace.ron, summary.json, *.svg}}",
+        "wrote {}/{{log.csv, trace.ron, summary.json, replay.json, *.svg}}",
         out.display()
     );
     emit(&t);

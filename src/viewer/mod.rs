@@ -1,0 +1,622 @@
+//! The replay viewer: one self-contained `replay.html` per run (and per model-checking
+//! counterexample). Everything is embedded (data as JSON, script and style inline): no network,
+//! works from `file://`.
+//!
+//! The page shows a top view of the basin (hulls to scale with heading, set points, trails,
+//! berth offsets; play/pause, speed, time slider), per-module lanes of manoeuvre and protocol
+//! state, a message sequence chart (send → delivery, lost ✕, duplicated, ignored; hover for the
+//! payload, click to jump the replay there) and the Fig-9-style surge plot with every module's
+//! reference.
+//!
+//! Size limit: the pose series are decimated to at most [`MAX_SAMPLES`] samples in all (frames ×
+//! logged modules) and the message chart keeps the first [`MAX_MESSAGES`] messages, which keeps
+//! `replay.html` under about 8 MB whatever the run; the page states when it was decimated.
+//! Output is deterministic: the same run gives a byte-identical page.
+
+use crate::protocol::engine::{TraceEntry, TraceEvent, TriggerRecord};
+use crate::sim::RunOutput;
+use crate::verify::CheckReport;
+use crate::verify::model::Fate;
+use serde::{Deserialize, Serialize};
+
+/// At most this many pose samples (frames × modules) go into a page.
+pub const MAX_SAMPLES: usize = 240_000;
+/// At most this many protocol messages go into the message sequence chart.
+pub const MAX_MESSAGES: usize = 20_000;
+
+/// A module shown in the replay.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModuleInfo {
+    /// Module name.
+    pub name: String,
+    /// Hull length (m).
+    pub length_m: f64,
+    /// Hull beam (m).
+    pub beam_m: f64,
+}
+
+/// A state interval of one lane (manoeuvre or protocol state).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Span {
+    /// Start (s).
+    pub t0: f64,
+    /// End (s).
+    pub t1: f64,
+    /// State name.
+    pub state: String,
+}
+
+/// What became of one protocol message.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum MessageFate {
+    /// Delivered and acted on (a transition fired).
+    Delivered,
+    /// Delivered, but no transition matched (ignored).
+    Ignored,
+    /// Lost by the network (✕).
+    Lost,
+    /// Not (yet) delivered when the run ended.
+    InFlight,
+}
+
+/// One message of the sequence chart.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Message {
+    /// Send time (s).
+    pub t_send: f64,
+    /// Delivery time (s), when delivered.
+    pub t_recv: Option<f64>,
+    /// Sender module (index into the page's modules).
+    pub from: usize,
+    /// Receiver module.
+    pub to: usize,
+    /// Message name.
+    pub name: String,
+    /// Payload.
+    pub payload: i8,
+    /// What became of it.
+    pub fate: MessageFate,
+    /// A second copy delivered by a duplicating network.
+    pub duplicate: bool,
+    /// The receiver's state after it (or the state it was ignored in).
+    pub state_after: Option<String>,
+}
+
+/// One module's series: per frame x, y (m), ψ (rad), x_d, y_d, ψ_d, τ_x, τ_y (N).
+#[derive(Clone, Debug, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Series {
+    /// Per frame: [x, y, ψ, x_d, y_d, ψ_d, τ_x, τ_y].
+    pub frames: Vec<[f64; 8]>,
+}
+
+/// Everything a replay page shows.
+#[derive(Clone, Debug, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReplayData {
+    /// Page title.
+    pub title: String,
+    /// `run` (closed loop) or `check` (counterexample; no poses).
+    pub kind: String,
+    /// Modules, in the order lanes and chart columns are drawn.
+    pub modules: Vec<ModuleInfo>,
+    /// Frame times (s).
+    pub t: Vec<f64>,
+    /// Per module (same order as `modules`, for the logged ones).
+    pub series: Vec<Series>,
+    /// Berth offsets the protocol binds: (mover, station, [x, y, ψ] in the station's frame).
+    pub berths: Vec<(usize, usize, [f64; 3])>,
+    /// Manoeuvre lanes, per module.
+    pub manoeuvres: Vec<Vec<Span>>,
+    /// Protocol-state lanes, per module (empty without protocol).
+    pub protocol: Vec<Vec<Span>>,
+    /// Protocol messages.
+    pub messages: Vec<Message>,
+    /// Total time (s) (or steps, for a counterexample).
+    pub t_end: f64,
+    /// A note shown under the title (decimation, truncation, property).
+    pub note: String,
+}
+
+fn r3(x: f64) -> f64 {
+    if x.is_finite() {
+        let v = (x * 1000.0).round() / 1000.0;
+        if v == 0.0 { 0.0 } else { v }
+    } else {
+        0.0
+    }
+}
+
+/// Per-module hull size and berth offsets for [`ReplayData::from_run`].
+#[derive(Clone, Debug, Default)]
+pub struct RunExtras {
+    /// Hull (length, beam) in metres, for every module.
+    pub hull_m: (f64, f64),
+    /// Berth offsets: (mover, its station, [x, y, ψ] in the station's frame).
+    pub berths: Vec<(String, String, [f64; 3])>,
+}
+
+impl RunExtras {
+    /// Hull size and berth offsets of a simulation about to run.
+    pub fn of(sim: &crate::sim::Simulation) -> RunExtras {
+        let mut berths = vec![];
+        if let Some(p) = &sim.loaded.scenario.protocol {
+            for i in &p.instances {
+                if let Some(st) = i.peers.values().next() {
+                    for o in i.offsets.values() {
+                        berths.push((i.module.clone(), st.clone(), *o));
+                    }
+                }
+            }
+        }
+        RunExtras {
+            hull_m: (sim.model.params.length_m, sim.model.params.beam_m),
+            berths,
+        }
+    }
+}
+
+impl ReplayData {
+    /// The page data of a run.
+    pub fn from_run(o: &RunOutput, extras: &RunExtras) -> ReplayData {
+        let log = &o.log;
+        let n_logged = log.rows.iter().map(|r| r.module + 1).max().unwrap_or(0) as usize;
+        // Modules: the logged ones, then any other module the protocol trace names.
+        let mut names: Vec<String> = log.modules.iter().take(n_logged).cloned().collect();
+        for e in &o.protocol_trace {
+            if !names.contains(&e.module) {
+                names.push(e.module.clone());
+            }
+        }
+        for s in &o.switches {
+            if !names.contains(&s.module) && names.len() < 64 {
+                names.push(s.module.clone());
+            }
+        }
+        let idx = |n: &str| names.iter().position(|x| x == n);
+        // Frames: distinct row times, decimated.
+        let mut times: Vec<f64> = vec![];
+        for r in &log.rows {
+            if times.last() != Some(&r.t) {
+                times.push(r.t);
+            }
+        }
+        let stride = if n_logged == 0 {
+            1
+        } else {
+            (times.len() * n_logged).div_ceil(MAX_SAMPLES).max(1)
+        };
+        let mut note = String::new();
+        if stride > 1 {
+            note = format!(
+                "decimated: every {stride}th logged sample ({} frames × {n_logged} modules; \
+                 limit {MAX_SAMPLES} samples)",
+                times.len().div_ceil(stride)
+            );
+        }
+        let keep: Vec<f64> = times.iter().step_by(stride).copied().collect();
+        let mut series = vec![Series::default(); n_logged];
+        let mut frame = 0usize;
+        let mut ti = 0usize;
+        let mut last_t = f64::NAN;
+        for r in &log.rows {
+            if r.t != last_t {
+                if !last_t.is_nan() {
+                    ti += 1;
+                }
+                last_t = r.t;
+            }
+            if ti % stride != 0 {
+                continue;
+            }
+            frame = ti / stride;
+            let s = &mut series[r.module as usize];
+            if s.frames.len() == frame {
+                s.frames.push([
+                    r3(r.eta.x),
+                    r3(r.eta.y),
+                    r3(r.eta.z),
+                    r3(r.eta_d.x),
+                    r3(r.eta_d.y),
+                    r3(r.eta_d.z),
+                    r3(r.tau.x),
+                    r3(r.tau.y),
+                ]);
+            }
+        }
+        let _ = frame;
+        let t_end = o.summary.duration_s;
+        // Manoeuvre lanes from the switch log.
+        let mut manoeuvres = vec![vec![]; names.len()];
+        for s in &o.switches {
+            if let Some(i) = idx(&s.module) {
+                let lane: &mut Vec<Span> = &mut manoeuvres[i];
+                if let Some(last) = lane.last_mut() {
+                    last.t1 = s.switch.t_s;
+                } else {
+                    lane.push(Span {
+                        t0: 0.0,
+                        t1: s.switch.t_s,
+                        state: s.switch.from.clone(),
+                    });
+                }
+                lane.push(Span {
+                    t0: s.switch.t_s,
+                    t1: t_end,
+                    state: s.switch.to.clone(),
+                });
+            }
+        }
+        let (protocol, messages) = protocol_lanes(&o.protocol_trace, &names, t_end);
+        if messages.len() >= MAX_MESSAGES {
+            if !note.is_empty() {
+                note.push_str("; ");
+            }
+            note.push_str(&format!("message chart: first {MAX_MESSAGES} messages"));
+        }
+        let berths = extras
+            .berths
+            .iter()
+            .filter_map(|(m, st, b)| Some((idx(m)?, idx(st)?, [r3(b[0]), r3(b[1]), r3(b[2])])))
+            .collect();
+        ReplayData {
+            title: o.summary.scenario.clone(),
+            kind: "run".into(),
+            modules: names
+                .iter()
+                .map(|n| ModuleInfo {
+                    name: n.clone(),
+                    length_m: extras.hull_m.0,
+                    beam_m: extras.hull_m.1,
+                })
+                .collect(),
+            t: keep.iter().map(|&t| r3(t)).collect(),
+            series,
+            berths,
+            manoeuvres,
+            protocol,
+            messages,
+            t_end,
+            note,
+        }
+    }
+
+    /// The page data of a model-checking report: the first counterexample (or witness) as a
+    /// message sequence chart over steps 0, 1, 2, … with the states reached.
+    pub fn from_check(report: &CheckReport) -> ReplayData {
+        let failing = report
+            .properties
+            .iter()
+            .find(|p| !p.holds && p.counterexample.is_some());
+        let Some(p) = failing else {
+            return ReplayData {
+                title: "model check".into(),
+                kind: "check".into(),
+                note: format!(
+                    "every property holds ({} states); no counterexample",
+                    report.states
+                ),
+                ..ReplayData::default()
+            };
+        };
+        let cex = p.counterexample.as_ref().expect("filtered above");
+        let names: Vec<String> = report
+            .instances
+            .iter()
+            .map(|s| s.split(':').next().unwrap_or(s).trim().to_string())
+            .collect();
+        let idx = |n: &str| names.iter().position(|x| x == n);
+        let n = names.len();
+        let mut protocol: Vec<Vec<Span>> = vec![vec![]; n];
+        let mut messages: Vec<Message> = vec![];
+        let steps = cex.steps.len() as f64;
+        for (k, s) in cex.steps.iter().enumerate() {
+            let t = k as f64;
+            let Some(i) = idx(&s.module) else { continue };
+            let lane = &mut protocol[i];
+            if lane.is_empty() {
+                lane.push(Span {
+                    t0: 0.0,
+                    t1: steps,
+                    state: s.from.clone(),
+                });
+            }
+            if s.fired && s.from != s.to {
+                if let Some(l) = lane.last_mut() {
+                    l.t1 = t + 0.5;
+                }
+                lane.push(Span {
+                    t0: t + 0.5,
+                    t1: steps,
+                    state: s.to.clone(),
+                });
+            }
+            if let TriggerRecord::Receive {
+                message,
+                from,
+                payload,
+            } = &s.trigger
+                && let Some(j) = idx(from)
+                && let Some(m) = messages.iter_mut().find(|m| {
+                    m.from == j
+                        && m.to == i
+                        && &m.name == message
+                        && m.payload == *payload
+                        && (m.t_recv.is_none() || m.fate == MessageFate::InFlight)
+                        && m.fate != MessageFate::Lost
+                })
+            {
+                m.t_recv = Some(t + 0.5);
+                m.fate = if s.fired {
+                    MessageFate::Delivered
+                } else {
+                    MessageFate::Ignored
+                };
+                m.state_after = Some(s.to.clone());
+            }
+            for out in &s.sent {
+                let Some(j) = idx(&out.to) else { continue };
+                let copies = if out.fate == Fate::Duplicated { 2 } else { 1 };
+                for c in 0..copies {
+                    messages.push(Message {
+                        t_send: t + 0.5,
+                        t_recv: None,
+                        from: i,
+                        to: j,
+                        name: out.message.clone(),
+                        payload: out.payload,
+                        fate: match out.fate {
+                            Fate::Queued | Fate::Duplicated => MessageFate::InFlight,
+                            _ => MessageFate::Lost,
+                        },
+                        duplicate: c == 1,
+                        state_after: None,
+                    });
+                }
+            }
+        }
+        ReplayData {
+            title: format!("counterexample: {}", p.name),
+            kind: "check".into(),
+            modules: names
+                .iter()
+                .map(|n| ModuleInfo {
+                    name: n.clone(),
+                    length_m: 0.0,
+                    beam_m: 0.0,
+                })
+                .collect(),
+            protocol,
+            messages,
+            t_end: steps,
+            note: format!(
+                "{} ({}): {}. Last state: {}",
+                p.name,
+                p.kind,
+                p.message,
+                cex.last_state.join("; ")
+            ),
+            manoeuvres: vec![vec![]; n],
+            ..ReplayData::default()
+        }
+    }
+}
+
+/// Protocol-state lanes and the message list from a run's protocol trace. Sends are matched to
+/// deliveries in FIFO order per (sender, receiver, message, payload).
+fn protocol_lanes(
+    trace: &[TraceEntry],
+    names: &[String],
+    t_end: f64,
+) -> (Vec<Vec<Span>>, Vec<Message>) {
+    let idx = |n: &str| names.iter().position(|x| x == n);
+    let mut lanes: Vec<Vec<Span>> = vec![vec![]; names.len()];
+    let mut msgs: Vec<Message> = vec![];
+    let mut delivered_once: Vec<bool> = vec![];
+    for e in trace {
+        let Some(i) = idx(&e.module) else { continue };
+        match &e.event {
+            TraceEvent::Transition {
+                from,
+                to,
+                trigger,
+                sent,
+                ..
+            } => {
+                let lane = &mut lanes[i];
+                if lane.is_empty() {
+                    lane.push(Span {
+                        t0: 0.0,
+                        t1: t_end,
+                        state: from.clone(),
+                    });
+                }
+                if from != to {
+                    if let Some(l) = lane.last_mut() {
+                        l.t1 = e.t_s;
+                    }
+                    lane.push(Span {
+                        t0: e.t_s,
+                        t1: t_end,
+                        state: to.clone(),
+                    });
+                }
+                deliver(
+                    &mut msgs,
+                    &mut delivered_once,
+                    e,
+                    i,
+                    trigger,
+                    &idx,
+                    to,
+                    true,
+                );
+                for s in sent {
+                    if msgs.len() >= MAX_MESSAGES {
+                        break;
+                    }
+                    if let Some(j) = idx(&s.to) {
+                        msgs.push(Message {
+                            t_send: e.t_s,
+                            t_recv: None,
+                            from: i,
+                            to: j,
+                            name: s.message.clone(),
+                            payload: s.payload,
+                            fate: MessageFate::InFlight,
+                            duplicate: false,
+                            state_after: None,
+                        });
+                        delivered_once.push(false);
+                    }
+                }
+            }
+            TraceEvent::Ignored { state, trigger } => {
+                deliver(
+                    &mut msgs,
+                    &mut delivered_once,
+                    e,
+                    i,
+                    trigger,
+                    &idx,
+                    state,
+                    false,
+                );
+            }
+            TraceEvent::Dropped {
+                to,
+                message,
+                payload,
+                ..
+            } => {
+                if let Some(j) = idx(to)
+                    && let Some(k) = msgs.iter().rposition(|m| {
+                        m.from == i
+                            && m.to == j
+                            && &m.name == message
+                            && m.payload == *payload
+                            && m.fate == MessageFate::InFlight
+                    })
+                {
+                    msgs[k].fate = MessageFate::Lost;
+                }
+            }
+            TraceEvent::Duplicated { .. } => {}
+        }
+    }
+    (lanes, msgs)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn deliver(
+    msgs: &mut Vec<Message>,
+    once: &mut Vec<bool>,
+    e: &TraceEntry,
+    i: usize,
+    trigger: &TriggerRecord,
+    idx: &dyn Fn(&str) -> Option<usize>,
+    state: &str,
+    fired: bool,
+) {
+    let TriggerRecord::Receive {
+        message,
+        from,
+        payload,
+    } = trigger
+    else {
+        return;
+    };
+    let Some(j) = idx(from) else { return };
+    let fate = if fired {
+        MessageFate::Delivered
+    } else {
+        MessageFate::Ignored
+    };
+    let matches =
+        |m: &Message| m.from == j && m.to == i && &m.name == message && m.payload == *payload;
+    if let Some(k) = msgs
+        .iter()
+        .position(|m| matches(m) && m.fate == MessageFate::InFlight && m.t_send <= e.t_s)
+    {
+        msgs[k].t_recv = Some(e.t_s);
+        msgs[k].fate = fate;
+        msgs[k].state_after = Some(state.to_string());
+        once[k] = true;
+    } else if let Some(k) = msgs
+        .iter()
+        .rposition(|m| matches(m) && m.t_send <= e.t_s && m.t_recv.is_some())
+    {
+        // A second delivery of an already delivered message: the network duplicated it.
+        if msgs.len() < MAX_MESSAGES {
+            let mut d = msgs[k].clone();
+            d.t_recv = Some(e.t_s);
+            d.fate = fate;
+            d.duplicate = true;
+            d.state_after = Some(state.to_string());
+            msgs.push(d);
+            once.push(true);
+        }
+    }
+}
+
+const STYLE: &str = include_str!("replay.css");
+const SCRIPT: &str = include_str!("replay.js");
+
+/// The self-contained page for `data`.
+pub fn html(data: &ReplayData) -> String {
+    let json = serde_json::to_string(data)
+        .unwrap_or_else(|_| "{}".into())
+        .replace("</", "<\\/");
+    let title = escape(&data.title);
+    format!(
+        "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n\
+         <title>{title} — flotilla replay</title>\n<style>\n{STYLE}</style>\n</head>\n<body>\n\
+         <header><h1 id=\"title\">{title}</h1><p id=\"note\"></p></header>\n\
+         <section id=\"controls\"><button id=\"play\">▶ play</button>\
+         <label>speed <select id=\"speed\"><option>1</option><option>2</option>\
+         <option selected>5</option><option>10</option><option>20</option><option>50</option>\
+         </select>×</label>\
+         <input id=\"slider\" type=\"range\" min=\"0\" max=\"1000\" value=\"0\" step=\"1\">\
+         <span id=\"clock\">t = 0.0 s</span></section>\n\
+         <main><div id=\"left\"><canvas id=\"top\" width=\"720\" height=\"420\"></canvas>\
+         <canvas id=\"surge\" width=\"720\" height=\"260\"></canvas></div>\
+         <div id=\"right\"><canvas id=\"lanes\" width=\"720\" height=\"200\"></canvas>\
+         <div id=\"mscwrap\"><svg id=\"msc\" xmlns=\"http://www.w3.org/2000/svg\"></svg></div>\
+         </div></main>\n<div id=\"tip\"></div>\n\
+         <script>window.addEventListener('error', function (e) {{ var b = document.body; \
+         b.dataset.errors = (b.dataset.errors || '') + e.message + ';'; }});</script>\n\
+         <script type=\"application/json\" id=\"data\">{json}</script>\n\
+         <script>\n{SCRIPT}</script>\n</body>\n</html>\n"
+    )
+}
+
+/// The page of a model-checking report (see [`ReplayData::from_check`]).
+pub fn check_html(report: &CheckReport) -> String {
+    html(&ReplayData::from_check(report))
+}
+
+fn escape(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn embedded_json_cannot_close_the_script() {
+        let d = ReplayData {
+            title: "</script><b>".into(),
+            ..ReplayData::default()
+        };
+        let h = html(&d);
+        assert!(!h.contains("</script><b>"));
+        assert_eq!(h.matches("</script>").count(), 2);
+    }
+}
