@@ -57,7 +57,7 @@
   }
   function drawTop() {
     tg.fillStyle = "#f4f8fb"; tg.fillRect(0, 0, W, H);
-    if (!hasPose) { tg.fillStyle = "#555"; tg.fillText("no poses: a model-checking counterexample (message sequence chart on the right)", 20, 30); return; }
+    if (!hasPose) { top.style.display = "none"; return; }
     // grid, 1 m
     tg.strokeStyle = "#dde5ec"; tg.lineWidth = 1; tg.fillStyle = "#667";
     const step = sc > 40 ? 1 : sc > 8 ? 5 : sc > 1 ? 20 : 100;
@@ -122,7 +122,8 @@
     });
     const ya = 6 + rows.length * 22 + 12;
     lg.fillStyle = "#555";
-    for (let j = 0; j <= 5; j++) { const t = tEnd * j / 5; lg.fillText((D.kind === "check" ? "step " : "") + t.toFixed(0) + (D.kind === "check" ? "" : " s"), lx(t) - 10, ya); }
+    const nt = D.kind === "check" ? Math.min(10, tEnd) : 5;
+    for (let j = 0; j <= nt; j++) { const t = D.kind === "check" ? Math.round(tEnd * j / nt) : tEnd * j / nt; lg.fillText((D.kind === "check" ? "#" : "") + t.toFixed(0) + (D.kind === "check" ? "" : " s"), lx(t) - 8, ya); }
     lg.strokeStyle = "#c00"; lg.lineWidth = 2; lg.beginPath(); lg.moveTo(lx(now), 0); lg.lineTo(lx(now), lanes.height - 14); lg.stroke(); lg.lineWidth = 1;
   }
   lanes.addEventListener("click", (e) => {
@@ -261,5 +262,16 @@
   }
   const h = /[#&]t=([0-9.]+)/.exec(location.hash);
   seek(h ? Number(h[1]) : 0);
+  // What the browser test reads: how much of the top view is drawn, and a fingerprint of it.
+  if (hasPose) {
+    const px0 = tg.getImageData(0, 0, W, H).data;
+    let ink = 0, hash = 0;
+    for (let j = 0; j < px0.length; j += 4) {
+      if (px0[j] !== 244 || px0[j + 1] !== 248 || px0[j + 2] !== 251) ink++;
+      hash = (hash * 31 + px0[j] + 7 * px0[j + 1] + 13 * px0[j + 2]) >>> 0;
+    }
+    document.body.dataset.topInk = String(ink);
+    document.body.dataset.topHash = String(hash);
+  }
   document.body.dataset.ready = "1";
 })();
