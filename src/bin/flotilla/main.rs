@@ -341,6 +341,7 @@ fn run(
     });
     let sim = Simulation::new(loaded)?.with_threads(threads)?;
     let extras = flotilla::viewer::RunExtras::of(&sim);
+    let force_limit = sim.loaded.scenario.controller.force_limit;
     let duration = sim.loaded.scenario.duration_s;
     let bar = if json {
         indicatif::ProgressBar::hidden()
@@ -358,7 +359,7 @@ fn run(
     };
     let output = sim.run(|f| bar.set_position((f * 1000.0) as u64))?;
     bar.finish_and_clear();
-    write_outputs(&output, &out, &name)?;
+    write_outputs(&output, &out, &name, force_limit)?;
     let data = view::write_replay_json(&output, &extras, &out)?;
     if html {
         let size = view::write_html(&data, &out)?;
@@ -378,7 +379,10 @@ fn run(
     Ok(ExitCode::SUCCESS)
 }
 
-fn write_outputs(o: &RunOutput, out: &Path, name: &str) -> AnyResult<()> {
+/// Pose and force plots are drawn for at most this many logged modules.
+const MAX_MODULE_PLOTS: usize = 12;
+
+fn write_outputs(o: &RunOutput, out: &Path, name: &str, force_limit: [f64; 3]) -> AnyResult<()> {
     std::fs::write(out.join("trace.ron"), o.trace_ron()?)?;
     let csv = std::fs::File::create(out.join("log.csv"))?;
     o.log.write_csv(std::io::BufWriter::new(csv))?;
@@ -386,14 +390,27 @@ fn write_outputs(o: &RunOutput, out: &Path, name: &str) -> AnyResult<()> {
         out.join("summary.json"),
         serde_json::to_string_pretty(&o.summary)?,
     )?;
-    let n = o.log.modules.len().min(3);
-    for m in 0..n {
-        let file = out.join(format!("pose_{}.svg", o.log.modules[m]));
+    let logged = o
+        .log
+        .rows
+        .iter()
+        .map(|r| r.module as usize + 1)
+        .max()
+        .unwrap_or(0);
+    for m in 0..logged.min(MAX_MODULE_PLOTS) {
+        let id = &o.log.modules[m];
         plot::pose_vs_time(
             &o.log,
             m as u32,
-            &file,
-            &format!("{name}: module {}", o.log.modules[m]),
+            &out.join(format!("pose_{id}.svg")),
+            &format!("{name}: module {id}, pose and reference"),
+        )?;
+        plot::forces_vs_time(
+            &o.log,
+            m as u32,
+            force_limit,
+            &out.join(format!("forces_{id}.svg")),
+            &format!("{name}: {id}"),
         )?;
     }
     plot::surge_all(
