@@ -204,6 +204,8 @@
     let j = 0; while (j < uniq.length && uniq[j] <= now) j++;
     const y = Y0 + RH * (j + 0.5);
     cursor.setAttribute("y1", y); cursor.setAttribute("y2", y);
+    const wrap = $("mscwrap");
+    if (y < wrap.scrollTop + 20 || y > wrap.scrollTop + wrap.clientHeight - 20) wrap.scrollTop = Math.max(0, y - wrap.clientHeight / 2);
   }
 
   // ---- surge plot with references (Fig 9)

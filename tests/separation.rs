@@ -1,0 +1,98 @@
+//! The separation protocol (automata/separation/): model-checked under loss, and in closed
+//! loop after the Fig 9 docking (examples/scenarios/dock_then_separate.ron), with the protocol
+//! trace snapshot-tested.
+
+use flotilla::protocol::engine::{TraceEvent, TriggerRecord};
+use flotilla::sim::{LoadedScenario, Simulation};
+use flotilla::verify::{CheckOptions, run_check};
+use std::path::Path;
+
+fn root(p: &str) -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
+}
+
+#[test]
+fn separation_protocol_holds_under_loss_for_one_and_two_movers() {
+    for (movers, states) in [(1usize, 1030u64), (2, 232_442)] {
+        let r = run_check(
+            &CheckOptions {
+                paths: vec![root("automata/separation")],
+                replicate: vec![("moving".into(), movers)],
+                lossy: true,
+                ..CheckOptions::default()
+            },
+            &mut |_| {},
+        )
+        .unwrap();
+        assert_eq!(r.states, states, "{movers} mover(s)");
+        let names: Vec<&str> = r.properties.iter().map(|p| p.name.as_str()).collect();
+        assert_eq!(
+            names,
+            [
+                "deadlock_freedom",
+                "recoverability",
+                "exclusive_docking",
+                "backing_off_was_agreed",
+                "one_leaver_at_a_time",
+                "no_docking_while_leaving",
+                "each_mover_can_leave"
+            ]
+        );
+        for p in &r.properties {
+            assert!(
+                p.holds,
+                "{movers} mover(s): {} fails: {}",
+                p.name, p.message
+            );
+        }
+    }
+}
+
+#[test]
+fn dock_then_separate_in_closed_loop() {
+    let loaded = LoadedScenario::load(&root("examples/scenarios/dock_then_separate.ron")).unwrap();
+    let out = Simulation::new(loaded).unwrap().run(|_| {}).unwrap();
+    let s = &out.summary;
+    let m = |id: &str| s.modules.iter().find(|m| m.id == id).unwrap();
+    // m3 left: independent DP, its protocol back home; m1 and m2 still an assembly.
+    assert_eq!(m("m3").final_manoeuvre, "dp");
+    assert_eq!(m("m3").protocol_state.as_deref(), Some("Indep"));
+    for id in ["m1", "m2"] {
+        assert_eq!(m(id).final_manoeuvre, "coordinated_dp");
+        assert_eq!(m(id).protocol_state.as_deref(), Some("Coord"));
+    }
+    // At least the 6 m stand-off (minus the termination tolerance) from m2 at the end; the
+    // hulls (1.83 m) never touched.
+    let last = |k: u32| out.log.module_rows(k).last().unwrap().eta;
+    let d = (last(2) - last(1)).xy().norm();
+    assert!(d > 5.5, "m3 ends {d:.2} m from m2");
+    let d12 = (last(1) - last(0)).xy().norm();
+    assert!((d12 - 2.1).abs() < 0.05, "m1-m2 spacing {d12:.3} m");
+    assert!(s.min_separation_m.unwrap() > 1.83 + 0.05);
+    // The protocol's story, by name (times to 0.1 s).
+    let lines: Vec<String> = out
+        .protocol_trace
+        .iter()
+        .filter_map(|e| match &e.event {
+            TraceEvent::Transition {
+                from, to, trigger, ..
+            } if from != to => {
+                let trig = match trigger {
+                    TriggerRecord::Receive { message, .. } => format!("recv {message}"),
+                    TriggerRecord::Supervisor {
+                        event, manoeuvre, ..
+                    } => format!("{event:?} {manoeuvre}"),
+                    TriggerRecord::Operator(o) => format!("operator {o}"),
+                    TriggerRecord::Timeout(t) => format!("timeout {t}"),
+                    TriggerRecord::Condition(c) => format!("condition {c}"),
+                };
+                Some(format!(
+                    "{:>6.1} {} {} -> {} on {}",
+                    e.t_s, e.module, from, to, trig
+                ))
+            }
+            _ => None,
+        })
+        .collect();
+    insta::assert_snapshot!("dock_then_separate_transitions", lines.join("\n"));
+}
