@@ -867,10 +867,11 @@ impl PropCx<'_, '_> {
             return Some(*a);
         }
         let found = self.automata.iter().position(|a| {
+            // The checker names the instances of a role `<role>` (one instance of a role
+            // without peer slots) or `<role>1`, `<role>2`, ... (replicated roles).
             let r = &a.roles[0];
-            who == r
-                || (!a.peers.is_empty()
-                    && who.len() > r.len()
+            (who == r && a.peers.is_empty())
+                || (who.len() > r.len()
                     && who.starts_with(r.as_str())
                     && who[r.len()..].bytes().all(|b| b.is_ascii_digit()))
         });
