@@ -96,3 +96,101 @@ fn dock_then_separate_in_closed_loop() {
         .collect();
     insta::assert_snapshot!("dock_then_separate_transitions", lines.join("\n"));
 }
+
+#[test]
+fn the_supervisors_refusal_reason_reaches_the_protocol_trace() {
+    use flotilla::protocol::engine::{
+        Engine, NoConditions, ReplayStep, StepInput, StepOutput, TraceEvent, TriggerRecord,
+    };
+    use flotilla::types::SupervisorEvent;
+    let automata = flotilla::verify::load_automata(&[
+        root("automata/docking/stationary.ron"),
+        root("automata/docking/moving.ron"),
+    ])
+    .unwrap();
+    let sys = flotilla::verify::build_system(automata, 1).unwrap();
+    let mover = sys.modules.iter().position(|m| m == "moving1").unwrap();
+    let mut e = Engine::new(sys);
+    let mut out = StepOutput::default();
+    let recv = |message: &str, from: &str| TriggerRecord::Receive {
+        message: message.into(),
+        from: from.into(),
+        payload: 1,
+    };
+    let steps = [
+        (
+            "stationary",
+            TriggerRecord::Operator("make_available".into()),
+        ),
+        ("moving1", TriggerRecord::Operator("dock".into())),
+        ("stationary", recv("Request", "moving1")),
+        ("moving1", recv("Grant", "stationary")),
+    ];
+    for (k, (module, trigger)) in steps.into_iter().enumerate() {
+        let s = ReplayStep {
+            t_s: k as f64,
+            module: module.into(),
+            trigger,
+        };
+        e.replay_step(k, &s, &mut out).unwrap();
+    }
+    assert_eq!(e.state_of(mover), Some("Approach"));
+    let refused = [(
+        mover,
+        SupervisorEvent::Refused {
+            manoeuvre: "assemble".into(),
+            condition: "CommsFresherThan(peer: Target, s: 1.0) failed".into(),
+        },
+    )];
+    e.step(
+        10.0,
+        &StepInput {
+            supervisor: &refused,
+            ..StepInput::default()
+        },
+        &NoConditions,
+        &mut out,
+    );
+    let last = e.trace().last().unwrap();
+    let TraceEvent::Transition { to, trigger, .. } = &last.event else {
+        panic!("{last:?}")
+    };
+    assert_eq!(to, "Abort");
+    assert_eq!(
+        trigger,
+        &TriggerRecord::Supervisor {
+            event: flotilla::protocol::format::SupervisorKind::Refused,
+            manoeuvre: "assemble".into(),
+            condition: Some("CommsFresherThan(peer: Target, s: 1.0) failed".into()),
+        }
+    );
+    // In the RON trace it reads as a field of the trigger.
+    let ron = flotilla::ronfile::to_string(&e.trace()).unwrap();
+    assert!(
+        ron.contains("condition: \"CommsFresherThan(peer: Target, s: 1.0) failed\""),
+        "{ron}"
+    );
+}
+
+#[test]
+fn refusals_are_in_the_run_summary_with_their_reason() {
+    let text = std::fs::read_to_string(root("examples/scenarios/fig4_single_dp.ron"))
+        .unwrap()
+        .replace("duration_s: 450.0", "duration_s: 20.0")
+        .replace(
+            "events: [],",
+            r#"events: [(at_s: 10.0, action: Command((manoeuvre: "separate")))],"#,
+        );
+    let dir = std::env::temp_dir().join(format!("flotilla-refusal-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let f = dir.join("refuse.ron");
+    std::fs::write(&f, text).unwrap();
+    let loaded = LoadedScenario::load(&f).unwrap();
+    let _ = std::fs::remove_dir_all(&dir);
+    let out = Simulation::new(loaded).unwrap().run(|_| {}).unwrap();
+    let r = &out.summary.modules[0].refusals;
+    assert_eq!(r.len(), 1, "{r:?}");
+    assert_eq!(r[0].manoeuvre, "separate");
+    assert!((r[0].t_s - 10.0).abs() < 1e-9);
+    assert_eq!(r[0].condition, "separate: no target peer given");
+}

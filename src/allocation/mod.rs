@@ -394,7 +394,7 @@ impl Allocator {
                 }
             } else {
                 // F cos α = F_x, F sin α = F_y: the achieved τ follows from f directly
-                // (vessel-models.md E), without a sin/cos per thruster.
+                // (vessel-data.md E), without a sin/cos per thruster.
                 let (fx, fy) = (f[i].x, f[i].y);
                 let s = &self.specs[i];
                 achieved += Vec3::new(fx, fy, s.x_m * fy - s.y_m * fx);

@@ -1,5 +1,5 @@
 //! Extended thrust configuration with a weighted pseudo-inverse, saturation and
-//! redistribution (vessel-models.md E).
+//! redistribution (vessel-data.md E).
 //!
 //! Per thruster i the components (F_xi, F_yi) enter τ linearly through the 3×2 block
 //! T_i = [[1, 0], [0, 1], [−l_yi, l_xi]]. With W = diag(w_i I₂) the minimum of Σ w_i‖f_i‖²
@@ -113,7 +113,7 @@ impl PseudoInverseAllocator {
         Ok(())
     }
 
-    /// The null-space bias pattern per thruster (N); T·bias = 0 (vessel-models.md E).
+    /// The null-space bias pattern per thruster (N); T·bias = 0 (vessel-data.md E).
     pub fn bias_pattern(&self) -> &[Vector2<f64>] {
         &self.bias[..self.count]
     }

@@ -1,5 +1,5 @@
 //! Constrained thrust allocation as a quadratic programme, solved with clarabel
-//! (after Johansen, Fossen & Berge 2004; vessel-models.md E).
+//! (after Johansen, Fossen & Berge 2004; vessel-data.md E).
 //!
 //! Variables: per active thruster the Cartesian thrust f_i = (F_xi, F_yi), plus a slack
 //! s ∈ R³ on τ. Problem:

@@ -1,6 +1,6 @@
 //! Azimuth thrusters: parameters, state and the first-order thrust/slew actuator bank.
 //!
-//! The force a set of azimuths produces follows vessel-models.md E:
+//! The force a set of azimuths produces follows vessel-data.md E:
 //! τ = Σᵢ [Fᵢ cos αᵢ, Fᵢ sin αᵢ, l_xᵢ Fᵢ sin αᵢ − l_yᵢ Fᵢ cos αᵢ].
 
 use super::AllocError;
@@ -39,9 +39,9 @@ fn default_reversible() -> bool {
 }
 
 impl ThrusterSpec {
-    /// Default maximum thrust of a 6 ft module corner azimuth (N): vessel-models.md D.
+    /// Default maximum thrust of a 6 ft module corner azimuth (N): vessel-data.md D.
     pub const MODULE_MAX_THRUST_N: f64 = 2.0;
-    /// Default slew-rate limit (rad/s): the CSAD value, vessel-models.md D.
+    /// Default slew-rate limit (rad/s): the CSAD value, vessel-data.md D.
     pub const MODULE_SLEW_RATE_RAD_PER_S: f64 = 2.0;
     /// Default thrust-rate limit (N/s): zero to full thrust in 0.5 s (assumed, see docs).
     pub const MODULE_THRUST_RATE_N_PER_S: f64 = 4.0;
@@ -56,7 +56,7 @@ impl ThrusterSpec {
     pub const MODULE_CORNER_Y_M: f64 = 0.17;
 
     /// The default four-corner layout of a 1.83 m × 0.42 m module: fore-starboard,
-    /// fore-port, aft-port, aft-starboard (numbers: vessel-models.md D–E, docs/allocation.md).
+    /// fore-port, aft-port, aft-starboard (numbers: vessel-data.md D–E, docs/allocation.md).
     pub fn module_corners() -> [ThrusterSpec; 4] {
         let (x, y) = (Self::MODULE_CORNER_X_M, Self::MODULE_CORNER_Y_M);
         [(x, y), (x, -y), (-x, -y), (-x, y)].map(|(x_m, y_m)| ThrusterSpec {
@@ -103,7 +103,7 @@ impl ThrusterSpec {
     }
 
     /// The generalised force this thruster gives at thrust `thrust_n` (N) and angle
-    /// `angle_rad` (rad): [F cos α, F sin α, l_x F sin α − l_y F cos α] (vessel-models.md E).
+    /// `angle_rad` (rad): [F cos α, F sin α, l_x F sin α − l_y F cos α] (vessel-data.md E).
     #[inline]
     pub fn tau(&self, thrust_n: f64, angle_rad: f64) -> Vec3 {
         let (s, c) = angle_rad.sin_cos();

@@ -2,9 +2,9 @@
 //!
 //! - [`waves`]: wave-frequency pose η_w(t) added to the measurement, from a JONSWAP spectrum
 //!   (sum of seeded random-phase components) or a second-order shaping filter driven by seeded
-//!   white noise (vessel-models.md G).
+//!   white noise (vessel-data.md G).
 //! - [`observer`]: the passive nonlinear observer of Fossen & Strand (1999) estimating the
-//!   low-frequency pose η̂, velocity ν̂ and bias b̂ (vessel-models.md F).
+//!   low-frequency pose η̂, velocity ν̂ and bias b̂ (vessel-data.md F).
 //!
 //! See docs/observer.md.
 

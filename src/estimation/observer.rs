@@ -1,4 +1,4 @@
-//! The passive nonlinear observer of Fossen & Strand (1999) (vessel-models.md F):
+//! The passive nonlinear observer of Fossen & Strand (1999) (vessel-data.md F):
 //!
 //! ```text
 //! ξ̂̇ = A_w ξ̂ + K1 ỹ
@@ -24,7 +24,7 @@ use crate::math::{Mat3, Vec3, rotation, wrap_angle};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::TAU;
 
-/// Observer tuning (RON). Defaults: the basin tuning of vessel-models.md F.
+/// Observer tuning (RON). Defaults: the basin tuning of vessel-data.md F.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ObserverGains {
@@ -273,7 +273,7 @@ mod tests {
     use rand_chacha::ChaCha8Rng;
     use rand_distr::{Distribution, Normal};
 
-    /// CyberShip II linear DP model (vessel-models.md B).
+    /// CyberShip II linear DP model (vessel-data.md B).
     fn cs2() -> (Mat3, Mat3) {
         (
             Mat3::new(25.8, 0.0, 0.0, 0.0, 33.8, 1.0115, 0.0, 1.0115, 2.76),

@@ -1,4 +1,4 @@
-//! Wave-frequency motion for the measurement (vessel-models.md G).
+//! Wave-frequency motion for the measurement (vessel-data.md G).
 //!
 //! Two models of the wave elevation ζ(t) at the vessel, selectable in RON:
 //!
@@ -104,7 +104,7 @@ pub struct WaveSpec {
 }
 
 impl Default for WaveSpec {
-    /// The basin sea state of vessel-models.md F: H_s = 3 cm, T_p = 1 s, γ = 3.3, head-on
+    /// The basin sea state of vessel-data.md F: H_s = 3 cm, T_p = 1 s, γ = 3.3, head-on
     /// along x.
     fn default() -> Self {
         Self {

@@ -8,7 +8,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
 
-/// Ocean current: V_c from direction β_c (vessel-models.md G).
+/// Ocean current: V_c from direction β_c (vessel-data.md G).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
 pub struct CurrentSpec {
@@ -43,7 +43,7 @@ pub struct DriftSpec {
 }
 
 /// Steady wind with a simple load model τ = ½ ρ_a V² [C_X A_F cos γ, C_Y A_L sin γ,
-/// C_N A_L L sin 2γ], γ the wind angle of attack relative to the bow (vessel-models.md G).
+/// C_N A_L L sin 2γ], γ the wind angle of attack relative to the bow (vessel-data.md G).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
 pub struct WindSpec {

@@ -2,7 +2,7 @@
 //! M ν̇ + C(ν) ν + D(ν) ν = τ + τ_env, η̇ = J(ψ) ν.
 //!
 //! Parameter provenance (see `docs/vessel-model.md`): CyberShip II after Skjetne, Smogeli &
-//! Fossen (2004), set A of `shared/reference/vessel-models.md`; the 6 ft module is set A Froude
+//! Fossen (2004), set A of `docs/vessel-data.md`; the 6 ft module is set A Froude
 //! scaled to L = 1.8288 m by [`VesselParams::froude_scaled`], computed here, never copied.
 
 use crate::math::{Mat3, Vec3};
@@ -186,7 +186,7 @@ impl VesselParams {
 
     /// Froude scaling to a new length: with λ = L_new / L, mass λ³, inertia λ⁵, m·x_g λ⁴,
     /// X_u, Y_v λ^2.5, X_|u|u, Y_|v|v λ², X_uuu λ^1.5, Y_r, N_v λ^3.5, N_r λ^4.5,
-    /// Y_|r|v, Y_|v|r, N_|v|v λ³, Y_|r|r, N_|r|v, N_|v|r λ⁴, N_|r|r λ⁵ (vessel-models.md C).
+    /// Y_|r|v, Y_|v|r, N_|v|v λ³, Y_|r|r, N_|r|v, N_|v|r λ⁴, N_|r|r λ⁵ (vessel-data.md C).
     pub fn froude_scaled(&self, length_m: f64) -> Self {
         let l = length_m / self.length_m;
         let p = |e: f64| l.powf(e);
@@ -304,7 +304,7 @@ impl VesselParams {
 
 /// Coriolis–centripetal matrix built from M alone (rigid body + added mass), skew-symmetric:
 /// C(ν) = [[0, 0, −(m22 v + m23 r)], [0, 0, m11 u], [m22 v + m23 r, −m11 u, 0]].
-/// For set A this equals C_RB + C_A of vessel-models.md A.
+/// For set A this equals C_RB + C_A of vessel-data.md A.
 #[inline]
 pub fn coriolis(m: &Mat3, nu: &Vec3) -> Mat3 {
     let (u, v, r) = (nu.x, nu.y, nu.z);
@@ -380,7 +380,7 @@ mod tests {
     fn froude_scaling_reproduces_set_c() {
         let p = VesselParams::module_6ft();
         let m = p.mass_matrix();
-        // Set C of vessel-models.md, printed to 3–5 significant figures.
+        // Set C of vessel-data.md, printed to 3–5 significant figures.
         assert!(rel(p.mass_kg, 73.65) < 1e-3, "{}", p.mass_kg);
         assert!(rel(p.iz_kg_m2, 11.56) < 1e-3, "{}", p.iz_kg_m2);
         assert!(rel(p.xg_m, 0.0670) < 2e-3);

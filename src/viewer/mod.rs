@@ -172,7 +172,7 @@ impl ReplayData {
             }
         }
         for s in &o.switches {
-            if !names.contains(&s.module) && names.len() < 64 {
+            if !names.contains(&s.module) && names.len() < 16 {
                 names.push(s.module.clone());
             }
         }
