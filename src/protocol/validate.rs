@@ -728,23 +728,6 @@ fn analyse(c: &Compiled, src: &Src2, report: &mut Report) {
     let _ = CmpOp::Eq;
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn scanner_finds_items() {
-        let t = "(\n  name: \"x\", // c\n  states: [\"A\", \"B\"],\n  transitions: [ (from: \"A\"), (from: \"B\") ],\n)";
-        let l = scan(t);
-        let st = l.fields.iter().find(|f| f.0 == "states").unwrap();
-        assert_eq!(st.3.len(), 2);
-        assert_eq!(&t[st.3[1].clone()], "\"B\"");
-        let tr = l.fields.iter().find(|f| f.0 == "transitions").unwrap();
-        assert_eq!(tr.3.len(), 2);
-        assert_eq!(&t[tr.3[1].clone()], "(from: \"B\")");
-    }
-}
-
 // ---------------------------------------------------------------------------------------------
 // Property files, validated against the automata's names.
 
@@ -1097,5 +1080,22 @@ fn read_error(path: &Path, e: &std::io::Error) -> Finding {
         help: None,
         src: NamedSource::new(path.display().to_string(), String::new()),
         span: (0, 0).into(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn scanner_finds_items() {
+        let t = "(\n  name: \"x\", // c\n  states: [\"A\", \"B\"],\n  transitions: [ (from: \"A\"), (from: \"B\") ],\n)";
+        let l = scan(t);
+        let st = l.fields.iter().find(|f| f.0 == "states").unwrap();
+        assert_eq!(st.3.len(), 2);
+        assert_eq!(&t[st.3[1].clone()], "\"B\"");
+        let tr = l.fields.iter().find(|f| f.0 == "transitions").unwrap();
+        assert_eq!(tr.3.len(), 2);
+        assert_eq!(&t[tr.3[1].clone()], "(from: \"B\")");
     }
 }

@@ -199,7 +199,6 @@ impl ReplayData {
         }
         let keep: Vec<f64> = times.iter().step_by(stride).copied().collect();
         let mut series = vec![Series::default(); n_logged];
-        let mut frame = 0usize;
         let mut ti = 0usize;
         let mut last_t = f64::NAN;
         for r in &log.rows {
@@ -209,10 +208,10 @@ impl ReplayData {
                 }
                 last_t = r.t;
             }
-            if ti % stride != 0 {
+            if !ti.is_multiple_of(stride) {
                 continue;
             }
-            frame = ti / stride;
+            let frame = ti / stride;
             let s = &mut series[r.module as usize];
             if s.frames.len() == frame {
                 s.frames.push([
@@ -227,7 +226,6 @@ impl ReplayData {
                 ]);
             }
         }
-        let _ = frame;
         let t_end = o.summary.duration_s;
         // Manoeuvre lanes from the switch log.
         let mut manoeuvres = vec![vec![]; names.len()];
