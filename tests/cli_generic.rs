@@ -150,3 +150,35 @@ fn dot_of_a_folder_prints_every_automaton_and_nothing_on_failure() {
     assert_ne!(code, 0);
     assert!(out.is_empty(), "partial output: {out}");
 }
+
+#[test]
+fn run_html_and_view_write_the_same_self_contained_page_every_time() {
+    let out = Path::new(env!("CARGO_MANIFEST_DIR")).join("target/cli-view-test");
+    let o = out.to_str().unwrap();
+    let (code, _, err) = flotilla(&["run", "examples/tutorial/couple.ron", "--out", o, "--html"]);
+    assert_eq!(code, 0, "{err}");
+    let first = std::fs::read(out.join("replay.html")).unwrap();
+    std::fs::remove_file(out.join("replay.html")).unwrap();
+    let (code, stdout, err) = flotilla(&["view", o]);
+    assert_eq!(code, 0, "{err}");
+    assert!(stdout.contains("replay.html"), "{stdout}");
+    assert_eq!(
+        first,
+        std::fs::read(out.join("replay.html")).unwrap(),
+        "view = run --html"
+    );
+    let (code, _, _) = flotilla(&["run", "examples/tutorial/couple.ron", "--out", o, "--html"]);
+    assert_eq!(code, 0);
+    assert_eq!(
+        first,
+        std::fs::read(out.join("replay.html")).unwrap(),
+        "byte-identical"
+    );
+    let page = String::from_utf8(first).unwrap();
+    for banned in ["src=\"http", "href=\"http", "<link", "import("] {
+        assert!(!page.contains(banned), "external resource: {banned}");
+    }
+    let (code, _, err) = flotilla(&["view", "target/no-such-run"]);
+    assert_eq!(code, 1);
+    assert!(err.contains("replay.json"), "{err}");
+}
