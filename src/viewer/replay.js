@@ -19,6 +19,14 @@
   document.body.dataset.lost = String(D.messages.filter((m) => m.fate === "Lost").length);
   const stateList = [];
 
+  // "nice" tick values (1, 2, 5 × 10^k) covering [lo, hi]
+  function ticks(lo, hi, n) {
+    const raw = Math.max((hi - lo) / Math.max(n, 1), 1e-9), p = Math.pow(10, Math.floor(Math.log10(raw)));
+    const step = [1, 2, 5, 10].map((m) => m * p).find((st) => st >= raw);
+    const out = []; for (let v = Math.ceil(lo / step) * step; v <= hi + 1e-9; v += step) out.push(Math.abs(v) < step * 1e-6 ? 0 : v);
+    return out;
+  }
+
   // ---- frame lookup
   function frameAt(t) {
     if (!hasPose) return 0;
@@ -122,8 +130,7 @@
     });
     const ya = 6 + rows.length * 22 + 12;
     lg.fillStyle = "#555";
-    const nt = D.kind === "check" ? Math.min(10, tEnd) : 5;
-    for (let j = 0; j <= nt; j++) { const t = D.kind === "check" ? Math.round(tEnd * j / nt) : tEnd * j / nt; lg.fillText((D.kind === "check" ? "#" : "") + t.toFixed(0) + (D.kind === "check" ? "" : " s"), lx(t) - 8, ya); }
+    for (const t of ticks(0, tEnd, D.kind === "check" ? Math.min(10, tEnd) : 6)) { lg.fillText((D.kind === "check" ? "#" : "") + t.toFixed(0) + (D.kind === "check" ? "" : " s"), lx(t) - 8, ya); }
     lg.strokeStyle = "#c00"; lg.lineWidth = 2; lg.beginPath(); lg.moveTo(lx(now), 0); lg.lineTo(lx(now), lanes.height - 14); lg.stroke(); lg.lineWidth = 1;
   }
   lanes.addEventListener("click", (e) => {
@@ -210,7 +217,7 @@
 
   // ---- surge plot with references (Fig 9)
   const sp = $("surge"), sg = sp.getContext("2d");
-  function tick(v) { const s = Math.abs(v) < 1e-9 ? 0 : v; return (Math.abs(s) >= 100 ? s.toFixed(0) : s.toFixed(1)).replace(/^-0(\.0+)?$/, "0$1"); }
+  function tick(v) { const s = Math.abs(v) < 1e-9 ? 0 : v; return String(Math.round(s * 1000) / 1000); }
   function drawSurge() {
     const w = sp.width, h = sp.height, L = 48, R = 120, Tp = 20, B = 28;
     sg.fillStyle = "#fff"; sg.fillRect(0, 0, w, h);
@@ -221,7 +228,9 @@
     const X = (t) => L + (t / tEnd) * (w - L - R), Y = (v) => Tp + (1 - (v - lo) / (hi - lo)) * (h - Tp - B);
     sg.strokeStyle = "#999"; sg.strokeRect(L, Tp, w - L - R, h - Tp - B);
     sg.fillStyle = "#333"; sg.font = "11px system-ui, sans-serif";
-    for (let j = 0; j <= 5; j++) { const v = lo + (hi - lo) * j / 5; sg.fillText(tick(v), 4, Y(v) + 4); const t = tEnd * j / 5; sg.fillText(t.toFixed(0), X(t) - 8, h - 14); }
+    sg.strokeStyle = "#eee";
+    for (const v of ticks(lo, hi, 6)) { sg.fillText(tick(v), 4, Y(v) + 4); sg.beginPath(); sg.moveTo(L, Y(v)); sg.lineTo(w - R, Y(v)); sg.stroke(); }
+    for (const t of ticks(0, tEnd, 6)) { sg.fillText(t.toFixed(0), X(t) - 8, h - 14); }
     sg.fillText("time (s)", w / 2 - 40, h - 2);
     sg.fillText("x (m): surge position", L + 4, Tp - 6);
     D.series.forEach((s, i) => {
