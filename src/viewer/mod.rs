@@ -10,7 +10,8 @@
 //!
 //! Size limit: the pose series are decimated to at most [`MAX_SAMPLES`] samples in all (frames ×
 //! logged modules) and the message chart keeps the first [`MAX_MESSAGES`] messages, which keeps
-//! `replay.html` under about 8 MB whatever the run; the page states when it was decimated.
+//! `replay.html` under about 8 MB whatever the run (`chain_1000` with every module
+//! logged: 7.1 MB); the page states when it was decimated.
 //! Output is deterministic: the same run gives a byte-identical page.
 
 use crate::protocol::engine::{TraceEntry, TraceEvent, TriggerRecord};
@@ -20,7 +21,7 @@ use crate::verify::model::Fate;
 use serde::{Deserialize, Serialize};
 
 /// At most this many pose samples (frames × modules) go into a page.
-pub const MAX_SAMPLES: usize = 240_000;
+pub const MAX_SAMPLES: usize = 160_000;
 /// At most this many protocol messages go into the message sequence chart.
 pub const MAX_MESSAGES: usize = 20_000;
 
@@ -192,7 +193,7 @@ impl ReplayData {
         let mut note = String::new();
         if stride > 1 {
             note = format!(
-                "decimated: every {stride}th logged sample ({} frames × {n_logged} modules; \
+                "decimated: one logged sample in {stride} ({} frames × {n_logged} modules; \
                  limit {MAX_SAMPLES} samples)",
                 times.len().div_ceil(stride)
             );

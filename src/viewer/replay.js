@@ -86,7 +86,7 @@
       tg.fillStyle = col(i); tg.beginPath(); tg.arc(px(f[3]), py(f[4]), 2.5, 0, 7); tg.fill();
       // hull to scale
       hull(tg, f[0], f[1], f[2], m.length_m, m.beam_m, col(i) + "55", col(i), false);
-      tg.fillStyle = "#111"; tg.fillText(m.name, px(f[0]) - 6, py(f[1]) - m.beam_m * sc / 2 - 5);
+      if (m.length_m * sc > 14) { tg.fillStyle = "#111"; tg.fillText(m.name, px(f[0]) - 6, py(f[1]) - m.beam_m * sc / 2 - 5); }
     });
     // berths: the mover's offset in its station's frame, at the station's current pose
     for (const [mi, si, b] of D.berths) {
@@ -103,7 +103,10 @@
   // ---- lanes
   const lanes = $("lanes"), lg = lanes.getContext("2d");
   const rows = [];
-  for (let i = 0; i < N; i++) {
+  const MAX_LANE_MODULES = 24;
+  let laneMods = 0;
+  for (let i = 0; i < N && laneMods < MAX_LANE_MODULES; i++) {
+    if ((D.manoeuvres[i] || []).length || (D.protocol[i] || []).length) laneMods++;
     if ((D.manoeuvres[i] || []).length) rows.push([i, "manoeuvre", D.manoeuvres[i]]);
     if ((D.protocol[i] || []).length) rows.push([i, "protocol", D.protocol[i]]);
   }
@@ -140,7 +143,8 @@
   });
   // state list (readable, and what tests look for)
   const ul = document.createElement("ul"); ul.id = "states";
-  for (let i = 0; i < N; i++) {
+  if (N > MAX_LANE_MODULES) { const li = document.createElement("li"); li.textContent = "lanes and states of the first " + MAX_LANE_MODULES + " of " + N + " modules"; ul.appendChild(li); }
+  for (let i = 0; i < Math.min(N, MAX_LANE_MODULES); i++) {
     const parts = [];
     if ((D.manoeuvres[i] || []).length) parts.push("manoeuvres: " + D.manoeuvres[i].map((s) => s.state).join(" → "));
     if ((D.protocol[i] || []).length) parts.push("protocol: " + D.protocol[i].map((s) => s.state).join(" → "));
@@ -161,13 +165,19 @@
   D.protocol.forEach((lane) => lane.forEach((s, j) => { if (j > 0) evs.push(s.t0); }));
   const uniq = [...new Set(evs)].sort((a, b) => a - b);
   const rowOf = new Map(uniq.map((t, j) => [t, j]));
-  const RH = 18, CW = Math.max(110, Math.min(200, 640 / Math.max(N, 1))), X0 = 70, Y0 = 30;
-  const cx = (i) => X0 + CW * i + CW / 2;
+  const cols = [];
+  for (let i = 0; i < N; i++) if ((D.protocol[i] || []).length || D.messages.some((m) => m.from === i || m.to === i)) cols.push(i);
+  const colOf = new Map(cols.map((m, j) => [m, j]));
+  const NC = cols.length;
+  const RH = 18, CW = Math.max(110, Math.min(200, 640 / Math.max(NC, 1))), X0 = 70, Y0 = 30;
+  const cx = (i) => X0 + CW * colOf.get(i) + CW / 2;
   const ry = (t) => Y0 + RH * (rowOf.get(t) + 1);
   const hgt = Y0 + RH * (uniq.length + 2);
-  svg.setAttribute("width", X0 + CW * N + 20); svg.setAttribute("height", hgt);
+  svg.setAttribute("width", X0 + CW * NC + 20); svg.setAttribute("height", hgt);
+  if (NC === 0) { $("mscwrap").style.display = "none"; }
   el("defs", {}).innerHTML = '<marker id="arr" viewBox="0 0 10 10" refX="10" refY="5" markerWidth="7" markerHeight="7" orient="auto-start-reverse"><path d="M0,0 L10,5 L0,10 z" fill="#333"/></marker>';
-  D.modules.forEach((m, i) => {
+  cols.forEach((i) => {
+    const m = D.modules[i];
     el("line", { x1: cx(i), y1: Y0, x2: cx(i), y2: hgt, stroke: col(i), "stroke-width": 1.5 });
     const t = el("text", { x: cx(i), y: 16, "text-anchor": "middle", fill: col(i), "font-weight": "bold" }); t.textContent = m.name;
   });
@@ -206,7 +216,7 @@
     g.addEventListener("mouseleave", () => { tip.style.display = "none"; });
     g.addEventListener("click", () => seek(m.t_send));
   });
-  const cursor = el("line", { x1: 0, x2: X0 + CW * N + 20, y1: Y0, y2: Y0, stroke: "#c00", "stroke-width": 1, "stroke-dasharray": "4 3" });
+  const cursor = el("line", { x1: 0, x2: X0 + CW * NC + 20, y1: Y0, y2: Y0, stroke: "#c00", "stroke-width": 1, "stroke-dasharray": "4 3" });
   function drawMscCursor() {
     let j = 0; while (j < uniq.length && uniq[j] <= now) j++;
     const y = Y0 + RH * (j + 0.5);
@@ -241,6 +251,7 @@
         sg.stroke();
       }
       const ly = Tp + 14 + i * 30;
+      if (i > 5) { if (i === 6) { sg.fillStyle = "#222"; sg.fillText("+ " + (D.series.length - 6) + " more", w - R + 8, ly + 4); } return; }
       sg.setLineDash([]); sg.strokeStyle = col(i); sg.lineWidth = 2; sg.beginPath(); sg.moveTo(w - R + 8, ly); sg.lineTo(w - R + 30, ly); sg.stroke();
       sg.setLineDash([6, 4]); sg.lineWidth = 1.5; sg.beginPath(); sg.moveTo(w - R + 8, ly + 12); sg.lineTo(w - R + 30, ly + 12); sg.stroke();
       sg.setLineDash([]); sg.fillStyle = "#222"; sg.fillText(D.modules[i].name, w - R + 34, ly + 4); sg.fillText(D.modules[i].name + " ref", w - R + 34, ly + 16);
