@@ -23,6 +23,7 @@ fn opts(paths: &[&str], k: usize, lossy: bool, symmetry: bool) -> CheckOptions {
         threads: 1,
         recoverability: true,
         instances: None,
+        replicate: Vec::new(),
     }
 }
 
@@ -432,6 +433,7 @@ fn explore_env() {
         max_seconds: None,
         threads: env("VERIFY_THREADS", "1").parse().unwrap(),
         instances: std::env::var("VERIFY_INSTANCES").ok().map(PathBuf::from),
+        replicate: Vec::new(),
     };
     let r = run_check(&o, &mut |_| {}).unwrap();
     println!("{r}");

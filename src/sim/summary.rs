@@ -42,6 +42,8 @@ pub struct ModuleSummary {
     pub final_manoeuvre: String,
     /// Protocol automaton state at the end, if the module runs one.
     pub protocol_state: Option<String>,
+    /// Commands the supervisor refused, each with the pre-condition that failed.
+    pub refusals: Vec<crate::supervisor::Refusal>,
 }
 
 /// Serialise a NaN statistic (no samples to compute it from) as `null`, anything else as itself.
@@ -182,6 +184,7 @@ impl ErrorStats {
             manoeuvre_switches: 0,
             final_manoeuvre: String::new(),
             protocol_state: None,
+            refusals: Vec::new(),
         }
     }
 }

@@ -128,6 +128,17 @@ pub enum Limit {
     /// `movers` is zero.
     #[error("movers must be at least 1")]
     NoMovers,
+    /// `--replicate` names a role no automaton plays.
+    #[error("--replicate names unknown role `{role}` (roles: {known})")]
+    UnknownRole {
+        /// The role given.
+        role: String,
+        /// The roles of the automata, comma-separated.
+        known: String,
+    },
+    /// `--replicate ROLE=0`.
+    #[error("--replicate {0}=0: a role needs at least one instance")]
+    ZeroInstances(String),
     /// Too many (or no) instances.
     #[error("{0} instances; the checker handles 1..={max}", max = super::model::MAX_INST)]
     Instances(usize),

@@ -104,18 +104,47 @@ pub fn load_automata(files: &[PathBuf]) -> Result<Vec<Compiled>, VerifyError> {
 /// times (modules `<role>1..K`), the others run once (module `<role>`); every peer slot is
 /// bound to the single instance of its role.
 pub fn build_system(automata: Vec<Compiled>, movers: usize) -> Result<System, VerifyError> {
+    build_system_replicated(automata, movers, &[])
+}
+
+/// [`build_system`] with per-role counts: a role named in `replicate` runs that many times
+/// (modules `<role>1..K`; `<role>` when K = 1 and the role declares no peer slot), the others
+/// as in [`build_system`]. An unknown role or a zero count is an error.
+pub fn build_system_replicated(
+    automata: Vec<Compiled>,
+    movers: usize,
+    replicate: &[(String, usize)],
+) -> Result<System, VerifyError> {
     if movers == 0 {
         return Err(VerifyError::Limit(Limit::NoMovers));
+    }
+    for (r, k) in replicate {
+        if !automata.iter().any(|a| &a.roles[0] == r) {
+            let known: Vec<&str> = automata.iter().map(|a| a.roles[0].as_str()).collect();
+            return Err(VerifyError::Limit(Limit::UnknownRole {
+                role: r.clone(),
+                known: known.join(", "),
+            }));
+        }
+        if *k == 0 {
+            return Err(VerifyError::Limit(Limit::ZeroInstances(r.clone())));
+        }
     }
     let mut modules: Vec<String> = vec![];
     let mut specs: Vec<(usize, String)> = vec![];
     for (ai, a) in automata.iter().enumerate() {
         let role = &a.roles[0];
-        if a.peers.is_empty() {
+        let count = replicate
+            .iter()
+            .rev()
+            .find(|(r, _)| r == role)
+            .map(|(_, k)| *k)
+            .unwrap_or(if a.peers.is_empty() { 1 } else { movers });
+        if count == 1 && a.peers.is_empty() {
             modules.push(role.clone());
             specs.push((ai, role.clone()));
         } else {
-            for k in 1..=movers {
+            for k in 1..=count {
                 modules.push(format!("{role}{k}"));
                 specs.push((ai, format!("{role}{k}")));
             }
@@ -225,6 +254,9 @@ pub fn prepare(opts: &CheckOptions) -> Result<Prepared, VerifyError> {
     let (autos, propf) = collect_files(&opts.paths)?;
     let automata = load_automata(&autos)?;
     let sys = match &opts.instances {
+        None if !opts.replicate.is_empty() => {
+            build_system_replicated(automata, opts.movers, &opts.replicate)?
+        }
         None => build_system(automata, opts.movers)?,
         Some(f) => {
             let spec: SystemSpec = crate::ronfile::load(f).map_err(|e| match e {

@@ -36,6 +36,10 @@ pub struct CheckOptions {
     /// the movers `movers` times": any number of instances of any role, each peer slot bound
     /// by name.
     pub instances: Option<PathBuf>,
+    /// Per-role instance counts (`flotilla check --replicate ROLE=K`), overriding the default
+    /// for the roles named: a role not named runs `movers` times if its automaton declares
+    /// peer slots, once otherwise.
+    pub replicate: Vec<(String, usize)>,
 }
 
 /// An explicit instance mix for the checker (`flotilla check --instances FILE`): which
@@ -74,6 +78,7 @@ impl Default for CheckOptions {
             threads: 1,
             recoverability: true,
             instances: None,
+            replicate: Vec::new(),
         }
     }
 }
