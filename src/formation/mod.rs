@@ -92,6 +92,24 @@ pub enum FleetSpec {
     },
 }
 
+/// Most modules in a fleet (checked before anything is allocated).
+pub const MAX_MODULES: usize = 20_000;
+
+/// Largest |x|, |y| of any start pose or slot (m).
+pub const MAX_COORD_M: f64 = 1e6;
+
+impl FleetSpec {
+    /// How many modules the spec describes (`None` if the count overflows `u64`), without
+    /// building anything.
+    pub fn module_count(&self) -> Option<u64> {
+        match self {
+            FleetSpec::Modules { modules, .. } => Some(modules.len() as u64),
+            FleetSpec::Chain { count, .. } | FleetSpec::Ring { count, .. } => Some(*count as u64),
+            FleetSpec::Grid { rows, cols, .. } => (*rows as u64).checked_mul(*cols as u64),
+        }
+    }
+}
+
 /// An inconsistent formation.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum FormationError {
@@ -107,6 +125,26 @@ pub enum FormationError {
     /// A self-loop edge.
     #[error("edge ({0}, {0}) links a module to itself")]
     SelfLoop(String),
+    /// More modules than [`MAX_MODULES`].
+    #[error("the fleet has {0} modules, at most {MAX_MODULES}")]
+    TooLarge(String),
+    /// The same neighbour pair listed twice.
+    #[error("edge ({0}, {1}) is listed twice")]
+    DuplicateEdge(String, String),
+    /// A start pose or slot beyond [`MAX_COORD_M`] or not finite.
+    #[error("module '{module}': {which} = ({x}, {y}, {yaw_rad} rad) is out of range (|x|, |y| ≤ {MAX_COORD_M:e} m, finite)")]
+    PoseOutOfRange {
+        /// Module name.
+        module: String,
+        /// `start` or `setpoint`.
+        which: &'static str,
+        /// x (m).
+        x: f64,
+        /// y (m).
+        y: f64,
+        /// yaw (rad).
+        yaw_rad: f64,
+    },
     /// A non-finite or non-positive size.
     #[error("formation {field} = {value} is invalid: {why}")]
     Bad {
@@ -148,6 +186,11 @@ pub struct Formation {
 impl Formation {
     /// Build from a fleet spec.
     pub fn build(spec: &FleetSpec) -> Result<Self, FormationError> {
+        match spec.module_count() {
+            Some(n) if n <= MAX_MODULES as u64 => {}
+            Some(n) => return Err(FormationError::TooLarge(n.to_string())),
+            None => return Err(FormationError::TooLarge("more than 2^64".into())),
+        }
         let mut names = Vec::new();
         let mut starts = Vec::new();
         let mut slots = Vec::new();
@@ -169,8 +212,9 @@ impl Formation {
                 modules,
                 edges: named,
             } => {
+                let mut seen = std::collections::HashSet::with_capacity(modules.len());
                 for m in modules {
-                    if names.contains(&m.name) {
+                    if !seen.insert(m.name.as_str()) {
                         return Err(FormationError::DuplicateName(m.name.clone()));
                     }
                     names.push(m.name.clone());
@@ -184,6 +228,7 @@ impl Formation {
                 if named.is_empty() {
                     edges.extend((1..names.len()).map(|i| (i - 1, i)));
                 } else {
+                    let mut pairs = std::collections::HashSet::with_capacity(named.len());
                     for (a, b) in named {
                         let ia = names.iter().position(|n| n == a);
                         let ib = names.iter().position(|n| n == b);
@@ -191,7 +236,15 @@ impl Formation {
                             (Some(x), Some(y)) if x == y => {
                                 return Err(FormationError::SelfLoop(a.clone()));
                             }
-                            (Some(x), Some(y)) => edges.push((x, y)),
+                            (Some(x), Some(y)) => {
+                                if !pairs.insert((x.min(y), x.max(y))) {
+                                    return Err(FormationError::DuplicateEdge(
+                                        a.clone(),
+                                        b.clone(),
+                                    ));
+                                }
+                                edges.push((x, y))
+                            }
                             _ => return Err(FormationError::UnknownModule(a.clone(), b.clone())),
                         }
                     }
@@ -267,13 +320,20 @@ impl Formation {
         if names.is_empty() {
             return Err(FormationError::Empty);
         }
-        for s in starts.iter().chain(slots.iter()) {
-            if !crate::math::all_finite(s) {
-                return Err(FormationError::Bad {
-                    field: "pose",
-                    value: f64::NAN,
-                    why: "not finite",
-                });
+        for (i, name) in names.iter().enumerate() {
+            for (which, s) in [("start", starts[i]), ("setpoint", slots[i])] {
+                if !(crate::math::all_finite(&s)
+                    && s.x.abs() <= MAX_COORD_M
+                    && s.y.abs() <= MAX_COORD_M)
+                {
+                    return Err(FormationError::PoseOutOfRange {
+                        module: name.clone(),
+                        which,
+                        x: s.x,
+                        y: s.y,
+                        yaw_rad: s.z,
+                    });
+                }
             }
         }
         let mut graph = UnGraph::with_capacity(names.len(), edges.len());

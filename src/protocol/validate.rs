@@ -265,6 +265,10 @@ fn scan(text: &str) -> Layout {
 }
 
 fn find_token(text: &str, within: Range<usize>, token: &str) -> Option<Range<usize>> {
+    // an empty token (e.g. `initial: ""`) matches everywhere and would never advance below
+    if token.is_empty() {
+        return None;
+    }
     let hay = text.get(within.clone())?;
     let quoted = format!("\"{token}\"");
     if let Some(p) = hay.find(&quoted) {

@@ -94,6 +94,37 @@ pub(crate) fn assemble(loaded: &LoadedScenario) -> Result<Assembled, SimError> {
                 .map(|c| c.spec.name.as_str())
                 .collect();
             let automata = library::automata(&p.automata, &base, &names)?;
+            // offsets an instance supplies must be ones its automaton declares (a typo would
+            // otherwise be silently ignored)
+            for inst in &p.instances {
+                if let Some(a) = automata.iter().find(|a| a.name == inst.automaton) {
+                    for k in inst.offsets.keys() {
+                        if !a.offset_params.contains(k) {
+                            return Err(SimError::BadInstance {
+                                module: inst.module.clone(),
+                                what: format!(
+                                    "offset '{k}' is not declared by automaton '{}' (offset_params: {:?})",
+                                    a.name, a.offset_params
+                                ),
+                            });
+                        }
+                    }
+                }
+            }
+            // a Peer(role) domain or a Role(role) source naming a role no automaton plays
+            for a in &automata {
+                for r in &a.roles {
+                    if !automata.iter().any(|b| &b.roles[0] == r) {
+                        return Err(SimError::BadInstance {
+                            module: "-".into(),
+                            what: format!(
+                                "automaton '{}' refers to role '{r}', which no automaton plays",
+                                a.name
+                            ),
+                        });
+                    }
+                }
+            }
             let sys = Arc::new(System::bind(automata, &formation.names, &p.instances)?);
             let net = Network::from_spec(
                 &p.network,
@@ -246,6 +277,23 @@ pub(crate) fn assemble(loaded: &LoadedScenario) -> Result<Assembled, SimError> {
             && library.index_of(&c.manoeuvre).is_none()
         {
             return Err(bad(format!("unknown manoeuvre '{}'", c.manoeuvre)));
+        }
+        if let EventAction::FailThruster(k) | EventAction::RestoreThruster(k) = action {
+            match &thruster_specs {
+                None => {
+                    return Err(bad(format!(
+                        "thruster {k} event but the scenario has no thrusters section"
+                    )));
+                }
+                Some(specs) if *k >= specs.len() => {
+                    return Err(bad(format!(
+                        "thruster index {k} out of range: the modules have {} thrusters (0..{})",
+                        specs.len(),
+                        specs.len()
+                    )));
+                }
+                Some(_) => {}
+            }
         }
         if let EventAction::Operator(cmd) = action
             && network.is_none()

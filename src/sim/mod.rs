@@ -1,6 +1,7 @@
 //! Scenarios and the simulation loop: load a scenario file, run it, log, plot, summarise.
 
 mod assemble;
+pub mod floats;
 pub mod counterexample;
 pub mod library;
 pub mod log;

@@ -21,17 +21,41 @@ fn perr<E: std::fmt::Display>(path: &Path) -> impl Fn(E) -> PlotError + '_ {
     }
 }
 
-fn range(vals: impl Iterator<Item = f64>) -> (f64, f64) {
+/// Largest |value| a plot axis accepts; beyond it the plot is refused (plotters' mesh would
+/// take forever, or overflow, on spans near f64::MAX).
+pub const MAX_PLOT_VALUE: f64 = 1e9;
+
+/// Axis range of the finite values, padded; refused when a value is beyond
+/// [`MAX_PLOT_VALUE`] or not finite.
+fn range(vals: impl Iterator<Item = f64>, path: &Path) -> Result<(f64, f64), PlotError> {
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for v in vals {
+        if !(v.abs() <= MAX_PLOT_VALUE) {
+            return Err(PlotError {
+                path: path.display().to_string(),
+                message: format!("value {v} is beyond the plot range ±{MAX_PLOT_VALUE:e}"),
+            });
+        }
         lo = lo.min(v);
         hi = hi.max(v);
     }
     if !lo.is_finite() {
-        return (0.0, 1.0);
+        return Ok((0.0, 1.0));
     }
     let pad = ((hi - lo) * 0.08).max(1e-3);
-    (lo - pad, hi + pad)
+    Ok((lo - pad, hi + pad))
+}
+
+/// Time axis end: the last row's time, at least 1 ms, refused beyond [`MAX_PLOT_VALUE`].
+fn t_end(t: Option<f64>, path: &Path) -> Result<f64, PlotError> {
+    let t = t.unwrap_or(1.0).max(1e-3);
+    if !(t <= MAX_PLOT_VALUE) {
+        return Err(PlotError {
+            path: path.display().to_string(),
+            message: format!("time {t} is beyond the plot range {MAX_PLOT_VALUE:e}"),
+        });
+    }
+    Ok(t)
 }
 
 /// Fig. 4/5 style: x, y (m) and ψ (deg) of one module vs time, each with its reference.
@@ -41,7 +65,7 @@ pub fn pose_vs_time(log: &Log, module: u32, path: &Path, title: &str) -> Result<
     root.fill(&WHITE).map_err(perr(path))?;
     let root = root.titled(title, ("sans-serif", 22)).map_err(perr(path))?;
     let panels = root.split_evenly((3, 1));
-    let t_end = rows.last().map(|r| r.t).unwrap_or(1.0).max(1e-3);
+    let t_end = t_end(rows.last().map(|r| r.t), path)?;
     type Getter = fn(&super::log::LogRow) -> (f64, f64);
     let series: [(&str, Getter); 3] = [
         ("surge x (m)", |r| (r.eta.x, r.eta_d.x)),
@@ -51,10 +75,13 @@ pub fn pose_vs_time(log: &Log, module: u32, path: &Path, title: &str) -> Result<
         }),
     ];
     for (panel, (label, get)) in panels.iter().zip(series.iter()) {
-        let (lo, hi) = range(rows.iter().flat_map(|r| {
-            let (a, b) = get(r);
-            [a, b]
-        }));
+        let (lo, hi) = range(
+            rows.iter().flat_map(|r| {
+                let (a, b) = get(r);
+                [a, b]
+            }),
+            path,
+        )?;
         let mut chart = ChartBuilder::on(panel)
             .margin(8)
             .x_label_area_size(30)
@@ -97,8 +124,8 @@ pub fn pose_vs_time(log: &Log, module: u32, path: &Path, title: &str) -> Result<
 pub fn surge_all(log: &Log, path: &Path, title: &str) -> Result<(), PlotError> {
     let root = SVGBackend::new(path, (900, 500)).into_drawing_area();
     root.fill(&WHITE).map_err(perr(path))?;
-    let (lo, hi) = range(log.rows.iter().flat_map(|r| [r.eta.x, r.eta_d.x]));
-    let t_end = log.rows.last().map(|r| r.t).unwrap_or(1.0).max(1e-3);
+    let (lo, hi) = range(log.rows.iter().flat_map(|r| [r.eta.x, r.eta_d.x]), path)?;
+    let t_end = t_end(log.rows.last().map(|r| r.t), path)?;
     let mut chart = ChartBuilder::on(&root)
         .caption(title, ("sans-serif", 22))
         .margin(10)

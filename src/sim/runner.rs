@@ -114,6 +114,14 @@ pub enum SimError {
         /// What is wrong.
         what: String,
     },
+    /// A protocol instance is inconsistent with its automaton (e.g. an undeclared offset).
+    #[error("protocol instance on '{module}': {what}")]
+    BadInstance {
+        /// Module name.
+        module: String,
+        /// What is wrong.
+        what: String,
+    },
     /// A named protocol condition could not be evaluated.
     #[error("module '{module}': protocol condition: {source}")]
     Condition {
@@ -145,7 +153,7 @@ pub enum SimError {
     #[error("thread pool: {0}")]
     Threads(String),
     /// The state diverged (NaN), e.g. from an impossible set point.
-    #[error("module '{module}' state became non-finite at t = {t} s")]
+    #[error("module '{module}' diverged at t = {t} s (state non-finite or beyond ±1e7 m, ±1e4 m/s)")]
     Diverged {
         /// Module name.
         module: String,
@@ -346,7 +354,11 @@ impl Simulation {
                 .iter()
                 .map(|c| c.spec.name.clone())
                 .collect(),
-            rows: Vec::with_capacity((steps_total / s.log.every_n_steps + 1) * n_log),
+            // the row count is bounded at load (limits::MAX_LOG_ROWS); reserve at most 64 k
+            // rows up front and let the vector grow past that
+            rows: Vec::with_capacity(
+                ((steps_total / s.log.every_n_steps + 1).saturating_mul(n_log)).min(1 << 16),
+            ),
         };
         let edges: Vec<(usize, usize, Vec3)> = a
             .formation

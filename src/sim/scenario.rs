@@ -10,6 +10,71 @@ use crate::types::ManoeuvreCommand;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
+/// Resource limits checked when a scenario is loaded (`docs/scenarios.md`, "Limits"). A file
+/// beyond any of them is refused with an error naming the field, its value and the limit, so
+/// that no input can make a run allocate without bound, hang or feed absurd numbers to the
+/// plant or a plot.
+pub mod limits {
+    /// Most modules in a fleet.
+    pub const MAX_MODULES: usize = crate::formation::MAX_MODULES;
+    /// Most modules in a fleet with a protocol section (the network is all-pairs, and
+    /// protocol module ids are bytes).
+    pub const MAX_PROTOCOL_MODULES: usize = 255;
+    /// Most simulation steps (`duration_s / dt_s`).
+    pub const MAX_STEPS: u64 = 100_000_000;
+    /// Most module-steps (`steps × modules`): bounds the run time of one file.
+    pub const MAX_MODULE_STEPS: u64 = 10_000_000_000;
+    /// Most log rows (`steps / log.every_n_steps × min(modules, log.max_modules)`); a row is
+    /// 136 bytes, so the log stays under ~300 MB.
+    pub const MAX_LOG_ROWS: u64 = 2_000_000;
+    /// Smallest step (s).
+    pub const MIN_DT_S: f64 = 1e-4;
+    /// Largest step (s).
+    pub const MAX_DT_S: f64 = 0.1;
+    /// Longest simulated duration (s).
+    pub const MAX_DURATION_S: f64 = 1e7;
+    /// Largest |x|, |y| of any start pose or set point (m): plots and the plant stay in range.
+    pub const MAX_COORD_M: f64 = crate::formation::MAX_COORD_M;
+    /// Largest |value| of any float in a scenario file (and not NaN or infinite).
+    pub const MAX_FLOAT: f64 = 1e9;
+    /// Largest |value| of any float in a vessel file.
+    pub const MAX_VESSEL_FLOAT: f64 = 1e15;
+    /// Deepest chain of vessel files (`FroudeScaled` naming another file as its base).
+    pub const MAX_VESSEL_DEPTH: usize = 8;
+    /// Longest scenario name (bytes); the name is also the output folder.
+    pub const MAX_NAME_LEN: usize = 128;
+    /// Most timed events.
+    pub const MAX_EVENTS: usize = 100_000;
+}
+
+/// Is `name` usable as one output-folder component: non-empty, at most
+/// [`limits::MAX_NAME_LEN`] bytes, only letters, digits, `-`, `_`, `.`, not starting with `.`
+/// (so never `..`, an absolute path or a separator)?
+pub fn safe_name(name: &str) -> Result<(), String> {
+    if name.is_empty() {
+        return Err("must not be empty".into());
+    }
+    if name.len() > limits::MAX_NAME_LEN {
+        return Err(format!(
+            "is {} bytes long, at most {}",
+            name.len(),
+            limits::MAX_NAME_LEN
+        ));
+    }
+    if name.starts_with('.') {
+        return Err("must not start with '.'".into());
+    }
+    if let Some(c) = name
+        .chars()
+        .find(|c| !(c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.')))
+    {
+        return Err(format!(
+            "contains {c:?}: only letters, digits, '-', '_' and '.' (it names the output folder)"
+        ));
+    }
+    Ok(())
+}
+
 /// The vessel every module uses: a built-in name or a vessel file (relative to the scenario).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub enum VesselRef {
@@ -37,7 +102,8 @@ pub enum EventAction {
         /// Load [N, N, N·m].
         load: [f64; 3],
     },
-    /// Mark thruster `index` failed (allocation uses the rest).
+    /// Mark thruster `index` failed (allocation uses the rest). Needs `thrusters` and an
+    /// index below the thruster count.
     FailThruster(usize),
     /// Restore thruster `index`.
     RestoreThruster(usize),
@@ -256,10 +322,12 @@ pub enum ScenarioError {
     /// A value is out of range (names it).
     #[error("{file}: {what}")]
     Invalid {
-        /// Scenario file.
+        /// Scenario file (with `:line:col` where the field was found in the text).
         file: String,
         /// What is wrong, with the value.
         what: String,
+        /// The field's dotted path, when the error is about one field.
+        field: Option<String>,
     },
 }
 
@@ -281,9 +349,48 @@ pub struct LoadedScenario {
 
 impl LoadedScenario {
     /// Parse scenario text from `origin` (relative files resolve against its directory).
+    /// Every limit of [`limits`] is checked here; range errors name the field, the value, the
+    /// limit and, where it can be found, the line and column in `text`.
     pub fn from_str(text: &str, origin: &Path) -> Result<Self, ScenarioError> {
         let scenario: Scenario = ronfile::from_str(text, origin)?;
+        let s = Self::from_scenario(scenario, origin).map_err(|e| match e {
+            ScenarioError::Invalid {
+                file,
+                what,
+                field: Some(field),
+            } if file == origin.display().to_string() => {
+                let file = match super::floats::locate(text, &field) {
+                    Some((line, col)) => format!("{file}:{line}:{col}"),
+                    None => file,
+                };
+                ScenarioError::Invalid {
+                    file,
+                    what,
+                    field: Some(field),
+                }
+            }
+            e => e,
+        })?;
+        Ok(s)
+    }
+
+    /// Check an already parsed scenario (e.g. one a campaign varied) as [`Self::from_str`]
+    /// does; `origin` is where its relative paths resolve and what errors name.
+    pub fn from_scenario(scenario: Scenario, origin: &Path) -> Result<Self, ScenarioError> {
         let base = origin.parent().unwrap_or(Path::new("."));
+        // plain-number checks first: nothing below reads a NaN
+        if let Some(b) = super::floats::first_bad_float(&scenario, limits::MAX_FLOAT) {
+            return Err(ScenarioError::Invalid {
+                file: origin.display().to_string(),
+                what: format!(
+                    "{} = {:?} must be finite with magnitude at most {:e}",
+                    b.path,
+                    b.value,
+                    limits::MAX_FLOAT
+                ),
+                field: Some(b.path),
+            });
+        }
         let vessel = resolve_vessel(&scenario.vessel, base, origin)?;
         let s = Self {
             scenario,
@@ -312,47 +419,189 @@ impl LoadedScenario {
         ScenarioError::Invalid {
             file: self.origin.display().to_string(),
             what,
+            field: None,
         }
     }
 
-    fn validate(&self) -> Result<(), ScenarioError> {
-        let s = &self.scenario;
-        if !(s.dt_s.is_finite() && s.dt_s > 0.0 && s.dt_s <= 0.1) {
-            return Err(self.invalid(format!("dt_s = {} must be in (0, 0.1] s", s.dt_s)));
+    fn bad_field(&self, field: &str, what: String) -> ScenarioError {
+        ScenarioError::Invalid {
+            file: self.origin.display().to_string(),
+            what: format!("{field} {what}"),
+            field: Some(field.to_string()),
         }
-        if !(s.duration_s.is_finite() && s.duration_s > 0.0) {
-            return Err(self.invalid(format!("duration_s = {} must be > 0", s.duration_s)));
+    }
+
+    /// Number of simulation steps the scenario asks for (valid scenarios only).
+    pub fn steps(&self) -> u64 {
+        (self.scenario.duration_s / self.scenario.dt_s).round() as u64
+    }
+
+    fn validate(&self) -> Result<(), ScenarioError> {
+        use limits::*;
+        let s = &self.scenario;
+        safe_name(&s.name).map_err(|e| self.bad_field("name", format!("= {:?}: {e}", s.name)))?;
+        if !(s.dt_s >= MIN_DT_S && s.dt_s <= MAX_DT_S) {
+            return Err(self.bad_field(
+                "dt_s",
+                format!("= {:?} must be in [{MIN_DT_S}, {MAX_DT_S}] s", s.dt_s),
+            ));
+        }
+        if !(s.duration_s >= s.dt_s && s.duration_s <= MAX_DURATION_S) {
+            return Err(self.bad_field(
+                "duration_s",
+                format!(
+                    "= {:?} must be in [dt_s = {:?}, {MAX_DURATION_S:e}] s (at least one step)",
+                    s.duration_s, s.dt_s
+                ),
+            ));
+        }
+        let steps = self.steps();
+        if steps > MAX_STEPS {
+            return Err(self.bad_field(
+                "duration_s",
+                format!(
+                    "/ dt_s = {steps} steps, at most {MAX_STEPS} (duration_s = {:?}, dt_s = {:?})",
+                    s.duration_s, s.dt_s
+                ),
+            ));
+        }
+        let modules = s.fleet.module_count().unwrap_or(u64::MAX);
+        if modules > MAX_MODULES as u64 {
+            return Err(self.bad_field(
+                "fleet",
+                format!(
+                    "has {} modules, at most {MAX_MODULES}",
+                    if modules == u64::MAX {
+                        "more than 2^64".to_string()
+                    } else {
+                        modules.to_string()
+                    }
+                ),
+            ));
+        }
+        if s.protocol.is_some() && modules > MAX_PROTOCOL_MODULES as u64 {
+            return Err(self.bad_field(
+                "fleet",
+                format!(
+                    "has {modules} modules, at most {MAX_PROTOCOL_MODULES} with a protocol section"
+                ),
+            ));
+        }
+        if steps.saturating_mul(modules) > MAX_MODULE_STEPS {
+            return Err(self.bad_field(
+                "duration_s",
+                format!(
+                    "/ dt_s × modules = {steps} × {modules} module-steps, at most {MAX_MODULE_STEPS:e}"
+                ),
+            ));
+        }
+        if s.log.every_n_steps == 0 {
+            return Err(self.bad_field("log.every_n_steps", "must be ≥ 1".into()));
+        }
+        let rows = (steps / s.log.every_n_steps as u64 + 1)
+            .saturating_mul(modules.min(s.log.max_modules as u64));
+        if rows > MAX_LOG_ROWS {
+            return Err(self.bad_field(
+                "log.every_n_steps",
+                format!(
+                    "= {:?} with log.max_modules = {:?} gives {rows} log rows, at most {MAX_LOG_ROWS}: log less often or fewer modules",
+                    s.log.every_n_steps, s.log.max_modules
+                ),
+            ));
         }
         if let Some(b) = s.blend_s
-            && !(b.is_finite() && b >= 0.0)
+            && !(b >= 0.0)
         {
-            return Err(self.invalid(format!("blend_s = {b} must be ≥ 0")));
-        }
-        if let Some(p) = &s.protocol
-            && !(p.state_period_s.is_finite() && p.state_period_s > 0.0)
-        {
-            return Err(self.invalid(format!(
-                "protocol.state_period_s = {} must be > 0",
-                p.state_period_s
-            )));
+            return Err(self.bad_field("blend_s", format!("= {b:?} must be ≥ 0")));
         }
         if let Some(p) = &s.protocol {
+            if !(p.state_period_s >= s.dt_s) {
+                return Err(self.bad_field(
+                    "protocol.state_period_s",
+                    format!(
+                        "= {:?} must be ≥ dt_s = {:?} (one broadcast per step at most)",
+                        p.state_period_s, s.dt_s
+                    ),
+                ));
+            }
             for (name, c) in &p.conditions {
                 c.validate(&format!("protocol.conditions[{name}]"))
                     .map_err(|e| self.invalid(e))?;
             }
         }
         for (i, l) in s.controller.force_limit.iter().enumerate() {
-            if !(l.is_finite() && *l > 0.0) {
-                return Err(self.invalid(format!("controller.force_limit[{i}] = {l} must be > 0")));
+            if !(*l > 0.0) {
+                return Err(self.bad_field(
+                    "controller.force_limit",
+                    format!("[{i}] = {l:?} must be > 0"),
+                ));
             }
         }
-        if s.log.every_n_steps == 0 {
-            return Err(self.invalid("log.every_n_steps must be ≥ 1".into()));
+        // filter time constants below the step would make ż = (ν_d − z)/T explode
+        let filters: &[(&str, [f64; 3])] = match &s.controller.law {
+            crate::control::DscLaw::Robust(g) | crate::control::DscLaw::Adaptive(g, _) => {
+                &[("t_filter_s", g.t_filter_s)]
+            }
+            crate::control::DscLaw::NonlinearDamping(g) => &[("tau2_s", g.tau2_s)],
+        };
+        for (name, v) in filters {
+            for (i, x) in v.iter().enumerate() {
+                if !(*x >= s.dt_s) {
+                    return Err(self.bad_field(
+                        &format!("controller.law.{name}"),
+                        format!("[{i}] = {x:?} s must be ≥ dt_s = {:?} s", s.dt_s),
+                    ));
+                }
+            }
         }
-        for e in &s.events {
-            if !(e.at_s.is_finite() && e.at_s >= 0.0) {
-                return Err(self.invalid(format!("event at_s = {} must be ≥ 0", e.at_s)));
+        let m = &s.metrics;
+        if !(m.settle_pos_m > 0.0) {
+            return Err(self.bad_field(
+                "metrics.settle_pos_m",
+                format!("= {:?} must be > 0", m.settle_pos_m),
+            ));
+        }
+        if !(m.settle_yaw_deg > 0.0) {
+            return Err(self.bad_field(
+                "metrics.settle_yaw_deg",
+                format!("= {:?} must be > 0", m.settle_yaw_deg),
+            ));
+        }
+        if !(m.relative_from_s >= 0.0) {
+            return Err(self.bad_field(
+                "metrics.relative_from_s",
+                format!("= {:?} must be ≥ 0", m.relative_from_s),
+            ));
+        }
+        if s.events.len() > MAX_EVENTS {
+            return Err(self.bad_field(
+                "events",
+                format!("has {} events, at most {MAX_EVENTS}", s.events.len()),
+            ));
+        }
+        for (k, e) in s.events.iter().enumerate() {
+            if !(e.at_s >= 0.0) {
+                return Err(self.bad_field(
+                    &format!("events[{k}].at_s"),
+                    format!("= {:?} must be ≥ 0", e.at_s),
+                ));
+            }
+            if let EventAction::Disturbance { duration_s, .. } = &e.action
+                && !(*duration_s >= 0.0)
+            {
+                return Err(self.bad_field(
+                    &format!("events[{k}].duration_s"),
+                    format!("= {duration_s:?} must be ≥ 0"),
+                ));
+            }
+            if let EventAction::Command(c) = &e.action
+                && let Some(o) = c.offset
+                && o[..2].iter().any(|x| x.abs() > MAX_COORD_M)
+            {
+                return Err(self.bad_field(
+                    &format!("events[{k}].offset"),
+                    format!("= {o:?}: |x|, |y| must be at most {MAX_COORD_M:e} m"),
+                ));
             }
         }
         s.environment
@@ -370,6 +619,7 @@ fn resolve_vessel(
     let invalid = |what: String| ScenarioError::Invalid {
         file: origin.display().to_string(),
         what,
+        field: None,
     };
     let p = match v {
         VesselRef::Builtin(name) => {
@@ -381,13 +631,33 @@ fn resolve_vessel(
     Ok(p)
 }
 
-/// Load a vessel file (`Params(..)` or `FroudeScaled(..)`), resolving a scaled base.
+/// Load a vessel file (`Params(..)` or `FroudeScaled(..)`), resolving a scaled base (at most
+/// [`limits::MAX_VESSEL_DEPTH`] files deep, so a file naming itself as its base is refused).
 pub fn load_vessel_file(path: &Path) -> Result<VesselParams, ScenarioError> {
-    let spec: VesselSpec = ronfile::load(path)?;
+    load_vessel_file_at(path, 0)
+}
+
+fn load_vessel_file_at(path: &Path, depth: usize) -> Result<VesselParams, ScenarioError> {
     let invalid = |what: String| ScenarioError::Invalid {
         file: path.display().to_string(),
         what,
+        field: None,
     };
+    if depth >= limits::MAX_VESSEL_DEPTH {
+        return Err(invalid(format!(
+            "vessel files nest more than {} deep (a FroudeScaled base naming itself, or a cycle)",
+            limits::MAX_VESSEL_DEPTH
+        )));
+    }
+    let spec: VesselSpec = ronfile::load(path)?;
+    if let Some(b) = super::floats::first_bad_float(&spec, limits::MAX_VESSEL_FLOAT) {
+        return Err(invalid(format!(
+            "{} = {:?} must be finite with magnitude at most {:e}",
+            b.path,
+            b.value,
+            limits::MAX_VESSEL_FLOAT
+        )));
+    }
     match spec {
         VesselSpec::Params(p) => {
             p.validate().map_err(|e| invalid(e.to_string()))?;
@@ -403,10 +673,23 @@ pub fn load_vessel_file(path: &Path) -> Result<VesselParams, ScenarioError> {
             }
             let b = match VesselParams::builtin(&base) {
                 Ok(b) => b,
-                Err(_) => load_vessel_file(&path.parent().unwrap_or(Path::new(".")).join(&base))?,
+                Err(_) => load_vessel_file_at(
+                    &path.parent().unwrap_or(Path::new(".")).join(&base),
+                    depth + 1,
+                )?,
             };
             let mut p = b.froude_scaled(length_m);
             p.name = name;
+            // scaling can overflow (length_m = 1e9 on a 1 m base)
+            if let Some(b) = super::floats::first_bad_float(&p, limits::MAX_VESSEL_FLOAT) {
+                return Err(invalid(format!(
+                    "FroudeScaled to length_m = {length_m:?} gives {} = {:?}, beyond {:e}",
+                    b.path,
+                    b.value,
+                    limits::MAX_VESSEL_FLOAT
+                )));
+            }
+            p.validate().map_err(|e| invalid(e.to_string()))?;
             Ok(p)
         }
     }

@@ -15,6 +15,12 @@ use crate::onboard::{ActuatorCommand, ActuatorFeedback};
 use crate::plant::sensor::{Measurement, Sensor};
 use crate::plant::{Environment, HullState, VesselModel, rk4_step};
 
+/// Largest |x|, |y| of a hull before the run is declared diverged (m): ten times the largest
+/// start or set point a scenario may have.
+pub const MAX_STATE_POS_M: f64 = 1e7;
+/// Largest |u|, |v| (m/s) or |r| (rad/s) of a hull before the run is declared diverged.
+pub const MAX_STATE_VEL: f64 = 1e4;
+
 /// A world-side failure.
 #[derive(Debug, thiserror::Error)]
 pub enum WorldError {
@@ -153,7 +159,9 @@ impl Hull {
     }
 
     /// Integrate eqs (1)–(2) over `dt` from `t_s` with the applied τ, wind, current and loads.
-    /// Returns false if the state became non-finite.
+    /// Returns false if the state became non-finite or left the sane range
+    /// ([`MAX_STATE_POS_M`], [`MAX_STATE_VEL`]): a diverging run stops there instead of
+    /// carrying ~1e308 into the metrics and plots.
     pub fn integrate(&mut self, model: &VesselModel, t_s: f64, dt: f64) -> bool {
         let mut load = self.env.advance(dt);
         self.loads.retain(|l| l.until > t_s);
@@ -170,6 +178,9 @@ impl Hull {
             &current,
             dt,
         );
-        all_finite(&self.state.eta) && all_finite(&self.state.nu)
+        all_finite(&self.state.eta)
+            && all_finite(&self.state.nu)
+            && self.state.eta.x.abs().max(self.state.eta.y.abs()) <= MAX_STATE_POS_M
+            && self.state.nu.amax() <= MAX_STATE_VEL
     }
 }

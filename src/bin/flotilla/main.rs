@@ -118,6 +118,15 @@ fn main() -> ExitCode {
             instances,
             json,
         }) => {
+            // bounded before anything is built: the model holds at most MAX_INST instances
+            // (issue 12: `--movers 2^64-1` used to allocate first)
+            if movers > flotilla::verify::model::MAX_INST {
+                eprintln!(
+                    "error: --movers {movers}: at most {} instances in a checked system",
+                    flotilla::verify::model::MAX_INST
+                );
+                return ExitCode::from(2);
+            }
             let opts = flotilla::verify::CheckOptions {
                 paths,
                 movers,
@@ -141,10 +150,16 @@ fn main() -> ExitCode {
     match result {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("error: {e}");
+            let mut shown = e.to_string();
+            eprintln!("error: {shown}");
             let mut src = std::error::Error::source(e.as_ref());
             while let Some(s) = src {
-                eprintln!("  caused by: {s}");
+                // a cause the message already spells out (e.g. "path: No such file") once
+                let text = s.to_string();
+                if !shown.contains(&text) {
+                    eprintln!("  caused by: {text}");
+                    shown = text;
+                }
                 src = s.source();
             }
             ExitCode::FAILURE
@@ -240,6 +255,17 @@ fn dot(paths: &[PathBuf], reachable: bool, movers: usize, manoeuvres: bool) -> A
 
 fn validate(paths: &[PathBuf]) -> AnyResult<ExitCode> {
     let files = expand(paths)?;
+    if files.is_empty() {
+        return Err(format!(
+            "no .ron files in {}",
+            paths
+                .iter()
+                .map(|p| p.display().to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        )
+        .into());
+    }
     let report = flotilla::protocol::validate::validate_files(&files);
     for f in report.errors.iter().chain(report.warnings.iter()) {
         eprintln!("{:?}", miette::Report::new(f.clone()));
@@ -268,20 +294,41 @@ fn run(
         None => LoadedScenario::default_scenario()?,
     };
     let name = loaded.scenario.name.clone();
+    // the name was checked at load (one safe path component: never `..`, absolute or with a
+    // separator), so the default folder stays under out/
+    flotilla::sim::scenario::safe_name(&name).map_err(|e| format!("scenario name: {e}"))?;
     let out = out.unwrap_or_else(|| PathBuf::from("out").join(&name));
-    std::fs::create_dir_all(&out)?;
     let threads = threads.unwrap_or_else(|| {
         std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
     });
     let sim = Simulation::new(loaded)?.with_threads(threads)?;
+    // created before the run (an unwritable folder fails fast), removed again if the run fails
+    let created = !out.exists();
+    std::fs::create_dir_all(&out)
+        .map_err(|e| format!("output folder {}: {e}", out.display()))?;
+    let cleanup = |out: &Path| {
+        if created {
+            let _ = std::fs::remove_dir_all(out);
+        }
+    };
     let bar = if json {
         indicatif::ProgressBar::hidden()
     } else {
         indicatif::ProgressBar::new(100)
     };
-    let output = sim.run(|f| bar.set_position((f * 100.0) as u64))?;
+    let output = match sim.run(|f| bar.set_position((f * 100.0) as u64)) {
+        Ok(o) => o,
+        Err(e) => {
+            bar.finish_and_clear();
+            cleanup(&out);
+            return Err(e.into());
+        }
+    };
     bar.finish_and_clear();
-    write_outputs(&output, &out, &name)?;
+    if let Err(e) = write_outputs(&output, &out, &name) {
+        cleanup(&out);
+        return Err(format!("writing {}: {e}", out.display()).into());
+    }
     if json {
         emit(&format!("{}\n", serde_json::to_string(&output.summary)?));
     } else {
