@@ -20,12 +20,14 @@
 //! | simulated lossy network | [`network`] |
 //! | model checking the automata | [`verify`] |
 //! | scenarios, the simulation loop, logs, plots | [`sim`] |
+//! | Monte-Carlo campaigns over seeds and parameters | [`campaign`] |
 
 #![warn(missing_docs)]
 // `!(x > 0.0)` is deliberate throughout: it also rejects NaN.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod allocation;
+pub mod campaign;
 pub mod control;
 pub mod estimation;
 pub mod formation;

@@ -5,6 +5,8 @@
 //!
 //! Only this file prints; the library returns typed errors.
 
+mod campaign;
+
 use clap::{Parser, Subcommand};
 use flotilla::sim::{LoadedScenario, RunOutput, Simulation, plot};
 use std::path::{Path, PathBuf};
@@ -87,6 +89,9 @@ enum Command {
         #[arg(long)]
         manoeuvres: bool,
     },
+    /// Monte-Carlo campaign: a scenario over seeds × a parameter grid, in parallel
+    /// (`campaign merge` joins shards).
+    Campaign(campaign::CampaignArgs),
     /// Validate protocol automata (RON files or folders of them); errors refuse, warnings don't.
     Validate {
         /// Files or folders.
@@ -106,6 +111,7 @@ fn main() -> ExitCode {
             threads,
         }) => run(scenario.as_deref(), out, json, threads),
         Some(Command::Validate { paths }) => validate(&paths),
+        Some(Command::Campaign(args)) => campaign::campaign(args),
         Some(Command::Check {
             paths,
             movers,
