@@ -322,6 +322,8 @@ pub struct RunRecord {
     pub peak_force_n: Option<f64>,
     /// Σ|ΔF| over every thruster and step, summed over modules (N); 0 without thrusters.
     pub thrust_travel_n: Option<f64>,
+    /// Final protocol state of every module that runs one (`module:state`).
+    pub protocol_states: Vec<String>,
     /// Steps simulated.
     pub steps: u64,
 }
@@ -356,6 +358,7 @@ pub fn run_one(plan: &Plan, k: u64) -> RunRecord {
         peak_yaw_error_deg: None,
         peak_force_n: None,
         thrust_travel_n: None,
+        protocol_states: Vec::new(),
         steps: 0,
     };
     let loaded = match plan.scenario_for(k) {
@@ -407,6 +410,7 @@ pub fn run_one(plan: &Plan, k: u64) -> RunRecord {
     for (m, h) in s.modules.iter().zip(&homes) {
         if let (Some(h), Some(state)) = (h, &m.protocol_state) {
             any_protocol = true;
+            rec.protocol_states.push(format!("{}:{state}", m.id));
             home &= h.contains(state);
             docked &= *state == plan.spec.docked_state;
         }
@@ -683,7 +687,10 @@ impl Report {
                     if r.collided() {
                         format!("collision: clearance {:?} m", r.min_clearance_m)
                     } else {
-                        "protocol did not end in a home state".into()
+                        format!(
+                            "protocol did not end in a home state: {}",
+                            r.protocol_states.join(" ")
+                        )
                     }
                 }),
                 reproduce: plan.reproduce(&r.id),
@@ -721,7 +728,7 @@ pub fn runs_csv(plan: &Plan, records: &[RunRecord]) -> String {
         s.push(',');
         s.push_str(&v.field);
     }
-    s.push_str(",failed,error,ended_home,docked,docking_time_s,min_clearance_m,peak_pos_error_m,peak_yaw_error_deg,peak_force_n,thrust_travel_n,steps\n");
+    s.push_str(",failed,error,ended_home,docked,docking_time_s,min_clearance_m,peak_pos_error_m,peak_yaw_error_deg,peak_force_n,thrust_travel_n,protocol_states,steps\n");
     let o = |x: Option<f64>| x.map(|v| format!("{v:.6}")).unwrap_or_default();
     let mut sorted: Vec<&RunRecord> = records.iter().collect();
     sorted.sort_by_key(|r| r.id.run);
@@ -736,7 +743,7 @@ pub fn runs_csv(plan: &Plan, records: &[RunRecord]) -> String {
             .unwrap_or("")
             .replace([',', '\n', '"'], " ");
         s.push_str(&format!(
-            ",{},{},{},{},{},{},{},{},{},{},{}\n",
+            ",{},{},{},{},{},{},{},{},{},{},{},{}\n",
             r.failed(),
             err,
             r.ended_home,
@@ -747,6 +754,7 @@ pub fn runs_csv(plan: &Plan, records: &[RunRecord]) -> String {
             o(r.peak_yaw_error_deg),
             o(r.peak_force_n),
             o(r.thrust_travel_n),
+            r.protocol_states.join(" "),
             r.steps
         ));
     }

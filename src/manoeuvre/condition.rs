@@ -126,6 +126,16 @@ pub enum Condition {
         #[serde(default = "yes")]
         enabled: bool,
     },
+    /// Every neighbour's last received state is younger than `s` (t − stamp < s); false if a
+    /// neighbour was never heard from, true for a module without neighbours. The comms-loss
+    /// invariant of coordinated DP (issue 12).
+    NeighboursFresherThan {
+        /// Age bound (s).
+        s: f64,
+        /// Switch; disabled = satisfied.
+        #[serde(default = "yes")]
+        enabled: bool,
+    },
     /// The wind comes from within `rad` of own heading: |wrap(wind_from − ψ)| ≤ `rad` (heading
     /// into the wind).
     WindDirectionWithin {
@@ -215,6 +225,7 @@ impl Condition {
             | Condition::SeparationFromPeerAbove { enabled, .. }
             | Condition::RelativePoseErrorBelow { enabled, .. }
             | Condition::CommsFresherThan { enabled, .. }
+            | Condition::NeighboursFresherThan { enabled, .. }
             | Condition::WindDirectionWithin { enabled, .. }
             | Condition::All { enabled, .. }
             | Condition::Any { enabled, .. }
@@ -333,6 +344,7 @@ impl Condition {
                 peer_ok(peer)?;
                 nonneg("s", *s)
             }
+            Condition::NeighboursFresherThan { s, .. } => nonneg("s", *s),
             Condition::WindDirectionWithin { rad, .. } => nonneg("rad", *rad),
             Condition::All { of, .. } | Condition::Any { of, .. } => {
                 for (i, c) in of.iter().enumerate() {
@@ -356,6 +368,7 @@ impl Condition {
             Condition::SeparationFromPeerAbove { .. } => "SeparationFromPeerAbove",
             Condition::RelativePoseErrorBelow { .. } => "RelativePoseErrorBelow",
             Condition::CommsFresherThan { .. } => "CommsFresherThan",
+            Condition::NeighboursFresherThan { .. } => "NeighboursFresherThan",
             Condition::WindDirectionWithin { .. } => "WindDirectionWithin",
             Condition::All { .. } => "All",
             Condition::Any { .. } => "Any",
@@ -484,6 +497,19 @@ impl Condition {
                     (age < *s, Measure::One(age, "s old"))
                 }
             },
+            Condition::NeighboursFresherThan { s, .. } => {
+                // the oldest neighbour state (infinite if one was never received)
+                let oldest = ctx
+                    .peers
+                    .iter()
+                    .map(|p| p.state.map_or(f64::INFINITY, |st| ctx.t_s - st.stamp_s))
+                    .fold(0.0, f64::max);
+                if oldest.is_finite() {
+                    (oldest < *s, Measure::One(oldest, "s old (oldest neighbour)"))
+                } else {
+                    (false, Measure::NoPeer)
+                }
+            }
             Condition::WindDirectionWithin { rad, .. } => {
                 let a = wrap_angle(ctx.wind_from_rad - ctx.eta.z).abs();
                 (a <= *rad, Measure::One(a, "rad off the bow"))
@@ -611,6 +637,9 @@ impl Condition {
             Condition::CommsFresherThan { peer: p, s, .. } => {
                 format!("CommsFresherThan(peer: {}, s: {s})", peer(p))
             }
+            Condition::NeighboursFresherThan { s, .. } => {
+                format!("NeighboursFresherThan(s: {s})")
+            }
             other => other.render(),
         }
     }
@@ -648,6 +677,9 @@ impl Condition {
             ),
             Condition::CommsFresherThan { peer, s, .. } => {
                 format!("CommsFresherThan(peer: {peer:?}, s: {s})")
+            }
+            Condition::NeighboursFresherThan { s, .. } => {
+                format!("NeighboursFresherThan(s: {s})")
             }
             Condition::WindDirectionWithin { rad, .. } => {
                 format!("WindDirectionWithin(rad: {rad})")

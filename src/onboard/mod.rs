@@ -25,9 +25,11 @@
 //!    allocation to thrusters (or per-axis saturation) give the actuator command.
 
 mod estimator;
+pub mod fault;
 mod io;
 
 pub use estimator::Estimator;
+pub use fault::MeasurementGate;
 pub use io::{ActuatorCommand, ActuatorFeedback, Incoming, Inputs, Outputs, Payload, Status};
 
 use std::sync::Arc;
@@ -164,6 +166,8 @@ pub struct OnboardStack {
     frame: FormationFrame,
     wind: WindReading,
     estimator: Estimator,
+    // issue 12: sensor-fault gate in front of the estimator (fault.rs)
+    gate: MeasurementGate,
     ctrl: Dsc,
     supervisor: Supervisor,
     actuation: Actuation,
@@ -202,6 +206,7 @@ impl OnboardStack {
             frame: c.formation,
             wind: c.wind,
             estimator: c.estimator,
+            gate: MeasurementGate::default(),
             ctrl: c.controller,
             supervisor: c.supervisor,
             actuation: c.actuation,
@@ -239,6 +244,11 @@ impl OnboardStack {
     /// In a coordinated mode (coupling on)?
     pub fn coordinated(&self) -> bool {
         self.coordinated
+    }
+
+    /// The sensor-fault gate (rejections, coasting time).
+    pub fn measurement_gate(&self) -> &MeasurementGate {
+        &self.gate
     }
 
     /// The feedback law (e.g. the adaptive law's parameter estimate).
@@ -346,10 +356,12 @@ impl OnboardStack {
             }
         }
         self.pending_events.clear();
-        // 3. estimator
+        // 3. estimator, behind the sensor-fault gate (issue 12, fault.rs): a NaN, wild or
+        // frozen reading is replaced by the estimate's own one-step prediction (coasting)
+        let measurement = self.gate.check(&inputs.measurement, &self.estimate, dt);
         let (estimate, feedforward) =
             self.estimator
-                .update(&inputs.measurement, &inputs.feedback.tau, dt)?;
+                .update(&measurement, &inputs.feedback.tau, dt)?;
         self.estimate = estimate;
         // the manoeuvre layer's view
         let mut views = [PeerView {

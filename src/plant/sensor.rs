@@ -33,6 +33,20 @@ impl Default for SensorSpec {
     }
 }
 
+/// A sensor fault (scenario event `SensorFault`).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub enum SensorFaultKind {
+    /// No data: the reading is NaN.
+    Dropout,
+    /// The sensor repeats its last reading.
+    Frozen,
+    /// Wild readings: the true value plus `offset` (m, m, rad) plus noise.
+    Wild {
+        /// Offset added to η.
+        offset: [f64; 3],
+    },
+}
+
 /// One noisy reading of pose and velocity.
 #[derive(Clone, Copy, Debug, PartialEq, Default, Serialize, Deserialize)]
 pub struct Measurement {

@@ -278,6 +278,28 @@ pub(crate) fn assemble(loaded: &LoadedScenario) -> Result<Assembled, SimError> {
         {
             return Err(bad(format!("unknown manoeuvre '{}'", c.manoeuvre)));
         }
+        if let EventAction::FailRandomThruster { from_s, to_s } = action {
+            let Some(specs) = &thruster_specs else {
+                return Err(bad("random thruster failure but the scenario has no thrusters section".into()));
+            };
+            let targets = match idx {
+                Some(i) => i..i + 1,
+                None => 0..formation.len(),
+            };
+            for i in targets {
+                // two uniform draws from the module's own stream: which thruster, and when
+                let a = sub_seed(s.seed, i, 7);
+                let b = sub_seed(a, i, 8);
+                let k = (a % specs.len() as u64) as usize;
+                let u = (b >> 11) as f64 / (1u64 << 53) as f64;
+                events.push(ResolvedEvent {
+                    at_s: from_s + u * (to_s - from_s),
+                    module: Some(i),
+                    action: EventAction::FailThruster(k),
+                });
+            }
+            continue;
+        }
         if let EventAction::FailThruster(k) | EventAction::RestoreThruster(k) = action {
             match &thruster_specs {
                 None => {

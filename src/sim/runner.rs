@@ -468,6 +468,12 @@ impl Simulation {
                         io.faults.push((*k, failed));
                     }
                     EventAction::Operator(cmd) => io.operator.push(cmd.clone()),
+                    // issue 12: a sensor fault is world-side (the stack only sees its effect)
+                    EventAction::SensorFault { kind, duration_s } => {
+                        self.hulls[i].sensor_fault(*kind, self.t + duration_s);
+                    }
+                    // resolved into FailThruster events at assembly
+                    EventAction::FailRandomThruster { .. } => {}
                 }
             }
             self.next_event += 1;

@@ -107,6 +107,23 @@ pub enum EventAction {
     FailThruster(usize),
     /// Restore thruster `index`.
     RestoreThruster(usize),
+    /// Fail one thruster drawn at random (uniform over the module's thrusters) at a time drawn
+    /// uniformly in [`from_s`, `to_s`]; both draws come from the scenario seed and the module
+    /// index, so the run stays reproducible from file + seed. `at_s` is ignored (use 0).
+    FailRandomThruster {
+        /// Earliest failure time (s).
+        from_s: f64,
+        /// Latest failure time (s), ≥ `from_s`.
+        to_s: f64,
+    },
+    /// A sensor fault on the module's position/velocity reference for `duration_s` (s): the
+    /// onboard measurement gate detects it and the estimator coasts (`docs/reliability.md`).
+    SensorFault {
+        /// What the sensor does.
+        kind: crate::plant::sensor::SensorFaultKind,
+        /// How long (s).
+        duration_s: f64,
+    },
     /// An operator command to the module's protocol automaton.
     Operator(String),
 }
@@ -587,6 +604,22 @@ impl LoadedScenario {
                 ));
             }
             if let EventAction::Disturbance { duration_s, .. } = &e.action
+                && !(*duration_s >= 0.0)
+            {
+                return Err(self.bad_field(
+                    &format!("events[{k}].duration_s"),
+                    format!("= {duration_s:?} must be ≥ 0"),
+                ));
+            }
+            if let EventAction::FailRandomThruster { from_s, to_s } = &e.action
+                && !(*from_s >= 0.0 && to_s >= from_s)
+            {
+                return Err(self.bad_field(
+                    &format!("events[{k}].to_s"),
+                    format!("= {to_s:?} must be ≥ from_s = {from_s:?} ≥ 0"),
+                ));
+            }
+            if let EventAction::SensorFault { duration_s, .. } = &e.action
                 && !(*duration_s >= 0.0)
             {
                 return Err(self.bad_field(

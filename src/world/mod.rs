@@ -12,7 +12,7 @@ use crate::allocation::{AllocError, ThrusterSpec, Thrusters};
 use crate::estimation::{EstimationError, WaveMotion};
 use crate::math::{Vec3, all_finite, rotation};
 use crate::onboard::{ActuatorCommand, ActuatorFeedback};
-use crate::plant::sensor::{Measurement, Sensor};
+use crate::plant::sensor::{Measurement, Sensor, SensorFaultKind};
 use crate::plant::{Environment, HullState, VesselModel, rk4_step};
 
 /// Largest |x|, |y| of a hull before the run is declared diverged (m): ten times the largest
@@ -53,6 +53,9 @@ pub struct Hull {
     thrusters: Option<Thrusters>,
     loads: Vec<ActiveLoad>,
     tau: Vec3,
+    /// Active sensor fault and when it ends (s).
+    fault: Option<(SensorFaultKind, f64)>,
+    last_measurement: Option<Measurement>,
 }
 
 impl Hull {
@@ -76,6 +79,8 @@ impl Hull {
             thrusters: thrusters.map(Thrusters::new).transpose()?,
             loads: Vec::with_capacity(4),
             tau: Vec3::zeros(),
+            fault: None,
+            last_measurement: None,
         })
     }
 
@@ -118,9 +123,39 @@ impl Hull {
         Ok(())
     }
 
-    /// The sensors' reading at `t_s`: LF state + wave-frequency motion + noise. `dt` is the
-    /// sampling period (the wave-frequency velocity is the difference of the wave pose).
+    /// Inject a sensor fault until `until_s` (replaces any active one).
+    pub fn sensor_fault(&mut self, kind: SensorFaultKind, until_s: f64) {
+        self.fault = Some((kind, until_s));
+    }
+
+    /// The sensors' reading at `t_s`: LF state + wave-frequency motion + noise, altered by an
+    /// active sensor fault. `dt` is the sampling period.
     pub fn sense(&mut self, t_s: f64, dt: f64) -> Result<Measurement, WorldError> {
+        let m = self.sense_healthy(t_s, dt)?;
+        let out = match self.fault {
+            Some((kind, until)) if t_s < until => match kind {
+                SensorFaultKind::Dropout => Measurement {
+                    eta: Vec3::repeat(f64::NAN),
+                    nu: Vec3::repeat(f64::NAN),
+                },
+                SensorFaultKind::Frozen => self.last_measurement.unwrap_or(m),
+                SensorFaultKind::Wild { offset } => Measurement {
+                    eta: m.eta + Vec3::from(offset),
+                    nu: m.nu,
+                },
+            },
+            _ => {
+                self.fault = None;
+                m
+            }
+        };
+        if self.fault.is_none() {
+            self.last_measurement = Some(out);
+        }
+        Ok(out)
+    }
+
+    fn sense_healthy(&mut self, t_s: f64, dt: f64) -> Result<Measurement, WorldError> {
         let (wave_pose, wave_vel) = match &mut self.waves {
             None => (Vec3::zeros(), Vec3::zeros()),
             Some(w) => {
