@@ -179,6 +179,7 @@ mod tests {
                 break;
             }
         }
-        assert_eq!(accepted_at, Some(50));
+        // 5 s of consistent readings at 10 Hz (± one step of float accumulation)
+        assert!(matches!(accepted_at, Some(49..=51)), "{accepted_at:?}");
     }
 }

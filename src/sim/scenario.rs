@@ -541,6 +541,15 @@ impl LoadedScenario {
                     ),
                 ));
             }
+            p.network
+                .default
+                .validate("protocol.network.default")
+                .map_err(|e| self.invalid(e.to_string()))?;
+            for o in &p.network.links {
+                o.link
+                    .validate(&format!("protocol.network.links {} -> {}", o.from, o.to))
+                    .map_err(|e| self.invalid(e.to_string()))?;
+            }
             for (name, c) in &p.conditions {
                 c.validate(&format!("protocol.conditions[{name}]"))
                     .map_err(|e| self.invalid(e))?;

@@ -1,0 +1,112 @@
+//! Campaigns (issue 12): the report is identical for any job count and any sharding, and a
+//! failed run is recorded with a command that reproduces it alone.
+
+use flotilla::campaign::{self, Plan, Report, Shard, ShardFile};
+use flotilla::sim::LoadedScenario;
+use std::path::Path;
+
+fn plan(name: &str, duration: f64, seeds: u64, first: Option<u64>, vary: &[&str]) -> Plan {
+    plan_from(name, duration, seeds, first, vary, 0.0)
+}
+
+fn plan_from(
+    name: &str,
+    duration: f64,
+    seeds: u64,
+    first: Option<u64>,
+    vary: &[&str],
+    errors_from: f64,
+) -> Plan {
+    let p = format!("{}/examples/scenarios/{name}", env!("CARGO_MANIFEST_DIR"));
+    let mut l = LoadedScenario::load(Path::new(&p)).unwrap();
+    l.scenario.duration_s = duration;
+    let vary = vary.iter().map(|v| campaign::parse_vary(v).unwrap()).collect();
+    Plan::new(l, Path::new(&p), seeds, first, vary, errors_from, "Coord").unwrap()
+}
+
+fn json(r: &Report) -> String {
+    serde_json::to_string_pretty(r).unwrap()
+}
+
+#[test]
+fn report_is_identical_for_any_jobs_and_sharding() {
+    let p = plan_from(
+        "fig4_single_dp.ron",
+        15.0,
+        3,
+        None,
+        &["sensors.pos_sigma_m=0.005,0.02"],
+        10.0,
+    );
+    assert_eq!(p.runs(), 6);
+    let one = campaign::run_plan(&p, Shard::ALL, 1, &|_| {}).unwrap();
+    let two = campaign::run_plan(&p, Shard::ALL, 2, &|_| {}).unwrap();
+    let a = json(&Report::from_records(&p, one.clone()).unwrap());
+    assert_eq!(a, json(&Report::from_records(&p, two).unwrap()));
+    // three shards, merged in reverse order, through their JSON files
+    let mut files = vec![];
+    for i in (0..3).rev() {
+        let shard = Shard { index: i, count: 3 };
+        let records = campaign::run_plan(&p, shard, 2, &|_| {}).unwrap();
+        let f = ShardFile {
+            plan: p.spec.clone(),
+            runs: p.runs(),
+            shard,
+            records,
+        };
+        files.push(serde_json::from_str(&serde_json::to_string(&f).unwrap()).unwrap());
+    }
+    let merged = campaign::merge_shards(&p, files).unwrap();
+    assert_eq!(a, json(&Report::from_records(&p, merged).unwrap()));
+    // the grid varies: the two sigma levels give different error figures
+    let r = Report::from_records(&p, one).unwrap();
+    assert_eq!(r.points.len(), 2);
+    assert_ne!(
+        r.points[0].aggregate.peak_pos_error_m.max,
+        r.points[1].aggregate.peak_pos_error_m.max
+    );
+    // a missing shard is refused
+    let part = campaign::run_plan(&p, Shard { index: 0, count: 2 }, 1, &|_| {}).unwrap();
+    assert!(Report::from_records(&p, part).is_err());
+}
+
+#[test]
+fn a_failed_run_is_recorded_with_a_command_that_reproduces_it() {
+    // fig. 9 cut at 60 s: the docking cannot have finished, so runs end outside a home state
+    let p = plan("fig9_docking.ron", 60.0, 2, Some(40), &[]);
+    let recs = campaign::run_plan(&p, Shard::ALL, 2, &|_| {}).unwrap();
+    let r = Report::from_records(&p, recs.clone()).unwrap();
+    assert_eq!(r.failure_count, 2);
+    let f = &r.failures[1];
+    assert_eq!(f.id.seed, 41);
+    assert!(
+        f.reproduce.ends_with("fig9_docking.ron --seeds 1 --first-seed 41"),
+        "{}",
+        f.reproduce
+    );
+    assert!(f.why.contains("home state"), "{}", f.why);
+    // the reproducing plan gives the same record
+    let alone = plan("fig9_docking.ron", 60.0, 1, Some(41), &[]);
+    let again = campaign::run_plan(&alone, Shard::ALL, 1, &|_| {}).unwrap();
+    let mut expect = recs[1].clone();
+    expect.id.run = 0;
+    assert_eq!(again[0], expect);
+}
+
+#[test]
+fn bad_campaign_arguments_are_refused() {
+    assert!(campaign::parse_vary("nonsense.field=1").is_err());
+    assert!(campaign::parse_vary("protocol.network.loss=0.1,x").is_err());
+    assert!(campaign::parse_vary("protocol.network.loss=NaN").is_err());
+    assert!(Shard::parse("2/2").is_err());
+    assert!(Shard::parse("0/0").is_err());
+    // a grid value the scenario refuses is caught before anything runs
+    let p = format!(
+        "{}/examples/scenarios/fig9_docking.ron",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let l = LoadedScenario::load(Path::new(&p)).unwrap();
+    let vary = vec![campaign::parse_vary("protocol.network.loss=0.1,1.5").unwrap()];
+    let e = Plan::new(l, Path::new(&p), 2, None, vary, 0.0, "Coord").unwrap_err();
+    assert!(e.to_string().contains("loss"), "{e}");
+}
