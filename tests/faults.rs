@@ -145,6 +145,8 @@ fn comms_loss_in_coordinated_dp_falls_back_to_dp() {
     // fig. 5 coordinated DP with its neighbour states over a network that partitions at 100 s
     let mut l = load("fig5_coordinated_dp.ron");
     l.scenario.duration_s = 110.0;
+    // edge errors from 60 s: the formation settled, then the partition and the fallback
+    l.scenario.metrics.relative_from_s = 60.0;
     let mut network = flotilla::network::NetworkSpec::default();
     network.default.latency_s = 0.1;
     network.default.jitter_s = 0.02;
@@ -176,7 +178,7 @@ fn comms_loss_in_coordinated_dp_falls_back_to_dp() {
     }
     let times: Vec<f64> = leaves.iter().map(|s| s.switch.t_s).collect();
     println!(
-        "comms loss at 100 s: DP fallback at {times:?} s; peak relative position error over the run {:.4} m, at the end {:.4} m",
+        "comms loss at 100 s: DP fallback at {times:?} s; peak relative position error from 60 s {:.4} m, at the end {:.4} m",
         out.summary.peak_relative_pos_error_m, out.summary.final_spacing_error_m
     );
     // the formation held to the partition and the DP fallback keeps each module on station
