@@ -22,6 +22,7 @@
 //! | one vessel's onboard software (estimator → supervisor → protocol → DSC → allocation) | [`onboard`] |
 //! | the world the vessels live in (hulls, environment, sensors, actuators) | [`world`] |
 //! | scenarios, the simulation loop (world + N onboard stacks), logs, plots | [`sim`] |
+//! | Monte-Carlo campaigns over seeds and parameters | [`campaign`] |
 //!
 //! `docs/architecture.md` draws how they fit together.
 //!
@@ -55,6 +56,7 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod allocation;
+pub mod campaign;
 pub mod control;
 pub mod estimation;
 pub mod formation;

@@ -82,6 +82,14 @@ pub enum SimError {
         /// What is wrong.
         what: String,
     },
+    /// A protocol instance is inconsistent with its automaton (e.g. an undeclared offset).
+    #[error("protocol instance on '{module}': {what}")]
+    BadInstance {
+        /// Module name.
+        module: String,
+        /// What is wrong.
+        what: String,
+    },
     /// A named protocol condition could not be evaluated.
     #[error("module '{module}': protocol condition: {source}")]
     Condition {
@@ -113,7 +121,9 @@ pub enum SimError {
     #[error("thread pool: {0}")]
     Threads(String),
     /// The state diverged (NaN), e.g. from an impossible set point.
-    #[error("module '{module}' state became non-finite at t = {t} s")]
+    #[error(
+        "module '{module}' diverged at t = {t} s (state non-finite or beyond ±1e7 m, ±1e4 m/s)"
+    )]
     Diverged {
         /// Module name.
         module: String,

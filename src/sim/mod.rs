@@ -3,6 +3,7 @@
 mod assemble;
 pub mod counterexample;
 pub mod error;
+pub mod floats;
 pub mod library;
 pub mod log;
 #[cfg(feature = "plots")]

@@ -12,8 +12,14 @@ use crate::allocation::{AllocError, ThrusterSpec, Thrusters};
 use crate::estimation::{EstimationError, WaveMotion};
 use crate::math::{Vec3, all_finite, rotation};
 use crate::onboard::{ActuatorCommand, ActuatorFeedback};
-use crate::plant::sensor::{Measurement, Sensor};
+use crate::plant::sensor::{Measurement, Sensor, SensorFaultKind};
 use crate::plant::{Environment, HullState, VesselModel, rk4_step};
+
+/// Largest |x|, |y| of a hull before the run is declared diverged (m): ten times the largest
+/// start or set point a scenario may have.
+pub const MAX_STATE_POS_M: f64 = 1e7;
+/// Largest |u|, |v| (m/s) or |r| (rad/s) of a hull before the run is declared diverged.
+pub const MAX_STATE_VEL: f64 = 1e4;
 
 /// A world-side failure.
 #[derive(Debug, thiserror::Error)]
@@ -47,6 +53,9 @@ pub struct Hull {
     thrusters: Option<Thrusters>,
     loads: Vec<ActiveLoad>,
     tau: Vec3,
+    /// Active sensor fault and when it ends (s).
+    fault: Option<(SensorFaultKind, f64)>,
+    last_measurement: Option<Measurement>,
 }
 
 impl Hull {
@@ -70,6 +79,8 @@ impl Hull {
             thrusters: thrusters.map(Thrusters::new).transpose()?,
             loads: Vec::with_capacity(4),
             tau: Vec3::zeros(),
+            fault: None,
+            last_measurement: None,
         })
     }
 
@@ -112,9 +123,39 @@ impl Hull {
         Ok(())
     }
 
-    /// The sensors' reading at `t_s`: LF state + wave-frequency motion + noise. `dt` is the
-    /// sampling period (the wave-frequency velocity is the difference of the wave pose).
+    /// Inject a sensor fault until `until_s` (replaces any active one).
+    pub fn sensor_fault(&mut self, kind: SensorFaultKind, until_s: f64) {
+        self.fault = Some((kind, until_s));
+    }
+
+    /// The sensors' reading at `t_s`: LF state + wave-frequency motion + noise, altered by an
+    /// active sensor fault. `dt` is the sampling period.
     pub fn sense(&mut self, t_s: f64, dt: f64) -> Result<Measurement, WorldError> {
+        let m = self.sense_healthy(t_s, dt)?;
+        let out = match self.fault {
+            Some((kind, until)) if t_s < until => match kind {
+                SensorFaultKind::Dropout => Measurement {
+                    eta: Vec3::repeat(f64::NAN),
+                    nu: Vec3::repeat(f64::NAN),
+                },
+                SensorFaultKind::Frozen => self.last_measurement.unwrap_or(m),
+                SensorFaultKind::Wild { offset } => Measurement {
+                    eta: m.eta + Vec3::from(offset),
+                    nu: m.nu,
+                },
+            },
+            _ => {
+                self.fault = None;
+                m
+            }
+        };
+        if self.fault.is_none() {
+            self.last_measurement = Some(out);
+        }
+        Ok(out)
+    }
+
+    fn sense_healthy(&mut self, t_s: f64, dt: f64) -> Result<Measurement, WorldError> {
         let (wave_pose, wave_vel) = match &mut self.waves {
             None => (Vec3::zeros(), Vec3::zeros()),
             Some(w) => {
@@ -153,7 +194,9 @@ impl Hull {
     }
 
     /// Integrate eqs (1)–(2) over `dt` from `t_s` with the applied τ, wind, current and loads.
-    /// Returns false if the state became non-finite.
+    /// Returns false if the state became non-finite or left the sane range
+    /// ([`MAX_STATE_POS_M`], [`MAX_STATE_VEL`]): a diverging run stops there instead of
+    /// carrying ~1e308 into the metrics and plots.
     pub fn integrate(&mut self, model: &VesselModel, t_s: f64, dt: f64) -> bool {
         let mut load = self.env.advance(dt);
         self.loads.retain(|l| l.until > t_s);
@@ -170,6 +213,9 @@ impl Hull {
             &current,
             dt,
         );
-        all_finite(&self.state.eta) && all_finite(&self.state.nu)
+        all_finite(&self.state.eta)
+            && all_finite(&self.state.nu)
+            && self.state.eta.x.abs().max(self.state.eta.y.abs()) <= MAX_STATE_POS_M
+            && self.state.nu.amax() <= MAX_STATE_VEL
     }
 }

@@ -5,6 +5,8 @@
 //!
 //! Only this file prints; the library returns typed errors.
 
+mod campaign;
+
 use clap::{Parser, Subcommand};
 use flotilla::sim::{LoadedScenario, RunOutput, Simulation, plot};
 use std::path::{Path, PathBuf};
@@ -117,6 +119,9 @@ enum Command {
         #[arg(long)]
         manoeuvres: bool,
     },
+    /// Monte-Carlo campaign: a scenario over seeds × a parameter grid, in parallel
+    /// (`campaign merge` joins shards).
+    Campaign(campaign::CampaignArgs),
     /// Validate protocol automata (RON files or folders of them); errors refuse, warnings don't.
     Validate {
         /// Files or folders.
@@ -138,6 +143,7 @@ fn main() -> ExitCode {
         }) => run(scenario.as_deref(), out, json, threads, html),
         Some(Command::View { out_dir }) => view::view(&out_dir),
         Some(Command::Validate { paths }) => validate(&paths),
+        Some(Command::Campaign(args)) => campaign::campaign(args),
         Some(Command::Check {
             paths,
             movers,
@@ -154,6 +160,15 @@ fn main() -> ExitCode {
             replicate,
             html,
         }) => {
+            // bounded before anything is built: the model holds at most MAX_INST instances
+            // (issue 12: `--movers 2^64-1` used to allocate first)
+            if movers > flotilla::verify::model::MAX_INST {
+                eprintln!(
+                    "error: --movers {movers}: at most {} instances in a checked system",
+                    flotilla::verify::model::MAX_INST
+                );
+                return ExitCode::from(2);
+            }
             let opts = flotilla::verify::CheckOptions {
                 paths,
                 movers,
@@ -181,10 +196,16 @@ fn main() -> ExitCode {
     match result {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("error: {e}");
+            let mut shown = e.to_string();
+            eprintln!("error: {shown}");
             let mut src = std::error::Error::source(e.as_ref());
             while let Some(s) = src {
-                eprintln!("  caused by: {s}");
+                // a cause the message already spells out (e.g. "path: No such file") once
+                let text = s.to_string();
+                if !shown.contains(&text) {
+                    eprintln!("  caused by: {text}");
+                    shown = text;
+                }
                 src = s.source();
             }
             ExitCode::FAILURE
@@ -321,6 +342,17 @@ fn dot(paths: &[PathBuf], reachable: bool, movers: usize, manoeuvres: bool) -> A
 
 fn validate(paths: &[PathBuf]) -> AnyResult<ExitCode> {
     let (n, report) = flotilla::protocol::validate::validate_paths(paths);
+    if n == 0 {
+        return Err(format!(
+            "no .ron files in {}",
+            paths
+                .iter()
+                .map(|p| p.display().to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        )
+        .into());
+    }
     for f in report.errors.iter().chain(report.warnings.iter()) {
         eprintln!("{:?}", miette::Report::new(f.clone()));
     }
@@ -349,8 +381,10 @@ fn run(
         None => LoadedScenario::default_scenario()?,
     };
     let name = loaded.scenario.name.clone();
+    // the name was checked at load (one safe path component: never `..`, absolute or with a
+    // separator), so the default folder stays under out/
+    flotilla::sim::scenario::safe_name(&name).map_err(|e| format!("scenario name: {e}"))?;
     let out = out.unwrap_or_else(|| PathBuf::from("out").join(&name));
-    std::fs::create_dir_all(&out)?;
     let threads = threads.unwrap_or_else(|| {
         std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
     });
@@ -358,6 +392,14 @@ fn run(
     let extras = flotilla::viewer::RunExtras::of(&sim);
     let force_limit = sim.loaded.scenario.controller.force_limit;
     let duration = sim.loaded.scenario.duration_s;
+    // created before the run (an unwritable folder fails fast), removed again if the run fails
+    let created = !out.exists();
+    std::fs::create_dir_all(&out).map_err(|e| format!("output folder {}: {e}", out.display()))?;
+    let cleanup = |out: &Path| {
+        if created {
+            let _ = std::fs::remove_dir_all(out);
+        }
+    };
     let bar = if json {
         indicatif::ProgressBar::hidden()
     } else {
@@ -372,10 +414,24 @@ fn run(
         b.set_message(format!("{name} ({duration:.0} s)"));
         b
     };
-    let output = sim.run(|f| bar.set_position((f * 1000.0) as u64))?;
+    let output = match sim.run(|f| bar.set_position((f * 1000.0) as u64)) {
+        Ok(o) => o,
+        Err(e) => {
+            bar.finish_and_clear();
+            cleanup(&out);
+            return Err(e.into());
+        }
+    };
     bar.finish_and_clear();
-    write_outputs(&output, &out, &name, force_limit)?;
-    let data = view::write_replay_json(&output, &extras, &out)?;
+    let written = write_outputs(&output, &out, &name, force_limit)
+        .and_then(|()| view::write_replay_json(&output, &extras, &out));
+    let data = match written {
+        Ok(d) => d,
+        Err(e) => {
+            cleanup(&out);
+            return Err(format!("writing {}: {e}", out.display()).into());
+        }
+    };
     if html {
         let size = view::write_html(&data, &out)?;
         if !json {

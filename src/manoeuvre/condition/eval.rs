@@ -169,6 +169,22 @@ impl Condition {
                     (age < *s, Measure::One(age, "s old"))
                 }
             },
+            Condition::NeighboursFresherThan { s, .. } => {
+                // the oldest neighbour state (infinite if one was never received)
+                let oldest = ctx
+                    .peers
+                    .iter()
+                    .map(|p| p.state.map_or(f64::INFINITY, |st| ctx.t_s - st.stamp_s))
+                    .fold(0.0, f64::max);
+                if oldest.is_finite() {
+                    (
+                        oldest < *s,
+                        Measure::One(oldest, "s old (oldest neighbour)"),
+                    )
+                } else {
+                    (false, Measure::NoPeer)
+                }
+            }
             Condition::WindDirectionWithin { rad, .. } => {
                 let a = wrap_angle(ctx.wind_from_rad - ctx.eta.z).abs();
                 (a <= *rad, Measure::One(a, "rad off the bow"))
