@@ -72,6 +72,7 @@ fn ron_files(dir: &Path) -> Vec<PathBuf> {
 }
 
 /// Number tokens (`-1.5e3`, `NaN`, `inf` are not in shipped files) and string literals.
+#[allow(clippy::type_complexity)]
 fn scan(text: &str) -> (Vec<(usize, usize)>, Vec<(usize, usize)>, Vec<usize>) {
     let b = text.as_bytes();
     let (mut nums, mut strs, mut lines) = (vec![], vec![], vec![0]);
