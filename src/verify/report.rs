@@ -260,12 +260,17 @@ impl fmt::Display for CheckReport {
                 }
             }
         }
+        let partial = if self.stopped.is_some() {
+            " (in the states explored)"
+        } else {
+            ""
+        };
         for d in &self.dead_logic {
             if d.states.is_empty() && d.transitions.is_empty() {
-                writeln!(f, "dead logic in {}: none", d.automaton)?;
+                writeln!(f, "dead logic in {}{partial}: none", d.automaton)?;
                 continue;
             }
-            writeln!(f, "dead logic in {}:", d.automaton)?;
+            writeln!(f, "dead logic in {}{partial}:", d.automaton)?;
             for s in &d.states {
                 writeln!(f, "  state never reached: {s}")?;
             }
