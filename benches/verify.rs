@@ -44,6 +44,7 @@ fn opts(k: usize, cap: usize, net: Net, symmetry: bool) -> CheckOptions {
         threads: 1,
         recoverability: false,
         instances: None,
+        replicate: Vec::new(),
     }
 }
 

@@ -231,7 +231,9 @@ fn trigger_text(t: &TriggerRecord) -> String {
             payload,
         } => format!("receives {message}({payload}) from {from}"),
         TriggerRecord::Timeout(x) => format!("time-out {x}"),
-        TriggerRecord::Supervisor { event, manoeuvre } => {
+        TriggerRecord::Supervisor {
+            event, manoeuvre, ..
+        } => {
             if manoeuvre.is_empty() {
                 format!("supervisor {event:?}")
             } else {

@@ -10,6 +10,8 @@ use flotilla::sim::{LoadedScenario, RunOutput, Simulation, plot};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
+mod view;
+
 #[derive(Parser)]
 #[command(
     name = "flotilla",
@@ -37,13 +39,30 @@ enum Command {
         /// any count).
         #[arg(long)]
         threads: Option<usize>,
+        /// Also write `replay.html`, a self-contained replay viewer of the run.
+        #[arg(long)]
+        html: bool,
+    },
+    /// Write `replay.html` for a finished run folder (reads its `replay.json`).
+    View {
+        /// The run's output folder.
+        out_dir: PathBuf,
     },
     /// Model-check protocol automata (a folder or files; `properties.ron` declares properties).
+    ///
+    /// Exit status: 0 every property holds; 1 some property fails (counterexample printed);
+    /// 2 the check could not run (invalid files, binding error, state bound hit).
     Check {
         /// Folder or files (automata and property files).
         #[arg(required = true)]
         paths: Vec<PathBuf>,
-        /// Instances of each replicated role (the movers).
+        /// Instances of ROLE (repeatable: `--replicate moving=3 --replicate stationary=1`).
+        /// Roles not named run `--movers` times if their automaton declares peer slots, once
+        /// otherwise.
+        #[arg(long, value_name = "ROLE=K", value_parser = parse_replicate)]
+        replicate: Vec<(String, usize)>,
+        /// Shorthand: instances of every role whose automaton declares peer slots (for the
+        /// docking automata, the `moving` role).
         #[arg(long, default_value_t = 2)]
         movers: usize,
         /// Capacity of every channel (1..=4).
@@ -79,6 +98,9 @@ enum Command {
         /// Print the report as JSON.
         #[arg(long)]
         json: bool,
+        /// Also write the counterexamples as a message sequence chart (HTML) to this file.
+        #[arg(long, value_name = "FILE")]
+        html: Option<PathBuf>,
     },
     /// Graphviz DOT: an automaton, the reachable graph of a protocol (`--reachable`), or the
     /// manoeuvre transition table (`--manoeuvres`).
@@ -106,13 +128,15 @@ enum Command {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        None => run(None, None, false, None),
+        None => run(None, None, false, None, false),
         Some(Command::Run {
             scenario,
             out,
             json,
             threads,
-        }) => run(scenario.as_deref(), out, json, threads),
+            html,
+        }) => run(scenario.as_deref(), out, json, threads, html),
+        Some(Command::View { out_dir }) => view::view(&out_dir),
         Some(Command::Validate { paths }) => validate(&paths),
         Some(Command::Check {
             paths,
@@ -127,6 +151,8 @@ fn main() -> ExitCode {
             no_recoverability,
             instances,
             json,
+            replicate,
+            html,
         }) => {
             let opts = flotilla::verify::CheckOptions {
                 paths,
@@ -141,8 +167,9 @@ fn main() -> ExitCode {
                     .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
                 recoverability: !no_recoverability,
                 instances,
+                replicate,
             };
-            check(&opts, json)
+            check(&opts, json, html.as_deref())
         }
         Some(Command::Dot {
             paths,
@@ -167,6 +194,21 @@ fn main() -> ExitCode {
 
 type AnyResult<T> = Result<T, Box<dyn std::error::Error>>;
 
+/// `ROLE=K` for `--replicate`.
+fn parse_replicate(s: &str) -> Result<(String, usize), String> {
+    let (r, k) = s
+        .split_once('=')
+        .ok_or_else(|| format!("`{s}`: expected ROLE=K, e.g. moving=3"))?;
+    let k: usize = k
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{s}`: K must be a whole number"))?;
+    if r.trim().is_empty() || k == 0 {
+        return Err(format!("`{s}`: expected a role name and K ≥ 1"));
+    }
+    Ok((r.trim().to_string(), k))
+}
+
 /// Expand folders into their `*.ron` files (sorted, so output order is stable).
 fn expand(paths: &[PathBuf]) -> AnyResult<Vec<PathBuf>> {
     let mut out = Vec::new();
@@ -185,7 +227,11 @@ fn expand(paths: &[PathBuf]) -> AnyResult<Vec<PathBuf>> {
     Ok(out)
 }
 
-fn check(opts: &flotilla::verify::CheckOptions, json: bool) -> AnyResult<ExitCode> {
+fn check(
+    opts: &flotilla::verify::CheckOptions,
+    json: bool,
+    html: Option<&Path>,
+) -> AnyResult<ExitCode> {
     let bar = if json {
         indicatif::ProgressBar::hidden()
     } else {
@@ -223,6 +269,12 @@ fn check(opts: &flotilla::verify::CheckOptions, json: bool) -> AnyResult<ExitCod
     } else {
         emit(&format!("{report}"));
     }
+    if let Some(f) = html {
+        std::fs::write(f, flotilla::viewer::check_html(&report))?;
+        if !json {
+            eprintln!("wrote {}", f.display());
+        }
+    }
     // 0 verified, 1 violated, 3 inconclusive (stopped early, nothing violated); 2 is an
     // error (above, and clap's own usage errors).
     Ok(ExitCode::from(report.outcome.exit_code()))
@@ -245,10 +297,16 @@ fn dot(paths: &[PathBuf], reachable: bool, movers: usize, manoeuvres: bool) -> A
         emit(&flotilla::verify::reachable_dot(&opts)?);
         return Ok(ExitCode::SUCCESS);
     }
-    for p in expand(paths)? {
-        let names = flotilla::protocol::validate::default_manoeuvres();
+    // Automata only (a folder's property files are not automata); render everything before
+    // printing anything, so a bad file leaves no partial output.
+    let names = flotilla::protocol::validate::default_manoeuvres();
+    let mut text = String::new();
+    for p in expand(paths)?
+        .into_iter()
+        .filter(|p| !flotilla::sim::library::is_property_file(p))
+    {
         match flotilla::protocol::validate::load(&p, &names) {
-            Ok((c, _)) => emit(&flotilla::verify::automaton_dot(&c)),
+            Ok((c, _)) => text.push_str(&flotilla::verify::automaton_dot(&c)),
             Err(report) => {
                 for f in &report.errors {
                     eprintln!("{:?}", miette::Report::new(f.clone()));
@@ -257,18 +315,18 @@ fn dot(paths: &[PathBuf], reachable: bool, movers: usize, manoeuvres: bool) -> A
             }
         }
     }
+    emit(&text);
     Ok(ExitCode::SUCCESS)
 }
 
 fn validate(paths: &[PathBuf]) -> AnyResult<ExitCode> {
-    let files = expand(paths)?;
-    let report = flotilla::protocol::validate::validate_files(&files);
+    let (n, report) = flotilla::protocol::validate::validate_paths(paths);
     for f in report.errors.iter().chain(report.warnings.iter()) {
         eprintln!("{:?}", miette::Report::new(f.clone()));
     }
     println!(
         "{} file(s): {} error(s), {} warning(s)",
-        files.len(),
+        n,
         report.errors.len(),
         report.warnings.len()
     );
@@ -284,6 +342,7 @@ fn run(
     out: Option<PathBuf>,
     json: bool,
     threads: Option<usize>,
+    html: bool,
 ) -> AnyResult<ExitCode> {
     let loaded = match path {
         Some(p) => LoadedScenario::load(p)?,
@@ -296,14 +355,37 @@ fn run(
         std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
     });
     let sim = Simulation::new(loaded)?.with_threads(threads)?;
+    let extras = flotilla::viewer::RunExtras::of(&sim);
+    let force_limit = sim.loaded.scenario.controller.force_limit;
+    let duration = sim.loaded.scenario.duration_s;
     let bar = if json {
         indicatif::ProgressBar::hidden()
     } else {
-        indicatif::ProgressBar::new(100)
+        let b = indicatif::ProgressBar::new(1000);
+        b.set_style(
+            indicatif::ProgressStyle::with_template(
+                "simulating {msg} [{bar:30}] {percent:>3}%, {elapsed} elapsed, about {eta} left",
+            )
+            .expect("static template")
+            .progress_chars("=> "),
+        );
+        b.set_message(format!("{name} ({duration:.0} s)"));
+        b
     };
-    let output = sim.run(|f| bar.set_position((f * 100.0) as u64))?;
+    let output = sim.run(|f| bar.set_position((f * 1000.0) as u64))?;
     bar.finish_and_clear();
-    write_outputs(&output, &out, &name)?;
+    write_outputs(&output, &out, &name, force_limit)?;
+    let data = view::write_replay_json(&output, &extras, &out)?;
+    if html {
+        let size = view::write_html(&data, &out)?;
+        if !json {
+            eprintln!(
+                "wrote {} ({:.1} MB)",
+                out.join("replay.html").display(),
+                size as f64 / 1e6
+            );
+        }
+    }
     if json {
         emit(&format!("{}\n", serde_json::to_string(&output.summary)?));
     } else {
@@ -312,7 +394,10 @@ fn run(
     Ok(ExitCode::SUCCESS)
 }
 
-fn write_outputs(o: &RunOutput, out: &Path, name: &str) -> AnyResult<()> {
+/// Pose and force plots are drawn for at most this many logged modules.
+const MAX_MODULE_PLOTS: usize = 12;
+
+fn write_outputs(o: &RunOutput, out: &Path, name: &str, force_limit: [f64; 3]) -> AnyResult<()> {
     std::fs::write(out.join("trace.ron"), o.trace_ron()?)?;
     let csv = std::fs::File::create(out.join("log.csv"))?;
     o.log.write_csv(std::io::BufWriter::new(csv))?;
@@ -320,14 +405,27 @@ fn write_outputs(o: &RunOutput, out: &Path, name: &str) -> AnyResult<()> {
         out.join("summary.json"),
         serde_json::to_string_pretty(&o.summary)?,
     )?;
-    let n = o.log.modules.len().min(3);
-    for m in 0..n {
-        let file = out.join(format!("pose_{}.svg", o.log.modules[m]));
+    let logged = o
+        .log
+        .rows
+        .iter()
+        .map(|r| r.module as usize + 1)
+        .max()
+        .unwrap_or(0);
+    for m in 0..logged.min(MAX_MODULE_PLOTS) {
+        let id = &o.log.modules[m];
         plot::pose_vs_time(
             &o.log,
             m as u32,
-            &file,
-            &format!("{name}: module {}", o.log.modules[m]),
+            &out.join(format!("pose_{id}.svg")),
+            &format!("{name}: module {id}, pose and reference"),
+        )?;
+        plot::forces_vs_time(
+            &o.log,
+            m as u32,
+            force_limit,
+            &out.join(format!("forces_{id}.svg")),
+            &format!("{name}: {id}"),
         )?;
     }
     plot::surge_all(
@@ -410,7 +508,7 @@ fn print_summary(o: &RunOutput, out: &Path) {
     }
     let _ = writeln!(
         t,
-        "wrote {}/{{log.csv, trace.ron, summary.json, *.svg}}",
+        "wrote {}/{{log.csv, trace.ron, summary.json, replay.json, *.svg}}",
         out.display()
     );
     emit(&t);
