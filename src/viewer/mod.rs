@@ -616,6 +616,7 @@ mod tests {
         };
         let h = html(&d);
         assert!(!h.contains("</script><b>"));
-        assert_eq!(h.matches("</script>").count(), 2);
+        // the error hook, the data and the viewer script
+        assert_eq!(h.matches("</script>").count(), 3);
     }
 }
