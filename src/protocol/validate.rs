@@ -891,8 +891,8 @@ impl PropCx<'_, '_> {
         }
     }
 
-    fn pred(&mut self, p: &crate::verify::props::Pred) {
-        use crate::verify::props::{PValue, Pred};
+    fn pred(&mut self, p: &crate::verify::props::PredicateSpec) {
+        use crate::verify::props::{PredicateSpec as Pred, ValueSpec as PValue};
         match p {
             Pred::True | Pred::False | Pred::ChannelsEmpty | Pred::Home => {}
             Pred::InState { who, states } => {
