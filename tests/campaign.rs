@@ -20,7 +20,10 @@ fn plan_from(
     let p = format!("{}/examples/scenarios/{name}", env!("CARGO_MANIFEST_DIR"));
     let mut l = LoadedScenario::load(Path::new(&p)).unwrap();
     l.scenario.duration_s = duration;
-    let vary = vary.iter().map(|v| campaign::parse_vary(v).unwrap()).collect();
+    let vary = vary
+        .iter()
+        .map(|v| campaign::parse_vary(v).unwrap())
+        .collect();
     Plan::new(l, Path::new(&p), seeds, first, vary, errors_from, "Coord").unwrap()
 }
 
@@ -80,7 +83,8 @@ fn a_failed_run_is_recorded_with_a_command_that_reproduces_it() {
     let f = &r.failures[1];
     assert_eq!(f.id.seed, 41);
     assert!(
-        f.reproduce.ends_with("fig9_docking.ron --seeds 1 --first-seed 41"),
+        f.reproduce
+            .ends_with("fig9_docking.ron --seeds 1 --first-seed 41"),
         "{}",
         f.reproduce
     );

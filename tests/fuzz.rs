@@ -72,7 +72,10 @@ fn ron_files(dir: &Path) -> Vec<PathBuf> {
 }
 
 /// Number tokens (`-1.5e3`, `NaN`, `inf` are not in shipped files) and string literals.
-fn scan(text: &str) -> (Vec<(usize, usize)>, Vec<(usize, usize)>, Vec<usize>) {
+/// Byte ranges of tokens.
+type Spans = Vec<(usize, usize)>;
+
+fn scan(text: &str) -> (Spans, Spans, Vec<usize>) {
     let b = text.as_bytes();
     let (mut nums, mut strs, mut lines) = (vec![], vec![], vec![0]);
     let mut i = 0;
@@ -97,12 +100,14 @@ fn scan(text: &str) -> (Vec<(usize, usize)>, Vec<(usize, usize)>, Vec<usize>) {
             }
             strs.push((s, i.min(b.len())));
             i += 1;
-        } else if (c.is_ascii_digit() || (c == b'-' && b.get(i + 1).is_some_and(u8::is_ascii_digit)))
+        } else if (c.is_ascii_digit()
+            || (c == b'-' && b.get(i + 1).is_some_and(u8::is_ascii_digit)))
             && (i == 0 || !ident(b[i - 1]))
         {
             let s = i;
             i += 1;
-            while i < b.len() && (b[i].is_ascii_alphanumeric() || matches!(b[i], b'.' | b'-' | b'+'))
+            while i < b.len()
+                && (b[i].is_ascii_alphanumeric() || matches!(b[i], b'.' | b'-' | b'+'))
             {
                 i += 1;
             }
@@ -240,12 +245,7 @@ fn mutate(seed: &Seed, ops: &[Op]) -> String {
         seed.strings.clone(),
         seed.lines.clone(),
     );
-    let file_name = seed
-        .path
-        .file_name()
-        .unwrap()
-        .to_string_lossy()
-        .to_string();
+    let file_name = seed.path.file_name().unwrap().to_string_lossy().to_string();
     for (k, o) in ops.iter().enumerate() {
         if k > 0 {
             (nums, strs, lines) = scan(&text);
@@ -375,9 +375,9 @@ fn exercise(seed: &Seed, text: &str, scratch: &Path) -> Result<bool, TestCaseErr
             Ok(seed.kind == Kind::Scenario)
         }
         Kind::Manoeuvre => {
-            let Ok(spec) = flotilla::ronfile::from_str::<flotilla::manoeuvre::ManoeuvreSpec>(
-                text, &seed.path,
-            ) else {
+            let Ok(spec) =
+                flotilla::ronfile::from_str::<flotilla::manoeuvre::ManoeuvreSpec>(text, &seed.path)
+            else {
                 return Ok(false);
             };
             let mut specs = vec![];
@@ -435,11 +435,7 @@ fn exercise(seed: &Seed, text: &str, scratch: &Path) -> Result<bool, TestCaseErr
 
 /// A scratch folder holding pristine copies of the vessel and docking files.
 fn scratch(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!(
-        "flotilla_fuzz_{}_{}",
-        std::process::id(),
-        tag
-    ));
+    let d = std::env::temp_dir().join(format!("flotilla_fuzz_{}_{}", std::process::id(), tag));
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(d.join("docking")).unwrap();
     for p in ron_files(&root().join("examples/vessels")) {
@@ -570,7 +566,10 @@ fn fuzz(cases: u32, first_seed: u8, workers: u8) {
     assert!(total.per_kind.iter().all(|&n| n > 0), "{total:?}");
     assert!(total.loaded_scenarios > 0, "{total:?}");
     if let Some(mb) = hwm {
-        assert!(mb < MEMORY_LIMIT_MB, "peak memory {mb} MB ≥ {MEMORY_LIMIT_MB} MB");
+        assert!(
+            mb < MEMORY_LIMIT_MB,
+            "peak memory {mb} MB ≥ {MEMORY_LIMIT_MB} MB"
+        );
     }
 }
 

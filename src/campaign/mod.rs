@@ -662,7 +662,11 @@ impl Report {
     pub fn from_records(plan: &Plan, mut records: Vec<RunRecord>) -> Result<Self, CampaignError> {
         records.sort_by_key(|r| r.id.run);
         let n = plan.runs();
-        if records.len() as u64 != n || records.iter().enumerate().any(|(i, r)| r.id.run != i as u64)
+        if records.len() as u64 != n
+            || records
+                .iter()
+                .enumerate()
+                .any(|(i, r)| r.id.run != i as u64)
         {
             return Err(CampaignError::Merge(format!(
                 "{} records for {n} runs (missing or duplicated shards)",

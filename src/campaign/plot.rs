@@ -20,7 +20,13 @@ fn finite_sorted(v: impl Iterator<Item = f64>) -> Vec<f64> {
 }
 
 /// Histogram of `values` (finite ones) in `bins` bins.
-pub fn histogram(values: &[f64], bins: usize, path: &Path, title: &str, x_desc: &str) -> Result<(), PlotError> {
+pub fn histogram(
+    values: &[f64],
+    bins: usize,
+    path: &Path,
+    title: &str,
+    x_desc: &str,
+) -> Result<(), PlotError> {
     let v = finite_sorted(values.iter().copied());
     let root = SVGBackend::new(path, (800, 450)).into_drawing_area();
     root.fill(&WHITE).map_err(perr(path))?;
@@ -116,7 +122,11 @@ pub fn boxes(
         .join(", ");
     chart
         .configure_mesh()
-        .x_desc(if fields.is_empty() { "all runs" } else { &fields })
+        .x_desc(if fields.is_empty() {
+            "all runs"
+        } else {
+            &fields
+        })
         .y_desc(y_desc)
         .x_labels(n.min(20))
         .x_label_formatter(&|x| {

@@ -132,7 +132,9 @@ pub enum FormationError {
     #[error("edge ({0}, {1}) is listed twice")]
     DuplicateEdge(String, String),
     /// A start pose or slot beyond [`MAX_COORD_M`] or not finite.
-    #[error("module '{module}': {which} = ({x}, {y}, {yaw_rad} rad) is out of range (|x|, |y| ≤ {MAX_COORD_M:e} m, finite)")]
+    #[error(
+        "module '{module}': {which} = ({x}, {y}, {yaw_rad} rad) is out of range (|x|, |y| ≤ {MAX_COORD_M:e} m, finite)"
+    )]
     PoseOutOfRange {
         /// Module name.
         module: String,

@@ -505,7 +505,10 @@ impl Condition {
                     .map(|p| p.state.map_or(f64::INFINITY, |st| ctx.t_s - st.stamp_s))
                     .fold(0.0, f64::max);
                 if oldest.is_finite() {
-                    (oldest < *s, Measure::One(oldest, "s old (oldest neighbour)"))
+                    (
+                        oldest < *s,
+                        Measure::One(oldest, "s old (oldest neighbour)"),
+                    )
                 } else {
                     (false, Measure::NoPeer)
                 }

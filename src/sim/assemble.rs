@@ -280,7 +280,9 @@ pub(crate) fn assemble(loaded: &LoadedScenario) -> Result<Assembled, SimError> {
         }
         if let EventAction::FailRandomThruster { from_s, to_s } = action {
             let Some(specs) = &thruster_specs else {
-                return Err(bad("random thruster failure but the scenario has no thrusters section".into()));
+                return Err(bad(
+                    "random thruster failure but the scenario has no thrusters section".into(),
+                ));
             };
             let targets = match idx {
                 Some(i) => i..i + 1,

@@ -1,8 +1,8 @@
 //! Scenarios and the simulation loop: load a scenario file, run it, log, plot, summarise.
 
 mod assemble;
-pub mod floats;
 pub mod counterexample;
+pub mod floats;
 pub mod library;
 pub mod log;
 #[cfg(feature = "plots")]

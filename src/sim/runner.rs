@@ -153,7 +153,9 @@ pub enum SimError {
     #[error("thread pool: {0}")]
     Threads(String),
     /// The state diverged (NaN), e.g. from an impossible set point.
-    #[error("module '{module}' diverged at t = {t} s (state non-finite or beyond ±1e7 m, ±1e4 m/s)")]
+    #[error(
+        "module '{module}' diverged at t = {t} s (state non-finite or beyond ±1e7 m, ±1e4 m/s)"
+    )]
     Diverged {
         /// Module name.
         module: String,

@@ -64,6 +64,14 @@ enum CampaignCommand {
 
 type AnyResult<T> = Result<T, Box<dyn std::error::Error>>;
 
+/// Print a line without panicking on a closed pipe (`flotilla campaign ... | head`).
+macro_rules! say {
+    ($($a:tt)*) => {{
+        use std::io::Write;
+        let _ = writeln!(std::io::stdout().lock(), $($a)*);
+    }};
+}
+
 fn plan_of(scenario: &Path, a: &PlanArgs) -> AnyResult<Plan> {
     let loaded = LoadedScenario::load(scenario)?;
     let vary = a
@@ -108,7 +116,7 @@ pub fn campaign(args: CampaignArgs) -> AnyResult<ExitCode> {
     let records = campaign::run_plan(&plan, shard, jobs, &|n| bar.set_position(n))?;
     bar.finish_and_clear();
     let wall = start.elapsed().as_secs_f64();
-    println!(
+    say!(
         "{} runs in {wall:.2} s on {jobs} job(s): {:.2} runs/s",
         records.len(),
         records.len() as f64 / wall
@@ -123,7 +131,10 @@ pub fn campaign(args: CampaignArgs) -> AnyResult<ExitCode> {
         };
         std::fs::write(&f, serde_json::to_string(&file)?)
             .map_err(|e| format!("{}: {e}", f.display()))?;
-        println!("wrote {} (join the shards with `flotilla campaign merge`)", f.display());
+        say!(
+            "wrote {} (join the shards with `flotilla campaign merge`)",
+            f.display()
+        );
         return Ok(ExitCode::SUCCESS);
     }
     write_report(&plan, records, &out)
@@ -182,7 +193,11 @@ fn write_report(plan: &Plan, records: Vec<RunRecord>, out: &Path) -> AnyResult<E
         &docking,
         30,
         &out.join("docking_time.svg"),
-        &format!("{}: docking time ({} docked runs)", plan.spec.scenario, docking.len()),
+        &format!(
+            "{}: docking time ({} docked runs)",
+            plan.spec.scenario,
+            docking.len()
+        ),
         "docking time (s)",
     )?;
     campaign::plot::boxes(
@@ -202,10 +217,13 @@ fn write_report(plan: &Plan, records: Vec<RunRecord>, out: &Path) -> AnyResult<E
         "peak yaw error (deg)",
     )?;
     let report = Report::from_records(plan, records)?;
-    w("campaign.json", serde_json::to_string_pretty(&report)? + "\n")?;
+    w(
+        "campaign.json",
+        serde_json::to_string_pretty(&report)? + "\n",
+    )?;
     let a = &report.all;
     let f = |x: Option<f64>| x.map_or("-".to_string(), |v| format!("{v:.4}"));
-    println!(
+    say!(
         "{} runs: success {:.1} %, docked {:.1} %, {} collision(s), {} error(s); docking time p50 {} p95 {} max {} s; peak error max {} m / {} deg",
         a.runs,
         100.0 * a.success_rate,
@@ -219,9 +237,15 @@ fn write_report(plan: &Plan, records: Vec<RunRecord>, out: &Path) -> AnyResult<E
         f(a.peak_yaw_error_deg.max),
     );
     for fl in report.failures.iter().take(5) {
-        println!("failed run {} (seed {}): {}\n  {}", fl.id.run, fl.id.seed, fl.why, fl.reproduce);
+        say!(
+            "failed run {} (seed {}): {}\n  {}",
+            fl.id.run,
+            fl.id.seed,
+            fl.why,
+            fl.reproduce
+        );
     }
-    println!(
+    say!(
         "wrote {}/{{campaign.json, runs.csv, docking_time.svg, peak_pos_error.svg, peak_yaw_error.svg}}",
         out.display()
     );

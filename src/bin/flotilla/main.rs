@@ -310,8 +310,7 @@ fn run(
     let sim = Simulation::new(loaded)?.with_threads(threads)?;
     // created before the run (an unwritable folder fails fast), removed again if the run fails
     let created = !out.exists();
-    std::fs::create_dir_all(&out)
-        .map_err(|e| format!("output folder {}: {e}", out.display()))?;
+    std::fs::create_dir_all(&out).map_err(|e| format!("output folder {}: {e}", out.display()))?;
     let cleanup = |out: &Path| {
         if created {
             let _ = std::fs::remove_dir_all(out);
