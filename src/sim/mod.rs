@@ -2,6 +2,7 @@
 
 mod assemble;
 pub mod counterexample;
+pub mod error;
 pub mod floats;
 pub mod library;
 pub mod log;
@@ -11,6 +12,7 @@ pub mod runner;
 pub mod scenario;
 pub mod summary;
 
-pub use runner::{RunOutput, SimError, Simulation};
+pub use error::SimError;
+pub use runner::{RunOutput, Simulation};
 pub use scenario::{LoadedScenario, Scenario, ScenarioError};
 pub use summary::{ModuleSummary, Summary};

@@ -186,6 +186,9 @@ pub enum AutomataSource {
     BuiltinDocking,
     /// Automaton files (relative to the scenario file).
     Files(Vec<String>),
+    /// Every automaton in a folder (relative to the scenario file): its `*.ron` files in name
+    /// order, except property files (`properties.ron`, `*.props.ron`).
+    Dir(String),
 }
 
 /// Protocol automata bound to modules, and the network they talk over.
@@ -569,6 +572,8 @@ impl LoadedScenario {
                 &[("t_filter_s", g.t_filter_s)]
             }
             crate::control::DscLaw::NonlinearDamping(g) => &[("tau2_s", g.tau2_s)],
+            // the PID baseline has no DSC filter
+            crate::control::DscLaw::Pid(_) => &[],
         };
         for (name, v) in filters {
             for (i, x) in v.iter().enumerate() {

@@ -9,18 +9,14 @@
 //! each step. `HeldFor` timers live outside the tree, in a fixed-size [`Timers`] array owned by
 //! the active manoeuvre (its state-local data), numbered in pre-order.
 
-use super::{ManoeuvreContext, ManoeuvreError};
-use crate::math::{Vec3, pose_error, rotation, wrap_angle};
-use crate::types::PeerState;
 use serde::{Deserialize, Serialize};
-use std::fmt::Write as _;
 
 /// Maximum number of `HeldFor` nodes in one condition list (validated on load).
-pub const MAX_TIMERS: usize = 8;
+pub const MAX_HELD_FOR: usize = 8;
 
 /// `HeldFor` timers of one condition list (s held so far), numbered in pre-order.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
-pub struct Timers(pub [f64; MAX_TIMERS]);
+pub struct Timers(pub [f64; MAX_HELD_FOR]);
 
 /// The peer a condition is about.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -171,48 +167,6 @@ pub enum Condition {
     },
 }
 
-/// What a condition is evaluated against: the step context plus the manoeuvre's own data.
-#[derive(Clone, Copy, Debug)]
-pub struct EvalEnv<'a> {
-    /// The step context.
-    pub ctx: &'a ManoeuvreContext<'a>,
-    /// Time since the manoeuvre was entered (s); 0 for pre-conditions.
-    pub time_in_manoeuvre_s: f64,
-    /// The manoeuvre's goal pose (m, m, rad).
-    pub goal: Vec3,
-    /// The manoeuvre's target peer, if any.
-    pub target: Option<&'a str>,
-    /// The manoeuvre's berth offset in the target's frame (m, m, rad).
-    pub berth_offset: Vec3,
-}
-
-impl EvalEnv<'_> {
-    fn peer_name<'s>(&'s self, p: &'s PeerRef) -> Result<&'s str, ManoeuvreError> {
-        match p {
-            PeerRef::Target => self.target.ok_or(ManoeuvreError::NoTarget),
-            PeerRef::Named(n) => Ok(n.as_str()),
-        }
-    }
-    fn peer<'s>(&'s self, p: &'s PeerRef) -> Result<(&'s str, Option<PeerState>), ManoeuvreError> {
-        let name = self.peer_name(p)?;
-        let v = self
-            .ctx
-            .peer(name)
-            .ok_or_else(|| ManoeuvreError::UnknownPeer(name.to_string()))?;
-        Ok((name, v.state))
-    }
-}
-
-/// Result of a leaf test: satisfied, and a measured value for the explanation.
-enum Measure {
-    /// Nothing received from the named peer.
-    NoPeer,
-    /// One measured number.
-    One(f64, &'static str),
-    /// Two measured numbers.
-    Two(f64, &'static str, f64, &'static str),
-}
-
 impl Condition {
     /// The `enabled` switch.
     pub fn enabled(&self) -> bool {
@@ -266,12 +220,12 @@ impl Condition {
         }
     }
 
-    /// Check the values (finite, non-negative, at most [`MAX_TIMERS`] timers). `at` names the
+    /// Check the values (finite, non-negative, at most [`MAX_HELD_FOR`] timers). `at` names the
     /// position in the file (e.g. `invariants[0]`); the error message names the value.
     pub fn validate(&self, at: &str) -> Result<(), String> {
-        if self.timer_count() > MAX_TIMERS {
+        if self.timer_count() > MAX_HELD_FOR {
             return Err(format!(
-                "{at}: {} HeldFor nodes (at most {MAX_TIMERS})",
+                "{at}: {} HeldFor nodes (at most {MAX_HELD_FOR})",
                 self.timer_count()
             ));
         }
@@ -375,347 +329,19 @@ impl Condition {
             Condition::Not { .. } => "Not",
         }
     }
-
-    /// Evaluate, advancing `HeldFor` timers by `env.ctx.dt_s`. Errors: a named peer the host
-    /// does not list, or `Target` when the manoeuvre has none.
-    pub fn evaluate(&self, env: &EvalEnv<'_>, timers: &mut Timers) -> Result<bool, ManoeuvreError> {
-        let mut cursor = 0;
-        self.eval(env, &mut timers.0, &mut cursor)
-    }
-
-    fn eval(
-        &self,
-        env: &EvalEnv<'_>,
-        timers: &mut [f64; MAX_TIMERS],
-        cursor: &mut usize,
-    ) -> Result<bool, ManoeuvreError> {
-        if !self.enabled() {
-            let n = self.timer_count();
-            for t in timers.iter_mut().skip(*cursor).take(n) {
-                *t = 0.0;
-            }
-            *cursor += n;
-            return Ok(true);
-        }
-        match self {
-            Condition::HeldFor {
-                condition,
-                duration_s,
-                ..
-            } => {
-                let me = *cursor;
-                *cursor += 1;
-                let inner = condition.eval(env, timers, cursor)?;
-                let slot = timers.get_mut(me).ok_or_else(|| {
-                    ManoeuvreError::Invalid(format!("more than {MAX_TIMERS} HeldFor timers"))
-                })?;
-                *slot = if inner { *slot + env.ctx.dt_s } else { 0.0 };
-                // Tolerance of a millionth of a step against float accumulation.
-                Ok(*slot >= *duration_s - 1e-6 * env.ctx.dt_s)
-            }
-            Condition::All { of, .. } => {
-                let mut all = true;
-                for c in of {
-                    all &= c.eval(env, timers, cursor)?;
-                }
-                Ok(all)
-            }
-            Condition::Any { of, .. } => {
-                let mut any = false;
-                for c in of {
-                    any |= c.eval(env, timers, cursor)?;
-                }
-                Ok(any)
-            }
-            Condition::Not { condition, .. } => Ok(!condition.eval(env, timers, cursor)?),
-            leaf => Ok(leaf.leaf(env)?.0),
-        }
-    }
-
-    /// Evaluate a leaf: (satisfied, measurement).
-    fn leaf(&self, env: &EvalEnv<'_>) -> Result<(bool, Measure), ManoeuvreError> {
-        let ctx = env.ctx;
-        Ok(match self {
-            Condition::PoseErrorBelow { pos_m, yaw_rad, .. } => {
-                let e = pose_error(&ctx.eta, &env.goal);
-                let d = e.x.hypot(e.y);
-                (
-                    d < *pos_m && e.z.abs() < *yaw_rad,
-                    Measure::Two(d, "m", e.z.abs(), "rad"),
-                )
-            }
-            Condition::SpeedBelow {
-                m_per_s,
-                yaw_rate_rad_per_s,
-                ..
-            } => {
-                let s = ctx.nu.x.hypot(ctx.nu.y);
-                let r = ctx.nu.z.abs();
-                (
-                    s < *m_per_s && r < *yaw_rate_rad_per_s,
-                    Measure::Two(s, "m/s", r, "rad/s"),
-                )
-            }
-            Condition::TimeInManoeuvreAbove { s, .. } => (
-                env.time_in_manoeuvre_s > *s,
-                Measure::One(env.time_in_manoeuvre_s, "s"),
-            ),
-            Condition::TimeInManoeuvreBelow { s, .. } => (
-                env.time_in_manoeuvre_s < *s,
-                Measure::One(env.time_in_manoeuvre_s, "s"),
-            ),
-            Condition::SeparationFromPeerAbove { peer, m, .. } => match env.peer(peer)?.1 {
-                None => (false, Measure::NoPeer),
-                Some(p) => {
-                    let d = (ctx.eta.x - p.eta.x).hypot(ctx.eta.y - p.eta.y);
-                    (d > *m, Measure::One(d, "m"))
-                }
-            },
-            Condition::RelativePoseErrorBelow {
-                peer,
-                offset,
-                pos_m,
-                yaw_rad,
-                ..
-            } => match env.peer(peer)?.1 {
-                None => (false, Measure::NoPeer),
-                Some(p) => {
-                    let off = offset.map(Vec3::from).unwrap_or(env.berth_offset);
-                    let desired = compose(&p.eta, &off);
-                    let e = pose_error(&ctx.eta, &desired);
-                    let d = e.x.hypot(e.y);
-                    (
-                        d < *pos_m && e.z.abs() < *yaw_rad,
-                        Measure::Two(d, "m", e.z.abs(), "rad"),
-                    )
-                }
-            },
-            Condition::CommsFresherThan { peer, s, .. } => match env.peer(peer)?.1 {
-                None => (false, Measure::NoPeer),
-                Some(p) => {
-                    let age = ctx.t_s - p.stamp_s;
-                    (age < *s, Measure::One(age, "s old"))
-                }
-            },
-            Condition::NeighboursFresherThan { s, .. } => {
-                // the oldest neighbour state (infinite if one was never received)
-                let oldest = ctx
-                    .peers
-                    .iter()
-                    .map(|p| p.state.map_or(f64::INFINITY, |st| ctx.t_s - st.stamp_s))
-                    .fold(0.0, f64::max);
-                if oldest.is_finite() {
-                    (
-                        oldest < *s,
-                        Measure::One(oldest, "s old (oldest neighbour)"),
-                    )
-                } else {
-                    (false, Measure::NoPeer)
-                }
-            }
-            Condition::WindDirectionWithin { rad, .. } => {
-                let a = wrap_angle(ctx.wind_from_rad - ctx.eta.z).abs();
-                (a <= *rad, Measure::One(a, "rad off the bow"))
-            }
-            // Combinators are handled by `eval`; treated as satisfied here.
-            _ => (true, Measure::One(0.0, "")),
-        })
-    }
-
-    /// Render the first failing leaf readably (for `Refused` / `InvariantViolated` events), or
-    /// `None` if the condition holds. Reads the timers without advancing them: call after
-    /// [`Condition::evaluate`]. Allocates: use only when reporting.
-    pub fn explain(
-        &self,
-        env: &EvalEnv<'_>,
-        timers: &Timers,
-    ) -> Result<Option<String>, ManoeuvreError> {
-        let mut cursor = 0;
-        let mut out = String::new();
-        let ok = self.explain_into(env, &timers.0, &mut cursor, &mut out)?;
-        Ok(if ok { None } else { Some(out) })
-    }
-
-    fn explain_into(
-        &self,
-        env: &EvalEnv<'_>,
-        timers: &[f64; MAX_TIMERS],
-        cursor: &mut usize,
-        out: &mut String,
-    ) -> Result<bool, ManoeuvreError> {
-        if !self.enabled() {
-            *cursor += self.timer_count();
-            return Ok(true);
-        }
-        match self {
-            Condition::HeldFor {
-                condition,
-                duration_s,
-                ..
-            } => {
-                let held = timers.get(*cursor).copied().unwrap_or(0.0);
-                *cursor += 1;
-                let mut inner = String::new();
-                let inner_ok = condition.explain_into(env, timers, cursor, &mut inner)?;
-                let ok = held >= *duration_s - 1e-6 * env.ctx.dt_s;
-                if !ok {
-                    let _ = write!(out, "HeldFor(duration_s: {duration_s}): held {held:.3} s");
-                    if !inner_ok {
-                        let _ = write!(out, "; {inner}");
-                    }
-                }
-                Ok(ok)
-            }
-            Condition::All { of, .. } => {
-                let mut all = true;
-                for c in of {
-                    let mut s = String::new();
-                    let ok = c.explain_into(env, timers, cursor, &mut s)?;
-                    if !ok && all {
-                        out.push_str(&s);
-                    }
-                    all &= ok;
-                }
-                Ok(all)
-            }
-            Condition::Any { of, .. } => {
-                let mut any = false;
-                let mut parts = Vec::new();
-                for c in of {
-                    let mut s = String::new();
-                    let ok = c.explain_into(env, timers, cursor, &mut s)?;
-                    any |= ok;
-                    parts.push(s);
-                }
-                if !any {
-                    let _ = write!(out, "Any: none of [{}]", parts.join("; "));
-                }
-                Ok(any)
-            }
-            Condition::Not { condition, .. } => {
-                let mut s = String::new();
-                let inner_ok = condition.explain_into(env, timers, cursor, &mut s)?;
-                if inner_ok {
-                    let _ = write!(out, "Not: {} holds", condition.render());
-                }
-                Ok(!inner_ok)
-            }
-            leaf => {
-                let (ok, m) = leaf.leaf(env)?;
-                if !ok {
-                    out.push_str(&leaf.render_with_env(env));
-                    match m {
-                        Measure::NoPeer => out.push_str(": nothing received from the peer"),
-                        Measure::One(a, ua) => {
-                            let _ = write!(out, ": {a:.4} {ua}");
-                        }
-                        Measure::Two(a, ua, b, ub) => {
-                            let _ = write!(out, ": {a:.4} {ua}, {b:.4} {ub}");
-                        }
-                    }
-                }
-                Ok(ok)
-            }
-        }
-    }
-
-    fn render_with_env(&self, env: &EvalEnv<'_>) -> String {
-        let peer = |p: &PeerRef| match p {
-            PeerRef::Target => format!("Target({})", env.target.unwrap_or("?")),
-            PeerRef::Named(n) => format!("\"{n}\""),
-        };
-        match self {
-            Condition::SeparationFromPeerAbove { peer: p, m, .. } => {
-                format!("SeparationFromPeerAbove(peer: {}, m: {m})", peer(p))
-            }
-            Condition::RelativePoseErrorBelow {
-                peer: p,
-                pos_m,
-                yaw_rad,
-                ..
-            } => format!(
-                "RelativePoseErrorBelow(peer: {}, pos_m: {pos_m}, yaw_rad: {yaw_rad})",
-                peer(p)
-            ),
-            Condition::CommsFresherThan { peer: p, s, .. } => {
-                format!("CommsFresherThan(peer: {}, s: {s})", peer(p))
-            }
-            Condition::NeighboursFresherThan { s, .. } => {
-                format!("NeighboursFresherThan(s: {s})")
-            }
-            other => other.render(),
-        }
-    }
-
-    /// A short readable rendering of the condition (RON-like, without `enabled`).
-    pub fn render(&self) -> String {
-        match self {
-            Condition::PoseErrorBelow { pos_m, yaw_rad, .. } => {
-                format!("PoseErrorBelow(pos_m: {pos_m}, yaw_rad: {yaw_rad})")
-            }
-            Condition::SpeedBelow {
-                m_per_s,
-                yaw_rate_rad_per_s,
-                ..
-            } => {
-                format!("SpeedBelow(m_per_s: {m_per_s}, yaw_rate_rad_per_s: {yaw_rate_rad_per_s})")
-            }
-            Condition::HeldFor {
-                condition,
-                duration_s,
-                ..
-            } => format!("HeldFor({}, duration_s: {duration_s})", condition.render()),
-            Condition::TimeInManoeuvreAbove { s, .. } => format!("TimeInManoeuvreAbove(s: {s})"),
-            Condition::TimeInManoeuvreBelow { s, .. } => format!("TimeInManoeuvreBelow(s: {s})"),
-            Condition::SeparationFromPeerAbove { peer, m, .. } => {
-                format!("SeparationFromPeerAbove(peer: {peer:?}, m: {m})")
-            }
-            Condition::RelativePoseErrorBelow {
-                peer,
-                pos_m,
-                yaw_rad,
-                ..
-            } => format!(
-                "RelativePoseErrorBelow(peer: {peer:?}, pos_m: {pos_m}, yaw_rad: {yaw_rad})"
-            ),
-            Condition::CommsFresherThan { peer, s, .. } => {
-                format!("CommsFresherThan(peer: {peer:?}, s: {s})")
-            }
-            Condition::NeighboursFresherThan { s, .. } => {
-                format!("NeighboursFresherThan(s: {s})")
-            }
-            Condition::WindDirectionWithin { rad, .. } => {
-                format!("WindDirectionWithin(rad: {rad})")
-            }
-            Condition::All { of, .. } => format!(
-                "All[{}]",
-                of.iter()
-                    .map(Condition::render)
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            ),
-            Condition::Any { of, .. } => format!(
-                "Any[{}]",
-                of.iter()
-                    .map(Condition::render)
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            ),
-            Condition::Not { condition, .. } => format!("Not({})", condition.render()),
-        }
-    }
 }
 
-/// Compose a pose with an offset in its own frame: [p + R(ψ)·o_xy, ψ + o_ψ] (heading wrapped).
-pub fn compose(pose: &Vec3, offset: &Vec3) -> Vec3 {
-    let r = rotation(pose.z) * Vec3::new(offset.x, offset.y, 0.0);
-    Vec3::new(pose.x + r.x, pose.y + r.y, wrap_angle(pose.z + offset.z))
-}
+mod eval;
+mod explain;
+
+pub use eval::{EvalEnv, compose};
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::manoeuvre::PeerView;
+    use crate::manoeuvre::{ManoeuvreContext, ManoeuvreError, PeerView};
+    use crate::math::Vec3;
+    use crate::types::PeerState;
 
     fn ctx<'a>(peers: &'a [PeerView<'a>]) -> ManoeuvreContext<'a> {
         ManoeuvreContext {
