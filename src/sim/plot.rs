@@ -47,14 +47,13 @@ pub fn colour(i: usize) -> RGBColor {
     PALETTE[i % PALETTE.len()]
 }
 
-/// Largest |value| a plot axis spans; values beyond it are left out of the axis range
-/// (plotters' mesh would take forever, or overflow, on spans near f64::MAX). Scenarios are
-/// bounded far below it at load, and a diverging run stops at ±1e7 m.
+/// Largest |value| an axis range takes into account (issue 12: a span near f64::MAX made
+/// plotters' mesh hang); the load limits and the diverged-state bound keep real runs far below.
 pub const MAX_PLOT_VALUE: f64 = 1e9;
 
 fn range(vals: impl Iterator<Item = f64>) -> (f64, f64) {
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    for v in vals.filter(|v| v.abs() <= MAX_PLOT_VALUE) {
+    for v in vals.filter(|v| v.is_finite() && v.abs() <= MAX_PLOT_VALUE) {
         lo = lo.min(v);
         hi = hi.max(v);
     }

@@ -572,7 +572,7 @@ impl LoadedScenario {
                 &[("t_filter_s", g.t_filter_s)]
             }
             crate::control::DscLaw::NonlinearDamping(g) => &[("tau2_s", g.tau2_s)],
-            // the PID has no filter time constant (its gains are checked when it is built)
+            // the PID baseline has no DSC filter
             crate::control::DscLaw::Pid(_) => &[],
         };
         for (name, v) in filters {

@@ -342,7 +342,8 @@ fn dot(paths: &[PathBuf], reachable: bool, movers: usize, manoeuvres: bool) -> A
 
 fn validate(paths: &[PathBuf]) -> AnyResult<ExitCode> {
     let (n, report) = flotilla::protocol::validate::validate_paths(paths);
-    if n == 0 {
+    if n == 0 && report.errors.is_empty() {
+        // issue 12: a folder without .ron files is not "0 file(s), 0 errors"
         return Err(format!(
             "no .ron files in {}",
             paths
@@ -423,15 +424,11 @@ fn run(
         }
     };
     bar.finish_and_clear();
-    let written = write_outputs(&output, &out, &name, force_limit)
-        .and_then(|()| view::write_replay_json(&output, &extras, &out));
-    let data = match written {
-        Ok(d) => d,
-        Err(e) => {
-            cleanup(&out);
-            return Err(format!("writing {}: {e}", out.display()).into());
-        }
-    };
+    if let Err(e) = write_outputs(&output, &out, &name, force_limit) {
+        cleanup(&out);
+        return Err(format!("writing {}: {e}", out.display()).into());
+    }
+    let data = view::write_replay_json(&output, &extras, &out)?;
     if html {
         let size = view::write_html(&data, &out)?;
         if !json {
