@@ -131,7 +131,8 @@ fn plots_are_written() {
     let svg = std::fs::read_to_string(&f).unwrap();
     assert!(
         svg.contains("<svg")
-            && svg.contains("surge x (m)")
+            && svg.contains("x (m)")
+            && svg.contains("y (m)")
             && svg.matches("<polyline").count() >= 6
     );
     std::fs::remove_dir_all(&dir).unwrap();
