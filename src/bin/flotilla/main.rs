@@ -51,7 +51,8 @@ enum Command {
     /// Model-check protocol automata (a folder or files; `properties.ron` declares properties).
     ///
     /// Exit status: 0 every property holds; 1 some property fails (counterexample printed);
-    /// 2 the check could not run (invalid files, binding error, state bound hit).
+    /// 2 the check could not run (invalid files, bad arguments, binding error); 3 inconclusive
+    /// (the state or time bound stopped the search before every property was decided).
     Check {
         /// Folder or files (automata and property files).
         #[arg(required = true)]
