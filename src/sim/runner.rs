@@ -233,7 +233,11 @@ impl Simulation {
                 .iter()
                 .map(|c| c.spec.name.clone())
                 .collect(),
-            rows: Vec::with_capacity((steps_total / s.log.every_n_steps + 1) * n_log),
+            // the row count is bounded at load (limits::MAX_LOG_ROWS); reserve at most 64 k
+            // rows up front and let the vector grow past that
+            rows: Vec::with_capacity(
+                ((steps_total / s.log.every_n_steps + 1).saturating_mul(n_log)).min(1 << 16),
+            ),
         };
         let edges: Vec<(usize, usize, Vec3)> = a
             .formation
@@ -349,6 +353,12 @@ impl Simulation {
                         io.faults.push((*k, failed));
                     }
                     EventAction::Operator(cmd) => io.operator.push(cmd.clone()),
+                    // a sensor fault is world-side (the stack only sees its effect)
+                    EventAction::SensorFault { kind, duration_s } => {
+                        self.hulls[i].sensor_fault(*kind, self.t + duration_s);
+                    }
+                    // resolved into FailThruster events at assembly
+                    EventAction::FailRandomThruster { .. } => {}
                 }
             }
             self.next_event += 1;

@@ -125,6 +125,9 @@ impl Condition {
             Condition::CommsFresherThan { peer: p, s, .. } => {
                 format!("CommsFresherThan(peer: {}, s: {s})", peer(p))
             }
+            Condition::NeighboursFresherThan { s, .. } => {
+                format!("NeighboursFresherThan(s: {s})")
+            }
             other => other.render(),
         }
     }
@@ -162,6 +165,9 @@ impl Condition {
             ),
             Condition::CommsFresherThan { peer, s, .. } => {
                 format!("CommsFresherThan(peer: {peer:?}, s: {s})")
+            }
+            Condition::NeighboursFresherThan { s, .. } => {
+                format!("NeighboursFresherThan(s: {s})")
             }
             Condition::WindDirectionWithin { rad, .. } => {
                 format!("WindDirectionWithin(rad: {rad})")

@@ -122,6 +122,16 @@ pub enum Condition {
         #[serde(default = "yes")]
         enabled: bool,
     },
+    /// Every neighbour's last received state is younger than `s` (t − stamp < s); false if a
+    /// neighbour was never heard from, true for a module without neighbours. The comms-loss
+    /// invariant of coordinated DP (issue 12).
+    NeighboursFresherThan {
+        /// Age bound (s).
+        s: f64,
+        /// Switch; disabled = satisfied.
+        #[serde(default = "yes")]
+        enabled: bool,
+    },
     /// The wind comes from within `rad` of own heading: |wrap(wind_from − ψ)| ≤ `rad` (heading
     /// into the wind).
     WindDirectionWithin {
@@ -169,6 +179,7 @@ impl Condition {
             | Condition::SeparationFromPeerAbove { enabled, .. }
             | Condition::RelativePoseErrorBelow { enabled, .. }
             | Condition::CommsFresherThan { enabled, .. }
+            | Condition::NeighboursFresherThan { enabled, .. }
             | Condition::WindDirectionWithin { enabled, .. }
             | Condition::All { enabled, .. }
             | Condition::Any { enabled, .. }
@@ -287,6 +298,7 @@ impl Condition {
                 peer_ok(peer)?;
                 nonneg("s", *s)
             }
+            Condition::NeighboursFresherThan { s, .. } => nonneg("s", *s),
             Condition::WindDirectionWithin { rad, .. } => nonneg("rad", *rad),
             Condition::All { of, .. } | Condition::Any { of, .. } => {
                 for (i, c) in of.iter().enumerate() {
@@ -310,6 +322,7 @@ impl Condition {
             Condition::SeparationFromPeerAbove { .. } => "SeparationFromPeerAbove",
             Condition::RelativePoseErrorBelow { .. } => "RelativePoseErrorBelow",
             Condition::CommsFresherThan { .. } => "CommsFresherThan",
+            Condition::NeighboursFresherThan { .. } => "NeighboursFresherThan",
             Condition::WindDirectionWithin { .. } => "WindDirectionWithin",
             Condition::All { .. } => "All",
             Condition::Any { .. } => "Any",
