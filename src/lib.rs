@@ -20,6 +20,7 @@
 //! | simulated lossy network | [`network`] |
 //! | model checking the automata | [`verify`] |
 //! | scenarios, the simulation loop, logs, plots | [`sim`] |
+//! | each vessel its own process over zenoh (feature `zenoh`) | `distributed` |
 
 #![warn(missing_docs)]
 // `!(x > 0.0)` is deliberate throughout: it also rejects NaN.
@@ -27,6 +28,8 @@
 
 pub mod allocation;
 pub mod control;
+#[cfg(feature = "zenoh")]
+pub mod distributed;
 pub mod estimation;
 pub mod formation;
 pub mod manoeuvre;

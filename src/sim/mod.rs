@@ -1,6 +1,6 @@
 //! Scenarios and the simulation loop: load a scenario file, run it, log, plot, summarise.
 
-mod assemble;
+pub(crate) mod assemble;
 pub mod counterexample;
 pub mod library;
 pub mod log;

@@ -5,6 +5,17 @@
 //!
 //! Only this file prints; the library returns typed errors.
 
+#[cfg(feature = "zenoh")]
+mod fleet;
+#[cfg(feature = "zenoh")]
+mod net;
+#[cfg(feature = "zenoh")]
+mod node;
+#[cfg(feature = "zenoh")]
+mod op;
+#[cfg(feature = "zenoh")]
+mod world;
+
 use clap::{Parser, Subcommand};
 use flotilla::sim::{LoadedScenario, RunOutput, Simulation, plot};
 use std::path::{Path, PathBuf};
@@ -93,6 +104,18 @@ enum Command {
         #[arg(required = true)]
         paths: Vec<PathBuf>,
     },
+    /// The world of a scenario (plant, environment, sensors) as a process over zenoh.
+    #[cfg(feature = "zenoh")]
+    World(world::WorldArgs),
+    /// One module's onboard stack as a process over zenoh.
+    #[cfg(feature = "zenoh")]
+    Node(node::NodeArgs),
+    /// The world and one node per module on this machine; Ctrl-C stops them all.
+    #[cfg(feature = "zenoh")]
+    Fleet(fleet::FleetArgs),
+    /// Send an operator command to a live node (e.g. `dock`).
+    #[cfg(feature = "zenoh")]
+    Op(op::OpArgs),
 }
 
 fn main() -> ExitCode {
@@ -137,6 +160,14 @@ fn main() -> ExitCode {
             movers,
             manoeuvres,
         }) => dot(&paths, reachable, movers, manoeuvres),
+        #[cfg(feature = "zenoh")]
+        Some(Command::World(a)) => world::world(a),
+        #[cfg(feature = "zenoh")]
+        Some(Command::Node(a)) => node::node(a),
+        #[cfg(feature = "zenoh")]
+        Some(Command::Fleet(a)) => fleet::fleet(a),
+        #[cfg(feature = "zenoh")]
+        Some(Command::Op(a)) => op::op(a),
     };
     match result {
         Ok(code) => code,

@@ -1,0 +1,182 @@
+//! `flotilla fleet SCENARIO`: the world and one node process per module on this machine, over
+//! zenoh on loopback; waits for them, stops them on Ctrl-C, reports a child that dies.
+
+use super::AnyResult;
+use super::net::stop_on_signal;
+use flotilla::sim::LoadedScenario;
+use std::path::PathBuf;
+use std::process::{Child, Command, ExitCode, ExitStatus};
+use std::time::{Duration, Instant};
+
+/// Arguments of `flotilla fleet`.
+#[derive(clap::Args, Debug)]
+pub struct FleetArgs {
+    /// Scenario RON file.
+    pub scenario: PathBuf,
+    /// Output folder (default: out/<scenario name>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Wall-clock pacing (world and nodes).
+    #[arg(long)]
+    pub realtime: bool,
+    /// Stop after this many simulated seconds.
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Fleet name (default: the scenario's name).
+    #[arg(long)]
+    pub fleet: Option<String>,
+    /// First TCP port on 127.0.0.1 (world; node i gets base + 1 + i); default: free ports.
+    #[arg(long)]
+    pub base_port: Option<u16>,
+    /// Print the world's summary as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn free_ports(n: usize) -> std::io::Result<Vec<u16>> {
+    // bind them all at once so that they are distinct, then release them
+    let ls: Vec<std::net::TcpListener> = (0..n)
+        .map(|_| std::net::TcpListener::bind("127.0.0.1:0"))
+        .collect::<Result<_, _>>()?;
+    ls.iter().map(|l| Ok(l.local_addr()?.port())).collect()
+}
+
+fn describe(st: ExitStatus) -> String {
+    use std::os::unix::process::ExitStatusExt;
+    match (st.code(), st.signal()) {
+        (Some(c), _) => format!("exit status {c}"),
+        (None, Some(s)) => format!("killed by signal {s}"),
+        _ => "unknown status".into(),
+    }
+}
+
+fn signal(c: &Child, sig: i32) {
+    if let Ok(pid) = i32::try_from(c.id()) {
+        // SAFETY: kill(2) on our own child's pid with a valid signal number; no memory involved.
+        unsafe {
+            libc::kill(pid, sig);
+        }
+    }
+}
+
+/// Children that are killed when the guard goes (an error return, a panic).
+struct Children(Vec<(String, Child, Option<ExitStatus>)>);
+
+impl Drop for Children {
+    fn drop(&mut self) {
+        for (_, c, st) in &mut self.0 {
+            if st.is_none() {
+                let _ = c.kill();
+                let _ = c.wait();
+            }
+        }
+    }
+}
+
+/// Start the fleet and wait for it.
+pub fn fleet(a: FleetArgs) -> AnyResult<ExitCode> {
+    let loaded = LoadedScenario::load(&a.scenario)?;
+    let name = loaded.scenario.name.clone();
+    let modules = flotilla::formation::Formation::build(&loaded.scenario.fleet)?.names;
+    let fleet = a.fleet.clone().unwrap_or_else(|| name.clone());
+    let out = a.out.unwrap_or_else(|| PathBuf::from("out").join(&name));
+    let ports: Vec<u16> = match a.base_port {
+        Some(b) => (0..=modules.len() as u16).map(|k| b + k).collect(),
+        None => free_ports(modules.len() + 1)?,
+    };
+    let ep = |p: u16| format!("tcp/127.0.0.1:{p}");
+    let exe = std::env::current_exe()?;
+    let stop = stop_on_signal();
+    let mut kids = Children(Vec::new());
+    let mut world = Command::new(&exe);
+    world
+        .arg("world")
+        .arg(&a.scenario)
+        .args(["--fleet", &fleet, "--listen", &ep(ports[0])])
+        .arg("--out")
+        .arg(&out);
+    if a.realtime {
+        world.arg("--realtime");
+    }
+    if let Some(d) = a.duration {
+        world.args(["--duration", &d.to_string()]);
+    }
+    if a.json {
+        world.arg("--json");
+    }
+    let w = world.spawn()?;
+    eprintln!("fleet: world pid {} on {}", w.id(), ep(ports[0]));
+    kids.0.push(("world".into(), w, None));
+    for (i, m) in modules.iter().enumerate() {
+        let mut c = Command::new(&exe);
+        c.arg("node")
+            .arg(&a.scenario)
+            .args(["--module", m, "--fleet", &fleet, "--listen", &ep(ports[i + 1])])
+            .args(["--connect", &ep(ports[0])]);
+        // an explicit full mesh: each node connects to the nodes started before it
+        for &p in &ports[1..i + 1] {
+            c.args(["--connect", &ep(p)]);
+        }
+        if a.realtime {
+            c.arg("--realtime");
+        }
+        let child = c.spawn()?;
+        eprintln!("fleet: node {m} pid {} on {}", child.id(), ep(ports[i + 1]));
+        kids.0.push((m.clone(), child, None));
+    }
+    let mut stopping: Option<Instant> = None;
+    let mut world_done: Option<Instant> = None;
+    let mut world_status: Option<ExitStatus> = None;
+    loop {
+        for (who, c, st) in &mut kids.0 {
+            if st.is_none()
+                && let Some(s) = c.try_wait()?
+            {
+                *st = Some(s);
+                if who == "world" {
+                    world_status = Some(s);
+                    world_done = Some(Instant::now());
+                    if !s.success() {
+                        eprintln!("fleet: world ended with {}", describe(s));
+                    }
+                } else if world_done.is_none() && stopping.is_none() {
+                    eprintln!(
+                        "fleet: node {who} (pid {}) died with {}; the others carry on",
+                        c.id(),
+                        describe(s)
+                    );
+                } else if !s.success() {
+                    eprintln!("fleet: node {who} ended with {}", describe(s));
+                }
+            }
+        }
+        if kids.0.iter().all(|(_, _, st)| st.is_some()) {
+            break;
+        }
+        if stop.is_set() && stopping.is_none() {
+            eprintln!("fleet: stopping every child");
+            for (_, c, st) in &kids.0 {
+                if st.is_none() {
+                    signal(c, libc::SIGINT);
+                }
+            }
+            stopping = Some(Instant::now());
+        }
+        // children that outlive the world (or a stop) by 10 s are killed
+        let since = stopping.or(world_done);
+        if since.is_some_and(|t| t.elapsed() > Duration::from_secs(10)) {
+            for (who, c, st) in &mut kids.0 {
+                if st.is_none() {
+                    eprintln!("fleet: {who} did not stop: killing it");
+                    let _ = c.kill();
+                    *st = Some(c.wait()?);
+                }
+            }
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    Ok(match world_status {
+        Some(s) if s.success() => ExitCode::SUCCESS,
+        _ => ExitCode::FAILURE,
+    })
+}

@@ -1,0 +1,191 @@
+//! Each vessel's onboard stack in its own process, over zenoh.
+//!
+//! - [`node`]: one module's [`OnboardStack`](crate::onboard::OnboardStack) as a process: it
+//!   subscribes to its measurement, to messages and neighbour states addressed to it and to
+//!   operator commands; it publishes its command, its messages (through the scenario's network
+//!   model, applied on its own send path), its state broadcast and its trace;
+//! - [`world`]: the plant, environment and sensors of every module
+//!   ([`Hull`](crate::world::Hull)): publishes measurements, applies commands, writes the same
+//!   [`RunOutput`](crate::sim::RunOutput) as the simulator;
+//! - [`wire`]: key expressions and the versioned postcard encoding.
+//!
+//! Two clocks. **Lock-step**: the world publishes tick k and integrates only when every live
+//! node's command for tick k has arrived; a node steps tick k only once it holds every message
+//! its senders reported having published to it (counts carried by the commands and relayed by
+//! the world), so the run is bit-identical to [`Simulation`](crate::sim::Simulation) whatever
+//! the transport's timing. **Realtime**: the world ticks on the wall clock at the scenario's dt;
+//! a command that misses its deadline leaves the last one applied and is counted.
+//!
+//! The network model's delivery time is turned into a delivery tick by the sender; the receiver
+//! delivers in (delivery time, send tick, broadcast-before-protocol, sender, link sequence)
+//! order, which is the simulator's (delivery time, global send sequence) order.
+//!
+//! Sessions are zenoh peers; [`Connect`] sets the endpoints (tests and `flotilla fleet` use
+//! explicit `tcp/127.0.0.1:PORT` endpoints with multicast scouting off).
+
+pub mod node;
+pub mod wire;
+pub mod world;
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc;
+use std::time::Duration;
+
+use zenoh::Wait;
+
+use crate::sim::SimError;
+use wire::{Channel, WireError};
+
+/// A distributed run failed.
+#[derive(Debug, thiserror::Error)]
+pub enum DistError {
+    /// The scenario could not be built.
+    #[error(transparent)]
+    Sim(#[from] SimError),
+    /// zenoh failed (session, declaration, publication).
+    #[error("zenoh: {0}")]
+    Zenoh(String),
+    /// A payload of ours could not be encoded.
+    #[error("wire: {0}")]
+    Wire(#[from] WireError),
+    /// The module named is not in the scenario.
+    #[error("no module named '{0}' in the scenario")]
+    UnknownModule(String),
+    /// Peers did not show up in time.
+    #[error("start-up: {0}")]
+    Startup(String),
+    /// Stopped by a signal before the end.
+    #[error("interrupted")]
+    Interrupted,
+    /// The world stopped hearing from this node's peers or the world.
+    #[error("timed out: {0}")]
+    Timeout(String),
+}
+
+impl From<zenoh::Error> for DistError {
+    fn from(e: zenoh::Error) -> Self {
+        DistError::Zenoh(e.to_string())
+    }
+}
+
+/// How a process joins the zenoh network.
+#[derive(Clone, Debug, Default)]
+pub struct Connect {
+    /// Endpoints to listen on (e.g. `tcp/127.0.0.1:7447`).
+    pub listen: Vec<String>,
+    /// Endpoints to connect to.
+    pub connect: Vec<String>,
+    /// A zenoh configuration file (JSON5) to start from; the options above are applied on top.
+    pub config_file: Option<std::path::PathBuf>,
+    /// Keep multicast scouting on (off by default: explicit endpoints only).
+    pub multicast: bool,
+}
+
+impl Connect {
+    /// The zenoh configuration: peer mode, multicast scouting off unless asked for, the
+    /// endpoints given.
+    pub fn config(&self) -> Result<zenoh::Config, DistError> {
+        let mut c = match &self.config_file {
+            Some(p) => zenoh::Config::from_file(p)?,
+            None => zenoh::Config::default(),
+        };
+        c.insert_json5("mode", "\"peer\"")?;
+        c.insert_json5(
+            "scouting/multicast/enabled",
+            if self.multicast { "true" } else { "false" },
+        )?;
+        let list = |v: &[String]| {
+            let quoted: Vec<String> = v.iter().map(|e| format!("{e:?}")).collect();
+            format!("[{}]", quoted.join(","))
+        };
+        if !self.listen.is_empty() {
+            c.insert_json5("listen/endpoints", &list(&self.listen))?;
+        }
+        if !self.connect.is_empty() {
+            c.insert_json5("connect/endpoints", &list(&self.connect))?;
+        }
+        Ok(c)
+    }
+
+    /// Open a session.
+    pub fn open(&self) -> Result<zenoh::Session, DistError> {
+        Ok(zenoh::open(self.config()?).wait()?)
+    }
+}
+
+/// A stop request shared with a signal handler: [`node::run`] and [`world::run`] check it
+/// between waits and return [`DistError::Interrupted`].
+#[derive(Clone, Debug, Default)]
+pub struct StopFlag(Arc<AtomicBool>);
+
+impl StopFlag {
+    /// A flag not set.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Ask to stop.
+    pub fn set(&self) {
+        self.0.store(true, Ordering::SeqCst);
+    }
+
+    /// Stop asked?
+    pub fn is_set(&self) -> bool {
+        self.0.load(Ordering::SeqCst)
+    }
+}
+
+/// What a subscriber callback hands to the process's loop.
+#[derive(Debug)]
+pub(crate) enum Inbound {
+    /// A sample on one of our keys: (module segment, channel, bytes).
+    Sample(String, Channel, Vec<u8>),
+    /// A sample on a key that is not ours.
+    Foreign(String),
+    /// A node's liveliness token disappeared.
+    Lost(String),
+}
+
+/// Subscribe `key` (may hold wildcards) and forward every sample into `tx`.
+pub(crate) fn subscribe(
+    session: &zenoh::Session,
+    fleet: &str,
+    key: &str,
+    tx: mpsc::Sender<Inbound>,
+) -> Result<zenoh::pubsub::Subscriber<()>, DistError> {
+    let fleet = fleet.to_string();
+    Ok(session
+        .declare_subscriber(key)
+        .callback(move |sample| {
+            let k = sample.key_expr().as_str();
+            let msg = match wire::parse_key(&fleet, k) {
+                Some((m, ch)) => {
+                    Inbound::Sample(m.to_string(), ch, sample.payload().to_bytes().into_owned())
+                }
+                None => Inbound::Foreign(k.to_string()),
+            };
+            let _ = tx.send(msg);
+        })
+        .wait()?)
+}
+
+/// A counter of refused payloads that logs the first few and then every 1000th.
+#[derive(Debug, Default)]
+pub(crate) struct ErrorLog {
+    pub(crate) count: u64,
+}
+
+impl ErrorLog {
+    pub(crate) fn refuse(&mut self, who: &str, key: &str, why: &dyn std::fmt::Display) {
+        self.count += 1;
+        if self.count <= 10 || self.count.is_multiple_of(1000) {
+            eprintln!("{who}: refused payload on {key}: {why} ({} refused so far)", self.count);
+        }
+    }
+}
+
+/// Wait on `rx` at most `d`.
+pub(crate) fn recv(rx: &mpsc::Receiver<Inbound>, d: Duration) -> Option<Inbound> {
+    rx.recv_timeout(d).ok()
+}

@@ -1,0 +1,592 @@
+//! One module's onboard stack as a process: a thin host around
+//! [`OnboardStack::step`](crate::onboard::OnboardStack::step).
+//!
+//! Per tick k (t = k·dt), once the world's measurement for k is in (and, in lock-step, every
+//! message the world says this node's senders published to it):
+//! 1. the scenario's events for this module due at t (manoeuvre commands, operator commands,
+//!    thruster faults), then operator commands that arrived on the `op` key;
+//! 2. messages whose delivery tick has come, in (delivery time, send tick, broadcasts before
+//!    protocol messages, sender, link sequence) order;
+//! 3. the stale-neighbour check (see [`NodeOptions::stale_after_s`]);
+//! 4. the stack steps;
+//! 5. its protocol messages go through this node's copy of the scenario's network model (its
+//!    own random stream: loss, duplication, latency, partitions) and are published with their
+//!    delivery tick; then the state broadcast stamped k+1 (every `state_period_s`); then the
+//!    tick's trace; then the command (last: when the world has it, everything else of the tick
+//!    was published before).
+
+use std::collections::VecDeque;
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+use zenoh::Wait;
+use zenoh::qos::CongestionControl;
+
+use super::wire::{
+    self, Body, Channel, CmdMsg, FinalMsg, Latency, MeasMsg, PeerMsg, PeerPayload, Sender,
+    TraceMsg, WireActuator, WireError,
+};
+use super::{Connect, DistError, ErrorLog, Inbound, StopFlag, recv, subscribe};
+use crate::network::{Delivery, Network};
+use crate::onboard::{
+    ActuatorCommand, ActuatorFeedback, Incoming, Inputs, OnboardStack, Outputs, Payload,
+};
+use crate::sim::LoadedScenario;
+use crate::sim::SimError;
+use crate::sim::assemble::{ResolvedEvent, assemble};
+use crate::sim::scenario::EventAction;
+use crate::types::{ManoeuvreCommand, PeerState};
+
+/// How a node runs.
+#[derive(Clone, Debug)]
+pub struct NodeOptions {
+    /// Fleet name (the second key segment).
+    pub fleet: String,
+    /// The module this node runs.
+    pub module: String,
+    /// zenoh endpoints.
+    pub connect: Connect,
+    /// Realtime: step on whatever has arrived (no waiting for peers' messages).
+    pub realtime: bool,
+    /// How long to wait for the world and the peers at start-up.
+    pub startup_timeout: Duration,
+    /// Give up after this long without a measurement once running.
+    pub world_timeout: Duration,
+    /// Comms-freshness invariant: while coordinated, if the newest state of a neighbour that
+    /// was coordinated is older than this (s), command DP at the current estimate (leave the
+    /// formation). `None`: off.
+    pub stale_after_s: Option<f64>,
+}
+
+impl NodeOptions {
+    /// Defaults for module `module` of fleet `fleet`: lock-step, 60 s start-up, 30 s world
+    /// time-out, stale after 2 s.
+    pub fn new(fleet: &str, module: &str, connect: Connect) -> Self {
+        Self {
+            fleet: fleet.to_string(),
+            module: module.to_string(),
+            connect,
+            realtime: false,
+            startup_timeout: Duration::from_secs(60),
+            world_timeout: Duration::from_secs(30),
+            stale_after_s: Some(2.0),
+        }
+    }
+}
+
+/// What a node did.
+#[derive(Clone, Debug)]
+pub struct NodeReport {
+    /// Ticks stepped.
+    pub ticks: u64,
+    /// Its final report, as sent to the world.
+    pub report: FinalMsg,
+}
+
+struct Pending {
+    from: usize,
+    msg: PeerMsg,
+}
+
+type Pub = zenoh::pubsub::Publisher<'static>;
+
+fn publisher(session: &zenoh::Session, key: String) -> Result<Pub, DistError> {
+    Ok(session
+        .declare_publisher(key)
+        .congestion_control(CongestionControl::Block)
+        .express(true)
+        .wait()?)
+}
+
+fn put(p: &Pub, bytes: Vec<u8>) -> Result<(), DistError> {
+    Ok(p.put(bytes).wait()?)
+}
+
+fn to_wire(a: &ActuatorCommand) -> WireActuator {
+    match a {
+        ActuatorCommand::Force(t) => WireActuator::Force(*t),
+        ActuatorCommand::Thrusters { .. } => WireActuator::Thrusters(a.thruster_commands().to_vec()),
+    }
+}
+
+/// Run module `opts.module` of `loaded` until the world stops it (or `stop` is set).
+pub fn run(
+    loaded: LoadedScenario,
+    opts: &NodeOptions,
+    stop: &StopFlag,
+) -> Result<NodeReport, DistError> {
+    let mut a = assemble(&loaded)?;
+    let s = &loaded.scenario;
+    let dt = s.dt_s;
+    let n = a.formation.len();
+    let me = a
+        .formation
+        .index_of(&opts.module)
+        .ok_or_else(|| DistError::UnknownModule(opts.module.clone()))?;
+    let names = a.formation.names.clone();
+    let neighbours: Vec<usize> = a.formation.neighbours[me].iter().map(|&(j, _)| j).collect();
+    // without a protocol the simulator exchanges states directly: the initial exchange at t = 0
+    let initial: Vec<(usize, PeerState, bool)> = if a.network.is_none() {
+        neighbours
+            .iter()
+            .map(|&j| {
+                let (st, c) = a.stacks[j].broadcast(0.0);
+                (j, st, c)
+            })
+            .collect()
+    } else {
+        Vec::new()
+    };
+    let mut stack: OnboardStack = a.stacks.swap_remove(me);
+    drop(a.stacks);
+    let mut network: Option<(Network<Payload>, u64)> = a.network.take();
+    let events: Vec<ResolvedEvent> = a
+        .events
+        .into_iter()
+        .filter(|e| e.module.is_none_or(|m| m == me))
+        .filter(|e| !matches!(e.action, EventAction::Disturbance { .. }))
+        .collect();
+    let dp_name = a.library.get(a.library.dp_index()).spec.name.clone();
+    let fleet = opts.fleet.as_str();
+    let who = format!("node {}", names[me]);
+
+    // zenoh: one subscriber on this module's keys, a liveliness token, the publishers
+    let session = opts.connect.open()?;
+    let (tx, rx) = mpsc::channel();
+    let _sub = subscribe(&session, fleet, &format!("flotilla/{fleet}/{}/*", names[me]), tx)?;
+    let _token = session
+        .liveliness()
+        .declare_token(wire::alive_key(fleet, &names[me]))
+        .wait()?;
+    let cmd_pub = publisher(&session, wire::key(fleet, &names[me], Channel::Cmd))?;
+    let trace_pub = publisher(&session, wire::key(fleet, &names[me], Channel::Trace))?;
+    let runs_protocol = stack.protocol().is_some();
+    let mut msg_pubs: Vec<Option<Pub>> = (0..n).map(|_| None).collect();
+    let mut state_pubs: Vec<Option<Pub>> = (0..n).map(|_| None).collect();
+    for j in 0..n {
+        if j != me && runs_protocol {
+            msg_pubs[j] = Some(publisher(&session, wire::key(fleet, &names[j], Channel::Msg))?);
+        }
+    }
+    for &j in &neighbours {
+        state_pubs[j] = Some(publisher(&session, wire::key(fleet, &names[j], Channel::State))?);
+    }
+    // start-up: every publisher must see its subscriber before we say ready
+    let start = Instant::now();
+    loop {
+        if stop.is_set() {
+            return Err(DistError::Interrupted);
+        }
+        let mut missing = Vec::new();
+        for (p, what) in [(&cmd_pub, "world (cmd)"), (&trace_pub, "world (trace)")] {
+            if !p.matching_status().wait()?.matching() {
+                missing.push(what.to_string());
+            }
+        }
+        for j in 0..n {
+            for (ps, what) in [(&msg_pubs, "msg"), (&state_pubs, "state")] {
+                if let Some(p) = &ps[j]
+                    && !p.matching_status().wait()?.matching()
+                {
+                    missing.push(format!("{} ({what})", names[j]));
+                }
+            }
+        }
+        if missing.is_empty() {
+            break;
+        }
+        if start.elapsed() > opts.startup_timeout {
+            return Err(DistError::Startup(format!(
+                "{who}: no subscriber for {}",
+                missing.join(", ")
+            )));
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let ready = || wire::seal(fleet, Sender::Node(me as u32), Body::Ready);
+    put(&cmd_pub, ready()?)?;
+    let mut last_ready = Instant::now();
+
+    // the loop's state
+    let mut errors = ErrorLog::default();
+    let mut next_tick: u64 = 0;
+    let mut started = false;
+    let mut pending_meas: Option<MeasMsg> = None;
+    let mut inbox: Vec<Pending> = Vec::with_capacity(64);
+    let mut received_from = vec![0u32; n];
+    let mut sent_to = vec![0u32; n];
+    let mut op_queue: VecDeque<String> = VecDeque::new();
+    let mut next_event = 0usize;
+    let mut last_cmd: Option<(u64, Vec<u8>)> = None;
+    let mut last_meas_at = Instant::now();
+    let mut trace_messages = 0u64;
+    let mut switches_sent = 0usize;
+    let mut delivered = 0u64;
+    let mut late = 0u64;
+    let mut stale_fallbacks = 0u64;
+    let mut latencies: Vec<f64> = Vec::with_capacity(1 << 16);
+    // newest stamp and coordinated flag seen per neighbour (for the freshness check)
+    let mut newest: Vec<Option<(f64, bool)>> = vec![None; n];
+    let mut incoming: Vec<Incoming> = Vec::with_capacity(16);
+    let mut commands: Vec<ManoeuvreCommand> = Vec::with_capacity(4);
+    let mut operator: Vec<String> = Vec::with_capacity(4);
+    let mut faults: Vec<(usize, bool)> = Vec::new();
+    let mut out = Outputs::default();
+    let mut sends: Vec<Delivery<Payload>> = Vec::with_capacity(16);
+    for (j, st, c) in initial {
+        incoming.push(Incoming {
+            from: j,
+            sent_s: 0.0,
+            payload: Payload::State(st, c),
+        });
+    }
+
+    loop {
+        if stop.is_set() {
+            return Err(DistError::Interrupted);
+        }
+        // step if we can
+        if let Some(m) = &pending_meas {
+            let ready_to_step = opts.realtime
+                || m
+                    .expect
+                    .iter()
+                    .zip(&received_from)
+                    .all(|(want, have)| have >= want);
+            if ready_to_step {
+                let Some(m) = pending_meas.take() else {
+                    continue;
+                };
+                let k = m.tick;
+                let t = k as f64 * dt;
+                // 1. events and operator commands
+                while let Some(ev) = events.get(next_event)
+                    && ev.at_s <= t + 1e-9
+                {
+                    match &ev.action {
+                        EventAction::Command(c) => commands.push(c.clone()),
+                        EventAction::Operator(o) => operator.push(o.clone()),
+                        EventAction::FailThruster(x) => faults.push((*x, true)),
+                        EventAction::RestoreThruster(x) => faults.push((*x, false)),
+                        EventAction::Disturbance { .. } => {}
+                    }
+                    next_event += 1;
+                }
+                operator.extend(op_queue.drain(..));
+                // 2. deliveries
+                let mut due: Vec<Pending> = Vec::new();
+                let mut keep: Vec<Pending> = Vec::with_capacity(inbox.len());
+                for p in inbox.drain(..) {
+                    if p.msg.deliver_tick <= k {
+                        due.push(p);
+                    } else {
+                        keep.push(p);
+                    }
+                }
+                inbox = keep;
+                due.sort_by(|x, y| {
+                    x.msg
+                        .deliver_at_s
+                        .total_cmp(&y.msg.deliver_at_s)
+                        .then(x.msg.sent_tick.cmp(&y.msg.sent_tick))
+                        .then(x.msg.kind_rank().cmp(&y.msg.kind_rank()))
+                        .then(x.from.cmp(&y.from))
+                        .then(x.msg.link_seq.cmp(&y.msg.link_seq))
+                });
+                for p in &due {
+                    let payload = match p.msg.payload {
+                        PeerPayload::Protocol { msg, payload } => {
+                            Payload::Protocol(crate::protocol::semantics::WireMessage {
+                                msg,
+                                payload,
+                            })
+                        }
+                        PeerPayload::State(st, c) => {
+                            let slot = &mut newest[p.from];
+                            if slot.is_none_or(|(s0, _)| s0 <= st.stamp_s) {
+                                *slot = Some((st.stamp_s, c));
+                            }
+                            Payload::State(st, c)
+                        }
+                    };
+                    incoming.push(Incoming {
+                        from: p.from,
+                        sent_s: p.msg.sent_s,
+                        payload,
+                    });
+                    delivered += 1;
+                }
+                // 3. comms freshness: a coordinated module whose coordinated neighbour went
+                // silent holds position in DP
+                if let Some(limit) = opts.stale_after_s
+                    && stack.coordinated()
+                {
+                    let stale = neighbours.iter().any(|&j| {
+                        newest[j].is_some_and(|(stamp, coord)| coord && t - stamp > limit)
+                    });
+                    if stale {
+                        let e = stack.estimate().eta;
+                        commands.push(ManoeuvreCommand {
+                            manoeuvre: dp_name.clone(),
+                            target: None,
+                            offset: Some([e.x, e.y, e.z]),
+                        });
+                        stale_fallbacks += 1;
+                        eprintln!(
+                            "{who}: t = {t:.2} s: a coordinated neighbour's state is older than {limit} s: DP here"
+                        );
+                        // do not fire again for the same silence
+                        for &j in &neighbours {
+                            if let Some((_, c)) = &mut newest[j]
+                                && *c
+                            {
+                                *c = false;
+                            }
+                        }
+                    }
+                }
+                // 4. the stack
+                let inputs = Inputs {
+                    measurement: m.measurement,
+                    feedback: ActuatorFeedback {
+                        tau: m.tau,
+                        thrusters: &m.thrusters,
+                    },
+                    messages: &incoming,
+                    commands: &commands,
+                    operator: &operator,
+                    thruster_faults: &faults,
+                };
+                stack
+                    .step(t, &inputs, &mut out)
+                    .map_err(|source| SimError::Onboard {
+                        module: names[me].clone(),
+                        source,
+                    })?;
+                incoming.clear();
+                commands.clear();
+                operator.clear();
+                faults.clear();
+                // 5. sends through the network model, state broadcast, trace, command
+                let mut entries = std::mem::take(&mut out.trace);
+                let mut publish_sends =
+                    |sends: &mut Vec<Delivery<Payload>>, sent_tick: u64| -> Result<(), DistError> {
+                        for d in sends.drain(..) {
+                            let (payload, pubs) = match d.payload {
+                                Payload::Protocol(w) => (
+                                    PeerPayload::Protocol {
+                                        msg: w.msg,
+                                        payload: w.payload,
+                                    },
+                                    &mut msg_pubs,
+                                ),
+                                Payload::State(st, c) => (PeerPayload::State(st, c), &mut state_pubs),
+                            };
+                            let msg = PeerMsg {
+                                link_seq: sent_to[d.to],
+                                deliver_tick: wire::delivery_tick(d.t_s, dt, k + 1),
+                                deliver_at_s: d.t_s,
+                                sent_tick,
+                                sent_s: d.sent_s,
+                                payload,
+                            };
+                            if pubs[d.to].is_none() {
+                                let ch = match payload {
+                                    PeerPayload::Protocol { .. } => Channel::Msg,
+                                    PeerPayload::State(..) => Channel::State,
+                                };
+                                pubs[d.to] = Some(publisher(&session, wire::key(fleet, &names[d.to], ch))?);
+                            }
+                            if let Some(p) = &pubs[d.to] {
+                                put(p, wire::seal(fleet, Sender::Node(me as u32), Body::Peer(msg))?)?;
+                                sent_to[d.to] += 1;
+                            }
+                        }
+                        Ok(())
+                    };
+                if let Some((net, _)) = &mut network {
+                    for o in &out.messages {
+                        let outcome = net
+                            .send(t, o.from, o.to, Payload::Protocol(o.msg))
+                            .map_err(SimError::Network)?;
+                        if let Some(p) = stack.protocol() {
+                            p.record_send(t, o, outcome, &mut entries);
+                        }
+                    }
+                    net.deliver_until(f64::INFINITY, &mut sends);
+                    publish_sends(&mut sends, k)?;
+                }
+                let t1 = (k + 1) as f64 * dt;
+                match &mut network {
+                    Some((net, every)) => {
+                        if (k + 1).is_multiple_of(*every) {
+                            let (st, c) = stack.broadcast(t1);
+                            for &j in &neighbours {
+                                net.send(t1, me, j, Payload::State(st, c))
+                                    .map_err(SimError::Network)?;
+                            }
+                            net.deliver_until(f64::INFINITY, &mut sends);
+                            publish_sends(&mut sends, k + 1)?;
+                        }
+                    }
+                    None => {
+                        let (st, c) = stack.broadcast(t1);
+                        for &j in &neighbours {
+                            sends.push(Delivery {
+                                t_s: t1,
+                                sent_s: t1,
+                                from: me,
+                                to: j,
+                                seq: 0,
+                                duplicate: false,
+                                payload: Payload::State(st, c),
+                            });
+                        }
+                        publish_sends(&mut sends, k + 1)?;
+                    }
+                }
+                let log = stack.supervisor().switch_log();
+                let new_switches = log[switches_sent.min(log.len())..].to_vec();
+                switches_sent = log.len();
+                if !entries.is_empty() || !new_switches.is_empty() {
+                    let body = Body::Trace(TraceMsg {
+                        tick: k,
+                        entries,
+                        switches: new_switches,
+                    });
+                    put(&trace_pub, wire::seal(fleet, Sender::Node(me as u32), body)?)?;
+                    trace_messages += 1;
+                }
+                let st = &out.status;
+                let cmd = Body::Cmd(CmdMsg {
+                    tick: k,
+                    actuator: to_wire(&out.actuator),
+                    reference_eta: st.reference.eta,
+                    spec: st.spec as u16,
+                    rotation_rad: st.rotation_rad,
+                    sent_to: sent_to.clone(),
+                });
+                let bytes = wire::seal(fleet, Sender::Node(me as u32), cmd)?;
+                put(&cmd_pub, bytes.clone())?;
+                last_cmd = Some((k, bytes));
+                next_tick = k + 1;
+                continue;
+            }
+        }
+        // wait for something
+        let Some(ev) = recv(&rx, Duration::from_millis(100)) else {
+            if !started {
+                if start.elapsed() > opts.startup_timeout {
+                    return Err(DistError::Startup(format!("{who}: the world never started")));
+                }
+                if last_ready.elapsed() > Duration::from_millis(250) {
+                    put(&cmd_pub, ready()?)?;
+                    last_ready = Instant::now();
+                }
+            } else if last_meas_at.elapsed() > opts.world_timeout {
+                return Err(DistError::Timeout(format!(
+                    "{who}: no measurement for {:?}",
+                    opts.world_timeout
+                )));
+            }
+            continue;
+        };
+        let (module, ch, bytes) = match ev {
+            Inbound::Sample(m, ch, b) => (m, ch, b),
+            Inbound::Foreign(k) => {
+                errors.refuse(&who, &k, &"not a key of this fleet");
+                continue;
+            }
+            Inbound::Lost(_) => continue,
+        };
+        let keyname = wire::key(fleet, &module, ch);
+        let env = match wire::decode(fleet, &bytes) {
+            Ok(e) => e,
+            Err(e) => {
+                errors.refuse(&who, &keyname, &e);
+                continue;
+            }
+        };
+        let misaddressed = |what: &str| WireError::Misaddressed(what.to_string());
+        let sender_node = match env.from {
+            Sender::Node(j) if (j as usize) < n && j as usize != me => Some(j as usize),
+            _ => None,
+        };
+        match (ch, env.from, env.body) {
+            (_, _, _) if module != names[me] => {
+                errors.refuse(&who, &keyname, &misaddressed("not this module's key"));
+            }
+            (Channel::Meas, Sender::World, Body::Meas(m)) => {
+                if m.expect.len() != n {
+                    errors.refuse(&who, &keyname, &misaddressed("expect has the wrong length"));
+                    continue;
+                }
+                started = true;
+                last_meas_at = Instant::now();
+                if m.tick >= next_tick {
+                    if m.tick > next_tick && !opts.realtime {
+                        errors.refuse(&who, &keyname, &misaddressed("a tick from the future"));
+                        continue;
+                    }
+                    next_tick = m.tick;
+                    pending_meas = Some(m);
+                } else if let Some((k, b)) = &last_cmd
+                    && *k == m.tick
+                {
+                    // the world asks again: our command was published, say it again
+                    put(&cmd_pub, b.clone())?;
+                }
+            }
+            (Channel::Meas, Sender::World, Body::Stop) => {
+                let stats = network.as_ref().map(|(net, _)| net.stats()).unwrap_or_default();
+                let report = FinalMsg {
+                    trace_messages,
+                    final_manoeuvre: stack.supervisor().active().to_string(),
+                    protocol_state: stack.protocol_state().map(str::to_string),
+                    sent: stats.sent,
+                    dropped: stats.dropped,
+                    duplicated: stats.duplicated,
+                    delivered,
+                    wire_errors: errors.count,
+                    late_messages: late,
+                    peer_latency: Latency::of(&mut latencies),
+                    stale_fallbacks,
+                };
+                put(
+                    &trace_pub,
+                    wire::seal(fleet, Sender::Node(me as u32), Body::Final(Box::new(report.clone())))?,
+                )?;
+                // let the last publication leave before the session closes
+                std::thread::sleep(Duration::from_millis(100));
+                let _ = session.close().wait();
+                return Ok(NodeReport {
+                    ticks: next_tick,
+                    report,
+                });
+            }
+            (Channel::Msg | Channel::State, _, Body::Peer(msg)) => {
+                let kind_ok = matches!(
+                    (ch, msg.payload),
+                    (Channel::Msg, PeerPayload::Protocol { .. })
+                        | (Channel::State, PeerPayload::State(..))
+                );
+                let Some(j) = sender_node.filter(|_| kind_ok) else {
+                    errors.refuse(&who, &keyname, &misaddressed("bad sender or payload kind"));
+                    continue;
+                };
+                let lat = wire::wall_ns().saturating_sub(env.sent_wall_ns) as f64 / 1e3;
+                latencies.push(lat);
+                received_from[j] += 1;
+                if started && msg.deliver_tick < next_tick {
+                    late += 1;
+                }
+                inbox.push(Pending { from: j, msg });
+            }
+            (Channel::Op, Sender::Operator, Body::Op(o)) => {
+                eprintln!("{who}: operator command '{o}'");
+                op_queue.push_back(o);
+            }
+            _ => errors.refuse(&who, &keyname, &misaddressed("unexpected body on this key")),
+        }
+    }
+}

@@ -1,0 +1,806 @@
+//! The world as a process: the plant, environment, sensors and actuators of every module
+//! ([`Hull`](crate::world::Hull)), a thin host that publishes measurements, applies the nodes'
+//! commands and records the same log, summary and trace as the simulator.
+//!
+//! Per tick k (t = k·dt), as in [`Simulation::step`](crate::sim::Simulation::step): the
+//! scenario's world events due at t (disturbances, thruster faults), every hull senses, the
+//! measurement goes to its node with the message counts it must wait for; then every live node's
+//! command for k (lock-step: as soon as all are in; realtime: at the deadline t + dt on the wall
+//! clock, the last command standing in for a late one); then, in module order, actuate, error
+//! statistics, log row, integrate; then the formation metrics.
+//!
+//! A node whose liveliness token disappears (its process died) or that sends nothing for
+//! [`WorldOptions::node_timeout`] is declared dead: its hull's actuators get a zero command from
+//! then on, and the summary names it.
+
+use std::collections::BTreeMap;
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
+
+use serde::Serialize;
+use zenoh::Wait;
+use zenoh::qos::CongestionControl;
+use zenoh::sample::SampleKind;
+
+use super::wire::{
+    self, Body, Channel, CmdMsg, FinalMsg, Latency, MeasMsg, Sender, WireActuator, WireError,
+};
+use super::{Connect, DistError, ErrorLog, Inbound, StopFlag, recv, subscribe};
+use crate::allocation::{MAX_THRUSTERS, ThrusterCommand};
+use crate::formation::Formation;
+use crate::math::{Vec3, all_finite, pose_error, rotation};
+use crate::network::NetworkStats;
+use crate::onboard::ActuatorCommand;
+use crate::protocol::engine::TraceEntry;
+use crate::sim::assemble::assemble;
+use crate::sim::log::{Log, LogRow};
+use crate::sim::runner::{ModuleSwitch, RunOutput};
+use crate::sim::scenario::EventAction;
+use crate::sim::summary::{EdgeSummary, ErrorStats, Summary};
+use crate::sim::{LoadedScenario, SimError};
+use crate::supervisor::SwitchRecord;
+
+/// How the world runs.
+#[derive(Clone, Debug)]
+pub struct WorldOptions {
+    /// Fleet name.
+    pub fleet: String,
+    /// zenoh endpoints.
+    pub connect: Connect,
+    /// Wall-clock pacing at dt (else lock-step).
+    pub realtime: bool,
+    /// How long to wait for every node at start-up.
+    pub startup_timeout: Duration,
+    /// A node silent this long while the world waits for it is declared dead.
+    pub node_timeout: Duration,
+    /// Print progress to stderr every this many simulated seconds (0: never).
+    pub progress_every_s: f64,
+    /// Stop after this many simulated seconds (default: the scenario's duration).
+    pub duration_s: Option<f64>,
+}
+
+impl WorldOptions {
+    /// Defaults: lock-step, 60 s start-up, 10 s node time-out, progress every 10 s.
+    pub fn new(fleet: &str, connect: Connect) -> Self {
+        Self {
+            fleet: fleet.to_string(),
+            connect,
+            realtime: false,
+            startup_timeout: Duration::from_secs(60),
+            node_timeout: Duration::from_secs(10),
+            progress_every_s: 10.0,
+            duration_s: None,
+        }
+    }
+}
+
+/// A node the world lost.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct DeadNode {
+    /// Module name.
+    pub module: String,
+    /// Tick at which it was declared dead.
+    pub tick: u64,
+    /// Simulated time (s).
+    pub t_s: f64,
+    /// Why.
+    pub reason: String,
+}
+
+/// Per-module figures of a distributed run.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct NodeFigures {
+    /// Module name.
+    pub module: String,
+    /// Deadlines missed (realtime): the previous command was applied again.
+    pub missed_deadlines: u64,
+    /// Commands that arrived after their deadline (realtime).
+    pub late_commands: u64,
+    /// Payloads the node refused.
+    pub wire_errors: u64,
+    /// Peer messages that reached the node after their delivery tick (realtime).
+    pub late_messages: u64,
+    /// Publish-to-receive latency of the peer messages the node received.
+    pub peer_latency: Latency,
+    /// Stale-neighbour fallbacks to DP.
+    pub stale_fallbacks: u64,
+    /// The node sent its final report.
+    pub reported: bool,
+}
+
+/// What the distributed run adds to the summary (`summary.json`'s `distributed` object).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct DistStats {
+    /// `"lockstep"` or `"realtime"`.
+    pub mode: String,
+    /// Ticks run.
+    pub ticks: u64,
+    /// Wall time of the tick loop (s).
+    pub wall_s: f64,
+    /// Simulated seconds per wall second.
+    pub sim_s_per_wall_s: f64,
+    /// Deadlines missed over all nodes (realtime).
+    pub missed_deadlines: u64,
+    /// Ticks whose world work finished after the next tick's start (realtime).
+    pub overruns: u64,
+    /// Payloads the world refused.
+    pub wire_errors: u64,
+    /// Payloads refused by the world and every node.
+    pub wire_errors_total: u64,
+    /// Nodes lost during the run.
+    pub dead_nodes: Vec<DeadNode>,
+    /// Command publish-to-receive latency at the world.
+    pub cmd_latency: Latency,
+    /// Measurement publication to command receipt (the node's whole step), at the world.
+    pub round_trip: Latency,
+    /// Per node.
+    pub nodes: Vec<NodeFigures>,
+    /// Stopped by a signal before the end.
+    pub interrupted: bool,
+}
+
+/// The run's output and the distributed figures.
+#[derive(Clone, Debug)]
+pub struct WorldReport {
+    /// Same as the simulator's.
+    pub output: RunOutput,
+    /// Distributed figures.
+    pub stats: DistStats,
+}
+
+type Pub = zenoh::pubsub::Publisher<'static>;
+
+fn to_command(a: &WireActuator) -> Result<ActuatorCommand, WireError> {
+    match a {
+        WireActuator::Force(t) if all_finite(t) => Ok(ActuatorCommand::Force(*t)),
+        WireActuator::Thrusters(v)
+            if v.len() <= MAX_THRUSTERS
+                && v.iter().all(|c| c.thrust_n.is_finite() && c.angle_rad.is_finite()) =>
+        {
+            let mut commands = [ThrusterCommand::default(); MAX_THRUSTERS];
+            commands[..v.len()].copy_from_slice(v);
+            Ok(ActuatorCommand::Thrusters {
+                count: v.len(),
+                commands,
+            })
+        }
+        _ => Err(WireError::Misaddressed(
+            "non-finite or oversized actuator command".into(),
+        )),
+    }
+}
+
+struct NodeState {
+    alive: bool,
+    ready: bool,
+    cmd: Option<CmdMsg>,
+    applied: Option<ActuatorCommand>,
+    reference_eta: Vec3,
+    spec: u16,
+    rotation: f64,
+    last_heard: Instant,
+    final_report: Option<FinalMsg>,
+    traces: u64,
+    switches: Vec<SwitchRecord>,
+    sent_to: Vec<u32>,
+    meas_published: Option<(u64, u64)>,
+    fig: NodeFigures,
+}
+
+/// Run the world of `loaded` until the end of the scenario (or `stop`).
+pub fn run(
+    loaded: LoadedScenario,
+    opts: &WorldOptions,
+    stop: &StopFlag,
+) -> Result<WorldReport, DistError> {
+    let a = assemble(&loaded)?;
+    let s = &loaded.scenario;
+    let dt = s.dt_s;
+    let n = a.formation.len();
+    let names = a.formation.names.clone();
+    let fleet = opts.fleet.as_str();
+    let mut hulls = a.hulls;
+    let model = a.model;
+    let formation: Formation = a.formation;
+    let has_network = a.network.is_some();
+    let world_events: Vec<_> = a
+        .events
+        .into_iter()
+        .filter(|e| {
+            matches!(
+                e.action,
+                EventAction::Disturbance { .. }
+                    | EventAction::FailThruster(_)
+                    | EventAction::RestoreThruster(_)
+            )
+        })
+        .collect();
+    let duration = opts.duration_s.unwrap_or(s.duration_s).min(s.duration_s);
+    let total = (duration / dt).round() as u64;
+    let n_log = n.min(s.log.max_modules);
+    let mut log = Log {
+        modules: names.clone(),
+        modes: a
+            .library
+            .specs()
+            .iter()
+            .map(|c| c.spec.name.clone())
+            .collect(),
+        rows: Vec::with_capacity((total as usize / s.log.every_n_steps + 1) * n_log),
+    };
+    let edges: Vec<(usize, usize, Vec3)> = formation
+        .graph
+        .edge_indices()
+        .filter_map(|e| {
+            let (x, y) = formation.graph.edge_endpoints(e)?;
+            Some((formation.graph[x], formation.graph[y], formation.graph[e].delta))
+        })
+        .collect();
+    let mut edge_stats = vec![[0.0f64; 3]; edges.len()];
+    let mut min_separation = f64::INFINITY;
+    let mut stats = vec![ErrorStats::default(); n];
+    let band_pos = s.metrics.settle_pos_m;
+    let band_yaw = s.metrics.settle_yaw_deg.to_radians();
+    let who = "world";
+
+    // zenoh
+    let session = opts.connect.open()?;
+    let (tx, rx) = mpsc::channel();
+    let _cmd_sub = subscribe(&session, fleet, &format!("flotilla/{fleet}/*/cmd"), tx.clone())?;
+    let _trace_sub = subscribe(&session, fleet, &format!("flotilla/{fleet}/*/trace"), tx.clone())?;
+    let fleet_owned = fleet.to_string();
+    let _alive_sub = session
+        .liveliness()
+        .declare_subscriber(format!("flotilla/{fleet}/*/alive"))
+        .callback(move |sample| {
+            if sample.kind() == SampleKind::Delete
+                && let Some(rest) = sample
+                    .key_expr()
+                    .as_str()
+                    .strip_prefix(&format!("flotilla/{fleet_owned}/"))
+                && let Some(m) = rest.strip_suffix("/alive")
+            {
+                let _ = tx.send(Inbound::Lost(m.to_string()));
+            }
+        })
+        .wait()?;
+    let meas_pubs: Vec<Pub> = names
+        .iter()
+        .map(|m| -> Result<Pub, DistError> {
+            Ok(session
+                .declare_publisher(wire::key(fleet, m, Channel::Meas))
+                .congestion_control(CongestionControl::Block)
+                .express(true)
+                .wait()?)
+        })
+        .collect::<Result<_, _>>()?;
+    let now = Instant::now();
+    let mut nodes: Vec<NodeState> = names
+        .iter()
+        .map(|m| NodeState {
+            alive: true,
+            ready: false,
+            cmd: None,
+            applied: None,
+            reference_eta: Vec3::zeros(),
+            spec: 0,
+            rotation: 0.0,
+            last_heard: now,
+            final_report: None,
+            traces: 0,
+            switches: Vec::new(),
+            sent_to: vec![0; n],
+            meas_published: None,
+            fig: NodeFigures {
+                module: m.clone(),
+                missed_deadlines: 0,
+                late_commands: 0,
+                wire_errors: 0,
+                late_messages: 0,
+                peer_latency: Latency::default(),
+                stale_fallbacks: 0,
+                reported: false,
+            },
+        })
+        .collect();
+    let mut errors = ErrorLog::default();
+    let mut traces: BTreeMap<(u64, usize), Vec<TraceEntry>> = BTreeMap::new();
+    let mut dead: Vec<DeadNode> = Vec::new();
+    let mut cmd_lat: Vec<f64> = Vec::with_capacity(total as usize * n);
+    let mut round_trip: Vec<f64> = Vec::with_capacity(total as usize * n);
+    let mut tick: u64 = 0;
+
+    // one inbound event; returns nothing, updates the state
+    let mut handle = |ev: Inbound,
+                      nodes: &mut Vec<NodeState>,
+                      tick: u64,
+                      traces: &mut BTreeMap<(u64, usize), Vec<TraceEntry>>,
+                      dead: &mut Vec<DeadNode>| {
+        let (module, ch, bytes) = match ev {
+            Inbound::Sample(m, ch, b) => (m, ch, b),
+            Inbound::Foreign(k) => {
+                errors.refuse(who, &k, &"not a key of this fleet");
+                return;
+            }
+            Inbound::Lost(m) => {
+                if let Some(i) = names.iter().position(|x| *x == m)
+                    && nodes[i].alive
+                    && nodes[i].final_report.is_none()
+                {
+                    nodes[i].alive = false;
+                    eprintln!("world: node {m} lost (liveliness token gone) at t = {:.2} s", tick as f64 * dt);
+                    dead.push(DeadNode {
+                        module: m,
+                        tick,
+                        t_s: tick as f64 * dt,
+                        reason: "liveliness token lost (process gone)".into(),
+                    });
+                }
+                return;
+            }
+        };
+        let keyname = wire::key(fleet, &module, ch);
+        let env = match wire::decode(fleet, &bytes) {
+            Ok(e) => e,
+            Err(e) => {
+                errors.refuse(who, &keyname, &e);
+                return;
+            }
+        };
+        let Some(i) = names.iter().position(|x| *x == module) else {
+            errors.refuse(who, &keyname, &"unknown module");
+            return;
+        };
+        if env.from != Sender::Node(i as u32) {
+            errors.refuse(who, &keyname, &"sender does not match the key");
+            return;
+        }
+        let recv_ns = wire::wall_ns();
+        let node = &mut nodes[i];
+        node.last_heard = Instant::now();
+        match (ch, env.body) {
+            (Channel::Cmd, Body::Ready) => node.ready = true,
+            (Channel::Cmd, Body::Cmd(c)) => {
+                if c.sent_to.len() != n {
+                    errors.refuse(who, &keyname, &"sent_to has the wrong length");
+                    return;
+                }
+                if let Err(e) = to_command(&c.actuator) {
+                    errors.refuse(who, &keyname, &e);
+                    return;
+                }
+                if c.tick == tick && node.cmd.is_none() {
+                    cmd_lat.push(recv_ns.saturating_sub(env.sent_wall_ns) as f64 / 1e3);
+                    if let Some((k, at)) = node.meas_published
+                        && k == tick
+                    {
+                        round_trip.push(recv_ns.saturating_sub(at) as f64 / 1e3);
+                    }
+                    node.cmd = Some(c);
+                } else if c.tick < tick && node.fig.late_commands < u64::MAX {
+                    // a command after its deadline (realtime) or a repeat (lock-step resend)
+                    if opts.realtime {
+                        node.fig.late_commands += 1;
+                    }
+                }
+            }
+            (Channel::Trace, Body::Trace(t)) => {
+                node.traces += 1;
+                node.switches.extend(t.switches);
+                if !t.entries.is_empty() {
+                    traces.entry((t.tick, i)).or_default().extend(t.entries);
+                }
+            }
+            (Channel::Trace, Body::Final(f)) => node.final_report = Some(*f),
+            _ => errors.refuse(who, &keyname, &"unexpected body on this key"),
+        }
+    };
+
+    // start-up: every node ready and every measurement publisher matched
+    let start = Instant::now();
+    loop {
+        if stop.is_set() {
+            return Err(DistError::Interrupted);
+        }
+        let mut unmatched = Vec::new();
+        for (i, p) in meas_pubs.iter().enumerate() {
+            if !nodes[i].ready || !p.matching_status().wait()?.matching() {
+                unmatched.push(names[i].clone());
+            }
+        }
+        if unmatched.is_empty() {
+            break;
+        }
+        if start.elapsed() > opts.startup_timeout {
+            return Err(DistError::Startup(format!(
+                "nodes not ready: {}",
+                unmatched.join(", ")
+            )));
+        }
+        if let Some(ev) = recv(&rx, Duration::from_millis(50)) {
+            handle(ev, &mut nodes, 0, &mut traces, &mut dead);
+        }
+    }
+    eprintln!(
+        "world: {} node(s) ready after {:.2} s; {} ticks {}",
+        n,
+        start.elapsed().as_secs_f64(),
+        total,
+        if opts.realtime { "realtime" } else { "lock-step" }
+    );
+
+    let loop_start = Instant::now();
+    let mut next_event = 0usize;
+    let mut overruns = 0u64;
+    let mut interrupted = false;
+    let progress_ticks = if opts.progress_every_s > 0.0 {
+        ((opts.progress_every_s / dt).round() as u64).max(1)
+    } else {
+        u64::MAX
+    };
+    while tick < total {
+        if stop.is_set() {
+            interrupted = true;
+            break;
+        }
+        let t = tick as f64 * dt;
+        // world events
+        while let Some(ev) = world_events.get(next_event)
+            && ev.at_s <= t + 1e-9
+        {
+            let range = match ev.module {
+                Some(i) => i..i + 1,
+                None => 0..n,
+            };
+            for i in range {
+                match &ev.action {
+                    EventAction::Disturbance { duration_s, load } => {
+                        hulls[i].add_load(t + duration_s, Vec3::from(*load));
+                    }
+                    EventAction::FailThruster(k) | EventAction::RestoreThruster(k) => {
+                        let failed = matches!(ev.action, EventAction::FailThruster(_));
+                        hulls[i]
+                            .set_thruster_failed(*k, failed)
+                            .map_err(|source| SimError::World {
+                                module: names[i].clone(),
+                                source,
+                            })?;
+                    }
+                    _ => {}
+                }
+            }
+            next_event += 1;
+        }
+        // sense and publish
+        let tick_start = loop_start + Duration::from_secs_f64(tick as f64 * dt);
+        if opts.realtime {
+            let now = Instant::now();
+            if tick_start > now {
+                std::thread::sleep(tick_start - now);
+            }
+        }
+        let meas_all: Vec<Vec<u8>> = (0..n)
+            .map(|i| -> Result<Vec<u8>, DistError> {
+                let m = hulls[i].sense(t, dt).map_err(|source| SimError::World {
+                    module: names[i].clone(),
+                    source,
+                })?;
+                let fb = hulls[i].feedback();
+                let expect = (0..n).map(|j| nodes[j].sent_to[i]).collect();
+                Ok(wire::seal(
+                    fleet,
+                    Sender::World,
+                    Body::Meas(MeasMsg {
+                        tick,
+                        measurement: m,
+                        tau: fb.tau,
+                        thrusters: fb.thrusters.to_vec(),
+                        expect,
+                    }),
+                )?)
+            })
+            .collect::<Result<_, _>>()?;
+        for i in 0..n {
+            nodes[i].cmd = None;
+            if nodes[i].alive {
+                nodes[i].meas_published = Some((tick, wire::wall_ns()));
+                meas_pubs[i].put(meas_all[i].clone()).wait()?;
+            }
+        }
+        // gather the commands
+        let deadline = tick_start + Duration::from_secs_f64(dt);
+        let mut last_resend = Instant::now();
+        loop {
+            let waiting: Vec<usize> = (0..n)
+                .filter(|&i| nodes[i].alive && nodes[i].cmd.is_none())
+                .collect();
+            if waiting.is_empty() {
+                break;
+            }
+            let now = Instant::now();
+            if opts.realtime && now >= deadline {
+                break;
+            }
+            if stop.is_set() {
+                interrupted = true;
+                break;
+            }
+            for &i in &waiting {
+                if nodes[i].last_heard.elapsed() > opts.node_timeout {
+                    nodes[i].alive = false;
+                    eprintln!("world: node {} silent for {:?}: dead", names[i], opts.node_timeout);
+                    dead.push(DeadNode {
+                        module: names[i].clone(),
+                        tick,
+                        t_s: t,
+                        reason: format!("no command for {:?}", opts.node_timeout),
+                    });
+                }
+            }
+            if !opts.realtime && last_resend.elapsed() > Duration::from_millis(500) {
+                // a measurement may have gone before the node's subscription: say it again
+                for &i in &waiting {
+                    if nodes[i].alive {
+                        meas_pubs[i].put(meas_all[i].clone()).wait()?;
+                    }
+                }
+                last_resend = Instant::now();
+            }
+            let wait = if opts.realtime {
+                deadline.saturating_duration_since(now)
+            } else {
+                Duration::from_millis(100)
+            };
+            if let Some(ev) = recv(&rx, wait) {
+                handle(ev, &mut nodes, tick, &mut traces, &mut dead);
+            }
+        }
+        if interrupted {
+            break;
+        }
+        // actuate, record, integrate (module order)
+        let log_this = tick.is_multiple_of(s.log.every_n_steps as u64);
+        for i in 0..n {
+            let node = &mut nodes[i];
+            match node.cmd.take() {
+                Some(c) => {
+                    node.applied = to_command(&c.actuator).ok();
+                    node.reference_eta = c.reference_eta;
+                    node.spec = c.spec;
+                    node.rotation = c.rotation_rad;
+                    node.sent_to = c.sent_to;
+                }
+                None if node.alive => node.fig.missed_deadlines += 1,
+                None => {
+                    // dead: actuators to zero
+                    node.applied = Some(match node.applied {
+                        Some(ActuatorCommand::Thrusters { count, mut commands }) => {
+                            for c in &mut commands[..count] {
+                                c.thrust_n = 0.0;
+                            }
+                            ActuatorCommand::Thrusters { count, commands }
+                        }
+                        _ if hulls[i].thrusters().is_some() => {
+                            let st = hulls[i].feedback().thrusters.to_vec();
+                            let mut commands = [ThrusterCommand::default(); MAX_THRUSTERS];
+                            for (c, s) in commands.iter_mut().zip(&st) {
+                                c.angle_rad = s.angle_rad;
+                            }
+                            ActuatorCommand::Thrusters {
+                                count: st.len().min(MAX_THRUSTERS),
+                                commands,
+                            }
+                        }
+                        _ => ActuatorCommand::Force(Vec3::zeros()),
+                    });
+                }
+            }
+            let cmd = node.applied.unwrap_or_else(|| {
+                if let Some(th) = hulls[i].thrusters() {
+                    let mut commands = [ThrusterCommand::default(); MAX_THRUSTERS];
+                    for (c, s) in commands.iter_mut().zip(th.states()) {
+                        c.angle_rad = s.angle_rad;
+                    }
+                    ActuatorCommand::Thrusters {
+                        count: th.states().len().min(MAX_THRUSTERS),
+                        commands,
+                    }
+                } else {
+                    ActuatorCommand::Force(Vec3::zeros())
+                }
+            });
+            let world_err = |source| SimError::World {
+                module: names[i].clone(),
+                source,
+            };
+            let tau = hulls[i].actuate(&cmd, dt).map_err(world_err)?;
+            let eta = hulls[i].state().eta;
+            let e = pose_error(&eta, &node.reference_eta);
+            let eb = rotation(eta.z).transpose() * Vec3::new(e.x, e.y, 0.0);
+            let err = Vec3::new(eb.x, eb.y, e.z);
+            stats[i].record(t, dt, &err, &tau, band_pos, band_yaw);
+            if log_this && i < n_log {
+                log.rows.push(LogRow {
+                    t,
+                    module: i as u32,
+                    eta,
+                    nu: hulls[i].state().nu,
+                    tau,
+                    eta_d: node.reference_eta,
+                    err,
+                    mode: node.spec,
+                });
+            }
+            if !hulls[i].integrate(&model, t, dt) {
+                return Err(SimError::Diverged {
+                    module: names[i].clone(),
+                    t,
+                }
+                .into());
+            }
+        }
+        // formation metrics (as the simulator's)
+        if t >= s.metrics.relative_from_s {
+            for (k, &(x, y, d)) in edges.iter().enumerate() {
+                let heading = formation.heading0 + nodes[x].rotation;
+                let rel = pose_error(
+                    &pose_error(&hulls[x].state().eta, &hulls[y].state().eta),
+                    &Formation::delta_earth(&d, heading),
+                );
+                let p = rel.x.hypot(rel.y);
+                let st = &mut edge_stats[k];
+                st[0] = st[0].max(p);
+                st[1] = st[1].max(rel.z.abs());
+                st[2] = p;
+            }
+        }
+        if has_network {
+            for x in 0..n {
+                for y in x + 1..n {
+                    let d = hulls[x].state().eta - hulls[y].state().eta;
+                    min_separation = min_separation.min(d.x.hypot(d.y));
+                }
+            }
+        }
+        if opts.realtime && Instant::now() > deadline + Duration::from_secs_f64(dt) {
+            overruns += 1;
+        }
+        tick += 1;
+        if tick.is_multiple_of(progress_ticks) {
+            eprintln!("world: t = {:.1} s", tick as f64 * dt);
+        }
+    }
+    let wall_s = loop_start.elapsed().as_secs_f64();
+    let t = tick as f64 * dt;
+    // stop the nodes and collect their final reports and every trace message
+    let stop_bytes = wire::seal(fleet, Sender::World, Body::Stop)?;
+    let stop_start = Instant::now();
+    let mut last_stop = Instant::now() - Duration::from_secs(1);
+    loop {
+        let waiting: Vec<usize> = (0..n)
+            .filter(|&i| {
+                nodes[i].alive
+                    && nodes[i]
+                        .final_report
+                        .as_ref()
+                        .is_none_or(|f| nodes[i].traces < f.trace_messages)
+            })
+            .collect();
+        if waiting.is_empty() || stop_start.elapsed() > Duration::from_secs(5) {
+            break;
+        }
+        if last_stop.elapsed() > Duration::from_millis(500) {
+            for &i in &waiting {
+                if nodes[i].final_report.is_none() {
+                    meas_pubs[i].put(stop_bytes.clone()).wait()?;
+                }
+            }
+            last_stop = Instant::now();
+        }
+        if let Some(ev) = recv(&rx, Duration::from_millis(50)) {
+            handle(ev, &mut nodes, tick, &mut traces, &mut dead);
+        }
+    }
+    drop(handle);
+    let _ = session.close().wait();
+
+    // the output, as the simulator's finish()
+    let mut network = NetworkStats::default();
+    let modules = (0..n)
+        .map(|i| {
+            let node = &mut nodes[i];
+            let mut sum = stats[i].summary(&names[i], dt);
+            if let Some(th) = hulls[i].thrusters() {
+                let w = th.wear();
+                sum.peak_thrust_n = w.peak_thrust_n;
+                sum.thruster_travel_rad = w.angle_travel_rad;
+                sum.thrust_travel_n = w.thrust_travel_n;
+            }
+            sum.manoeuvre_switches = node.switches.len();
+            match &node.final_report {
+                Some(f) => {
+                    sum.final_manoeuvre = f.final_manoeuvre.clone();
+                    sum.protocol_state = f.protocol_state.clone();
+                    network.sent += f.sent;
+                    network.dropped += f.dropped;
+                    network.duplicated += f.duplicated;
+                    network.delivered += f.delivered;
+                    node.fig.wire_errors = f.wire_errors;
+                    node.fig.late_messages = f.late_messages;
+                    node.fig.peer_latency = f.peer_latency;
+                    node.fig.stale_fallbacks = f.stale_fallbacks;
+                    node.fig.reported = true;
+                }
+                None => {
+                    sum.final_manoeuvre = node
+                        .switches
+                        .last()
+                        .map_or_else(|| "?".to_string(), |sw| sw.to.clone());
+                    sum.protocol_state = None;
+                }
+            }
+            sum
+        })
+        .collect();
+    let mut switches: Vec<ModuleSwitch> = nodes
+        .iter()
+        .enumerate()
+        .flat_map(|(i, node)| {
+            node.switches.iter().map(move |sw| ModuleSwitch {
+                module: names[i].clone(),
+                switch: sw.clone(),
+            })
+        })
+        .collect();
+    switches.sort_by(|x, y| x.switch.t_s.total_cmp(&y.switch.t_s));
+    let protocol_trace: Vec<TraceEntry> = traces.into_values().flatten().collect();
+    let summary = Summary {
+        scenario: s.name.clone(),
+        duration_s: t,
+        steps: tick,
+        wall_s,
+        real_time_factor: if wall_s > 0.0 { t / wall_s } else { f64::INFINITY },
+        module_count: n,
+        modules,
+        edges: edges
+            .iter()
+            .zip(&edge_stats)
+            .map(|(&(x, y, _), st)| EdgeSummary {
+                a: names[x].clone(),
+                b: names[y].clone(),
+                peak_rel_pos_error_m: st[0],
+                peak_rel_yaw_error_deg: st[1].to_degrees(),
+                final_rel_pos_error_m: st[2],
+            })
+            .collect(),
+        peak_relative_pos_error_m: edge_stats.iter().map(|s| s[0]).fold(0.0, f64::max),
+        min_separation_m: min_separation.is_finite().then_some(min_separation),
+        final_spacing_error_m: edge_stats.iter().map(|s| s[2]).fold(0.0, f64::max),
+        network: has_network.then_some(network),
+    };
+    let figs: Vec<NodeFigures> = nodes.iter().map(|x| x.fig.clone()).collect();
+    let stats = DistStats {
+        mode: if opts.realtime { "realtime" } else { "lockstep" }.to_string(),
+        ticks: tick,
+        wall_s,
+        sim_s_per_wall_s: if wall_s > 0.0 { t / wall_s } else { 0.0 },
+        missed_deadlines: figs.iter().map(|f| f.missed_deadlines).sum(),
+        overruns,
+        wire_errors: errors.count,
+        wire_errors_total: errors.count + figs.iter().map(|f| f.wire_errors).sum::<u64>(),
+        dead_nodes: dead,
+        cmd_latency: Latency::of(&mut cmd_lat),
+        round_trip: Latency::of(&mut round_trip),
+        nodes: figs,
+        interrupted,
+    };
+    Ok(WorldReport {
+        output: RunOutput {
+            summary,
+            log,
+            switches,
+            protocol_trace,
+        },
+        stats,
+    })
+}
