@@ -189,3 +189,37 @@ impl ErrorLog {
 pub(crate) fn recv(rx: &mpsc::Receiver<Inbound>, d: Duration) -> Option<Inbound> {
     rx.recv_timeout(d).ok()
 }
+
+/// Publish operator command `command` to `module`'s node of fleet `fleet` (what `flotilla op`
+/// does): waits at most `timeout` for the node's subscription.
+pub fn send_operator(
+    connect: &Connect,
+    fleet: &str,
+    module: &str,
+    command: &str,
+    timeout: Duration,
+) -> Result<(), DistError> {
+    let session = connect.open()?;
+    let p = session
+        .declare_publisher(wire::key(fleet, module, Channel::Op))
+        .wait()?;
+    let start = std::time::Instant::now();
+    while !p.matching_status().wait()?.matching() {
+        if start.elapsed() > timeout {
+            return Err(DistError::Startup(format!(
+                "no node '{module}' of fleet '{fleet}' listening"
+            )));
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    p.put(wire::seal(
+        fleet,
+        wire::Sender::Operator,
+        wire::Body::Op(command.to_string()),
+    )?)
+    .wait()?;
+    // let the publication leave before the session closes
+    std::thread::sleep(Duration::from_millis(100));
+    let _ = session.close().wait();
+    Ok(())
+}

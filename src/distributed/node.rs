@@ -153,7 +153,13 @@ pub fn run(
     // zenoh: one subscriber on this module's keys, a liveliness token, the publishers
     let session = opts.connect.open()?;
     let (tx, rx) = mpsc::channel();
-    let _sub = subscribe(&session, fleet, &format!("flotilla/{fleet}/{}/*", names[me]), tx)?;
+    // one subscriber per key addressed to this module (not a wildcard: the node's own `cmd`
+    // and `trace` publications would come back to it)
+    let _subs = [Channel::Meas, Channel::Msg, Channel::State, Channel::Op]
+        .into_iter()
+        .map(|ch| subscribe(&session, fleet, &wire::key(fleet, &names[me], ch), tx.clone()))
+        .collect::<Result<Vec<_>, _>>()?;
+    drop(tx);
     let _token = session
         .liveliness()
         .declare_token(wire::alive_key(fleet, &names[me]))

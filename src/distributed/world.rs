@@ -742,12 +742,13 @@ pub fn run(
             sum
         })
         .collect();
+    let names_ref = &names;
     let mut switches: Vec<ModuleSwitch> = nodes
         .iter()
         .enumerate()
         .flat_map(|(i, node)| {
             node.switches.iter().map(move |sw| ModuleSwitch {
-                module: names[i].clone(),
+                module: names_ref[i].clone(),
                 switch: sw.clone(),
             })
         })
