@@ -296,11 +296,7 @@ fn lossy_scenario(dir: &Path) -> PathBuf {
             "network: (default: (latency_s: 0.1)),",
             "network: (default: (latency_s: 0.1, jitter_s: 0.02, loss: 0.3)),",
         )
-        .replace("    events: [\n", &format!("    events: [\n{events}"))
-        .replace(
-            "automata: BuiltinDocking",
-            "automata: BuiltinDocking",
-        );
+        .replace("    events: [\n", &format!("    events: [\n{events}"));
     let p = dir.join("fig9_lossy.ron");
     std::fs::write(&p, text).unwrap();
     p
@@ -325,13 +321,14 @@ fn lossy_docking_over_zenoh_docks_and_matches_the_simulator() {
     let min_sep = s["min_separation_m"].as_f64().unwrap();
     assert!(min_sep >= SAFETY_M, "hulls came within {min_sep} m");
     assert!(s["network"]["dropped"].as_u64().unwrap() > 0);
-    let coord = s["modules"]
+    // a mover docked (the station may be blocked again for the second mover at the end)
+    let docked = s["modules"]
         .as_array()
         .unwrap()
         .iter()
-        .filter(|m| m["protocol_state"] == "Coord")
+        .filter(|m| m["id"] != "m2" && m["protocol_state"] == "Coord")
         .count();
-    assert!(coord >= 2, "nobody docked: {}", s["modules"]);
+    assert!(docked >= 1, "nobody docked: {}", s["modules"]);
     // the loss is drawn on each node's own send path from the same per-sender streams as the
     // simulator's: the runs are the same
     assert_same(&sim_out, &fleet_out, "log.csv");
