@@ -24,7 +24,9 @@ fn root() -> PathBuf {
 }
 
 fn tmp(name: &str) -> PathBuf {
-    let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join("distributed").join(name);
+    let d = Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join("distributed")
+        .join(name);
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
     d
@@ -90,7 +92,10 @@ impl Proc {
                 }
                 return st;
             }
-            assert!(Instant::now() < end, "process did not finish within {limit:?}");
+            assert!(
+                Instant::now() < end,
+                "process did not finish within {limit:?}"
+            );
             std::thread::sleep(Duration::from_millis(50));
         }
     }
@@ -160,7 +165,8 @@ fn world_endpoint(line: &str) -> String {
 fn inject_bad_input(endpoint: &str, fleet: &str, modules: &[&str], rounds: usize) -> usize {
     let mut c = zenoh::Config::default();
     c.insert_json5("mode", "\"peer\"").unwrap();
-    c.insert_json5("scouting/multicast/enabled", "false").unwrap();
+    c.insert_json5("scouting/multicast/enabled", "false")
+        .unwrap();
     c.insert_json5("connect/endpoints", &format!("[{endpoint:?}]"))
         .unwrap();
     let session = zenoh::open(c).wait().unwrap();
@@ -362,7 +368,10 @@ fn a_killed_mover_is_reported_and_nothing_collides() {
         .wait_line(KILL_LINE, Duration::from_secs(120), &mut seen)
         .expect("the run reached the kill time");
     let victim = pid_of(VICTIM, &seen);
-    let st = Command::new("kill").args(["-KILL", &victim]).status().unwrap();
+    let st = Command::new("kill")
+        .args(["-KILL", &victim])
+        .status()
+        .unwrap();
     assert!(st.success());
     let st = fleet.finish(Duration::from_secs(240), &mut seen);
     assert!(st.success(), "the others carry on and the world finishes");

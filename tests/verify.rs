@@ -3,7 +3,7 @@
 //! counterexample (insta snapshots of the readable form), replayed by the protocol engine.
 
 use flotilla::protocol::engine::{Engine, TraceEvent};
-use flotilla::verify::{CheckOptions, CheckReport, prepare, run_check};
+use flotilla::verify::{CheckOptions, CheckReport, Outcome, Stop, Verdict, prepare, run_check};
 use std::path::PathBuf;
 
 const STATIONARY: &str = "automata/docking/stationary.ron";
@@ -19,8 +19,11 @@ fn opts(paths: &[&str], k: usize, lossy: bool, symmetry: bool) -> CheckOptions {
         duplicating: false,
         symmetry,
         max_states: 5_000_000,
+        max_seconds: None,
+        threads: 1,
         recoverability: true,
         instances: None,
+        replicate: Vec::new(),
     }
 }
 
@@ -43,10 +46,10 @@ fn assert_all_hold(r: &CheckReport) {
 #[test]
 fn pinned_counts_k1_k2() {
     let cases = [
-        (1, false, (210, 626, 18)),
-        (1, true, (218, 1134, 15)),
-        (2, false, (17874, 90252, 32)),
-        (2, true, (18802, 169156, 27)),
+        (1, false, (366, 1044, 30)),
+        (1, true, (378, 1887, 22)),
+        (2, false, (46611, 229140, 46)),
+        (2, true, (48699, 425988, 38)),
     ];
     for (k, lossy, want) in cases {
         let r = shipped(k, lossy, false);
@@ -62,7 +65,7 @@ fn pinned_counts_k1_k2() {
 /// K = 3 with symmetry reduction; the unreduced count (sum of orbit sizes) is pinned too.
 #[test]
 fn pinned_counts_k3_symmetric() {
-    for (lossy, want) in [(false, (228210, 1331058)), (true, (241898, 1411794))] {
+    for (lossy, want) in [(false, (869936, 5114556)), (true, (915872, 5387040))] {
         let r = shipped(3, lossy, true);
         assert_all_hold(&r);
         assert_eq!(
@@ -121,7 +124,7 @@ fn explicit_instance_mix() {
     );
     let r = check(&base(false, &k2));
     assert_all_hold(&r);
-    assert_eq!((r.states, r.transitions), (17874, 90252));
+    assert_eq!((r.states, r.transitions), (46611, 229140));
     let two = write_system(
         "two.ron",
         r#"(instances: [
@@ -133,8 +136,8 @@ fn explicit_instance_mix() {
     );
     let full = check(&base(false, &two));
     assert_all_hold(&full);
-    assert_eq!(full.states % 17874, 0, "{} states", full.states);
-    assert!(full.states > 17874);
+    assert_eq!(full.states % 46611, 0, "{} states", full.states);
+    assert!(full.states > 46611);
     let red = check(&base(true, &two));
     assert_all_hold(&red);
     assert_eq!(red.full_states, Some(full.states));
@@ -182,14 +185,29 @@ fn a_bad_instance_mix_names_the_file_and_the_problem() {
     }
 }
 
+/// The shipped protocol on lossy, duplicating links, with recoverability, in the configurations
+/// of docs/model-checking.md that fit CI time: (movers, capacity, symmetry) -> (states stored,
+/// unreduced states). (At capacity 1 a duplicate never fits, so K = 3 at capacity 1 is the
+/// lossy count pinned in `pinned_counts_k3_symmetric`; the duplicating capacity-2 runs for
+/// K >= 2 take minutes: see the docs.)
 #[test]
-fn shipped_protocol_passes_with_duplication_and_capacity_2() {
-    let mut o = opts(&["automata/docking"], 2, true, true);
-    o.duplicating = true;
-    assert_all_hold(&check(&o));
-    let mut o = opts(&["automata/docking"], 2, true, true);
-    o.capacity = 2;
-    assert_all_hold(&check(&o));
+fn shipped_protocol_verdicts_on_lossy_duplicating_links() {
+    let cases = [(1, 2, false, (1722, 1722)), (2, 1, true, (24465, 48699))];
+    for (k, cap, sym, want) in cases {
+        let o = CheckOptions {
+            capacity: cap,
+            duplicating: true,
+            ..opts(&["automata/docking"], k, true, sym)
+        };
+        let r = check(&o);
+        assert_eq!(r.outcome, Outcome::Verified, "K={k} cap={cap}:\n{r}");
+        assert_all_hold(&r);
+        assert_eq!(
+            (r.states, r.full_states.unwrap_or(r.states)),
+            want,
+            "K={k} cap={cap}"
+        );
+    }
 }
 
 /// The first failing property of a broken variant, its readable counterexample, and a check
@@ -199,8 +217,12 @@ fn caught(paths: &[&str], k: usize, lossy: bool, property: &str) -> String {
 }
 
 fn caught_with(paths: &[&str], k: usize, lossy: bool, symmetry: bool, property: &str) -> String {
-    let o = opts(paths, k, lossy, symmetry);
-    let r = check(&o);
+    caught_opts(&opts(paths, k, lossy, symmetry), property).0
+}
+
+/// [`caught_with`] for any options; also returns the report.
+fn caught_opts(o: &CheckOptions, property: &str) -> (String, CheckReport) {
+    let r = check(o);
     let p = r
         .properties
         .iter()
@@ -209,7 +231,7 @@ fn caught_with(paths: &[&str], k: usize, lossy: bool, symmetry: bool, property: 
     assert!(!p.holds, "{property} should fail:\n{r}");
     let c = p.counterexample.as_ref().unwrap();
     // Replay in the engine: the same sequence of (module, from, to).
-    let sys = prepare(&o).unwrap().model.sys;
+    let sys = prepare(o).unwrap().model.sys;
     let trace = Engine::replay(sys, &c.replay).unwrap();
     let replayed: Vec<(String, String, String)> = trace
         .iter()
@@ -227,7 +249,56 @@ fn caught_with(paths: &[&str], k: usize, lossy: bool, symmetry: bool, property: 
         .map(|s| (s.module.clone(), s.from.clone(), s.to.clone()))
         .collect();
     assert_eq!(replayed, expected);
-    format!("{}: {}\n{c}", p.name, p.message)
+    (format!("{}: {}\n{c}", p.name, p.message), r.clone())
+}
+
+/// Counterexample steps in a readable counterexample.
+fn steps(text: &str) -> usize {
+    text.lines()
+        .filter(|l| l.trim_start().starts_with(|c: char| c.is_ascii_digit()))
+        .count()
+}
+
+const ONE_BIT: [&str; 3] = [
+    "tests/automata/one_bit/moving.ron",
+    "tests/automata/one_bit/stationary.ron",
+    PROPS,
+];
+
+/// Two movers, capacity 2, duplicating links, symmetry, no edge graph, a bound of 3 M states
+/// (the violations lie at depth 29: about 2.6 M states).
+fn duplicating_k2_cap2(paths: &[&str]) -> CheckOptions {
+    CheckOptions {
+        capacity: 2,
+        duplicating: true,
+        recoverability: false,
+        max_states: 3_000_000,
+        ..opts(paths, 2, false, true)
+    }
+}
+
+/// Issue 14 regression: the automata as shipped before, with one-bit sessions, are unsafe on
+/// duplicating links. The checker finds the violation before the state bound (which it hits:
+/// the whole space is about 282 M states), reports it with its shortest counterexample, and
+/// the run is "violated", not "inconclusive".
+#[test]
+fn one_bit_sessions_fail_under_duplication() {
+    let (text, r) = caught_opts(&duplicating_k2_cap2(&ONE_BIT), "join_implies_blocked");
+    assert_eq!(steps(&text), 29, "{text}");
+    assert_eq!(r.stopped, Some(Stop::StateBound { limit: 3_000_000 }));
+    assert_eq!(r.outcome, Outcome::Violated);
+    assert_eq!(r.outcome.exit_code(), 1);
+    insta::assert_snapshot!("one_bit_duplication", text);
+    // The same search over the shipped (three-session) automata finds nothing.
+    let shipped = check(&duplicating_k2_cap2(&["automata/docking"]));
+    assert_eq!(shipped.outcome, Outcome::Inconclusive, "{shipped}");
+    assert!(
+        shipped
+            .properties
+            .iter()
+            .all(|p| p.verdict != Verdict::Violated),
+        "{shipped}"
+    );
 }
 
 /// Under symmetry reduction the stored states are canonical representatives: the
@@ -238,11 +309,6 @@ fn counterexamples_are_rebuilt_under_symmetry() {
     let paths = &["tests/automata/no_block_stationary.ron", MOVING, PROPS];
     let plain = caught(paths, 2, false, "exclusive_docking");
     let sym = caught_with(paths, 2, false, true, "exclusive_docking");
-    let steps = |t: &str| {
-        t.lines()
-            .filter(|l| l.trim_start().starts_with(|c: char| c.is_ascii_digit()))
-            .count()
-    };
     assert_eq!(steps(&sym), 7, "{sym}");
     assert_eq!(steps(&plain), steps(&sym));
     let sym3 = caught_with(paths, 3, true, true, "exclusive_docking");
@@ -282,15 +348,44 @@ fn broken_abort_never_acknowledged_is_caught() {
     insta::assert_snapshot!("no_abort_ack", text);
 }
 
+/// A state bound that stops the search makes the check inconclusive, not an error: what was
+/// not decided says how far the search got, and nothing is claimed to hold.
 #[test]
-fn state_bound_is_a_clear_error() {
+fn state_bound_makes_the_check_inconclusive() {
     let mut o = opts(&["automata/docking"], 2, false, false);
     o.max_states = 100;
-    let e = run_check(&o, &mut |_| {}).unwrap_err();
-    assert!(
-        e.to_string().contains("more than 100 reachable states"),
-        "{e}"
+    let r = run_check(&o, &mut |_| {}).unwrap();
+    assert_eq!(r.outcome, Outcome::Inconclusive);
+    assert_eq!(r.outcome.exit_code(), 3);
+    assert_eq!(r.states, 100);
+    assert_eq!(r.stopped, Some(Stop::StateBound { limit: 100 }));
+    assert!(r.complete_depth > 0 && r.complete_depth < 32, "{r}");
+    let inv = r
+        .properties
+        .iter()
+        .find(|p| p.name == "exclusive_docking")
+        .unwrap();
+    assert_eq!(inv.verdict, Verdict::Inconclusive);
+    assert_eq!(
+        inv.message,
+        format!(
+            "no violation in the first 100 states, depth {}",
+            r.complete_depth
+        )
     );
+    let rec = r
+        .properties
+        .iter()
+        .find(|p| p.name == "recoverability")
+        .unwrap();
+    assert_eq!(rec.verdict, Verdict::Inconclusive);
+    assert!(!r.all_hold());
+    let text = r.to_string();
+    assert!(
+        text.contains("stopped: state bound of 100 states hit"),
+        "{text}"
+    );
+    assert!(text.contains("UNKNOWN exclusive_docking"), "{text}");
 }
 
 #[test]
@@ -305,9 +400,15 @@ fn json_report_has_the_documented_keys() {
         "states_per_s",
         "bytes_per_state",
         "properties",
+        "outcome",
+        "stopped",
+        "complete_depth",
     ] {
         assert!(v.get(k).is_some(), "{k}");
     }
+    assert_eq!(v["outcome"], "verified");
+    assert_eq!(v["properties"][0]["verdict"], "holds");
+    assert_eq!(v["properties"][0]["kind"], "deadlock_freedom");
     assert_eq!(v["properties"][0]["name"], "deadlock_freedom");
     assert!(v["properties"][0]["holds"].as_bool().unwrap());
     assert!(r.bytes_per_state <= 64.0, "{}", r.bytes_per_state);
@@ -329,7 +430,10 @@ fn explore_env() {
         symmetry: env("VERIFY_SYM", "0") == "1",
         recoverability: env("VERIFY_REC", "1") == "1",
         max_states: 30_000_000,
+        max_seconds: None,
+        threads: env("VERIFY_THREADS", "1").parse().unwrap(),
         instances: std::env::var("VERIFY_INSTANCES").ok().map(PathBuf::from),
+        replicate: Vec::new(),
     };
     let r = run_check(&o, &mut |_| {}).unwrap();
     println!("{r}");
@@ -350,11 +454,53 @@ fn dot_output() {
     );
     let small =
         flotilla::verify::reachable_dot(&opts(&["automata/docking"], 1, false, false)).unwrap();
-    assert_eq!(small.matches(" [label=").count(), 210);
+    assert_eq!(small.matches(" [label=").count(), 366);
     let e =
         flotilla::verify::reachable_dot(&opts(&["automata/docking"], 2, false, false)).unwrap_err();
     assert!(
         matches!(e, flotilla::verify::VerifyError::GraphTooLarge { .. }),
         "{e}"
     );
+}
+
+/// The parallel search (`threads` > 1) merges successors in state order: the same states,
+/// transitions, edges, depths, orbit sums, verdicts and counterexamples as one thread, also
+/// when the state bound stops it.
+#[test]
+fn parallel_search_is_identical() {
+    let summary = |r: &CheckReport| {
+        (
+            r.states,
+            r.transitions,
+            r.edges,
+            r.max_depth,
+            r.full_states,
+            r.complete_depth,
+            r.properties
+                .iter()
+                .map(|p| (p.name.clone(), p.verdict, p.counterexample.clone()))
+                .collect::<Vec<_>>(),
+            r.dead_logic.clone(),
+        )
+    };
+    let no_block = ["tests/automata/no_block_stationary.ron", MOVING, PROPS];
+    let configs = [
+        opts(&["automata/docking"], 2, true, false),
+        opts(&["automata/docking"], 2, true, true),
+        opts(&no_block, 2, true, true),
+        CheckOptions {
+            max_states: 200_000,
+            ..duplicating_k2_cap2(&ONE_BIT)
+        },
+    ];
+    for o in configs {
+        let one = check(&o);
+        for threads in [2, 3] {
+            let many = check(&CheckOptions {
+                threads,
+                ..o.clone()
+            });
+            assert_eq!(summary(&one), summary(&many), "threads={threads}: {o:?}");
+        }
+    }
 }

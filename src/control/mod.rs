@@ -5,6 +5,7 @@
 //! | robust | (5), (7), (9), (11), (16) | [`robust::RobustDsc`] |
 //! | adaptive | (5), (10), (11), (14), (21), (25) | [`adaptive::AdaptiveDsc`] |
 //! | nonlinear damping | (33)–(41) | [`nonlinear_damping::NonlinearDampingDsc`] |
+//! | baseline: nonlinear PID (Fossen 2021, ch. 15) | — | [`pid::PidDp`] |
 //!
 //! and the coordinated first surface of eqs (17)–(19) ([`coordinated`]), which every law accepts
 //! through [`ControlInput::coupling`]. All laws share one trait, [`Controller`]: measurement and
@@ -14,6 +15,7 @@ pub mod adaptive;
 pub mod coordinated;
 pub mod filter;
 pub mod nonlinear_damping;
+pub mod pid;
 pub mod robust;
 
 use crate::math::{Mat3, Vec3, all_finite};
@@ -108,6 +110,36 @@ impl DscGains {
             t_filter_s: [0.2; 3],
             l_r: [0.3; 3],
         }
+    }
+
+    /// The DSC tuning rule (docs/control-comparison.md): per axis, outer pole λ = ω_n, inner
+    /// pole ρ ω_n through K_D = ρ m_ii ω_n, filter T = τ_ω / ω_n. Linearised about a set point
+    /// (T → 0, C(ν)ν ≈ 0), eqs (7), (11), (16) give τ = −K_D λ η̃ − (K_D + mλ) ν, so the closed
+    /// loop is m s² + (d + K_D + mλ) s + K_D λ = 0, with roots ≈ λ and K_D/m + d/m: ρ = 1 is
+    /// the critically damped double pole at ω_n, the same linear closed loop as the PID rule
+    /// with ζ = 1 (`pid::PidTuning`). `m` is the controller model's mass matrix (diagonal used).
+    pub fn pole_placement(
+        m: &Mat3,
+        omega_n: [f64; 3],
+        inner_ratio: [f64; 3],
+        t_omega: [f64; 3],
+        l_r: [f64; 3],
+    ) -> Result<Self, ControlError> {
+        check_positive("omega_n", &omega_n)?;
+        check_positive("inner_ratio", &inner_ratio)?;
+        check_positive("t_omega", &t_omega)?;
+        let mut g = Self {
+            l1: omega_n,
+            kd: [0.0; 3],
+            t_filter_s: [0.0; 3],
+            l_r,
+        };
+        for i in 0..3 {
+            g.kd[i] = inner_ratio[i] * m[(i, i)] * omega_n[i];
+            g.t_filter_s[i] = t_omega[i] / omega_n[i];
+        }
+        g.validate()?;
+        Ok(g)
     }
 
     /// Check every gain is finite and positive (L_r may be zero).
@@ -206,6 +238,12 @@ impl ControllerModel {
         })
     }
 
+    /// The linear damping matrix of the model: [[−X_u, 0, 0], [0, −Y_v, −Y_r], [0, −N_v, −N_r]].
+    pub fn linear_damping(&self) -> Mat3 {
+        let d = &self.damping;
+        Mat3::new(-d.x_u, 0.0, 0.0, 0.0, -d.y_v, -d.y_r, 0.0, -d.n_v, -d.n_r)
+    }
+
     /// D(ν) ν of the model.
     #[inline]
     pub fn damping_force(&self, nu: &Vec3) -> Vec3 {
@@ -295,6 +333,30 @@ pub enum DscLaw {
     Adaptive(DscGains, AdaptationGains),
     /// Nonlinear-damping DSC, eqs (36)–(41).
     NonlinearDamping(NonlinearDampingGains),
+    /// The industry baseline: nonlinear PID DP with reference feed-forward and anti-windup
+    /// (Fossen 2021, ch. 15; [`pid`]). In a scenario: `Pid(PolePlacement((omega_n: (..),
+    /// zeta: (..))))` or `Pid(Gains((kp: (..), kd: (..), ki: (..))))`.
+    Pid(pid::PidSpec),
+}
+
+impl DscLaw {
+    /// L_r of the law's coordinated surface (eqs 17–19).
+    pub fn l_r(&self) -> [f64; 3] {
+        match self {
+            DscLaw::Robust(g) | DscLaw::Adaptive(g, _) => g.l_r,
+            DscLaw::NonlinearDamping(g) => g.l_r,
+            DscLaw::Pid(p) => p.l_r(),
+        }
+    }
+
+    /// Mutable L_r (for ablations such as L_r = 0).
+    pub fn l_r_mut(&mut self) -> &mut [f64; 3] {
+        match self {
+            DscLaw::Robust(g) | DscLaw::Adaptive(g, _) => &mut g.l_r,
+            DscLaw::NonlinearDamping(g) => &mut g.l_r,
+            DscLaw::Pid(p) => p.l_r_mut(),
+        }
+    }
 }
 
 /// A controller as configured in a scenario file.
@@ -311,6 +373,13 @@ pub struct ControllerSpec {
     /// Deliberate error of the controller's model (robustness studies).
     #[serde(default)]
     pub model_error: ModelError,
+    /// Time constant of a first-order low-pass on the coupling sum Σ(η_i − η_j − δ_ij) of eqs
+    /// (17)–(19) before L_r is applied (s); 0 (default) = the paper's law, unfiltered. An
+    /// extension, not in the paper: the neighbours' estimates arrive over the network at the
+    /// state period with latency and their noise adds to the module's own (see
+    /// docs/control-comparison.md, Fig. 9).
+    #[serde(default)]
+    pub coupling_filter_s: f64,
 }
 
 impl Default for ControllerSpec {
@@ -320,11 +389,13 @@ impl Default for ControllerSpec {
             damping_feedforward: false,
             force_limit: [8.0, 8.0, 3.0],
             model_error: ModelError::default(),
+            coupling_filter_s: 0.0,
         }
     }
 }
 
-/// Any of the three laws (enum dispatch: no boxing in the loop).
+/// Any of the laws (enum dispatch: no boxing in the loop). The name is historical: the PID
+/// baseline is one of its variants too ([`FeedbackLaw`] is an alias).
 #[derive(Clone, Debug)]
 pub enum Dsc {
     /// Robust.
@@ -333,20 +404,37 @@ pub enum Dsc {
     Adaptive(adaptive::AdaptiveDsc),
     /// Nonlinear damping.
     NonlinearDamping(nonlinear_damping::NonlinearDampingDsc),
+    /// The nonlinear PID baseline.
+    Pid(pid::PidDp),
 }
+
+/// Any feedback law of [`DscLaw`] (the same type as [`Dsc`]).
+pub type FeedbackLaw = Dsc;
 
 impl Dsc {
     /// Build the controller of `spec` for vessel `p`.
     pub fn from_spec(spec: &ControllerSpec, p: &VesselParams) -> Result<Self, ControlError> {
         let model = ControllerModel::from_params(p, &spec.model_error)?;
         let ff = spec.damping_feedforward;
-        Ok(match &spec.law {
+        let lp = CouplingFilter::new(spec.coupling_filter_s)?;
+        let mut law = match &spec.law {
             DscLaw::Robust(g) => Dsc::Robust(robust::RobustDsc::new(*g, model, ff)?),
             DscLaw::Adaptive(g, a) => Dsc::Adaptive(adaptive::AdaptiveDsc::new(*g, *a, model, ff)?),
             DscLaw::NonlinearDamping(g) => {
                 Dsc::NonlinearDamping(nonlinear_damping::NonlinearDampingDsc::new(*g, model, ff)?)
             }
-        })
+            DscLaw::Pid(p) => {
+                let g = p.resolve(&model)?;
+                Dsc::Pid(pid::PidDp::new(g, model, ff)?)
+            }
+        };
+        match &mut law {
+            Dsc::Robust(c) => c.set_coupling_filter(lp),
+            Dsc::Adaptive(c) => c.set_coupling_filter(lp),
+            Dsc::NonlinearDamping(c) => c.set_coupling_filter(lp),
+            Dsc::Pid(c) => c.set_coupling_filter(lp),
+        }
+        Ok(law)
     }
 
     /// The adaptive law's parameter estimate â, if any.
@@ -363,6 +451,7 @@ impl Dsc {
             Dsc::Robust(c) => Vec3::from(c.gains().l_r),
             Dsc::Adaptive(c) => Vec3::from(c.gains().l_r),
             Dsc::NonlinearDamping(c) => Vec3::from(c.gains().l_r),
+            Dsc::Pid(c) => Vec3::from(c.gains().l_r),
         }
     }
 }
@@ -373,6 +462,7 @@ impl Controller for Dsc {
             Dsc::Robust(c) => c.compute(input, dt),
             Dsc::Adaptive(c) => c.compute(input, dt),
             Dsc::NonlinearDamping(c) => c.compute(input, dt),
+            Dsc::Pid(c) => c.compute(input, dt),
         }
     }
     fn surfaces(&self) -> Surfaces {
@@ -380,6 +470,7 @@ impl Controller for Dsc {
             Dsc::Robust(c) => c.surfaces(),
             Dsc::Adaptive(c) => c.surfaces(),
             Dsc::NonlinearDamping(c) => c.surfaces(),
+            Dsc::Pid(c) => c.surfaces(),
         }
     }
     fn name(&self) -> &'static str {
@@ -387,11 +478,14 @@ impl Controller for Dsc {
             Dsc::Robust(c) => c.name(),
             Dsc::Adaptive(c) => c.name(),
             Dsc::NonlinearDamping(c) => c.name(),
+            Dsc::Pid(c) => c.name(),
         }
     }
     fn actuator_saturated(&mut self, saturated: bool) {
-        if let Dsc::Adaptive(c) = self {
-            c.actuator_saturated(saturated);
+        match self {
+            Dsc::Adaptive(c) => c.actuator_saturated(saturated),
+            Dsc::Pid(c) => c.actuator_saturated(saturated),
+            _ => {}
         }
     }
 }
@@ -432,6 +526,49 @@ pub fn first_surface(eta: &Vec3, eta_d: &Vec3, l_r: &[f64; 3], coupling: &Vec3) 
         }
     }
     s1
+}
+
+/// Optional first-order low-pass T ċ_f + c_f = c on the coupling sum of eqs (17)–(19)
+/// ([`ControllerSpec::coupling_filter_s`]); with T = 0 the input passes through unchanged (bit for
+/// bit). Discretised exactly for an input held over the step; the state starts at zero, so the
+/// coupling also engages smoothly when coordinated DP starts.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct CouplingFilter {
+    t_s: f64,
+    state: Vec3,
+    dt: f64,
+    alpha: f64,
+}
+
+impl CouplingFilter {
+    /// A filter with time constant `t_s` (s, finite and ≥ 0; 0 = pass-through).
+    pub fn new(t_s: f64) -> Result<Self, ControlError> {
+        if !(t_s.is_finite() && t_s >= 0.0) {
+            return Err(ControlError::BadGain {
+                name: "coupling_filter_s",
+                value: t_s,
+                why: "must be finite and ≥ 0",
+            });
+        }
+        Ok(Self {
+            t_s,
+            ..Self::default()
+        })
+    }
+
+    /// Filter one sample of the coupling sum over a step `dt` (s).
+    #[inline]
+    pub fn step(&mut self, c: &Vec3, dt: f64) -> Vec3 {
+        if self.t_s == 0.0 {
+            return *c;
+        }
+        if dt != self.dt {
+            self.dt = dt;
+            self.alpha = 1.0 - (-dt / self.t_s).exp();
+        }
+        self.state += self.alpha * (c - self.state);
+        self.state
+    }
 }
 
 /// Per-axis saturation of τ.

@@ -180,7 +180,10 @@ impl ErrorLog {
     pub(crate) fn refuse(&mut self, who: &str, key: &str, why: &dyn std::fmt::Display) {
         self.count += 1;
         if self.count <= 10 || self.count.is_multiple_of(1000) {
-            eprintln!("{who}: refused payload on {key}: {why} ({} refused so far)", self.count);
+            eprintln!(
+                "{who}: refused payload on {key}: {why} ({} refused so far)",
+                self.count
+            );
         }
     }
 }

@@ -105,7 +105,9 @@ fn put(p: &Pub, bytes: Vec<u8>) -> Result<(), DistError> {
 fn to_wire(a: &ActuatorCommand) -> WireActuator {
     match a {
         ActuatorCommand::Force(t) => WireActuator::Force(*t),
-        ActuatorCommand::Thrusters { .. } => WireActuator::Thrusters(a.thruster_commands().to_vec()),
+        ActuatorCommand::Thrusters { .. } => {
+            WireActuator::Thrusters(a.thruster_commands().to_vec())
+        }
     }
 }
 
@@ -157,7 +159,14 @@ pub fn run(
     // and `trace` publications would come back to it)
     let _subs = [Channel::Meas, Channel::Msg, Channel::State, Channel::Op]
         .into_iter()
-        .map(|ch| subscribe(&session, fleet, &wire::key(fleet, &names[me], ch), tx.clone()))
+        .map(|ch| {
+            subscribe(
+                &session,
+                fleet,
+                &wire::key(fleet, &names[me], ch),
+                tx.clone(),
+            )
+        })
         .collect::<Result<Vec<_>, _>>()?;
     drop(tx);
     let _token = session
@@ -171,11 +180,17 @@ pub fn run(
     let mut state_pubs: Vec<Option<Pub>> = (0..n).map(|_| None).collect();
     for j in 0..n {
         if j != me && runs_protocol {
-            msg_pubs[j] = Some(publisher(&session, wire::key(fleet, &names[j], Channel::Msg))?);
+            msg_pubs[j] = Some(publisher(
+                &session,
+                wire::key(fleet, &names[j], Channel::Msg),
+            )?);
         }
     }
     for &j in &neighbours {
-        state_pubs[j] = Some(publisher(&session, wire::key(fleet, &names[j], Channel::State))?);
+        state_pubs[j] = Some(publisher(
+            &session,
+            wire::key(fleet, &names[j], Channel::State),
+        )?);
     }
     // start-up: every publisher must see its subscriber before we say ready
     let start = Instant::now();
@@ -254,8 +269,7 @@ pub fn run(
         // step if we can
         if let Some(m) = &pending_meas {
             let ready_to_step = opts.realtime
-                || m
-                    .expect
+                || m.expect
                     .iter()
                     .zip(&received_from)
                     .all(|(want, have)| have >= want);
@@ -375,41 +389,46 @@ pub fn run(
                 faults.clear();
                 // 5. sends through the network model, state broadcast, trace, command
                 let mut entries = std::mem::take(&mut out.trace);
-                let mut publish_sends =
-                    |sends: &mut Vec<Delivery<Payload>>, sent_tick: u64| -> Result<(), DistError> {
-                        for d in sends.drain(..) {
-                            let (payload, pubs) = match d.payload {
-                                Payload::Protocol(w) => (
-                                    PeerPayload::Protocol {
-                                        msg: w.msg,
-                                        payload: w.payload,
-                                    },
-                                    &mut msg_pubs,
-                                ),
-                                Payload::State(st, c) => (PeerPayload::State(st, c), &mut state_pubs),
+                let mut publish_sends = |sends: &mut Vec<Delivery<Payload>>,
+                                         sent_tick: u64|
+                 -> Result<(), DistError> {
+                    for d in sends.drain(..) {
+                        let (payload, pubs) = match d.payload {
+                            Payload::Protocol(w) => (
+                                PeerPayload::Protocol {
+                                    msg: w.msg,
+                                    payload: w.payload,
+                                },
+                                &mut msg_pubs,
+                            ),
+                            Payload::State(st, c) => (PeerPayload::State(st, c), &mut state_pubs),
+                        };
+                        let msg = PeerMsg {
+                            link_seq: sent_to[d.to],
+                            deliver_tick: wire::delivery_tick(d.t_s, dt, k + 1),
+                            deliver_at_s: d.t_s,
+                            sent_tick,
+                            sent_s: d.sent_s,
+                            payload,
+                        };
+                        if pubs[d.to].is_none() {
+                            let ch = match payload {
+                                PeerPayload::Protocol { .. } => Channel::Msg,
+                                PeerPayload::State(..) => Channel::State,
                             };
-                            let msg = PeerMsg {
-                                link_seq: sent_to[d.to],
-                                deliver_tick: wire::delivery_tick(d.t_s, dt, k + 1),
-                                deliver_at_s: d.t_s,
-                                sent_tick,
-                                sent_s: d.sent_s,
-                                payload,
-                            };
-                            if pubs[d.to].is_none() {
-                                let ch = match payload {
-                                    PeerPayload::Protocol { .. } => Channel::Msg,
-                                    PeerPayload::State(..) => Channel::State,
-                                };
-                                pubs[d.to] = Some(publisher(&session, wire::key(fleet, &names[d.to], ch))?);
-                            }
-                            if let Some(p) = &pubs[d.to] {
-                                put(p, wire::seal(fleet, Sender::Node(me as u32), Body::Peer(msg))?)?;
-                                sent_to[d.to] += 1;
-                            }
+                            pubs[d.to] =
+                                Some(publisher(&session, wire::key(fleet, &names[d.to], ch))?);
                         }
-                        Ok(())
-                    };
+                        if let Some(p) = &pubs[d.to] {
+                            put(
+                                p,
+                                wire::seal(fleet, Sender::Node(me as u32), Body::Peer(msg))?,
+                            )?;
+                            sent_to[d.to] += 1;
+                        }
+                    }
+                    Ok(())
+                };
                 if let Some((net, _)) = &mut network {
                     for o in &out.messages {
                         let outcome = net
@@ -460,7 +479,10 @@ pub fn run(
                         entries,
                         switches: new_switches,
                     });
-                    put(&trace_pub, wire::seal(fleet, Sender::Node(me as u32), body)?)?;
+                    put(
+                        &trace_pub,
+                        wire::seal(fleet, Sender::Node(me as u32), body)?,
+                    )?;
                     trace_messages += 1;
                 }
                 let st = &out.status;
@@ -483,7 +505,9 @@ pub fn run(
         let Some(ev) = recv(&rx, Duration::from_millis(100)) else {
             if !started {
                 if start.elapsed() > opts.startup_timeout {
-                    return Err(DistError::Startup(format!("{who}: the world never started")));
+                    return Err(DistError::Startup(format!(
+                        "{who}: the world never started"
+                    )));
                 }
                 if last_ready.elapsed() > Duration::from_millis(250) {
                     put(&cmd_pub, ready()?)?;
@@ -544,7 +568,10 @@ pub fn run(
                 }
             }
             (Channel::Meas, Sender::World, Body::Stop) => {
-                let stats = network.as_ref().map(|(net, _)| net.stats()).unwrap_or_default();
+                let stats = network
+                    .as_ref()
+                    .map(|(net, _)| net.stats())
+                    .unwrap_or_default();
                 let report = FinalMsg {
                     trace_messages,
                     final_manoeuvre: stack.supervisor().active().to_string(),
@@ -560,7 +587,11 @@ pub fn run(
                 };
                 put(
                     &trace_pub,
-                    wire::seal(fleet, Sender::Node(me as u32), Body::Final(Box::new(report.clone())))?,
+                    wire::seal(
+                        fleet,
+                        Sender::Node(me as u32),
+                        Body::Final(Box::new(report.clone())),
+                    )?,
                 )?;
                 // let the last publication leave before the session closes
                 std::thread::sleep(Duration::from_millis(100));

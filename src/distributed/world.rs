@@ -155,7 +155,8 @@ fn to_command(a: &WireActuator) -> Result<ActuatorCommand, WireError> {
         WireActuator::Force(t) if all_finite(t) => Ok(ActuatorCommand::Force(*t)),
         WireActuator::Thrusters(v)
             if v.len() <= MAX_THRUSTERS
-                && v.iter().all(|c| c.thrust_n.is_finite() && c.angle_rad.is_finite()) =>
+                && v.iter()
+                    .all(|c| c.thrust_n.is_finite() && c.angle_rad.is_finite()) =>
         {
             let mut commands = [ThrusterCommand::default(); MAX_THRUSTERS];
             commands[..v.len()].copy_from_slice(v);
@@ -233,7 +234,11 @@ pub fn run(
         .edge_indices()
         .filter_map(|e| {
             let (x, y) = formation.graph.edge_endpoints(e)?;
-            Some((formation.graph[x], formation.graph[y], formation.graph[e].delta))
+            Some((
+                formation.graph[x],
+                formation.graph[y],
+                formation.graph[e].delta,
+            ))
         })
         .collect();
     let mut edge_stats = vec![[0.0f64; 3]; edges.len()];
@@ -246,8 +251,18 @@ pub fn run(
     // zenoh
     let session = opts.connect.open()?;
     let (tx, rx) = mpsc::channel();
-    let _cmd_sub = subscribe(&session, fleet, &format!("flotilla/{fleet}/*/cmd"), tx.clone())?;
-    let _trace_sub = subscribe(&session, fleet, &format!("flotilla/{fleet}/*/trace"), tx.clone())?;
+    let _cmd_sub = subscribe(
+        &session,
+        fleet,
+        &format!("flotilla/{fleet}/*/cmd"),
+        tx.clone(),
+    )?;
+    let _trace_sub = subscribe(
+        &session,
+        fleet,
+        &format!("flotilla/{fleet}/*/trace"),
+        tx.clone(),
+    )?;
     let fleet_owned = fleet.to_string();
     let _alive_sub = session
         .liveliness()
@@ -328,7 +343,10 @@ pub fn run(
                     && nodes[i].final_report.is_none()
                 {
                     nodes[i].alive = false;
-                    eprintln!("world: node {m} lost (liveliness token gone) at t = {:.2} s", tick as f64 * dt);
+                    eprintln!(
+                        "world: node {m} lost (liveliness token gone) at t = {:.2} s",
+                        tick as f64 * dt
+                    );
                     dead.push(DeadNode {
                         module: m,
                         tick,
@@ -426,7 +444,11 @@ pub fn run(
         n,
         start.elapsed().as_secs_f64(),
         total,
-        if opts.realtime { "realtime" } else { "lock-step" }
+        if opts.realtime {
+            "realtime"
+        } else {
+            "lock-step"
+        }
     );
 
     let loop_start = Instant::now();
@@ -459,12 +481,12 @@ pub fn run(
                     }
                     EventAction::FailThruster(k) | EventAction::RestoreThruster(k) => {
                         let failed = matches!(ev.action, EventAction::FailThruster(_));
-                        hulls[i]
-                            .set_thruster_failed(*k, failed)
-                            .map_err(|source| SimError::World {
+                        hulls[i].set_thruster_failed(*k, failed).map_err(|source| {
+                            SimError::World {
                                 module: names[i].clone(),
                                 source,
-                            })?;
+                            }
+                        })?;
                     }
                     _ => {}
                 }
@@ -528,7 +550,10 @@ pub fn run(
             for &i in &waiting {
                 if nodes[i].last_heard.elapsed() > opts.node_timeout {
                     nodes[i].alive = false;
-                    eprintln!("world: node {} silent for {:?}: dead", names[i], opts.node_timeout);
+                    eprintln!(
+                        "world: node {} silent for {:?}: dead",
+                        names[i], opts.node_timeout
+                    );
                     dead.push(DeadNode {
                         module: names[i].clone(),
                         tick,
@@ -574,7 +599,10 @@ pub fn run(
                 None => {
                     // dead: actuators to zero
                     node.applied = Some(match node.applied {
-                        Some(ActuatorCommand::Thrusters { count, mut commands }) => {
+                        Some(ActuatorCommand::Thrusters {
+                            count,
+                            mut commands,
+                        }) => {
                             for c in &mut commands[..count] {
                                 c.thrust_n = 0.0;
                             }
@@ -760,7 +788,11 @@ pub fn run(
         duration_s: t,
         steps: tick,
         wall_s,
-        real_time_factor: if wall_s > 0.0 { t / wall_s } else { f64::INFINITY },
+        real_time_factor: if wall_s > 0.0 {
+            t / wall_s
+        } else {
+            f64::INFINITY
+        },
         module_count: n,
         modules,
         edges: edges
@@ -781,7 +813,12 @@ pub fn run(
     };
     let figs: Vec<NodeFigures> = nodes.iter().map(|x| x.fig.clone()).collect();
     let stats = DistStats {
-        mode: if opts.realtime { "realtime" } else { "lockstep" }.to_string(),
+        mode: if opts.realtime {
+            "realtime"
+        } else {
+            "lockstep"
+        }
+        .to_string(),
         ticks: tick,
         wall_s,
         sim_s_per_wall_s: if wall_s > 0.0 { t / wall_s } else { 0.0 },

@@ -9,14 +9,40 @@
 
 use std::sync::Arc;
 
-use super::engine::{
-    Outgoing, SentRecord, StepOutput, TraceEntry, TraceEvent, TriggerRecord, supervisor_kind,
-};
 use super::semantics::{
     Event, Instance, MAX_TIMERS, Offset, Output, Step, System, Trig, WireMessage,
 };
+use super::trace::{SentRecord, TraceEntry, TraceEvent, TriggerRecord, supervisor_kind};
 use crate::network::SendOutcome;
 use crate::types::{ManoeuvreCommand, ModuleIndex, SupervisorEvent};
+
+/// A message to send.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Outgoing {
+    /// Sender module.
+    pub from: ModuleIndex,
+    /// Receiver module.
+    pub to: ModuleIndex,
+    /// The message.
+    pub msg: WireMessage,
+}
+
+/// What the protocol wants done (outputs).
+#[derive(Default, Debug)]
+pub struct StepOutput {
+    /// Messages to hand to the network, in order.
+    pub sends: Vec<Outgoing>,
+    /// Manoeuvre commands, in order, with the module they are for.
+    pub commands: Vec<(ModuleIndex, ManoeuvreCommand)>,
+}
+
+impl StepOutput {
+    /// Empty both lists (keeps their capacity).
+    pub fn clear(&mut self) {
+        self.sends.clear();
+        self.commands.clear();
+    }
+}
 
 /// The protocol instance running on one module.
 #[derive(Clone, Debug)]
@@ -255,7 +281,20 @@ impl ProtocolInstance {
             kind,
             manoeuvre: self.sys.automaton(self.index).manoeuvre_id(name),
         };
+        let first = trace.len();
         self.offer(t_s, &ev, out, trace);
+        // The semantic event has no room for text: the trace entries it produced get the
+        // failing condition the supervisor named.
+        if let Some(c) = super::trace::supervisor_condition(e) {
+            for entry in &mut trace[first..] {
+                if let TraceEvent::Transition { trigger, .. } | TraceEvent::Ignored { trigger, .. } =
+                    &mut entry.event
+                    && let TriggerRecord::Supervisor { condition, .. } = trigger
+                {
+                    *condition = Some(c.to_string());
+                }
+            }
+        }
     }
 
     /// The operator issued command `name`.
@@ -274,12 +313,19 @@ impl ProtocolInstance {
         }
     }
 
+    /// The names of the conditions the automaton refers to, by condition id (the id `holds`
+    /// is asked about in [`ProtocolInstance::check_conditions`]).
+    pub fn condition_names(&self) -> &[String] {
+        &self.sys.automaton(self.index).conditions
+    }
+
     /// The `Condition` triggers of the current state, in file order: the first that `holds`
-    /// reports true and that enables a transition fires (at most one per step).
+    /// reports true (asked with the condition's id and name) and that enables a transition
+    /// fires (at most one per step).
     pub fn check_conditions(
         &mut self,
         t_s: f64,
-        holds: impl Fn(&str) -> bool,
+        holds: impl Fn(u8, &str) -> bool,
         out: &mut StepOutput,
         trace: &mut Vec<TraceEntry>,
     ) {
@@ -295,7 +341,7 @@ impl ProtocolInstance {
         }
         let binding = &sys.instances[self.index].binding;
         let hit = self.conds.iter().copied().find(|&c| {
-            holds(&a.conditions[c as usize])
+            holds(c, &a.conditions[c as usize])
                 && a.enabled(binding, &self.state, &Event::Condition(c))
                     .is_some()
         });

@@ -2,7 +2,7 @@
 //! paper: "only one manoeuvre is active at any given time").
 //!
 //! Semantics (see `docs/manoeuvres.md`):
-//! - a command whose transition is not in [`table::TRANSITIONS`], whose generator cannot be
+//! - a command whose transition is not in [`TRANSITIONS`], whose generator cannot be
 //!   built (unknown or silent target, no formation slot) or whose pre-conditions fail is
 //!   **refused**: a [`SupervisorEvent::Refused`] naming the failing condition, state unchanged;
 //! - an **invariant** violation falls back to DP at the current pose and raises
@@ -15,9 +15,10 @@
 //!   spec's `blend_s` (quintic weight, C²); the DSC filter state is the host's and is not reset.
 
 mod machine;
-pub mod table;
 
-pub use table::{CauseKind, TRANSITIONS, transition_allowed, transition_table_dot};
+pub use crate::manoeuvre::transitions::{
+    CauseKind, TRANSITIONS, transition_allowed, transition_table_dot,
+};
 
 use crate::manoeuvre::{ManoeuvreContext, ManoeuvreError, ManoeuvreLibrary};
 use crate::types::{ManoeuvreCommand, ManoeuvreKind, Reference, SupervisorEvent, SwitchCause};
@@ -69,14 +70,14 @@ pub enum SupervisorError {
     #[error("invalid command: {0}")]
     InvalidCommand(String),
     /// A transition happened that the declared table does not allow.
-    #[error("unexpected transition {from} -> {to} (cause {cause}) not in the transition table")]
+    #[error("unexpected transition {from} -> {to} (cause {cause:?}) not in the transition table")]
     UnexpectedTransition {
         /// From spec.
         from: String,
         /// To spec.
         to: String,
-        /// The cause.
-        cause: String,
+        /// The cause, if one was pending.
+        cause: Option<SwitchCause>,
     },
     /// A condition or context error.
     #[error(transparent)]
@@ -121,10 +122,23 @@ impl Default for SupervisorConfig {
     }
 }
 
+/// A refused command: when, what, and the pre-condition that failed (run summaries).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Refusal {
+    /// Simulation time (s).
+    pub t_s: f64,
+    /// The manoeuvre that was commanded.
+    pub manoeuvre: String,
+    /// The failing pre-condition, rendered readably.
+    pub condition: String,
+}
+
 /// One module's manoeuvre supervisor.
 pub struct Supervisor {
     sm: StateMachine<Hsm>,
     start_cmd: Option<ManoeuvreCommand>,
+    refusals: Vec<Refusal>,
 }
 
 impl Supervisor {
@@ -157,6 +171,7 @@ impl Supervisor {
         Ok(Self {
             sm: Hsm::new(library, config.default_blend_s, config.blend_override_s).state_machine(),
             start_cmd,
+            refusals: Vec::new(),
         })
     }
 
@@ -169,6 +184,30 @@ impl Supervisor {
         events: &mut Vec<SupervisorEvent>,
     ) -> Result<Setpoint, SupervisorError> {
         ctx.validate()?;
+        let first = events.len();
+        let out = self.step_inner(ctx, commands, events);
+        for e in &events[first..] {
+            if let SupervisorEvent::Refused {
+                manoeuvre,
+                condition,
+            } = e
+            {
+                self.refusals.push(Refusal {
+                    t_s: ctx.t_s,
+                    manoeuvre: manoeuvre.clone(),
+                    condition: condition.clone(),
+                });
+            }
+        }
+        out
+    }
+
+    fn step_inner(
+        &mut self,
+        ctx: &ManoeuvreContext<'_>,
+        commands: &[ManoeuvreCommand],
+        events: &mut Vec<SupervisorEvent>,
+    ) -> Result<Setpoint, SupervisorError> {
         let mut sc = StepCtx {
             ctx,
             events,
@@ -215,6 +254,11 @@ impl Supervisor {
     /// Kind of the active manoeuvre.
     pub fn active_kind(&self) -> ManoeuvreKind {
         self.sm.inner().active_kind
+    }
+
+    /// Every refused command so far, with the failing pre-condition.
+    pub fn refusals(&self) -> &[Refusal] {
+        &self.refusals
     }
 
     /// Every switch so far.

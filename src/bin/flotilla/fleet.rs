@@ -111,7 +111,14 @@ pub fn fleet(a: FleetArgs) -> AnyResult<ExitCode> {
         let mut c = Command::new(&exe);
         c.arg("node")
             .arg(&a.scenario)
-            .args(["--module", m, "--fleet", &fleet, "--listen", &ep(ports[i + 1])])
+            .args([
+                "--module",
+                m,
+                "--fleet",
+                &fleet,
+                "--listen",
+                &ep(ports[i + 1]),
+            ])
             .args(["--connect", &ep(ports[0])]);
         // an explicit full mesh: each node connects to the nodes started before it
         for &p in &ports[1..i + 1] {

@@ -43,6 +43,7 @@ pub struct WorldArgs {
 pub fn world(a: WorldArgs) -> AnyResult<ExitCode> {
     let loaded = LoadedScenario::load(&a.scenario)?;
     let name = loaded.scenario.name.clone();
+    let loaded_force_limit = loaded.scenario.controller.force_limit;
     let out = a.out.unwrap_or_else(|| PathBuf::from("out").join(&name));
     std::fs::create_dir_all(&out)?;
     let mut opts = WorldOptions::new(&a.net.fleet(&name), a.net.connect());
@@ -52,7 +53,8 @@ pub fn world(a: WorldArgs) -> AnyResult<ExitCode> {
     opts.node_timeout = Duration::from_secs_f64(a.node_timeout);
     let stop = stop_on_signal();
     let report = run(loaded, &opts, &stop)?;
-    write_all(&report, &out, &name)?;
+    let force_limit = loaded_force_limit;
+    write_all(&report, &out, &name, force_limit)?;
     if a.json {
         println!("{}", summary_json(&report)?);
     } else {
@@ -88,8 +90,8 @@ fn summary_json(r: &WorldReport) -> AnyResult<String> {
     Ok(serde_json::to_string_pretty(&v)?)
 }
 
-fn write_all(r: &WorldReport, out: &Path, name: &str) -> AnyResult<()> {
-    write_outputs(&r.output, out, name)?;
+fn write_all(r: &WorldReport, out: &Path, name: &str, force_limit: [f64; 3]) -> AnyResult<()> {
+    write_outputs(&r.output, out, name, force_limit)?;
     std::fs::write(out.join("summary.json"), summary_json(r)?)?;
     Ok(())
 }
