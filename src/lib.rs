@@ -23,6 +23,7 @@
 //! | the world the vessels live in (hulls, environment, sensors, actuators) | [`world`] |
 //! | scenarios, the simulation loop (world + N onboard stacks), logs, plots | [`sim`] |
 //! | Monte-Carlo campaigns over seeds and parameters | [`campaign`] |
+//! | each vessel its own process over zenoh (feature `zenoh`) | `distributed` |
 //!
 //! `docs/architecture.md` draws how they fit together.
 //!
@@ -58,6 +59,8 @@
 pub mod allocation;
 pub mod campaign;
 pub mod control;
+#[cfg(feature = "zenoh")]
+pub mod distributed;
 pub mod estimation;
 pub mod formation;
 pub mod manoeuvre;
