@@ -30,12 +30,10 @@ use crate::world::Hull;
 /// Distinct seeds per module and per random source, derived from the scenario seed.
 pub(crate) fn sub_seed(seed: u64, module: usize, source: u64) -> u64 {
     // SplitMix64 finaliser over (seed, module, source).
-    let mut z = seed
-        ^ (module as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
-        ^ source.wrapping_mul(0xD1B5_4A32_D192_ED03);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
+    crate::math::mix64(
+        seed ^ (module as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
+            ^ source.wrapping_mul(0xD1B5_4A32_D192_ED03),
+    )
 }
 
 /// A scenario event with its module resolved to an index.
