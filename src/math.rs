@@ -50,6 +50,14 @@ pub fn all_finite(v: &Vec3) -> bool {
     v.iter().all(|x| x.is_finite())
 }
 
+/// The SplitMix64 finaliser: a bijective mix of 64 bits, used to derive independent seeds from
+/// a scenario seed and indices.
+pub fn mix64(mut z: u64) -> u64 {
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -86,12 +94,4 @@ mod tests {
         let fd = (rotation(psi + r * h) - rotation(psi - r * h)) / (2.0 * h);
         assert!((fd - rotation_dot(psi, r)).norm() < 1e-8);
     }
-}
-
-/// The SplitMix64 finaliser: a bijective mix of 64 bits, used to derive independent seeds from
-/// a scenario seed and indices.
-pub fn mix64(mut z: u64) -> u64 {
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
 }
