@@ -1,4 +1,11 @@
 //! Run summary: the figures `flotilla run --json` prints. Field names are stable.
+//!
+//! No serialised summary holds NaN or ±inf, whatever the serialiser: every float field goes
+//! through [`finite_or_null`] (an `f64` that is not finite is written as `null`, an
+//! `Option<f64>` likewise), so `summary.json` and a RON dump only ever hold finite numbers or
+//! `null`. A statistic with no samples (a run that never settles) is NaN in Rust and `null`
+//! in the file; `real_time_factor` is +inf in Rust when no wall time was measured
+//! ([`crate::sim::Simulation::finish_now`]) and `null` in the file.
 
 use crate::math::Vec3;
 use serde::Serialize;
@@ -10,31 +17,38 @@ pub struct ModuleSummary {
     pub id: String,
     /// Time after which surge, sway (body frame) and yaw errors stay inside the settle band to
     /// the end of the run (s); `null` if they never do.
+    #[serde(serialize_with = "opt_finite_or_null")]
     pub settle_time_s: Option<f64>,
     /// RMS horizontal position error after settling (m); NaN in Rust and `null` in JSON/RON
     /// if the run never settles (there is no "after settling").
-    #[serde(serialize_with = "nan_as_null")]
+    #[serde(serialize_with = "finite_or_null")]
     pub rms_pos_error_m: f64,
     /// Max horizontal position error after settling (m); NaN / `null` if never settled.
-    #[serde(serialize_with = "nan_as_null")]
+    #[serde(serialize_with = "finite_or_null")]
     pub max_pos_error_m: f64,
     /// RMS yaw error after settling (deg); NaN / `null` if never settled.
-    #[serde(serialize_with = "nan_as_null")]
+    #[serde(serialize_with = "finite_or_null")]
     pub rms_yaw_error_deg: f64,
     /// Max yaw error after settling (deg); NaN / `null` if never settled.
-    #[serde(serialize_with = "nan_as_null")]
+    #[serde(serialize_with = "finite_or_null")]
     pub max_yaw_error_deg: f64,
     /// Peak |τ| of the horizontal force actually applied over the run (N).
+    #[serde(serialize_with = "finite_or_null")]
     pub peak_force_n: f64,
     /// Peak |M_z| applied (N·m).
+    #[serde(serialize_with = "finite_or_null")]
     pub peak_moment_nm: f64,
     /// Peak rate of change of the applied force, max over surge and sway (N/s).
+    #[serde(serialize_with = "finite_or_null")]
     pub peak_thrust_rate_n_per_s: f64,
     /// Peak thrust of any one thruster (N); 0 without thrusters.
+    #[serde(serialize_with = "finite_or_null")]
     pub peak_thrust_n: f64,
     /// Σ|Δα| over every thruster and step (rad); 0 without thrusters.
+    #[serde(serialize_with = "finite_or_null")]
     pub thruster_travel_rad: f64,
     /// Σ|ΔF| over every thruster and step (N); 0 without thrusters.
+    #[serde(serialize_with = "finite_or_null")]
     pub thrust_travel_n: f64,
     /// Number of manoeuvre switches.
     pub manoeuvre_switches: usize,
@@ -46,12 +60,21 @@ pub struct ModuleSummary {
     pub refusals: Vec<crate::supervisor::Refusal>,
 }
 
-/// Serialise a NaN statistic (no samples to compute it from) as `null`, anything else as itself.
-fn nan_as_null<S: serde::Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
-    if v.is_nan() {
-        s.serialize_none()
-    } else {
+/// Serialise a float that is not finite (a NaN statistic with no samples, an unmeasured +inf
+/// rate) as `null`, anything else as itself.
+pub fn finite_or_null<S: serde::Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
+    if v.is_finite() {
         s.serialize_some(v)
+    } else {
+        s.serialize_none()
+    }
+}
+
+/// [`finite_or_null`] for an optional float: `None` and non-finite values are `null`.
+pub fn opt_finite_or_null<S: serde::Serializer>(v: &Option<f64>, s: S) -> Result<S::Ok, S::Error> {
+    match v {
+        Some(x) if x.is_finite() => s.serialize_some(x),
+        _ => s.serialize_none(),
     }
 }
 
@@ -61,12 +84,16 @@ pub struct Summary {
     /// Scenario name.
     pub scenario: String,
     /// Simulated duration (s).
+    #[serde(serialize_with = "finite_or_null")]
     pub duration_s: f64,
     /// Steps taken.
     pub steps: u64,
     /// Wall-clock time of the simulation loop (s).
+    #[serde(serialize_with = "finite_or_null")]
     pub wall_s: f64,
-    /// Simulated time / wall time.
+    /// Simulated time / wall time; +inf in Rust and `null` in the file when no wall time was
+    /// measured (`finish_now`).
+    #[serde(serialize_with = "finite_or_null")]
     pub real_time_factor: f64,
     /// Modules in the fleet.
     pub module_count: usize,
@@ -75,11 +102,14 @@ pub struct Summary {
     /// Per formation edge (neighbour pair), relative-pose errors |η_i − η_j − δ_ij|.
     pub edges: Vec<EdgeSummary>,
     /// Largest edge peak relative position error (m).
+    #[serde(serialize_with = "finite_or_null")]
     pub peak_relative_pos_error_m: f64,
     /// Smallest centre-to-centre distance between any two modules over the run (m); only
     /// computed for protocol scenarios (small fleets).
+    #[serde(serialize_with = "opt_finite_or_null")]
     pub min_separation_m: Option<f64>,
     /// Largest relative position error over the formation edges at the end of the run (m).
+    #[serde(serialize_with = "finite_or_null")]
     pub final_spacing_error_m: f64,
     /// Network counters (protocol scenarios).
     pub network: Option<crate::network::NetworkStats>,
@@ -93,10 +123,13 @@ pub struct EdgeSummary {
     /// Second module.
     pub b: String,
     /// Peak horizontal relative position error (m).
+    #[serde(serialize_with = "finite_or_null")]
     pub peak_rel_pos_error_m: f64,
     /// Peak relative yaw error (deg).
+    #[serde(serialize_with = "finite_or_null")]
     pub peak_rel_yaw_error_deg: f64,
     /// Relative position error at the end of the run (m).
+    #[serde(serialize_with = "finite_or_null")]
     pub final_rel_pos_error_m: f64,
 }
 
@@ -238,5 +271,68 @@ mod tests {
         let j = serde_json::to_value(s.summary("a", 1.0)).unwrap();
         assert_eq!(j["rms_pos_error_m"].as_f64(), Some(0.01));
         assert_eq!(j["settle_time_s"].as_f64(), Some(0.0));
+    }
+
+    #[test]
+    fn no_serialised_summary_holds_nan_or_inf() {
+        let bad = [f64::NAN, f64::INFINITY, f64::NEG_INFINITY];
+        for &x in &bad {
+            let mut m = ErrorStats::default().summary("a", 1.0);
+            m.settle_time_s = Some(x);
+            m.peak_force_n = x;
+            m.peak_moment_nm = x;
+            m.peak_thrust_rate_n_per_s = x;
+            m.peak_thrust_n = x;
+            m.thruster_travel_rad = x;
+            m.thrust_travel_n = x;
+            let s = Summary {
+                scenario: "s".into(),
+                duration_s: x,
+                steps: 0,
+                wall_s: x,
+                real_time_factor: x,
+                module_count: 1,
+                modules: vec![m],
+                edges: vec![EdgeSummary {
+                    a: "a".into(),
+                    b: "b".into(),
+                    peak_rel_pos_error_m: x,
+                    peak_rel_yaw_error_deg: x,
+                    final_rel_pos_error_m: x,
+                }],
+                peak_relative_pos_error_m: x,
+                min_separation_m: Some(x),
+                final_spacing_error_m: x,
+                network: None,
+            };
+            let j = serde_json::to_value(&s).unwrap();
+            let floats = [
+                &j["duration_s"],
+                &j["wall_s"],
+                &j["real_time_factor"],
+                &j["peak_relative_pos_error_m"],
+                &j["min_separation_m"],
+                &j["final_spacing_error_m"],
+                &j["edges"][0]["peak_rel_pos_error_m"],
+                &j["edges"][0]["peak_rel_yaw_error_deg"],
+                &j["edges"][0]["final_rel_pos_error_m"],
+                &j["modules"][0]["settle_time_s"],
+                &j["modules"][0]["rms_pos_error_m"],
+                &j["modules"][0]["peak_force_n"],
+                &j["modules"][0]["peak_moment_nm"],
+                &j["modules"][0]["peak_thrust_rate_n_per_s"],
+                &j["modules"][0]["peak_thrust_n"],
+                &j["modules"][0]["thruster_travel_rad"],
+                &j["modules"][0]["thrust_travel_n"],
+            ];
+            for v in floats {
+                assert!(v.is_null(), "{x}: {v}");
+            }
+            // not only serde_json (which writes non-finite floats as null anyway): RON too
+            let r = crate::ronfile::to_string(&s).unwrap();
+            for word in ["NaN", "inf"] {
+                assert!(!r.contains(word), "{x}: {word} in\n{r}");
+            }
+        }
     }
 }
