@@ -12,9 +12,10 @@
 //! - no NaN or infinity in any output (hull states, applied τ, every float of the summary);
 //! - peak memory (VmHWM) under [`MEMORY_LIMIT_MB`].
 //!
-//! The CI test runs [`CI_CASES`] mutants per worker (two workers). A long run:
+//! The CI test runs [`CI_CASES`] mutants per worker (two workers). A long run of 10⁶ mutants
+//! (`FUZZ_CASES` is per worker, two workers):
 //!
-//!     FUZZ_CASES=1000000 cargo test --release --test fuzz -- --ignored --nocapture
+//!     FUZZ_CASES=500000 cargo test --release --test fuzz -- --ignored --nocapture
 //!
 //! (`FUZZ_SEED` picks another fixed seed.)
 
@@ -354,9 +355,9 @@ fn exercise(seed: &Seed, text: &str, scratch: &Path) -> Result<bool, TestCaseErr
                     }
                 }
             }
-            let mut summary = sim.finish_now().summary;
-            // finish_now measures no wall time, so the real-time factor is undefined there
-            summary.real_time_factor = 0.0;
+            // finish_now measures no wall time: real_time_factor is +inf in Rust, and like every
+            // non-finite statistic it serialises as null (the walk sees what a file would hold)
+            let summary = sim.finish_now().summary;
             if let Some(b) = first_bad_float(&summary, f64::MAX) {
                 return fail(format!("summary {} = {}", b.path, b.value));
             }
