@@ -114,3 +114,67 @@ fn bad_campaign_arguments_are_refused() {
     let e = Plan::new(l, Path::new(&p), 2, None, vary, 0.0, "Coord").unwrap_err();
     assert!(e.to_string().contains("loss"), "{e}");
 }
+
+/// Every number in a JSON value (to check a file holds no stand-in for NaN/inf).
+fn numbers(v: &serde_json::Value, out: &mut Vec<f64>) {
+    match v {
+        serde_json::Value::Number(n) => out.push(n.as_f64().unwrap()),
+        serde_json::Value::Array(a) => a.iter().for_each(|x| numbers(x, out)),
+        serde_json::Value::Object(o) => o.values().for_each(|x| numbers(x, out)),
+        _ => {}
+    }
+}
+
+#[test]
+fn the_cli_writes_the_same_campaign_json_for_any_jobs_and_shards() {
+    let exe = env!("CARGO_BIN_EXE_flotilla");
+    let scenario = format!(
+        "{}/examples/scenarios/fig4_single_dp.ron",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let base = std::env::temp_dir().join(format!("flotilla_campaign_cli_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&base);
+    let run = |out: &Path, extra: &[&str]| {
+        let o = std::process::Command::new(exe)
+            .args(["campaign", &scenario, "--seeds", "3", "--errors-from", "10"])
+            .args([
+                "--vary",
+                "duration_s=15",
+                "--vary",
+                "sensors.pos_sigma_m=0.005,0.02",
+            ])
+            .arg("--out")
+            .arg(out)
+            .args(extra)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8(o.stdout).unwrap()
+    };
+    let (one, two, sh) = (base.join("one"), base.join("two"), base.join("shards"));
+    run(&one, &["--jobs", "1"]);
+    let said = run(&two, &["--jobs", "2"]);
+    // no protocol in fig. 4: no docking figures in the summary line
+    assert!(said.contains("no protocol"), "{said}");
+    run(&sh, &["--jobs", "2", "--shard", "1/2"]);
+    run(&sh, &["--jobs", "1", "--shard", "0/2"]);
+    let o = std::process::Command::new(exe)
+        .args(["campaign", "merge"])
+        .arg(sh.join("shard-1-of-2.json"))
+        .arg(sh.join("shard-0-of-2.json"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let read = |d: &Path, f: &str| std::fs::read(d.join(f)).unwrap();
+    for f in ["campaign.json", "runs.csv"] {
+        assert_eq!(read(&one, f), read(&two, f), "{f}: --jobs 1 vs 2");
+        assert_eq!(read(&one, f), read(&sh, f), "{f}: whole vs merged shards");
+    }
+    // JSON holds only finite numbers (non-finite figures are absent or null)
+    let v: serde_json::Value = serde_json::from_slice(&read(&one, "campaign.json")).unwrap();
+    let mut all = vec![];
+    numbers(&v, &mut all);
+    assert!(!all.is_empty() && all.iter().all(|x| x.is_finite()));
+    assert_eq!(v["runs"], 6);
+    let _ = std::fs::remove_dir_all(&base);
+}

@@ -216,6 +216,8 @@ fn write_report(plan: &Plan, records: Vec<RunRecord>, out: &Path) -> AnyResult<E
         &format!("{}: peak yaw error", plan.spec.scenario),
         "peak yaw error (deg)",
     )?;
+    // docking figures only mean something when the scenario runs a protocol
+    let protocol = records.iter().any(|r| !r.protocol_states.is_empty());
     let report = Report::from_records(plan, records)?;
     w(
         "campaign.json",
@@ -223,16 +225,23 @@ fn write_report(plan: &Plan, records: Vec<RunRecord>, out: &Path) -> AnyResult<E
     )?;
     let a = &report.all;
     let f = |x: Option<f64>| x.map_or("-".to_string(), |v| format!("{v:.4}"));
+    let docking_line = if protocol {
+        format!(
+            "docked {:.1} %, docking time p50 {} p95 {} max {} s",
+            100.0 * a.docked_fraction,
+            f(a.docking_time_s.p50),
+            f(a.docking_time_s.p95),
+            f(a.docking_time_s.max),
+        )
+    } else {
+        "no protocol".to_string()
+    };
     say!(
-        "{} runs: success {:.1} %, docked {:.1} %, {} collision(s), {} error(s); docking time p50 {} p95 {} max {} s; peak error max {} m / {} deg",
+        "{} runs: success {:.1} %, {} collision(s), {} error(s); {docking_line}; peak error max {} m / {} deg",
         a.runs,
         100.0 * a.success_rate,
-        100.0 * a.docked_fraction,
         a.collisions,
         a.errors,
-        f(a.docking_time_s.p50),
-        f(a.docking_time_s.p95),
-        f(a.docking_time_s.max),
         f(a.peak_pos_error_m.max),
         f(a.peak_yaw_error_deg.max),
     );
