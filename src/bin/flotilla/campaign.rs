@@ -113,13 +113,26 @@ pub fn campaign(args: CampaignArgs) -> AnyResult<ExitCode> {
             .expect("static template"),
     );
     let start = std::time::Instant::now();
+    let cpu0 = process_cpu_s();
     let records = campaign::run_plan(&plan, shard, jobs, &|n| bar.set_position(n))?;
     bar.finish_and_clear();
     let wall = start.elapsed().as_secs_f64();
+    let runs = records.len() as f64;
+    // the CPU the runs got: on a shared machine runs/s alone does not tell a slow run from a
+    // starved one (wall-clock figures stay out of campaign.json)
+    let cpu = match (cpu0, process_cpu_s()) {
+        (Some(a), Some(b)) if b > a => format!(
+            " (CPU {:.1} s: {:.2} cores busy, {:.2} runs per CPU-second)",
+            b - a,
+            (b - a) / wall,
+            runs / (b - a)
+        ),
+        _ => String::new(),
+    };
     say!(
-        "{} runs in {wall:.2} s on {jobs} job(s): {:.2} runs/s",
+        "{} runs in {wall:.2} s on {jobs} job(s): {:.2} runs/s{cpu}",
         records.len(),
-        records.len() as f64 / wall
+        runs / wall
     );
     if shard != Shard::ALL {
         let f = out.join(format!("shard-{}-of-{}.json", shard.index, shard.count));
@@ -138,6 +151,17 @@ pub fn campaign(args: CampaignArgs) -> AnyResult<ExitCode> {
         return Ok(ExitCode::SUCCESS);
     }
     write_report(&plan, records, &out)
+}
+
+/// User + system CPU time of this process so far (s), from `/proc/self/stat` (Linux; `None`
+/// elsewhere). The kernel reports it in USER_HZ ticks, 100 per second on Linux.
+fn process_cpu_s() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // fields after the command name (which may hold spaces): state is field 3, utime 14, stime 15
+    let rest = &stat[stat.rfind(')')? + 1..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks = |i: usize| f.get(i)?.parse::<u64>().ok();
+    Some((ticks(11)? + ticks(12)?) as f64 / 100.0)
 }
 
 fn merge(shards: &[PathBuf], out: Option<PathBuf>) -> AnyResult<ExitCode> {
