@@ -156,6 +156,7 @@ fn comms_loss_in_coordinated_dp_falls_back_to_dp() {
         instances: vec![],
         network,
         state_period_s: 0.1,
+        lost_after_s: 3.0,
         conditions: Default::default(),
     });
     let out = Simulation::new(recheck(l)).unwrap().run(|_| {}).unwrap();

@@ -85,6 +85,7 @@ fn dock_then_separate_in_closed_loop() {
                     TriggerRecord::Operator(o) => format!("operator {o}"),
                     TriggerRecord::Timeout(t) => format!("timeout {t}"),
                     TriggerRecord::Condition(c) => format!("condition {c}"),
+                    TriggerRecord::Lost { from } => format!("lost {from}"),
                 };
                 Some(format!(
                     "{:>6.1} {} {} -> {} on {}",

@@ -120,6 +120,7 @@ impl World {
         let peers = [PeerView {
             name: "c",
             state: self.peer,
+            lost: false,
         }];
         let ctx = ManoeuvreContext {
             t_s: t,

@@ -61,6 +61,13 @@ pub enum DistError {
     /// The world stopped hearing from this node's peers or the world.
     #[error("timed out: {0}")]
     Timeout(String),
+    /// The scenario's `PowerLoss` event for this module: the node stops as the vessel's
+    /// computer would.
+    #[error("power loss at t = {t_s:.2} s (scenario event): node stopped")]
+    PowerLoss {
+        /// Simulation time of the event (s).
+        t_s: f64,
+    },
 }
 
 impl From<zenoh::Error> for DistError {
@@ -166,6 +173,31 @@ pub(crate) fn subscribe(
                 None => Inbound::Foreign(k.to_string()),
             };
             let _ = tx.send(msg);
+        })
+        .wait()?)
+}
+
+/// Subscribe the fleet's liveliness tokens: a module whose token disappears (its process
+/// ended or its session dropped) is forwarded into `tx` as [`Inbound::Lost`].
+pub(crate) fn subscribe_lost(
+    session: &zenoh::Session,
+    fleet: &str,
+    tx: mpsc::Sender<Inbound>,
+) -> Result<zenoh::pubsub::Subscriber<()>, DistError> {
+    let prefix = format!("flotilla/{fleet}/");
+    Ok(session
+        .liveliness()
+        .declare_subscriber(format!("flotilla/{fleet}/*/alive"))
+        .callback(move |sample| {
+            if sample.kind() == zenoh::sample::SampleKind::Delete
+                && let Some(m) = sample
+                    .key_expr()
+                    .as_str()
+                    .strip_prefix(&prefix)
+                    .and_then(|rest| rest.strip_suffix("/alive"))
+            {
+                let _ = tx.send(Inbound::Lost(m.to_string()));
+            }
         })
         .wait()?)
 }

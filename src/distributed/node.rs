@@ -7,7 +7,9 @@
 //!    thruster faults), then operator commands that arrived on the `op` key;
 //! 2. messages whose delivery tick has come, in (delivery time, send tick, broadcasts before
 //!    protocol messages, sender, link sequence) order;
-//! 3. the stale-neighbour check (see [`NodeOptions::stale_after_s`]);
+//! 3. peers whose liveliness token disappeared since the last tick are reported lost
+//!    (`Inputs::lost`: their automata's `Lost` transitions; comms freshness itself is the
+//!    `NeighboursFresherThan` invariant of the shipped `coordinated_dp`, inside the stack);
 //! 4. the stack steps;
 //! 5. its protocol messages go through this node's copy of the scenario's network model (its
 //!    own random stream: loss, duplication, latency, partitions) and are published with their
@@ -26,7 +28,7 @@ use super::wire::{
     self, Body, Channel, CmdMsg, FinalMsg, Latency, MeasMsg, PeerMsg, PeerPayload, Sender,
     TraceMsg, WireActuator, WireError,
 };
-use super::{Connect, DistError, ErrorLog, Inbound, StopFlag, recv, subscribe};
+use super::{Connect, DistError, ErrorLog, Inbound, StopFlag, recv, subscribe, subscribe_lost};
 use crate::network::{Delivery, Network};
 use crate::onboard::{
     ActuatorCommand, ActuatorFeedback, Incoming, Inputs, OnboardStack, Outputs, Payload,
@@ -34,7 +36,7 @@ use crate::onboard::{
 use crate::sim::LoadedScenario;
 use crate::sim::SimError;
 use crate::sim::assemble::{ResolvedEvent, assemble};
-use crate::sim::scenario::EventAction;
+use crate::sim::events::{self, OnboardPart};
 use crate::types::{ManoeuvreCommand, PeerState};
 
 /// How a node runs.
@@ -52,15 +54,11 @@ pub struct NodeOptions {
     pub startup_timeout: Duration,
     /// Give up after this long without a measurement once running.
     pub world_timeout: Duration,
-    /// Comms-freshness invariant: while coordinated, if the newest state of a neighbour that
-    /// was coordinated is older than this (s), command DP at the current estimate (leave the
-    /// formation). `None`: off.
-    pub stale_after_s: Option<f64>,
 }
 
 impl NodeOptions {
     /// Defaults for module `module` of fleet `fleet`: lock-step, 60 s start-up, 30 s world
-    /// time-out, stale after 2 s.
+    /// time-out.
     pub fn new(fleet: &str, module: &str, connect: Connect) -> Self {
         Self {
             fleet: fleet.to_string(),
@@ -69,7 +67,6 @@ impl NodeOptions {
             realtime: false,
             startup_timeout: Duration::from_secs(60),
             world_timeout: Duration::from_secs(30),
-            stale_after_s: Some(2.0),
         }
     }
 }
@@ -146,9 +143,8 @@ pub fn run(
         .events
         .into_iter()
         .filter(|e| e.module.is_none_or(|m| m == me))
-        .filter(|e| !matches!(e.action, EventAction::Disturbance { .. }))
+        .filter(|e| events::onboard_part(&e.action) != OnboardPart::None)
         .collect();
-    let dp_name = a.library.get(a.library.dp_index()).spec.name.clone();
     let fleet = opts.fleet.as_str();
     let who = format!("node {}", names[me]);
 
@@ -168,6 +164,7 @@ pub fn run(
             )
         })
         .collect::<Result<Vec<_>, _>>()?;
+    let _lost_sub = subscribe_lost(&session, fleet, tx.clone())?;
     drop(tx);
     let _token = session
         .liveliness()
@@ -244,10 +241,11 @@ pub fn run(
     let mut switches_sent = 0usize;
     let mut delivered = 0u64;
     let mut late = 0u64;
-    let mut stale_fallbacks = 0u64;
+    let mut lost_peers = 0u64;
+    let mut lost_queue: Vec<usize> = Vec::new();
+    let mut lost_now: Vec<usize> = Vec::new();
+    let mut reported_lost = vec![false; n];
     let mut latencies: Vec<f64> = Vec::with_capacity(1 << 16);
-    // newest stamp and coordinated flag seen per neighbour (for the freshness check)
-    let mut newest: Vec<Option<(f64, bool)>> = vec![None; n];
     let mut incoming: Vec<Incoming> = Vec::with_capacity(16);
     let mut commands: Vec<ManoeuvreCommand> = Vec::with_capacity(4);
     let mut operator: Vec<String> = Vec::with_capacity(4);
@@ -283,12 +281,14 @@ pub fn run(
                 while let Some(ev) = events.get(next_event)
                     && ev.at_s <= t + 1e-9
                 {
-                    match &ev.action {
-                        EventAction::Command(c) => commands.push(c.clone()),
-                        EventAction::Operator(o) => operator.push(o.clone()),
-                        EventAction::FailThruster(x) => faults.push((*x, true)),
-                        EventAction::RestoreThruster(x) => faults.push((*x, false)),
-                        EventAction::Disturbance { .. } => {}
+                    match events::onboard_part(&ev.action) {
+                        OnboardPart::None => {}
+                        OnboardPart::Command(c) => commands.push(c.clone()),
+                        OnboardPart::Operator(o) => operator.push(o.to_string()),
+                        OnboardPart::Thruster(x, failed) => faults.push((x, failed)),
+                        // the computer stops: this process ends (its liveliness token goes,
+                        // the world and the other nodes see it gone)
+                        OnboardPart::PowerLoss => return Err(DistError::PowerLoss { t_s: t }),
                     }
                     next_event += 1;
                 }
@@ -321,13 +321,7 @@ pub fn run(
                                 payload,
                             })
                         }
-                        PeerPayload::State(st, c) => {
-                            let slot = &mut newest[p.from];
-                            if slot.is_none_or(|(s0, _)| s0 <= st.stamp_s) {
-                                *slot = Some((st.stamp_s, c));
-                            }
-                            Payload::State(st, c)
-                        }
+                        PeerPayload::State(st, c) => Payload::State(st, c),
                     };
                     incoming.push(Incoming {
                         from: p.from,
@@ -336,35 +330,10 @@ pub fn run(
                     });
                     delivered += 1;
                 }
-                // 3. comms freshness: a coordinated module whose coordinated neighbour went
-                // silent holds position in DP
-                if let Some(limit) = opts.stale_after_s
-                    && stack.coordinated()
-                {
-                    let stale = neighbours.iter().any(|&j| {
-                        newest[j].is_some_and(|(stamp, coord)| coord && t - stamp > limit)
-                    });
-                    if stale {
-                        let e = stack.estimate().eta;
-                        commands.push(ManoeuvreCommand {
-                            manoeuvre: dp_name.clone(),
-                            target: None,
-                            offset: Some([e.x, e.y, e.z]),
-                        });
-                        stale_fallbacks += 1;
-                        eprintln!(
-                            "{who}: t = {t:.2} s: a coordinated neighbour's state is older than {limit} s: DP here"
-                        );
-                        // do not fire again for the same silence
-                        for &j in &neighbours {
-                            if let Some((_, c)) = &mut newest[j]
-                                && *c
-                            {
-                                *c = false;
-                            }
-                        }
-                    }
-                }
+                // 3. peers reported lost since the last tick
+                lost_now.clear();
+                lost_now.append(&mut lost_queue);
+                lost_peers += lost_now.len() as u64;
                 // 4. the stack
                 let inputs = Inputs {
                     measurement: m.measurement,
@@ -376,6 +345,7 @@ pub fn run(
                     commands: &commands,
                     operator: &operator,
                     thruster_faults: &faults,
+                    lost: &lost_now,
                 };
                 stack
                     .step(t, &inputs, &mut out)
@@ -527,7 +497,17 @@ pub fn run(
                 errors.refuse(&who, &k, &"not a key of this fleet");
                 continue;
             }
-            Inbound::Lost(_) => continue,
+            Inbound::Lost(m) => {
+                if let Some(j) = names.iter().position(|x| *x == m)
+                    && j != me
+                    && !reported_lost[j]
+                {
+                    eprintln!("{who}: {m} lost (liveliness token gone)");
+                    reported_lost[j] = true;
+                    lost_queue.push(j);
+                }
+                continue;
+            }
         };
         let keyname = wire::key(fleet, &module, ch);
         let env = match wire::decode(fleet, &bytes) {
@@ -576,6 +556,7 @@ pub fn run(
                     trace_messages,
                     final_manoeuvre: stack.supervisor().active().to_string(),
                     protocol_state: stack.protocol_state().map(str::to_string),
+                    refusals: stack.supervisor().refusals().to_vec(),
                     sent: stats.sent,
                     dropped: stats.dropped,
                     duplicated: stats.duplicated,
@@ -583,7 +564,7 @@ pub fn run(
                     wire_errors: errors.count,
                     late_messages: late,
                     peer_latency: Latency::of(&mut latencies),
-                    stale_fallbacks,
+                    lost_peers,
                 };
                 put(
                     &trace_pub,

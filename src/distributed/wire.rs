@@ -28,7 +28,7 @@ use crate::supervisor::SwitchRecord;
 use crate::types::PeerState;
 
 /// The schema version this build speaks; every payload carries it.
-pub const SCHEMA_VERSION: u16 = 1;
+pub const SCHEMA_VERSION: u16 = 2;
 
 /// What a key carries (its last segment).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -198,9 +198,29 @@ pub struct TraceMsg {
     /// Tick k.
     pub tick: u64,
     /// Protocol trace entries of the tick, in the node's order (stack, then send outcomes).
+    /// Carried as RON text: a trace entry leaves absent optional fields out (readable traces),
+    /// which a non-self-describing encoding such as postcard cannot skip.
+    #[serde(with = "ron_text")]
     pub entries: Vec<TraceEntry>,
     /// Manoeuvre switches recorded this tick.
     pub switches: Vec<SwitchRecord>,
+}
+
+/// Serde adapter: a value as its RON text inside the postcard payload.
+mod ron_text {
+    use serde::de::{DeserializeOwned, Error as _};
+    use serde::ser::Error as _;
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+
+    pub fn serialize<T: Serialize, S: Serializer>(v: &T, s: S) -> Result<S::Ok, S::Error> {
+        let text = ron::to_string(v).map_err(S::Error::custom)?;
+        s.serialize_str(&text)
+    }
+
+    pub fn deserialize<'de, T: DeserializeOwned, D: Deserializer<'de>>(d: D) -> Result<T, D::Error> {
+        let text = String::deserialize(d)?;
+        ron::from_str(&text).map_err(D::Error::custom)
+    }
 }
 
 /// Percentiles of a latency sample (µs).
@@ -242,6 +262,8 @@ pub struct FinalMsg {
     pub final_manoeuvre: String,
     /// Protocol state at the end.
     pub protocol_state: Option<String>,
+    /// Commands the supervisor refused, with the failing pre-condition (run summaries).
+    pub refusals: Vec<crate::supervisor::Refusal>,
     /// Network model counters of this node's sends: sent, dropped, duplicated.
     pub sent: u64,
     /// Dropped by loss or partition.
@@ -256,8 +278,8 @@ pub struct FinalMsg {
     pub late_messages: u64,
     /// Publish-to-receive latency of peer messages.
     pub peer_latency: Latency,
-    /// Stale-neighbour fallbacks to DP.
-    pub stale_fallbacks: u64,
+    /// Peers this node's failure detector (liveliness tokens) reported lost to its stack.
+    pub lost_peers: u64,
 }
 
 /// What a payload says.
@@ -424,6 +446,31 @@ mod tests {
         for n in 0..b.len() {
             assert!(decode("f", &b[..n]).is_err());
         }
+    }
+
+    #[test]
+    fn trace_entries_with_optional_fields_round_trip() {
+        use crate::protocol::engine::{TraceEvent, TriggerRecord};
+        use crate::protocol::format::SupervisorKind;
+        let entry = |condition: Option<String>| TraceEntry {
+            t_s: 121.08,
+            module: "m1".into(),
+            automaton: "docking_moving".into(),
+            event: TraceEvent::Ignored {
+                state: "Approach".into(),
+                trigger: TriggerRecord::Supervisor {
+                    event: SupervisorKind::Complete,
+                    manoeuvre: "assemble".into(),
+                    condition,
+                },
+            },
+        };
+        let e = env(Body::Trace(TraceMsg {
+            tick: 12108,
+            entries: vec![entry(None), entry(Some("PoseErrorBelow".into()))],
+            switches: vec![],
+        }));
+        assert_eq!(decode("f", &encode(&e).unwrap()).unwrap(), e);
     }
 
     #[test]

@@ -20,12 +20,11 @@ use std::time::{Duration, Instant};
 use serde::Serialize;
 use zenoh::Wait;
 use zenoh::qos::CongestionControl;
-use zenoh::sample::SampleKind;
 
 use super::wire::{
     self, Body, Channel, CmdMsg, FinalMsg, Latency, MeasMsg, Sender, WireActuator, WireError,
 };
-use super::{Connect, DistError, ErrorLog, Inbound, StopFlag, recv, subscribe};
+use super::{Connect, DistError, ErrorLog, Inbound, StopFlag, recv, subscribe, subscribe_lost};
 use crate::allocation::{MAX_THRUSTERS, ThrusterCommand};
 use crate::formation::Formation;
 use crate::math::{Vec3, all_finite, pose_error, rotation};
@@ -35,6 +34,7 @@ use crate::protocol::engine::TraceEntry;
 use crate::sim::assemble::assemble;
 use crate::sim::log::{Log, LogRow};
 use crate::sim::runner::{ModuleSwitch, RunOutput};
+use crate::sim::events;
 use crate::sim::scenario::EventAction;
 use crate::sim::summary::{EdgeSummary, ErrorStats, Summary};
 use crate::sim::{LoadedScenario, SimError};
@@ -102,8 +102,8 @@ pub struct NodeFigures {
     pub late_messages: u64,
     /// Publish-to-receive latency of the peer messages the node received.
     pub peer_latency: Latency,
-    /// Stale-neighbour fallbacks to DP.
-    pub stale_fallbacks: u64,
+    /// Peers the node's failure detector reported lost to its stack.
+    pub lost_peers: u64,
     /// The node sent its final report.
     pub reported: bool,
 }
@@ -213,6 +213,7 @@ pub fn run(
                 EventAction::Disturbance { .. }
                     | EventAction::FailThruster(_)
                     | EventAction::RestoreThruster(_)
+                    | EventAction::SensorFault { .. }
             )
         })
         .collect();
@@ -263,22 +264,7 @@ pub fn run(
         &format!("flotilla/{fleet}/*/trace"),
         tx.clone(),
     )?;
-    let fleet_owned = fleet.to_string();
-    let _alive_sub = session
-        .liveliness()
-        .declare_subscriber(format!("flotilla/{fleet}/*/alive"))
-        .callback(move |sample| {
-            if sample.kind() == SampleKind::Delete
-                && let Some(rest) = sample
-                    .key_expr()
-                    .as_str()
-                    .strip_prefix(&format!("flotilla/{fleet_owned}/"))
-                && let Some(m) = rest.strip_suffix("/alive")
-            {
-                let _ = tx.send(Inbound::Lost(m.to_string()));
-            }
-        })
-        .wait()?;
+    let _alive_sub = subscribe_lost(&session, fleet, tx.clone())?;
     let meas_pubs: Vec<Pub> = names
         .iter()
         .map(|m| -> Result<Pub, DistError> {
@@ -313,7 +299,7 @@ pub fn run(
                 wire_errors: 0,
                 late_messages: 0,
                 peer_latency: Latency::default(),
-                stale_fallbacks: 0,
+                lost_peers: 0,
                 reported: false,
             },
         })
@@ -475,21 +461,12 @@ pub fn run(
                 None => 0..n,
             };
             for i in range {
-                match &ev.action {
-                    EventAction::Disturbance { duration_s, load } => {
-                        hulls[i].add_load(t + duration_s, Vec3::from(*load));
+                events::apply_to_hull(&ev.action, &mut hulls[i], t).map_err(|source| {
+                    SimError::World {
+                        module: names[i].clone(),
+                        source,
                     }
-                    EventAction::FailThruster(k) | EventAction::RestoreThruster(k) => {
-                        let failed = matches!(ev.action, EventAction::FailThruster(_));
-                        hulls[i].set_thruster_failed(*k, failed).map_err(|source| {
-                            SimError::World {
-                                module: names[i].clone(),
-                                source,
-                            }
-                        })?;
-                    }
-                    _ => {}
-                }
+                })?;
             }
             next_event += 1;
         }
@@ -596,57 +573,25 @@ pub fn run(
                     node.sent_to = c.sent_to;
                 }
                 None if node.alive => node.fig.missed_deadlines += 1,
-                None => {
-                    // dead: actuators to zero
-                    node.applied = Some(match node.applied {
-                        Some(ActuatorCommand::Thrusters {
-                            count,
-                            mut commands,
-                        }) => {
-                            for c in &mut commands[..count] {
-                                c.thrust_n = 0.0;
-                            }
-                            ActuatorCommand::Thrusters { count, commands }
-                        }
-                        _ if hulls[i].thrusters().is_some() => {
-                            let st = hulls[i].feedback().thrusters.to_vec();
-                            let mut commands = [ThrusterCommand::default(); MAX_THRUSTERS];
-                            for (c, s) in commands.iter_mut().zip(&st) {
-                                c.angle_rad = s.angle_rad;
-                            }
-                            ActuatorCommand::Thrusters {
-                                count: st.len().min(MAX_THRUSTERS),
-                                commands,
-                            }
-                        }
-                        _ => ActuatorCommand::Force(Vec3::zeros()),
-                    });
-                }
+                None => {}
             }
-            let cmd = node.applied.unwrap_or_else(|| {
-                if let Some(th) = hulls[i].thrusters() {
-                    let mut commands = [ThrusterCommand::default(); MAX_THRUSTERS];
-                    for (c, s) in commands.iter_mut().zip(th.states()) {
-                        c.angle_rad = s.angle_rad;
-                    }
-                    ActuatorCommand::Thrusters {
-                        count: th.states().len().min(MAX_THRUSTERS),
-                        commands,
-                    }
-                } else {
-                    ActuatorCommand::Force(Vec3::zeros())
-                }
-            });
             let world_err = |source| SimError::World {
                 module: names[i].clone(),
                 source,
             };
-            let tau = hulls[i].actuate(&cmd, dt).map_err(world_err)?;
+            // a dead node's hull drifts, its thrusters spin down (as a powered-off module's in
+            // the simulator); before a node's first command, the same
+            let tau = match node.applied {
+                Some(cmd) if node.alive => hulls[i].actuate(&cmd, dt).map_err(world_err)?,
+                _ => hulls[i].actuate_unpowered(dt).map_err(world_err)?,
+            };
             let eta = hulls[i].state().eta;
             let e = pose_error(&eta, &node.reference_eta);
             let eb = rotation(eta.z).transpose() * Vec3::new(e.x, e.y, 0.0);
             let err = Vec3::new(eb.x, eb.y, e.z);
-            stats[i].record(t, dt, &err, &tau, band_pos, band_yaw);
+            if node.alive {
+                stats[i].record(t, dt, &err, &tau, band_pos, band_yaw);
+            }
             if log_this && i < n_log {
                 log.rows.push(LogRow {
                     t,
@@ -749,6 +694,7 @@ pub fn run(
                 Some(f) => {
                     sum.final_manoeuvre = f.final_manoeuvre.clone();
                     sum.protocol_state = f.protocol_state.clone();
+                    sum.refusals = f.refusals.clone();
                     network.sent += f.sent;
                     network.dropped += f.dropped;
                     network.duplicated += f.duplicated;
@@ -756,7 +702,7 @@ pub fn run(
                     node.fig.wire_errors = f.wire_errors;
                     node.fig.late_messages = f.late_messages;
                     node.fig.peer_latency = f.peer_latency;
-                    node.fig.stale_fallbacks = f.stale_fallbacks;
+                    node.fig.lost_peers = f.lost_peers;
                     node.fig.reported = true;
                 }
                 None => {

@@ -449,6 +449,7 @@ mod tests {
         let peers = [PeerView {
             name: "c",
             state: Some(target),
+            lost: false,
         }];
         let p = AssembleParams {
             target: None,

@@ -30,8 +30,11 @@ use std::path::PathBuf;
 pub struct PeerView<'a> {
     /// The peer's name (as in the scenario / protocol automata).
     pub name: &'a str,
-    /// Its last received state, `None` if nothing was received yet.
+    /// Its last received state, `None` if nothing was received yet (or it was declared lost).
     pub state: Option<PeerState>,
+    /// Declared lost by the host's failure detector (power loss, process gone): its state is
+    /// `None` and `NeighboursFresherThan` leaves it out.
+    pub lost: bool,
 }
 
 /// The module's slot in its formation, as given by the host (used by CoordinatedDp and

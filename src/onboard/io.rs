@@ -55,6 +55,9 @@ pub struct Inputs<'a> {
     pub operator: &'a [String],
     /// Thruster health changes reported this period: (thruster index, failed).
     pub thruster_faults: &'a [(usize, bool)],
+    /// Modules the host's failure detector declared lost this period (power loss, process
+    /// gone), each reported once: offered to the protocol automaton as `Lost` events.
+    pub lost: &'a [ModuleIndex],
 }
 
 /// The command to the actuators.

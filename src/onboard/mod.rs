@@ -14,9 +14,11 @@
 //! world; the same stack can run in its own process on a vessel.
 //!
 //! Order of one step at time `t`:
-//! 1. neighbour states in `messages` go into the inbox (newest per neighbour kept);
-//! 2. the protocol instance: expired timers, delivered protocol messages (delivery order), the
-//!    supervisor's events of the previous step, operator commands, then named conditions as
+//! 1. neighbour states in `messages` go into the inbox (newest per neighbour kept); a neighbour
+//!    the host declares lost (`Inputs::lost`) has no state in the peer views and leaves the
+//!    coupling until it is heard from again;
+//! 2. the protocol instance: expired timers, delivered protocol messages (delivery order),
+//!    modules declared lost, the supervisor's events of the previous step, operator commands, then named conditions as
 //!    evaluated in the previous step; its manoeuvre commands follow `inputs.commands`;
 //! 3. the estimator turns the measurement into η̂, ν̂ (and a bias feed-forward);
 //! 4. named protocol conditions are evaluated on the estimate;
@@ -174,6 +176,9 @@ pub struct OnboardStack {
     protocol: Option<ProtocolPart>,
     // state
     inbox: Vec<Option<(PeerState, bool)>>,
+    /// Per neighbour: declared lost by the host (left out of peer views and coupling until a
+    /// state from it arrives again).
+    lost: Vec<bool>,
     estimate: HullState,
     reference: Reference,
     coordinated: bool,
@@ -211,6 +216,7 @@ impl OnboardStack {
             module: c.module,
             dt: c.dt_s,
             inbox: vec![None; c.neighbours.len()],
+            lost: vec![false; c.neighbours.len()],
             neighbours: c.neighbours,
             frame: c.formation,
             wind: c.wind,
@@ -322,7 +328,13 @@ impl OnboardStack {
                 // keep the newest (jitter may reorder when links are not FIFO)
                 if slot.is_none_or(|(old, _)| old.stamp_s <= st.stamp_s) {
                     *slot = Some((st, c));
+                    self.lost[k] = false;
                 }
+            }
+        }
+        for &m in inputs.lost {
+            if let Some(k) = self.neighbours.iter().position(|n| n.module == m) {
+                self.lost[k] = true;
             }
         }
         for &(k, failed) in inputs.thruster_faults {
@@ -341,6 +353,9 @@ impl OnboardStack {
                 if let Payload::Protocol(w) = m.payload {
                     inst.receive(now, m.from, w, po, &mut out.trace);
                 }
+            }
+            for &m in inputs.lost {
+                inst.lost(now, m, po, &mut out.trace);
             }
             for e in &self.pending_events {
                 inst.supervisor_event(now, e, po, &mut out.trace);
@@ -377,11 +392,19 @@ impl OnboardStack {
         let mut views = [PeerView {
             name: "",
             state: None,
+            lost: false,
         }; MAX_NEIGHBOURS];
-        for (k, (n, st)) in self.neighbours.iter().zip(self.inbox.iter()).enumerate() {
+        for (k, ((n, st), &lost)) in self
+            .neighbours
+            .iter()
+            .zip(self.inbox.iter())
+            .zip(self.lost.iter())
+            .enumerate()
+        {
             views[k] = PeerView {
                 name: &n.name,
-                state: st.map(|(p, _)| p),
+                state: if lost { None } else { st.map(|(p, _)| p) },
+                lost,
             };
         }
         let slot = FormationSlot {
@@ -434,7 +457,9 @@ impl OnboardStack {
                 self.neighbours
                     .iter()
                     .zip(self.inbox.iter())
-                    .filter_map(|(n, p)| {
+                    .zip(self.lost.iter())
+                    .filter(|(_, lost)| !**lost)
+                    .filter_map(|((n, p), _)| {
                         p.filter(|(_, c)| *c)
                             .map(|(p, _)| (p.eta, Formation::delta_earth(&n.delta, heading)))
                     }),

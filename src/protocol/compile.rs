@@ -18,11 +18,13 @@ enum Ty {
     Sym,
 }
 
-struct Cx<'a> {
+struct Compiler<'a> {
     spec: &'a AutomatonSpec,
     out: Compiled,
     problems: Vec<Problem>,
     known_manoeuvres: &'a [&'a str],
+    /// The transition being compiled binds `Sender` (a Receive or Lost trigger).
+    sender_defined: bool,
 }
 
 fn intern(v: &mut Vec<String>, s: &str) -> u8 {
@@ -34,7 +36,7 @@ fn intern(v: &mut Vec<String>, s: &str) -> u8 {
     }
 }
 
-impl Cx<'_> {
+impl Compiler<'_> {
     fn err(&mut self, locus: Locus, token: Option<&str>, message: String) {
         self.problems.push(Problem {
             locus,
@@ -102,6 +104,15 @@ impl Cx<'_> {
         r
     }
 
+    /// Resolve a source filter (`Any`, `Role(..)`, `Peer(..)`).
+    fn source(&mut self, from: &Source, locus: &Locus) -> Src {
+        match from {
+            Source::Any => Src::Any,
+            Source::Role(r) => Src::Role(intern(&mut self.out.roles, r)),
+            Source::Peer(p) => Src::Peer(self.peer(p, locus).unwrap_or(0)),
+        }
+    }
+
     fn peer(&mut self, name: &str, locus: &Locus) -> Option<u8> {
         let r = self
             .out
@@ -159,11 +170,12 @@ impl Cx<'_> {
             Value::Nobody => (Val::Lit(NOBODY), Ty::Peer),
             Value::Peer(p) => (Val::Peer(self.peer(p, locus)?), Ty::Peer),
             Value::Sender => {
-                if msg.is_none() {
+                if !self.sender_defined {
                     self.err(
                         locus.clone(),
                         Some("Sender"),
-                        "`Sender` is only defined in a transition triggered by Receive".into(),
+                        "`Sender` is only defined in a transition triggered by Receive or Lost"
+                            .into(),
                     );
                     return None;
                 }
@@ -354,7 +366,7 @@ impl Cx<'_> {
     }
 }
 
-fn dup_check(cx: &mut Cx, field: &'static str, names: &[&str]) {
+fn dup_check(cx: &mut Compiler, field: &'static str, names: &[&str]) {
     for (i, n) in names.iter().enumerate() {
         if n.is_empty() {
             cx.err(
@@ -395,11 +407,12 @@ impl Compiled {
             transitions: vec![],
             by_state: vec![vec![]; spec.states.len()],
         };
-        let mut cx = Cx {
+        let mut cx = Compiler {
             spec,
             out,
             problems: vec![],
             known_manoeuvres: manoeuvres,
+            sender_defined: false,
         };
         if spec.name.is_empty() {
             cx.err(Locus::Field("name"), None, "automaton name is empty".into());
@@ -587,11 +600,7 @@ impl Compiled {
                         );
                     }
                     msg = Some(m);
-                    let src = match from {
-                        Source::Any => Src::Any,
-                        Source::Role(r) => Src::Role(intern(&mut cx.out.roles, r)),
-                        Source::Peer(p) => Src::Peer(cx.peer(p, &locus).unwrap_or(0)),
-                    };
+                    let src = cx.source(from, &locus);
                     Trig::Receive {
                         msg: m.unwrap_or(0),
                         from: src,
@@ -610,7 +619,11 @@ impl Compiled {
                 },
                 TriggerSpec::Operator(o) => Trig::Operator(intern(&mut cx.out.operators, o)),
                 TriggerSpec::Condition(c) => Trig::Condition(intern(&mut cx.out.conditions, c)),
+                TriggerSpec::Lost { from } => Trig::Lost {
+                    from: cx.source(from, &locus),
+                },
             };
+            cx.sender_defined = msg.is_some() || matches!(trigger, Trig::Lost { .. });
             let guard = t
                 .guard
                 .as_ref()
@@ -644,11 +657,11 @@ impl Compiled {
                         };
                         let dest = match to {
                             Dest::Sender => {
-                                if msg.is_none() {
+                                if !cx.sender_defined {
                                     cx.err(
                                         locus.clone(),
                                         Some("Sender"),
-                                        "`to: Sender` needs a Receive trigger".into(),
+                                        "`to: Sender` needs a Receive or Lost trigger".into(),
                                     );
                                 }
                                 DestC::Sender

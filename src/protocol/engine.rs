@@ -222,6 +222,14 @@ impl Engine {
             TriggerRecord::Condition(c) => {
                 Event::Condition(a.condition_id(c).ok_or_else(|| nerr("condition", c))?)
             }
+            TriggerRecord::Lost { from } => Event::Lost {
+                from: self
+                    .sys
+                    .modules
+                    .iter()
+                    .position(|x| x == from)
+                    .ok_or_else(|| nerr("module", from))? as u8,
+            },
         };
         if let Event::Timeout(t) = ev {
             self.insts[i].clear_deadline(t);

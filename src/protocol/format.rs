@@ -186,6 +186,15 @@ pub enum TriggerSpec {
     /// A named condition evaluated by the host (manoeuvre vocabulary in the simulator,
     /// nondeterministic in the checker).
     Condition(String),
+    /// The host's failure detector declares a module lost (power loss, its process gone):
+    /// `Sender` is the lost module. The simulator reports a `PowerLoss` event after the
+    /// network's `lost_after_s`; `flotilla node` reports a peer whose zenoh liveliness token
+    /// disappeared. The checker models no crashes: a `Lost` transition never fires there.
+    Lost {
+        /// Which modules (default `Any`).
+        #[serde(default = "source_any")]
+        from: Source,
+    },
 }
 
 fn source_any() -> Source {

@@ -313,6 +313,29 @@ impl ProtocolInstance {
         }
     }
 
+    /// The host's failure detector declares module `lost` gone (power loss, process gone):
+    /// offered as a `Lost` event (ignored, and traced so, when no transition takes it).
+    pub fn lost(
+        &mut self,
+        t_s: f64,
+        lost: ModuleIndex,
+        out: &mut StepOutput,
+        trace: &mut Vec<TraceEntry>,
+    ) {
+        match u8::try_from(lost) {
+            Ok(from) => {
+                self.offer(t_s, &Event::Lost { from }, out, trace);
+            }
+            Err(_) => self.ignored(
+                t_s,
+                TriggerRecord::Lost {
+                    from: self.module_name(lost),
+                },
+                trace,
+            ),
+        }
+    }
+
     /// The names of the conditions the automaton refers to, by condition id (the id `holds`
     /// is asked about in [`ProtocolInstance::check_conditions`]).
     pub fn condition_names(&self) -> &[String] {

@@ -114,6 +114,11 @@ pub enum Trig {
     Operator(u8),
     /// Condition id.
     Condition(u8),
+    /// A module declared lost by the host, from a source filter.
+    Lost {
+        /// Source filter.
+        from: Src,
+    },
 }
 
 /// A resolved destination.
@@ -320,6 +325,11 @@ pub enum Event {
     Operator(u8),
     /// Condition id (it holds).
     Condition(u8),
+    /// Module `from` was declared lost by the host's failure detector.
+    Lost {
+        /// The lost module.
+        from: u8,
+    },
 }
 
 /// An effect of firing.

@@ -74,7 +74,7 @@ impl Compiled {
             Val::Var(i) => inst.vars[i as usize],
             Val::Lit(x) => x,
             Val::Sender => match ev {
-                Event::Receive { from, .. } => *from as i8,
+                Event::Receive { from, .. } | Event::Lost { from } => *from as i8,
                 _ => NOBODY,
             },
             Val::Payload => match ev {
@@ -134,12 +134,7 @@ impl Compiled {
                     msg: m, from: f, ..
                 },
             ) => {
-                msg == m
-                    && match from {
-                        Src::Any => true,
-                        Src::Role(r) => (*f as usize) < MAX_MODULES && b.role_of[*f as usize] == *r,
-                        Src::Peer(p) => b.peers[*p as usize] == *f,
-                    }
+                msg == m && source_matches(b, *from, *f)
             }
             (Trig::Timeout(a), Event::Timeout(e)) => a == e,
             (
@@ -151,6 +146,7 @@ impl Compiled {
             ) => kind == k && (manoeuvre.is_none() || manoeuvre == m),
             (Trig::Operator(a), Event::Operator(e)) => a == e,
             (Trig::Condition(a), Event::Condition(e)) => a == e,
+            (Trig::Lost { from }, Event::Lost { from: f }) => source_matches(b, *from, *f),
             _ => false,
         }
     }
@@ -194,7 +190,7 @@ impl Compiled {
                     let p = payload.map(|v| self.val(b, &next, ev, v)).unwrap_or(0);
                     let dest = match to {
                         DestC::Sender => match ev {
-                            Event::Receive { from, .. } => Some(*from),
+                            Event::Receive { from, .. } | Event::Lost { from } => Some(*from),
                             _ => None,
                         },
                         DestC::Peer(s) => Some(b.peers[s as usize]),
@@ -274,5 +270,14 @@ impl Compiled {
                 }
             }
         }
+    }
+}
+
+/// Does module `f` pass the source filter `from` (under binding `b`)?
+fn source_matches(b: &Binding, from: Src, f: u8) -> bool {
+    match from {
+        Src::Any => true,
+        Src::Role(r) => (f as usize) < MAX_MODULES && b.role_of[f as usize] == r,
+        Src::Peer(p) => b.peers[p as usize] == f,
     }
 }

@@ -36,6 +36,11 @@ pub enum TriggerRecord {
     Operator(String),
     /// A condition held.
     Condition(String),
+    /// The host declared a module lost.
+    Lost {
+        /// The lost module's name.
+        from: String,
+    },
 }
 
 impl TriggerRecord {
@@ -46,11 +51,7 @@ impl TriggerRecord {
         match *ev {
             Event::Receive { msg, from, payload } => TriggerRecord::Receive {
                 message: a.messages[msg as usize].0.clone(),
-                from: sys
-                    .modules
-                    .get(from as usize)
-                    .cloned()
-                    .unwrap_or_else(|| format!("#{from}")),
+                from: module_name(sys, from),
                 payload,
             },
             Event::Timeout(t) => TriggerRecord::Timeout(a.timers[t as usize].0.clone()),
@@ -63,8 +64,19 @@ impl TriggerRecord {
             },
             Event::Operator(o) => TriggerRecord::Operator(a.operators[o as usize].clone()),
             Event::Condition(c) => TriggerRecord::Condition(a.conditions[c as usize].clone()),
+            Event::Lost { from } => TriggerRecord::Lost {
+                from: module_name(sys, from),
+            },
         }
     }
+}
+
+/// A module's name, or `#m` for an index without one.
+fn module_name(sys: &System, m: u8) -> String {
+    sys.modules
+        .get(m as usize)
+        .cloned()
+        .unwrap_or_else(|| format!("#{m}"))
 }
 
 /// A message sent by a transition.

@@ -465,15 +465,7 @@ pub fn load(path: &Path, manoeuvres: &[&str]) -> Result<(Compiled, Vec<Finding>)
 fn triggers_overlap(c: &Compiled, a: &Trig, b: &Trig) -> bool {
     match (a, b) {
         (Trig::Receive { msg: m1, from: f1 }, Trig::Receive { msg: m2, from: f2 }) => {
-            m1 == m2
-                && match (f1, f2) {
-                    (Src::Any, _) | (_, Src::Any) => true,
-                    (Src::Role(x), Src::Role(y)) => x == y,
-                    (Src::Peer(x), Src::Peer(y)) => x == y,
-                    (Src::Peer(p), Src::Role(r)) | (Src::Role(r), Src::Peer(p)) => {
-                        c.peers[*p as usize].1 == *r
-                    }
-                }
+            m1 == m2 && sources_overlap(c, f1, f2)
         }
         (Trig::Timeout(x), Trig::Timeout(y)) => x == y,
         (
@@ -488,7 +480,17 @@ fn triggers_overlap(c: &Compiled, a: &Trig, b: &Trig) -> bool {
         ) => k1 == k2 && (m1.is_none() || m2.is_none() || m1 == m2),
         (Trig::Operator(x), Trig::Operator(y)) => x == y,
         (Trig::Condition(x), Trig::Condition(y)) => x == y,
+        (Trig::Lost { from: f1 }, Trig::Lost { from: f2 }) => sources_overlap(c, f1, f2),
         _ => false,
+    }
+}
+
+fn sources_overlap(c: &Compiled, f1: &Src, f2: &Src) -> bool {
+    match (f1, f2) {
+        (Src::Any, _) | (_, Src::Any) => true,
+        (Src::Role(x), Src::Role(y)) => x == y,
+        (Src::Peer(x), Src::Peer(y)) => x == y,
+        (Src::Peer(p), Src::Role(r)) | (Src::Role(r), Src::Peer(p)) => c.peers[*p as usize].1 == *r,
     }
 }
 
@@ -545,10 +547,12 @@ fn jointly_satisfiable(
         Trig::Receive { msg, .. } => Some(msg),
         _ => None,
     };
+    let lost = matches!(ta.trigger, Trig::Lost { .. });
     let fixed_sender = [ta.trigger, tb.trigger].iter().find_map(|t| match t {
         Trig::Receive {
             from: Src::Peer(p), ..
-        } => Some(*p as i8),
+        }
+        | Trig::Lost { from: Src::Peer(p) } => Some(*p as i8),
         _ => None,
     });
     let doms: Vec<(i8, i8)> = at
@@ -607,6 +611,7 @@ fn jointly_satisfiable(
                 from: from as u8,
                 payload,
             },
+            None if lost => Event::Lost { from: from as u8 },
             None => Event::Operator(0),
         };
         if c.guard_holds(&b, &inst, &ev, &ta.guard) && c.guard_holds(&b, &inst, &ev, &tb.guard) {

@@ -3,6 +3,7 @@
 pub(crate) mod assemble;
 pub mod counterexample;
 pub mod error;
+pub(crate) mod events;
 pub mod floats;
 pub mod library;
 pub mod log;

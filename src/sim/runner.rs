@@ -19,8 +19,9 @@
 pub use super::error::SimError;
 
 use super::assemble::{ResolvedEvent, assemble};
+use super::events::{self, OnboardPart};
 use super::log::{Log, LogRow};
-use super::scenario::{EventAction, LoadedScenario};
+use super::scenario::LoadedScenario;
 use super::summary::{EdgeSummary, ErrorStats, Summary};
 use crate::formation::Formation;
 use crate::manoeuvre::ManoeuvreLibrary;
@@ -30,7 +31,7 @@ use crate::onboard::{Incoming, Inputs, OnboardStack, Outputs, Payload};
 use crate::plant::VesselModel;
 use crate::protocol::engine::TraceEntry;
 use crate::supervisor::SwitchRecord;
-use crate::types::ManoeuvreCommand;
+use crate::types::{ManoeuvreCommand, ModuleIndex};
 use crate::world::Hull;
 use rayon::prelude::*;
 use serde::Serialize;
@@ -97,6 +98,9 @@ struct ModuleIo {
     commands: Vec<ManoeuvreCommand>,
     operator: Vec<String>,
     faults: Vec<(usize, bool)>,
+    lost: Vec<ModuleIndex>,
+    /// False once the module lost power (`PowerLoss`): its stack no longer steps.
+    powered: bool,
     out: Outputs,
     stats: ErrorStats,
     row: Option<LogRow>,
@@ -110,6 +114,8 @@ impl ModuleIo {
             commands: Vec::with_capacity(8),
             operator: Vec::with_capacity(4),
             faults: Vec::with_capacity(4),
+            lost: Vec::with_capacity(4),
+            powered: true,
             out: Outputs::default(),
             stats: ErrorStats::default(),
             row: None,
@@ -142,34 +148,22 @@ fn step_module(
         module: sh.names[i].clone(),
         source,
     };
-    let meas = hull.sense(sh.t, sh.dt).map_err(world_err)?;
-    let inputs = Inputs {
-        measurement: meas,
-        feedback: hull.feedback(),
-        messages: &io.incoming,
-        commands: &io.commands,
-        operator: &io.operator,
-        thruster_faults: &io.faults,
+    let tau = if io.powered {
+        onboard_step(sh, i, hull, stack, io)?
+    } else {
+        // no computer: the thrusters spin down and the hull drifts (logged, not in the stats)
+        hull.actuate_unpowered(sh.dt).map_err(world_err)?
     };
-    stack
-        .step(sh.t, &inputs, &mut io.out)
-        .map_err(|source| SimError::Onboard {
-            module: sh.names[i].clone(),
-            source,
-        })?;
-    io.incoming.clear();
-    io.commands.clear();
-    io.operator.clear();
-    io.faults.clear();
-    let tau = hull.actuate(&io.out.actuator, sh.dt).map_err(world_err)?;
-    // metrics on the true LF pose, body-frame error
+    // metrics on the true LF pose, body-frame error (against the last set point)
     let st = &io.out.status;
     let eta = hull.state().eta;
     let e = pose_error(&eta, &st.reference.eta);
     let eb = rotation(eta.z).transpose() * Vec3::new(e.x, e.y, 0.0);
     let err = Vec3::new(eb.x, eb.y, e.z);
-    io.stats
-        .record(sh.t, sh.dt, &err, &tau, sh.band_pos, sh.band_yaw);
+    if io.powered {
+        io.stats
+            .record(sh.t, sh.dt, &err, &tau, sh.band_pos, sh.band_yaw);
+    }
     io.row = Some(LogRow {
         t: sh.t,
         module: i as u32,
@@ -189,6 +183,42 @@ fn step_module(
     Ok(())
 }
 
+/// Sense, the onboard step, actuate: τ applied.
+fn onboard_step(
+    sh: StepShared,
+    i: usize,
+    hull: &mut Hull,
+    stack: &mut OnboardStack,
+    io: &mut ModuleIo,
+) -> Result<Vec3, SimError> {
+    let world_err = |source| SimError::World {
+        module: sh.names[i].clone(),
+        source,
+    };
+    let meas = hull.sense(sh.t, sh.dt).map_err(world_err)?;
+    let inputs = Inputs {
+        measurement: meas,
+        feedback: hull.feedback(),
+        messages: &io.incoming,
+        commands: &io.commands,
+        operator: &io.operator,
+        thruster_faults: &io.faults,
+        lost: &io.lost,
+    };
+    stack
+        .step(sh.t, &inputs, &mut io.out)
+        .map_err(|source| SimError::Onboard {
+            module: sh.names[i].clone(),
+            source,
+        })?;
+    io.incoming.clear();
+    io.commands.clear();
+    io.operator.clear();
+    io.faults.clear();
+    io.lost.clear();
+    hull.actuate(&io.out.actuator, sh.dt).map_err(world_err)
+}
+
 /// A simulation ready to run: the world, the network and one onboard stack per module.
 pub struct Simulation {
     /// The scenario.
@@ -206,6 +236,10 @@ pub struct Simulation {
     delivered: Vec<Delivery<Payload>>,
     events: Vec<ResolvedEvent>,
     next_event: usize,
+    /// (time, module): a module that lost power, to be declared lost to the others then.
+    lost_notices: Vec<(f64, usize)>,
+    /// Delay of those notices (s): `protocol.lost_after_s`.
+    lost_after_s: f64,
     /// Simulation time (s).
     pub t: f64,
     /// Steps taken.
@@ -269,6 +303,12 @@ impl Simulation {
             delivered: Vec::with_capacity(64),
             events: a.events,
             next_event: 0,
+            lost_notices: Vec::new(),
+            lost_after_s: loaded
+                .scenario
+                .protocol
+                .as_ref()
+                .map_or(0.0, |p| p.lost_after_s),
             t: 0.0,
             steps: 0,
             log,
@@ -336,32 +376,38 @@ impl Simulation {
                 None => 0..self.stacks.len(),
             };
             for i in range {
+                let world_err = |source| SimError::World {
+                    module: self.formation.names[i].clone(),
+                    source,
+                };
+                events::apply_to_hull(&ev.action, &mut self.hulls[i], self.t).map_err(world_err)?;
                 let io = &mut self.io[i];
-                match &ev.action {
-                    EventAction::Command(c) => io.commands.push(c.clone()),
-                    EventAction::Disturbance { duration_s, load } => {
-                        self.hulls[i].add_load(self.t + duration_s, Vec3::from(*load));
+                match events::onboard_part(&ev.action) {
+                    OnboardPart::None => {}
+                    OnboardPart::Command(c) => io.commands.push(c.clone()),
+                    OnboardPart::Operator(o) => io.operator.push(o.to_string()),
+                    OnboardPart::Thruster(k, failed) => io.faults.push((k, failed)),
+                    OnboardPart::PowerLoss if io.powered => {
+                        io.powered = false;
+                        io.out.messages.clear();
+                        io.incoming.clear();
+                        self.lost_notices.push((self.t + self.lost_after_s, i));
                     }
-                    EventAction::FailThruster(k) | EventAction::RestoreThruster(k) => {
-                        let failed = matches!(ev.action, EventAction::FailThruster(_));
-                        self.hulls[i]
-                            .set_thruster_failed(*k, failed)
-                            .map_err(|source| SimError::World {
-                                module: self.formation.names[i].clone(),
-                                source,
-                            })?;
-                        io.faults.push((*k, failed));
-                    }
-                    EventAction::Operator(cmd) => io.operator.push(cmd.clone()),
-                    // a sensor fault is world-side (the stack only sees its effect)
-                    EventAction::SensorFault { kind, duration_s } => {
-                        self.hulls[i].sensor_fault(*kind, self.t + duration_s);
-                    }
-                    // resolved into FailThruster events at assembly
-                    EventAction::FailRandomThruster { .. } => {}
+                    OnboardPart::PowerLoss => {}
                 }
             }
             self.next_event += 1;
+        }
+        // the failure detector: a stopped module is declared lost to every powered one
+        while let Some(&(at, lost)) = self.lost_notices.first()
+            && at <= self.t + 1e-9
+        {
+            for (j, io) in self.io.iter_mut().enumerate() {
+                if j != lost && io.powered {
+                    io.lost.push(lost);
+                }
+            }
+            self.lost_notices.remove(0);
         }
         Ok(())
     }
@@ -370,6 +416,9 @@ impl Simulation {
     fn exchange_direct(&mut self) {
         for i in 0..self.stacks.len() {
             for &(j, _) in &self.formation.neighbours[i] {
+                if !self.io[j].powered {
+                    continue; // a stopped module broadcasts nothing
+                }
                 let (st, c) = self.stacks[j].broadcast(self.t);
                 self.io[i].incoming.push(Incoming {
                     from: j,
@@ -388,6 +437,9 @@ impl Simulation {
             self.delivered.clear();
             net.deliver_until(self.t, &mut self.delivered);
             for d in &self.delivered {
+                if !self.io[d.to].powered {
+                    continue; // nobody listens
+                }
                 self.io[d.to].incoming.push(Incoming {
                     from: d.from,
                     sent_s: d.sent_s,
@@ -461,6 +513,9 @@ impl Simulation {
             Some((net, state_every)) => {
                 if self.steps.is_multiple_of(*state_every) {
                     for i in 0..self.stacks.len() {
+                        if !self.io[i].powered {
+                            continue;
+                        }
                         let (st, c) = self.stacks[i].broadcast(self.t);
                         for &(j, _) in &self.formation.neighbours[i] {
                             net.send(self.t, i, j, Payload::State(st, c))?;

@@ -126,6 +126,11 @@ pub enum EventAction {
     },
     /// An operator command to the module's protocol automaton.
     Operator(String),
+    /// The module loses power for good: its onboard stack stops (no more commands, messages
+    /// or state broadcasts), its thrusters spin down and the hull drifts. The other modules'
+    /// failure detector declares it lost `protocol.lost_after_s` later (a `Lost` event for
+    /// their automata). Under `flotilla fleet` the module's node process exits.
+    PowerLoss,
 }
 
 /// A timed event for one module (by name) or every module (`module: None`).
@@ -206,6 +211,11 @@ pub struct ProtocolSetup {
     /// Period of the neighbour-state broadcast over the network (s).
     #[serde(default = "default_state_period")]
     pub state_period_s: f64,
+    /// How long after a module stops (a `PowerLoss` event) the others are told it is lost (s):
+    /// the simulator's stand-in for a failure detector's lease (zenoh's liveliness tokens
+    /// under `flotilla fleet`).
+    #[serde(default = "default_lost_after")]
+    pub lost_after_s: f64,
     /// Named conditions for the automata's `Condition(name)` triggers, in the manoeuvre
     /// vocabulary, evaluated for each module on its own estimate (goal = its current set point).
     /// A name that is not defined never holds.
@@ -215,6 +225,10 @@ pub struct ProtocolSetup {
 
 fn default_state_period() -> f64 {
     0.1
+}
+
+fn default_lost_after() -> f64 {
+    3.0
 }
 
 /// What every module does at t = 0, before any command.
@@ -542,6 +556,12 @@ impl LoadedScenario {
                         "= {:?} must be ≥ dt_s = {:?} (one broadcast per step at most)",
                         p.state_period_s, s.dt_s
                     ),
+                ));
+            }
+            if !(0.0..=1e6).contains(&p.lost_after_s) {
+                return Err(self.bad_field(
+                    "protocol.lost_after_s",
+                    format!("= {:?} must be in [0, 1e6] s", p.lost_after_s),
                 ));
             }
             p.network

@@ -242,6 +242,7 @@ fn trigger_text(t: &TriggerRecord) -> String {
         }
         TriggerRecord::Operator(o) => format!("operator {o}"),
         TriggerRecord::Condition(c) => format!("condition {c}"),
+        TriggerRecord::Lost { from } => format!("{from} lost"),
     }
 }
 

@@ -194,6 +194,7 @@ pub(crate) fn describe_transition(a: &Compiled, t: usize) -> String {
         ),
         Trig::Operator(o) => format!("Operator({})", a.operators[o as usize]),
         Trig::Condition(c) => format!("Condition({})", a.conditions[c as usize]),
+        Trig::Lost { .. } => "Lost".to_string(),
     };
     let to = tr
         .to

@@ -8,7 +8,7 @@
 //! then, with the stack's command, [`Hull::actuate`] (the τ the actuators produce) and
 //! [`Hull::integrate`] (RK4 of eqs 1–2 over the period).
 
-use crate::allocation::{AllocError, ThrusterSpec, Thrusters};
+use crate::allocation::{AllocError, MAX_THRUSTERS, ThrusterCommand, ThrusterSpec, Thrusters};
 use crate::estimation::{EstimationError, WaveMotion};
 use crate::math::{Vec3, all_finite, rotation};
 use crate::onboard::{ActuatorCommand, ActuatorFeedback};
@@ -188,6 +188,24 @@ impl Hull {
                 return Err(WorldError::ActuatorMismatch(
                     "thruster command, hull has none",
                 ));
+            }
+        };
+        Ok(self.tau)
+    }
+
+    /// The actuators without power (the module's computer is off): thrusters are commanded to
+    /// zero thrust and spin down with their own dynamics; a force actuator gives zero at once.
+    /// Returns τ applied.
+    pub fn actuate_unpowered(&mut self, dt: f64) -> Result<Vec3, WorldError> {
+        self.tau = match &mut self.thrusters {
+            None => Vec3::zeros(),
+            Some(t) => {
+                let mut off = [ThrusterCommand::default(); MAX_THRUSTERS];
+                let n = t.states().len().min(MAX_THRUSTERS);
+                for (c, s) in off.iter_mut().zip(t.states()) {
+                    c.angle_rad = s.angle_rad;
+                }
+                t.step(&off[..n], dt)?
             }
         };
         Ok(self.tau)

@@ -19,10 +19,6 @@ pub struct NodeArgs {
     /// Step on whatever has arrived (use with `flotilla world --realtime`).
     #[arg(long)]
     pub realtime: bool,
-    /// Leave coordinated DP for DP when a coordinated neighbour's state is older than this
-    /// (s); 0 turns the check off.
-    #[arg(long, default_value_t = 2.0)]
-    pub stale_after: f64,
     /// Seconds to wait for the world and the peers at start-up.
     #[arg(long, default_value_t = 60.0)]
     pub startup_timeout: f64,
@@ -40,7 +36,6 @@ pub fn node(a: NodeArgs) -> AnyResult<ExitCode> {
     let fleet = a.net.fleet(&loaded.scenario.name);
     let mut opts = NodeOptions::new(&fleet, &a.module, a.net.connect());
     opts.realtime = a.realtime;
-    opts.stale_after_s = (a.stale_after > 0.0).then_some(a.stale_after);
     opts.startup_timeout = Duration::from_secs_f64(a.startup_timeout);
     opts.world_timeout = Duration::from_secs_f64(a.world_timeout);
     let stop = stop_on_signal();

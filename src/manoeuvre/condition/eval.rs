@@ -170,10 +170,12 @@ impl Condition {
                 }
             },
             Condition::NeighboursFresherThan { s, .. } => {
-                // the oldest neighbour state (infinite if one was never received)
+                // the oldest neighbour state (infinite if one was never received); a neighbour
+                // the host declared lost is out of the formation and not counted
                 let oldest = ctx
                     .peers
                     .iter()
+                    .filter(|p| !p.lost)
                     .map(|p| p.state.map_or(f64::INFINITY, |st| ctx.t_s - st.stamp_s))
                     .fold(0.0, f64::max);
                 if oldest.is_finite() {

@@ -377,10 +377,12 @@ mod tests {
                     nu: Vec3::zeros(),
                     stamp_s: 9.5,
                 }),
+                lost: false,
             },
             PeerView {
                 name: "m3",
                 state: None,
+                lost: false,
             },
         ]
     }
