@@ -178,3 +178,24 @@ fn the_cli_writes_the_same_campaign_json_for_any_jobs_and_shards() {
     assert_eq!(v["runs"], 6);
     let _ = std::fs::remove_dir_all(&base);
 }
+
+#[test]
+fn a_module_that_lost_power_is_left_out_of_home_and_docked() {
+    // m3 stops mid-approach at 250 s (seed 9); m2 is told at 253 s and releases the berth
+    let p = plan("power_loss_docking.ron", 270.0, 1, Some(9), &[]);
+    let r = &campaign::run_plan(&p, Shard::ALL, 1, &|_| {}).unwrap()[0];
+    assert_eq!(r.powered_off, ["m3"], "{r:?}");
+    // frozen where it stopped: not a home state, but it no longer counts
+    assert!(
+        r.protocol_states.contains(&"m3:Approach".to_string()),
+        "{r:?}"
+    );
+    assert!(r.ended_home && r.docked && !r.failed(), "{r:?}");
+    // the dead hull drifts; its rows after the loss are not control errors
+    assert!(r.peak_pos_error_m.unwrap() < 0.1, "{r:?}");
+    let csv = campaign::runs_csv(&p, std::slice::from_ref(r));
+    assert!(
+        csv.lines().next().unwrap().contains(",powered_off,"),
+        "{csv}"
+    );
+}

@@ -303,10 +303,11 @@ pub struct RunRecord {
     pub id: RunId,
     /// The run's error, if it failed to run (diverged, refused).
     pub error: Option<String>,
-    /// Every protocol module ended in a home state of its automaton (docked or at home);
-    /// true without a protocol.
+    /// Every protocol module that still has power ended in a home state of its automaton
+    /// (docked or at home); true without a protocol. A module that lost power (`PowerLoss`)
+    /// keeps the state it stopped in and is left out.
     pub ended_home: bool,
-    /// Every protocol module ended in the docked state.
+    /// Every protocol module that still has power ended in the docked state.
     pub docked: bool,
     /// Time the last module entered the docked state for the last time (s), if docked.
     pub docking_time_s: Option<f64>,
@@ -314,7 +315,7 @@ pub struct RunRecord {
     /// scenarios only.
     pub min_clearance_m: Option<f64>,
     /// Peak horizontal error |(e_surge, e_sway)| over the log rows from `errors_from_s`, worst
-    /// module (m).
+    /// module (m); a module that lost power counts until then.
     pub peak_pos_error_m: Option<f64>,
     /// Peak |yaw error| over the same rows, worst module (deg).
     pub peak_yaw_error_deg: Option<f64>,
@@ -324,6 +325,9 @@ pub struct RunRecord {
     pub thrust_travel_n: Option<f64>,
     /// Final protocol state of every module that runs one (`module:state`).
     pub protocol_states: Vec<String>,
+    /// Modules that lost power during the run (`PowerLoss` events), in fleet order.
+    #[serde(default)]
+    pub powered_off: Vec<String>,
     /// Steps simulated.
     pub steps: u64,
 }
@@ -359,6 +363,7 @@ pub fn run_one(plan: &Plan, k: u64) -> RunRecord {
         peak_force_n: None,
         thrust_travel_n: None,
         protocol_states: Vec::new(),
+        powered_off: Vec::new(),
         steps: 0,
     };
     let loaded = match plan.scenario_for(k) {
@@ -369,6 +374,25 @@ pub fn run_one(plan: &Plan, k: u64) -> RunRecord {
         }
     };
     let length = loaded.vessel.length_m;
+    // modules whose PowerLoss fires within the run (`None`: an event for every module)
+    let sc = &loaded.scenario;
+    let lost: Vec<(Option<String>, f64)> = sc
+        .events
+        .iter()
+        .filter(|e| {
+            matches!(e.action, crate::sim::scenario::EventAction::PowerLoss)
+                && e.at_s < sc.duration_s
+        })
+        .map(|e| (e.module.clone(), e.at_s))
+        .collect();
+    // when `name` lost power, if it did
+    let off_at = |name: &str| {
+        lost.iter()
+            .filter(|(m, _)| m.as_deref().is_none_or(|m| m == name))
+            .map(|(_, t)| *t)
+            .fold(None, |a: Option<f64>, t| Some(a.map_or(t, |a| a.min(t))))
+    };
+    let off = |name: &str| off_at(name).is_some();
     let sim = match Simulation::new(loaded).and_then(|s| s.with_threads(1)) {
         Ok(s) => s,
         Err(e) => {
@@ -407,16 +431,24 @@ pub fn run_one(plan: &Plan, k: u64) -> RunRecord {
     let mut home = true;
     let mut docked = true;
     let mut any_protocol = false;
+    let mut any_powered = false;
     for (m, h) in s.modules.iter().zip(&homes) {
+        let powered = !off(&m.id);
+        if !powered {
+            rec.powered_off.push(m.id.clone());
+        }
         if let (Some(h), Some(state)) = (h, &m.protocol_state) {
             any_protocol = true;
             rec.protocol_states.push(format!("{}:{state}", m.id));
-            home &= h.contains(state);
-            docked &= *state == plan.spec.docked_state;
+            if powered {
+                any_powered = true;
+                home &= h.contains(state);
+                docked &= *state == plan.spec.docked_state;
+            }
         }
     }
     rec.ended_home = home;
-    rec.docked = any_protocol && docked;
+    rec.docked = any_protocol && any_powered && docked;
     if rec.docked {
         rec.docking_time_s = out
             .protocol_trace
@@ -429,13 +461,17 @@ pub fn run_one(plan: &Plan, k: u64) -> RunRecord {
             .fold(None, |a: Option<f64>, t| Some(a.map_or(t, |a| a.max(t))));
     }
     rec.min_clearance_m = s.min_separation_m.and_then(|d| finite(d - length));
-    let (mut pos, mut yaw) = (None::<f64>, None::<f64>);
-    for r in out
+    // a module's rows count until it lost power (a drifting dead hull is not a control error)
+    let until: Vec<f64> = out
         .log
-        .rows
+        .modules
         .iter()
-        .filter(|r| r.t >= plan.spec.errors_from_s)
-    {
+        .map(|m| off_at(m).unwrap_or(f64::INFINITY))
+        .collect();
+    let (mut pos, mut yaw) = (None::<f64>, None::<f64>);
+    for r in out.log.rows.iter().filter(|r| {
+        r.t >= plan.spec.errors_from_s && until.get(r.module as usize).is_none_or(|&t| r.t < t)
+    }) {
         let p = r.err.x.hypot(r.err.y);
         let y = r.err.z.abs().to_degrees();
         pos = Some(pos.map_or(p, |a| a.max(p)));
@@ -732,7 +768,7 @@ pub fn runs_csv(plan: &Plan, records: &[RunRecord]) -> String {
         s.push(',');
         s.push_str(&v.field);
     }
-    s.push_str(",failed,error,ended_home,docked,docking_time_s,min_clearance_m,peak_pos_error_m,peak_yaw_error_deg,peak_force_n,thrust_travel_n,protocol_states,steps\n");
+    s.push_str(",failed,error,ended_home,docked,docking_time_s,min_clearance_m,peak_pos_error_m,peak_yaw_error_deg,peak_force_n,thrust_travel_n,protocol_states,powered_off,steps\n");
     let o = |x: Option<f64>| x.map(|v| format!("{v:.6}")).unwrap_or_default();
     let mut sorted: Vec<&RunRecord> = records.iter().collect();
     sorted.sort_by_key(|r| r.id.run);
@@ -747,7 +783,7 @@ pub fn runs_csv(plan: &Plan, records: &[RunRecord]) -> String {
             .unwrap_or("")
             .replace([',', '\n', '"'], " ");
         s.push_str(&format!(
-            ",{},{},{},{},{},{},{},{},{},{},{},{}\n",
+            ",{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
             r.failed(),
             err,
             r.ended_home,
@@ -759,6 +795,7 @@ pub fn runs_csv(plan: &Plan, records: &[RunRecord]) -> String {
             o(r.peak_force_n),
             o(r.thrust_travel_n),
             r.protocol_states.join(" "),
+            r.powered_off.join(" "),
             r.steps
         ));
     }
