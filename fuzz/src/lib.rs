@@ -37,16 +37,26 @@ pub fn repo() -> PathBuf {
         .map_or_else(|| PathBuf::from(".."), Path::to_path_buf)
 }
 
-/// A per-process scratch folder with pristine copies of the shipped vessel and docking files.
+/// A scratch folder of this thread (libFuzzer runs one; `cargo test` runs several at once)
+/// with pristine copies of the shipped vessel and docking files.
 fn scratch() -> &'static Path {
-    static DIR: OnceLock<PathBuf> = OnceLock::new();
-    DIR.get_or_init(|| {
-        let d = std::env::temp_dir().join(format!("flotilla_libfuzzer_{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&d);
-        std::fs::create_dir_all(d.join("docking")).expect("scratch folder");
-        copy_ron(&repo().join("examples/vessels"), &d);
-        copy_ron(&repo().join("automata/docking"), &d.join("docking"));
-        d
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    static NEXT: AtomicUsize = AtomicUsize::new(0);
+    thread_local! {
+        static DIR: OnceLock<&'static Path> = const { OnceLock::new() };
+    }
+    DIR.with(|d| {
+        *d.get_or_init(|| {
+            let n = NEXT.fetch_add(1, Ordering::Relaxed);
+            let d =
+                std::env::temp_dir().join(format!("flotilla_libfuzzer_{}_{n}", std::process::id()));
+            let _ = std::fs::remove_dir_all(&d);
+            std::fs::create_dir_all(d.join("docking")).expect("scratch folder");
+            copy_ron(&repo().join("examples/vessels"), &d);
+            copy_ron(&repo().join("automata/docking"), &d.join("docking"));
+            // one folder per thread for the process's life
+            Box::leak(d.into_boxed_path())
+        })
     })
 }
 
