@@ -10,6 +10,7 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use flotilla::distributed::wire::{self, Body, Channel, Envelope, MeasMsg, SCHEMA_VERSION, Sender};
+use flotilla::protocol::engine::{TraceEntry, TraceEvent, TriggerRecord};
 use zenoh::Wait;
 
 /// Hull length 1.83 m plus 5 cm (as tests/fig9_docking.rs).
@@ -388,8 +389,35 @@ fn a_killed_mover_is_reported_and_nothing_collides() {
     assert!(min_sep >= SAFETY_M, "hulls came within {min_sep} m");
     for n in s["distributed"]["nodes"].as_array().unwrap() {
         assert_eq!(n["reported"], n["module"] != VICTIM, "{n}");
+        if n["module"] != VICTIM {
+            // each survivor's node saw the victim's liveliness token go and told its stack
+            assert_eq!(n["lost_peers"], 1, "{n}");
+        }
     }
+    // the station's automaton released the berth on `Lost(m1)` (it was blocked for m1)
+    #[derive(serde::Deserialize)]
+    struct Trace {
+        protocol: Vec<TraceEntry>,
+    }
+    let trace: Trace =
+        ron::from_str(&std::fs::read_to_string(fleet_out.join("trace.ron")).unwrap()).unwrap();
+    let released = trace.protocol.iter().any(|e| {
+        e.module == "m2"
+            && e.t_s > KILL_AT_S
+            && matches!(&e.event, TraceEvent::Transition { from, to, trigger: TriggerRecord::Lost { from: lost }, .. }
+                if from == "Blocked" && to == "AvailableToJoin" && lost == VICTIM)
+    });
+    assert!(
+        released,
+        "m2 did not release m1's berth: {:?}",
+        trace
+            .protocol
+            .iter()
+            .filter(|e| e.t_s > KILL_AT_S)
+            .collect::<Vec<_>>()
+    );
 }
 
 const VICTIM: &str = "m1";
+const KILL_AT_S: f64 = 40.0;
 const KILL_LINE: &str = "world: t = 40.0 s";

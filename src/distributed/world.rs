@@ -32,9 +32,9 @@ use crate::network::NetworkStats;
 use crate::onboard::ActuatorCommand;
 use crate::protocol::engine::TraceEntry;
 use crate::sim::assemble::assemble;
+use crate::sim::events;
 use crate::sim::log::{Log, LogRow};
 use crate::sim::runner::{ModuleSwitch, RunOutput};
-use crate::sim::events;
 use crate::sim::scenario::EventAction;
 use crate::sim::summary::{EdgeSummary, ErrorStats, Summary};
 use crate::sim::{LoadedScenario, SimError};
@@ -674,7 +674,6 @@ pub fn run(
             handle(ev, &mut nodes, tick, &mut traces, &mut dead);
         }
     }
-    drop(handle);
     let _ = session.close().wait();
 
     // the output, as the simulator's finish()

@@ -133,9 +133,7 @@ impl Compiled {
                 Event::Receive {
                     msg: m, from: f, ..
                 },
-            ) => {
-                msg == m && source_matches(b, *from, *f)
-            }
+            ) => msg == m && source_matches(b, *from, *f),
             (Trig::Timeout(a), Event::Timeout(e)) => a == e,
             (
                 Trig::Supervisor { kind, manoeuvre },

@@ -24,7 +24,11 @@ pub(crate) enum OnboardPart<'a> {
 }
 
 /// Apply the world's part of `action` at time `t_s` to `hull`.
-pub(crate) fn apply_to_hull(action: &EventAction, hull: &mut Hull, t_s: f64) -> Result<(), WorldError> {
+pub(crate) fn apply_to_hull(
+    action: &EventAction,
+    hull: &mut Hull,
+    t_s: f64,
+) -> Result<(), WorldError> {
     match action {
         EventAction::Disturbance { duration_s, load } => {
             hull.add_load(t_s + duration_s, Vec3::from(*load));
