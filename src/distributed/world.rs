@@ -674,7 +674,6 @@ pub fn run(
             handle(ev, &mut nodes, tick, &mut traces, &mut dead);
         }
     }
-    drop(handle);
     let _ = session.close().wait();
 
     // the output, as the simulator's finish()
