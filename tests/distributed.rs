@@ -104,10 +104,13 @@ impl Proc {
 
 impl Drop for Proc {
     fn drop(&mut self) {
-        // SIGINT first: the fleet forwards it to its children
-        let _ = Command::new("kill")
-            .args(["-INT", &self.child.id().to_string()])
-            .status();
+        // SIGINT first: the fleet forwards it to its children (quietly: it may be gone)
+        if let Ok(None) = self.child.try_wait() {
+            let _ = Command::new("kill")
+                .args(["-INT", &self.child.id().to_string()])
+                .stderr(Stdio::null())
+                .status();
+        }
         let end = Instant::now() + Duration::from_secs(5);
         while Instant::now() < end {
             if let Ok(Some(_)) = self.child.try_wait() {
@@ -399,8 +402,10 @@ fn a_killed_mover_is_reported_and_nothing_collides() {
     struct Trace {
         protocol: Vec<TraceEntry>,
     }
+    let trace_path = fleet_out.join("trace.ron");
     let trace: Trace =
-        ron::from_str(&std::fs::read_to_string(fleet_out.join("trace.ron")).unwrap()).unwrap();
+        flotilla::ronfile::from_str(&std::fs::read_to_string(&trace_path).unwrap(), &trace_path)
+            .unwrap();
     let released = trace.protocol.iter().any(|e| {
         e.module == "m2"
             && e.t_s > KILL_AT_S
