@@ -105,11 +105,11 @@ impl Compiler<'_> {
     }
 
     /// Resolve a source filter (`Any`, `Role(..)`, `Peer(..)`).
-    fn source(&mut self, from: &Source, locus: &Locus) -> Src {
+    fn source(&mut self, from: &Source, locus: &Locus) -> SourceFilter {
         match from {
-            Source::Any => Src::Any,
-            Source::Role(r) => Src::Role(intern(&mut self.out.roles, r)),
-            Source::Peer(p) => Src::Peer(self.peer(p, locus).unwrap_or(0)),
+            Source::Any => SourceFilter::Any,
+            Source::Role(r) => SourceFilter::Role(intern(&mut self.out.roles, r)),
+            Source::Peer(p) => SourceFilter::Peer(self.peer(p, locus).unwrap_or(0)),
         }
     }
 
@@ -131,12 +131,17 @@ impl Compiler<'_> {
     }
 
     /// Resolve a value; `msg` is the triggering message (for Sender/Payload).
-    fn value(&mut self, v: &Value, msg: Option<Option<u8>>, locus: &Locus) -> Option<(Val, Ty)> {
+    fn value(
+        &mut self,
+        v: &Value,
+        msg: Option<Option<u8>>,
+        locus: &Locus,
+    ) -> Option<(Operand, Ty)> {
         Some(match v {
             Value::Var(n) => {
                 let i = self.var(n, locus)?;
                 (
-                    Val::Var(i),
+                    Operand::Var(i),
                     Self::ty_of_dom(&self.out.vars[i as usize].dom, i),
                 )
             }
@@ -150,7 +155,7 @@ impl Compiler<'_> {
                     );
                 }
                 (
-                    Val::Next(i),
+                    Operand::Next(i),
                     Self::ty_of_dom(&self.out.vars[i as usize].dom, i),
                 )
             }
@@ -163,12 +168,12 @@ impl Compiler<'_> {
                     );
                     return None;
                 }
-                (Val::Lit(*x as i8), Ty::Int(*x as i8, *x as i8))
+                (Operand::Lit(*x as i8), Ty::Int(*x as i8, *x as i8))
             }
-            Value::Bool(b) => (Val::Lit(*b as i8), Ty::Bool),
-            Value::Sym(_) => (Val::Lit(0), Ty::Sym),
-            Value::Nobody => (Val::Lit(NOBODY), Ty::Peer),
-            Value::Peer(p) => (Val::Peer(self.peer(p, locus)?), Ty::Peer),
+            Value::Bool(b) => (Operand::Lit(*b as i8), Ty::Bool),
+            Value::Sym(_) => (Operand::Lit(0), Ty::Sym),
+            Value::Nobody => (Operand::Lit(NOBODY), Ty::Peer),
+            Value::Peer(p) => (Operand::Peer(self.peer(p, locus)?), Ty::Peer),
             Value::Sender => {
                 if !self.sender_defined {
                     self.err(
@@ -179,11 +184,11 @@ impl Compiler<'_> {
                     );
                     return None;
                 }
-                (Val::Sender, Ty::Peer)
+                (Operand::Sender, Ty::Peer)
             }
             Value::Payload => match msg {
                 Some(Some(m)) => match self.out.messages[m as usize].1.clone() {
-                    Some(d) => (Val::Payload, Self::payload_ty(&d)),
+                    Some(d) => (Operand::Payload, Self::payload_ty(&d)),
                     None => {
                         let name = self.out.messages[m as usize].0.clone();
                         self.err(
@@ -221,20 +226,20 @@ impl Compiler<'_> {
     fn unify(
         &mut self,
         l: &Value,
-        lv: &mut Val,
+        lv: &mut Operand,
         lt: Ty,
         r: &Value,
-        rv: &mut Val,
+        rv: &mut Operand,
         rt: Ty,
         locus: &Locus,
     ) {
-        let resolve = |this: &mut Self, sym: &Value, v: &mut Val, other: Ty| {
+        let resolve = |this: &mut Self, sym: &Value, v: &mut Operand, other: Ty| {
             if let Value::Sym(s) = sym {
                 if let Ty::Enum(var) = other
                     && let Dom::Enum(names) = &this.out.vars[var as usize].dom
                 {
                     match names.iter().position(|n| n == s) {
-                        Some(i) => *v = Val::Lit(i as i8),
+                        Some(i) => *v = Operand::Lit(i as i8),
                         None => this.err(
                             locus.clone(),
                             Some(s),
@@ -272,9 +277,9 @@ impl Compiler<'_> {
         }
     }
 
-    fn guard(&mut self, g: &Guard, msg: Option<Option<u8>>, locus: &Locus) -> G {
+    fn guard(&mut self, g: &Guard, msg: Option<Option<u8>>, locus: &Locus) -> CompiledGuard {
         match g {
-            Guard::True => G::True,
+            Guard::True => CompiledGuard::True,
             Guard::Is(n) => match self.var(n, locus) {
                 Some(i) => {
                     if self.out.vars[i as usize].dom != Dom::Bool {
@@ -284,9 +289,9 @@ impl Compiler<'_> {
                             format!("Is(`{n}`) needs a Bool variable"),
                         );
                     }
-                    G::Cmp(CmpOp::Eq, Val::Var(i), Val::Lit(1))
+                    CompiledGuard::Cmp(CmpOp::Eq, Operand::Var(i), Operand::Lit(1))
                 }
-                None => G::True,
+                None => CompiledGuard::True,
             },
             Guard::Eq(l, r) | Guard::Ne(l, r) | Guard::Lt(l, r) | Guard::Le(l, r) => {
                 let op = match g {
@@ -298,7 +303,7 @@ impl Compiler<'_> {
                 let (Some((mut lv, lt)), Some((mut rv, rt))) =
                     (self.value(l, msg, locus), self.value(r, msg, locus))
                 else {
-                    return G::True;
+                    return CompiledGuard::True;
                 };
                 self.unify(l, &mut lv, lt, r, &mut rv, rt, locus);
                 if matches!(op, CmpOp::Lt | CmpOp::Le)
@@ -306,16 +311,20 @@ impl Compiler<'_> {
                 {
                     self.err(locus.clone(), None, "Lt/Le compare integers only".into());
                 }
-                G::Cmp(op, lv, rv)
+                CompiledGuard::Cmp(op, lv, rv)
             }
-            Guard::And(v) => G::And(v.iter().map(|g| self.guard(g, msg, locus)).collect()),
-            Guard::Or(v) => G::Or(v.iter().map(|g| self.guard(g, msg, locus)).collect()),
-            Guard::Not(g) => G::Not(Box::new(self.guard(g, msg, locus))),
+            Guard::And(v) => {
+                CompiledGuard::And(v.iter().map(|g| self.guard(g, msg, locus)).collect())
+            }
+            Guard::Or(v) => {
+                CompiledGuard::Or(v.iter().map(|g| self.guard(g, msg, locus)).collect())
+            }
+            Guard::Not(g) => CompiledGuard::Not(Box::new(self.guard(g, msg, locus))),
         }
     }
 
     /// Check that a value of type `t` (from `v`) fits domain `d`; resolves symbols.
-    fn fits(&mut self, v: &Value, val: &mut Val, t: Ty, d: &Dom, what: &str, locus: &Locus) {
+    fn fits(&mut self, v: &Value, val: &mut Operand, t: Ty, d: &Dom, what: &str, locus: &Locus) {
         let ok = match (t, d) {
             (Ty::Bool, Dom::Bool) | (Ty::Peer, Dom::Peer(_)) => true,
             (Ty::Int(a, b), Dom::Range(lo, hi)) => a >= *lo && b <= *hi,
@@ -325,7 +334,7 @@ impl Compiler<'_> {
             (Ty::Sym, Dom::Enum(names)) => match v {
                 Value::Sym(s) => match names.iter().position(|n| n == s) {
                     Some(i) => {
-                        *val = Val::Lit(i as i8);
+                        *val = Operand::Lit(i as i8);
                         true
                     }
                     None => false,
@@ -551,7 +560,7 @@ impl Compiled {
                         &format!("initial value of `{}`", v.name),
                         &locus,
                     );
-                    if let Val::Lit(x) = val {
+                    if let Operand::Lit(x) = val {
                         cx.out.vars[i].init = x;
                     }
                 }
@@ -601,34 +610,38 @@ impl Compiled {
                     }
                     msg = Some(m);
                     let src = cx.source(from, &locus);
-                    Trig::Receive {
+                    CompiledTrigger::Receive {
                         msg: m.unwrap_or(0),
                         from: src,
                     }
                 }
                 TriggerSpec::Timeout(n) => match cx.out.timer_id(n) {
-                    Some(i) => Trig::Timeout(i),
+                    Some(i) => CompiledTrigger::Timeout(i),
                     None => {
                         cx.err(locus.clone(), Some(n), format!("unknown timer `{n}`"));
-                        Trig::Timeout(0)
+                        CompiledTrigger::Timeout(0)
                     }
                 },
-                TriggerSpec::Supervisor { event, manoeuvre } => Trig::Supervisor {
+                TriggerSpec::Supervisor { event, manoeuvre } => CompiledTrigger::Supervisor {
                     kind: *event,
                     manoeuvre: manoeuvre.as_ref().map(|m| cx.manoeuvre(m, &locus)),
                 },
-                TriggerSpec::Operator(o) => Trig::Operator(intern(&mut cx.out.operators, o)),
-                TriggerSpec::Condition(c) => Trig::Condition(intern(&mut cx.out.conditions, c)),
-                TriggerSpec::Lost { from } => Trig::Lost {
+                TriggerSpec::Operator(o) => {
+                    CompiledTrigger::Operator(intern(&mut cx.out.operators, o))
+                }
+                TriggerSpec::Condition(c) => {
+                    CompiledTrigger::Condition(intern(&mut cx.out.conditions, c))
+                }
+                TriggerSpec::Lost { from } => CompiledTrigger::Lost {
                     from: cx.source(from, &locus),
                 },
             };
-            cx.sender_defined = msg.is_some() || matches!(trigger, Trig::Lost { .. });
+            cx.sender_defined = msg.is_some() || matches!(trigger, CompiledTrigger::Lost { .. });
             let guard = t
                 .guard
                 .as_ref()
                 .map(|g| cx.guard(g, msg, &locus))
-                .unwrap_or(G::True);
+                .unwrap_or(CompiledGuard::True);
             if t.actions.len() > MAX_ACTIONS {
                 cx.err(
                     locus.clone(),

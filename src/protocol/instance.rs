@@ -10,7 +10,7 @@
 use std::sync::Arc;
 
 use super::semantics::{
-    Event, Instance, MAX_TIMERS, Offset, Output, Step, System, Trig, WireMessage,
+    CompiledTrigger, Event, Instance, MAX_TIMERS, Offset, Output, Step, System, WireMessage,
 };
 use super::trace::{SentRecord, TraceEntry, TraceEvent, TriggerRecord, supervisor_kind};
 use crate::network::SendOutcome;
@@ -356,7 +356,7 @@ impl ProtocolInstance {
         let a = sys.automaton(self.index);
         self.conds.clear();
         for &ti in &a.by_state[self.state.state as usize] {
-            if let Trig::Condition(c) = a.transitions[ti as usize].trigger
+            if let CompiledTrigger::Condition(c) = a.transitions[ti as usize].trigger
                 && !self.conds.contains(&c)
             {
                 self.conds.push(c);

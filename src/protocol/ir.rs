@@ -37,7 +37,7 @@ pub enum Dom {
 
 /// A resolved value expression.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Val {
+pub enum Operand {
     /// Variable index.
     Var(u8),
     /// Literal (`Nobody` is `Lit(NOBODY)`).
@@ -67,22 +67,22 @@ pub enum CmpOp {
 
 /// A resolved guard.
 #[derive(Clone, Debug, PartialEq, Eq)]
-pub enum G {
+pub enum CompiledGuard {
     /// Always.
     True,
     /// Comparison.
-    Cmp(CmpOp, Val, Val),
+    Cmp(CmpOp, Operand, Operand),
     /// Conjunction.
-    And(Vec<G>),
+    And(Vec<CompiledGuard>),
     /// Disjunction.
-    Or(Vec<G>),
+    Or(Vec<CompiledGuard>),
     /// Negation.
-    Not(Box<G>),
+    Not(Box<CompiledGuard>),
 }
 
 /// A resolved message source filter.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Src {
+pub enum SourceFilter {
     /// Anyone.
     Any,
     /// Local role id.
@@ -93,13 +93,13 @@ pub enum Src {
 
 /// A resolved trigger.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Trig {
+pub enum CompiledTrigger {
     /// Message (local id) from a source.
     Receive {
         /// Local message id.
         msg: u8,
         /// Source filter.
-        from: Src,
+        from: SourceFilter,
     },
     /// Timer id.
     Timeout(u8),
@@ -117,7 +117,7 @@ pub enum Trig {
     /// A module declared lost by the host, from a source filter.
     Lost {
         /// Source filter.
-        from: Src,
+        from: SourceFilter,
     },
 }
 
@@ -144,14 +144,14 @@ pub enum Act {
         /// Destination.
         to: DestC,
         /// Payload.
-        payload: Option<Val>,
+        payload: Option<Operand>,
     },
     /// Manoeuvre command.
     Command {
         /// Local manoeuvre id.
         manoeuvre: u8,
         /// Target peer value.
-        target: Option<Val>,
+        target: Option<Operand>,
         /// Offset id (index into [`Compiled::offsets`]).
         offset: Option<u8>,
     },
@@ -160,7 +160,7 @@ pub enum Act {
     /// Cancel timer.
     Cancel(u8),
     /// Assign.
-    Set(u8, Val),
+    Set(u8, Operand),
 }
 
 /// A resolved offset.
@@ -178,9 +178,9 @@ pub struct Transition {
     /// Source states.
     pub from: Vec<u8>,
     /// Trigger.
-    pub trigger: Trig,
+    pub trigger: CompiledTrigger,
     /// Guard.
-    pub guard: G,
+    pub guard: CompiledGuard,
     /// Actions.
     pub actions: Vec<Act>,
     /// Target state (`None`: stay in the current state).

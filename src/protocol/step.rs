@@ -69,20 +69,20 @@ impl Compiled {
         self.roles.iter().position(|m| m == name).map(|i| i as u8)
     }
 
-    fn val(&self, b: &Binding, inst: &Instance, ev: &Event, v: Val) -> i8 {
+    fn val(&self, b: &Binding, inst: &Instance, ev: &Event, v: Operand) -> i8 {
         match v {
-            Val::Var(i) => inst.vars[i as usize],
-            Val::Lit(x) => x,
-            Val::Sender => match ev {
+            Operand::Var(i) => inst.vars[i as usize],
+            Operand::Lit(x) => x,
+            Operand::Sender => match ev {
                 Event::Receive { from, .. } | Event::Lost { from } => *from as i8,
                 _ => NOBODY,
             },
-            Val::Payload => match ev {
+            Operand::Payload => match ev {
                 Event::Receive { payload, .. } => *payload,
                 _ => 0,
             },
-            Val::Peer(p) => b.peers[p as usize] as i8,
-            Val::Next(i) => {
+            Operand::Peer(p) => b.peers[p as usize] as i8,
+            Operand::Next(i) => {
                 let x = inst.vars[i as usize];
                 match self.vars[i as usize].dom {
                     Dom::Range(lo, hi) => {
@@ -107,10 +107,10 @@ impl Compiled {
     }
 
     /// Evaluate a guard.
-    pub fn guard_holds(&self, b: &Binding, inst: &Instance, ev: &Event, g: &G) -> bool {
+    pub fn guard_holds(&self, b: &Binding, inst: &Instance, ev: &Event, g: &CompiledGuard) -> bool {
         match g {
-            G::True => true,
-            G::Cmp(op, l, r) => {
+            CompiledGuard::True => true,
+            CompiledGuard::Cmp(op, l, r) => {
                 let (l, r) = (self.val(b, inst, ev, *l), self.val(b, inst, ev, *r));
                 match op {
                     CmpOp::Eq => l == r,
@@ -119,32 +119,34 @@ impl Compiled {
                     CmpOp::Le => l <= r,
                 }
             }
-            G::And(v) => v.iter().all(|g| self.guard_holds(b, inst, ev, g)),
-            G::Or(v) => v.iter().any(|g| self.guard_holds(b, inst, ev, g)),
-            G::Not(g) => !self.guard_holds(b, inst, ev, g),
+            CompiledGuard::And(v) => v.iter().all(|g| self.guard_holds(b, inst, ev, g)),
+            CompiledGuard::Or(v) => v.iter().any(|g| self.guard_holds(b, inst, ev, g)),
+            CompiledGuard::Not(g) => !self.guard_holds(b, inst, ev, g),
         }
     }
 
     /// Does trigger `t` match event `ev` (ignoring guards)?
-    pub fn trigger_matches(&self, b: &Binding, t: &Trig, ev: &Event) -> bool {
+    pub fn trigger_matches(&self, b: &Binding, t: &CompiledTrigger, ev: &Event) -> bool {
         match (t, ev) {
             (
-                Trig::Receive { msg, from },
+                CompiledTrigger::Receive { msg, from },
                 Event::Receive {
                     msg: m, from: f, ..
                 },
             ) => msg == m && source_matches(b, *from, *f),
-            (Trig::Timeout(a), Event::Timeout(e)) => a == e,
+            (CompiledTrigger::Timeout(a), Event::Timeout(e)) => a == e,
             (
-                Trig::Supervisor { kind, manoeuvre },
+                CompiledTrigger::Supervisor { kind, manoeuvre },
                 Event::Supervisor {
                     kind: k,
                     manoeuvre: m,
                 },
             ) => kind == k && (manoeuvre.is_none() || manoeuvre == m),
-            (Trig::Operator(a), Event::Operator(e)) => a == e,
-            (Trig::Condition(a), Event::Condition(e)) => a == e,
-            (Trig::Lost { from }, Event::Lost { from: f }) => source_matches(b, *from, *f),
+            (CompiledTrigger::Operator(a), Event::Operator(e)) => a == e,
+            (CompiledTrigger::Condition(a), Event::Condition(e)) => a == e,
+            (CompiledTrigger::Lost { from }, Event::Lost { from: f }) => {
+                source_matches(b, *from, *f)
+            }
             _ => false,
         }
     }
@@ -258,9 +260,11 @@ impl Compiled {
         if let Some(list) = self.by_state.get(inst.state as usize) {
             for &ti in list {
                 let ev = match self.transitions[ti as usize].trigger {
-                    Trig::Supervisor { kind, manoeuvre } => Event::Supervisor { kind, manoeuvre },
-                    Trig::Operator(o) => Event::Operator(o),
-                    Trig::Condition(c) => Event::Condition(c),
+                    CompiledTrigger::Supervisor { kind, manoeuvre } => {
+                        Event::Supervisor { kind, manoeuvre }
+                    }
+                    CompiledTrigger::Operator(o) => Event::Operator(o),
+                    CompiledTrigger::Condition(c) => Event::Condition(c),
                     _ => continue,
                 };
                 if !out[start..].contains(&ev) {
@@ -272,10 +276,10 @@ impl Compiled {
 }
 
 /// Does module `f` pass the source filter `from` (under binding `b`)?
-fn source_matches(b: &Binding, from: Src, f: u8) -> bool {
+fn source_matches(b: &Binding, from: SourceFilter, f: u8) -> bool {
     match from {
-        Src::Any => true,
-        Src::Role(r) => (f as usize) < MAX_MODULES && b.role_of[f as usize] == r,
-        Src::Peer(p) => b.peers[p as usize] == f,
+        SourceFilter::Any => true,
+        SourceFilter::Role(r) => (f as usize) < MAX_MODULES && b.role_of[f as usize] == r,
+        SourceFilter::Peer(p) => b.peers[p as usize] == f,
     }
 }

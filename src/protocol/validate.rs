@@ -24,7 +24,8 @@
 use super::format::AutomatonSpec;
 use super::semantics::Binding;
 use super::semantics::{
-    CmpOp, Compiled, Dom, Event, G, Instance, Locus, MAX_MODULES, MAX_PEERS, Src, Trig, Val,
+    CmpOp, Compiled, CompiledGuard, CompiledTrigger, Dom, Event, Instance, Locus, MAX_MODULES,
+    MAX_PEERS, Operand, SourceFilter,
 };
 use crate::types::ManoeuvreKind;
 use miette::{Diagnostic, LabeledSpan, NamedSource, Severity, SourceCode, SourceSpan};
@@ -462,35 +463,39 @@ pub fn load(path: &Path, manoeuvres: &[&str]) -> Result<(Compiled, Vec<Finding>)
     }
 }
 
-fn triggers_overlap(c: &Compiled, a: &Trig, b: &Trig) -> bool {
+fn triggers_overlap(c: &Compiled, a: &CompiledTrigger, b: &CompiledTrigger) -> bool {
     match (a, b) {
-        (Trig::Receive { msg: m1, from: f1 }, Trig::Receive { msg: m2, from: f2 }) => {
-            m1 == m2 && sources_overlap(c, f1, f2)
-        }
-        (Trig::Timeout(x), Trig::Timeout(y)) => x == y,
         (
-            Trig::Supervisor {
+            CompiledTrigger::Receive { msg: m1, from: f1 },
+            CompiledTrigger::Receive { msg: m2, from: f2 },
+        ) => m1 == m2 && sources_overlap(c, f1, f2),
+        (CompiledTrigger::Timeout(x), CompiledTrigger::Timeout(y)) => x == y,
+        (
+            CompiledTrigger::Supervisor {
                 kind: k1,
                 manoeuvre: m1,
             },
-            Trig::Supervisor {
+            CompiledTrigger::Supervisor {
                 kind: k2,
                 manoeuvre: m2,
             },
         ) => k1 == k2 && (m1.is_none() || m2.is_none() || m1 == m2),
-        (Trig::Operator(x), Trig::Operator(y)) => x == y,
-        (Trig::Condition(x), Trig::Condition(y)) => x == y,
-        (Trig::Lost { from: f1 }, Trig::Lost { from: f2 }) => sources_overlap(c, f1, f2),
+        (CompiledTrigger::Operator(x), CompiledTrigger::Operator(y)) => x == y,
+        (CompiledTrigger::Condition(x), CompiledTrigger::Condition(y)) => x == y,
+        (CompiledTrigger::Lost { from: f1 }, CompiledTrigger::Lost { from: f2 }) => {
+            sources_overlap(c, f1, f2)
+        }
         _ => false,
     }
 }
 
-fn sources_overlap(c: &Compiled, f1: &Src, f2: &Src) -> bool {
+fn sources_overlap(c: &Compiled, f1: &SourceFilter, f2: &SourceFilter) -> bool {
     match (f1, f2) {
-        (Src::Any, _) | (_, Src::Any) => true,
-        (Src::Role(x), Src::Role(y)) => x == y,
-        (Src::Peer(x), Src::Peer(y)) => x == y,
-        (Src::Peer(p), Src::Role(r)) | (Src::Role(r), Src::Peer(p)) => c.peers[*p as usize].1 == *r,
+        (SourceFilter::Any, _) | (_, SourceFilter::Any) => true,
+        (SourceFilter::Role(x), SourceFilter::Role(y)) => x == y,
+        (SourceFilter::Peer(x), SourceFilter::Peer(y)) => x == y,
+        (SourceFilter::Peer(p), SourceFilter::Role(r))
+        | (SourceFilter::Role(r), SourceFilter::Peer(p)) => c.peers[*p as usize].1 == *r,
     }
 }
 
@@ -501,12 +506,12 @@ enum Atom {
     Payload,
 }
 
-fn atoms(g: &G, out: &mut Vec<Atom>) {
-    let mut add = |v: &Val| {
+fn atoms(g: &CompiledGuard, out: &mut Vec<Atom>) {
+    let mut add = |v: &Operand| {
         let a = match v {
-            Val::Var(i) | Val::Next(i) => Atom::Var(*i),
-            Val::Sender => Atom::Sender,
-            Val::Payload => Atom::Payload,
+            Operand::Var(i) | Operand::Next(i) => Atom::Var(*i),
+            Operand::Sender => Atom::Sender,
+            Operand::Payload => Atom::Payload,
             _ => return,
         };
         if !out.contains(&a) {
@@ -514,13 +519,13 @@ fn atoms(g: &G, out: &mut Vec<Atom>) {
         }
     };
     match g {
-        G::True => {}
-        G::Cmp(_, l, r) => {
+        CompiledGuard::True => {}
+        CompiledGuard::Cmp(_, l, r) => {
             add(l);
             add(r);
         }
-        G::And(v) | G::Or(v) => v.iter().for_each(|g| atoms(g, out)),
-        G::Not(g) => atoms(g, out),
+        CompiledGuard::And(v) | CompiledGuard::Or(v) => v.iter().for_each(|g| atoms(g, out)),
+        CompiledGuard::Not(g) => atoms(g, out),
     }
 }
 
@@ -544,15 +549,18 @@ fn jointly_satisfiable(
     // Abstract module identities: peers are 0..npeers, the rest fresh; NOBODY = -1.
     let peer_hi = (c.peers.len() + n_peer_atoms) as i8;
     let msg = match ta.trigger {
-        Trig::Receive { msg, .. } => Some(msg),
+        CompiledTrigger::Receive { msg, .. } => Some(msg),
         _ => None,
     };
-    let lost = matches!(ta.trigger, Trig::Lost { .. });
+    let lost = matches!(ta.trigger, CompiledTrigger::Lost { .. });
     let fixed_sender = [ta.trigger, tb.trigger].iter().find_map(|t| match t {
-        Trig::Receive {
-            from: Src::Peer(p), ..
+        CompiledTrigger::Receive {
+            from: SourceFilter::Peer(p),
+            ..
         }
-        | Trig::Lost { from: Src::Peer(p) } => Some(*p as i8),
+        | CompiledTrigger::Lost {
+            from: SourceFilter::Peer(p),
+        } => Some(*p as i8),
         _ => None,
     });
     let doms: Vec<(i8, i8)> = at
@@ -715,7 +723,7 @@ fn analyse(c: &Compiled, src: &Src2, report: &mut Report) {
     }
     // Timeouts of timers nobody starts.
     for (ti, t) in c.transitions.iter().enumerate() {
-        if let Trig::Timeout(k) = t.trigger {
+        if let CompiledTrigger::Timeout(k) = t.trigger {
             let started = c.transitions.iter().any(|t| {
                 t.actions
                     .iter()

@@ -4,7 +4,7 @@ use std::fmt;
 
 use serde::Serialize;
 
-use crate::protocol::semantics::{Compiled, Trig};
+use crate::protocol::semantics::{Compiled, CompiledTrigger};
 
 use super::Counterexample;
 use super::explore::Stop;
@@ -184,17 +184,17 @@ pub(crate) fn describe_transition(a: &Compiled, t: usize) -> String {
         .map(|&s| a.states[s as usize].as_str())
         .collect();
     let trig = match tr.trigger {
-        Trig::Receive { msg, .. } => format!("Receive({})", a.messages[msg as usize].0),
-        Trig::Timeout(x) => format!("Timeout({})", a.timers[x as usize].0),
-        Trig::Supervisor { kind, manoeuvre } => format!(
+        CompiledTrigger::Receive { msg, .. } => format!("Receive({})", a.messages[msg as usize].0),
+        CompiledTrigger::Timeout(x) => format!("Timeout({})", a.timers[x as usize].0),
+        CompiledTrigger::Supervisor { kind, manoeuvre } => format!(
             "Supervisor({kind:?}{})",
             manoeuvre
                 .map(|m| format!(", {}", a.manoeuvres[m as usize]))
                 .unwrap_or_default()
         ),
-        Trig::Operator(o) => format!("Operator({})", a.operators[o as usize]),
-        Trig::Condition(c) => format!("Condition({})", a.conditions[c as usize]),
-        Trig::Lost { .. } => "Lost".to_string(),
+        CompiledTrigger::Operator(o) => format!("Operator({})", a.operators[o as usize]),
+        CompiledTrigger::Condition(c) => format!("Condition({})", a.conditions[c as usize]),
+        CompiledTrigger::Lost { .. } => "Lost".to_string(),
     };
     let to = tr
         .to
