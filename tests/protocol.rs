@@ -45,7 +45,7 @@ const BASE: &str = r#"(
     ],
 )"#;
 
-fn check(text: &str) -> flotilla::protocol::validate::Report {
+fn check(text: &str) -> flotilla::protocol::validate::ValidationReport {
     validate_str(text, Path::new("bad.ron"), &default_manoeuvres()).1
 }
 

@@ -93,7 +93,7 @@ pub enum FleetSpec {
 }
 
 /// Most modules in a fleet (checked before anything is allocated).
-pub const MAX_MODULES: usize = 20_000;
+pub const MAX_FLEET_MODULES: usize = 20_000;
 
 /// Largest |x|, |y| of any start pose or slot (m).
 pub const MAX_COORD_M: f64 = 1e6;
@@ -125,8 +125,8 @@ pub enum FormationError {
     /// A self-loop edge.
     #[error("edge ({0}, {0}) links a module to itself")]
     SelfLoop(String),
-    /// More modules than [`MAX_MODULES`].
-    #[error("the fleet has {0} modules, at most {MAX_MODULES}")]
+    /// More modules than [`MAX_FLEET_MODULES`].
+    #[error("the fleet has {0} modules, at most {MAX_FLEET_MODULES}")]
     TooLarge(String),
     /// The same neighbour pair listed twice.
     #[error("edge ({0}, {1}) is listed twice")]
@@ -189,7 +189,7 @@ impl Formation {
     /// Build from a fleet spec.
     pub fn build(spec: &FleetSpec) -> Result<Self, FormationError> {
         match spec.module_count() {
-            Some(n) if n <= MAX_MODULES as u64 => {}
+            Some(n) if n <= MAX_FLEET_MODULES as u64 => {}
             Some(n) => return Err(FormationError::TooLarge(n.to_string())),
             None => return Err(FormationError::TooLarge("more than 2^64".into())),
         }

@@ -19,7 +19,7 @@
 //! (quoted, then bare) inside that item, or the item itself.
 //!
 //! Exit rule for `flotilla validate`: any error refuses the file (exit status 1); warnings alone
-//! do not (exit status 0). See [`Report::exit_code`].
+//! do not (exit status 0). See [`ValidationReport::exit_code`].
 
 use super::format::AutomatonSpec;
 use super::semantics::Binding;
@@ -98,14 +98,14 @@ impl Diagnostic for Finding {
 
 /// All findings of a validation run.
 #[derive(Debug, Default)]
-pub struct Report {
+pub struct ValidationReport {
     /// Errors (the file is refused).
     pub errors: Vec<Finding>,
     /// Warnings (the file is accepted).
     pub warnings: Vec<Finding>,
 }
 
-impl Report {
+impl ValidationReport {
     /// True when there is no error.
     pub fn is_ok(&self) -> bool {
         self.errors.is_empty()
@@ -371,8 +371,8 @@ pub fn validate_str(
     text: &str,
     path: &Path,
     manoeuvres: &[&str],
-) -> (Option<(AutomatonSpec, Compiled)>, Report) {
-    let mut report = Report::default();
+) -> (Option<(AutomatonSpec, Compiled)>, ValidationReport) {
+    let mut report = ValidationReport::default();
     let src = Src2 {
         text,
         path,
@@ -422,11 +422,11 @@ pub fn validate_str(
 pub fn validate_file(
     path: &Path,
     manoeuvres: &[&str],
-) -> (Option<(AutomatonSpec, Compiled)>, Report) {
+) -> (Option<(AutomatonSpec, Compiled)>, ValidationReport) {
     match std::fs::read_to_string(path) {
         Ok(text) => validate_str(&text, path, manoeuvres),
         Err(e) => {
-            let mut r = Report::default();
+            let mut r = ValidationReport::default();
             r.errors.push(Finding {
                 severity: Severity::Error,
                 message: format!("cannot read file: {e}"),
@@ -444,9 +444,9 @@ pub fn validate_file(
 }
 
 /// Validate several files against the default manoeuvre names: every finding of every file.
-pub fn validate_files<P: AsRef<Path>>(paths: &[P]) -> Report {
+pub fn validate_files<P: AsRef<Path>>(paths: &[P]) -> ValidationReport {
     let m = default_manoeuvres();
-    let mut all = Report::default();
+    let mut all = ValidationReport::default();
     for p in paths {
         let (_, r) = validate_file(p.as_ref(), &m);
         all.errors.extend(r.errors);
@@ -456,7 +456,10 @@ pub fn validate_files<P: AsRef<Path>>(paths: &[P]) -> Report {
 }
 
 /// Load one automaton for running: the compiled automaton plus its warnings, or the report.
-pub fn load(path: &Path, manoeuvres: &[&str]) -> Result<(Compiled, Vec<Finding>), Report> {
+pub fn load(
+    path: &Path,
+    manoeuvres: &[&str],
+) -> Result<(Compiled, Vec<Finding>), ValidationReport> {
     match validate_file(path, manoeuvres) {
         (Some((_, c)), r) => Ok((c, r.warnings)),
         (None, r) => Err(r),
@@ -641,7 +644,7 @@ fn jointly_satisfiable(
     }
 }
 
-fn analyse(c: &Compiled, src: &Src2, report: &mut Report) {
+fn analyse(c: &Compiled, src: &Src2, report: &mut ValidationReport) {
     // Overlapping transitions.
     for (s, list) in c.by_state.iter().enumerate() {
         for (x, &i) in list.iter().enumerate() {
@@ -753,9 +756,9 @@ fn analyse(c: &Compiled, src: &Src2, report: &mut Report) {
 /// is neither a bound variable nor a module of the default system (`<role>` for a role without
 /// peer slots, `<role><k>` for a replicated one); duplicate or built-in property names. Every
 /// finding has a span (the offending name inside its property).
-pub fn validate_properties_str(text: &str, path: &Path, automata: &[Compiled]) -> Report {
+pub fn validate_properties_str(text: &str, path: &Path, automata: &[Compiled]) -> ValidationReport {
     use crate::verify::props::PropertyFile;
-    let mut report = Report::default();
+    let mut report = ValidationReport::default();
     let src = Src2 {
         text,
         path,
@@ -826,7 +829,7 @@ struct PropCx<'a, 'r> {
     within: Range<usize>,
     prop: &'a str,
     env: Vec<(String, usize)>,
-    report: &'r mut Report,
+    report: &'r mut ValidationReport,
 }
 
 impl PropCx<'_, '_> {
@@ -1004,14 +1007,14 @@ impl PropCx<'_, '_> {
 /// against the default manoeuvre names, then property files (`properties.ron`, `*.props.ron`)
 /// against the names of the automata given with them. Returns the number of files read and
 /// every finding.
-pub fn validate_paths<P: AsRef<Path>>(paths: &[P]) -> (usize, Report) {
+pub fn validate_paths<P: AsRef<Path>>(paths: &[P]) -> (usize, ValidationReport) {
     let is_prop = |p: &Path| {
         let n = p.file_name().and_then(|n| n.to_str()).unwrap_or("");
         n == "properties.ron" || n.ends_with(".props.ron")
     };
     let mut autos = vec![];
     let mut props = vec![];
-    let mut all = Report::default();
+    let mut all = ValidationReport::default();
     for p in paths {
         let p = p.as_ref();
         if p.is_dir() {

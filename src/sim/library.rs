@@ -4,7 +4,7 @@
 use super::scenario::{AutomataSource, ManoeuvreSource};
 use crate::manoeuvre::{ManoeuvreError, ManoeuvreLibrary, ManoeuvreSpec};
 use crate::protocol::semantics::Compiled;
-use crate::protocol::validate::{Report, validate_str};
+use crate::protocol::validate::{ValidationReport, validate_str};
 use std::path::{Path, PathBuf};
 
 /// `automata/manoeuvres/*.ron`, embedded (path, text).
@@ -157,7 +157,7 @@ fn read(path: &Path) -> Result<(String, String), LibraryError> {
     Ok((path.display().to_string(), text))
 }
 
-fn first_error(path: &str, r: &Report) -> LibraryError {
+fn first_error(path: &str, r: &ValidationReport) -> LibraryError {
     LibraryError::Automaton {
         file: path.to_string(),
         first: r

@@ -16,7 +16,7 @@ use std::path::{Path, PathBuf};
 /// plant or a plot.
 pub mod limits {
     /// Most modules in a fleet.
-    pub const MAX_MODULES: usize = crate::formation::MAX_MODULES;
+    pub const MAX_FLEET_MODULES: usize = crate::formation::MAX_FLEET_MODULES;
     /// Most modules in a fleet with a protocol section (the network is all-pairs, and
     /// protocol module ids are bytes).
     pub const MAX_PROTOCOL_MODULES: usize = 255;
@@ -500,11 +500,11 @@ impl LoadedScenario {
             ));
         }
         let modules = s.fleet.module_count().unwrap_or(u64::MAX);
-        if modules > MAX_MODULES as u64 {
+        if modules > MAX_FLEET_MODULES as u64 {
             return Err(self.bad_field(
                 "fleet",
                 format!(
-                    "has {} modules, at most {MAX_MODULES}",
+                    "has {} modules, at most {MAX_FLEET_MODULES}",
                     if modules == u64::MAX {
                         "more than 2^64".to_string()
                     } else {
