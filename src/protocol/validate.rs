@@ -19,12 +19,13 @@
 //! (quoted, then bare) inside that item, or the item itself.
 //!
 //! Exit rule for `flotilla validate`: any error refuses the file (exit status 1); warnings alone
-//! do not (exit status 0). See [`Report::exit_code`].
+//! do not (exit status 0). See [`ValidationReport::exit_code`].
 
 use super::format::AutomatonSpec;
 use super::semantics::Binding;
 use super::semantics::{
-    CmpOp, Compiled, Dom, Event, G, Instance, Locus, MAX_MODULES, MAX_PEERS, Src, Trig, Val,
+    CmpOp, Compiled, CompiledGuard, CompiledTrigger, Dom, Event, Instance, Locus, MAX_MODULES,
+    MAX_PEERS, Operand, SourceFilter,
 };
 use crate::types::ManoeuvreKind;
 use miette::{Diagnostic, LabeledSpan, NamedSource, Severity, SourceCode, SourceSpan};
@@ -97,14 +98,14 @@ impl Diagnostic for Finding {
 
 /// All findings of a validation run.
 #[derive(Debug, Default)]
-pub struct Report {
+pub struct ValidationReport {
     /// Errors (the file is refused).
     pub errors: Vec<Finding>,
     /// Warnings (the file is accepted).
     pub warnings: Vec<Finding>,
 }
 
-impl Report {
+impl ValidationReport {
     /// True when there is no error.
     pub fn is_ok(&self) -> bool {
         self.errors.is_empty()
@@ -370,8 +371,8 @@ pub fn validate_str(
     text: &str,
     path: &Path,
     manoeuvres: &[&str],
-) -> (Option<(AutomatonSpec, Compiled)>, Report) {
-    let mut report = Report::default();
+) -> (Option<(AutomatonSpec, Compiled)>, ValidationReport) {
+    let mut report = ValidationReport::default();
     let src = Src2 {
         text,
         path,
@@ -421,11 +422,11 @@ pub fn validate_str(
 pub fn validate_file(
     path: &Path,
     manoeuvres: &[&str],
-) -> (Option<(AutomatonSpec, Compiled)>, Report) {
+) -> (Option<(AutomatonSpec, Compiled)>, ValidationReport) {
     match std::fs::read_to_string(path) {
         Ok(text) => validate_str(&text, path, manoeuvres),
         Err(e) => {
-            let mut r = Report::default();
+            let mut r = ValidationReport::default();
             r.errors.push(Finding {
                 severity: Severity::Error,
                 message: format!("cannot read file: {e}"),
@@ -443,9 +444,9 @@ pub fn validate_file(
 }
 
 /// Validate several files against the default manoeuvre names: every finding of every file.
-pub fn validate_files<P: AsRef<Path>>(paths: &[P]) -> Report {
+pub fn validate_files<P: AsRef<Path>>(paths: &[P]) -> ValidationReport {
     let m = default_manoeuvres();
-    let mut all = Report::default();
+    let mut all = ValidationReport::default();
     for p in paths {
         let (_, r) = validate_file(p.as_ref(), &m);
         all.errors.extend(r.errors);
@@ -455,42 +456,49 @@ pub fn validate_files<P: AsRef<Path>>(paths: &[P]) -> Report {
 }
 
 /// Load one automaton for running: the compiled automaton plus its warnings, or the report.
-pub fn load(path: &Path, manoeuvres: &[&str]) -> Result<(Compiled, Vec<Finding>), Report> {
+pub fn load(
+    path: &Path,
+    manoeuvres: &[&str],
+) -> Result<(Compiled, Vec<Finding>), ValidationReport> {
     match validate_file(path, manoeuvres) {
         (Some((_, c)), r) => Ok((c, r.warnings)),
         (None, r) => Err(r),
     }
 }
 
-fn triggers_overlap(c: &Compiled, a: &Trig, b: &Trig) -> bool {
+fn triggers_overlap(c: &Compiled, a: &CompiledTrigger, b: &CompiledTrigger) -> bool {
     match (a, b) {
-        (Trig::Receive { msg: m1, from: f1 }, Trig::Receive { msg: m2, from: f2 }) => {
-            m1 == m2 && sources_overlap(c, f1, f2)
-        }
-        (Trig::Timeout(x), Trig::Timeout(y)) => x == y,
         (
-            Trig::Supervisor {
+            CompiledTrigger::Receive { msg: m1, from: f1 },
+            CompiledTrigger::Receive { msg: m2, from: f2 },
+        ) => m1 == m2 && sources_overlap(c, f1, f2),
+        (CompiledTrigger::Timeout(x), CompiledTrigger::Timeout(y)) => x == y,
+        (
+            CompiledTrigger::Supervisor {
                 kind: k1,
                 manoeuvre: m1,
             },
-            Trig::Supervisor {
+            CompiledTrigger::Supervisor {
                 kind: k2,
                 manoeuvre: m2,
             },
         ) => k1 == k2 && (m1.is_none() || m2.is_none() || m1 == m2),
-        (Trig::Operator(x), Trig::Operator(y)) => x == y,
-        (Trig::Condition(x), Trig::Condition(y)) => x == y,
-        (Trig::Lost { from: f1 }, Trig::Lost { from: f2 }) => sources_overlap(c, f1, f2),
+        (CompiledTrigger::Operator(x), CompiledTrigger::Operator(y)) => x == y,
+        (CompiledTrigger::Condition(x), CompiledTrigger::Condition(y)) => x == y,
+        (CompiledTrigger::Lost { from: f1 }, CompiledTrigger::Lost { from: f2 }) => {
+            sources_overlap(c, f1, f2)
+        }
         _ => false,
     }
 }
 
-fn sources_overlap(c: &Compiled, f1: &Src, f2: &Src) -> bool {
+fn sources_overlap(c: &Compiled, f1: &SourceFilter, f2: &SourceFilter) -> bool {
     match (f1, f2) {
-        (Src::Any, _) | (_, Src::Any) => true,
-        (Src::Role(x), Src::Role(y)) => x == y,
-        (Src::Peer(x), Src::Peer(y)) => x == y,
-        (Src::Peer(p), Src::Role(r)) | (Src::Role(r), Src::Peer(p)) => c.peers[*p as usize].1 == *r,
+        (SourceFilter::Any, _) | (_, SourceFilter::Any) => true,
+        (SourceFilter::Role(x), SourceFilter::Role(y)) => x == y,
+        (SourceFilter::Peer(x), SourceFilter::Peer(y)) => x == y,
+        (SourceFilter::Peer(p), SourceFilter::Role(r))
+        | (SourceFilter::Role(r), SourceFilter::Peer(p)) => c.peers[*p as usize].1 == *r,
     }
 }
 
@@ -501,12 +509,12 @@ enum Atom {
     Payload,
 }
 
-fn atoms(g: &G, out: &mut Vec<Atom>) {
-    let mut add = |v: &Val| {
+fn atoms(g: &CompiledGuard, out: &mut Vec<Atom>) {
+    let mut add = |v: &Operand| {
         let a = match v {
-            Val::Var(i) | Val::Next(i) => Atom::Var(*i),
-            Val::Sender => Atom::Sender,
-            Val::Payload => Atom::Payload,
+            Operand::Var(i) | Operand::Next(i) => Atom::Var(*i),
+            Operand::Sender => Atom::Sender,
+            Operand::Payload => Atom::Payload,
             _ => return,
         };
         if !out.contains(&a) {
@@ -514,13 +522,13 @@ fn atoms(g: &G, out: &mut Vec<Atom>) {
         }
     };
     match g {
-        G::True => {}
-        G::Cmp(_, l, r) => {
+        CompiledGuard::True => {}
+        CompiledGuard::Cmp(_, l, r) => {
             add(l);
             add(r);
         }
-        G::And(v) | G::Or(v) => v.iter().for_each(|g| atoms(g, out)),
-        G::Not(g) => atoms(g, out),
+        CompiledGuard::And(v) | CompiledGuard::Or(v) => v.iter().for_each(|g| atoms(g, out)),
+        CompiledGuard::Not(g) => atoms(g, out),
     }
 }
 
@@ -544,15 +552,18 @@ fn jointly_satisfiable(
     // Abstract module identities: peers are 0..npeers, the rest fresh; NOBODY = -1.
     let peer_hi = (c.peers.len() + n_peer_atoms) as i8;
     let msg = match ta.trigger {
-        Trig::Receive { msg, .. } => Some(msg),
+        CompiledTrigger::Receive { msg, .. } => Some(msg),
         _ => None,
     };
-    let lost = matches!(ta.trigger, Trig::Lost { .. });
+    let lost = matches!(ta.trigger, CompiledTrigger::Lost { .. });
     let fixed_sender = [ta.trigger, tb.trigger].iter().find_map(|t| match t {
-        Trig::Receive {
-            from: Src::Peer(p), ..
+        CompiledTrigger::Receive {
+            from: SourceFilter::Peer(p),
+            ..
         }
-        | Trig::Lost { from: Src::Peer(p) } => Some(*p as i8),
+        | CompiledTrigger::Lost {
+            from: SourceFilter::Peer(p),
+        } => Some(*p as i8),
         _ => None,
     });
     let doms: Vec<(i8, i8)> = at
@@ -633,7 +644,7 @@ fn jointly_satisfiable(
     }
 }
 
-fn analyse(c: &Compiled, src: &Src2, report: &mut Report) {
+fn analyse(c: &Compiled, src: &Src2, report: &mut ValidationReport) {
     // Overlapping transitions.
     for (s, list) in c.by_state.iter().enumerate() {
         for (x, &i) in list.iter().enumerate() {
@@ -715,7 +726,7 @@ fn analyse(c: &Compiled, src: &Src2, report: &mut Report) {
     }
     // Timeouts of timers nobody starts.
     for (ti, t) in c.transitions.iter().enumerate() {
-        if let Trig::Timeout(k) = t.trigger {
+        if let CompiledTrigger::Timeout(k) = t.trigger {
             let started = c.transitions.iter().any(|t| {
                 t.actions
                     .iter()
@@ -745,9 +756,9 @@ fn analyse(c: &Compiled, src: &Src2, report: &mut Report) {
 /// is neither a bound variable nor a module of the default system (`<role>` for a role without
 /// peer slots, `<role><k>` for a replicated one); duplicate or built-in property names. Every
 /// finding has a span (the offending name inside its property).
-pub fn validate_properties_str(text: &str, path: &Path, automata: &[Compiled]) -> Report {
+pub fn validate_properties_str(text: &str, path: &Path, automata: &[Compiled]) -> ValidationReport {
     use crate::verify::props::PropertyFile;
-    let mut report = Report::default();
+    let mut report = ValidationReport::default();
     let src = Src2 {
         text,
         path,
@@ -818,7 +829,7 @@ struct PropCx<'a, 'r> {
     within: Range<usize>,
     prop: &'a str,
     env: Vec<(String, usize)>,
-    report: &'r mut Report,
+    report: &'r mut ValidationReport,
 }
 
 impl PropCx<'_, '_> {
@@ -996,14 +1007,14 @@ impl PropCx<'_, '_> {
 /// against the default manoeuvre names, then property files (`properties.ron`, `*.props.ron`)
 /// against the names of the automata given with them. Returns the number of files read and
 /// every finding.
-pub fn validate_paths<P: AsRef<Path>>(paths: &[P]) -> (usize, Report) {
+pub fn validate_paths<P: AsRef<Path>>(paths: &[P]) -> (usize, ValidationReport) {
     let is_prop = |p: &Path| {
         let n = p.file_name().and_then(|n| n.to_str()).unwrap_or("");
         n == "properties.ron" || n.ends_with(".props.ron")
     };
     let mut autos = vec![];
     let mut props = vec![];
-    let mut all = Report::default();
+    let mut all = ValidationReport::default();
     for p in paths {
         let p = p.as_ref();
         if p.is_dir() {
