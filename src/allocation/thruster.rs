@@ -151,6 +151,8 @@ pub struct Thrusters {
     lag_dt: f64,
     /// 1 − e^{−dt/T} per thruster for `lag_dt` (1 when T = 0).
     lag_factor: [f64; MAX_THRUSTERS],
+    /// Stuck (jammed): holds its thrust and angle whatever it is commanded.
+    stuck: [bool; MAX_THRUSTERS],
 }
 
 const ZERO_SPEC: ThrusterSpec = ThrusterSpec {
@@ -196,6 +198,7 @@ impl Thrusters {
             tau: Vec3::zeros(),
             lag_dt: f64::NAN,
             lag_factor: [1.0; MAX_THRUSTERS],
+            stuck: [false; MAX_THRUSTERS],
         })
     }
 
@@ -256,6 +259,24 @@ impl Thrusters {
         Ok(())
     }
 
+    /// Jam thruster `i` at its present thrust and angle (`stuck`), or free it. A stuck
+    /// thruster ignores its commands and keeps producing the force it produced when it jammed.
+    pub fn set_stuck(&mut self, i: usize, stuck: bool) -> Result<(), AllocError> {
+        if i >= self.count {
+            return Err(AllocError::IndexOutOfRange {
+                index: i,
+                count: self.count,
+            });
+        }
+        self.stuck[i] = stuck;
+        Ok(())
+    }
+
+    /// Whether thruster `i` is stuck.
+    pub fn is_stuck(&self, i: usize) -> bool {
+        i < self.count && self.stuck[i]
+    }
+
     /// Wear counters so far.
     pub fn wear(&self) -> ThrusterWear {
         self.wear
@@ -272,7 +293,8 @@ impl Thrusters {
     /// Thrust: commanded F clamped to [0, F_max] ([−F_max, F_max] if reversible), first-order
     /// lag (exact discretisation
     /// F += (F_cmd − F)(1 − e^{−dt/T})), then |ΔF| ≤ thrust_rate·dt. Angle: shortest way
-    /// round, |Δα| ≤ slew_rate·dt, wrapped to (−π, π]. Failed thrusters stay at F = 0.
+    /// round, |Δα| ≤ slew_rate·dt, wrapped to (−π, π]. Failed thrusters stay at F = 0; stuck
+    /// ones hold their thrust and angle.
     pub fn step(&mut self, commands: &[ThrusterCommand], dt: f64) -> Result<Vec3, AllocError> {
         check_len(self.count, commands.len())?;
         check_dt(dt)?;
@@ -305,6 +327,11 @@ impl Thrusters {
                 continue;
             }
             let spec = &self.specs[i];
+            if self.stuck[i] {
+                let st = &self.states[i];
+                tau += spec.tau(st.thrust_n, st.angle_rad);
+                continue;
+            }
             let st = &mut self.states[i];
             let f_min = if spec.reversible {
                 -spec.max_thrust_n

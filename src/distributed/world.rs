@@ -212,6 +212,7 @@ pub fn run(
                 e.action,
                 EventAction::Disturbance { .. }
                     | EventAction::FailThruster(_)
+                    | EventAction::StuckThruster(_)
                     | EventAction::RestoreThruster(_)
                     | EventAction::SensorFault { .. }
             )

@@ -300,7 +300,10 @@ pub(crate) fn assemble(loaded: &LoadedScenario) -> Result<Assembled, SimError> {
             }
             continue;
         }
-        if let EventAction::FailThruster(k) | EventAction::RestoreThruster(k) = action {
+        if let EventAction::FailThruster(k)
+        | EventAction::RestoreThruster(k)
+        | EventAction::StuckThruster(k) = action
+        {
             match &thruster_specs {
                 None => {
                     return Err(bad(format!(

@@ -35,6 +35,7 @@ pub(crate) fn apply_to_hull(
         }
         EventAction::FailThruster(k) => hull.set_thruster_failed(*k, true)?,
         EventAction::RestoreThruster(k) => hull.set_thruster_failed(*k, false)?,
+        EventAction::StuckThruster(k) => hull.set_thruster_stuck(*k)?,
         EventAction::SensorFault { kind, duration_s } => hull.sensor_fault(*kind, t_s + duration_s),
         // the host stops actuating the hull (`Hull::actuate_unpowered`)
         EventAction::PowerLoss
@@ -53,6 +54,8 @@ pub(crate) fn onboard_part(action: &EventAction) -> OnboardPart<'_> {
         EventAction::Operator(o) => OnboardPart::Operator(o),
         EventAction::FailThruster(k) => OnboardPart::Thruster(*k, true),
         EventAction::RestoreThruster(k) => OnboardPart::Thruster(*k, false),
+        // the health monitor reports the jammed thruster as failed: allocate around it
+        EventAction::StuckThruster(k) => OnboardPart::Thruster(*k, true),
         EventAction::PowerLoss => OnboardPart::PowerLoss,
         EventAction::Disturbance { .. }
         | EventAction::SensorFault { .. }

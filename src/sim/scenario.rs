@@ -107,6 +107,11 @@ pub enum EventAction {
     FailThruster(usize),
     /// Restore thruster `index`.
     RestoreThruster(usize),
+    /// Thruster `index` jams for good at its present thrust and angle (a stuck azimuth and
+    /// pitch). The module's health monitor reports it failed, so the allocator carries on with
+    /// the others; the stuck thruster's force acts on the hull as a disturbance the DSC absorbs.
+    /// Needs `thrusters` and an index below the thruster count.
+    StuckThruster(usize),
     /// Fail one thruster drawn at random (uniform over the module's thrusters) at a time drawn
     /// uniformly in [`from_s`, `to_s`]; both draws come from the scenario seed and the module
     /// index, so the run stays reproducible from file + seed. `at_s` is ignored (use 0).

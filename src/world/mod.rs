@@ -123,6 +123,14 @@ impl Hull {
         Ok(())
     }
 
+    /// Jam thruster `k` at its present thrust and angle (no-op for a hull without thrusters).
+    pub fn set_thruster_stuck(&mut self, k: usize) -> Result<(), WorldError> {
+        if let Some(t) = &mut self.thrusters {
+            t.set_stuck(k, true)?;
+        }
+        Ok(())
+    }
+
     /// Inject a sensor fault until `until_s` (replaces any active one).
     pub fn sensor_fault(&mut self, kind: SensorFaultKind, until_s: f64) {
         self.fault = Some((kind, until_s));
