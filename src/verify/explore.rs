@@ -82,6 +82,23 @@ impl Slots {
     }
 }
 
+/// A hint to the CPU to bring the cache line of `x` in; no effect on the program's meaning.
+#[inline(always)]
+fn prefetch<T>(x: &T) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: a prefetch never faults and has no architectural effect; the address is that
+    // of a live reference.
+    unsafe {
+        use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
+        _mm_prefetch::<_MM_HINT_T0>((x as *const T).cast::<i8>());
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = x;
+}
+
+/// Successors ahead of the one being inserted whose home slots are prefetched.
+const PREFETCH_AHEAD: usize = 24;
+
 #[inline]
 fn is_empty<const W: usize>(k: &[u64; W]) -> bool {
     k.iter().all(|&w| w == EMPTY_WORD)
@@ -105,11 +122,11 @@ impl<const W: usize> Table<W> {
         (h.wrapping_mul(0x9e37_79b9_7f4a_7c15) >> (64 - self.bits)) as usize
     }
 
-    /// Read the home slot of `h` (issued ahead of the inserts of a batch, so that the cache
-    /// misses of a state's successors overlap).
+    /// Prefetch the home slot of `h` (issued a few dozen successors ahead of their inserts, so
+    /// that the table's cache misses overlap with the work in between).
     #[inline]
-    fn touch(&self, h: u64) -> u64 {
-        self.slots.get::<W>()[self.slot(h)][0]
+    fn prefetch(&self, h: u64) {
+        prefetch(&self.slots.get::<W>()[self.slot(h)]);
     }
 
     /// Will the next insert grow the table (and move every slot)?
@@ -510,6 +527,8 @@ impl<const W: usize> Merge<'_, W> {
     fn merge(&mut self, packed: &Packed, g: &Generated<W>) {
         let m = self.m;
         let mut start = 0usize;
+        let total = g.succ.len();
+        let mut ahead = 0usize; // successors below this index have been prefetched
         for n in 0..g.len() {
             let cur = self.cur;
             if cur == self.next_level {
@@ -526,15 +545,16 @@ impl<const W: usize> Merge<'_, W> {
                 }
             }
             let end = g.ends[n] as usize;
-            // One read of each home slot first, so that the table's cache misses overlap;
-            // then the inserts, in generation order.
-            let mut sink = 0u64;
-            for j in start..end {
+            // Prefetch the home slots of the successors up to PREFETCH_AHEAD past this
+            // state's, so that the table's cache misses overlap; then the inserts, in
+            // generation order.
+            let until = (end + PREFETCH_AHEAD).min(total);
+            for j in ahead.max(start)..until {
                 if g.same[j] == UNIQUE {
-                    sink ^= self.table.touch(g.hashes[j]);
+                    self.table.prefetch(g.hashes[j]);
                 }
             }
-            std::hint::black_box(sink);
+            ahead = ahead.max(until);
             self.succ.clear();
             for j in start..end {
                 let id = match g.same[j] {
