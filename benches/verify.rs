@@ -45,6 +45,7 @@ fn opts(k: usize, cap: usize, net: Net, symmetry: bool) -> CheckOptions {
         recoverability: false,
         instances: None,
         replicate: Vec::new(),
+        bitstate: None,
     }
 }
 

@@ -24,6 +24,7 @@ fn opts(paths: &[&str], k: usize, lossy: bool, symmetry: bool) -> CheckOptions {
         recoverability: true,
         instances: None,
         replicate: Vec::new(),
+        bitstate: None,
     }
 }
 
@@ -434,6 +435,7 @@ fn explore_env() {
         threads: env("VERIFY_THREADS", "1").parse().unwrap(),
         instances: std::env::var("VERIFY_INSTANCES").ok().map(PathBuf::from),
         replicate: Vec::new(),
+        bitstate: None,
     };
     let r = run_check(&o, &mut |_| {}).unwrap();
     println!("{r}");
@@ -502,5 +504,113 @@ fn parallel_search_is_identical() {
             });
             assert_eq!(summary(&one), summary(&many), "threads={threads}: {o:?}");
         }
+    }
+}
+
+/// `--bitstate`: an approximate search. It still finds the one-bit violation (a real one: the
+/// counterexample replays in the engine, and it is no longer than the exact search's), never
+/// proves a property on the shipped automata (inconclusive, exit status 3), visits at most the
+/// exact search's states, and is refused where a property needs the reachable graph.
+#[test]
+fn bitstate_search_is_approximate() {
+    let o = CheckOptions {
+        bitstate: Some(26),
+        ..duplicating_k2_cap2(&ONE_BIT)
+    };
+    let (text, r) = caught_opts(&o, "join_implies_blocked");
+    assert!(steps(&text) >= 29, "{text}");
+    assert_eq!(r.outcome, Outcome::Violated);
+    let b = r.bitstate.expect("bitstate report");
+    assert_eq!((b.bits_log2, b.hashes), (26, 2));
+    assert!(b.fill > 0.0 && b.fill < 1.0 && b.miss_probability.is_finite());
+
+    let exact = shipped(2, true, true);
+    let o = CheckOptions {
+        recoverability: false,
+        bitstate: Some(24),
+        ..opts(&["automata/docking"], 2, true, true)
+    };
+    let r = check(&o);
+    assert!(
+        r.states <= exact.states && r.states > exact.states * 9 / 10,
+        "{r}"
+    );
+    assert_eq!(r.outcome, Outcome::Inconclusive, "{r}");
+    assert_eq!(r.outcome.exit_code(), 3);
+    for p in &r.properties {
+        assert_ne!(p.verdict, Verdict::Violated, "{r}");
+        if p.kind != flotilla::verify::PropertyKind::Reachable {
+            assert_eq!(p.verdict, Verdict::Inconclusive, "{r}");
+        }
+    }
+    let v = serde_json::to_value(&r).unwrap();
+    assert_eq!(v["bitstate"]["bits_log2"], 24);
+    assert!(format!("{r}").contains("APPROXIMATE"));
+
+    for bad in [
+        CheckOptions {
+            bitstate: Some(24),
+            ..opts(&["automata/docking"], 1, true, false)
+        },
+        CheckOptions {
+            bitstate: Some(3),
+            recoverability: false,
+            ..opts(&["automata/docking"], 1, true, false)
+        },
+    ] {
+        assert!(run_check(&bad, &mut |_| {}).is_err(), "{bad:?}");
+    }
+}
+
+/// Issue 12: the JSON report never holds NaN or an infinity (nor the `null` serde_json writes
+/// for them), however short the run; a non-finite or non-positive `--max-seconds` is refused.
+#[test]
+fn json_numbers_are_finite() {
+    fn walk(v: &serde_json::Value, path: &str) {
+        match v {
+            serde_json::Value::Number(n) => {
+                assert!(n.as_f64().is_some_and(f64::is_finite), "{path}: {n}");
+            }
+            serde_json::Value::Array(a) => {
+                for (i, x) in a.iter().enumerate() {
+                    walk(x, &format!("{path}[{i}]"));
+                }
+            }
+            serde_json::Value::Object(o) => {
+                for (k, x) in o {
+                    walk(x, &format!("{path}.{k}"));
+                }
+            }
+            _ => {}
+        }
+    }
+    for o in [
+        opts(&["automata/docking"], 1, false, false),
+        CheckOptions {
+            recoverability: false,
+            bitstate: Some(16),
+            ..opts(&["automata/docking"], 1, true, false)
+        },
+        CheckOptions {
+            max_states: 1,
+            ..opts(&["automata/docking"], 2, true, true)
+        },
+    ] {
+        let r = check(&o);
+        let text = serde_json::to_string(&r).unwrap();
+        let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+        walk(&v, "");
+        for k in ["wall_s", "states_per_s", "bytes_per_state"] {
+            assert!(v[k].as_f64().is_some_and(f64::is_finite), "{k}: {text}");
+        }
+    }
+    assert_eq!(flotilla::verify::per_second(10, 0.0), 0.0);
+    assert_eq!(flotilla::verify::per_second(10, f64::NAN), 0.0);
+    for s in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+        let o = CheckOptions {
+            max_seconds: Some(s),
+            ..opts(&["automata/docking"], 1, false, false)
+        };
+        assert!(run_check(&o, &mut |_| {}).is_err(), "--max-seconds {s}");
     }
 }

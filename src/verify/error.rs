@@ -173,6 +173,17 @@ pub enum Limit {
         /// Capacity.
         capacity: u32,
     },
+    /// `--max-seconds` is not a positive finite number.
+    #[error("--max-seconds {0}: give a positive, finite number of seconds")]
+    MaxSeconds(f64),
+    /// `--bitstate BITS` out of range.
+    #[error("--bitstate {0}: give the log2 of the bit array's size, {min}..={max}", min = super::explore::BITSTATE_MIN, max = super::explore::BITSTATE_MAX)]
+    Bitstate(u32),
+    /// A bitstate search cannot decide a property that needs the reachable graph.
+    #[error(
+        "--bitstate cannot check {0} (it needs the complete reachable graph); use --no-recoverability, and no AlwaysReachable property"
+    )]
+    BitstateNeedsGraph(String),
     /// A state needs too many words.
     #[error("a state needs {0} words of 64 bits; the checker handles {max}", max = super::packed::MAX_WORDS)]
     Words(usize),

@@ -38,7 +38,15 @@ struct Table<const W: usize> {
     with_ids: bool,
     bits: u32,
     len: usize,
+    /// Bitstate mode: the visited set is this bit array (`2^bits` bits, two per state) and
+    /// `slots` stays empty.
+    bitset: Option<Slots>,
 }
+
+/// Smallest and largest `--bitstate` (log2 of the bit array's size in bits).
+pub const BITSTATE_MIN: u32 = 16;
+/// See [`BITSTATE_MIN`]: 2^40 bits are 128 GiB.
+pub const BITSTATE_MAX: u32 = 40;
 
 const EMPTY_WORD: u64 = u64::MAX;
 /// `same` marks of a batch: the successor is the expanded state itself / new to the batch.
@@ -114,6 +122,49 @@ impl<const W: usize> Table<W> {
             with_ids,
             bits,
             len: 0,
+            bitset: None,
+        }
+    }
+
+    /// A bitstate table of `2^bits` bits (no ids: no edges).
+    fn bitstate(bits: u32) -> Table<W> {
+        let words = (1usize << bits.max(6)) / 64;
+        let mut set = Slots::filled(words);
+        match &mut set {
+            Slots::Map(m) => m.fill(0),
+            Slots::Vec(v) => v.fill(0),
+        }
+        Table {
+            slots: Slots::Vec(vec![]),
+            n_slots: 0,
+            ids: vec![],
+            with_ids: false,
+            bits,
+            len: 0,
+            bitset: Some(set),
+        }
+    }
+
+    /// The two bit positions of a state with hash `h` in a bitstate table: two independent
+    /// `bits`-bit slices of `h` and of a second mix of it.
+    #[inline]
+    fn bit_positions(&self, h: u64) -> (usize, usize) {
+        let b = self.bits;
+        let a = h.wrapping_mul(0x9e37_79b9_7f4a_7c15) >> (64 - b);
+        let h2 = (h ^ (h >> 31)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        let c = (h2 ^ (h2 >> 29)) >> (64 - b);
+        (a as usize, c as usize)
+    }
+
+    /// Fraction of the bit array's bits that are set (bitstate mode).
+    fn fill(&self) -> f64 {
+        match &self.bitset {
+            Some(set) => {
+                let words = set.get::<1>();
+                let ones: u64 = words.iter().map(|w| u64::from(w[0].count_ones())).sum();
+                ones as f64 / (words.len() as f64 * 64.0)
+            }
+            None => 0.0,
         }
     }
 
@@ -126,19 +177,39 @@ impl<const W: usize> Table<W> {
     /// that the table's cache misses overlap with the work in between).
     #[inline]
     fn prefetch(&self, h: u64) {
+        if let Some(set) = &self.bitset {
+            let (a, b) = self.bit_positions(h);
+            let words = set.get::<1>();
+            prefetch(&words[a / 64]);
+            prefetch(&words[b / 64]);
+            return;
+        }
         prefetch(&self.slots.get::<W>()[self.slot(h)]);
     }
 
     /// Will the next insert grow the table (and move every slot)?
     #[inline]
     fn will_grow(&self) -> bool {
-        (self.len + 1) * 10 > self.n_slots * 7
+        self.bitset.is_none() && (self.len + 1) * 10 > self.n_slots * 7
     }
 
     /// Insert `k` with id `id`; returns `None` if it was new, else the slot that holds it
     /// (its id is `ids[slot]`, read later so that those misses overlap too).
     #[inline]
     fn insert(&mut self, k: &[u64; W], h: u64, id: u32) -> Option<usize> {
+        if self.bitset.is_some() {
+            let (a, b) = self.bit_positions(h);
+            let words = self.bitset.as_mut()?.get_mut::<1>();
+            let (ma, mb) = (1u64 << (a % 64), 1u64 << (b % 64));
+            let seen = words[a / 64][0] & ma != 0 && words[b / 64][0] & mb != 0;
+            if seen {
+                return Some(0);
+            }
+            words[a / 64][0] |= ma;
+            words[b / 64][0] |= mb;
+            self.len += 1;
+            return None;
+        }
         if self.will_grow() {
             self.grow();
         }
@@ -189,7 +260,10 @@ impl<const W: usize> Table<W> {
     }
 
     fn bytes(&self) -> usize {
-        self.n_slots * W * 8 + self.ids.len() * 4
+        match &self.bitset {
+            Some(set) => set.get::<1>().len() * 8,
+            None => self.n_slots * W * 8 + self.ids.len() * 4,
+        }
     }
 }
 
@@ -221,6 +295,8 @@ pub struct Limits {
     /// run into the visited set, in state order, so that ids, parents, counts and
     /// counterexamples are those of one thread.
     pub threads: usize,
+    /// Bitstate search with `2^bitstate` bits (see [`CheckOptions::bitstate`](super::CheckOptions::bitstate)).
+    pub bitstate: Option<u32>,
 }
 
 impl Limits {
@@ -230,8 +306,23 @@ impl Limits {
             max_states,
             max_seconds: None,
             threads: 1,
+            bitstate: None,
         }
     }
+}
+
+/// What a bitstate search used, and how full its bit array ended.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Bitstate {
+    /// log2 of the bit array's size in bits.
+    pub bits_log2: u32,
+    /// Bits set per state.
+    pub hashes: u32,
+    /// Fraction of the bits set at the end.
+    pub fill: f64,
+    /// Probability that a new state was taken for a visited one at the end of the search
+    /// (`fill^hashes`): an estimate of the rate at which states were being missed.
+    pub miss_probability: f64,
 }
 
 /// Progress of a running exploration.
@@ -285,6 +376,8 @@ pub struct Exploration {
     /// Every state within this many steps of the initial state is among the stored ones
     /// (when complete: the maximum depth).
     pub complete_depth: u64,
+    /// Bitstate search: the bit array's size and fill (`None`: exact search).
+    pub bitstate: Option<Bitstate>,
 }
 
 impl Exploration {
@@ -315,6 +408,12 @@ pub fn explore(
     limits: Limits,
     progress: &mut dyn FnMut(&Progress),
 ) -> Result<Exploration, VerifyError> {
+    if limits.bitstate.is_some() && need_edges {
+        return Err(Limit::BitstateNeedsGraph(
+            "recoverability or an AlwaysReachable property".into(),
+        )
+        .into());
+    }
     let packed = Packed::new(m)?;
     macro_rules! go {
         ($($w:literal)*) => {
@@ -358,6 +457,15 @@ impl<const W: usize> Generated<W> {
     fn len(&self) -> usize {
         self.ends.len()
     }
+
+    /// Empty (a part with no states).
+    fn clear(&mut self, orbits: bool) {
+        self.ends.clear();
+        self.succ.clear();
+        self.same.clear();
+        self.hashes.clear();
+        self.orbits = orbits.then_some(0);
+    }
 }
 
 /// Generate the successors of the states whose keys are `keys` (consecutive, `W` words each).
@@ -370,11 +478,7 @@ fn generate<const W: usize>(
     orbits: bool,
     out: &mut Generated<W>,
 ) -> Result<(), VerifyError> {
-    out.ends.clear();
-    out.succ.clear();
-    out.same.clear();
-    out.hashes.clear();
-    out.orbits = orbits.then_some(0);
+    out.clear(orbits);
     let mut batch: Vec<([u64; W], u8)> = Vec::with_capacity(64);
     for chunk in keys.chunks_exact(W) {
         let mut key = [0u64; W];
@@ -410,43 +514,6 @@ fn generate<const W: usize>(
         out.ends.push(out.succ.len() as u32);
     }
     Ok(())
-}
-
-/// [`generate`] split over the packed tables of several workers (threads), the results
-/// concatenated in state order.
-fn generate_split<const W: usize>(
-    m: &Model,
-    workers: &mut [Packed],
-    keys: &[u64],
-    orbits: bool,
-    parts: &mut [Generated<W>],
-) -> Result<(), VerifyError> {
-    let n = keys.len() / W;
-    let per = n.div_ceil(workers.len()).max(1);
-    let results: Vec<Result<(), VerifyError>> = std::thread::scope(|s| {
-        let handles: Vec<_> = workers
-            .iter_mut()
-            .zip(parts.iter_mut())
-            .zip(keys.chunks(per * W))
-            .map(|((p, out), ks)| s.spawn(move || generate(m, p, ks, orbits, out)))
-            .collect();
-        handles
-            .into_iter()
-            .map(|h| {
-                h.join()
-                    .unwrap_or(Err(VerifyError::Internal(Internal::Worker)))
-            })
-            .collect()
-    });
-    // Parts beyond the keys stay empty.
-    for p in parts.iter_mut().skip(n.div_ceil(per)) {
-        p.ends.clear();
-        p.succ.clear();
-        p.same.clear();
-        p.hashes.clear();
-        p.orbits = orbits.then_some(0);
-    }
-    results.into_iter().collect()
 }
 
 /// The sequential half of the search: the visited set, the arena of keys, BFS parents, edges,
@@ -639,7 +706,10 @@ fn explore_w<const W: usize>(
 ) -> Result<Exploration, VerifyError> {
     let t0 = std::time::Instant::now();
     let max_states = limits.max_states.max(1);
-    let mut table: Table<W> = Table::new(need_edges);
+    let mut table: Table<W> = match limits.bitstate {
+        Some(b) => Table::bitstate(b),
+        None => Table::new(need_edges),
+    };
     let st = m.initial();
     let mut k0 = [0u64; W];
     packed.encode(m, &st, &mut k0)?;
@@ -688,15 +758,19 @@ fn explore_w<const W: usize>(
     let orbits = x.full.is_some();
     let threads = limits.threads.max(1);
     let mut next_report = 1usize << 14;
-    // Generation: the calling thread with one thread; with more, `threads - 1` workers (each
-    // with its own memoised tables) while the calling thread merges the previous run.
+    // Generation: the calling thread with one thread. With more, each run of states is split
+    // into `threads` consecutive parts: `threads - 1` workers (each with its own memoised
+    // tables) generate the first ones while the calling thread merges the previous run, then
+    // generates the last part itself. Its share adapts so that it finishes with the workers.
     let n_workers = threads.saturating_sub(1).max(1);
-    let mut workers: Vec<Packed> = (0..n_workers).map(|_| packed.clone()).collect();
-    let mut ready: Vec<Generated<W>> = (0..n_workers).map(|_| Generated::new()).collect();
-    let mut next: Vec<Generated<W>> = (0..n_workers).map(|_| Generated::new()).collect();
+    let mut workers: Vec<Packed> = (0..threads).map(|_| packed.clone()).collect();
+    let mut ready: Vec<Generated<W>> = (0..threads).map(|_| Generated::new()).collect();
+    let mut next: Vec<Generated<W>> = (0..threads).map(|_| Generated::new()).collect();
     let mut gen_next = 0usize; // first state not generated yet
     let mut have_ready = false;
     let mut buf: Vec<u64> = vec![];
+    // The calling thread's share of a run, in 1/1024ths.
+    let mut own_share: usize = 256;
     while x.stopped.is_none() {
         if threads == 1 {
             if x.cur >= x.len {
@@ -716,39 +790,71 @@ fn explore_w<const W: usize>(
                 if gen_next >= x.len {
                     break;
                 }
-                let end = (gen_next + RUN_N * n_workers).min(x.len);
-                buf.clear();
-                buf.extend_from_slice(&x.keys[gen_next * W..end * W]);
-                generate_split(m, &mut workers, &buf, orbits, &mut ready)?;
+                let end = (gen_next + RUN_N * threads).min(x.len);
+                for r in ready.iter_mut() {
+                    r.clear(orbits);
+                }
+                generate(
+                    m,
+                    &mut workers[0],
+                    &x.keys[gen_next * W..end * W],
+                    orbits,
+                    &mut ready[0],
+                )?;
                 gen_next = end;
                 have_ready = true;
                 continue;
             }
-            // Generate the next run (states already stored) while merging the ready one.
-            let end = (gen_next + RUN_N * n_workers).min(x.len);
+            // Generate the next run (states already stored): its first part on the workers
+            // while the calling thread merges the ready run, then the rest here.
+            let end = (gen_next + RUN_N * threads).min(x.len);
+            let n = end - gen_next;
+            let own = if n < 64 { n } else { n * own_share / 1024 };
+            let split = end - own;
             buf.clear();
-            buf.extend_from_slice(&x.keys[gen_next * W..end * W]);
-            let (generated, ()) = std::thread::scope(|s| {
-                let h = (end > gen_next)
-                    .then(|| s.spawn(|| generate_split(m, &mut workers, &buf, orbits, &mut next)));
+            buf.extend_from_slice(&x.keys[gen_next * W..split * W]);
+            let per = (split - gen_next).div_ceil(n_workers).max(1);
+            let (own_packed, worker_packed) = workers.split_last_mut().ok_or(Internal::Worker)?;
+            let (own_out, worker_out) = next.split_last_mut().ok_or(Internal::Worker)?;
+            for o in worker_out.iter_mut() {
+                o.clear(orbits);
+            }
+            let (results, main_slower) = std::thread::scope(|s| {
+                let handles: Vec<_> = worker_packed
+                    .iter_mut()
+                    .zip(worker_out.iter_mut())
+                    .zip(buf.chunks(per * W))
+                    .map(|((p, out), ks)| s.spawn(move || generate(m, p, ks, orbits, out)))
+                    .collect();
                 for g in &ready {
                     if x.stopped.is_none() {
                         x.merge(&packed, g);
                     }
                 }
-                let r = h.map(|h| {
+                let mine = generate(m, own_packed, &x.keys[split * W..end * W], orbits, own_out);
+                let main_slower = handles.iter().all(|h| h.is_finished());
+                let mut results = vec![mine];
+                results.extend(handles.into_iter().map(|h| {
                     h.join()
                         .unwrap_or(Err(VerifyError::Internal(Internal::Worker)))
-                });
-                (r, ())
+                }));
+                (results, main_slower)
             });
-            match generated {
-                Some(r) => {
-                    r?;
-                    std::mem::swap(&mut ready, &mut next);
-                    gen_next = end;
-                }
-                None => have_ready = false,
+            for r in results {
+                r?;
+            }
+            if n >= 64 {
+                own_share = if main_slower {
+                    own_share.saturating_sub(16).max(16)
+                } else {
+                    (own_share + 16).min(1024 / threads)
+                };
+            }
+            if end > gen_next {
+                std::mem::swap(&mut ready, &mut next);
+                gen_next = end;
+            } else {
+                have_ready = false;
             }
         }
         if x.cur >= next_report {
@@ -834,6 +940,15 @@ fn explore_w<const W: usize>(
         graph = Some(g);
     }
     let store_bytes = table.bytes() + keys.len() * 8;
+    let bitstate = limits.bitstate.map(|b| {
+        let fill = table.fill();
+        Bitstate {
+            bits_log2: b,
+            hashes: 2,
+            fill,
+            miss_probability: fill * fill,
+        }
+    });
     drop(table);
     let fired = std::mem::take(&mut packed.fired);
     Ok(Exploration {
@@ -858,6 +973,7 @@ fn explore_w<const W: usize>(
         } else {
             max_depth
         },
+        bitstate,
     })
 }
 

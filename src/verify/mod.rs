@@ -313,6 +313,7 @@ pub fn run_check(
             max_states: opts.max_states,
             max_seconds: opts.max_seconds,
             threads: opts.threads,
+            bitstate: opts.bitstate,
         },
         progress,
     )
@@ -329,12 +330,40 @@ pub fn check_prepared(
 ) -> Result<CheckReport, VerifyError> {
     let m = &p.model;
     let need_edges = recoverability || p.props.iter().any(|q| q.kind == CheckKind::AlwaysReachable);
+    if let Some(s) = limits.max_seconds
+        && !(s.is_finite() && s > 0.0)
+    {
+        return Err(Limit::MaxSeconds(s).into());
+    }
+    if let Some(b) = limits.bitstate {
+        if !(explore::BITSTATE_MIN..=explore::BITSTATE_MAX).contains(&b) {
+            return Err(Limit::Bitstate(b).into());
+        }
+        if recoverability {
+            return Err(Limit::BitstateNeedsGraph("recoverability".into()).into());
+        }
+        if let Some(q) = p
+            .props
+            .iter()
+            .find(|q| q.kind == CheckKind::AlwaysReachable)
+        {
+            return Err(Limit::BitstateNeedsGraph(format!("property `{}`", q.name)).into());
+        }
+    }
     let t0 = Instant::now();
     let ex = explore::explore(m, &p.props, need_edges, limits, progress)?;
     let wall_s = t0.elapsed().as_secs_f64();
     let n = ex.len;
-    let complete = ex.stopped.is_none();
+    // A bitstate search may have missed states: nothing it did not violate is decided.
+    let complete = ex.stopped.is_none() && ex.bitstate.is_none();
     let depth = ex.complete_depth;
+    let scope = if ex.bitstate.is_some() {
+        format!(
+            "in the {n} states the bitstate search visited (approximate: states whose bits collided were not explored)"
+        )
+    } else {
+        format!("in the first {n} states, depth {depth}")
+    };
     let mut properties = vec![];
     let cex = |id: u32| counterexample(m, &ex, id);
     let result = |name: &str, kind, verdict, message: String, counterexample| PropertyResult {
@@ -364,11 +393,15 @@ pub fn check_prepared(
             "deadlock_freedom",
             PropertyKind::DeadlockFreedom,
             Verdict::Inconclusive,
-            format!(
-                "no deadlock in the first {} expanded states, depth {}",
-                ex.expanded,
-                depth.saturating_sub(1)
-            ),
+            if ex.bitstate.is_some() {
+                format!("no deadlock {scope}")
+            } else {
+                format!(
+                    "no deadlock in the first {} expanded states, depth {}",
+                    ex.expanded,
+                    depth.saturating_sub(1)
+                )
+            },
             None,
         ),
     });
@@ -439,12 +472,12 @@ pub fn check_prepared(
                 }
                 (CheckKind::Reachable, None) => {
                     verdict = Verdict::Inconclusive;
-                    message = format!("no witness{at} in the first {n} states, depth {depth}");
+                    message = format!("no witness{at} {scope}");
                     ce = None;
                 }
                 (CheckKind::Invariant, None) if !complete => {
                     verdict = Verdict::Inconclusive;
-                    message = format!("no violation in the first {n} states, depth {depth}");
+                    message = format!("no violation {scope}");
                 }
                 (CheckKind::Reachable, Some(id)) if verdict == Verdict::Holds && ce.is_none() => {
                     message =
@@ -494,8 +527,8 @@ pub fn check_prepared(
         complete_depth: ex.complete_depth,
         stopped: ex.stopped,
         wall_s,
-        states_per_s: n as f64 / wall_s.max(1e-9),
-        bytes_per_state: bytes as f64 / n as f64,
+        states_per_s: per_second(n as u64, wall_s),
+        bytes_per_state: bytes as f64 / n.max(1) as f64,
         state_bytes: ex.packed.words * 8,
         state_bits: ex.packed.bits,
         full_states: ex.full_states,
@@ -504,7 +537,18 @@ pub fn check_prepared(
         properties,
         dead_logic,
         layout: ex.packed.describe(m),
+        bitstate: ex.bitstate,
     })
+}
+
+/// `count / seconds`, or 0 when the time is too short (or not finite) to give a rate: the
+/// report never holds NaN or an infinity (issue 12).
+pub fn per_second(count: u64, seconds: f64) -> f64 {
+    if seconds.is_finite() && seconds > 1e-6 {
+        count as f64 / seconds
+    } else {
+        0.0
+    }
 }
 
 pub(crate) fn module_name(m: &Model, i: usize) -> String {

@@ -36,6 +36,11 @@ pub struct CheckOptions {
     /// the movers `movers` times": any number of instances of any role, each peer slot bound
     /// by name.
     pub instances: Option<PathBuf>,
+    /// Bitstate (supertrace) search: the visited set is a bit array of `2^bitstate` bits, two
+    /// bits per state, instead of the states themselves. Approximate: two states whose bits
+    /// collide count as one, so some reachable states may never be explored; a violation found
+    /// is real (its counterexample is replayed concretely), but no property can be proved.
+    pub bitstate: Option<u32>,
     /// Per-role instance counts (`flotilla check --replicate ROLE=K`), overriding the default
     /// for the roles named: a role not named runs `movers` times if its automaton declares
     /// peer slots, once otherwise.
@@ -78,6 +83,7 @@ impl Default for CheckOptions {
             threads: 1,
             recoverability: true,
             instances: None,
+            bitstate: None,
             replicate: Vec::new(),
         }
     }

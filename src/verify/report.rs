@@ -166,6 +166,8 @@ pub struct CheckReport {
     /// The packed state layout, one line per instance and channel (bits, and the size of the
     /// local closure or channel alphabet that sets them).
     pub layout: Vec<String>,
+    /// A bitstate search (approximate; `None`: exact): the bit array and how full it ended.
+    pub bitstate: Option<super::explore::Bitstate>,
 }
 
 impl CheckReport {
@@ -216,19 +218,27 @@ impl fmt::Display for CheckReport {
         }
         writeln!(f)?;
         writeln!(f, "max depth: {}", self.max_depth)?;
+        let within = if self.bitstate.is_some() {
+            format!(
+                "the states within {} steps visited (bitstate: up to collisions)",
+                self.complete_depth
+            )
+        } else {
+            format!("every state within {} steps checked", self.complete_depth)
+        };
         match self.stopped {
             None => {}
             Some(Stop::StateBound { limit }) => writeln!(
                 f,
                 "stopped: state bound of {limit} states hit (raise --max-states); {} states \
-                 expanded, every state within {} steps checked",
-                self.expanded, self.complete_depth
+                 expanded, {within}",
+                self.expanded
             )?,
             Some(Stop::TimeLimit { seconds }) => writeln!(
                 f,
                 "stopped: time limit of {seconds} s hit (raise --max-seconds); {} states \
-                 expanded, every state within {} steps checked",
-                self.expanded, self.complete_depth
+                 expanded, {within}",
+                self.expanded
             )?,
         }
         writeln!(
@@ -237,6 +247,18 @@ impl fmt::Display for CheckReport {
             self.wall_s, self.states_per_s, self.bytes_per_state, self.state_bytes, self.state_bits
         )?;
         writeln!(f, "state layout: {}", self.layout.join("; "))?;
+        if let Some(b) = &self.bitstate {
+            writeln!(
+                f,
+                "bitstate search (APPROXIMATE: no property can be proved): 2^{} bits, {} per \
+                 state, {:.1} % set at the end (a new state was taken for a visited one with \
+                 probability ~{:.2e} by then)",
+                b.bits_log2,
+                b.hashes,
+                100.0 * b.fill,
+                b.miss_probability
+            )?;
+        }
         for p in &self.properties {
             writeln!(
                 f,
@@ -284,6 +306,8 @@ impl fmt::Display for CheckReport {
             match self.outcome {
                 Outcome::Verified => "verified",
                 Outcome::Violated => "violated",
+                Outcome::Inconclusive if self.bitstate.is_some() =>
+                    "inconclusive (approximate bitstate search: nothing proved)",
                 Outcome::Inconclusive => "inconclusive (the search stopped early)",
             }
         )?;

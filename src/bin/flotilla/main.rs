@@ -104,6 +104,11 @@ enum Command {
         /// Skip the recoverability check (no edge graph: faster, less memory).
         #[arg(long)]
         no_recoverability: bool,
+        /// Bitstate (supertrace) search with a bit array of 2^BITS bits instead of the
+        /// visited states (BITS in 16..=40; 33 = 1 GiB): approximate, never proves a
+        /// property (exit status 3 unless a violation is found); needs --no-recoverability.
+        #[arg(long, value_name = "BITS")]
+        bitstate: Option<u32>,
         /// An explicit instance mix (RON `(instances: [(module, automaton, peers), ..])`)
         /// instead of one instance per role and `--movers` movers.
         #[arg(long, conflicts_with = "movers")]
@@ -178,6 +183,7 @@ fn main() -> ExitCode {
             max_seconds,
             threads,
             no_recoverability,
+            bitstate,
             instances,
             json,
             replicate,
@@ -205,6 +211,7 @@ fn main() -> ExitCode {
                     .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get())),
                 recoverability: !no_recoverability,
                 instances,
+                bitstate,
                 replicate,
             };
             check(&opts, json, html.as_deref())
