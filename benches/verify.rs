@@ -3,21 +3,23 @@
 //! duplicating links, with and without symmetry reduction, on 1 and 2 threads.
 //!
 //! `cargo bench --bench verify` prints one markdown table row per configuration (exploration
-//! with the declared properties evaluated on every state, no edge graph), then lets criterion
-//! time the smaller configurations. The multi-minute, multi-gigabyte configurations (K = 2 and
-//! K = 3 at capacity 2 with duplication, K = 3 at capacity 2, K = 4 lossy) run only with
-//! `VERIFY_BENCH_ALL=1`; `VERIFY_BENCH_QUICK=1` skips K = 4.
+//! with the declared properties evaluated on every state, no edge graph), with the load
+//! average before and after, then lets criterion time the smaller configurations. The
+//! multi-minute, multi-gigabyte configurations (K = 2 at capacity 2 lossy and duplicating,
+//! K = 3 at capacity 2, K = 4 lossy) run only with `VERIFY_BENCH_ALL=1`;
+//! `VERIFY_BENCH_QUICK=1` skips K = 4 and K = 2 at capacity 2 duplicating.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use flotilla::verify::{CheckOptions, Limits, check_prepared, prepare};
 use std::path::PathBuf;
 use std::time::Duration;
 
-/// Links: lossless, lossy, lossy and duplicating.
+/// Links: lossless, lossy, duplicating, lossy and duplicating.
 #[derive(Clone, Copy)]
 enum Net {
     Lossless,
     Lossy,
+    Dup,
     LossyDup,
 }
 
@@ -26,6 +28,7 @@ impl Net {
         match self {
             Net::Lossless => "lossless",
             Net::Lossy => "lossy",
+            Net::Dup => "dup",
             Net::LossyDup => "lossy+dup",
         }
     }
@@ -36,8 +39,8 @@ fn opts(k: usize, cap: usize, net: Net, symmetry: bool) -> CheckOptions {
         paths: vec![PathBuf::from("automata/docking")],
         movers: k,
         capacity: cap,
-        lossy: !matches!(net, Net::Lossless),
-        duplicating: matches!(net, Net::LossyDup),
+        lossy: matches!(net, Net::Lossy | Net::LossyDup),
+        duplicating: matches!(net, Net::Dup | Net::LossyDup),
         symmetry,
         max_states: 400_000_000,
         max_seconds: None,
@@ -76,17 +79,21 @@ fn summary() {
     }
     if !quick {
         configs.push((4, 1, Net::Lossless, true, &[1, 2]));
+        // The issue's "K = 2, capacity 2, duplicating in <= 60 s" (44.5 M reduced states).
+        configs.push((2, 2, Net::Dup, true, &[1, 2]));
     }
     if all {
         configs.push((4, 1, Net::Lossy, true, &[1, 2]));
         configs.push((2, 2, Net::LossyDup, true, &[1, 2]));
         configs.push((3, 2, Net::Lossless, true, &[2]));
     }
+    let load = || std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
+    eprintln!("load average before: {}", load().trim());
     eprintln!(
         "| K | cap | network | symmetry | threads | states (unreduced) | transitions | time (s) \
-         | states/s | bytes/state |"
+         | states/s | bytes/state | load (1 min) |"
     );
-    eprintln!("|---|---|---|---|---|---|---|---|---|---|");
+    eprintln!("|---|---|---|---|---|---|---|---|---|---|---|");
     for (k, cap, net, sym, threads) in configs {
         let o = opts(k, cap, net, sym);
         let p = prepare(&o).expect("docking automata load");
@@ -100,8 +107,9 @@ fn summary() {
                 Some(f) if sym => format!("{} ({f})", r.states),
                 _ => r.states.to_string(),
             };
+            let load1 = load().split_whitespace().next().unwrap_or("?").to_string();
             eprintln!(
-                "| {k} | {cap} | {} | {} | {t} | {states} | {} | {:.3} | {:.2} M | {:.1} |",
+                "| {k} | {cap} | {} | {} | {t} | {states} | {} | {:.3} | {:.2} M | {:.1} | {load1} |",
                 net.name(),
                 if sym { "yes" } else { "no" },
                 r.transitions,
@@ -111,6 +119,7 @@ fn summary() {
             );
         }
     }
+    eprintln!("load average after: {}", load().trim());
 }
 
 fn bench(c: &mut Criterion) {
