@@ -12,6 +12,12 @@ impl Packed {
         if self.groups.is_empty() {
             return;
         }
+        if let [g] = self.groups.as_slice()
+            && let Some(l) = &g.lean
+        {
+            self.canon_lean(g, l, key);
+            return;
+        }
         let mut perm = IDENTITY;
         let mut moved = false;
         for g in &self.groups {
@@ -64,10 +70,121 @@ impl Packed {
         let [g] = self.groups.as_slice() else {
             return None;
         };
+        if let Some(l) = &g.lean {
+            return Some(self.lean_keys(l, key));
+        }
         if g.key_bits > 56 || g.intra {
             return None;
         }
         Some(self.member_keys1(g, key))
+    }
+
+    /// The sort keys of every member ([`Packed::member_keys1`]) through the flat layout.
+    #[inline]
+    pub(super) fn lean_keys(&self, l: &Lean, key: &[u64]) -> [u64; MAX_INST] {
+        let mut out = [0u64; MAX_INST];
+        for (r, &(o, e)) in l.refs.iter().enumerate() {
+            let enc = (self.raw_of(o, self.inst[o].field.get(key)) >> e.shift) & e.mask;
+            let val = enc as i16 + e.lo;
+            if val >= 0 {
+                let p = l.position_of_module[val as usize];
+                if p != u8::MAX {
+                    out[p as usize] |= 1 << (r as u32 + l.ref_shift);
+                }
+            }
+        }
+        for (k, x) in out[..l.n].iter_mut().enumerate() {
+            let fs = &l.fields[k * LEAN_F..k * LEAN_F + l.nf];
+            for (f, &sh) in fs.iter().zip(&l.shift) {
+                *x |= f.get(key) << sh;
+            }
+        }
+        out
+    }
+
+    /// The sort key of member `k` alone ([`Packed::member_key1`]).
+    #[inline]
+    pub(super) fn lean_key(&self, l: &Lean, k: usize, key: &[u64]) -> u64 {
+        let mut x = 0u64;
+        for (r, &(o, e)) in l.refs.iter().enumerate() {
+            let enc = (self.raw_of(o, self.inst[o].field.get(key)) >> e.shift) & e.mask;
+            if enc as i16 + e.lo == l.modules[k] as i16 {
+                x |= 1 << (r as u32 + l.ref_shift);
+            }
+        }
+        let fs = &l.fields[k * LEAN_F..k * LEAN_F + l.nf];
+        for (f, &sh) in fs.iter().zip(&l.shift) {
+            x |= f.get(key) << sh;
+        }
+        x
+    }
+
+    /// [`Packed::apply_perm_group`] through the flat layout: slot `s` receives the member that
+    /// was at position `order[s]`.
+    #[inline]
+    pub(super) fn lean_apply(&self, l: &Lean, key: &mut [u64], order: &[u8; MAX_INST]) {
+        let mut vals = [0u64; MAX_INST * LEAN_F];
+        let n = l.n * LEAN_F;
+        for (v, f) in vals[..n].iter_mut().zip(&l.fields[..n]) {
+            *v = f.get(key);
+        }
+        let mut to_slot = [0u8; MAX_INST];
+        for slot in 0..l.n {
+            let old = order[slot] as usize;
+            to_slot[old] = slot as u8;
+            if old == slot {
+                continue;
+            }
+            for t in 0..l.nf {
+                l.fields[slot * LEAN_F + t].set(key, vals[old * LEAN_F + t]);
+            }
+        }
+        for &(o, e) in &l.refs {
+            let f = self.inst[o].field;
+            let fv = f.get(key);
+            let raw = self.raw_of(o, fv);
+            let val = ((raw >> e.shift) & e.mask) as i16 + e.lo;
+            if val < 0 {
+                continue;
+            }
+            let old = l.position_of_module[val as usize];
+            if old == u8::MAX {
+                continue;
+            }
+            let new_module = l.modules[to_slot[old as usize] as usize] as i16;
+            let enc = ((new_module - e.lo) as u64) & e.mask;
+            let raw2 = (raw & !(e.mask << e.shift)) | (enc << e.shift);
+            // The codec's set is closed under the group's swaps, so the image is in it.
+            f.set(key, self.fv_of(o, raw2).unwrap_or(fv));
+        }
+    }
+
+    /// [`Packed::canon`] for one group with a flat layout.
+    #[inline]
+    fn canon_lean(&self, g: &GroupLayout, l: &Lean, key: &mut [u64]) {
+        let n = l.n;
+        let mut keyed = self.lean_keys(l, key);
+        for (k, kk) in keyed[..n].iter_mut().enumerate() {
+            *kk = *kk << 8 | k as u64;
+        }
+        let mut moved = false;
+        for i in 1..n {
+            let mut j = i;
+            while j > 0 && keyed[j - 1] > keyed[j] {
+                keyed.swap(j - 1, j);
+                j -= 1;
+                moved = true;
+            }
+        }
+        if !moved {
+            return;
+        }
+        let mut order = [0u8; MAX_INST];
+        for (o, &kk) in order[..n].iter_mut().zip(&keyed[..n]) {
+            *o = (kk & 0xff) as u8;
+        }
+        debug_assert_eq!(g.members.len(), n);
+        self.lean_apply(l, key, &order);
     }
 
     /// [`Packed::canon`] of a successor of a canonical state whose member keys are `ctx`, made
@@ -83,6 +200,35 @@ impl Packed {
         ctx: Option<&[u64; MAX_INST]>,
         mover: u8,
     ) {
+        if let (Some(pk), [g]) = (ctx, self.groups.as_slice())
+            && let Some(l) = &g.lean
+        {
+            let p = g.position[mover as usize];
+            if p != u8::MAX {
+                let p = p as usize;
+                let nk = self.lean_key(l, p, key);
+                let n = l.n;
+                if (p == 0 || pk[p - 1] <= nk) && (p + 1 == n || nk <= pk[p + 1]) {
+                    return;
+                }
+                // Out of order: the others stay sorted, the mover goes where (key, position)
+                // puts it, exactly as the full sort would.
+                let q = (0..n).filter(|&j| j != p && (pk[j], j) < (nk, p)).count();
+                let mut order = [0u8; MAX_INST];
+                let mut others = (0..n).filter(|&j| j != p);
+                for (slot, o) in order[..n].iter_mut().enumerate() {
+                    *o = if slot == q {
+                        p
+                    } else {
+                        others.next().unwrap_or(p)
+                    } as u8;
+                }
+                self.lean_apply(l, key, &order);
+                return;
+            }
+            self.canon_lean(g, l, key);
+            return;
+        }
         if let (Some(pk), [g]) = (ctx, self.groups.as_slice()) {
             let p = g.position[mover as usize];
             if p != u8::MAX {
@@ -466,6 +612,28 @@ impl KeyWriter {
     }
 }
 
+/// Fields per member in a [`Lean`] layout (its local field and its channels).
+pub(super) const LEAN_F: usize = 8;
+
+/// A flat copy of a group's layout for the common case (the only group, exact, members without
+/// peer variables, one-word sort keys): per member its local field and its channels to and from
+/// outsiders as [`Field`]s, and where each goes in the sort key. Canonical forms through it are
+/// those of the general path (`lean_and_general_paths_agree` in the unit tests).
+#[derive(Clone, Debug)]
+pub(super) struct Lean {
+    pub(super) n: usize,
+    pub(super) nf: usize,
+    /// Member `k`'s field `t` at `k * LEAN_F + t`: `t = 0` the local field, then its channels.
+    pub(super) fields: [Field; MAX_INST * LEAN_F],
+    /// Position of field `t` in the sort key.
+    pub(super) shift: [u32; LEAN_F],
+    /// Position of the outsider-reference bits in the sort key.
+    pub(super) ref_shift: u32,
+    pub(super) refs: Vec<(usize, VarEnc)>,
+    pub(super) position_of_module: [u8; MAX_MODULES],
+    pub(super) modules: [u8; MAX_INST],
+}
+
 /// Sort-key layout of one member of a symmetric group.
 #[derive(Clone, Debug)]
 pub(super) struct MemberLayout {
@@ -509,6 +677,8 @@ pub(super) struct GroupLayout {
     pub(super) refs: Vec<(usize, VarEnc)>,
     pub(super) local_width: u32,
     pub(super) layout: Vec<MemberLayout>,
+    /// The flat layout, when it applies.
+    pub(super) lean: Option<Lean>,
 }
 
 impl Packed {
@@ -529,7 +699,7 @@ impl Packed {
                 let module_mask = g
                     .iter()
                     .fold(0u32, |a, &x| a | 1 << m.sys.instances[x as usize].module);
-                let layout = g
+                let layout: Vec<MemberLayout> = g
                     .iter()
                     .map(|&x| {
                         let x = x as usize;
@@ -599,7 +769,48 @@ impl Packed {
                     && !self.peer_codes
                     && self.peer_vars[x].is_empty()
                     && key_bits <= 64 * KEY_WORDS as u32;
+                let fast_perm = exact && m.groups.len() == 1 && !self.peer_codes;
+                let nf = 1 + layout.first().map_or(0, |l: &MemberLayout| l.chans.len());
+                let lean = (fast_perm
+                    && !local_raw
+                    && key_bits <= 56
+                    && nf <= LEAN_F
+                    && layout.iter().all(|l| l.chans.len() + 1 == nf))
+                .then(|| {
+                    let mut fields = [Field::default(); MAX_INST * LEAN_F];
+                    let mut shift = [0u32; LEAN_F];
+                    let ref_shift = local_width;
+                    let mut b = local_width + m.outsider_refs[gi].len() as u32;
+                    for (t, &c) in layout[0].chans.iter().enumerate() {
+                        shift[t + 1] = b;
+                        b += self.chan_bits[c as usize];
+                    }
+                    for (k, (&x, ml)) in g.iter().zip(&layout).enumerate() {
+                        fields[k * LEAN_F] = self.inst[x as usize].field;
+                        for (t, &c) in ml.chans.iter().enumerate() {
+                            fields[k * LEAN_F + t + 1] = self.ch[c as usize];
+                        }
+                    }
+                    let mut modules = [0u8; MAX_INST];
+                    for (k, &x) in g.iter().enumerate() {
+                        modules[k] = m.sys.instances[x as usize].module;
+                    }
+                    Lean {
+                        n: g.len(),
+                        nf,
+                        fields,
+                        shift,
+                        ref_shift,
+                        refs: m.outsider_refs[gi]
+                            .iter()
+                            .map(|&(o, v)| (o as usize, self.inst[o as usize].vars[v as usize]))
+                            .collect(),
+                        position_of_module,
+                        modules,
+                    }
+                });
                 GroupLayout {
+                    lean,
                     members: g.clone(),
                     module_mask,
                     key_bits,
@@ -610,7 +821,7 @@ impl Packed {
                         .iter()
                         .map(|&x| m.sys.instances[x as usize].module)
                         .collect(),
-                    fast_perm: exact && m.groups.len() == 1 && !self.peer_codes,
+                    fast_perm,
                     refs,
                     position,
                     local_width,

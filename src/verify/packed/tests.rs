@@ -218,3 +218,61 @@ fn canon_sorts_movers_and_remaps_identities() {
     let k0 = key(&p, &m, &m.initial());
     assert_eq!(p.orbit_size(&m, &k0[..p.words]), Some(1));
 }
+
+/// The flat (lean) layout gives the same sort keys, canonical forms and moved-successor
+/// canonical forms as the general path, over the first few thousand states of a lossy,
+/// duplicating K = 3 run at capacity 2 (permuted keys included, so that the sort moves).
+#[test]
+fn lean_and_general_paths_agree() {
+    let m = model(3, 2, true);
+    let p = Packed::new(&m).unwrap();
+    let l = p.groups[0]
+        .lean
+        .clone()
+        .expect("the docking movers take the lean path");
+    let mut general = p.clone();
+    general.groups[0].lean = None;
+    let mut q = p.clone();
+    let mut frontier = vec![key(&p, &m, &m.initial())];
+    let mut seen = std::collections::HashSet::new();
+    let mut succ = vec![];
+    let (mut sorted, mut moved_succ) = (0, 0);
+    let w = p.words;
+    while let Some(k) = frontier.pop() {
+        if seen.len() > 3000 {
+            break;
+        }
+        for perm3 in [[0u8, 1, 2], [0, 2, 1], [1, 2, 0], [2, 1, 0]] {
+            let mut perm = IDENTITY;
+            perm[..3].copy_from_slice(&perm3);
+            let mut x = k;
+            general.apply_perm_general(&m, &mut x[..w], &perm);
+            assert_eq!(
+                p.lean_keys(&l, &x[..w])[..3],
+                general.member_keys1(&general.groups[0], &x[..w])[..3]
+            );
+            let (mut a, mut b) = (x, x);
+            p.canon(&m, &mut a[..w]);
+            general.canon(&m, &mut b[..w]);
+            assert_eq!(a, b);
+            sorted += usize::from(a != x);
+        }
+        let mut c = k;
+        general.canon(&m, &mut c[..w]);
+        let (ctx_l, ctx_g) = (p.moved_context(&c[..w]), general.moved_context(&c[..w]));
+        assert_eq!(ctx_l, ctx_g);
+        succ.clear();
+        q.successors(&m, &c, &mut succ).unwrap();
+        for &(s2, mover) in &succ {
+            let (mut a, mut b) = (s2, s2);
+            p.canon_moved(&m, &mut a[..w], ctx_l.as_ref(), mover);
+            general.canon_moved(&m, &mut b[..w], ctx_g.as_ref(), mover);
+            assert_eq!(a, b);
+            moved_succ += usize::from(a != s2);
+            if seen.insert(s2) {
+                frontier.push(s2);
+            }
+        }
+    }
+    assert!(sorted > 500 && moved_succ > 500, "{sorted} {moved_succ}");
+}
