@@ -694,7 +694,7 @@ impl<const W: usize> Merge<'_, W> {
 /// are still in cache).
 const RUN_1: usize = 64;
 /// States per generated run and worker with several threads.
-const RUN_N: usize = 2048;
+const RUN_N: usize = 8192;
 
 fn explore_w<const W: usize>(
     m: &Model,
