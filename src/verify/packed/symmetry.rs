@@ -489,7 +489,10 @@ impl Packed {
             let n = g.members.len();
             order = order.saturating_mul((1..=n as u64).product::<u64>());
             let mut keys = [[0u64; KEY_WORDS]; MAX_INST];
-            let one = (g.key_bits <= 64).then(|| self.member_keys1(g, key));
+            let one = match &g.lean {
+                Some(l) => Some(self.lean_keys(l, key)),
+                None => (g.key_bits <= 64).then(|| self.member_keys1(g, key)),
+            };
             for (k, kk) in keys[..n].iter_mut().enumerate() {
                 match &one {
                     Some(o) => kk[0] = o[k],
