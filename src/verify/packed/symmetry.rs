@@ -129,14 +129,15 @@ impl Packed {
             *v = f.get(key);
         }
         let mut to_slot = [0u8; MAX_INST];
-        for slot in 0..l.n {
-            let old = order[slot] as usize;
+        for (slot, &old) in order[..l.n].iter().enumerate() {
+            let old = old as usize;
             to_slot[old] = slot as u8;
             if old == slot {
                 continue;
             }
-            for t in 0..l.nf {
-                l.fields[slot * LEAN_F + t].set(key, vals[old * LEAN_F + t]);
+            let (to, from) = (slot * LEAN_F, old * LEAN_F);
+            for (f, &v) in l.fields[to..to + l.nf].iter().zip(&vals[from..from + l.nf]) {
+                f.set(key, v);
             }
         }
         for &(o, e) in &l.refs {
