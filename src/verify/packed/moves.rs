@@ -231,12 +231,13 @@ impl Packed {
         }
         let cap = m.net.capacity as u32;
         let sends = &self.sends[mv.send_start as usize..mv.send_start as usize + n];
-        for combo in 0..combos {
+        // Outcome digits of the sends, least significant first (combo = Σ digit_s · r^s),
+        // counted up odometer-style instead of divided out of `combo`.
+        let mut digits = [0u8; super::super::model::MAX_SENDS];
+        for _ in 0..combos {
             let mut k2 = *k1;
-            let mut c = combo;
-            for s in sends {
-                let choice = c % r;
-                c /= r;
+            for (s, &d) in sends.iter().zip(&digits) {
+                let choice = d as usize;
                 if s.ch == NO_RECEIVER || choice == lost {
                     continue;
                 }
@@ -255,6 +256,13 @@ impl Packed {
                 f.set(&mut k2, v);
             }
             out.push((k2, inst as u8));
+            for d in digits[..n].iter_mut() {
+                *d += 1;
+                if (*d as usize) < r {
+                    break;
+                }
+                *d = 0;
+            }
         }
         Ok(())
     }

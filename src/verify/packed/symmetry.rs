@@ -123,11 +123,16 @@ impl Packed {
     /// was at position `order[s]`.
     #[inline]
     pub(super) fn lean_apply(&self, l: &Lean, key: &mut [u64], order: &[u8; MAX_INST]) {
-        let mut vals = [0u64; MAX_INST * LEAN_F];
-        let n = l.n * LEAN_F;
-        for (v, f) in vals[..n].iter_mut().zip(&l.fields[..n]) {
-            *v = f.get(key);
-        }
+        // The fields are read from a copy of the key (a few words: no large buffer to zero).
+        let mut copy = [0u64; LEAN_COPY];
+        let mut wide = Vec::new();
+        let src: &[u64] = if key.len() <= LEAN_COPY {
+            copy[..key.len()].copy_from_slice(key);
+            &copy[..key.len()]
+        } else {
+            wide.extend_from_slice(key);
+            &wide
+        };
         let mut to_slot = [0u8; MAX_INST];
         for (slot, &old) in order[..l.n].iter().enumerate() {
             let old = old as usize;
@@ -136,8 +141,11 @@ impl Packed {
                 continue;
             }
             let (to, from) = (slot * LEAN_F, old * LEAN_F);
-            for (f, &v) in l.fields[to..to + l.nf].iter().zip(&vals[from..from + l.nf]) {
-                f.set(key, v);
+            for (f, g) in l.fields[to..to + l.nf]
+                .iter()
+                .zip(&l.fields[from..from + l.nf])
+            {
+                f.set(key, g.get(src));
             }
         }
         for &(o, e) in &l.refs {
@@ -615,6 +623,9 @@ impl KeyWriter {
         self.bit += width;
     }
 }
+
+/// Keys up to this many words are copied on the stack by [`Packed::lean_apply`].
+const LEAN_COPY: usize = 4;
 
 /// Fields per member in a [`Lean`] layout (its local field and its channels).
 pub(super) const LEAN_F: usize = 8;
