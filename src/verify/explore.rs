@@ -441,6 +441,10 @@ struct Generated<const W: usize> {
     hashes: Vec<u64>,
     /// Sum of the states' orbit sizes (`None`: some orbit unknown, or no symmetry).
     orbits: Option<u64>,
+    /// Per state, [`Evaluator::stride`] words: the goals it hits (see [`Evaluator::eval`]).
+    flags: Vec<u64>,
+    /// Per automaton: the states its instances are in, over the run's states (bit masks).
+    seen: Vec<u64>,
 }
 
 impl<const W: usize> Generated<W> {
@@ -451,6 +455,8 @@ impl<const W: usize> Generated<W> {
             same: vec![],
             hashes: vec![],
             orbits: None,
+            flags: vec![],
+            seen: vec![],
         }
     }
 
@@ -465,6 +471,60 @@ impl<const W: usize> Generated<W> {
         self.same.clear();
         self.hashes.clear();
         self.orbits = orbits.then_some(0);
+        self.flags.clear();
+        self.seen.iter_mut().for_each(|x| *x = 0);
+    }
+}
+
+/// The per-state checks (properties, home states, dead-logic marks), evaluated when a state is
+/// expanded, so that they run on the generation threads; the merge applies the results in state
+/// order (and evaluates the stored states left unexpanded when the search stops early), so the
+/// first state hitting a goal is the same lowest id as if every state were evaluated when stored.
+struct Evaluator<'a> {
+    props: &'a [CompiledProperty],
+    /// Record home states (edges are kept).
+    home: bool,
+    /// Goals over all properties, in order; bit `goals` is "home state".
+    goals: usize,
+    /// Words of flags per state.
+    stride: usize,
+}
+
+impl<'a> Evaluator<'a> {
+    fn new(props: &'a [CompiledProperty], home: bool) -> Evaluator<'a> {
+        let goals = props.iter().map(|p| p.goals.len()).sum::<usize>();
+        Evaluator {
+            props,
+            home,
+            goals,
+            stride: (goals + 1).div_ceil(64),
+        }
+    }
+
+    /// Evaluate state `st`: set in `flags` (`stride` words, zeroed) the bit of each goal it
+    /// hits (an Invariant goal it violates, a Reachable or AlwaysReachable goal it satisfies)
+    /// and bit `goals` if it is a home state; mark its local states in `seen`.
+    fn eval(&self, m: &Model, st: &State, flags: &mut [u64], seen: &mut [u64]) {
+        for i in 0..m.n_inst {
+            seen[m.sys.instances[i].automaton] |= 1 << st.inst[i].state;
+        }
+        if self.home && m.is_home(st) {
+            flags[self.goals / 64] |= 1 << (self.goals % 64);
+        }
+        let mut b = 0usize;
+        for p in self.props {
+            for (_, cp) in &p.goals {
+                let v = cp.eval(m, st);
+                let hit = match p.kind {
+                    CheckKind::Invariant => !v,
+                    CheckKind::Reachable | CheckKind::AlwaysReachable => v,
+                };
+                if hit {
+                    flags[b / 64] |= 1 << (b % 64);
+                }
+                b += 1;
+            }
+        }
     }
 }
 
@@ -474,15 +534,22 @@ impl<const W: usize> Generated<W> {
 fn generate<const W: usize>(
     m: &Model,
     packed: &mut Packed,
+    ev: &Evaluator,
     keys: &[u64],
     orbits: bool,
     out: &mut Generated<W>,
 ) -> Result<(), VerifyError> {
     out.clear(orbits);
+    out.seen.resize(m.sys.automata.len(), 0);
     let mut batch: Vec<([u64; W], u8)> = Vec::with_capacity(64);
+    let mut st = m.initial();
     for chunk in keys.chunks_exact(W) {
         let mut key = [0u64; W];
         key.copy_from_slice(chunk);
+        packed.decode(m, &key, &mut st);
+        let at = out.flags.len();
+        out.flags.resize(at + ev.stride, 0);
+        ev.eval(m, &st, &mut out.flags[at..], &mut out.seen);
         if let Some(f) = out.orbits.as_mut() {
             match packed.orbit_size(m, &key) {
                 Some(n) => *f += n,
@@ -546,6 +613,8 @@ struct Merge<'a, const W: usize> {
     next_clock: usize,
     /// Successor ids, or `PENDING | slot` until the ids of the table hits are read.
     succ: Vec<u64>,
+    /// States below this id have had their checks applied.
+    evaluated: usize,
 }
 
 fn set_bit(v: &mut Vec<u64>, id: u32) {
@@ -557,42 +626,59 @@ fn set_bit(v: &mut Vec<u64>, id: u32) {
 }
 
 impl<const W: usize> Merge<'_, W> {
-    /// A new state: dead-logic marks, home set, properties.
-    fn on_new(&mut self, id: u32) {
-        let (m, st) = (self.m, &self.st);
-        for i in 0..m.n_inst {
-            self.states_seen[m.sys.instances[i].automaton] |= 1 << st.inst[i].state;
-        }
-        if self.need_edges && m.is_home(st) {
+    /// Apply the checks of state `id` (`flags` from [`Evaluator::eval`]): the first state
+    /// violating an invariant or satisfying a Reachable goal, AlwaysReachable targets, home
+    /// states.
+    fn apply(&mut self, ev: &Evaluator, id: u32, flags: &[u64]) {
+        if ev.home && flags[ev.goals / 64] & (1 << (ev.goals % 64)) != 0 {
             set_bit(&mut self.home, id);
         }
+        if flags.iter().all(|&w| w == 0) {
+            return;
+        }
+        let mut b = 0usize;
         for (k, p) in self.props.iter().enumerate() {
-            for (g, (_, cp)) in p.goals.iter().enumerate() {
-                match p.kind {
-                    CheckKind::Invariant => {
-                        if self.found[k][g].is_none() && !cp.eval(m, st) {
-                            self.found[k][g] = Some(id);
+            for g in 0..p.goals.len() {
+                if flags[b / 64] & (1 << (b % 64)) != 0 {
+                    match p.kind {
+                        CheckKind::Invariant | CheckKind::Reachable => {
+                            if self.found[k][g].is_none() {
+                                self.found[k][g] = Some(id);
+                            }
                         }
-                    }
-                    CheckKind::Reachable => {
-                        if self.found[k][g].is_none() && cp.eval(m, st) {
-                            self.found[k][g] = Some(id);
-                        }
-                    }
-                    CheckKind::AlwaysReachable => {
-                        if cp.eval(m, st) {
-                            set_bit(&mut self.targets[k][g], id);
-                        }
+                        CheckKind::AlwaysReachable => set_bit(&mut self.targets[k][g], id),
                     }
                 }
+                b += 1;
             }
         }
     }
 
+    /// Evaluate, sequentially, the stored states whose checks have not been applied (those a
+    /// search that stopped early did not expand).
+    fn evaluate_rest(&mut self, packed: &Packed, ev: &Evaluator) {
+        let mut flags = vec![0u64; ev.stride];
+        let mut seen = vec![0u64; self.states_seen.len()];
+        for id in self.evaluated..self.len {
+            let key = &self.keys[id * W..(id + 1) * W];
+            packed.decode(self.m, key, &mut self.st);
+            flags.iter_mut().for_each(|w| *w = 0);
+            ev.eval(self.m, &self.st, &mut flags, &mut seen);
+            self.apply(ev, id as u32, &flags);
+        }
+        for (a, s) in self.states_seen.iter_mut().zip(&seen) {
+            *a |= s;
+        }
+        self.evaluated = self.len;
+    }
+
     /// Merge the successors of the states `cur..cur + g.len()`. Stops (setting `stopped`) at
     /// the state bound or the time limit.
-    fn merge(&mut self, packed: &Packed, g: &Generated<W>) {
+    fn merge(&mut self, packed: &Packed, ev: &Evaluator, g: &Generated<W>) {
         let m = self.m;
+        for (a, s) in self.states_seen.iter_mut().zip(&g.seen) {
+            *a |= s;
+        }
         let mut start = 0usize;
         let total = g.succ.len();
         let mut ahead = 0usize; // successors below this index have been prefetched
@@ -612,6 +698,8 @@ impl<const W: usize> Merge<'_, W> {
                 }
             }
             let end = g.ends[n] as usize;
+            self.apply(ev, cur as u32, &g.flags[n * ev.stride..(n + 1) * ev.stride]);
+            self.evaluated = cur + 1;
             // Prefetch the home slots of the successors up to PREFETCH_AHEAD past this
             // state's, so that the table's cache misses overlap; then the inserts, in
             // generation order.
@@ -644,8 +732,6 @@ impl<const W: usize> Merge<'_, W> {
                                 self.len += 1;
                                 self.keys.extend_from_slice(k);
                                 self.parent.push(cur as u32);
-                                packed.decode(m, k, &mut self.st);
-                                self.on_new(id);
                                 id as u64
                             }
                         }
@@ -752,9 +838,10 @@ fn explore_w<const W: usize>(
         next_level: 1,
         next_clock: 1 << 10,
         succ: Vec::with_capacity(64),
+        evaluated: 0,
     };
-    packed.decode(m, &k0, &mut x.st);
-    x.on_new(0);
+    let ev = Evaluator::new(props, need_edges);
+    let ev = &ev;
     let orbits = x.full.is_some();
     let threads = limits.threads.max(1);
     let mut next_report = 1usize << 14;
@@ -780,11 +867,12 @@ fn explore_w<const W: usize>(
             generate(
                 m,
                 &mut workers[0],
+                ev,
                 &x.keys[x.cur * W..end * W],
                 orbits,
                 &mut ready[0],
             )?;
-            x.merge(&packed, &ready[0]);
+            x.merge(&packed, ev, &ready[0]);
         } else {
             if !have_ready {
                 if gen_next >= x.len {
@@ -797,6 +885,7 @@ fn explore_w<const W: usize>(
                 generate(
                     m,
                     &mut workers[0],
+                    ev,
                     &x.keys[gen_next * W..end * W],
                     orbits,
                     &mut ready[0],
@@ -824,14 +913,21 @@ fn explore_w<const W: usize>(
                     .iter_mut()
                     .zip(worker_out.iter_mut())
                     .zip(buf.chunks(per * W))
-                    .map(|((p, out), ks)| s.spawn(move || generate(m, p, ks, orbits, out)))
+                    .map(|((p, out), ks)| s.spawn(move || generate(m, p, ev, ks, orbits, out)))
                     .collect();
                 for g in &ready {
                     if x.stopped.is_none() {
-                        x.merge(&packed, g);
+                        x.merge(&packed, ev, g);
                     }
                 }
-                let mine = generate(m, own_packed, &x.keys[split * W..end * W], orbits, own_out);
+                let mine = generate(
+                    m,
+                    own_packed,
+                    ev,
+                    &x.keys[split * W..end * W],
+                    orbits,
+                    own_out,
+                );
                 let main_slower = handles.iter().all(|h| h.is_finished());
                 let mut results = vec![mine];
                 results.extend(handles.into_iter().map(|h| {
@@ -867,6 +963,8 @@ fn explore_w<const W: usize>(
             next_report = x.cur + (1 << 14);
         }
     }
+    // A search stopped early leaves stored states unexpanded: their checks are still due.
+    x.evaluate_rest(&packed, ev);
     for w in &workers {
         for (a, f) in w.fired.iter().enumerate() {
             for (t, &b) in f.iter().enumerate() {
