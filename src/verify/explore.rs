@@ -397,8 +397,9 @@ impl Exploration {
 
 /// Explore `m` breadth-first.
 ///
-/// Invariants and `Reachable` goals are evaluated on every new state and deadlocks on every
-/// expanded state, so when `limits` stop the search early the violations found so far are in
+/// Invariants and `Reachable` goals are evaluated on every stored state (when it is expanded;
+/// at an early stop, the stored states left unexpanded too) and deadlocks on every expanded
+/// state, so when `limits` stop the search early the violations found so far are in
 /// the result (with BFS parents: shortest counterexamples) and [`Exploration::stopped`] says
 /// why it stopped. `progress` is called every 16 384 expanded states and at the end.
 pub fn explore(
@@ -584,7 +585,7 @@ fn generate<const W: usize>(
 }
 
 /// The sequential half of the search: the visited set, the arena of keys, BFS parents, edges,
-/// and the properties evaluated on every new state. Merging the generated successors in state
+/// and the per-state checks applied in state order. Merging the generated successors in state
 /// order gives exactly the ids (and so the parents and counterexamples) of a one-thread search.
 struct Merge<'a, const W: usize> {
     m: &'a Model,
