@@ -28,8 +28,10 @@ fn hash<const W: usize>(k: &[u64; W]) -> u64 {
 }
 
 /// The visited set: an open-addressing table (linear probing, load ≤ 0.7) holding the packed
-/// keys themselves, so that a lookup touches one cache line and no arena. The all-ones key
-/// marks an empty slot ([`Packed`] keeps one bit of every key zero). State ids are only kept
+/// keys themselves, so that a lookup touches one cache line and no arena. Slots hold the keys
+/// bitwise inverted, so that the all-zero slot is empty ([`Packed`] keeps one bit of every key
+/// zero, so no inverted key is all zeros) and a fresh table needs no fill: an anonymous
+/// mapping is zero already. State ids are only kept
 /// (`ids`) when edges are needed: without edges a hit needs no id.
 struct Table<const W: usize> {
     slots: Slots,
@@ -48,7 +50,6 @@ pub const BITSTATE_MIN: u32 = 16;
 /// See [`BITSTATE_MIN`]: 2^40 bits are 128 GiB.
 pub const BITSTATE_MAX: u32 = 40;
 
-const EMPTY_WORD: u64 = u64::MAX;
 /// `same` marks of a batch: the successor is the expanded state itself / new to the batch.
 const SELF: u32 = u32::MAX - 1;
 const UNIQUE: u32 = u32::MAX;
@@ -61,16 +62,17 @@ enum Slots {
 }
 
 impl Slots {
-    fn filled(words: usize) -> Slots {
+    /// All-zero words (a fresh anonymous mapping is zero already: nothing to write, and pages
+    /// never touched take no memory).
+    fn zeroed(words: usize) -> Slots {
         if words * 8 >= 4 << 20
-            && let Ok(mut map) = memmap2::MmapMut::map_anon(words * 8)
+            && let Ok(map) = memmap2::MmapMut::map_anon(words * 8)
         {
             #[cfg(target_os = "linux")]
             let _ = map.advise(memmap2::Advice::HugePage); // a hint; without it, 4 KiB pages
-            bytemuck::cast_slice_mut::<u8, u64>(&mut map[..]).fill(EMPTY_WORD);
             return Slots::Map(map);
         }
-        Slots::Vec(vec![EMPTY_WORD; words])
+        Slots::Vec(vec![0; words])
     }
 
     #[inline]
@@ -109,14 +111,14 @@ const PREFETCH_AHEAD: usize = 24;
 
 #[inline]
 fn is_empty<const W: usize>(k: &[u64; W]) -> bool {
-    k.iter().all(|&w| w == EMPTY_WORD)
+    k.iter().all(|&w| w == 0)
 }
 
 impl<const W: usize> Table<W> {
     fn new(with_ids: bool) -> Table<W> {
         let bits = 10;
         Table {
-            slots: Slots::filled(W << bits),
+            slots: Slots::zeroed(W << bits),
             n_slots: 1 << bits,
             ids: if with_ids { vec![0; 1 << bits] } else { vec![] },
             with_ids,
@@ -129,11 +131,7 @@ impl<const W: usize> Table<W> {
     /// A bitstate table of `2^bits` bits (no ids: no edges).
     fn bitstate(bits: u32) -> Table<W> {
         let words = (1usize << bits.max(6)) / 64;
-        let mut set = Slots::filled(words);
-        match &mut set {
-            Slots::Map(m) => m.fill(0),
-            Slots::Vec(v) => v.fill(0),
-        }
+        let set = Slots::zeroed(words);
         Table {
             slots: Slots::Vec(vec![]),
             n_slots: 0,
@@ -216,13 +214,14 @@ impl<const W: usize> Table<W> {
         let mask = self.n_slots - 1;
         let mut i = self.slot(h);
         let slots = self.slots.get_mut::<W>();
+        let nk = k.map(|w| !w);
         loop {
             let e = &slots[i];
-            if e == k {
+            if *e == nk {
                 return Some(i);
             }
-            if e[0] == EMPTY_WORD && is_empty(e) {
-                slots[i] = *k;
+            if e[0] == 0 && is_empty(e) {
+                slots[i] = nk;
                 if self.with_ids {
                     self.ids[i] = id;
                 }
@@ -236,7 +235,7 @@ impl<const W: usize> Table<W> {
     fn grow(&mut self) {
         self.bits += 1;
         self.n_slots = 1 << self.bits;
-        let old = std::mem::replace(&mut self.slots, Slots::filled(W * self.n_slots));
+        let old = std::mem::replace(&mut self.slots, Slots::zeroed(W * self.n_slots));
         let old_ids = std::mem::take(&mut self.ids);
         if self.with_ids {
             self.ids = vec![0; self.n_slots];
@@ -248,7 +247,8 @@ impl<const W: usize> Table<W> {
             if is_empty(k) {
                 continue;
             }
-            let mut i = (hash(k).wrapping_mul(0x9e37_79b9_7f4a_7c15) >> (64 - bits)) as usize;
+            let mut i =
+                (hash(&k.map(|w| !w)).wrapping_mul(0x9e37_79b9_7f4a_7c15) >> (64 - bits)) as usize;
             while !is_empty(&slots[i]) {
                 i = (i + 1) & mask;
             }

@@ -245,7 +245,9 @@ impl Packed {
         }
         let mut words = word + usize::from(bit > 0);
         if words == 0 || used == 64 * words as u32 {
-            words += 1; // keep one bit zero: the all-ones key marks empty table slots
+            // Keep one bit zero: no key is all ones, so no inverted key (as the visited table
+            // stores them) is all zeros, which marks an empty slot.
+            words += 1;
         }
         if words > MAX_WORDS {
             return Err(VerifyError::Limit(Limit::Words(words)));

@@ -18,7 +18,8 @@
 //! event and every message code: an over-approximation computed before the search); every
 //! channel is one field of `capacity` slots, each a code of the channel's alphabet (the codes
 //! its sender can emit), head in the low bits, 0 = empty. Fields never straddle a word. At least
-//! one bit of the key is always zero, so the all-ones key is free to mark an empty table slot.
+//! one bit of the key is always zero, so no key is all ones: the visited table stores keys
+//! inverted and the all-zero slot is empty.
 //!
 //! Symmetry reduction works on the keys too: [`Packed::canon`] sorts the members of each
 //! symmetric group by a sort key and applies the permutation; [`Packed::canon_moved`] is the
