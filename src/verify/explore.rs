@@ -28,8 +28,10 @@ fn hash<const W: usize>(k: &[u64; W]) -> u64 {
 }
 
 /// The visited set: an open-addressing table (linear probing, load ≤ 0.7) holding the packed
-/// keys themselves, so that a lookup touches one cache line and no arena. The all-ones key
-/// marks an empty slot ([`Packed`] keeps one bit of every key zero). State ids are only kept
+/// keys themselves, so that a lookup touches one cache line and no arena. Slots hold the keys
+/// bitwise inverted, so that the all-zero slot is empty ([`Packed`] keeps one bit of every key
+/// zero, so no inverted key is all zeros) and a fresh table needs no fill: an anonymous
+/// mapping is zero already. State ids are only kept
 /// (`ids`) when edges are needed: without edges a hit needs no id.
 struct Table<const W: usize> {
     slots: Slots,
@@ -38,9 +40,16 @@ struct Table<const W: usize> {
     with_ids: bool,
     bits: u32,
     len: usize,
+    /// Bitstate mode: the visited set is this bit array (`2^bits` bits, two per state) and
+    /// `slots` stays empty.
+    bitset: Option<Slots>,
 }
 
-const EMPTY_WORD: u64 = u64::MAX;
+/// Smallest and largest `--bitstate` (log2 of the bit array's size in bits).
+pub const BITSTATE_MIN: u32 = 16;
+/// See [`BITSTATE_MIN`]: 2^40 bits are 128 GiB.
+pub const BITSTATE_MAX: u32 = 40;
+
 /// `same` marks of a batch: the successor is the expanded state itself / new to the batch.
 const SELF: u32 = u32::MAX - 1;
 const UNIQUE: u32 = u32::MAX;
@@ -53,16 +62,17 @@ enum Slots {
 }
 
 impl Slots {
-    fn filled(words: usize) -> Slots {
+    /// All-zero words (a fresh anonymous mapping is zero already: nothing to write, and pages
+    /// never touched take no memory).
+    fn zeroed(words: usize) -> Slots {
         if words * 8 >= 4 << 20
-            && let Ok(mut map) = memmap2::MmapMut::map_anon(words * 8)
+            && let Ok(map) = memmap2::MmapMut::map_anon(words * 8)
         {
             #[cfg(target_os = "linux")]
             let _ = map.advise(memmap2::Advice::HugePage); // a hint; without it, 4 KiB pages
-            bytemuck::cast_slice_mut::<u8, u64>(&mut map[..]).fill(EMPTY_WORD);
             return Slots::Map(map);
         }
-        Slots::Vec(vec![EMPTY_WORD; words])
+        Slots::Vec(vec![0; words])
     }
 
     #[inline]
@@ -82,21 +92,77 @@ impl Slots {
     }
 }
 
+/// A hint to the CPU to bring the cache line of `x` in; no effect on the program's meaning.
+#[inline(always)]
+fn prefetch<T>(x: &T) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: a prefetch never faults and has no architectural effect; the address is that
+    // of a live reference.
+    unsafe {
+        use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
+        _mm_prefetch::<_MM_HINT_T0>((x as *const T).cast::<i8>());
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = x;
+}
+
+/// Successors ahead of the one being inserted whose home slots are prefetched.
+const PREFETCH_AHEAD: usize = 24;
+
 #[inline]
 fn is_empty<const W: usize>(k: &[u64; W]) -> bool {
-    k.iter().all(|&w| w == EMPTY_WORD)
+    k.iter().all(|&w| w == 0)
 }
 
 impl<const W: usize> Table<W> {
     fn new(with_ids: bool) -> Table<W> {
         let bits = 10;
         Table {
-            slots: Slots::filled(W << bits),
+            slots: Slots::zeroed(W << bits),
             n_slots: 1 << bits,
             ids: if with_ids { vec![0; 1 << bits] } else { vec![] },
             with_ids,
             bits,
             len: 0,
+            bitset: None,
+        }
+    }
+
+    /// A bitstate table of `2^bits` bits (no ids: no edges).
+    fn bitstate(bits: u32) -> Table<W> {
+        let words = (1usize << bits.max(6)) / 64;
+        let set = Slots::zeroed(words);
+        Table {
+            slots: Slots::Vec(vec![]),
+            n_slots: 0,
+            ids: vec![],
+            with_ids: false,
+            bits,
+            len: 0,
+            bitset: Some(set),
+        }
+    }
+
+    /// The two bit positions of a state with hash `h` in a bitstate table: two independent
+    /// `bits`-bit slices of `h` and of a second mix of it.
+    #[inline]
+    fn bit_positions(&self, h: u64) -> (usize, usize) {
+        let b = self.bits;
+        let a = h.wrapping_mul(0x9e37_79b9_7f4a_7c15) >> (64 - b);
+        let h2 = (h ^ (h >> 31)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        let c = (h2 ^ (h2 >> 29)) >> (64 - b);
+        (a as usize, c as usize)
+    }
+
+    /// Fraction of the bit array's bits that are set (bitstate mode).
+    fn fill(&self) -> f64 {
+        match &self.bitset {
+            Some(set) => {
+                let words = set.get::<1>();
+                let ones: u64 = words.iter().map(|w| u64::from(w[0].count_ones())).sum();
+                ones as f64 / (words.len() as f64 * 64.0)
+            }
+            None => 0.0,
         }
     }
 
@@ -105,36 +171,57 @@ impl<const W: usize> Table<W> {
         (h.wrapping_mul(0x9e37_79b9_7f4a_7c15) >> (64 - self.bits)) as usize
     }
 
-    /// Read the home slot of `h` (issued ahead of the inserts of a batch, so that the cache
-    /// misses of a state's successors overlap).
+    /// Prefetch the home slot of `h` (issued a few dozen successors ahead of their inserts, so
+    /// that the table's cache misses overlap with the work in between).
     #[inline]
-    fn touch(&self, h: u64) -> u64 {
-        self.slots.get::<W>()[self.slot(h)][0]
+    fn prefetch(&self, h: u64) {
+        if let Some(set) = &self.bitset {
+            let (a, b) = self.bit_positions(h);
+            let words = set.get::<1>();
+            prefetch(&words[a / 64]);
+            prefetch(&words[b / 64]);
+            return;
+        }
+        prefetch(&self.slots.get::<W>()[self.slot(h)]);
     }
 
     /// Will the next insert grow the table (and move every slot)?
     #[inline]
     fn will_grow(&self) -> bool {
-        (self.len + 1) * 10 > self.n_slots * 7
+        self.bitset.is_none() && (self.len + 1) * 10 > self.n_slots * 7
     }
 
     /// Insert `k` with id `id`; returns `None` if it was new, else the slot that holds it
     /// (its id is `ids[slot]`, read later so that those misses overlap too).
     #[inline]
     fn insert(&mut self, k: &[u64; W], h: u64, id: u32) -> Option<usize> {
+        if self.bitset.is_some() {
+            let (a, b) = self.bit_positions(h);
+            let words = self.bitset.as_mut()?.get_mut::<1>();
+            let (ma, mb) = (1u64 << (a % 64), 1u64 << (b % 64));
+            let seen = words[a / 64][0] & ma != 0 && words[b / 64][0] & mb != 0;
+            if seen {
+                return Some(0);
+            }
+            words[a / 64][0] |= ma;
+            words[b / 64][0] |= mb;
+            self.len += 1;
+            return None;
+        }
         if self.will_grow() {
             self.grow();
         }
         let mask = self.n_slots - 1;
         let mut i = self.slot(h);
         let slots = self.slots.get_mut::<W>();
+        let nk = k.map(|w| !w);
         loop {
             let e = &slots[i];
-            if e == k {
+            if *e == nk {
                 return Some(i);
             }
-            if e[0] == EMPTY_WORD && is_empty(e) {
-                slots[i] = *k;
+            if e[0] == 0 && is_empty(e) {
+                slots[i] = nk;
                 if self.with_ids {
                     self.ids[i] = id;
                 }
@@ -148,7 +235,7 @@ impl<const W: usize> Table<W> {
     fn grow(&mut self) {
         self.bits += 1;
         self.n_slots = 1 << self.bits;
-        let old = std::mem::replace(&mut self.slots, Slots::filled(W * self.n_slots));
+        let old = std::mem::replace(&mut self.slots, Slots::zeroed(W * self.n_slots));
         let old_ids = std::mem::take(&mut self.ids);
         if self.with_ids {
             self.ids = vec![0; self.n_slots];
@@ -160,7 +247,8 @@ impl<const W: usize> Table<W> {
             if is_empty(k) {
                 continue;
             }
-            let mut i = (hash(k).wrapping_mul(0x9e37_79b9_7f4a_7c15) >> (64 - bits)) as usize;
+            let mut i =
+                (hash(&k.map(|w| !w)).wrapping_mul(0x9e37_79b9_7f4a_7c15) >> (64 - bits)) as usize;
             while !is_empty(&slots[i]) {
                 i = (i + 1) & mask;
             }
@@ -172,7 +260,10 @@ impl<const W: usize> Table<W> {
     }
 
     fn bytes(&self) -> usize {
-        self.n_slots * W * 8 + self.ids.len() * 4
+        match &self.bitset {
+            Some(set) => set.get::<1>().len() * 8,
+            None => self.n_slots * W * 8 + self.ids.len() * 4,
+        }
     }
 }
 
@@ -204,6 +295,8 @@ pub struct Limits {
     /// run into the visited set, in state order, so that ids, parents, counts and
     /// counterexamples are those of one thread.
     pub threads: usize,
+    /// Bitstate search with `2^bitstate` bits (see [`CheckOptions::bitstate`](super::CheckOptions::bitstate)).
+    pub bitstate: Option<u32>,
 }
 
 impl Limits {
@@ -213,8 +306,23 @@ impl Limits {
             max_states,
             max_seconds: None,
             threads: 1,
+            bitstate: None,
         }
     }
+}
+
+/// What a bitstate search used, and how full its bit array ended.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Bitstate {
+    /// log2 of the bit array's size in bits.
+    pub bits_log2: u32,
+    /// Bits set per state.
+    pub hashes: u32,
+    /// Fraction of the bits set at the end.
+    pub fill: f64,
+    /// Probability that a new state was taken for a visited one at the end of the search
+    /// (`fill^hashes`): an estimate of the rate at which states were being missed.
+    pub miss_probability: f64,
 }
 
 /// Progress of a running exploration.
@@ -268,6 +376,8 @@ pub struct Exploration {
     /// Every state within this many steps of the initial state is among the stored ones
     /// (when complete: the maximum depth).
     pub complete_depth: u64,
+    /// Bitstate search: the bit array's size and fill (`None`: exact search).
+    pub bitstate: Option<Bitstate>,
 }
 
 impl Exploration {
@@ -287,8 +397,9 @@ impl Exploration {
 
 /// Explore `m` breadth-first.
 ///
-/// Invariants and `Reachable` goals are evaluated on every new state and deadlocks on every
-/// expanded state, so when `limits` stop the search early the violations found so far are in
+/// Invariants and `Reachable` goals are evaluated on every stored state (when it is expanded;
+/// at an early stop, the stored states left unexpanded too) and deadlocks on every expanded
+/// state, so when `limits` stop the search early the violations found so far are in
 /// the result (with BFS parents: shortest counterexamples) and [`Exploration::stopped`] says
 /// why it stopped. `progress` is called every 16 384 expanded states and at the end.
 pub fn explore(
@@ -298,6 +409,12 @@ pub fn explore(
     limits: Limits,
     progress: &mut dyn FnMut(&Progress),
 ) -> Result<Exploration, VerifyError> {
+    if limits.bitstate.is_some() && need_edges {
+        return Err(Limit::BitstateNeedsGraph(
+            "recoverability or an AlwaysReachable property".into(),
+        )
+        .into());
+    }
     let packed = Packed::new(m)?;
     macro_rules! go {
         ($($w:literal)*) => {
@@ -325,6 +442,10 @@ struct Generated<const W: usize> {
     hashes: Vec<u64>,
     /// Sum of the states' orbit sizes (`None`: some orbit unknown, or no symmetry).
     orbits: Option<u64>,
+    /// Per state, [`Evaluator::stride`] words: the goals it hits (see [`Evaluator::eval`]).
+    flags: Vec<u64>,
+    /// Per automaton: the states its instances are in, over the run's states (bit masks).
+    seen: Vec<u64>,
 }
 
 impl<const W: usize> Generated<W> {
@@ -335,11 +456,76 @@ impl<const W: usize> Generated<W> {
             same: vec![],
             hashes: vec![],
             orbits: None,
+            flags: vec![],
+            seen: vec![],
         }
     }
 
     fn len(&self) -> usize {
         self.ends.len()
+    }
+
+    /// Empty (a part with no states).
+    fn clear(&mut self, orbits: bool) {
+        self.ends.clear();
+        self.succ.clear();
+        self.same.clear();
+        self.hashes.clear();
+        self.orbits = orbits.then_some(0);
+        self.flags.clear();
+        self.seen.iter_mut().for_each(|x| *x = 0);
+    }
+}
+
+/// The per-state checks (properties, home states, dead-logic marks), evaluated when a state is
+/// expanded, so that they run on the generation threads; the merge applies the results in state
+/// order (and evaluates the stored states left unexpanded when the search stops early), so the
+/// first state hitting a goal is the same lowest id as if every state were evaluated when stored.
+struct Evaluator<'a> {
+    props: &'a [CompiledProperty],
+    /// Record home states (edges are kept).
+    home: bool,
+    /// Goals over all properties, in order; bit `goals` is "home state".
+    goals: usize,
+    /// Words of flags per state.
+    stride: usize,
+}
+
+impl<'a> Evaluator<'a> {
+    fn new(props: &'a [CompiledProperty], home: bool) -> Evaluator<'a> {
+        let goals = props.iter().map(|p| p.goals.len()).sum::<usize>();
+        Evaluator {
+            props,
+            home,
+            goals,
+            stride: (goals + 1).div_ceil(64),
+        }
+    }
+
+    /// Evaluate state `st`: set in `flags` (`stride` words, zeroed) the bit of each goal it
+    /// hits (an Invariant goal it violates, a Reachable or AlwaysReachable goal it satisfies)
+    /// and bit `goals` if it is a home state; mark its local states in `seen`.
+    fn eval(&self, m: &Model, st: &State, flags: &mut [u64], seen: &mut [u64]) {
+        for i in 0..m.n_inst {
+            seen[m.sys.instances[i].automaton] |= 1 << st.inst[i].state;
+        }
+        if self.home && m.is_home(st) {
+            flags[self.goals / 64] |= 1 << (self.goals % 64);
+        }
+        let mut b = 0usize;
+        for p in self.props {
+            for (_, cp) in &p.goals {
+                let v = cp.eval(m, st);
+                let hit = match p.kind {
+                    CheckKind::Invariant => !v,
+                    CheckKind::Reachable | CheckKind::AlwaysReachable => v,
+                };
+                if hit {
+                    flags[b / 64] |= 1 << (b % 64);
+                }
+                b += 1;
+            }
+        }
     }
 }
 
@@ -349,19 +535,22 @@ impl<const W: usize> Generated<W> {
 fn generate<const W: usize>(
     m: &Model,
     packed: &mut Packed,
+    ev: &Evaluator,
     keys: &[u64],
     orbits: bool,
     out: &mut Generated<W>,
 ) -> Result<(), VerifyError> {
-    out.ends.clear();
-    out.succ.clear();
-    out.same.clear();
-    out.hashes.clear();
-    out.orbits = orbits.then_some(0);
+    out.clear(orbits);
+    out.seen.resize(m.sys.automata.len(), 0);
     let mut batch: Vec<([u64; W], u8)> = Vec::with_capacity(64);
+    let mut st = m.initial();
     for chunk in keys.chunks_exact(W) {
         let mut key = [0u64; W];
         key.copy_from_slice(chunk);
+        packed.decode(m, &key, &mut st);
+        let at = out.flags.len();
+        out.flags.resize(at + ev.stride, 0);
+        ev.eval(m, &st, &mut out.flags[at..], &mut out.seen);
         if let Some(f) = out.orbits.as_mut() {
             match packed.orbit_size(m, &key) {
                 Some(n) => *f += n,
@@ -395,45 +584,8 @@ fn generate<const W: usize>(
     Ok(())
 }
 
-/// [`generate`] split over the packed tables of several workers (threads), the results
-/// concatenated in state order.
-fn generate_split<const W: usize>(
-    m: &Model,
-    workers: &mut [Packed],
-    keys: &[u64],
-    orbits: bool,
-    parts: &mut [Generated<W>],
-) -> Result<(), VerifyError> {
-    let n = keys.len() / W;
-    let per = n.div_ceil(workers.len()).max(1);
-    let results: Vec<Result<(), VerifyError>> = std::thread::scope(|s| {
-        let handles: Vec<_> = workers
-            .iter_mut()
-            .zip(parts.iter_mut())
-            .zip(keys.chunks(per * W))
-            .map(|((p, out), ks)| s.spawn(move || generate(m, p, ks, orbits, out)))
-            .collect();
-        handles
-            .into_iter()
-            .map(|h| {
-                h.join()
-                    .unwrap_or(Err(VerifyError::Internal(Internal::Worker)))
-            })
-            .collect()
-    });
-    // Parts beyond the keys stay empty.
-    for p in parts.iter_mut().skip(n.div_ceil(per)) {
-        p.ends.clear();
-        p.succ.clear();
-        p.same.clear();
-        p.hashes.clear();
-        p.orbits = orbits.then_some(0);
-    }
-    results.into_iter().collect()
-}
-
 /// The sequential half of the search: the visited set, the arena of keys, BFS parents, edges,
-/// and the properties evaluated on every new state. Merging the generated successors in state
+/// and the per-state checks applied in state order. Merging the generated successors in state
 /// order gives exactly the ids (and so the parents and counterexamples) of a one-thread search.
 struct Merge<'a, const W: usize> {
     m: &'a Model,
@@ -462,6 +614,8 @@ struct Merge<'a, const W: usize> {
     next_clock: usize,
     /// Successor ids, or `PENDING | slot` until the ids of the table hits are read.
     succ: Vec<u64>,
+    /// States below this id have had their checks applied.
+    evaluated: usize,
 }
 
 fn set_bit(v: &mut Vec<u64>, id: u32) {
@@ -473,43 +627,62 @@ fn set_bit(v: &mut Vec<u64>, id: u32) {
 }
 
 impl<const W: usize> Merge<'_, W> {
-    /// A new state: dead-logic marks, home set, properties.
-    fn on_new(&mut self, id: u32) {
-        let (m, st) = (self.m, &self.st);
-        for i in 0..m.n_inst {
-            self.states_seen[m.sys.instances[i].automaton] |= 1 << st.inst[i].state;
-        }
-        if self.need_edges && m.is_home(st) {
+    /// Apply the checks of state `id` (`flags` from [`Evaluator::eval`]): the first state
+    /// violating an invariant or satisfying a Reachable goal, AlwaysReachable targets, home
+    /// states.
+    fn apply(&mut self, ev: &Evaluator, id: u32, flags: &[u64]) {
+        if ev.home && flags[ev.goals / 64] & (1 << (ev.goals % 64)) != 0 {
             set_bit(&mut self.home, id);
         }
+        if flags.iter().all(|&w| w == 0) {
+            return;
+        }
+        let mut b = 0usize;
         for (k, p) in self.props.iter().enumerate() {
-            for (g, (_, cp)) in p.goals.iter().enumerate() {
-                match p.kind {
-                    CheckKind::Invariant => {
-                        if self.found[k][g].is_none() && !cp.eval(m, st) {
-                            self.found[k][g] = Some(id);
+            for g in 0..p.goals.len() {
+                if flags[b / 64] & (1 << (b % 64)) != 0 {
+                    match p.kind {
+                        CheckKind::Invariant | CheckKind::Reachable => {
+                            if self.found[k][g].is_none() {
+                                self.found[k][g] = Some(id);
+                            }
                         }
-                    }
-                    CheckKind::Reachable => {
-                        if self.found[k][g].is_none() && cp.eval(m, st) {
-                            self.found[k][g] = Some(id);
-                        }
-                    }
-                    CheckKind::AlwaysReachable => {
-                        if cp.eval(m, st) {
-                            set_bit(&mut self.targets[k][g], id);
-                        }
+                        CheckKind::AlwaysReachable => set_bit(&mut self.targets[k][g], id),
                     }
                 }
+                b += 1;
             }
         }
     }
 
+    /// Evaluate, sequentially, the stored states whose checks have not been applied (those a
+    /// search that stopped early did not expand).
+    fn evaluate_rest(&mut self, packed: &Packed, ev: &Evaluator) {
+        let mut flags = vec![0u64; ev.stride];
+        let mut seen = vec![0u64; self.states_seen.len()];
+        for id in self.evaluated..self.len {
+            let key = &self.keys[id * W..(id + 1) * W];
+            packed.decode(self.m, key, &mut self.st);
+            flags.iter_mut().for_each(|w| *w = 0);
+            ev.eval(self.m, &self.st, &mut flags, &mut seen);
+            self.apply(ev, id as u32, &flags);
+        }
+        for (a, s) in self.states_seen.iter_mut().zip(&seen) {
+            *a |= s;
+        }
+        self.evaluated = self.len;
+    }
+
     /// Merge the successors of the states `cur..cur + g.len()`. Stops (setting `stopped`) at
     /// the state bound or the time limit.
-    fn merge(&mut self, packed: &Packed, g: &Generated<W>) {
+    fn merge(&mut self, packed: &Packed, ev: &Evaluator, g: &Generated<W>) {
         let m = self.m;
+        for (a, s) in self.states_seen.iter_mut().zip(&g.seen) {
+            *a |= s;
+        }
         let mut start = 0usize;
+        let total = g.succ.len();
+        let mut ahead = 0usize; // successors below this index have been prefetched
         for n in 0..g.len() {
             let cur = self.cur;
             if cur == self.next_level {
@@ -526,15 +699,18 @@ impl<const W: usize> Merge<'_, W> {
                 }
             }
             let end = g.ends[n] as usize;
-            // One read of each home slot first, so that the table's cache misses overlap;
-            // then the inserts, in generation order.
-            let mut sink = 0u64;
-            for j in start..end {
+            self.apply(ev, cur as u32, &g.flags[n * ev.stride..(n + 1) * ev.stride]);
+            self.evaluated = cur + 1;
+            // Prefetch the home slots of the successors up to PREFETCH_AHEAD past this
+            // state's, so that the table's cache misses overlap; then the inserts, in
+            // generation order.
+            let until = (end + PREFETCH_AHEAD).min(total);
+            for j in ahead.max(start)..until {
                 if g.same[j] == UNIQUE {
-                    sink ^= self.table.touch(g.hashes[j]);
+                    self.table.prefetch(g.hashes[j]);
                 }
             }
-            std::hint::black_box(sink);
+            ahead = ahead.max(until);
             self.succ.clear();
             for j in start..end {
                 let id = match g.same[j] {
@@ -557,8 +733,6 @@ impl<const W: usize> Merge<'_, W> {
                                 self.len += 1;
                                 self.keys.extend_from_slice(k);
                                 self.parent.push(cur as u32);
-                                packed.decode(m, k, &mut self.st);
-                                self.on_new(id);
                                 id as u64
                             }
                         }
@@ -607,7 +781,7 @@ impl<const W: usize> Merge<'_, W> {
 /// are still in cache).
 const RUN_1: usize = 64;
 /// States per generated run and worker with several threads.
-const RUN_N: usize = 2048;
+const RUN_N: usize = 8192;
 
 fn explore_w<const W: usize>(
     m: &Model,
@@ -619,7 +793,10 @@ fn explore_w<const W: usize>(
 ) -> Result<Exploration, VerifyError> {
     let t0 = std::time::Instant::now();
     let max_states = limits.max_states.max(1);
-    let mut table: Table<W> = Table::new(need_edges);
+    let mut table: Table<W> = match limits.bitstate {
+        Some(b) => Table::bitstate(b),
+        None => Table::new(need_edges),
+    };
     let st = m.initial();
     let mut k0 = [0u64; W];
     packed.encode(m, &st, &mut k0)?;
@@ -662,21 +839,26 @@ fn explore_w<const W: usize>(
         next_level: 1,
         next_clock: 1 << 10,
         succ: Vec::with_capacity(64),
+        evaluated: 0,
     };
-    packed.decode(m, &k0, &mut x.st);
-    x.on_new(0);
+    let ev = Evaluator::new(props, need_edges);
+    let ev = &ev;
     let orbits = x.full.is_some();
     let threads = limits.threads.max(1);
     let mut next_report = 1usize << 14;
-    // Generation: the calling thread with one thread; with more, `threads - 1` workers (each
-    // with its own memoised tables) while the calling thread merges the previous run.
+    // Generation: the calling thread with one thread. With more, each run of states is split
+    // into `threads` consecutive parts: `threads - 1` workers (each with its own memoised
+    // tables) generate the first ones while the calling thread merges the previous run, then
+    // generates the last part itself. Its share adapts so that it finishes with the workers.
     let n_workers = threads.saturating_sub(1).max(1);
-    let mut workers: Vec<Packed> = (0..n_workers).map(|_| packed.clone()).collect();
-    let mut ready: Vec<Generated<W>> = (0..n_workers).map(|_| Generated::new()).collect();
-    let mut next: Vec<Generated<W>> = (0..n_workers).map(|_| Generated::new()).collect();
+    let mut workers: Vec<Packed> = (0..threads).map(|_| packed.clone()).collect();
+    let mut ready: Vec<Generated<W>> = (0..threads).map(|_| Generated::new()).collect();
+    let mut next: Vec<Generated<W>> = (0..threads).map(|_| Generated::new()).collect();
     let mut gen_next = 0usize; // first state not generated yet
     let mut have_ready = false;
     let mut buf: Vec<u64> = vec![];
+    // The calling thread's share of a run, in 1/1024ths.
+    let mut own_share: usize = 256;
     while x.stopped.is_none() {
         if threads == 1 {
             if x.cur >= x.len {
@@ -686,49 +868,90 @@ fn explore_w<const W: usize>(
             generate(
                 m,
                 &mut workers[0],
+                ev,
                 &x.keys[x.cur * W..end * W],
                 orbits,
                 &mut ready[0],
             )?;
-            x.merge(&packed, &ready[0]);
+            x.merge(&packed, ev, &ready[0]);
         } else {
             if !have_ready {
                 if gen_next >= x.len {
                     break;
                 }
-                let end = (gen_next + RUN_N * n_workers).min(x.len);
-                buf.clear();
-                buf.extend_from_slice(&x.keys[gen_next * W..end * W]);
-                generate_split(m, &mut workers, &buf, orbits, &mut ready)?;
+                let end = (gen_next + RUN_N * threads).min(x.len);
+                for r in ready.iter_mut() {
+                    r.clear(orbits);
+                }
+                generate(
+                    m,
+                    &mut workers[0],
+                    ev,
+                    &x.keys[gen_next * W..end * W],
+                    orbits,
+                    &mut ready[0],
+                )?;
                 gen_next = end;
                 have_ready = true;
                 continue;
             }
-            // Generate the next run (states already stored) while merging the ready one.
-            let end = (gen_next + RUN_N * n_workers).min(x.len);
+            // Generate the next run (states already stored): its first part on the workers
+            // while the calling thread merges the ready run, then the rest here.
+            let end = (gen_next + RUN_N * threads).min(x.len);
+            let n = end - gen_next;
+            let own = if n < 64 { n } else { n * own_share / 1024 };
+            let split = end - own;
             buf.clear();
-            buf.extend_from_slice(&x.keys[gen_next * W..end * W]);
-            let (generated, ()) = std::thread::scope(|s| {
-                let h = (end > gen_next)
-                    .then(|| s.spawn(|| generate_split(m, &mut workers, &buf, orbits, &mut next)));
+            buf.extend_from_slice(&x.keys[gen_next * W..split * W]);
+            let per = (split - gen_next).div_ceil(n_workers).max(1);
+            let (own_packed, worker_packed) = workers.split_last_mut().ok_or(Internal::Worker)?;
+            let (own_out, worker_out) = next.split_last_mut().ok_or(Internal::Worker)?;
+            for o in worker_out.iter_mut() {
+                o.clear(orbits);
+            }
+            let (results, main_slower) = std::thread::scope(|s| {
+                let handles: Vec<_> = worker_packed
+                    .iter_mut()
+                    .zip(worker_out.iter_mut())
+                    .zip(buf.chunks(per * W))
+                    .map(|((p, out), ks)| s.spawn(move || generate(m, p, ev, ks, orbits, out)))
+                    .collect();
                 for g in &ready {
                     if x.stopped.is_none() {
-                        x.merge(&packed, g);
+                        x.merge(&packed, ev, g);
                     }
                 }
-                let r = h.map(|h| {
+                let mine = generate(
+                    m,
+                    own_packed,
+                    ev,
+                    &x.keys[split * W..end * W],
+                    orbits,
+                    own_out,
+                );
+                let main_slower = handles.iter().all(|h| h.is_finished());
+                let mut results = vec![mine];
+                results.extend(handles.into_iter().map(|h| {
                     h.join()
                         .unwrap_or(Err(VerifyError::Internal(Internal::Worker)))
-                });
-                (r, ())
+                }));
+                (results, main_slower)
             });
-            match generated {
-                Some(r) => {
-                    r?;
-                    std::mem::swap(&mut ready, &mut next);
-                    gen_next = end;
-                }
-                None => have_ready = false,
+            for r in results {
+                r?;
+            }
+            if n >= 64 {
+                own_share = if main_slower {
+                    own_share.saturating_sub(16).max(16)
+                } else {
+                    (own_share + 16).min(1024 / threads)
+                };
+            }
+            if end > gen_next {
+                std::mem::swap(&mut ready, &mut next);
+                gen_next = end;
+            } else {
+                have_ready = false;
             }
         }
         if x.cur >= next_report {
@@ -741,6 +964,8 @@ fn explore_w<const W: usize>(
             next_report = x.cur + (1 << 14);
         }
     }
+    // A search stopped early leaves stored states unexpanded: their checks are still due.
+    x.evaluate_rest(&packed, ev);
     for w in &workers {
         for (a, f) in w.fired.iter().enumerate() {
             for (t, &b) in f.iter().enumerate() {
@@ -814,6 +1039,15 @@ fn explore_w<const W: usize>(
         graph = Some(g);
     }
     let store_bytes = table.bytes() + keys.len() * 8;
+    let bitstate = limits.bitstate.map(|b| {
+        let fill = table.fill();
+        Bitstate {
+            bits_log2: b,
+            hashes: 2,
+            fill,
+            miss_probability: fill * fill,
+        }
+    });
     drop(table);
     let fired = std::mem::take(&mut packed.fired);
     Ok(Exploration {
@@ -838,6 +1072,7 @@ fn explore_w<const W: usize>(
         } else {
             max_depth
         },
+        bitstate,
     })
 }
 
