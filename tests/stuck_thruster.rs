@@ -75,5 +75,5 @@ fn a_stuck_thruster_index_out_of_range_is_refused_at_assembly() {
         e.action = EventAction::StuckThruster(9);
     }
     let err = Simulation::new(l).err().expect("refused").to_string();
-    assert!(err.contains('9'), "{err}");
+    assert!(err.contains("thruster index 9 out of range"), "{err}");
 }

@@ -246,12 +246,7 @@ impl Thrusters {
     /// Mark thruster `i` failed (it produces no thrust and its state freezes at F = 0) or
     /// repaired.
     pub fn set_failed(&mut self, i: usize, failed: bool) -> Result<(), AllocError> {
-        if i >= self.count {
-            return Err(AllocError::IndexOutOfRange {
-                index: i,
-                count: self.count,
-            });
-        }
+        self.check_index(i)?;
         self.failed[i] = failed;
         if failed {
             self.states[i].thrust_n = 0.0;
@@ -262,13 +257,18 @@ impl Thrusters {
     /// Jam thruster `i` at its present thrust and angle (`stuck`), or free it. A stuck
     /// thruster ignores its commands and keeps producing the force it produced when it jammed.
     pub fn set_stuck(&mut self, i: usize, stuck: bool) -> Result<(), AllocError> {
+        self.check_index(i)?;
+        self.stuck[i] = stuck;
+        Ok(())
+    }
+
+    fn check_index(&self, i: usize) -> Result<(), AllocError> {
         if i >= self.count {
             return Err(AllocError::IndexOutOfRange {
                 index: i,
                 count: self.count,
             });
         }
-        self.stuck[i] = stuck;
         Ok(())
     }
 

@@ -10,8 +10,9 @@
 //! statistics, log row, integrate; then the formation metrics.
 //!
 //! A node whose liveliness token disappears (its process died) or that sends nothing for
-//! [`WorldOptions::node_timeout`] is declared dead: its hull's actuators get a zero command from
-//! then on, and the summary names it.
+//! [`WorldOptions::node_timeout`] is declared dead: from then on its hull is unpowered
+//! ([`Hull::actuate_unpowered`](crate::world::Hull::actuate_unpowered): thrusters spin down,
+//! the hull drifts), its error statistics stop, and the summary names it.
 
 use std::collections::BTreeMap;
 use std::sync::mpsc;
