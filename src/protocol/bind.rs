@@ -113,9 +113,9 @@ impl System {
         modules: &[String],
         instances: &[InstanceSpec],
     ) -> Result<System, BindError> {
-        if modules.len() > MAX_MODULES {
+        if modules.len() > MAX_SYSTEM_MODULES {
             return Err(BindError::Limit(format!(
-                "{} modules, at most {MAX_MODULES}",
+                "{} modules, at most {MAX_SYSTEM_MODULES}",
                 modules.len()
             )));
         }
@@ -153,7 +153,7 @@ impl System {
             let m = midx(&i.module)?;
             let ai = runs[m].unwrap_or(0);
             let a = &automata[ai];
-            let mut role_of = [NO_ROLE; MAX_MODULES];
+            let mut role_of = [NO_ROLE; MAX_SYSTEM_MODULES];
             for (k, r) in runs.iter().enumerate() {
                 if let Some(r) = r {
                     role_of[k] = a.role_id(&automata[*r].roles[0]).unwrap_or(NO_ROLE);
@@ -273,7 +273,7 @@ impl System {
     pub fn sends<'a>(
         &'a self,
         i: usize,
-        outputs: &'a Outputs,
+        outputs: &'a ActionOutputs,
     ) -> impl Iterator<Item = (u8, WireMessage)> + 'a {
         let b = &self.instances[i];
         outputs.as_slice().iter().flat_map(move |o| {

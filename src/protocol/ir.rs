@@ -14,7 +14,7 @@ pub const MAX_ACTIONS: usize = 8;
 /// Maximum peer slots per automaton.
 pub const MAX_PEERS: usize = 4;
 /// Maximum modules in a system.
-pub const MAX_MODULES: usize = 16;
+pub const MAX_SYSTEM_MODULES: usize = 16;
 /// Maximum states per automaton.
 pub const MAX_STATES: usize = 64;
 /// The `Nobody` peer value.
@@ -287,7 +287,7 @@ pub struct Binding {
     pub peers: [u8; MAX_PEERS],
     /// For every module, its role as a *local* role id of this automaton ([`NO_ROLE`] if the
     /// module plays a role this automaton never names).
-    pub role_of: [u8; MAX_MODULES],
+    pub role_of: [u8; MAX_SYSTEM_MODULES],
     /// Number of modules.
     pub n_modules: u8,
 }
@@ -373,12 +373,12 @@ pub enum Output {
 
 /// Fixed-capacity output buffer.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
-pub struct Outputs {
+pub struct ActionOutputs {
     len: u8,
     items: [Output; MAX_ACTIONS],
 }
 
-impl Outputs {
+impl ActionOutputs {
     pub(crate) fn push(&mut self, o: Output) {
         if (self.len as usize) < MAX_ACTIONS {
             self.items[self.len as usize] = o;
@@ -399,5 +399,5 @@ pub struct Step {
     /// The next instance state.
     pub next: Instance,
     /// Effects, in action order.
-    pub outputs: Outputs,
+    pub outputs: ActionOutputs,
 }

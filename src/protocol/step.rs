@@ -169,7 +169,7 @@ impl Compiled {
     /// Offer `ev` to `inst`: the next instance and the effects (see the module docs).
     pub fn fire(&self, b: &Binding, inst: &Instance, ev: &Event) -> Step {
         let mut next = *inst;
-        let mut outputs = Outputs::default();
+        let mut outputs = ActionOutputs::default();
         let Some(ti) = self.enabled(b, inst, ev) else {
             if let Event::Timeout(t) = ev {
                 next.running &= !(1 << t);
@@ -279,7 +279,7 @@ impl Compiled {
 fn source_matches(b: &Binding, from: SourceFilter, f: u8) -> bool {
     match from {
         SourceFilter::Any => true,
-        SourceFilter::Role(r) => (f as usize) < MAX_MODULES && b.role_of[f as usize] == r,
+        SourceFilter::Role(r) => (f as usize) < MAX_SYSTEM_MODULES && b.role_of[f as usize] == r,
         SourceFilter::Peer(p) => b.peers[p as usize] == f,
     }
 }

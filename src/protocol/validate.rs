@@ -24,8 +24,8 @@
 use super::format::AutomatonSpec;
 use super::semantics::Binding;
 use super::semantics::{
-    CmpOp, Compiled, CompiledGuard, CompiledTrigger, Dom, Event, Instance, Locus, MAX_MODULES,
-    MAX_PEERS, Operand, SourceFilter,
+    CmpOp, Compiled, CompiledGuard, CompiledTrigger, Dom, Event, Instance, Locus, MAX_PEERS,
+    MAX_SYSTEM_MODULES, Operand, SourceFilter,
 };
 use crate::types::ManoeuvreKind;
 use miette::{Diagnostic, LabeledSpan, NamedSource, Severity, SourceCode, SourceSpan};
@@ -600,10 +600,10 @@ fn jointly_satisfiable(
         *p = i as u8;
     }
     let b = Binding {
-        module: (MAX_MODULES - 1) as u8,
+        module: (MAX_SYSTEM_MODULES - 1) as u8,
         peers,
-        role_of: [0; MAX_MODULES],
-        n_modules: MAX_MODULES as u8,
+        role_of: [0; MAX_SYSTEM_MODULES],
+        n_modules: MAX_SYSTEM_MODULES as u8,
     };
     let mut cur: Vec<i8> = doms.iter().map(|d| d.0).collect();
     loop {

@@ -13,7 +13,7 @@
 //!   not have.
 
 use crate::protocol::semantics::{
-    Act, DestC, Dom, Event, Instance, MAX_MODULES, Output, System, WireMessage,
+    Act, DestC, Dom, Event, Instance, MAX_SYSTEM_MODULES, Output, System, WireMessage,
 };
 
 use super::VerifyError;
@@ -117,7 +117,7 @@ pub struct Model {
     /// Inbound channels per instance.
     pub(super) inbound: Vec<Vec<u8>>,
     /// Instance of each module (u8::MAX: none).
-    pub(super) inst_of_module: [u8; MAX_MODULES],
+    pub(super) inst_of_module: [u8; MAX_SYSTEM_MODULES],
     /// Network options.
     pub net: NetOptions,
     /// Per global message: (first code, lowest payload, number of payload values, payload is a
@@ -154,7 +154,7 @@ impl Model {
         if net.capacity == 0 || net.capacity > MAX_CAP {
             return Err(VerifyError::Limit(Limit::Capacity(net.capacity)));
         }
-        let mut inst_of_module = [u8::MAX; MAX_MODULES];
+        let mut inst_of_module = [u8::MAX; MAX_SYSTEM_MODULES];
         for (i, b) in sys.instances.iter().enumerate() {
             inst_of_module[b.module as usize] = i as u8;
         }
@@ -528,7 +528,7 @@ impl Model {
     pub(super) fn for_each_send(
         &self,
         i: usize,
-        outputs: &crate::protocol::semantics::Outputs,
+        outputs: &crate::protocol::semantics::ActionOutputs,
         mut f: impl FnMut(u8, u16) -> Result<(), VerifyError>,
     ) -> Result<(), VerifyError> {
         let b = &self.sys.instances[i];
@@ -563,7 +563,7 @@ impl Model {
         i: usize,
         cause: Cause,
         transition: Option<u16>,
-        outputs: &crate::protocol::semantics::Outputs,
+        outputs: &crate::protocol::semantics::ActionOutputs,
         s1: &State,
         f: &mut F,
     ) -> Result<(), VerifyError> {
@@ -638,7 +638,7 @@ impl Model {
     }
 
     /// Re-encode a message code with its module-identity payload mapped by `map`.
-    pub(super) fn remap_code(&self, code: u16, map: &[u8; MAX_MODULES]) -> u16 {
+    pub(super) fn remap_code(&self, code: u16, map: &[u8; MAX_SYSTEM_MODULES]) -> u16 {
         let w = self.decode[code as usize];
         let (base, lo, _, peer) = self.msg_codes[w.msg as usize];
         if !peer || w.payload < 0 {

@@ -34,7 +34,7 @@ mod tests;
 
 use std::collections::HashMap;
 
-use crate::protocol::semantics::{Event, Instance, MAX_MODULES, MAX_VARS};
+use crate::protocol::semantics::{Event, Instance, MAX_SYSTEM_MODULES, MAX_VARS};
 
 use super::VerifyError;
 use super::error::{Internal, Limit};

@@ -128,7 +128,7 @@ impl Packed {
         i: usize,
         transition: Option<u16>,
         next: &Instance,
-        outputs: &crate::protocol::semantics::Outputs,
+        outputs: &crate::protocol::semantics::ActionOutputs,
     ) -> Result<u32, VerifyError> {
         let send_start = self.sends.len() as u32;
         let (to_local, sends) = (&self.to_local, &mut self.sends);

@@ -384,7 +384,7 @@ impl Packed {
 
     /// [`Packed::apply_perm`] for any groups.
     pub(super) fn apply_perm_general(&self, m: &Model, key: &mut [u64], perm: &[u8; MAX_INST]) {
-        let mut map = [0u8; MAX_MODULES]; // old module -> new module
+        let mut map = [0u8; MAX_SYSTEM_MODULES]; // old module -> new module
         for (k, x) in map.iter_mut().enumerate() {
             *x = k as u8;
         }
@@ -402,7 +402,7 @@ impl Packed {
                 for e in &self.peer_vars[new] {
                     let enc = (v >> e.shift) & e.mask;
                     let val = enc as i16 + e.lo;
-                    if val >= 0 && (val as usize) < MAX_MODULES {
+                    if val >= 0 && (val as usize) < MAX_SYSTEM_MODULES {
                         let enc2 = ((map[val as usize] as i16 - e.lo) as u64) & e.mask;
                         v = (v & !(e.mask << e.shift)) | (enc2 << e.shift);
                     }
@@ -645,7 +645,7 @@ pub(super) struct Lean {
     /// Position of the outsider-reference bits in the sort key.
     pub(super) ref_shift: u32,
     pub(super) refs: Vec<(usize, VarEnc)>,
-    pub(super) position_of_module: [u8; MAX_MODULES],
+    pub(super) position_of_module: [u8; MAX_SYSTEM_MODULES],
     pub(super) modules: [u8; MAX_INST],
 }
 
@@ -683,7 +683,7 @@ pub(super) struct GroupLayout {
     /// Per instance: its position in `members` (`u8::MAX`: not a member).
     pub(super) position: [u8; MAX_INST],
     /// Per module: its position in `members` (`u8::MAX`: not a member).
-    pub(super) position_of_module: [u8; MAX_MODULES],
+    pub(super) position_of_module: [u8; MAX_SYSTEM_MODULES],
     /// Module of each member.
     pub(super) modules: Vec<u8>,
     /// [`Packed::apply_perm_group`] applies (the only group, exact, no peer payloads).
@@ -767,7 +767,7 @@ impl Packed {
                         .map(|&c| self.chan_bits[c as usize])
                         .sum::<u32>();
                 let mut position = [u8::MAX; MAX_INST];
-                let mut position_of_module = [u8::MAX; MAX_MODULES];
+                let mut position_of_module = [u8::MAX; MAX_SYSTEM_MODULES];
                 for (k, &x) in g.iter().enumerate() {
                     position[x as usize] = k as u8;
                     position_of_module[m.sys.instances[x as usize].module as usize] = k as u8;
