@@ -9,8 +9,10 @@
 //! 3. every module, independently (on threads for large fleets): the world senses, the stack
 //!    steps, the world applies its actuator command and integrates eqs (1)–(2);
 //! 4. in module order: protocol trace, messages to the network, log and metrics;
-//! 5. every module publishes its estimate: straight into the neighbours' inputs (no protocol
-//!    section), or over the network every `state_period_s`.
+//! 5. every module publishes its estimate: over the network every `state_period_s`, or, with no
+//!    protocol section, straight to its neighbours (each module's step 3 publishes into its own
+//!    slot; the neighbours read the slots of the previous step at their next step 3, so this
+//!    exchange runs on the threads too).
 //!
 //! Everything random is seeded from the scenario seed and the module index, and step 3 shares
 //! nothing between modules, so a run is bit-identical from its file and seed for any thread
@@ -31,7 +33,7 @@ use crate::onboard::{Incoming, Inputs, OnboardStack, Outputs, Payload};
 use crate::plant::VesselModel;
 use crate::protocol::engine::TraceEntry;
 use crate::supervisor::SwitchRecord;
-use crate::types::{ManoeuvreCommand, ModuleIndex};
+use crate::types::{ManoeuvreCommand, ModuleIndex, PeerState};
 use crate::world::Hull;
 use rayon::prelude::*;
 use serde::Serialize;
@@ -124,15 +126,23 @@ impl ModuleIo {
     }
 }
 
+/// A module's state broadcast for the direct exchange: `None` while it has no power.
+type Broadcast = Option<(PeerState, bool)>;
+
 /// What every module's step reads (the same for all modules).
 #[derive(Clone, Copy)]
 struct StepShared<'a> {
     t: f64,
+    /// Time after this step (s): the stamp of this step's broadcasts.
+    t_next: f64,
     dt: f64,
     band_pos: f64,
     band_yaw: f64,
     model: &'a VesselModel,
     names: &'a [String],
+    neighbours: &'a [Vec<(usize, Vec3)>],
+    /// The direct exchange (no network): every module's broadcast of the previous step.
+    broadcasts: Option<&'a [Broadcast]>,
 }
 
 /// Step one module: sense, onboard step, actuate, metrics, integrate. Touches only this
@@ -143,6 +153,7 @@ fn step_module(
     hull: &mut Hull,
     stack: &mut OnboardStack,
     io: &mut ModuleIo,
+    publish: &mut Broadcast,
 ) -> Result<(), SimError> {
     let world_err = |source| SimError::World {
         module: sh.names[i].clone(),
@@ -180,6 +191,9 @@ fn step_module(
             t: sh.t,
         });
     }
+    if sh.broadcasts.is_some() {
+        *publish = io.powered.then(|| stack.broadcast(sh.t_next));
+    }
     Ok(())
 }
 
@@ -195,6 +209,18 @@ fn onboard_step(
         module: sh.names[i].clone(),
         source,
     };
+    if let Some(published) = sh.broadcasts {
+        // the direct exchange: the neighbours' states as they published them last step
+        for &(j, _) in &sh.neighbours[i] {
+            if let Some((st, c)) = published[j] {
+                io.incoming.push(Incoming {
+                    from: j,
+                    sent_s: st.stamp_s,
+                    payload: Payload::State(st, c),
+                });
+            }
+        }
+    }
     let meas = hull.sense(sh.t, sh.dt).map_err(world_err)?;
     let inputs = Inputs {
         measurement: meas,
@@ -234,6 +260,9 @@ pub struct Simulation {
     io: Vec<ModuleIo>,
     network: Option<(Network<Payload>, u64)>,
     delivered: Vec<Delivery<Payload>>,
+    /// Direct exchange (no network): the broadcasts read this step and those written by it.
+    broadcasts: Vec<Broadcast>,
+    published: Vec<Broadcast>,
     events: Vec<ResolvedEvent>,
     next_event: usize,
     /// (time, module): a module that lost power, to be declared lost to the others then.
@@ -301,6 +330,8 @@ impl Simulation {
             io,
             network: a.network,
             delivered: Vec::with_capacity(64),
+            broadcasts: Vec::new(),
+            published: Vec::new(),
             events: a.events,
             next_event: 0,
             lost_notices: Vec::new(),
@@ -320,8 +351,10 @@ impl Simulation {
             loaded,
         };
         if sim.network.is_none() {
-            sim.exchange_direct();
+            // the exchange before the first step: every module's initial estimate at t = 0
+            sim.broadcasts = sim.stacks.iter().map(|s| Some(s.broadcast(0.0))).collect();
         }
+        sim.published = vec![None; sim.stacks.len()];
         Ok(sim)
     }
 
@@ -412,23 +445,6 @@ impl Simulation {
         Ok(())
     }
 
-    /// Perfect neighbour exchange (no protocol section): each stack still reads only its inputs.
-    fn exchange_direct(&mut self) {
-        for i in 0..self.stacks.len() {
-            for &(j, _) in &self.formation.neighbours[i] {
-                if !self.io[j].powered {
-                    continue; // a stopped module broadcasts nothing
-                }
-                let (st, c) = self.stacks[j].broadcast(self.t);
-                self.io[i].incoming.push(Incoming {
-                    from: j,
-                    sent_s: self.t,
-                    payload: Payload::State(st, c),
-                });
-            }
-        }
-    }
-
     /// Advance one step.
     pub fn step(&mut self) -> Result<(), SimError> {
         // 1–2. events and deliveries into the stacks' inputs
@@ -449,24 +465,37 @@ impl Simulation {
         }
         // 3. every module: sense, onboard step, actuate, integrate
         let s = &self.loaded.scenario;
+        let direct = self.network.is_none();
         let sh = StepShared {
             t: self.t,
+            t_next: (self.steps + 1) as f64 * s.dt_s,
             dt: s.dt_s,
             band_pos: s.metrics.settle_pos_m,
             band_yaw: s.metrics.settle_yaw_deg.to_radians(),
             model: &self.model,
             names: &self.formation.names,
+            neighbours: &self.formation.neighbours,
+            broadcasts: direct.then_some(&self.broadcasts[..]),
         };
-        let one =
-            |(i, ((hull, stack), io)): (usize, ((&mut Hull, &mut OnboardStack), &mut ModuleIo))| {
-                io.error = step_module(sh, i, hull, stack, io).err();
-            };
+        type Module<'m> = (
+            usize,
+            (
+                ((&'m mut Hull, &'m mut OnboardStack), &'m mut ModuleIo),
+                &'m mut Broadcast,
+            ),
+        );
+        let one = |(i, (((hull, stack), io), publish)): Module| {
+            io.error = step_module(sh, i, hull, stack, io, publish).err();
+        };
+        let slots = &mut self.published; // one per module (unused without the direct exchange)
+        let parallel = self.stacks.len() >= PARALLEL_MIN_MODULES;
         match &self.pool {
-            Some(pool) if self.stacks.len() >= PARALLEL_MIN_MODULES => pool.install(|| {
+            Some(pool) if parallel => pool.install(|| {
                 self.hulls
                     .par_iter_mut()
                     .zip(self.stacks.par_iter_mut())
                     .zip(self.io.par_iter_mut())
+                    .zip(slots.par_iter_mut())
                     .enumerate()
                     .with_min_len(PARALLEL_MIN_MODULES / 2)
                     .for_each(one)
@@ -476,8 +505,12 @@ impl Simulation {
                 .iter_mut()
                 .zip(self.stacks.iter_mut())
                 .zip(self.io.iter_mut())
+                .zip(slots.iter_mut())
                 .enumerate()
                 .for_each(one),
+        }
+        if direct {
+            std::mem::swap(&mut self.broadcasts, &mut self.published);
         }
         // 4. in module order: errors, trace, sends, log
         let log_this = self.steps.is_multiple_of(s.log.every_n_steps as u64);
@@ -507,20 +540,17 @@ impl Simulation {
         self.record_formation_metrics();
         self.steps += 1;
         self.t = self.steps as f64 * dt;
-        // 5. state broadcasts
-        match &mut self.network {
-            None => self.exchange_direct(),
-            Some((net, state_every)) => {
-                if self.steps.is_multiple_of(*state_every) {
-                    for i in 0..self.stacks.len() {
-                        if !self.io[i].powered {
-                            continue;
-                        }
-                        let (st, c) = self.stacks[i].broadcast(self.t);
-                        for &(j, _) in &self.formation.neighbours[i] {
-                            net.send(self.t, i, j, Payload::State(st, c))?;
-                        }
-                    }
+        // 5. state broadcasts over the network (the direct exchange happened in step 3)
+        if let Some((net, state_every)) = &mut self.network
+            && self.steps.is_multiple_of(*state_every)
+        {
+            for i in 0..self.stacks.len() {
+                if !self.io[i].powered {
+                    continue;
+                }
+                let (st, c) = self.stacks[i].broadcast(self.t);
+                for &(j, _) in &self.formation.neighbours[i] {
+                    net.send(self.t, i, j, Payload::State(st, c))?;
                 }
             }
         }
@@ -531,17 +561,32 @@ impl Simulation {
     fn record_formation_metrics(&mut self) {
         let s = &self.loaded.scenario;
         if self.t >= s.metrics.relative_from_s {
-            for (k, &(a, b, d)) in self.edges.iter().enumerate() {
-                let heading = self.formation.heading0 + self.io[a].out.status.rotation_rad;
+            let (hulls, io) = (&self.hulls, &self.io);
+            let heading0 = self.formation.heading0;
+            let one = |(st, &(a, b, d)): (&mut [f64; 3], &(usize, usize, Vec3))| {
+                let heading = heading0 + io[a].out.status.rotation_rad;
                 let rel = pose_error(
-                    &pose_error(&self.hulls[a].state().eta, &self.hulls[b].state().eta),
+                    &pose_error(&hulls[a].state().eta, &hulls[b].state().eta),
                     &Formation::delta_earth(&d, heading),
                 );
                 let p = rel.x.hypot(rel.y);
-                let st = &mut self.edge_stats[k];
                 st[0] = st[0].max(p);
                 st[1] = st[1].max(rel.z.abs());
                 st[2] = p;
+            };
+            match &self.pool {
+                Some(pool) if self.edges.len() >= PARALLEL_MIN_MODULES => pool.install(|| {
+                    self.edge_stats
+                        .par_iter_mut()
+                        .zip(self.edges.par_iter())
+                        .with_min_len(PARALLEL_MIN_MODULES)
+                        .for_each(one)
+                }),
+                _ => self
+                    .edge_stats
+                    .iter_mut()
+                    .zip(self.edges.iter())
+                    .for_each(one),
             }
         }
         if self.network.is_some() {
