@@ -194,11 +194,11 @@ struct Run {
 }
 
 fn system(movers: &[&str]) -> System {
-    let m = default_manoeuvres();
-    let st = flotilla::protocol::validate::load(Path::new(STATIONARY), &m)
+    let m = flotilla::protocol::loader::ManoeuvreNames::builtin();
+    let st = flotilla::protocol::loader::load_file(Path::new(STATIONARY), &m)
         .unwrap()
         .0;
-    let mv = flotilla::protocol::validate::load(Path::new(MOVING), &m)
+    let mv = flotilla::protocol::loader::load_file(Path::new(MOVING), &m)
         .unwrap()
         .0;
     let mut modules = vec!["centre".to_string()];

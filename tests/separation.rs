@@ -104,10 +104,13 @@ fn the_supervisors_refusal_reason_reaches_the_protocol_trace() {
         Engine, NoConditions, ReplayStep, StepInput, StepOutput, TraceEvent, TriggerRecord,
     };
     use flotilla::types::SupervisorEvent;
-    let automata = flotilla::verify::load_automata(&[
-        root("automata/docking/stationary.ron"),
-        root("automata/docking/moving.ron"),
-    ])
+    let automata = flotilla::verify::load_automata(
+        &[
+            root("automata/docking/stationary.ron"),
+            root("automata/docking/moving.ron"),
+        ],
+        &flotilla::protocol::loader::ManoeuvreNames::builtin(),
+    )
     .unwrap();
     let sys = flotilla::verify::build_system(automata, 1).unwrap();
     let mover = sys.modules.iter().position(|m| m == "moving1").unwrap();

@@ -25,6 +25,7 @@ fn opts(paths: &[&str], k: usize, lossy: bool, symmetry: bool) -> CheckOptions {
         instances: None,
         replicate: Vec::new(),
         bitstate: None,
+        manoeuvre_dir: None,
     }
 }
 
@@ -436,6 +437,7 @@ fn explore_env() {
         instances: std::env::var("VERIFY_INSTANCES").ok().map(PathBuf::from),
         replicate: Vec::new(),
         bitstate: None,
+        manoeuvre_dir: None,
     };
     let r = run_check(&o, &mut |_| {}).unwrap();
     println!("{r}");
@@ -443,9 +445,9 @@ fn explore_env() {
 
 #[test]
 fn dot_output() {
-    let (c, _) = flotilla::protocol::validate::load(
+    let (c, _) = flotilla::protocol::loader::load_file(
         std::path::Path::new(MOVING),
-        &flotilla::protocol::validate::default_manoeuvres(),
+        &flotilla::protocol::loader::ManoeuvreNames::builtin(),
     )
     .unwrap();
     let d = flotilla::verify::automaton_dot(&c);

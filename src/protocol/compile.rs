@@ -358,7 +358,10 @@ impl Compiler<'_> {
             self.err(
                 locus.clone(),
                 Some(name),
-                format!("unknown manoeuvre `{name}` (known: {list})"),
+                format!(
+                    "unknown manoeuvre `{name}` (known: {list}; a custom spec's folder is \
+                     given by the scenario's `manoeuvres: Dir(..)` or `--manoeuvre-dir DIR`)"
+                ),
             );
         }
         intern(&mut self.out.manoeuvres, name)

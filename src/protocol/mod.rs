@@ -4,6 +4,8 @@
 //! - [`validate`]: load + check files, miette diagnostics with spans;
 //! - [`semantics`]: the semantics, re-exporting [`ir`] (compiled types), [`compile`], [`step`]
 //!   (the pure step function shared with the model checker) and [`bind`] (automata on a fleet);
+//! - [`loader`]: the one automata loader (`run`, `check`, `validate`, `dot`): files, folders,
+//!   property files, the manoeuvre names automata may command;
 //! - [`instance`]: one vessel's protocol instance (what its onboard stack runs);
 //! - [`engine`]: all instances of a fleet on one clock (scripted tests, replay);
 //! - [`trace`]: the trace and replay records.
@@ -14,6 +16,7 @@ pub mod engine;
 pub mod format;
 pub mod instance;
 pub mod ir;
+pub mod loader;
 pub mod semantics;
 pub mod step;
 pub mod trace;

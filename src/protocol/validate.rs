@@ -455,17 +455,6 @@ pub fn validate_files<P: AsRef<Path>>(paths: &[P]) -> ValidationReport {
     all
 }
 
-/// Load one automaton for running: the compiled automaton plus its warnings, or the report.
-pub fn load(
-    path: &Path,
-    manoeuvres: &[&str],
-) -> Result<(Compiled, Vec<Finding>), ValidationReport> {
-    match validate_file(path, manoeuvres) {
-        (Some((_, c)), r) => Ok((c, r.warnings)),
-        (None, r) => Err(r),
-    }
-}
-
 fn triggers_overlap(c: &Compiled, a: &CompiledTrigger, b: &CompiledTrigger) -> bool {
     match (a, b) {
         (
@@ -1003,93 +992,7 @@ impl PropCx<'_, '_> {
     }
 }
 
-/// Validate files and folders by kind: automata (every `*.ron` that is not a property file)
-/// against the default manoeuvre names, then property files (`properties.ron`, `*.props.ron`)
-/// against the names of the automata given with them. Returns the number of files read and
-/// every finding.
-pub fn validate_paths<P: AsRef<Path>>(paths: &[P]) -> (usize, ValidationReport) {
-    let is_prop = |p: &Path| {
-        let n = p.file_name().and_then(|n| n.to_str()).unwrap_or("");
-        n == "properties.ron" || n.ends_with(".props.ron")
-    };
-    let mut autos = vec![];
-    let mut props = vec![];
-    let mut all = ValidationReport::default();
-    for p in paths {
-        let p = p.as_ref();
-        if p.is_dir() {
-            match std::fs::read_dir(p) {
-                Ok(rd) => {
-                    let mut v: Vec<PathBuf> = rd
-                        .filter_map(|e| e.ok().map(|e| e.path()))
-                        .filter(|f| f.extension().is_some_and(|x| x == "ron"))
-                        .collect();
-                    v.sort();
-                    for f in v {
-                        if is_prop(&f) {
-                            props.push(f)
-                        } else {
-                            autos.push(f)
-                        }
-                    }
-                }
-                Err(e) => all.errors.push(read_error(p, &e)),
-            }
-        } else if is_prop(p) {
-            props.push(p.to_path_buf());
-        } else {
-            autos.push(p.to_path_buf());
-        }
-    }
-    let m = default_manoeuvres();
-    let mut compiled = vec![];
-    for f in &autos {
-        let (c, r) = validate_file(f, &m);
-        if let Some((_, c)) = c {
-            compiled.push(c);
-        }
-        all.errors.extend(r.errors);
-        all.warnings.extend(r.warnings);
-    }
-    let automata_ok = all.errors.is_empty();
-    for f in &props {
-        match std::fs::read_to_string(f) {
-            Ok(text) => {
-                if !automata_ok || compiled.is_empty() {
-                    // Names cannot be checked without valid automata: syntax only.
-                    let r = validate_properties_str(&text, f, &[]);
-                    all.errors.extend(r.errors.into_iter().filter(|e| {
-                        e.message.starts_with("invalid property file")
-                            || e.message.contains("duplicate property")
-                    }));
-                    if compiled.is_empty() && automata_ok {
-                        all.warnings.push(Finding {
-                            severity: Severity::Warning,
-                            message: "no automaton given with this property file: only its \
-                                      syntax was checked"
-                                .into(),
-                            path: f.clone(),
-                            line: 1,
-                            col: 1,
-                            label: "here".into(),
-                            help: Some("pass the automata's folder or files too".into()),
-                            src: NamedSource::new(f.display().to_string(), text.clone()),
-                            span: (0, 0).into(),
-                        });
-                    }
-                } else {
-                    let r = validate_properties_str(&text, f, &compiled);
-                    all.errors.extend(r.errors);
-                    all.warnings.extend(r.warnings);
-                }
-            }
-            Err(e) => all.errors.push(read_error(f, &e)),
-        }
-    }
-    (autos.len() + props.len(), all)
-}
-
-fn read_error(path: &Path, e: &std::io::Error) -> Finding {
+pub(crate) fn read_error(path: &Path, e: &std::io::Error) -> Finding {
     Finding {
         severity: Severity::Error,
         message: format!("cannot read: {e}"),

@@ -22,6 +22,7 @@ use crate::onboard::{
 use crate::plant::sensor::Sensor;
 use crate::plant::{Environment, VesselModel};
 use crate::protocol::instance::ProtocolInstance;
+use crate::protocol::loader::ManoeuvreNames;
 use crate::protocol::semantics::System;
 use crate::supervisor::{StartIn, Supervisor, SupervisorConfig};
 use crate::types::{ManoeuvreCommand, ModuleIndex};
@@ -86,11 +87,7 @@ pub(crate) fn assemble(loaded: &LoadedScenario) -> Result<Assembled, SimError> {
     let (system, network) = match &s.protocol {
         None => (None, None),
         Some(p) => {
-            let names: Vec<&str> = library
-                .specs()
-                .iter()
-                .map(|c| c.spec.name.as_str())
-                .collect();
+            let names = ManoeuvreNames::with_library(&library);
             let automata = library::automata(&p.automata, &base, &names)?;
             // offsets an instance supplies must be ones its automaton declares (a typo would
             // otherwise be silently ignored)

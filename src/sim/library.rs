@@ -3,8 +3,8 @@
 
 use super::scenario::{AutomataSource, ManoeuvreSource};
 use crate::manoeuvre::{ManoeuvreError, ManoeuvreLibrary, ManoeuvreSpec};
+use crate::protocol::loader::{self, LoadError, ManoeuvreNames};
 use crate::protocol::semantics::Compiled;
-use crate::protocol::validate::{ValidationReport, validate_str};
 use std::path::{Path, PathBuf};
 
 /// `automata/manoeuvres/*.ron`, embedded (path, text).
@@ -53,25 +53,9 @@ pub enum LibraryError {
     /// A manoeuvre spec is invalid.
     #[error(transparent)]
     Manoeuvre(#[from] ManoeuvreError),
-    /// An automaton file failed validation (first error shown; run `flotilla validate`).
-    #[error("{file}: {first} ({count} error(s); run `flotilla validate {file}` for all)")]
-    Automaton {
-        /// File.
-        file: String,
-        /// First error.
-        first: String,
-        /// Number of errors.
-        count: usize,
-    },
-    /// A file could not be read.
-    #[error("{path}: {source}")]
-    Io {
-        /// File.
-        path: PathBuf,
-        /// Cause.
-        #[source]
-        source: std::io::Error,
-    },
+    /// An automaton could not be loaded (every finding kept, with file, line and column).
+    #[error(transparent)]
+    Automaton(#[from] LoadError),
 }
 
 /// Load the manoeuvre library a scenario names.
@@ -90,81 +74,24 @@ pub fn manoeuvres(src: &ManoeuvreSource, base: &Path) -> Result<ManoeuvreLibrary
     }
 }
 
-/// Load and validate the automata a scenario names, against the manoeuvre names it knows.
+/// Load and validate the automata a scenario names, against the manoeuvre names it knows (the
+/// one loader, [`crate::protocol::loader`], that `check`, `validate` and `dot` use too).
 pub fn automata(
     src: &AutomataSource,
     base: &Path,
-    manoeuvre_names: &[&str],
+    names: &ManoeuvreNames,
 ) -> Result<Vec<Compiled>, LibraryError> {
-    let mut files: Vec<(String, String)> = Vec::new();
-    match src {
-        AutomataSource::BuiltinDocking => {
-            for (p, t) in BUILTIN_DOCKING {
-                files.push((p.to_string(), t.to_string()));
-            }
-        }
+    Ok(match src {
+        AutomataSource::BuiltinDocking => BUILTIN_DOCKING
+            .iter()
+            .map(|(p, t)| loader::load_text(t, Path::new(p), names).map(|(c, _)| c))
+            .collect::<Result<_, _>>()?,
         AutomataSource::Files(list) => {
-            for f in list {
-                files.push(read(&base.join(f))?);
-            }
+            let files: Vec<PathBuf> = list.iter().map(|f| base.join(f)).collect();
+            loader::load_files(&files, names)?
         }
-        AutomataSource::Dir(d) => {
-            let dir = base.join(d);
-            let rd = std::fs::read_dir(&dir).map_err(|source| LibraryError::Io {
-                path: dir.clone(),
-                source,
-            })?;
-            let mut paths: Vec<PathBuf> = rd
-                .filter_map(|e| e.ok().map(|e| e.path()))
-                .filter(|f| f.extension().is_some_and(|x| x == "ron") && !is_property_file(f))
-                .collect();
-            paths.sort();
-            if paths.is_empty() {
-                return Err(LibraryError::Io {
-                    path: dir,
-                    source: std::io::Error::new(
-                        std::io::ErrorKind::NotFound,
-                        "no automaton (*.ron other than properties) in this folder",
-                    ),
-                });
-            }
-            for p in paths {
-                files.push(read(&p)?);
-            }
-        }
-    }
-    let mut out = Vec::with_capacity(files.len());
-    for (path, text) in files {
-        match validate_str(&text, Path::new(&path), manoeuvre_names) {
-            (Some((_, c)), r) if r.is_ok() => out.push(c),
-            (_, r) => return Err(first_error(&path, &r)),
-        }
-    }
-    Ok(out)
+        AutomataSource::Dir(d) => loader::load_dir(&base.join(d), names)?,
+    })
 }
 
-/// A property file, by name (`properties.ron` or `*.props.ron`), not an automaton.
-pub fn is_property_file(p: &Path) -> bool {
-    let n = p.file_name().and_then(|n| n.to_str()).unwrap_or("");
-    n == "properties.ron" || n.ends_with(".props.ron")
-}
-
-fn read(path: &Path) -> Result<(String, String), LibraryError> {
-    let text = std::fs::read_to_string(path).map_err(|source| LibraryError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    Ok((path.display().to_string(), text))
-}
-
-fn first_error(path: &str, r: &ValidationReport) -> LibraryError {
-    LibraryError::Automaton {
-        file: path.to_string(),
-        first: r
-            .errors
-            .first()
-            .map(|e| e.to_string())
-            .unwrap_or_else(|| "invalid".into()),
-        count: r.errors.len(),
-    }
-}
+pub use crate::protocol::loader::is_property_file;

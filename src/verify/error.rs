@@ -5,7 +5,6 @@
 use std::path::PathBuf;
 
 use crate::protocol::semantics::BindError;
-use crate::protocol::validate::Finding;
 
 use super::props;
 
@@ -21,15 +20,10 @@ pub enum VerifyError {
         #[source]
         source: std::io::Error,
     },
-    /// An automaton file did not validate.
-    #[error("{}: {} error(s){}", path.display(), findings.len(), first_finding(findings))]
-    Automaton {
-        /// The file.
-        path: PathBuf,
-        /// The validator's errors (miette diagnostics with file, line and column).
-        #[related]
-        findings: Vec<Finding>,
-    },
+    /// Automata could not be loaded (an invalid file keeps every finding, with miette spans).
+    #[error(transparent)]
+    #[diagnostic(transparent)]
+    Load(#[from] crate::protocol::loader::LoadError),
     /// A property file is invalid.
     #[error(transparent)]
     Property(#[from] props::PropError),
@@ -86,13 +80,6 @@ pub enum VerifyError {
     /// An inconsistency inside the checker (a bug: please report).
     #[error("internal checker error: {0}")]
     Internal(Internal),
-}
-
-fn first_finding(findings: &[Finding]) -> String {
-    findings
-        .first()
-        .map(|f| format!(": {f}"))
-        .unwrap_or_default()
 }
 
 /// What is wrong with an explicit instance mix.

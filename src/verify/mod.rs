@@ -30,74 +30,28 @@ pub use report::{CheckReport, DeadLogic, Outcome, PropertyKind, PropertyResult, 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use crate::protocol::loader::{self, ManoeuvreNames};
 use crate::protocol::semantics::{Compiled, InstanceSpec, System};
-use crate::protocol::validate;
 
 use counterexample::counterexample;
 use model::{Model, NetOptions};
 use props::CheckKind;
 use report::describe_transition;
 
-/// Automata and property files found under `paths`.
+/// Automata and property files found under `paths` (the one loader's
+/// [`loader::collect`]).
 pub fn collect_files(paths: &[PathBuf]) -> Result<(Vec<PathBuf>, Vec<PathBuf>), VerifyError> {
-    let mut autos = vec![];
-    let mut propf = vec![];
-    let is_prop = |p: &Path| {
-        let n = p.file_name().and_then(|n| n.to_str()).unwrap_or("");
-        n == "properties.ron" || n.ends_with(".props.ron")
-    };
-    for p in paths {
-        if p.is_dir() {
-            let rd = std::fs::read_dir(p).map_err(|source| VerifyError::Io {
-                path: p.clone(),
-                source,
-            })?;
-            let mut files: Vec<PathBuf> = rd
-                .filter_map(|e| e.ok().map(|e| e.path()))
-                .filter(|f| f.extension().is_some_and(|x| x == "ron"))
-                .collect();
-            files.sort();
-            for f in files {
-                if is_prop(&f) {
-                    propf.push(f)
-                } else {
-                    autos.push(f)
-                }
-            }
-        } else if is_prop(p) {
-            propf.push(p.clone());
-        } else {
-            autos.push(p.clone());
-        }
-    }
-    Ok((autos, propf))
+    let f = loader::collect(paths)?;
+    Ok((f.automata, f.properties))
 }
 
-/// Load and validate automaton files.
-pub fn load_automata(files: &[PathBuf]) -> Result<Vec<Compiled>, VerifyError> {
-    let m = validate::default_manoeuvres();
-    let mut out = vec![];
-    for f in files {
-        if !f.exists() {
-            return Err(VerifyError::Io {
-                path: f.clone(),
-                source: std::io::Error::new(std::io::ErrorKind::NotFound, "no such file"),
-            });
-        }
-        match validate::load(f, &m) {
-            Ok((c, _)) => out.push(c),
-            Err(r) => {
-                return Err(VerifyError::Automaton {
-                    path: f.clone(),
-                    findings: r.errors,
-                });
-            }
-        }
-    }
-    if out.is_empty() {
-        return Err(VerifyError::NoAutomata);
-    }
-    Ok(out)
+/// Load and validate automaton files against the manoeuvre names they may command (the
+/// loader `flotilla run` uses: an automaton that runs also checks).
+pub fn load_automata(
+    files: &[PathBuf],
+    names: &ManoeuvreNames,
+) -> Result<Vec<Compiled>, VerifyError> {
+    Ok(loader::load_files(files, names)?)
 }
 
 /// Bind automata into a checked system: automata with peer slots are replicated `movers`
@@ -252,7 +206,8 @@ pub struct Prepared {
 /// Load files and build the model and properties.
 pub fn prepare(opts: &CheckOptions) -> Result<Prepared, VerifyError> {
     let (autos, propf) = collect_files(&opts.paths)?;
-    let automata = load_automata(&autos)?;
+    let names = ManoeuvreNames::from_dir(opts.manoeuvre_dir.as_deref())?;
+    let automata = load_automata(&autos, &names)?;
     let sys = match &opts.instances {
         None if !opts.replicate.is_empty() => {
             build_system_replicated(automata, opts.movers, &opts.replicate)?

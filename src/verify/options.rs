@@ -45,6 +45,9 @@ pub struct CheckOptions {
     /// for the roles named: a role not named runs `movers` times if its automaton declares
     /// peer slots, once otherwise.
     pub replicate: Vec<(String, usize)>,
+    /// A folder of manoeuvre specs whose names the automata may command, besides the default
+    /// spec of each kind (`check --manoeuvre-dir`; a scenario's `manoeuvres: Dir(..)`).
+    pub manoeuvre_dir: Option<PathBuf>,
 }
 
 /// An explicit instance mix for the checker (`flotilla check --instances FILE`): which
@@ -85,6 +88,7 @@ impl Default for CheckOptions {
             instances: None,
             bitstate: None,
             replicate: Vec::new(),
+            manoeuvre_dir: None,
         }
     }
 }

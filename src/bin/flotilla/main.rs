@@ -119,6 +119,10 @@ enum Command {
         /// Also write the counterexamples as a message sequence chart (HTML) to this file.
         #[arg(long, value_name = "FILE")]
         html: Option<PathBuf>,
+        /// A folder of manoeuvre specs the automata may command, besides the default spec of
+        /// each kind (a scenario's `manoeuvres: Dir(..)`).
+        #[arg(long, value_name = "DIR")]
+        manoeuvre_dir: Option<PathBuf>,
     },
     /// Graphviz DOT: an automaton, the reachable graph of a protocol (`--reachable`), or the
     /// manoeuvre transition table (`--manoeuvres`).
@@ -134,6 +138,10 @@ enum Command {
         /// Render the supervisor's manoeuvre transition table.
         #[arg(long)]
         manoeuvres: bool,
+        /// A folder of manoeuvre specs the automata may command, besides the default spec of
+        /// each kind (a scenario's `manoeuvres: Dir(..)`).
+        #[arg(long, value_name = "DIR")]
+        manoeuvre_dir: Option<PathBuf>,
     },
     /// Monte-Carlo campaign: a scenario over seeds × a parameter grid, in parallel
     /// (`campaign merge` joins shards).
@@ -143,6 +151,10 @@ enum Command {
         /// Files or folders.
         #[arg(required = true)]
         paths: Vec<PathBuf>,
+        /// A folder of manoeuvre specs the automata may command, besides the default spec of
+        /// each kind (a scenario's `manoeuvres: Dir(..)`).
+        #[arg(long, value_name = "DIR")]
+        manoeuvre_dir: Option<PathBuf>,
     },
     /// The world of a scenario (plant, environment, sensors) as a process over zenoh.
     #[cfg(feature = "zenoh")]
@@ -170,7 +182,10 @@ fn main() -> ExitCode {
             html,
         }) => run(scenario.as_deref(), out, json, threads, html),
         Some(Command::View { out_dir }) => view::view(&out_dir),
-        Some(Command::Validate { paths }) => validate(&paths),
+        Some(Command::Validate {
+            paths,
+            manoeuvre_dir,
+        }) => validate(&paths, manoeuvre_dir.as_deref()),
         Some(Command::Campaign(args)) => campaign::campaign(args),
         Some(Command::Check {
             paths,
@@ -188,6 +203,7 @@ fn main() -> ExitCode {
             json,
             replicate,
             html,
+            manoeuvre_dir,
         }) => {
             // bounded before anything is built: the model holds at most MAX_INST instances
             // (issue 12: `--movers 2^64-1` used to allocate first)
@@ -213,6 +229,7 @@ fn main() -> ExitCode {
                 instances,
                 bitstate,
                 replicate,
+                manoeuvre_dir,
             };
             check(&opts, json, html.as_deref())
         }
@@ -221,7 +238,8 @@ fn main() -> ExitCode {
             reachable,
             movers,
             manoeuvres,
-        }) => dot(&paths, reachable, movers, manoeuvres),
+            manoeuvre_dir,
+        }) => dot(&paths, reachable, movers, manoeuvres, manoeuvre_dir),
         #[cfg(feature = "zenoh")]
         Some(Command::World(a)) => world::world(a),
         #[cfg(feature = "zenoh")]
@@ -269,23 +287,6 @@ fn parse_replicate(s: &str) -> Result<(String, usize), String> {
 }
 
 /// Expand folders into their `*.ron` files (sorted, so output order is stable).
-fn expand(paths: &[PathBuf]) -> AnyResult<Vec<PathBuf>> {
-    let mut out = Vec::new();
-    for p in paths {
-        if p.is_dir() {
-            let mut v: Vec<PathBuf> = std::fs::read_dir(p)?
-                .filter_map(|e| e.ok().map(|e| e.path()))
-                .filter(|f| f.extension().is_some_and(|x| x == "ron"))
-                .collect();
-            v.sort();
-            out.extend(v);
-        } else {
-            out.push(p.clone());
-        }
-    }
-    Ok(out)
-}
-
 fn check(
     opts: &flotilla::verify::CheckOptions,
     json: bool,
@@ -339,7 +340,14 @@ fn check(
     Ok(ExitCode::from(report.outcome.exit_code()))
 }
 
-fn dot(paths: &[PathBuf], reachable: bool, movers: usize, manoeuvres: bool) -> AnyResult<ExitCode> {
+fn dot(
+    paths: &[PathBuf],
+    reachable: bool,
+    movers: usize,
+    manoeuvres: bool,
+    manoeuvre_dir: Option<PathBuf>,
+) -> AnyResult<ExitCode> {
+    use flotilla::protocol::loader;
     if manoeuvres {
         emit(&flotilla::supervisor::transition_table_dot());
         return Ok(ExitCode::SUCCESS);
@@ -351,6 +359,7 @@ fn dot(paths: &[PathBuf], reachable: bool, movers: usize, manoeuvres: bool) -> A
         let opts = flotilla::verify::CheckOptions {
             paths: paths.to_vec(),
             movers,
+            manoeuvre_dir,
             ..Default::default()
         };
         emit(&flotilla::verify::reachable_dot(&opts)?);
@@ -358,28 +367,28 @@ fn dot(paths: &[PathBuf], reachable: bool, movers: usize, manoeuvres: bool) -> A
     }
     // Automata only (a folder's property files are not automata); render everything before
     // printing anything, so a bad file leaves no partial output.
-    let names = flotilla::protocol::validate::default_manoeuvres();
-    let mut text = String::new();
-    for p in expand(paths)?
-        .into_iter()
-        .filter(|p| !flotilla::sim::library::is_property_file(p))
-    {
-        match flotilla::protocol::validate::load(&p, &names) {
-            Ok((c, _)) => text.push_str(&flotilla::verify::automaton_dot(&c)),
-            Err(report) => {
-                for f in &report.errors {
-                    eprintln!("{:?}", miette::Report::new(f.clone()));
-                }
-                return Ok(ExitCode::FAILURE);
-            }
+    let result = loader::ManoeuvreNames::from_dir(manoeuvre_dir.as_deref())
+        .and_then(|names| loader::load_files(&loader::collect(paths)?.automata, &names));
+    match result {
+        Ok(automata) => {
+            let text: String = automata
+                .iter()
+                .map(flotilla::verify::automaton_dot)
+                .collect();
+            emit(&text);
+            Ok(ExitCode::SUCCESS)
+        }
+        Err(e) => {
+            eprintln!("{:?}", miette::Report::new(e));
+            Ok(ExitCode::FAILURE)
         }
     }
-    emit(&text);
-    Ok(ExitCode::SUCCESS)
 }
 
-fn validate(paths: &[PathBuf]) -> AnyResult<ExitCode> {
-    let (n, report) = flotilla::protocol::validate::validate_paths(paths);
+fn validate(paths: &[PathBuf], manoeuvre_dir: Option<&Path>) -> AnyResult<ExitCode> {
+    use flotilla::protocol::loader;
+    let names = loader::ManoeuvreNames::from_dir(manoeuvre_dir)?;
+    let (n, report) = loader::validate_paths(paths, &names);
     if n == 0 && report.errors.is_empty() {
         // issue 12: a folder without .ron files is not "0 file(s), 0 errors"
         return Err(format!(
