@@ -1,16 +1,16 @@
 //! Azimuth thrusters and thrust allocation: from the DSC's τ to per-thruster thrust and angle.
 //!
-//! - [`thruster`]: [`ThrusterSpec`], [`ThrusterState`] and the actuator bank [`Thrusters`]
+//! - `thruster`: [`ThrusterSpec`], [`ThrusterState`] and the actuator bank [`Thrusters`]
 //!   (first-order thrust lag, rate and slew limits, failures, wear counters).
-//! - [`pseudo_inverse`]: extended thrust configuration, weighted pseudo-inverse with saturation,
+//! - `pseudo_inverse`: extended thrust configuration, weighted pseudo-inverse with saturation,
 //!   redistribution and a documented axis priority (the fast default).
-//! - [`qp`]: constrained QP with clarabel (thrust polygons, rate limits, slack on τ).
+//! - `qp`: constrained QP with clarabel (thrust polygons, rate limits, slack on τ).
 //!
 //! [`Allocator`] picks one from an [`AllocatorConfig`] read from RON. See docs/allocation.md.
 
-pub mod pseudo_inverse;
-pub mod qp;
-pub mod thruster;
+mod pseudo_inverse;
+mod qp;
+mod thruster;
 
 pub use pseudo_inverse::PseudoInverseAllocator;
 pub use qp::{PolygonFit, QpAllocator, QpParams};

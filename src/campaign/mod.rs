@@ -5,7 +5,7 @@
 //! `--vary FIELD=v1,v2,..` lists, in the order given) every seed `first_seed + s`,
 //! `s = 0..seeds`; run `k` is the k-th of that list. Each run is the scenario with the grid
 //! point's values set and its `seed` replaced, so it is reproducible alone from the file, the
-//! seed and the values ([`RunRecord::reproduce`]). [`run_plan`] runs any subset of the runs
+//! seed and the values ([`Plan::reproduce`]). [`run_plan`] runs any subset of the runs
 //! (a shard: `k % n == i`) on a rayon pool; [`Report::from_records`] sorts records by run index
 //! and aggregates, so the report is identical for any job count and any sharding.
 

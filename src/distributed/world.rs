@@ -37,7 +37,7 @@ use crate::sim::events;
 use crate::sim::log::{Log, LogRow};
 use crate::sim::runner::{ModuleSwitch, RunOutput};
 use crate::sim::scenario::EventAction;
-use crate::sim::summary::{EdgeSummary, ErrorStats, Summary};
+use crate::sim::{EdgeSummary, ErrorStats, Summary};
 use crate::sim::{LoadedScenario, SimError};
 use crate::supervisor::SwitchRecord;
 

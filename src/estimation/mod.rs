@@ -1,15 +1,15 @@
 //! Wave filtering: wave-frequency motion models and the passive nonlinear observer.
 //!
-//! - [`waves`]: wave-frequency pose η_w(t) added to the measurement, from a JONSWAP spectrum
+//! - `waves`: wave-frequency pose η_w(t) added to the measurement, from a JONSWAP spectrum
 //!   (sum of seeded random-phase components) or a second-order shaping filter driven by seeded
 //!   white noise (vessel-data.md G).
-//! - [`observer`]: the passive nonlinear observer of Fossen & Strand (1999) estimating the
+//! - `observer`: the passive nonlinear observer of Fossen & Strand (1999) estimating the
 //!   low-frequency pose η̂, velocity ν̂ and bias b̂ (vessel-data.md F).
 //!
 //! See docs/observer.md.
 
-pub mod observer;
-pub mod waves;
+mod observer;
+mod waves;
 
 pub use observer::{ObserverEstimate, ObserverGains, PassiveObserver};
 pub use waves::{MAX_WAVE_COMPONENTS, WaveModel, WaveMotion, WaveRao, WaveSample, WaveSpec};

@@ -27,11 +27,13 @@
 //!    allocation to thrusters (or per-axis saturation) give the actuator command.
 
 mod estimator;
-pub mod fault;
+mod fault;
 mod io;
 
 pub use estimator::Estimator;
-pub use fault::MeasurementGate;
+pub use fault::{
+    FROZEN_STEPS, GATE_POS_M, GATE_YAW_RAD, MAX_COAST_S, MeasurementGate, REACQUIRE_S, Rejection,
+};
 pub use io::{ActuatorCommand, ActuatorFeedback, Incoming, Inputs, Outputs, Payload, Status};
 
 use std::sync::Arc;

@@ -2,22 +2,22 @@
 //!
 //! - [`format`](mod@format): the RON file types (see `docs/protocol-format.md`);
 //! - [`validate`]: load + check files, miette diagnostics with spans;
-//! - [`semantics`]: the semantics, re-exporting [`ir`] (compiled types), [`compile`], [`step`]
-//!   (the pure step function shared with the model checker) and [`bind`] (automata on a fleet);
+//! - [`semantics`]: the semantics, re-exporting `ir` (compiled types), `compile`, `step`
+//!   (the pure step function shared with the model checker) and `bind` (automata on a fleet);
 //! - [`loader`]: the one automata loader (`run`, `check`, `validate`, `dot`): files, folders,
 //!   property files, the manoeuvre names automata may command;
 //! - [`instance`]: one vessel's protocol instance (what its onboard stack runs);
 //! - [`engine`]: all instances of a fleet on one clock (scripted tests, replay);
 //! - [`trace`]: the trace and replay records.
 
-pub mod bind;
-pub mod compile;
+mod bind;
+mod compile;
 pub mod engine;
 pub mod format;
 pub mod instance;
-pub mod ir;
+mod ir;
 pub mod loader;
 pub mod semantics;
-pub mod step;
+mod step;
 pub mod trace;
 pub mod validate;

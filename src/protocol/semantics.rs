@@ -24,9 +24,9 @@
 //!   module index or [`NOBODY`] (-1). `Next(v)` wraps to `lo` after `hi`.
 //! - **Sending** to a peer variable holding `Nobody` sends nothing.
 //!
-//! The code is split by responsibility: [`ir`](super::ir) (the compiled types),
-//! [`compile`](super::compile) (RON → compiled), [`step`](super::step) (the step function) and
-//! [`bind`](super::bind) (automata bound to a fleet). This module re-exports them all.
+//! The code is split by responsibility: `ir` (the compiled types),
+//! `compile` (RON → compiled), `step` (the step function) and
+//! `bind` (automata bound to a fleet). This module re-exports them all.
 
 pub use super::bind::*;
 pub use super::ir::*;

@@ -2,7 +2,7 @@
 
 pub(crate) mod assemble;
 pub mod counterexample;
-pub mod error;
+mod error;
 pub(crate) mod events;
 pub mod floats;
 pub mod library;
@@ -11,9 +11,11 @@ pub mod log;
 pub mod plot;
 pub mod runner;
 pub mod scenario;
-pub mod summary;
+mod summary;
 
 pub use error::SimError;
 pub use runner::{RunOutput, Simulation};
 pub use scenario::{LoadedScenario, Scenario, ScenarioError};
-pub use summary::{ModuleSummary, Summary};
+pub use summary::{
+    EdgeSummary, ErrorStats, ModuleSummary, Summary, finite_or_null, opt_finite_or_null,
+};

@@ -262,7 +262,7 @@ pub fn pose_vs_time(log: &Log, module: u32, path: &Path, title: &str) -> Result<
 }
 
 /// Fig. 9 style: surge position x (m) of every logged module vs time, each with its reference
-/// (dashed, in the legend as "<module> ref").
+/// (dashed, in the legend as "`<module>` ref").
 pub fn surge_all(log: &Log, path: &Path, title: &str) -> Result<(), PlotError> {
     let root = SVGBackend::new(path, (960, 520)).into_drawing_area();
     root.fill(&WHITE).map_err(perr(path))?;
