@@ -99,6 +99,36 @@ pub struct ManoeuvreCommand {
     pub offset: Option<[f64; 3]>,
 }
 
+/// A manoeuvre spec of a module's library, by position: a name resolved once, when a scenario
+/// is assembled or an automaton bound, never looked up again (only a
+/// [`crate::manoeuvre::ManoeuvreLibrary`] hands them out).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct SpecId(u16);
+
+impl SpecId {
+    /// The spec's index in its library (sorted by name).
+    pub fn index(self) -> usize {
+        self.0 as usize
+    }
+
+    pub(crate) fn from_index(i: usize) -> Self {
+        Self(i as u16)
+    }
+}
+
+/// A manoeuvre command with its names resolved: what the supervisor takes. Built from a
+/// [`ManoeuvreCommand`] (the file shape) by [`crate::manoeuvre::ManoeuvreLibrary::resolve`], or
+/// straight from ids by a bound protocol automaton.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ResolvedCommand {
+    /// The spec to start.
+    pub spec: SpecId,
+    /// The peer the manoeuvre is relative to (Assemble, Separate), if any.
+    pub target: Option<ModuleIndex>,
+    /// Berth or set-point offset [dx (m), dy (m), dψ (rad)] (see [`ManoeuvreCommand::offset`]).
+    pub offset: Option<[f64; 3]>,
+}
+
 /// Why the active manoeuvre changed.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum SwitchCause {

@@ -10,7 +10,9 @@ use flotilla::supervisor::{
     CauseKind, Setpoint, StartIn, Supervisor, SupervisorConfig, SupervisorError, TRANSITIONS,
     transition_table_dot,
 };
-use flotilla::types::{ManoeuvreCommand, ManoeuvreKind, PeerState, SupervisorEvent};
+use flotilla::types::{
+    ManoeuvreCommand, ManoeuvreKind, PeerState, ResolvedCommand, SupervisorEvent,
+};
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -118,6 +120,7 @@ impl World {
             s.heading_rad = self.frame0 + self.last.map_or(0.0, |l| l.formation_rotation_rad);
         }
         let peers = [PeerView {
+            module: 1,
             name: "c",
             state: self.peer,
             lost: false,
@@ -132,7 +135,17 @@ impl World {
             wind_speed_m_per_s: 8.0,
             slot: self.slot,
         };
-        let sp = sup.step(&ctx, cmds, &mut self.events)?;
+        // the config stage: names resolved once ("c" is module 1; any other name a module
+        // that is not a neighbour)
+        let cmds: Vec<ResolvedCommand> = cmds
+            .iter()
+            .map(|c| {
+                sup.library()
+                    .resolve(c, |n| Some(if n == "c" { 1 } else { 99 }))
+                    .map_err(SupervisorError::InvalidCommand)
+            })
+            .collect::<Result<_, _>>()?;
+        let sp = sup.step(&ctx, &cmds, &mut self.events)?;
         if sp.thrust_enabled {
             self.eta = sp.reference.eta + self.track_err;
             self.nu = rotation(self.eta.z).transpose() * sp.reference.eta_dot;
@@ -450,7 +463,7 @@ fn refused_commands_leave_the_state_unchanged() {
     w.events.clear();
     w.step(&mut s, &[cmd_to("assemble", "nobody")]).unwrap();
     assert!(
-        matches!(&w.events[..], [SupervisorEvent::Refused { condition, .. }] if condition.contains("unknown peer 'nobody'"))
+        matches!(&w.events[..], [SupervisorEvent::Refused { condition, .. }] if condition.contains("module #99 is not a neighbour"))
     );
     w.slot = None;
     w.events.clear();
@@ -459,9 +472,18 @@ fn refused_commands_leave_the_state_unchanged() {
         matches!(&w.events[..], [SupervisorEvent::Refused { condition, .. }] if condition.contains("no formation slot"))
     );
     assert_eq!(s.active(), "dp");
-    // A spec name that does not exist is a caller error, not a refusal.
-    let e = w.step(&mut s, &[cmd("warp_drive")]).unwrap_err();
-    assert!(matches!(e, SupervisorError::UnknownManoeuvre(ref n) if n == "warp_drive"));
+    // A spec name that does not exist is refused when the command is resolved (the config
+    // stage), before the supervisor sees it: the supervisor only takes ids of its library.
+    let e = s
+        .library()
+        .resolve(&cmd("warp_drive"), |_| None)
+        .unwrap_err();
+    assert!(e.contains("unknown manoeuvre 'warp_drive'"), "{e}");
+    let e = s
+        .library()
+        .resolve(&cmd_to("assemble", "x"), |_| None)
+        .unwrap_err();
+    assert!(e.contains("unknown target module 'x'"), "{e}");
 }
 
 #[test]

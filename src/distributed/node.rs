@@ -37,7 +37,7 @@ use crate::sim::LoadedScenario;
 use crate::sim::SimError;
 use crate::sim::assemble::{ResolvedEvent, assemble};
 use crate::sim::events::{self, OnboardPart};
-use crate::types::{ManoeuvreCommand, PeerState};
+use crate::types::{PeerState, ResolvedCommand};
 
 /// How a node runs.
 #[derive(Clone, Debug)]
@@ -143,7 +143,7 @@ pub fn run(
         .events
         .into_iter()
         .filter(|e| e.module.is_none_or(|m| m == me))
-        .filter(|e| events::onboard_part(&e.action) != OnboardPart::None)
+        .filter(|e| events::onboard_part(e) != OnboardPart::None)
         .collect();
     let fleet = opts.fleet.as_str();
     let who = format!("node {}", names[me]);
@@ -247,7 +247,7 @@ pub fn run(
     let mut reported_lost = vec![false; n];
     let mut latencies: Vec<f64> = Vec::with_capacity(1 << 16);
     let mut incoming: Vec<Incoming> = Vec::with_capacity(16);
-    let mut commands: Vec<ManoeuvreCommand> = Vec::with_capacity(4);
+    let mut commands: Vec<ResolvedCommand> = Vec::with_capacity(4);
     let mut operator: Vec<String> = Vec::with_capacity(4);
     let mut faults: Vec<(usize, bool)> = Vec::new();
     let mut out = Outputs::default();
@@ -281,9 +281,9 @@ pub fn run(
                 while let Some(ev) = events.get(next_event)
                     && ev.at_s <= t + 1e-9
                 {
-                    match events::onboard_part(&ev.action) {
+                    match events::onboard_part(ev) {
                         OnboardPart::None => {}
-                        OnboardPart::Command(c) => commands.push(c.clone()),
+                        OnboardPart::Command(c) => commands.push(c),
                         OnboardPart::Operator(o) => operator.push(o.to_string()),
                         OnboardPart::Thruster(x, failed) => faults.push((x, failed)),
                         // the computer stops: this process ends (its liveliness token goes,

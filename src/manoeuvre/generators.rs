@@ -447,6 +447,7 @@ mod tests {
             stamp_s: 0.0,
         };
         let peers = [PeerView {
+            module: 1,
             name: "c",
             state: Some(target),
             lost: false,

@@ -28,6 +28,8 @@ use std::path::PathBuf;
 /// What a module last received from one named peer.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PeerView<'a> {
+    /// The peer's module.
+    pub module: crate::types::ModuleIndex,
     /// The peer's name (as in the scenario / protocol automata).
     pub name: &'a str,
     /// Its last received state, `None` if nothing was received yet (or it was declared lost).
@@ -76,6 +78,11 @@ impl<'a> ManoeuvreContext<'a> {
     /// The peer entry named `name`, if the host lists it.
     pub fn peer(&self, name: &str) -> Option<&PeerView<'a>> {
         self.peers.iter().find(|p| p.name == name)
+    }
+
+    /// The peer entry of module `module`, if the host lists it.
+    pub fn peer_module(&self, module: crate::types::ModuleIndex) -> Option<&PeerView<'a>> {
+        self.peers.iter().find(|p| p.module == module)
     }
 
     /// Check every number is finite and `dt_s > 0`.

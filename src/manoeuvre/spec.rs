@@ -10,7 +10,7 @@ use super::ManoeuvreError;
 use super::condition::Condition;
 use super::generators::{AssembleParams, DpParams, RotateParams, SeparateParams};
 use super::transitions::{CauseKind, transition_allowed};
-use crate::types::ManoeuvreKind;
+use crate::types::{ManoeuvreCommand, ManoeuvreKind, ModuleIndex, ResolvedCommand, SpecId};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -233,6 +233,42 @@ impl ManoeuvreLibrary {
         self.specs
             .binary_search_by(|s| s.spec.name.as_str().cmp(name))
             .ok()
+    }
+
+    /// The id of the spec named `name`.
+    pub fn id_of(&self, name: &str) -> Option<SpecId> {
+        self.index_of(name).map(SpecId::from_index)
+    }
+
+    /// The id of the `dp` spec (start state and invariant fallback).
+    pub fn dp_id(&self) -> SpecId {
+        SpecId::from_index(self.dp)
+    }
+
+    /// The name of spec `id`.
+    pub fn name(&self, id: SpecId) -> &str {
+        &self.get(id.index()).spec.name
+    }
+
+    /// Resolve a command's names once: the spec by name, the target by `module_of` (the
+    /// fleet's names). The error names what is unknown.
+    pub fn resolve(
+        &self,
+        cmd: &ManoeuvreCommand,
+        module_of: impl Fn(&str) -> Option<ModuleIndex>,
+    ) -> Result<ResolvedCommand, String> {
+        let spec = self
+            .id_of(&cmd.manoeuvre)
+            .ok_or_else(|| format!("unknown manoeuvre '{}'", cmd.manoeuvre))?;
+        let target = match &cmd.target {
+            None => None,
+            Some(t) => Some(module_of(t).ok_or_else(|| format!("unknown target module '{t}'"))?),
+        };
+        Ok(ResolvedCommand {
+            spec,
+            target,
+            offset: cmd.offset,
+        })
     }
 
     /// The spec at `index` (never panics: indices come from this library; an out-of-range index gives

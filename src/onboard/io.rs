@@ -8,7 +8,7 @@ use crate::plant::HullState;
 use crate::plant::sensor::Measurement;
 use crate::protocol::engine::{Outgoing, TraceEntry};
 use crate::protocol::semantics::WireMessage;
-use crate::types::{ManoeuvreCommand, ModuleIndex, PeerState, Reference, SupervisorEvent};
+use crate::types::{ModuleIndex, PeerState, Reference, ResolvedCommand, SupervisorEvent};
 
 /// What a module sends to another: a protocol message or its state broadcast.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -50,7 +50,7 @@ pub struct Inputs<'a> {
     /// Messages delivered since the last period, in delivery order.
     pub messages: &'a [Incoming],
     /// Manoeuvre commands for the supervisor (an operator or mission layer), in order.
-    pub commands: &'a [ManoeuvreCommand],
+    pub commands: &'a [ResolvedCommand],
     /// Operator commands for the protocol automaton (`"dock"`, ...), in order.
     pub operator: &'a [String],
     /// Thruster health changes reported this period: (thruster index, failed).

@@ -51,7 +51,7 @@ use crate::plant::HullState;
 use crate::protocol::engine::StepOutput;
 use crate::protocol::instance::ProtocolInstance;
 use crate::supervisor::{Supervisor, SupervisorError};
-use crate::types::{ManoeuvreCommand, ModuleIndex, PeerState, Reference, SupervisorEvent};
+use crate::types::{ModuleIndex, PeerState, Reference, ResolvedCommand, SpecId, SupervisorEvent};
 
 /// Most neighbours a module may have (fixed-size peer views: no allocation per step).
 pub const MAX_NEIGHBOURS: usize = 8;
@@ -77,6 +77,9 @@ pub enum OnboardError {
     /// More neighbours than [`MAX_NEIGHBOURS`].
     #[error("{0} neighbours, at most {MAX_NEIGHBOURS}")]
     TooManyNeighbours(usize),
+    /// The protocol automaton commands a manoeuvre the supervisor's library does not have.
+    #[error("the automaton commands manoeuvre '{0}', not in the manoeuvre library")]
+    UnknownManoeuvre(String),
 }
 
 /// A neighbour in the formation graph, as this module knows it.
@@ -159,7 +162,7 @@ pub struct StackConfig {
     /// The protocol instance, if the module runs one.
     pub protocol: Option<ProtocolPart>,
     /// Commands queued for the first step (e.g. DP to the set point at t = 0).
-    pub initial_commands: Vec<ManoeuvreCommand>,
+    pub initial_commands: Vec<ResolvedCommand>,
 }
 
 /// One vessel's onboard software.
@@ -185,13 +188,15 @@ pub struct OnboardStack {
     reference: Reference,
     coordinated: bool,
     rotation: f64,
-    commands: Vec<ManoeuvreCommand>,
+    commands: Vec<ResolvedCommand>,
     pending_events: Vec<SupervisorEvent>,
     proto_out: StepOutput,
     cond_timers: Vec<Timers>,
     cond_held: Vec<bool>,
     /// The automaton's condition id → index into the named conditions (resolved once).
     cond_of_automaton: Vec<Option<usize>>,
+    /// The automaton's manoeuvre id → the library's spec (resolved once).
+    spec_of_automaton: Vec<SpecId>,
 }
 
 impl OnboardStack {
@@ -208,6 +213,20 @@ impl OnboardStack {
                 .map(|name| p.conditions.iter().position(|(c, _)| c == name))
                 .collect()
         });
+        let spec_of_automaton = match &c.protocol {
+            None => Vec::new(),
+            Some(p) => {
+                let lib = c.supervisor.library();
+                p.instance
+                    .manoeuvre_names()
+                    .iter()
+                    .map(|n| {
+                        lib.id_of(n)
+                            .ok_or_else(|| OnboardError::UnknownManoeuvre(n.clone()))
+                    })
+                    .collect::<Result<_, _>>()?
+            }
+        };
         let mut commands = Vec::with_capacity(8 + c.initial_commands.len());
         commands.extend(c.initial_commands);
         let hull = HullState {
@@ -237,10 +256,12 @@ impl OnboardStack {
             proto_out: StepOutput {
                 sends: Vec::with_capacity(16),
                 commands: Vec::with_capacity(8),
+                issued: Vec::with_capacity(8),
             },
             cond_timers: vec![Timers::default(); n_cond],
             cond_held: vec![false; n_cond],
             cond_of_automaton,
+            spec_of_automaton,
         })
     }
 
@@ -378,8 +399,12 @@ impl OnboardStack {
                 &mut out.trace,
             );
             out.messages.extend_from_slice(&po.sends);
-            for (_, c) in po.commands.drain(..) {
-                self.commands.push(c);
+            for c in &po.issued {
+                self.commands.push(ResolvedCommand {
+                    spec: self.spec_of_automaton[c.manoeuvre as usize],
+                    target: c.target,
+                    offset: c.offset,
+                });
             }
         }
         self.pending_events.clear();
@@ -392,6 +417,7 @@ impl OnboardStack {
         self.estimate = estimate;
         // the manoeuvre layer's view
         let mut views = [PeerView {
+            module: ModuleIndex::MAX,
             name: "",
             state: None,
             lost: false,
@@ -404,6 +430,7 @@ impl OnboardStack {
             .enumerate()
         {
             views[k] = PeerView {
+                module: n.module,
                 name: &n.name,
                 state: if lost { None } else { st.map(|(p, _)| p) },
                 lost,

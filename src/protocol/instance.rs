@@ -32,15 +32,30 @@ pub struct Outgoing {
 pub struct StepOutput {
     /// Messages to hand to the network, in order.
     pub sends: Vec<Outgoing>,
-    /// Manoeuvre commands, in order, with the module they are for.
+    /// Manoeuvre commands, in order, with the module they are for (names, as traced).
     pub commands: Vec<(ModuleIndex, ManoeuvreCommand)>,
+    /// The same commands by id, for the module's supervisor: no name is looked up again.
+    pub issued: Vec<IssuedCommand>,
+}
+
+/// A manoeuvre command as the automaton issued it: its manoeuvre by the automaton's own id
+/// (an index into [`ProtocolInstance::manoeuvre_names`]), the target by module.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct IssuedCommand {
+    /// The automaton's manoeuvre id.
+    pub manoeuvre: u8,
+    /// The peer module it is relative to, if any.
+    pub target: Option<ModuleIndex>,
+    /// Berth or set-point offset [dx (m), dy (m), dψ (rad)], if any.
+    pub offset: Option<[f64; 3]>,
 }
 
 impl StepOutput {
-    /// Empty both lists (keeps their capacity).
+    /// Empty every list (keeps their capacity).
     pub fn clear(&mut self) {
         self.sends.clear();
         self.commands.clear();
+        self.issued.clear();
     }
 }
 
@@ -209,6 +224,11 @@ impl ProtocolInstance {
                     };
                     commands.push(cmd.clone());
                     out.commands.push((self.module, cmd));
+                    out.issued.push(IssuedCommand {
+                        manoeuvre,
+                        target: target.map(|m| m as ModuleIndex),
+                        offset,
+                    });
                 }
                 _ => {}
             }
@@ -340,6 +360,11 @@ impl ProtocolInstance {
     /// is asked about in [`ProtocolInstance::check_conditions`]).
     pub fn condition_names(&self) -> &[String] {
         &self.sys.automaton(self.index).conditions
+    }
+
+    /// The manoeuvre names the automaton commands, by its own manoeuvre id.
+    pub fn manoeuvre_names(&self) -> &[String] {
+        &self.sys.automaton(self.index).manoeuvres
     }
 
     /// The `Condition` triggers of the current state, in file order: the first that `holds`

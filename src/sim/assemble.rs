@@ -25,7 +25,7 @@ use crate::protocol::instance::ProtocolInstance;
 use crate::protocol::loader::ManoeuvreNames;
 use crate::protocol::semantics::System;
 use crate::supervisor::{StartIn, Supervisor, SupervisorConfig};
-use crate::types::{ManoeuvreCommand, ModuleIndex};
+use crate::types::{ModuleIndex, ResolvedCommand};
 use crate::world::Hull;
 
 /// Distinct seeds per module and per random source, derived from the scenario seed.
@@ -43,6 +43,8 @@ pub(crate) struct ResolvedEvent {
     pub at_s: f64,
     pub module: Option<ModuleIndex>,
     pub action: EventAction,
+    /// A `Command` action's command with its names resolved (once, here).
+    pub command: Option<ResolvedCommand>,
 }
 
 /// The parts of a simulation, built.
@@ -74,7 +76,7 @@ pub(crate) fn assemble(loaded: &LoadedScenario) -> Result<Assembled, SimError> {
             Startup::DpAtSetpoint => StartIn::Off,
         },
     };
-    let dp_name = library.get(library.dp_index()).spec.name.clone();
+    let dp = library.dp_id();
     let centroid = formation.slot_centroid();
     let thruster_specs: Option<Vec<ThrusterSpec>> = s.thrusters.as_ref().map(|setup| {
         if setup.specs.is_empty() {
@@ -205,8 +207,8 @@ pub(crate) fn assemble(loaded: &LoadedScenario) -> Result<Assembled, SimError> {
         let mut initial_commands = Vec::new();
         if s.startup == Startup::DpAtSetpoint {
             let p = formation.slots[i];
-            initial_commands.push(ManoeuvreCommand {
-                manoeuvre: dp_name.clone(),
+            initial_commands.push(ResolvedCommand {
+                spec: dp,
                 target: None,
                 offset: Some([p.x, p.y, p.z]),
             });
@@ -268,11 +270,12 @@ pub(crate) fn assemble(loaded: &LoadedScenario) -> Result<Assembled, SimError> {
                     .ok_or_else(|| bad(format!("unknown module '{n}'")))?,
             ),
         };
-        if let EventAction::Command(c) = action
-            && library.index_of(&c.manoeuvre).is_none()
-        {
-            return Err(bad(format!("unknown manoeuvre '{}'", c.manoeuvre)));
-        }
+        let command = match action {
+            EventAction::Command(c) => {
+                Some(library.resolve(c, |n| formation.index_of(n)).map_err(bad)?)
+            }
+            _ => None,
+        };
         if let EventAction::FailRandomThruster { from_s, to_s } = action {
             let Some(specs) = &thruster_specs else {
                 return Err(bad(
@@ -293,6 +296,7 @@ pub(crate) fn assemble(loaded: &LoadedScenario) -> Result<Assembled, SimError> {
                     at_s: from_s + u * (to_s - from_s),
                     module: Some(i),
                     action: EventAction::FailThruster(k),
+                    command: None,
                 });
             }
             continue;
@@ -328,6 +332,7 @@ pub(crate) fn assemble(loaded: &LoadedScenario) -> Result<Assembled, SimError> {
             at_s: *at_s,
             module: idx,
             action: action.clone(),
+            command,
         });
     }
     // stable sort: same-time events keep file order

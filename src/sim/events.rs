@@ -4,8 +4,9 @@
 //! an event means the same in one process and in many.
 
 use crate::math::Vec3;
+use crate::sim::assemble::ResolvedEvent;
 use crate::sim::scenario::EventAction;
-use crate::types::ManoeuvreCommand;
+use crate::types::ResolvedCommand;
 use crate::world::{Hull, WorldError};
 
 /// The onboard part of an event: what the module's stack (its host) receives.
@@ -13,8 +14,8 @@ use crate::world::{Hull, WorldError};
 pub(crate) enum OnboardPart<'a> {
     /// Nothing onboard (a world-only event).
     None,
-    /// A manoeuvre command.
-    Command(&'a ManoeuvreCommand),
+    /// A manoeuvre command, its names resolved at assembly.
+    Command(ResolvedCommand),
     /// An operator command for the automaton.
     Operator(&'a str),
     /// Thruster `index` failed (`true`) or restored.
@@ -47,10 +48,13 @@ pub(crate) fn apply_to_hull(
     Ok(())
 }
 
-/// The onboard part of `action`.
-pub(crate) fn onboard_part(action: &EventAction) -> OnboardPart<'_> {
-    match action {
-        EventAction::Command(c) => OnboardPart::Command(c),
+/// The onboard part of an event.
+pub(crate) fn onboard_part(event: &ResolvedEvent) -> OnboardPart<'_> {
+    match &event.action {
+        EventAction::Command(_) => match event.command {
+            Some(c) => OnboardPart::Command(c),
+            None => OnboardPart::None, // never: assembly resolves every command
+        },
         EventAction::Operator(o) => OnboardPart::Operator(o),
         EventAction::FailThruster(k) => OnboardPart::Thruster(*k, true),
         EventAction::RestoreThruster(k) => OnboardPart::Thruster(*k, false),

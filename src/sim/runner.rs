@@ -33,7 +33,7 @@ use crate::onboard::{Incoming, Inputs, OnboardStack, Outputs, Payload};
 use crate::plant::VesselModel;
 use crate::protocol::engine::TraceEntry;
 use crate::supervisor::SwitchRecord;
-use crate::types::{ManoeuvreCommand, ModuleIndex, PeerState};
+use crate::types::{ModuleIndex, PeerState, ResolvedCommand};
 use crate::world::Hull;
 use rayon::prelude::*;
 use serde::Serialize;
@@ -97,7 +97,7 @@ pub struct RunOutput {
 /// One module's inputs gathered for the next step and its outputs of the last.
 struct ModuleIo {
     incoming: Vec<Incoming>,
-    commands: Vec<ManoeuvreCommand>,
+    commands: Vec<ResolvedCommand>,
     operator: Vec<String>,
     faults: Vec<(usize, bool)>,
     lost: Vec<ModuleIndex>,
@@ -415,9 +415,9 @@ impl Simulation {
                 };
                 events::apply_to_hull(&ev.action, &mut self.hulls[i], self.t).map_err(world_err)?;
                 let io = &mut self.io[i];
-                match events::onboard_part(&ev.action) {
+                match events::onboard_part(ev) {
                     OnboardPart::None => {}
-                    OnboardPart::Command(c) => io.commands.push(c.clone()),
+                    OnboardPart::Command(c) => io.commands.push(c),
                     OnboardPart::Operator(o) => io.operator.push(o.to_string()),
                     OnboardPart::Thruster(k, failed) => io.faults.push((k, failed)),
                     OnboardPart::PowerLoss if io.powered => {

@@ -29,7 +29,7 @@ use crate::manoeuvre::spec::Parameters;
 use crate::manoeuvre::transitions::{CauseKind, transition_allowed};
 use crate::manoeuvre::{ManoeuvreContext, ManoeuvreLibrary};
 use crate::math::Vec3;
-use crate::types::{ManoeuvreCommand, ManoeuvreKind, Reference, SupervisorEvent, SwitchCause};
+use crate::types::{ManoeuvreKind, Reference, ResolvedCommand, SupervisorEvent, SwitchCause};
 use statig::prelude::*;
 use std::sync::Arc;
 
@@ -39,7 +39,7 @@ const INITIAL_OFF: usize = usize::MAX;
 /// Events into the machine.
 pub(crate) enum Event<'a> {
     /// A command from a protocol automaton or an operator.
-    Command(&'a ManoeuvreCommand),
+    Command(&'a ResolvedCommand),
     /// Evaluate invariants and termination.
     Tick,
     /// Produce the set point.
@@ -325,18 +325,22 @@ fn refuse(context: &mut StepCtx<'_>, manoeuvre: &str, condition: String) -> Outc
 impl Hsm {
     /// A command: table check, generator construction, pre-conditions; refused with a reason or
     /// accepted as a transition.
-    fn command(&mut self, cmd: &ManoeuvreCommand, context: &mut StepCtx<'_>) -> Outcome<State> {
+    fn command(&mut self, cmd: &ResolvedCommand, context: &mut StepCtx<'_>) -> Outcome<State> {
         let lib = self.lib.clone();
-        let Some(idx) = lib.index_of(&cmd.manoeuvre) else {
-            context.error = Some(SupervisorError::UnknownManoeuvre(cmd.manoeuvre.clone()));
+        let idx = cmd.spec.index();
+        if idx >= lib.specs().len() {
+            context.error = Some(SupervisorError::UnknownManoeuvre(format!(
+                "spec #{idx} (the library has {})",
+                lib.specs().len()
+            )));
             return Handled;
-        };
+        }
+        let name = lib.name(cmd.spec).to_string();
         if let Some(o) = cmd.offset
             && o.iter().any(|x| !x.is_finite())
         {
             context.error = Some(SupervisorError::InvalidCommand(format!(
-                "{}: offset {o:?} is not finite",
-                cmd.manoeuvre
+                "{name}: offset {o:?} is not finite"
             )));
             return Handled;
         }
@@ -345,7 +349,7 @@ impl Hsm {
         if !transition_allowed(self.active_kind, to, CauseKind::Command) {
             return refuse(
                 context,
-                &cmd.manoeuvre,
+                &name,
                 format!(
                     "transition {} -> {} by command is not in the transition table",
                     self.active_kind.name(),
@@ -355,7 +359,7 @@ impl Hsm {
         }
         let candidate = match self.build(idx, Some(cmd), context.ctx) {
             Ok(s) => s,
-            Err(reason) => return refuse(context, &cmd.manoeuvre, reason),
+            Err(reason) => return refuse(context, &name, reason),
         };
         let verdict = {
             let parts = candidate.parts();
@@ -380,7 +384,7 @@ impl Hsm {
                 context.error = Some(e.into());
                 Handled
             }
-            Ok(Some(why)) => refuse(context, &cmd.manoeuvre, why),
+            Ok(Some(why)) => refuse(context, &name, why),
             Ok(None) => {
                 self.pending = Some(SwitchCause::Command);
                 Transition(candidate)
@@ -393,24 +397,27 @@ impl Hsm {
     fn build(
         &self,
         idx: usize,
-        cmd: Option<&ManoeuvreCommand>,
+        cmd: Option<&ResolvedCommand>,
         ctx: &ManoeuvreContext<'_>,
     ) -> Result<State, String> {
         let spec = self.lib.get(idx);
         let name = &spec.spec.name;
         let offset = cmd.and_then(|c| c.offset).map(Vec3::from);
         let target_of = |default: &Option<String>| -> Result<(String, Vec3), String> {
-            let t = cmd
-                .and_then(|c| c.target.clone())
-                .or_else(|| default.clone())
-                .ok_or_else(|| format!("{name}: no target peer given"))?;
-            let view = ctx
-                .peer(&t)
-                .ok_or_else(|| format!("{name}: unknown peer '{t}'"))?;
+            let view = match (cmd.and_then(|c| c.target), default) {
+                (Some(m), _) => ctx
+                    .peer_module(m)
+                    .ok_or_else(|| format!("{name}: module #{m} is not a neighbour"))?,
+                (None, Some(t)) => ctx
+                    .peer(t)
+                    .ok_or_else(|| format!("{name}: unknown peer '{t}'"))?,
+                (None, None) => return Err(format!("{name}: no target peer given")),
+            };
+            let t = view.name;
             let st = view
                 .state
                 .ok_or_else(|| format!("{name}: nothing received from peer '{t}'"))?;
-            Ok((t, st.eta))
+            Ok((t.to_string(), st.eta))
         };
         let e = |err: crate::manoeuvre::ManoeuvreError| format!("{name}: {err}");
         Ok(match &spec.parameters {

@@ -21,7 +21,7 @@ pub use crate::manoeuvre::transitions::{
 };
 
 use crate::manoeuvre::{ManoeuvreContext, ManoeuvreError, ManoeuvreLibrary};
-use crate::types::{ManoeuvreCommand, ManoeuvreKind, Reference, SupervisorEvent, SwitchCause};
+use crate::types::{ManoeuvreKind, Reference, ResolvedCommand, SupervisorEvent, SwitchCause};
 use machine::{Event, Hsm, StepCtx};
 use serde::{Deserialize, Serialize};
 use statig::prelude::*;
@@ -137,7 +137,7 @@ pub struct Refusal {
 /// One module's manoeuvre supervisor.
 pub struct Supervisor {
     sm: StateMachine<Hsm>,
-    start_cmd: Option<ManoeuvreCommand>,
+    start_cmd: Option<ResolvedCommand>,
     refusals: Vec<Refusal>,
 }
 
@@ -162,8 +162,8 @@ impl Supervisor {
         }
         let start_cmd = match config.start {
             StartIn::Off => None,
-            StartIn::Dp => Some(ManoeuvreCommand {
-                manoeuvre: library.get(library.dp_index()).spec.name.clone(),
+            StartIn::Dp => Some(ResolvedCommand {
+                spec: library.dp_id(),
                 target: None,
                 offset: None,
             }),
@@ -180,7 +180,7 @@ impl Supervisor {
     pub fn step(
         &mut self,
         ctx: &ManoeuvreContext<'_>,
-        commands: &[ManoeuvreCommand],
+        commands: &[ResolvedCommand],
         events: &mut Vec<SupervisorEvent>,
     ) -> Result<Setpoint, SupervisorError> {
         ctx.validate()?;
@@ -205,7 +205,7 @@ impl Supervisor {
     fn step_inner(
         &mut self,
         ctx: &ManoeuvreContext<'_>,
-        commands: &[ManoeuvreCommand],
+        commands: &[ResolvedCommand],
         events: &mut Vec<SupervisorEvent>,
     ) -> Result<Setpoint, SupervisorError> {
         let mut sc = StepCtx {

@@ -370,6 +370,7 @@ mod tests {
     fn peers() -> Vec<PeerView<'static>> {
         vec![
             PeerView {
+                module: 1,
                 name: "m2",
                 // Peer at (4, 2) heading π/2: berth offset (−2, 0) in its frame is (4, 0).
                 state: Some(PeerState {
@@ -380,6 +381,7 @@ mod tests {
                 lost: false,
             },
             PeerView {
+                module: 2,
                 name: "m3",
                 state: None,
                 lost: false,
