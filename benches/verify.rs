@@ -49,6 +49,7 @@ fn opts(k: usize, cap: usize, net: Net, symmetry: bool) -> CheckOptions {
         instances: None,
         replicate: Vec::new(),
         bitstate: None,
+        por: false,
     }
 }
 

@@ -1,6 +1,6 @@
-//! The separation protocol (automata/separation/): model-checked under loss, and in closed
-//! loop after the Fig 9 docking (examples/scenarios/dock_then_separate.ron), with the protocol
-//! trace snapshot-tested.
+//! The separation protocol (automata/separation/): model-checked under loss (and duplication at
+//! capacity 2), and in closed loop after the Fig 9 docking
+//! (examples/scenarios/dock_then_separate.ron), with the protocol trace snapshot-tested.
 
 use flotilla::protocol::engine::{TraceEvent, TriggerRecord};
 use flotilla::sim::{LoadedScenario, Simulation};
@@ -13,18 +13,31 @@ fn root(p: &str) -> std::path::PathBuf {
 
 #[test]
 fn separation_protocol_holds_under_loss_for_one_and_two_movers() {
-    for (movers, states) in [(1usize, 1030u64), (2, 232_442)] {
+    // (movers, capacity, duplicating, symmetry, states, unreduced states). Three sessions
+    // (Range(0, 2)), as the docking automata: with one bit, capacity 2 and duplicating links
+    // break `exclusive_docking` (docs/model-checking.md, "The separation automata under
+    // duplication"). At capacity 2 a duplicate fits a channel, so the last row exercises it.
+    for (movers, capacity, duplicating, symmetry, states, full) in [
+        (1usize, 1usize, false, false, 2553u64, None),
+        (2, 1, false, true, 495_417, Some(989_697u64)),
+        (1, 2, true, false, 18_198, None),
+    ] {
         let r = run_check(
             &CheckOptions {
                 paths: vec![root("automata/separation")],
                 replicate: vec![("moving".into(), movers)],
                 lossy: true,
+                capacity,
+                duplicating,
+                symmetry,
                 ..CheckOptions::default()
             },
             &mut |_| {},
         )
         .unwrap();
-        assert_eq!(r.states, states, "{movers} mover(s)");
+        let what = format!("{movers} mover(s), capacity {capacity}, duplicating {duplicating}");
+        assert_eq!(r.states, states, "{what}");
+        assert_eq!(r.full_states, full, "{what}");
         let names: Vec<&str> = r.properties.iter().map(|p| p.name.as_str()).collect();
         assert_eq!(
             names,
@@ -39,11 +52,7 @@ fn separation_protocol_holds_under_loss_for_one_and_two_movers() {
             ]
         );
         for p in &r.properties {
-            assert!(
-                p.holds,
-                "{movers} mover(s): {} fails: {}",
-                p.name, p.message
-            );
+            assert!(p.holds, "{what}: {} fails: {}", p.name, p.message);
         }
     }
 }

@@ -25,6 +25,7 @@ fn opts(paths: &[&str], k: usize, lossy: bool, symmetry: bool) -> CheckOptions {
         instances: None,
         replicate: Vec::new(),
         bitstate: None,
+        por: false,
     }
 }
 
@@ -436,6 +437,7 @@ fn explore_env() {
         instances: std::env::var("VERIFY_INSTANCES").ok().map(PathBuf::from),
         replicate: Vec::new(),
         bitstate: None,
+        por: env("VERIFY_POR", "0") == "1",
     };
     let r = run_check(&o, &mut |_| {}).unwrap();
     println!("{r}");
@@ -612,5 +614,111 @@ fn json_numbers_are_finite() {
             ..opts(&["automata/docking"], 1, false, false)
         };
         assert!(run_check(&o, &mut |_| {}).is_err(), "--max-seconds {s}");
+    }
+}
+
+/// `--por`: partial-order reduction. On every configuration that fits, each property gets the
+/// verdict of the full search (violations found stay found, their counterexamples replay in
+/// the engine), with at most as many states; one, two and three threads give the same result.
+#[test]
+fn partial_order_reduction_keeps_the_verdicts() {
+    let no_block = ["tests/automata/no_block_stationary.ron", MOVING, PROPS];
+    let late_grant = ["tests/automata/late_grant_moving.ron", STATIONARY, PROPS];
+    let no_ack = ["tests/automata/no_abort_ack_stationary.ron", MOVING, PROPS];
+    let base = |paths: &[&str], k: usize, cap: usize, dup: bool, sym: bool| CheckOptions {
+        capacity: cap,
+        duplicating: dup,
+        recoverability: false,
+        ..opts(paths, k, true, sym)
+    };
+    let configs = [
+        base(&["automata/docking"], 1, 2, true, false),
+        base(&["automata/docking"], 2, 1, false, false),
+        base(&["automata/docking"], 2, 2, false, true),
+        base(&["automata/docking"], 3, 1, false, true),
+        base(&["automata/separation"], 1, 2, true, false),
+        base(&["automata/separation"], 2, 1, false, true),
+        base(&no_block, 2, 1, false, false),
+        base(&late_grant, 2, 1, false, true),
+        base(&no_ack, 2, 1, false, false),
+        base(&["examples/tutorial/v1"], 2, 1, false, false),
+        base(&["examples/tutorial/v2"], 2, 1, false, false),
+        base(&["examples/tutorial/v3"], 2, 1, false, false),
+    ];
+    let mut reduced_somewhere = false;
+    for o in configs {
+        let full = check(&o);
+        let por_opts = CheckOptions {
+            por: true,
+            ..o.clone()
+        };
+        let por = check(&por_opts);
+        let verdicts = |r: &CheckReport| {
+            r.properties
+                .iter()
+                .map(|p| (p.name.clone(), p.verdict))
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(verdicts(&full), verdicts(&por), "{o:?}\n{por}");
+        assert!(por.states <= full.states, "{o:?}");
+        assert!(por.por.is_some() && full.por.is_none());
+        assert_eq!(por.full_states, None, "no unreduced count under --por");
+        reduced_somewhere |= por.states < full.states;
+        for p in &por.properties {
+            if p.verdict == Verdict::Violated && p.counterexample.is_some() {
+                caught_opts(&por_opts, &p.name);
+            }
+        }
+        for threads in [2, 3] {
+            let many = check(&CheckOptions {
+                threads,
+                ..por_opts.clone()
+            });
+            assert_eq!(
+                (por.states, por.transitions, por.max_depth, por.por),
+                (many.states, many.transitions, many.max_depth, many.por),
+                "threads={threads}: {o:?}"
+            );
+            assert_eq!(verdicts(&por), verdicts(&many));
+        }
+    }
+    assert!(reduced_somewhere);
+}
+
+/// The one-bit automata (issue 14's regression) are still caught with `--por`, on lossy and
+/// duplicating links at capacity 2; and `--por` is refused where it is not sound.
+#[test]
+fn partial_order_reduction_still_catches_one_bit_sessions() {
+    let o = CheckOptions {
+        lossy: true,
+        por: true,
+        max_states: 6_000_000,
+        ..duplicating_k2_cap2(&ONE_BIT)
+    };
+    let (text, r) = caught_opts(&o, "join_implies_blocked");
+    assert_eq!(r.outcome, Outcome::Violated);
+    assert!(r.por.is_some_and(|p| p.ample_states > 0), "{r}");
+    assert!(steps(&text) >= 27, "{text}");
+    assert!(format!("{r}").contains("partial-order reduction (--por)"));
+
+    for (bad, why) in [
+        (
+            CheckOptions {
+                por: true,
+                ..opts(&["automata/docking"], 1, true, false)
+            },
+            "recoverability",
+        ),
+        (
+            CheckOptions {
+                por: true,
+                recoverability: false,
+                ..opts(&["automata/docking"], 1, false, false)
+            },
+            "--lossy",
+        ),
+    ] {
+        let e = run_check(&bad, &mut |_| {}).unwrap_err();
+        assert!(e.to_string().contains(why), "{e}");
     }
 }

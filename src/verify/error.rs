@@ -184,6 +184,16 @@ pub enum Limit {
         "--bitstate cannot check {0} (it needs the complete reachable graph); use --no-recoverability, and no AlwaysReachable property"
     )]
     BitstateNeedsGraph(String),
+    /// Partial-order reduction cannot check a property that needs the complete graph
+    /// (recoverability, `AlwaysReachable`) or reads the channels (`ChannelsEmpty`, `Home`).
+    #[error(
+        "--por cannot check {0}: use --no-recoverability, and no AlwaysReachable, ChannelsEmpty or Home property"
+    )]
+    PorProperty(String),
+    /// Partial-order reduction needs lossy links (its independence argument takes a send
+    /// dropped at a full channel for a lost one).
+    #[error("--por needs --lossy (a send dropped at a full channel must also be a possible loss)")]
+    PorNeedsLossy,
     /// A state needs too many words.
     #[error("a state needs {0} words of 64 bits; the checker handles {max}", max = super::packed::MAX_WORDS)]
     Words(usize),

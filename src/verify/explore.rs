@@ -185,6 +185,33 @@ impl<const W: usize> Table<W> {
         prefetch(&self.slots.get::<W>()[self.slot(h)]);
     }
 
+    /// The id of `k` (hash `h`) if it is stored: its id when the table keeps ids, else 0
+    /// (bitstate: 0 if both its bits are set).
+    #[inline]
+    fn find(&self, k: &[u64; W], h: u64) -> Option<u32> {
+        if let Some(set) = &self.bitset {
+            let (a, b) = self.bit_positions(h);
+            let words = set.get::<1>();
+            let seen = words[a / 64][0] & (1u64 << (a % 64)) != 0
+                && words[b / 64][0] & (1u64 << (b % 64)) != 0;
+            return seen.then_some(0);
+        }
+        let mask = self.n_slots - 1;
+        let mut i = self.slot(h);
+        let slots = self.slots.get::<W>();
+        let nk = k.map(|w| !w);
+        loop {
+            let e = &slots[i];
+            if *e == nk {
+                return Some(if self.with_ids { self.ids[i] } else { 0 });
+            }
+            if e[0] == 0 && is_empty(e) {
+                return None;
+            }
+            i = (i + 1) & mask;
+        }
+    }
+
     /// Will the next insert grow the table (and move every slot)?
     #[inline]
     fn will_grow(&self) -> bool {
@@ -297,6 +324,8 @@ pub struct Limits {
     pub threads: usize,
     /// Bitstate search with `2^bitstate` bits (see [`CheckOptions::bitstate`](super::CheckOptions::bitstate)).
     pub bitstate: Option<u32>,
+    /// Partial-order reduction (see [`CheckOptions::por`](super::CheckOptions::por)).
+    pub por: bool,
 }
 
 impl Limits {
@@ -307,6 +336,7 @@ impl Limits {
             max_seconds: None,
             threads: 1,
             bitstate: None,
+            por: false,
         }
     }
 }
@@ -378,6 +408,8 @@ pub struct Exploration {
     pub complete_depth: u64,
     /// Bitstate search: the bit array's size and fill (`None`: exact search).
     pub bitstate: Option<Bitstate>,
+    /// Partial-order reduction: states expanded through an ample set (`None`: off).
+    pub por_ample: Option<u64>,
 }
 
 impl Exploration {
@@ -415,6 +447,16 @@ pub fn explore(
         )
         .into());
     }
+    if limits.por {
+        if need_edges {
+            return Err(
+                Limit::PorProperty("recoverability or an AlwaysReachable property".into()).into(),
+            );
+        }
+        if !m.net.lossy {
+            return Err(Limit::PorNeedsLossy.into());
+        }
+    }
     let packed = Packed::new(m)?;
     macro_rules! go {
         ($($w:literal)*) => {
@@ -446,6 +488,9 @@ struct Generated<const W: usize> {
     flags: Vec<u64>,
     /// Per automaton: the states its instances are in, over the run's states (bit masks).
     seen: Vec<u64>,
+    /// Partial-order reduction, per state: the range (relative to its first successor) of the
+    /// successors of its ample set (`(0, 0)`: none).
+    amp: Vec<(u32, u32)>,
 }
 
 impl<const W: usize> Generated<W> {
@@ -458,6 +503,7 @@ impl<const W: usize> Generated<W> {
             orbits: None,
             flags: vec![],
             seen: vec![],
+            amp: vec![],
         }
     }
 
@@ -474,6 +520,7 @@ impl<const W: usize> Generated<W> {
         self.orbits = orbits.then_some(0);
         self.flags.clear();
         self.seen.iter_mut().for_each(|x| *x = 0);
+        self.amp.clear();
     }
 }
 
@@ -489,16 +536,23 @@ struct Evaluator<'a> {
     goals: usize,
     /// Words of flags per state.
     stride: usize,
+    /// Partial-order reduction: the properties' atoms (`None`: off).
+    por: Option<super::por::PorAtoms>,
 }
 
 impl<'a> Evaluator<'a> {
-    fn new(props: &'a [CompiledProperty], home: bool) -> Evaluator<'a> {
+    fn new(
+        props: &'a [CompiledProperty],
+        home: bool,
+        por: Option<super::por::PorAtoms>,
+    ) -> Evaluator<'a> {
         let goals = props.iter().map(|p| p.goals.len()).sum::<usize>();
         Evaluator {
             props,
             home,
             goals,
             stride: (goals + 1).div_ceil(64),
+            por,
         }
     }
 
@@ -559,6 +613,15 @@ fn generate<const W: usize>(
         }
         batch.clear();
         packed.successors(m, &key, &mut batch)?;
+        if let Some(atoms) = &ev.por {
+            let mut r = (0u32, 0u32);
+            if let Some(p) = packed.ample(m, &key, atoms)? {
+                let lo = batch.iter().position(|x| x.1 == p).unwrap_or(batch.len());
+                let hi = lo + batch[lo..].iter().take_while(|x| x.1 == p).count();
+                r = (lo as u32, hi as u32);
+            }
+            out.amp.push(r);
+        }
         let ctx = packed.moved_context(&key);
         for j in 0..batch.len() {
             let (mut k, mover) = batch[j];
@@ -616,6 +679,10 @@ struct Merge<'a, const W: usize> {
     succ: Vec<u64>,
     /// States below this id have had their checks applied.
     evaluated: usize,
+    /// Partial-order reduction: states expanded through an ample set.
+    por_ample: u64,
+    /// Partial-order reduction: bit set of the states expanded through an ample set.
+    reduced: Vec<u64>,
 }
 
 fn set_bit(v: &mut Vec<u64>, id: u32) {
@@ -653,6 +720,37 @@ impl<const W: usize> Merge<'_, W> {
                 b += 1;
             }
         }
+    }
+
+    /// The cycle proviso of partial-order reduction: is every successor `lo..hi` (of state
+    /// `cur`, whose successors start at `start`) either a state with a higher id (not stored
+    /// yet, or stored after `cur`) or an already expanded state that was expanded *fully*?
+    /// (The table keeps ids under `--por`; a bitstate table has none: there only states not
+    /// stored yet pass.) Then an edge from a reduced state to a reduced state always goes to a
+    /// higher id, so no cycle consists of reduced states only: every cycle of the reduced
+    /// graph has a fully expanded state (C3).
+    fn proviso(&self, g: &Generated<W>, cur: usize, start: usize, lo: usize, hi: usize) -> bool {
+        let later = |k: &[u64; W], h: u64| match self.table.find(k, h) {
+            None => true,
+            Some(id) => {
+                let id = id as usize;
+                self.table.with_ids
+                    && (id > cur
+                        || (id < cur
+                            && self
+                                .reduced
+                                .get(id / 64)
+                                .is_none_or(|w| w & (1 << (id % 64)) == 0)))
+            }
+        };
+        (lo..hi).all(|j| match g.same[j] {
+            SELF => false,
+            UNIQUE => later(&g.succ[j], g.hashes[j]),
+            p => {
+                let q = start + p as usize;
+                q >= lo || later(&g.succ[q], g.hashes[q])
+            }
+        })
     }
 
     /// Evaluate, sequentially, the stored states whose checks have not been applied (those a
@@ -712,15 +810,34 @@ impl<const W: usize> Merge<'_, W> {
             }
             ahead = ahead.max(until);
             self.succ.clear();
-            for j in start..end {
-                let id = match g.same[j] {
+            // Partial-order reduction: only the ample set's successors, if every one of them
+            // is new (the cycle proviso); else all of them.
+            let (mut from, mut to) = (start, end);
+            if let Some(&(a, b)) = g.amp.get(n)
+                && b > a
+            {
+                let (lo, hi) = (start + a as usize, start + b as usize);
+                if self.proviso(g, cur, start, lo, hi) {
+                    (from, to) = (lo, hi);
+                    self.por_ample += 1;
+                    set_bit(&mut self.reduced, cur as u32);
+                }
+            }
+            for j in from..to {
+                // An ample successor equal to an earlier successor outside the set is
+                // inserted as that one.
+                let (mut same, mut jj) = (g.same[j], j);
+                if same != SELF && same != UNIQUE && start + (same as usize) < from {
+                    (same, jj) = (UNIQUE, start + same as usize);
+                }
+                let id = match same {
                     SELF => cur as u64,
                     UNIQUE => {
-                        let k = &g.succ[j];
+                        let k = &g.succ[jj];
                         if self.need_edges && self.table.will_grow() {
                             resolve(&mut self.succ, &self.table.ids);
                         }
-                        match self.table.insert(k, g.hashes[j], self.len as u32) {
+                        match self.table.insert(k, g.hashes[jj], self.len as u32) {
                             Some(slot) => PENDING | slot as u64,
                             None => {
                                 if self.len >= self.max_states {
@@ -753,7 +870,7 @@ impl<const W: usize> Merge<'_, W> {
                 resolve(&mut self.succ, &self.table.ids);
             }
             let nsucc = end - start;
-            self.transitions += nsucc as u64;
+            self.transitions += (to - from) as u64;
             if nsucc == 0 && self.deadlock.is_none() {
                 let key = &self.keys[cur * W..(cur + 1) * W];
                 packed.decode(m, key, &mut self.st);
@@ -795,7 +912,7 @@ fn explore_w<const W: usize>(
     let max_states = limits.max_states.max(1);
     let mut table: Table<W> = match limits.bitstate {
         Some(b) => Table::bitstate(b),
-        None => Table::new(need_edges),
+        None => Table::new(need_edges || limits.por),
     };
     let st = m.initial();
     let mut k0 = [0u64; W];
@@ -840,8 +957,15 @@ fn explore_w<const W: usize>(
         next_clock: 1 << 10,
         succ: Vec::with_capacity(64),
         evaluated: 0,
+        por_ample: 0,
+        reduced: vec![],
     };
-    let ev = Evaluator::new(props, need_edges);
+    let atoms = if limits.por {
+        Some(super::por::PorAtoms::new(props, m.n_inst)?)
+    } else {
+        None
+    };
+    let ev = Evaluator::new(props, need_edges, atoms);
     let ev = &ev;
     let orbits = x.full.is_some();
     let threads = limits.threads.max(1);
@@ -990,6 +1114,7 @@ fn explore_w<const W: usize>(
         full,
         stopped,
         bfs_depth,
+        por_ample,
         ..
     } = x;
     let mut levels = vec![];
@@ -1073,6 +1198,7 @@ fn explore_w<const W: usize>(
             max_depth
         },
         bitstate,
+        por_ample: limits.por.then_some(por_ample),
     })
 }
 

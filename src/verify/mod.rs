@@ -18,6 +18,7 @@ mod counterexample;
 mod dot;
 mod error;
 mod options;
+mod por;
 mod report;
 
 pub use counterexample::{CexStep, Counterexample, SentStep, describe_state};
@@ -25,7 +26,7 @@ pub use dot::{DOT_MAX_STATES, automaton_dot, reachable_dot};
 pub use error::{InstancesProblem, Internal, Limit, VerifyError};
 pub use explore::{Limits, Progress, Stop};
 pub use options::{CheckOptions, SystemSpec};
-pub use report::{CheckReport, DeadLogic, Outcome, PropertyKind, PropertyResult, Verdict};
+pub use report::{CheckReport, DeadLogic, Outcome, Por, PropertyKind, PropertyResult, Verdict};
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -314,6 +315,7 @@ pub fn run_check(
             max_seconds: opts.max_seconds,
             threads: opts.threads,
             bitstate: opts.bitstate,
+            por: opts.por,
         },
         progress,
     )
@@ -348,6 +350,14 @@ pub fn check_prepared(
             .find(|q| q.kind == CheckKind::AlwaysReachable)
         {
             return Err(Limit::BitstateNeedsGraph(format!("property `{}`", q.name)).into());
+        }
+    }
+    if limits.por {
+        if recoverability {
+            return Err(Limit::PorProperty("recoverability".into()).into());
+        }
+        if !m.net.lossy {
+            return Err(Limit::PorNeedsLossy.into());
         }
     }
     let t0 = Instant::now();
@@ -531,13 +541,16 @@ pub fn check_prepared(
         bytes_per_state: bytes as f64 / n.max(1) as f64,
         state_bytes: ex.packed.words * 8,
         state_bits: ex.packed.bits,
-        full_states: ex.full_states,
+        // Under partial-order reduction the orbit sum counts the reduced graph's orbits, not
+        // the unreduced state space: not reported.
+        full_states: ex.full_states.filter(|_| ex.por_ample.is_none()),
         reduced_states: (!m.groups.is_empty()).then_some(n as u64),
         outcome: Outcome::of(&properties),
         properties,
         dead_logic,
         layout: ex.packed.describe(m),
         bitstate: ex.bitstate,
+        por: ex.por_ample.map(|ample_states| Por { ample_states }),
     })
 }
 

@@ -41,6 +41,12 @@ pub struct CheckOptions {
     /// collide count as one, so some reachable states may never be explored; a violation found
     /// is real (its counterexample is replayed concretely), but no property can be proved.
     pub bitstate: Option<u32>,
+    /// Partial-order reduction (ample sets of one instance's invisible steps, with a cycle
+    /// proviso; `flotilla check --por`): fewer states, the same verdicts for invariants,
+    /// `Reachable` goals and deadlocks. Needs lossy links; refused with recoverability or an
+    /// `AlwaysReachable` property. Counterexamples are real but not necessarily shortest, and
+    /// the state counts are those of the reduced graph.
+    pub por: bool,
     /// Per-role instance counts (`flotilla check --replicate ROLE=K`), overriding the default
     /// for the roles named: a role not named runs `movers` times if its automaton declares
     /// peer slots, once otherwise.
@@ -84,6 +90,7 @@ impl Default for CheckOptions {
             recoverability: true,
             instances: None,
             bitstate: None,
+            por: false,
             replicate: Vec::new(),
         }
     }

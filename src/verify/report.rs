@@ -168,6 +168,16 @@ pub struct CheckReport {
     pub layout: Vec<String>,
     /// A bitstate search (approximate; `None`: exact): the bit array and how full it ended.
     pub bitstate: Option<super::explore::Bitstate>,
+    /// Partial-order reduction (`None`: off): the counts above are those of the reduced graph.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub por: Option<Por>,
+}
+
+/// What a partial-order-reduced search did.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Por {
+    /// States expanded through an ample set (the others were expanded fully).
+    pub ample_states: u64,
 }
 
 impl CheckReport {
@@ -248,6 +258,16 @@ impl fmt::Display for CheckReport {
             self.wall_s, self.states_per_s, self.bytes_per_state, self.state_bytes, self.state_bits
         )?;
         writeln!(f, "state layout: {}", self.layout.join("; "))?;
+        if let Some(p) = &self.por {
+            writeln!(
+                f,
+                "partial-order reduction (--por): the states and transitions above are those of \
+                 the reduced graph ({} of {} expanded states through an ample set); \
+                 counterexamples are real but not necessarily shortest; dead logic is over the \
+                 reduced graph",
+                p.ample_states, self.expanded
+            )?;
+        }
         if let Some(b) = &self.bitstate {
             writeln!(
                 f,

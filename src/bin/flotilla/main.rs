@@ -109,6 +109,12 @@ enum Command {
         /// property (exit status 3 unless a violation is found); needs --no-recoverability.
         #[arg(long, value_name = "BITS")]
         bitstate: Option<u32>,
+        /// Partial-order reduction: expand only one module's invisible steps where that is
+        /// sound (ample sets, cycle proviso): fewer states, the same verdicts for invariants,
+        /// reachability and deadlocks; counterexamples not necessarily shortest. Needs
+        /// --lossy and --no-recoverability.
+        #[arg(long)]
+        por: bool,
         /// An explicit instance mix (RON `(instances: [(module, automaton, peers), ..])`)
         /// instead of one instance per role and `--movers` movers.
         #[arg(long, conflicts_with = "movers")]
@@ -184,6 +190,7 @@ fn main() -> ExitCode {
             threads,
             no_recoverability,
             bitstate,
+            por,
             instances,
             json,
             replicate,
@@ -212,6 +219,7 @@ fn main() -> ExitCode {
                 recoverability: !no_recoverability,
                 instances,
                 bitstate,
+                por,
                 replicate,
             };
             check(&opts, json, html.as_deref())

@@ -267,3 +267,71 @@ impl Packed {
         Ok(())
     }
 }
+
+impl Packed {
+    /// Partial-order reduction: the instance whose steps at `key` form an ample set (the
+    /// conditions of [`super::super::por`]: every inbound channel non-empty, every step
+    /// invisible for `atoms`, every send fitting with room to spare), the one with the fewest
+    /// steps if several do; `None`: expand fully.
+    pub(crate) fn ample<const W: usize>(
+        &mut self,
+        m: &Model,
+        key: &[u64; W],
+        atoms: &super::super::por::PorAtoms,
+    ) -> Result<Option<u8>, VerifyError> {
+        let copies: u32 = if m.net.duplicating { 2 } else { 1 };
+        let mut best: Option<(usize, u8)> = None;
+        let mut moves: Vec<u32> = Vec::with_capacity(8);
+        'inst: for i in 0..m.n_inst {
+            let n_in = m.inbound[i].len();
+            if n_in == 0 {
+                continue;
+            }
+            for &c in &m.inbound[i] {
+                if self.ch[c as usize].get(key) == 0 {
+                    continue 'inst;
+                }
+            }
+            let f = self.inst[i].field;
+            let loc = f.get(key);
+            let e = self.entry(m, i, loc)?;
+            moves.clear();
+            for s in 0..e.spont_len as usize {
+                moves.push(self.spont[e.spont_start as usize + s]);
+            }
+            for k in 0..n_in {
+                let c = m.inbound[i][k] as usize;
+                let v = self.ch[c].get(key);
+                let (head, _) = self.chan_codecs[c].pop(v);
+                let code = self.alpha[c][head as usize];
+                moves.push(self.recv_move(m, i, e, loc, k, code)?);
+            }
+            if best.is_some_and(|(n, _)| n <= moves.len()) {
+                continue;
+            }
+            let here = self.decode_local(i, self.raw_of(i, loc));
+            for &mi in &moves {
+                let mv = self.moves[mi as usize];
+                if mv.next != loc {
+                    let next = self.decode_local(i, self.raw_of(i, mv.next));
+                    if !atoms.same(i, &here, &next) {
+                        continue 'inst;
+                    }
+                }
+                let sends = &self.sends[mv.send_start as usize..][..mv.nsend as usize];
+                for s in sends {
+                    if s.ch == NO_RECEIVER {
+                        continue;
+                    }
+                    let n = sends.iter().filter(|t| t.ch == s.ch).count() as u32;
+                    let len = self.chan_codecs[s.ch as usize].len(self.ch[s.ch as usize].get(key));
+                    if len + copies * n > self.cap {
+                        continue 'inst;
+                    }
+                }
+            }
+            best = Some((moves.len(), i as u8));
+        }
+        Ok(best.map(|(_, i)| i))
+    }
+}
