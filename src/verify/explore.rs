@@ -538,6 +538,83 @@ struct Evaluator<'a> {
     stride: usize,
     /// Partial-order reduction: the properties' atoms (`None`: off).
     por: Option<super::por::PorAtoms>,
+    /// The checks depend on the instances' local states only (no home states, no property
+    /// reading the channels): they can be memoised by local signature ([`EvalMemo`]).
+    memo: bool,
+}
+
+/// The per-state checks memoised by the instances' local fields (`Packed::local_signature`):
+/// a state's flags depend on nothing else when [`Evaluator::memo`] holds, and many states share
+/// their local states (they differ in the channels), so most states skip decoding and the
+/// property evaluation. One per generating thread; at most [`MEMO_MAX`] signatures.
+struct EvalMemo {
+    /// (signature + 1, offset into `flags`); signature 0: empty slot.
+    slots: Vec<(u64, u32)>,
+    flags: Vec<u64>,
+    len: usize,
+    bits: u32,
+}
+
+/// Largest number of signatures an [`EvalMemo`] holds (beyond: evaluated every time).
+const MEMO_MAX: usize = 1 << 21;
+
+impl EvalMemo {
+    fn new() -> EvalMemo {
+        EvalMemo {
+            slots: vec![(0, 0); 1 << 10],
+            flags: vec![],
+            len: 0,
+            bits: 10,
+        }
+    }
+
+    #[inline]
+    fn home(&self, sig: u64) -> usize {
+        ((sig.wrapping_add(1)).wrapping_mul(0x9e37_79b9_7f4a_7c15) >> (64 - self.bits)) as usize
+    }
+
+    /// Offset of the flags of `sig` in `flags`.
+    #[inline]
+    fn get(&self, sig: u64) -> Option<usize> {
+        let mask = self.slots.len() - 1;
+        let mut i = self.home(sig);
+        loop {
+            let (s, o) = self.slots[i];
+            if s == sig.wrapping_add(1) {
+                return Some(o as usize);
+            }
+            if s == 0 {
+                return None;
+            }
+            i = (i + 1) & mask;
+        }
+    }
+
+    fn insert(&mut self, sig: u64, flags: &[u64]) {
+        if self.len >= MEMO_MAX || sig == u64::MAX {
+            return;
+        }
+        if 2 * (self.len + 1) > self.slots.len() {
+            self.bits += 1;
+            let old = std::mem::replace(&mut self.slots, vec![(0, 0); 1 << self.bits]);
+            let mask = self.slots.len() - 1;
+            for (s, o) in old.into_iter().filter(|x| x.0 != 0) {
+                let mut i = self.home(s - 1);
+                while self.slots[i].0 != 0 {
+                    i = (i + 1) & mask;
+                }
+                self.slots[i] = (s, o);
+            }
+        }
+        let mask = self.slots.len() - 1;
+        let mut i = self.home(sig);
+        while self.slots[i].0 != 0 {
+            i = (i + 1) & mask;
+        }
+        self.slots[i] = (sig + 1, self.flags.len() as u32);
+        self.flags.extend_from_slice(flags);
+        self.len += 1;
+    }
 }
 
 impl<'a> Evaluator<'a> {
@@ -547,12 +624,17 @@ impl<'a> Evaluator<'a> {
         por: Option<super::por::PorAtoms>,
     ) -> Evaluator<'a> {
         let goals = props.iter().map(|p| p.goals.len()).sum::<usize>();
+        let memo = !home
+            && props
+                .iter()
+                .all(|p| p.goals.iter().all(|(_, g)| !g.reads_channels()));
         Evaluator {
             props,
             home,
             goals,
             stride: (goals + 1).div_ceil(64),
             por,
+            memo,
         }
     }
 
@@ -589,6 +671,7 @@ impl<'a> Evaluator<'a> {
 fn generate<const W: usize>(
     m: &Model,
     packed: &mut Packed,
+    memo: &mut EvalMemo,
     ev: &Evaluator,
     keys: &[u64],
     orbits: bool,
@@ -601,10 +684,23 @@ fn generate<const W: usize>(
     for chunk in keys.chunks_exact(W) {
         let mut key = [0u64; W];
         key.copy_from_slice(chunk);
-        packed.decode(m, &key, &mut st);
         let at = out.flags.len();
         out.flags.resize(at + ev.stride, 0);
-        ev.eval(m, &st, &mut out.flags[at..], &mut out.seen);
+        let sig = if ev.memo {
+            packed.local_signature(&key)
+        } else {
+            None
+        };
+        match sig.and_then(|s| memo.get(s)) {
+            Some(o) => out.flags[at..].copy_from_slice(&memo.flags[o..o + ev.stride]),
+            None => {
+                packed.decode(m, &key, &mut st);
+                ev.eval(m, &st, &mut out.flags[at..], &mut out.seen);
+                if let Some(s) = sig {
+                    memo.insert(s, &out.flags[at..]);
+                }
+            }
+        }
         if let Some(f) = out.orbits.as_mut() {
             match packed.orbit_size(m, &key) {
                 Some(n) => *f += n,
@@ -976,6 +1072,7 @@ fn explore_w<const W: usize>(
     // generates the last part itself. Its share adapts so that it finishes with the workers.
     let n_workers = threads.saturating_sub(1).max(1);
     let mut workers: Vec<Packed> = (0..threads).map(|_| packed.clone()).collect();
+    let mut memos: Vec<EvalMemo> = (0..threads).map(|_| EvalMemo::new()).collect();
     let mut ready: Vec<Generated<W>> = (0..threads).map(|_| Generated::new()).collect();
     let mut next: Vec<Generated<W>> = (0..threads).map(|_| Generated::new()).collect();
     let mut gen_next = 0usize; // first state not generated yet
@@ -992,6 +1089,7 @@ fn explore_w<const W: usize>(
             generate(
                 m,
                 &mut workers[0],
+                &mut memos[0],
                 ev,
                 &x.keys[x.cur * W..end * W],
                 orbits,
@@ -1010,6 +1108,7 @@ fn explore_w<const W: usize>(
                 generate(
                     m,
                     &mut workers[0],
+                    &mut memos[0],
                     ev,
                     &x.keys[gen_next * W..end * W],
                     orbits,
@@ -1029,6 +1128,7 @@ fn explore_w<const W: usize>(
             buf.extend_from_slice(&x.keys[gen_next * W..split * W]);
             let per = (split - gen_next).div_ceil(n_workers).max(1);
             let (own_packed, worker_packed) = workers.split_last_mut().ok_or(Internal::Worker)?;
+            let (own_memo, worker_memo) = memos.split_last_mut().ok_or(Internal::Worker)?;
             let (own_out, worker_out) = next.split_last_mut().ok_or(Internal::Worker)?;
             for o in worker_out.iter_mut() {
                 o.clear(orbits);
@@ -1036,9 +1136,12 @@ fn explore_w<const W: usize>(
             let (results, main_slower) = std::thread::scope(|s| {
                 let handles: Vec<_> = worker_packed
                     .iter_mut()
+                    .zip(worker_memo.iter_mut())
                     .zip(worker_out.iter_mut())
                     .zip(buf.chunks(per * W))
-                    .map(|((p, out), ks)| s.spawn(move || generate(m, p, ev, ks, orbits, out)))
+                    .map(|(((p, memo), out), ks)| {
+                        s.spawn(move || generate(m, p, memo, ev, ks, orbits, out))
+                    })
                     .collect();
                 for g in &ready {
                     if x.stopped.is_none() {
@@ -1048,6 +1151,7 @@ fn explore_w<const W: usize>(
                 let mine = generate(
                     m,
                     own_packed,
+                    own_memo,
                     ev,
                     &x.keys[split * W..end * W],
                     orbits,

@@ -203,6 +203,21 @@ pub enum CompiledPredicate {
 }
 
 impl CompiledPredicate {
+    /// Does the predicate read anything but the instances' local states (channels, home)?
+    pub fn reads_channels(&self) -> bool {
+        match self {
+            CompiledPredicate::Const(_)
+            | CompiledPredicate::InState(..)
+            | CompiledPredicate::VarEq(..) => false,
+            CompiledPredicate::And(v)
+            | CompiledPredicate::Or(v)
+            | CompiledPredicate::AtMost(_, v)
+            | CompiledPredicate::AtLeast(_, v) => v.iter().any(CompiledPredicate::reads_channels),
+            CompiledPredicate::Not(p) => p.reads_channels(),
+            CompiledPredicate::ChannelsEmpty | CompiledPredicate::Home => true,
+        }
+    }
+
     /// Fold the constants that static facts (`PeerIs`, quantifier expansion) leave behind:
     /// `And`/`Or` lose neutral members and collapse on absorbing ones, counts absorb constant
     /// members into their bound. The result evaluates to the same value on every state.

@@ -335,3 +335,24 @@ impl Packed {
         Ok(best.map(|(_, i)| i))
     }
 }
+
+impl Packed {
+    /// The instances' local fields of `key`, concatenated into one word (`None` if they take
+    /// more than 64 bits): what every property that reads local states only depends on.
+    #[inline]
+    pub(crate) fn local_signature<const W: usize>(&self, key: &[u64; W]) -> Option<u64> {
+        let mut sig = 0u64;
+        let mut bits = 0u32;
+        for l in &self.inst {
+            if l.fw == 0 {
+                continue;
+            }
+            if bits + l.fw > 64 {
+                return None;
+            }
+            sig |= l.field.get(key) << bits;
+            bits += l.fw;
+        }
+        Some(sig)
+    }
+}
