@@ -719,15 +719,23 @@ fn generate<const W: usize>(
             out.amp.push(r);
         }
         let ctx = packed.moved_context(&key);
+        // Successors of different instances are never equal unless both are the state itself
+        // (a step changes its own instance's field or pops one of its own inbound channels):
+        // duplicates are only searched among the same instance's successors, which are
+        // consecutive.
+        let mut lo = 0usize;
         for j in 0..batch.len() {
             let (mut k, mover) = batch[j];
+            if j > 0 && batch[j - 1].1 != mover {
+                lo = j;
+            }
             let s = if k == key {
                 SELF
             } else {
-                batch[..j]
+                batch[lo..j]
                     .iter()
                     .position(|x| x.0 == k)
-                    .map_or(UNIQUE, |p| p as u32)
+                    .map_or(UNIQUE, |p| (lo + p) as u32)
             };
             if s == UNIQUE {
                 packed.canon_moved(m, &mut k, ctx.as_ref(), mover);
