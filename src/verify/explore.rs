@@ -701,8 +701,9 @@ fn generate<const W: usize>(
                 }
             }
         }
+        let ctx = packed.moved_context(&key);
         if let Some(f) = out.orbits.as_mut() {
-            match packed.orbit_size(m, &key) {
+            match packed.orbit_size_ctx(m, &key, ctx.as_ref()) {
                 Some(n) => *f += n,
                 None => out.orbits = None,
             }
@@ -718,7 +719,6 @@ fn generate<const W: usize>(
             }
             out.amp.push(r);
         }
-        let ctx = packed.moved_context(&key);
         // Successors of different instances are never equal unless both are the state itself
         // (a step changes its own instance's field or pops one of its own inbound channels):
         // duplicates are only searched among the same instance's successors, which are

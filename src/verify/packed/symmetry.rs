@@ -540,6 +540,33 @@ impl Packed {
         Some(order / stab.max(1))
     }
 
+    /// [`Packed::orbit_size`] of a state whose members' sort keys [`Packed::moved_context`]
+    /// gave as `ctx`: with one exact group on the flat layout, n! over the product of the
+    /// factorials of the multiplicities of equal keys, without computing the keys again;
+    /// otherwise [`Packed::orbit_size`].
+    pub fn orbit_size_ctx(
+        &self,
+        m: &Model,
+        key: &[u64],
+        ctx: Option<&[u64; MAX_INST]>,
+    ) -> Option<u64> {
+        if let (Some(keys), [g]) = (ctx, self.groups.as_slice())
+            && g.lean.is_some()
+            && g.exact
+        {
+            let n = g.members.len();
+            let mut stab: u64 = 1;
+            // Member i is the (r+1)-th with its key: the classes' factorials, one factor each.
+            for i in 1..n {
+                let r = keys[..i].iter().filter(|&&k| k == keys[i]).count() as u64;
+                stab = stab.saturating_mul(r + 1);
+            }
+            let order = (1..=n as u64).product::<u64>();
+            return Some(order / stab.max(1));
+        }
+        self.orbit_size(m, key)
+    }
+
     /// [`Packed::orbit_size`] by enumerating every permutation (`None` beyond 5040).
     pub(super) fn orbit_size_enum(&self, m: &Model, key: &[u64]) -> Option<u64> {
         let mut total = 1usize;
