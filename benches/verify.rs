@@ -50,6 +50,7 @@ fn opts(k: usize, cap: usize, net: Net, symmetry: bool) -> CheckOptions {
         replicate: Vec::new(),
         bitstate: None,
         manoeuvre_dir: None,
+        por: false,
     }
 }
 
