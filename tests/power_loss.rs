@@ -156,3 +156,65 @@ fn lost_is_reported_once_and_only_to_powered_modules() {
         "{lost_events:?}"
     );
 }
+
+/// The separation protocol (`examples/scenarios/dock_then_separate.ron`: m3 asks to leave at
+/// 360 s) with the platform m2 losing power while m3 asks or backs off: m3 gives up the
+/// handshake (`Lost(m2)`) and ends independent, holding its own position, instead of
+/// retrying `LeaveRequest` or `Left` for ever. Not asserted: the separation from the dead
+/// hull. It drifts, and nothing in the framework avoids it: lost at 360.05 s (m3 still at its
+/// berth, now in DP), it reaches 1.27 m of m3 at 453 s; lost at 370 s (m3 backing off),
+/// 1.85 m at 480 s. The lost platform's state leaves the peer views, so `separate` from it is
+/// refused and its invariant drops a running one to DP (docs/reliability.md, known limits).
+#[test]
+fn a_leaver_whose_platform_loses_power_ends_independent() {
+    for (loss_s, from, via) in [(360.05, "Asking", "Indep"), (370.0, "Backing", "Indep")] {
+        let mut l = LoadedScenario::load(
+            &Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("examples/scenarios/dock_then_separate.ron"),
+        )
+        .unwrap();
+        l.scenario.events.push(TimedEvent {
+            at_s: loss_s,
+            module: Some("m2".into()),
+            action: EventAction::PowerLoss,
+        });
+        l.scenario.events.sort_by(|a, b| a.at_s.total_cmp(&b.at_s));
+        let after = l.scenario.protocol.as_ref().unwrap().lost_after_s;
+        let out = run(l);
+        let tr = transitions(&out, loss_s);
+        let gave_up: Vec<_> = tr
+            .iter()
+            .filter(|t| t.1 == "m3" && t.4 == lost("m2"))
+            .collect();
+        assert_eq!(gave_up.len(), 1, "loss at {loss_s} s: {tr:?}");
+        let g = gave_up[0];
+        assert_eq!((g.2.as_str(), g.3.as_str()), (from, via), "{tr:?}");
+        assert!(
+            (g.0 - (loss_s + after)).abs() < 0.02,
+            "gave up at {} s",
+            g.0
+        );
+        // the last protocol state of m3 is independent, and it ends holding its own position
+        // (DP): commanded when it was still asking, the separate manoeuvre's fallback when
+        // it was backing off (the lost platform's state is gone from its views)
+        let last = tr.iter().rev().find(|t| t.1 == "m3").unwrap();
+        assert_eq!(last.3, "Indep", "{tr:?}");
+        let m3: Vec<_> = out
+            .switches
+            .iter()
+            .filter(|s| s.module == "m3" && s.switch.t_s >= loss_s)
+            .collect();
+        assert_eq!(
+            m3.last().map(|s| s.switch.to.as_str()),
+            Some("dp"),
+            "{m3:?}"
+        );
+        // and nobody talks to the dead platform any more: no retry after the give-up
+        let retries = out
+            .protocol_trace
+            .iter()
+            .filter(|e| e.module == "m3" && e.t_s > g.0)
+            .any(|e| matches!(&e.event, TraceEvent::Transition { sent, .. } if !sent.is_empty()));
+        assert!(!retries, "m3 still sends after giving up: {tr:?}");
+    }
+}
