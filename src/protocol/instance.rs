@@ -377,7 +377,7 @@ impl ProtocolInstance {
         out: &mut StepOutput,
         trace: &mut Vec<TraceEntry>,
     ) {
-        let sys = self.sys.clone();
+        let sys = &*self.sys; // a borrow, not an Arc clone: this runs every step
         let a = sys.automaton(self.index);
         self.conds.clear();
         for &ti in &a.by_state[self.state.state as usize] {

@@ -477,7 +477,7 @@ impl Hsm {
         m: &mut Active<G>,
         context: &mut StepCtx<'_>,
     ) -> Outcome<State> {
-        let lib = self.lib.clone();
+        let lib = &*self.lib; // a borrow: cloning the shared Arc each tick made threads contend
         let spec = lib.get(m.spec);
         let ctx = context.ctx;
         let env = EvalEnv {
