@@ -136,7 +136,7 @@ fn onboard_stack_step(c: &mut Criterion) {
         .replace("waves: (hs_m: 0.03, tp_s: 1.0, heading_rad: 0.5),", "");
     let loaded =
         LoadedScenario::from_str(&text, std::path::Path::new("waves_observer.ron")).unwrap();
-    let dt = loaded.scenario.dt_s;
+    let dt = loaded.scenario.dt_s.get();
     let (mut hulls, mut stacks) = Simulation::new(loaded).unwrap().into_parts();
     let (mut hull, mut stack) = (hulls.remove(0), stacks.remove(0));
     let model = VesselModel::new(VesselParams::module_6ft()).unwrap();

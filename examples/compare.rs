@@ -275,7 +275,7 @@ fn run_law(
         if raw {
             l.scenario.estimator = flotilla::sim::scenario::EstimatorSpec::Raw;
         }
-        let dt = l.scenario.dt_s;
+        let dt = l.scenario.dt_s.get();
         let limit = if l.scenario.thrusters.is_some() {
             [f64::INFINITY; 3]
         } else {

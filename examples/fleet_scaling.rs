@@ -15,7 +15,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     );
     for count in [10usize, 100, 1000] {
         let mut l = LoadedScenario::from_str(base, Path::new("examples/scenarios/chain_1000.ron"))?;
-        l.scenario.duration_s = 20.0;
+        l.scenario.duration_s = 20.0.try_into().unwrap();
         l.scenario.fleet = FleetSpec::Chain {
             count,
             spacing_m: 2.1,

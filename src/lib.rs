@@ -45,7 +45,8 @@
 //!     ]),
 //! )"#;
 //! let mut loaded = LoadedScenario::from_str(text, Path::new("one_module.ron"))?;
-//! loaded.scenario.duration_s = 90.0; // the parsed scenario is a plain struct
+//! // the parsed scenario is a plain struct; a duration is checked when it is made
+//! loaded.scenario.duration_s = PositiveSeconds::new(90.0)?;
 //! let out = Simulation::new(loaded)?.run(|_| {})?;
 //! let m1 = &out.summary.modules[0];
 //! assert!(m1.settle_time_s.is_some_and(|t| t < 40.0), "{m1:?}");
@@ -73,6 +74,7 @@ pub mod ronfile;
 pub mod sim;
 pub mod supervisor;
 pub mod types;
+pub mod units;
 pub mod verify;
 #[cfg(feature = "viewer")]
 pub mod viewer;
@@ -88,5 +90,6 @@ pub mod prelude {
     pub use crate::onboard::{ActuatorCommand, Inputs, OnboardStack, Outputs};
     pub use crate::sim::{LoadedScenario, RunOutput, Scenario, SimError, Simulation, Summary};
     pub use crate::types::{ManoeuvreCommand, Reference};
+    pub use crate::units::{NonNegativeSeconds, PositiveSeconds};
     pub use crate::world::Hull;
 }

@@ -41,8 +41,50 @@ pub fn from_str<T: DeserializeOwned>(text: &str, origin: &Path) -> Result<T, Ron
         path: origin.to_path_buf(),
         line: e.span.start.line,
         col: e.span.start.col,
-        message: e.code.to_string(),
+        message: message(text, &e),
     })
+}
+
+/// The message of a parse error. A value refused by a checked type of [`crate::units`] is
+/// reported with the field it was given for (`dt_s = -0.01 s must be finite and > 0`): the
+/// parser knows only the value, the text before it names the field.
+pub fn message(text: &str, e: &ron::error::SpannedError) -> String {
+    let m = e.code.to_string();
+    if let ron::Error::Message(msg) = &e.code
+        && let Some(rest) = msg.strip_prefix(crate::units::MESSAGE_PREFIX)
+        && let Some(field) = field_before(text, e.span.start.line, e.span.start.col)
+    {
+        return format!("{field} = {rest}");
+    }
+    m
+}
+
+/// The field name of `name: value` when (`line`, `col`) is within or just after `value`.
+fn field_before(text: &str, line: usize, col: usize) -> Option<&str> {
+    let start = text
+        .split_inclusive('\n')
+        .take(line.saturating_sub(1))
+        .map(str::len)
+        .sum::<usize>();
+    let line_text = text.get(start..)?.split('\n').next()?;
+    let at = line_text
+        .char_indices()
+        .nth(col.saturating_sub(1))
+        .map_or(line_text.len(), |(i, _)| i);
+    let before = line_text.get(..at)?;
+    // back over the number (digits, sign, point, exponent, inf/NaN) and blanks to the `:`
+    let colon = before.rfind(|c: char| {
+        !(c.is_ascii_alphanumeric() || matches!(c, '.' | '+' | '-' | '_') || c.is_whitespace())
+    })?;
+    if before.as_bytes()[colon] != b':' {
+        return None;
+    }
+    let name = before[..colon].trim_end();
+    let from = name
+        .rfind(|c: char| !(c.is_ascii_alphanumeric() || c == '_'))
+        .map_or(0, |i| i + 1);
+    let field = &name[from..];
+    (!field.is_empty() && !field.starts_with(|c: char| c.is_ascii_digit())).then_some(field)
 }
 
 /// Read and parse a RON file.

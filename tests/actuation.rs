@@ -144,7 +144,7 @@ fn plant_force_rises_no_faster_than_the_thrust_rate_limit() {
         ],
     ))
     .unwrap();
-    let dt = sim.loaded.scenario.dt_s;
+    let dt = sim.loaded.scenario.dt_s.get();
     let total_rate: f64 = sim
         .hull(0)
         .unwrap()

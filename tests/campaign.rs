@@ -19,7 +19,7 @@ fn plan_from(
 ) -> Plan {
     let p = format!("{}/examples/scenarios/{name}", env!("CARGO_MANIFEST_DIR"));
     let mut l = LoadedScenario::load(Path::new(&p)).unwrap();
-    l.scenario.duration_s = duration;
+    l.scenario.duration_s = duration.try_into().unwrap();
     let vary = vary
         .iter()
         .map(|v| campaign::parse_vary(v).unwrap())

@@ -40,7 +40,7 @@ fn random_thruster_failure_is_drawn_from_the_seed_and_dp_holds() {
         let failed = |seed: u64| {
             let mut l = load("thruster_failure_random.ron");
             l.scenario.seed = seed;
-            l.scenario.duration_s = 1.2;
+            l.scenario.duration_s = 1.2.try_into().unwrap();
             l.scenario.events[0].action = EventAction::FailRandomThruster {
                 from_s: 0.0,
                 to_s: 1.0,
@@ -68,14 +68,14 @@ fn random_thruster_failure_is_drawn_from_the_seed_and_dp_holds() {
 
 fn with_sensor_faults(name: &str, faults: &[(f64, SensorFaultKind)], duration: f64) -> RunOutput {
     let mut l = load(name);
-    l.scenario.duration_s = duration;
+    l.scenario.duration_s = duration.try_into().unwrap();
     for &(at_s, kind) in faults {
         l.scenario.events.push(TimedEvent {
             at_s,
             module: None,
             action: EventAction::SensorFault {
                 kind,
-                duration_s: 2.0,
+                duration_s: 2.0.try_into().unwrap(),
             },
         });
     }
@@ -116,13 +116,13 @@ fn sensor_faults_are_gated_and_the_estimator_coasts() {
 #[test]
 fn the_gate_counts_rejections_and_releases_after_the_fault() {
     let mut l = load("fig4_single_dp.ron");
-    l.scenario.duration_s = 30.0;
+    l.scenario.duration_s = 30.0.try_into().unwrap();
     l.scenario.events.push(TimedEvent {
         at_s: 20.0,
         module: None,
         action: EventAction::SensorFault {
             kind: SensorFaultKind::Dropout,
-            duration_s: 1.0,
+            duration_s: 1.0.try_into().unwrap(),
         },
     });
     let mut sim = Simulation::new(recheck(l)).unwrap();
@@ -144,7 +144,7 @@ fn the_gate_counts_rejections_and_releases_after_the_fault() {
 fn comms_loss_in_coordinated_dp_falls_back_to_dp() {
     // fig. 5 coordinated DP with its neighbour states over a network that partitions at 100 s
     let mut l = load("fig5_coordinated_dp.ron");
-    l.scenario.duration_s = 110.0;
+    l.scenario.duration_s = 110.0.try_into().unwrap();
     // edge errors from 60 s: the formation settled, then the partition and the fallback
     l.scenario.metrics.relative_from_s = 60.0;
     let mut network = flotilla::network::NetworkSpec::default();
@@ -155,8 +155,8 @@ fn comms_loss_in_coordinated_dp_falls_back_to_dp() {
         automata: AutomataSource::BuiltinDocking,
         instances: vec![],
         network,
-        state_period_s: 0.1,
-        lost_after_s: 3.0,
+        state_period_s: 0.1.try_into().unwrap(),
+        lost_after_s: 3.0.try_into().unwrap(),
         conditions: Default::default(),
     });
     let out = Simulation::new(recheck(l)).unwrap().run(|_| {}).unwrap();

@@ -110,8 +110,15 @@ pub fn parse_vary(spec: &str) -> Result<Vary, CampaignError> {
 
 fn set_field(s: &mut Scenario, field: &str, v: f64) -> Result<(), String> {
     let no = |what: &str| Err(format!("{field}: the scenario has no {what} section"));
+    // a duration is refused here, as the parser refuses it in a file
+    let positive = || {
+        crate::units::PositiveSeconds::new(v).map_err(|e| {
+            e.to_string()
+                .replacen(crate::units::MESSAGE_PREFIX, &format!("{field} = "), 1)
+        })
+    };
     match field {
-        "duration_s" => s.duration_s = v,
+        "duration_s" => s.duration_s = positive()?,
         "blend_s" => s.blend_s = Some(v),
         "protocol.network.loss"
         | "protocol.network.latency_s"
@@ -127,7 +134,7 @@ fn set_field(s: &mut Scenario, field: &str, v: f64) -> Result<(), String> {
                 "protocol.network.latency_s" => l.latency_s = v,
                 "protocol.network.jitter_s" => l.jitter_s = v,
                 "protocol.network.duplication" => l.duplication = v,
-                _ => p.state_period_s = v,
+                _ => p.state_period_s = positive()?,
             }
         }
         "environment.current.speed_m_per_s" => s.environment.current.speed_m_per_s = v,
@@ -381,7 +388,7 @@ pub fn run_one(plan: &Plan, k: u64) -> RunRecord {
         .iter()
         .filter(|e| {
             matches!(e.action, crate::sim::scenario::EventAction::PowerLoss)
-                && e.at_s < sc.duration_s
+                && e.at_s < sc.duration_s.get()
         })
         .map(|e| (e.module.clone(), e.at_s))
         .collect();

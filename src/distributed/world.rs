@@ -197,7 +197,7 @@ pub fn run(
 ) -> Result<WorldReport, DistError> {
     let a = assemble(&loaded)?;
     let s = &loaded.scenario;
-    let dt = s.dt_s;
+    let dt = s.dt_s.get();
     let n = a.formation.len();
     let names = a.formation.names.clone();
     let fleet = opts.fleet.as_str();
@@ -219,7 +219,10 @@ pub fn run(
             )
         })
         .collect();
-    let duration = opts.duration_s.unwrap_or(s.duration_s).min(s.duration_s);
+    let duration = opts
+        .duration_s
+        .unwrap_or(s.duration_s.get())
+        .min(s.duration_s.get());
     let total = (duration / dt).round() as u64;
     let n_log = n.min(s.log.max_modules);
     let mut log = Log {

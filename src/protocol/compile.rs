@@ -514,18 +514,8 @@ impl Compiled {
                 .map(|d| cx.dom(d, Locus::Item("messages", i)));
             cx.out.messages.push((m.name.clone(), d));
         }
-        for (i, t) in spec.timers.iter().enumerate() {
-            if !(t.duration_s.is_finite() && t.duration_s > 0.0) {
-                cx.err(
-                    Locus::Item("timers", i),
-                    Some(&t.name),
-                    format!(
-                        "timer `{}`: duration_s = {} must be finite and > 0",
-                        t.name, t.duration_s
-                    ),
-                );
-            }
-            cx.out.timers.push((t.name.clone(), t.duration_s));
+        for t in &spec.timers {
+            cx.out.timers.push((t.name.clone(), t.duration_s.get()));
         }
         for (i, v) in spec.variables.iter().enumerate() {
             let locus = Locus::Item("variables", i);

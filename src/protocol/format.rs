@@ -95,8 +95,8 @@ pub struct VarDecl {
 pub struct TimerDecl {
     /// Timer name.
     pub name: String,
-    /// Duration (s), finite and > 0.
-    pub duration_s: f64,
+    /// Duration (s), finite and > 0 (refused by the parser otherwise).
+    pub duration_s: crate::units::PositiveSeconds,
 }
 
 /// One transition.

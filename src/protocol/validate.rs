@@ -387,7 +387,10 @@ pub fn validate_str(
                 .min(text.len());
             report.push(src.finding(
                 Severity::Error,
-                format!("invalid automaton file: {}", e.code),
+                format!(
+                    "invalid automaton file: {}",
+                    crate::ronfile::message(text, &e)
+                ),
                 s..t.max(s),
                 "here",
                 None,

@@ -221,7 +221,7 @@ pub(crate) fn assemble(loaded: &LoadedScenario) -> Result<Assembled, SimError> {
         });
         let config = StackConfig {
             module: i,
-            dt_s: s.dt_s,
+            dt_s: s.dt_s.get(),
             start,
             neighbours: formation.neighbours[i]
                 .iter()

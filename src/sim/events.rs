@@ -32,12 +32,12 @@ pub(crate) fn apply_to_hull(
 ) -> Result<(), WorldError> {
     match action {
         EventAction::Disturbance { duration_s, load } => {
-            hull.add_load(t_s + duration_s, Vec3::from(*load));
+            hull.add_load(t_s + duration_s.get(), Vec3::from(*load));
         }
         EventAction::FailThruster(k) => hull.set_thruster_failed(*k, true)?,
         EventAction::RestoreThruster(k) => hull.set_thruster_failed(*k, false)?,
         EventAction::StuckThruster(k) => hull.set_thruster_stuck(*k)?,
-        EventAction::SensorFault { kind, duration_s } => hull.sensor_fault(*kind, t_s + duration_s),
+        EventAction::SensorFault { kind, duration_s } => hull.sensor_fault(*kind, t_s + duration_s.get()),
         // the host stops actuating the hull (`Hull::actuate_unpowered`)
         EventAction::PowerLoss
         | EventAction::Command(_)

@@ -339,7 +339,7 @@ impl Simulation {
                 .scenario
                 .protocol
                 .as_ref()
-                .map_or(0.0, |p| p.lost_after_s),
+                .map_or(0.0, |p| p.lost_after_s.get()),
             t: 0.0,
             steps: 0,
             log,
@@ -468,8 +468,8 @@ impl Simulation {
         let direct = self.network.is_none();
         let sh = StepShared {
             t: self.t,
-            t_next: (self.steps + 1) as f64 * s.dt_s,
-            dt: s.dt_s,
+            t_next: (self.steps + 1) as f64 * s.dt_s.get(),
+            dt: s.dt_s.get(),
             band_pos: s.metrics.settle_pos_m,
             band_yaw: s.metrics.settle_yaw_deg.to_radians(),
             model: &self.model,
@@ -536,7 +536,7 @@ impl Simulation {
                 self.log.rows.push(row);
             }
         }
-        let dt = s.dt_s;
+        let dt = s.dt_s.get();
         self.record_formation_metrics();
         self.steps += 1;
         self.t = self.steps as f64 * dt;
@@ -627,7 +627,7 @@ impl Simulation {
         let modules = (0..self.stacks.len())
             .map(|i| {
                 let stack = &self.stacks[i];
-                let mut sum = self.io[i].stats.summary(&names[i], s.dt_s);
+                let mut sum = self.io[i].stats.summary(&names[i], s.dt_s.get());
                 if let Some(t) = self.hulls[i].thrusters() {
                     let w = t.wear();
                     sum.peak_thrust_n = w.peak_thrust_n;

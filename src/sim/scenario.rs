@@ -7,6 +7,7 @@ use crate::plant::sensor::SensorSpec;
 use crate::plant::{EnvironmentSpec, VesselParams, VesselSpec};
 use crate::ronfile::{self, RonError};
 use crate::types::ManoeuvreCommand;
+use crate::units::{NonNegativeSeconds, PositiveSeconds};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -97,8 +98,8 @@ pub enum EventAction {
     Command(ManoeuvreCommand),
     /// Apply an extra Earth-fixed load [N, N, N·m] for `duration_s`.
     Disturbance {
-        /// Duration (s).
-        duration_s: f64,
+        /// Duration (s), ≥ 0.
+        duration_s: NonNegativeSeconds,
         /// Load [N, N, N·m].
         load: [f64; 3],
     },
@@ -126,8 +127,8 @@ pub enum EventAction {
     SensorFault {
         /// What the sensor does.
         kind: crate::plant::sensor::SensorFaultKind,
-        /// How long (s).
-        duration_s: f64,
+        /// How long (s), ≥ 0.
+        duration_s: NonNegativeSeconds,
     },
     /// An operator command to the module's protocol automaton.
     Operator(String),
@@ -213,14 +214,14 @@ pub struct ProtocolSetup {
     /// state both cross it.
     #[serde(default)]
     pub network: crate::network::NetworkSpec,
-    /// Period of the neighbour-state broadcast over the network (s).
+    /// Period of the neighbour-state broadcast over the network (s), ≥ `dt_s`.
     #[serde(default = "default_state_period")]
-    pub state_period_s: f64,
+    pub state_period_s: PositiveSeconds,
     /// How long after a module stops (a `PowerLoss` event) the others are told it is lost (s):
     /// the simulator's stand-in for a failure detector's lease (zenoh's liveliness tokens
-    /// under `flotilla fleet`).
+    /// under `flotilla fleet`); at most 1e6 s.
     #[serde(default = "default_lost_after")]
-    pub lost_after_s: f64,
+    pub lost_after_s: NonNegativeSeconds,
     /// Named conditions for the automata's `Condition(name)` triggers, in the manoeuvre
     /// vocabulary, evaluated for each module on its own estimate (goal = its current set point).
     /// A name that is not defined never holds.
@@ -228,12 +229,12 @@ pub struct ProtocolSetup {
     pub conditions: std::collections::BTreeMap<String, crate::manoeuvre::Condition>,
 }
 
-fn default_state_period() -> f64 {
-    0.1
+fn default_state_period() -> PositiveSeconds {
+    PositiveSeconds::new(0.1).expect("0.1 s is a positive duration")
 }
 
-fn default_lost_after() -> f64 {
-    3.0
+fn default_lost_after() -> NonNegativeSeconds {
+    NonNegativeSeconds::new(3.0).expect("3 s is a non-negative duration")
 }
 
 /// What every module does at t = 0, before any command.
@@ -299,10 +300,10 @@ pub struct Scenario {
     /// One-line description.
     #[serde(default)]
     pub description: String,
-    /// Simulated duration (s).
-    pub duration_s: f64,
-    /// Integration and control step (s).
-    pub dt_s: f64,
+    /// Simulated duration (s), in [`dt_s`, [`limits::MAX_DURATION_S`]].
+    pub duration_s: PositiveSeconds,
+    /// Integration and control step (s), in [[`limits::MIN_DT_S`], [`limits::MAX_DT_S`]].
+    pub dt_s: PositiveSeconds,
     /// Seed of every random source in the run.
     pub seed: u64,
     /// The vessel of every module.
@@ -479,13 +480,14 @@ impl LoadedScenario {
         use limits::*;
         let s = &self.scenario;
         safe_name(&s.name).map_err(|e| self.bad_field("name", format!("= {:?}: {e}", s.name)))?;
-        if !(s.dt_s >= MIN_DT_S && s.dt_s <= MAX_DT_S) {
+        let (dt_s, duration_s) = (s.dt_s.get(), s.duration_s.get());
+        if !(dt_s >= MIN_DT_S && dt_s <= MAX_DT_S) {
             return Err(self.bad_field(
                 "dt_s",
                 format!("= {:?} must be in [{MIN_DT_S}, {MAX_DT_S}] s", s.dt_s),
             ));
         }
-        if !(s.duration_s >= s.dt_s && s.duration_s <= MAX_DURATION_S) {
+        if !(duration_s >= dt_s && duration_s <= MAX_DURATION_S) {
             return Err(self.bad_field(
                 "duration_s",
                 format!(
@@ -563,7 +565,7 @@ impl LoadedScenario {
                     ),
                 ));
             }
-            if !(0.0..=1e6).contains(&p.lost_after_s) {
+            if p.lost_after_s.get() > 1e6 {
                 return Err(self.bad_field(
                     "protocol.lost_after_s",
                     format!("= {:?} must be in [0, 1e6] s", p.lost_after_s),
@@ -602,7 +604,7 @@ impl LoadedScenario {
         };
         for (name, v) in filters {
             for (i, x) in v.iter().enumerate() {
-                if !(*x >= s.dt_s) {
+                if !(*x >= dt_s) {
                     return Err(self.bad_field(
                         &format!("controller.law.{name}"),
                         format!("[{i}] = {x:?} s must be ≥ dt_s = {:?} s", s.dt_s),
@@ -642,28 +644,12 @@ impl LoadedScenario {
                     format!("= {:?} must be ≥ 0", e.at_s),
                 ));
             }
-            if let EventAction::Disturbance { duration_s, .. } = &e.action
-                && !(*duration_s >= 0.0)
-            {
-                return Err(self.bad_field(
-                    &format!("events[{k}].duration_s"),
-                    format!("= {duration_s:?} must be ≥ 0"),
-                ));
-            }
             if let EventAction::FailRandomThruster { from_s, to_s } = &e.action
                 && !(*from_s >= 0.0 && to_s >= from_s)
             {
                 return Err(self.bad_field(
                     &format!("events[{k}].to_s"),
                     format!("= {to_s:?} must be ≥ from_s = {from_s:?} ≥ 0"),
-                ));
-            }
-            if let EventAction::SensorFault { duration_s, .. } = &e.action
-                && !(*duration_s >= 0.0)
-            {
-                return Err(self.bad_field(
-                    &format!("events[{k}].duration_s"),
-                    format!("= {duration_s:?} must be ≥ 0"),
                 ));
             }
             if let EventAction::Command(c) = &e.action
