@@ -89,8 +89,9 @@ pub struct AssembleParams {
     pub align_pos_m: f64,
     /// Alignment tolerance at the stand-off point, heading (rad).
     pub align_yaw_rad: f64,
-    /// How long the module must stay aligned before closing in (s).
-    pub align_hold_s: f64,
+    /// How long the module must stay aligned before closing in (s), ≥ 0 (refused by the parser
+    /// otherwise).
+    pub align_hold_s: crate::units::NonNegativeSeconds,
 }
 
 /// Parameters of Separate.
@@ -187,7 +188,7 @@ impl AssembleGen {
             close,
             align_pos_m: p.align_pos_m,
             align_yaw_rad: p.align_yaw_rad,
-            align_hold_s: p.align_hold_s,
+            align_hold_s: p.align_hold_s.get(),
             phase: AssemblePhase::Align,
             target_pose,
             berth,
@@ -418,7 +419,7 @@ mod tests {
             max_speed_m_per_s: v,
             max_accel_m_per_s2: 0.1,
             max_yaw_rate_rad_per_s: 0.05,
-            min_duration_s: 1.0,
+            min_duration_s: crate::units::NonNegativeSeconds::new(1.0).unwrap(),
         }
     }
 
@@ -460,7 +461,7 @@ mod tests {
             close_speed_m_per_s: 0.02,
             align_pos_m: 0.05,
             align_yaw_rad: 0.02,
-            align_hold_s: 1.0,
+            align_hold_s: crate::units::NonNegativeSeconds::new(1.0).unwrap(),
         };
         // Berth 2.1 m astern (−2.1, 0), stand-off at (−4.1, 0); start at (−10, 1).
         let c0 = ctx(0.0, Vec3::new(-10.0, 1.0, 0.0), &peers);

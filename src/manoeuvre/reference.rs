@@ -56,12 +56,13 @@ pub struct SegmentLimits {
     pub max_accel_m_per_s2: f64,
     /// Peak yaw rate (rad/s), > 0.
     pub max_yaw_rate_rad_per_s: f64,
-    /// Shortest segment (s), ≥ 0.
-    pub min_duration_s: f64,
+    /// Shortest segment (s), ≥ 0 (refused by the parser otherwise).
+    pub min_duration_s: crate::units::NonNegativeSeconds,
 }
 
 impl SegmentLimits {
-    /// Check every limit is finite and positive (`min_duration_s` ≥ 0); the error names it.
+    /// Check every limit is finite and positive (`min_duration_s` ≥ 0 by its type); the error
+    /// names it.
     pub fn validate(&self) -> Result<(), String> {
         for (n, v) in [
             ("max_speed_m_per_s", self.max_speed_m_per_s),
@@ -71,12 +72,6 @@ impl SegmentLimits {
             if !(v.is_finite() && v > 0.0) {
                 return Err(format!("{n} = {v} (must be finite and > 0)"));
             }
-        }
-        if !(self.min_duration_s.is_finite() && self.min_duration_s >= 0.0) {
-            return Err(format!(
-                "min_duration_s = {} (must be finite and ≥ 0)",
-                self.min_duration_s
-            ));
         }
         Ok(())
     }
@@ -88,7 +83,7 @@ impl SegmentLimits {
         (QUINTIC_PEAK_RATE * d / self.max_speed_m_per_s)
             .max((QUINTIC_PEAK_ACCEL * d / self.max_accel_m_per_s2).sqrt())
             .max(QUINTIC_PEAK_RATE * a / self.max_yaw_rate_rad_per_s)
-            .max(self.min_duration_s)
+            .max(self.min_duration_s.get())
     }
 }
 
@@ -236,7 +231,7 @@ mod tests {
             max_speed_m_per_s: 0.5,
             max_accel_m_per_s2: 0.2,
             max_yaw_rate_rad_per_s: 0.1,
-            min_duration_s: 1.0,
+            min_duration_s: crate::units::NonNegativeSeconds::new(1.0).unwrap(),
         }
     }
 

@@ -52,13 +52,6 @@ impl Parameters {
                 Err(format!("parameters.{n} = {v} (must be finite and > 0)"))
             }
         };
-        let nonneg = |n: &str, v: f64| {
-            if v.is_finite() && v >= 0.0 {
-                Ok(())
-            } else {
-                Err(format!("parameters.{n} = {v} (must be finite and ≥ 0)"))
-            }
-        };
         match self {
             Parameters::Off | Parameters::CoordinatedDp => Ok(()),
             Parameters::Dp(p) => match p.pose {
@@ -72,7 +65,6 @@ impl Parameters {
                 pos("close_speed_m_per_s", p.close_speed_m_per_s)?;
                 pos("align_pos_m", p.align_pos_m)?;
                 pos("align_yaw_rad", p.align_yaw_rad)?;
-                nonneg("align_hold_s", p.align_hold_s)?;
                 p.approach
                     .validate()
                     .map_err(|e| format!("parameters.approach.{e}"))?;
