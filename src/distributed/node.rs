@@ -116,7 +116,7 @@ pub fn run(
 ) -> Result<NodeReport, DistError> {
     let mut a = assemble(&loaded)?;
     let s = &loaded.scenario;
-    let dt = s.dt_s;
+    let dt = s.dt_s.get();
     let n = a.formation.len();
     let me = a
         .formation
