@@ -95,7 +95,8 @@ pub struct VarDecl {
 pub struct TimerDecl {
     /// Timer name.
     pub name: String,
-    /// Duration (s), finite and > 0 (refused by the parser otherwise).
+    /// Duration (s): a [`PositiveSeconds`](crate::units::PositiveSeconds), so the parser refuses
+    /// NaN, ±∞, zero and negative values (file:line:col).
     pub duration_s: crate::units::PositiveSeconds,
 }
 

@@ -481,7 +481,7 @@ impl LoadedScenario {
         let s = &self.scenario;
         safe_name(&s.name).map_err(|e| self.bad_field("name", format!("= {:?}: {e}", s.name)))?;
         let (dt_s, duration_s) = (s.dt_s.get(), s.duration_s.get());
-        if !(dt_s >= MIN_DT_S && dt_s <= MAX_DT_S) {
+        if !(MIN_DT_S..=MAX_DT_S).contains(&dt_s) {
             return Err(self.bad_field(
                 "dt_s",
                 format!("= {:?} must be in [{MIN_DT_S}, {MAX_DT_S}] s", s.dt_s),
