@@ -152,7 +152,7 @@ fn set_field(s: &mut Scenario, field: &str, v: f64) -> Result<(), String> {
             if field == "waves.hs_m" {
                 w.hs_m = v
             } else {
-                w.tp_s = v
+                w.tp_s = positive()?
             }
         }
         _ => return Err(format!("unsupported field '{field}'")),

@@ -85,8 +85,8 @@ impl Default for WaveRao {
 pub struct WaveSpec {
     /// Significant wave height H_s (m, ≥ 0; 0 = calm).
     pub hs_m: f64,
-    /// Peak period T_p (s, > 0).
-    pub tp_s: f64,
+    /// Peak period T_p (s, > 0; refused by the parser otherwise).
+    pub tp_s: crate::units::PositiveSeconds,
     /// JONSWAP peak enhancement γ (dimensionless, 1..=10; default 3.3).
     #[serde(default = "default_gamma")]
     pub gamma: f64,
@@ -109,7 +109,7 @@ impl Default for WaveSpec {
     fn default() -> Self {
         Self {
             hs_m: 0.03,
-            tp_s: 1.0,
+            tp_s: crate::units::PositiveSeconds::new(1.0).expect("1 s is positive"),
             gamma: 3.3,
             heading_rad: 0.0,
             components: 25,
@@ -122,7 +122,7 @@ impl Default for WaveSpec {
 impl WaveSpec {
     /// Peak frequency ω_p = 2π/T_p (rad/s).
     pub fn peak_frequency(&self) -> f64 {
-        TAU / self.tp_s
+        TAU / self.tp_s.get()
     }
 
     /// The JONSWAP spectral density S(ω) (m²·s/rad) at ω (rad/s).
@@ -153,9 +153,6 @@ impl WaveSpec {
         };
         if !(self.hs_m.is_finite() && self.hs_m >= 0.0) {
             return bad("hs_m", self.hs_m, "must be finite and >= 0");
-        }
-        if !(self.tp_s.is_finite() && self.tp_s > 0.0) {
-            return bad("tp_s", self.tp_s, "must be finite and > 0");
         }
         if !(self.gamma.is_finite() && (1.0..=10.0).contains(&self.gamma)) {
             return bad("gamma", self.gamma, "must be in 1..=10");
@@ -552,16 +549,10 @@ mod tests {
 
     #[test]
     fn bad_spec_and_ron() {
-        let e = WaveMotion::new(
-            &WaveSpec {
-                tp_s: -1.0,
-                ..WaveSpec::default()
-            },
-            0,
-        )
-        .unwrap_err();
-        assert!(e.to_string().contains("tp_s"), "{e}");
         let p = std::path::Path::new("w.ron");
+        // T_p is a PositiveSeconds: the parser refuses it, naming the field
+        let e = crate::ronfile::from_str::<WaveSpec>("(hs_m: 0.03, tp_s: -1.0)", p).unwrap_err();
+        assert!(e.to_string().contains("tp_s = -1.0"), "{e}");
         let s: WaveSpec = crate::ronfile::from_str(
             "(hs_m: 0.03, tp_s: 1.0, heading_rad: 0.0, model: ShapingFilter(lambda: 0.1))",
             p,
