@@ -95,8 +95,9 @@ pub struct VarDecl {
 pub struct TimerDecl {
     /// Timer name.
     pub name: String,
-    /// Duration (s), finite and > 0.
-    pub duration_s: f64,
+    /// Duration (s): a [`PositiveSeconds`](crate::units::PositiveSeconds), so the parser refuses
+    /// NaN, ±∞, zero and negative values (file:line:col).
+    pub duration_s: crate::units::PositiveSeconds,
 }
 
 /// One transition.
