@@ -179,7 +179,7 @@ fn a_leaver_whose_platform_loses_power_ends_independent() {
             action: EventAction::PowerLoss,
         });
         l.scenario.events.sort_by(|a, b| a.at_s.total_cmp(&b.at_s));
-        let after = l.scenario.protocol.as_ref().unwrap().lost_after_s;
+        let after = l.scenario.protocol.as_ref().unwrap().lost_after_s.get();
         let out = run(l);
         let tr = transitions(&out, loss_s);
         let gave_up: Vec<_> = tr
