@@ -278,7 +278,7 @@ pub struct Simulation {
     edges: Vec<(usize, usize, Vec3)>,
     edge_stats: Vec<[f64; 3]>,
     min_separation: f64,
-    pool: Option<rayon::ThreadPool>,
+    pool: Option<Arc<rayon::ThreadPool>>,
 }
 
 impl Simulation {
@@ -362,12 +362,12 @@ impl Simulation {
     /// caller's thread). Results are bit-identical for any count.
     pub fn with_threads(mut self, threads: usize) -> Result<Self, SimError> {
         self.pool = if threads > 1 {
-            Some(
+            Some(Arc::new(
                 rayon::ThreadPoolBuilder::new()
                     .num_threads(threads)
                     .build()
                     .map_err(|e| SimError::Threads(e.to_string()))?,
-            )
+            ))
         } else {
             None
         };
@@ -606,11 +606,29 @@ impl Simulation {
         let total = (s.duration_s / s.dt_s).round() as u64;
         let every = (total / 100).max(1);
         let start = Instant::now();
-        for k in 0..total {
-            self.step()?;
-            if k % every == 0 {
-                progress(k as f64 / total as f64);
+        // A large fleet runs its steps from inside the pool, a block between progress reports
+        // at a time: the parallel stages of each step then split the work with the other
+        // worker directly, instead of handing each stage from this thread to the pool and
+        // sleeping until it is done (two wake-ups per stage, twice a step).
+        let pool = self
+            .pool
+            .clone()
+            .filter(|_| self.stacks.len() >= PARALLEL_MIN_MODULES);
+        let mut k = 0;
+        while k < total {
+            progress(k as f64 / total as f64);
+            let end = (k + every).min(total);
+            let block = |sim: &mut Self| -> Result<(), SimError> {
+                for _ in k..end {
+                    sim.step()?;
+                }
+                Ok(())
+            };
+            match &pool {
+                Some(p) => p.install(|| block(&mut self))?,
+                None => block(&mut self)?,
             }
+            k = end;
         }
         let wall = start.elapsed().as_secs_f64();
         Ok(self.finish(wall))
