@@ -22,7 +22,8 @@ pub struct CheckOptions {
     pub duplicating: bool,
     /// Symmetry reduction over identical instances.
     pub symmetry: bool,
-    /// Abort with [`VerifyError::StateBound`] beyond this many states.
+    /// Stop beyond this many states: the check is then inconclusive for what it had not decided
+    /// ([`super::Stop::StateBound`]); `dot --reachable` fails with [`super::VerifyError::StateBound`].
     pub max_states: usize,
     /// Stop after this much wall time (s): the report is then inconclusive for what was not
     /// decided in the states explored so far.

@@ -123,7 +123,7 @@ pub struct DeadLogic {
     pub transitions: Vec<String>,
 }
 
-/// The result of [`run_check`].
+/// The result of [`run_check`](super::run_check).
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct CheckReport {
     /// Instances, `module: automaton`.
