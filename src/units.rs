@@ -55,26 +55,6 @@ impl PositiveSeconds {
             Err(DurationError::NotPositive(seconds))
         }
     }
-
-    /// The duration (s).
-    #[inline]
-    pub fn get(self) -> f64 {
-        self.0
-    }
-}
-
-impl TryFrom<f64> for PositiveSeconds {
-    type Error = DurationError;
-    fn try_from(seconds: f64) -> Result<Self, DurationError> {
-        Self::new(seconds)
-    }
-}
-
-impl From<PositiveSeconds> for f64 {
-    #[inline]
-    fn from(d: PositiveSeconds) -> f64 {
-        d.0
-    }
 }
 
 /// The ratio of two durations (dimensionless): `duration_s / dt_s` is the step count.
@@ -83,18 +63,6 @@ impl std::ops::Div for PositiveSeconds {
     #[inline]
     fn div(self, rhs: Self) -> f64 {
         self.0 / rhs.0
-    }
-}
-
-impl fmt::Debug for PositiveSeconds {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        fmt::Debug::fmt(&self.0, f)
-    }
-}
-
-impl fmt::Display for PositiveSeconds {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{:?} s", self.0)
     }
 }
 
@@ -117,26 +85,6 @@ impl NonNegativeSeconds {
             Err(DurationError::Negative(seconds))
         }
     }
-
-    /// The duration (s).
-    #[inline]
-    pub fn get(self) -> f64 {
-        self.0
-    }
-}
-
-impl TryFrom<f64> for NonNegativeSeconds {
-    type Error = DurationError;
-    fn try_from(seconds: f64) -> Result<Self, DurationError> {
-        Self::new(seconds)
-    }
-}
-
-impl From<NonNegativeSeconds> for f64 {
-    #[inline]
-    fn from(d: NonNegativeSeconds) -> f64 {
-        d.0
-    }
 }
 
 impl From<PositiveSeconds> for NonNegativeSeconds {
@@ -145,17 +93,48 @@ impl From<PositiveSeconds> for NonNegativeSeconds {
     }
 }
 
-impl fmt::Debug for NonNegativeSeconds {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        fmt::Debug::fmt(&self.0, f)
-    }
+/// What both duration types share: `get`, `TryFrom<f64>` (the checking constructor),
+/// `From<_> for f64`, `Debug` as the plain number, `Display` with the unit.
+macro_rules! duration_impls {
+    ($t:ident) => {
+        impl $t {
+            /// The duration (s).
+            #[inline]
+            pub fn get(self) -> f64 {
+                self.0
+            }
+        }
+
+        impl TryFrom<f64> for $t {
+            type Error = DurationError;
+            fn try_from(seconds: f64) -> Result<Self, DurationError> {
+                Self::new(seconds)
+            }
+        }
+
+        impl From<$t> for f64 {
+            #[inline]
+            fn from(d: $t) -> f64 {
+                d.0
+            }
+        }
+
+        impl fmt::Debug for $t {
+            fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                fmt::Debug::fmt(&self.0, f)
+            }
+        }
+
+        impl fmt::Display for $t {
+            fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                write!(f, "{:?} s", self.0)
+            }
+        }
+    };
 }
 
-impl fmt::Display for NonNegativeSeconds {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{:?} s", self.0)
-    }
-}
+duration_impls!(PositiveSeconds);
+duration_impls!(NonNegativeSeconds);
 
 #[cfg(test)]
 mod tests {
