@@ -1,8 +1,6 @@
 //! Protocol automata: validation of shipped and broken files, engine runs over the network.
 
-use flotilla::protocol::validate::{
-    default_manoeuvres, validate_file, validate_files, validate_str,
-};
+use flotilla::protocol::validate::{default_manoeuvres, validate_file, validate_str};
 use std::path::Path;
 
 const STATIONARY: &str = "automata/docking/stationary.ron";
@@ -10,7 +8,11 @@ const MOVING: &str = "automata/docking/moving.ron";
 
 #[test]
 fn shipped_automata_validate_cleanly() {
-    let r = validate_files(&[STATIONARY, MOVING]);
+    let (n, r) = flotilla::protocol::loader::validate_paths(
+        &[STATIONARY.into(), MOVING.into()],
+        &flotilla::protocol::loader::ManoeuvreNames::builtin(),
+    );
+    assert_eq!(n, 2);
     for f in r.errors.iter().chain(&r.warnings) {
         eprintln!("{f}");
     }

@@ -36,7 +36,7 @@ pub enum LoadError {
         path: PathBuf,
     },
     /// No automaton file was given.
-    #[error("no automaton files given")]
+    #[error("no automaton files given (pass a folder or .ron files)")]
     NoAutomata,
     /// An automaton file did not validate: every error, each with file, line and column.
     #[error("{}: {} error(s){}", path.display(), findings.len(), first(findings))]

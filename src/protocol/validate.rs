@@ -446,18 +446,6 @@ pub fn validate_file(
     }
 }
 
-/// Validate several files against the default manoeuvre names: every finding of every file.
-pub fn validate_files<P: AsRef<Path>>(paths: &[P]) -> ValidationReport {
-    let m = default_manoeuvres();
-    let mut all = ValidationReport::default();
-    for p in paths {
-        let (_, r) = validate_file(p.as_ref(), &m);
-        all.errors.extend(r.errors);
-        all.warnings.extend(r.warnings);
-    }
-    all
-}
-
 fn triggers_overlap(c: &Compiled, a: &CompiledTrigger, b: &CompiledTrigger) -> bool {
     match (a, b) {
         (

@@ -53,9 +53,6 @@ pub enum VerifyError {
         /// What is wrong.
         problem: InstancesProblem,
     },
-    /// No automaton was given.
-    #[error("no automaton files given (pass a directory or .ron files)")]
-    NoAutomata,
     /// A checker limit was exceeded.
     #[error("{0}")]
     Limit(Limit),
