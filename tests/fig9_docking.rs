@@ -1,9 +1,12 @@
 //! The paper's Figs 8–9: two-step docking of three modules through the Figs 6–7 handshake,
 //! closed loop (plant, DSC, supervisor, protocol engine, network).
 
+#[path = "common/shipped.rs"]
+mod shipped;
+
 use flotilla::network::LinkSpec;
 use flotilla::protocol::engine::{TraceEvent, TriggerRecord};
-use flotilla::sim::{LoadedScenario, RunOutput, Simulation};
+use flotilla::sim::{LoadedScenario, RunOutput};
 use std::path::Path;
 
 /// Hull length 1.83 m: centre-to-centre distance below which hulls would touch, plus 5 cm.
@@ -11,15 +14,10 @@ const SAFETY_M: f64 = 1.83 + 0.05;
 const SPACING_M: f64 = 2.1;
 
 fn fig9() -> LoadedScenario {
-    LoadedScenario::load(
-        &Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/scenarios/fig9_docking.ron"),
-    )
-    .unwrap()
+    shipped::scenario("fig9_docking")
 }
 
-fn run(l: LoadedScenario) -> RunOutput {
-    Simulation::new(l).unwrap().run(|_| {}).unwrap()
-}
+use shipped::run;
 
 /// (t, module, from, to, trigger) of every protocol transition.
 fn transitions(o: &RunOutput) -> Vec<(f64, String, String, String, String)> {

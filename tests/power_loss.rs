@@ -2,24 +2,22 @@
 //! docking station's berth is released through the automata's `Lost` transitions
 //! (`examples/scenarios/power_loss_docking.ron`; issues 11 and 12).
 
+#[path = "common/shipped.rs"]
+mod shipped;
+
 use flotilla::protocol::engine::{TraceEvent, TriggerRecord};
 use flotilla::sim::scenario::{EventAction, TimedEvent};
-use flotilla::sim::{LoadedScenario, RunOutput, Simulation};
+use flotilla::sim::{LoadedScenario, RunOutput};
 use std::path::Path;
 
 /// Hull length 1.83 m: centre-to-centre distance below which hulls would touch, plus 5 cm.
 const SAFETY_M: f64 = 1.83 + 0.05;
 
 fn scenario() -> LoadedScenario {
-    LoadedScenario::load(
-        &Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/scenarios/power_loss_docking.ron"),
-    )
-    .unwrap()
+    shipped::scenario("power_loss_docking")
 }
 
-fn run(l: LoadedScenario) -> RunOutput {
-    Simulation::new(l).unwrap().run(|_| {}).unwrap()
-}
+use shipped::run;
 
 /// (t, module, from, to, trigger) of every protocol transition from `after_s` on.
 fn transitions(o: &RunOutput, after_s: f64) -> Vec<(f64, String, String, String, TriggerRecord)> {

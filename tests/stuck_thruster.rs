@@ -2,20 +2,17 @@
 //! the health monitor reports it failed, the allocator carries on with the other three and the
 //! DSC absorbs the stuck one's force as a disturbance (issue 12's faults).
 
+#[path = "common/shipped.rs"]
+mod shipped;
+
 use flotilla::sim::scenario::EventAction;
 use flotilla::sim::{LoadedScenario, RunOutput, Simulation};
-use std::path::Path;
 
 fn thruster_failure() -> LoadedScenario {
-    LoadedScenario::load(
-        &Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/scenarios/thruster_failure.ron"),
-    )
-    .unwrap()
+    shipped::scenario("thruster_failure")
 }
 
-fn run(l: LoadedScenario) -> RunOutput {
-    Simulation::new(l).unwrap().run(|_| {}).unwrap()
-}
+use shipped::run;
 
 /// Largest position (m) and yaw (rad) error from `from_s` on.
 fn worst(out: &RunOutput, from_s: f64) -> (f64, f64) {
