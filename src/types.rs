@@ -83,7 +83,9 @@ impl ManoeuvreKind {
     }
 }
 
-/// A command into a module's supervisor, sent by a protocol automaton or an operator.
+/// A manoeuvre command as written in a file (a scenario event, an automaton's `Command`): by
+/// name. [`crate::manoeuvre::ManoeuvreLibrary::resolve`] turns it into the [`ResolvedCommand`]
+/// the supervisor takes; traces record it in this form.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ManoeuvreCommand {

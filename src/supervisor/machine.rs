@@ -335,7 +335,7 @@ impl Hsm {
             )));
             return Handled;
         }
-        let name = lib.name(cmd.spec).to_string();
+        let name = lib.name(cmd.spec);
         if let Some(o) = cmd.offset
             && o.iter().any(|x| !x.is_finite())
         {
