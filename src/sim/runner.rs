@@ -210,7 +210,8 @@ fn onboard_step(
         source,
     };
     if let Some(published) = sh.broadcasts {
-        // the direct exchange: the neighbours' states as they published them last step
+        // the direct exchange: the neighbours' states as they published them last step (the
+        // inbox the eqs (17)–(19) coupling is formed from)
         for &(j, _) in &sh.neighbours[i] {
             if let Some((st, c)) = published[j] {
                 io.incoming.push(Incoming {
