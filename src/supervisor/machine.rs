@@ -349,7 +349,7 @@ impl Hsm {
         if !transition_allowed(self.active_kind, to, CauseKind::Command) {
             return refuse(
                 context,
-                &name,
+                name,
                 format!(
                     "transition {} -> {} by command is not in the transition table",
                     self.active_kind.name(),
@@ -359,7 +359,7 @@ impl Hsm {
         }
         let candidate = match self.build(idx, Some(cmd), context.ctx) {
             Ok(s) => s,
-            Err(reason) => return refuse(context, &name, reason),
+            Err(reason) => return refuse(context, name, reason),
         };
         let verdict = {
             let parts = candidate.parts();
@@ -384,7 +384,7 @@ impl Hsm {
                 context.error = Some(e.into());
                 Handled
             }
-            Ok(Some(why)) => refuse(context, &name, why),
+            Ok(Some(why)) => refuse(context, name, why),
             Ok(None) => {
                 self.pending = Some(SwitchCause::Command);
                 Transition(candidate)
