@@ -12,6 +12,11 @@ pub struct FilterBank {
     t: Vec3,
     z: Vec3,
     initialised: bool,
+    /// The step the factors below were computed for (s); 0 at first (factors 0, as
+    /// 1 − e⁰ = 0).
+    h: f64,
+    /// 1 − e^{−h/T} per filter, for `h`.
+    a: Vec3,
 }
 
 impl FilterBank {
@@ -22,6 +27,8 @@ impl FilterBank {
             t: Vec3::from(t_s),
             z: Vec3::zeros(),
             initialised: false,
+            h: 0.0,
+            a: Vec3::zeros(),
         }
     }
 
@@ -39,9 +46,15 @@ impl FilterBank {
         }
         let z = self.z;
         let zdot = (nu_d - z).component_div(&self.t);
+        if h != self.h {
+            // the factors depend on the step only: computed once for a fixed step
+            for i in 0..3 {
+                self.a[i] = 1.0 - (-h / self.t[i]).exp();
+            }
+            self.h = h;
+        }
         for i in 0..3 {
-            let a = 1.0 - (-h / self.t[i]).exp();
-            self.z[i] += a * (nu_d[i] - self.z[i]);
+            self.z[i] += self.a[i] * (nu_d[i] - self.z[i]);
         }
         (z, zdot)
     }

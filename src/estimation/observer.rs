@@ -146,7 +146,11 @@ impl State {
 pub struct PassiveObserver {
     gains: ObserverGains,
     m_inv: Mat3,
-    d: Mat3,
+    /// −D (the deriv's form, negated once here).
+    neg_d: Mat3,
+    /// −ω₀² and 2λω₀ of the wave model, as the deriv multiplies them.
+    wave_a: f64,
+    wave_b: f64,
     k1a: f64,
     k1b: f64,
     k4: Vec3,
@@ -179,7 +183,9 @@ impl PassiveObserver {
         Ok(Self {
             gains: g,
             m_inv,
-            d,
+            neg_d: -d,
+            wave_a: -g.omega0 * g.omega0,
+            wave_b: 2.0 * g.lambda * g.omega0,
             k1a: -2.0 * (g.zeta_n - g.lambda) * g.omega_c / g.omega0,
             k1b: 2.0 * g.omega0 * (g.zeta_n - g.lambda),
             k4,
@@ -225,9 +231,10 @@ impl PassiveObserver {
         let rt = r.transpose();
         State {
             xi1: x.xi2 + self.k1a * ytil,
-            xi2: -g.omega0 * g.omega0 * x.xi1 - 2.0 * g.lambda * g.omega0 * x.xi2 + self.k1b * ytil,
+            xi2: self.wave_a * x.xi1 - self.wave_b * x.xi2 + self.k1b * ytil,
             eta: r * x.nu + g.omega_c * ytil,
-            nu: self.m_inv * (-self.d * x.nu + rt * x.b + tau + rt * self.k4.component_mul(&ytil)),
+            nu: self.m_inv
+                * (self.neg_d * x.nu + rt * x.b + tau + rt * self.k4.component_mul(&ytil)),
             b: -x.b / g.t_b_s + self.k3.component_mul(&ytil),
         }
     }

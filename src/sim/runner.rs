@@ -29,7 +29,9 @@ use crate::formation::Formation;
 use crate::manoeuvre::ManoeuvreLibrary;
 use crate::math::{Vec3, pose_error, rotation};
 use crate::network::{Delivery, Network};
-use crate::onboard::{Incoming, Inputs, OnboardStack, Outputs, Payload};
+use crate::onboard::{
+    Incoming, Inputs, MAX_NEIGHBOURS, OnboardError, OnboardStack, Outputs, Payload,
+};
 use crate::plant::VesselModel;
 use crate::protocol::engine::TraceEntry;
 use crate::supervisor::SwitchRecord;
@@ -107,6 +109,23 @@ struct ModuleIo {
     stats: ErrorStats,
     row: Option<LogRow>,
     error: Option<SimError>,
+    /// The formation edges this module owns (it is their first endpoint), with their metrics.
+    edges: [OwnedEdge; MAX_NEIGHBOURS],
+    /// How many of `edges` are in use.
+    edge_count: usize,
+}
+
+/// A formation edge (a, b) kept by module a, and its relative-pose metrics: peak position
+/// error (m), peak yaw error (rad), last position error (m).
+#[derive(Clone, Copy, Debug, Default)]
+struct OwnedEdge {
+    /// The other endpoint.
+    b: usize,
+    /// Position of the edge in the formation graph's edge order (the summary's order).
+    index: usize,
+    /// δ_ab in the formation frame.
+    delta: Vec3,
+    stats: [f64; 3],
 }
 
 impl ModuleIo {
@@ -122,12 +141,42 @@ impl ModuleIo {
             stats: ErrorStats::default(),
             row: None,
             error: None,
+            edges: [OwnedEdge::default(); MAX_NEIGHBOURS],
+            edge_count: 0,
+        }
+    }
+
+    /// Anything for the in-order stage of the step (errors, trace, messages)?
+    fn has_report(&self) -> bool {
+        self.error.is_some() || !self.out.trace.is_empty() || !self.out.messages.is_empty()
+    }
+
+    /// The relative-pose metrics of this module's edges, from the true poses after the last
+    /// step: this module's `eta` and the others' as published in `previous`.
+    fn record_edges(&mut self, eta: &Vec3, previous: &[Published], heading0: f64) {
+        let heading = heading0 + self.out.status.rotation_rad;
+        for e in &mut self.edges[..self.edge_count] {
+            let rel = pose_error(
+                &pose_error(eta, &previous[e.b].pose),
+                &Formation::delta_earth(&e.delta, heading),
+            );
+            let p = rel.x.hypot(rel.y);
+            let st = &mut e.stats;
+            st[0] = st[0].max(p);
+            st[1] = st[1].max(rel.z.abs());
+            st[2] = p;
         }
     }
 }
 
 /// A module's state broadcast for the direct exchange: `None` while it has no power.
 type Broadcast = Option<(PeerState, bool)>;
+
+thread_local! {
+    /// The neighbour states of the module being stepped on this thread (the direct exchange).
+    static DIRECT_INBOX: std::cell::RefCell<Vec<Incoming>> =
+        std::cell::RefCell::new(Vec::with_capacity(MAX_NEIGHBOURS));
+}
 
 /// What every module's step reads (the same for all modules).
 #[derive(Clone, Copy)]
@@ -140,9 +189,28 @@ struct StepShared<'a> {
     band_yaw: f64,
     model: &'a VesselModel,
     names: &'a [String],
-    neighbours: &'a [Vec<(usize, Vec3)>],
-    /// The direct exchange (no network): every module's broadcast of the previous step.
-    broadcasts: Option<&'a [Broadcast]>,
+    /// Module i's neighbours are `neighbour_ids[neighbour_start[i]..neighbour_start[i + 1]]`
+    /// (one flat list: no pointer to chase per module).
+    neighbour_ids: &'a [usize],
+    neighbour_start: &'a [usize],
+    /// What every module published at the end of the previous step.
+    previous: &'a [Published],
+    /// The direct exchange (no network): read the neighbours' broadcasts in `previous`.
+    direct: bool,
+    /// Record the edge metrics of the previous step (its time was past
+    /// `metrics.relative_from_s`) from the poses in `previous`.
+    edge_metrics: bool,
+    /// The formation heading the slots are written at (rad).
+    heading0: f64,
+}
+
+/// What one module publishes at the end of its step for the others' next step.
+#[derive(Clone, Copy, Debug, Default)]
+struct Published {
+    /// Its state broadcast for the direct exchange (`None` without power or with a network).
+    broadcast: Broadcast,
+    /// Its true LF pose after the step (the owners of its formation edges read it).
+    pose: Vec3,
 }
 
 /// Step one module: sense, onboard step, actuate, metrics, integrate. Touches only this
@@ -153,12 +221,16 @@ fn step_module(
     hull: &mut Hull,
     stack: &mut OnboardStack,
     io: &mut ModuleIo,
-    publish: &mut Broadcast,
+    publish: &mut Published,
 ) -> Result<(), SimError> {
     let world_err = |source| SimError::World {
         module: sh.names[i].clone(),
         source,
     };
+    if sh.edge_metrics {
+        // the previous step's relative-pose errors of the edges this module owns
+        io.record_edges(&hull.state().eta, sh.previous, sh.heading0);
+    }
     let tau = if io.powered {
         onboard_step(sh, i, hull, stack, io)?
     } else {
@@ -191,8 +263,9 @@ fn step_module(
             t: sh.t,
         });
     }
-    if sh.broadcasts.is_some() {
-        *publish = io.powered.then(|| stack.broadcast(sh.t_next));
+    publish.pose = hull.state().eta;
+    if sh.direct {
+        publish.broadcast = io.powered.then(|| stack.broadcast(sh.t_next));
     }
     Ok(())
 }
@@ -209,36 +282,45 @@ fn onboard_step(
         module: sh.names[i].clone(),
         source,
     };
-    if let Some(published) = sh.broadcasts {
-        // the direct exchange: the neighbours' states as they published them last step (the
-        // inbox the eqs (17)–(19) coupling is formed from)
-        for &(j, _) in &sh.neighbours[i] {
-            if let Some((st, c)) = published[j] {
-                io.incoming.push(Incoming {
-                    from: j,
-                    sent_s: st.stamp_s,
-                    payload: Payload::State(st, c),
-                });
-            }
-        }
-    }
     let meas = hull.sense(sh.t, sh.dt).map_err(world_err)?;
-    let inputs = Inputs {
-        measurement: meas,
-        feedback: hull.feedback(),
-        messages: &io.incoming,
-        commands: &io.commands,
-        operator: &io.operator,
-        thruster_faults: &io.faults,
-        lost: &io.lost,
+    let mut step = |messages: &[Incoming]| {
+        let inputs = Inputs {
+            measurement: meas,
+            feedback: hull.feedback(),
+            messages,
+            commands: &io.commands,
+            operator: &io.operator,
+            thruster_faults: &io.faults,
+            lost: &io.lost,
+        };
+        stack
+            .step(sh.t, &inputs, &mut io.out)
+            .map_err(|source| SimError::Onboard {
+                module: sh.names[i].clone(),
+                source,
+            })
     };
-    stack
-        .step(sh.t, &inputs, &mut io.out)
-        .map_err(|source| SimError::Onboard {
-            module: sh.names[i].clone(),
-            source,
+    if sh.direct {
+        // the direct exchange: the neighbours' states as they published them last step (the
+        // inbox the eqs (17)–(19) coupling is formed from), gathered in this thread's buffer,
+        // which stays in cache from one module to the next
+        DIRECT_INBOX.with_borrow_mut(|inbox| {
+            inbox.clear();
+            for &j in &sh.neighbour_ids[sh.neighbour_start[i]..sh.neighbour_start[i + 1]] {
+                if let Some((st, c)) = sh.previous[j].broadcast {
+                    inbox.push(Incoming {
+                        from: j,
+                        sent_s: st.stamp_s,
+                        payload: Payload::State(st, c),
+                    });
+                }
+            }
+            step(inbox)
         })?;
-    io.incoming.clear();
+    } else {
+        step(&io.incoming)?;
+        io.incoming.clear();
+    }
     io.commands.clear();
     io.operator.clear();
     io.faults.clear();
@@ -261,9 +343,15 @@ pub struct Simulation {
     io: Vec<ModuleIo>,
     network: Option<(Network<Payload>, u64)>,
     delivered: Vec<Delivery<Payload>>,
-    /// Direct exchange (no network): the broadcasts read this step and those written by it.
-    broadcasts: Vec<Broadcast>,
-    published: Vec<Broadcast>,
+    /// What every module published at the end of the last step (read this step) and the
+    /// slots this step writes (swapped after it).
+    previous: Vec<Published>,
+    published: Vec<Published>,
+    /// Per module: its step left something for the in-order stage (errors, trace, messages).
+    reports: Vec<bool>,
+    /// The neighbour lists, flat (see [`StepShared::neighbour_ids`]).
+    neighbour_ids: Vec<usize>,
+    neighbour_start: Vec<usize>,
     events: Vec<ResolvedEvent>,
     next_event: usize,
     /// (time, module): a module that lost power, to be declared lost to the others then.
@@ -276,8 +364,8 @@ pub struct Simulation {
     pub steps: u64,
     log: Log,
     trace: Vec<TraceEntry>,
+    /// The formation edges (a, b, δ_ab), in graph order; their metrics are kept by module a.
     edges: Vec<(usize, usize, Vec3)>,
-    edge_stats: Vec<[f64; 3]>,
     min_separation: f64,
     pool: Option<Arc<rayon::ThreadPool>>,
 }
@@ -316,12 +404,37 @@ impl Simulation {
                 ))
             })
             .collect();
-        let io = a
+        let mut io: Vec<ModuleIo> = a
             .formation
             .neighbours
             .iter()
             .map(|n| ModuleIo::new(n.len()))
             .collect();
+        for (index, &(first, b, delta)) in edges.iter().enumerate() {
+            // an edge's first endpoint is one of its ends' neighbours, and a stack has at most
+            // MAX_NEIGHBOURS of them (checked when the stacks were built)
+            let owner = &mut io[first];
+            if owner.edge_count == MAX_NEIGHBOURS {
+                return Err(SimError::Onboard {
+                    module: a.formation.names[first].clone(),
+                    source: OnboardError::TooManyNeighbours(MAX_NEIGHBOURS + 1),
+                });
+            }
+            owner.edges[owner.edge_count] = OwnedEdge {
+                b,
+                index,
+                delta,
+                stats: [0.0; 3],
+            };
+            owner.edge_count += 1;
+        }
+        let mut neighbour_start = Vec::with_capacity(a.formation.neighbours.len() + 1);
+        let mut neighbour_ids = Vec::new();
+        neighbour_start.push(0);
+        for n in &a.formation.neighbours {
+            neighbour_ids.extend(n.iter().map(|&(j, _)| j));
+            neighbour_start.push(neighbour_ids.len());
+        }
         let mut sim = Self {
             formation: a.formation,
             model: a.model,
@@ -331,8 +444,11 @@ impl Simulation {
             io,
             network: a.network,
             delivered: Vec::with_capacity(64),
-            broadcasts: Vec::new(),
+            previous: Vec::new(),
             published: Vec::new(),
+            reports: Vec::new(),
+            neighbour_ids,
+            neighbour_start,
             events: a.events,
             next_event: 0,
             lost_notices: Vec::new(),
@@ -345,17 +461,24 @@ impl Simulation {
             steps: 0,
             log,
             trace: Vec::new(),
-            edge_stats: vec![[0.0; 3]; edges.len()],
             edges,
             min_separation: f64::INFINITY,
             pool: None,
             loaded,
         };
-        if sim.network.is_none() {
-            // the exchange before the first step: every module's initial estimate at t = 0
-            sim.broadcasts = sim.stacks.iter().map(|s| Some(s.broadcast(0.0))).collect();
-        }
-        sim.published = vec![None; sim.stacks.len()];
+        let direct = sim.network.is_none();
+        sim.previous = sim
+            .stacks
+            .iter()
+            .zip(&sim.hulls)
+            .map(|(s, h)| Published {
+                // the exchange before the first step: every module's initial estimate at t = 0
+                broadcast: direct.then(|| s.broadcast(0.0)),
+                pose: h.state().eta,
+            })
+            .collect();
+        sim.published = sim.previous.clone();
+        sim.reports = vec![false; sim.stacks.len()];
         Ok(sim)
     }
 
@@ -464,31 +587,40 @@ impl Simulation {
                 });
             }
         }
-        // 3. every module: sense, onboard step, actuate, integrate
+        // 3. every module: the previous step's edge metrics, sense, onboard step, actuate,
+        // integrate, publish
         let s = &self.loaded.scenario;
-        let direct = self.network.is_none();
+        let dt = s.dt_s.get();
         let sh = StepShared {
             t: self.t,
-            t_next: (self.steps + 1) as f64 * s.dt_s.get(),
-            dt: s.dt_s.get(),
+            t_next: (self.steps + 1) as f64 * dt,
+            dt,
             band_pos: s.metrics.settle_pos_m,
             band_yaw: s.metrics.settle_yaw_deg.to_radians(),
             model: &self.model,
             names: &self.formation.names,
-            neighbours: &self.formation.neighbours,
-            broadcasts: direct.then_some(&self.broadcasts[..]),
+            neighbour_ids: &self.neighbour_ids,
+            neighbour_start: &self.neighbour_start,
+            previous: &self.previous,
+            direct: self.network.is_none(),
+            edge_metrics: self.steps > 0
+                && (self.steps - 1) as f64 * dt >= s.metrics.relative_from_s,
+            heading0: self.formation.heading0,
         };
         type Module<'m> = (
             usize,
             (
-                ((&'m mut Hull, &'m mut OnboardStack), &'m mut ModuleIo),
-                &'m mut Broadcast,
+                (
+                    ((&'m mut Hull, &'m mut OnboardStack), &'m mut ModuleIo),
+                    &'m mut Published,
+                ),
+                &'m mut bool,
             ),
         );
-        let one = |(i, (((hull, stack), io), publish)): Module| {
+        let one = |(i, ((((hull, stack), io), publish), report)): Module| {
             io.error = step_module(sh, i, hull, stack, io, publish).err();
+            *report = io.has_report();
         };
-        let slots = &mut self.published; // one per module (unused without the direct exchange)
         let parallel = self.stacks.len() >= PARALLEL_MIN_MODULES;
         match &self.pool {
             Some(pool) if parallel => pool.install(|| {
@@ -496,7 +628,8 @@ impl Simulation {
                     .par_iter_mut()
                     .zip(self.stacks.par_iter_mut())
                     .zip(self.io.par_iter_mut())
-                    .zip(slots.par_iter_mut())
+                    .zip(self.published.par_iter_mut())
+                    .zip(self.reports.par_iter_mut())
                     .enumerate()
                     .with_min_len(PARALLEL_MIN_MODULES / 2)
                     .for_each(one)
@@ -506,17 +639,19 @@ impl Simulation {
                 .iter_mut()
                 .zip(self.stacks.iter_mut())
                 .zip(self.io.iter_mut())
-                .zip(slots.iter_mut())
+                .zip(self.published.iter_mut())
+                .zip(self.reports.iter_mut())
                 .enumerate()
                 .for_each(one),
         }
-        if direct {
-            std::mem::swap(&mut self.broadcasts, &mut self.published);
-        }
-        // 4. in module order: errors, trace, sends, log
+        std::mem::swap(&mut self.previous, &mut self.published);
+        // 4. in module order: errors, trace, sends, log (only the modules that have any)
         let log_this = self.steps.is_multiple_of(s.log.every_n_steps as u64);
-        let n_log = s.log.max_modules;
+        let n_log = if log_this { s.log.max_modules } else { 0 };
         for i in 0..self.stacks.len() {
+            if !self.reports[i] && i >= n_log {
+                continue;
+            }
             let io = &mut self.io[i];
             if let Some(e) = io.error.take() {
                 return Err(e);
@@ -530,15 +665,13 @@ impl Simulation {
                     }
                 }
             }
-            if log_this
-                && i < n_log
+            if i < n_log
                 && let Some(row) = io.row
             {
                 self.log.rows.push(row);
             }
         }
-        let dt = s.dt_s.get();
-        self.record_formation_metrics();
+        self.record_separation();
         self.steps += 1;
         self.t = self.steps as f64 * dt;
         // 5. state broadcasts over the network (the direct exchange happened in step 3)
@@ -558,40 +691,9 @@ impl Simulation {
         Ok(())
     }
 
-    /// Relative-pose errors over the formation edges; hull separation in protocol fleets.
-    fn record_formation_metrics(&mut self) {
-        let s = &self.loaded.scenario;
-        if self.t >= s.metrics.relative_from_s {
-            let (hulls, io) = (&self.hulls, &self.io);
-            let heading0 = self.formation.heading0;
-            let one = |(st, &(a, b, d)): (&mut [f64; 3], &(usize, usize, Vec3))| {
-                let heading = heading0 + io[a].out.status.rotation_rad;
-                let rel = pose_error(
-                    &pose_error(&hulls[a].state().eta, &hulls[b].state().eta),
-                    &Formation::delta_earth(&d, heading),
-                );
-                let p = rel.x.hypot(rel.y);
-                st[0] = st[0].max(p);
-                st[1] = st[1].max(rel.z.abs());
-                st[2] = p;
-            };
-            match &self.pool {
-                Some(pool) if self.edges.len() >= PARALLEL_MIN_MODULES => pool.install(|| {
-                    self.edge_stats
-                        .par_iter_mut()
-                        .zip(self.edges.par_iter())
-                        .with_min_len(PARALLEL_MIN_MODULES)
-                        .for_each(one)
-                }),
-                _ => self
-                    .edge_stats
-                    .iter_mut()
-                    .zip(self.edges.iter())
-                    .for_each(one),
-            }
-        }
+    /// Hull separation (centre to centre) between every pair, in protocol fleets (small).
+    fn record_separation(&mut self) {
         if self.network.is_some() {
-            // hull separation (centre to centre) between every pair (protocol fleets are small)
             for a in 0..self.hulls.len() {
                 for b in a + 1..self.hulls.len() {
                     let d = self.hulls[a].state().eta - self.hulls[b].state().eta;
@@ -599,6 +701,25 @@ impl Simulation {
                 }
             }
         }
+    }
+
+    /// The edge metrics of every step so far, in the graph's edge order: each step records
+    /// those of the step before (step 3), so the last step's are recorded here.
+    fn edge_stats(&mut self) -> Vec<[f64; 3]> {
+        let s = &self.loaded.scenario;
+        let last = self.steps.checked_sub(1);
+        if last.is_some_and(|k| k as f64 * s.dt_s.get() >= s.metrics.relative_from_s) {
+            for (io, h) in self.io.iter_mut().zip(&self.hulls) {
+                io.record_edges(&h.state().eta, &self.previous, self.formation.heading0);
+            }
+        }
+        let mut stats = vec![[0.0; 3]; self.edges.len()];
+        for io in &self.io {
+            for e in &io.edges[..io.edge_count] {
+                stats[e.index] = e.stats;
+            }
+        }
+        stats
     }
 
     /// Run to the end; `progress` is called with the fraction done about 100 times.
@@ -640,7 +761,8 @@ impl Simulation {
         self.finish(0.0)
     }
 
-    fn finish(self, wall_s: f64) -> RunOutput {
+    fn finish(mut self, wall_s: f64) -> RunOutput {
+        let edge_stats = self.edge_stats();
         let s = &self.loaded.scenario;
         let names = &self.formation.names;
         let modules = (0..self.stacks.len())
@@ -690,7 +812,7 @@ impl Simulation {
             edges: self
                 .edges
                 .iter()
-                .zip(&self.edge_stats)
+                .zip(&edge_stats)
                 .map(|(&(a, b, _), st)| EdgeSummary {
                     a: names[a].clone(),
                     b: names[b].clone(),
@@ -699,12 +821,12 @@ impl Simulation {
                     final_rel_pos_error_m: st[2],
                 })
                 .collect(),
-            peak_relative_pos_error_m: self.edge_stats.iter().map(|s| s[0]).fold(0.0, f64::max),
+            peak_relative_pos_error_m: edge_stats.iter().map(|s| s[0]).fold(0.0, f64::max),
             min_separation_m: self
                 .min_separation
                 .is_finite()
                 .then_some(self.min_separation),
-            final_spacing_error_m: self.edge_stats.iter().map(|s| s[2]).fold(0.0, f64::max),
+            final_spacing_error_m: edge_stats.iter().map(|s| s[2]).fold(0.0, f64::max),
             network: self.network.as_ref().map(|(n, _)| n.stats()),
         };
         RunOutput {
