@@ -9,10 +9,12 @@ use flotilla::allocation::{
 };
 use flotilla::estimation::{ObserverGains, PassiveObserver, WaveMotion, WaveSpec};
 use flotilla::math::{Mat3, Vec3};
+use flotilla::units::TimeStep;
 use std::hint::black_box;
 use std::time::Duration;
 
 fn allocation(c: &mut Criterion) {
+    let h = TimeStep::new(0.01).unwrap();
     let specs = ThrusterSpec::module_corners();
     let current = [ThrusterState {
         thrust_n: 0.5,
@@ -27,7 +29,7 @@ fn allocation(c: &mut Criterion) {
             let s = (k % 100) as f64 * 0.01;
             let tau = Vec3::new(0.5 + s, -0.3, 0.1 - 0.1 * s);
             black_box(
-                pi.allocate(black_box(tau), &current, 0.01)
+                pi.allocate(black_box(tau), &current, h)
                     .unwrap()
                     .achieved_tau,
             )
@@ -36,7 +38,7 @@ fn allocation(c: &mut Criterion) {
     c.bench_function("pseudo_inverse_allocate_saturated", |b| {
         b.iter(|| {
             black_box(
-                pi.allocate(black_box(Vec3::new(4.5, 4.5, 1.8)), &current, 0.01)
+                pi.allocate(black_box(Vec3::new(4.5, 4.5, 1.8)), &current, h)
                     .unwrap()
                     .achieved_tau,
             )
@@ -45,7 +47,7 @@ fn allocation(c: &mut Criterion) {
     c.bench_function("pseudo_inverse_allocate_infeasible", |b| {
         b.iter(|| {
             black_box(
-                pi.allocate(black_box(Vec3::new(20.0, 10.0, 0.5)), &current, 0.01)
+                pi.allocate(black_box(Vec3::new(20.0, 10.0, 0.5)), &current, h)
                     .unwrap()
                     .achieved_tau,
             )
@@ -66,7 +68,7 @@ fn allocation(c: &mut Criterion) {
     c.bench_function("qp_allocate", |b| {
         b.iter(|| {
             black_box(
-                qp.allocate(black_box(Vec3::new(0.8, -0.3, 0.1)), &current, 0.01)
+                qp.allocate(black_box(Vec3::new(0.8, -0.3, 0.1)), &current, h)
                     .unwrap()
                     .achieved_tau,
             )
@@ -79,7 +81,7 @@ fn allocation(c: &mut Criterion) {
         angle_rad: 2.0,
     }; 4];
     c.bench_function("thrusters_step", |b| {
-        b.iter(|| black_box(th.step(black_box(&cmds), 0.01).unwrap()))
+        b.iter(|| black_box(th.step(black_box(&cmds), h).unwrap()))
     });
 
     let m = Mat3::new(79.834, 0.0, 0.0, 0.0, 104.589, 4.9366, 0.0, 4.9366, 18.135);
@@ -90,10 +92,7 @@ fn allocation(c: &mut Criterion) {
         b.iter(|| {
             k += 1;
             let y = Vec3::new(1e-3 * (k % 7) as f64, 0.0, 1e-3);
-            black_box(
-                obs.step(black_box(y), Vec3::new(0.1, 0.0, 0.0), 0.01)
-                    .unwrap(),
-            )
+            black_box(obs.step(black_box(y), Vec3::new(0.1, 0.0, 0.0), h).unwrap())
         })
     });
 

@@ -11,9 +11,11 @@ use flotilla::control::{
 use flotilla::math::Vec3;
 use flotilla::plant::{HullState, VesselModel, VesselParams, rk4_step};
 use flotilla::types::Reference;
+use flotilla::units::TimeStep;
 use std::hint::black_box;
 
 fn module_step(c: &mut Criterion) {
+    let h = TimeStep::new(0.01).unwrap();
     let p = VesselParams::module_6ft();
     let model = VesselModel::new(p.clone()).unwrap();
     let laws = [
@@ -64,7 +66,7 @@ fn module_step(c: &mut Criterion) {
                     coupling: Vec3::zeros(),
                     feedforward: Vec3::zeros(),
                 };
-                let tau = ctrl.compute(black_box(&input), 0.01).unwrap();
+                let tau = ctrl.compute(black_box(&input), h).unwrap();
                 s = rk4_step(&model, &s, &tau, &load, &Vec3::zeros(), 0.01);
                 black_box(&s);
             })
@@ -75,6 +77,7 @@ fn module_step(c: &mut Criterion) {
 /// The full per-module pipeline with thrusters: passive observer → adaptive DSC → weighted
 /// pseudo-inverse allocation → thruster dynamics → plant RK4.
 fn module_step_with_thrusters(c: &mut Criterion) {
+    let h = TimeStep::new(0.01).unwrap();
     use flotilla::allocation::{Allocator, AllocatorConfig, ThrusterSpec, Thrusters};
     use flotilla::estimation::{ObserverGains, PassiveObserver};
     let p = VesselParams::module_6ft();
@@ -105,7 +108,7 @@ fn module_step_with_thrusters(c: &mut Criterion) {
         "module_step/observer+adaptive+pseudo_inverse+thrusters",
         |b| {
             b.iter(|| {
-                let e = obs.step(s.eta, tau, 0.01).unwrap();
+                let e = obs.step(s.eta, tau, h).unwrap();
                 let input = ControlInput {
                     eta: e.eta,
                     nu: e.nu,
@@ -113,9 +116,9 @@ fn module_step_with_thrusters(c: &mut Criterion) {
                     coupling: Vec3::zeros(),
                     feedforward: Vec3::zeros(),
                 };
-                let cmd = ctrl.compute(black_box(&input), 0.01).unwrap();
-                let a = *alloc.allocate(cmd, thrusters.states(), 0.01).unwrap();
-                tau = thrusters.step(a.commands(), 0.01).unwrap();
+                let cmd = ctrl.compute(black_box(&input), h).unwrap();
+                let a = *alloc.allocate(cmd, thrusters.states(), h).unwrap();
+                tau = thrusters.step(a.commands(), h).unwrap();
                 s = rk4_step(&model, &s, &tau, &load, &Vec3::zeros(), 0.01);
                 black_box(&s);
             })
@@ -137,6 +140,7 @@ fn onboard_stack_step(c: &mut Criterion) {
     let loaded =
         LoadedScenario::from_str(&text, std::path::Path::new("waves_observer.ron")).unwrap();
     let dt = loaded.scenario.dt_s.get();
+    let step_dt = TimeStep::from(loaded.scenario.dt_s);
     let (mut hulls, mut stacks) = Simulation::new(loaded).unwrap().into_parts();
     let (mut hull, mut stack) = (hulls.remove(0), stacks.remove(0));
     let model = VesselModel::new(VesselParams::module_6ft()).unwrap();
@@ -152,7 +156,7 @@ fn onboard_stack_step(c: &mut Criterion) {
         let t0 = Instant::now();
         stack.step(t, &inputs, &mut out).unwrap();
         *stack_only += t0.elapsed();
-        hull.actuate(&out.actuator, dt).unwrap();
+        hull.actuate(&out.actuator, step_dt).unwrap();
         hull.integrate(&model, t, dt);
         t += dt;
     };

@@ -90,6 +90,6 @@ pub mod prelude {
     pub use crate::onboard::{ActuatorCommand, Inputs, OnboardStack, Outputs};
     pub use crate::sim::{LoadedScenario, RunOutput, Scenario, SimError, Simulation, Summary};
     pub use crate::types::{ManoeuvreCommand, Reference};
-    pub use crate::units::{NonNegativeSeconds, PositiveSeconds};
+    pub use crate::units::{NonNegativeSeconds, PositiveSeconds, TimeStep};
     pub use crate::world::Hull;
 }

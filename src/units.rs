@@ -136,6 +136,68 @@ macro_rules! duration_impls {
 duration_impls!(PositiveSeconds);
 duration_impls!(NonNegativeSeconds);
 
+/// A control or integration period (s): finite and > 0, checked once where it is resolved (a
+/// scenario's `dt_s`, whose range [1e-4, 0.1] s `LoadedScenario::validate` checks; a
+/// `StackConfig`'s `dt_s`), then handed down typed: the controller
+/// ([`crate::control::Controller::compute`]), the allocator, the thrusters, the observer and
+/// the manoeuvre layer take a `TimeStep` and never re-check it.
+///
+/// `Debug` prints the plain number, `Display` the number with its unit (`0.01 s`).
+#[derive(Clone, Copy, PartialEq, PartialOrd)]
+pub struct TimeStep(PositiveSeconds);
+
+impl TimeStep {
+    /// `seconds` if it is finite and > 0 ([`DurationError::NotPositive`] names it otherwise).
+    pub fn new(seconds: f64) -> Result<Self, DurationError> {
+        PositiveSeconds::new(seconds).map(Self)
+    }
+
+    /// The step (s).
+    #[inline]
+    pub fn get(self) -> f64 {
+        self.0.get()
+    }
+
+    /// The step as a positive duration.
+    #[inline]
+    pub fn seconds(self) -> PositiveSeconds {
+        self.0
+    }
+}
+
+impl From<PositiveSeconds> for TimeStep {
+    #[inline]
+    fn from(d: PositiveSeconds) -> Self {
+        Self(d)
+    }
+}
+
+impl TryFrom<f64> for TimeStep {
+    type Error = DurationError;
+    fn try_from(seconds: f64) -> Result<Self, DurationError> {
+        Self::new(seconds)
+    }
+}
+
+impl From<TimeStep> for f64 {
+    #[inline]
+    fn from(d: TimeStep) -> f64 {
+        d.get()
+    }
+}
+
+impl fmt::Debug for TimeStep {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        fmt::Debug::fmt(&self.0, f)
+    }
+}
+
+impl fmt::Display for TimeStep {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        fmt::Display::fmt(&self.0, f)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -152,6 +214,18 @@ mod tests {
         assert_eq!(
             NonNegativeSeconds::new(0.0).unwrap(),
             NonNegativeSeconds::ZERO
+        );
+        for v in [0.0, -0.01, f64::NAN, f64::INFINITY] {
+            let e = TimeStep::new(v).unwrap_err();
+            assert!(matches!(e, DurationError::NotPositive(x) if x.to_bits() == v.to_bits()));
+            assert!(e.to_string().contains(&format!("{v:?} s")), "{e}");
+        }
+        let dt = TimeStep::new(0.01).unwrap();
+        assert_eq!((dt.get(), f64::from(dt)), (0.01, 0.01));
+        assert_eq!(TimeStep::from(PositiveSeconds::new(0.01).unwrap()), dt);
+        assert_eq!(
+            (format!("{dt:?}"), dt.to_string()),
+            ("0.01".into(), "0.01 s".into())
         );
         let e = PositiveSeconds::new(-1.0).unwrap_err();
         assert_eq!(e.value(), -1.0);

@@ -9,8 +9,14 @@ use flotilla::control::{
 use flotilla::math::{Vec3, pose_error};
 use flotilla::plant::{HullState, VesselModel, VesselParams, rk4_step};
 use flotilla::types::Reference;
+use flotilla::units::TimeStep;
 
 const H: f64 = 0.01;
+
+/// `h` (s) as the controller's checked time step.
+fn ts(h: f64) -> TimeStep {
+    TimeStep::new(h).unwrap()
+}
 
 fn plant() -> VesselModel {
     VesselModel::new(VesselParams::module_6ft()).unwrap()
@@ -30,6 +36,7 @@ fn run<C: Controller>(
 ) -> HullState {
     let r = Reference::hold(target);
     let mut s = start;
+    let step = ts(h);
     for _ in 0..steps {
         let input = ControlInput {
             eta: s.eta,
@@ -38,7 +45,7 @@ fn run<C: Controller>(
             coupling: Vec3::zeros(),
             feedforward: Vec3::zeros(),
         };
-        let tau = c.compute(&input, h).unwrap();
+        let tau = c.compute(&input, step).unwrap();
         each(&s, c, tau);
         s = rk4_step(model, &s, &tau, &load, &Vec3::zeros(), h);
     }
@@ -236,7 +243,7 @@ fn non_finite_measurement_is_an_error_not_a_panic() {
         coupling: Vec3::zeros(),
         feedforward: Vec3::zeros(),
     };
-    let e = c.compute(&input, 0.01).unwrap_err().to_string();
+    let e = c.compute(&input, ts(0.01)).unwrap_err().to_string();
     assert!(e.contains("eta") && e.contains("NaN"), "{e}");
 }
 
@@ -265,8 +272,8 @@ fn zero_l_r_ignores_the_coupling_bit_for_bit() {
             ..coupled
         };
         let (ta, tb) = (
-            a.compute(&coupled, H).unwrap(),
-            b.compute(&single, H).unwrap(),
+            a.compute(&coupled, ts(H)).unwrap(),
+            b.compute(&single, ts(H)).unwrap(),
         );
         assert_eq!(ta.map(f64::to_bits), tb.map(f64::to_bits));
     }
@@ -387,17 +394,17 @@ fn pid_anti_windup_freezes_and_clamps_the_integrator() {
         coupling: Vec3::zeros(),
         feedforward: Vec3::zeros(),
     };
-    c.compute(&input, H).unwrap();
+    c.compute(&input, ts(H)).unwrap();
     let q1 = c.integral();
     assert!(q1.norm() > 0.0);
     c.actuator_saturated(true);
     for _ in 0..100 {
-        c.compute(&input, H).unwrap();
+        c.compute(&input, ts(H)).unwrap();
     }
     assert_eq!(c.integral(), q1, "integrated while saturated");
     c.actuator_saturated(false);
     for _ in 0..100_000 {
-        c.compute(&input, H).unwrap();
+        c.compute(&input, ts(H)).unwrap();
     }
     let f = c.integral_force();
     assert!(
@@ -443,7 +450,7 @@ fn pid_reference_feedforward_reduces_the_tracking_lag() {
             if tk > 30.0 {
                 worst = worst.max((s.eta.x - r.eta.x).abs());
             }
-            let tau = c.compute(&input, H).unwrap();
+            let tau = c.compute(&input, ts(H)).unwrap();
             s = rk4_step(&model, &s, &tau, &Vec3::zeros(), &Vec3::zeros(), H);
         }
         lag.push(worst);
@@ -526,7 +533,12 @@ fn pid_bad_gains_are_refused_naming_the_field() {
         coupling: Vec3::zeros(),
         feedforward: Vec3::zeros(),
     };
-    assert!(c.compute(&input, H).unwrap_err().to_string().contains("nu"));
+    assert!(
+        c.compute(&input, ts(H))
+            .unwrap_err()
+            .to_string()
+            .contains("nu")
+    );
 }
 
 #[test]

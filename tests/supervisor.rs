@@ -13,6 +13,7 @@ use flotilla::supervisor::{
 use flotilla::types::{
     ManoeuvreCommand, ManoeuvreKind, PeerState, ResolvedCommand, SupervisorEvent,
 };
+use flotilla::units::TimeStep;
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -127,7 +128,7 @@ impl World {
         }];
         let ctx = ManoeuvreContext {
             t_s: t,
-            dt_s: self.dt,
+            dt_s: TimeStep::new(self.dt).unwrap(),
             eta: self.eta,
             nu: self.nu,
             peers: &peers,

@@ -19,6 +19,7 @@ pub use thruster::{
 };
 
 use crate::math::{Vec3, all_finite};
+use crate::units::TimeStep;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::{FRAC_PI_2, PI};
 
@@ -84,9 +85,6 @@ pub enum AllocError {
         /// The value (NaN or ±inf).
         value: f64,
     },
-    /// Time step not finite and positive.
-    #[error("time step dt = {0} s must be finite and > 0")]
-    InvalidTimeStep(f64),
     /// The QP solver did not return a solution.
     #[error("QP allocation failed: solver status {status}")]
     Solver {
@@ -336,13 +334,13 @@ impl Allocator {
 
     /// Allocate the body-frame demand `tau` (N, N, N·m). `current` is each thruster's present
     /// state (angles are kept for thrusters commanded ~0 N; the QP uses it for rate limits and
-    /// the change penalty); `dt` (s) is the control step. NaN or infinite τ is an error naming
+    /// the change penalty); `dt` is the control step (checked when built). NaN or infinite τ is an error naming
     /// the component. The pseudo-inverse path does not allocate.
     pub fn allocate(
         &mut self,
         tau: Vec3,
         current: &[ThrusterState],
-        dt: f64,
+        dt: TimeStep,
     ) -> Result<&Allocation, AllocError> {
         if !all_finite(&tau) {
             let index = tau.iter().position(|v| !v.is_finite()).unwrap_or(0);
@@ -353,7 +351,7 @@ impl Allocator {
             });
         }
         thruster::check_len(self.count, current.len())?;
-        thruster::check_dt(dt)?;
+        let dt = dt.get();
         for (i, s) in current.iter().enumerate() {
             if !(s.thrust_n.is_finite() && s.angle_rad.is_finite()) {
                 return Err(AllocError::NonFinite {
@@ -412,6 +410,10 @@ impl Allocator {
 mod tests {
     use super::*;
 
+    fn ts(seconds: f64) -> TimeStep {
+        TimeStep::new(seconds).unwrap()
+    }
+
     fn cost(a: &Allocation) -> f64 {
         a.commands().iter().map(|c| c.thrust_n * c.thrust_n).sum()
     }
@@ -469,7 +471,7 @@ mod tests {
                 a.set_failed(k, true).unwrap();
             }
             let tau = Vec3::new(0.1, -0.05, 0.02);
-            let out = *a.allocate(tau, &REST, 0.01).unwrap();
+            let out = *a.allocate(tau, &REST, ts(0.01)).unwrap();
             assert!((out.achieved_tau - tau).norm() < 1e-9, "{failed:?}");
             let Engine::Pi(pi) = &a.engine else { panic!() };
             let b = pi.bias_pattern();
@@ -504,11 +506,11 @@ mod tests {
             demand_filter_s: 0.5,
         };
         let mut a = Allocator::new(&cfg, &ThrusterSpec::module_corners()).unwrap();
-        a.allocate(Vec3::zeros(), &REST, 0.01).unwrap();
+        a.allocate(Vec3::zeros(), &REST, ts(0.01)).unwrap();
         let mut got = Vec3::zeros();
         for _ in 0..50 {
             got = a
-                .allocate(Vec3::new(1.0, 0.0, 0.0), &REST, 0.01)
+                .allocate(Vec3::new(1.0, 0.0, 0.0), &REST, ts(0.01))
                 .unwrap()
                 .achieved_tau;
         }
@@ -548,7 +550,7 @@ mod tests {
         let mut a =
             Allocator::new(&AllocatorConfig::default(), &ThrusterSpec::module_corners()).unwrap();
         let e = a
-            .allocate(Vec3::new(0.0, f64::NAN, 0.0), &REST, 0.01)
+            .allocate(Vec3::new(0.0, f64::NAN, 0.0), &REST, ts(0.01))
             .unwrap_err();
         assert!(matches!(
             e,
@@ -562,8 +564,10 @@ mod tests {
             e.to_string().contains("tau[1]") && e.to_string().contains("NaN"),
             "{e}"
         );
-        assert!(a.allocate(Vec3::zeros(), &REST[..3], 0.01).is_err());
-        assert!(a.allocate(Vec3::zeros(), &REST, f64::NAN).is_err());
+        assert!(a.allocate(Vec3::zeros(), &REST[..3], ts(0.01)).is_err());
+        // a NaN time step is refused where it is built, naming the value
+        let e = TimeStep::new(f64::NAN).unwrap_err().to_string();
+        assert!(e.contains("NaN s") && e.contains("> 0"), "{e}");
     }
 
     #[test]
@@ -571,7 +575,7 @@ mod tests {
         let mut a =
             Allocator::new(&AllocatorConfig::default(), &ThrusterSpec::module_corners()).unwrap();
         let tau = Vec3::new(0.4, -0.7, 0.15);
-        let out = a.allocate(tau, &REST, 0.01).unwrap();
+        let out = a.allocate(tau, &REST, ts(0.01)).unwrap();
         assert!((out.achieved_tau - tau).norm() < 1e-9);
         assert!(!out.saturated);
         // Zero demand: every thruster keeps its present angle.
@@ -579,7 +583,7 @@ mod tests {
             thrust_n: 0.3,
             angle_rad: 1.234,
         }; 4];
-        let out = a.allocate(Vec3::zeros(), &cur, 0.01).unwrap();
+        let out = a.allocate(Vec3::zeros(), &cur, ts(0.01)).unwrap();
         for c in out.commands() {
             assert_eq!(
                 *c,
@@ -597,7 +601,7 @@ mod tests {
             Allocator::new(&AllocatorConfig::default(), &ThrusterSpec::module_corners()).unwrap();
         a.set_failed(3, true).unwrap();
         let tau = Vec3::new(0.5, 0.5, -0.1);
-        let out = a.allocate(tau, &REST, 0.01).unwrap();
+        let out = a.allocate(tau, &REST, ts(0.01)).unwrap();
         assert_eq!(out.commands()[3].thrust_n, 0.0);
         assert!((out.achieved_tau - tau).norm() < 1e-9);
         assert!(a.set_failed(4, true).is_err());
@@ -609,8 +613,8 @@ mod tests {
         let mut pi = Allocator::new(&AllocatorConfig::default(), &specs).unwrap();
         let mut q = Allocator::new(&qp(PolygonFit::Inscribed, 0.0), &specs).unwrap();
         let tau = Vec3::new(0.5, -0.3, 0.1);
-        let cp = cost(pi.allocate(tau, &REST, 10.0).unwrap());
-        let out = q.allocate(tau, &REST, 10.0).unwrap();
+        let cp = cost(pi.allocate(tau, &REST, ts(10.0)).unwrap());
+        let out = q.allocate(tau, &REST, ts(10.0)).unwrap();
         assert!(
             (out.achieved_tau - tau).norm() < 1e-5,
             "{}",
@@ -626,9 +630,9 @@ mod tests {
         let mut pi = Allocator::new(&AllocatorConfig::default(), &specs).unwrap();
         let mut q = Allocator::new(&qp(PolygonFit::Circumscribed, 0.0), &specs).unwrap();
         let tau = Vec3::new(4.5, 4.5, 1.8);
-        let p_out = *pi.allocate(tau, &REST, 10.0).unwrap();
+        let p_out = *pi.allocate(tau, &REST, ts(10.0)).unwrap();
         assert!(p_out.saturated && (p_out.achieved_tau - tau).norm() < 1e-9);
-        let out = q.allocate(tau, &REST, 10.0).unwrap();
+        let out = q.allocate(tau, &REST, ts(10.0)).unwrap();
         assert!(
             (out.achieved_tau - tau).norm() < 1e-4,
             "{}",
@@ -657,13 +661,17 @@ mod tests {
         )
         .unwrap();
         // Infeasible demand from rest with dt = 0.1 s: each F ≤ 4 N/s·0.1 s = 0.4 N.
-        let out = q.allocate(Vec3::new(20.0, 5.0, 1.0), &REST, 0.1).unwrap();
+        let out = q
+            .allocate(Vec3::new(20.0, 5.0, 1.0), &REST, ts(0.1))
+            .unwrap();
         assert!(out.saturated);
         for c in out.commands() {
             assert!(c.thrust_n <= 0.4 + 1e-6, "{c:?}");
         }
         // Long step: thrust limited by the inscribed polygon, never above F_max.
-        let out = q.allocate(Vec3::new(20.0, 5.0, 1.0), &REST, 10.0).unwrap();
+        let out = q
+            .allocate(Vec3::new(20.0, 5.0, 1.0), &REST, ts(10.0))
+            .unwrap();
         for c in out.commands() {
             assert!(c.thrust_n <= 2.0 + 1e-9, "{c:?}");
         }
@@ -676,7 +684,7 @@ mod tests {
         let mut q = Allocator::new(&qp(PolygonFit::Inscribed, 0.0), &specs).unwrap();
         q.set_failed(0, true).unwrap();
         let tau = Vec3::new(0.5, 0.4, 0.1);
-        let out = q.allocate(tau, &REST, 10.0).unwrap();
+        let out = q.allocate(tau, &REST, ts(10.0)).unwrap();
         assert_eq!(out.commands()[0].thrust_n, 0.0);
         assert!(
             (out.achieved_tau - tau).norm() < 1e-5,
@@ -696,8 +704,8 @@ mod tests {
             let tau = Vec3::new(-0.6, 0.9, 0.2);
             let mut real = Vec3::zeros();
             for _ in 0..500 {
-                let cmds = *a.allocate(tau, th.states(), 0.01).unwrap();
-                real = th.step(cmds.commands(), 0.01).unwrap();
+                let cmds = *a.allocate(tau, th.states(), ts(0.01)).unwrap();
+                real = th.step(cmds.commands(), ts(0.01)).unwrap();
             }
             assert!((real - tau).norm() < 1e-4, "{config:?}: {real}");
             let w = th.wear();

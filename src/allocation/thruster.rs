@@ -5,6 +5,7 @@
 
 use super::AllocError;
 use crate::math::{Vec3, wrap_angle};
+use crate::units::TimeStep;
 use serde::{Deserialize, Serialize};
 
 /// Maximum number of thrusters per module (fixed capacity, so nothing allocates per step).
@@ -295,9 +296,9 @@ impl Thrusters {
     /// F += (F_cmd − F)(1 − e^{−dt/T})), then |ΔF| ≤ thrust_rate·dt. Angle: shortest way
     /// round, |Δα| ≤ slew_rate·dt, wrapped to (−π, π]. Failed thrusters stay at F = 0; stuck
     /// ones hold their thrust and angle.
-    pub fn step(&mut self, commands: &[ThrusterCommand], dt: f64) -> Result<Vec3, AllocError> {
+    pub fn step(&mut self, commands: &[ThrusterCommand], dt: TimeStep) -> Result<Vec3, AllocError> {
         check_len(self.count, commands.len())?;
-        check_dt(dt)?;
+        let dt = dt.get();
         for (i, c) in commands.iter().enumerate() {
             if !c.thrust_n.is_finite() {
                 return Err(AllocError::NonFinite {
@@ -363,17 +364,14 @@ pub(crate) fn check_len(expected: usize, got: usize) -> Result<(), AllocError> {
     Ok(())
 }
 
-pub(crate) fn check_dt(dt: f64) -> Result<(), AllocError> {
-    if !(dt.is_finite() && dt > 0.0) {
-        return Err(AllocError::InvalidTimeStep(dt));
-    }
-    Ok(())
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use std::f64::consts::PI;
+
+    fn ts(seconds: f64) -> TimeStep {
+        TimeStep::new(seconds).unwrap()
+    }
 
     fn one(time_constant_s: f64) -> Thrusters {
         Thrusters::new(&[ThrusterSpec {
@@ -419,7 +417,7 @@ mod tests {
         ];
         let mut prev = th.states()[0];
         for k in 0..600 {
-            th.step(&[cmds[(k / 100) % 3]], dt).unwrap();
+            th.step(&[cmds[(k / 100) % 3]], ts(dt)).unwrap();
             let s = th.states()[0];
             assert!((s.thrust_n - prev.thrust_n).abs() <= 4.0 * dt + 1e-12);
             assert!(wrap_angle(s.angle_rad - prev.angle_rad).abs() <= 2.0 * dt + 1e-12);
@@ -435,7 +433,7 @@ mod tests {
                     thrust_n: 2.0,
                     angle_rad: 0.0,
                 }],
-                dt,
+                ts(dt),
             )
             .unwrap();
         }
@@ -453,7 +451,7 @@ mod tests {
                     thrust_n: 0.1,
                     angle_rad: 0.0,
                 }],
-                0.01,
+                ts(0.01),
             )
             .unwrap();
         }
@@ -474,7 +472,7 @@ mod tests {
                     thrust_n: 0.0,
                     angle_rad: -3.0,
                 }],
-                0.01,
+                ts(0.01),
             )
             .unwrap();
             let after = th.states()[0].angle_rad;
@@ -497,7 +495,7 @@ mod tests {
         }; 4];
         let mut tau = Vec3::zeros();
         for _ in 0..400 {
-            tau = th.step(&c, 0.01).unwrap();
+            tau = th.step(&c, ts(0.01)).unwrap();
         }
         assert_eq!(th.states()[2].thrust_n, 0.0);
         // Three thrusters at 1 N surge: X = 3, N = −(0.17 − 0.17 + 0.17)·1 = −0.17.
@@ -514,12 +512,14 @@ mod tests {
                     thrust_n: f64::NAN,
                     angle_rad: 0.0,
                 }],
-                0.01,
+                ts(0.01),
             )
             .unwrap_err();
         assert!(e.to_string().contains("NaN"), "{e}");
-        assert!(th.step(&[], 0.01).is_err());
-        assert!(th.step(&[ThrusterCommand::default()], 0.0).is_err());
+        assert!(th.step(&[], ts(0.01)).is_err());
+        // a zero time step is refused where it is built, naming the value
+        let e = TimeStep::new(0.0).unwrap_err().to_string();
+        assert!(e.contains("0.0 s") && e.contains("> 0"), "{e}");
         let mut s = ThrusterSpec::module_corners();
         s[1].max_thrust_n = -1.0;
         let e = Thrusters::new(&s).unwrap_err().to_string();

@@ -28,6 +28,7 @@ use super::{
     check_input, check_positive,
 };
 use crate::math::{Vec3, rotation};
+use crate::units::TimeStep;
 use nalgebra::{SMatrix, SVector};
 
 /// Number of adapted parameters.
@@ -211,8 +212,9 @@ impl AdaptiveDsc {
 }
 
 impl Controller for AdaptiveDsc {
-    fn compute(&mut self, input: &ControlInput, dt: f64) -> Result<Vec3, ControlError> {
-        check_input(input, dt)?;
+    fn compute(&mut self, input: &ControlInput, dt: TimeStep) -> Result<Vec3, ControlError> {
+        check_input(input)?;
+        let dt = dt.get();
         let filtered = ControlInput {
             coupling: self.coupling_lp.step(&input.coupling, dt),
             ..*input

@@ -21,6 +21,7 @@ pub mod robust;
 use crate::math::{Mat3, Vec3, all_finite};
 use crate::plant::vessel::{Damping, VesselParams, damping_matrix};
 use crate::types::Reference;
+use crate::units::TimeStep;
 use serde::{Deserialize, Serialize};
 
 /// What a controller sees each control step.
@@ -58,9 +59,6 @@ pub enum ControlError {
         /// The offending value.
         value: [f64; 3],
     },
-    /// The time step is not positive.
-    #[error("controller time step dt = {0} s must be finite and > 0")]
-    BadStep(f64),
     /// A gain is invalid.
     #[error("controller gain {name} = {value} is invalid: {why}")]
     BadGain {
@@ -75,8 +73,9 @@ pub enum ControlError {
 
 /// One DSC law: measurement + reference in, body force/moment out.
 pub trait Controller {
-    /// Compute τ for this step and advance internal state (filters, estimates) by `dt`.
-    fn compute(&mut self, input: &ControlInput, dt: f64) -> Result<Vec3, ControlError>;
+    /// Compute τ for this step and advance internal state (filters, estimates) by `dt` (the
+    /// step was checked when it was built: finite and > 0).
+    fn compute(&mut self, input: &ControlInput, dt: TimeStep) -> Result<Vec3, ControlError>;
     /// Surfaces of the last step.
     fn surfaces(&self) -> Surfaces;
     /// Short law name (`"robust"`, `"adaptive"`, `"nonlinear_damping"`).
@@ -457,7 +456,7 @@ impl Dsc {
 }
 
 impl Controller for Dsc {
-    fn compute(&mut self, input: &ControlInput, dt: f64) -> Result<Vec3, ControlError> {
+    fn compute(&mut self, input: &ControlInput, dt: TimeStep) -> Result<Vec3, ControlError> {
         match self {
             Dsc::Robust(c) => c.compute(input, dt),
             Dsc::Adaptive(c) => c.compute(input, dt),
@@ -490,11 +489,8 @@ impl Controller for Dsc {
     }
 }
 
-/// Reject NaN/∞ inputs and a bad time step (shared by every law).
-pub(crate) fn check_input(input: &ControlInput, dt: f64) -> Result<(), ControlError> {
-    if !(dt.is_finite() && dt > 0.0) {
-        return Err(ControlError::BadStep(dt));
-    }
+/// Reject NaN/∞ inputs (shared by every law; the time step is a checked [`TimeStep`]).
+pub(crate) fn check_input(input: &ControlInput) -> Result<(), ControlError> {
     let r = input.reference;
     for (what, v) in [
         ("eta", &input.eta),

@@ -15,6 +15,7 @@ use super::{
 };
 use crate::math::{Vec3, rotation, rotation_dot};
 use crate::plant::vessel::coriolis;
+use crate::units::TimeStep;
 
 /// Nonlinear-damping DSC, eqs (36)–(41).
 #[derive(Clone, Debug)]
@@ -59,8 +60,9 @@ impl NonlinearDampingDsc {
 }
 
 impl Controller for NonlinearDampingDsc {
-    fn compute(&mut self, input: &ControlInput, dt: f64) -> Result<Vec3, ControlError> {
-        check_input(input, dt)?;
+    fn compute(&mut self, input: &ControlInput, dt: TimeStep) -> Result<Vec3, ControlError> {
+        check_input(input)?;
+        let dt = dt.get();
         let filtered = ControlInput {
             coupling: self.coupling_lp.step(&input.coupling, dt),
             ..*input

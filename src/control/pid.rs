@@ -40,6 +40,7 @@ use super::{
 };
 use crate::math::{Mat3, Vec3, rotation};
 use crate::plant::vessel::coriolis;
+use crate::units::TimeStep;
 use serde::{Deserialize, Serialize};
 
 fn yes() -> bool {
@@ -269,8 +270,9 @@ impl PidDp {
 }
 
 impl Controller for PidDp {
-    fn compute(&mut self, input: &ControlInput, dt: f64) -> Result<Vec3, ControlError> {
-        check_input(input, dt)?;
+    fn compute(&mut self, input: &ControlInput, dt: TimeStep) -> Result<Vec3, ControlError> {
+        check_input(input)?;
+        let dt = dt.get();
         let filtered = ControlInput {
             coupling: self.coupling_lp.step(&input.coupling, dt),
             ..*input

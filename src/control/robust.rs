@@ -11,6 +11,7 @@ use super::{
 };
 use crate::math::{Vec3, rotation};
 use crate::plant::vessel::coriolis;
+use crate::units::TimeStep;
 
 /// Robust DSC, eq (16).
 #[derive(Clone, Debug)]
@@ -91,8 +92,9 @@ pub fn robust_law(
 }
 
 impl Controller for RobustDsc {
-    fn compute(&mut self, input: &ControlInput, dt: f64) -> Result<Vec3, ControlError> {
-        check_input(input, dt)?;
+    fn compute(&mut self, input: &ControlInput, dt: TimeStep) -> Result<Vec3, ControlError> {
+        check_input(input)?;
+        let dt = dt.get();
         let filtered = ControlInput {
             coupling: self.coupling_lp.step(&input.coupling, dt),
             ..*input

@@ -198,6 +198,7 @@ pub fn run(
     let a = assemble(&loaded)?;
     let s = &loaded.scenario;
     let dt = s.dt_s.get();
+    let step = crate::units::TimeStep::from(s.dt_s);
     let n = a.formation.len();
     let names = a.formation.names.clone();
     let fleet = opts.fleet.as_str();
@@ -587,8 +588,8 @@ pub fn run(
             // a dead node's hull drifts, its thrusters spin down (as a powered-off module's in
             // the simulator); before a node's first command, the same
             let tau = match node.applied {
-                Some(cmd) if node.alive => hulls[i].actuate(&cmd, dt).map_err(world_err)?,
-                _ => hulls[i].actuate_unpowered(dt).map_err(world_err)?,
+                Some(cmd) if node.alive => hulls[i].actuate(&cmd, step).map_err(world_err)?,
+                _ => hulls[i].actuate_unpowered(step).map_err(world_err)?,
             };
             let eta = hulls[i].state().eta;
             let e = pose_error(&eta, &node.reference_eta);

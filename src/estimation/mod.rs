@@ -37,9 +37,6 @@ pub enum EstimationError {
         /// The value.
         value: f64,
     },
-    /// Time step not finite and positive.
-    #[error("time step dt = {0} s must be finite and > 0")]
-    InvalidTimeStep(f64),
     /// A stateful wave model was asked for an earlier time than its last sample.
     #[error("wave sample time t = {t} s is before the last sample at {last} s")]
     TimeWentBackwards {

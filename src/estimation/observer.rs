@@ -21,6 +21,7 @@
 
 use super::{EstimationError, check_finite};
 use crate::math::{Mat3, Vec3, rotation, wrap_angle};
+use crate::units::TimeStep;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::TAU;
 
@@ -232,20 +233,18 @@ impl PassiveObserver {
         }
     }
 
-    /// Advance by `dt` (s) with measured pose `y` (m, m, rad, Earth frame) and the applied
-    /// force `tau` (N, N, N·m, body frame); returns the new estimate. NaN/inf inputs are errors
-    /// naming the component.
+    /// Advance by `dt` (checked when built) with measured pose `y` (m, m, rad, Earth frame)
+    /// and the applied force `tau` (N, N, N·m, body frame); returns the new estimate. NaN/inf
+    /// inputs are errors naming the component.
     pub fn step(
         &mut self,
         y: Vec3,
         tau: Vec3,
-        dt: f64,
+        dt: TimeStep,
     ) -> Result<ObserverEstimate, EstimationError> {
         check_finite("measured pose y", &y)?;
         check_finite("applied force tau", &tau)?;
-        if !(dt.is_finite() && dt > 0.0) {
-            return Err(EstimationError::InvalidTimeStep(dt));
-        }
+        let dt = dt.get();
         let r = rotation(y.z);
         let x0 = self.x;
         let k1 = self.deriv(&x0, &y, &tau, &r);
@@ -323,7 +322,7 @@ mod tests {
             // PD on the true low-frequency state (the test is about the observer, not control).
             let r = rotation(eta.z);
             let tau = -r.transpose() * kp.component_mul(&eta) - kd.component_mul(&nu);
-            let est = obs.step(y, tau, dt).unwrap();
+            let est = obs.step(y, tau, TimeStep::new(dt).unwrap()).unwrap();
             // Plant, RK4 with τ held.
             let f = |e: &Vec3, v: &Vec3| {
                 let r = rotation(e.z);
@@ -409,13 +408,19 @@ mod tests {
         let (m, d) = cs2();
         let mut o = PassiveObserver::new(&ObserverGains::default(), m, d, Vec3::zeros()).unwrap();
         let e = o
-            .step(Vec3::new(0.0, 0.0, f64::NAN), Vec3::zeros(), 0.01)
+            .step(
+                Vec3::new(0.0, 0.0, f64::NAN),
+                Vec3::zeros(),
+                TimeStep::new(0.01).unwrap(),
+            )
             .unwrap_err();
         assert!(
             e.to_string().contains("y[2]") && e.to_string().contains("NaN"),
             "{e}"
         );
-        assert!(o.step(Vec3::zeros(), Vec3::zeros(), 0.0).is_err());
+        // a zero time step is refused where it is built, naming the value
+        let e = TimeStep::new(0.0).unwrap_err().to_string();
+        assert!(e.contains("0.0 s") && e.contains("> 0"), "{e}");
         let bad = ObserverGains {
             lambda: 2.0,
             ..ObserverGains::default()
@@ -439,7 +444,8 @@ mod tests {
         let mut o = PassiveObserver::new(&ObserverGains::default(), m, d, start).unwrap();
         let y = Vec3::new(0.0, 0.0, -179f64.to_radians());
         for _ in 0..500 {
-            o.step(y, Vec3::zeros(), 0.01).unwrap();
+            o.step(y, Vec3::zeros(), TimeStep::new(0.01).unwrap())
+                .unwrap();
         }
         let e = wrap_angle(o.estimate().eta.z - y.z);
         assert!(e.abs() < 0.2f64.to_radians(), "{e}");

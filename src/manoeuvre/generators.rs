@@ -215,11 +215,11 @@ impl Generate for AssembleGen {
         if self.phase == AssemblePhase::Align && t >= self.segment.end_time() {
             let e = pose_error(&ctx.eta, &self.standoff);
             if e.x.hypot(e.y) < self.align_pos_m && e.z.abs() < self.align_yaw_rad {
-                self.aligned_s += ctx.dt_s;
+                self.aligned_s += ctx.dt_s.get();
             } else {
                 self.aligned_s = 0.0;
             }
-            if self.aligned_s >= self.align_hold_s - 1e-6 * ctx.dt_s {
+            if self.aligned_s >= self.align_hold_s - 1e-6 * ctx.dt_s.get() {
                 // Phase 2: freeze the target's pose afresh, close in from where the reference
                 // is (the stand-off point, at rest) so the reference stays continuous.
                 if let Some(s) = ctx.peer(&self.target).and_then(|p| p.state) {
@@ -426,7 +426,7 @@ mod tests {
     fn ctx<'a>(t: f64, eta: Vec3, peers: &'a [PeerView<'a>]) -> ManoeuvreContext<'a> {
         ManoeuvreContext {
             t_s: t,
-            dt_s: 0.1,
+            dt_s: crate::units::TimeStep::new(0.1).unwrap(),
             eta,
             nu: Vec3::zeros(),
             peers,

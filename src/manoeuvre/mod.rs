@@ -23,6 +23,7 @@ pub use spec::{ManoeuvreLibrary, ManoeuvreSpec, Parameters};
 
 use crate::math::Vec3;
 use crate::types::PeerState;
+use crate::units::TimeStep;
 use std::path::PathBuf;
 
 /// What a module last received from one named peer.
@@ -58,8 +59,8 @@ pub struct FormationSlot {
 pub struct ManoeuvreContext<'a> {
     /// Simulation time (s).
     pub t_s: f64,
-    /// Control step (s), > 0.
-    pub dt_s: f64,
+    /// Control step (checked when built: finite and > 0).
+    pub dt_s: TimeStep,
     /// Own pose estimate η̂ = [x (m), y (m), ψ (rad)], Earth-fixed.
     pub eta: Vec3,
     /// Own velocity estimate ν̂ = [u (m/s), v (m/s), r (rad/s)], body-fixed.
@@ -85,7 +86,7 @@ impl<'a> ManoeuvreContext<'a> {
         self.peers.iter().find(|p| p.module == module)
     }
 
-    /// Check every number is finite and `dt_s > 0`.
+    /// Check every number is finite (`dt_s` is a [`TimeStep`], checked when it was built).
     pub fn validate(&self) -> Result<(), ManoeuvreError> {
         let bad = |what: &str, v: f64| ManoeuvreError::NonFinite {
             what: what.to_string(),
@@ -93,19 +94,12 @@ impl<'a> ManoeuvreContext<'a> {
         };
         for (what, v) in [
             ("t_s", self.t_s),
-            ("dt_s", self.dt_s),
             ("wind_from_rad", self.wind_from_rad),
             ("wind_speed_m_per_s", self.wind_speed_m_per_s),
         ] {
             if !v.is_finite() {
                 return Err(bad(what, v));
             }
-        }
-        if self.dt_s <= 0.0 {
-            return Err(ManoeuvreError::Invalid(format!(
-                "dt_s = {} (must be > 0)",
-                self.dt_s
-            )));
         }
         for (what, v) in [("eta", &self.eta), ("nu", &self.nu)] {
             if let Some(x) = v.iter().find(|x| !x.is_finite()) {

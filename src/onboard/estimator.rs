@@ -4,6 +4,7 @@ use crate::estimation::{EstimationError, PassiveObserver};
 use crate::math::{Vec3, rotation};
 use crate::plant::HullState;
 use crate::plant::sensor::Measurement;
+use crate::units::TimeStep;
 
 /// Raw measurement, or the passive nonlinear observer (Fossen & Strand) that filters out the
 /// wave-frequency motion and estimates the slowly varying bias.
@@ -28,7 +29,7 @@ impl Estimator {
         &mut self,
         meas: &Measurement,
         tau_applied: &Vec3,
-        dt: f64,
+        dt: TimeStep,
     ) -> Result<(HullState, Vec3), EstimationError> {
         match self {
             Estimator::Raw => Ok((

@@ -14,6 +14,7 @@
 use crate::math::{Vec3, rotation, wrap_angle};
 use crate::plant::HullState;
 use crate::plant::sensor::Measurement;
+use crate::units::TimeStep;
 
 /// Largest one-step disagreement in position between reading and prediction (m).
 pub const GATE_POS_M: f64 = 0.5;
@@ -59,7 +60,8 @@ impl MeasurementGate {
 
     /// The reading the estimator should use: `meas` if it passes, else the prediction from
     /// `estimate` one step of `dt` ahead.
-    pub fn check(&mut self, meas: &Measurement, estimate: &HullState, dt: f64) -> Measurement {
+    pub fn check(&mut self, meas: &Measurement, estimate: &HullState, dt: TimeStep) -> Measurement {
+        let dt = dt.get();
         let rejection = self.classify(meas, estimate, dt);
         self.last_raw = Some(*meas);
         self.last_rejection = rejection;
@@ -144,36 +146,38 @@ mod tests {
 
     #[test]
     fn rejects_nan_wild_and_frozen_and_coasts() {
+        let dt = TimeStep::new(0.1).unwrap();
         let mut g = MeasurementGate::default();
         let est = HullState {
             eta: Vec3::zeros(),
             nu: Vec3::new(0.1, 0.0, 0.0),
         };
-        assert_eq!(g.check(&at(0.001), &est, 0.1), at(0.001));
+        assert_eq!(g.check(&at(0.001), &est, dt), at(0.001));
         let nan = Measurement {
             eta: Vec3::repeat(f64::NAN),
             nu: Vec3::zeros(),
         };
-        let c = g.check(&nan, &est, 0.1);
+        let c = g.check(&nan, &est, dt);
         assert_eq!(g.last_rejection, Some(Rejection::NonFinite));
         assert!((c.eta.x - 0.01).abs() < 1e-12, "{c:?}");
-        g.check(&at(3.0), &est, 0.1);
+        g.check(&at(3.0), &est, dt);
         assert_eq!(g.last_rejection, Some(Rejection::Wild));
-        g.check(&at(0.002), &est, 0.1);
+        g.check(&at(0.002), &est, dt);
         assert_eq!(g.last_rejection, None);
-        g.check(&at(0.002), &est, 0.1);
-        g.check(&at(0.002), &est, 0.1);
+        g.check(&at(0.002), &est, dt);
+        g.check(&at(0.002), &est, dt);
         assert_eq!(g.last_rejection, Some(Rejection::Frozen));
     }
 
     #[test]
     fn consistent_far_readings_are_reacquired() {
+        let dt = TimeStep::new(0.1).unwrap();
         let mut g = MeasurementGate::default();
         let est = HullState::default();
         let mut accepted_at = None;
         for k in 0..100 {
             let m = at(2.0 + 1e-4 * k as f64);
-            g.check(&m, &est, 0.1);
+            g.check(&m, &est, dt);
             if g.last_rejection.is_none() {
                 accepted_at = Some(k);
                 break;

@@ -52,6 +52,7 @@ use crate::protocol::engine::StepOutput;
 use crate::protocol::instance::ProtocolInstance;
 use crate::supervisor::{Supervisor, SupervisorError};
 use crate::types::{ModuleIndex, PeerState, Reference, ResolvedCommand, SpecId, SupervisorEvent};
+use crate::units::TimeStep;
 
 /// Most neighbours a module may have (fixed-size peer views: no allocation per step).
 pub const MAX_NEIGHBOURS: usize = 8;
@@ -141,8 +142,8 @@ pub struct ProtocolPart {
 pub struct StackConfig {
     /// Module index.
     pub module: ModuleIndex,
-    /// Control period (s), > 0.
-    pub dt_s: f64,
+    /// Control period (checked when built: finite and > 0).
+    pub dt_s: TimeStep,
     /// Pose at start-up (m, m, rad): the estimate and set point until the first step.
     pub start: Vec3,
     /// Neighbours in the formation graph.
@@ -168,7 +169,7 @@ pub struct StackConfig {
 /// One vessel's onboard software.
 pub struct OnboardStack {
     module: ModuleIndex,
-    dt: f64,
+    dt: TimeStep,
     neighbours: Vec<Neighbour>,
     frame: FormationFrame,
     wind: WindReading,

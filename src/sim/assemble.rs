@@ -26,6 +26,7 @@ use crate::protocol::loader::ManoeuvreNames;
 use crate::protocol::semantics::System;
 use crate::supervisor::{StartIn, Supervisor, SupervisorConfig};
 use crate::types::{ModuleIndex, ResolvedCommand};
+use crate::units::TimeStep;
 use crate::world::Hull;
 
 /// Distinct seeds per module and per random source, derived from the scenario seed.
@@ -221,7 +222,7 @@ pub(crate) fn assemble(loaded: &LoadedScenario) -> Result<Assembled, SimError> {
         });
         let config = StackConfig {
             module: i,
-            dt_s: s.dt_s.get(),
+            dt_s: TimeStep::from(s.dt_s),
             start,
             neighbours: formation.neighbours[i]
                 .iter()

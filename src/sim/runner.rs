@@ -34,6 +34,7 @@ use crate::plant::VesselModel;
 use crate::protocol::engine::TraceEntry;
 use crate::supervisor::SwitchRecord;
 use crate::types::{ModuleIndex, PeerState, ResolvedCommand};
+use crate::units::TimeStep;
 use crate::world::Hull;
 use rayon::prelude::*;
 use serde::Serialize;
@@ -136,6 +137,8 @@ struct StepShared<'a> {
     /// Time after this step (s): the stamp of this step's broadcasts.
     t_next: f64,
     dt: f64,
+    /// The same step, typed (the actuators take it).
+    step: TimeStep,
     band_pos: f64,
     band_yaw: f64,
     model: &'a VesselModel,
@@ -163,7 +166,7 @@ fn step_module(
         onboard_step(sh, i, hull, stack, io)?
     } else {
         // no computer: the thrusters spin down and the hull drifts (logged, not in the stats)
-        hull.actuate_unpowered(sh.dt).map_err(world_err)?
+        hull.actuate_unpowered(sh.step).map_err(world_err)?
     };
     // metrics on the true LF pose, body-frame error (against the last set point)
     let st = &io.out.status;
@@ -243,7 +246,7 @@ fn onboard_step(
     io.operator.clear();
     io.faults.clear();
     io.lost.clear();
-    hull.actuate(&io.out.actuator, sh.dt).map_err(world_err)
+    hull.actuate(&io.out.actuator, sh.step).map_err(world_err)
 }
 
 /// A simulation ready to run: the world, the network and one onboard stack per module.
@@ -471,6 +474,7 @@ impl Simulation {
             t: self.t,
             t_next: (self.steps + 1) as f64 * s.dt_s.get(),
             dt: s.dt_s.get(),
+            step: TimeStep::from(s.dt_s),
             band_pos: s.metrics.settle_pos_m,
             band_yaw: s.metrics.settle_yaw_deg.to_radians(),
             model: &self.model,

@@ -14,6 +14,7 @@ use crate::math::{Vec3, all_finite, rotation};
 use crate::onboard::{ActuatorCommand, ActuatorFeedback};
 use crate::plant::sensor::{Measurement, Sensor, SensorFaultKind};
 use crate::plant::{Environment, HullState, VesselModel, rk4_step};
+use crate::units::TimeStep;
 
 /// Largest |x|, |y| of a hull before the run is declared diverged (m): ten times the largest
 /// start or set point a scenario may have.
@@ -183,7 +184,7 @@ impl Hull {
     }
 
     /// Apply the stack's command for one period; returns τ applied.
-    pub fn actuate(&mut self, cmd: &ActuatorCommand, dt: f64) -> Result<Vec3, WorldError> {
+    pub fn actuate(&mut self, cmd: &ActuatorCommand, dt: TimeStep) -> Result<Vec3, WorldError> {
         self.tau = match (cmd, &mut self.thrusters) {
             (ActuatorCommand::Force(tau), None) => *tau,
             (ActuatorCommand::Thrusters { .. }, Some(t)) => t.step(cmd.thruster_commands(), dt)?,
@@ -204,7 +205,7 @@ impl Hull {
     /// The actuators without power (the module's computer is off): thrusters are commanded to
     /// zero thrust and spin down with their own dynamics; a force actuator gives zero at once.
     /// Returns τ applied.
-    pub fn actuate_unpowered(&mut self, dt: f64) -> Result<Vec3, WorldError> {
+    pub fn actuate_unpowered(&mut self, dt: TimeStep) -> Result<Vec3, WorldError> {
         self.tau = match &mut self.thrusters {
             None => Vec3::zeros(),
             Some(t) => {

@@ -81,9 +81,13 @@ impl Condition {
                 let slot = timers.get_mut(me).ok_or_else(|| {
                     ManoeuvreError::Invalid(format!("more than {MAX_HELD_FOR} HeldFor timers"))
                 })?;
-                *slot = if inner { *slot + env.ctx.dt_s } else { 0.0 };
+                *slot = if inner {
+                    *slot + env.ctx.dt_s.get()
+                } else {
+                    0.0
+                };
                 // Tolerance of a millionth of a step against float accumulation.
-                Ok(*slot >= *duration_s - 1e-6 * env.ctx.dt_s)
+                Ok(*slot >= *duration_s - 1e-6 * env.ctx.dt_s.get())
             }
             Condition::All { of, .. } => {
                 let mut all = true;

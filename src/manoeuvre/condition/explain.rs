@@ -42,7 +42,7 @@ impl Condition {
                 *cursor += 1;
                 let mut inner = String::new();
                 let inner_ok = condition.explain_into(env, timers, cursor, &mut inner)?;
-                let ok = held >= *duration_s - 1e-6 * env.ctx.dt_s;
+                let ok = held >= *duration_s - 1e-6 * env.ctx.dt_s.get();
                 if !ok {
                     let _ = write!(out, "HeldFor(duration_s: {duration_s}): held {held:.3} s");
                     if !inner_ok {

@@ -346,7 +346,7 @@ mod tests {
     fn ctx<'a>(peers: &'a [PeerView<'a>]) -> ManoeuvreContext<'a> {
         ManoeuvreContext {
             t_s: 10.0,
-            dt_s: 0.1,
+            dt_s: crate::units::TimeStep::new(0.1).unwrap(),
             eta: Vec3::new(1.0, 2.0, 0.1),
             nu: Vec3::new(0.03, 0.04, 0.002),
             peers,
