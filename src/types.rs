@@ -142,34 +142,39 @@ pub enum SwitchCause {
     InvariantViolated(String),
 }
 
-/// An event out of a module's supervisor: what protocol automata react to.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+/// An event out of a module's supervisor: what protocol automata react to. Manoeuvres are
+/// [`SpecId`]s of the module's [`crate::manoeuvre::ManoeuvreLibrary`]; their names are rendered
+/// only at the edge (the refusal record, the CLI), through the library
+/// ([`crate::manoeuvre::ManoeuvreLibrary::name`]). A protocol instance maps the id to its
+/// automaton's own manoeuvre id, resolved once when it is built.
+#[derive(Clone, Debug, PartialEq)]
 pub enum SupervisorEvent {
     /// A command was refused because a pre-condition failed (the condition is named).
     Refused {
         /// Manoeuvre that was requested.
-        manoeuvre: String,
-        /// The failing pre-condition, rendered readably.
+        spec: SpecId,
+        /// Why: the failing pre-condition as the supervisor explains it (with the values it
+        /// saw), or why the manoeuvre could not be built (e.g. an unknown target).
         condition: String,
     },
     /// An invariant of the active manoeuvre failed; the supervisor fell back to DP.
     InvariantViolated {
         /// Manoeuvre that was active.
-        manoeuvre: String,
-        /// The failing invariant.
+        spec: SpecId,
+        /// The failing invariant, explained.
         condition: String,
     },
     /// The active manoeuvre's termination condition held.
     Complete {
         /// Manoeuvre that completed.
-        manoeuvre: String,
+        spec: SpecId,
     },
     /// The active manoeuvre changed.
     Switched {
-        /// Previous manoeuvre name.
-        from: String,
-        /// New manoeuvre name.
-        to: String,
+        /// Previous manoeuvre.
+        from: SpecId,
+        /// New manoeuvre.
+        to: SpecId,
         /// Why.
         cause: SwitchCause,
     },

@@ -189,6 +189,15 @@ use flotilla::protocol::semantics::{InstanceSpec, System, WireMessage};
 use flotilla::types::SupervisorEvent;
 use std::collections::BTreeMap;
 
+/// The shipped manoeuvre library (what the mock supervisor's events name).
+fn builtin_library() -> flotilla::manoeuvre::ManoeuvreLibrary {
+    flotilla::sim::library::manoeuvres(
+        &flotilla::sim::scenario::ManoeuvreSource::Builtin,
+        Path::new(""),
+    )
+    .unwrap()
+}
+
 struct Run {
     engine: Engine,
     /// Messages sent, in order: (from, to, name, payload).
@@ -239,7 +248,9 @@ fn run(
 ) -> Run {
     let sys = system(movers);
     let n = sys.modules.len();
-    let mut engine = Engine::new(sys);
+    let library = builtin_library();
+    let assemble = library.id_of("assemble").unwrap();
+    let mut engine = Engine::new(sys, &library);
     let mut net: Network<WireMessage> = Network::uniform(n, link, seed).unwrap();
     let mut out = StepOutput::default();
     let mut delivered: Vec<Delivery<WireMessage>> = vec![];
@@ -252,12 +263,7 @@ fn run(
         let mut sup = vec![];
         completes.retain(|&(tc, m)| {
             if tc <= t + 1e-9 {
-                sup.push((
-                    m,
-                    SupervisorEvent::Complete {
-                        manoeuvre: "assemble".into(),
-                    },
-                ));
+                sup.push((m, SupervisorEvent::Complete { spec: assemble }));
                 false
             } else {
                 true

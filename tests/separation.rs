@@ -123,7 +123,12 @@ fn the_supervisors_refusal_reason_reaches_the_protocol_trace() {
     .unwrap();
     let sys = flotilla::verify::build_system(automata, 1).unwrap();
     let mover = sys.modules.iter().position(|m| m == "moving1").unwrap();
-    let mut e = Engine::new(sys);
+    let library = flotilla::sim::library::manoeuvres(
+        &flotilla::sim::scenario::ManoeuvreSource::Builtin,
+        Path::new(""),
+    )
+    .unwrap();
+    let mut e = Engine::new(sys, &library);
     let mut out = StepOutput::default();
     let recv = |message: &str, from: &str| TriggerRecord::Receive {
         message: message.into(),
@@ -151,7 +156,7 @@ fn the_supervisors_refusal_reason_reaches_the_protocol_trace() {
     let refused = [(
         mover,
         SupervisorEvent::Refused {
-            manoeuvre: "assemble".into(),
+            spec: library.id_of("assemble").unwrap(),
             condition: "CommsFresherThan(peer: Target, s: 1.0) failed".into(),
         },
     )];

@@ -279,7 +279,7 @@ fn tour() -> Vec<(String, Vec<flotilla::supervisor::SwitchRecord>)> {
     assert_eq!(s.active(), "assemble", "{:?}", w.events);
     w.run_until(&mut s, "coordinated_dp", 600.0);
     assert!(w.events.contains(&SupervisorEvent::Complete {
-        manoeuvre: "assemble".into()
+        spec: s.library().id_of("assemble").unwrap()
     }));
     w.run(&mut s, 6.0);
     w.step(&mut s, &[cmd("rotate_into_wind")]).unwrap();
@@ -314,7 +314,7 @@ fn tour() -> Vec<(String, Vec<flotilla::supervisor::SwitchRecord>)> {
     let hold = w.eta;
     w.run(&mut s, 0.2);
     assert_eq!(s.active(), "dp");
-    assert!(w.events.iter().any(|e| matches!(e, SupervisorEvent::InvariantViolated { manoeuvre, condition } if manoeuvre == "coordinated_dp" && condition.starts_with("PoseErrorBelow"))));
+    assert!(w.events.iter().any(|e| matches!(e, SupervisorEvent::InvariantViolated { spec, condition } if s.library().name(*spec) == "coordinated_dp" && condition.starts_with("PoseErrorBelow"))));
     // Falls back to DP at the pose where the violation was seen (after the blend).
     w.run(&mut s, 5.0);
     assert!((w.eta - hold).norm() < 1e-9);
@@ -424,8 +424,8 @@ fn refused_commands_leave_the_state_unchanged() {
     w.step(&mut s, &[cmd_to("assemble", "c")]).unwrap();
     assert_eq!(s.active(), "off");
     assert!(
-        matches!(&w.events[..], [SupervisorEvent::Refused { manoeuvre, condition }]
-        if manoeuvre == "assemble" && condition.contains("off -> assemble"))
+        matches!(&w.events[..], [SupervisorEvent::Refused { spec, condition }]
+        if s.library().name(*spec) == "assemble" && condition.contains("off -> assemble"))
     );
     assert!(!w.last.unwrap().thrust_enabled);
     w.step(&mut s, &[cmd("dp")]).unwrap();
@@ -437,13 +437,8 @@ fn refused_commands_leave_the_state_unchanged() {
     w.step(&mut s, &[cmd_to("assemble", "c")]).unwrap();
     assert_eq!(s.active(), "dp");
     match &w.events[..] {
-        [
-            SupervisorEvent::Refused {
-                manoeuvre,
-                condition,
-            },
-        ] => {
-            assert_eq!(manoeuvre, "assemble");
+        [SupervisorEvent::Refused { spec, condition }] => {
+            assert_eq!(s.library().name(*spec), "assemble");
             assert!(
                 condition.starts_with("CommsFresherThan(peer: Target(c), s: 1)"),
                 "{condition}"

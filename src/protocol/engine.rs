@@ -17,6 +17,7 @@ use std::sync::Arc;
 
 pub use super::instance::{Outgoing, ProtocolInstance, StepOutput};
 use super::semantics::{Event, Instance, System, WireMessage};
+use crate::manoeuvre::ManoeuvreLibrary;
 use crate::network::{Delivery, SendOutcome};
 use crate::types::{ModuleIndex, SupervisorEvent};
 
@@ -45,7 +46,7 @@ impl Host for NoConditions {
 pub struct StepInput<'a> {
     /// Messages the network delivered, in delivery order.
     pub delivered: &'a [Delivery<WireMessage>],
-    /// Supervisor events, per module.
+    /// Supervisor events, per module (specs of the engine's library).
     pub supervisor: &'a [(ModuleIndex, SupervisorEvent)],
     /// Operator commands, per module.
     pub operator: &'a [(ModuleIndex, String)],
@@ -59,11 +60,13 @@ pub struct Engine {
 }
 
 impl Engine {
-    /// All instances in their initial state, no timer running.
-    pub fn new(sys: System) -> Self {
+    /// All instances in their initial state, no timer running. `library` is the modules'
+    /// manoeuvre library: the supervisor events given to [`Engine::step`] name its specs
+    /// (each instance maps them to its automaton's manoeuvre ids once, here).
+    pub fn new(sys: System, library: &ManoeuvreLibrary) -> Self {
         let sys = Arc::new(sys);
         Self {
-            insts: ProtocolInstance::all(&sys),
+            insts: ProtocolInstance::all(&sys, library),
             sys,
             trace: Vec::new(),
         }
@@ -241,7 +244,12 @@ impl Engine {
     /// Replay a whole run, returning the trace it produces (sends are not delivered: a replay
     /// lists deliveries explicitly as `Receive` steps).
     pub fn replay(sys: System, replay: &Replay) -> Result<Vec<TraceEntry>, ReplayError> {
-        let mut e = Engine::new(sys);
+        let sys = Arc::new(sys);
+        let mut e = Engine {
+            insts: ProtocolInstance::all_for_replay(&sys),
+            sys,
+            trace: Vec::new(),
+        };
         let mut out = StepOutput::default();
         for (k, s) in replay.steps.iter().enumerate() {
             e.replay_step(k, s, &mut out)?;

@@ -13,6 +13,7 @@ use super::semantics::{
     CompiledTrigger, Event, Instance, MAX_TIMERS, Offset, Output, Step, System, WireMessage,
 };
 use super::trace::{SentRecord, TraceEntry, TraceEvent, TriggerRecord, supervisor_kind};
+use crate::manoeuvre::ManoeuvreLibrary;
 use crate::network::SendOutcome;
 use crate::types::{ManoeuvreCommand, ModuleIndex, SupervisorEvent};
 
@@ -68,16 +69,27 @@ pub struct ProtocolInstance {
     state: Instance,
     deadlines: [f64; MAX_TIMERS],
     conds: Vec<u8>,
+    /// The library's spec ([`SpecId`] index) → the automaton's own manoeuvre id, if it names
+    /// that spec: resolved once, so a supervisor event is matched by id.
+    manoeuvre_of_spec: Vec<Option<u8>>,
 }
 
 impl ProtocolInstance {
-    /// Instance `index` of `sys`, in its initial state with no timer running.
+    /// Instance `index` of `sys`, in its initial state with no timer running, its manoeuvre
+    /// ids matched to the specs of `library` (the module's supervisor's).
     ///
     /// # Panics
     /// Never for an index below `sys.instances.len()`; callers get indices from
     /// [`ProtocolInstance::on_module`] or by iterating the system's instances.
-    fn new(sys: Arc<System>, index: usize) -> Self {
-        let state = sys.automaton(index).initial_instance();
+    fn new(sys: Arc<System>, index: usize, library: Option<&ManoeuvreLibrary>) -> Self {
+        let automaton = sys.automaton(index);
+        let state = automaton.initial_instance();
+        let manoeuvre_of_spec = library.map_or_else(Vec::new, |l| {
+            l.specs()
+                .iter()
+                .map(|c| automaton.manoeuvre_id(&c.spec.name))
+                .collect()
+        });
         let module = sys.instances[index].module as ModuleIndex;
         Self {
             sys,
@@ -86,20 +98,35 @@ impl ProtocolInstance {
             state,
             deadlines: [f64::INFINITY; MAX_TIMERS],
             conds: Vec::with_capacity(MAX_TIMERS),
+            manoeuvre_of_spec,
         }
     }
 
-    /// The instance that `sys` runs on `module`, if it runs one there.
-    pub fn on_module(sys: &Arc<System>, module: ModuleIndex) -> Option<Self> {
+    /// The instance that `sys` runs on `module`, if it runs one there; `library` is the
+    /// module's manoeuvre library (its supervisor's events name its specs).
+    pub fn on_module(
+        sys: &Arc<System>,
+        module: ModuleIndex,
+        library: &ManoeuvreLibrary,
+    ) -> Option<Self> {
         let m = u8::try_from(module).ok()?;
         let i = sys.instance_of_module(m)?;
-        Some(Self::new(sys.clone(), i))
+        Some(Self::new(sys.clone(), i, Some(library)))
     }
 
-    /// Every instance of `sys`, in the system's instance order.
-    pub fn all(sys: &Arc<System>) -> Vec<Self> {
+    /// Every instance of `sys`, in the system's instance order, over one manoeuvre library.
+    pub fn all(sys: &Arc<System>, library: &ManoeuvreLibrary) -> Vec<Self> {
         (0..sys.instances.len())
-            .map(|i| Self::new(sys.clone(), i))
+            .map(|i| Self::new(sys.clone(), i, Some(library)))
+            .collect()
+    }
+
+    /// Every instance of `sys` without a manoeuvre library, for a replay: its steps name
+    /// their manoeuvres (resolved by the automaton's names), and no [`SupervisorEvent`] is
+    /// offered to these instances.
+    pub(super) fn all_for_replay(sys: &Arc<System>) -> Vec<Self> {
+        (0..sys.instances.len())
+            .map(|i| Self::new(sys.clone(), i, None))
             .collect()
     }
 
@@ -287,6 +314,8 @@ impl ProtocolInstance {
     }
 
     /// The module's supervisor reported `e` (switches are not protocol events and are skipped).
+    /// Its spec is matched to the automaton's manoeuvre by id (a spec the automaton does not
+    /// name matches only triggers without a manoeuvre filter).
     pub fn supervisor_event(
         &mut self,
         t_s: f64,
@@ -294,12 +323,12 @@ impl ProtocolInstance {
         out: &mut StepOutput,
         trace: &mut Vec<TraceEntry>,
     ) {
-        let Some((kind, name)) = supervisor_kind(e) else {
+        let Some((kind, spec)) = supervisor_kind(e) else {
             return;
         };
         let ev = Event::Supervisor {
             kind,
-            manoeuvre: self.sys.automaton(self.index).manoeuvre_id(name),
+            manoeuvre: self.manoeuvre_of_spec.get(spec.index()).copied().flatten(),
         };
         let first = trace.len();
         self.offer(t_s, &ev, out, trace);

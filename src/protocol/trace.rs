@@ -4,7 +4,7 @@
 use super::format::SupervisorKind;
 use super::semantics::{Event, System};
 use crate::network::DropReason;
-use crate::types::{ManoeuvreCommand, SupervisorEvent};
+use crate::types::{ManoeuvreCommand, SpecId, SupervisorEvent};
 use serde::{Deserialize, Serialize};
 
 /// A trigger, by name (trace and replay).
@@ -202,14 +202,14 @@ pub fn supervisor_condition(e: &SupervisorEvent) -> Option<&str> {
     }
 }
 
-/// The protocol-event kind of a supervisor event and the manoeuvre it names (`None` for
+/// The protocol-event kind of a supervisor event and the manoeuvre it is about (`None` for
 /// switches, which automata do not react to).
-pub fn supervisor_kind(e: &SupervisorEvent) -> Option<(SupervisorKind, &str)> {
-    match e {
-        SupervisorEvent::Complete { manoeuvre } => Some((SupervisorKind::Complete, manoeuvre)),
-        SupervisorEvent::Refused { manoeuvre, .. } => Some((SupervisorKind::Refused, manoeuvre)),
-        SupervisorEvent::InvariantViolated { manoeuvre, .. } => {
-            Some((SupervisorKind::InvariantViolated, manoeuvre))
+pub fn supervisor_kind(e: &SupervisorEvent) -> Option<(SupervisorKind, SpecId)> {
+    match *e {
+        SupervisorEvent::Complete { spec } => Some((SupervisorKind::Complete, spec)),
+        SupervisorEvent::Refused { spec, .. } => Some((SupervisorKind::Refused, spec)),
+        SupervisorEvent::InvariantViolated { spec, .. } => {
+            Some((SupervisorKind::InvariantViolated, spec))
         }
         SupervisorEvent::Switched { .. } => None,
     }

@@ -215,7 +215,7 @@ pub(crate) fn assemble(loaded: &LoadedScenario) -> Result<Assembled, SimError> {
             });
         }
         let protocol = system.as_ref().and_then(|(sys, conditions)| {
-            ProtocolInstance::on_module(sys, i).map(|instance| ProtocolPart {
+            ProtocolInstance::on_module(sys, i, &library).map(|instance| ProtocolPart {
                 instance,
                 conditions: conditions.clone(),
             })

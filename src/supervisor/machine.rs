@@ -29,7 +29,9 @@ use crate::manoeuvre::spec::Parameters;
 use crate::manoeuvre::transitions::{CauseKind, transition_allowed};
 use crate::manoeuvre::{ManoeuvreContext, ManoeuvreLibrary};
 use crate::math::Vec3;
-use crate::types::{ManoeuvreKind, Reference, ResolvedCommand, SupervisorEvent, SwitchCause};
+use crate::types::{
+    ManoeuvreKind, Reference, ResolvedCommand, SpecId, SupervisorEvent, SwitchCause,
+};
 use statig::prelude::*;
 use std::sync::Arc;
 
@@ -314,11 +316,10 @@ impl State {
     }
 }
 
-fn refuse(context: &mut StepCtx<'_>, manoeuvre: &str, condition: String) -> Outcome<State> {
-    context.events.push(SupervisorEvent::Refused {
-        manoeuvre: manoeuvre.to_string(),
-        condition,
-    });
+fn refuse(context: &mut StepCtx<'_>, spec: SpecId, condition: String) -> Outcome<State> {
+    context
+        .events
+        .push(SupervisorEvent::Refused { spec, condition });
     Handled
 }
 
@@ -349,7 +350,7 @@ impl Hsm {
         if !transition_allowed(self.active_kind, to, CauseKind::Command) {
             return refuse(
                 context,
-                name,
+                cmd.spec,
                 format!(
                     "transition {} -> {} by command is not in the transition table",
                     self.active_kind.name(),
@@ -359,7 +360,7 @@ impl Hsm {
         }
         let candidate = match self.build(idx, Some(cmd), context.ctx) {
             Ok(s) => s,
-            Err(reason) => return refuse(context, name, reason),
+            Err(reason) => return refuse(context, cmd.spec, reason),
         };
         let verdict = {
             let parts = candidate.parts();
@@ -384,7 +385,7 @@ impl Hsm {
                 context.error = Some(e.into());
                 Handled
             }
-            Ok(Some(why)) => refuse(context, name, why),
+            Ok(Some(why)) => refuse(context, cmd.spec, why),
             Ok(None) => {
                 self.pending = Some(SwitchCause::Command);
                 Transition(candidate)
@@ -501,7 +502,7 @@ impl Hsm {
             }
             Ok(Some(why)) => {
                 context.events.push(SupervisorEvent::InvariantViolated {
-                    manoeuvre: spec.spec.name.clone(),
+                    spec: SpecId::from_index(m.spec),
                     condition: why.clone(),
                 });
                 self.pending = Some(SwitchCause::InvariantViolated(why));
@@ -528,14 +529,14 @@ impl Hsm {
             Ok(true) => {
                 m.completed = true;
                 context.events.push(SupervisorEvent::Complete {
-                    manoeuvre: spec.spec.name.clone(),
+                    spec: SpecId::from_index(m.spec),
                 });
                 let Some(next) = spec.next else {
                     return Handled;
                 };
-                let next_name = &lib.get(next).spec.name;
+                let next_id = SpecId::from_index(next);
                 match self.build(next, None, ctx) {
-                    Err(reason) => refuse(context, next_name, reason),
+                    Err(reason) => refuse(context, next_id, reason),
                     Ok(st) => {
                         let verdict = {
                             let parts = st.parts();
@@ -561,7 +562,7 @@ impl Hsm {
                                 context.error = Some(e.into());
                                 Handled
                             }
-                            Ok(Some(why)) => refuse(context, next_name, why),
+                            Ok(Some(why)) => refuse(context, next_id, why),
                             Ok(None) => {
                                 self.pending = Some(SwitchCause::Completed);
                                 Transition(st)
@@ -629,13 +630,13 @@ impl Hsm {
         let cause = cause.unwrap_or(SwitchCause::Command);
         self.log.push(SwitchRecord {
             t_s: t,
-            from: from_name.clone(),
-            to: to_name.clone(),
+            from: from_name,
+            to: to_name,
             cause: cause.clone(),
         });
         context.events.push(SupervisorEvent::Switched {
-            from: from_name,
-            to: to_name,
+            from: SpecId::from_index(from_spec),
+            to: SpecId::from_index(to_spec),
             cause,
         });
         let dur = self

@@ -187,14 +187,11 @@ impl Supervisor {
         let first = events.len();
         let out = self.step_inner(ctx, commands, events);
         for e in &events[first..] {
-            if let SupervisorEvent::Refused {
-                manoeuvre,
-                condition,
-            } = e
-            {
+            if let SupervisorEvent::Refused { spec, condition } = e {
+                // the record is the edge: the spec's name rendered here, once per refusal
                 self.refusals.push(Refusal {
                     t_s: ctx.t_s,
-                    manoeuvre: manoeuvre.clone(),
+                    manoeuvre: self.library().name(*spec).to_string(),
                     condition: condition.clone(),
                 });
             }
