@@ -6,7 +6,7 @@ use super::condition::compose;
 use super::reference::{MinJerkScalar, MinJerkSegment, SegmentLimits};
 use super::{ManoeuvreContext, ManoeuvreError};
 use crate::math::{Vec3, pose_error, rotation, wrap_angle};
-use crate::types::Reference;
+use crate::types::{ModuleIndex, Reference};
 use serde::{Deserialize, Serialize};
 
 /// The common interface of the generators.
@@ -128,7 +128,8 @@ pub enum AssemblePhase {
 /// Assemble: the paper's two steps, align at a stand-off, then close in slowly.
 #[derive(Clone, Debug, PartialEq)]
 pub struct AssembleGen {
-    target: String,
+    /// The target peer, by module (resolved once, when the manoeuvre is built).
+    target: ModuleIndex,
     berth_offset: Vec3,
     standoff_m: f64,
     close: SegmentLimits,
@@ -158,10 +159,11 @@ fn berth_and_standoff(target: &Vec3, offset: &Vec3, standoff_m: f64) -> (Vec3, V
 }
 
 impl AssembleGen {
-    /// Start the approach at `ctx.t_s` from the current pose, freezing the target's pose.
+    /// Start the approach at `ctx.t_s` from the current pose, freezing the target's pose
+    /// (`target` is the peer's module; phase 2 reads its state again, by module).
     pub fn new(
         ctx: &ManoeuvreContext<'_>,
-        target: &str,
+        target: ModuleIndex,
         target_pose: Vec3,
         berth_offset: Vec3,
         p: &AssembleParams,
@@ -182,7 +184,7 @@ impl AssembleGen {
         };
         close.validate().map_err(ManoeuvreError::Invalid)?;
         Ok(Self {
-            target: target.to_string(),
+            target,
             berth_offset,
             standoff_m: p.standoff_m,
             close,
@@ -222,7 +224,7 @@ impl Generate for AssembleGen {
             if self.aligned_s >= self.align_hold_s - 1e-6 * ctx.dt_s.get() {
                 // Phase 2: freeze the target's pose afresh, close in from where the reference
                 // is (the stand-off point, at rest) so the reference stays continuous.
-                if let Some(s) = ctx.peer(&self.target).and_then(|p| p.state) {
+                if let Some(s) = ctx.peer_module(self.target).and_then(|p| p.state) {
                     self.target_pose = s.eta;
                 }
                 let (berth, _) =
@@ -465,7 +467,7 @@ mod tests {
         };
         // Berth 2.1 m astern (−2.1, 0), stand-off at (−4.1, 0); start at (−10, 1).
         let c0 = ctx(0.0, Vec3::new(-10.0, 1.0, 0.0), &peers);
-        let mut g = AssembleGen::new(&c0, "c", target.eta, Vec3::new(-2.1, 0.0, 0.0), &p).unwrap();
+        let mut g = AssembleGen::new(&c0, 1, target.eta, Vec3::new(-2.1, 0.0, 0.0), &p).unwrap();
         assert!((g.standoff() - Vec3::new(-4.1, 0.0, 0.0)).norm() < 1e-12);
         let mut t = 0.0;
         let mut eta = c0.eta;

@@ -30,7 +30,7 @@ use crate::manoeuvre::transitions::{CauseKind, transition_allowed};
 use crate::manoeuvre::{ManoeuvreContext, ManoeuvreLibrary};
 use crate::math::Vec3;
 use crate::types::{
-    ManoeuvreKind, Reference, ResolvedCommand, SpecId, SupervisorEvent, SwitchCause,
+    ManoeuvreKind, ModuleIndex, Reference, ResolvedCommand, SpecId, SupervisorEvent, SwitchCause,
 };
 use statig::prelude::*;
 use std::sync::Arc;
@@ -61,7 +61,8 @@ pub(crate) struct StepCtx<'a> {
 pub struct Active<G> {
     pub spec: usize,
     pub generator: G,
-    pub target: Option<String>,
+    /// The target peer, by module (resolved when the manoeuvre was built).
+    pub target: Option<ModuleIndex>,
     pub berth: Vec3,
     pub inv: Timers,
     pub term: Timers,
@@ -69,7 +70,7 @@ pub struct Active<G> {
 }
 
 impl<G> Active<G> {
-    fn new(spec: usize, generator: G, target: Option<String>, berth: Vec3) -> Self {
+    fn new(spec: usize, generator: G, target: Option<ModuleIndex>, berth: Vec3) -> Self {
         Self {
             spec,
             generator,
@@ -276,22 +277,22 @@ impl Hsm {
 }
 
 /// The parts of a state conditions are evaluated against.
-struct Parts<'s> {
+struct Parts {
     spec: usize,
     kind: ManoeuvreKind,
     goal: Vec3,
-    target: Option<&'s str>,
+    target: Option<ModuleIndex>,
     berth: Vec3,
 }
 
 impl State {
-    fn parts(&self) -> Parts<'_> {
-        fn p<G: Generate>(kind: ManoeuvreKind, m: &Active<G>) -> Parts<'_> {
+    fn parts(&self) -> Parts {
+        fn p<G: Generate>(kind: ManoeuvreKind, m: &Active<G>) -> Parts {
             Parts {
                 spec: m.spec,
                 kind,
                 goal: m.generator.goal(),
-                target: m.target.as_deref(),
+                target: m.target,
                 berth: m.berth,
             }
         }
@@ -404,7 +405,7 @@ impl Hsm {
         let spec = self.lib.get(idx);
         let name = &spec.spec.name;
         let offset = cmd.and_then(|c| c.offset).map(Vec3::from);
-        let target_of = |default: &Option<String>| -> Result<(String, Vec3), String> {
+        let target_of = |default: &Option<String>| -> Result<(ModuleIndex, Vec3), String> {
             let view = match (cmd.and_then(|c| c.target), default) {
                 (Some(m), _) => ctx
                     .peer_module(m)
@@ -418,7 +419,7 @@ impl Hsm {
             let st = view
                 .state
                 .ok_or_else(|| format!("{name}: nothing received from peer '{t}'"))?;
-            Ok((t.to_string(), st.eta))
+            Ok((view.module, st.eta))
         };
         let e = |err: crate::manoeuvre::ManoeuvreError| format!("{name}: {err}");
         Ok(match &spec.parameters {
@@ -440,7 +441,7 @@ impl Hsm {
                 let berth = offset
                     .or(p.berth_offset.map(Vec3::from))
                     .ok_or_else(|| format!("{name}: no berth offset given"))?;
-                let g = AssembleGen::new(ctx, &t, pose, berth, p).map_err(e)?;
+                let g = AssembleGen::new(ctx, t, pose, berth, p).map_err(e)?;
                 State::assemble(Active::new(idx, g, Some(t), berth))
             }
             Parameters::Separate(p) => {
@@ -485,7 +486,7 @@ impl Hsm {
             ctx,
             time_in_manoeuvre_s: ctx.t_s - self.entered_t,
             goal: m.generator.goal(),
-            target: m.target.as_deref(),
+            target: m.target,
             berth_offset: m.berth,
         };
         let inv = spec.invariants.evaluate(&env, &mut m.inv).and_then(|ok| {

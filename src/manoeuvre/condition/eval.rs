@@ -3,7 +3,7 @@
 use super::{Condition, MAX_HELD_FOR, PeerRef, Timers};
 use crate::manoeuvre::{ManoeuvreContext, ManoeuvreError};
 use crate::math::{Vec3, pose_error, rotation, wrap_angle};
-use crate::types::PeerState;
+use crate::types::{ModuleIndex, PeerState};
 
 /// What a condition is evaluated against: the step context plus the manoeuvre's own data.
 #[derive(Clone, Copy, Debug)]
@@ -14,26 +14,29 @@ pub struct EvalEnv<'a> {
     pub time_in_manoeuvre_s: f64,
     /// The manoeuvre's goal pose (m, m, rad).
     pub goal: Vec3,
-    /// The manoeuvre's target peer, if any.
-    pub target: Option<&'a str>,
+    /// The manoeuvre's target peer, by module, if any (resolved when the manoeuvre was built).
+    pub target: Option<ModuleIndex>,
     /// The manoeuvre's berth offset in the target's frame (m, m, rad).
     pub berth_offset: Vec3,
 }
 
 impl EvalEnv<'_> {
-    fn peer_name<'s>(&'s self, p: &'s PeerRef) -> Result<&'s str, ManoeuvreError> {
-        match p {
-            PeerRef::Target => self.target.ok_or(ManoeuvreError::NoTarget),
-            PeerRef::Named(n) => Ok(n.as_str()),
-        }
-    }
-    fn peer<'s>(&'s self, p: &'s PeerRef) -> Result<(&'s str, Option<PeerState>), ManoeuvreError> {
-        let name = self.peer_name(p)?;
-        let v = self
-            .ctx
-            .peer(name)
-            .ok_or_else(|| ManoeuvreError::UnknownPeer(name.to_string()))?;
-        Ok((name, v.state))
+    /// The state last received from the peer `p` names: the target by module (an id
+    /// comparison), a named peer by name.
+    fn peer(&self, p: &PeerRef) -> Result<Option<PeerState>, ManoeuvreError> {
+        let v = match p {
+            PeerRef::Target => {
+                let m = self.target.ok_or(ManoeuvreError::NoTarget)?;
+                self.ctx
+                    .peer_module(m)
+                    .ok_or_else(|| ManoeuvreError::UnknownPeer(format!("module #{m}")))?
+            }
+            PeerRef::Named(n) => self
+                .ctx
+                .peer(n)
+                .ok_or_else(|| ManoeuvreError::UnknownPeer(n.clone()))?,
+        };
+        Ok(v.state)
     }
 }
 
@@ -140,7 +143,7 @@ impl Condition {
                 env.time_in_manoeuvre_s < *s,
                 Measure::One(env.time_in_manoeuvre_s, "s"),
             ),
-            Condition::SeparationFromPeerAbove { peer, m, .. } => match env.peer(peer)?.1 {
+            Condition::SeparationFromPeerAbove { peer, m, .. } => match env.peer(peer)? {
                 None => (false, Measure::NoPeer),
                 Some(p) => {
                     let d = (ctx.eta.x - p.eta.x).hypot(ctx.eta.y - p.eta.y);
@@ -153,7 +156,7 @@ impl Condition {
                 pos_m,
                 yaw_rad,
                 ..
-            } => match env.peer(peer)?.1 {
+            } => match env.peer(peer)? {
                 None => (false, Measure::NoPeer),
                 Some(p) => {
                     let off = offset.map(Vec3::from).unwrap_or(env.berth_offset);
@@ -166,7 +169,7 @@ impl Condition {
                     )
                 }
             },
-            Condition::CommsFresherThan { peer, s, .. } => match env.peer(peer)?.1 {
+            Condition::CommsFresherThan { peer, s, .. } => match env.peer(peer)? {
                 None => (false, Measure::NoPeer),
                 Some(p) => {
                     let age = ctx.t_s - p.stamp_s;

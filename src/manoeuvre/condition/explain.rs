@@ -106,7 +106,12 @@ impl Condition {
 
     fn render_with_env(&self, env: &EvalEnv<'_>) -> String {
         let peer = |p: &PeerRef| match p {
-            PeerRef::Target => format!("Target({})", env.target.unwrap_or("?")),
+            PeerRef::Target => format!(
+                "Target({})",
+                env.target
+                    .and_then(|m| env.ctx.peer_module(m))
+                    .map_or("?", |v| v.name)
+            ),
             PeerRef::Named(n) => format!("\"{n}\""),
         };
         match self {

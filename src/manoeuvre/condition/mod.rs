@@ -360,7 +360,7 @@ mod tests {
             ctx: c,
             time_in_manoeuvre_s: 4.0,
             goal: Vec3::new(1.0, 2.03, 0.1),
-            target: Some("m2"),
+            target: Some(1), // m2
             berth_offset: Vec3::new(-2.0, 0.0, 0.0),
         }
     }
