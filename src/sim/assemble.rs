@@ -26,6 +26,7 @@ use crate::protocol::loader::ManoeuvreNames;
 use crate::protocol::semantics::System;
 use crate::supervisor::{StartIn, Supervisor, SupervisorConfig};
 use crate::types::{ModuleIndex, ResolvedCommand};
+use crate::units::TimeStep;
 use crate::world::Hull;
 
 /// Distinct seeds per module and per random source, derived from the scenario seed.
@@ -214,14 +215,14 @@ pub(crate) fn assemble(loaded: &LoadedScenario) -> Result<Assembled, SimError> {
             });
         }
         let protocol = system.as_ref().and_then(|(sys, conditions)| {
-            ProtocolInstance::on_module(sys, i).map(|instance| ProtocolPart {
+            ProtocolInstance::on_module(sys, i, &library).map(|instance| ProtocolPart {
                 instance,
                 conditions: conditions.clone(),
             })
         });
         let config = StackConfig {
             module: i,
-            dt_s: s.dt_s.get(),
+            dt_s: TimeStep::from(s.dt_s),
             start,
             neighbours: formation.neighbours[i]
                 .iter()

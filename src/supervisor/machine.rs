@@ -29,7 +29,9 @@ use crate::manoeuvre::spec::Parameters;
 use crate::manoeuvre::transitions::{CauseKind, transition_allowed};
 use crate::manoeuvre::{ManoeuvreContext, ManoeuvreLibrary};
 use crate::math::Vec3;
-use crate::types::{ManoeuvreKind, Reference, ResolvedCommand, SupervisorEvent, SwitchCause};
+use crate::types::{
+    ManoeuvreKind, ModuleIndex, Reference, ResolvedCommand, SpecId, SupervisorEvent, SwitchCause,
+};
 use statig::prelude::*;
 use std::sync::Arc;
 
@@ -59,7 +61,8 @@ pub(crate) struct StepCtx<'a> {
 pub struct Active<G> {
     pub spec: usize,
     pub generator: G,
-    pub target: Option<String>,
+    /// The target peer, by module (resolved when the manoeuvre was built).
+    pub target: Option<ModuleIndex>,
     pub berth: Vec3,
     pub inv: Timers,
     pub term: Timers,
@@ -67,7 +70,7 @@ pub struct Active<G> {
 }
 
 impl<G> Active<G> {
-    fn new(spec: usize, generator: G, target: Option<String>, berth: Vec3) -> Self {
+    fn new(spec: usize, generator: G, target: Option<ModuleIndex>, berth: Vec3) -> Self {
         Self {
             spec,
             generator,
@@ -274,22 +277,22 @@ impl Hsm {
 }
 
 /// The parts of a state conditions are evaluated against.
-struct Parts<'s> {
+struct Parts {
     spec: usize,
     kind: ManoeuvreKind,
     goal: Vec3,
-    target: Option<&'s str>,
+    target: Option<ModuleIndex>,
     berth: Vec3,
 }
 
 impl State {
-    fn parts(&self) -> Parts<'_> {
-        fn p<G: Generate>(kind: ManoeuvreKind, m: &Active<G>) -> Parts<'_> {
+    fn parts(&self) -> Parts {
+        fn p<G: Generate>(kind: ManoeuvreKind, m: &Active<G>) -> Parts {
             Parts {
                 spec: m.spec,
                 kind,
                 goal: m.generator.goal(),
-                target: m.target.as_deref(),
+                target: m.target,
                 berth: m.berth,
             }
         }
@@ -314,11 +317,10 @@ impl State {
     }
 }
 
-fn refuse(context: &mut StepCtx<'_>, manoeuvre: &str, condition: String) -> Outcome<State> {
-    context.events.push(SupervisorEvent::Refused {
-        manoeuvre: manoeuvre.to_string(),
-        condition,
-    });
+fn refuse(context: &mut StepCtx<'_>, spec: SpecId, condition: String) -> Outcome<State> {
+    context
+        .events
+        .push(SupervisorEvent::Refused { spec, condition });
     Handled
 }
 
@@ -349,7 +351,7 @@ impl Hsm {
         if !transition_allowed(self.active_kind, to, CauseKind::Command) {
             return refuse(
                 context,
-                name,
+                cmd.spec,
                 format!(
                     "transition {} -> {} by command is not in the transition table",
                     self.active_kind.name(),
@@ -359,7 +361,7 @@ impl Hsm {
         }
         let candidate = match self.build(idx, Some(cmd), context.ctx) {
             Ok(s) => s,
-            Err(reason) => return refuse(context, name, reason),
+            Err(reason) => return refuse(context, cmd.spec, reason),
         };
         let verdict = {
             let parts = candidate.parts();
@@ -384,7 +386,7 @@ impl Hsm {
                 context.error = Some(e.into());
                 Handled
             }
-            Ok(Some(why)) => refuse(context, name, why),
+            Ok(Some(why)) => refuse(context, cmd.spec, why),
             Ok(None) => {
                 self.pending = Some(SwitchCause::Command);
                 Transition(candidate)
@@ -403,7 +405,7 @@ impl Hsm {
         let spec = self.lib.get(idx);
         let name = &spec.spec.name;
         let offset = cmd.and_then(|c| c.offset).map(Vec3::from);
-        let target_of = |default: &Option<String>| -> Result<(String, Vec3), String> {
+        let target_of = |default: &Option<String>| -> Result<(ModuleIndex, Vec3), String> {
             let view = match (cmd.and_then(|c| c.target), default) {
                 (Some(m), _) => ctx
                     .peer_module(m)
@@ -417,7 +419,7 @@ impl Hsm {
             let st = view
                 .state
                 .ok_or_else(|| format!("{name}: nothing received from peer '{t}'"))?;
-            Ok((t.to_string(), st.eta))
+            Ok((view.module, st.eta))
         };
         let e = |err: crate::manoeuvre::ManoeuvreError| format!("{name}: {err}");
         Ok(match &spec.parameters {
@@ -439,7 +441,7 @@ impl Hsm {
                 let berth = offset
                     .or(p.berth_offset.map(Vec3::from))
                     .ok_or_else(|| format!("{name}: no berth offset given"))?;
-                let g = AssembleGen::new(ctx, &t, pose, berth, p).map_err(e)?;
+                let g = AssembleGen::new(ctx, t, pose, berth, p).map_err(e)?;
                 State::assemble(Active::new(idx, g, Some(t), berth))
             }
             Parameters::Separate(p) => {
@@ -484,7 +486,7 @@ impl Hsm {
             ctx,
             time_in_manoeuvre_s: ctx.t_s - self.entered_t,
             goal: m.generator.goal(),
-            target: m.target.as_deref(),
+            target: m.target,
             berth_offset: m.berth,
         };
         let inv = spec.invariants.evaluate(&env, &mut m.inv).and_then(|ok| {
@@ -501,7 +503,7 @@ impl Hsm {
             }
             Ok(Some(why)) => {
                 context.events.push(SupervisorEvent::InvariantViolated {
-                    manoeuvre: spec.spec.name.clone(),
+                    spec: SpecId::from_index(m.spec),
                     condition: why.clone(),
                 });
                 self.pending = Some(SwitchCause::InvariantViolated(why));
@@ -528,14 +530,14 @@ impl Hsm {
             Ok(true) => {
                 m.completed = true;
                 context.events.push(SupervisorEvent::Complete {
-                    manoeuvre: spec.spec.name.clone(),
+                    spec: SpecId::from_index(m.spec),
                 });
                 let Some(next) = spec.next else {
                     return Handled;
                 };
-                let next_name = &lib.get(next).spec.name;
+                let next_id = SpecId::from_index(next);
                 match self.build(next, None, ctx) {
-                    Err(reason) => refuse(context, next_name, reason),
+                    Err(reason) => refuse(context, next_id, reason),
                     Ok(st) => {
                         let verdict = {
                             let parts = st.parts();
@@ -561,7 +563,7 @@ impl Hsm {
                                 context.error = Some(e.into());
                                 Handled
                             }
-                            Ok(Some(why)) => refuse(context, next_name, why),
+                            Ok(Some(why)) => refuse(context, next_id, why),
                             Ok(None) => {
                                 self.pending = Some(SwitchCause::Completed);
                                 Transition(st)
@@ -629,13 +631,13 @@ impl Hsm {
         let cause = cause.unwrap_or(SwitchCause::Command);
         self.log.push(SwitchRecord {
             t_s: t,
-            from: from_name.clone(),
-            to: to_name.clone(),
+            from: from_name,
+            to: to_name,
             cause: cause.clone(),
         });
         context.events.push(SupervisorEvent::Switched {
-            from: from_name,
-            to: to_name,
+            from: SpecId::from_index(from_spec),
+            to: SpecId::from_index(to_spec),
             cause,
         });
         let dur = self
