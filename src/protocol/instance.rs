@@ -69,8 +69,8 @@ pub struct ProtocolInstance {
     state: Instance,
     deadlines: [f64; MAX_TIMERS],
     conds: Vec<u8>,
-    /// The library's spec ([`SpecId`] index) → the automaton's own manoeuvre id, if it names
-    /// that spec: resolved once, so a supervisor event is matched by id.
+    /// The library's spec ([`crate::types::SpecId`] index) → the automaton's own manoeuvre
+    /// id, if it names that spec: resolved once, so a supervisor event is matched by id.
     manoeuvre_of_spec: Vec<Option<u8>>,
 }
 
