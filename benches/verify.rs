@@ -51,6 +51,7 @@ fn opts(k: usize, cap: usize, net: Net, symmetry: bool) -> CheckOptions {
         bitstate: None,
         manoeuvre_dir: None,
         por: false,
+        value_symmetry: false,
     }
 }
 

@@ -27,6 +27,7 @@ fn opts(paths: &[&str], k: usize, lossy: bool, symmetry: bool) -> CheckOptions {
         bitstate: None,
         manoeuvre_dir: None,
         por: false,
+        value_symmetry: false,
     }
 }
 
@@ -440,6 +441,7 @@ fn explore_env() {
         bitstate: None,
         manoeuvre_dir: None,
         por: env("VERIFY_POR", "0") == "1",
+        value_symmetry: false,
     };
     let r = run_check(&o, &mut |_| {}).unwrap();
     println!("{r}");
@@ -722,5 +724,188 @@ fn partial_order_reduction_still_catches_one_bit_sessions() {
     ] {
         let e = run_check(&bad, &mut |_| {}).unwrap_err();
         assert!(e.to_string().contains(why), "{e}");
+    }
+}
+
+/// `--value-symmetry`: on every configuration that fits, each property gets the verdict of the
+/// plain symmetric search, every violation the same shortest counterexample length (rebuilt
+/// from the concrete initial state, replayed in the engine), with fewer states; one and two
+/// threads agree; and the reduction is refused where it does not apply.
+#[test]
+fn value_symmetry_keeps_the_verdicts() {
+    let no_block = ["tests/automata/no_block_stationary.ron", MOVING, PROPS];
+    let late_grant = ["tests/automata/late_grant_moving.ron", STATIONARY, PROPS];
+    let no_ack = ["tests/automata/no_abort_ack_stationary.ron", MOVING, PROPS];
+    let base = |paths: &[&str], k: usize, cap: usize, dup: bool, recov: bool| CheckOptions {
+        capacity: cap,
+        duplicating: dup,
+        recoverability: recov,
+        ..opts(paths, k, true, true)
+    };
+    let configs = [
+        base(&["automata/docking"], 2, 1, false, true),
+        base(&["automata/docking"], 2, 2, false, true),
+        base(&["automata/docking"], 3, 1, true, true),
+        base(&no_block, 2, 1, false, true),
+        base(&no_block, 3, 1, false, false),
+        base(&late_grant, 2, 1, false, true),
+        base(&no_ack, 2, 1, false, true),
+        duplicating_k2_cap2(&ONE_BIT),
+    ];
+    for o in configs {
+        let plain = check(&o);
+        let vo = CheckOptions {
+            value_symmetry: true,
+            ..o.clone()
+        };
+        let vs = check(&vo);
+        let verdicts = |r: &CheckReport| {
+            r.properties
+                .iter()
+                .map(|p| {
+                    // A search stopped by the bound decides less; compare what both decided.
+                    let len = p.counterexample.as_ref().map(|c| c.steps.len());
+                    (p.name.clone(), p.verdict, len)
+                })
+                .collect::<Vec<_>>()
+        };
+        if plain.stopped.is_none() {
+            assert_eq!(verdicts(&plain), verdicts(&vs), "{o:?}\n{vs}");
+            assert!(vs.states < plain.states, "{o:?}: {} states", vs.states);
+        } else {
+            // The one-bit configuration: the plain search stops at the bound; both find the
+            // violation, equally short.
+            let v = |r: &CheckReport| {
+                let p = r
+                    .properties
+                    .iter()
+                    .find(|p| p.name == "join_implies_blocked");
+                p.and_then(|p| p.counterexample.as_ref().map(|c| c.steps.len()))
+            };
+            assert_eq!(v(&plain), v(&vs), "{vs}");
+            assert!(v(&vs).is_some());
+        }
+        assert_eq!(
+            vs.full_states, None,
+            "no unreduced count with --value-symmetry"
+        );
+        for p in &vs.properties {
+            if p.verdict == Verdict::Violated && p.counterexample.is_some() {
+                caught_opts(&vo, &p.name);
+            }
+        }
+        let two = check(&CheckOptions {
+            threads: 2,
+            ..vo.clone()
+        });
+        assert_eq!(
+            (vs.states, vs.transitions, vs.max_depth),
+            (two.states, two.transitions, two.max_depth),
+            "{o:?}"
+        );
+    }
+
+    // Refused: without symmetry; with --por; a property reading a rotated variable; a session
+    // set to a literal (its rotations are never sent); a guard comparing a session with a
+    // literal (a step that does not commute with the rotation).
+    let dir = std::env::temp_dir().join(format!("flotilla-value-sym-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let props = dir.join("session.props.ron");
+    std::fs::write(
+        &props,
+        r#"(properties: [(name: "s0", check: Invariant(ForAll(var: "m", role: "moving",
+            pred: Not(VarEq(who: "m", var: "session", value: Int(2))))))])"#,
+    )
+    .unwrap();
+    let literal = dir.join("moving.ron");
+    let text = std::fs::read_to_string(MOVING).unwrap();
+    assert!(text.contains(r#"Set("session", Next("session"))"#));
+    std::fs::write(
+        &literal,
+        text.replace(
+            r#"Set("session", Next("session"))"#,
+            r#"Set("session", Int(1))"#,
+        ),
+    )
+    .unwrap();
+    let guard = dir.join("guard").join("moving.ron");
+    std::fs::create_dir_all(guard.parent().unwrap()).unwrap();
+    let refuse = r#"on: Receive(message: "Refuse", from: Peer("station")), guard: Eq(Payload, Var("session")),"#;
+    assert!(text.contains(refuse));
+    std::fs::write(
+        &guard,
+        text.replace(
+            refuse,
+            r#"on: Receive(message: "Refuse", from: Peer("station")), guard: Eq(Payload, Int(1)),"#,
+        ),
+    )
+    .unwrap();
+    let with_props = [STATIONARY, MOVING, props.to_str().unwrap()];
+    let with_literal = [STATIONARY, literal.to_str().unwrap(), PROPS];
+    let with_guard = [STATIONARY, guard.to_str().unwrap(), PROPS];
+    for (bad, why) in [
+        (
+            CheckOptions {
+                value_symmetry: true,
+                ..opts(&["automata/docking"], 2, true, false)
+            },
+            "--symmetry",
+        ),
+        (
+            CheckOptions {
+                value_symmetry: true,
+                por: true,
+                recoverability: false,
+                ..opts(&["automata/docking"], 2, true, true)
+            },
+            "--por",
+        ),
+        (
+            CheckOptions {
+                value_symmetry: true,
+                ..opts(&with_props, 2, true, true)
+            },
+            "reads variable `session`",
+        ),
+        (
+            CheckOptions {
+                value_symmetry: true,
+                ..opts(&with_literal, 2, true, true)
+            },
+            "outside the alphabet",
+        ),
+        (
+            CheckOptions {
+                value_symmetry: true,
+                ..opts(&with_guard, 2, true, true)
+            },
+            "does not commute",
+        ),
+    ] {
+        let e = run_check(&bad, &mut |_| {}).unwrap_err();
+        assert!(e.to_string().contains(why), "{why}: {e}");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// The shipped automata on lossy, duplicating links, every property including recoverability,
+/// through value symmetry: two movers at capacity 2 (the plain symmetric search needs
+/// 45 523 917 states and an edge graph of 9.5 GB for this) and four movers at capacity 1
+/// (24 593 514 states and 6.4 GB); docs/model-checking.md.
+#[test]
+fn shipped_verdicts_with_value_symmetry() {
+    for (k, cap, states, transitions) in [(2, 2, 4_383_015, 70_889_448), (4, 1, 261_045, 6_250_890)]
+    {
+        let r = check(&CheckOptions {
+            capacity: cap,
+            duplicating: true,
+            value_symmetry: true,
+            max_states: 6_000_000,
+            threads: 2,
+            ..opts(&["automata/docking"], k, true, true)
+        });
+        assert_eq!(r.outcome, Outcome::Verified, "{r}");
+        assert!(r.properties.iter().any(|p| p.name == "recoverability"));
+        assert_eq!((r.states, r.transitions), (states, transitions), "{r}");
     }
 }

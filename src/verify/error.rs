@@ -135,6 +135,10 @@ pub enum Limit {
     /// Too many channels.
     #[error("more than {max} channels", max = super::model::MAX_CH)]
     Channels,
+    /// Value symmetry (`--value-symmetry`) does not apply to these automata or options, or a
+    /// step was found not to commute with rotating the values.
+    #[error("--value-symmetry: {0}")]
+    ValueSymmetry(String),
     /// A step sends too many messages.
     #[error("a step sends more than {max} messages", max = super::model::MAX_SENDS)]
     Sends,

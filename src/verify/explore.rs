@@ -456,6 +456,9 @@ pub fn explore(
         if !m.net.lossy {
             return Err(Limit::PorNeedsLossy.into());
         }
+        if m.values.is_some() {
+            return Err(Limit::ValueSymmetry("not with --por".into()).into());
+        }
     }
     let packed = Packed::new(m)?;
     macro_rules! go {
@@ -1054,7 +1057,9 @@ fn explore_w<const W: usize>(
         edges: vec![],
         transitions: 0,
         deadlock: None,
-        full: (!m.groups.is_empty()).then_some(0),
+        // With value symmetry the orbits are those of the states reachable from any rotation
+        // of the initial state: their sum is not the unreduced count (`packed/values.rs`).
+        full: (!m.groups.is_empty() && m.values.is_none()).then_some(0),
         stopped: None,
         bfs_depth: 0,
         next_level: 1,

@@ -234,6 +234,10 @@ pub fn prepare(opts: &CheckOptions) -> Result<Prepared, VerifyError> {
         },
         opts.symmetry,
     )?;
+    let mut model = model;
+    if opts.value_symmetry {
+        model.value_symmetry()?;
+    }
     let mut cp = vec![];
     for (path, f) in load_properties(&propf)? {
         let mut c = props::compile(&f, &path, &model, opts.symmetry)?;
@@ -251,6 +255,23 @@ pub fn prepare(opts: &CheckOptions) -> Result<Prepared, VerifyError> {
             }
         }
         cp.append(&mut c);
+    }
+    if let Some(vs) = &model.values {
+        for p in &cp {
+            for (_, g) in &p.goals {
+                let mut atoms = vec![];
+                g.var_atoms(&mut atoms);
+                if let Some(&(i, v)) = atoms.iter().find(|(i, v)| vs.vars[*i as usize].contains(v))
+                {
+                    let a = model.sys.automaton(i as usize);
+                    return Err(Limit::ValueSymmetry(format!(
+                        "property `{}` reads variable `{}` of `{}`, whose values rotate",
+                        p.name, a.vars[v as usize].name, a.name
+                    ))
+                    .into());
+                }
+            }
+        }
     }
     Ok(Prepared { model, props: cp })
 }

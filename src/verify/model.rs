@@ -133,6 +133,31 @@ pub struct Model {
     pub(super) key_chans: Vec<(Vec<u8>, Vec<u8>)>,
     /// Per group: (outsider instance, peer variable) pairs that may name a member.
     pub(super) outsider_refs: Vec<Vec<(u8, u8)>>,
+    /// Value symmetry (`--value-symmetry`, [`Model::value_symmetry`]): which variables and
+    /// payloads rotate (`None`: off).
+    pub values: Option<ValueSym>,
+}
+
+/// What value symmetry rotates (`flotilla check --value-symmetry`; the argument and the
+/// checks are in `packed/values.rs`): the values `lo .. lo + n` of one `Range` domain, per
+/// member of the symmetric group independently: every variable of the members with that
+/// domain, the payloads of that domain on the member's channels, and each outsider's
+/// variables of that domain while the outsider's owner variable names the member.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct ValueSym {
+    /// Lowest value of the rotated domain.
+    pub lo: i8,
+    /// Number of values (≥ 2).
+    pub n: u8,
+    /// Per instance: its rotated variables (members: every variable of the domain; an
+    /// outsider: its variables of the domain, which belong to the member its owner variable
+    /// names, and are reset to their initial values while it names nobody).
+    pub vars: Vec<Vec<u8>>,
+    /// Per instance: the peer variable that names the owner of an outsider's rotated
+    /// variables (`None` for members and for outsiders without rotated variables).
+    pub owner: Vec<Option<u8>>,
+    /// Per global message: does its payload rotate (its payload domain is the rotated one)?
+    pub msgs: Vec<bool>,
 }
 
 pub(super) fn dom_values(d: &Dom, n_modules: usize) -> (i8, u16, bool) {
@@ -279,6 +304,7 @@ impl Model {
             peer_vars,
             key_chans: vec![],
             outsider_refs: vec![],
+            values: None,
         };
         if symmetry {
             m.groups = m.symmetric_groups();
@@ -377,6 +403,100 @@ impl Model {
             peers_outside && same && inner_ok && unnamed
         });
         groups
+    }
+
+    /// Turn value symmetry on (`--value-symmetry`): every variable of the one `Range` domain
+    /// of the symmetric group's members rotates per member, with the payloads of that domain
+    /// on its channels and the outsiders' variables of that domain that the member owns
+    /// (through the outsider's one peer variable that may name a member). Refused unless
+    /// symmetry found exactly one group, no payload names a module, the members' `Range`
+    /// variables share one domain of at least two values, and every outsider with variables
+    /// of that domain has exactly one peer variable that may name a member. Whether the
+    /// rotation is a symmetry of the transition system is then checked step by step during
+    /// the search (`packed/values.rs`).
+    pub fn value_symmetry(&mut self) -> Result<(), Limit> {
+        let refuse = |why: &str| Err(Limit::ValueSymmetry(why.to_string()));
+        let [g] = self.groups.as_slice() else {
+            return refuse("needs --symmetry and exactly one group of interchangeable instances");
+        };
+        if self.msg_codes.iter().any(|c| c.3) {
+            return refuse("a message payload names a module");
+        }
+        let a = self.sys.automaton(g[0] as usize);
+        let mut dom = None;
+        for v in &a.vars {
+            if let Dom::Range(lo, hi) = v.dom {
+                if dom.is_some_and(|d| d != (lo, hi)) {
+                    return refuse("the members' Range variables have different domains");
+                }
+                dom = Some((lo, hi));
+            }
+        }
+        let Some((lo, hi)) = dom else {
+            return refuse("the members have no Range variable");
+        };
+        let n = hi as i16 - lo as i16 + 1;
+        if !(2..=64).contains(&n) {
+            return refuse("the members' Range domain needs 2..=64 values");
+        }
+        let range_vars = |i: usize| -> Vec<u8> {
+            self.sys
+                .automaton(i)
+                .vars
+                .iter()
+                .enumerate()
+                .filter(|(_, v)| v.dom == Dom::Range(lo, hi))
+                .map(|(k, _)| k as u8)
+                .collect()
+        };
+        let mut vars = vec![];
+        let mut owner = vec![];
+        for i in 0..self.n_inst {
+            let rv = range_vars(i);
+            if g.contains(&(i as u8)) || rv.is_empty() {
+                vars.push(rv);
+                owner.push(None);
+                continue;
+            }
+            let refs: Vec<u8> = self.outsider_refs[0]
+                .iter()
+                .filter(|r| r.0 as usize == i)
+                .map(|r| r.1)
+                .collect();
+            let [v] = refs.as_slice() else {
+                return Err(Limit::ValueSymmetry(format!(
+                    "`{}` has variables of the rotated domain but not exactly one peer \
+                     variable naming their owner",
+                    self.sys.automaton(i).name
+                )));
+            };
+            vars.push(rv);
+            owner.push(Some(*v));
+        }
+        let msgs = self
+            .sys
+            .messages
+            .iter()
+            .zip(&self.msg_codes)
+            .map(|(name, c)| {
+                c.1 == lo
+                    && c.2 == n as u16
+                    && !c.3
+                    && self.sys.automata.iter().any(|a| {
+                        a.messages
+                            .iter()
+                            .any(|(m, d)| m == name && *d == Some(Dom::Range(lo, hi)))
+                    })
+            })
+            .collect();
+        self.values = Some(ValueSym {
+            lo,
+            n: n as u8,
+            vars,
+            owner,
+            msgs,
+        });
+        Ok(())
     }
 
     /// Message code of a wire message.

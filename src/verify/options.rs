@@ -48,6 +48,12 @@ pub struct CheckOptions {
     /// `AlwaysReachable` property. Counterexamples are real but not necessarily shortest, and
     /// the state counts are those of the reduced graph.
     pub por: bool,
+    /// Value symmetry (`flotilla check --value-symmetry`, with `symmetry`): the values of the
+    /// members' one `Range` domain (session numbers) rotate per member, with its messages'
+    /// payloads and the outsiders' copies it owns; checked step by step to commute with the
+    /// transition relation (`Limit::ValueSymmetry` otherwise). The same verdicts and BFS
+    /// depths; the unreduced count is not reported.
+    pub value_symmetry: bool,
     /// Per-role instance counts (`flotilla check --replicate ROLE=K`), overriding the default
     /// for the roles named: a role not named runs `movers` times if its automaton declares
     /// peer slots, once otherwise.
@@ -95,6 +101,7 @@ impl Default for CheckOptions {
             instances: None,
             bitstate: None,
             por: false,
+            value_symmetry: false,
             replicate: Vec::new(),
             manoeuvre_dir: None,
         }

@@ -203,6 +203,19 @@ pub enum CompiledPredicate {
 }
 
 impl CompiledPredicate {
+    /// Append the (instance, variable) of every `VarEq` atom to `out`.
+    pub fn var_atoms(&self, out: &mut Vec<(u8, u8)>) {
+        match self {
+            CompiledPredicate::VarEq(i, v, _) => out.push((*i, *v)),
+            CompiledPredicate::And(v)
+            | CompiledPredicate::Or(v)
+            | CompiledPredicate::AtMost(_, v)
+            | CompiledPredicate::AtLeast(_, v) => v.iter().for_each(|q| q.var_atoms(out)),
+            CompiledPredicate::Not(q) => q.var_atoms(out),
+            _ => {}
+        }
+    }
+
     /// Does the predicate read anything but the instances' local states (channels, home)?
     pub fn reads_channels(&self) -> bool {
         match self {

@@ -115,6 +115,12 @@ enum Command {
         /// --lossy and --no-recoverability.
         #[arg(long)]
         por: bool,
+        /// Value symmetry (with --symmetry): each mover's values of its one Range domain
+        /// (the docking session numbers) are rotated to a canonical form, its messages' and
+        /// the platform's copies with them; every step is checked to commute with the
+        /// rotations (refused otherwise). The same verdicts; no unreduced count.
+        #[arg(long, requires = "symmetry")]
+        value_symmetry: bool,
         /// An explicit instance mix (RON `(instances: [(module, automaton, peers), ..])`)
         /// instead of one instance per role and `--movers` movers.
         #[arg(long, conflicts_with = "movers")]
@@ -206,6 +212,7 @@ fn main() -> ExitCode {
             no_recoverability,
             bitstate,
             por,
+            value_symmetry,
             instances,
             json,
             replicate,
@@ -236,6 +243,7 @@ fn main() -> ExitCode {
                 instances,
                 bitstate,
                 por,
+                value_symmetry,
                 replicate,
                 manoeuvre_dir,
             };

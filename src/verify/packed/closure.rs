@@ -122,6 +122,57 @@ pub(super) fn closures(
             set.extend(add);
         }
     }
+    // Value symmetry: closed under rotating the rotated variables and resetting an
+    // outsider's ownerless ones (`values.rs`); rotations and member swaps act on different
+    // variables, so the set stays closed under both.
+    if let Some(vs) = &m.values {
+        for (aut, set) in sets.iter_mut().enumerate() {
+            let Some(set) = set.as_mut() else { continue };
+            let Some(i) = (0..m.n_inst).find(|&i| m.sys.instances[i].automaton == aut) else {
+                continue;
+            };
+            let rv = &vs.vars[i];
+            if rv.is_empty() {
+                continue;
+            }
+            let l = &inst[i];
+            let a = m.sys.automaton(i);
+            loop {
+                let mut add = vec![];
+                for &raw in set.iter() {
+                    let x = raw_decode(l, raw);
+                    let mut images = vec![];
+                    for k in 1..vs.n {
+                        let mut y = x;
+                        for &v in rv {
+                            y.vars[v as usize] = rot_val(x.vars[v as usize], k, vs.lo, vs.n);
+                        }
+                        images.push(y);
+                    }
+                    if let Some(ov) = vs.owner[i]
+                        && x.vars[ov as usize] == crate::protocol::semantics::NOBODY
+                    {
+                        let mut y = x;
+                        for &v in rv {
+                            y.vars[v as usize] = a.vars[v as usize].init;
+                        }
+                        images.push(y);
+                    }
+                    for y in images {
+                        if let Some(r) = raw_encode(l, &y)
+                            && !set.contains(&r)
+                        {
+                            add.push(r);
+                        }
+                    }
+                }
+                if add.is_empty() {
+                    break;
+                }
+                set.extend(add);
+            }
+        }
+    }
     let mut codecs = vec![];
     let mut codec_of: Vec<Option<usize>> = vec![None; n_aut];
     for (aut, set) in sets.into_iter().enumerate() {

@@ -289,8 +289,10 @@ impl Packed {
                 .map(|a| vec![false; a.transitions.len()])
                 .collect(),
             evs: Vec::with_capacity(32),
+            values: None,
         };
         p.group_layouts(m);
+        p.values_layout(m)?;
         Ok(p)
     }
 

@@ -31,6 +31,7 @@ mod moves;
 mod symmetry;
 #[cfg(test)]
 mod tests;
+mod values;
 
 use std::collections::HashMap;
 
@@ -38,12 +39,13 @@ use crate::protocol::semantics::{Event, Instance, MAX_SYSTEM_MODULES, MAX_VARS};
 
 use super::VerifyError;
 use super::error::{Internal, Limit};
-use super::model::{Chan, MAX_CAP, MAX_CH, MAX_INST, Model, State, dom_values};
+use super::model::{Chan, MAX_CAP, MAX_CH, MAX_INST, Model, State, ValueSym, dom_values};
 
 use closure::*;
 use layout::*;
 use moves::*;
 use symmetry::*;
+use values::*;
 
 /// Largest key, in 64-bit words.
 pub const MAX_WORDS: usize = 32;
@@ -89,4 +91,6 @@ pub struct Packed {
     /// Per automaton: transitions fired.
     pub fired: Vec<Vec<bool>>,
     evs: Vec<Event>,
+    /// Value symmetry's rotation tables (`None`: off).
+    values: Option<Box<Values>>,
 }

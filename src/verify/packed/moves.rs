@@ -60,8 +60,13 @@ impl Packed {
         a.spontaneous_events(&inst, &mut self.evs);
         let spont_start = self.spont.len() as u32;
         let evs = std::mem::take(&mut self.evs);
+        if self.values.is_some() {
+            let none = m.sys.fire(i, &inst, &Event::Timeout(0));
+            self.check_values(m, i, &inst, None, &none, Some(&evs))?;
+        }
         for ev in &evs {
             let step = m.sys.fire(i, &inst, ev);
+            self.check_values(m, i, &inst, Some((ev, None)), &step, None)?;
             if step.transition.is_none() && step.next == inst {
                 continue;
             }
@@ -115,6 +120,7 @@ impl Packed {
             Some(ev) => {
                 let inst = self.decode_local(i, self.raw_of(i, loc));
                 let step = m.sys.fire(i, &inst, &ev);
+                self.check_values(m, i, &inst, Some((&ev, Some((from, code)))), &step, None)?;
                 self.make_move(m, i, step.transition, &step.next, &step.outputs)?
             }
         };

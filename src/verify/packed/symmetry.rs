@@ -9,6 +9,13 @@ impl Packed {
     /// the permutation applied to instance fields, channels and module identities.
     #[inline]
     pub fn canon(&self, m: &Model, key: &mut [u64]) {
+        self.normalise_values(key);
+        self.canon_perm(m, key);
+    }
+
+    /// [`Packed::canon`] without the value-symmetry normalisation (done already).
+    #[inline]
+    fn canon_perm(&self, m: &Model, key: &mut [u64]) {
         if self.groups.is_empty() {
             return;
         }
@@ -209,6 +216,7 @@ impl Packed {
         ctx: Option<&[u64; MAX_INST]>,
         mover: u8,
     ) {
+        self.normalise_values(key);
         if let (Some(pk), [g]) = (ctx, self.groups.as_slice())
             && let Some(l) = &g.lean
         {
@@ -264,7 +272,7 @@ impl Packed {
                 return;
             }
         }
-        self.canon(m, key);
+        self.canon_perm(m, key);
     }
 
     /// Sort key of the `k`-th member of group `g`: its local field (peer variables that name
