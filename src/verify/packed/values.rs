@@ -300,11 +300,17 @@ impl Packed {
     /// (with its channels and the outsider variables it owns), and reset the outsider
     /// variables whose owner variable names nobody: the value-symmetry part of the canonical
     /// form (no-op without value symmetry).
-    #[inline]
+    #[inline(always)]
     pub(super) fn normalise_values(&self, key: &mut [u64]) {
-        let Some(v) = &self.values else {
-            return;
-        };
+        if let Some(v) = &self.values {
+            self.normalise_values_with(v, key);
+        }
+    }
+
+    /// [`Packed::normalise_values`] with the tables (kept out of line: the common path, without
+    /// value symmetry, is one test).
+    #[inline(never)]
+    fn normalise_values_with(&self, v: &Values, key: &mut [u64]) {
         for (p, &x) in v.members.iter().enumerate() {
             let x = x as usize;
             let f = self.inst[x].field;
