@@ -409,8 +409,9 @@ impl Model {
     /// of the symmetric group's members rotates per member, with the payloads of that domain
     /// on its channels and the outsiders' variables of that domain that the member owns
     /// (through the outsider's one peer variable that may name a member). Refused unless
-    /// symmetry found exactly one group, no payload names a module, the members' `Range`
-    /// variables share one domain of at least two values, and every outsider with variables
+    /// symmetry found exactly one group, no payload names a module, the members have no
+    /// channels between them, the members' `Range` variables share one domain of at least two
+    /// values, and every outsider with variables
     /// of that domain has exactly one peer variable that may name a member. Whether the
     /// rotation is a symmetry of the transition system is then checked step by step during
     /// the search (`packed/values.rs`).
@@ -421,6 +422,13 @@ impl Model {
         };
         if self.msg_codes.iter().any(|c| c.3) {
             return refuse("a message payload names a module");
+        }
+        // A channel between two members would carry values of two frames at once.
+        if g.iter().any(|&a| {
+            g.iter()
+                .any(|&b| a != b && self.chan_idx[a as usize][b as usize] != u8::MAX)
+        }) {
+            return refuse("the members have channels between them");
         }
         let a = self.sys.automaton(g[0] as usize);
         let mut dom = None;
