@@ -117,7 +117,10 @@ fn module_step_with_thrusters(c: &mut Criterion) {
                     feedforward: Vec3::zeros(),
                 };
                 let cmd = ctrl.compute(black_box(&input), h).unwrap();
-                let a = *alloc.allocate(cmd, thrusters.states(), h).unwrap();
+                // as the stack gets them from the world: states with their sin/cos
+                let a = *alloc
+                    .allocate_with_directions(cmd, thrusters.states(), thrusters.directions(), h)
+                    .unwrap();
                 tau = thrusters.step(a.commands(), h).unwrap();
                 s = rk4_step(&model, &s, &tau, &load, &Vec3::zeros(), 0.01);
                 black_box(&s);

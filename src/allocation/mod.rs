@@ -15,7 +15,8 @@ mod thruster;
 pub use pseudo_inverse::PseudoInverseAllocator;
 pub use qp::{PolygonFit, QpAllocator, QpParams};
 pub use thruster::{
-    MAX_THRUSTERS, ThrusterCommand, ThrusterSpec, ThrusterState, ThrusterWear, Thrusters,
+    MAX_THRUSTERS, ThrusterCommand, ThrusterDirection, ThrusterSpec, ThrusterState, ThrusterWear,
+    Thrusters,
 };
 
 use crate::math::{Vec3, all_finite};
@@ -228,13 +229,13 @@ fn steer(
     fy: f64,
     thrust: f64,
     current: &ThrusterState,
+    (s, c): (f64, f64),
     reversible: bool,
 ) -> ThrusterCommand {
     let mut angle = fy.atan2(fx);
     if reversible && crate::math::wrap_angle(angle - current.angle_rad).abs() > FRAC_PI_2 {
         angle = crate::math::wrap_angle(angle + PI);
     }
-    let (s, c) = current.angle_rad.sin_cos();
     let along = fx * c + fy * s;
     let thrust_n = if reversible {
         along.clamp(-thrust, thrust)
@@ -342,6 +343,19 @@ impl Allocator {
         current: &[ThrusterState],
         dt: TimeStep,
     ) -> Result<&Allocation, AllocError> {
+        self.allocate_with_directions(tau, current, &[], dt)
+    }
+
+    /// [`Allocator::allocate`] with the sine and cosine of each present angle as the actuator
+    /// model reported them ([`Thrusters::directions`]; the same numbers, not computed again).
+    /// An entry whose angle is not the state's, or a missing one, is computed here.
+    pub fn allocate_with_directions(
+        &mut self,
+        tau: Vec3,
+        current: &[ThrusterState],
+        directions: &[ThrusterDirection],
+        dt: TimeStep,
+    ) -> Result<&Allocation, AllocError> {
         if !all_finite(&tau) {
             let index = tau.iter().position(|v| !v.is_finite()).unwrap_or(0);
             return Err(AllocError::NonFinite {
@@ -396,7 +410,8 @@ impl Allocator {
                 let (fx, fy) = (f[i].x, f[i].y);
                 let s = &self.specs[i];
                 achieved += Vec3::new(fx, fy, s.x_m * fy - s.y_m * fx);
-                steer(fx, fy, thrust, &current[i], s.reversible)
+                let trig = ThrusterDirection::sin_cos_of(directions.get(i), current[i].angle_rad);
+                steer(fx, fy, thrust, &current[i], trig, s.reversible)
             };
             self.out.commands[i] = cmd;
         }
@@ -440,20 +455,20 @@ mod tests {
             angle_rad: 0.0,
         };
         // Demand 0.5 N straight astern: reverse at angle 0 (α + π wrapped), F = −0.5 N.
-        let c = steer(-0.5, 0.0, 0.5, &now, true);
+        let c = steer(-0.5, 0.0, 0.5, &now, now.angle_rad.sin_cos(), true);
         assert!(
             c.angle_rad.abs() < 1e-12 && (c.thrust_n + 0.5).abs() < 1e-12,
             "{c:?}"
         );
         // Not reversible: slew to π, and push nothing until the thruster points within 90°.
-        let c = steer(-0.5, 0.0, 0.5, &now, false);
+        let c = steer(-0.5, 0.0, 0.5, &now, now.angle_rad.sin_cos(), false);
         assert!(
             (c.angle_rad - PI).abs() < 1e-12 && c.thrust_n == 0.0,
             "{c:?}"
         );
         // 0.4 N at 60° from the present angle: F = 0.4 cos 60° = 0.2 N while slewing.
         let (fx, fy) = (0.4 * (PI / 3.0).cos(), 0.4 * (PI / 3.0).sin());
-        let c = steer(fx, fy, 0.4, &now, true);
+        let c = steer(fx, fy, 0.4, &now, now.angle_rad.sin_cos(), true);
         assert!((c.angle_rad - PI / 3.0).abs() < 1e-12 && (c.thrust_n - 0.2).abs() < 1e-12);
     }
 
@@ -713,6 +728,55 @@ mod tests {
         }
     }
 
+    #[test]
+    fn reported_directions_give_the_same_allocation_bit_for_bit() {
+        // Two identical chains, one handing the actuators' sin/cos back to the allocator: the
+        // commands and the real τ are the same bits at every step; a direction reported for
+        // another angle is not used.
+        let specs = ThrusterSpec::module_corners();
+        let config = AllocatorConfig::default();
+        let (mut a1, mut a2) = (
+            Allocator::new(&config, &specs).unwrap(),
+            Allocator::new(&config, &specs).unwrap(),
+        );
+        let (mut t1, mut t2) = (
+            Thrusters::new(&specs).unwrap(),
+            Thrusters::new(&specs).unwrap(),
+        );
+        for k in 0..300 {
+            let tau = Vec3::new((k as f64 * 0.05).sin(), 0.8, 0.1 * (k as f64 * 0.02).cos());
+            let c1 = *a1.allocate(tau, t1.states(), ts(0.01)).unwrap();
+            let c2 = *a2
+                .allocate_with_directions(tau, t2.states(), t2.directions(), ts(0.01))
+                .unwrap();
+            assert_eq!(c1, c2, "step {k}");
+            let (r1, r2) = (
+                t1.step(c1.commands(), ts(0.01)).unwrap(),
+                t2.step(c2.commands(), ts(0.01)).unwrap(),
+            );
+            assert_eq!(r1, r2, "step {k}");
+            for (s, d) in t2.states().iter().zip(t2.directions()) {
+                assert_eq!(d.angle_rad.to_bits(), s.angle_rad.to_bits());
+                assert_eq!((d.sin, d.cos), s.angle_rad.sin_cos());
+            }
+        }
+        // a direction of another angle is ignored: the result is that of no direction at all
+        let wrong = [ThrusterDirection {
+            angle_rad: 1.0,
+            sin: 0.0,
+            cos: 0.0,
+        }; 4];
+        let cur = [ThrusterState {
+            thrust_n: 0.5,
+            angle_rad: 0.3,
+        }; 4];
+        let tau = Vec3::new(0.5, 0.2, 0.0);
+        let want = *a1.allocate(tau, &cur, ts(0.01)).unwrap();
+        let got = *a2
+            .allocate_with_directions(tau, &cur, &wrong, ts(0.01))
+            .unwrap();
+        assert_eq!(want, got);
+    }
     #[test]
     fn bad_config_is_an_error() {
         let specs = ThrusterSpec::module_corners();

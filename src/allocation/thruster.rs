@@ -107,8 +107,13 @@ impl ThrusterSpec {
     /// `angle_rad` (rad): [F cos α, F sin α, l_x F sin α − l_y F cos α] (vessel-data.md E).
     #[inline]
     pub fn tau(&self, thrust_n: f64, angle_rad: f64) -> Vec3 {
-        let (s, c) = angle_rad.sin_cos();
-        let (fx, fy) = (thrust_n * c, thrust_n * s);
+        self.tau_towards(thrust_n, &ThrusterDirection::of(angle_rad))
+    }
+
+    /// The same for a direction already computed.
+    #[inline]
+    pub fn tau_towards(&self, thrust_n: f64, d: &ThrusterDirection) -> Vec3 {
+        let (fx, fy) = (thrust_n * d.cos, thrust_n * d.sin);
         Vec3::new(fx, fy, self.x_m * fy - self.y_m * fx)
     }
 }
@@ -125,6 +130,43 @@ pub struct ThrusterState {
 
 /// A thrust/angle set point for one thruster (N, rad). Same shape as [`ThrusterState`].
 pub type ThrusterCommand = ThrusterState;
+
+/// The unit direction of a thruster's azimuth: sin α and cos α of `angle_rad` (rad), as the
+/// actuator model computed them for the force it produced. The allocator takes them with the
+/// thruster states ([`crate::allocation::Allocator::allocate_with_directions`]) instead of
+/// computing the same sine and cosine again; one whose angle is not the state's is ignored.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ThrusterDirection {
+    /// The azimuth α these are of (rad).
+    pub angle_rad: f64,
+    /// sin α.
+    pub sin: f64,
+    /// cos α.
+    pub cos: f64,
+}
+
+impl ThrusterDirection {
+    /// The direction of azimuth `angle_rad` (rad).
+    #[inline]
+    pub fn of(angle_rad: f64) -> Self {
+        let (sin, cos) = angle_rad.sin_cos();
+        Self {
+            angle_rad,
+            sin,
+            cos,
+        }
+    }
+
+    /// sin α and cos α of `angle_rad`: these if they are of that angle (the same bits), else
+    /// computed.
+    #[inline]
+    pub fn sin_cos_of(known: Option<&Self>, angle_rad: f64) -> (f64, f64) {
+        match known {
+            Some(d) if d.angle_rad.to_bits() == angle_rad.to_bits() => (d.sin, d.cos),
+            _ => angle_rad.sin_cos(),
+        }
+    }
+}
 
 /// Wear counters accumulated over a run.
 #[derive(Clone, Copy, Debug, PartialEq, Default, Serialize, Deserialize)]
@@ -154,6 +196,8 @@ pub struct Thrusters {
     lag_factor: [f64; MAX_THRUSTERS],
     /// Stuck (jammed): holds its thrust and angle whatever it is commanded.
     stuck: [bool; MAX_THRUSTERS],
+    /// sin/cos of each state's angle.
+    directions: [ThrusterDirection; MAX_THRUSTERS],
 }
 
 const ZERO_SPEC: ThrusterSpec = ThrusterSpec {
@@ -200,6 +244,7 @@ impl Thrusters {
             lag_dt: f64::NAN,
             lag_factor: [1.0; MAX_THRUSTERS],
             stuck: [false; MAX_THRUSTERS],
+            directions: [ThrusterDirection::of(0.0); MAX_THRUSTERS],
         })
     }
 
@@ -223,6 +268,11 @@ impl Thrusters {
         &self.states[..self.count]
     }
 
+    /// sin/cos of each thruster's current angle (see [`ThrusterDirection`]).
+    pub fn directions(&self) -> &[ThrusterDirection] {
+        &self.directions[..self.count]
+    }
+
     /// Set the initial angles (rad), e.g. to match a previous run.
     pub fn set_angles(&mut self, angles_rad: &[f64]) -> Result<(), AllocError> {
         check_len(self.count, angles_rad.len())?;
@@ -235,6 +285,7 @@ impl Thrusters {
                 });
             }
             self.states[i].angle_rad = wrap_angle(a);
+            self.directions[i] = ThrusterDirection::of(self.states[i].angle_rad);
         }
         Ok(())
     }
@@ -330,7 +381,16 @@ impl Thrusters {
             let spec = &self.specs[i];
             if self.stuck[i] {
                 let st = &self.states[i];
-                tau += spec.tau(st.thrust_n, st.angle_rad);
+                let (sin, cos) =
+                    ThrusterDirection::sin_cos_of(Some(&self.directions[i]), st.angle_rad);
+                tau += spec.tau_towards(
+                    st.thrust_n,
+                    &ThrusterDirection {
+                        angle_rad: st.angle_rad,
+                        sin,
+                        cos,
+                    },
+                );
                 continue;
             }
             let st = &mut self.states[i];
@@ -350,7 +410,9 @@ impl Thrusters {
             self.wear.thrust_travel_n += df.abs();
             self.wear.angle_travel_rad += da.abs();
             self.wear.peak_thrust_n = self.wear.peak_thrust_n.max(st.thrust_n.abs());
-            tau += spec.tau(st.thrust_n, st.angle_rad);
+            let d = ThrusterDirection::of(st.angle_rad);
+            self.directions[i] = d;
+            tau += spec.tau_towards(st.thrust_n, &d);
         }
         self.tau = tau;
         Ok(tau)

@@ -340,6 +340,8 @@ pub fn run(
                     feedback: ActuatorFeedback {
                         tau: m.tau,
                         thrusters: &m.thrusters,
+                        // the wire carries the states only; the allocator computes sin/cos
+                        directions: &[],
                     },
                     messages: &incoming,
                     commands: &commands,

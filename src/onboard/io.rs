@@ -2,7 +2,7 @@
 //! out. A host (the simulator, a process on a vessel) fills the inputs from its sensors, network
 //! and operator station, and carries the outputs to the actuators and the network.
 
-use crate::allocation::{MAX_THRUSTERS, ThrusterCommand, ThrusterState};
+use crate::allocation::{MAX_THRUSTERS, ThrusterCommand, ThrusterDirection, ThrusterState};
 use crate::math::Vec3;
 use crate::plant::HullState;
 use crate::plant::sensor::Measurement;
@@ -38,6 +38,9 @@ pub struct ActuatorFeedback<'a> {
     pub tau: Vec3,
     /// Thruster states (empty without thrusters).
     pub thrusters: &'a [ThrusterState],
+    /// sin/cos of each thruster's angle as the actuator model computed them (may be empty, as
+    /// from a host that reports only states: the allocator then computes them).
+    pub directions: &'a [ThrusterDirection],
 }
 
 /// One control period's inputs.

@@ -517,7 +517,8 @@ impl OnboardStack {
                 tau != demand
             }
             Actuation::Thrusters(a) => {
-                let alloc = a.allocate(demand, inputs.feedback.thrusters, dt)?;
+                let fb = &inputs.feedback;
+                let alloc = a.allocate_with_directions(demand, fb.thrusters, fb.directions, dt)?;
                 let mut commands = [ThrusterCommand::default(); MAX_THRUSTERS];
                 let c = alloc.commands();
                 commands[..c.len()].copy_from_slice(c);

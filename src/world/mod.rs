@@ -105,6 +105,7 @@ impl Hull {
         ActuatorFeedback {
             tau: self.tau,
             thrusters: self.thrusters.as_ref().map_or(&[], |t| t.states()),
+            directions: self.thrusters.as_ref().map_or(&[], |t| t.directions()),
         }
     }
 
