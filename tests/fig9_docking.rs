@@ -268,3 +268,31 @@ fn the_pid_baseline_docks_safely_too() {
         s.final_spacing_error_m
     );
 }
+
+#[test]
+fn a_condition_naming_a_module_not_in_the_fleet_is_refused_when_assembled() {
+    // Peer names in conditions are resolved to modules once, at assembly: a name the fleet does
+    // not have is an error naming it before anything runs; a fleet module is accepted.
+    let text = std::fs::read_to_string("examples/scenarios/fig9_docking.ron").unwrap();
+    assert!(text.contains("        state_period_s: 0.1,\n"));
+    let with = |peer: &str| {
+        text.replace(
+            "        state_period_s: 0.1,\n",
+            &format!(
+                "        state_period_s: 0.1,\n        conditions: {{\"clear\": \
+                 SeparationFromPeerAbove(peer: Named(\"{peer}\"), m: 1.0)}},\n"
+            ),
+        )
+    };
+    let bad = LoadedScenario::from_str(&with("m9"), Path::new("fig9_m9.ron")).unwrap();
+    let err = flotilla::sim::Simulation::new(bad)
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(
+        err.contains("m9") && err.contains("protocol.conditions[clear]") && err.contains("fig9_m9"),
+        "{err}"
+    );
+    let good = LoadedScenario::from_str(&with("m2"), Path::new("fig9_m2.ron")).unwrap();
+    assert!(flotilla::sim::Simulation::new(good).is_ok());
+}

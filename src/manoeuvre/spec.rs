@@ -269,6 +269,33 @@ impl ManoeuvreLibrary {
         self.specs.get(index).unwrap_or(&self.specs[self.dp])
     }
 
+    /// Resolve every peer the specs' conditions name (pre-conditions, invariants, termination)
+    /// to its module with `module_of`, once, when the fleet is known; a name it does not know
+    /// is an error naming the spec and the peer. See [`Condition::resolve_peers`].
+    pub fn resolve_peers(
+        &mut self,
+        module_of: &impl Fn(&str) -> Option<ModuleIndex>,
+    ) -> Result<(), ManoeuvreError> {
+        for c in &mut self.specs {
+            let named = |e: ManoeuvreError| match e {
+                ManoeuvreError::UnknownPeer(p) => ManoeuvreError::Spec {
+                    file: c.origin.clone(),
+                    message: format!(
+                        "spec '{}' names peer '{p}', which is not a module of the fleet",
+                        c.spec.name
+                    ),
+                },
+                e => e,
+            };
+            c.pre.resolve_peers(module_of).map_err(named)?;
+            c.invariants.resolve_peers(module_of).map_err(named)?;
+            if let Some(t) = &mut c.spec.termination {
+                t.resolve_peers(module_of).map_err(named)?;
+            }
+        }
+        Ok(())
+    }
+
     /// All specs, sorted by name.
     pub fn specs(&self) -> &[CompiledSpec] {
         &self.specs

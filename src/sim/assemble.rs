@@ -6,13 +6,13 @@
 use std::sync::Arc;
 
 use super::error::SimError;
-use super::library;
+use super::library::{self, LibraryError};
 use super::scenario::{EstimatorSpec, EventAction, LoadedScenario, Startup, TimedEvent};
 use crate::allocation::{Allocator, ThrusterSpec};
 use crate::control::Dsc;
 use crate::estimation::{PassiveObserver, WaveMotion};
 use crate::formation::Formation;
-use crate::manoeuvre::ManoeuvreLibrary;
+use crate::manoeuvre::{ManoeuvreError, ManoeuvreLibrary};
 use crate::math::{Vec3, rotate_offset, wrap_angle};
 use crate::network::Network;
 use crate::onboard::{
@@ -68,7 +68,13 @@ pub(crate) fn assemble(loaded: &LoadedScenario) -> Result<Assembled, SimError> {
         .to_path_buf();
     let formation = Formation::build(&s.fleet)?;
     let model = VesselModel::new(loaded.vessel.clone())?;
-    let library = Arc::new(library::manoeuvres(&s.manoeuvres, &base)?);
+    let mut library = library::manoeuvres(&s.manoeuvres, &base)?;
+    // the peers the specs' conditions name, by module from here on (names resolved once)
+    let module_of = |n: &str| formation.names.iter().position(|m| m == n);
+    library
+        .resolve_peers(&module_of)
+        .map_err(LibraryError::from)?;
+    let library = Arc::new(library);
     let sup_config = SupervisorConfig {
         default_blend_s: 3.0,
         blend_override_s: s.blend_s,
@@ -133,8 +139,23 @@ pub(crate) fn assemble(loaded: &LoadedScenario) -> Result<Assembled, SimError> {
             let conditions: crate::onboard::NamedConditions = p
                 .conditions
                 .iter()
-                .map(|(k, c)| (k.clone(), c.clone()))
-                .collect();
+                .map(|(k, c)| {
+                    let mut c = c.clone();
+                    c.resolve_peers(&module_of)
+                        .map(|()| (k.clone(), c))
+                        .map_err(|e| match e {
+                            ManoeuvreError::UnknownPeer(p) => ManoeuvreError::Spec {
+                                file: loaded.origin.clone(),
+                                message: format!(
+                                    "protocol.conditions[{k}] names peer '{p}', which is not \
+                                     a module of the fleet"
+                                ),
+                            },
+                            e => e,
+                        })
+                })
+                .collect::<Result<_, _>>()
+                .map_err(LibraryError::from)?;
             (Some((sys, conditions)), Some((net, state_every)))
         }
     };

@@ -35,6 +35,10 @@ impl EvalEnv<'_> {
                 .ctx
                 .peer(n)
                 .ok_or_else(|| ManoeuvreError::UnknownPeer(n.clone()))?,
+            PeerRef::Module { index, name } => self
+                .ctx
+                .peer_module(*index)
+                .ok_or_else(|| ManoeuvreError::UnknownPeer(name.clone()))?,
         };
         Ok(v.state)
     }

@@ -112,7 +112,7 @@ impl Condition {
                     .and_then(|m| env.ctx.peer_module(m))
                     .map_or("?", |v| v.name)
             ),
-            PeerRef::Named(n) => format!("\"{n}\""),
+            PeerRef::Named(n) | PeerRef::Module { name: n, .. } => format!("\"{n}\""),
         };
         match self {
             Condition::SeparationFromPeerAbove { peer: p, m, .. } => {

@@ -9,6 +9,8 @@
 //! each step. `HeldFor` timers live outside the tree, in a fixed-size [`Timers`] array owned by
 //! the active manoeuvre (its state-local data), numbered in pre-order.
 
+use super::ManoeuvreError;
+use crate::types::ModuleIndex;
 use serde::{Deserialize, Serialize};
 
 /// Maximum number of `HeldFor` nodes in one condition list (validated on load).
@@ -18,13 +20,35 @@ pub const MAX_HELD_FOR: usize = 8;
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct Timers(pub [f64; MAX_HELD_FOR]);
 
-/// The peer a condition is about.
-#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+/// The peer a condition is about. `Debug` prints the file form (a resolved peer as the
+/// `Named` it was written as), so explanations read the same before and after resolving.
+#[derive(Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub enum PeerRef {
     /// The manoeuvre's target peer (from the command or the spec's parameters).
     Target,
     /// A peer by name.
     Named(String),
+    /// A named peer resolved to its module once, when the scenario was assembled
+    /// ([`Condition::resolve_peers`]): found among the peer views by module, not by name. Not
+    /// written in files.
+    #[serde(skip)]
+    Module {
+        /// The peer's module index.
+        index: ModuleIndex,
+        /// Its name (explanations and errors say it).
+        name: String,
+    },
+}
+
+impl std::fmt::Debug for PeerRef {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            PeerRef::Target => f.write_str("Target"),
+            PeerRef::Named(n) | PeerRef::Module { name: n, .. } => {
+                f.debug_tuple("Named").field(n).finish()
+            }
+        }
+    }
 }
 
 fn yes() -> bool {
@@ -202,6 +226,37 @@ impl Condition {
     /// True if the tree contains a `HeldFor` node.
     pub fn has_timer(&self) -> bool {
         self.timer_count() > 0
+    }
+
+    /// Resolve every [`PeerRef::Named`] in the tree to its module with `module_of` (the fleet's
+    /// names), once, before anything runs: evaluation then finds the peer by module. A name
+    /// `module_of` does not know is an error naming it.
+    pub fn resolve_peers(
+        &mut self,
+        module_of: &impl Fn(&str) -> Option<ModuleIndex>,
+    ) -> Result<(), ManoeuvreError> {
+        match self {
+            Condition::SeparationFromPeerAbove { peer, .. }
+            | Condition::RelativePoseErrorBelow { peer, .. }
+            | Condition::CommsFresherThan { peer, .. } => {
+                if let PeerRef::Named(n) = peer {
+                    let index =
+                        module_of(n).ok_or_else(|| ManoeuvreError::UnknownPeer(n.clone()))?;
+                    *peer = PeerRef::Module {
+                        index,
+                        name: std::mem::take(n),
+                    };
+                }
+                Ok(())
+            }
+            Condition::HeldFor { condition, .. } | Condition::Not { condition, .. } => {
+                condition.resolve_peers(module_of)
+            }
+            Condition::All { of, .. } | Condition::Any { of, .. } => {
+                of.iter_mut().try_for_each(|c| c.resolve_peers(module_of))
+            }
+            _ => Ok(()),
+        }
     }
 
     /// True if the tree refers to [`PeerRef::Target`].
@@ -500,6 +555,52 @@ mod tests {
             sep(PeerRef::Target, 1.0).evaluate(&e2, &mut Timers::default()),
             Err(ManoeuvreError::NoTarget)
         ));
+    }
+
+    #[test]
+    fn named_peers_resolved_to_modules_evaluate_and_explain_the_same() {
+        let p = peers();
+        let c = ctx(&p);
+        let e = env(&c);
+        let fleet = ["m1", "m2", "m3", "m4"];
+        let module_of = |n: &str| fleet.iter().position(|m| *m == n);
+        let sep = |name: &str, m| Condition::SeparationFromPeerAbove {
+            peer: PeerRef::Named(name.into()),
+            m,
+            enabled: true,
+        };
+        // nested, so the walk reaches every level
+        let tree = |name: &str, m| Condition::All {
+            of: vec![Condition::Not {
+                condition: Box::new(sep(name, m)),
+                enabled: true,
+            }],
+            enabled: true,
+        };
+        for (name, m) in [("m2", 3.1), ("m2", 2.9), ("m3", 1.0)] {
+            let named = tree(name, m);
+            let mut resolved = named.clone();
+            resolved.resolve_peers(&module_of).unwrap();
+            assert_ne!(resolved, named);
+            let (mut t1, mut t2) = (Timers::default(), Timers::default());
+            assert_eq!(
+                named.evaluate(&e, &mut t1).unwrap(),
+                resolved.evaluate(&e, &mut t2).unwrap(),
+                "{name} {m}"
+            );
+            assert_eq!(
+                named.explain(&e, &t1).unwrap(),
+                resolved.explain(&e, &t2).unwrap()
+            );
+        }
+        // a module of the fleet that is not among this module's peers: the same error as by name
+        let mut m4 = sep("m4", 1.0);
+        m4.resolve_peers(&module_of).unwrap();
+        let err = m4.evaluate(&e, &mut Timers::default()).unwrap_err();
+        assert!(err.to_string().contains("m4"), "{err}");
+        // a name the fleet does not have: refused when resolving, naming it
+        let err = tree("zz", 1.0).resolve_peers(&module_of).unwrap_err();
+        assert!(err.to_string().contains("zz"), "{err}");
     }
 
     #[test]
