@@ -410,8 +410,8 @@ impl Allocator {
                 let (fx, fy) = (f[i].x, f[i].y);
                 let s = &self.specs[i];
                 achieved += Vec3::new(fx, fy, s.x_m * fy - s.y_m * fx);
-                let trig = ThrusterDirection::sin_cos_of(directions.get(i), current[i].angle_rad);
-                steer(fx, fy, thrust, &current[i], trig, s.reversible)
+                let d = ThrusterDirection::known_or_of(directions.get(i), current[i].angle_rad);
+                steer(fx, fy, thrust, &current[i], (d.sin, d.cos), s.reversible)
             };
             self.out.commands[i] = cmd;
         }

@@ -157,13 +157,13 @@ impl ThrusterDirection {
         }
     }
 
-    /// sin α and cos α of `angle_rad`: these if they are of that angle (the same bits), else
+    /// The direction of `angle_rad`: `known` if it is of that angle (the same bits), else
     /// computed.
     #[inline]
-    pub fn sin_cos_of(known: Option<&Self>, angle_rad: f64) -> (f64, f64) {
+    pub fn known_or_of(known: Option<&Self>, angle_rad: f64) -> Self {
         match known {
-            Some(d) if d.angle_rad.to_bits() == angle_rad.to_bits() => (d.sin, d.cos),
-            _ => angle_rad.sin_cos(),
+            Some(d) if d.angle_rad.to_bits() == angle_rad.to_bits() => *d,
+            _ => Self::of(angle_rad),
         }
     }
 }
@@ -381,16 +381,8 @@ impl Thrusters {
             let spec = &self.specs[i];
             if self.stuck[i] {
                 let st = &self.states[i];
-                let (sin, cos) =
-                    ThrusterDirection::sin_cos_of(Some(&self.directions[i]), st.angle_rad);
-                tau += spec.tau_towards(
-                    st.thrust_n,
-                    &ThrusterDirection {
-                        angle_rad: st.angle_rad,
-                        sin,
-                        cos,
-                    },
-                );
+                let d = ThrusterDirection::known_or_of(Some(&self.directions[i]), st.angle_rad);
+                tau += spec.tau_towards(st.thrust_n, &d);
                 continue;
             }
             let st = &mut self.states[i];

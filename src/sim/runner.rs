@@ -124,8 +124,9 @@ struct OwnedEdge {
     b: usize,
     /// Position of the edge in the formation graph's edge order (the summary's order).
     index: usize,
-    /// δ_ab in the formation frame.
+    /// δ_ab of eqs (17)–(19) in the formation frame (m, m, rad).
     delta: Vec3,
+    /// Peak position error (m), peak yaw error (rad), last position error (m).
     stats: [f64; 3],
 }
 
@@ -185,8 +186,7 @@ struct StepShared<'a> {
     t: f64,
     /// Time after this step (s): the stamp of this step's broadcasts.
     t_next: f64,
-    dt: f64,
-    /// The same step, typed (the actuators take it).
+    /// The control period (checked once, at load).
     step: TimeStep,
     band_pos: f64,
     band_yaw: f64,
@@ -248,7 +248,7 @@ fn step_module(
     let err = Vec3::new(eb.x, eb.y, e.z);
     if io.powered {
         io.stats
-            .record(sh.t, sh.dt, &err, &tau, sh.band_pos, sh.band_yaw);
+            .record(sh.t, sh.step.get(), &err, &tau, sh.band_pos, sh.band_yaw);
     }
     io.row = Some(LogRow {
         t: sh.t,
@@ -260,7 +260,7 @@ fn step_module(
         err,
         mode: st.spec as u16,
     });
-    if !hull.integrate(sh.model, sh.t, sh.dt) {
+    if !hull.integrate(sh.model, sh.t, sh.step.get()) {
         return Err(SimError::Diverged {
             module: sh.names[i].clone(),
             t: sh.t,
@@ -285,7 +285,7 @@ fn onboard_step(
         module: sh.names[i].clone(),
         source,
     };
-    let meas = hull.sense(sh.t, sh.dt).map_err(world_err)?;
+    let meas = hull.sense(sh.t, sh.step.get()).map_err(world_err)?;
     let mut step = |messages: &[Incoming]| {
         let inputs = Inputs {
             measurement: meas,
@@ -597,7 +597,6 @@ impl Simulation {
         let sh = StepShared {
             t: self.t,
             t_next: (self.steps + 1) as f64 * dt,
-            dt,
             step: TimeStep::from(s.dt_s),
             band_pos: s.metrics.settle_pos_m,
             band_yaw: s.metrics.settle_yaw_deg.to_radians(),
@@ -607,8 +606,10 @@ impl Simulation {
             neighbour_start: &self.neighbour_start,
             previous: &self.previous,
             direct: self.network.is_none(),
-            edge_metrics: self.steps > 0
-                && (self.steps - 1) as f64 * dt >= s.metrics.relative_from_s,
+            edge_metrics: self
+                .steps
+                .checked_sub(1)
+                .is_some_and(|k| self.metrics_due(k)),
             heading0: self.formation.heading0,
         };
         type Module<'m> = (
@@ -707,12 +708,21 @@ impl Simulation {
         }
     }
 
+    /// Whether step `k`'s formation metrics count (its time, k·dt as `t` is kept, is past
+    /// `metrics.relative_from_s`).
+    fn metrics_due(&self, k: u64) -> bool {
+        let s = &self.loaded.scenario;
+        k as f64 * s.dt_s.get() >= s.metrics.relative_from_s
+    }
+
     /// The edge metrics of every step so far, in the graph's edge order: each step records
     /// those of the step before (step 3), so the last step's are recorded here.
     fn edge_stats(&mut self) -> Vec<[f64; 3]> {
-        let s = &self.loaded.scenario;
-        let last = self.steps.checked_sub(1);
-        if last.is_some_and(|k| k as f64 * s.dt_s.get() >= s.metrics.relative_from_s) {
+        if self
+            .steps
+            .checked_sub(1)
+            .is_some_and(|k| self.metrics_due(k))
+        {
             for (io, h) in self.io.iter_mut().zip(&self.hulls) {
                 io.record_edges(&h.state().eta, &self.previous, self.formation.heading0);
             }
