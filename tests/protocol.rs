@@ -183,9 +183,10 @@ fn unreachable_state_is_a_warning_only() {
 
 use flotilla::network::{Delivery, LinkSpec, Network};
 use flotilla::protocol::engine::{
-    Engine, NoConditions, StepInput, StepOutput, TraceEntry, TraceEvent, TriggerRecord,
+    Engine, NoConditions, NumberedMessage, StepInput, StepOutput, TraceEntry, TraceEvent,
+    TriggerRecord,
 };
-use flotilla::protocol::semantics::{InstanceSpec, System, WireMessage};
+use flotilla::protocol::semantics::{InstanceSpec, System};
 use flotilla::types::SupervisorEvent;
 use std::collections::BTreeMap;
 
@@ -251,9 +252,9 @@ fn run(
     let library = builtin_library();
     let assemble = library.id_of("assemble").unwrap();
     let mut engine = Engine::new(sys, &library);
-    let mut net: Network<WireMessage> = Network::uniform(n, link, seed).unwrap();
+    let mut net: Network<NumberedMessage> = Network::uniform(n, link, seed).unwrap();
     let mut out = StepOutput::default();
-    let mut delivered: Vec<Delivery<WireMessage>> = vec![];
+    let mut delivered: Vec<Delivery<NumberedMessage>> = vec![];
     let mut completes: Vec<(f64, usize)> = vec![];
     let steps = (t_end / 0.1).round() as usize;
     for k in 0..=steps {
@@ -285,7 +286,7 @@ fn run(
             &mut out,
         );
         for s in &out.sends {
-            let outcome = net.send(t, s.from, s.to, s.msg).unwrap();
+            let outcome = net.send(t, s.from, s.to, s.numbered()).unwrap();
             engine.record_send(t, s, outcome);
         }
         for (m, c) in &out.commands {
@@ -489,6 +490,87 @@ fn lossy_runs_never_get_stuck() {
         }
     }
     assert!(docked >= 30, "{docked}/40 docked");
+}
+
+/// (sender, receiver) → (messages the sender's transitions sent, receipts the receiver's
+/// automaton saw: transitions and ignored events triggered by a receive).
+fn sends_and_receipts(trace: &[TraceEntry]) -> BTreeMap<(String, String), (usize, usize)> {
+    let mut m: BTreeMap<(String, String), (usize, usize)> = BTreeMap::new();
+    for e in trace {
+        match &e.event {
+            TraceEvent::Transition { sent, trigger, .. } => {
+                for s in sent {
+                    m.entry((e.module.clone(), s.to.clone())).or_default().0 += 1;
+                }
+                if let TriggerRecord::Receive { from, .. } = trigger {
+                    m.entry((from.clone(), e.module.clone())).or_default().1 += 1;
+                }
+            }
+            TraceEvent::Ignored {
+                trigger: TriggerRecord::Receive { from, .. },
+                ..
+            } => m.entry((from.clone(), e.module.clone())).or_default().1 += 1,
+            _ => {}
+        }
+    }
+    m
+}
+
+#[test]
+fn duplicating_reordering_links_reach_the_automata_as_lossy_fifo_links() {
+    // Links that lose, duplicate half the messages and reorder (jitter ≫ the send spacing, no
+    // FIFO): the duplicate filter (`NumberedMessage`) discards every second copy and every
+    // overtaken message before the automaton sees it, so no automaton sees more receipts
+    // from a sender than that sender sent it; the safety invariants hold at every step (checked
+    // inside `run`), and the movers still dock.
+    let link = LinkSpec {
+        loss: 0.1,
+        duplication: 0.5,
+        latency_s: 0.2,
+        jitter_s: 2.0,
+        fifo: false,
+        ..LinkSpec::default()
+    };
+    let (mut discarded, mut docked, mut copies) = (0, 0, 0);
+    for seed in 0..20 {
+        let r = run(
+            &["left", "right"],
+            link.clone(),
+            seed,
+            &[
+                (1.0, 0, "make_available"),
+                (2.0, 1, "dock"),
+                (2.0, 2, "dock"),
+                (60.0, 1, "dock"),
+                (60.0, 2, "dock"),
+                (120.0, 1, "dock"),
+                (120.0, 2, "dock"),
+            ],
+            Some(20.0),
+            200.0,
+        );
+        for e in &r.trace {
+            match e.event {
+                TraceEvent::DuplicateDiscarded { .. } => discarded += 1,
+                TraceEvent::Duplicated { .. } => copies += 1,
+                _ => {}
+            }
+        }
+        for ((from, to), (sent, seen)) in sends_and_receipts(&r.trace) {
+            assert!(
+                seen <= sent,
+                "seed {seed}: {to} saw {seen} messages from {from}, which sent {sent}"
+            );
+        }
+        if (1..3).all(|m| r.engine.state_of(m) == Some("Coord")) {
+            docked += 1;
+        }
+    }
+    assert!(
+        copies > 0 && discarded > 0,
+        "{copies} copies, {discarded} discarded"
+    );
+    assert!(docked >= 10, "{docked}/20 runs docked both movers");
 }
 
 #[test]

@@ -33,6 +33,7 @@ use crate::network::{Delivery, Network};
 use crate::onboard::{
     ActuatorCommand, ActuatorFeedback, Incoming, Inputs, OnboardStack, Outputs, Payload,
 };
+use crate::protocol::engine::NumberedMessage;
 use crate::sim::LoadedScenario;
 use crate::sim::SimError;
 use crate::sim::assemble::{ResolvedEvent, assemble};
@@ -315,12 +316,14 @@ pub fn run(
                 });
                 for p in &due {
                     let payload = match p.msg.payload {
-                        PeerPayload::Protocol { msg, payload } => {
-                            Payload::Protocol(crate::protocol::semantics::WireMessage {
-                                msg,
-                                payload,
-                            })
-                        }
+                        PeerPayload::Protocol {
+                            msg,
+                            payload,
+                            number,
+                        } => Payload::Protocol(NumberedMessage {
+                            msg: crate::protocol::semantics::WireMessage { msg, payload },
+                            number,
+                        }),
                         PeerPayload::State(st, c) => Payload::State(st, c),
                     };
                     incoming.push(Incoming {
@@ -368,8 +371,9 @@ pub fn run(
                         let (payload, pubs) = match d.payload {
                             Payload::Protocol(w) => (
                                 PeerPayload::Protocol {
-                                    msg: w.msg,
-                                    payload: w.payload,
+                                    msg: w.msg.msg,
+                                    payload: w.msg.payload,
+                                    number: w.number,
                                 },
                                 &mut msg_pubs,
                             ),
@@ -404,7 +408,7 @@ pub fn run(
                 if let Some((net, _)) = &mut network {
                     for o in &out.messages {
                         let outcome = net
-                            .send(t, o.from, o.to, Payload::Protocol(o.msg))
+                            .send(t, o.from, o.to, Payload::Protocol(o.numbered()))
                             .map_err(SimError::Network)?;
                         if let Some(p) = stack.protocol() {
                             p.record_send(t, o, outcome, &mut entries);

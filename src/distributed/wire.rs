@@ -28,7 +28,7 @@ use crate::supervisor::SwitchRecord;
 use crate::types::PeerState;
 
 /// The schema version this build speaks; every payload carries it.
-pub const SCHEMA_VERSION: u16 = 2;
+pub const SCHEMA_VERSION: u16 = 3;
 
 /// What a key carries (its last segment).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -126,6 +126,9 @@ pub enum PeerPayload {
         msg: u16,
         /// Payload.
         payload: i8,
+        /// The sender's number for it (the duplicate filter,
+        /// [`crate::protocol::engine::NumberedMessage`]).
+        number: u64,
     },
     /// Neighbour state and the sender's coordinated flag.
     State(PeerState, bool),

@@ -6,15 +6,14 @@ use crate::allocation::{MAX_THRUSTERS, ThrusterCommand, ThrusterDirection, Thrus
 use crate::math::Vec3;
 use crate::plant::HullState;
 use crate::plant::sensor::Measurement;
-use crate::protocol::engine::{Outgoing, TraceEntry};
-use crate::protocol::semantics::WireMessage;
+use crate::protocol::engine::{NumberedMessage, Outgoing, TraceEntry};
 use crate::types::{ModuleIndex, PeerState, Reference, ResolvedCommand, SupervisorEvent};
 
 /// What a module sends to another: a protocol message or its state broadcast.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Payload {
-    /// A protocol automaton message.
-    Protocol(WireMessage),
+    /// A protocol automaton message, with its sender's number (the duplicate filter).
+    Protocol(NumberedMessage),
     /// A neighbour-state broadcast, with the sender's "in a coordinated mode" flag.
     State(PeerState, bool),
 }

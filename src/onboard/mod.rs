@@ -17,7 +17,9 @@
 //! 1. neighbour states in `messages` go into the inbox (newest per neighbour kept); a neighbour
 //!    the host declares lost (`Inputs::lost`) has no state in the peer views and leaves the
 //!    coupling until it is heard from again;
-//! 2. the protocol instance: expired timers, delivered protocol messages (delivery order),
+//! 2. the protocol instance: expired timers, delivered protocol messages (delivery order;
+//!    second copies and overtaken messages dropped by its duplicate filter,
+//!    [`crate::protocol::engine::NumberedMessage`]),
 //!    modules declared lost, the supervisor's events of the previous step, operator commands, then named conditions as
 //!    evaluated in the previous step; its manoeuvre commands follow `inputs.commands`;
 //! 3. the estimator turns the measurement into η̂, ν̂ (and a bias feed-forward);

@@ -15,7 +15,7 @@
 
 use std::sync::Arc;
 
-pub use super::instance::{Outgoing, ProtocolInstance, StepOutput};
+pub use super::instance::{NumberedMessage, Outgoing, ProtocolInstance, StepOutput};
 use super::semantics::{Event, Instance, System, WireMessage};
 use crate::manoeuvre::ManoeuvreLibrary;
 use crate::network::{Delivery, SendOutcome};
@@ -45,7 +45,7 @@ impl Host for NoConditions {
 #[derive(Default)]
 pub struct StepInput<'a> {
     /// Messages the network delivered, in delivery order.
-    pub delivered: &'a [Delivery<WireMessage>],
+    pub delivered: &'a [Delivery<NumberedMessage>],
     /// Supervisor events, per module (specs of the engine's library).
     pub supervisor: &'a [(ModuleIndex, SupervisorEvent)],
     /// Operator commands, per module.

@@ -26,6 +26,39 @@ pub struct Outgoing {
     pub to: ModuleIndex,
     /// The message.
     pub msg: WireMessage,
+    /// The sender's number for it (see [`NumberedMessage`]).
+    pub number: u64,
+}
+
+impl Outgoing {
+    /// What goes on the wire: the message and its number.
+    pub fn numbered(&self) -> NumberedMessage {
+        NumberedMessage {
+            msg: self.msg,
+            number: self.number,
+        }
+    }
+}
+
+/// A protocol message as it crosses the network: the automaton's message and the number its
+/// sender gave it.
+///
+/// **The duplicate filter.** Every instance numbers the messages it sends 1, 2, 3, ... (one
+/// counter per sender, over all its receivers); a network that duplicates a message delivers
+/// both copies with the same number. A receiving instance accepts a message only if its number
+/// is greater than the last it accepted from that sender, and discards it otherwise (traced as
+/// [`TraceEvent::DuplicateDiscarded`](super::trace::TraceEvent::DuplicateDiscarded)). On a
+/// FIFO link this discards exactly the second copies; on a link that reorders, a message
+/// overtaken by a later one is discarded too (a loss, which the protocol survives). So whatever
+/// the link does, the automaton sees a lossy, non-duplicating, order-preserving channel: the
+/// network the checker proves the protocol on with `--duplicate-filter`
+/// (docs/model-checking.md).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct NumberedMessage {
+    /// The automaton's message.
+    pub msg: WireMessage,
+    /// The sender's number for it (from 1).
+    pub number: u64,
 }
 
 /// What the protocol wants done (outputs).
@@ -72,6 +105,10 @@ pub struct ProtocolInstance {
     /// The library's spec ([`crate::types::SpecId`] index) → the automaton's own manoeuvre
     /// id, if it names that spec: resolved once, so a supervisor event is matched by id.
     manoeuvre_of_spec: Vec<Option<u8>>,
+    /// The number of the last message sent (the duplicate filter, [`NumberedMessage`]).
+    sent_number: u64,
+    /// Per sending module (index): the number of the last message accepted from it.
+    accepted_number: Vec<u64>,
 }
 
 impl ProtocolInstance {
@@ -91,6 +128,7 @@ impl ProtocolInstance {
                 .collect()
         });
         let module = sys.instances[index].module as ModuleIndex;
+        let modules = sys.modules.len();
         Self {
             sys,
             index,
@@ -99,6 +137,8 @@ impl ProtocolInstance {
             deadlines: [f64::INFINITY; MAX_TIMERS],
             conds: Vec::with_capacity(MAX_TIMERS),
             manoeuvre_of_spec,
+            sent_number: 0,
+            accepted_number: vec![0; modules],
         }
     }
 
@@ -225,10 +265,12 @@ impl ProtocolInstance {
                 message: sys.messages[w.msg as usize].clone(),
                 payload: w.payload,
             });
+            self.sent_number += 1;
             out.sends.push(Outgoing {
                 from: self.module,
                 to: to as usize,
                 msg: w,
+                number: self.sent_number,
             });
         }
         for o in step.outputs.as_slice() {
@@ -286,15 +328,34 @@ impl ProtocolInstance {
         }
     }
 
-    /// A protocol message `msg` from module `from` arrived.
+    /// A protocol message from module `from` arrived. It passes the duplicate filter
+    /// ([`NumberedMessage`]) first: a number not above the last accepted from `from` is
+    /// discarded (and traced), before the automaton sees it.
     pub fn receive(
         &mut self,
         t_s: f64,
         from: ModuleIndex,
-        msg: WireMessage,
+        numbered: NumberedMessage,
         out: &mut StepOutput,
         trace: &mut Vec<TraceEntry>,
     ) {
+        let msg = numbered.msg;
+        if let Some(last) = self.accepted_number.get_mut(from) {
+            if numbered.number <= *last {
+                trace.push(TraceEntry {
+                    t_s,
+                    module: self.module_name(self.module),
+                    automaton: self.automaton_name().to_string(),
+                    event: TraceEvent::DuplicateDiscarded {
+                        from: self.module_name(from),
+                        message: self.message_name(msg).to_string(),
+                        payload: msg.payload,
+                    },
+                });
+                return;
+            }
+            *last = numbered.number;
+        }
         let ev = u8::try_from(from)
             .ok()
             .and_then(|f| self.sys.receive_event(self.index, f, msg));

@@ -133,6 +133,17 @@ pub enum TraceEvent {
         /// Payload.
         payload: i8,
     },
+    /// The duplicate filter discarded a message this module received: its sender's number
+    /// for it was not above the last one accepted from that sender (a second copy, or a
+    /// message a later one overtook; [`crate::protocol::instance::NumberedMessage`]).
+    DuplicateDiscarded {
+        /// Sender module name.
+        from: String,
+        /// Message name.
+        message: String,
+        /// Payload.
+        payload: i8,
+    },
 }
 
 /// One trace line.

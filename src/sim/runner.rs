@@ -664,7 +664,8 @@ impl Simulation {
             self.trace.append(&mut io.out.trace);
             if let Some((net, _)) = &mut self.network {
                 for o in &io.out.messages {
-                    let outcome = net.send(self.t, o.from, o.to, Payload::Protocol(o.msg))?;
+                    let outcome =
+                        net.send(self.t, o.from, o.to, Payload::Protocol(o.numbered()))?;
                     if let Some(p) = self.stacks[i].protocol() {
                         p.record_send(self.t, o, outcome, &mut self.trace);
                     }

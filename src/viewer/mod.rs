@@ -504,6 +504,28 @@ fn protocol_lanes(
                 }
             }
             TraceEvent::Duplicated { .. } => {}
+            TraceEvent::DuplicateDiscarded {
+                from,
+                message,
+                payload,
+            } => {
+                // the copy arrived and the duplicate filter dropped it: drawn as ignored
+                let trigger = TriggerRecord::Receive {
+                    message: message.clone(),
+                    from: from.clone(),
+                    payload: *payload,
+                };
+                deliver(
+                    &mut msgs,
+                    &mut delivered_once,
+                    e,
+                    i,
+                    &trigger,
+                    &idx,
+                    "duplicate discarded",
+                    false,
+                );
+            }
         }
     }
     (lanes, msgs)
