@@ -47,7 +47,19 @@ pub fn rotate_offset(offset: &Vec3, theta: f64) -> Vec3 {
 /// True when every component is finite.
 #[inline]
 pub fn all_finite(v: &Vec3) -> bool {
-    v.iter().all(|x| x.is_finite())
+    all_finite_slice(v.as_slice())
+}
+
+/// True when every value is finite, without a branch per value: a value is ±∞ or NaN exactly
+/// when its exponent bits are all ones, and the test is an integer OR over the slice (which
+/// the compiler vectorises). The per-step input checks use it as their fast path and search
+/// for the offending value only when it fails.
+#[inline]
+pub fn all_finite_slice(xs: &[f64]) -> bool {
+    const EXPONENT: u64 = 0x7FF0_0000_0000_0000;
+    xs.iter().fold(0u64, |acc, x| {
+        acc | u64::from(x.to_bits() & EXPONENT == EXPONENT)
+    }) == 0
 }
 
 /// The SplitMix64 finaliser: a bijective mix of 64 bits, used to derive independent seeds from

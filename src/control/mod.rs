@@ -492,6 +492,23 @@ impl Controller for Dsc {
 /// Reject NaN/∞ inputs (shared by every law; the time step is a checked [`TimeStep`]).
 pub(crate) fn check_input(input: &ControlInput) -> Result<(), ControlError> {
     let r = input.reference;
+    // fast path (every step): all 21 numbers finite, without a branch per value
+    let vs = [
+        &input.eta,
+        &input.nu,
+        &r.eta,
+        &r.eta_dot,
+        &r.eta_ddot,
+        &input.coupling,
+        &input.feedforward,
+    ];
+    let mut all = [0.0; 21];
+    for (k, v) in vs.iter().enumerate() {
+        all[3 * k..3 * k + 3].copy_from_slice(v.as_slice());
+    }
+    if crate::math::all_finite_slice(&all) {
+        return Ok(());
+    }
     for (what, v) in [
         ("eta", &input.eta),
         ("nu", &input.nu),

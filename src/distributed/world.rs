@@ -621,16 +621,13 @@ pub fn run(
         // formation metrics (as the simulator's)
         if t >= s.metrics.relative_from_s {
             for (k, &(x, y, d)) in edges.iter().enumerate() {
-                let heading = formation.heading0 + nodes[x].rotation;
-                let rel = pose_error(
-                    &pose_error(&hulls[x].state().eta, &hulls[y].state().eta),
-                    &Formation::delta_earth(&d, heading),
+                crate::sim::record_edge(
+                    &mut edge_stats[k],
+                    &hulls[x].state().eta,
+                    &hulls[y].state().eta,
+                    &d,
+                    formation.heading0 + nodes[x].rotation,
                 );
-                let p = rel.x.hypot(rel.y);
-                let st = &mut edge_stats[k];
-                st[0] = st[0].max(p);
-                st[1] = st[1].max(rel.z.abs());
-                st[2] = p;
             }
         }
         if has_network {

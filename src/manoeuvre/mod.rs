@@ -88,6 +88,26 @@ impl<'a> ManoeuvreContext<'a> {
 
     /// Check every number is finite (`dt_s` is a [`TimeStep`], checked when it was built).
     pub fn validate(&self) -> Result<(), ManoeuvreError> {
+        // fast path (every step): all finite, checked without a branch per value
+        let (e, n) = (&self.eta, &self.nu);
+        let slot = self.slot.map_or([0.0; 7], |s| {
+            let (o, c) = (s.offset, s.centroid);
+            [o.x, o.y, o.z, c.x, c.y, c.z, s.heading_rad]
+        });
+        let scalars = [
+            self.t_s,
+            self.wind_from_rad,
+            self.wind_speed_m_per_s,
+            e.x,
+            e.y,
+            e.z,
+            n.x,
+            n.y,
+            n.z,
+        ];
+        if crate::math::all_finite_slice(&scalars) && crate::math::all_finite_slice(&slot) {
+            return Ok(());
+        }
         let bad = |what: &str, v: f64| ManoeuvreError::NonFinite {
             what: what.to_string(),
             value: v,

@@ -130,6 +130,9 @@ pub struct CompiledSpec {
     pub pre: Condition,
     /// `All(invariants)`.
     pub invariants: Condition,
+    /// The termination condition (its peers resolved to modules once the fleet is known;
+    /// `spec.termination` keeps it as written).
+    pub termination: Option<Condition>,
     /// Index of `next` in the library.
     pub next: Option<usize>,
     /// The file it came from.
@@ -289,7 +292,7 @@ impl ManoeuvreLibrary {
             };
             c.pre.resolve_peers(module_of).map_err(named)?;
             c.invariants.resolve_peers(module_of).map_err(named)?;
-            if let Some(t) = &mut c.spec.termination {
+            if let Some(t) = &mut c.termination {
                 t.resolve_peers(module_of).map_err(named)?;
             }
         }
@@ -401,6 +404,7 @@ fn compile(
             enabled: true,
         },
         invariants,
+        termination: spec.termination.clone(),
         parameters,
         next,
         origin: origin.to_path_buf(),

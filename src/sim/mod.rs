@@ -16,6 +16,7 @@ mod summary;
 pub use error::SimError;
 pub use runner::{RunOutput, Simulation};
 pub use scenario::{LoadedScenario, Scenario, ScenarioError};
+pub(crate) use summary::record_edge;
 pub use summary::{
     EdgeSummary, ErrorStats, ModuleSummary, Summary, finite_or_null, opt_finite_or_null,
 };

@@ -24,7 +24,7 @@ use super::assemble::{ResolvedEvent, assemble};
 use super::events::{self, OnboardPart};
 use super::log::{Log, LogRow};
 use super::scenario::LoadedScenario;
-use super::summary::{EdgeSummary, ErrorStats, Summary};
+use super::summary::{EdgeSummary, ErrorStats, Summary, record_edge};
 use crate::formation::Formation;
 use crate::manoeuvre::ManoeuvreLibrary;
 use crate::math::{Vec3, pose_error, rotation};
@@ -158,15 +158,7 @@ impl ModuleIo {
     fn record_edges(&mut self, eta: &Vec3, previous: &[Published], heading0: f64) {
         let heading = heading0 + self.out.status.rotation_rad;
         for e in &mut self.edges[..self.edge_count] {
-            let rel = pose_error(
-                &pose_error(eta, &previous[e.b].pose),
-                &Formation::delta_earth(&e.delta, heading),
-            );
-            let p = rel.x.hypot(rel.y);
-            let st = &mut e.stats;
-            st[0] = st[0].max(p);
-            st[1] = st[1].max(rel.z.abs());
-            st[2] = p;
+            record_edge(&mut e.stats, eta, &previous[e.b].pose, &e.delta, heading);
         }
     }
 }
@@ -205,6 +197,8 @@ struct StepShared<'a> {
     edge_metrics: bool,
     /// The formation heading the slots are written at (rad).
     heading0: f64,
+    /// Modules `0..log_modules` write a log row this step (none on steps that are not logged).
+    log_modules: usize,
 }
 
 /// What one module publishes at the end of its step for the others' next step.
@@ -250,16 +244,20 @@ fn step_module(
         io.stats
             .record(sh.t, sh.step.get(), &err, &tau, sh.band_pos, sh.band_yaw);
     }
-    io.row = Some(LogRow {
-        t: sh.t,
-        module: i as u32,
-        eta,
-        nu: hull.state().nu,
-        tau,
-        eta_d: st.reference.eta,
-        err,
-        mode: st.spec as u16,
-    });
+    if i < sh.log_modules {
+        // (the row is read only on logged steps, for these modules: the others' rows are
+        // not written, which keeps their lines out of the cache at 10 000 modules)
+        io.row = Some(LogRow {
+            t: sh.t,
+            module: i as u32,
+            eta,
+            nu: hull.state().nu,
+            tau,
+            eta_d: st.reference.eta,
+            err,
+            mode: st.spec as u16,
+        });
+    }
     if !hull.integrate(sh.model, sh.t, sh.step.get()) {
         return Err(SimError::Diverged {
             module: sh.names[i].clone(),
@@ -611,6 +609,11 @@ impl Simulation {
                 .checked_sub(1)
                 .is_some_and(|k| self.metrics_due(k)),
             heading0: self.formation.heading0,
+            log_modules: if self.steps.is_multiple_of(s.log.every_n_steps as u64) {
+                s.log.max_modules
+            } else {
+                0
+            },
         };
         type Module<'m> = (
             usize,
@@ -626,6 +629,7 @@ impl Simulation {
             io.error = step_module(sh, i, hull, stack, io, publish).err();
             *report = io.has_report();
         };
+        let n_log = sh.log_modules;
         let parallel = self.stacks.len() >= PARALLEL_MIN_MODULES;
         match &self.pool {
             Some(pool) if parallel => pool.install(|| {
@@ -651,8 +655,6 @@ impl Simulation {
         }
         std::mem::swap(&mut self.previous, &mut self.published);
         // 4. in module order: errors, trace, sends, log (only the modules that have any)
-        let log_this = self.steps.is_multiple_of(s.log.every_n_steps as u64);
-        let n_log = if log_this { s.log.max_modules } else { 0 };
         for i in 0..self.stacks.len() {
             if !self.reports[i] && i >= n_log {
                 continue;

@@ -60,6 +60,27 @@ pub struct ModuleSummary {
     pub refusals: Vec<crate::supervisor::Refusal>,
 }
 
+/// Record one step of a formation edge (a, b) into its running figures `[peak position
+/// error (m), peak yaw error (rad), last position error (m)]`: the error of the relative pose
+/// η_a − η_b against δ_ab of eqs (17)–(19) rotated to the formation heading `heading_rad`.
+/// Shared by the simulator and the distributed world, so both report the same figures.
+pub(crate) fn record_edge(
+    stats: &mut [f64; 3],
+    eta_a: &Vec3,
+    eta_b: &Vec3,
+    delta: &Vec3,
+    heading_rad: f64,
+) {
+    let rel = crate::math::pose_error(
+        &crate::math::pose_error(eta_a, eta_b),
+        &crate::formation::Formation::delta_earth(delta, heading_rad),
+    );
+    let p = rel.x.hypot(rel.y);
+    stats[0] = stats[0].max(p);
+    stats[1] = stats[1].max(rel.z.abs());
+    stats[2] = p;
+}
+
 /// Serialise a float that is not finite (a NaN statistic with no samples, an unmeasured +inf
 /// rate) as `null`, anything else as itself.
 pub fn finite_or_null<S: serde::Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {

@@ -517,7 +517,7 @@ impl Hsm {
             }
             Ok(None) => {}
         }
-        let Some(term) = &spec.spec.termination else {
+        let Some(term) = &spec.termination else {
             return Handled;
         };
         match term.evaluate(&env, &mut m.term) {
