@@ -144,6 +144,9 @@ pub struct Environment {
     gm: Vec3,
     rng: ChaCha8Rng,
     unit: Normal<f64>,
+    /// The drift process's factors for the last step length: (dt (s), φ = e^{−dt/T},
+    /// √(1 − φ²)), computed once per step length instead of every step.
+    drift_factors: (f64, f64, f64),
 }
 
 impl Environment {
@@ -155,6 +158,7 @@ impl Environment {
             gm: Vec3::zeros(),
             rng: ChaCha8Rng::seed_from_u64(seed),
             unit: Normal::new(0.0, 1.0).expect("unit normal"),
+            drift_factors: (f64::NAN, 0.0, 0.0),
         })
     }
 
@@ -168,8 +172,11 @@ impl Environment {
     pub fn advance(&mut self, dt: f64) -> Vec3 {
         let d = &self.spec.drift;
         if d.time_constant_s > 0.0 {
-            let phi = (-dt / d.time_constant_s).exp();
-            let q = (1.0 - phi * phi).sqrt();
+            if self.drift_factors.0.to_bits() != dt.to_bits() {
+                let phi = (-dt / d.time_constant_s).exp();
+                self.drift_factors = (dt, phi, (1.0 - phi * phi).sqrt());
+            }
+            let (_, phi, q) = self.drift_factors;
             for i in 0..3 {
                 let n = self.unit.sample(&mut self.rng);
                 self.gm[i] = phi * self.gm[i] + d.sigma[i] * q * n;
