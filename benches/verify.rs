@@ -41,6 +41,7 @@ fn opts(k: usize, cap: usize, net: Net, symmetry: bool) -> CheckOptions {
         capacity: cap,
         lossy: matches!(net, Net::Lossy | Net::LossyDup),
         duplicating: matches!(net, Net::Dup | Net::LossyDup),
+        duplicate_filter: false,
         symmetry,
         max_states: 400_000_000,
         max_seconds: None,

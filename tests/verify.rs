@@ -17,6 +17,7 @@ fn opts(paths: &[&str], k: usize, lossy: bool, symmetry: bool) -> CheckOptions {
         capacity: 1,
         lossy,
         duplicating: false,
+        duplicate_filter: false,
         symmetry,
         max_states: 5_000_000,
         max_seconds: None,
@@ -431,6 +432,7 @@ fn explore_env() {
         capacity: env("VERIFY_CAP", "1").parse().unwrap(),
         lossy: env("VERIFY_LOSSY", "0") == "1",
         duplicating: env("VERIFY_DUP", "0") == "1",
+        duplicate_filter: env("VERIFY_FILTER", "0") == "1",
         symmetry: env("VERIFY_SYM", "0") == "1",
         recoverability: env("VERIFY_REC", "1") == "1",
         max_states: 30_000_000,
@@ -907,5 +909,17 @@ fn shipped_verdicts_with_value_symmetry() {
         assert_eq!(r.outcome, Outcome::Verified, "{r}");
         assert!(r.properties.iter().any(|p| p.name == "recoverability"));
         assert_eq!((r.states, r.transitions), (states, transitions), "{r}");
+    }
+}
+
+/// `--duplicate-filter` (issue 14): lossy, duplicating links at capacity `cap`, symmetry and
+/// value symmetry, the receivers' duplicate filter on.
+fn filtered(paths: &[&str], k: usize, cap: usize) -> CheckOptions {
+    CheckOptions {
+        capacity: cap,
+        duplicating: true,
+        duplicate_filter: true,
+        value_symmetry: true,
+        ..opts(paths, k, true, true)
     }
 }

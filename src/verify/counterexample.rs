@@ -23,6 +23,11 @@ pub struct SentStep {
     pub fate: Fate,
 }
 
+/// The message name in the trigger of a step that discarded a duplicate copy
+/// ([`CexStep::discarded_duplicate`]): a copy has no content (docs/model-checking.md, "The
+/// system that is checked").
+pub const DUPLICATE_COPY: &str = "(duplicate copy)";
+
 /// One step of a counterexample.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct CexStep {
@@ -38,6 +43,12 @@ pub struct CexStep {
     pub fired: bool,
     /// Messages sent.
     pub sent: Vec<SentStep>,
+    /// The step was the receiver's duplicate filter discarding a duplicate copy
+    /// (`--duplicate-filter`): the trigger is a receipt of [`DUPLICATE_COPY`] from the
+    /// sender, nothing fired, nothing was sent, and the engine replay has no step for it.
+    /// Absent from the JSON when false.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub discarded_duplicate: bool,
 }
 
 /// A shortest path from the initial state.
@@ -62,6 +73,11 @@ fn trigger_record(m: &Model, i: usize, cause: &Cause) -> TriggerRecord {
             }
         }
         Cause::Spont(ev) => TriggerRecord::of(&m.sys, i, &ev),
+        Cause::Discard { ch } => TriggerRecord::Receive {
+            message: DUPLICATE_COPY.into(),
+            from: module_name(m, m.chans[ch as usize].0 as usize),
+            payload: 0,
+        },
     }
 }
 
@@ -118,6 +134,9 @@ pub fn describe_state(m: &Model, s: &State) -> Vec<String> {
             let msgs: Vec<String> = q.items[..q.len as usize]
                 .iter()
                 .map(|&code| {
+                    if m.is_copy(code) {
+                        return DUPLICATE_COPY.to_string();
+                    }
                     let w = m.wire(code);
                     format!("{}({})", m.sys.messages[w.msg as usize], w.payload)
                 })
@@ -187,6 +206,8 @@ pub(crate) fn counterexample(
                 )
                 .is_some(),
             Cause::Spont(_) => true,
+            // The filter runs in the stack, below the engine: no replay step.
+            Cause::Discard { .. } => false,
         };
         if known {
             replay.steps.push(ReplayStep {
@@ -213,6 +234,7 @@ pub(crate) fn counterexample(
                     }
                 })
                 .collect(),
+            discarded_duplicate: matches!(l.cause, Cause::Discard { .. }),
         });
         cur = s2;
     }
@@ -249,6 +271,19 @@ fn trigger_text(t: &TriggerRecord) -> String {
 impl fmt::Display for Counterexample {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         for (k, s) in self.steps.iter().enumerate() {
+            if s.discarded_duplicate {
+                let from = match &s.trigger {
+                    TriggerRecord::Receive { from, .. } => from.as_str(),
+                    _ => "?",
+                };
+                writeln!(
+                    f,
+                    "  {:>3}. {}: discards a duplicate from {from} (duplicate filter)",
+                    k + 1,
+                    s.module
+                )?;
+                continue;
+            }
             let what = if s.fired {
                 format!("{} -> {}", s.from, s.to)
             } else {

@@ -182,6 +182,13 @@ pub enum Limit {
     /// dropped at a full channel for a lost one).
     #[error("--por needs --lossy (a send dropped at a full channel must also be a possible loss)")]
     PorNeedsLossy,
+    /// The duplicate filter (`--duplicate-filter`) was asked for without duplicating links:
+    /// with no duplicated send there is no copy to discard (docs/model-checking.md, "The
+    /// system that is checked").
+    #[error(
+        "--duplicate-filter needs --duplicating (the filter discards the second copy of a duplicated message; without duplication there is none)"
+    )]
+    DuplicateFilterNeedsDuplicating,
     /// A state needs too many words.
     #[error("a state needs {0} words of 64 bits; the checker handles {max}", max = super::packed::MAX_WORDS)]
     Words(usize),

@@ -21,7 +21,7 @@ mod options;
 mod por;
 mod report;
 
-pub use counterexample::{CexStep, Counterexample, SentStep, describe_state};
+pub use counterexample::{CexStep, Counterexample, DUPLICATE_COPY, SentStep, describe_state};
 pub use dot::{DOT_MAX_STATES, automaton_dot, reachable_dot};
 pub use error::{InstancesProblem, Internal, Limit, VerifyError};
 pub use explore::{Limits, Progress, Stop};
@@ -231,6 +231,7 @@ pub fn prepare(opts: &CheckOptions) -> Result<Prepared, VerifyError> {
             capacity: opts.capacity,
             lossy: opts.lossy,
             duplicating: opts.duplicating,
+            duplicate_filter: opts.duplicate_filter,
         },
         opts.symmetry,
     )?;
@@ -527,6 +528,7 @@ pub fn check_prepared(
         layout: ex.packed.describe(m),
         bitstate: ex.bitstate,
         por: ex.por_ample.map(|ample_states| Por { ample_states }),
+        duplicate_filter: m.net.duplicate_filter,
     })
 }
 

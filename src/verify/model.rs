@@ -10,7 +10,11 @@
 //!   nondeterministic choice, queued, lost (`lossy`) or queued twice (`duplicating`);
 //! - a send into a full channel is dropped (`Overflow`), in lossless mode too: capacity is the
 //!   buffer of a real link, and blocking the sender would add deadlocks that a real link does
-//!   not have.
+//!   not have;
+//! - with the duplicate filter (`NetOptions::duplicate_filter`), the second copy of a
+//!   duplicated send is queued as the content-less code [`Model::copy_code`], and the receiver
+//!   has one more step whenever a copy heads one of its inbound channels: it pops the copy
+//!   and changes nothing else ([`Cause::Discard`]).
 
 use crate::protocol::semantics::{
     Act, DestC, Dom, Event, Instance, MAX_SYSTEM_MODULES, Output, System, WireMessage,
@@ -75,6 +79,12 @@ pub enum Cause {
         /// Message code.
         code: u16,
     },
+    /// The head of channel `ch` was a duplicate copy and the receiver's duplicate filter
+    /// discarded it (`--duplicate-filter`): nothing else changed.
+    Discard {
+        /// Channel.
+        ch: u8,
+    },
 }
 
 /// A labelled step.
@@ -101,6 +111,10 @@ pub struct NetOptions {
     pub lossy: bool,
     /// A send may be duplicated.
     pub duplicating: bool,
+    /// The receivers' duplicate filter (`--duplicate-filter`, needs `duplicating`): the
+    /// second copy of a duplicated send is queued as a content-less copy, which its receiver
+    /// discards.
+    pub duplicate_filter: bool,
 }
 
 /// The transition system.
@@ -136,6 +150,9 @@ pub struct Model {
     /// Value symmetry (`--value-symmetry`, [`Model::value_symmetry`]): which variables and
     /// payloads rotate (`None`: off).
     pub values: Option<ValueSym>,
+    /// The code of a duplicate copy (`--duplicate-filter`; `u16::MAX`: off), one past the
+    /// message codes: no content, never handed to an automaton ([`Model::copy_code`]).
+    pub(super) copy: u16,
 }
 
 /// What value symmetry rotates (`flotilla check --value-symmetry`; the argument and the
@@ -160,6 +177,13 @@ pub struct ValueSym {
     pub msgs: Vec<bool>,
 }
 
+/// The wire message behind [`Model::copy_code`]: a message id no system has (receiving it
+/// yields no event), never shown as a message.
+const COPY_WIRE: WireMessage = WireMessage {
+    msg: u16::MAX,
+    payload: 0,
+};
+
 pub(super) fn dom_values(d: &Dom, n_modules: usize) -> (i8, u16, bool) {
     match d {
         Dom::Bool => (0, 2, false),
@@ -178,6 +202,9 @@ impl Model {
         }
         if net.capacity == 0 || net.capacity > MAX_CAP {
             return Err(VerifyError::Limit(Limit::Capacity(net.capacity)));
+        }
+        if net.duplicate_filter && !net.duplicating {
+            return Err(VerifyError::Limit(Limit::DuplicateFilterNeedsDuplicating));
         }
         let mut inst_of_module = [u8::MAX; MAX_SYSTEM_MODULES];
         for (i, b) in sys.instances.iter().enumerate() {
@@ -278,6 +305,14 @@ impl Model {
                 });
             }
         }
+        // The duplicate copy: one code past the messages, with a wire message no automaton
+        // knows (docs/model-checking.md, "The system that is checked").
+        let copy = if net.duplicate_filter {
+            decode.push(COPY_WIRE);
+            (decode.len() - 1) as u16
+        } else {
+            u16::MAX
+        };
         let mut peer_vars = vec![];
         for i in 0..n {
             let a = sys.automaton(i);
@@ -305,6 +340,7 @@ impl Model {
             key_chans: vec![],
             outsider_refs: vec![],
             values: None,
+            copy,
         };
         if symmetry {
             m.groups = m.symmetric_groups();
@@ -507,6 +543,19 @@ impl Model {
         Ok(())
     }
 
+    /// The code of a duplicate copy in the channels (`--duplicate-filter`; `None`: the filter
+    /// is off). It has no content: what matters about a copy is that it takes a slot and
+    /// that its receiver discards it, never what it copies.
+    pub fn copy_code(&self) -> Option<u16> {
+        (self.copy != u16::MAX).then_some(self.copy)
+    }
+
+    /// Is `code` a duplicate copy (`--duplicate-filter`)?
+    #[inline]
+    pub fn is_copy(&self, code: u16) -> bool {
+        code == self.copy
+    }
+
     /// Message code of a wire message.
     pub fn code(&self, w: WireMessage) -> Result<u16, VerifyError> {
         let (base, lo, cnt, _) = *self
@@ -618,13 +667,16 @@ impl Model {
                     q.items[MAX_CAP - 1] = 0;
                     q.len -= 1;
                 }
+                let empty = Default::default();
+                if self.is_copy(code) {
+                    // The duplicate filter discards the copy: the automaton never sees it.
+                    self.emit(i, Cause::Discard { ch: c }, None, &empty, &s1, &mut f)?;
+                    continue;
+                }
                 let from = self.sys.instances[self.chans[c as usize].0 as usize].module;
                 let cause = Cause::Recv { ch: c, code };
                 match self.sys.receive_event(i, from, self.wire(code)) {
-                    None => {
-                        let empty = Default::default();
-                        self.emit(i, cause, None, &empty, &s1, &mut f)?
-                    }
+                    None => self.emit(i, cause, None, &empty, &s1, &mut f)?,
                     Some(ev) => {
                         let step = self.sys.fire(i, &inst, &ev);
                         s1.inst[i] = step.next;
@@ -746,7 +798,12 @@ impl Model {
                             _ if q.len >= cap => Fate::Overflow,
                             Fate::Duplicated if q.len + 2 <= cap => {
                                 q.items[q.len as usize] = code;
-                                q.items[q.len as usize + 1] = code;
+                                // With the duplicate filter the second copy is a copy.
+                                q.items[q.len as usize + 1] = if self.net.duplicate_filter {
+                                    self.copy
+                                } else {
+                                    code
+                                };
                                 q.len += 2;
                                 Fate::Duplicated
                             }
@@ -767,6 +824,9 @@ impl Model {
 
     /// Re-encode a message code with its module-identity payload mapped by `map`.
     pub(super) fn remap_code(&self, code: u16, map: &[u8; MAX_SYSTEM_MODULES]) -> u16 {
+        if self.is_copy(code) {
+            return code; // no content, nothing to remap
+        }
         let w = self.decode[code as usize];
         let (base, lo, _, peer) = self.msg_codes[w.msg as usize];
         if !peer || w.payload < 0 {

@@ -20,6 +20,13 @@ pub struct CheckOptions {
     pub lossy: bool,
     /// A send may be duplicated.
     pub duplicating: bool,
+    /// The receiving stack's duplicate filter (`flotilla check --duplicate-filter`, needs
+    /// `duplicating`; docs/model-checking.md, "The system that is checked"): the second copy
+    /// of a duplicated send is marked in its channel as a copy, without content; it still
+    /// takes a slot, and its receiver discards it (a step that changes nothing else) instead
+    /// of handing it to its automaton. This is the onboard stack's per-sender sequence
+    /// number check on FIFO links, where it drops exactly the second copies.
+    pub duplicate_filter: bool,
     /// Symmetry reduction over identical instances.
     pub symmetry: bool,
     /// Stop beyond this many states: the check is then inconclusive for what it had not decided
@@ -93,6 +100,7 @@ impl Default for CheckOptions {
             capacity: 1,
             lossy: false,
             duplicating: false,
+            duplicate_filter: false,
             symmetry: false,
             max_states: 20_000_000,
             max_seconds: None,

@@ -171,6 +171,12 @@ pub struct CheckReport {
     /// Partial-order reduction (`None`: off): the counts above are those of the reduced graph.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub por: Option<Por>,
+    /// The receivers' duplicate filter was on (`--duplicate-filter`): every duplicated send's
+    /// second copy was discarded by its receiver, so the verdicts are those of the protocol
+    /// *with* the stack's filter, not of the bare automata (docs/model-checking.md). Absent
+    /// from the JSON when off.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub duplicate_filter: bool,
 }
 
 /// What a partial-order-reduced search did.
@@ -258,6 +264,14 @@ impl fmt::Display for CheckReport {
             self.wall_s, self.states_per_s, self.bytes_per_state, self.state_bytes, self.state_bits
         )?;
         writeln!(f, "state layout: {}", self.layout.join("; "))?;
+        if self.duplicate_filter {
+            writeln!(
+                f,
+                "duplicate filter (--duplicate-filter): on; each duplicated message's second \
+                 copy is discarded by its receiver (the stack's sequence-number check), so these \
+                 verdicts hold for the automata with that filter, not for the bare automata"
+            )?;
+        }
         if let Some(p) = &self.por {
             writeln!(
                 f,

@@ -333,7 +333,20 @@ impl ReplayData {
                     state: s.to.clone(),
                 });
             }
-            if let TriggerRecord::Receive {
+            if s.discarded_duplicate {
+                // The duplicate filter discarded the head of the link: its oldest message in
+                // flight, a second copy (the chart's links are the checker's FIFO channels).
+                if let TriggerRecord::Receive { from, .. } = &s.trigger
+                    && let Some(j) = idx(from)
+                    && let Some(m) = messages
+                        .iter_mut()
+                        .find(|m| m.from == j && m.to == i && m.fate == MessageFate::InFlight)
+                {
+                    m.t_recv = Some(t + 0.5);
+                    m.fate = MessageFate::Ignored;
+                    m.state_after = Some(s.to.clone());
+                }
+            } else if let TriggerRecord::Receive {
                 message,
                 from,
                 payload,

@@ -87,6 +87,12 @@ enum Command {
         /// A send may be duplicated.
         #[arg(long)]
         duplicating: bool,
+        /// The receiving stack's duplicate filter (with --duplicating): the second copy of a
+        /// duplicated message is discarded by its receiver, as the onboard stack's per-sender
+        /// sequence numbers do on FIFO links; the automata never see it. The verdicts are
+        /// then those of the automata with that filter.
+        #[arg(long, requires = "duplicating")]
+        duplicate_filter: bool,
         /// Symmetry reduction over identical instances.
         #[arg(long)]
         symmetry: bool,
@@ -205,6 +211,7 @@ fn main() -> ExitCode {
             capacity,
             lossy,
             duplicating,
+            duplicate_filter,
             symmetry,
             max_states,
             max_seconds,
@@ -234,6 +241,7 @@ fn main() -> ExitCode {
                 capacity,
                 lossy,
                 duplicating,
+                duplicate_filter,
                 symmetry,
                 max_states,
                 max_seconds,

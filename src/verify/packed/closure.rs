@@ -46,6 +46,9 @@ pub(super) fn closures(
             for &c in &m.inbound[i] {
                 let from = m.sys.instances[m.chans[c as usize].0 as usize].module;
                 for code in 1..m.decode.len() as u16 {
+                    if m.is_copy(code) {
+                        continue; // discarded by the filter, never received
+                    }
                     if let Some(ev) = m.sys.receive_event(i, from, m.wire(code)) {
                         evs.push(ev);
                     }

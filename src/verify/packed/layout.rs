@@ -195,6 +195,14 @@ impl Packed {
             } else {
                 set.iter().copied().collect()
             };
+            // With the duplicate filter every channel may hold copies: one more code, the
+            // same in every channel of a class, fixed by every permutation and rotation
+            // (docs/model-checking.md, "The system that is checked").
+            if let Some(copy) = m.copy_code()
+                && !codes.contains(&copy)
+            {
+                codes.push(copy);
+            }
             codes.insert(0, 0);
             let mut back = vec![0u16; n_codes];
             for (k, &g) in codes.iter().enumerate() {

@@ -196,6 +196,11 @@ impl Packed {
                 let code = self.alpha[c][head as usize];
                 let mut k1 = *key;
                 cf.set(&mut k1, rest);
+                if m.is_copy(code) {
+                    // The duplicate filter discards the copy; nothing else changes.
+                    out.push((k1, i as u8));
+                    continue;
+                }
                 let mi = self.recv_move(m, i, e, loc, k, code)?;
                 let mv = self.moves[mi as usize];
                 f.set(&mut k1, mv.next);
@@ -257,7 +262,12 @@ impl Packed {
                 let code = s.code as u64;
                 v = q.push(v, code);
                 if choice == dup && len + 2 <= cap {
-                    v = q.push(v, code);
+                    // The second copy: with the duplicate filter, the channel's copy code.
+                    let second = match m.copy_code() {
+                        Some(c) => self.to_local[s.ch as usize][c as usize] as u64,
+                        None => code,
+                    };
+                    v = q.push(v, second);
                 }
                 f.set(&mut k2, v);
             }
@@ -310,6 +320,11 @@ impl Packed {
                 let v = self.ch[c].get(key);
                 let (head, _) = self.chan_codecs[c].pop(v);
                 let code = self.alpha[c][head as usize];
+                if m.is_copy(code) {
+                    // Discarding a copy (duplicate filter) changes no local state and sends
+                    // nothing: invisible, and it commutes as any receipt does (por.rs).
+                    continue;
+                }
                 moves.push(self.recv_move(m, i, e, loc, k, code)?);
             }
             if best.is_some_and(|(n, _)| n <= moves.len()) {

@@ -1,6 +1,7 @@
 //! Tests of the packed fast path against the label-producing model.
 
 use super::*;
+use crate::verify::model::Cause;
 use crate::verify::{CheckOptions, prepare};
 
 fn model(k: usize, capacity: usize, symmetry: bool) -> Model {
@@ -275,4 +276,136 @@ fn lean_and_general_paths_agree() {
         }
     }
     assert!(sorted > 500 && moved_succ > 500, "{sorted} {moved_succ}");
+}
+
+fn model_filtered(k: usize, symmetry: bool, value_symmetry: bool) -> Model {
+    let o = CheckOptions {
+        paths: vec!["automata/docking".into()],
+        movers: k,
+        capacity: 2,
+        lossy: true,
+        duplicating: true,
+        duplicate_filter: true,
+        symmetry,
+        value_symmetry,
+        ..CheckOptions::default()
+    };
+    prepare(&o).unwrap().model
+}
+
+/// With the duplicate filter (`--duplicate-filter`) the fast path still agrees with the
+/// label-producing one, successor by successor (K = 3, capacity 2, lossy, duplicating): the
+/// second copy of a duplicated send is the content-less copy code, and its receiver's only
+/// step on it is the discard, which changes nothing but the channel.
+#[test]
+fn duplicate_filter_agrees_with_the_model_successors() {
+    let m = model_filtered(3, false, false);
+    let copy = m.copy_code().expect("the filter is on");
+    let mut p = Packed::new(&m).unwrap();
+    assert!(p.words <= 2, "{} bits", p.bits);
+    let mut frontier = vec![m.initial()];
+    let mut seen = std::collections::HashSet::new();
+    let mut evs = vec![];
+    let mut fast = vec![];
+    let mut st = m.initial();
+    let (mut copies, mut discards) = (0usize, 0usize);
+    while let Some(s) = frontier.pop() {
+        if seen.len() > 5000 {
+            break;
+        }
+        let k = key(&p, &m, &s);
+        p.decode(&m, &k[..p.words], &mut st);
+        assert_eq!(st, s);
+        for (c, q) in s.ch[..m.chans.len()].iter().enumerate() {
+            for (x, &code) in q.items[..q.len as usize].iter().enumerate() {
+                if code == copy {
+                    copies += 1;
+                    // A copy is queued directly behind a copy of what it duplicates, or
+                    // behind nothing once that was received.
+                    assert!(x == 0 || q.items[x - 1] != copy, "channel {c}: {q:?}");
+                }
+            }
+        }
+        let mut slow = vec![];
+        m.successors(&s, &mut evs, |l, s2| {
+            if let Cause::Discard { ch } = l.cause {
+                discards += 1;
+                assert_eq!(s.ch[ch as usize].items[0], copy);
+                assert_eq!(s2.inst, s.inst);
+                assert_eq!(l.nsend, 0);
+                assert!(l.transition.is_none());
+            }
+            slow.push(*s2)
+        })
+        .unwrap();
+        fast.clear();
+        p.successors(&m, &k, &mut fast).unwrap();
+        assert_eq!(slow.len(), fast.len());
+        for (a, (b, _)) in slow.iter().zip(&fast) {
+            assert_eq!(&key(&p, &m, a), b);
+            if seen.insert(*b) {
+                frontier.push(*a);
+            }
+        }
+    }
+    assert!(seen.len() > 5000);
+    assert!(
+        copies > 100 && discards > 100,
+        "{copies} copies, {discards} discards"
+    );
+}
+
+/// With the duplicate filter, symmetry and value symmetry: every permutation of the movers
+/// has the same canonical form, and the moved-member shortcut agrees with the full one, over
+/// the first few thousand states of K = 3 at capacity 2 (copies included: the copy code is
+/// fixed by permutations and rotations).
+#[test]
+fn duplicate_copies_under_symmetry_and_value_symmetry() {
+    for vs in [false, true] {
+        let m = model_filtered(3, true, vs);
+        let copy = m.copy_code().unwrap();
+        let mut p = Packed::new(&m).unwrap();
+        let q = p.clone();
+        let w = p.words;
+        let mut frontier = vec![key(&p, &m, &m.initial())];
+        let mut seen = std::collections::HashSet::new();
+        let mut succ = vec![];
+        let mut st = m.initial();
+        let mut with_copy = 0usize;
+        while let Some(k) = frontier.pop() {
+            if seen.len() > 3000 {
+                break;
+            }
+            let mut c = k;
+            q.canon(&m, &mut c[..w]);
+            for perm3 in [[0u8, 2, 1], [1, 0, 2], [1, 2, 0], [2, 0, 1], [2, 1, 0]] {
+                let mut perm = IDENTITY;
+                perm[..3].copy_from_slice(&perm3);
+                let mut t = k;
+                q.apply_perm(&m, &mut t[..w], &perm);
+                q.canon(&m, &mut t[..w]);
+                assert_eq!(t, c, "value symmetry {vs}");
+            }
+            q.decode(&m, &c[..w], &mut st);
+            if st.ch[..m.chans.len()]
+                .iter()
+                .any(|ch| ch.items[..ch.len as usize].contains(&copy))
+            {
+                with_copy += 1;
+            }
+            let ctx = q.moved_context(&c[..w]);
+            succ.clear();
+            p.successors(&m, &c, &mut succ).unwrap();
+            for &(s2, mover) in &succ {
+                let (mut a, mut b) = (s2, s2);
+                q.canon(&m, &mut a[..w]);
+                q.canon_moved(&m, &mut b[..w], ctx.as_ref(), mover);
+                assert_eq!(a, b, "value symmetry {vs}");
+                if seen.insert(a) {
+                    frontier.push(a);
+                }
+            }
+        }
+        assert!(with_copy > 100, "value symmetry {vs}: {with_copy}");
+    }
 }

@@ -44,6 +44,12 @@
 //! reads `sess` while `blocked_for` is `Nobody`; a `Set(sess, Int(1))`, or a guard comparing a
 //! payload with a literal, would be caught here.)
 //!
+//! With the duplicate filter (`--duplicate-filter`) a channel may also hold the content-less
+//! copy code ([`Model::copy_code`]): every rotation fixes it (`code_rot` maps it to itself,
+//! and the channel tables rotate the codes around it), and the step that discards it pops the
+//! head and changes no local state, so it commutes with every group element without a check:
+//! the same pop in the rotated state, whose head is the copy too.
+//!
 //! What the search explores is then the quotient of the states reachable from *any* rotation
 //! of the initial state (the rotations of the initial state need not be reachable from it:
 //! after a mover's first attempt its session is 1 while the platform has left `Indep` for
@@ -135,7 +141,8 @@ impl Packed {
         for k in 0..n {
             for c in 0..n_codes {
                 let w = m.wire(c as u16);
-                let r = if c != 0 && sym.msgs[w.msg as usize] {
+                // A duplicate copy has no content: every rotation fixes it.
+                let r = if c != 0 && !m.is_copy(c as u16) && sym.msgs[w.msg as usize] {
                     m.code(crate::protocol::semantics::WireMessage {
                         msg: w.msg,
                         payload: rot_val(w.payload, k, lo, n),
