@@ -923,3 +923,187 @@ fn filtered(paths: &[&str], k: usize, cap: usize) -> CheckOptions {
         ..opts(paths, k, true, true)
     }
 }
+
+/// The one-bit automata (`tests/automata/one_bit/`), which violate three invariants at K = 2,
+/// capacity 2 on duplicating links (`one_bit_sessions_fail_under_duplication`), are verified
+/// *with* the receivers' duplicate filter: on duplicating links (the failing configuration,
+/// plus the filter), and on lossy, duplicating links with recoverability, through symmetry and
+/// through value symmetry. With the stale second copies gone, one bit separates an attempt
+/// from the previous one, as the alternating-bit argument says on lossy FIFO links; with value
+/// symmetry the quotient is the shipped (three-session) automata's, state for state.
+#[test]
+fn one_bit_sessions_hold_with_the_duplicate_filter() {
+    let dup_only = CheckOptions {
+        duplicate_filter: true,
+        ..duplicating_k2_cap2(&ONE_BIT)
+    };
+    let lossy_sym = CheckOptions {
+        value_symmetry: false,
+        ..filtered(&ONE_BIT, 2, 2)
+    };
+    for (o, want) in [
+        (dup_only, (1_224_995, Some(2_448_562), 12_201_802, 44)),
+        (lossy_sym, (1_253_955, Some(2_506_482), 17_355_890, 37)),
+        (filtered(&ONE_BIT, 2, 2), (257_832, None, 3_697_093, 27)),
+    ] {
+        let r = check(&o);
+        assert_eq!(r.outcome, Outcome::Verified, "{o:?}\n{r}");
+        assert!(r.duplicate_filter);
+        assert_eq!(
+            (r.states, r.full_states, r.transitions, r.max_depth),
+            want,
+            "{o:?}"
+        );
+        assert_eq!(
+            r.properties.iter().any(|p| p.name == "recoverability"),
+            o.recoverability
+        );
+    }
+}
+
+/// The shipped automata with the duplicate filter, lossy and duplicating links, symmetry and
+/// value symmetry, every property including recoverability: K = 2 at capacity 2 (4 383 015
+/// states without the filter), the same on two threads; K = 3 at capacity 1, where a
+/// duplicate never fits a channel, so the filter changes nothing (the counts of the unfiltered
+/// run). K = 3 at capacity 2: `shipped_k3_cap2_with_the_duplicate_filter` (ignored).
+#[test]
+fn shipped_verdicts_with_the_duplicate_filter() {
+    let o = filtered(&["automata/docking"], 2, 2);
+    let r = check(&o);
+    assert_eq!(r.outcome, Outcome::Verified, "{r}");
+    assert!(r.properties.iter().any(|p| p.name == "recoverability"));
+    assert_eq!(
+        (r.states, r.transitions, r.max_depth),
+        (257_832, 3_697_093, 27),
+        "{r}"
+    );
+    let two = check(&CheckOptions {
+        threads: 2,
+        ..o.clone()
+    });
+    assert_eq!(
+        (two.states, two.transitions, two.max_depth, two.edges),
+        (r.states, r.transitions, r.max_depth, r.edges)
+    );
+    let text = r.to_string();
+    assert!(
+        text.contains("duplicate filter (--duplicate-filter): on"),
+        "{text}"
+    );
+    let json = serde_json::to_value(&r).unwrap();
+    assert_eq!(json["duplicate_filter"], serde_json::Value::Bool(true));
+
+    let cap1 = check(&filtered(&["automata/docking"], 3, 1));
+    let plain = check(&CheckOptions {
+        duplicate_filter: false,
+        ..filtered(&["automata/docking"], 3, 1)
+    });
+    assert_eq!(cap1.outcome, Outcome::Verified, "{cap1}");
+    assert_eq!(
+        (cap1.states, cap1.transitions, cap1.max_depth),
+        (plain.states, plain.transitions, plain.max_depth)
+    );
+    assert_eq!((cap1.states, cap1.transitions), (26_769, 501_969));
+    // Off, the report says nothing about it (the JSON has no such key).
+    assert!(!plain.duplicate_filter);
+    assert!(!plain.to_string().contains("duplicate filter"));
+    let json = serde_json::to_value(&plain).unwrap();
+    assert!(json.get("duplicate_filter").is_none());
+}
+
+/// Issue 14's last configuration: K = 3, capacity 2, lossy and duplicating links, with the
+/// duplicate filter, symmetry and value symmetry, no recoverability (the edge graph would
+/// hold about 10^9 transitions). Verified in 40 754 414 states. Ignored in CI: 115 s in
+/// release on two threads (load 4–5), about 2 GB. Run with
+/// `cargo test --release --test verify -- --ignored shipped_k3_cap2_with_the_duplicate_filter`,
+/// or `flotilla check automata/docking --movers 3 --capacity 2 --lossy --duplicating
+/// --duplicate-filter --symmetry --value-symmetry --no-recoverability --max-states 60000000`.
+#[test]
+#[ignore]
+fn shipped_k3_cap2_with_the_duplicate_filter() {
+    let r = check(&CheckOptions {
+        recoverability: false,
+        max_states: 60_000_000,
+        threads: 2,
+        ..filtered(&["automata/docking"], 3, 2)
+    });
+    assert_eq!(r.outcome, Outcome::Verified, "{r}");
+    assert_eq!(
+        (r.states, r.transitions, r.max_depth),
+        (40_754_414, 831_190_332, 40),
+        "{r}"
+    );
+}
+
+/// The duplicate filter with partial-order reduction (the same verdicts as the full search,
+/// at most as many states, the counterexamples replay; the discard of a copy is an invisible
+/// step), with a bitstate search (at most the exact count, nothing proved), and refused
+/// without duplicating links: one mover at capacity 2, lossy and duplicating links, the
+/// shipped docking automata, the late-grant variant (violated) and the separation automata.
+#[test]
+fn duplicate_filter_with_por_and_bitstate() {
+    let late_grant = ["tests/automata/late_grant_moving.ron", STATIONARY, PROPS];
+    let base = |paths: &[&str]| CheckOptions {
+        capacity: 2,
+        duplicating: true,
+        duplicate_filter: true,
+        recoverability: false,
+        ..opts(paths, 1, true, false)
+    };
+    for o in [
+        base(&["automata/docking"]),
+        base(&late_grant),
+        base(&["automata/separation"]),
+    ] {
+        let full = check(&o);
+        let por_opts = CheckOptions {
+            por: true,
+            ..o.clone()
+        };
+        let por = check(&por_opts);
+        let verdicts = |r: &CheckReport| {
+            r.properties
+                .iter()
+                .map(|p| (p.name.clone(), p.verdict))
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(verdicts(&full), verdicts(&por), "{o:?}\n{por}");
+        assert!(por.states <= full.states, "{o:?}");
+        assert!(por.duplicate_filter && full.duplicate_filter);
+        for p in &por.properties {
+            if p.verdict == Verdict::Violated && p.counterexample.is_some() {
+                caught_opts(&por_opts, &p.name);
+            }
+        }
+        let two = check(&CheckOptions {
+            threads: 2,
+            ..por_opts.clone()
+        });
+        assert_eq!(
+            (por.states, por.transitions, por.por),
+            (two.states, two.transitions, two.por)
+        );
+        let bits = check(&CheckOptions {
+            bitstate: Some(26),
+            ..o.clone()
+        });
+        assert!(bits.states <= full.states, "{o:?}");
+        match full.outcome {
+            Outcome::Verified => assert_eq!(bits.outcome, Outcome::Inconclusive, "{o:?}"),
+            _ => assert_ne!(bits.outcome, Outcome::Verified, "{o:?}"),
+        }
+    }
+    let e = run_check(
+        &CheckOptions {
+            duplicate_filter: true,
+            ..opts(&["automata/docking"], 1, true, false)
+        },
+        &mut |_| {},
+    )
+    .unwrap_err();
+    assert!(
+        e.to_string()
+            .contains("--duplicate-filter needs --duplicating"),
+        "{e}"
+    );
+}

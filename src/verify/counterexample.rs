@@ -329,3 +329,41 @@ impl Counterexample {
         crate::ronfile::to_string(&self.replay).unwrap_or_default()
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A step of the duplicate filter reads as a discard, naming the sender, and has no
+    /// replay step of its own.
+    #[test]
+    fn a_discarded_copy_reads_as_such() {
+        let c = Counterexample {
+            steps: vec![CexStep {
+                module: "stationary".into(),
+                from: "Blocked".into(),
+                to: "Blocked".into(),
+                trigger: TriggerRecord::Receive {
+                    message: DUPLICATE_COPY.into(),
+                    from: "moving1".into(),
+                    payload: 0,
+                },
+                fired: false,
+                sent: vec![],
+                discarded_duplicate: true,
+            }],
+            last_state: vec![],
+            replay: Replay::default(),
+        };
+        let text = c.to_string();
+        assert!(
+            text.contains("1. stationary: discards a duplicate from moving1 (duplicate filter)"),
+            "{text}"
+        );
+        let json = serde_json::to_string(&c.steps[0]).unwrap();
+        assert!(json.contains("\"discarded_duplicate\":true"), "{json}");
+        let mut plain = c.steps[0].clone();
+        plain.discarded_duplicate = false;
+        assert!(!serde_json::to_string(&plain).unwrap().contains("discarded"));
+    }
+}
