@@ -182,3 +182,42 @@ fn run_html_and_view_write_the_same_self_contained_page_every_time() {
     assert_eq!(code, 1);
     assert!(err.contains("replay.json"), "{err}");
 }
+
+/// `check --duplicate-filter` (issue 14): refused without `--duplicating` (a usage error,
+/// exit status 2, naming the missing flag); with it, the report and the JSON say the filter
+/// was on.
+#[test]
+fn check_duplicate_filter_needs_duplicating_and_is_reported() {
+    let (code, out, err) = flotilla(&[
+        "check",
+        "automata/docking",
+        "--movers",
+        "1",
+        "--lossy",
+        "--duplicate-filter",
+    ]);
+    assert_eq!(code, 2, "{out}{err}");
+    assert!(err.contains("--duplicating"), "{err}");
+    let args = [
+        "check",
+        "automata/docking",
+        "--movers",
+        "1",
+        "--capacity",
+        "2",
+        "--lossy",
+        "--duplicating",
+        "--duplicate-filter",
+        "--threads",
+        "1",
+    ];
+    let (code, out, err) = flotilla(&args);
+    assert_eq!(code, 0, "{out}{err}");
+    assert!(
+        out.contains("duplicate filter (--duplicate-filter): on"),
+        "{out}"
+    );
+    let (code, out, err) = flotilla(&[&args[..], &["--json"]].concat());
+    assert_eq!(code, 0, "{out}{err}");
+    assert!(out.contains("\"duplicate_filter\": true"), "{out}");
+}
