@@ -1012,10 +1012,11 @@ fn shipped_verdicts_with_the_duplicate_filter() {
 }
 
 /// Issue 14's last configuration: K = 3, capacity 2, lossy and duplicating links, with the
-/// duplicate filter, symmetry and value symmetry, no recoverability (the edge graph would
-/// hold about 4 × 10^8 distinct edges). Verified in 40 754 414 states. Ignored in CI: in
-/// release 109.9 s on one thread (load 4.3–7.2), 115.1 s and 133.6 s on two (load 3.9–5.3 and
-/// 8.1–8.9: the machine was shared), 2.1 GB; a debug build is slower still. Run with
+/// duplicate filter, symmetry and value symmetry, no recoverability (the edge graph holds
+/// 431 279 883 distinct edges: verified once with it, 271.5 s and 11.4 GB on two threads).
+/// Verified in 40 754 414 states. Ignored in CI: in release 109.9 s on one thread (load
+/// 4.3–7.2), 115.1 s and 133.6 s on two (load 3.9–5.3 and 8.1–8.9: the machine was shared),
+/// 2.1 GB; a debug build is slower still. Run with
 /// `cargo test --release --test verify -- --ignored shipped_k3_cap2_with_the_duplicate_filter`,
 /// or `flotilla check automata/docking --movers 3 --capacity 2 --lossy --duplicating
 /// --duplicate-filter --symmetry --value-symmetry --no-recoverability --max-states 60000000`.
