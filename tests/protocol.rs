@@ -574,6 +574,45 @@ fn duplicating_reordering_links_reach_the_automata_as_lossy_fifo_links() {
 }
 
 #[test]
+fn the_duplicate_filter_discards_repeats_and_forgets_a_lost_sender() {
+    use flotilla::protocol::engine::ProtocolInstance;
+    use flotilla::protocol::semantics::WireMessage;
+    let sys = std::sync::Arc::new(system(&["left"]));
+    let library = builtin_library();
+    let mut station = ProtocolInstance::all(&sys, &library).remove(0);
+    let abort = sys.messages.iter().position(|m| m == "Abort").unwrap() as u16;
+    let numbered = |number| NumberedMessage {
+        msg: WireMessage {
+            msg: abort,
+            payload: 0,
+        },
+        number,
+    };
+    let mut out = StepOutput::default();
+    let mut trace = vec![];
+    let mut discarded = |station: &mut ProtocolInstance, number| {
+        trace.clear();
+        station.receive(1.0, 1, numbered(number), &mut out, &mut trace);
+        matches!(
+            trace.as_slice(),
+            [TraceEntry {
+                event: TraceEvent::DuplicateDiscarded { .. },
+                ..
+            }]
+        )
+    };
+    // a stale Abort in Indep is acknowledged: the automaton sees number 5 ...
+    assert!(!discarded(&mut station, 5));
+    // ... but not its second copy, nor an older message overtaken by it
+    assert!(discarded(&mut station, 5));
+    assert!(discarded(&mut station, 3));
+    assert!(!discarded(&mut station, 6));
+    // declared lost: a restarted sender numbering from 1 again is heard
+    station.lost(2.0, 1, &mut StepOutput::default(), &mut vec![]);
+    assert!(!discarded(&mut station, 1));
+}
+
+#[test]
 fn two_competing_movers_one_granted_then_the_other() {
     let r = run(
         &["left", "right"],

@@ -424,7 +424,8 @@ impl ProtocolInstance {
     }
 
     /// The host's failure detector declares module `lost` gone (power loss, process gone):
-    /// offered as a `Lost` event (ignored, and traced so, when no transition takes it).
+    /// offered as a `Lost` event (ignored, and traced so, when no transition takes it). The
+    /// duplicate filter forgets the last number accepted from it ([`NumberedMessage`]).
     pub fn lost(
         &mut self,
         t_s: f64,
@@ -432,6 +433,11 @@ impl ProtocolInstance {
         out: &mut StepOutput,
         trace: &mut Vec<TraceEntry>,
     ) {
+        // the duplicate filter forgets the lost sender's count: if its process comes back, it
+        // numbers from 1 again and must not be muted until it passes its old count
+        if let Some(last) = self.accepted_number.get_mut(lost) {
+            *last = 0;
+        }
         match u8::try_from(lost) {
             Ok(from) => {
                 self.offer(t_s, &Event::Lost { from }, out, trace);
