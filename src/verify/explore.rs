@@ -220,20 +220,10 @@ impl<const W: usize> Table<W> {
 
     /// Insert `k` with id `id`; returns `None` if it was new, else the slot that holds it
     /// (its id is `ids[slot]`, read later so that those misses overlap too).
-    #[inline]
+    #[inline(always)]
     fn insert(&mut self, k: &[u64; W], h: u64, id: u32) -> Option<usize> {
         if self.bitset.is_some() {
-            let (a, b) = self.bit_positions(h);
-            let words = self.bitset.as_mut()?.get_mut::<1>();
-            let (ma, mb) = (1u64 << (a % 64), 1u64 << (b % 64));
-            let seen = words[a / 64][0] & ma != 0 && words[b / 64][0] & mb != 0;
-            if seen {
-                return Some(0);
-            }
-            words[a / 64][0] |= ma;
-            words[b / 64][0] |= mb;
-            self.len += 1;
-            return None;
+            return self.insert_bit(h);
         }
         if self.will_grow() {
             self.grow();
@@ -243,20 +233,36 @@ impl<const W: usize> Table<W> {
         let slots = self.slots.get_mut::<W>();
         let nk = k.map(|w| !w);
         loop {
-            let e = &slots[i];
+            let e = &slots[i & mask];
             if *e == nk {
-                return Some(i);
+                return Some(i & mask);
             }
             if e[0] == 0 && is_empty(e) {
-                slots[i] = nk;
+                slots[i & mask] = nk;
                 if self.with_ids {
-                    self.ids[i] = id;
+                    self.ids[i & mask] = id;
                 }
                 self.len += 1;
                 return None;
             }
-            i = (i + 1) & mask;
+            i += 1;
         }
+    }
+
+    /// [`Table::insert`] of a bitstate table.
+    #[inline(never)]
+    fn insert_bit(&mut self, h: u64) -> Option<usize> {
+        let (a, b) = self.bit_positions(h);
+        let words = self.bitset.as_mut()?.get_mut::<1>();
+        let (ma, mb) = (1u64 << (a % 64), 1u64 << (b % 64));
+        let seen = words[a / 64][0] & ma != 0 && words[b / 64][0] & mb != 0;
+        if seen {
+            return Some(0);
+        }
+        words[a / 64][0] |= ma;
+        words[b / 64][0] |= mb;
+        self.len += 1;
+        None
     }
 
     fn grow(&mut self) {
@@ -726,9 +732,21 @@ fn generate<const W: usize>(
         // (a step changes its own instance's field or pops one of its own inbound channels):
         // duplicates are only searched among the same instance's successors, which are
         // consecutive.
+        // The state's successors are written in place (one resize each, no push per
+        // successor), then canonicalised and hashed where they are new to the state.
+        let base = out.succ.len();
+        let n = batch.len();
+        out.succ.extend(batch.iter().map(|x| x.0));
+        out.same.resize(base + n, UNIQUE);
+        out.hashes.resize(base + n, 0);
+        let (succ, same, hashes) = (
+            &mut out.succ[base..],
+            &mut out.same[base..],
+            &mut out.hashes[base..],
+        );
         let mut lo = 0usize;
-        for j in 0..batch.len() {
-            let (mut k, mover) = batch[j];
+        for j in 0..n {
+            let (k, mover) = batch[j];
             if j > 0 && batch[j - 1].1 != mover {
                 lo = j;
             }
@@ -741,13 +759,11 @@ fn generate<const W: usize>(
                     .map_or(UNIQUE, |p| (lo + p) as u32)
             };
             if s == UNIQUE {
-                packed.canon_moved(m, &mut k, ctx.as_ref(), mover);
-                out.hashes.push(hash(&k));
+                packed.canon_moved(m, &mut succ[j], ctx.as_ref(), mover);
+                hashes[j] = hash(&succ[j]);
             } else {
-                out.hashes.push(0);
+                same[j] = s;
             }
-            out.succ.push(k);
-            out.same.push(s);
         }
         out.ends.push(out.succ.len() as u32);
     }
@@ -861,15 +877,32 @@ impl<const W: usize> Merge<'_, W> {
     }
 
     /// Evaluate, sequentially, the stored states whose checks have not been applied (those a
-    /// search that stopped early did not expand).
+    /// search that stopped early did not expand). Memoised by local signature as in
+    /// [`generate`], with a memo of its own: a hit then means this loop has already marked the
+    /// signature's local states in `seen`.
     fn evaluate_rest(&mut self, packed: &Packed, ev: &Evaluator) {
         let mut flags = vec![0u64; ev.stride];
         let mut seen = vec![0u64; self.states_seen.len()];
+        let mut memo = EvalMemo::new();
         for id in self.evaluated..self.len {
-            let key = &self.keys[id * W..(id + 1) * W];
-            packed.decode(self.m, key, &mut self.st);
-            flags.iter_mut().for_each(|w| *w = 0);
-            ev.eval(self.m, &self.st, &mut flags, &mut seen);
+            let mut key = [0u64; W];
+            key.copy_from_slice(&self.keys[id * W..(id + 1) * W]);
+            let sig = if ev.memo {
+                packed.local_signature(&key)
+            } else {
+                None
+            };
+            match sig.and_then(|s| memo.get(s)) {
+                Some(o) => flags.copy_from_slice(&memo.flags[o..o + ev.stride]),
+                None => {
+                    packed.decode(self.m, &key, &mut self.st);
+                    flags.iter_mut().for_each(|w| *w = 0);
+                    ev.eval(self.m, &self.st, &mut flags, &mut seen);
+                    if let Some(s) = sig {
+                        memo.insert(s, &flags);
+                    }
+                }
+            }
             self.apply(ev, id as u32, &flags);
         }
         for (a, s) in self.states_seen.iter_mut().zip(&seen) {
@@ -878,10 +911,24 @@ impl<const W: usize> Merge<'_, W> {
         self.evaluated = self.len;
     }
 
+    /// The end of the expansion of state `cur` (`nsucc` successors, `taken` of them kept):
+    /// transitions counted, deadlock checked, the next state.
+    #[inline]
+    fn after_expansion(&mut self, packed: &Packed, cur: usize, nsucc: usize, taken: usize) {
+        self.transitions += taken as u64;
+        if nsucc == 0 && self.deadlock.is_none() {
+            let key = &self.keys[cur * W..(cur + 1) * W];
+            packed.decode(self.m, key, &mut self.st);
+            if !self.m.is_final(&self.st) {
+                self.deadlock = Some(cur as u32);
+            }
+        }
+        self.cur += 1;
+    }
+
     /// Merge the successors of the states `cur..cur + g.len()`. Stops (setting `stopped`) at
     /// the state bound or the time limit.
     fn merge(&mut self, packed: &Packed, ev: &Evaluator, g: &Generated<W>) {
-        let m = self.m;
         for (a, s) in self.states_seen.iter_mut().zip(&g.seen) {
             *a |= s;
         }
@@ -916,6 +963,29 @@ impl<const W: usize> Merge<'_, W> {
                 }
             }
             ahead = ahead.max(until);
+            if !self.need_edges && g.amp.is_empty() {
+                // The common case (no edges, no partial-order reduction): only the new
+                // successors need the table.
+                for (k, (&same, &h)) in g.succ[start..end]
+                    .iter()
+                    .zip(g.same[start..end].iter().zip(&g.hashes[start..end]))
+                {
+                    if same == UNIQUE && self.table.insert(k, h, self.len as u32).is_none() {
+                        if self.len >= self.max_states {
+                            self.stopped = Some(Stop::StateBound {
+                                limit: self.max_states,
+                            });
+                            return;
+                        }
+                        self.len += 1;
+                        self.keys.extend_from_slice(k);
+                        self.parent.push(cur as u32);
+                    }
+                }
+                self.after_expansion(packed, cur, end - start, end - start);
+                start = end;
+                continue;
+            }
             self.succ.clear();
             // Partial-order reduction: only the ample set's successors, if every one of them
             // is new (the cycle proviso); else all of them.
@@ -976,22 +1046,13 @@ impl<const W: usize> Merge<'_, W> {
             if self.need_edges {
                 resolve(&mut self.succ, &self.table.ids);
             }
-            let nsucc = end - start;
-            self.transitions += (to - from) as u64;
-            if nsucc == 0 && self.deadlock.is_none() {
-                let key = &self.keys[cur * W..(cur + 1) * W];
-                packed.decode(m, key, &mut self.st);
-                if !m.is_final(&self.st) {
-                    self.deadlock = Some(cur as u32);
-                }
-            }
             if self.need_edges {
                 self.succ.sort_unstable();
                 self.succ.dedup();
                 self.edges
                     .extend(self.succ.iter().map(|&t| (cur as u32, t as u32)));
             }
-            self.cur += 1;
+            self.after_expansion(packed, cur, end - start, to - from);
             start = end;
         }
         match (self.full.as_mut(), g.orbits) {

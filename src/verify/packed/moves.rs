@@ -44,7 +44,20 @@ pub(super) struct InstTables {
 
 impl Packed {
     /// The memoised entry of instance `i` in local state `loc`.
+    #[inline]
     pub(super) fn entry(&mut self, m: &Model, i: usize, loc: u64) -> Result<Entry, VerifyError> {
+        let t = &self.tables[i];
+        if let Some(&known) = t.dense.get(loc as usize)
+            && known != NONE
+        {
+            return Ok(t.entries[known as usize]);
+        }
+        self.entry_slow(m, i, loc)
+    }
+
+    /// [`Packed::entry`] off the dense table's hits (kept out of line).
+    #[inline(never)]
+    fn entry_slow(&mut self, m: &Model, i: usize, loc: u64) -> Result<Entry, VerifyError> {
         let t = &self.tables[i];
         let known = if t.dense.is_empty() {
             t.sparse.get(&loc).copied().unwrap_or(NONE)
@@ -205,7 +218,7 @@ impl Packed {
         Ok(())
     }
 
-    #[inline]
+    #[inline(always)]
     pub(super) fn emit<const W: usize>(
         &mut self,
         m: &Model,

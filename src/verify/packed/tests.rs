@@ -22,6 +22,69 @@ fn key(p: &Packed, m: &Model, s: &State) -> [u64; 2] {
     k
 }
 
+/// The one-word form of the flat layout gives the same sort keys, canonical forms and
+/// moved-successor forms and orbit sizes as the flat layout on words (K = 3 and K = 4 at
+/// capacity 1, K = 2 at capacity 2: one-word keys).
+#[test]
+fn one_word_and_lean_paths_agree() {
+    for (k, cap) in [(3, 1), (2, 2), (4, 1)] {
+        let m = model(k, cap, true);
+        let p = Packed::new(&m).unwrap();
+        assert_eq!(p.words, 1);
+        let l = p.groups[0].lean.clone().expect("lean path");
+        assert!(l.one.is_some(), "one-word path");
+        let mut words = p.clone();
+        if let Some(l) = words.groups[0].lean.as_mut() {
+            l.one = None;
+        }
+        let mut q = p.clone();
+        let mut frontier = vec![key(&p, &m, &m.initial())];
+        let mut seen = std::collections::HashSet::new();
+        let mut succ = vec![];
+        let (mut sorted, mut moved_succ) = (0, 0);
+        while let Some(x) = frontier.pop() {
+            if seen.len() > 3000 {
+                break;
+            }
+            let mut perm = IDENTITY;
+            perm[..k].reverse();
+            let mut y = x;
+            p.apply_perm_general(&m, &mut y[..1], &perm);
+            let lw = words.groups[0].lean.clone().unwrap();
+            assert_eq!(p.lean_keys(&l, &y[..1]), words.lean_keys(&lw, &y[..1]));
+            let (mut a, mut b) = (y, y);
+            p.canon(&m, &mut a[..1]);
+            words.canon(&m, &mut b[..1]);
+            assert_eq!(a, b);
+            sorted += usize::from(a != y);
+            let mut c = x;
+            p.canon(&m, &mut c[..1]);
+            let (ctx_o, ctx_w) = (p.moved_context(&c[..1]), words.moved_context(&c[..1]));
+            assert_eq!(ctx_o, ctx_w);
+            assert_eq!(
+                p.orbit_size_ctx(&m, &c[..1], ctx_o.as_ref()),
+                words.orbit_size(&m, &c[..1])
+            );
+            succ.clear();
+            q.successors(&m, &c, &mut succ).unwrap();
+            for &(s2, mover) in &succ {
+                let (mut a, mut b) = (s2, s2);
+                p.canon_moved(&m, &mut a[..1], ctx_o.as_ref(), mover);
+                words.canon_moved(&m, &mut b[..1], ctx_w.as_ref(), mover);
+                assert_eq!(a, b);
+                moved_succ += usize::from(a != s2);
+                if seen.insert(s2) {
+                    frontier.push(s2);
+                }
+            }
+        }
+        assert!(
+            sorted > 100 && moved_succ > 100,
+            "{k} {cap}: {sorted} {moved_succ}"
+        );
+    }
+}
+
 /// The fast path agrees with the label-producing one ([`Model::successors`]), successor
 /// by successor, over the first few thousand states of a lossy, duplicating K = 3 run.
 #[test]
