@@ -47,7 +47,7 @@ impl Outgoing {
 /// counter per sender, over all its receivers); a network that duplicates a message delivers
 /// both copies with the same number. A receiving instance accepts a message only if its number
 /// is greater than the last it accepted from that sender, and discards it otherwise (traced as
-/// [`TraceEvent::DuplicateDiscarded`](super::trace::TraceEvent::DuplicateDiscarded)). On a
+/// [`TraceEvent::DuplicateDiscarded`]). On a
 /// FIFO link this discards exactly the second copies; on a link that reorders, a message
 /// overtaken by a later one is discarded too (a loss, which the protocol survives). So whatever
 /// the link does, the automaton sees a lossy, non-duplicating, order-preserving channel: the
