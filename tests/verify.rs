@@ -9,6 +9,11 @@ use std::path::PathBuf;
 const STATIONARY: &str = "automata/docking/stationary.ron";
 const MOVING: &str = "automata/docking/moving.ron";
 const PROPS: &str = "automata/docking/properties.ron";
+/// The deliberately broken variants (tests/automata/): the platform does not block, the mover
+/// acts on a late Grant, the platform never acknowledges an Abort.
+const NO_BLOCK: [&str; 3] = ["tests/automata/no_block_stationary.ron", MOVING, PROPS];
+const LATE_GRANT: [&str; 3] = [STATIONARY, "tests/automata/late_grant_moving.ron", PROPS];
+const NO_ACK: [&str; 3] = ["tests/automata/no_abort_ack_stationary.ron", MOVING, PROPS];
 
 fn opts(paths: &[&str], k: usize, lossy: bool, symmetry: bool) -> CheckOptions {
     CheckOptions {
@@ -264,6 +269,24 @@ fn steps(text: &str) -> usize {
         .count()
 }
 
+/// Lossy links at capacity `cap` (duplicating if `dup`), with or without symmetry and the
+/// recoverability edge graph.
+fn lossy_opts(
+    paths: &[&str],
+    k: usize,
+    cap: usize,
+    dup: bool,
+    symmetry: bool,
+    recoverability: bool,
+) -> CheckOptions {
+    CheckOptions {
+        capacity: cap,
+        duplicating: dup,
+        recoverability,
+        ..opts(paths, k, true, symmetry)
+    }
+}
+
 const ONE_BIT: [&str; 3] = [
     "tests/automata/one_bit/moving.ron",
     "tests/automata/one_bit/stationary.ron",
@@ -311,7 +334,7 @@ fn one_bit_sessions_fail_under_duplication() {
 /// parents, is just as short, and replays in the engine.
 #[test]
 fn counterexamples_are_rebuilt_under_symmetry() {
-    let paths = &["tests/automata/no_block_stationary.ron", MOVING, PROPS];
+    let paths = &NO_BLOCK;
     let plain = caught(paths, 2, false, "exclusive_docking");
     let sym = caught_with(paths, 2, false, true, "exclusive_docking");
     assert_eq!(steps(&sym), 7, "{sym}");
@@ -322,34 +345,19 @@ fn counterexamples_are_rebuilt_under_symmetry() {
 
 #[test]
 fn broken_no_block_is_caught() {
-    let text = caught(
-        &["tests/automata/no_block_stationary.ron", MOVING, PROPS],
-        2,
-        false,
-        "exclusive_docking",
-    );
+    let text = caught(&NO_BLOCK, 2, false, "exclusive_docking");
     insta::assert_snapshot!("no_block", text);
 }
 
 #[test]
 fn broken_late_grant_is_caught() {
-    let text = caught(
-        &[STATIONARY, "tests/automata/late_grant_moving.ron", PROPS],
-        1,
-        false,
-        "join_implies_blocked",
-    );
+    let text = caught(&LATE_GRANT, 1, false, "join_implies_blocked");
     insta::assert_snapshot!("late_grant", text);
 }
 
 #[test]
 fn broken_abort_never_acknowledged_is_caught() {
-    let text = caught(
-        &["tests/automata/no_abort_ack_stationary.ron", MOVING, PROPS],
-        1,
-        false,
-        "recoverability",
-    );
+    let text = caught(&NO_ACK, 1, false, "recoverability");
     insta::assert_snapshot!("no_abort_ack", text);
 }
 
@@ -493,11 +501,10 @@ fn parallel_search_is_identical() {
             r.dead_logic.clone(),
         )
     };
-    let no_block = ["tests/automata/no_block_stationary.ron", MOVING, PROPS];
     let configs = [
         opts(&["automata/docking"], 2, true, false),
         opts(&["automata/docking"], 2, true, true),
-        opts(&no_block, 2, true, true),
+        opts(&NO_BLOCK, 2, true, true),
         CheckOptions {
             max_states: 200_000,
             ..duplicating_k2_cap2(&ONE_BIT)
@@ -628,14 +635,8 @@ fn json_numbers_are_finite() {
 /// the engine), with at most as many states; one, two and three threads give the same result.
 #[test]
 fn partial_order_reduction_keeps_the_verdicts() {
-    let no_block = ["tests/automata/no_block_stationary.ron", MOVING, PROPS];
-    let late_grant = ["tests/automata/late_grant_moving.ron", STATIONARY, PROPS];
-    let no_ack = ["tests/automata/no_abort_ack_stationary.ron", MOVING, PROPS];
-    let base = |paths: &[&str], k: usize, cap: usize, dup: bool, sym: bool| CheckOptions {
-        capacity: cap,
-        duplicating: dup,
-        recoverability: false,
-        ..opts(paths, k, true, sym)
+    let base = |paths: &[&str], k: usize, cap: usize, dup: bool, sym: bool| {
+        lossy_opts(paths, k, cap, dup, sym, false)
     };
     let configs = [
         base(&["automata/docking"], 1, 2, true, false),
@@ -644,9 +645,9 @@ fn partial_order_reduction_keeps_the_verdicts() {
         base(&["automata/docking"], 3, 1, false, true),
         base(&["automata/separation"], 1, 2, true, false),
         base(&["automata/separation"], 2, 1, false, true),
-        base(&no_block, 2, 1, false, false),
-        base(&late_grant, 2, 1, false, true),
-        base(&no_ack, 2, 1, false, false),
+        base(&NO_BLOCK, 2, 1, false, false),
+        base(&LATE_GRANT, 2, 1, false, true),
+        base(&NO_ACK, 2, 1, false, false),
         base(&["examples/tutorial/v1"], 2, 1, false, false),
         base(&["examples/tutorial/v2"], 2, 1, false, false),
         base(&["examples/tutorial/v3"], 2, 1, false, false),
@@ -735,23 +736,17 @@ fn partial_order_reduction_still_catches_one_bit_sessions() {
 /// threads agree; and the reduction is refused where it does not apply.
 #[test]
 fn value_symmetry_keeps_the_verdicts() {
-    let no_block = ["tests/automata/no_block_stationary.ron", MOVING, PROPS];
-    let late_grant = ["tests/automata/late_grant_moving.ron", STATIONARY, PROPS];
-    let no_ack = ["tests/automata/no_abort_ack_stationary.ron", MOVING, PROPS];
-    let base = |paths: &[&str], k: usize, cap: usize, dup: bool, recov: bool| CheckOptions {
-        capacity: cap,
-        duplicating: dup,
-        recoverability: recov,
-        ..opts(paths, k, true, true)
+    let base = |paths: &[&str], k: usize, cap: usize, dup: bool, recov: bool| {
+        lossy_opts(paths, k, cap, dup, true, recov)
     };
     let configs = [
         base(&["automata/docking"], 2, 1, false, true),
         base(&["automata/docking"], 2, 2, false, true),
         base(&["automata/docking"], 3, 1, true, true),
-        base(&no_block, 2, 1, false, true),
-        base(&no_block, 3, 1, false, false),
-        base(&late_grant, 2, 1, false, true),
-        base(&no_ack, 2, 1, false, true),
+        base(&NO_BLOCK, 2, 1, false, true),
+        base(&NO_BLOCK, 3, 1, false, false),
+        base(&LATE_GRANT, 2, 1, false, true),
+        base(&NO_ACK, 2, 1, false, true),
         duplicating_k2_cap2(&ONE_BIT),
     ];
     for o in configs {
@@ -1044,7 +1039,6 @@ fn shipped_k3_cap2_with_the_duplicate_filter() {
 /// shipped docking automata, the late-grant variant (violated) and the separation automata.
 #[test]
 fn duplicate_filter_with_por_and_bitstate() {
-    let late_grant = ["tests/automata/late_grant_moving.ron", STATIONARY, PROPS];
     let base = |paths: &[&str]| CheckOptions {
         capacity: 2,
         duplicating: true,
@@ -1054,7 +1048,7 @@ fn duplicate_filter_with_por_and_bitstate() {
     };
     for o in [
         base(&["automata/docking"]),
-        base(&late_grant),
+        base(&LATE_GRANT),
         base(&["automata/separation"]),
     ] {
         let full = check(&o);

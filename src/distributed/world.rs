@@ -621,7 +621,7 @@ pub fn run(
         // formation metrics (as the simulator's)
         if t >= s.metrics.relative_from_s {
             for (k, &(x, y, d)) in edges.iter().enumerate() {
-                crate::sim::record_edge(
+                crate::sim::summary::record_edge(
                     &mut edge_stats[k],
                     &hulls[x].state().eta,
                     &hulls[y].state().eta,

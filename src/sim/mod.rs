@@ -11,12 +11,11 @@ pub mod log;
 pub mod plot;
 pub mod runner;
 pub mod scenario;
-mod summary;
+pub(crate) mod summary;
 
 pub use error::SimError;
 pub use runner::{RunOutput, Simulation};
 pub use scenario::{LoadedScenario, Scenario, ScenarioError};
-pub(crate) use summary::record_edge;
 pub use summary::{
     EdgeSummary, ErrorStats, ModuleSummary, Summary, finite_or_null, opt_finite_or_null,
 };

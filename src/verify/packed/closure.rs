@@ -92,38 +92,26 @@ pub(super) fn closures(
         if m.peer_vars[i].is_empty() {
             continue;
         }
-        let l = &inst[i];
-        loop {
-            let mut add = vec![];
-            for &raw in set.iter() {
-                for g in &m.groups {
-                    for (p, &a) in g.iter().enumerate() {
-                        for &b in &g[p + 1..] {
-                            let ma = m.sys.instances[a as usize].module as i8;
-                            let mb = m.sys.instances[b as usize].module as i8;
-                            let mut x = raw_decode(l, raw);
-                            for &v in &m.peer_vars[i] {
-                                let val = &mut x.vars[v as usize];
-                                if *val == ma {
-                                    *val = mb;
-                                } else if *val == mb {
-                                    *val = ma;
-                                }
-                            }
-                            if let Some(r) = raw_encode(l, &x)
-                                && !set.contains(&r)
-                            {
-                                add.push(r);
+        close_under(set, &inst[i], |x, images| {
+            for g in &m.groups {
+                for (p, &a) in g.iter().enumerate() {
+                    for &b in &g[p + 1..] {
+                        let ma = m.sys.instances[a as usize].module as i8;
+                        let mb = m.sys.instances[b as usize].module as i8;
+                        let mut y = *x;
+                        for &v in &m.peer_vars[i] {
+                            let val = &mut y.vars[v as usize];
+                            if *val == ma {
+                                *val = mb;
+                            } else if *val == mb {
+                                *val = ma;
                             }
                         }
+                        images.push(y);
                     }
                 }
             }
-            if add.is_empty() {
-                break;
-            }
-            set.extend(add);
-        }
+        });
     }
     // Value symmetry: closed under rotating the rotated variables and resetting an
     // outsider's ownerless ones (`values.rs`); rotations and member swaps act on different
@@ -138,42 +126,25 @@ pub(super) fn closures(
             if rv.is_empty() {
                 continue;
             }
-            let l = &inst[i];
             let a = m.sys.automaton(i);
-            loop {
-                let mut add = vec![];
-                for &raw in set.iter() {
-                    let x = raw_decode(l, raw);
-                    let mut images = vec![];
-                    for k in 1..vs.n {
-                        let mut y = x;
-                        for &v in rv {
-                            y.vars[v as usize] = rot_val(x.vars[v as usize], k, vs.lo, vs.n);
-                        }
-                        images.push(y);
+            close_under(set, &inst[i], |x, images| {
+                for k in 1..vs.n {
+                    let mut y = *x;
+                    for &v in rv {
+                        y.vars[v as usize] = rot_val(x.vars[v as usize], k, vs.lo, vs.n);
                     }
-                    if let Some(ov) = vs.owner[i]
-                        && x.vars[ov as usize] == crate::protocol::semantics::NOBODY
-                    {
-                        let mut y = x;
-                        for &v in rv {
-                            y.vars[v as usize] = a.vars[v as usize].init;
-                        }
-                        images.push(y);
-                    }
-                    for y in images {
-                        if let Some(r) = raw_encode(l, &y)
-                            && !set.contains(&r)
-                        {
-                            add.push(r);
-                        }
-                    }
+                    images.push(y);
                 }
-                if add.is_empty() {
-                    break;
+                if let Some(ov) = vs.owner[i]
+                    && x.vars[ov as usize] == crate::protocol::semantics::NOBODY
+                {
+                    let mut y = *x;
+                    for &v in rv {
+                        y.vars[v as usize] = a.vars[v as usize].init;
+                    }
+                    images.push(y);
                 }
-                set.extend(add);
-            }
+            });
         }
     }
     let mut codecs = vec![];
@@ -211,4 +182,33 @@ pub(super) fn closures(
         .map(|c| class_codes.get(&class(c)).cloned().unwrap_or_default())
         .collect();
     (codecs, alpha)
+}
+
+/// Close `set` (raw local states of the instance layout `l`) under `images`: add every
+/// encodable image of every member until nothing new appears (a fixed point). Used for the
+/// member swaps of a symmetric group and for value symmetry's rotations.
+fn close_under(
+    set: &mut std::collections::HashSet<u64>,
+    l: &InstLayout,
+    mut images: impl FnMut(&Instance, &mut Vec<Instance>),
+) {
+    let mut buf = vec![];
+    loop {
+        let mut add = vec![];
+        for &raw in set.iter() {
+            buf.clear();
+            images(&raw_decode(l, raw), &mut buf);
+            for y in &buf {
+                if let Some(r) = raw_encode(l, y)
+                    && !set.contains(&r)
+                {
+                    add.push(r);
+                }
+            }
+        }
+        if add.is_empty() {
+            break;
+        }
+        set.extend(add);
+    }
 }

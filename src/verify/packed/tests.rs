@@ -1,7 +1,7 @@
 //! Tests of the packed fast path against the label-producing model.
 
 use super::*;
-use crate::verify::model::Cause;
+use crate::verify::model::{Cause, Label};
 use crate::verify::{CheckOptions, prepare};
 
 fn model(k: usize, capacity: usize, symmetry: bool) -> Model {
@@ -21,6 +21,49 @@ fn key(p: &Packed, m: &Model, s: &State) -> [u64; 2] {
     let mut k = [0u64; 2];
     p.encode(m, s, &mut k[..p.words]).unwrap();
     k
+}
+
+/// Walk the state space depth first from the initial state until more than `limit` distinct
+/// states are seen, checking at every state that its packed key decodes to it and that the
+/// fast path's successors are the model's ([`Model::successors`]), key for key, in order.
+/// `visit` sees every state walked, `label` every labelled successor. Returns the states seen.
+fn assert_fast_path_agrees(
+    m: &Model,
+    limit: usize,
+    mut visit: impl FnMut(&State),
+    mut label: impl FnMut(&Label, &State, &State),
+) -> usize {
+    let mut p = Packed::new(m).unwrap();
+    assert!(p.words <= 2, "{} bits", p.bits);
+    let mut frontier = vec![m.initial()];
+    let mut seen = std::collections::HashSet::new();
+    let (mut evs, mut fast, mut slow) = (vec![], vec![], vec![]);
+    let mut st = m.initial();
+    while let Some(s) = frontier.pop() {
+        if seen.len() > limit {
+            break;
+        }
+        let k = key(&p, m, &s);
+        p.decode(m, &k[..p.words], &mut st);
+        assert_eq!(st, s);
+        visit(&s);
+        slow.clear();
+        m.successors(&s, &mut evs, |l, s2| {
+            label(l, &s, s2);
+            slow.push(*s2)
+        })
+        .unwrap();
+        fast.clear();
+        p.successors(m, &k, &mut fast).unwrap();
+        assert_eq!(slow.len(), fast.len());
+        for (a, (b, _)) in slow.iter().zip(&fast) {
+            assert_eq!(&key(&p, m, a), b);
+            if seen.insert(*b) {
+                frontier.push(*a);
+            }
+        }
+    }
+    seen.len()
 }
 
 /// The one-word form of the flat layout gives the same sort keys, canonical forms and
@@ -91,33 +134,7 @@ fn one_word_and_lean_paths_agree() {
 #[test]
 fn agrees_with_the_model_successors() {
     let m = model(3, 2, false);
-    let mut p = Packed::new(&m).unwrap();
-    assert!(p.words <= 2, "{} bits", p.bits);
-    let mut frontier = vec![m.initial()];
-    let mut seen = std::collections::HashSet::new();
-    let mut evs = vec![];
-    let mut fast = vec![];
-    let mut st = m.initial();
-    while let Some(s) = frontier.pop() {
-        if seen.len() > 3000 {
-            break;
-        }
-        let k = key(&p, &m, &s);
-        p.decode(&m, &k[..p.words], &mut st);
-        assert_eq!(st, s);
-        let mut slow = vec![];
-        m.successors(&s, &mut evs, |_, s2| slow.push(*s2)).unwrap();
-        fast.clear();
-        p.successors(&m, &k, &mut fast).unwrap();
-        assert_eq!(slow.len(), fast.len());
-        for (a, (b, _)) in slow.iter().zip(&fast) {
-            assert_eq!(&key(&p, &m, a), b);
-            if seen.insert(*b) {
-                frontier.push(*a);
-            }
-        }
-    }
-    assert!(seen.len() > 3000);
+    assert!(assert_fast_path_agrees(&m, 3000, |_| {}, |_, _, _| {}) > 3000);
 }
 
 /// Every permutation of the movers of a state has the same canonical form, and the orbit
@@ -364,21 +381,8 @@ fn model_filtered(k: usize, symmetry: bool, value_symmetry: bool) -> Model {
 fn duplicate_filter_agrees_with_the_model_successors() {
     let m = model_filtered(3, false, false);
     let copy = m.copy_code().expect("the filter is on");
-    let mut p = Packed::new(&m).unwrap();
-    assert!(p.words <= 2, "{} bits", p.bits);
-    let mut frontier = vec![m.initial()];
-    let mut seen = std::collections::HashSet::new();
-    let mut evs = vec![];
-    let mut fast = vec![];
-    let mut st = m.initial();
     let (mut copies, mut discards) = (0usize, 0usize);
-    while let Some(s) = frontier.pop() {
-        if seen.len() > 5000 {
-            break;
-        }
-        let k = key(&p, &m, &s);
-        p.decode(&m, &k[..p.words], &mut st);
-        assert_eq!(st, s);
+    let visit = |s: &State| {
         for (c, q) in s.ch[..m.chans.len()].iter().enumerate() {
             for (x, &code) in q.items[..q.len as usize].iter().enumerate() {
                 if code == copy {
@@ -389,29 +393,17 @@ fn duplicate_filter_agrees_with_the_model_successors() {
                 }
             }
         }
-        let mut slow = vec![];
-        m.successors(&s, &mut evs, |l, s2| {
-            if let Cause::Discard { ch } = l.cause {
-                discards += 1;
-                assert_eq!(s.ch[ch as usize].items[0], copy);
-                assert_eq!(s2.inst, s.inst);
-                assert_eq!(l.nsend, 0);
-                assert!(l.transition.is_none());
-            }
-            slow.push(*s2)
-        })
-        .unwrap();
-        fast.clear();
-        p.successors(&m, &k, &mut fast).unwrap();
-        assert_eq!(slow.len(), fast.len());
-        for (a, (b, _)) in slow.iter().zip(&fast) {
-            assert_eq!(&key(&p, &m, a), b);
-            if seen.insert(*b) {
-                frontier.push(*a);
-            }
+    };
+    let label = |l: &Label, s: &State, s2: &State| {
+        if let Cause::Discard { ch } = l.cause {
+            discards += 1;
+            assert_eq!(s.ch[ch as usize].items[0], copy);
+            assert_eq!(s2.inst, s.inst);
+            assert_eq!(l.nsend, 0);
+            assert!(l.transition.is_none());
         }
-    }
-    assert!(seen.len() > 5000);
+    };
+    assert!(assert_fast_path_agrees(&m, 5000, visit, label) > 5000);
     assert!(
         copies > 100 && discards > 100,
         "{copies} copies, {discards} discards"
