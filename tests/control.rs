@@ -636,3 +636,89 @@ fn coupling_filter_is_an_exact_first_order_lag_and_off_by_default() {
     };
     assert!(Dsc::from_spec(&spec, &p).is_err());
 }
+
+/// Worst |x − x_d| after 5 s of a minimum-jerk 1 m surge move over 20 s (the shape of the
+/// generators' segments), with the Fig. 4 DSC gains (T = 2 s filters), feed-forward on or off.
+fn dsc_tracking_lag(feedforward: bool) -> f64 {
+    let p = VesselParams::module_6ft();
+    let model = plant();
+    let mut g =
+        DscGains::pole_placement(&p.mass_matrix(), [0.5; 3], [1.0; 3], [1.0; 3], [0.0; 3]).unwrap();
+    g.reference_feedforward = feedforward;
+    let mut c = RobustDsc::new(g, nominal_model(&p), false).unwrap();
+    let mut s = HullState {
+        eta: Vec3::zeros(),
+        nu: Vec3::zeros(),
+    };
+    let (dist, dur) = (1.0, 20.0);
+    let mut worst = 0.0f64;
+    for k in 0..6000 {
+        let tk = k as f64 * H;
+        let u = (tk / dur).min(1.0);
+        let (x, v, a) = (
+            dist * (10.0 * u.powi(3) - 15.0 * u.powi(4) + 6.0 * u.powi(5)),
+            dist * (30.0 * u.powi(2) - 60.0 * u.powi(3) + 30.0 * u.powi(4)) / dur,
+            dist * (60.0 * u - 180.0 * u.powi(2) + 120.0 * u.powi(3)) / (dur * dur),
+        );
+        let (v, a) = if tk >= dur { (0.0, 0.0) } else { (v, a) };
+        let r = Reference {
+            eta: Vec3::new(x, 0.0, 0.0),
+            eta_dot: Vec3::new(v, 0.0, 0.0),
+            eta_ddot: Vec3::new(a, 0.0, 0.0),
+        };
+        let input = ControlInput {
+            eta: s.eta,
+            nu: s.nu,
+            reference: &r,
+            coupling: Vec3::zeros(),
+            feedforward: Vec3::zeros(),
+        };
+        let tau = c.compute(&input, ts(H)).unwrap();
+        worst = worst.max((s.eta.x - x).abs());
+        s = rk4_step(&model, &s, &tau, &Vec3::zeros(), &Vec3::zeros(), H);
+    }
+    worst
+}
+
+#[test]
+fn dsc_reference_feedforward_removes_the_filter_lag() {
+    // Without it the T = 2 s filter of eq (9) lags ν_d = Jᵀη̇_d − L1 s1 during the move; with
+    // it the reference part bypasses the filter with its exact derivative (robust::dsc_surfaces)
+    // and the model's D(ν_r)ν_r is fed forward, so only the plant's unmodelled damping is left.
+    let (off, on) = (dsc_tracking_lag(false), dsc_tracking_lag(true));
+    println!("DSC max tracking error: without feed-forward {off:.4} m, with {on:.5} m");
+    assert!(off > 0.02, "without feed-forward {off}");
+    assert!(on < 0.1 * off, "with feed-forward {on} vs {off}");
+}
+
+#[test]
+fn dsc_reference_feedforward_changes_nothing_in_station_keeping() {
+    // η̇_d = η̈_d = 0: the split ν_d = ν_r + ν_fb is the paper's eqs (7), (9), (16) bit for bit
+    let p = VesselParams::module_6ft();
+    let model = plant();
+    let start = HullState {
+        eta: Vec3::new(7.9, 5.6, 0.05),
+        nu: Vec3::new(0.01, -0.02, 0.001),
+    };
+    let target = Vec3::new(8.0, 5.55, 0.0);
+    let mut taus = Vec::new();
+    for ff in [false, true] {
+        let mut g = DscGains::module_default();
+        g.reference_feedforward = ff;
+        let mut c =
+            AdaptiveDsc::new(g, AdaptationGains::default(), nominal_model(&p), false).unwrap();
+        let mut seen = Vec::new();
+        run(
+            &mut c,
+            &model,
+            start,
+            target,
+            Vec3::new(0.1, -0.05, 0.01),
+            3000,
+            H,
+            |_, _, tau| seen.push(tau),
+        );
+        taus.push(seen);
+    }
+    assert_eq!(taus[0], taus[1]);
+}

@@ -47,6 +47,15 @@ fn settles_within_60_s_and_stays_within_2_cm_and_1_degree() {
     }
     assert!(n > 3000, "only {n} samples after 60 s");
     assert!(m.rms_pos_error_m < 0.01, "rms {}", m.rms_pos_error_m);
+    // the summary's statistics window is the stated instant, and says so
+    assert_eq!(m.stats_from_s, Some(60.0));
+    assert_eq!(m.stats_window, "metrics.stats_from_s");
+    assert!(m.max_pos_error_m <= 0.02, "max {}", m.max_pos_error_m);
+    assert!(
+        m.rms_yaw_error_deg <= 0.1,
+        "rms yaw {}",
+        m.rms_yaw_error_deg
+    );
     println!(
         "fig4: settle {settle:.2} s, rms {:.4} m, max {:.4} m, rms yaw {:.3}°, max yaw {:.3}°",
         m.rms_pos_error_m, m.max_pos_error_m, m.rms_yaw_error_deg, m.max_yaw_error_deg

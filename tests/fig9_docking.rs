@@ -296,3 +296,98 @@ fn a_condition_naming_a_module_not_in_the_fleet_is_refused_when_assembled() {
     let good = LoadedScenario::from_str(&with("m2"), Path::new("fig9_m2.ron")).unwrap();
     assert!(flotilla::sim::Simulation::new(good).is_ok());
 }
+
+/// Max horizontal error of the true pose from the reference (m) while `module` is in `mode`.
+fn max_error_in(out: &RunOutput, module: u32, mode: &str) -> f64 {
+    let k = out.log.modes.iter().position(|m| m == mode).unwrap() as u16;
+    out.log
+        .module_rows(module)
+        .filter(|r| r.mode == k)
+        .map(|r| r.err.x.hypot(r.err.y))
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn movers_track_their_approach_reference_within_1_cm_and_no_worse_than_the_pid() {
+    // The DSC's reference feed-forward (robust::dsc_surfaces: ν_r = Jᵀη̇_d and its exact
+    // derivative from the generator bypass the filter of eq 9) against the PID's M ν̇_d + C ν_d +
+    // D ν_d, same seed, same everything else.
+    let dsc = run(fig9());
+    let mut l = fig9();
+    l.scenario.controller.law = flotilla::ronfile::from_str(
+        include_str!("../examples/laws/pid.ron"),
+        Path::new("examples/laws/pid.ron"),
+    )
+    .unwrap();
+    *l.scenario.controller.law.l_r_mut() = [1.0; 3];
+    let pid = run(l);
+    for mover in [0u32, 2] {
+        let (d, p) = (
+            max_error_in(&dsc, mover, "assemble"),
+            max_error_in(&pid, mover, "assemble"),
+        );
+        println!(
+            "m{}: max error from the reference during assemble: DSC {:.2} mm, PID {:.2} mm",
+            mover + 1,
+            d * 1e3,
+            p * 1e3
+        );
+        assert!(d > 0.0 && d <= 0.01, "m{}: DSC {d} m", mover + 1);
+        assert!(d <= p, "m{}: DSC {d} m > PID {p} m", mover + 1);
+    }
+}
+
+/// Standard deviation of the applied horizontal force of `module` (N) over its samples in
+/// `mode` that are ≥ 20 s into the mode and inside the 2 cm band (as `examples/compare.rs`).
+fn force_std_in(out: &RunOutput, module: u32, mode: &str) -> f64 {
+    let k = out.log.modes.iter().position(|m| m == mode).unwrap() as u16;
+    let (mut entry, mut prev) = (f64::NEG_INFINITY, None);
+    let (mut n, mut sx, mut sy, mut sxx, mut syy) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    for r in out.log.module_rows(module) {
+        if prev != Some(r.mode) {
+            entry = r.t;
+            prev = Some(r.mode);
+        }
+        if r.mode != k || r.t - entry < 20.0 || r.err.x.abs() > 0.02 || r.err.y.abs() > 0.02 {
+            continue;
+        }
+        n += 1.0;
+        sx += r.tau.x;
+        sy += r.tau.y;
+        sxx += r.tau.x * r.tau.x;
+        syy += r.tau.y * r.tau.y;
+    }
+    assert!(n > 1000.0, "only {n} samples");
+    ((sxx / n - (sx / n).powi(2)) + (syy / n - (sy / n).powi(2))).sqrt()
+}
+
+#[test]
+fn the_middle_module_pays_no_noise_tax_in_coordinated_dp() {
+    // Its individual-DP value over the same window and noise: the same run with L_r = 0
+    // (coordination on, coupling off: individual DP at the slot). The paper's weighting
+    // (s1 = 3e₂ − e₁ − e₃) nearly doubles it; the shipped normalised weighting on filtered
+    // neighbour states (own error at weight 1) leaves it where it is.
+    let shipped = run(fig9());
+    let mut l = fig9();
+    *l.scenario.controller.law.l_r_mut() = [0.0; 3];
+    let individual = run(l);
+    let mut l = fig9();
+    l.scenario.controller.coupling_weighting =
+        flotilla::control::coordinated::CouplingWeighting::Paper;
+    let paper = run(l);
+    let (s, i, p) = (
+        force_std_in(&shipped, 1, "coordinated_dp"),
+        force_std_in(&individual, 1, "coordinated_dp"),
+        force_std_in(&paper, 1, "coordinated_dp"),
+    );
+    println!(
+        "m2 force std in coordinated DP: individual {i:.5} N, shipped {s:.5} N ({:+.2} %), paper's weighting {p:.5} N ({:+.1} %)",
+        100.0 * (s / i - 1.0),
+        100.0 * (p / i - 1.0)
+    );
+    assert!(s <= i, "shipped {s} N > individual {i} N");
+    assert!(
+        p > 1.3 * i,
+        "the paper's weighting {p} N vs individual {i} N"
+    );
+}

@@ -77,6 +77,8 @@ pub struct AdaptiveDsc {
     gains: DscGains,
     adapt: AdaptationGains,
     with_damping: bool,
+    /// The controller's model D (for the reference damping feed-forward D(ν_r)ν_r).
+    model: ControllerModel,
     filter: FilterBank,
     a_hat: Params,
     gamma: Params,
@@ -91,6 +93,11 @@ impl AdaptiveDsc {
     /// Low-pass the coupling sum before L_r (see [`super::CouplingFilter`]); default off.
     pub fn set_coupling_filter(&mut self, f: super::CouplingFilter) {
         self.coupling_lp = f;
+    }
+
+    /// The coupling filter and weighting (see [`super::CouplingFilter`]).
+    pub fn coupling_filter_mut(&mut self) -> &mut super::CouplingFilter {
+        &mut self.coupling_lp
     }
 
     /// An adaptive DSC starting from the controller's model as â(0) and b̂(0) = 0.
@@ -180,6 +187,7 @@ impl AdaptiveDsc {
             gains,
             adapt,
             with_damping: damping_ff,
+            model,
             a_hat: a0,
             gamma,
             lo,
@@ -216,15 +224,19 @@ impl Controller for AdaptiveDsc {
         check_input(input)?;
         let dt = dt.get();
         let filtered = ControlInput {
-            coupling: self.coupling_lp.step(&input.coupling, dt),
+            coupling: self.coupling_lp.shape(input, &self.gains.l_r, dt),
             ..*input
         };
         let input = &filtered;
         let g = &self.gains;
-        let (s1, zdot, s2) = dsc_surfaces(input, g, &mut self.filter, dt);
+        let (s1, zdot, s2, nu_r) = dsc_surfaces(input, g, &mut self.filter, dt);
         let y = regressor(&input.nu, &zdot, input.eta.z, self.with_damping);
         // eq (21)
-        let tau = y * self.a_hat - Vec3::from(g.kd).component_mul(&s2) + input.feedforward;
+        let mut tau = y * self.a_hat - Vec3::from(g.kd).component_mul(&s2) + input.feedforward;
+        if g.reference_feedforward && !self.with_damping {
+            // the model's D(ν_r)ν_r (reference feed-forward, see `robust::dsc_surfaces`)
+            tau += self.model.damping_force(&nu_r);
+        }
         // eq (25), explicit Euler, then projection onto the box; frozen while the actuators
         // saturate (conditional integration: the error then is not the model's fault).
         if !self.saturated {

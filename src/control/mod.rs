@@ -98,6 +98,18 @@ pub struct DscGains {
     /// Relative-pose gain L_r of eqs (17)–(19) (–); the paper uses L_r = L1 (Fig. 5).
     #[serde(default)]
     pub l_r: [f64; 3],
+    /// Reference feed-forward (default on): the known part ν_r = Jᵀ(ψ)η̇_d of the synthetic
+    /// input (7) bypasses the filter (9) with its exact derivative ν̇_r = Jᵀη̈_d − S(r)Jᵀη̇_d
+    /// from the reference generator, and the model's D(ν_r)ν_r is added to τ (the same
+    /// information the PID baseline's feed-forward uses). Only the feedback part −JᵀL1 s1 is
+    /// filtered, so the filter no longer lags a moving reference. Bit-identical to the paper's
+    /// eqs (7), (9), (16) when η̇_d = η̈_d = 0 (station keeping); `false` is the paper's law.
+    #[serde(default = "yes")]
+    pub reference_feedforward: bool,
+}
+
+fn yes() -> bool {
+    true
 }
 
 impl DscGains {
@@ -108,6 +120,7 @@ impl DscGains {
             kd: [60.0, 120.0, 20.0],
             t_filter_s: [0.2; 3],
             l_r: [0.3; 3],
+            reference_feedforward: true,
         }
     }
 
@@ -132,6 +145,7 @@ impl DscGains {
             kd: [0.0; 3],
             t_filter_s: [0.0; 3],
             l_r,
+            reference_feedforward: true,
         };
         for i in 0..3 {
             g.kd[i] = inner_ratio[i] * m[(i, i)] * omega_n[i];
@@ -379,6 +393,10 @@ pub struct ControllerSpec {
     /// docs/control-comparison.md, Fig. 9).
     #[serde(default)]
     pub coupling_filter_s: f64,
+    /// How the coupling sum enters the first surface (default: the paper's eqs 17–19,
+    /// [`coordinated::CouplingWeighting`]).
+    #[serde(default)]
+    pub coupling_weighting: coordinated::CouplingWeighting,
 }
 
 impl Default for ControllerSpec {
@@ -389,6 +407,7 @@ impl Default for ControllerSpec {
             force_limit: [8.0, 8.0, 3.0],
             model_error: ModelError::default(),
             coupling_filter_s: 0.0,
+            coupling_weighting: coordinated::CouplingWeighting::Paper,
         }
     }
 }
@@ -415,7 +434,8 @@ impl Dsc {
     pub fn from_spec(spec: &ControllerSpec, p: &VesselParams) -> Result<Self, ControlError> {
         let model = ControllerModel::from_params(p, &spec.model_error)?;
         let ff = spec.damping_feedforward;
-        let lp = CouplingFilter::new(spec.coupling_filter_s)?;
+        let mut lp = CouplingFilter::new(spec.coupling_filter_s)?;
+        lp.weighting = coordinated::CouplingShaper::new(spec.coupling_weighting)?;
         let mut law = match &spec.law {
             DscLaw::Robust(g) => Dsc::Robust(robust::RobustDsc::new(*g, model, ff)?),
             DscLaw::Adaptive(g, a) => Dsc::Adaptive(adaptive::AdaptiveDsc::new(*g, *a, model, ff)?),
@@ -434,6 +454,20 @@ impl Dsc {
             Dsc::Pid(c) => c.set_coupling_filter(lp),
         }
         Ok(law)
+    }
+
+    /// Tell the law how many neighbours the coupling sum of this step covers (the onboard stack
+    /// calls this before [`Controller::compute`]); used by
+    /// [`coordinated::CouplingWeighting::Normalised`].
+    #[inline]
+    pub fn set_neighbour_count(&mut self, d: usize) {
+        let f = match self {
+            Dsc::Robust(c) => c.coupling_filter_mut(),
+            Dsc::Adaptive(c) => c.coupling_filter_mut(),
+            Dsc::NonlinearDamping(c) => c.coupling_filter_mut(),
+            Dsc::Pid(c) => c.coupling_filter_mut(),
+        };
+        f.weighting.set_neighbour_count(d);
     }
 
     /// The adaptive law's parameter estimate â, if any.
@@ -551,6 +585,8 @@ pub struct CouplingFilter {
     state: Vec3,
     dt: f64,
     alpha: f64,
+    /// The weighting applied after the low-pass ([`coordinated::CouplingWeighting`]).
+    pub weighting: coordinated::CouplingShaper,
 }
 
 impl CouplingFilter {
@@ -581,6 +617,15 @@ impl CouplingFilter {
         }
         self.state += self.alpha * (c - self.state);
         self.state
+    }
+
+    /// The coupling term as the law's first surface uses it: the low-pass above, then the
+    /// weighting ([`coordinated::CouplingShaper::shape`]) with the law's L_r.
+    #[inline]
+    pub fn shape(&mut self, input: &ControlInput, l_r: &[f64; 3], dt: f64) -> Vec3 {
+        let c = self.step(&input.coupling, dt);
+        self.weighting
+            .shape(&c, &input.eta, &input.reference.eta, l_r, dt)
     }
 }
 

@@ -35,6 +35,11 @@ impl NonlinearDampingDsc {
         self.coupling_lp = f;
     }
 
+    /// The coupling filter and weighting (see [`super::CouplingFilter`]).
+    pub fn coupling_filter_mut(&mut self) -> &mut super::CouplingFilter {
+        &mut self.coupling_lp
+    }
+
     /// A nonlinear-damping DSC.
     pub fn new(
         gains: NonlinearDampingGains,
@@ -64,7 +69,7 @@ impl Controller for NonlinearDampingDsc {
         check_input(input)?;
         let dt = dt.get();
         let filtered = ControlInput {
-            coupling: self.coupling_lp.step(&input.coupling, dt),
+            coupling: self.coupling_lp.shape(input, &self.gains.l_r, dt),
             ..*input
         };
         let input = &filtered;

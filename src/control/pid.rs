@@ -227,6 +227,11 @@ impl PidDp {
         self.coupling_lp = f;
     }
 
+    /// The coupling filter and weighting (see [`super::CouplingFilter`]).
+    pub fn coupling_filter_mut(&mut self) -> &mut super::CouplingFilter {
+        &mut self.coupling_lp
+    }
+
     /// A PID with `gains` and the controller's `model` (used by the feed-forward terms);
     /// `damping_ff` adds D(ν)ν of the model (as for the DSC laws).
     pub fn new(
@@ -274,7 +279,7 @@ impl Controller for PidDp {
         check_input(input)?;
         let dt = dt.get();
         let filtered = ControlInput {
-            coupling: self.coupling_lp.step(&input.coupling, dt),
+            coupling: self.coupling_lp.shape(input, &self.gains.l_r, dt),
             ..*input
         };
         let input = &filtered;

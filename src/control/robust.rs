@@ -30,6 +30,11 @@ impl RobustDsc {
         self.coupling_lp = f;
     }
 
+    /// The coupling filter and weighting (see [`super::CouplingFilter`]).
+    pub fn coupling_filter_mut(&mut self) -> &mut super::CouplingFilter {
+        &mut self.coupling_lp
+    }
+
     /// A robust DSC with `gains` and the controller's `model`.
     pub fn new(
         gains: DscGains,
@@ -65,18 +70,37 @@ pub fn synthetic_velocity(psi: f64, eta_d_dot: &Vec3, l1: &[f64; 3], s1: &Vec3) 
 }
 
 /// The part of the law shared by the robust and adaptive forms: s1 (eq 5, or eqs 17–19 when
-/// coupled), ν_d (eq 7), the filter step (eqs 9–10) and s2 = ν − z (eq 11). Returns (s1, ż, s2).
+/// coupled), ν_d (eq 7), the filter step (eqs 9–10) and s2 = ν − z (eq 11). Returns (s1, ż, s2,
+/// ν_r), ν_r the reference velocity that bypassed the filter (zero without feed-forward).
+///
+/// With [`DscGains::reference_feedforward`] the synthetic input (7) is split as ν_d = ν_r + ν_fb,
+/// ν_r = Jᵀ(ψ)η̇_d (known, with the exact derivative ν̇_r = Jᵀη̈_d − S(r)Jᵀη̇_d from the
+/// generator's η̈_d) and ν_fb = −Jᵀ(ψ)L1 s1; only ν_fb goes through the filter (9), so
+/// z = ν_r + z_fb and ż = ν̇_r + T⁻¹(ν_fb − z_fb) (eq 10 on the feedback part only). Since
+/// J(ψ)ν_r = η̇_d, eq (6) becomes ṡ1 = J(s2 + z_fb): the filter error of the DSC analysis is
+/// driven only by the rate of the feedback part, not by the reference's acceleration.
 #[inline]
 pub(crate) fn dsc_surfaces(
     input: &ControlInput,
     g: &DscGains,
     filter: &mut FilterBank,
     dt: f64,
-) -> (Vec3, Vec3, Vec3) {
-    let s1 = first_surface(&input.eta, &input.reference.eta, &g.l_r, &input.coupling);
-    let nu_d = synthetic_velocity(input.eta.z, &input.reference.eta_dot, &g.l1, &s1);
-    let (z, zdot) = filter.step(&nu_d, dt);
-    (s1, zdot, input.nu - z)
+) -> (Vec3, Vec3, Vec3, Vec3) {
+    let r = input.reference;
+    let s1 = first_surface(&input.eta, &r.eta, &g.l_r, &input.coupling);
+    if !g.reference_feedforward {
+        let nu_d = synthetic_velocity(input.eta.z, &r.eta_dot, &g.l1, &s1);
+        let (z, zdot) = filter.step(&nu_d, dt);
+        return (s1, zdot, input.nu - z, Vec3::zeros());
+    }
+    let rt = rotation(input.eta.z).transpose();
+    let nu_r = rt * r.eta_dot;
+    let nu_fb = -(rt * Vec3::from(g.l1).component_mul(&s1));
+    let (z_fb, zdot_fb) = filter.step(&nu_fb, dt);
+    // ν̇_r = Rᵀη̈_d − S(r)Rᵀη̇_d, S(r) x = (−r x₂, r x₁, 0)
+    let rr = input.nu.z;
+    let nu_r_dot = rt * r.eta_ddot + Vec3::new(rr * nu_r.y, -rr * nu_r.x, 0.0);
+    (s1, nu_r_dot + zdot_fb, input.nu - (nu_r + z_fb), nu_r)
 }
 
 /// Eq (16): τ = C(ν)ν + M ż − K_D s2, with ż = T⁻¹(ν_d − z).
@@ -96,13 +120,17 @@ impl Controller for RobustDsc {
         check_input(input)?;
         let dt = dt.get();
         let filtered = ControlInput {
-            coupling: self.coupling_lp.step(&input.coupling, dt),
+            coupling: self.coupling_lp.shape(input, &self.gains.l_r, dt),
             ..*input
         };
         let input = &filtered;
         let g = &self.gains;
-        let (s1, zdot, s2) = dsc_surfaces(input, g, &mut self.filter, dt);
+        let (s1, zdot, s2, nu_r) = dsc_surfaces(input, g, &mut self.filter, dt);
         let mut tau = robust_law(&self.model, &input.nu, &zdot, &g.kd, &s2) + input.feedforward;
+        if g.reference_feedforward && !self.damping_ff {
+            // the model's D(ν_r)ν_r; with damping feed-forward D(ν)ν below already covers it
+            tau += self.model.damping_force(&nu_r);
+        }
         if self.damping_ff {
             tau += self.model.damping_force(&input.nu);
         }

@@ -41,7 +41,7 @@ pub use io::{ActuatorCommand, ActuatorFeedback, Incoming, Inputs, Outputs, Paylo
 use std::sync::Arc;
 
 use crate::allocation::{AllocError, Allocator, MAX_THRUSTERS, ThrusterCommand};
-use crate::control::coordinated::coupling_sum;
+use crate::control::coordinated::coupling_sum_count;
 use crate::control::{ControlError, ControlInput, Controller, Dsc, saturate};
 use crate::estimation::EstimationError;
 use crate::formation::Formation;
@@ -482,9 +482,9 @@ impl OnboardStack {
         self.rotation = sp.formation_rotation_rad;
         // 6. coupling (eqs 17–19, δ_ij rotated with the formation), DSC, allocation
         let heading = self.frame.heading0_rad + self.rotation;
-        let coupling = if self.coordinated {
+        let (coupling, neighbour_count) = if self.coordinated {
             // only neighbours that are themselves in a coordinated mode are in the formation
-            coupling_sum(
+            coupling_sum_count(
                 &self.estimate.eta,
                 self.neighbours
                     .iter()
@@ -497,8 +497,9 @@ impl OnboardStack {
                     }),
             )
         } else {
-            Vec3::zeros()
+            (Vec3::zeros(), 0)
         };
+        self.ctrl.set_neighbour_count(neighbour_count);
         let input = ControlInput {
             eta: self.estimate.eta,
             nu: self.estimate.nu,

@@ -131,7 +131,7 @@ struct OwnedEdge {
 }
 
 impl ModuleIo {
-    fn new(neighbours: usize) -> Self {
+    fn new(neighbours: usize, window: super::summary::StatsWindow) -> Self {
         Self {
             incoming: Vec::with_capacity(neighbours + 8),
             commands: Vec::with_capacity(8),
@@ -140,7 +140,7 @@ impl ModuleIo {
             lost: Vec::with_capacity(4),
             powered: true,
             out: Outputs::default(),
-            stats: ErrorStats::default(),
+            stats: ErrorStats::with_window(window),
             row: None,
             error: None,
             edges: [OwnedEdge::default(); MAX_NEIGHBOURS],
@@ -409,7 +409,15 @@ impl Simulation {
             .formation
             .neighbours
             .iter()
-            .map(|n| ModuleIo::new(n.len()))
+            .map(|n| {
+                ModuleIo::new(
+                    n.len(),
+                    super::summary::StatsWindow {
+                        from_s: s.metrics.stats_from_s,
+                        hold_s: s.metrics.stats_hold_s,
+                    },
+                )
+            })
             .collect();
         for (index, &(first, b, delta)) in edges.iter().enumerate() {
             // an edge's first endpoint is one of its ends' neighbours, and a stack has at most

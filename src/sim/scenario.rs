@@ -259,6 +259,15 @@ pub struct MetricsSpec {
     /// Relative-pose (edge) errors are tracked from this time on (s).
     #[serde(default)]
     pub relative_from_s: f64,
+    /// The after-settling statistics of the summary (RMS/max position and yaw error) start no
+    /// earlier than this instant (s, ≥ 0; default 0). The summary says which rule applied
+    /// (`stats_window`) and from when (`stats_from_s`).
+    #[serde(default)]
+    pub stats_from_s: f64,
+    /// ... and no earlier than this long after the settle instant (s, ≥ 0; default 0: from the
+    /// settle instant, where the error is still at the band's edge by construction).
+    #[serde(default)]
+    pub stats_hold_s: f64,
 }
 
 impl Default for MetricsSpec {
@@ -268,6 +277,8 @@ impl Default for MetricsSpec {
             settle_pos_m: 0.02,
             settle_yaw_deg: 1.0,
             relative_from_s: 0.0,
+            stats_from_s: 0.0,
+            stats_hold_s: 0.0,
         }
     }
 }
@@ -630,6 +641,14 @@ impl LoadedScenario {
                 "metrics.relative_from_s",
                 format!("= {:?} must be ≥ 0", m.relative_from_s),
             ));
+        }
+        for (name, v) in [
+            ("metrics.stats_from_s", m.stats_from_s),
+            ("metrics.stats_hold_s", m.stats_hold_s),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(self.bad_field(name, format!("= {v:?} must be finite and ≥ 0")));
+            }
         }
         if s.events.len() > MAX_EVENTS {
             return Err(self.bad_field(

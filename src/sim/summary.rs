@@ -58,6 +58,26 @@ pub struct ModuleSummary {
     pub protocol_state: Option<String>,
     /// Commands the supervisor refused, each with the pre-condition that failed.
     pub refusals: Vec<crate::supervisor::Refusal>,
+    /// The instant the after-settling statistics (RMS/max position and yaw error) start (s):
+    /// max(settle time + `metrics.stats_hold_s`, `metrics.stats_from_s`); `null` if the run
+    /// never settles.
+    #[serde(serialize_with = "opt_finite_or_null")]
+    pub stats_from_s: Option<f64>,
+    /// Which rule gave `stats_from_s`: `"settle"` (the settle instant itself, no hold),
+    /// `"settle+hold"` (settle time + `metrics.stats_hold_s`) or `"metrics.stats_from_s"` (the
+    /// scenario's fixed instant, later than settle + hold).
+    pub stats_window: &'static str,
+}
+
+/// Where the after-settling statistics start: no earlier than `from_s`, and no earlier than
+/// `hold_s` after the settle instant (the band's edge is where the error was when it last
+/// entered the band, so a window from the settle instant itself starts at the band's value).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StatsWindow {
+    /// Fixed earliest instant (s), ≥ 0.
+    pub from_s: f64,
+    /// Hold after the settle instant (s), ≥ 0.
+    pub hold_s: f64,
 }
 
 /// Record one step of a formation edge (a, b) into its running figures `[peak position
@@ -169,9 +189,19 @@ pub struct ErrorStats {
     peak_moment: f64,
     peak_rate: f64,
     last_tau: Option<Vec3>,
+    window: StatsWindow,
 }
 
 impl ErrorStats {
+    /// Statistics over `window` (see [`StatsWindow`]); `default()` is the window from the
+    /// settle instant.
+    pub fn with_window(window: StatsWindow) -> Self {
+        Self {
+            window,
+            ..Self::default()
+        }
+    }
+
     /// Record one sample: body-frame error e = [surge (m), sway (m), yaw (rad)] at time t, the
     /// applied τ, and the band.
     #[inline]
@@ -195,6 +225,11 @@ impl ErrorStats {
             return;
         }
         self.violating_at_end = false;
+        // settle instant if no violation follows: the first in-band sample after the last one
+        let settle = self.last_violation.map(|v| v + dt).unwrap_or(0.0);
+        if t + 1e-9 < self.window.from_s.max(settle + self.window.hold_s) {
+            return;
+        }
         let p = e.x.hypot(e.y);
         self.n += 1;
         self.sum_pos2 += p * p;
@@ -209,6 +244,13 @@ impl ErrorStats {
             None
         } else {
             Some(self.last_violation.map(|t| t + dt).unwrap_or(0.0))
+        };
+        let w = self.window;
+        let (stats_from_s, stats_window) = match settle {
+            None => (None, "settle"),
+            Some(t) if w.from_s > t + w.hold_s => (Some(w.from_s), "metrics.stats_from_s"),
+            Some(t) if w.hold_s > 0.0 => (Some(t + w.hold_s), "settle+hold"),
+            Some(t) => (Some(t), "settle"),
         };
         // never settled: there are no samples "after settling", so no statistic (NaN, not 0)
         let (rms_pos, max_pos, rms_yaw, max_yaw) = if settle.is_none() {
@@ -239,6 +281,8 @@ impl ErrorStats {
             final_manoeuvre: String::new(),
             protocol_state: None,
             refusals: Vec::new(),
+            stats_from_s,
+            stats_window,
         }
     }
 }
@@ -276,6 +320,43 @@ mod tests {
             assert!(j[k].is_null(), "{k}: {}", j[k]);
         }
         assert!(j["peak_force_n"].is_number());
+    }
+
+    #[test]
+    fn the_window_starts_at_settle_plus_hold_or_the_fixed_instant_and_says_which() {
+        let rec = |w: StatsWindow| {
+            let mut s = ErrorStats::with_window(w);
+            let z = Vec3::zeros();
+            // out of the band until t = 2, at the band's edge at t = 3, then small
+            s.record(0.0, 1.0, &Vec3::new(0.5, 0.0, 0.0), &z, 0.02, 0.01);
+            s.record(1.0, 1.0, &Vec3::new(0.5, 0.0, 0.0), &z, 0.02, 0.01);
+            s.record(2.0, 1.0, &Vec3::new(0.019, 0.0, 0.0), &z, 0.02, 0.01);
+            for k in 3..10 {
+                s.record(k as f64, 1.0, &Vec3::new(0.001, 0.0, 0.0), &z, 0.02, 0.01);
+            }
+            s.summary("a", 1.0)
+        };
+        let m = rec(StatsWindow::default());
+        assert_eq!((m.settle_time_s, m.stats_from_s), (Some(2.0), Some(2.0)));
+        assert_eq!(m.stats_window, "settle");
+        assert!((m.max_pos_error_m - 0.019).abs() < 1e-15);
+        let m = rec(StatsWindow {
+            from_s: 0.0,
+            hold_s: 3.0,
+        });
+        assert_eq!((m.settle_time_s, m.stats_from_s), (Some(2.0), Some(5.0)));
+        assert_eq!(m.stats_window, "settle+hold");
+        assert!((m.max_pos_error_m - 0.001).abs() < 1e-15);
+        let m = rec(StatsWindow {
+            from_s: 7.0,
+            hold_s: 3.0,
+        });
+        assert_eq!(m.stats_from_s, Some(7.0));
+        assert_eq!(m.stats_window, "metrics.stats_from_s");
+        assert!((m.rms_pos_error_m - 0.001).abs() < 1e-15);
+        let j = serde_json::to_value(&m).unwrap();
+        assert_eq!(j["stats_from_s"].as_f64(), Some(7.0));
+        assert_eq!(j["stats_window"].as_str(), Some("metrics.stats_from_s"));
     }
 
     #[test]
