@@ -311,29 +311,42 @@ fn max_error_in(out: &RunOutput, module: u32, mode: &str) -> f64 {
 fn movers_track_their_approach_reference_within_1_cm_and_no_worse_than_the_pid() {
     // The DSC's reference feed-forward (robust::dsc_surfaces: ν_r = Jᵀη̇_d and its exact
     // derivative from the generator bypass the filter of eq 9) against the PID's M ν̇_d + C ν_d +
-    // D ν_d, same seed, same everything else.
-    let dsc = run(fig9());
-    let mut l = fig9();
-    l.scenario.controller.law = flotilla::ronfile::from_str(
-        include_str!("../examples/laws/pid.ron"),
-        Path::new("examples/laws/pid.ron"),
-    )
-    .unwrap();
-    *l.scenario.controller.law.l_r_mut() = [1.0; 3];
-    let pid = run(l);
-    for mover in [0u32, 2] {
-        let (d, p) = (
-            max_error_in(&dsc, mover, "assemble"),
-            max_error_in(&pid, mover, "assemble"),
-        );
-        println!(
-            "m{}: max error from the reference during assemble: DSC {:.2} mm, PID {:.2} mm",
-            mover + 1,
-            d * 1e3,
-            p * 1e3
-        );
-        assert!(d > 0.0 && d <= 0.01, "m{}: DSC {d} m", mover + 1);
-        assert!(d <= p, "m{}: DSC {d} m > PID {p} m", mover + 1);
+    // D ν_d, same seed, same everything else. Within 1 cm on seeds 9–11; no worse than the PID
+    // on the shipped seed 9 (on seeds 10 and 11 m3 is 0.1–0.3 mm behind the PID: what is left
+    // there is station-keeping noise early in the approach, docs/control-comparison.md).
+    for seed in [9u64, 10, 11] {
+        let mut l = fig9();
+        l.scenario.seed = seed;
+        let dsc = run(l);
+        let mut l = fig9();
+        l.scenario.seed = seed;
+        l.scenario.controller.law = flotilla::ronfile::from_str(
+            include_str!("../examples/laws/pid.ron"),
+            Path::new("examples/laws/pid.ron"),
+        )
+        .unwrap();
+        *l.scenario.controller.law.l_r_mut() = [1.0; 3];
+        let pid = run(l);
+        for mover in [0u32, 2] {
+            let (d, p) = (
+                max_error_in(&dsc, mover, "assemble"),
+                max_error_in(&pid, mover, "assemble"),
+            );
+            println!(
+                "seed {seed}, m{}: max error from the reference during assemble: DSC {:.2} mm, PID {:.2} mm",
+                mover + 1,
+                d * 1e3,
+                p * 1e3
+            );
+            assert!(
+                d > 0.0 && d <= 0.01,
+                "seed {seed}, m{}: DSC {d} m",
+                mover + 1
+            );
+            if seed == 9 {
+                assert!(d <= p, "m{}: DSC {d} m > PID {p} m", mover + 1);
+            }
+        }
     }
 }
 
@@ -366,28 +379,36 @@ fn the_middle_module_pays_no_noise_tax_in_coordinated_dp() {
     // Its individual-DP value over the same window and noise: the same run with L_r = 0
     // (coordination on, coupling off: individual DP at the slot). The paper's weighting
     // (s1 = 3e₂ − e₁ − e₃) nearly doubles it; the shipped normalised weighting on filtered
-    // neighbour states (own error at weight 1) leaves it where it is.
-    let shipped = run(fig9());
-    let mut l = fig9();
-    *l.scenario.controller.law.l_r_mut() = [0.0; 3];
-    let individual = run(l);
-    let mut l = fig9();
-    l.scenario.controller.coupling_weighting =
-        flotilla::control::coordinated::CouplingWeighting::Paper;
-    let paper = run(l);
-    let (s, i, p) = (
-        force_std_in(&shipped, 1, "coordinated_dp"),
-        force_std_in(&individual, 1, "coordinated_dp"),
-        force_std_in(&paper, 1, "coordinated_dp"),
-    );
-    println!(
-        "m2 force std in coordinated DP: individual {i:.5} N, shipped {s:.5} N ({:+.2} %), paper's weighting {p:.5} N ({:+.1} %)",
-        100.0 * (s / i - 1.0),
-        100.0 * (p / i - 1.0)
-    );
-    assert!(s <= i, "shipped {s} N > individual {i} N");
-    assert!(
-        p > 1.3 * i,
-        "the paper's weighting {p} N vs individual {i} N"
-    );
+    // neighbour states (own error at weight 1) leaves it where it is: ≤ on the shipped seed,
+    // within 0.5 % on seeds 10 and 11.
+    for seed in [9u64, 10, 11] {
+        let with = |f: &dyn Fn(&mut LoadedScenario)| {
+            let mut l = fig9();
+            l.scenario.seed = seed;
+            f(&mut l);
+            force_std_in(&run(l), 1, "coordinated_dp")
+        };
+        let s = with(&|_| {});
+        let i = with(&|l| *l.scenario.controller.law.l_r_mut() = [0.0; 3]);
+        let p = with(&|l| {
+            l.scenario.controller.coupling_weighting =
+                flotilla::control::coordinated::CouplingWeighting::Paper
+        });
+        println!(
+            "seed {seed}: m2 force std in coordinated DP: individual {i:.5} N, shipped {s:.5} N ({:+.2} %), paper's weighting {p:.5} N ({:+.1} %)",
+            100.0 * (s / i - 1.0),
+            100.0 * (p / i - 1.0)
+        );
+        if seed == 9 {
+            assert!(s <= i, "shipped {s} N > individual {i} N");
+        }
+        assert!(
+            s <= 1.005 * i,
+            "seed {seed}: shipped {s} N vs individual {i} N"
+        );
+        assert!(
+            p > 1.3 * i,
+            "seed {seed}: the paper's weighting {p} N vs individual {i} N"
+        );
+    }
 }

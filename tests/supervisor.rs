@@ -286,8 +286,11 @@ fn tour() -> Vec<(String, Vec<flotilla::supervisor::SwitchRecord>)> {
     assert_eq!(s.active(), "rotate_into_wind", "{:?}", w.events);
     w.run_until(&mut s, "coordinated_dp", 600.0);
     let theta = w.last.unwrap().formation_rotation_rad;
+    // The termination holds the heading within 0.0175 rad of the goal (≥ 5σ of the default
+    // heading noise, so it completes on the raw measurement, tests/terminations.rs): it may fire
+    // in the last degree of the turn, and the formation keeps θ at completion.
     assert!(
-        (theta - std::f64::consts::FRAC_PI_2).abs() < 2e-3,
+        (theta - std::f64::consts::FRAC_PI_2).abs() < 0.0175,
         "θ = {theta}"
     );
     w.run(&mut s, 6.0);
