@@ -2,16 +2,20 @@
 # Realtime figures of `flotilla fleet` (docs/distributed.md, "Figures"): for a chain of N
 # modules in coordinated DP at 100 Hz, one node process per module plus the world, all on this
 # machine over loopback, the fraction of missed command deadlines and the latencies.
+# Each size runs secured (mTLS and access control, the fleet's ephemeral keys) and `--insecure`
+# (plain TCP), one after the other, so the two are measured in the same minutes.
 # Usage: scripts/fleet_realtime.sh [SECONDS] [N...]   (needs `cargo build --release` first)
+# SECURITY=secured or SECURITY=insecure runs only that one.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 secs=${1:-20}; shift || true
 sizes=${*:-4 8 16 24 32}
-bin=target/release/flotilla
+bin=${CARGO_TARGET_DIR:-target}/release/flotilla
+modes=${SECURITY:-secured insecure}
 dir=$(mktemp -d)
 trap 'rm -rf "$dir"' EXIT
 echo "load average before: $(cut -d' ' -f1-3 /proc/loadavg)"
-printf '%4s %8s %8s %9s %9s %9s %9s\n' N ticks missed miss% cmd_p50us cmd_p99us rt_p99us
+printf '%4s %9s %8s %8s %9s %9s %9s %9s %9s\n' N security ticks missed miss% cmd_p50us cmd_p99us rt_p99us peer_p99us
 for n in $sizes; do
     cat > "$dir/chain_$n.ron" <<RON
 (
@@ -26,17 +30,22 @@ for n in $sizes; do
     log: (every_n_steps: 100, max_modules: 3),
 )
 RON
-    "$bin" fleet "$dir/chain_$n.ron" --realtime --out "$dir/out_$n" > "$dir/log_$n.txt" 2>&1 || true
-    python3 - "$dir/out_$n/summary.json" "$n" <<'PY'
+    for mode in $modes; do
+        flag=""
+        if [ "$mode" = insecure ]; then flag=--insecure; fi
+        "$bin" fleet "$dir/chain_$n.ron" --realtime $flag --out "$dir/out_${n}_$mode" > "$dir/log_${n}_$mode.txt" 2>&1 || true
+        python3 - "$dir/out_${n}_$mode/summary.json" "$n" "$mode" <<'PY'
 import json, sys
+n, mode = int(sys.argv[2]), sys.argv[3]
 try:
     s = json.load(open(sys.argv[1]))
+    d = s["distributed"]
 except Exception as e:
-    print(f"{sys.argv[2]:>4} failed: {e}"); sys.exit(0)
-d = s["distributed"]
+    print(f"{n:>4} {mode:>9} failed: {e}"); sys.exit(0)
 ticks, missed = d["ticks"], d["missed_deadlines"]
-n = int(sys.argv[2])
-print(f"{n:>4} {ticks:>8} {missed:>8} {100*missed/max(1,ticks*n):>8.3f}% {d['cmd_latency']['p50_us']:>9.0f} {d['cmd_latency']['p99_us']:>9.0f} {d['round_trip']['p99_us']:>9.0f}")
+peer = max((x["peer_latency"]["p99_us"] for x in d["nodes"]), default=0)
+print(f"{n:>4} {mode:>9} {ticks:>8} {missed:>8} {100*missed/max(1,ticks*n):>8.3f}% {d['cmd_latency']['p50_us']:>9.0f} {d['cmd_latency']['p99_us']:>9.0f} {d['round_trip']['p99_us']:>9.0f} {peer:>9.0f}")
 PY
+    done
 done
 echo "load average after: $(cut -d' ' -f1-3 /proc/loadavg)"

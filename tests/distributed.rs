@@ -1,242 +1,33 @@
 //! Each vessel its own process over zenoh: `flotilla fleet` (world + one node per module) against
-//! `flotilla run`, a killed vessel, lossy docking, bad wire input. Real processes on 127.0.0.1
+//! `flotilla run`, a killed vessel, lossy docking, bad and forged wire input without
+//! authentication (`--insecure`; the secured fleet is tests/distributed_security.rs). Real processes on 127.0.0.1
 //! only; every child is killed when its guard drops and every wait is bounded.
 #![cfg(feature = "zenoh")]
 
-use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
-use std::sync::mpsc;
+use std::process::Command;
 use std::time::{Duration, Instant};
 
-use flotilla::distributed::wire::{self, Body, Channel, Envelope, MeasMsg, SCHEMA_VERSION, Sender};
+#[path = "common/procs.rs"]
+mod procs;
+use procs::*;
+#[path = "common/attacker.rs"]
+mod attacker;
+
 use flotilla::protocol::engine::{TraceEntry, TraceEvent, TriggerRecord};
-use zenoh::Wait;
 
-/// Hull length 1.83 m plus 5 cm (as tests/fig9_docking.rs).
-const SAFETY_M: f64 = 1.83 + 0.05;
-
-fn exe() -> &'static str {
-    env!("CARGO_BIN_EXE_flotilla")
-}
-
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn tmp(name: &str) -> PathBuf {
-    let d = Path::new(env!("CARGO_TARGET_TMPDIR"))
-        .join("distributed")
-        .join(name);
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-/// A child process killed on drop; its stderr lines come through a channel (and are echoed).
-struct Proc {
-    child: Child,
-    lines: mpsc::Receiver<String>,
-}
-
-impl Proc {
-    fn spawn(args: &[&str]) -> Proc {
-        let mut child = Command::new(exe())
-            .args(args)
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped())
-            .spawn()
-            .expect("spawn flotilla");
-        let err = child.stderr.take().unwrap();
-        let (tx, lines) = mpsc::channel();
-        std::thread::spawn(move || {
-            for l in BufReader::new(err).lines().map_while(Result::ok) {
-                eprintln!("  | {l}");
-                if tx.send(l).is_err() {
-                    break;
-                }
-            }
-        });
-        Proc { child, lines }
-    }
-
-    /// Wait for a stderr line containing `pat`, at most `limit`; returns the line.
-    fn wait_line(&self, pat: &str, limit: Duration, seen: &mut Vec<String>) -> Option<String> {
-        let end = Instant::now() + limit;
-        while let Some(left) = end.checked_duration_since(Instant::now()) {
-            match self.lines.recv_timeout(left) {
-                Ok(l) => {
-                    seen.push(l.clone());
-                    if l.contains(pat) {
-                        return Some(l);
-                    }
-                }
-                Err(mpsc::RecvTimeoutError::Timeout) => return None,
-                Err(mpsc::RecvTimeoutError::Disconnected) => return None,
-            }
-        }
-        None
-    }
-
-    /// Wait for exit at most `limit`; kill on time-out (and fail).
-    fn finish(mut self, limit: Duration, seen: &mut Vec<String>) -> std::process::ExitStatus {
-        let end = Instant::now() + limit;
-        loop {
-            while let Ok(l) = self.lines.try_recv() {
-                seen.push(l);
-            }
-            if let Some(st) = self.child.try_wait().unwrap() {
-                // the reader thread drains what is left
-                std::thread::sleep(Duration::from_millis(50));
-                while let Ok(l) = self.lines.try_recv() {
-                    seen.push(l);
-                }
-                return st;
-            }
-            assert!(
-                Instant::now() < end,
-                "process did not finish within {limit:?}"
-            );
-            std::thread::sleep(Duration::from_millis(50));
-        }
-    }
-}
-
-impl Drop for Proc {
-    fn drop(&mut self) {
-        // SIGINT first: the fleet forwards it to its children (quietly: it may be gone)
-        if let Ok(None) = self.child.try_wait() {
-            let _ = Command::new("kill")
-                .args(["-INT", &self.child.id().to_string()])
-                .stderr(Stdio::null())
-                .status();
-        }
-        let end = Instant::now() + Duration::from_secs(5);
-        while Instant::now() < end {
-            if let Ok(Some(_)) = self.child.try_wait() {
-                return;
-            }
-            std::thread::sleep(Duration::from_millis(50));
-        }
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
-
-fn run_sim(scenario: &Path, out: &Path) {
-    let st = Command::new(exe())
-        .arg("run")
-        .arg(scenario)
-        .arg("--out")
-        .arg(out)
-        .arg("--json")
-        .stdout(Stdio::null())
-        .status()
-        .unwrap();
-    assert!(st.success());
-}
-
-fn read(p: &Path) -> Vec<u8> {
-    std::fs::read(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
-}
-
-fn summary(out: &Path) -> serde_json::Value {
-    serde_json::from_slice(&read(&out.join("summary.json"))).unwrap()
-}
-
-fn assert_same(a: &Path, b: &Path, file: &str) {
-    let (x, y) = (read(&a.join(file)), read(&b.join(file)));
-    if x != y {
-        let first = x
-            .split(|&c| c == b'\n')
-            .zip(y.split(|&c| c == b'\n'))
-            .position(|(p, q)| p != q);
-        panic!(
-            "{file} differs ({} vs {} bytes), first differing line {first:?}",
-            x.len(),
-            y.len()
-        );
-    }
-}
-
-/// The world's endpoint from the fleet's "world pid N on tcp/..." line.
-fn world_endpoint(line: &str) -> String {
-    line.rsplit(' ').next().unwrap().to_string()
-}
-
-/// Publish garbage, a wrong schema version, a wrong fleet and misaddressed payloads on every
-/// key of every module, `rounds` times.
-fn inject_bad_input(endpoint: &str, fleet: &str, modules: &[&str], rounds: usize) -> usize {
-    let mut c = zenoh::Config::default();
-    c.insert_json5("mode", "\"peer\"").unwrap();
-    c.insert_json5("scouting/multicast/enabled", "false")
-        .unwrap();
-    c.insert_json5("connect/endpoints", &format!("[{endpoint:?}]"))
-        .unwrap();
-    let session = zenoh::open(c).wait().unwrap();
-    let meas = Body::Meas(MeasMsg {
-        tick: 3,
-        measurement: Default::default(),
-        tau: Default::default(),
-        thrusters: vec![],
-        expect: vec![0; modules.len()],
-    });
-    let env = |version, fleet: &str, from, body: &Body| {
-        wire::encode(&Envelope {
-            version,
-            fleet: fleet.into(),
-            from,
-            sent_wall_ns: 0,
-            body: body.clone(),
-        })
-        .unwrap()
-    };
-    let payloads: Vec<Vec<u8>> = vec![
-        vec![],
-        vec![0xff; 40],
-        b"not postcard at all".to_vec(),
-        env(SCHEMA_VERSION + 1, fleet, Sender::World, &meas),
-        env(SCHEMA_VERSION, "intruder", Sender::World, &meas),
-        // right version and fleet, wrong sender for the key it comes on
-        env(SCHEMA_VERSION, fleet, Sender::Operator, &meas),
-        env(SCHEMA_VERSION, fleet, Sender::World, &Body::Ready),
-    ];
-    let mut pubs = Vec::new();
-    for m in modules {
-        for ch in Channel::ALL {
-            pubs.push(
-                session
-                    .declare_publisher(wire::key(fleet, m, ch))
-                    .wait()
-                    .unwrap(),
-            );
-        }
-    }
-    // wait (bounded) until the processes' subscriptions are known
-    let end = Instant::now() + Duration::from_secs(10);
-    while Instant::now() < end
-        && !pubs
-            .iter()
-            .all(|p| p.matching_status().wait().unwrap().matching())
-    {
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    let mut sent = 0;
-    for _ in 0..rounds {
-        for p in &pubs {
-            for b in &payloads {
-                p.put(b.clone()).wait().unwrap();
-                sent += 1;
-            }
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    let _ = session.close().wait();
-    sent
+/// Every endpoint the fleet printed ("... pid N on ENDPOINT").
+fn endpoints(seen: &[String]) -> Vec<String> {
+    seen.iter()
+        .filter(|l| l.starts_with("fleet: ") && l.contains(" pid "))
+        .map(|l| world_endpoint(l))
+        .collect()
 }
 
 #[test]
 fn lockstep_fleet_is_byte_identical_to_run_and_refuses_bad_wire_input() {
+    // --insecure: an attacker who reaches the endpoints can publish; the plausibility checks
+    // refuse what they can, count it, and nothing of it is applied
     let scenario = root().join("tests/scenarios/fig9_lockstep.ron");
     let d = tmp("lockstep");
     let (sim_out, fleet_out) = (d.join("run"), d.join("fleet"));
@@ -244,29 +35,55 @@ fn lockstep_fleet_is_byte_identical_to_run_and_refuses_bad_wire_input() {
     let fleet = Proc::spawn(&[
         "fleet",
         scenario.to_str().unwrap(),
+        "--insecure",
         "--out",
         fleet_out.to_str().unwrap(),
     ]);
     let mut seen = Vec::new();
-    let line = fleet
-        .wait_line("fleet: world pid", Duration::from_secs(10), &mut seen)
-        .expect("fleet started the world");
-    let ep = world_endpoint(&line);
     fleet
         .wait_line("node(s) ready", Duration::from_secs(60), &mut seen)
         .expect("nodes ready");
-    let sent = inject_bad_input(&ep, "fig9_lockstep", &["m1", "m2", "m3"], 5);
+    assert!(seen.iter().any(|l| l.contains("warning: --insecure")));
+    let eps = endpoints(&seen);
+    assert_eq!(eps.len(), 4, "{seen:?}");
+    let fleet_name = "fig9_lockstep";
+    let attacker = attacker::Attacker::open(
+        &eps,
+        &attacker::Creds::Plain,
+        fleet_name,
+        &["m1", "m2", "m3"],
+        &[format!("flotilla/{fleet_name}/**")],
+    );
+    let sent = attacker.attack_until(Instant::now() + Duration::from_secs(3), Duration::from_millis(30));
+    assert!(attacker.received.load(std::sync::atomic::Ordering::SeqCst) > 0, "insecure: it hears the fleet");
+    drop(attacker);
     let st = fleet.finish(Duration::from_secs(240), &mut seen);
     assert!(st.success(), "fleet failed: {st:?}");
     assert_same(&sim_out, &fleet_out, "log.csv");
     assert_same(&sim_out, &fleet_out, "trace.ron");
+    assert!(
+        !seen.iter().any(|l| l.contains("died with")),
+        "a normal end reported as a death"
+    );
     let s = summary(&fleet_out);
     let dist = &s["distributed"];
     assert_eq!(dist["mode"], "lockstep");
     assert_eq!(dist["dead_nodes"].as_array().unwrap().len(), 0);
-    // every process refused what reached it, and nothing of it was applied (the files above)
-    let world_err = dist["wire_errors"].as_u64().unwrap();
-    assert!(world_err > 0, "the world refused nothing");
+    // every kind of forgery the checks can see was refused and counted, per reason
+    let refused = &dist["refused_total"];
+    for reason in [
+        "undecodable",
+        "oversize",
+        "implausible_command",
+        "actuator_kind",
+        "sender_mismatch",
+        "future_tick",
+        "link_window",
+        "replay",
+    ] {
+        assert!(refused[reason].as_u64().unwrap_or(0) > 0, "no {reason} refused: {refused}");
+    }
+    assert!(dist["wire_errors"].as_u64().unwrap() > 0, "the world refused nothing");
     for n in dist["nodes"].as_array().unwrap() {
         assert_eq!(n["reported"], true);
         assert!(n["wire_errors"].as_u64().unwrap() > 0, "{n}");
@@ -285,6 +102,14 @@ fn lockstep_fleet_is_byte_identical_to_run_and_refuses_bad_wire_input() {
     {
         assert_eq!(a, b);
     }
+    // the viewer's data is written as by `flotilla run`
+    let st = Command::new(exe())
+        .arg("view")
+        .arg(&fleet_out)
+        .stdout(std::process::Stdio::null())
+        .status()
+        .unwrap();
+    assert!(st.success() && fleet_out.join("replay.html").is_file());
 }
 
 /// fig9 with 30 % loss and the operator asking again every 20 s, as the simulator test does.

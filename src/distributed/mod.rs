@@ -21,9 +21,16 @@
 //! order, which is the simulator's (delivery time, global send sequence) order.
 //!
 //! Sessions are zenoh peers; [`Connect`] sets the endpoints (tests and `flotilla fleet` use
-//! explicit `tcp/127.0.0.1:PORT` endpoints with multicast scouting off).
+//! explicit `tls/127.0.0.1:PORT` endpoints with multicast scouting off) and the security
+//! ([`security`]: mTLS and access control by certificate common name, or plain TCP when asked).
+//! Every input from the wire is bounded and checked ([`guard`]), and each refusal is counted
+//! per reason ([`refusal`]); a refusal never ends a run.
 
+pub mod guard;
+pub mod keys;
 pub mod node;
+pub mod refusal;
+pub mod security;
 pub mod wire;
 pub mod world;
 
@@ -35,6 +42,7 @@ use std::time::Duration;
 use zenoh::Wait;
 
 use crate::sim::SimError;
+pub use security::Security;
 use wire::{Channel, WireError};
 
 /// A distributed run failed.
@@ -61,6 +69,18 @@ pub enum DistError {
     /// The world stopped hearing from this node's peers or the world.
     #[error("timed out: {0}")]
     Timeout(String),
+    /// Keys, certificates or a name unfit for the wire.
+    #[error("security: {0}")]
+    Security(String),
+    /// The world's liveliness token went (its process ended): the node held its last safe
+    /// action and stopped.
+    #[error("world lost at tick {tick}: {why}")]
+    WorldLost {
+        /// The node's last tick.
+        tick: u64,
+        /// What the node saw.
+        why: String,
+    },
     /// The scenario's `PowerLoss` event for this module: the node stops as the vessel's
     /// computer would.
     #[error("power loss at t = {t_s:.2} s (scenario event): node stopped")]
@@ -77,7 +97,7 @@ impl From<zenoh::Error> for DistError {
 }
 
 /// How a process joins the zenoh network.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug)]
 pub struct Connect {
     /// Endpoints to listen on (e.g. `tcp/127.0.0.1:7447`).
     pub listen: Vec<String>,
@@ -87,16 +107,49 @@ pub struct Connect {
     pub config_file: Option<std::path::PathBuf>,
     /// Keep multicast scouting on (off by default: explicit endpoints only).
     pub multicast: bool,
+    /// mTLS and access control, or plain TCP.
+    pub security: Security,
+}
+
+/// Who a process is on the wire: its fleet, its identity (certificate common name) and the
+/// fleet's modules (for the access control).
+#[derive(Clone, Copy, Debug)]
+pub struct Identity<'a> {
+    /// Fleet name.
+    pub fleet: &'a str,
+    /// A module name, [`wire::WORLD`] or [`wire::OPERATOR`].
+    pub name: &'a str,
+    /// Every module of the fleet.
+    pub modules: &'a [String],
 }
 
 impl Connect {
-    /// The zenoh configuration: peer mode, multicast scouting off unless asked for, the
-    /// endpoints given.
-    pub fn config(&self) -> Result<zenoh::Config, DistError> {
+    /// Explicit endpoints, no configuration file, no multicast.
+    pub fn new(listen: Vec<String>, connect: Vec<String>, security: Security) -> Self {
+        Self {
+            listen,
+            connect,
+            config_file: None,
+            multicast: false,
+            security,
+        }
+    }
+
+    /// The zenoh configuration of `who`: peer mode, multicast scouting off unless asked for,
+    /// the endpoints given, the security ([`security::apply`]) on top of the configuration
+    /// file if any.
+    pub fn config(&self, who: Identity<'_>) -> Result<zenoh::Config, DistError> {
+        wire::check_name(who.fleet).map_err(|e| DistError::Security(format!("fleet name {e}")))?;
+        for m in who.modules {
+            wire::check_name(m).map_err(|e| DistError::Security(format!("module name {e}")))?;
+        }
+        security::check_endpoints(&self.security, &self.listen)?;
+        security::check_endpoints(&self.security, &self.connect)?;
         let mut c = match &self.config_file {
             Some(p) => zenoh::Config::from_file(p)?,
             None => zenoh::Config::default(),
         };
+        security::apply(&mut c, &self.security, who.fleet, who.name, who.modules)?;
         c.insert_json5("mode", "\"peer\"")?;
         c.insert_json5(
             "scouting/multicast/enabled",
@@ -115,9 +168,9 @@ impl Connect {
         Ok(c)
     }
 
-    /// Open a session.
-    pub fn open(&self) -> Result<zenoh::Session, DistError> {
-        Ok(zenoh::open(self.config()?).wait()?)
+    /// Open a session as `who`.
+    pub fn open(&self, who: Identity<'_>) -> Result<zenoh::Session, DistError> {
+        Ok(zenoh::open(self.config(who)?).wait()?)
     }
 }
 
@@ -146,10 +199,12 @@ impl StopFlag {
 /// What a subscriber callback hands to the process's loop.
 #[derive(Debug)]
 pub(crate) enum Inbound {
-    /// A sample on one of our keys: (module segment, channel, bytes).
-    Sample(String, Channel, Vec<u8>),
+    /// A sample on one of our keys: (module segment, channel, sender segment, bytes).
+    Sample(String, Channel, Option<String>, Vec<u8>),
     /// A sample on a key that is not ours.
     Foreign(String),
+    /// A sample larger than its key's cap (not copied): (key, size).
+    Oversize(String, usize),
     /// A node's liveliness token disappeared.
     Lost(String),
 }
@@ -159,6 +214,7 @@ pub(crate) fn subscribe(
     session: &zenoh::Session,
     fleet: &str,
     key: &str,
+    modules: usize,
     tx: mpsc::Sender<Inbound>,
 ) -> Result<zenoh::pubsub::Subscriber<()>, DistError> {
     let fleet = fleet.to_string();
@@ -167,10 +223,20 @@ pub(crate) fn subscribe(
         .callback(move |sample| {
             let k = sample.key_expr().as_str();
             let msg = match wire::parse_key(&fleet, k) {
-                Some((m, ch)) => {
-                    Inbound::Sample(m.to_string(), ch, sample.payload().to_bytes().into_owned())
+                Some(key) => {
+                    let size = sample.payload().len();
+                    if size > wire::max_payload(key.channel, modules) {
+                        Inbound::Oversize(k.to_string(), size)
+                    } else {
+                        Inbound::Sample(
+                            key.module.to_string(),
+                            key.channel,
+                            key.from.map(str::to_string),
+                            sample.payload().to_bytes().into_owned(),
+                        )
+                    }
                 }
-                None => Inbound::Foreign(k.to_string()),
+                None => Inbound::Foreign(k.chars().take(200).collect()),
             };
             let _ = tx.send(msg);
         })
@@ -202,24 +268,6 @@ pub(crate) fn subscribe_lost(
         .wait()?)
 }
 
-/// A counter of refused payloads that logs the first few and then every 1000th.
-#[derive(Debug, Default)]
-pub(crate) struct ErrorLog {
-    pub(crate) count: u64,
-}
-
-impl ErrorLog {
-    pub(crate) fn refuse(&mut self, who: &str, key: &str, why: &dyn std::fmt::Display) {
-        self.count += 1;
-        if self.count <= 10 || self.count.is_multiple_of(1000) {
-            eprintln!(
-                "{who}: refused payload on {key}: {why} ({} refused so far)",
-                self.count
-            );
-        }
-    }
-}
-
 /// Wait on `rx` at most `d`.
 pub(crate) fn recv(rx: &mpsc::Receiver<Inbound>, d: Duration) -> Option<Inbound> {
     rx.recv_timeout(d).ok()
@@ -230,11 +278,25 @@ pub(crate) fn recv(rx: &mpsc::Receiver<Inbound>, d: Duration) -> Option<Inbound>
 pub fn send_operator(
     connect: &Connect,
     fleet: &str,
+    modules: &[String],
     module: &str,
     command: &str,
     timeout: Duration,
 ) -> Result<(), DistError> {
-    let session = connect.open()?;
+    if !modules.iter().any(|m| m == module) {
+        return Err(DistError::UnknownModule(module.to_string()));
+    }
+    if command.is_empty() || command.len() > wire::MAX_OP_LEN {
+        return Err(DistError::Security(format!(
+            "an operator command has 1 to {} bytes",
+            wire::MAX_OP_LEN
+        )));
+    }
+    let session = connect.open(Identity {
+        fleet,
+        name: wire::OPERATOR,
+        modules,
+    })?;
     let p = session
         .declare_publisher(wire::key(fleet, module, Channel::Op))
         .wait()?;

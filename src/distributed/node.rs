@@ -24,11 +24,13 @@ use std::time::{Duration, Instant};
 use zenoh::Wait;
 use zenoh::qos::CongestionControl;
 
+use super::guard::LinkGuard;
+use super::refusal::{Reason, Refusals};
 use super::wire::{
     self, Body, Channel, CmdMsg, FinalMsg, Latency, MeasMsg, PeerMsg, PeerPayload, Sender,
-    TraceMsg, WireActuator, WireError,
+    TraceMsg, WireActuator,
 };
-use super::{Connect, DistError, ErrorLog, Inbound, StopFlag, recv, subscribe, subscribe_lost};
+use super::{Connect, DistError, Identity, Inbound, StopFlag, recv, subscribe, subscribe_lost};
 use crate::network::{Delivery, Network};
 use crate::onboard::{
     ActuatorCommand, ActuatorFeedback, Incoming, Inputs, OnboardStack, Outputs, Payload,
@@ -53,13 +55,16 @@ pub struct NodeOptions {
     pub realtime: bool,
     /// How long to wait for the world and the peers at start-up.
     pub startup_timeout: Duration,
-    /// Give up after this long without a measurement once running.
+    /// Stop (cleanly) after this long without a measurement once running.
     pub world_timeout: Duration,
+    /// Lock-step: step anyway after waiting this long for the messages a measurement says
+    /// have been published to this node (a forged count cannot stall it for good).
+    pub barrier_timeout: Duration,
 }
 
 impl NodeOptions {
-    /// Defaults for module `module` of fleet `fleet`: lock-step, 60 s start-up, 30 s world
-    /// time-out.
+    /// Defaults for module `module` of fleet `fleet`: lock-step, 60 s start-up, 15 s world
+    /// time-out, 5 s barrier time-out.
     pub fn new(fleet: &str, module: &str, connect: Connect) -> Self {
         Self {
             fleet: fleet.to_string(),
@@ -67,7 +72,8 @@ impl NodeOptions {
             connect,
             realtime: false,
             startup_timeout: Duration::from_secs(60),
-            world_timeout: Duration::from_secs(30),
+            world_timeout: Duration::from_secs(15),
+            barrier_timeout: Duration::from_secs(5),
         }
     }
 }
@@ -140,6 +146,20 @@ pub fn run(
     let mut stack: OnboardStack = a.stacks.swap_remove(me);
     drop(a.stacks);
     let mut network: Option<(Network<Payload>, u64)> = a.network.take();
+    // the scenario's power losses of other modules: reported lost to the stack
+    // `protocol.lost_after_s` after the event, as the simulator's failure detector does (so
+    // `flotilla fleet` of a `PowerLoss` scenario is the simulator's run), not when the token goes
+    let lost_after_s = s.protocol.as_ref().map_or(0.0, |p| p.lost_after_s.get());
+    let mut scheduled_losses: Vec<(f64, usize)> = a
+        .events
+        .iter()
+        .filter(|e| events::onboard_part(e) == OnboardPart::PowerLoss)
+        .filter_map(|e| e.module.filter(|&j| j != me).map(|j| (e.at_s + lost_after_s, j)))
+        .collect();
+    scheduled_losses.sort_by(|x, y| x.0.total_cmp(&y.0));
+    let scheduled: Vec<bool> = (0..n)
+        .map(|j| scheduled_losses.iter().any(|&(_, x)| x == j))
+        .collect();
     let events: Vec<ResolvedEvent> = a
         .events
         .into_iter()
@@ -150,21 +170,23 @@ pub fn run(
     let who = format!("node {}", names[me]);
 
     // zenoh: one subscriber on this module's keys, a liveliness token, the publishers
-    let session = opts.connect.open()?;
+    let session = opts.connect.open(Identity {
+        fleet,
+        name: &names[me],
+        modules: &names,
+    })?;
     let (tx, rx) = mpsc::channel();
     // one subscriber per key addressed to this module (not a wildcard: the node's own `cmd`
     // and `trace` publications would come back to it)
-    let _subs = [Channel::Meas, Channel::Msg, Channel::State, Channel::Op]
-        .into_iter()
-        .map(|ch| {
-            subscribe(
-                &session,
-                fleet,
-                &wire::key(fleet, &names[me], ch),
-                tx.clone(),
-            )
-        })
-        .collect::<Result<Vec<_>, _>>()?;
+    let _subs = [
+        wire::key(fleet, &names[me], Channel::Meas),
+        wire::key(fleet, &names[me], Channel::Op),
+        wire::peer_key(fleet, &names[me], Channel::Msg, "*"),
+        wire::peer_key(fleet, &names[me], Channel::State, "*"),
+    ]
+    .into_iter()
+    .map(|k| subscribe(&session, fleet, &k, n, tx.clone()))
+    .collect::<Result<Vec<_>, _>>()?;
     let _lost_sub = subscribe_lost(&session, fleet, tx.clone())?;
     drop(tx);
     let _token = session
@@ -180,14 +202,14 @@ pub fn run(
         if j != me && runs_protocol {
             msg_pubs[j] = Some(publisher(
                 &session,
-                wire::key(fleet, &names[j], Channel::Msg),
+                wire::peer_key(fleet, &names[j], Channel::Msg, &names[me]),
             )?);
         }
     }
     for &j in &neighbours {
         state_pubs[j] = Some(publisher(
             &session,
-            wire::key(fleet, &names[j], Channel::State),
+            wire::peer_key(fleet, &names[j], Channel::State, &names[me]),
         )?);
     }
     // start-up: every publisher must see its subscriber before we say ready
@@ -224,10 +246,21 @@ pub fn run(
     }
     let ready = || wire::seal(fleet, Sender::Node(me as u32), Body::Ready);
     put(&cmd_pub, ready()?)?;
+    let max_latency_ticks = (MAX_LATENCY_S / dt).ceil() as u64;
+    let ready_at = Instant::now();
     let mut last_ready = Instant::now();
 
     // the loop's state
-    let mut errors = ErrorLog::default();
+    let mut errors = Refusals::default();
+    let mut guards = vec![LinkGuard::default(); n];
+    let mut last_op_ns = 0u64;
+    let mut meas_at: Option<Instant> = None;
+    let mut last_meas_tick: Option<u64> = None;
+    let mut barrier_timeouts = 0u64;
+    let mut stale_dropped = 0u64;
+    let mut last_turn = Instant::now();
+    let mut backlog: VecDeque<Inbound> = VecDeque::new();
+    let mut stale_left = 0usize;
     let mut next_tick: u64 = 0;
     let mut started = false;
     let mut pending_meas: Option<MeasMsg> = None;
@@ -267,11 +300,22 @@ pub fn run(
         }
         // step if we can
         if let Some(m) = &pending_meas {
-            let ready_to_step = opts.realtime
-                || m.expect
-                    .iter()
-                    .zip(&received_from)
-                    .all(|(want, have)| have >= want);
+            let all_in = m
+                .expect
+                .iter()
+                .zip(&received_from)
+                .all(|(want, have)| have >= want);
+            let waited_out = !all_in
+                && !opts.realtime
+                && meas_at.is_some_and(|t| t.elapsed() > opts.barrier_timeout);
+            if waited_out {
+                barrier_timeouts += 1;
+                eprintln!(
+                    "{who}: tick {}: messages announced to this node did not come within {:?}: stepping without them",
+                    m.tick, opts.barrier_timeout
+                );
+            }
+            let ready_to_step = opts.realtime || all_in || waited_out;
             if ready_to_step {
                 let Some(m) = pending_meas.take() else {
                     continue;
@@ -333,7 +377,17 @@ pub fn run(
                     });
                     delivered += 1;
                 }
-                // 3. peers reported lost since the last tick
+                // 3. peers reported lost since the last tick (scheduled power losses at their
+                // notice time, as in the simulator)
+                while let Some(&(at, j)) = scheduled_losses.first()
+                    && at <= t + 1e-9
+                {
+                    if !reported_lost[j] {
+                        reported_lost[j] = true;
+                        lost_queue.push(j);
+                    }
+                    scheduled_losses.remove(0);
+                }
                 lost_now.clear();
                 lost_now.append(&mut lost_queue);
                 lost_peers += lost_now.len() as u64;
@@ -392,8 +446,10 @@ pub fn run(
                                 PeerPayload::Protocol { .. } => Channel::Msg,
                                 PeerPayload::State(..) => Channel::State,
                             };
-                            pubs[d.to] =
-                                Some(publisher(&session, wire::key(fleet, &names[d.to], ch))?);
+                            pubs[d.to] = Some(publisher(
+                                &session,
+                                wire::peer_key(fleet, &names[d.to], ch, &names[me]),
+                            )?);
                         }
                         if let Some(p) = &pubs[d.to] {
                             put(
@@ -474,11 +530,33 @@ pub fn run(
                 put(&cmd_pub, bytes.clone())?;
                 last_cmd = Some((k, bytes));
                 next_tick = k + 1;
+                last_turn = Instant::now();
                 continue;
             }
         }
+        // a turn of this loop never takes long: a long gap means the process was stopped
+        // (SIGSTOP, a debugger, a frozen VM); what arrived meanwhile is stale
+        let gap = last_turn.elapsed();
+        last_turn = Instant::now();
+        if gap > STALL {
+            pending_meas = None;
+            while let Ok(ev) = rx.try_recv() {
+                backlog.push_back(ev);
+            }
+            stale_left = backlog.len();
+            eprintln!(
+                "{who}: resumed after a stall of {:.1} s: dropping the measurements that arrived meanwhile, waiting for a fresh one",
+                gap.as_secs_f64()
+            );
+        }
         // wait for something
-        let Some(ev) = recv(&rx, Duration::from_millis(100)) else {
+        let ev = match backlog.pop_front() {
+            Some(ev) => Some(ev),
+            None => recv(&rx, Duration::from_millis(100)),
+        };
+        let stale = stale_left > 0;
+        stale_left = stale_left.saturating_sub(1);
+        let Some(ev) = ev else {
             if !started {
                 if start.elapsed() > opts.startup_timeout {
                     return Err(DistError::Startup(format!(
@@ -490,61 +568,93 @@ pub fn run(
                     last_ready = Instant::now();
                 }
             } else if last_meas_at.elapsed() > opts.world_timeout {
-                return Err(DistError::Timeout(format!(
-                    "{who}: no measurement for {:?}",
-                    opts.world_timeout
-                )));
+                return Err(DistError::WorldLost {
+                    tick: next_tick,
+                    why: format!("no measurement for {:?}", opts.world_timeout),
+                });
             }
             continue;
         };
-        let (module, ch, bytes) = match ev {
-            Inbound::Sample(m, ch, b) => (m, ch, b),
+        let (module, ch, from_seg, bytes) = match ev {
+            Inbound::Sample(m, ch, f, b) => (m, ch, f, b),
             Inbound::Foreign(k) => {
-                errors.refuse(&who, &k, &"not a key of this fleet");
+                errors.refuse(&who, &k, Reason::ForeignKey, &"not a key of this fleet");
                 continue;
+            }
+            Inbound::Oversize(k, size) => {
+                errors.refuse(&who, &k, Reason::Oversize, &format_args!("{size} bytes"));
+                continue;
+            }
+            Inbound::Lost(m) if m == wire::WORLD => {
+                // nothing will apply a command any more: publish nothing, stop
+                let _ = session.close().wait();
+                return Err(DistError::WorldLost {
+                    tick: next_tick,
+                    why: "its liveliness token went".into(),
+                });
             }
             Inbound::Lost(m) => {
                 if let Some(j) = names.iter().position(|x| *x == m)
                     && j != me
-                    && !reported_lost[j]
                 {
-                    eprintln!("{who}: {m} lost (liveliness token gone)");
-                    reported_lost[j] = true;
-                    lost_queue.push(j);
+                    // a restarted process numbers its links and messages from the start
+                    guards[j].reset();
+                    // a scheduled power loss is reported at its notice time (above)
+                    if !reported_lost[j] && !scheduled[j] {
+                        eprintln!("{who}: {m} lost (liveliness token gone)");
+                        reported_lost[j] = true;
+                        lost_queue.push(j);
+                    }
                 }
                 continue;
             }
         };
-        let keyname = wire::key(fleet, &module, ch);
+        let keyname = match &from_seg {
+            Some(f) => wire::peer_key(fleet, &module, ch, f),
+            None => wire::key(fleet, &module, ch),
+        };
+        if module != names[me] {
+            errors.refuse(&who, &keyname, Reason::UnexpectedBody, &"not this module's key");
+            continue;
+        }
         let env = match wire::decode(fleet, &bytes) {
             Ok(e) => e,
             Err(e) => {
-                errors.refuse(&who, &keyname, &e);
+                errors.refuse(&who, &keyname, Reason::of(&e), &e);
                 continue;
             }
         };
-        let misaddressed = |what: &str| WireError::Misaddressed(what.to_string());
-        let sender_node = match env.from {
-            Sender::Node(j) if (j as usize) < n && j as usize != me => Some(j as usize),
-            _ => None,
-        };
         match (ch, env.from, env.body) {
-            (_, _, _) if module != names[me] => {
-                errors.refuse(&who, &keyname, &misaddressed("not this module's key"));
-            }
             (Channel::Meas, Sender::World, Body::Meas(m)) => {
+                if stale {
+                    stale_dropped += 1;
+                    continue;
+                }
                 if m.expect.len() != n {
-                    errors.refuse(&who, &keyname, &misaddressed("expect has the wrong length"));
+                    errors.refuse(&who, &keyname, Reason::WrongLength, &"expect has the wrong length");
+                    continue;
+                }
+                // how far the world's clock can be ahead of ours: lock-step, the next tick;
+                // realtime, what the wall clock allows since the last measurement, plus a few
+                let most = if opts.realtime {
+                    let (base, since) = match (last_meas_tick, meas_at) {
+                        (Some(k), Some(at)) => (k, at.elapsed()),
+                        _ => (0, ready_at.elapsed()),
+                    };
+                    base + (since.as_secs_f64() / dt).ceil() as u64 + MAX_TICKS_AHEAD
+                } else {
+                    next_tick
+                };
+                if m.tick > most {
+                    errors.refuse(&who, &keyname, Reason::FutureTick, &format_args!("measurement tick {} (at most {most})", m.tick));
                     continue;
                 }
                 started = true;
                 last_meas_at = Instant::now();
                 if m.tick >= next_tick {
-                    if m.tick > next_tick && !opts.realtime {
-                        errors.refuse(&who, &keyname, &misaddressed("a tick from the future"));
-                        continue;
-                    }
                     next_tick = m.tick;
+                    last_meas_tick = Some(m.tick);
+                    meas_at = Some(Instant::now());
                     pending_meas = Some(m);
                 } else if let Some((k, b)) = &last_cmd
                     && *k == m.tick
@@ -567,10 +677,13 @@ pub fn run(
                     dropped: stats.dropped,
                     duplicated: stats.duplicated,
                     delivered,
-                    wire_errors: errors.count,
+                    wire_errors: errors.total(),
+                    refused: errors.counts().clone(),
                     late_messages: late,
                     peer_latency: Latency::of(&mut latencies),
                     lost_peers,
+                    barrier_timeouts,
+                    stale_measurements: stale_dropped,
                 };
                 put(
                     &trace_pub,
@@ -588,18 +701,46 @@ pub fn run(
                     report,
                 });
             }
-            (Channel::Msg | Channel::State, _, Body::Peer(msg)) => {
+            (Channel::Meas, _, _) => {
+                errors.refuse(&who, &keyname, Reason::SenderMismatch, &"measurements and the stop come from the world only");
+            }
+            (Channel::Msg | Channel::State, from, Body::Peer(msg)) => {
                 let kind_ok = matches!(
                     (ch, msg.payload),
                     (Channel::Msg, PeerPayload::Protocol { .. })
                         | (Channel::State, PeerPayload::State(..))
                 );
-                let Some(j) = sender_node.filter(|_| kind_ok) else {
-                    errors.refuse(&who, &keyname, &misaddressed("bad sender or payload kind"));
+                if !kind_ok {
+                    errors.refuse(&who, &keyname, Reason::UnexpectedBody, &"payload kind does not match the key");
+                    continue;
+                }
+                // the key names the sender; the body must agree
+                let j = from_seg.as_deref().and_then(|f| names.iter().position(|x| x == f));
+                let Some(j) = j.filter(|&j| j != me && from == Sender::Node(j as u32)) else {
+                    errors.refuse(&who, &keyname, Reason::SenderMismatch, &"sender does not match the key");
                     continue;
                 };
+                let number = match msg.payload {
+                    PeerPayload::Protocol { number, .. } => Some(number),
+                    PeerPayload::State(..) => None,
+                };
+                let finite = msg.deliver_at_s.is_finite() && msg.sent_s.is_finite();
+                if !finite || msg.deliver_tick > next_tick + max_latency_ticks {
+                    errors.refuse(&who, &keyname, Reason::FutureTick, &format_args!("delivery tick {}", msg.deliver_tick));
+                    continue;
+                }
+                if inbox.len() >= MAX_INBOX {
+                    errors.refuse(&who, &keyname, Reason::Oversize, &"inbox full");
+                    continue;
+                }
+                if let Err(r) = guards[j].accept(msg.link_seq, number) {
+                    errors.refuse(&who, &keyname, r, &format_args!("link sequence {}, number {number:?}", msg.link_seq));
+                    continue;
+                }
                 let lat = wire::wall_ns().saturating_sub(env.sent_wall_ns) as f64 / 1e3;
-                latencies.push(lat);
+                if latencies.len() < MAX_LATENCY_SAMPLES {
+                    latencies.push(lat);
+                }
                 received_from[j] += 1;
                 if started && msg.deliver_tick < next_tick {
                     late += 1;
@@ -607,10 +748,30 @@ pub fn run(
                 inbox.push(Pending { from: j, msg });
             }
             (Channel::Op, Sender::Operator, Body::Op(o)) => {
-                eprintln!("{who}: operator command '{o}'");
+                if o.is_empty() || o.len() > wire::MAX_OP_LEN {
+                    errors.refuse(&who, &keyname, Reason::WrongLength, &format_args!("operator command of {} bytes", o.len()));
+                    continue;
+                }
+                if env.sent_wall_ns <= last_op_ns {
+                    errors.refuse(&who, &keyname, Reason::Replay, &"operator command stamped no later than the last");
+                    continue;
+                }
+                last_op_ns = env.sent_wall_ns;
+                eprintln!("{who}: operator command '{}'", o.escape_debug());
                 op_queue.push_back(o);
             }
-            _ => errors.refuse(&who, &keyname, &misaddressed("unexpected body on this key")),
+            _ => errors.refuse(&who, &keyname, Reason::UnexpectedBody, &"unexpected body on this key"),
         }
     }
 }
+
+/// A turn of the node's loop longer than this means the process was stopped.
+const STALL: Duration = Duration::from_secs(1);
+/// Realtime: how many ticks beyond what the wall clock allows a measurement may be.
+const MAX_TICKS_AHEAD: u64 = 5;
+/// Peer messages waiting for their delivery tick, at most.
+const MAX_INBOX: usize = 4096;
+/// Latency samples kept (about three hours of 100 Hz state broadcasts from one neighbour).
+const MAX_LATENCY_SAMPLES: usize = 1 << 20;
+/// Longest network-model latency a peer message may carry (s).
+const MAX_LATENCY_S: f64 = 60.0;

@@ -1,22 +1,25 @@
 //! The wire format: key expressions and the versioned postcard encoding of every payload.
 //!
-//! Keys (`<fleet>` and `<module>` are names from the scenario):
+//! Keys (`<fleet>` and `<module>` are names from the scenario; `<to>` is the receiver, `<from>`
+//! the sender, so that zenoh's access control can bind every key to the one certificate that may
+//! publish on it, docs/distributed.md "Security"):
 //!
-//! | key | publisher | subscriber | body |
-//! |---|---|---|---|
-//! | `flotilla/<fleet>/<module>/meas` | world | node `<module>` | [`Body::Meas`], [`Body::Stop`] |
-//! | `flotilla/<fleet>/<module>/cmd` | node `<module>` | world | [`Body::Ready`], [`Body::Cmd`] |
-//! | `flotilla/<fleet>/<module>/msg` | any node | node `<module>` (the receiver) | [`Body::Peer`] (protocol) |
-//! | `flotilla/<fleet>/<module>/state` | any neighbour | node `<module>` (the receiver) | [`Body::Peer`] (state) |
-//! | `flotilla/<fleet>/<module>/trace` | node `<module>` | world | [`Body::Trace`], [`Body::Final`] |
-//! | `flotilla/<fleet>/<module>/op` | `flotilla op` | node `<module>` | [`Body::Op`] |
-//! | `flotilla/<fleet>/<module>/alive` | node `<module>` (liveliness token) | world | - |
+//! | key | publisher | subscriber | body | cap ([`max_payload`]) |
+//! |---|---|---|---|---|
+//! | `flotilla/<fleet>/<module>/meas` | world | node `<module>` | [`Body::Meas`], [`Body::Stop`] | 1 KiB + 8 B per module |
+//! | `flotilla/<fleet>/<module>/cmd` | node `<module>` | world | [`Body::Ready`], [`Body::Cmd`] | 1 KiB + 8 B per module |
+//! | `flotilla/<fleet>/<to>/msg/<from>` | node `<from>` | node `<to>` | [`Body::Peer`] (protocol) | 256 B |
+//! | `flotilla/<fleet>/<to>/state/<from>` | node `<from>` | node `<to>` | [`Body::Peer`] (state) | 256 B |
+//! | `flotilla/<fleet>/<module>/trace` | node `<module>` | world | [`Body::Trace`], [`Body::Final`] | 64 KiB |
+//! | `flotilla/<fleet>/<module>/op` | `flotilla op` (operator) | node `<module>` | [`Body::Op`] | 256 B |
+//! | `flotilla/<fleet>/<module>/alive` | node `<module>` (liveliness token) | world, nodes | - | - |
+//! | `flotilla/<fleet>/world/alive` | world (liveliness token) | nodes | - | - |
 //!
 //! Every payload is an [`Envelope`] in postcard: the schema version (`u16`) first, then the fleet
-//! name, the sender, the sender's wall clock and the body. [`decode`] checks the version before
-//! anything else and the fleet before the body, and refuses trailing bytes; whoever receives
-//! refuses a payload whose sender does not match the key it came on. Nothing of a refused payload
-//! is applied.
+//! name, the sender, the sender's wall clock and the body. A payload larger than its key's cap is
+//! refused before it is decoded; [`decode`] checks the version before anything else and the fleet
+//! before the body, and refuses trailing bytes; whoever receives refuses a payload whose sender
+//! does not match the key it came on. Nothing of a refused payload is applied.
 
 use serde::{Deserialize, Serialize};
 
@@ -28,7 +31,7 @@ use crate::supervisor::SwitchRecord;
 use crate::types::PeerState;
 
 /// The schema version this build speaks; every payload carries it.
-pub const SCHEMA_VERSION: u16 = 3;
+pub const SCHEMA_VERSION: u16 = 4;
 
 /// What a key carries (its last segment).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -76,25 +79,100 @@ impl Channel {
     }
 }
 
-/// `flotilla/<fleet>/<module>/<channel>`.
+/// The identity of the world process: its certificate's common name and its key segment
+/// (`flotilla/<fleet>/world/alive`); no module may be named so.
+pub const WORLD: &str = "world";
+/// The identity of the operator console (`flotilla op`); no module may be named so.
+pub const OPERATOR: &str = "operator";
+/// Longest module (or fleet) name on the wire (bytes).
+pub const MAX_NAME_LEN: usize = 64;
+/// Longest operator command (bytes).
+pub const MAX_OP_LEN: usize = 64;
+
+/// Is `name` usable as a key segment and a certificate common name: 1 to [`MAX_NAME_LEN`]
+/// ASCII letters, digits, `_` or `-`, and not one of the reserved identities ([`WORLD`],
+/// [`OPERATOR`])? Returns why not.
+pub fn check_name(name: &str) -> Result<(), String> {
+    if name.is_empty() || name.len() > MAX_NAME_LEN {
+        return Err(format!(
+            "'{}': 1 to {MAX_NAME_LEN} characters",
+            name.chars().take(MAX_NAME_LEN).collect::<String>()
+        ));
+    }
+    if !name
+        .bytes()
+        .all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-')
+    {
+        return Err(format!(
+            "'{name}': only ASCII letters, digits, '_' and '-' (a key segment)"
+        ));
+    }
+    if name == WORLD || name == OPERATOR {
+        return Err(format!("'{name}' is a reserved identity"));
+    }
+    Ok(())
+}
+
+/// `flotilla/<fleet>/<module>/<channel>` (for [`Channel::Msg`] and [`Channel::State`] use
+/// [`peer_key`]).
 pub fn key(fleet: &str, module: &str, channel: Channel) -> String {
     format!("flotilla/{fleet}/{module}/{}", channel.as_str())
 }
 
-/// The liveliness token key of a node.
+/// `flotilla/<fleet>/<to>/<channel>/<from>`: a node-to-node key, naming its sender.
+pub fn peer_key(fleet: &str, to: &str, channel: Channel, from: &str) -> String {
+    format!("flotilla/{fleet}/{to}/{}/{from}", channel.as_str())
+}
+
+/// The liveliness token key of a node (or of the world, `module` = [`WORLD`]).
 pub fn alive_key(fleet: &str, module: &str) -> String {
     format!("flotilla/{fleet}/{module}/alive")
 }
 
-/// Split a received key into (module, channel); `None` if it is not one of ours.
-pub fn parse_key<'a>(fleet: &str, key: &'a str) -> Option<(&'a str, Channel)> {
+/// A key of ours, split.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Key<'a> {
+    /// The module the key is about (the receiver for `meas`, `msg`, `state`, `op`; the
+    /// publisher for `cmd`, `trace`).
+    pub module: &'a str,
+    /// What it carries.
+    pub channel: Channel,
+    /// The sender named by a node-to-node key.
+    pub from: Option<&'a str>,
+}
+
+/// Split a received key; `None` if it is not one of ours (a node-to-node channel must name
+/// its sender, the others must not).
+pub fn parse_key<'a>(fleet: &str, key: &'a str) -> Option<Key<'a>> {
     let rest = key.strip_prefix("flotilla/")?.strip_prefix(fleet)?;
     let rest = rest.strip_prefix('/')?;
-    let (module, ch) = rest.rsplit_once('/')?;
-    if module.contains('/') {
+    let mut parts = rest.split('/');
+    let module = parts.next()?;
+    let channel = Channel::parse(parts.next()?)?;
+    let from = parts.next();
+    if parts.next().is_some() || module.is_empty() || from.is_some_and(str::is_empty) {
         return None;
     }
-    Some((module, Channel::parse(ch)?))
+    match (channel, from) {
+        (Channel::Msg | Channel::State, Some(_)) => {}
+        (Channel::Msg | Channel::State, None) | (_, Some(_)) => return None,
+        _ => {}
+    }
+    Some(Key {
+        module,
+        channel,
+        from,
+    })
+}
+
+/// The largest payload accepted on `channel` in a fleet of `modules` modules (bytes): checked
+/// before decoding, a larger one is refused and counted (`oversize`).
+pub fn max_payload(channel: Channel, modules: usize) -> usize {
+    match channel {
+        Channel::Meas | Channel::Cmd => 1024 + 8 * modules,
+        Channel::Msg | Channel::State | Channel::Op => 256,
+        Channel::Trace => 64 * 1024,
+    }
 }
 
 /// Who sent a payload.
@@ -277,14 +355,20 @@ pub struct FinalMsg {
     pub duplicated: u64,
     /// Messages delivered to this node's stack.
     pub delivered: u64,
-    /// Payloads refused (bad version, fleet, sender or bytes).
+    /// Payloads refused (all reasons).
     pub wire_errors: u64,
+    /// Payloads refused, per reason.
+    pub refused: std::collections::BTreeMap<super::refusal::Reason, u64>,
     /// Peer messages that arrived after their delivery tick (realtime).
     pub late_messages: u64,
     /// Publish-to-receive latency of peer messages.
     pub peer_latency: Latency,
     /// Peers this node's failure detector (liveliness tokens) reported lost to its stack.
     pub lost_peers: u64,
+    /// Lock-step ticks stepped without every announced message (the barrier time-out).
+    pub barrier_timeouts: u64,
+    /// Measurements dropped because they arrived while the process was stopped.
+    pub stale_measurements: u64,
 }
 
 /// What a payload says.
@@ -482,11 +566,28 @@ mod tests {
     fn keys_parse() {
         assert_eq!(key("fl", "m1", Channel::Cmd), "flotilla/fl/m1/cmd");
         assert_eq!(
-            parse_key("fl", "flotilla/fl/m1/state"),
-            Some(("m1", Channel::State))
+            parse_key("fl", &peer_key("fl", "m1", Channel::State, "m2")),
+            Some(Key {
+                module: "m1",
+                channel: Channel::State,
+                from: Some("m2")
+            })
         );
-        assert_eq!(parse_key("fl", "flotilla/other/m1/state"), None);
+        assert_eq!(
+            parse_key("fl", "flotilla/fl/m1/cmd").map(|k| (k.module, k.channel, k.from)),
+            Some(("m1", Channel::Cmd, None))
+        );
+        // a node-to-node key names its sender; the others do not
+        assert_eq!(parse_key("fl", "flotilla/fl/m1/state"), None);
+        assert_eq!(parse_key("fl", "flotilla/fl/m1/msg/"), None);
+        assert_eq!(parse_key("fl", "flotilla/fl/m1/cmd/m2"), None);
+        assert_eq!(parse_key("fl", "flotilla/fl/m1/msg/m2/x"), None);
+        assert_eq!(parse_key("fl", "flotilla/other/m1/cmd"), None);
         assert_eq!(parse_key("fl", "flotilla/fl/m1/nope"), None);
+        assert!(check_name("m1").is_ok() && check_name("dock-2_b").is_ok());
+        for bad in ["", "world", "operator", "a/b", "a*", "é", &"x".repeat(65)] {
+            assert!(check_name(bad).is_err(), "{bad}");
+        }
     }
 
     #[test]

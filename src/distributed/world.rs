@@ -9,10 +9,19 @@
 //! clock, the last command standing in for a late one); then, in module order, actuate, error
 //! statistics, log row, integrate; then the formation metrics.
 //!
-//! A node whose liveliness token disappears (its process died) or that sends nothing for
-//! [`WorldOptions::node_timeout`] is declared dead: from then on its hull is unpowered
-//! ([`Hull::actuate_unpowered`](crate::world::Hull::actuate_unpowered): thrusters spin down,
-//! the hull drifts), its error statistics stop, and the summary names it.
+//! A node whose liveliness token disappears (its process died) or that does not answer a
+//! measurement for [`WorldOptions::node_timeout`] is declared dead: from then on its hull is
+//! unpowered ([`Hull::actuate_unpowered`](crate::world::Hull::actuate_unpowered): thrusters
+//! spin down, the hull drifts), its error statistics stop, the summary names it, and it is sent
+//! the stop (once a second: a stalled process that resumes ends instead of acting on a world
+//! that went on without it). A node's silence is counted from the measurement it owes, so the
+//! time the world spends blocked on one stalled node does not count against the others.
+//!
+//! Every command is checked before it is applied ([`super::guard`]): the hull's actuator kind,
+//! the vessel's limits, the tick, the `sent_to` counts; a refused command leaves the last
+//! accepted one applied. Each trace tick is accepted once per node, and only entries of that
+//! node. The world holds a liveliness token (`flotilla/<fleet>/world/alive`): nodes stop when
+//! it goes.
 
 use std::collections::BTreeMap;
 use std::sync::mpsc;
@@ -22,13 +31,14 @@ use serde::Serialize;
 use zenoh::Wait;
 use zenoh::qos::CongestionControl;
 
-use super::wire::{
-    self, Body, Channel, CmdMsg, FinalMsg, Latency, MeasMsg, Sender, WireActuator, WireError,
+use super::guard::{ActuatorLimits, check_command, check_sent_to};
+use super::refusal::{Reason, Refusals};
+use super::wire::{self, Body, Channel, CmdMsg, FinalMsg, Latency, MeasMsg, Sender};
+use super::{
+    Connect, DistError, Identity, Inbound, StopFlag, recv, subscribe, subscribe_lost,
 };
-use super::{Connect, DistError, ErrorLog, Inbound, StopFlag, recv, subscribe, subscribe_lost};
-use crate::allocation::{MAX_THRUSTERS, ThrusterCommand};
 use crate::formation::Formation;
-use crate::math::{Vec3, all_finite, pose_error, rotation};
+use crate::math::{Vec3, pose_error, rotation};
 use crate::network::NetworkStats;
 use crate::onboard::ActuatorCommand;
 use crate::protocol::engine::TraceEntry;
@@ -52,16 +62,19 @@ pub struct WorldOptions {
     pub realtime: bool,
     /// How long to wait for every node at start-up.
     pub startup_timeout: Duration,
-    /// A node silent this long while the world waits for it is declared dead.
+    /// A node that does not answer a measurement for this long is declared dead.
     pub node_timeout: Duration,
     /// Print progress to stderr every this many simulated seconds (0: never).
     pub progress_every_s: f64,
     /// Stop after this many simulated seconds (default: the scenario's duration).
     pub duration_s: Option<f64>,
+    /// Wall time between checkpoints ([`run_with_checkpoints`]).
+    pub checkpoint_every: Duration,
 }
 
 impl WorldOptions {
-    /// Defaults: lock-step, 60 s start-up, 10 s node time-out, progress every 10 s.
+    /// Defaults: lock-step, 60 s start-up, 10 s node time-out, progress every 10 s, a
+    /// checkpoint every 5 s of wall time.
     pub fn new(fleet: &str, connect: Connect) -> Self {
         Self {
             fleet: fleet.to_string(),
@@ -71,6 +84,7 @@ impl WorldOptions {
             node_timeout: Duration::from_secs(10),
             progress_every_s: 10.0,
             duration_s: None,
+            checkpoint_every: Duration::from_secs(5),
         }
     }
 }
@@ -99,12 +113,18 @@ pub struct NodeFigures {
     pub late_commands: u64,
     /// Payloads the node refused.
     pub wire_errors: u64,
+    /// The node's refusals per reason.
+    pub refused: BTreeMap<Reason, u64>,
     /// Peer messages that reached the node after their delivery tick (realtime).
     pub late_messages: u64,
     /// Publish-to-receive latency of the peer messages the node received.
     pub peer_latency: Latency,
     /// Peers the node's failure detector reported lost to its stack.
     pub lost_peers: u64,
+    /// Lock-step ticks the node stepped without every announced message.
+    pub barrier_timeouts: u64,
+    /// Measurements the node dropped after a stall (they arrived while it was stopped).
+    pub stale_measurements: u64,
     /// The node sent its final report.
     pub reported: bool,
 }
@@ -128,6 +148,10 @@ pub struct DistStats {
     pub wire_errors: u64,
     /// Payloads refused by the world and every node.
     pub wire_errors_total: u64,
+    /// The world's refusals per reason.
+    pub refused: BTreeMap<Reason, u64>,
+    /// Refusals per reason over the world and every node.
+    pub refused_total: BTreeMap<Reason, u64>,
     /// Nodes lost during the run.
     pub dead_nodes: Vec<DeadNode>,
     /// Command publish-to-receive latency at the world.
@@ -151,27 +175,6 @@ pub struct WorldReport {
 
 type Pub = zenoh::pubsub::Publisher<'static>;
 
-fn to_command(a: &WireActuator) -> Result<ActuatorCommand, WireError> {
-    match a {
-        WireActuator::Force(t) if all_finite(t) => Ok(ActuatorCommand::Force(*t)),
-        WireActuator::Thrusters(v)
-            if v.len() <= MAX_THRUSTERS
-                && v.iter()
-                    .all(|c| c.thrust_n.is_finite() && c.angle_rad.is_finite()) =>
-        {
-            let mut commands = [ThrusterCommand::default(); MAX_THRUSTERS];
-            commands[..v.len()].copy_from_slice(v);
-            Ok(ActuatorCommand::Thrusters {
-                count: v.len(),
-                commands,
-            })
-        }
-        _ => Err(WireError::Misaddressed(
-            "non-finite or oversized actuator command".into(),
-        )),
-    }
-}
-
 struct NodeState {
     alive: bool,
     ready: bool,
@@ -181,6 +184,13 @@ struct NodeState {
     spec: u16,
     rotation: f64,
     last_heard: Instant,
+    /// When the measurement the node owes was published.
+    asked_at: Instant,
+    /// Tick of the last accepted command.
+    cmd_tick: Option<u64>,
+    /// Tick of the last accepted trace message.
+    trace_tick: Option<u64>,
+    last_stop: Option<Instant>,
     final_report: Option<FinalMsg>,
     traces: u64,
     switches: Vec<SwitchRecord>,
@@ -194,6 +204,33 @@ pub fn run(
     loaded: LoadedScenario,
     opts: &WorldOptions,
     stop: &StopFlag,
+) -> Result<WorldReport, DistError> {
+    run_with_checkpoints(loaded, opts, stop, &mut |_| {})
+}
+
+/// What the world has so far, handed to a checkpoint callback every
+/// [`WorldOptions::checkpoint_every`] of wall time (so that a world that dies leaves a partial
+/// output behind: `flotilla world` writes log.csv and a summary marked interrupted).
+#[derive(Debug)]
+pub struct Checkpoint<'a> {
+    /// The log so far.
+    pub log: &'a Log,
+    /// Ticks run.
+    pub ticks: u64,
+    /// Simulated time reached (s).
+    pub t_s: f64,
+    /// Nodes lost so far.
+    pub dead_nodes: &'a [DeadNode],
+    /// `"lockstep"` or `"realtime"`.
+    pub mode: &'a str,
+}
+
+/// [`run`], calling `checkpoint` every [`WorldOptions::checkpoint_every`] of wall time.
+pub fn run_with_checkpoints(
+    loaded: LoadedScenario,
+    opts: &WorldOptions,
+    stop: &StopFlag,
+    checkpoint: &mut dyn FnMut(&Checkpoint<'_>),
 ) -> Result<WorldReport, DistError> {
     let a = assemble(&loaded)?;
     let s = &loaded.scenario;
@@ -236,6 +273,7 @@ pub fn run(
             .collect(),
         rows: Vec::with_capacity((total as usize / s.log.every_n_steps + 1) * n_log),
     };
+    let specs = log.modes.len();
     let edges: Vec<(usize, usize, Vec3)> = formation
         .graph
         .edge_indices()
@@ -255,22 +293,41 @@ pub fn run(
     let band_yaw = s.metrics.settle_yaw_deg.to_radians();
     let who = "world";
 
+    // what each hull's actuators accept
+    let limits: Vec<ActuatorLimits> = hulls
+        .iter()
+        .map(|h| match h.thrusters() {
+            Some(t) => ActuatorLimits::Thrusters(t.specs().iter().map(|x| x.max_thrust_n).collect()),
+            None => ActuatorLimits::Force(s.controller.force_limit),
+        })
+        .collect();
+
     // zenoh
-    let session = opts.connect.open()?;
+    let session = opts.connect.open(Identity {
+        fleet,
+        name: wire::WORLD,
+        modules: &names,
+    })?;
     let (tx, rx) = mpsc::channel();
     let _cmd_sub = subscribe(
         &session,
         fleet,
         &format!("flotilla/{fleet}/*/cmd"),
+        n,
         tx.clone(),
     )?;
     let _trace_sub = subscribe(
         &session,
         fleet,
         &format!("flotilla/{fleet}/*/trace"),
+        n,
         tx.clone(),
     )?;
     let _alive_sub = subscribe_lost(&session, fleet, tx.clone())?;
+    let _token = session
+        .liveliness()
+        .declare_token(wire::alive_key(fleet, wire::WORLD))
+        .wait()?;
     let meas_pubs: Vec<Pub> = names
         .iter()
         .map(|m| -> Result<Pub, DistError> {
@@ -293,6 +350,10 @@ pub fn run(
             spec: 0,
             rotation: 0.0,
             last_heard: now,
+            asked_at: now,
+            cmd_tick: None,
+            trace_tick: None,
+            last_stop: None,
             final_report: None,
             traces: 0,
             switches: Vec::new(),
@@ -303,14 +364,17 @@ pub fn run(
                 missed_deadlines: 0,
                 late_commands: 0,
                 wire_errors: 0,
+                refused: BTreeMap::new(),
                 late_messages: 0,
                 peer_latency: Latency::default(),
                 lost_peers: 0,
+                barrier_timeouts: 0,
+                stale_measurements: 0,
                 reported: false,
             },
         })
         .collect();
-    let mut errors = ErrorLog::default();
+    let mut errors = Refusals::default();
     let mut traces: BTreeMap<(u64, usize), Vec<TraceEntry>> = BTreeMap::new();
     let mut dead: Vec<DeadNode> = Vec::new();
     let mut cmd_lat: Vec<f64> = Vec::with_capacity(total as usize * n);
@@ -324,11 +388,16 @@ pub fn run(
                       traces: &mut BTreeMap<(u64, usize), Vec<TraceEntry>>,
                       dead: &mut Vec<DeadNode>| {
         let (module, ch, bytes) = match ev {
-            Inbound::Sample(m, ch, b) => (m, ch, b),
+            Inbound::Sample(m, ch, _, b) => (m, ch, b),
             Inbound::Foreign(k) => {
-                errors.refuse(who, &k, &"not a key of this fleet");
+                errors.refuse(who, &k, Reason::ForeignKey, &"not a key of this fleet");
                 return;
             }
+            Inbound::Oversize(k, size) => {
+                errors.refuse(who, &k, Reason::Oversize, &format_args!("{size} bytes"));
+                return;
+            }
+            Inbound::Lost(m) if m == wire::WORLD => return,
             Inbound::Lost(m) => {
                 if let Some(i) = names.iter().position(|x| *x == m)
                     && nodes[i].alive
@@ -353,56 +422,95 @@ pub fn run(
         let env = match wire::decode(fleet, &bytes) {
             Ok(e) => e,
             Err(e) => {
-                errors.refuse(who, &keyname, &e);
+                errors.refuse(who, &keyname, Reason::of(&e), &e);
                 return;
             }
         };
         let Some(i) = names.iter().position(|x| *x == module) else {
-            errors.refuse(who, &keyname, &"unknown module");
+            errors.refuse(who, &keyname, Reason::UnknownModule, &"unknown module");
             return;
         };
         if env.from != Sender::Node(i as u32) {
-            errors.refuse(who, &keyname, &"sender does not match the key");
+            errors.refuse(who, &keyname, Reason::SenderMismatch, &"sender does not match the key");
             return;
         }
         let recv_ns = wire::wall_ns();
         let node = &mut nodes[i];
-        node.last_heard = Instant::now();
         match (ch, env.body) {
-            (Channel::Cmd, Body::Ready) => node.ready = true,
+            (Channel::Cmd, Body::Ready) => {
+                node.ready = true;
+                node.last_heard = Instant::now();
+            }
             (Channel::Cmd, Body::Cmd(c)) => {
-                if c.sent_to.len() != n {
-                    errors.refuse(who, &keyname, &"sent_to has the wrong length");
+                // every command is checked against the hull, whatever its tick
+                if let Err(r) = check_command(&c.actuator, &limits[i]) {
+                    errors.refuse(who, &keyname, r, &format_args!("{:?}", c.actuator));
                     return;
                 }
-                if let Err(e) = to_command(&c.actuator) {
-                    errors.refuse(who, &keyname, &e);
+                if c.tick > tick {
+                    errors.refuse(who, &keyname, Reason::FutureTick, &format_args!("tick {} at tick {tick}", c.tick));
                     return;
                 }
-                if c.tick == tick && node.cmd.is_none() {
-                    cmd_lat.push(recv_ns.saturating_sub(env.sent_wall_ns) as f64 / 1e3);
-                    if let Some((k, at)) = node.meas_published
-                        && k == tick
-                    {
-                        round_trip.push(recv_ns.saturating_sub(at) as f64 / 1e3);
-                    }
-                    node.cmd = Some(c);
-                } else if c.tick < tick && node.fig.late_commands < u64::MAX {
-                    // a command after its deadline (realtime) or a repeat (lock-step resend)
-                    if opts.realtime {
+                if c.tick < tick || node.cmd.is_some() {
+                    // after its deadline (realtime) or a repeat (a lock-step resend, a
+                    // replay): never applied
+                    if c.tick < tick && opts.realtime {
                         node.fig.late_commands += 1;
                     }
+                    return;
                 }
+                let ticks = node.cmd_tick.map_or(tick + 1, |k| tick - k);
+                if let Err(r) = check_sent_to(&node.sent_to, &c.sent_to, i, ticks) {
+                    errors.refuse(who, &keyname, r, &"sent_to counts");
+                    return;
+                }
+                if !(crate::math::all_finite(&c.reference_eta) && c.rotation_rad.is_finite())
+                    || c.spec as usize >= specs
+                {
+                    errors.refuse(who, &keyname, Reason::ImplausibleCommand, &"reference, rotation or spec");
+                    return;
+                }
+                node.last_heard = Instant::now();
+                cmd_lat.push(recv_ns.saturating_sub(env.sent_wall_ns) as f64 / 1e3);
+                if let Some((k, at)) = node.meas_published
+                    && k == tick
+                {
+                    round_trip.push(recv_ns.saturating_sub(at) as f64 / 1e3);
+                }
+                node.cmd = Some(c);
             }
             (Channel::Trace, Body::Trace(t)) => {
+                if t.tick > tick {
+                    errors.refuse(who, &keyname, Reason::FutureTick, &format_args!("trace of tick {}", t.tick));
+                    return;
+                }
+                if node.trace_tick.is_some_and(|k| t.tick <= k) {
+                    errors.refuse(who, &keyname, Reason::Replay, &format_args!("trace of tick {} again", t.tick));
+                    return;
+                }
+                if t.entries.iter().any(|e| e.module != names[i])
+                    || t.switches.len() > 64
+                    || t.entries.len() > 4096
+                {
+                    errors.refuse(who, &keyname, Reason::SenderMismatch, &"trace entries of another module");
+                    return;
+                }
+                node.last_heard = Instant::now();
+                node.trace_tick = Some(t.tick);
                 node.traces += 1;
                 node.switches.extend(t.switches);
                 if !t.entries.is_empty() {
                     traces.entry((t.tick, i)).or_default().extend(t.entries);
                 }
             }
-            (Channel::Trace, Body::Final(f)) => node.final_report = Some(*f),
-            _ => errors.refuse(who, &keyname, &"unexpected body on this key"),
+            (Channel::Trace, Body::Final(f)) => {
+                if node.final_report.is_some() {
+                    errors.refuse(who, &keyname, Reason::Replay, &"a second final report");
+                    return;
+                }
+                node.final_report = Some(*f);
+            }
+            _ => errors.refuse(who, &keyname, Reason::UnexpectedBody, &"unexpected body on this key"),
         }
     };
 
@@ -443,7 +551,9 @@ pub fn run(
         }
     );
 
+    let stop_bytes = wire::seal(fleet, Sender::World, Body::Stop)?;
     let loop_start = Instant::now();
+    let mut last_checkpoint = Instant::now();
     let mut next_event = 0usize;
     let mut overruns = 0u64;
     let mut interrupted = false;
@@ -509,9 +619,11 @@ pub fn run(
             nodes[i].cmd = None;
             if nodes[i].alive {
                 nodes[i].meas_published = Some((tick, wire::wall_ns()));
+                nodes[i].asked_at = Instant::now();
                 meas_pubs[i].put(meas_all[i].clone()).wait()?;
             }
         }
+        stop_the_dead(&mut nodes, &meas_pubs, &stop_bytes)?;
         // gather the commands
         let deadline = tick_start + Duration::from_secs_f64(dt);
         let mut last_resend = Instant::now();
@@ -531,10 +643,13 @@ pub fn run(
                 break;
             }
             for &i in &waiting {
-                if nodes[i].last_heard.elapsed() > opts.node_timeout {
+                // silence counts from the measurement the node owes: time the world spent
+                // blocked on another node is not this one's
+                let since = nodes[i].last_heard.max(nodes[i].asked_at);
+                if since.elapsed() > opts.node_timeout {
                     nodes[i].alive = false;
                     eprintln!(
-                        "world: node {} silent for {:?}: dead",
+                        "world: node {} did not answer tick {tick} for {:?}: dead",
                         names[i], opts.node_timeout
                     );
                     dead.push(DeadNode {
@@ -572,7 +687,8 @@ pub fn run(
             let node = &mut nodes[i];
             match node.cmd.take() {
                 Some(c) => {
-                    node.applied = to_command(&c.actuator).ok();
+                    node.applied = check_command(&c.actuator, &limits[i]).ok();
+                    node.cmd_tick = Some(tick);
                     node.reference_eta = c.reference_eta;
                     node.spec = c.spec;
                     node.rotation = c.rotation_rad;
@@ -645,11 +761,20 @@ pub fn run(
         if tick.is_multiple_of(progress_ticks) {
             eprintln!("world: t = {:.1} s", tick as f64 * dt);
         }
+        if last_checkpoint.elapsed() >= opts.checkpoint_every {
+            checkpoint(&Checkpoint {
+                log: &log,
+                ticks: tick,
+                t_s: tick as f64 * dt,
+                dead_nodes: &dead,
+                mode: if opts.realtime { "realtime" } else { "lockstep" },
+            });
+            last_checkpoint = Instant::now();
+        }
     }
     let wall_s = loop_start.elapsed().as_secs_f64();
     let t = tick as f64 * dt;
     // stop the nodes and collect their final reports and every trace message
-    let stop_bytes = wire::seal(fleet, Sender::World, Body::Stop)?;
     let stop_start = Instant::now();
     let mut last_stop = Instant::now() - Duration::from_secs(1);
     loop {
@@ -702,9 +827,12 @@ pub fn run(
                     network.duplicated += f.duplicated;
                     network.delivered += f.delivered;
                     node.fig.wire_errors = f.wire_errors;
+                    node.fig.refused = f.refused.clone();
                     node.fig.late_messages = f.late_messages;
                     node.fig.peer_latency = f.peer_latency;
                     node.fig.lost_peers = f.lost_peers;
+                    node.fig.barrier_timeouts = f.barrier_timeouts;
+                    node.fig.stale_measurements = f.stale_measurements;
                     node.fig.reported = true;
                 }
                 None => {
@@ -772,8 +900,18 @@ pub fn run(
         sim_s_per_wall_s: if wall_s > 0.0 { t / wall_s } else { 0.0 },
         missed_deadlines: figs.iter().map(|f| f.missed_deadlines).sum(),
         overruns,
-        wire_errors: errors.count,
-        wire_errors_total: errors.count + figs.iter().map(|f| f.wire_errors).sum::<u64>(),
+        wire_errors: errors.total(),
+        wire_errors_total: errors.total() + figs.iter().map(|f| f.wire_errors).sum::<u64>(),
+        refused: errors.counts().clone(),
+        refused_total: {
+            let mut all = errors.counts().clone();
+            for f in &figs {
+                for (r, c) in &f.refused {
+                    *all.entry(*r).or_default() += c;
+                }
+            }
+            all
+        },
         dead_nodes: dead,
         cmd_latency: Latency::of(&mut cmd_lat),
         round_trip: Latency::of(&mut round_trip),
@@ -789,4 +927,19 @@ pub fn run(
         },
         stats,
     })
+}
+
+/// Send the stop to every node declared dead, once a second: a stalled process that resumes
+/// ends (it sends its final report) instead of acting on a world that went on without it.
+fn stop_the_dead(nodes: &mut [NodeState], pubs: &[Pub], stop: &[u8]) -> Result<(), DistError> {
+    for (node, p) in nodes.iter_mut().zip(pubs) {
+        if !node.alive
+            && node.final_report.is_none()
+            && node.last_stop.is_none_or(|t| t.elapsed() > Duration::from_secs(1))
+        {
+            p.put(stop.to_vec()).wait()?;
+            node.last_stop = Some(Instant::now());
+        }
+    }
+    Ok(())
 }

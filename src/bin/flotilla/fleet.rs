@@ -1,5 +1,7 @@
 //! `flotilla fleet SCENARIO`: the world and one node process per module on this machine, over
-//! zenoh on loopback; waits for them, stops them on Ctrl-C, reports a child that dies.
+//! zenoh on loopback (mTLS with the fleet's keys, or an ephemeral set made for this run, unless
+//! `--insecure`); waits for them, stops them on Ctrl-C, reports a child that dies; when the
+//! world dies, leaves what it wrote (its last checkpoint) marked interrupted.
 
 use super::AnyResult;
 use super::net::stop_on_signal;
@@ -31,6 +33,25 @@ pub struct FleetArgs {
     /// Print the world's summary as JSON.
     #[arg(long)]
     pub json: bool,
+    /// The fleet's key folder (`flotilla keys init`); default: an ephemeral set made for this
+    /// run (owner-only, removed at the end).
+    #[arg(long, value_name = "DIR", conflicts_with = "insecure")]
+    pub keys: Option<PathBuf>,
+    /// Plain TCP without authentication (prints a warning).
+    #[arg(long)]
+    pub insecure: bool,
+    /// A zenoh configuration file (JSON5) passed to every child.
+    #[arg(long)]
+    pub zenoh_config: Option<PathBuf>,
+}
+
+/// An ephemeral key folder, removed when dropped.
+struct TempKeys(PathBuf);
+
+impl Drop for TempKeys {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
 }
 
 fn free_ports(n: usize) -> std::io::Result<Vec<u16>> {
@@ -84,7 +105,28 @@ pub fn fleet(a: FleetArgs) -> AnyResult<ExitCode> {
         Some(b) => (0..=modules.len() as u16).map(|k| b + k).collect(),
         None => free_ports(modules.len() + 1)?,
     };
-    let ep = |p: u16| format!("tcp/127.0.0.1:{p}");
+    let scheme = if a.insecure { "tcp" } else { "tls" };
+    let ep = |p: u16| format!("{scheme}/127.0.0.1:{p}");
+    let mut _temp_keys = None;
+    let security: Vec<std::ffi::OsString> = if a.insecure {
+        eprintln!("{}", super::net::INSECURE_WARNING);
+        vec!["--insecure".into()]
+    } else {
+        let dir = match &a.keys {
+            Some(k) => k.clone(),
+            None => {
+                let nanos = std::time::SystemTime::now()
+                    .duration_since(std::time::UNIX_EPOCH)
+                    .map_or(0, |d| d.subsec_nanos());
+                let d = std::env::temp_dir()
+                    .join(format!("flotilla-keys-{}-{nanos}", std::process::id()));
+                flotilla::distributed::keys::init(&d, &fleet, &modules)?;
+                _temp_keys = Some(TempKeys(d.clone()));
+                d
+            }
+        };
+        vec!["--keys".into(), dir.into_os_string()]
+    };
     let exe = std::env::current_exe()?;
     let stop = stop_on_signal();
     let mut kids = Children(Vec::new());
@@ -94,7 +136,12 @@ pub fn fleet(a: FleetArgs) -> AnyResult<ExitCode> {
         .arg(&a.scenario)
         .args(["--fleet", &fleet, "--listen", &ep(ports[0])])
         .arg("--out")
-        .arg(&out);
+        .arg(&out)
+        .args(&security)
+        .env(super::net::WARNED_ENV, "1");
+    if let Some(z) = &a.zenoh_config {
+        world.arg("--zenoh-config").arg(z);
+    }
     if a.realtime {
         world.arg("--realtime");
     }
@@ -119,7 +166,12 @@ pub fn fleet(a: FleetArgs) -> AnyResult<ExitCode> {
                 "--listen",
                 &ep(ports[i + 1]),
             ])
-            .args(["--connect", &ep(ports[0])]);
+            .args(["--connect", &ep(ports[0])])
+            .args(&security)
+            .env(super::net::WARNED_ENV, "1");
+        if let Some(z) = &a.zenoh_config {
+            c.arg("--zenoh-config").arg(z);
+        }
         // an explicit full mesh: each node connects to the nodes started before it
         for &p in &ports[1..i + 1] {
             c.args(["--connect", &ep(p)]);
@@ -146,11 +198,19 @@ pub fn fleet(a: FleetArgs) -> AnyResult<ExitCode> {
                     if !s.success() {
                         eprintln!("fleet: world ended with {}", describe(s));
                     }
-                } else if world_done.is_none() && stopping.is_none() {
+                } else if world_done.is_none() && stopping.is_none() && !s.success() {
                     eprintln!(
                         "fleet: node {who} (pid {}) died with {}; the others carry on",
                         c.id(),
                         describe(s)
+                    );
+                } else if let Some(w) = world_done
+                    && world_status.is_some_and(|w| !w.success())
+                {
+                    eprintln!(
+                        "fleet: node {who} ended with {}, {:.2} s after the world",
+                        describe(s),
+                        w.elapsed().as_secs_f64()
                     );
                 } else if !s.success() {
                     eprintln!("fleet: node {who} ended with {}", describe(s));
@@ -184,6 +244,49 @@ pub fn fleet(a: FleetArgs) -> AnyResult<ExitCode> {
     }
     Ok(match world_status {
         Some(s) if s.success() => ExitCode::SUCCESS,
-        _ => ExitCode::FAILURE,
+        other => {
+            let why = other.map_or_else(|| "did not finish".to_string(), describe);
+            mark_interrupted(&out, &why, &kids);
+            ExitCode::FAILURE
+        }
     })
+}
+
+/// The world ended without writing its outputs: keep what its last checkpoint wrote (log.csv,
+/// summary.json), mark the summary interrupted with the world's end and every child's.
+fn mark_interrupted(out: &std::path::Path, why: &str, kids: &Children) {
+    let path = out.join("summary.json");
+    let mut v: serde_json::Value = std::fs::read(&path)
+        .ok()
+        .and_then(|b| serde_json::from_slice(&b).ok())
+        .unwrap_or_else(|| serde_json::json!({ "partial": "the world wrote no checkpoint" }));
+    if v.get("distributed").is_some_and(|d| d["interrupted"] == false) {
+        // the world finished its outputs before it ended: leave them
+        return;
+    }
+    let children: Vec<serde_json::Value> = kids
+        .0
+        .iter()
+        .map(|(who, _, st)| {
+            serde_json::json!({
+                "process": who,
+                "ended": st.map_or_else(|| "still running".to_string(), describe),
+            })
+        })
+        .collect();
+    if let serde_json::Value::Object(m) = &mut v {
+        m.insert("interrupted".into(), true.into());
+        m.insert("world_ended".into(), why.into());
+        m.insert("processes".into(), children.into());
+    }
+    let _ = std::fs::create_dir_all(out);
+    match serde_json::to_string_pretty(&v) {
+        Ok(text) if std::fs::write(&path, &text).is_ok() => {
+            eprintln!(
+                "fleet: the world {why}: partial output in {} (marked interrupted)",
+                out.display()
+            );
+        }
+        _ => eprintln!("fleet: the world {why}: could not write {}", path.display()),
+    }
 }

@@ -16,6 +16,8 @@ mod node;
 mod op;
 #[cfg(feature = "zenoh")]
 mod world;
+#[cfg(feature = "zenoh")]
+mod keys;
 
 use clap::{Parser, Subcommand};
 use flotilla::sim::{LoadedScenario, RunOutput, Simulation, plot};
@@ -186,6 +188,9 @@ enum Command {
     /// Send an operator command to a live node (e.g. `dock`).
     #[cfg(feature = "zenoh")]
     Op(op::OpArgs),
+    /// A fleet's keys for mTLS: `flotilla keys init DIR SCENARIO`.
+    #[cfg(feature = "zenoh")]
+    Keys(keys::KeysArgs),
 }
 
 fn main() -> ExitCode {
@@ -272,6 +277,8 @@ fn main() -> ExitCode {
         Some(Command::Fleet(a)) => fleet::fleet(a),
         #[cfg(feature = "zenoh")]
         Some(Command::Op(a)) => op::op(a),
+        #[cfg(feature = "zenoh")]
+        Some(Command::Keys(a)) => keys::keys(a),
     };
     match result {
         Ok(code) => code,

@@ -22,8 +22,8 @@ pub struct NodeArgs {
     /// Seconds to wait for the world and the peers at start-up.
     #[arg(long, default_value_t = 60.0)]
     pub startup_timeout: f64,
-    /// Give up after this many seconds without a measurement.
-    #[arg(long, default_value_t = 30.0)]
+    /// Stop (exit 0) after this many seconds without a measurement once running.
+    #[arg(long, default_value_t = 15.0)]
     pub world_timeout: f64,
     /// Connection.
     #[command(flatten)]
@@ -34,7 +34,7 @@ pub struct NodeArgs {
 pub fn node(a: NodeArgs) -> AnyResult<ExitCode> {
     let loaded = LoadedScenario::load(&a.scenario)?;
     let fleet = a.net.fleet(&loaded.scenario.name);
-    let mut opts = NodeOptions::new(&fleet, &a.module, a.net.connect());
+    let mut opts = NodeOptions::new(&fleet, &a.module, a.net.connect()?);
     opts.realtime = a.realtime;
     opts.startup_timeout = Duration::from_secs_f64(a.startup_timeout);
     opts.world_timeout = Duration::from_secs_f64(a.world_timeout);
@@ -54,6 +54,11 @@ pub fn node(a: NodeArgs) -> AnyResult<ExitCode> {
         Err(flotilla::distributed::DistError::Interrupted) => {
             eprintln!("node {}: interrupted", a.module);
             Ok(ExitCode::from(130))
+        }
+        Err(e @ flotilla::distributed::DistError::WorldLost { .. }) => {
+            // nothing applies commands any more: the last one stands, publish nothing, end
+            eprintln!("node {}: {e}: holding the last command, stopping", a.module);
+            Ok(ExitCode::SUCCESS)
         }
         Err(e) => Err(e.into()),
     }

@@ -26,9 +26,11 @@ pub struct OpArgs {
 pub fn op(a: OpArgs) -> AnyResult<ExitCode> {
     let loaded = LoadedScenario::load(&a.scenario)?;
     let fleet = a.net.fleet(&loaded.scenario.name);
+    let modules = flotilla::formation::Formation::build(&loaded.scenario.fleet)?.names;
     flotilla::distributed::send_operator(
-        &a.net.connect(),
+        &a.net.connect()?,
         &fleet,
+        &modules,
         &a.module,
         &a.command,
         Duration::from_secs(10),
