@@ -151,6 +151,12 @@ impl Connect {
         };
         security::apply(&mut c, &self.security, who.fleet, who.name, who.modules)?;
         c.insert_json5("mode", "\"peer\"")?;
+        // explicit endpoints only: no gossip either (with TLS, the links gossip opens beside
+        // the configured ones raced them and closed a node's links mid-run)
+        c.insert_json5(
+            "scouting/gossip/enabled",
+            if self.multicast { "true" } else { "false" },
+        )?;
         c.insert_json5(
             "scouting/multicast/enabled",
             if self.multicast { "true" } else { "false" },
