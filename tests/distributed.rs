@@ -54,7 +54,7 @@ fn lockstep_fleet_is_byte_identical_to_run_and_refuses_bad_wire_input() {
         &["m1", "m2", "m3"],
         &[format!("flotilla/{fleet_name}/**")],
     );
-    let sent = attacker.attack_until(Instant::now() + Duration::from_secs(3), Duration::from_millis(30));
+    let sent = attacker.attack_until(Instant::now() + Duration::from_secs(3), Duration::from_millis(50));
     assert!(attacker.received.load(std::sync::atomic::Ordering::SeqCst) > 0, "insecure: it hears the fleet");
     drop(attacker);
     let st = fleet.finish(Duration::from_secs(240), &mut seen);

@@ -98,7 +98,7 @@ fn secured_fleet_shuts_out_the_uncertified_and_refuses_the_wrong_identity() {
         let mut sent = 0;
         while !stop.load(Ordering::SeqCst) && Instant::now() < end {
             for a in uncertified.iter().chain([&wrong_identity]) {
-                sent += a.attack_until(Instant::now() + Duration::from_millis(50), Duration::from_millis(25));
+                sent += a.attack_until(Instant::now() + Duration::from_millis(100), Duration::from_millis(50));
             }
         }
         let heard: Vec<u64> = uncertified.iter().map(|a| a.received.load(Ordering::SeqCst)).collect();
@@ -109,7 +109,7 @@ fn secured_fleet_shuts_out_the_uncertified_and_refuses_the_wrong_identity() {
     done.store(true, Ordering::SeqCst);
     let (sent, heard, m3_heard) = attackers.join().unwrap();
     assert!(st.success(), "fleet failed: {st:?}");
-    assert!(sent > 1000, "the attackers published only {sent} payloads");
+    assert!(sent > 500, "the attackers published only {sent} payloads");
     // no session without a certificate of the fleet's CA: not one sample
     assert_eq!(heard, [0, 0, 0], "an uncertified peer heard the fleet");
     // the wrong identity hears what is addressed to m3, nothing else is routed to it

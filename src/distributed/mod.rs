@@ -157,6 +157,17 @@ impl Connect {
             "scouting/gossip/enabled",
             if self.multicast { "true" } else { "false" },
         )?;
+        // every message is express (one batch each) and congestion-blocking: zenoh's default
+        // of 2 batches per priority queue filled on a loaded machine over TLS and zenoh closed
+        // the link; 16 (its maximum) per queue, and 30 s before a blocked link is closed
+        c.insert_json5(
+            "transport/link/tx/queue/size",
+            "{control:16,real_time:16,interactive_high:16,interactive_low:16,data_high:16,data:16,data_low:16,background:16}",
+        )?;
+        c.insert_json5(
+            "transport/link/tx/queue/congestion_control/block/wait_before_close",
+            "30000000",
+        )?;
         c.insert_json5(
             "scouting/multicast/enabled",
             if self.multicast { "true" } else { "false" },

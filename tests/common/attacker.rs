@@ -105,6 +105,8 @@ impl Attacker {
                 let (r, cap) = (received.clone(), captured.clone());
                 session
                     .declare_subscriber(k.as_str())
+                    // what others publish, not its own publications
+                    .allowed_origin(zenoh::sample::Locality::Remote)
                     .callback(move |s| {
                         r.fetch_add(1, Ordering::SeqCst);
                         let mut v = cap.lock().unwrap();
@@ -161,7 +163,7 @@ impl Attacker {
 
     /// One round of every attack; returns the payloads published. `tick` is the attacker's
     /// guess of the world's tick (forged commands carry it).
-    pub fn attack(&self, tick: u64) -> usize {
+    pub fn attack(&self, tick: u64, big: bool) -> usize {
         let f = &self.fleet;
         let n = self.modules.len();
         let (m1, m2, m3) = ("m1", "m2", "m3");
@@ -172,11 +174,16 @@ impl Attacker {
                 let k = wire::key(f, m, ch);
                 sent += self.put(&k, vec![0xff; 40]);
                 sent += self.put(&k, b"not postcard at all".to_vec());
-                sent += self.put(&k, vec![7u8; 300_000]);
+                sent += self.put(&k, vec![7u8; 3000]);
+                if big {
+                    sent += self.put(&k, vec![7u8; 300_000]);
+                }
             }
         }
         // a 16 MB operator command (zenoh refuses to reassemble it) and a 2 KB one (our cap)
-        sent += self.put(&wire::key(f, m1, Channel::Op), self.seal(Sender::Operator, Body::Op("x".repeat(16 << 20))));
+        if big {
+            sent += self.put(&wire::key(f, m1, Channel::Op), self.seal(Sender::Operator, Body::Op("x".repeat(16 << 20))));
+        }
         sent += self.put(&wire::key(f, m1, Channel::Op), self.seal(Sender::Operator, Body::Op("d".repeat(2048))));
         // forged force commands for m1: 50 N, 1e6 N, a thruster command to a force hull
         for actuator in [
@@ -271,9 +278,12 @@ impl Attacker {
     pub fn attack_until(&self, until: Instant, every: Duration) -> usize {
         let mut sent = 0;
         let mut guess = 0;
+        let mut round = 0u64;
         while Instant::now() < until {
             guess = self.heard_tick().unwrap_or(guess);
-            sent += self.attack(guess);
+            // the large payloads now and then: a test of refusal, not a flood
+            sent += self.attack(guess, round.is_multiple_of(20));
+            round += 1;
             std::thread::sleep(every);
         }
         sent
