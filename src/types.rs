@@ -178,4 +178,12 @@ pub enum SupervisorEvent {
         /// Why.
         cause: SwitchCause,
     },
+    /// The active manoeuvre is still running at its contract's `max_s` (raised once per
+    /// command): the run has left the assumption `flotilla check --timed` proved under.
+    ContractExceeded {
+        /// Manoeuvre that is over its contract.
+        spec: SpecId,
+        /// Time since it started (s).
+        elapsed_s: f64,
+    },
 }

@@ -9,6 +9,7 @@
 //! (a shard: `k % n == i`) on a rayon pool; [`Report::from_records`] sorts records by run index
 //! and aggregates, so the report is identical for any job count and any sharding.
 
+pub mod contracts;
 #[cfg(feature = "plots")]
 pub mod plot;
 
@@ -337,6 +338,9 @@ pub struct RunRecord {
     pub powered_off: Vec<String>,
     /// Steps simulated.
     pub steps: u64,
+    /// Every stint of a manoeuvre that declares a duration contract ([`contracts`]).
+    #[serde(default)]
+    pub manoeuvres: Vec<contracts::ManoeuvreRun>,
 }
 
 impl RunRecord {
@@ -372,6 +376,7 @@ pub fn run_one(plan: &Plan, k: u64) -> RunRecord {
         protocol_states: Vec::new(),
         powered_off: Vec::new(),
         steps: 0,
+        manoeuvres: Vec::new(),
     };
     let loaded = match plan.scenario_for(k) {
         Ok(l) => l,
@@ -400,6 +405,7 @@ pub fn run_one(plan: &Plan, k: u64) -> RunRecord {
             .fold(None, |a: Option<f64>, t| Some(a.map_or(t, |a| a.min(t))))
     };
     let off = |name: &str| off_at(name).is_some();
+    let contracted = contracts::contracted(&loaded);
     let sim = match Simulation::new(loaded).and_then(|s| s.with_threads(1)) {
         Ok(s) => s,
         Err(e) => {
@@ -435,6 +441,7 @@ pub fn run_one(plan: &Plan, k: u64) -> RunRecord {
     };
     let s = &out.summary;
     rec.steps = s.steps;
+    rec.manoeuvres = contracts::manoeuvre_runs(&out.switches, s.duration_s, &contracted);
     let mut home = true;
     let mut docked = true;
     let mut any_protocol = false;
@@ -698,6 +705,9 @@ pub struct Report {
     pub failures: Vec<Failure>,
     /// Number of failed runs.
     pub failure_count: usize,
+    /// Each contracted manoeuvre's durations against its contract ([`contracts`]).
+    #[serde(default)]
+    pub contracts: Vec<contracts::ContractReport>,
 }
 
 impl Report {
@@ -743,12 +753,17 @@ impl Report {
                 reproduce: plan.reproduce(&r.id),
             })
             .collect();
+        let stints: Vec<contracts::ManoeuvreRun> = records
+            .iter()
+            .flat_map(|r| r.manoeuvres.iter().cloned())
+            .collect();
         Ok(Self {
             plan: plan.spec.clone(),
             all: Aggregate::of(&all),
             points,
             failures,
             failure_count: failed.len(),
+            contracts: contracts::reports_for(plan, &stints),
         })
     }
 }

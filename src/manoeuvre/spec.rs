@@ -117,6 +117,57 @@ pub struct ManoeuvreSpec {
     /// Blend time into this manoeuvre (s); `None` = the supervisor's default; 0 = hard switch.
     #[serde(default)]
     pub blend_s: Option<f64>,
+    /// Duration contract (`None`: none declared): what `flotilla check --timed` assumes and
+    /// the onboard monitor checks (docs/model-checking.md, "Timed check").
+    #[serde(default)]
+    pub contract: Option<DurationContract>,
+}
+
+/// A manoeuvre's duration contract: `Complete` comes at least `min_s` and at most `max_s`
+/// after the command, unless one of the stated early outcomes ends it first. A manoeuvre
+/// still running at `max_s` has left its contract (the supervisor raises
+/// `ContractExceeded`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DurationContract {
+    /// Earliest completion after the command (s, ≥ 0).
+    #[serde(default)]
+    pub min_s: f64,
+    /// Latest completion after the command (s, > `min_s`).
+    pub max_s: f64,
+    /// The outcomes that may end the manoeuvre before `Complete`, at any time up to
+    /// `max_s` (default: both).
+    #[serde(default = "both_outcomes")]
+    pub early: Vec<EarlyOutcome>,
+}
+
+/// An outcome that may end a manoeuvre before it completes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum EarlyOutcome {
+    /// The command (or its `next`) is refused.
+    Refused,
+    /// An invariant fails (the supervisor falls back to DP).
+    InvariantViolated,
+}
+
+fn both_outcomes() -> Vec<EarlyOutcome> {
+    vec![EarlyOutcome::Refused, EarlyOutcome::InvariantViolated]
+}
+
+impl DurationContract {
+    /// Check the numbers: finite, `0 ≤ min_s < max_s`.
+    pub fn validate(&self) -> Result<(), String> {
+        if !(self.min_s.is_finite() && self.min_s >= 0.0) {
+            return Err(format!("contract.min_s = {} (must be finite and ≥ 0)", self.min_s));
+        }
+        if !(self.max_s.is_finite() && self.max_s > self.min_s) {
+            return Err(format!(
+                "contract.max_s = {} (must be finite and > min_s = {})",
+                self.max_s, self.min_s
+            ));
+        }
+        Ok(())
+    }
 }
 
 /// A validated spec with its condition lists folded into `All` trees.
@@ -395,6 +446,12 @@ fn compile(
             Some(i)
         }
     };
+    if let Some(c) = &spec.contract {
+        c.validate()?;
+        if spec.termination.is_none() {
+            return Err("a contract needs a termination condition (it bounds when Complete comes)".into());
+        }
+    }
     if spec.kind == ManoeuvreKind::Off && spec.termination.is_some() {
         return Err("Off cannot have a termination condition".into());
     }

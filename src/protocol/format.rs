@@ -159,6 +159,8 @@ pub enum SupervisorKind {
     Refused,
     /// The active manoeuvre's invariant failed.
     InvariantViolated,
+    /// The active manoeuvre is still running at its duration contract's `max_s`.
+    ContractExceeded,
 }
 
 /// A trigger.

@@ -222,6 +222,9 @@ pub fn supervisor_kind(e: &SupervisorEvent) -> Option<(SupervisorKind, SpecId)> 
         SupervisorEvent::InvariantViolated { spec, .. } => {
             Some((SupervisorKind::InvariantViolated, spec))
         }
+        SupervisorEvent::ContractExceeded { spec, .. } => {
+            Some((SupervisorKind::ContractExceeded, spec))
+        }
         SupervisorEvent::Switched { .. } => None,
     }
 }

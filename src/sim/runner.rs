@@ -796,6 +796,7 @@ impl Simulation {
                 sum.final_manoeuvre = stack.supervisor().active().to_string();
                 sum.protocol_state = stack.protocol_state().map(str::to_string);
                 sum.refusals = stack.supervisor().refusals().to_vec();
+                sum.contracts_exceeded = stack.supervisor().contracts_exceeded().to_vec();
                 sum
             })
             .collect();

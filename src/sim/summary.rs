@@ -58,6 +58,8 @@ pub struct ModuleSummary {
     pub protocol_state: Option<String>,
     /// Commands the supervisor refused, each with the pre-condition that failed.
     pub refusals: Vec<crate::supervisor::Refusal>,
+    /// Manoeuvres that ran past their duration contract (`ContractExceeded` events).
+    pub contracts_exceeded: Vec<crate::supervisor::ContractRecord>,
 }
 
 /// Record one step of a formation edge (a, b) into its running figures `[peak position
@@ -239,6 +241,7 @@ impl ErrorStats {
             final_manoeuvre: String::new(),
             protocol_state: None,
             refusals: Vec::new(),
+            contracts_exceeded: Vec::new(),
         }
     }
 }

@@ -134,11 +134,36 @@ pub struct Refusal {
     pub condition: String,
 }
 
+/// A manoeuvre that ran past its duration contract (run summaries, the replay viewer).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ContractRecord {
+    /// Simulation time it was raised (s).
+    pub t_s: f64,
+    /// The manoeuvre.
+    pub manoeuvre: String,
+    /// When it started (s).
+    pub started_s: f64,
+    /// The contract's `max_s` (s).
+    pub max_s: f64,
+}
+
+/// The running manoeuvre's contract, watched.
+#[derive(Clone, Copy, Debug)]
+struct ContractWatch {
+    spec: usize,
+    started_s: f64,
+    max_s: f64,
+    raised: bool,
+}
+
 /// One module's manoeuvre supervisor.
 pub struct Supervisor {
     sm: StateMachine<Hsm>,
     start_cmd: Option<ResolvedCommand>,
     refusals: Vec<Refusal>,
+    watch: Option<ContractWatch>,
+    exceeded: Vec<ContractRecord>,
 }
 
 impl Supervisor {
@@ -172,6 +197,8 @@ impl Supervisor {
             sm: Hsm::new(library, config.default_blend_s, config.blend_override_s).state_machine(),
             start_cmd,
             refusals: Vec::new(),
+            watch: None,
+            exceeded: Vec::new(),
         })
     }
 
@@ -186,6 +213,7 @@ impl Supervisor {
         ctx.validate()?;
         let first = events.len();
         let out = self.step_inner(ctx, commands, events);
+        self.watch_contract(ctx.t_s, events, first);
         for e in &events[first..] {
             if let SupervisorEvent::Refused { spec, condition } = e {
                 // the record is the edge: the spec's name rendered here, once per refusal
@@ -240,6 +268,52 @@ impl Supervisor {
             return Err(e);
         }
         Ok(sc.out)
+    }
+
+    /// The contract monitor: a switch starts watching the new spec's contract (if it has
+    /// one); a spec still active at `max_s` after it started raises
+    /// [`SupervisorEvent::ContractExceeded`], once.
+    fn watch_contract(&mut self, t_s: f64, events: &mut Vec<SupervisorEvent>, first: usize) {
+        for e in &events[first..] {
+            if let SupervisorEvent::Switched { to, .. } = e {
+                let lib = &self.sm.inner().lib;
+                self.watch = lib
+                    .get(to.index())
+                    .spec
+                    .contract
+                    .as_ref()
+                    .map(|c| ContractWatch {
+                        spec: to.index(),
+                        started_s: t_s,
+                        max_s: c.max_s,
+                        raised: false,
+                    });
+            }
+        }
+        let active = self.sm.inner().active_spec;
+        if let Some(w) = &mut self.watch
+            && !w.raised
+            && w.spec == active
+            && t_s - w.started_s >= w.max_s
+        {
+            w.raised = true;
+            events.push(SupervisorEvent::ContractExceeded {
+                spec: crate::types::SpecId::from_index(w.spec),
+                elapsed_s: t_s - w.started_s,
+            });
+            let name = self.sm.inner().lib.get(w.spec).spec.name.clone();
+            self.exceeded.push(ContractRecord {
+                t_s,
+                manoeuvre: name,
+                started_s: w.started_s,
+                max_s: w.max_s,
+            });
+        }
+    }
+
+    /// Every manoeuvre that ran past its contract so far.
+    pub fn contracts_exceeded(&self) -> &[ContractRecord] {
+        &self.exceeded
     }
 
     /// Name of the active spec.

@@ -62,7 +62,7 @@ pub struct Counterexample {
     pub replay: Replay,
 }
 
-fn trigger_record(m: &Model, i: usize, cause: &Cause) -> TriggerRecord {
+pub(crate) fn trigger_record(m: &Model, i: usize, cause: &Cause) -> TriggerRecord {
     match *cause {
         Cause::Recv { ch, code } => {
             let w = m.wire(code);

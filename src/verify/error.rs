@@ -192,6 +192,9 @@ pub enum Limit {
     /// A state needs too many words.
     #[error("a state needs {0} words of 64 bits; the checker handles {max}", max = super::packed::MAX_WORDS)]
     Words(usize),
+    /// The timed check (`--timed`) cannot run this system or option (the text says why).
+    #[error("--timed: {0}")]
+    Timed(String),
 }
 
 /// An inconsistency inside the checker (a bug).

@@ -13,6 +13,7 @@ pub mod explore;
 pub mod model;
 pub mod packed;
 pub mod props;
+pub mod timed;
 
 mod counterexample;
 mod dot;
@@ -206,6 +207,12 @@ pub struct Prepared {
 
 /// Load files and build the model and properties.
 pub fn prepare(opts: &CheckOptions) -> Result<Prepared, VerifyError> {
+    let (model, propf) = prepare_model(opts)?;
+    prepare_properties(model, &propf, opts)
+}
+
+/// Load the automata and build the model; the property files found beside them.
+pub fn prepare_model(opts: &CheckOptions) -> Result<(Model, Vec<PathBuf>), VerifyError> {
     let (autos, propf) = collect_files(&opts.paths)?;
     let names = ManoeuvreNames::from_dir(opts.manoeuvre_dir.as_deref())?;
     let automata = load_automata(&autos, &names)?;
@@ -239,8 +246,16 @@ pub fn prepare(opts: &CheckOptions) -> Result<Prepared, VerifyError> {
     if opts.value_symmetry {
         model.value_symmetry()?;
     }
+    Ok((model, propf))
+}
+
+fn prepare_properties(
+    model: Model,
+    propf: &[PathBuf],
+    opts: &CheckOptions,
+) -> Result<Prepared, VerifyError> {
     let mut cp = vec![];
-    for (path, f) in load_properties(&propf)? {
+    for (path, f) in load_properties(propf)? {
         let mut c = props::compile(&f, &path, &model, opts.symmetry)?;
         for p in &c {
             if cp

@@ -738,7 +738,7 @@ impl Model {
         Ok(())
     }
 
-    fn emit<F: FnMut(&Label, &State)>(
+    pub(super) fn emit<F: FnMut(&Label, &State)>(
         &self,
         i: usize,
         cause: Cause,

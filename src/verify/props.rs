@@ -56,6 +56,25 @@ pub enum CheckSpec {
         /// Inner check.
         check: Box<CheckSpec>,
     },
+    /// Bounded response (`flotilla check --timed` only): on every nominal run (no message
+    /// lost, duplicated or dropped, no manoeuvre ending early), each time `from` starts to
+    /// hold, `reach` holds within `s` seconds.
+    Within {
+        /// Bound (s).
+        s: f64,
+        /// Trigger.
+        from: PredicateSpec,
+        /// Response.
+        reach: PredicateSpec,
+    },
+    /// No spurious time-out (`flotilla check --timed` only): on every nominal run, `timer`
+    /// of the instances of `role` never expires.
+    NoSpuriousTimeout {
+        /// Role whose automaton declares the timer.
+        role: String,
+        /// Timer name.
+        timer: String,
+    },
 }
 
 /// A state predicate.
@@ -545,6 +564,13 @@ impl CompileContext<'_> {
             CheckSpec::AlwaysReachable(p) => {
                 out.push((CheckKind::AlwaysReachable, label, self.pred(env, p)?))
             }
+            CheckSpec::Within { .. } | CheckSpec::NoSpuriousTimeout { .. } => {
+                return Err(self.err(
+                    "Within and NoSpuriousTimeout speak about time: check them with \
+                     `flotilla check --timed`"
+                        .into(),
+                ));
+            }
             CheckSpec::ForEach { var, role, check } => {
                 let insts = self.role_instances(role)?;
                 // Under symmetry, the instances of the role fall into parts: the members of
@@ -663,6 +689,24 @@ pub fn compile(
         });
     }
     Ok(out)
+}
+
+/// Compile one predicate of property `name` with the bound variables `env` (variable,
+/// instance), without symmetry (the timed check, `verify::timed`, compiles its own checks).
+pub fn compile_predicate(
+    m: &Model,
+    path: &Path,
+    name: &str,
+    env: &[(String, u8)],
+    p: &PredicateSpec,
+) -> Result<CompiledPredicate, PropError> {
+    let cx = CompileContext {
+        m,
+        path,
+        name,
+        symmetry: false,
+    };
+    Ok(cx.pred(&mut env.to_vec(), p)?.simplify())
 }
 
 /// Parse a property file.

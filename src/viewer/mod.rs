@@ -120,6 +120,9 @@ pub struct ReplayData {
     pub t_end: f64,
     /// A note shown under the title (decimation, truncation, property).
     pub note: String,
+    /// Manoeuvres that ran past their duration contract: (module, time raised (s),
+    /// manoeuvre), drawn as marks on the manoeuvre lanes.
+    pub contracts_exceeded: Vec<(usize, f64, String)>,
 }
 
 fn r3(x: f64) -> f64 {
@@ -280,6 +283,17 @@ impl ReplayData {
             messages,
             t_end,
             note,
+            contracts_exceeded: o
+                .summary
+                .modules
+                .iter()
+                .flat_map(|m| {
+                    let i = idx(&m.id);
+                    m.contracts_exceeded
+                        .iter()
+                        .filter_map(move |c| Some((i?, r3(c.t_s), c.manoeuvre.clone())))
+                })
+                .collect(),
         }
     }
 
@@ -302,8 +316,20 @@ impl ReplayData {
             };
         };
         let cex = p.counterexample.as_ref().expect("filtered above");
-        let names: Vec<String> = report
-            .instances
+        let note = format!("{} ({}): {}", p.name, p.kind, p.message);
+        Self::from_counterexample(&report.instances, &p.name, &note, cex, None)
+    }
+
+    /// A counterexample's chart: `instances` as `module: automaton`; `times` the time of
+    /// each step (a timed counterexample, `flotilla check --timed`), else steps 0, 1, 2, …
+    pub fn from_counterexample(
+        instances: &[String],
+        name: &str,
+        note: &str,
+        cex: &crate::verify::Counterexample,
+        times: Option<&[f64]>,
+    ) -> ReplayData {
+        let names: Vec<String> = instances
             .iter()
             .map(|s| s.split(':').next().unwrap_or(s).trim().to_string())
             .collect();
@@ -311,9 +337,16 @@ impl ReplayData {
         let n = names.len();
         let mut protocol: Vec<Vec<Span>> = vec![vec![]; n];
         let mut messages: Vec<Message> = vec![];
-        let steps = cex.steps.len() as f64;
+        let at = |k: usize| match times {
+            Some(t) => t.get(k).copied().unwrap_or(k as f64) - 0.5,
+            None => k as f64,
+        };
+        let steps = match times {
+            Some(t) => t.last().copied().unwrap_or(0.0) + 1.0,
+            None => cex.steps.len() as f64,
+        };
         for (k, s) in cex.steps.iter().enumerate() {
-            let t = k as f64;
+            let t = at(k);
             let Some(i) = idx(&s.module) else { continue };
             let lane = &mut protocol[i];
             if lane.is_empty() {
@@ -391,7 +424,7 @@ impl ReplayData {
             }
         }
         ReplayData {
-            title: format!("counterexample: {}", p.name),
+            title: format!("counterexample: {name}"),
             kind: "check".into(),
             modules: names
                 .iter()
@@ -404,13 +437,7 @@ impl ReplayData {
             protocol,
             messages,
             t_end: steps,
-            note: format!(
-                "{} ({}): {}. Last state: {}",
-                p.name,
-                p.kind,
-                p.message,
-                cex.last_state.join("; ")
-            ),
+            note: format!("{note}. Last state: {}", cex.last_state.join("; ")),
             manoeuvres: vec![vec![]; n],
             ..ReplayData::default()
         }
@@ -630,6 +657,42 @@ pub fn html(data: &ReplayData) -> String {
 /// The page of a model-checking report (see [`ReplayData::from_check`]).
 pub fn check_html(report: &CheckReport) -> String {
     html(&ReplayData::from_check(report))
+}
+
+/// The message sequence chart of a timed check's first counterexample (`flotilla check
+/// --timed --html`), drawn at the steps' concrete times.
+pub fn timed_check_html(report: &crate::verify::timed::TimedReport) -> String {
+    let failing = report
+        .properties
+        .iter()
+        .find(|p| !p.holds && p.trace.is_some());
+    let data = match failing.and_then(|p| p.trace.as_ref().map(|t| (p, t))) {
+        None => ReplayData {
+            title: "timed check".into(),
+            kind: "check".into(),
+            note: format!(
+                "every property holds ({} symbolic states); no counterexample",
+                report.zones
+            ),
+            ..ReplayData::default()
+        },
+        Some((p, t)) => {
+            let times: Vec<f64> = t
+                .steps
+                .iter()
+                .map(|s| s.at_s.unwrap_or(s.earliest_s))
+                .collect();
+            let note = format!("{} ({:?}): {}", p.name, p.kind, p.message);
+            ReplayData::from_counterexample(
+                &report.instances,
+                &p.name,
+                &note,
+                &t.counterexample(),
+                Some(&times),
+            )
+        }
+    };
+    html(&data)
 }
 
 fn escape(s: &str) -> String {

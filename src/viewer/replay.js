@@ -130,6 +130,14 @@
         lg.strokeStyle = "#333"; lg.beginPath(); lg.moveTo(x0, y); lg.lineTo(x0, y + 18); lg.stroke();
         if (x1 - x0 > 30) { lg.fillStyle = "#222"; lg.save(); lg.beginPath(); lg.rect(x0, y, x1 - x0, 18); lg.clip(); lg.fillText(s.state, x0 + 3, y + 13); lg.restore(); }
       }
+      if (kind === "manoeuvre") {
+        // a manoeuvre still running at its contract's max_s (ContractExceeded)
+        for (const [m, t] of D.contracts_exceeded || []) {
+          if (m !== i) continue;
+          const x = lx(t);
+          lg.fillStyle = "#c00"; lg.beginPath(); lg.moveTo(x - 5, y); lg.lineTo(x + 5, y); lg.lineTo(x, y + 8); lg.fill();
+        }
+      }
     });
     const ya = 6 + rows.length * 22 + 12;
     lg.fillStyle = "#555";
@@ -148,6 +156,7 @@
     const parts = [];
     if ((D.manoeuvres[i] || []).length) parts.push("manoeuvres: " + D.manoeuvres[i].map((s) => s.state).join(" → "));
     if ((D.protocol[i] || []).length) parts.push("protocol: " + D.protocol[i].map((s) => s.state).join(" → "));
+    for (const [m, t, name] of D.contracts_exceeded || []) if (m === i) parts.push("contract exceeded: " + name + " at " + t + " s");
     const li = document.createElement("li");
     li.className = "module"; li.dataset.module = D.modules[i].name;
     li.textContent = D.modules[i].name + " — " + (parts.join("; ") || "no state change");

@@ -141,6 +141,21 @@ enum Command {
         /// each kind (a scenario's `manoeuvres: Dir(..)`).
         #[arg(long, value_name = "DIR")]
         manoeuvre_dir: Option<PathBuf>,
+        /// Dense-time check (zones): clocks for the timers, the messages in flight (delivered
+        /// within [--latency, --latency + --jitter]) and the running manoeuvres (their
+        /// duration contracts, from --manoeuvre-dir or `manoeuvres/` beside the automata);
+        /// adds Within and NoSpuriousTimeout properties and timed counterexamples.
+        #[arg(long)]
+        timed: bool,
+        /// With --timed: earliest delivery of a message (s).
+        #[arg(long, default_value_t = 0.1, requires = "timed")]
+        latency: f64,
+        /// With --timed: a message not lost is delivered by latency + jitter (s).
+        #[arg(long, default_value_t = 0.02, requires = "timed")]
+        jitter: f64,
+        /// With --timed: the time unit of the zones (s); every duration must be a multiple.
+        #[arg(long, default_value_t = 0.01, requires = "timed")]
+        resolution: f64,
     },
     /// Graphviz DOT: an automaton, the reachable graph of a protocol (`--reachable`), or the
     /// manoeuvre transition table (`--manoeuvres`).
@@ -225,6 +240,10 @@ fn main() -> ExitCode {
             replicate,
             html,
             manoeuvre_dir,
+            timed,
+            latency,
+            jitter,
+            resolution,
         }) => {
             // bounded before anything is built: the model holds at most MAX_INST instances
             // (issue 12: `--movers 2^64-1` used to allocate first)
@@ -255,6 +274,21 @@ fn main() -> ExitCode {
                 replicate,
                 manoeuvre_dir,
             };
+            if timed {
+                let t = flotilla::verify::timed::TimedOptions {
+                    latency_s: latency,
+                    jitter_s: jitter,
+                    resolution_s: resolution,
+                    manoeuvre_dir: None,
+                };
+                return match check_timed(&opts, &t, json, html.as_deref()) {
+                    Ok(c) => c,
+                    Err(e) => {
+                        eprintln!("error: {e}");
+                        ExitCode::FAILURE
+                    }
+                };
+            }
             check(&opts, json, html.as_deref())
         }
         Some(Command::Dot {
@@ -362,6 +396,34 @@ fn check(
     // 0 verified, 1 violated, 3 inconclusive (stopped early, nothing violated); 2 is an
     // error (above, and clap's own usage errors).
     Ok(ExitCode::from(report.outcome.exit_code()))
+}
+
+/// `flotilla check --timed`.
+fn check_timed(
+    opts: &flotilla::verify::CheckOptions,
+    t: &flotilla::verify::timed::TimedOptions,
+    json: bool,
+    html: Option<&Path>,
+) -> AnyResult<ExitCode> {
+    let report = match flotilla::verify::timed::run_timed_check(opts, t) {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("{:?}", miette::Report::new(e));
+            return Ok(ExitCode::from(2));
+        }
+    };
+    if json {
+        emit(&format!("{}\n", serde_json::to_string_pretty(&report)?));
+    } else {
+        emit(&format!("{report}"));
+    }
+    if let Some(f) = html {
+        std::fs::write(f, flotilla::viewer::timed_check_html(&report))?;
+        if !json {
+            eprintln!("wrote {}", f.display());
+        }
+    }
+    Ok(ExitCode::from(report.exit_code()))
 }
 
 fn dot(
