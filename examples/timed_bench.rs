@@ -3,7 +3,7 @@
 //! per process (peak memory is the process's high-water mark):
 //!
 //! ```text
-//! cargo run --release --example timed_bench -- MOVERS CAPACITY THREADS
+//! cargo run --release --example timed_bench -- MOVERS CAPACITY THREADS [all]
 //! for k in 2 3; do for c in 1 2; do for t in 1 2; do
 //!   cargo run --release --example timed_bench -- $k $c $t; done; done; done
 //! ```
@@ -26,6 +26,7 @@ fn peak_rss_mib() -> Option<f64> {
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let a: Vec<usize> = std::env::args()
         .skip(1)
+        .take(3)
         .map(|x| x.parse())
         .collect::<Result<_, _>>()?;
     let (k, c, t) = match a.as_slice() {
@@ -45,14 +46,21 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         max_states: 50_000_000,
         ..CheckOptions::default()
     };
-    let r = run_timed_check(&opts, &TimedOptions::default())?;
+    // nominal runs only (`--nominal-only`) unless a fourth argument says `all`
+    let all = std::env::args().nth(4).as_deref() == Some("all");
+    let topt = TimedOptions {
+        nominal_only: !all,
+        ..TimedOptions::default()
+    };
+    let r = run_timed_check(&opts, &topt)?;
     let verdicts: Vec<String> = r
         .properties
         .iter()
         .map(|p| format!("{}={:?}", p.name, p.verdict))
         .collect();
     println!(
-        "K={k} capacity={c} threads={t}: {} zones, {} transitions, depth {}, {} clocks, {:.2} s, zones {:.1} MiB, peak RSS {:.0} MiB, outcome {:?}{}",
+        "K={k} capacity={c} threads={t} runs={}: {} zones, {} transitions, depth {}, {} clocks, {:.2} s, zones {:.1} MiB, peak RSS {:.0} MiB, outcome {:?}{}",
+        if all { "all" } else { "nominal" },
         r.zones,
         r.transitions,
         r.depth,

@@ -52,6 +52,7 @@ fn main() -> AnyResult<()> {
     opts.recoverability = false;
     let t = TimedOptions {
         manoeuvre_dir: Some(PathBuf::from("automata/manoeuvres")),
+        nominal_only: true,
         ..TimedOptions::default()
     };
     let timed = run_timed_check(&opts, &t)?;

@@ -129,6 +129,7 @@ fn small(stationary: &str, lossy: bool) -> (CheckOptions, TimedOptions) {
         jitter_s: 1.0,
         resolution_s: 1.0,
         manoeuvre_dir: Some(PathBuf::from("tests/automata/timed_small/manoeuvres")),
+        nominal_only: false,
     };
     (o, t)
 }
@@ -199,11 +200,24 @@ fn shipped_docking_keeps_its_timers_k2() {
     // The shipped automata, two movers, capacity 1, lossy: safety as in the untimed check,
     // and on nominal runs no lease, Welcome or Joining time-out and every granted mover
     // docked within 201 s.
+    // (nominal runs only: the timed properties speak about them; the untimed check proves
+    // the invariants for every run)
     let o = shipped(&["automata/docking", "automata/docking/timed"], 2, 1, true);
-    let r = run_timed_check(&o, &TimedOptions::default()).unwrap();
+    let t = TimedOptions {
+        nominal_only: true,
+        ..TimedOptions::default()
+    };
+    let r = run_timed_check(&o, &t).unwrap();
     assert_eq!(r.stopped, None);
     for p in &r.properties {
         assert_eq!(p.verdict, Verdict::Holds, "{}: {}\n{r}", p.name, p.message);
+    }
+    // one mover, capacity 2, lossy, every run (not only the nominal ones)
+    let o1 = shipped(&["automata/docking", "automata/docking/timed"], 1, 2, true);
+    let r1 = run_timed_check(&o1, &TimedOptions::default()).unwrap();
+    assert_eq!(r1.stopped, None);
+    for p in &r1.properties {
+        assert_eq!(p.verdict, Verdict::Holds, "{}: {}\n{r1}", p.name, p.message);
     }
     assert!(
         r.contracts
@@ -228,8 +242,11 @@ fn a_lease_below_the_assemble_contract_fails_only_the_timed_check() {
     let mut tf = files.to_vec();
     tf.push("automata/docking/timed/properties.ron");
     let o = shipped(&tf, 2, 1, true);
-    let mut t = TimedOptions::default();
-    t.manoeuvre_dir = Some(PathBuf::from("automata/manoeuvres"));
+    let t = TimedOptions {
+        manoeuvre_dir: Some(PathBuf::from("automata/manoeuvres")),
+        nominal_only: true,
+        ..TimedOptions::default()
+    };
     let r = run_timed_check(&o, &t).unwrap();
     assert_eq!(verdict(&r, "lease_not_spurious"), Verdict::Violated, "{r}");
     assert_eq!(

@@ -158,7 +158,10 @@ impl DurationContract {
     /// Check the numbers: finite, `0 ≤ min_s < max_s`.
     pub fn validate(&self) -> Result<(), String> {
         if !(self.min_s.is_finite() && self.min_s >= 0.0) {
-            return Err(format!("contract.min_s = {} (must be finite and ≥ 0)", self.min_s));
+            return Err(format!(
+                "contract.min_s = {} (must be finite and ≥ 0)",
+                self.min_s
+            ));
         }
         if !(self.max_s.is_finite() && self.max_s > self.min_s) {
             return Err(format!(
@@ -449,7 +452,9 @@ fn compile(
     if let Some(c) = &spec.contract {
         c.validate()?;
         if spec.termination.is_none() {
-            return Err("a contract needs a termination condition (it bounds when Complete comes)".into());
+            return Err(
+                "a contract needs a termination condition (it bounds when Complete comes)".into(),
+            );
         }
     }
     if spec.kind == ManoeuvreKind::Off && spec.termination.is_some() {

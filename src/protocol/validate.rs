@@ -888,6 +888,14 @@ impl PropCx<'_, '_> {
                     self.env.pop();
                 }
             }
+            // timed checks (`flotilla check --timed`)
+            CheckSpec::Within { from, reach, .. } => {
+                self.pred(from);
+                self.pred(reach);
+            }
+            CheckSpec::NoSpuriousTimeout { role, .. } => {
+                self.role(role);
+            }
         }
     }
 

@@ -269,6 +269,30 @@ fn write_report(plan: &Plan, records: Vec<RunRecord>, out: &Path) -> AnyResult<E
         f(a.peak_pos_error_m.max),
         f(a.peak_yaw_error_deg.max),
     );
+    for c in &report.contracts {
+        let d = &c.completed;
+        say!(
+            "contract {} [{}, {}] s: {} completed, min {} p50 {} p95 {} p99.9 {} max {} s; {} left the contract, {} ended early; margins {} s below, {} s above: {}",
+            c.manoeuvre,
+            c.min_s,
+            c.max_s,
+            d.n,
+            f(d.min),
+            f(d.p50),
+            f(d.p95),
+            f(d.p999),
+            f(d.max),
+            c.left_contract,
+            c.ended_early,
+            f(c.margin_below_s),
+            f(c.margin_above_s),
+            if c.supported {
+                "supported"
+            } else {
+                "NOT supported"
+            }
+        );
+    }
     for fl in report.failures.iter().take(5) {
         say!(
             "failed run {} (seed {}): {}\n  {}",

@@ -156,6 +156,11 @@ enum Command {
         /// With --timed: the time unit of the zones (s); every duration must be a multiple.
         #[arg(long, default_value_t = 0.01, requires = "timed")]
         resolution: f64,
+        /// With --timed: explore only nominal runs (no message lost, duplicated or dropped,
+        /// no manoeuvre ending early): the same Within and NoSpuriousTimeout verdicts, far
+        /// fewer states; invariants and deadlocks then cover the nominal runs only.
+        #[arg(long, requires = "timed")]
+        nominal_only: bool,
     },
     /// Graphviz DOT: an automaton, the reachable graph of a protocol (`--reachable`), or the
     /// manoeuvre transition table (`--manoeuvres`).
@@ -244,6 +249,7 @@ fn main() -> ExitCode {
             latency,
             jitter,
             resolution,
+            nominal_only,
         }) => {
             // bounded before anything is built: the model holds at most MAX_INST instances
             // (issue 12: `--movers 2^64-1` used to allocate first)
@@ -280,6 +286,7 @@ fn main() -> ExitCode {
                     jitter_s: jitter,
                     resolution_s: resolution,
                     manoeuvre_dir: None,
+                    nominal_only,
                 };
                 return match check_timed(&opts, &t, json, html.as_deref()) {
                     Ok(c) => c,

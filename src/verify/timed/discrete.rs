@@ -37,7 +37,7 @@ pub fn explore_discrete<T: TimedSystem>(
     let max = sys.max_constants();
     let ng = sys.goals();
     let mut found = vec![false; ng];
-    let mut mark = |bits: u64, found: &mut Vec<bool>| {
+    let mark = |bits: u64, found: &mut Vec<bool>| {
         for (k, f) in found.iter_mut().enumerate() {
             if bits & (1u64 << k) != 0 {
                 *f = true;

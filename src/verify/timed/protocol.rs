@@ -53,6 +53,12 @@ pub struct TimedOptions {
     /// Folder of manoeuvre specs with their contracts (`None`: `manoeuvres/` beside the
     /// first automata folder, if it exists).
     pub manoeuvre_dir: Option<PathBuf>,
+    /// Explore only nominal runs (`--nominal-only`): a step that loses, duplicates or drops
+    /// a message, or ends a manoeuvre early, is not taken. `Within` and `NoSpuriousTimeout`
+    /// keep their verdicts (they speak about nominal runs only); invariants, reachability
+    /// and deadlocks are then decided for the nominal runs only (the untimed check decides
+    /// them for every run: every timed run is a run of the untimed model).
+    pub nominal_only: bool,
 }
 
 impl Default for TimedOptions {
@@ -62,6 +68,7 @@ impl Default for TimedOptions {
             jitter_s: 0.02,
             resolution_s: 0.01,
             manoeuvre_dir: None,
+            nominal_only: false,
         }
     }
 }
@@ -165,6 +172,7 @@ pub struct ProtocolTimed<'a> {
     /// Bounded-response monitors.
     pub withins: Vec<WithinGoal>,
     within_goal: Vec<u16>,
+    nominal_only: bool,
 }
 
 /// The manoeuvre folder: the option, else `manoeuvres/` beside the first automata folder.
@@ -297,6 +305,7 @@ impl<'a> ProtocolTimed<'a> {
             goals,
             withins,
             within_goal,
+            nominal_only: opt.nominal_only,
         })
     }
 
@@ -876,5 +885,9 @@ impl TimedSystem for ProtocolTimed<'_> {
 
     fn is_final(&self, b: &Box<[u8]>) -> bool {
         self.m.is_final(&self.decode(b).s)
+    }
+
+    fn prune(&self, b: &Box<[u8]>) -> bool {
+        self.nominal_only && !self.decode(b).nominal
     }
 }

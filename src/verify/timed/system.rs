@@ -107,6 +107,11 @@ pub trait TimedSystem: Sync {
     fn zone_goals(&self, s: &Self::State, out: &mut Vec<(u16, Vec<Atom>)>);
     /// May `s` have no successor (not a deadlock)?
     fn is_final(&self, s: &Self::State) -> bool;
+    /// Leave `s` out of the search (a successor that is pruned still counts as a successor
+    /// for deadlocks). Default: nothing is pruned.
+    fn prune(&self, _s: &Self::State) -> bool {
+        false
+    }
 }
 
 /// The active clocks of a bit set, ascending.

@@ -158,12 +158,17 @@ fn expand_one<T: TimedSystem>(
     sys.edges(s, &mut edges)?;
     let mut succs = vec![];
     let mut inv = vec![];
+    let mut pruned = false;
     for (k, e) in edges.into_iter().enumerate() {
         let mut z = full.clone();
         for a in &e.guard {
             apply_atom(&mut z, a);
         }
         if z.is_empty() {
+            continue;
+        }
+        if sys.prune(&e.target) {
+            pruned = true;
             continue;
         }
         let act = sys.active(&e.target);
@@ -191,7 +196,7 @@ fn expand_one<T: TimedSystem>(
             goals: e.goals,
         });
     }
-    let deadlock = succs.is_empty() && !sys.is_final(s);
+    let deadlock = succs.is_empty() && !pruned && !sys.is_final(s);
     Ok(Expansion {
         succs,
         zone_goals,
@@ -253,7 +258,7 @@ pub fn explore<T: TimedSystem>(
     }
     z0.extrapolate(&max);
     let z0 = z0.project(&clock_list(act0));
-    let mut record = |g: &mut ZoneGraph<T::State, T::Label>, id: u32, bits: u64| {
+    let record = |g: &mut ZoneGraph<T::State, T::Label>, id: u32, bits: u64| {
         for (k, f) in g.found.iter_mut().enumerate() {
             if f.is_none() && bits & (1u64 << k) != 0 {
                 *f = Some(id);
