@@ -311,3 +311,86 @@ fn bad_timing_is_refused_with_the_value() {
     let r = check_timed(&p, limits()).unwrap();
     assert_eq!(r.outcome, flotilla::verify::Outcome::Verified, "{r}");
 }
+
+#[test]
+fn the_short_lease_trace_in_the_closed_loop_expires_mid_approach() {
+    // The timed counterexample's operator commands at their concrete times (+ 2 s) in the
+    // Fig. 9 docking scenario with the short-lease platform: the lease expires while the
+    // granted mover still runs `assemble` (examples/timed_lease_in_the_loop.rs prints it).
+    use flotilla::protocol::engine::TraceEvent;
+    use flotilla::protocol::trace::TriggerRecord;
+    use flotilla::sim::counterexample::{module_map, schedule_operator_steps};
+    use flotilla::sim::scenario::AutomataSource;
+    use flotilla::sim::{LoadedScenario, Simulation};
+    let short = "tests/automata/short_lease/stationary.ron";
+    let moving = "automata/docking/moving.ron";
+    let o = shipped(
+        &[short, moving, "automata/docking/timed/properties.ron"],
+        2,
+        1,
+        true,
+    );
+    let t = TimedOptions {
+        manoeuvre_dir: Some(PathBuf::from("automata/manoeuvres")),
+        nominal_only: true,
+        ..TimedOptions::default()
+    };
+    let r = run_timed_check(&o, &t).unwrap();
+    let p = r
+        .properties
+        .iter()
+        .find(|p| p.name == "lease_not_spurious")
+        .unwrap();
+    let trace = p.trace.as_ref().unwrap();
+    let checked = flotilla::verify::prepare(&shipped(&[short, moving], 2, 1, false))
+        .unwrap()
+        .model
+        .sys;
+    let mut loaded =
+        LoadedScenario::load(std::path::Path::new("examples/scenarios/fig9_docking.ron")).unwrap();
+    let map = module_map(&checked, &loaded.scenario).unwrap();
+    let n = schedule_operator_steps(&mut loaded.scenario, &trace.replay, &map, 2.0, 1.0).unwrap();
+    assert!(n >= 2, "make_available and dock");
+    let root = std::env::current_dir().unwrap();
+    if let Some(pr) = loaded.scenario.protocol.as_mut() {
+        pr.automata = AutomataSource::Files(vec![
+            root.join(short).display().to_string(),
+            root.join(moving).display().to_string(),
+        ]);
+    }
+    let out = Simulation::new(loaded).unwrap().run(|_| {}).unwrap();
+    let expiry = out
+        .protocol_trace
+        .iter()
+        .find(|e| match &e.event {
+            TraceEvent::Transition { trigger, .. } | TraceEvent::Ignored { trigger, .. } => {
+                matches!(trigger, TriggerRecord::Timeout(x) if x == "lease_t")
+            }
+            _ => false,
+        })
+        .expect("the lease expires in the closed loop");
+    // the granted mover: the one the trace's Grant went to
+    let granted = trace
+        .steps
+        .iter()
+        .find_map(|s| s.step.sent.iter().find(|m| m.message == "Grant"))
+        .map(|m| map[&m.to].clone())
+        .unwrap();
+    let active = out
+        .switches
+        .iter()
+        .filter(|s| s.module == granted && s.switch.t_s <= expiry.t_s)
+        .last()
+        .unwrap();
+    assert_eq!(
+        active.switch.to, "assemble",
+        "mid-approach at {} s",
+        expiry.t_s
+    );
+    assert!(
+        expiry.t_s - active.switch.t_s > 99.0,
+        "{} {}",
+        expiry.t_s,
+        active.switch.t_s
+    );
+}
