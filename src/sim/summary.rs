@@ -58,6 +58,8 @@ pub struct ModuleSummary {
     pub protocol_state: Option<String>,
     /// Commands the supervisor refused, each with the pre-condition that failed.
     pub refusals: Vec<crate::supervisor::Refusal>,
+    /// Manoeuvres that ran past their duration contract (`ContractExceeded` events).
+    pub contracts_exceeded: Vec<crate::supervisor::ContractRecord>,
     /// The instant the after-settling statistics (RMS/max position and yaw error) start (s):
     /// max(settle time + `metrics.stats_hold_s`, `metrics.stats_from_s`); `null` if the run
     /// never settles.
@@ -281,6 +283,7 @@ impl ErrorStats {
             final_manoeuvre: String::new(),
             protocol_state: None,
             refusals: Vec::new(),
+            contracts_exceeded: Vec::new(),
             stats_from_s,
             stats_window,
         }
