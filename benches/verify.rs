@@ -51,6 +51,7 @@ fn opts(k: usize, cap: usize, net: Net, symmetry: bool) -> CheckOptions {
         replicate: Vec::new(),
         bitstate: None,
         manoeuvre_dir: None,
+        initial_manoeuvre: None,
         por: false,
         value_symmetry: false,
     }

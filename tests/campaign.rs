@@ -24,7 +24,7 @@ fn plan_from(
         .iter()
         .map(|v| campaign::parse_vary(v).unwrap())
         .collect();
-    Plan::new(l, Path::new(&p), seeds, first, vary, errors_from, "Coord").unwrap()
+    Plan::new(l, Path::new(&p), seeds, first, vary, errors_from, &["Coord".into()]).unwrap()
 }
 
 fn json(r: &Report) -> String {
@@ -111,7 +111,7 @@ fn bad_campaign_arguments_are_refused() {
     );
     let l = LoadedScenario::load(Path::new(&p)).unwrap();
     let vary = vec![campaign::parse_vary("protocol.network.loss=0.1,1.5").unwrap()];
-    let e = Plan::new(l, Path::new(&p), 2, None, vary, 0.0, "Coord").unwrap_err();
+    let e = Plan::new(l, Path::new(&p), 2, None, vary, 0.0, &["Coord".into()]).unwrap_err();
     assert!(e.to_string().contains("loss"), "{e}");
 }
 
@@ -190,7 +190,7 @@ fn a_module_that_lost_power_is_left_out_of_home_and_docked() {
         r.protocol_states.contains(&"m3:Approach".to_string()),
         "{r:?}"
     );
-    assert!(r.ended_home && r.docked && !r.failed(), "{r:?}");
+    assert!(r.ended_home && r.success && !r.failed(), "{r:?}");
     // the dead hull drifts; its rows after the loss are not control errors
     assert!(r.peak_pos_error_m.unwrap() < 0.1, "{r:?}");
     let csv = campaign::runs_csv(&p, std::slice::from_ref(r));

@@ -27,7 +27,10 @@ fn validate_reads_each_file_by_its_kind() {
     ] {
         let (code, out, err) = flotilla(&["validate", dir]);
         assert_eq!(code, 0, "{dir}: {out}{err}");
-        assert!(out.contains("3 file(s): 0 error(s), 0 warning(s)"), "{out}");
+        // warnings: a `coordinated_dp` command whose refusal (its pre-condition) the entered
+        // state ignores (issue 24)
+        assert!(out.contains("3 file(s): 0 error(s), "), "{out}");
+        assert!(err.contains("ignores a refusal") || out.contains(" 0 warning(s)"), "{err}");
     }
 }
 

@@ -50,7 +50,10 @@ fn every_command_of_the_tutorial_does_what_it_says() {
                 status = Some(s.trim_end_matches(']').parse::<i32>().unwrap());
                 break;
             }
-            expected.push(o.to_string());
+            // `…` marks lines the tutorial leaves out (times, layout): said, not silent
+            if o.trim() != "…" {
+                expected.push(o.to_string());
+            }
         }
         let out = Command::new(env!("CARGO_BIN_EXE_flotilla"))
             .args(cmd.split_whitespace())

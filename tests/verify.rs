@@ -32,6 +32,7 @@ fn opts(paths: &[&str], k: usize, lossy: bool, symmetry: bool) -> CheckOptions {
         replicate: Vec::new(),
         bitstate: None,
         manoeuvre_dir: None,
+        initial_manoeuvre: None,
         por: false,
         value_symmetry: false,
     }
@@ -450,6 +451,7 @@ fn explore_env() {
         replicate: Vec::new(),
         bitstate: None,
         manoeuvre_dir: None,
+        initial_manoeuvre: None,
         por: env("VERIFY_POR", "0") == "1",
         value_symmetry: false,
     };

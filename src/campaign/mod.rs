@@ -176,8 +176,25 @@ pub struct PlanSpec {
     pub vary: Vec<Vary>,
     /// Peak errors are taken over the log rows from this time on (s).
     pub errors_from_s: f64,
-    /// The protocol state that counts as docked.
-    pub docked_state: String,
+    /// The protocol states that count as success (`--success-state`; `--docked-state` is the
+    /// old name): a run succeeds when every protocol module with power ends in one of them.
+    /// Empty: no success figure.
+    pub success_states: Vec<String>,
+    /// A content fingerprint of the scenario file (FNV-1a 64, hex): `campaign merge` refuses
+    /// shards whose scenario has changed since (it detects a changed file, it is no
+    /// signature).
+    #[serde(default)]
+    pub scenario_fingerprint: String,
+}
+
+/// The FNV-1a 64 fingerprint of `bytes`, as hex.
+pub fn fingerprint(bytes: &[u8]) -> String {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in bytes {
+        h ^= *b as u64;
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    format!("{h:016x}")
 }
 
 /// A campaign ready to run.
@@ -210,10 +227,35 @@ impl Plan {
         first_seed: Option<u64>,
         vary: Vec<Vary>,
         errors_from_s: f64,
-        docked_state: &str,
+        success_states: &[String],
     ) -> Result<Self, CampaignError> {
         if seeds == 0 {
             return Err(CampaignError::Bad("--seeds must be ≥ 1".into()));
+        }
+        let first = first_seed.unwrap_or(base.scenario.seed);
+        // seeds are first, first + 1, ..: refuse a range that would wrap past u64::MAX
+        if first.checked_add(seeds - 1).is_none() {
+            return Err(CampaignError::Bad(format!(
+                "--first-seed {first} with --seeds {seeds} runs past the largest seed {}",
+                u64::MAX
+            )));
+        }
+        // every success state must be a state of one of the scenario's automata (a typo
+        // would count every run as unsuccessful)
+        if !success_states.is_empty() {
+            let known = protocol_states(&base)?;
+            for st in success_states {
+                if !known.contains(st) {
+                    return Err(CampaignError::Bad(format!(
+                        "--success-state {st}: no automaton of the scenario has this state ({})",
+                        if known.is_empty() {
+                            "the scenario runs no protocol".to_string()
+                        } else {
+                            format!("states: {}", known.join(", "))
+                        }
+                    )));
+                }
+            }
         }
         if !(errors_from_s.is_finite() && errors_from_s >= 0.0) {
             return Err(CampaignError::Bad(format!(
@@ -234,10 +276,13 @@ impl Plan {
                 scenario_file: file.display().to_string(),
                 scenario: base.scenario.name.clone(),
                 seeds,
-                first_seed: first_seed.unwrap_or(base.scenario.seed),
+                first_seed: first,
                 vary,
                 errors_from_s,
-                docked_state: docked_state.to_string(),
+                success_states: success_states.to_vec(),
+                scenario_fingerprint: std::fs::read(file)
+                    .map(|b| fingerprint(&b))
+                    .unwrap_or_default(),
             },
             base,
             points,
@@ -314,10 +359,14 @@ pub struct RunRecord {
     /// (docked or at home); true without a protocol. A module that lost power (`PowerLoss`)
     /// keeps the state it stopped in and is left out.
     pub ended_home: bool,
-    /// Every protocol module that still has power ended in the docked state.
-    pub docked: bool,
-    /// Time the last module entered the docked state for the last time (s), if docked.
-    pub docking_time_s: Option<f64>,
+    /// Every protocol module that still has power ended in a success state
+    /// ([`PlanSpec::success_states`]; `docked` in older files).
+    #[serde(alias = "docked")]
+    pub success: bool,
+    /// Time the last module entered a success state for the last time (s), if `success`
+    /// (`docking_time_s` in older files).
+    #[serde(alias = "docking_time_s")]
+    pub time_to_success_s: Option<f64>,
     /// Smallest hull clearance (centre distance − vessel length) over the run (m); protocol
     /// scenarios only.
     pub min_clearance_m: Option<f64>,
@@ -362,8 +411,8 @@ pub fn run_one(plan: &Plan, k: u64) -> RunRecord {
         id,
         error: None,
         ended_home: false,
-        docked: false,
-        docking_time_s: None,
+        success: false,
+        time_to_success_s: None,
         min_clearance_m: None,
         peak_pos_error_m: None,
         peak_yaw_error_deg: None,
@@ -450,19 +499,19 @@ pub fn run_one(plan: &Plan, k: u64) -> RunRecord {
             if powered {
                 any_powered = true;
                 home &= h.contains(state);
-                docked &= *state == plan.spec.docked_state;
+                docked &= plan.spec.success_states.contains(state);
             }
         }
     }
     rec.ended_home = home;
-    rec.docked = any_protocol && any_powered && docked;
-    if rec.docked {
-        rec.docking_time_s = out
+    rec.success = !plan.spec.success_states.is_empty() && any_protocol && any_powered && docked;
+    if rec.success {
+        rec.time_to_success_s = out
             .protocol_trace
             .iter()
             .filter(|e| {
                 matches!(&e.event, crate::protocol::trace::TraceEvent::Transition { to, from, .. }
-                    if *to == plan.spec.docked_state && from != to)
+                    if plan.spec.success_states.contains(to) && from != to)
             })
             .map(|e| e.t_s)
             .fold(None, |a: Option<f64>, t| Some(a.map_or(t, |a| a.max(t))));
@@ -616,14 +665,16 @@ pub struct Aggregate {
     pub errors: usize,
     /// Fraction of runs that ended home (docked or at home) without collision or error.
     pub success_rate: f64,
-    /// Fraction of runs that ended docked.
-    pub docked_fraction: f64,
+    /// Fraction of runs that ended in the success states (`docked_fraction` in older files).
+    #[serde(alias = "docked_fraction")]
+    pub success_state_fraction: f64,
     /// Runs with hull clearance < 0.
     pub collisions: usize,
     /// Smallest hull clearance over all runs (m).
     pub min_clearance_m: Option<f64>,
-    /// Docking time of the docked runs (s).
-    pub docking_time_s: Stats,
+    /// Time to success of the successful runs (s) (`docking_time_s` in older files).
+    #[serde(alias = "docking_time_s")]
+    pub time_to_success_s: Stats,
     /// Peak position error (m).
     pub peak_pos_error_m: Stats,
     /// Peak yaw error (deg).
@@ -642,13 +693,13 @@ impl Aggregate {
             runs: n,
             errors: recs.iter().filter(|r| r.error.is_some()).count(),
             success_rate: frac(recs.iter().filter(|r| !r.failed()).count()),
-            docked_fraction: frac(recs.iter().filter(|r| r.docked).count()),
+            success_state_fraction: frac(recs.iter().filter(|r| r.success).count()),
             collisions: recs.iter().filter(|r| r.collided()).count(),
             min_clearance_m: recs
                 .iter()
                 .filter_map(|r| r.min_clearance_m)
                 .fold(None, |a: Option<f64>, c| Some(a.map_or(c, |a| a.min(c)))),
-            docking_time_s: Stats::of(recs.iter().filter_map(|r| r.docking_time_s)),
+            time_to_success_s: Stats::of(recs.iter().filter_map(|r| r.time_to_success_s)),
             peak_pos_error_m: Stats::of(recs.iter().filter_map(|r| r.peak_pos_error_m)),
             peak_yaw_error_deg: Stats::of(recs.iter().filter_map(|r| r.peak_yaw_error_deg)),
             peak_force_n: Stats::of(recs.iter().filter_map(|r| r.peak_force_n)),
@@ -753,19 +804,73 @@ impl Report {
     }
 }
 
-/// Check that shard files belong to `plan` and return their records.
+/// Check that shard files belong to `plan` and return their records. A shard's records are
+/// checked too (issue 24: a tampered 10^308 was merged): each run is one of the shard's, with
+/// the plan's seed and grid values, and every figure is finite and within what a run of the
+/// scenario can give.
 pub fn merge_shards(plan: &Plan, shards: Vec<ShardFile>) -> Result<Vec<RunRecord>, CampaignError> {
     let mut out = Vec::new();
+    let steps = plan.base.steps();
+    let duration = plan.base.scenario.duration_s.get();
     for s in shards {
+        let which = format!("shard {}/{}", s.shard.index, s.shard.count);
         if s.plan != plan.spec || s.runs != plan.runs() {
-            return Err(CampaignError::Merge(format!(
-                "shard {}/{} is of another campaign",
-                s.shard.index, s.shard.count
-            )));
+            return Err(CampaignError::Merge(format!("{which} is of another campaign")));
+        }
+        if s.shard.count == 0 || s.shard.index >= s.shard.count {
+            return Err(CampaignError::Merge(format!("{which} is not a shard")));
+        }
+        for r in &s.records {
+            let bad = |what: String| {
+                CampaignError::Merge(format!("{which}, run {}: {what}", r.id.run))
+            };
+            if r.id.run >= plan.runs() || r.id.run % s.shard.count != s.shard.index {
+                return Err(bad("not a run of this shard".into()));
+            }
+            let id = plan.id(r.id.run);
+            if id.seed != r.id.seed || id.values != r.id.values {
+                return Err(bad("seed or grid values differ from the plan's".into()));
+            }
+            if r.steps > steps {
+                return Err(bad(format!("{} steps, the scenario has {steps}", r.steps)));
+            }
+            let ranged = [
+                ("time_to_success_s", r.time_to_success_s, 0.0, duration),
+                ("min_clearance_m", r.min_clearance_m, -1e7, 1e7),
+                ("peak_pos_error_m", r.peak_pos_error_m, 0.0, 1e7),
+                ("peak_yaw_error_deg", r.peak_yaw_error_deg, 0.0, 360.0),
+                ("peak_force_n", r.peak_force_n, 0.0, 1e9),
+                ("thrust_travel_n", r.thrust_travel_n, 0.0, 1e15),
+            ];
+            for (what, v, lo, hi) in ranged {
+                if let Some(v) = v
+                    && !(v.is_finite() && (lo..=hi).contains(&v))
+                {
+                    return Err(bad(format!("{what} = {v} outside [{lo}, {hi}]")));
+                }
+            }
         }
         out.extend(s.records);
     }
     Ok(out)
+}
+
+/// The state names of the automata a scenario runs (sorted, deduplicated; empty without a
+/// protocol).
+pub fn protocol_states(base: &LoadedScenario) -> Result<Vec<String>, CampaignError> {
+    let Some(p) = &base.scenario.protocol else {
+        return Ok(vec![]);
+    };
+    let dir = base.origin.parent().unwrap_or(std::path::Path::new("."));
+    let lib = crate::sim::library::manoeuvres(&base.scenario.manoeuvres, dir)
+        .map_err(|e| CampaignError::Bad(e.to_string()))?;
+    let names = crate::protocol::loader::ManoeuvreNames::with_library(&lib);
+    let automata = crate::sim::library::automata(&p.automata, dir, &names)
+        .map_err(|e| CampaignError::Bad(e.to_string()))?;
+    let mut states: Vec<String> = automata.iter().flat_map(|a| a.states.clone()).collect();
+    states.sort();
+    states.dedup();
+    Ok(states)
 }
 
 /// The CSV of one row per run (sorted by run index).
@@ -775,7 +880,7 @@ pub fn runs_csv(plan: &Plan, records: &[RunRecord]) -> String {
         s.push(',');
         s.push_str(&v.field);
     }
-    s.push_str(",failed,error,ended_home,docked,docking_time_s,min_clearance_m,peak_pos_error_m,peak_yaw_error_deg,peak_force_n,thrust_travel_n,protocol_states,powered_off,steps\n");
+    s.push_str(",failed,error,ended_home,success,time_to_success_s,min_clearance_m,peak_pos_error_m,peak_yaw_error_deg,peak_force_n,thrust_travel_n,protocol_states,powered_off,steps\n");
     let o = |x: Option<f64>| x.map(|v| format!("{v:.6}")).unwrap_or_default();
     let mut sorted: Vec<&RunRecord> = records.iter().collect();
     sorted.sort_by_key(|r| r.id.run);
@@ -794,8 +899,8 @@ pub fn runs_csv(plan: &Plan, records: &[RunRecord]) -> String {
             r.failed(),
             err,
             r.ended_home,
-            r.docked,
-            o(r.docking_time_s),
+            r.success,
+            o(r.time_to_success_s),
             o(r.min_clearance_m),
             o(r.peak_pos_error_m),
             o(r.peak_yaw_error_deg),

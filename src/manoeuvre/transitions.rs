@@ -56,6 +56,9 @@ pub const TRANSITIONS: &[(ManoeuvreKind, ManoeuvreKind, CauseKind)] = &[
     (CoordinatedDp, Separate, Cmd),
     (Assemble, Off, Cmd),
     (Assemble, Dp, Cmd),
+    // joined before the approach reported completion (the docking automaton's Welcome):
+    // coordinated DP at the berth, as the approach's `next` would
+    (Assemble, CoordinatedDp, Cmd),
     // abort an approach by backing off (the docking automaton's Abort path)
     (Assemble, Separate, Cmd),
     (Separate, Off, Cmd),

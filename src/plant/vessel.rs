@@ -128,7 +128,20 @@ pub enum VesselError {
     /// Unknown built-in vessel name.
     #[error("unknown built-in vessel '{0}' (known: cybership2, module_6ft)")]
     UnknownBuiltin(String),
+    /// A hull dimension beyond [`MAX_HULL_M`] (issue 24: `length_m: 1e12` hung the viewer).
+    #[error("vessel '{vessel}': {field} = {value} m is beyond the {max} m a hull may measure", max = MAX_HULL_M)]
+    TooLarge {
+        /// Vessel name.
+        vessel: String,
+        /// Offending field.
+        field: &'static str,
+        /// Offending value.
+        value: f64,
+    },
 }
+
+/// The largest hull length or beam a vessel file may give (m).
+pub const MAX_HULL_M: f64 = 500.0;
 
 impl VesselParams {
     /// CyberShip II (set A: Skjetne, Smogeli & Fossen 2004). The 2004 values are pinned (not the
@@ -241,6 +254,15 @@ impl VesselParams {
         };
         pos("length_m", self.length_m)?;
         pos("beam_m", self.beam_m)?;
+        for (field, value) in [("length_m", self.length_m), ("beam_m", self.beam_m)] {
+            if value > MAX_HULL_M {
+                return Err(VesselError::TooLarge {
+                    vessel: self.name.clone(),
+                    field,
+                    value,
+                });
+            }
+        }
         pos("mass_kg", self.mass_kg)?;
         pos("iz_kg_m2", self.iz_kg_m2)?;
         let a = &self.added_mass;

@@ -264,6 +264,32 @@ pub fn validate_paths(paths: &[PathBuf], names: &ManoeuvreNames) -> (usize, Vali
     (autos.len() + props.len(), all)
 }
 
+/// [`validate_paths`], plus the supervisor's transition table against every automaton that
+/// compiled ([`super::validate::command_findings`], warnings).
+pub fn validate_paths_with_table(
+    paths: &[PathBuf],
+    names: &ManoeuvreNames,
+    facts: &crate::verify::commands::Facts,
+) -> (usize, ValidationReport) {
+    let (n, mut all) = validate_paths(paths, names);
+    let m = names.as_strs();
+    for p in paths {
+        let Ok(f) = collect(std::slice::from_ref(p)) else {
+            continue;
+        };
+        for f in &f.automata {
+            let Ok(text) = std::fs::read_to_string(f) else {
+                continue;
+            };
+            if let (Some((_, c)), _) = super::validate::validate_str(&text, f, &m) {
+                all.warnings
+                    .extend(super::validate::command_findings(&text, f, &c, facts));
+            }
+        }
+    }
+    (n, all)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -385,6 +385,14 @@ pub fn validate_str(
             let t = offset_of(text, e.span.end.line, e.span.end.col)
                 .max(s + 1)
                 .min(text.len());
+            // a scenario (or a property file under another name) beside the automata:
+            // say so instead of only "Unexpected field `description`" (issue 24)
+            let help = looks_like_scenario(text).then(|| {
+                "this looks like a scenario file (it has `fleet` and `duration_s`): run it \
+                 with `flotilla run FILE`, and keep scenarios out of the folders `validate` \
+                 and `check` read (only automata and properties.ron / *.props.ron go there)"
+                    .to_string()
+            });
             report.push(src.finding(
                 Severity::Error,
                 format!(
@@ -393,7 +401,7 @@ pub fn validate_str(
                 ),
                 s..t.max(s),
                 "here",
-                None,
+                help,
             ));
             return (None, report);
         }
@@ -1012,4 +1020,117 @@ mod tests {
         assert_eq!(tr.3.len(), 2);
         assert_eq!(&t[tr.3[1].clone()], "(from: \"B\")");
     }
+}
+
+/// Does `text` look like a scenario (top-level `fleet:` and `duration_s:`)?
+fn looks_like_scenario(text: &str) -> bool {
+    let fields: Vec<String> = scan(text).fields.into_iter().map(|f| f.0).collect();
+    fields.iter().any(|f| f == "fleet") && fields.iter().any(|f| f == "duration_s")
+}
+
+/// The supervisor's transition table against one automaton's commands (warnings; see
+/// [`crate::verify::commands`]): a command refused whenever it is issued (every manoeuvre
+/// that can run then is one the table refuses it from), and a command that can be refused
+/// (pre-conditions, or the table from some manoeuvre) while the state it enters ignores the
+/// `Refused` event, so the automaton would stay there claiming a manoeuvre the vessel is not
+/// running.
+pub fn command_findings(
+    text: &str,
+    path: &Path,
+    c: &Compiled,
+    facts: &crate::verify::commands::Facts,
+) -> Vec<Finding> {
+    use crate::protocol::semantics::Act;
+    let src = Src2 {
+        text,
+        path,
+        layout: scan(text),
+    };
+    let (verdicts, _) = crate::verify::commands::analyse_automaton(facts, c);
+    let mut out = vec![];
+    for v in verdicts {
+        let t = &c.transitions[v.transition as usize];
+        let Some(&Act::Command { manoeuvre, .. }) = t.actions.get(v.action) else {
+            continue;
+        };
+        let name = &c.manoeuvres[manoeuvre as usize];
+        let Some(x) = facts.specs.iter().position(|s| &s.name == name) else {
+            continue;
+        };
+        let spec = &facts.specs[x];
+        let from: Vec<&str> = t.from.iter().map(|&s| c.states[s as usize].as_str()).collect();
+        let dest = t.to.map(|d| c.states[d as usize].as_str());
+        let dest_name = dest.unwrap_or("(the same state)");
+        let handles = |state: u8| {
+            c.by_state[state as usize].iter().any(|&ti| {
+                matches!(c.transitions[ti as usize].trigger,
+                    CompiledTrigger::Supervisor { kind: super::format::SupervisorKind::Refused, manoeuvre: m }
+                        if m.is_none_or(|m| c.manoeuvres[m as usize] == *name))
+            })
+        };
+        let handled = t.from.iter().all(|&s| handles(t.to.unwrap_or(s)));
+        let running = |list: &[u8]| {
+            list.iter()
+                .map(|&k| format!("`{}`", facts.specs[k as usize].name))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        let r = src.range(
+            &Locus::Item("transitions", v.transition as usize),
+            Some(name.as_str()),
+        );
+        if !v.running.is_empty() && v.refused_from.len() == v.running.len() {
+            let kinds: Vec<String> = v
+                .refused_from
+                .iter()
+                .map(|&k| format!("{} -> {}", facts.specs[k as usize].kind.name(), spec.kind.name()))
+                .collect();
+            out.push(src.finding(
+                Severity::Warning,
+                format!(
+                    "transition #{} (from {}) commands `{name}`, which the supervisor always \
+                     refuses here: the manoeuvre running then is {}, and {} by command is not \
+                     in the transition table",
+                    v.transition,
+                    from.join(", "),
+                    running(&v.refused_from),
+                    kinds.join(", ")
+                ),
+                r,
+                "always refused",
+                Some(
+                    "see the table with `flotilla dot --manoeuvres`; command a manoeuvre it allows \
+                     first (e.g. `coordinated_dp` before `rotate_into_wind`), or handle \
+                     Supervisor(event: Refused)"
+                        .into(),
+                ),
+            ));
+        } else if !handled && (spec.refusable || !v.refused_from.is_empty()) {
+            let why = if !v.refused_from.is_empty() {
+                format!(
+                    "the transition table refuses it while {} runs",
+                    running(&v.refused_from)
+                )
+            } else {
+                "its pre-conditions can fail".to_string()
+            };
+            out.push(src.finding(
+                Severity::Warning,
+                format!(
+                    "transition #{} (from {}) commands `{name}` and enters `{dest_name}`, which \
+                     ignores a refusal ({why}): the automaton would stay in `{dest_name}` while \
+                     the vessel keeps its previous manoeuvre",
+                    v.transition,
+                    from.join(", ")
+                ),
+                r,
+                "may be refused",
+                Some(format!(
+                    "add a transition from `{dest_name}` on Supervisor(event: Refused, \
+                     manoeuvre: \"{name}\")"
+                )),
+            ));
+        }
+    }
+    out
 }

@@ -7,6 +7,7 @@ pub(crate) mod events;
 pub mod floats;
 pub mod library;
 pub mod log;
+pub mod output;
 #[cfg(feature = "plots")]
 pub mod plot;
 pub mod runner;

@@ -81,6 +81,36 @@ pub fn tick(v: f64) -> String {
     if s == "-0" { "0".to_string() } else { s }
 }
 
+/// A tick label on an axis spanning `span`: as [`tick`], with as many more decimals as the
+/// span needs for neighbouring ticks (about a tenth of it apart) to read differently (issue
+/// 24: "12.4, 12.4, 12.3" on a 0.1 m span).
+pub fn tick_in(v: f64, span: f64) -> String {
+    let base = if v.abs() >= 100.0 {
+        0
+    } else if v.abs() >= 10.0 {
+        1
+    } else {
+        2
+    };
+    let step = span / 10.0;
+    let need = if step.is_finite() && step > 0.0 {
+        (-step.log10()).ceil().clamp(0.0, 9.0) as usize
+    } else {
+        0
+    };
+    let s = format!("{v:.*}", base.max(need));
+    let s = if s.contains('.') {
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        s
+    };
+    if s.trim_start_matches('-').chars().all(|c| c == '0' || c == '.') {
+        "0".to_string()
+    } else {
+        s
+    }
+}
+
 /// (label, colour, dashed)
 type LegendItem = (String, RGBColor, bool);
 
@@ -178,7 +208,7 @@ fn panel(
         .x_desc("time (s)")
         .y_desc(y_desc)
         .x_label_formatter(&|v| tick(*v))
-        .y_label_formatter(&|v| tick(*v))
+        .y_label_formatter(&|v| tick_in(*v, hi - lo))
         .light_line_style(RGBColor(235, 235, 235))
         .draw()
         .map_err(perr(path))?;
@@ -281,7 +311,7 @@ pub fn surge_all(log: &Log, path: &Path, title: &str) -> Result<(), PlotError> {
         .x_desc("time (s)")
         .y_desc("x (m)")
         .x_label_formatter(&|v| tick(*v))
-        .y_label_formatter(&|v| tick(*v))
+        .y_label_formatter(&|v| tick_in(*v, hi - lo))
         .light_line_style(RGBColor(235, 235, 235))
         .draw()
         .map_err(perr(path))?;
@@ -390,5 +420,21 @@ mod tests {
         assert_eq!(tick(2.0), "2");
         assert_eq!(tick(12.3), "12.3");
         assert_eq!(tick(150.0), "150");
+    }
+
+    #[test]
+    fn ticks_on_a_small_span_are_unique() {
+        // plotters puts about ten ticks on an axis: every one of them must read differently
+        for (lo, span) in [(12.3, 0.1), (2.14, 0.02), (-0.004, 0.008), (100.0, 0.5)] {
+            let labels: Vec<String> = (0..=10)
+                .map(|k| tick_in(lo + span * k as f64 / 10.0, span))
+                .collect();
+            let mut u = labels.clone();
+            u.sort();
+            u.dedup();
+            assert_eq!(u.len(), labels.len(), "{labels:?}");
+        }
+        assert_eq!(tick_in(-0.0001, 1.0), "0");
+        assert_eq!(tick_in(12.35, 0.1), "12.35");
     }
 }

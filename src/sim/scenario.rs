@@ -70,7 +70,7 @@ pub fn safe_name(name: &str) -> Result<(), String> {
         .find(|c| !(c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.')))
     {
         return Err(format!(
-            "contains {c:?}: only letters, digits, '-', '_' and '.' (it names the output folder)"
+            "contains {c:?}: only letters, digits, '-', '_' and '.' (it names output files and folders)"
         ));
     }
     Ok(())
@@ -520,6 +520,19 @@ impl LoadedScenario {
                 ),
             ));
         }
+        // module names become file names (pose_<name>.svg, forces_<name>.svg): one safe
+        // path component each, checked here like the scenario name (issue 24: a `../` name
+        // wrote outside the output folder)
+        if let crate::formation::FleetSpec::Modules { modules, .. } = &s.fleet {
+            for (k, m) in modules.iter().enumerate() {
+                safe_name(&m.name).map_err(|e| {
+                    self.bad_field(
+                        &format!("fleet.modules[{k}].name"),
+                        format!("= {:?}: {e}", m.name),
+                    )
+                })?;
+            }
+        }
         if s.protocol.is_some() && modules > MAX_PROTOCOL_MODULES as u64 {
             return Err(self.bad_field(
                 "fleet",
@@ -662,9 +675,73 @@ impl LoadedScenario {
                 ));
             }
         }
+        self.validate_names()?;
         s.environment
             .validate()
             .map_err(|e| self.invalid(e.to_string()))?;
+        Ok(())
+    }
+
+    /// Names that must refer to something, checked here so the error names the field (and,
+    /// from [`Self::from_str`], its line and column; issue 24): an event's module and a
+    /// protocol instance's module must be modules of an explicit fleet, and a commanded
+    /// manoeuvre one of the shipped specs when the scenario uses them.
+    fn validate_names(&self) -> Result<(), ScenarioError> {
+        let s = &self.scenario;
+        let crate::formation::FleetSpec::Modules { modules, .. } = &s.fleet else {
+            return Ok(());
+        };
+        let names: Vec<&str> = modules.iter().map(|m| m.name.as_str()).collect();
+        let unknown = |n: &str| {
+            format!(
+                "= {n:?} is not a module of the fleet (modules: {})",
+                names.join(", ")
+            )
+        };
+        for (k, e) in s.events.iter().enumerate() {
+            if let Some(m) = &e.module
+                && !names.contains(&m.as_str())
+            {
+                return Err(self.bad_field(&format!("events[{k}].module"), unknown(m)));
+            }
+            if let EventAction::Command(c) = &e.action {
+                if let Some(t) = &c.target
+                    && !names.contains(&t.as_str())
+                {
+                    return Err(self.bad_field(&format!("events[{k}].target"), unknown(t)));
+                }
+                if matches!(s.manoeuvres, ManoeuvreSource::Builtin) {
+                    let known = crate::protocol::validate::default_manoeuvres();
+                    if !known.contains(&c.manoeuvre.as_str()) {
+                        return Err(self.bad_field(
+                            &format!("events[{k}].manoeuvre"),
+                            format!(
+                                "= {:?} is not a manoeuvre spec (known: {})",
+                                c.manoeuvre,
+                                known.join(", ")
+                            ),
+                        ));
+                    }
+                }
+            }
+        }
+        if let Some(p) = &s.protocol {
+            for (k, i) in p.instances.iter().enumerate() {
+                if !names.contains(&i.module.as_str()) {
+                    return Err(
+                        self.bad_field(&format!("protocol.instances[{k}].module"), unknown(&i.module))
+                    );
+                }
+                for (slot, peer) in &i.peers {
+                    if !names.contains(&peer.as_str()) {
+                        return Err(self.bad_field(
+                            &format!("protocol.instances[{k}].peers"),
+                            format!("[{slot:?}] {}", unknown(peer)),
+                        ));
+                    }
+                }
+            }
+        }
         Ok(())
     }
 }

@@ -141,6 +141,8 @@ pub(crate) struct Hsm {
     pending: Option<SwitchCause>,
     pub active_spec: usize,
     pub active_kind: ManoeuvreKind,
+    /// The target peer of the active manoeuvre (a repeated command compares against it).
+    active_target: Option<ModuleIndex>,
     entered_t: f64,
     blend: Option<(Blend, OldRef)>,
     last_output: Option<(Reference, f64)>,
@@ -162,6 +164,7 @@ impl Hsm {
             pending: None,
             active_spec: off,
             active_kind: ManoeuvreKind::Off,
+            active_target: None,
             entered_t: 0.0,
             blend: None,
             last_output: None,
@@ -348,6 +351,17 @@ impl Hsm {
         }
         let spec = lib.get(idx);
         let to = spec.spec.kind;
+        // The manoeuvre already running, commanded again (same spec, no new offset, the same
+        // target or none): accepted, nothing changes. DP re-holds at the current pose instead
+        // (its own table row). Issue 24: every docking run used to record a harmless
+        // `coordinated_dp -> coordinated_dp` refusal.
+        if idx == self.active_spec
+            && to != ManoeuvreKind::Dp
+            && cmd.offset.is_none()
+            && cmd.target.is_none_or(|t| Some(t) == self.active_target)
+        {
+            return Handled;
+        }
         if !transition_allowed(self.active_kind, to, CauseKind::Command) {
             return refuse(
                 context,
@@ -666,6 +680,7 @@ impl Hsm {
         };
         self.active_spec = to_spec;
         self.active_kind = to.kind;
+        self.active_target = to.target;
         self.entered_t = t;
     }
 }

@@ -21,6 +21,9 @@ pub struct SentStep {
     pub payload: i8,
     /// What the network did with it.
     pub fate: Fate,
+    /// The message carries no payload (printed without one; `payload` is then 0).
+    #[serde(skip)]
+    pub payload_less: bool,
 }
 
 /// The message name in the trigger of a step that discarded a duplicate copy
@@ -49,6 +52,9 @@ pub struct CexStep {
     /// Absent from the JSON when false.
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub discarded_duplicate: bool,
+    /// The received message (if any) carries no payload (printed without one).
+    #[serde(skip)]
+    pub payload_less: bool,
 }
 
 /// A shortest path from the initial state.
@@ -78,6 +84,26 @@ fn trigger_record(m: &Model, i: usize, cause: &Cause) -> TriggerRecord {
             from: module_name(m, m.chans[ch as usize].0 as usize),
             payload: 0,
         },
+    }
+}
+
+/// Does global message `msg` carry a payload in any automaton?
+fn has_payload(m: &Model, msg: u16) -> bool {
+    let Some(name) = m.sys.messages.get(msg as usize) else {
+        return false;
+    };
+    m.sys
+        .automata
+        .iter()
+        .any(|a| a.messages.iter().any(|(n, d)| n == name && d.is_some()))
+}
+
+/// `Name(payload)`, or `Name` for a message without payload.
+fn message_text(name: &str, payload: i8, payload_less: bool) -> String {
+    if payload_less {
+        name.to_string()
+    } else {
+        format!("{name}({payload})")
     }
 }
 
@@ -138,7 +164,11 @@ pub fn describe_state(m: &Model, s: &State) -> Vec<String> {
                         return DUPLICATE_COPY.to_string();
                     }
                     let w = m.wire(code);
-                    format!("{}({})", m.sys.messages[w.msg as usize], w.payload)
+                    message_text(
+                        &m.sys.messages[w.msg as usize],
+                        w.payload,
+                        !has_payload(m, w.msg),
+                    )
                 })
                 .collect();
             out.push(format!(
@@ -168,11 +198,10 @@ pub(crate) fn counterexample(
     }
     path.reverse();
     let mut cur = m.initial();
-    let mut steps = vec![];
-    let mut replay = Replay::default();
     let mut evs = vec![];
     let mut buf = vec![0u64; ex.packed.words];
     let mut bad = None;
+    let mut chosen_path: Vec<(Label, State)> = vec![];
     for (k, &next) in path.iter().enumerate().skip(1) {
         let target = ex.key(next as usize);
         let mut chosen: Option<(Label, State)> = None;
@@ -193,6 +222,19 @@ pub(crate) fn counterexample(
             return Err(e);
         }
         let (l, s2) = chosen.ok_or(VerifyError::Internal(Internal::Counterexample(k)))?;
+        chosen_path.push((l, s2));
+        cur = s2;
+    }
+    from_path(m, &chosen_path)
+}
+
+/// The counterexample of a concrete path from the initial state: each step's label and the
+/// state after it.
+pub(crate) fn from_path(m: &Model, path: &[(Label, State)]) -> Result<Counterexample, VerifyError> {
+    let mut cur = m.initial();
+    let mut steps = vec![];
+    let mut replay = Replay::default();
+    for &(l, s2) in path {
         let i = l.inst as usize;
         let a = m.sys.automaton(i);
         let trigger = trigger_record(m, i, &l.cause);
@@ -231,10 +273,15 @@ pub(crate) fn counterexample(
                         message: m.sys.messages[w.msg as usize].clone(),
                         payload: w.payload,
                         fate,
+                        payload_less: !has_payload(m, w.msg),
                     }
                 })
                 .collect(),
             discarded_duplicate: matches!(l.cause, Cause::Discard { .. }),
+            payload_less: match l.cause {
+                Cause::Recv { code, .. } => !has_payload(m, m.wire(code).msg),
+                _ => false,
+            },
         });
         cur = s2;
     }
@@ -245,13 +292,16 @@ pub(crate) fn counterexample(
     })
 }
 
-fn trigger_text(t: &TriggerRecord) -> String {
+fn trigger_text(t: &TriggerRecord, payload_less: bool) -> String {
     match t {
         TriggerRecord::Receive {
             message,
             from,
             payload,
-        } => format!("receives {message}({payload}) from {from}"),
+        } => format!(
+            "receives {} from {from}",
+            message_text(message, *payload, payload_less)
+        ),
         TriggerRecord::Timeout(x) => format!("time-out {x}"),
         TriggerRecord::Supervisor {
             event, manoeuvre, ..
@@ -294,7 +344,7 @@ impl fmt::Display for Counterexample {
                 "  {:>3}. {}: {what} on {}",
                 k + 1,
                 s.module,
-                trigger_text(&s.trigger)
+                trigger_text(&s.trigger, s.payload_less)
             )?;
             let sent: Vec<String> = s
                 .sent
@@ -307,7 +357,11 @@ impl fmt::Display for Counterexample {
                         Fate::Overflow => " DROPPED (channel full)",
                         Fate::NoReceiver => " DROPPED (no receiver)",
                     };
-                    format!("{}({}) -> {}{fate}", x.message, x.payload, x.to)
+                    format!(
+                        "{} -> {}{fate}",
+                        message_text(&x.message, x.payload, x.payload_less),
+                        x.to
+                    )
                 })
                 .collect();
             if !sent.is_empty() {
@@ -351,6 +405,7 @@ mod tests {
                 fired: false,
                 sent: vec![],
                 discarded_duplicate: true,
+                payload_less: false,
             }],
             last_state: vec![],
             replay: Replay::default(),

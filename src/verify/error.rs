@@ -192,6 +192,32 @@ pub enum Limit {
     /// A state needs too many words.
     #[error("a state needs {0} words of 64 bits; the checker handles {max}", max = super::packed::MAX_WORDS)]
     Words(usize),
+    /// The manoeuvre specs (for the transition-table check) could not be loaded, or the
+    /// initial manoeuvre is unknown.
+    #[error("manoeuvre specs: {0}")]
+    Manoeuvres(String),
+    /// `--threads` out of range.
+    #[error("--threads {0}: give 1..={max} (4 × this machine's cores)", max = super::options::max_threads())]
+    Threads(usize),
+    /// `--replicate ROLE=K` with K beyond the checker's instance limit.
+    #[error("--replicate {role}={count}: at most {max} instances in a checked system", max = super::model::MAX_INST)]
+    ReplicateCount {
+        /// Role.
+        role: String,
+        /// Count given.
+        count: usize,
+    },
+    /// `--replicate` names the same role twice.
+    #[error("--replicate names role `{0}` twice: give one count per role")]
+    ReplicateRepeated(String),
+    /// The bitstate array could not be allocated.
+    #[error("--bitstate {bits}: the bit array needs {bytes} bytes, which could not be allocated (use fewer BITS)")]
+    BitstateAlloc {
+        /// BITS given.
+        bits: u32,
+        /// Bytes needed.
+        bytes: u64,
+    },
 }
 
 /// An inconsistency inside the checker (a bug).

@@ -9,6 +9,7 @@
 //! Entry points: [`run_check`] (the `flotilla check` command), [`automaton_dot`] and
 //! [`reachable_dot`] (the `flotilla dot` command).
 
+pub mod commands;
 pub mod explore;
 pub mod model;
 pub mod packed;
@@ -25,7 +26,7 @@ pub use counterexample::{CexStep, Counterexample, DUPLICATE_COPY, SentStep, desc
 pub use dot::{DOT_MAX_STATES, automaton_dot, reachable_dot};
 pub use error::{InstancesProblem, Internal, Limit, VerifyError};
 pub use explore::{Limits, Progress, Stop};
-pub use options::{CheckOptions, SystemSpec};
+pub use options::{CheckOptions, SystemSpec, max_threads};
 pub use report::{CheckReport, DeadLogic, Outcome, Por, PropertyKind, PropertyResult, Verdict};
 
 use std::path::{Path, PathBuf};
@@ -73,7 +74,16 @@ pub fn build_system_replicated(
     if movers == 0 {
         return Err(VerifyError::Limit(Limit::NoMovers));
     }
-    for (r, k) in replicate {
+    for (n, (r, k)) in replicate.iter().enumerate() {
+        if replicate[..n].iter().any(|(q, _)| q == r) {
+            return Err(VerifyError::Limit(Limit::ReplicateRepeated(r.clone())));
+        }
+        if *k > model::MAX_INST {
+            return Err(VerifyError::Limit(Limit::ReplicateCount {
+                role: r.clone(),
+                count: *k,
+            }));
+        }
         if !automata.iter().any(|a| &a.roles[0] == r) {
             let known: Vec<&str> = automata.iter().map(|a| a.roles[0].as_str()).collect();
             return Err(VerifyError::Limit(Limit::UnknownRole {
@@ -202,12 +212,18 @@ pub struct Prepared {
     pub model: Model,
     /// Declared properties.
     pub props: Vec<props::CompiledProperty>,
+    /// The manoeuvre specs the automata command, for `commands_accepted`.
+    pub facts: commands::Facts,
 }
 
 /// Load files and build the model and properties.
 pub fn prepare(opts: &CheckOptions) -> Result<Prepared, VerifyError> {
     let (autos, propf) = collect_files(&opts.paths)?;
     let names = ManoeuvreNames::from_dir(opts.manoeuvre_dir.as_deref())?;
+    let facts = commands::Facts::load(
+        opts.manoeuvre_dir.as_deref(),
+        opts.initial_manoeuvre.as_deref(),
+    )?;
     let automata = load_automata(&autos, &names)?;
     let sys = match &opts.instances {
         None if !opts.replicate.is_empty() => {
@@ -274,7 +290,11 @@ pub fn prepare(opts: &CheckOptions) -> Result<Prepared, VerifyError> {
             }
         }
     }
-    Ok(Prepared { model, props: cp })
+    Ok(Prepared {
+        model,
+        props: cp,
+        facts,
+    })
 }
 
 /// Run the model checker (the `flotilla check` command). `progress` is called every 16 384
@@ -314,9 +334,18 @@ pub fn check_prepared(
     {
         return Err(Limit::MaxSeconds(s).into());
     }
+    if limits.threads > options::max_threads() {
+        return Err(Limit::Threads(limits.threads).into());
+    }
     if let Some(b) = limits.bitstate {
         if !(explore::BITSTATE_MIN..=explore::BITSTATE_MAX).contains(&b) {
             return Err(Limit::Bitstate(b).into());
+        }
+        // the bit array is allocated whole: refuse one beyond the machine's memory instead
+        // of aborting in the allocator (issue 24: `--bitstate 40` asked for 128 GiB)
+        let bytes = (1u64 << b) / 8;
+        if options::total_memory_bytes().is_some_and(|total| bytes > total) {
+            return Err(Limit::BitstateAlloc { bits: b, bytes }.into());
         }
         if recoverability {
             return Err(Limit::BitstateNeedsGraph("recoverability".into()).into());
@@ -482,6 +511,7 @@ pub fn check_prepared(
         }
         properties.push(result(&q.name, kind, verdict, message, ce));
     }
+    properties.push(commands_accepted(p, limits.max_states)?);
     let mut dead_logic = vec![];
     for (ai, a) in m.sys.automata.iter().enumerate() {
         if !m.sys.instances.iter().any(|b| b.automaton == ai) {
@@ -544,4 +574,71 @@ pub fn per_second(count: u64, seconds: f64) -> f64 {
 
 pub(crate) fn module_name(m: &Model, i: usize) -> String {
     m.sys.modules[m.sys.instances[i].module as usize].clone()
+}
+
+/// The built-in `commands_accepted` property (see [`commands`]): decided per automaton when
+/// no automaton can issue a command the transition table refuses, else by a search of the
+/// system with the supervisors' manoeuvres tracked (up to `max_states` product states).
+fn commands_accepted(p: &Prepared, max_states: usize) -> Result<PropertyResult, VerifyError> {
+    let m = &p.model;
+    let result = |verdict, message: String, counterexample| PropertyResult {
+        name: "commands_accepted".into(),
+        kind: PropertyKind::CommandsAccepted,
+        holds: verdict == Verdict::Holds,
+        verdict,
+        message,
+        counterexample,
+    };
+    let used: Vec<usize> = (0..m.sys.automata.len())
+        .filter(|&ai| m.sys.instances.iter().any(|b| b.automaton == ai))
+        .collect();
+    let suspect = used
+        .iter()
+        .any(|&ai| !commands::analyse_automaton(&p.facts, &m.sys.automata[ai]).1.is_empty());
+    if !suspect {
+        return Ok(result(
+            Verdict::Holds,
+            format!(
+                "no command can be refused by the supervisor's transition table (each \
+                 automaton's commands, from `{}`, checked against it)",
+                p.facts.specs[p.facts.initial].name
+            ),
+            None,
+        ));
+    }
+    Ok(match commands::search(m, &p.facts, max_states.max(1))? {
+        commands::SearchResult::Holds { states } => result(
+            Verdict::Holds,
+            format!(
+                "no reachable step commands a manoeuvre the transition table refuses ({states} \
+                 states with the supervisors' manoeuvres)"
+            ),
+            None,
+        ),
+        commands::SearchResult::Stopped { cap } => result(
+            Verdict::Inconclusive,
+            format!(
+                "not decided: the system with the supervisors' manoeuvres has more than {cap} \
+                 states (raise --max-states)"
+            ),
+            None,
+        ),
+        commands::SearchResult::Refused {
+            path,
+            inst,
+            refused,
+        } => {
+            let a = m.sys.automaton(inst);
+            let cex = counterexample::from_path(m, &path)?;
+            result(
+                Verdict::Violated,
+                format!(
+                    "{}: {} (last step of the counterexample)",
+                    module_name(m, inst),
+                    refused.describe(a, &p.facts)
+                ),
+                Some(cex),
+            )
+        }
+    })
 }

@@ -68,6 +68,24 @@ pub struct CheckOptions {
     /// A folder of manoeuvre specs whose names the automata may command, besides the default
     /// spec of each kind (`check --manoeuvre-dir`; a scenario's `manoeuvres: Dir(..)`).
     pub manoeuvre_dir: Option<PathBuf>,
+    /// The manoeuvre every supervisor starts in, for the transition-table check
+    /// (`commands_accepted`; `check --initial-manoeuvre`): `None` is `dp`, as a scenario's
+    /// `startup: DpAtStart`.
+    pub initial_manoeuvre: Option<String>,
+}
+
+/// The most search threads `check --threads` accepts: 4 × the machine's cores (more only
+/// cost memory and scheduling; issue 24: 1 000 000 aborted, 100 000 took 2.8 GB).
+pub fn max_threads() -> usize {
+    4 * std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
+}
+
+/// Physical memory (bytes) from `/proc/meminfo` (`None` where unknown).
+pub fn total_memory_bytes() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = text.lines().find(|l| l.starts_with("MemTotal:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    kb.checked_mul(1024)
 }
 
 /// An explicit instance mix for the checker (`flotilla check --instances FILE`): which
@@ -112,6 +130,7 @@ impl Default for CheckOptions {
             value_symmetry: false,
             replicate: Vec::new(),
             manoeuvre_dir: None,
+            initial_manoeuvre: None,
         }
     }
 }

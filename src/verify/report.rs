@@ -24,6 +24,9 @@ pub enum PropertyKind {
     Reachable,
     /// Declared `AlwaysReachable`.
     AlwaysReachable,
+    /// Built-in: no reachable step commands a manoeuvre the supervisor's transition table
+    /// refuses without its `Refused` event being handled.
+    CommandsAccepted,
 }
 
 impl PropertyKind {
@@ -35,6 +38,7 @@ impl PropertyKind {
             PropertyKind::Invariant => "invariant",
             PropertyKind::Reachable => "reachable",
             PropertyKind::AlwaysReachable => "always_reachable",
+            PropertyKind::CommandsAccepted => "commands_accepted",
         }
     }
 }

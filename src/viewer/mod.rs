@@ -20,6 +20,9 @@ use crate::verify::CheckReport;
 use crate::verify::model::Fate;
 use serde::{Deserialize, Serialize};
 
+mod bounds;
+pub use bounds::{MAX_REPLAY_JSON_BYTES, MAX_VIEW_MODULES};
+
 /// At most this many pose samples (frames × modules) go into a page.
 pub const MAX_SAMPLES: usize = 160_000;
 /// At most this many protocol messages go into the message sequence chart.
@@ -120,6 +123,23 @@ pub struct ReplayData {
     pub t_end: f64,
     /// A note shown under the title (decimation, truncation, property).
     pub note: String,
+    /// Commands the supervisors refused, marked on the manoeuvre lanes (issue 24).
+    #[serde(default)]
+    pub refusals: Vec<RefusalMark>,
+}
+
+/// A refused command on a manoeuvre lane.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RefusalMark {
+    /// Module (index into the page's modules).
+    pub module: usize,
+    /// Time (s).
+    pub t: f64,
+    /// The manoeuvre commanded.
+    pub manoeuvre: String,
+    /// Why (the failing pre-condition, or the transition table).
+    pub why: String,
 }
 
 fn r3(x: f64) -> f64 {
@@ -173,7 +193,7 @@ impl ReplayData {
             }
         }
         for s in &o.switches {
-            if !names.contains(&s.module) && names.len() < 16 {
+            if !names.contains(&s.module) && names.len() < 24 {
                 names.push(s.module.clone());
             }
         }
@@ -256,6 +276,21 @@ impl ReplayData {
             }
             note.push_str(&format!("message chart: first {MAX_MESSAGES} messages"));
         }
+        let mut refusals = vec![];
+        for m in &o.summary.modules {
+            let Some(i) = idx(&m.id) else { continue };
+            for r in &m.refusals {
+                if refusals.len() < MAX_MESSAGES {
+                    refusals.push(RefusalMark {
+                        module: i,
+                        t: r3(r.t_s),
+                        manoeuvre: r.manoeuvre.clone(),
+                        why: r.condition.clone(),
+                    });
+                }
+            }
+        }
+        refusals.sort_by(|a, b| a.t.total_cmp(&b.t).then(a.module.cmp(&b.module)));
         let berths = extras
             .berths
             .iter()
@@ -280,6 +315,7 @@ impl ReplayData {
             messages,
             t_end,
             note,
+            refusals,
         }
     }
 
@@ -601,9 +637,14 @@ const SCRIPT: &str = include_str!("replay.js");
 
 /// The self-contained page for `data`.
 pub fn html(data: &ReplayData) -> String {
+    // `<`, `>` and `&` only occur inside JSON strings: as \u escapes nothing in a name (an
+    // HTML comment `<!--`, a `<script>` or `</script>`) can end or bend the data block
+    // (issue 24: `<!--<script>` in a module name blanked the page)
     let json = serde_json::to_string(data)
         .unwrap_or_else(|_| "{}".into())
-        .replace("</", "<\\/");
+        .replace('<', "\\u003c")
+        .replace('>', "\\u003e")
+        .replace('&', "\\u0026");
     let title = escape(&data.title);
     format!(
         "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n\
@@ -614,7 +655,10 @@ pub fn html(data: &ReplayData) -> String {
          <option selected>5</option><option>10</option><option>20</option><option>50</option>\
          </select>×</label>\
          <input id=\"slider\" type=\"range\" min=\"0\" max=\"1000\" value=\"0\" step=\"1\">\
-         <span id=\"clock\">t = 0.0 s</span></section>\n\
+         <span id=\"clock\">t = 0.0 s</span>\
+         <label>plot <select id=\"plotq\"><option value=\"x\">x</option>\
+         <option value=\"y\">y</option><option value=\"yaw\">heading</option></select></label>\
+         </section>\n\
          <main><div id=\"left\"><canvas id=\"top\" width=\"720\" height=\"420\"></canvas>\
          <canvas id=\"surge\" width=\"720\" height=\"260\"></canvas></div>\
          <div id=\"right\"><canvas id=\"lanes\" width=\"720\" height=\"200\"></canvas>\
@@ -653,5 +697,20 @@ mod tests {
         assert!(!h.contains("</script><b>"));
         // the error hook, the data and the viewer script
         assert_eq!(h.matches("</script>").count(), 3);
+        let d = ReplayData {
+            modules: vec![ModuleInfo {
+                name: "<!--<script>&".into(),
+                length_m: 1.0,
+                beam_m: 0.5,
+            }],
+            ..ReplayData::default()
+        };
+        let h = html(&d);
+        assert!(!h.contains("<!--"), "an HTML comment opener in the page");
+        assert_eq!(h.matches("<script").count(), 3);
+        let start = h.find("id=\"data\">").unwrap() + 10;
+        let end = start + h[start..].find("</script>").unwrap();
+        let back: ReplayData = serde_json::from_str(&h[start..end]).unwrap();
+        assert_eq!(back.modules[0].name, "<!--<script>&");
     }
 }

@@ -68,7 +68,9 @@
     if (!hasPose) { top.style.display = "none"; return; }
     // grid, 1 m
     tg.strokeStyle = "#dde5ec"; tg.lineWidth = 1; tg.fillStyle = "#667";
-    const step = sc > 40 ? 1 : sc > 8 ? 5 : sc > 1 ? 20 : 100;
+    let step = sc > 40 ? 1 : sc > 8 ? 5 : sc > 1 ? 20 : 100;
+    // at most ~200 grid lines whatever the extent (a huge basin must not hang the page)
+    while (Math.max(bx1 - bx0, by1 - by0) / step > 200) step *= 10;
     for (let x = Math.ceil(bx0 / step) * step; x <= bx1; x += step) { tg.beginPath(); tg.moveTo(px(x), 0); tg.lineTo(px(x), H); tg.stroke(); tg.fillText(x.toFixed(0), px(x) + 2, H - 4); }
     for (let y = Math.ceil(by0 / step) * step; y <= by1; y += step) { tg.beginPath(); tg.moveTo(0, py(y)); tg.lineTo(W, py(y)); tg.stroke(); tg.fillText(y.toFixed(0), 2, py(y) - 2); }
     tg.fillText("x (m) →   y (m) ↓   (grid " + step + " m)", W - 170, 12);
@@ -102,12 +104,14 @@
 
   // ---- lanes
   const lanes = $("lanes"), lg = lanes.getContext("2d");
+  const REF = D.refusals || [];
+  document.body.dataset.refusals = String(REF.length);
   const rows = [];
   const MAX_LANE_MODULES = 24;
   let laneMods = 0;
   for (let i = 0; i < N && laneMods < MAX_LANE_MODULES; i++) {
     if ((D.manoeuvres[i] || []).length || (D.protocol[i] || []).length) laneMods++;
-    if ((D.manoeuvres[i] || []).length) rows.push([i, "manoeuvre", D.manoeuvres[i]]);
+    if ((D.manoeuvres[i] || []).length || REF.some((f) => f.module === i)) rows.push([i, "manoeuvre", D.manoeuvres[i] || []]);
     if ((D.protocol[i] || []).length) rows.push([i, "protocol", D.protocol[i]]);
   }
   lanes.height = Math.max(60, 22 * rows.length + 26);
@@ -130,6 +134,12 @@
         lg.strokeStyle = "#333"; lg.beginPath(); lg.moveTo(x0, y); lg.lineTo(x0, y + 18); lg.stroke();
         if (x1 - x0 > 30) { lg.fillStyle = "#222"; lg.save(); lg.beginPath(); lg.rect(x0, y, x1 - x0, 18); lg.clip(); lg.fillText(s.state, x0 + 3, y + 13); lg.restore(); }
       }
+      // refused commands: a red mark on the manoeuvre lane
+      if (kind === "manoeuvre") for (const f of REF) if (f.module === i) {
+        const x = lx(f.t);
+        lg.fillStyle = "#c00"; lg.beginPath(); lg.moveTo(x, y); lg.lineTo(x - 5, y + 9); lg.lineTo(x + 5, y + 9); lg.closePath(); lg.fill();
+        lg.fillRect(x - 0.5, y, 1, 18);
+      }
     });
     const ya = 6 + rows.length * 22 + 12;
     lg.fillStyle = "#555";
@@ -148,6 +158,8 @@
     const parts = [];
     if ((D.manoeuvres[i] || []).length) parts.push("manoeuvres: " + D.manoeuvres[i].map((s) => s.state).join(" → "));
     if ((D.protocol[i] || []).length) parts.push("protocol: " + D.protocol[i].map((s) => s.state).join(" → "));
+    const mine = REF.filter((f) => f.module === i);
+    if (mine.length) parts.push("refused: " + mine.slice(0, 5).map((f) => f.manoeuvre + " at " + f.t.toFixed(1) + " s (" + f.why + ")").join(", ") + (mine.length > 5 ? ", … " + (mine.length - 5) + " more" : ""));
     const li = document.createElement("li");
     li.className = "module"; li.dataset.module = D.modules[i].name;
     li.textContent = D.modules[i].name + " — " + (parts.join("; ") || "no state change");
@@ -216,6 +228,8 @@
     g.addEventListener("mouseleave", () => { tip.style.display = "none"; });
     g.addEventListener("click", () => seek(m.t_send));
   });
+  // state labels above the arrows that end on them
+  svg.querySelectorAll("g.state").forEach((g) => svg.appendChild(g));
   const cursor = el("line", { x1: 0, x2: X0 + CW * NC + 20, y1: Y0, y2: Y0, stroke: "#c00", "stroke-width": 1, "stroke-dasharray": "4 3" });
   function drawMscCursor() {
     let j = 0; while (j < uniq.length && uniq[j] <= now) j++;
@@ -225,15 +239,28 @@
     if (y < wrap.scrollTop + 20 || y > wrap.scrollTop + wrap.clientHeight - 20) wrap.scrollTop = Math.max(0, y - wrap.clientHeight / 2);
   }
 
-  // ---- surge plot with references (Fig 9)
+  // ---- the lower plot: position or heading with references (Fig 9 is surge); by default the
+  // quantity the references move most (heading counted at one hull length per radian)
   const sp = $("surge"), sg = sp.getContext("2d");
+  const Q = { x: [0, 3, "x (m): surge position", 1], y: [1, 4, "y (m): sway position", 1], yaw: [2, 5, "ψ (deg): heading", 180 / Math.PI] };
+  const qsel = $("plotq");
+  if (hasPose && qsel) {
+    const L0 = Math.max(...D.modules.map((m) => m.length_m), 0.5);
+    const span = (k) => { let lo = Infinity, hi = -Infinity; for (const s of D.series) for (const f of s.frames) { lo = Math.min(lo, f[k]); hi = Math.max(hi, f[k]); } return hi - lo; };
+    const sx = span(3), sy = span(4), sw = span(5) * L0;
+    qsel.value = sw > sx && sw > sy ? "yaw" : sy > sx ? "y" : "x";
+    qsel.addEventListener("change", () => draw());
+  }
+  const quantity = () => Q[(qsel && qsel.value) || "x"] || Q.x;
   function tick(v) { const s = Math.abs(v) < 1e-9 ? 0 : v; return String(Math.round(s * 1000) / 1000); }
   function drawSurge() {
     const w = sp.width, h = sp.height, L = 48, R = 120, Tp = 20, B = 28;
     sg.fillStyle = "#fff"; sg.fillRect(0, 0, w, h);
     if (!hasPose) { sp.style.display = "none"; return; }
+    const [qa, qb, qlabel, qs] = quantity();
+    document.body.dataset.plot = qlabel;
     let lo = Infinity, hi = -Infinity;
-    for (const s of D.series) for (const f of s.frames) { lo = Math.min(lo, f[0], f[3]); hi = Math.max(hi, f[0], f[3]); }
+    for (const s of D.series) for (const f of s.frames) { lo = Math.min(lo, f[qa] * qs, f[qb] * qs); hi = Math.max(hi, f[qa] * qs, f[qb] * qs); }
     const padv = Math.max((hi - lo) * 0.06, 0.05); lo -= padv; hi += padv;
     const X = (t) => L + (t / tEnd) * (w - L - R), Y = (v) => Tp + (1 - (v - lo) / (hi - lo)) * (h - Tp - B);
     sg.strokeStyle = "#999"; sg.strokeRect(L, Tp, w - L - R, h - Tp - B);
@@ -242,12 +269,12 @@
     for (const v of ticks(lo, hi, 6)) { sg.fillText(tick(v), 4, Y(v) + 4); sg.beginPath(); sg.moveTo(L, Y(v)); sg.lineTo(w - R, Y(v)); sg.stroke(); }
     for (const t of ticks(0, tEnd, 6)) { sg.fillText(t.toFixed(0), X(t) - 8, h - 14); }
     sg.fillText("time (s)", w / 2 - 40, h - 2);
-    sg.fillText("x (m): surge position", L + 4, Tp - 6);
+    sg.fillText(qlabel, L + 4, Tp - 6);
     D.series.forEach((s, i) => {
-      for (const [k, dash, lw] of [[0, [], 2], [3, [6, 4], 1.5]]) {
-        sg.globalAlpha = k === 3 ? 0.9 : 1;
+      for (const [k, dash, lw] of [[qa, [], 2], [qb, [6, 4], 1.5]]) {
+        sg.globalAlpha = k === qb ? 0.9 : 1;
         sg.strokeStyle = col(i); sg.setLineDash(dash); sg.lineWidth = lw; sg.beginPath();
-        s.frames.forEach((f, j) => { const x = X(T[j]), y = Y(f[k]); if (j === 0) sg.moveTo(x, y); else sg.lineTo(x, y); });
+        s.frames.forEach((f, j) => { const x = X(T[j]), y = Y(f[k] * qs); if (j === 0) sg.moveTo(x, y); else sg.lineTo(x, y); });
         sg.stroke();
       }
       const ly = Tp + 14 + i * 30;

@@ -18,7 +18,8 @@ pub struct CampaignArgs {
     scenario: Option<PathBuf>,
     #[command(flatten)]
     plan: PlanArgs,
-    /// Parallel runs (default: every core; the report is identical for any count).
+    /// Parallel runs, 1..=4 × the cores (default: every core; the report is identical for
+    /// any count).
     #[arg(long)]
     jobs: Option<usize>,
     /// Run only shard i of n (runs k with k % n == i) and write shard-i-of-n.json.
@@ -44,9 +45,12 @@ struct PlanArgs {
     /// Peak errors are taken from this time on (s).
     #[arg(long, default_value_t = 0.0)]
     errors_from: f64,
-    /// The protocol state that counts as docked.
-    #[arg(long, default_value = "Coord")]
-    docked_state: String,
+    /// The protocol states that count as success (comma-separated or repeated; e.g. `Coord`
+    /// for the docking automata, `Clear,Committed` for automata/spread): a run succeeds when
+    /// every protocol module ends in one of them; the report gives the fraction and the time
+    /// to success. An unknown state is refused. `--docked-state` is the old name.
+    #[arg(long, alias = "docked-state", value_name = "STATE", value_delimiter = ',')]
+    success_state: Vec<String>,
 }
 
 #[derive(Subcommand)]
@@ -86,7 +90,7 @@ fn plan_of(scenario: &Path, a: &PlanArgs) -> AnyResult<Plan> {
         a.first_seed,
         vary,
         a.errors_from,
-        &a.docked_state,
+        &a.success_state,
     )?)
 }
 
@@ -96,6 +100,14 @@ pub fn campaign(args: CampaignArgs) -> AnyResult<ExitCode> {
         return merge(&shards, out);
     }
     let scenario = args.scenario.ok_or("give a scenario file")?;
+    // every argument is checked before anything is written (issue 24: `--jobs 0` left an
+    // empty folder behind)
+    let max_jobs = 4 * std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get);
+    if let Some(j) = args.jobs
+        && !(1..=max_jobs).contains(&j)
+    {
+        return Err(format!("--jobs {j}: give 1..={max_jobs} (4 × this machine's cores)").into());
+    }
     let plan = plan_of(&scenario, &args.plan)?;
     let shard = match &args.shard {
         Some(s) => Shard::parse(s)?,
@@ -142,8 +154,12 @@ pub fn campaign(args: CampaignArgs) -> AnyResult<ExitCode> {
             shard,
             records,
         };
-        std::fs::write(&f, serde_json::to_string(&file)?)
-            .map_err(|e| format!("{}: {e}", f.display()))?;
+        flotilla::sim::output::write(
+            &out,
+            &format!("shard-{}-of-{}.json", shard.index, shard.count),
+            serde_json::to_string(&file)?.as_bytes(),
+        )
+        .map_err(|e| format!("{}: {e}", f.display()))?;
         say!(
             "wrote {} (join the shards with `flotilla campaign merge`)",
             f.display()
@@ -167,7 +183,8 @@ fn process_cpu_s() -> Option<f64> {
 fn merge(shards: &[PathBuf], out: Option<PathBuf>) -> AnyResult<ExitCode> {
     let mut files = Vec::new();
     for p in shards {
-        let text = std::fs::read_to_string(p).map_err(|e| format!("{}: {e}", p.display()))?;
+        let text = flotilla::sim::output::read_bounded(p, 256 << 20)
+            .map_err(|e| format!("{}: {e}", p.display()))?;
         let f: ShardFile =
             serde_json::from_str(&text).map_err(|e| format!("{}: {e}", p.display()))?;
         files.push(f);
@@ -194,52 +211,108 @@ fn merge(shards: &[PathBuf], out: Option<PathBuf>) -> AnyResult<ExitCode> {
             })
             .collect(),
         errors_from: spec.errors_from_s,
-        docked_state: spec.docked_state.clone(),
+        success_state: spec.success_states.clone(),
     };
-    let plan = plan_of(Path::new(&spec.scenario_file), &args)?;
+    // the scenario the shards name: as given (from here), else relative to the shard file's
+    // folder or one above it, and only with the content the shards were run with
+    let scenario = find_scenario(&spec, &shards[0])?;
+    let mut plan = plan_of(&scenario, &args)?;
+    plan.spec.scenario_file = spec.scenario_file.clone();
     let records = campaign::merge_shards(&plan, files)?;
     let out = out.unwrap_or_else(|| {
         shards[0]
             .parent()
             .map_or_else(|| PathBuf::from("."), Path::to_path_buf)
     });
+    std::fs::create_dir_all(&out).map_err(|e| format!("output folder {}: {e}", out.display()))?;
     write_report(&plan, records, &out)
+}
+
+/// The scenario file a shard's plan names, checked against its fingerprint.
+fn find_scenario(spec: &campaign::PlanSpec, shard: &Path) -> AnyResult<PathBuf> {
+    let named = Path::new(&spec.scenario_file);
+    let mut candidates = vec![named.to_path_buf()];
+    if named.is_relative() {
+        let mut dir = shard.parent();
+        while let Some(d) = dir {
+            candidates.push(d.join(named));
+            dir = d.parent();
+        }
+    }
+    let mut changed = None;
+    for c in candidates {
+        let Ok(bytes) = flotilla::sim::output::read_bounded(&c, 16 << 20) else {
+            continue;
+        };
+        if spec.scenario_fingerprint.is_empty()
+            || campaign::fingerprint(bytes.as_bytes()) == spec.scenario_fingerprint
+        {
+            return Ok(c);
+        }
+        changed.get_or_insert(c);
+    }
+    Err(match changed {
+        Some(c) => format!(
+            "{}: the scenario has changed since the shards were run (fingerprint {} expected)",
+            c.display(),
+            spec.scenario_fingerprint
+        ),
+        None => format!(
+            "the shards' scenario {} is found neither from here nor beside the shard files",
+            spec.scenario_file
+        ),
+    }
+    .into())
 }
 
 fn write_report(plan: &Plan, records: Vec<RunRecord>, out: &Path) -> AnyResult<ExitCode> {
     let w = |name: &str, text: String| -> AnyResult<()> {
         let f = out.join(name);
-        std::fs::write(&f, text).map_err(|e| format!("{}: {e}", f.display()).into())
+        flotilla::sim::output::write(out, name, text.as_bytes())
+            .map_err(|e| format!("{}: {e}", f.display()).into())
+    };
+    let svg = |name: &str, draw: &dyn Fn(&Path) -> AnyResult<()>| -> AnyResult<()> {
+        flotilla::sim::output::write_with(out, name, |p| draw(p))
     };
     w("runs.csv", campaign::runs_csv(plan, &records))?;
-    let docking: Vec<f64> = records.iter().filter_map(|r| r.docking_time_s).collect();
-    campaign::plot::histogram(
-        &docking,
-        30,
-        &out.join("docking_time.svg"),
-        &format!(
-            "{}: docking time ({} docked runs)",
-            plan.spec.scenario,
-            docking.len()
-        ),
-        "docking time (s)",
-    )?;
-    campaign::plot::boxes(
-        plan,
-        &records,
-        |r| r.peak_pos_error_m,
-        &out.join("peak_pos_error.svg"),
-        &format!("{}: peak position error", plan.spec.scenario),
-        "peak position error (m)",
-    )?;
-    campaign::plot::boxes(
-        plan,
-        &records,
-        |r| r.peak_yaw_error_deg,
-        &out.join("peak_yaw_error.svg"),
-        &format!("{}: peak yaw error", plan.spec.scenario),
-        "peak yaw error (deg)",
-    )?;
+    let times: Vec<f64> = records.iter().filter_map(|r| r.time_to_success_s).collect();
+    let states = plan.spec.success_states.join(", ");
+    svg("time_to_success.svg", &|p| {
+        campaign::plot::histogram(
+            &times,
+            30,
+            p,
+            &format!(
+                "{}: time to success ({} runs ending in {states})",
+                plan.spec.scenario,
+                times.len()
+            ),
+            "time to success (s)",
+        )?;
+        Ok(())
+    })?;
+    svg("peak_pos_error.svg", &|p| {
+        campaign::plot::boxes(
+            plan,
+            &records,
+            |r| r.peak_pos_error_m,
+            p,
+            &format!("{}: peak position error", plan.spec.scenario),
+            "peak position error (m)",
+        )?;
+        Ok(())
+    })?;
+    svg("peak_yaw_error.svg", &|p| {
+        campaign::plot::boxes(
+            plan,
+            &records,
+            |r| r.peak_yaw_error_deg,
+            p,
+            &format!("{}: peak yaw error", plan.spec.scenario),
+            "peak yaw error (deg)",
+        )?;
+        Ok(())
+    })?;
     // docking figures only mean something when the scenario runs a protocol
     let protocol = records.iter().any(|r| !r.protocol_states.is_empty());
     let report = Report::from_records(plan, records)?;
@@ -249,14 +322,16 @@ fn write_report(plan: &Plan, records: Vec<RunRecord>, out: &Path) -> AnyResult<E
     )?;
     let a = &report.all;
     let f = |x: Option<f64>| x.map_or("-".to_string(), |v| format!("{v:.4}"));
-    let docking_line = if protocol {
+    let docking_line = if protocol && !plan.spec.success_states.is_empty() {
         format!(
-            "docked {:.1} %, docking time p50 {} p95 {} max {} s",
-            100.0 * a.docked_fraction,
-            f(a.docking_time_s.p50),
-            f(a.docking_time_s.p95),
-            f(a.docking_time_s.max),
+            "ended in {states} {:.1} %, time to success p50 {} p95 {} max {} s",
+            100.0 * a.success_state_fraction,
+            f(a.time_to_success_s.p50),
+            f(a.time_to_success_s.p95),
+            f(a.time_to_success_s.max),
         )
+    } else if protocol {
+        "no --success-state given".to_string()
     } else {
         "no protocol".to_string()
     };
@@ -279,7 +354,7 @@ fn write_report(plan: &Plan, records: Vec<RunRecord>, out: &Path) -> AnyResult<E
         );
     }
     say!(
-        "wrote {}/{{campaign.json, runs.csv, docking_time.svg, peak_pos_error.svg, peak_yaw_error.svg}}",
+        "wrote {}/{{campaign.json, runs.csv, time_to_success.svg, peak_pos_error.svg, peak_yaw_error.svg}}",
         out.display()
     );
     Ok(if report.failure_count == 0 {

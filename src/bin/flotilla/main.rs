@@ -141,6 +141,10 @@ enum Command {
         /// each kind (a scenario's `manoeuvres: Dir(..)`).
         #[arg(long, value_name = "DIR")]
         manoeuvre_dir: Option<PathBuf>,
+        /// The manoeuvre every module's supervisor runs at the start, for the
+        /// transition-table check `commands_accepted` (default `dp`, as `startup: DpAtStart`).
+        #[arg(long, value_name = "NAME")]
+        initial_manoeuvre: Option<String>,
     },
     /// Graphviz DOT: an automaton, the reachable graph of a protocol (`--reachable`), or the
     /// manoeuvre transition table (`--manoeuvres`).
@@ -225,6 +229,7 @@ fn main() -> ExitCode {
             replicate,
             html,
             manoeuvre_dir,
+            initial_manoeuvre,
         }) => {
             // bounded before anything is built: the model holds at most MAX_INST instances
             // (issue 12: `--movers 2^64-1` used to allocate first)
@@ -234,6 +239,39 @@ fn main() -> ExitCode {
                     flotilla::verify::model::MAX_INST
                 );
                 return ExitCode::from(2);
+            }
+            if let Some(t) = threads
+                && (t == 0 || t > flotilla::verify::max_threads())
+            {
+                eprintln!(
+                    "error: --threads {t}: give 1..={} (4 × this machine's cores)",
+                    flotilla::verify::max_threads()
+                );
+                return ExitCode::from(2);
+            }
+            if let Some((r, k)) = replicate
+                .iter()
+                .find(|(_, k)| *k > flotilla::verify::model::MAX_INST)
+            {
+                eprintln!(
+                    "error: --replicate {r}={k}: at most {} instances in a checked system",
+                    flotilla::verify::model::MAX_INST
+                );
+                return ExitCode::from(2);
+            }
+            if let Some((_, (r, _))) = replicate
+                .iter()
+                .enumerate()
+                .find(|(n, (r, _))| replicate[..*n].iter().any(|(q, _)| q == r))
+            {
+                eprintln!("error: --replicate names role `{r}` twice: give one count per role");
+                return ExitCode::from(2);
+            }
+            if duplicating && capacity < 2 && !json {
+                eprintln!(
+                    "warning: --duplicating at --capacity 1 changes nothing: a duplicated \
+                     message's second copy never fits a channel of one message (use --capacity 2)"
+                );
             }
             let opts = flotilla::verify::CheckOptions {
                 paths,
@@ -254,6 +292,7 @@ fn main() -> ExitCode {
                 value_symmetry,
                 replicate,
                 manoeuvre_dir,
+                initial_manoeuvre,
             };
             check(&opts, json, html.as_deref())
         }
@@ -349,11 +388,14 @@ fn check(
     };
     bar.finish_and_clear();
     if json {
-        emit(&format!("{}\n", serde_json::to_string_pretty(&report)?));
+        emit(&format!("{}\n", serde_json::to_string_pretty(&report_json(&report))?));
     } else {
         emit(&format!("{report}"));
     }
     if let Some(f) = html {
+        if let Some(d) = f.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(d).map_err(|e| format!("{}: {e}", d.display()))?;
+        }
         std::fs::write(f, flotilla::viewer::check_html(&report))?;
         if !json {
             eprintln!("wrote {}", f.display());
@@ -362,6 +404,22 @@ fn check(
     // 0 verified, 1 violated, 3 inconclusive (stopped early, nothing violated); 2 is an
     // error (above, and clap's own usage errors).
     Ok(ExitCode::from(report.outcome.exit_code()))
+}
+
+/// The report as JSON: a property the check did not decide has `"holds": null` (its
+/// `verdict` is `inconclusive`), so a script reading `holds` is not told `false` (issue 24).
+fn report_json(report: &flotilla::verify::CheckReport) -> serde_json::Value {
+    let mut v = serde_json::to_value(report).unwrap_or(serde_json::Value::Null);
+    if let Some(props) = v.get_mut("properties").and_then(|p| p.as_array_mut()) {
+        for (p, r) in props.iter_mut().zip(&report.properties) {
+            if r.verdict == flotilla::verify::Verdict::Inconclusive
+                && let Some(h) = p.get_mut("holds")
+            {
+                *h = serde_json::Value::Null;
+            }
+        }
+    }
+    v
 }
 
 fn dot(
@@ -411,8 +469,13 @@ fn dot(
 
 fn validate(paths: &[PathBuf], manoeuvre_dir: Option<&Path>) -> AnyResult<ExitCode> {
     use flotilla::protocol::loader;
+    // a path that is not there is an error of the command line, not a finding at 0:0
+    if let Some(p) = paths.iter().find(|p| std::fs::symlink_metadata(p).is_err()) {
+        return Err(format!("{}: no such file or folder", p.display()).into());
+    }
     let names = loader::ManoeuvreNames::from_dir(manoeuvre_dir)?;
-    let (n, report) = loader::validate_paths(paths, &names);
+    let facts = flotilla::verify::commands::Facts::load(manoeuvre_dir, None)?;
+    let (n, report) = loader::validate_paths_with_table(paths, &names, &facts);
     if n == 0 && report.errors.is_empty() {
         // issue 12: a folder without .ron files is not "0 file(s), 0 errors"
         return Err(format!(
@@ -522,12 +585,19 @@ fn run(
 const MAX_MODULE_PLOTS: usize = 12;
 
 fn write_outputs(o: &RunOutput, out: &Path, name: &str, force_limit: [f64; 3]) -> AnyResult<()> {
-    std::fs::write(out.join("trace.ron"), o.trace_ron()?)?;
-    let csv = std::fs::File::create(out.join("log.csv"))?;
-    o.log.write_csv(std::io::BufWriter::new(csv))?;
-    std::fs::write(
-        out.join("summary.json"),
-        serde_json::to_string_pretty(&o.summary)?,
+    // every file through a temporary file and a rename: a link planted in the folder is
+    // replaced, never written through (issue 24)
+    use flotilla::sim::output;
+    output::write(out, "trace.ron", o.trace_ron()?.as_bytes())?;
+    output::write_with(out, "log.csv", |p| -> AnyResult<()> {
+        let csv = std::fs::File::create(p)?;
+        o.log.write_csv(std::io::BufWriter::new(csv))?;
+        Ok(())
+    })?;
+    output::write(
+        out,
+        "summary.json",
+        serde_json::to_string_pretty(&o.summary)?.as_bytes(),
     )?;
     let logged = o
         .log
@@ -537,26 +607,26 @@ fn write_outputs(o: &RunOutput, out: &Path, name: &str, force_limit: [f64; 3]) -
         .max()
         .unwrap_or(0);
     for m in 0..logged.min(MAX_MODULE_PLOTS) {
+        // module names were checked at load: one safe path component each
         let id = &o.log.modules[m];
-        plot::pose_vs_time(
-            &o.log,
-            m as u32,
-            &out.join(format!("pose_{id}.svg")),
-            &format!("{name}: module {id}, pose and reference"),
-        )?;
-        plot::forces_vs_time(
-            &o.log,
-            m as u32,
-            force_limit,
-            &out.join(format!("forces_{id}.svg")),
-            &format!("{name}: {id}"),
-        )?;
+        output::write_with(out, &format!("pose_{id}.svg"), |p| -> AnyResult<()> {
+            plot::pose_vs_time(
+                &o.log,
+                m as u32,
+                p,
+                &format!("{name}: module {id}, pose and reference"),
+            )?;
+            Ok(())
+        })?;
+        output::write_with(out, &format!("forces_{id}.svg"), |p| -> AnyResult<()> {
+            plot::forces_vs_time(&o.log, m as u32, force_limit, p, &format!("{name}: {id}"))?;
+            Ok(())
+        })?;
     }
-    plot::surge_all(
-        &o.log,
-        &out.join("surge.svg"),
-        &format!("{name}: surge vs time"),
-    )?;
+    output::write_with(out, "surge.svg", |p| -> AnyResult<()> {
+        plot::surge_all(&o.log, p, &format!("{name}: surge vs time"))?;
+        Ok(())
+    })?;
     Ok(())
 }
 
@@ -566,14 +636,32 @@ fn emit(text: &str) {
     let _ = std::io::stdout().lock().write_all(text.as_bytes());
 }
 
+/// A real-time factor with two significant digits below 10 (issue 24: 0.11× printed as 0×).
+fn real_time(f: f64) -> String {
+    if !f.is_finite() {
+        "-".into()
+    } else if f >= 10.0 {
+        format!("{f:.0}")
+    } else if f >= 1.0 {
+        format!("{f:.1}")
+    } else {
+        format!("{f:.2}")
+    }
+}
+
 fn print_summary(o: &RunOutput, out: &Path) {
     use std::fmt::Write;
     let s = &o.summary;
     let mut t = String::new();
     let _ = writeln!(
         t,
-        "scenario {}: {:.1} s simulated in {} steps, {:.3} s wall ({:.0}× real time), {} module(s)",
-        s.scenario, s.duration_s, s.steps, s.wall_s, s.real_time_factor, s.module_count
+        "scenario {}: {:.1} s simulated in {} steps, {:.3} s wall ({}× real time), {} module(s)",
+        s.scenario,
+        s.duration_s,
+        s.steps,
+        s.wall_s,
+        real_time(s.real_time_factor),
+        s.module_count
     );
     let _ = writeln!(
         t,
@@ -609,6 +697,29 @@ fn print_summary(o: &RunOutput, out: &Path) {
     }
     if s.modules.len() > 20 {
         let _ = writeln!(t, "… {} more modules in summary.json", s.modules.len() - 20);
+    }
+    // refused commands: the vessel did not do what its protocol commanded (issue 24)
+    let refused: Vec<(&str, &flotilla::supervisor::Refusal)> = s
+        .modules
+        .iter()
+        .flat_map(|m| m.refusals.iter().map(move |r| (m.id.as_str(), r)))
+        .collect();
+    if !refused.is_empty() {
+        let _ = writeln!(
+            t,
+            "refused commands: {} (the vessel kept its manoeuvre; summary.json lists them all)",
+            refused.len()
+        );
+        for (id, r) in refused.iter().take(10) {
+            let _ = writeln!(
+                t,
+                "  {id} at {:.2} s: {} refused: {}",
+                r.t_s, r.manoeuvre, r.condition
+            );
+        }
+        if refused.len() > 10 {
+            let _ = writeln!(t, "  … {} more", refused.len() - 10);
+        }
     }
     if !s.edges.is_empty() {
         let _ = writeln!(
