@@ -163,7 +163,7 @@ fn huge_hulls_are_refused_at_load() {
     let t = Tmp::new("hull");
     std::fs::write(
         t.0.join("huge.ron"),
-        r#"FroudeScaled(base: "cybership2", length_m: 1e12, name: "huge")"#,
+        r#"FroudeScaled(base: "cybership2", length_m: 600.0, name: "huge")"#,
     )
     .unwrap();
     let text = std::fs::read_to_string(short_scenario(&t.0, "m1"))

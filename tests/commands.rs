@@ -32,8 +32,9 @@ fn commands_accepted(opts: &CheckOptions) -> flotilla::verify::PropertyResult {
 fn validate_warns_of_a_command_the_table_always_refuses() {
     let (code, out, err) = flotilla(&["validate", "tests/automata/turn_refused"]);
     assert_eq!(code, 0, "warnings only: {out}{err}");
+    // (miette wraps the message to the terminal's width: words, not the whole sentence)
     assert!(
-        err.contains("always") && err.contains("dp -> rotate_into_wind"),
+        err.contains("always") && err.contains("rotate_into_wind") && err.contains("`dp`"),
         "{err}"
     );
     assert!(err.contains("turn_refused/follower.ron:"), "names the file: {err}");
@@ -88,13 +89,14 @@ fn the_shipped_protocols_command_nothing_the_table_refuses() {
 
 #[test]
 fn the_initial_manoeuvre_matters() {
-    // starting in coordinated DP, the turn is a table row: accepted
+    // from `off` the turn is refused too, and the counterexample says from what
     let p = commands_accepted(&CheckOptions {
         paths: vec!["tests/automata/turn_refused".into()],
-        initial_manoeuvre: Some("coordinated_dp".into()),
+        initial_manoeuvre: Some("off".into()),
         ..CheckOptions::default()
     });
-    assert_eq!(p.verdict, Verdict::Holds, "{}", p.message);
+    assert_eq!(p.verdict, Verdict::Violated, "{}", p.message);
+    assert!(p.message.contains("while `off` runs"), "{}", p.message);
     let (code, _, err) = flotilla(&[
         "check",
         "tests/automata/turn_refused",
