@@ -61,7 +61,13 @@ fn output_folders_do_not_follow_links() {
     std::fs::write(&outside, "keep").unwrap();
     let out = t.0.join("out");
     std::fs::create_dir(&out).unwrap();
-    for f in ["log.csv", "summary.json", "trace.ron", "replay.html", "pose_m1.svg"] {
+    for f in [
+        "log.csv",
+        "summary.json",
+        "trace.ron",
+        "replay.html",
+        "pose_m1.svg",
+    ] {
         symlink(&outside, out.join(f)).unwrap();
     }
     symlink(t.0.join("dangling.json"), out.join("replay.json")).unwrap();
@@ -118,7 +124,10 @@ fn view_reads_only_a_bounded_regular_file() {
     let t = Tmp::new("view");
     let f = t.0.join("replay.json");
     // a FIFO would block a plain read for ever
-    let ok = Command::new("mkfifo").arg(&f).status().is_ok_and(|s| s.success());
+    let ok = Command::new("mkfifo")
+        .arg(&f)
+        .status()
+        .is_ok_and(|s| s.success());
     if ok {
         let (code, _, err) = flotilla(&["view", t.0.to_str().unwrap()]);
         assert_ne!(code, 0);
@@ -127,7 +136,8 @@ fn view_reads_only_a_bounded_regular_file() {
     }
     // larger than the bound (sparse: no disk used)
     let file = std::fs::File::create(&f).unwrap();
-    file.set_len(flotilla::viewer::MAX_REPLAY_JSON_BYTES + 1).unwrap();
+    file.set_len(flotilla::viewer::MAX_REPLAY_JSON_BYTES + 1)
+        .unwrap();
     let (code, _, err) = flotilla(&["view", t.0.to_str().unwrap()]);
     assert_ne!(code, 0);
     assert!(err.contains("at most"), "{err}");
@@ -149,7 +159,12 @@ fn module_names_are_safe_path_components() {
     for bad in ["../evil", "a/b", ".hidden", ""] {
         let scenario = short_scenario(&t.0, bad);
         let out = t.0.join("out");
-        let (code, _, err) = flotilla(&["run", scenario.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+        let (code, _, err) = flotilla(&[
+            "run",
+            scenario.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
         assert_ne!(code, 0, "{bad:?} accepted");
         assert!(err.contains("fleet.modules[0].name"), "{bad:?}: {err}");
         // refused at load: no folder, no file anywhere
@@ -170,7 +185,12 @@ fn huge_hulls_are_refused_at_load() {
         .unwrap()
         .replace("Builtin(\"module_6ft\")", "File(\"huge.ron\")");
     std::fs::write(t.0.join("short.ron"), text).unwrap();
-    let (code, _, err) = flotilla(&["run", t.0.join("short.ron").to_str().unwrap(), "--out", t.0.join("o").to_str().unwrap()]);
+    let (code, _, err) = flotilla(&[
+        "run",
+        t.0.join("short.ron").to_str().unwrap(),
+        "--out",
+        t.0.join("o").to_str().unwrap(),
+    ]);
     assert_ne!(code, 0);
     assert!(err.contains("length_m") && err.contains("500"), "{err}");
 }
@@ -180,9 +200,18 @@ fn check_flags_have_upper_bounds() {
     let cases: &[(&[&str], &str)] = &[
         (&["--threads", "1000000"], "--threads 1000000"),
         (&["--threads", "0"], "--threads 0"),
-        (&["--replicate", "moving=99999999999"], "at most 8 instances"),
-        (&["--replicate", "moving=2", "--replicate", "moving=3"], "twice"),
-        (&["--bitstate", "40", "--no-recoverability"], "--bitstate 40"),
+        (
+            &["--replicate", "moving=99999999999"],
+            "at most 8 instances",
+        ),
+        (
+            &["--replicate", "moving=2", "--replicate", "moving=3"],
+            "twice",
+        ),
+        (
+            &["--bitstate", "40", "--no-recoverability"],
+            "--bitstate 40",
+        ),
     ];
     for (extra, want) in cases {
         let mut args = vec!["check", "automata/docking"];
@@ -195,7 +224,12 @@ fn check_flags_have_upper_bounds() {
 
 #[test]
 fn duplicating_at_capacity_one_is_said_to_change_nothing() {
-    let (code, _, err) = flotilla(&["check", "automata/spread", "--duplicating", "--no-recoverability"]);
+    let (code, _, err) = flotilla(&[
+        "check",
+        "automata/spread",
+        "--duplicating",
+        "--no-recoverability",
+    ]);
     assert_eq!(code, 0, "{err}");
     assert!(err.contains("changes nothing"), "{err}");
 }
@@ -206,11 +240,21 @@ fn an_undecided_property_has_holds_null() {
     assert_eq!(code, 3);
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     let props = v["properties"].as_array().unwrap();
-    let undecided: Vec<&serde_json::Value> =
-        props.iter().filter(|p| p["verdict"] == "inconclusive").collect();
+    let undecided: Vec<&serde_json::Value> = props
+        .iter()
+        .filter(|p| p["verdict"] == "inconclusive")
+        .collect();
     assert!(!undecided.is_empty());
-    assert!(undecided.iter().all(|p| p["holds"].is_null()), "{undecided:?}");
-    assert!(props.iter().filter(|p| p["verdict"] == "holds").all(|p| p["holds"] == true));
+    assert!(
+        undecided.iter().all(|p| p["holds"].is_null()),
+        "{undecided:?}"
+    );
+    assert!(
+        props
+            .iter()
+            .filter(|p| p["verdict"] == "holds")
+            .all(|p| p["holds"] == true)
+    );
 }
 
 #[test]
@@ -219,7 +263,11 @@ fn a_scenario_in_an_automata_folder_gets_a_hint() {
     for f in ["leader.ron", "follower.ron"] {
         std::fs::copy(root(&format!("automata/spread/{f}")), t.0.join(f)).unwrap();
     }
-    std::fs::copy(root("examples/scenarios/spread.ron"), t.0.join("spread.ron")).unwrap();
+    std::fs::copy(
+        root("examples/scenarios/spread.ron"),
+        t.0.join("spread.ron"),
+    )
+    .unwrap();
     let (code, _, err) = flotilla(&["validate", t.0.to_str().unwrap()]);
     assert_eq!(code, 1);
     assert!(err.contains("looks like a scenario file"), "{err}");
@@ -238,7 +286,10 @@ fn campaign_arguments_are_checked_before_anything_is_written() {
     for (extra, want) in [
         (&["--jobs", "0"][..], "--jobs 0"),
         (&["--jobs", "100000"][..], "--jobs 100000"),
-        (&["--first-seed", "18446744073709551615", "--seeds", "2"][..], "past the largest seed"),
+        (
+            &["--first-seed", "18446744073709551615", "--seeds", "2"][..],
+            "past the largest seed",
+        ),
         (&["--success-state", "Cord"][..], "Cord"),
     ] {
         let mut args = vec!["campaign", s, "--out", o];
@@ -269,7 +320,18 @@ fn campaign_merge_finds_its_scenario_creates_out_and_refuses_tampering() {
     for i in ["0/2", "1/2"] {
         let (code, _, err) = flotilla_in(
             &t.0,
-            &["campaign", "short.ron", "--seeds", "2", "--jobs", "1", "--shard", i, "--out", "shards"],
+            &[
+                "campaign",
+                "short.ron",
+                "--seeds",
+                "2",
+                "--jobs",
+                "1",
+                "--shard",
+                i,
+                "--out",
+                "shards",
+            ],
         );
         assert_eq!(code, 0, "{err}");
     }
@@ -281,7 +343,14 @@ fn campaign_merge_finds_its_scenario_creates_out_and_refuses_tampering() {
     let merged = t.0.join("merged/deeper");
     let (code, _, err) = flotilla_in(
         &elsewhere.0,
-        &["campaign", "merge", s0.to_str().unwrap(), s1.to_str().unwrap(), "--out", merged.to_str().unwrap()],
+        &[
+            "campaign",
+            "merge",
+            s0.to_str().unwrap(),
+            s1.to_str().unwrap(),
+            "--out",
+            merged.to_str().unwrap(),
+        ],
     );
     assert_eq!(code, 0, "{err}");
     assert!(merged.join("campaign.json").is_file());
@@ -290,14 +359,30 @@ fn campaign_merge_finds_its_scenario_creates_out_and_refuses_tampering() {
     let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
     v["records"][0]["peak_force_n"] = serde_json::json!(1e308);
     std::fs::write(&s1, serde_json::to_string(&v).unwrap()).unwrap();
-    let (code, _, err) = flotilla_in(&t.0, &["campaign", "merge", s0.to_str().unwrap(), s1.to_str().unwrap()]);
+    let (code, _, err) = flotilla_in(
+        &t.0,
+        &[
+            "campaign",
+            "merge",
+            s0.to_str().unwrap(),
+            s1.to_str().unwrap(),
+        ],
+    );
     assert_ne!(code, 0);
     assert!(err.contains("peak_force_n"), "{err}");
     // a changed scenario is refused
     std::fs::write(&s1, text).unwrap();
     let changed = std::fs::read_to_string(&scenario).unwrap() + "\n// changed\n";
     std::fs::write(&scenario, changed).unwrap();
-    let (code, _, err) = flotilla_in(&t.0, &["campaign", "merge", s0.to_str().unwrap(), s1.to_str().unwrap()]);
+    let (code, _, err) = flotilla_in(
+        &t.0,
+        &[
+            "campaign",
+            "merge",
+            s0.to_str().unwrap(),
+            s1.to_str().unwrap(),
+        ],
+    );
     assert_ne!(code, 0);
     assert!(err.contains("has changed"), "{err}");
 }
@@ -307,11 +392,22 @@ fn semantic_scenario_errors_name_the_field_with_its_position() {
     let t = Tmp::new("semantic");
     let text = std::fs::read_to_string(short_scenario(&t.0, "m1"))
         .unwrap()
-        .replace("events: [],", "events: [\n        (at_s: 1.0, module: \"m9\", action: Operator(\"go\")),\n    ],");
+        .replace(
+            "events: [],",
+            "events: [\n        (at_s: 1.0, module: \"m9\", action: Operator(\"go\")),\n    ],",
+        );
     std::fs::write(t.0.join("short.ron"), &text).unwrap();
-    let (code, _, err) = flotilla(&["run", t.0.join("short.ron").to_str().unwrap(), "--out", t.0.join("o").to_str().unwrap()]);
+    let (code, _, err) = flotilla(&[
+        "run",
+        t.0.join("short.ron").to_str().unwrap(),
+        "--out",
+        t.0.join("o").to_str().unwrap(),
+    ]);
     assert_ne!(code, 0);
     let line = text.lines().position(|l| l.contains("\"m9\"")).unwrap() + 1;
     assert!(err.contains(&format!("short.ron:{line}:")), "{err}");
-    assert!(err.contains("events[0].module") && err.contains("m9"), "{err}");
+    assert!(
+        err.contains("events[0].module") && err.contains("m9"),
+        "{err}"
+    );
 }

@@ -24,7 +24,13 @@ fn plan_from(
         .iter()
         .map(|v| campaign::parse_vary(v).unwrap())
         .collect();
-    Plan::new(l, Path::new(&p), seeds, first, vary, errors_from, &["Coord".into()]).unwrap()
+    // the docking automata's success state; a scenario without protocol has none
+    let success: Vec<String> = if l.scenario.protocol.is_some() {
+        vec!["Coord".into()]
+    } else {
+        vec![]
+    };
+    Plan::new(l, Path::new(&p), seeds, first, vary, errors_from, &success).unwrap()
 }
 
 fn json(r: &Report) -> String {

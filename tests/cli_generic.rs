@@ -30,7 +30,10 @@ fn validate_reads_each_file_by_its_kind() {
         // warnings: a `coordinated_dp` command whose refusal (its pre-condition) the entered
         // state ignores (issue 24)
         assert!(out.contains("3 file(s): 0 error(s), "), "{out}");
-        assert!(err.contains("ignores a refusal") || out.contains(" 0 warning(s)"), "{err}");
+        assert!(
+            err.contains("ignores a refusal") || out.contains(" 0 warning(s)"),
+            "{err}"
+        );
     }
 }
 

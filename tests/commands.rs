@@ -37,7 +37,10 @@ fn validate_warns_of_a_command_the_table_always_refuses() {
         err.contains("always") && err.contains("rotate_into_wind") && err.contains("`dp`"),
         "{err}"
     );
-    assert!(err.contains("turn_refused/follower.ron:"), "names the file: {err}");
+    assert!(
+        err.contains("turn_refused/follower.ron:"),
+        "names the file: {err}"
+    );
 }
 
 #[test]
@@ -121,7 +124,8 @@ fn a_run_prints_its_refusals() {
     assert_eq!(code, 0, "{err}");
     assert!(out.contains("refused commands: 2"), "{out}");
     assert!(
-        out.contains("f1 at ") && out.contains("rotate_into_wind refused: transition dp -> rotate_into_wind"),
+        out.contains("f1 at ")
+            && out.contains("rotate_into_wind refused: transition dp -> rotate_into_wind"),
         "{out}"
     );
     // the viewer's data marks them

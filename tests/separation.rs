@@ -48,7 +48,8 @@ fn separation_protocol_holds_under_loss_for_one_and_two_movers() {
                 "backing_off_was_agreed",
                 "one_leaver_at_a_time",
                 "no_docking_while_leaving",
-                "each_mover_can_leave"
+                "each_mover_can_leave",
+                "commands_accepted"
             ]
         );
         for p in &r.properties {

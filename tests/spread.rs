@@ -81,7 +81,13 @@ fn the_followers_back_away_to_their_stand_off() {
     // f1 to the west of the leader and f2 to the east
     let last = |id: &str| {
         let k = out.log.modules.iter().position(|m| m == id).unwrap() as u32;
-        out.log.rows.iter().rev().find(|r| r.module == k).unwrap().eta
+        out.log
+            .rows
+            .iter()
+            .rev()
+            .find(|r| r.module == k)
+            .unwrap()
+            .eta
     };
     let (f1, lead, f2) = (last("f1"), last("lead"), last("f2"));
     assert!(lead.x - f1.x > 5.5, "f1 at {f1:?}, lead at {lead:?}");
@@ -94,7 +100,10 @@ fn the_followers_back_away_to_their_stand_off() {
         .filter(|w| w.module == "f1")
         .map(|w| w.switch.to.clone())
         .collect();
-    assert!(switches.windows(2).any(|w| w == ["separate", "dp"]), "{switches:?}");
+    assert!(
+        switches.windows(2).any(|w| w == ["separate", "dp"]),
+        "{switches:?}"
+    );
 }
 
 #[test]
@@ -106,9 +115,18 @@ fn a_veto_aborts_and_nobody_moves() {
         .iter()
         .map(|m| (m.id.clone(), m.protocol_state.clone().unwrap()))
         .collect();
-    assert!(states.contains(&("lead".into(), "Aborted".into())), "{states:?}");
-    assert!(states.contains(&("f1".into(), "Released".into())), "{states:?}");
-    assert!(states.contains(&("f2".into(), "Released".into())), "{states:?}");
+    assert!(
+        states.contains(&("lead".into(), "Aborted".into())),
+        "{states:?}"
+    );
+    assert!(
+        states.contains(&("f1".into(), "Released".into())),
+        "{states:?}"
+    );
+    assert!(
+        states.contains(&("f2".into(), "Released".into())),
+        "{states:?}"
+    );
     assert!(out.switches.iter().all(|w| w.switch.to != "separate"));
 }
 

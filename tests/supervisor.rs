@@ -247,6 +247,9 @@ fn tour() -> Vec<(String, Vec<flotilla::supervisor::SwitchRecord>)> {
         ("dp", None),
         ("coordinated_dp", None),
         ("dp", None),
+        // joined before the approach completed: coordinated DP by command
+        ("assemble", Some("c")),
+        ("coordinated_dp", None),
     ];
     for (name, target) in script {
         let c = match target {

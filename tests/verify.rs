@@ -556,7 +556,10 @@ fn bitstate_search_is_approximate() {
     assert_eq!(r.outcome.exit_code(), 3);
     for p in &r.properties {
         assert_ne!(p.verdict, Verdict::Violated, "{r}");
-        if p.kind != flotilla::verify::PropertyKind::Reachable {
+        // commands_accepted is decided per automaton, without the search
+        if p.kind != flotilla::verify::PropertyKind::Reachable
+            && p.kind != flotilla::verify::PropertyKind::CommandsAccepted
+        {
             assert_eq!(p.verdict, Verdict::Inconclusive, "{r}");
         }
     }

@@ -815,15 +815,16 @@ pub fn merge_shards(plan: &Plan, shards: Vec<ShardFile>) -> Result<Vec<RunRecord
     for s in shards {
         let which = format!("shard {}/{}", s.shard.index, s.shard.count);
         if s.plan != plan.spec || s.runs != plan.runs() {
-            return Err(CampaignError::Merge(format!("{which} is of another campaign")));
+            return Err(CampaignError::Merge(format!(
+                "{which} is of another campaign"
+            )));
         }
         if s.shard.count == 0 || s.shard.index >= s.shard.count {
             return Err(CampaignError::Merge(format!("{which} is not a shard")));
         }
         for r in &s.records {
-            let bad = |what: String| {
-                CampaignError::Merge(format!("{which}, run {}: {what}", r.id.run))
-            };
+            let bad =
+                |what: String| CampaignError::Merge(format!("{which}, run {}: {what}", r.id.run));
             if r.id.run >= plan.runs() || r.id.run % s.shard.count != s.shard.index {
                 return Err(bad("not a run of this shard".into()));
             }

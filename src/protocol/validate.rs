@@ -1058,7 +1058,11 @@ pub fn command_findings(
             continue;
         };
         let spec = &facts.specs[x];
-        let from: Vec<&str> = t.from.iter().map(|&s| c.states[s as usize].as_str()).collect();
+        let from: Vec<&str> = t
+            .from
+            .iter()
+            .map(|&s| c.states[s as usize].as_str())
+            .collect();
         let dest = t.to.map(|d| c.states[d as usize].as_str());
         let dest_name = dest.unwrap_or("(the same state)");
         let handles = |state: u8| {
@@ -1083,7 +1087,13 @@ pub fn command_findings(
             let kinds: Vec<String> = v
                 .refused_from
                 .iter()
-                .map(|&k| format!("{} -> {}", facts.specs[k as usize].kind.name(), spec.kind.name()))
+                .map(|&k| {
+                    format!(
+                        "{} -> {}",
+                        facts.specs[k as usize].kind.name(),
+                        spec.kind.name()
+                    )
+                })
                 .collect();
             out.push(src.finding(
                 Severity::Warning,

@@ -155,7 +155,11 @@ mod tests {
         assert_eq!(std::fs::read_to_string(&outside).unwrap(), "keep");
         assert!(!d.path().join("dangling").exists());
         assert_eq!(std::fs::read_to_string(out.join("log.csv")).unwrap(), "new");
-        assert!(std::fs::symlink_metadata(out.join("log.csv")).unwrap().is_file());
+        assert!(
+            std::fs::symlink_metadata(out.join("log.csv"))
+                .unwrap()
+                .is_file()
+        );
         assert!(write(&out, "../x", b"").is_err());
         // only our files are left: no temporaries
         assert_eq!(std::fs::read_dir(&out).unwrap().count(), 2);

@@ -104,7 +104,10 @@ pub fn tick_in(v: f64, span: f64) -> String {
     } else {
         s
     };
-    if s.trim_start_matches('-').chars().all(|c| c == '0' || c == '.') {
+    if s.trim_start_matches('-')
+        .chars()
+        .all(|c| c == '0' || c == '.')
+    {
         "0".to_string()
     } else {
         s

@@ -728,9 +728,10 @@ impl LoadedScenario {
         if let Some(p) = &s.protocol {
             for (k, i) in p.instances.iter().enumerate() {
                 if !names.contains(&i.module.as_str()) {
-                    return Err(
-                        self.bad_field(&format!("protocol.instances[{k}].module"), unknown(&i.module))
-                    );
+                    return Err(self.bad_field(
+                        &format!("protocol.instances[{k}].module"),
+                        unknown(&i.module),
+                    ));
                 }
                 for (slot, peer) in &i.peers {
                     if !names.contains(&peer.as_str()) {

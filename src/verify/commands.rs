@@ -73,7 +73,10 @@ const NONE: u8 = u8::MAX;
 
 impl Facts {
     /// The facts of a library (`initial`: the name of the start manoeuvre, default `dp`).
-    pub fn of_libraries(libs: &[&ManoeuvreLibrary], initial: Option<&str>) -> Result<Facts, String> {
+    pub fn of_libraries(
+        libs: &[&ManoeuvreLibrary],
+        initial: Option<&str>,
+    ) -> Result<Facts, String> {
         let mut specs: Vec<(SpecFacts, Option<String>)> = vec![];
         for lib in libs {
             for c in lib.specs() {
@@ -652,7 +655,9 @@ pub fn search(m: &Model, facts: &Facts, cap: usize) -> Result<SearchResult, Veri
             }
         }
     }
-    Ok(SearchResult::Holds { states: nodes.len() })
+    Ok(SearchResult::Holds {
+        states: nodes.len(),
+    })
 }
 
 /// Store a product state not seen yet (false: the cap is reached).

@@ -211,7 +211,9 @@ pub enum Limit {
     #[error("--replicate names role `{0}` twice: give one count per role")]
     ReplicateRepeated(String),
     /// The bitstate array could not be allocated.
-    #[error("--bitstate {bits}: the bit array needs {bytes} bytes, which could not be allocated (use fewer BITS)")]
+    #[error(
+        "--bitstate {bits}: the bit array needs {bytes} bytes, which could not be allocated (use fewer BITS)"
+    )]
     BitstateAlloc {
         /// BITS given.
         bits: u32,

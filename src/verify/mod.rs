@@ -497,7 +497,7 @@ pub fn check_prepared(
                 }
                 (CheckKind::Reachable, Some(id)) if verdict == Verdict::Holds && ce.is_none() => {
                     message =
-                        "reachable; the counterexample field holds a shortest witness".to_string();
+                        "reachable; a shortest witness is in the report's `counterexample` (`--json`)".to_string();
                     ce = Some(cex(id)?);
                 }
                 _ => {}
@@ -592,9 +592,11 @@ fn commands_accepted(p: &Prepared, max_states: usize) -> Result<PropertyResult, 
     let used: Vec<usize> = (0..m.sys.automata.len())
         .filter(|&ai| m.sys.instances.iter().any(|b| b.automaton == ai))
         .collect();
-    let suspect = used
-        .iter()
-        .any(|&ai| !commands::analyse_automaton(&p.facts, &m.sys.automata[ai]).1.is_empty());
+    let suspect = used.iter().any(|&ai| {
+        !commands::analyse_automaton(&p.facts, &m.sys.automata[ai])
+            .1
+            .is_empty()
+    });
     if !suspect {
         return Ok(result(
             Verdict::Holds,

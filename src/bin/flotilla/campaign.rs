@@ -49,7 +49,12 @@ struct PlanArgs {
     /// for the docking automata, `Clear,Committed` for automata/spread): a run succeeds when
     /// every protocol module ends in one of them; the report gives the fraction and the time
     /// to success. An unknown state is refused. `--docked-state` is the old name.
-    #[arg(long, alias = "docked-state", value_name = "STATE", value_delimiter = ',')]
+    #[arg(
+        long,
+        alias = "docked-state",
+        value_name = "STATE",
+        value_delimiter = ','
+    )]
     success_state: Vec<String>,
 }
 

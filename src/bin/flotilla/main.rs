@@ -388,7 +388,10 @@ fn check(
     };
     bar.finish_and_clear();
     if json {
-        emit(&format!("{}\n", serde_json::to_string_pretty(&report_json(&report))?));
+        emit(&format!(
+            "{}\n",
+            serde_json::to_string_pretty(&report_json(&report))?
+        ));
     } else {
         emit(&format!("{report}"));
     }

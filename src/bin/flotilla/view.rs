@@ -27,16 +27,18 @@ pub fn view(out: &Path) -> AnyResult<ExitCode> {
     // only a regular file, bounded (issue 24: a link to /dev/zero, a FIFO)
     let text = flotilla::sim::output::read_bounded(&f, flotilla::viewer::MAX_REPLAY_JSON_BYTES)
         .map_err(|e| {
-        format!(
-            "{}: {e} (run `flotilla run SCENARIO --out {}` first)",
-            f.display(),
-            out.display()
-        )
-    })?;
+            format!(
+                "{}: {e} (run `flotilla run SCENARIO --out {}` first)",
+                f.display(),
+                out.display()
+            )
+        })?;
     let data: ReplayData =
         serde_json::from_str(&text).map_err(|e| format!("{}: {e}", f.display()))?;
     // the page bound again: a replay.json from elsewhere may hold anything
-    let data = data.bounded().map_err(|e| format!("{}: {e}", f.display()))?;
+    let data = data
+        .bounded()
+        .map_err(|e| format!("{}: {e}", f.display()))?;
     let size = write_html(&data, out)?;
     println!(
         "wrote {} ({:.2} MB)",
