@@ -176,6 +176,36 @@ fn replay_pages_load_in_headless_chromium() {
         "the top view did not change (hulls did not move)"
     );
 
+    // A protocol whose every turn is refused (issue 24): the refusals are marked on the
+    // manoeuvre lanes and listed with the states.
+    let loaded = LoadedScenario::load(Path::new("tests/scenarios/turn_refused.ron")).unwrap();
+    let sim = Simulation::new(loaded).unwrap();
+    let extras = RunExtras::of(&sim);
+    let out = sim.run(|_| {}).unwrap();
+    let data = ReplayData::from_run(&out, &extras);
+    assert_eq!(data.refusals.len(), 2);
+    let tr = tmp.0.join("turn_refused.html");
+    std::fs::write(&tr, viewer::html(&data)).unwrap();
+    let dom = load(&bin, &tmp.0, &tr, 20.0, &shots.join("turn_refused.png"));
+    assert_eq!(attr(&dom, "data-refusals").as_deref(), Some("2"));
+    assert_eq!(
+        dom.matches("refused: rotate_into_wind at 16.1").count(),
+        2,
+        "each follower's refusal listed"
+    );
+    assert!(dom.contains("dp -&gt; rotate_into_wind") || dom.contains("dp -> rotate_into_wind"));
+
+    // Names that look like markup stay text: a module named `<!--<script>` (issue 24).
+    let mut odd = data.clone();
+    odd.modules[0].name = "<!--<script>".into();
+    let pg = tmp.0.join("odd.html");
+    std::fs::write(&pg, viewer::html(&odd)).unwrap();
+    let dom = load(&bin, &tmp.0, &pg, 1.0, &shots.join("odd_names.png"));
+    assert!(
+        attr(&dom, "data-modules").is_some_and(|m| m.contains("script")),
+        "the page's script ran"
+    );
+
     // A counterexample: the stationary automaton without its block.
     let report = run_check(
         &CheckOptions {
