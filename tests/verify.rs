@@ -32,6 +32,7 @@ fn opts(paths: &[&str], k: usize, lossy: bool, symmetry: bool) -> CheckOptions {
         replicate: Vec::new(),
         bitstate: None,
         manoeuvre_dir: None,
+        initial_manoeuvre: None,
         por: false,
         value_symmetry: false,
     }
@@ -450,6 +451,7 @@ fn explore_env() {
         replicate: Vec::new(),
         bitstate: None,
         manoeuvre_dir: None,
+        initial_manoeuvre: None,
         por: env("VERIFY_POR", "0") == "1",
         value_symmetry: false,
     };
@@ -554,7 +556,10 @@ fn bitstate_search_is_approximate() {
     assert_eq!(r.outcome.exit_code(), 3);
     for p in &r.properties {
         assert_ne!(p.verdict, Verdict::Violated, "{r}");
-        if p.kind != flotilla::verify::PropertyKind::Reachable {
+        // commands_accepted is decided per automaton, without the search
+        if p.kind != flotilla::verify::PropertyKind::Reachable
+            && p.kind != flotilla::verify::PropertyKind::CommandsAccepted
+        {
             assert_eq!(p.verdict, Verdict::Inconclusive, "{r}");
         }
     }
