@@ -19,7 +19,7 @@ use flotilla::protocol::engine::{TraceEntry, TraceEvent, TriggerRecord};
 /// Every endpoint the fleet printed ("... pid N on ENDPOINT").
 fn endpoints(seen: &[String]) -> Vec<String> {
     seen.iter()
-        .filter(|l| l.starts_with("fleet: ") && l.contains(" pid "))
+        .filter(|l| l.starts_with("fleet: world pid "))
         .map(|l| world_endpoint(l))
         .collect()
 }
@@ -45,7 +45,7 @@ fn lockstep_fleet_is_byte_identical_to_run_and_refuses_bad_wire_input() {
         .expect("nodes ready");
     assert!(seen.iter().any(|l| l.contains("warning: --insecure")));
     let eps = endpoints(&seen);
-    assert_eq!(eps.len(), 4, "{seen:?}");
+    assert_eq!(eps.len(), 1, "only the world listens: {seen:?}");
     let fleet_name = "fig9_lockstep";
     let attacker = attacker::Attacker::open(
         &eps,

@@ -59,10 +59,10 @@ fn secured_fleet_shuts_out_the_uncertified_and_refuses_the_wrong_identity() {
         .expect("nodes ready over mTLS");
     let eps: Vec<String> = seen
         .iter()
-        .filter(|l| l.starts_with("fleet: ") && l.contains(" pid "))
+        .filter(|l| l.starts_with("fleet: world pid "))
         .map(|l| world_endpoint(l))
         .collect();
-    assert_eq!(eps.len(), 4, "{seen:?}");
+    assert_eq!(eps.len(), 1, "only the world listens: {seen:?}");
     assert!(eps.iter().all(|e| e.starts_with("tls/127.0.0.1:")), "{eps:?}");
     let modules = ["m1", "m2", "m3"];
     let everything = vec![format!("flotilla/{fleet_name}/**")];

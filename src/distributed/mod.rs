@@ -150,7 +150,11 @@ impl Connect {
             None => zenoh::Config::default(),
         };
         security::apply(&mut c, &self.security, who.fleet, who.name, who.modules)?;
-        c.insert_json5("mode", "\"peer\"")?;
+        // the world is the fleet's zenoh router (it listens); nodes and the operator console
+        // are its clients (they only connect to it, they listen on nothing): every message
+        // between nodes passes the world, whose access control checks its sender's certificate
+        let hub = who.name == wire::WORLD;
+        c.insert_json5("mode", if hub { "\"router\"" } else { "\"client\"" })?;
         // explicit endpoints only: no gossip either (with TLS, the links gossip opens beside
         // the configured ones raced them and closed a node's links mid-run)
         c.insert_json5(
@@ -158,15 +162,15 @@ impl Connect {
             if self.multicast { "true" } else { "false" },
         )?;
         // every message is express (one batch each) and congestion-blocking: zenoh's default
-        // of 2 batches per priority queue filled on a loaded machine over TLS and zenoh closed
-        // the link; 16 (its maximum) per queue, and 30 s before a blocked link is closed
+        // of 2 batches per priority queue is short on a loaded machine; 16 (its maximum) per
+        // queue, 5 s (zenoh's default) before a blocked link is closed
         c.insert_json5(
             "transport/link/tx/queue/size",
             "{control:16,real_time:16,interactive_high:16,interactive_low:16,data_high:16,data:16,data_low:16,background:16}",
         )?;
         c.insert_json5(
             "transport/link/tx/queue/congestion_control/block/wait_before_close",
-            "30000000",
+            "5000000",
         )?;
         c.insert_json5(
             "scouting/multicast/enabled",
@@ -177,10 +181,18 @@ impl Connect {
             format!("[{}]", quoted.join(","))
         };
         if !self.listen.is_empty() {
+            if !hub {
+                return Err(DistError::Security(
+                    "only the world listens: nodes and the operator connect to it (--connect)"
+                        .into(),
+                ));
+            }
             c.insert_json5("listen/endpoints", &list(&self.listen))?;
         }
         if !self.connect.is_empty() {
             c.insert_json5("connect/endpoints", &list(&self.connect))?;
+            // the world may not be up yet: keep trying (the start-up time-out bounds the wait)
+            c.insert_json5("connect/exit_on_failure", "false")?;
         }
         Ok(c)
     }

@@ -14,6 +14,10 @@
 //!   `m/state/*`), and everyone to the liveliness tokens `*/alive`.
 //! - **Bounded frames**: zenoh reassembles no message larger than [`MAX_MESSAGE_BYTES`].
 //!
+//! The world is the fleet's router: nodes and the operator console connect only to it (they
+//! listen on nothing) and accept only what comes from the certificate `world`
+//! ([`client_acl_json5`]); the world's access control ([`acl_json5`]) checks every sender.
+//!
 //! Keys come from [`super::keys`] (`flotilla keys init`). [`Security::Insecure`] is plain TCP
 //! with none of this (the plausibility checks of [`super::guard`] still apply); the CLI asks
 //! for it explicitly (`--insecure`) and warns.
@@ -212,6 +216,17 @@ pub fn acl_json5(fleet: &str, modules: &[String]) -> String {
     )
 }
 
+/// The `access_control` section of a node or the operator console: they connect only to the
+/// world (the fleet's router, which checks every sender's keys), so they accept what comes
+/// from the certificate `world` and nothing else.
+pub fn client_acl_json5(fleet: &str) -> String {
+    format!(
+        "{{enabled:true,default_permission:\"deny\",rules:[{{id:\"egress\",messages:[\"put\",\"delete\",\"declare_subscriber\",\"query\",\"reply\",\"declare_queryable\",\"liveliness_token\",\"liveliness_query\",\"declare_liveliness_subscriber\"],flows:[\"egress\"],permission:\"allow\",key_exprs:[\"**\"]}},{{id:\"from_world\",messages:[\"put\",\"declare_subscriber\",\"liveliness_token\",\"declare_liveliness_subscriber\",\"liveliness_query\"],flows:[\"ingress\"],permission:\"allow\",key_exprs:[{}]}}],subjects:[{{id:\"anyone\"}},{{id:\"world\",cert_common_names:[{}]}}],policies:[{{rules:[\"egress\"],subjects:[\"anyone\"]}},{{rules:[\"from_world\"],subjects:[\"world\"]}}]}}",
+        json_str(&format!("flotilla/{fleet}/**")),
+        json_str(WORLD)
+    )
+}
+
 /// Apply `security` for `identity` of fleet `fleet` (modules `modules`) to a zenoh config.
 pub fn apply(
     c: &mut zenoh::Config,
@@ -241,7 +256,12 @@ pub fn apply(
     // identities are certificate common names checked by the access control, not host names:
     // a vessel's certificate is not tied to an address
     c.insert_json5("transport/link/tls/verify_name_on_connect", "false")?;
-    c.insert_json5("access_control", &acl_json5(fleet, modules))?;
+    let acl = if identity == WORLD {
+        acl_json5(fleet, modules)
+    } else {
+        client_acl_json5(fleet)
+    };
+    c.insert_json5("access_control", &acl)?;
     Ok(())
 }
 
@@ -275,6 +295,8 @@ mod tests {
         let mut c = zenoh::Config::default();
         c.insert_json5("access_control", &acl_json5("f", &mods))
             .expect("zenoh accepts the generated access_control section");
+        c.insert_json5("access_control", &client_acl_json5("f"))
+            .expect("zenoh accepts the clients' access_control section");
         let text = acl_json5("f", &mods);
         assert!(text.contains(r#"key_exprs:["flotilla/f/m1/cmd","flotilla/f/m1/trace","flotilla/f/*/msg/m1","flotilla/f/*/state/m1"]"#));
         assert!(text.contains(r#"{id:"id_1",cert_common_names:["m2"]}"#));

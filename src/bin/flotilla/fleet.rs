@@ -27,7 +27,7 @@ pub struct FleetArgs {
     /// Fleet name (default: the scenario's name).
     #[arg(long)]
     pub fleet: Option<String>,
-    /// First TCP port on 127.0.0.1 (world; node i gets base + 1 + i); default: free ports.
+    /// The world's port on 127.0.0.1 (the nodes connect to it); default: a free port.
     #[arg(long)]
     pub base_port: Option<u16>,
     /// Print the world's summary as JSON.
@@ -102,8 +102,8 @@ pub fn fleet(a: FleetArgs) -> AnyResult<ExitCode> {
     let fleet = a.fleet.clone().unwrap_or_else(|| name.clone());
     let out = a.out.unwrap_or_else(|| PathBuf::from("out").join(&name));
     let ports: Vec<u16> = match a.base_port {
-        Some(b) => (0..=modules.len() as u16).map(|k| b + k).collect(),
-        None => free_ports(modules.len() + 1)?,
+        Some(b) => vec![b],
+        None => free_ports(1)?,
     };
     let scheme = if a.insecure { "tcp" } else { "tls" };
     let ep = |p: u16| format!("{scheme}/127.0.0.1:{p}");
@@ -154,33 +154,22 @@ pub fn fleet(a: FleetArgs) -> AnyResult<ExitCode> {
     let w = world.spawn()?;
     eprintln!("fleet: world pid {} on {}", w.id(), ep(ports[0]));
     kids.0.push(("world".into(), w, None));
-    for (i, m) in modules.iter().enumerate() {
+    for m in &modules {
         let mut c = Command::new(&exe);
         c.arg("node")
             .arg(&a.scenario)
-            .args([
-                "--module",
-                m,
-                "--fleet",
-                &fleet,
-                "--listen",
-                &ep(ports[i + 1]),
-            ])
+            .args(["--module", m, "--fleet", &fleet])
             .args(["--connect", &ep(ports[0])])
             .args(&security)
             .env(super::net::WARNED_ENV, "1");
         if let Some(z) = &a.zenoh_config {
             c.arg("--zenoh-config").arg(z);
         }
-        // an explicit full mesh: each node connects to the nodes started before it
-        for &p in &ports[1..i + 1] {
-            c.args(["--connect", &ep(p)]);
-        }
         if a.realtime {
             c.arg("--realtime");
         }
         let child = c.spawn()?;
-        eprintln!("fleet: node {m} pid {} on {}", child.id(), ep(ports[i + 1]));
+        eprintln!("fleet: node {m} pid {} (client of the world)", child.id());
         kids.0.push((m.clone(), child, None));
     }
     let mut stopping: Option<Instant> = None;

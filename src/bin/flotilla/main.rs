@@ -195,6 +195,11 @@ enum Command {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    // zenoh's own log (links, TLS, access control) when RUST_LOG asks for it
+    #[cfg(feature = "zenoh")]
+    if std::env::var_os("RUST_LOG").is_some() {
+        zenoh::try_init_log_from_env();
+    }
     let result = match cli.command {
         None => run(None, None, false, None, false),
         Some(Command::Run {
