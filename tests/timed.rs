@@ -394,3 +394,38 @@ fn the_short_lease_trace_in_the_closed_loop_expires_mid_approach() {
         active.switch.t_s
     );
 }
+
+#[test]
+fn a_manoeuvre_past_its_contract_raises_contract_exceeded() {
+    // The fig9 docking with the small-constant manoeuvre folder (assemble contract [2, 6] s):
+    // the ~113 s approach is still running 6 s after it started, so the supervisor raises
+    // ContractExceeded once, the protocol trace records it (the docking automata ignore it),
+    // summary.json lists it and the replay viewer's data marks it.
+    use flotilla::protocol::engine::TraceEvent;
+    use flotilla::protocol::format::SupervisorKind;
+    use flotilla::protocol::trace::TriggerRecord;
+    use flotilla::sim::scenario::ManoeuvreSource;
+    use flotilla::sim::{LoadedScenario, Simulation};
+    let mut loaded =
+        LoadedScenario::load(std::path::Path::new("examples/scenarios/fig9_docking.ron")).unwrap();
+    let dir = std::env::current_dir()
+        .unwrap()
+        .join("tests/automata/timed_small/manoeuvres");
+    loaded.scenario.manoeuvres = ManoeuvreSource::Dir(dir.display().to_string());
+    let out = Simulation::new(loaded).unwrap().run(|_| {}).unwrap();
+    let m1 = out.summary.modules.iter().find(|m| m.id == "m1").unwrap();
+    assert_eq!(m1.contracts_exceeded.len(), 1, "{:?}", m1.contracts_exceeded);
+    let c = &m1.contracts_exceeded[0];
+    assert_eq!(c.manoeuvre, "assemble");
+    assert!((c.t_s - c.started_s - 6.0).abs() < 0.011, "{c:?}");
+    let traced = out.protocol_trace.iter().any(|e| {
+        e.module == "m1"
+            && matches!(&e.event, TraceEvent::Ignored { trigger: TriggerRecord::Supervisor { event, .. }, .. }
+                if *event == SupervisorKind::ContractExceeded)
+    });
+    assert!(traced, "the event reaches the automaton and is traced");
+    let json = serde_json::to_string(&out.summary).unwrap();
+    assert!(json.contains("\"contracts_exceeded\":[{"), "{json}");
+    let data = flotilla::viewer::ReplayData::from_run(&out, &Default::default());
+    assert!(data.contracts_exceeded.iter().any(|(_, _, m)| m == "assemble"));
+}
