@@ -97,6 +97,10 @@ impl From<zenoh::Error> for DistError {
 }
 
 /// How a process joins the zenoh network.
+/// How long a node or the operator console keeps trying to reach the world when it starts
+/// (ms): the world may start after them.
+pub const CONNECT_TIMEOUT_MS: u64 = 60_000;
+
 #[derive(Clone, Debug)]
 pub struct Connect {
     /// Endpoints to listen on (e.g. `tcp/127.0.0.1:7447`).
@@ -135,7 +139,8 @@ impl Connect {
         }
     }
 
-    /// The zenoh configuration of `who`: peer mode, multicast scouting off unless asked for,
+    /// The zenoh configuration of `who`: router mode for the world, client mode for the
+    /// others, multicast scouting off unless asked for,
     /// the endpoints given, the security ([`security::apply`]) on top of the configuration
     /// file if any.
     pub fn config(&self, who: Identity<'_>) -> Result<zenoh::Config, DistError> {
@@ -191,7 +196,12 @@ impl Connect {
         }
         if !self.connect.is_empty() {
             c.insert_json5("connect/endpoints", &list(&self.connect))?;
-            // the world may not be up yet: keep trying (the start-up time-out bounds the wait)
+            // the world may not be up yet: a client tries once by default (zenoh's client
+            // `connect/timeout_ms` is 0); keep retrying (zenoh's back-off, 1 s to 4 s) for up to
+            // CONNECT_TIMEOUT_MS, then `open` fails with zenoh's "Unable to connect" error
+            if !hub {
+                c.insert_json5("connect/timeout_ms", &CONNECT_TIMEOUT_MS.to_string())?;
+            }
             c.insert_json5("connect/exit_on_failure", "false")?;
         }
         Ok(c)
