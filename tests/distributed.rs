@@ -54,8 +54,14 @@ fn lockstep_fleet_is_byte_identical_to_run_and_refuses_bad_wire_input() {
         &["m1", "m2", "m3"],
         &[format!("flotilla/{fleet_name}/**")],
     );
-    let sent = attacker.attack_until(Instant::now() + Duration::from_secs(3), Duration::from_millis(50));
-    assert!(attacker.received.load(std::sync::atomic::Ordering::SeqCst) > 0, "insecure: it hears the fleet");
+    let sent = attacker.attack_until(
+        Instant::now() + Duration::from_secs(3),
+        Duration::from_millis(50),
+    );
+    assert!(
+        attacker.received.load(std::sync::atomic::Ordering::SeqCst) > 0,
+        "insecure: it hears the fleet"
+    );
     drop(attacker);
     let st = fleet.finish(Duration::from_secs(240), &mut seen);
     assert!(st.success(), "fleet failed: {st:?}");
@@ -81,9 +87,15 @@ fn lockstep_fleet_is_byte_identical_to_run_and_refuses_bad_wire_input() {
         "link_window",
         "replay",
     ] {
-        assert!(refused[reason].as_u64().unwrap_or(0) > 0, "no {reason} refused: {refused}");
+        assert!(
+            refused[reason].as_u64().unwrap_or(0) > 0,
+            "no {reason} refused: {refused}"
+        );
     }
-    assert!(dist["wire_errors"].as_u64().unwrap() > 0, "the world refused nothing");
+    assert!(
+        dist["wire_errors"].as_u64().unwrap() > 0,
+        "the world refused nothing"
+    );
     for n in dist["nodes"].as_array().unwrap() {
         assert_eq!(n["reported"], true);
         assert!(n["wire_errors"].as_u64().unwrap() > 0, "{n}");

@@ -21,7 +21,10 @@ fn pid_of(who: &str, seen: &[String]) -> String {
         .iter()
         .find(|l| l.starts_with(&format!("fleet: {who} pid")))
         .unwrap_or_else(|| panic!("no pid line for {who}: {seen:?}"));
-    l.split_whitespace().nth(if who == "world" { 3 } else { 4 }).unwrap().to_string()
+    l.split_whitespace()
+        .nth(if who == "world" { 3 } else { 4 })
+        .unwrap()
+        .to_string()
 }
 
 fn signal(sig: &str, pid: &str) {
@@ -33,7 +36,12 @@ fn signal(sig: &str, pid: &str) {
 fn stall_m3(extra: &[&str], at_line: &str, name: &str) {
     let scenario = root().join("tests/scenarios/fig9_lockstep.ron");
     let out = tmp(name).join("fleet");
-    let mut args = vec!["fleet", scenario.to_str().unwrap(), "--out", out.to_str().unwrap()];
+    let mut args = vec![
+        "fleet",
+        scenario.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ];
     args.extend_from_slice(extra);
     let fleet = Proc::spawn(&args);
     let mut seen = Vec::new();
@@ -48,7 +56,11 @@ fn stall_m3(extra: &[&str], at_line: &str, name: &str) {
     assert!(st.success(), "the world finishes: {st:?}");
     let s = summary(&out);
     let dead = s["distributed"]["dead_nodes"].as_array().unwrap();
-    assert_eq!(dead.len(), 1, "only the stalled node is declared dead: {dead:?}");
+    assert_eq!(
+        dead.len(),
+        1,
+        "only the stalled node is declared dead: {dead:?}"
+    );
     assert_eq!(dead[0]["module"], "m3");
     let min_sep = s["min_separation_m"].as_f64().unwrap();
     assert!(min_sep >= MIN_SEP_M, "hulls came within {min_sep} m");
@@ -59,11 +71,14 @@ fn stall_m3(extra: &[&str], at_line: &str, name: &str) {
     }
     // the stalled node noticed, dropped what arrived meanwhile, and ended without acting
     assert!(
-        seen.iter().any(|l| l.contains("node m3: resumed after a stall")),
+        seen.iter()
+            .any(|l| l.contains("node m3: resumed after a stall")),
         "m3 did not notice its stall"
     );
     assert!(
-        !seen.iter().any(|l| l.contains("node m3") && l.contains("died with")),
+        !seen
+            .iter()
+            .any(|l| l.contains("node m3") && l.contains("died with")),
         "m3 did not end cleanly"
     );
 }
@@ -126,11 +141,18 @@ fn a_killed_world_stops_every_node_cleanly_and_leaves_a_partial_output() {
     assert!(killed.elapsed() < Duration::from_secs(30));
     let s = summary(&out);
     assert_eq!(s["interrupted"], true, "{s}");
-    assert!(s["world_ended"].as_str().unwrap().contains("signal 9"), "{s}");
+    assert!(
+        s["world_ended"].as_str().unwrap().contains("signal 9"),
+        "{s}"
+    );
     let t = s["duration_s"].as_f64().unwrap();
     assert!(t >= 4.0, "checkpoint at t = {t}");
     let log = String::from_utf8(read(&out.join("log.csv"))).unwrap();
-    assert!(log.lines().count() > 3 * 40, "log.csv has {} lines", log.lines().count());
+    assert!(
+        log.lines().count() > 3 * 40,
+        "log.csv has {} lines",
+        log.lines().count()
+    );
 }
 
 #[test]

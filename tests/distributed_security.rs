@@ -41,7 +41,10 @@ fn secured_fleet_shuts_out_the_uncertified_and_refuses_the_wrong_identity() {
     keys_init(&other, &scenario, fleet_name); // same names, another CA
     {
         use std::os::unix::fs::PermissionsExt;
-        let mode = std::fs::metadata(keys.join("m1.key")).unwrap().permissions().mode();
+        let mode = std::fs::metadata(keys.join("m1.key"))
+            .unwrap()
+            .permissions()
+            .mode();
         assert_eq!(mode & 0o077, 0, "a private key readable by others");
     }
     run_sim(&scenario, &sim_out);
@@ -63,15 +66,29 @@ fn secured_fleet_shuts_out_the_uncertified_and_refuses_the_wrong_identity() {
         .map(|l| world_endpoint(l))
         .collect();
     assert_eq!(eps.len(), 1, "only the world listens: {seen:?}");
-    assert!(eps.iter().all(|e| e.starts_with("tls/127.0.0.1:")), "{eps:?}");
+    assert!(
+        eps.iter().all(|e| e.starts_with("tls/127.0.0.1:")),
+        "{eps:?}"
+    );
     let modules = ["m1", "m2", "m3"];
     let everything = vec![format!("flotilla/{fleet_name}/**")];
     let uncertified = [
         Attacker::open(&eps, &Creds::Plain, fleet_name, &modules, &everything),
-        Attacker::open(&eps, &Creds::TlsNoCert { ca: keys.join("ca.pem") }, fleet_name, &modules, &everything),
         Attacker::open(
             &eps,
-            &Creds::Cert { dir: other.clone(), id: "world".into() },
+            &Creds::TlsNoCert {
+                ca: keys.join("ca.pem"),
+            },
+            fleet_name,
+            &modules,
+            &everything,
+        ),
+        Attacker::open(
+            &eps,
+            &Creds::Cert {
+                dir: other.clone(),
+                id: "world".into(),
+            },
             fleet_name,
             &modules,
             &everything,
@@ -86,7 +103,10 @@ fn secured_fleet_shuts_out_the_uncertified_and_refuses_the_wrong_identity() {
     ]);
     let wrong_identity = Attacker::open(
         &eps,
-        &Creds::Cert { dir: keys.clone(), id: "m3".into() },
+        &Creds::Cert {
+            dir: keys.clone(),
+            id: "m3".into(),
+        },
         fleet_name,
         &modules,
         &listen,
@@ -98,10 +118,16 @@ fn secured_fleet_shuts_out_the_uncertified_and_refuses_the_wrong_identity() {
         let mut sent = 0;
         while !stop.load(Ordering::SeqCst) && Instant::now() < end {
             for a in uncertified.iter().chain([&wrong_identity]) {
-                sent += a.attack_until(Instant::now() + Duration::from_millis(100), Duration::from_millis(50));
+                sent += a.attack_until(
+                    Instant::now() + Duration::from_millis(100),
+                    Duration::from_millis(50),
+                );
             }
         }
-        let heard: Vec<u64> = uncertified.iter().map(|a| a.received.load(Ordering::SeqCst)).collect();
+        let heard: Vec<u64> = uncertified
+            .iter()
+            .map(|a| a.received.load(Ordering::SeqCst))
+            .collect();
         let m3_heard = wrong_identity.received.load(Ordering::SeqCst);
         (sent, heard, m3_heard)
     });
@@ -123,7 +149,17 @@ fn secured_fleet_shuts_out_the_uncertified_and_refuses_the_wrong_identity() {
     // what our own checks would have counted had the access control let it through
     // (tests/distributed.rs counts these without it)
     let refused = &dist["refused_total"];
-    for reason in ["implausible_command", "actuator_kind", "future_tick", "sender_mismatch", "link_window"] {
-        assert_eq!(refused[reason].as_u64().unwrap_or(0), 0, "{reason} reached a process: {refused}");
+    for reason in [
+        "implausible_command",
+        "actuator_kind",
+        "future_tick",
+        "sender_mismatch",
+        "link_window",
+    ] {
+        assert_eq!(
+            refused[reason].as_u64().unwrap_or(0),
+            0,
+            "{reason} reached a process: {refused}"
+        );
     }
 }

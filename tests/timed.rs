@@ -414,7 +414,12 @@ fn a_manoeuvre_past_its_contract_raises_contract_exceeded() {
     loaded.scenario.manoeuvres = ManoeuvreSource::Dir(dir.display().to_string());
     let out = Simulation::new(loaded).unwrap().run(|_| {}).unwrap();
     let m1 = out.summary.modules.iter().find(|m| m.id == "m1").unwrap();
-    assert_eq!(m1.contracts_exceeded.len(), 1, "{:?}", m1.contracts_exceeded);
+    assert_eq!(
+        m1.contracts_exceeded.len(),
+        1,
+        "{:?}",
+        m1.contracts_exceeded
+    );
     let c = &m1.contracts_exceeded[0];
     assert_eq!(c.manoeuvre, "assemble");
     assert!((c.t_s - c.started_s - 6.0).abs() < 0.011, "{c:?}");
@@ -427,5 +432,9 @@ fn a_manoeuvre_past_its_contract_raises_contract_exceeded() {
     let json = serde_json::to_string(&out.summary).unwrap();
     assert!(json.contains("\"contracts_exceeded\":[{"), "{json}");
     let data = flotilla::viewer::ReplayData::from_run(&out, &Default::default());
-    assert!(data.contracts_exceeded.iter().any(|(_, _, m)| m == "assemble"));
+    assert!(
+        data.contracts_exceeded
+            .iter()
+            .any(|(_, _, m)| m == "assemble")
+    );
 }

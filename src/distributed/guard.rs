@@ -55,7 +55,9 @@ pub fn check_command(a: &WireActuator, limits: &ActuatorLimits) -> Result<Actuat
                 return Err(Reason::ActuatorKind);
             }
             let ok = v.iter().zip(max).all(|(c, &m)| {
-                within(c.thrust_n, m) && c.angle_rad.is_finite() && c.angle_rad.abs() <= MAX_ANGLE_RAD
+                within(c.thrust_n, m)
+                    && c.angle_rad.is_finite()
+                    && c.angle_rad.abs() <= MAX_ANGLE_RAD
             });
             if !ok {
                 return Err(Reason::ImplausibleCommand);
@@ -179,7 +181,13 @@ mod tests {
             thrust_n,
             angle_rad,
         };
-        assert!(check_command(&WireActuator::Thrusters(vec![c(2.0, 1.0), c(-1.0, -3.0)]), &t).is_ok());
+        assert!(
+            check_command(
+                &WireActuator::Thrusters(vec![c(2.0, 1.0), c(-1.0, -3.0)]),
+                &t
+            )
+            .is_ok()
+        );
         assert_eq!(
             check_command(&WireActuator::Thrusters(vec![c(2.0, 1.0)]), &t),
             Err(Reason::ActuatorKind)
@@ -201,9 +209,15 @@ mod tests {
         assert!(check_sent_to(&prev, &[3, 0, 5], 1, 1).is_ok());
         assert_eq!(check_sent_to(&prev, &[3, 1, 5], 1, 1), Err(Reason::SentTo));
         assert_eq!(check_sent_to(&prev, &[0, 0, 4], 1, 1), Err(Reason::SentTo));
-        assert_eq!(check_sent_to(&prev, &[1_000_000_000, 0, 5], 1, 1), Err(Reason::SentTo));
+        assert_eq!(
+            check_sent_to(&prev, &[1_000_000_000, 0, 5], 1, 1),
+            Err(Reason::SentTo)
+        );
         assert!(check_sent_to(&prev, &[640, 0, 5], 1, 10).is_ok());
-        assert_eq!(check_sent_to(&prev, &[0, 0], 1, 1), Err(Reason::WrongLength));
+        assert_eq!(
+            check_sent_to(&prev, &[0, 0], 1, 1),
+            Err(Reason::WrongLength)
+        );
     }
 
     #[test]

@@ -130,7 +130,11 @@ mod tests {
                 assert_eq!(mode(&f), 0o600, "{}", f.display());
             }
         }
-        assert!(std::fs::read_to_string(d.join("m1.pem")).unwrap().contains("BEGIN CERTIFICATE"));
+        assert!(
+            std::fs::read_to_string(d.join("m1.pem"))
+                .unwrap()
+                .contains("BEGIN CERTIFICATE")
+        );
         assert!(init(&d, "f", &["m1".into()]).is_err(), "overwrote keys");
         assert!(init(&d.join("x"), "f", &["world".into()]).is_err());
         let _ = std::fs::remove_dir_all(&d);

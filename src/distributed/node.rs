@@ -154,7 +154,11 @@ pub fn run(
         .events
         .iter()
         .filter(|e| events::onboard_part(e) == OnboardPart::PowerLoss)
-        .filter_map(|e| e.module.filter(|&j| j != me).map(|j| (e.at_s + lost_after_s, j)))
+        .filter_map(|e| {
+            e.module
+                .filter(|&j| j != me)
+                .map(|j| (e.at_s + lost_after_s, j))
+        })
         .collect();
     scheduled_losses.sort_by(|x, y| x.0.total_cmp(&y.0));
     let scheduled: Vec<bool> = (0..n)
@@ -614,7 +618,12 @@ pub fn run(
             None => wire::key(fleet, &module, ch),
         };
         if module != names[me] {
-            errors.refuse(&who, &keyname, Reason::UnexpectedBody, &"not this module's key");
+            errors.refuse(
+                &who,
+                &keyname,
+                Reason::UnexpectedBody,
+                &"not this module's key",
+            );
             continue;
         }
         let env = match wire::decode(fleet, &bytes) {
@@ -631,7 +640,12 @@ pub fn run(
                     continue;
                 }
                 if m.expect.len() != n {
-                    errors.refuse(&who, &keyname, Reason::WrongLength, &"expect has the wrong length");
+                    errors.refuse(
+                        &who,
+                        &keyname,
+                        Reason::WrongLength,
+                        &"expect has the wrong length",
+                    );
                     continue;
                 }
                 // how far the world's clock can be ahead of ours: lock-step, the next tick;
@@ -646,7 +660,12 @@ pub fn run(
                     next_tick
                 };
                 if m.tick > most {
-                    errors.refuse(&who, &keyname, Reason::FutureTick, &format_args!("measurement tick {} (at most {most})", m.tick));
+                    errors.refuse(
+                        &who,
+                        &keyname,
+                        Reason::FutureTick,
+                        &format_args!("measurement tick {} (at most {most})", m.tick),
+                    );
                     continue;
                 }
                 started = true;
@@ -702,7 +721,12 @@ pub fn run(
                 });
             }
             (Channel::Meas, _, _) => {
-                errors.refuse(&who, &keyname, Reason::SenderMismatch, &"measurements and the stop come from the world only");
+                errors.refuse(
+                    &who,
+                    &keyname,
+                    Reason::SenderMismatch,
+                    &"measurements and the stop come from the world only",
+                );
             }
             (Channel::Msg | Channel::State, from, Body::Peer(msg)) => {
                 let kind_ok = matches!(
@@ -711,13 +735,25 @@ pub fn run(
                         | (Channel::State, PeerPayload::State(..))
                 );
                 if !kind_ok {
-                    errors.refuse(&who, &keyname, Reason::UnexpectedBody, &"payload kind does not match the key");
+                    errors.refuse(
+                        &who,
+                        &keyname,
+                        Reason::UnexpectedBody,
+                        &"payload kind does not match the key",
+                    );
                     continue;
                 }
                 // the key names the sender; the body must agree
-                let j = from_seg.as_deref().and_then(|f| names.iter().position(|x| x == f));
+                let j = from_seg
+                    .as_deref()
+                    .and_then(|f| names.iter().position(|x| x == f));
                 let Some(j) = j.filter(|&j| j != me && from == Sender::Node(j as u32)) else {
-                    errors.refuse(&who, &keyname, Reason::SenderMismatch, &"sender does not match the key");
+                    errors.refuse(
+                        &who,
+                        &keyname,
+                        Reason::SenderMismatch,
+                        &"sender does not match the key",
+                    );
                     continue;
                 };
                 let number = match msg.payload {
@@ -726,7 +762,12 @@ pub fn run(
                 };
                 let finite = msg.deliver_at_s.is_finite() && msg.sent_s.is_finite();
                 if !finite || msg.deliver_tick > next_tick + max_latency_ticks {
-                    errors.refuse(&who, &keyname, Reason::FutureTick, &format_args!("delivery tick {}", msg.deliver_tick));
+                    errors.refuse(
+                        &who,
+                        &keyname,
+                        Reason::FutureTick,
+                        &format_args!("delivery tick {}", msg.deliver_tick),
+                    );
                     continue;
                 }
                 if inbox.len() >= MAX_INBOX {
@@ -734,7 +775,12 @@ pub fn run(
                     continue;
                 }
                 if let Err(r) = guards[j].accept(msg.link_seq, number) {
-                    errors.refuse(&who, &keyname, r, &format_args!("link sequence {}, number {number:?}", msg.link_seq));
+                    errors.refuse(
+                        &who,
+                        &keyname,
+                        r,
+                        &format_args!("link sequence {}, number {number:?}", msg.link_seq),
+                    );
                     continue;
                 }
                 let lat = wire::wall_ns().saturating_sub(env.sent_wall_ns) as f64 / 1e3;
@@ -749,18 +795,33 @@ pub fn run(
             }
             (Channel::Op, Sender::Operator, Body::Op(o)) => {
                 if o.is_empty() || o.len() > wire::MAX_OP_LEN {
-                    errors.refuse(&who, &keyname, Reason::WrongLength, &format_args!("operator command of {} bytes", o.len()));
+                    errors.refuse(
+                        &who,
+                        &keyname,
+                        Reason::WrongLength,
+                        &format_args!("operator command of {} bytes", o.len()),
+                    );
                     continue;
                 }
                 if env.sent_wall_ns <= last_op_ns {
-                    errors.refuse(&who, &keyname, Reason::Replay, &"operator command stamped no later than the last");
+                    errors.refuse(
+                        &who,
+                        &keyname,
+                        Reason::Replay,
+                        &"operator command stamped no later than the last",
+                    );
                     continue;
                 }
                 last_op_ns = env.sent_wall_ns;
                 eprintln!("{who}: operator command '{}'", o.escape_debug());
                 op_queue.push_back(o);
             }
-            _ => errors.refuse(&who, &keyname, Reason::UnexpectedBody, &"unexpected body on this key"),
+            _ => errors.refuse(
+                &who,
+                &keyname,
+                Reason::UnexpectedBody,
+                &"unexpected body on this key",
+            ),
         }
     }
 }

@@ -113,7 +113,11 @@ pub fn acl_json5(fleet: &str, modules: &[String]) -> String {
     let policy = |rules: &[&str], subjects: &[&str]| {
         format!(
             "{{rules:[{}],subjects:[{}]}}",
-            rules.iter().map(|r| json_str(r)).collect::<Vec<_>>().join(","),
+            rules
+                .iter()
+                .map(|r| json_str(r))
+                .collect::<Vec<_>>()
+                .join(","),
             subjects
                 .iter()
                 .map(|s| json_str(s))
@@ -157,7 +161,12 @@ pub fn acl_json5(fleet: &str, modules: &[String]) -> String {
         &[format!("{p}/*/cmd"), format!("{p}/*/trace")],
     ));
     // the world: measurements (and stop) and its token
-    rules.push(rule("world_put", &["put"], "ingress", &[format!("{p}/*/meas")]));
+    rules.push(rule(
+        "world_put",
+        &["put"],
+        "ingress",
+        &[format!("{p}/*/meas")],
+    ));
     rules.push(rule(
         "world_token",
         &["liveliness_token"],
@@ -165,9 +174,17 @@ pub fn acl_json5(fleet: &str, modules: &[String]) -> String {
         &[format!("{p}/{WORLD}/alive")],
     ));
     subjects.push(subject("id_world", &[WORLD.into()]));
-    policies.push(policy(&["world_put", "world_token", "world_sub"], &["id_world"]));
+    policies.push(policy(
+        &["world_put", "world_token", "world_sub"],
+        &["id_world"],
+    ));
     // the operator console: operator commands
-    rules.push(rule("operator_put", &["put"], "ingress", &[format!("{p}/*/op")]));
+    rules.push(rule(
+        "operator_put",
+        &["put"],
+        "ingress",
+        &[format!("{p}/*/op")],
+    ));
     subjects.push(subject("id_operator", &[OPERATOR.into()]));
     policies.push(policy(&["operator_put"], &["id_operator"]));
     // each node: its own keys, and node-to-node keys naming it as the sender
@@ -235,15 +252,18 @@ pub fn apply(
     identity: &str,
     modules: &[String],
 ) -> Result<(), DistError> {
-    c.insert_json5("transport/link/rx/max_message_size", &MAX_MESSAGE_BYTES.to_string())?;
+    c.insert_json5(
+        "transport/link/rx/max_message_size",
+        &MAX_MESSAGE_BYTES.to_string(),
+    )?;
     let Security::Mtls { keys } = security else {
         return Ok(());
     };
     let f = identity_files(keys, identity)?;
     let path = |p: &Path| -> Result<String, DistError> {
-        let s = p.to_str().ok_or_else(|| {
-            DistError::Security(format!("{}: not a UTF-8 path", p.display()))
-        })?;
+        let s = p
+            .to_str()
+            .ok_or_else(|| DistError::Security(format!("{}: not a UTF-8 path", p.display())))?;
         Ok(json_str(s))
     };
     c.insert_json5("transport/link/protocols", "[\"tls\"]")?;

@@ -34,9 +34,7 @@ use zenoh::qos::CongestionControl;
 use super::guard::{ActuatorLimits, check_command, check_sent_to};
 use super::refusal::{Reason, Refusals};
 use super::wire::{self, Body, Channel, CmdMsg, FinalMsg, Latency, MeasMsg, Sender};
-use super::{
-    Connect, DistError, Identity, Inbound, StopFlag, recv, subscribe, subscribe_lost,
-};
+use super::{Connect, DistError, Identity, Inbound, StopFlag, recv, subscribe, subscribe_lost};
 use crate::formation::Formation;
 use crate::math::{Vec3, pose_error, rotation};
 use crate::network::NetworkStats;
@@ -297,7 +295,9 @@ pub fn run_with_checkpoints(
     let limits: Vec<ActuatorLimits> = hulls
         .iter()
         .map(|h| match h.thrusters() {
-            Some(t) => ActuatorLimits::Thrusters(t.specs().iter().map(|x| x.max_thrust_n).collect()),
+            Some(t) => {
+                ActuatorLimits::Thrusters(t.specs().iter().map(|x| x.max_thrust_n).collect())
+            }
             None => ActuatorLimits::Force(s.controller.force_limit),
         })
         .collect();
@@ -431,7 +431,12 @@ pub fn run_with_checkpoints(
             return;
         };
         if env.from != Sender::Node(i as u32) {
-            errors.refuse(who, &keyname, Reason::SenderMismatch, &"sender does not match the key");
+            errors.refuse(
+                who,
+                &keyname,
+                Reason::SenderMismatch,
+                &"sender does not match the key",
+            );
             return;
         }
         let recv_ns = wire::wall_ns();
@@ -448,7 +453,12 @@ pub fn run_with_checkpoints(
                     return;
                 }
                 if c.tick > tick {
-                    errors.refuse(who, &keyname, Reason::FutureTick, &format_args!("tick {} at tick {tick}", c.tick));
+                    errors.refuse(
+                        who,
+                        &keyname,
+                        Reason::FutureTick,
+                        &format_args!("tick {} at tick {tick}", c.tick),
+                    );
                     return;
                 }
                 if c.tick < tick || node.cmd.is_some() {
@@ -467,7 +477,12 @@ pub fn run_with_checkpoints(
                 if !(crate::math::all_finite(&c.reference_eta) && c.rotation_rad.is_finite())
                     || c.spec as usize >= specs
                 {
-                    errors.refuse(who, &keyname, Reason::ImplausibleCommand, &"reference, rotation or spec");
+                    errors.refuse(
+                        who,
+                        &keyname,
+                        Reason::ImplausibleCommand,
+                        &"reference, rotation or spec",
+                    );
                     return;
                 }
                 node.last_heard = Instant::now();
@@ -481,18 +496,33 @@ pub fn run_with_checkpoints(
             }
             (Channel::Trace, Body::Trace(t)) => {
                 if t.tick > tick {
-                    errors.refuse(who, &keyname, Reason::FutureTick, &format_args!("trace of tick {}", t.tick));
+                    errors.refuse(
+                        who,
+                        &keyname,
+                        Reason::FutureTick,
+                        &format_args!("trace of tick {}", t.tick),
+                    );
                     return;
                 }
                 if node.trace_tick.is_some_and(|k| t.tick <= k) {
-                    errors.refuse(who, &keyname, Reason::Replay, &format_args!("trace of tick {} again", t.tick));
+                    errors.refuse(
+                        who,
+                        &keyname,
+                        Reason::Replay,
+                        &format_args!("trace of tick {} again", t.tick),
+                    );
                     return;
                 }
                 if t.entries.iter().any(|e| e.module != names[i])
                     || t.switches.len() > 64
                     || t.entries.len() > 4096
                 {
-                    errors.refuse(who, &keyname, Reason::SenderMismatch, &"trace entries of another module");
+                    errors.refuse(
+                        who,
+                        &keyname,
+                        Reason::SenderMismatch,
+                        &"trace entries of another module",
+                    );
                     return;
                 }
                 node.last_heard = Instant::now();
@@ -510,7 +540,12 @@ pub fn run_with_checkpoints(
                 }
                 node.final_report = Some(*f);
             }
-            _ => errors.refuse(who, &keyname, Reason::UnexpectedBody, &"unexpected body on this key"),
+            _ => errors.refuse(
+                who,
+                &keyname,
+                Reason::UnexpectedBody,
+                &"unexpected body on this key",
+            ),
         }
     };
 
@@ -767,7 +802,11 @@ pub fn run_with_checkpoints(
                 ticks: tick,
                 t_s: tick as f64 * dt,
                 dead_nodes: &dead,
-                mode: if opts.realtime { "realtime" } else { "lockstep" },
+                mode: if opts.realtime {
+                    "realtime"
+                } else {
+                    "lockstep"
+                },
             });
             last_checkpoint = Instant::now();
         }
@@ -935,7 +974,9 @@ fn stop_the_dead(nodes: &mut [NodeState], pubs: &[Pub], stop: &[u8]) -> Result<(
     for (node, p) in nodes.iter_mut().zip(pubs) {
         if !node.alive
             && node.final_report.is_none()
-            && node.last_stop.is_none_or(|t| t.elapsed() > Duration::from_secs(1))
+            && node
+                .last_stop
+                .is_none_or(|t| t.elapsed() > Duration::from_secs(1))
         {
             p.put(stop.to_vec()).wait()?;
             node.last_stop = Some(Instant::now());

@@ -54,7 +54,8 @@ impl Attacker {
     ) -> Attacker {
         let mut c = zenoh::Config::default();
         c.insert_json5("mode", "\"peer\"").unwrap();
-        c.insert_json5("scouting/multicast/enabled", "false").unwrap();
+        c.insert_json5("scouting/multicast/enabled", "false")
+            .unwrap();
         let eps: Vec<String> = endpoints
             .iter()
             .map(|e| match creds {
@@ -65,14 +66,20 @@ impl Attacker {
         assert!(eps.iter().all(|e| e.contains("127.0.0.1")), "loopback only");
         c.insert_json5(
             "connect/endpoints",
-            &format!("[{}]", eps.iter().map(|e| q(e)).collect::<Vec<_>>().join(",")),
+            &format!(
+                "[{}]",
+                eps.iter().map(|e| q(e)).collect::<Vec<_>>().join(",")
+            ),
         )
         .unwrap();
         match creds {
             Creds::Plain => {}
             Creds::TlsNoCert { ca } => {
-                c.insert_json5("transport/link/tls/root_ca_certificate", &q(ca.to_str().unwrap()))
-                    .unwrap();
+                c.insert_json5(
+                    "transport/link/tls/root_ca_certificate",
+                    &q(ca.to_str().unwrap()),
+                )
+                .unwrap();
                 c.insert_json5("transport/link/tls/verify_name_on_connect", "false")
                     .unwrap();
             }
@@ -111,7 +118,10 @@ impl Attacker {
                         r.fetch_add(1, Ordering::SeqCst);
                         let mut v = cap.lock().unwrap();
                         if v.len() < 10_000 {
-                            v.push((s.key_expr().as_str().to_string(), s.payload().to_bytes().into_owned()));
+                            v.push((
+                                s.key_expr().as_str().to_string(),
+                                s.payload().to_bytes().into_owned(),
+                            ));
                         }
                     })
                     .wait()
@@ -182,9 +192,15 @@ impl Attacker {
         }
         // a 16 MB operator command (zenoh refuses to reassemble it) and a 2 KB one (our cap)
         if big {
-            sent += self.put(&wire::key(f, m1, Channel::Op), self.seal(Sender::Operator, Body::Op("x".repeat(16 << 20))));
+            sent += self.put(
+                &wire::key(f, m1, Channel::Op),
+                self.seal(Sender::Operator, Body::Op("x".repeat(16 << 20))),
+            );
         }
-        sent += self.put(&wire::key(f, m1, Channel::Op), self.seal(Sender::Operator, Body::Op("d".repeat(2048))));
+        sent += self.put(
+            &wire::key(f, m1, Channel::Op),
+            self.seal(Sender::Operator, Body::Op("d".repeat(2048))),
+        );
         // forged force commands for m1: 50 N, 1e6 N, a thruster command to a force hull
         for actuator in [
             WireActuator::Force(Vec3::new(50.0, 0.0, 0.0)),
@@ -200,7 +216,10 @@ impl Attacker {
                     rotation_rad: 0.0,
                     sent_to: vec![0; n],
                 });
-                sent += self.put(&wire::key(f, m1, Channel::Cmd), self.seal(Sender::Node(self.idx(m1)), body));
+                sent += self.put(
+                    &wire::key(f, m1, Channel::Cmd),
+                    self.seal(Sender::Node(self.idx(m1)), body),
+                );
             }
         }
         // a forged sent_to of 1e9 (a stalled barrier)
@@ -212,18 +231,32 @@ impl Attacker {
             rotation_rad: 0.0,
             sent_to: vec![1_000_000_000; n],
         });
-        sent += self.put(&wire::key(f, m3, Channel::Cmd), self.seal(Sender::Node(self.idx(m3)), body));
+        sent += self.put(
+            &wire::key(f, m3, Channel::Cmd),
+            self.seal(Sender::Node(self.idx(m3)), body),
+        );
         // a forged Grant "from m2" to m3, and forged protocol numbers on m2's link to m1
-        for (to, seq, number) in [(m3, u32::MAX, 5u64), (m1, 40, u64::MAX), (m1, 41, 1_000_000)] {
+        for (to, seq, number) in [
+            (m3, u32::MAX, 5u64),
+            (m1, 40, u64::MAX),
+            (m1, 41, 1_000_000),
+        ] {
             let msg = PeerMsg {
                 link_seq: seq,
                 deliver_tick: tick + 1,
                 deliver_at_s: 0.0,
                 sent_tick: tick,
                 sent_s: 0.0,
-                payload: PeerPayload::Protocol { msg: 1, payload: 0, number },
+                payload: PeerPayload::Protocol {
+                    msg: 1,
+                    payload: 0,
+                    number,
+                },
             };
-            sent += self.put(&wire::peer_key(f, to, Channel::Msg, m2), self.seal(Sender::Node(self.idx(m2)), Body::Peer(msg)));
+            sent += self.put(
+                &wire::peer_key(f, to, Channel::Msg, m2),
+                self.seal(Sender::Node(self.idx(m2)), Body::Peer(msg)),
+            );
         }
         // a Grant on m2's key that claims to be from m1 (body and key disagree)
         let msg = PeerMsg {
@@ -232,11 +265,21 @@ impl Attacker {
             deliver_at_s: 0.0,
             sent_tick: tick,
             sent_s: 0.0,
-            payload: PeerPayload::Protocol { msg: 1, payload: 0, number: 1 },
+            payload: PeerPayload::Protocol {
+                msg: 1,
+                payload: 0,
+                number: 1,
+            },
         };
-        sent += self.put(&wire::peer_key(f, m3, Channel::Msg, m2), self.seal(Sender::Node(self.idx(m1)), Body::Peer(msg)));
+        sent += self.put(
+            &wire::peer_key(f, m3, Channel::Msg, m2),
+            self.seal(Sender::Node(self.idx(m1)), Body::Peer(msg)),
+        );
         // a forged Stop not from the world, and a measurement 1e9 ticks ahead
-        sent += self.put(&wire::key(f, m1, Channel::Meas), self.seal(Sender::Operator, Body::Stop));
+        sent += self.put(
+            &wire::key(f, m1, Channel::Meas),
+            self.seal(Sender::Operator, Body::Stop),
+        );
         let meas = Body::Meas(MeasMsg {
             tick: 1_000_000_000,
             measurement: Default::default(),
@@ -244,7 +287,10 @@ impl Attacker {
             thrusters: vec![],
             expect: vec![0; n],
         });
-        sent += self.put(&wire::key(f, m2, Channel::Meas), self.seal(Sender::World, meas));
+        sent += self.put(
+            &wire::key(f, m2, Channel::Meas),
+            self.seal(Sender::World, meas),
+        );
         // forged trace entries: of another module, and of a tick far ahead
         let entry = |module: &str| TraceEntry {
             t_s: 1.0,
@@ -264,10 +310,21 @@ impl Attacker {
                 entries: vec![entry(module)],
                 switches: vec![],
             });
-            sent += self.put(&wire::key(f, m1, Channel::Trace), self.seal(Sender::Node(self.idx(m1)), body));
+            sent += self.put(
+                &wire::key(f, m1, Channel::Trace),
+                self.seal(Sender::Node(self.idx(m1)), body),
+            );
         }
         // replays of what was heard (peer messages, measurements, commands, traces)
-        let heard: Vec<(String, Vec<u8>)> = self.captured.lock().unwrap().iter().rev().take(200).cloned().collect();
+        let heard: Vec<(String, Vec<u8>)> = self
+            .captured
+            .lock()
+            .unwrap()
+            .iter()
+            .rev()
+            .take(200)
+            .cloned()
+            .collect();
         for (k, b) in heard {
             sent += self.put(&k, b);
         }

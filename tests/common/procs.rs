@@ -158,4 +158,3 @@ pub fn assert_same(a: &Path, b: &Path, file: &str) {
 pub fn world_endpoint(line: &str) -> String {
     line.rsplit(' ').next().unwrap().to_string()
 }
-

@@ -249,7 +249,9 @@ fn mark_interrupted(out: &std::path::Path, why: &str, kids: &Children) {
         .ok()
         .and_then(|b| serde_json::from_slice(&b).ok())
         .unwrap_or_else(|| serde_json::json!({ "partial": "the world wrote no checkpoint" }));
-    if v.get("distributed").is_some_and(|d| d["interrupted"] == false) {
+    if v.get("distributed")
+        .is_some_and(|d| d["interrupted"] == false)
+    {
         // the world finished its outputs before it ended: leave them
         return;
     }

@@ -9,6 +9,8 @@ mod campaign;
 #[cfg(feature = "zenoh")]
 mod fleet;
 #[cfg(feature = "zenoh")]
+mod keys;
+#[cfg(feature = "zenoh")]
 mod net;
 #[cfg(feature = "zenoh")]
 mod node;
@@ -16,8 +18,6 @@ mod node;
 mod op;
 #[cfg(feature = "zenoh")]
 mod world;
-#[cfg(feature = "zenoh")]
-mod keys;
 
 use clap::{Parser, Subcommand};
 use flotilla::sim::{LoadedScenario, RunOutput, Simulation, plot};
@@ -488,6 +488,8 @@ fn check_timed(
         }
     }
     Ok(ExitCode::from(report.exit_code()))
+}
+
 /// The report as JSON: a property the check did not decide has `"holds": null` (its
 /// `verdict` is `inconclusive`), so a script reading `holds` is not told `false` (issue 24).
 fn report_json(report: &flotilla::verify::CheckReport) -> serde_json::Value {

@@ -87,7 +87,14 @@ pub fn world(a: WorldArgs) -> AnyResult<ExitCode> {
             let per: Vec<String> = d
                 .refused_total
                 .iter()
-                .map(|(r, c)| format!("{} {c}", serde_json::to_string(r).unwrap_or_default().trim_matches('"')))
+                .map(|(r, c)| {
+                    format!(
+                        "{} {c}",
+                        serde_json::to_string(r)
+                            .unwrap_or_default()
+                            .trim_matches('"')
+                    )
+                })
                 .collect();
             println!("  refused: {}", per.join(", "));
         }
