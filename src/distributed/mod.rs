@@ -96,11 +96,11 @@ impl From<zenoh::Error> for DistError {
     }
 }
 
-/// How a process joins the zenoh network.
 /// How long a node or the operator console keeps trying to reach the world when it starts
 /// (ms): the world may start after them.
 pub const CONNECT_TIMEOUT_MS: u64 = 60_000;
 
+/// How a process joins the zenoh network.
 #[derive(Clone, Debug)]
 pub struct Connect {
     /// Endpoints to listen on (e.g. `tcp/127.0.0.1:7447`).

@@ -307,6 +307,13 @@ pub fn step(
                 }
             }
             StepEvent::Supervisor(SupervisorKind::Refused, _) => return,
+            // the contract monitor (issue 23) raises it only while M runs, and changes nothing
+            StepEvent::Supervisor(SupervisorKind::ContractExceeded, m) => {
+                if !matches(m, t.cur) {
+                    return;
+                }
+                t
+            }
             StepEvent::Other => t,
         }
     };

@@ -88,7 +88,8 @@ pub(crate) fn trigger_record(m: &Model, i: usize, cause: &Cause) -> TriggerRecor
 }
 
 /// Does global message `msg` carry a payload in any automaton?
-fn has_payload(m: &Model, msg: u16) -> bool {
+/// Whether message `msg` carries a payload in any automaton's declaration.
+pub(crate) fn has_payload(m: &Model, msg: u16) -> bool {
     let Some(name) = m.sys.messages.get(msg as usize) else {
         return false;
     };

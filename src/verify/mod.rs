@@ -227,10 +227,6 @@ pub fn prepare(opts: &CheckOptions) -> Result<Prepared, VerifyError> {
 pub fn prepare_model(opts: &CheckOptions) -> Result<(Model, Vec<PathBuf>), VerifyError> {
     let (autos, propf) = collect_files(&opts.paths)?;
     let names = ManoeuvreNames::from_dir(opts.manoeuvre_dir.as_deref())?;
-    let facts = commands::Facts::load(
-        opts.manoeuvre_dir.as_deref(),
-        opts.initial_manoeuvre.as_deref(),
-    )?;
     let automata = load_automata(&autos, &names)?;
     let sys = match &opts.instances {
         None if !opts.replicate.is_empty() => {
@@ -270,6 +266,10 @@ fn prepare_properties(
     propf: &[PathBuf],
     opts: &CheckOptions,
 ) -> Result<Prepared, VerifyError> {
+    let facts = commands::Facts::load(
+        opts.manoeuvre_dir.as_deref(),
+        opts.initial_manoeuvre.as_deref(),
+    )?;
     let mut cp = vec![];
     for (path, f) in load_properties(propf)? {
         let mut c = props::compile(&f, &path, &model, opts.symmetry)?;

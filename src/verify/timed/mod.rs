@@ -457,10 +457,17 @@ pub fn timed_trace(
                             message: m.sys.messages[w.msg as usize].clone(),
                             payload: w.payload,
                             fate,
+                            payload_less: !super::counterexample::has_payload(m, w.msg),
                         }
                     })
                     .collect(),
                 discarded_duplicate: matches!(l.cause, Cause::Discard { .. }),
+                payload_less: match l.cause {
+                    Cause::Recv { code, .. } => {
+                        !super::counterexample::has_payload(m, m.wire(code).msg)
+                    }
+                    _ => false,
+                },
             },
             earliest_s: secs(tm.earliest, sys.res),
             latest_s: tm.latest.map(|x| secs(x, sys.res)),
