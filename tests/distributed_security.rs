@@ -67,7 +67,7 @@ fn secured_fleet_shuts_out_the_uncertified_and_refuses_the_wrong_identity() {
         .collect();
     assert_eq!(eps.len(), 1, "only the world listens: {seen:?}");
     assert!(
-        eps.iter().all(|e| e.starts_with("tls/127.0.0.1:")),
+        eps.iter().all(|e| e.starts_with("quic/127.0.0.1:")),
         "{eps:?}"
     );
     let modules = ["m1", "m2", "m3"];

@@ -21,7 +21,7 @@
 //! order, which is the simulator's (delivery time, global send sequence) order.
 //!
 //! Sessions are zenoh peers; [`Connect`] sets the endpoints (tests and `flotilla fleet` use
-//! explicit `tls/127.0.0.1:PORT` endpoints with multicast scouting off) and the security
+//! explicit `quic/127.0.0.1:PORT` endpoints with multicast scouting off) and the security
 //! ([`security`]: mTLS and access control by certificate common name, or plain TCP when asked).
 //! Every input from the wire is bounded and checked ([`guard`]), and each refusal is counted
 //! per reason ([`refusal`]); a refusal never ends a run.

@@ -3,7 +3,7 @@
 //! - **mTLS** on every link (`transport/link/tls`): each process presents the certificate of
 //!   its identity (a module's name, [`WORLD`], [`OPERATOR`]) signed by the fleet's CA, and
 //!   accepts only peers whose certificate the same CA signed (`enable_mtls`); plain TCP is not
-//!   accepted at all (`transport/link/protocols: ["tls"]`). A peer without a certificate gets no
+//!   accepted at all (`transport/link/protocols: ["quic"]`, TLS 1.3 inside QUIC). A peer without a certificate gets no
 //!   session.
 //! - **Access control** by certificate common name (`access_control`, default deny, applied by
 //!   every process to what arrives from each peer): the world may publish only the
@@ -266,7 +266,12 @@ pub fn apply(
             .ok_or_else(|| DistError::Security(format!("{}: not a UTF-8 path", p.display())))?;
         Ok(json_str(s))
     };
-    c.insert_json5("transport/link/protocols", "[\"tls\"]")?;
+    // QUIC (TLS 1.3 inside quinn), not zenoh's TLS-over-TCP link: zenoh-link-tls 1.10 reads and
+    // writes one rustls stream from two tasks at once, and a write that meets a read in
+    // `process_new_packets` fails with "handshake not complete" and closes the link (measured:
+    // the station's link to the world closed within 2 s of a lock-step Fig 9 run). The QUIC link
+    // takes the same `transport/link/tls` settings.
+    c.insert_json5("transport/link/protocols", "[\"quic\"]")?;
     c.insert_json5("transport/link/tls/root_ca_certificate", &path(&f.ca)?)?;
     c.insert_json5("transport/link/tls/listen_certificate", &path(&f.cert)?)?;
     c.insert_json5("transport/link/tls/listen_private_key", &path(&f.key)?)?;
@@ -285,11 +290,11 @@ pub fn apply(
     Ok(())
 }
 
-/// Check that every endpoint suits `security` (`tls/` with mTLS, `tcp/` without).
+/// Check that every endpoint suits `security` (`quic/` with mTLS, `tcp/` without).
 pub fn check_endpoints(security: &Security, endpoints: &[String]) -> Result<(), DistError> {
     let want = match security {
         Security::Insecure => "tcp/",
-        Security::Mtls { .. } => "tls/",
+        Security::Mtls { .. } => "quic/",
     };
     for e in endpoints {
         if !e.starts_with(want) {
@@ -297,7 +302,8 @@ pub fn check_endpoints(security: &Security, endpoints: &[String]) -> Result<(), 
                 "endpoint '{e}': {} (use {want}HOST:PORT)",
                 match security {
                     Security::Insecure => "--insecure runs plain TCP",
-                    Security::Mtls { .. } => "a secured fleet listens and connects over TLS only",
+                    Security::Mtls { .. } =>
+                        "a secured fleet listens and connects over QUIC (mTLS) only",
                 }
             )));
         }
@@ -329,8 +335,8 @@ mod tests {
         let m = Security::Mtls {
             keys: PathBuf::from("k"),
         };
-        assert!(check_endpoints(&m, &["tls/127.0.0.1:1".into()]).is_ok());
+        assert!(check_endpoints(&m, &["quic/127.0.0.1:1".into()]).is_ok());
         assert!(check_endpoints(&m, &["tcp/127.0.0.1:1".into()]).is_err());
-        assert!(check_endpoints(&Security::Insecure, &["tls/127.0.0.1:1".into()]).is_err());
+        assert!(check_endpoints(&Security::Insecure, &["quic/127.0.0.1:1".into()]).is_err());
     }
 }

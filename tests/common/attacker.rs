@@ -59,7 +59,7 @@ impl Attacker {
         let eps: Vec<String> = endpoints
             .iter()
             .map(|e| match creds {
-                Creds::Plain => e.replacen("tls/", "tcp/", 1),
+                Creds::Plain => e.replacen("quic/", "tcp/", 1),
                 _ => e.clone(),
             })
             .collect();

@@ -105,7 +105,7 @@ pub fn fleet(a: FleetArgs) -> AnyResult<ExitCode> {
         Some(b) => vec![b],
         None => free_ports(1)?,
     };
-    let scheme = if a.insecure { "tcp" } else { "tls" };
+    let scheme = if a.insecure { "tcp" } else { "quic" };
     let ep = |p: u16| format!("{scheme}/127.0.0.1:{p}");
     let mut _temp_keys = None;
     let security: Vec<std::ffi::OsString> = if a.insecure {

@@ -9,10 +9,10 @@ pub struct NetArgs {
     /// Fleet name, the second segment of every key (default: the scenario's name).
     #[arg(long)]
     pub fleet: Option<String>,
-    /// zenoh endpoint to listen on (repeatable), e.g. tls/0.0.0.0:7447 (tcp/... with --insecure).
+    /// zenoh endpoint to listen on (repeatable), e.g. quic/0.0.0.0:7447 (tcp/... with --insecure).
     #[arg(long)]
     pub listen: Vec<String>,
-    /// zenoh endpoint to connect to (repeatable), e.g. tls/10.0.0.2:7447.
+    /// zenoh endpoint to connect to (repeatable), e.g. quic/10.0.0.2:7447.
     #[arg(long)]
     pub connect: Vec<String>,
     /// A zenoh configuration file (JSON5); --listen/--connect and the security apply on top.
