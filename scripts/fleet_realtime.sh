@@ -4,13 +4,14 @@
 # machine over loopback, the fraction of missed command deadlines and the latencies.
 # Each size runs secured (mTLS and access control, the fleet's ephemeral keys) and `--insecure`
 # (plain TCP), one after the other, so the two are measured in the same minutes.
-# Usage: scripts/fleet_realtime.sh [SECONDS] [N...]   (needs `cargo build --release` first)
+# Usage: scripts/fleet_realtime.sh [SECONDS] [N...]   (needs `cargo build --release` first;
+# FLOTILLA_BIN=PATH runs another build, e.g. the test profile's target/debug/flotilla)
 # SECURITY=secured or SECURITY=insecure runs only that one.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 secs=${1:-20}; shift || true
 sizes=${*:-4 8 16 24 32}
-bin=${CARGO_TARGET_DIR:-target}/release/flotilla
+bin=${FLOTILLA_BIN:-${CARGO_TARGET_DIR:-target}/release/flotilla}
 modes=${SECURITY:-secured insecure}
 dir=$(mktemp -d)
 trap 'rm -rf "$dir"' EXIT

@@ -135,8 +135,10 @@ fn a_killed_world_stops_every_node_cleanly_and_leaves_a_partial_output() {
     assert_eq!(ends.len(), 3, "{seen:?}");
     for (who, status, secs) in &ends {
         assert_eq!(status, "exit status 0", "node {who}");
-        // docs/distributed.md: within 1 s of the world's token going (its process died)
-        assert!(*secs <= 1.0, "node {who} took {secs} s");
+        // docs/distributed.md: within the link lease (a killed process sends nothing more over
+        // QUIC; its token goes when the lease runs out) and 1 s
+        let bound = flotilla::distributed::LEASE_MS as f64 / 1000.0 + 1.0;
+        assert!(*secs <= bound, "node {who} took {secs} s (bound {bound} s)");
     }
     assert!(killed.elapsed() < Duration::from_secs(30));
     let s = summary(&out);

@@ -100,6 +100,10 @@ impl From<zenoh::Error> for DistError {
 /// (ms): the world may start after them.
 pub const CONNECT_TIMEOUT_MS: u64 = 60_000;
 
+/// zenoh's link lease (ms): a link silent for this long is closed, and the liveliness tokens
+/// that came over it go (how a node learns that the world died, and the world that a node did).
+pub const LEASE_MS: u64 = 3_000;
+
 /// How a process joins the zenoh network.
 #[derive(Clone, Debug)]
 pub struct Connect {
@@ -177,6 +181,10 @@ impl Connect {
             "transport/link/tx/queue/congestion_control/block/wait_before_close",
             "5000000",
         )?;
+        // a link whose far end sends nothing (keep-alives every LEASE_MS / 4) for LEASE_MS is
+        // closed: over QUIC (UDP) a killed process sends no reset, so this is how fast a node
+        // learns that the world died, and the world that a node did (zenoh's default: 10 s)
+        c.insert_json5("transport/link/tx/lease", &LEASE_MS.to_string())?;
         c.insert_json5(
             "scouting/multicast/enabled",
             if self.multicast { "true" } else { "false" },

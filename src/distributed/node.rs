@@ -538,25 +538,34 @@ pub fn run(
                 continue;
             }
         }
-        // a turn of this loop never takes long: a long gap means the process was stopped
-        // (SIGSTOP, a debugger, a frozen VM); what arrived meanwhile is stale
+        // wait for something
+        let ev = match backlog.pop_front() {
+            Some(ev) => Some(ev),
+            None => recv(&rx, Duration::from_millis(100)),
+        };
+        // a turn of this loop never takes long (the wait above is 0.1 s at most): a long gap
+        // means the process was stopped (SIGSTOP, a debugger, a frozen VM), perhaps inside the
+        // wait; what arrived meanwhile, `ev` included, is stale. Checked after the wait, so the
+        // first event after a stall (often the world's lost link) is never taken as fresh.
         let gap = last_turn.elapsed();
         last_turn = Instant::now();
-        if gap > STALL {
+        let ev = if gap > STALL {
             pending_meas = None;
-            while let Ok(ev) = rx.try_recv() {
-                backlog.push_back(ev);
+            // `ev` is older than everything still queued: it stays first
+            if let Some(e) = ev {
+                backlog.push_front(e);
+            }
+            while let Ok(e) = rx.try_recv() {
+                backlog.push_back(e);
             }
             stale_left = backlog.len();
             eprintln!(
                 "{who}: resumed after a stall of {:.1} s: dropping the measurements that arrived meanwhile, waiting for a fresh one",
                 gap.as_secs_f64()
             );
-        }
-        // wait for something
-        let ev = match backlog.pop_front() {
-            Some(ev) => Some(ev),
-            None => recv(&rx, Duration::from_millis(100)),
+            backlog.pop_front()
+        } else {
+            ev
         };
         let stale = stale_left > 0;
         stale_left = stale_left.saturating_sub(1);
@@ -576,6 +585,16 @@ pub fn run(
                     tick: next_tick,
                     why: format!("no measurement for {:?}", opts.world_timeout),
                 });
+            } else if session.info().routers_zid().wait().next().is_none() {
+                // the link to the world (this client's router) is gone: its lease ran out or it
+                // closed. The world's liveliness token usually goes at the same time, but a
+                // client does not always get that undeclaration once its only link is gone
+                // (measured: 2 of 3 nodes missed it in one killed-world run)
+                close_in_background(session);
+                return Err(DistError::WorldLost {
+                    tick: next_tick,
+                    why: "its link to the world closed".into(),
+                });
             }
             continue;
         };
@@ -591,7 +610,7 @@ pub fn run(
             }
             Inbound::Lost(m) if m == wire::WORLD => {
                 // nothing will apply a command any more: publish nothing, stop
-                let _ = session.close().wait();
+                close_in_background(session);
                 return Err(DistError::WorldLost {
                     tick: next_tick,
                     why: "its liveliness token went".into(),
@@ -828,6 +847,15 @@ pub fn run(
 
 /// A turn of the node's loop longer than this means the process was stopped.
 const STALL: Duration = Duration::from_secs(1);
+
+/// Close the session of a node that lost the world without waiting for it: over QUIC, zenoh's
+/// close waits (up to 10 s) for the dead world to acknowledge (measured: a node stuck 7 s in
+/// `close` after a killed world, until `fleet` killed it). The node's process ends next.
+fn close_in_background(session: zenoh::Session) {
+    std::thread::spawn(move || {
+        let _ = session.close().wait();
+    });
+}
 /// Realtime: how many ticks beyond what the wall clock allows a measurement may be.
 const MAX_TICKS_AHEAD: u64 = 5;
 /// Peer messages waiting for their delivery tick, at most.
