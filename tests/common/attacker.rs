@@ -22,9 +22,9 @@ use zenoh::Wait;
 pub enum Creds {
     /// Plain TCP (the endpoints' scheme is rewritten to `tcp/`).
     Plain,
-    /// TLS trusting `ca`, no client certificate.
+    /// QUIC (TLS 1.3) trusting `ca`, no client certificate.
     TlsNoCert { ca: PathBuf },
-    /// TLS with a client certificate (`dir/<id>.pem`, `dir/<id>.key`, `dir/ca.pem`).
+    /// QUIC (TLS 1.3) with a client certificate (`dir/<id>.pem`, `dir/<id>.key`, `dir/ca.pem`).
     Cert { dir: PathBuf, id: String },
 }
 
@@ -86,6 +86,9 @@ impl Attacker {
             Creds::Cert { dir, id } => {
                 let f = |n: &str| q(dir.join(n).to_str().unwrap());
                 c.insert_json5("transport/link/tls/root_ca_certificate", &f("ca.pem"))
+                    .unwrap();
+                // present the certificate (QUIC sends a client certificate only with mTLS on)
+                c.insert_json5("transport/link/tls/enable_mtls", "true")
                     .unwrap();
                 for side in ["connect", "listen"] {
                     c.insert_json5(
