@@ -8,7 +8,7 @@
 //!
 //! 1. `flotilla check` (untimed) on `tests/automata/short_lease/stationary.ron` (the shipped
 //!    platform with `lease_t` = 100 s) and the shipped mover: every property holds.
-//! 2. `flotilla check --timed` with the assemble contract ([120, 200] s,
+//! 2. `flotilla check --timed` with the assemble contract ([90, 200] s,
 //!    `automata/manoeuvres/assemble.ron`): `lease_not_spurious` fails, with the timed trace
 //!    (each step's [earliest, latest] and one concrete time).
 //! 3. The trace's operator commands at their concrete times (+ 2 s) in
@@ -105,8 +105,8 @@ fn main() -> AnyResult<()> {
         let active = out
             .switches
             .iter()
-            .filter(|s| &s.module == mover && s.switch.t_s <= e.t_s)
-            .last()
+            .rev()
+            .find(|s| &s.module == mover && s.switch.t_s <= e.t_s)
             .map(|s| (s.switch.to.clone(), s.switch.t_s));
         if let Some((m, since)) = active {
             println!(

@@ -220,10 +220,10 @@ impl Ctx<'_> {
         if m.settle_s.is_none_or(|t| t > a.settle_s) {
             why.push(format!("settle {:?}", m.settle_s));
         }
-        if !(m.rms_rate_n_s <= a.budget_force) {
+        if m.rms_rate_n_s.is_nan() || m.rms_rate_n_s > a.budget_force {
             why.push(format!("dF/dt {:.3}", m.rms_rate_n_s));
         }
-        if !(m.rms_moment_rate_nm_s <= a.budget_moment) {
+        if m.rms_moment_rate_nm_s.is_nan() || m.rms_moment_rate_nm_s > a.budget_moment {
             why.push(format!("dN/dt {:.4}", m.rms_moment_rate_nm_s));
         }
         if why.is_empty() {

@@ -205,3 +205,41 @@ fn a_module_that_lost_power_is_left_out_of_home_and_docked() {
         "{csv}"
     );
 }
+
+#[test]
+fn a_lossy_fig9_campaign_reports_assemble_against_its_contract() {
+    // issue 23: the fig9 docking at 30 % loss, a few seeds; every completed `assemble` stint is
+    // measured against the shipped contract (automata/manoeuvres/assemble.ron)
+    let p = plan(
+        "fig9_docking.ron",
+        420.0,
+        3,
+        Some(1),
+        &["protocol.network.loss=0.3"],
+    );
+    let recs = campaign::run_plan(&p, Shard::ALL, 2, &|_| {}).unwrap();
+    let r = Report::from_records(&p, recs.clone()).unwrap();
+    let c = r
+        .contracts
+        .iter()
+        .find(|c| c.manoeuvre == "assemble")
+        .expect("assemble declares a contract");
+    let stints: Vec<_> = recs
+        .iter()
+        .flat_map(|r| r.manoeuvres.iter())
+        .filter(|m| m.manoeuvre == "assemble")
+        .collect();
+    assert!(!stints.is_empty(), "no assemble stint in three lossy runs");
+    assert!(c.completed.n >= 1, "{c:?}");
+    assert_eq!(
+        c.completed.n,
+        stints.iter().filter(|m| m.completed).count(),
+        "every completed stint is in the report"
+    );
+    let (lo, hi) = (c.completed.min.unwrap(), c.completed.max.unwrap());
+    assert!(lo <= hi && lo > 0.0, "{c:?}");
+    // the report's margins are the durations against the declared bounds
+    assert!((c.margin_below_s.unwrap() - (lo - c.min_s)).abs() < 1e-9);
+    assert!((c.margin_above_s.unwrap() - (c.max_s - hi)).abs() < 1e-9);
+    assert_eq!(c.supported, c.left_contract == 0 && c.completed.n > 0);
+}

@@ -379,8 +379,8 @@ fn the_short_lease_trace_in_the_closed_loop_expires_mid_approach() {
     let active = out
         .switches
         .iter()
-        .filter(|s| s.module == granted && s.switch.t_s <= expiry.t_s)
-        .last()
+        .rev()
+        .find(|s| s.module == granted && s.switch.t_s <= expiry.t_s)
         .unwrap();
     assert_eq!(
         active.switch.to, "assemble",

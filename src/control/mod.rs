@@ -414,6 +414,9 @@ impl Default for ControllerSpec {
 
 /// Any of the laws (enum dispatch: no boxing in the loop). The name is historical: the PID
 /// baseline is one of its variants too ([`FeedbackLaw`] is an alias).
+// one law per module, held inline by its stack: the size difference (the adaptive law's
+// estimates, ~0.9 kB) costs nothing per step, a box would cost an indirection per step
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Debug)]
 pub enum Dsc {
     /// Robust.

@@ -1013,23 +1013,6 @@ pub(crate) fn read_error(path: &Path, e: &std::io::Error) -> Finding {
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn scanner_finds_items() {
-        let t = "(\n  name: \"x\", // c\n  states: [\"A\", \"B\"],\n  transitions: [ (from: \"A\"), (from: \"B\") ],\n)";
-        let l = scan(t);
-        let st = l.fields.iter().find(|f| f.0 == "states").unwrap();
-        assert_eq!(st.3.len(), 2);
-        assert_eq!(&t[st.3[1].clone()], "\"B\"");
-        let tr = l.fields.iter().find(|f| f.0 == "transitions").unwrap();
-        assert_eq!(tr.3.len(), 2);
-        assert_eq!(&t[tr.3[1].clone()], "(from: \"B\")");
-    }
-}
-
 /// Does `text` look like a scenario (top-level `fleet:` and `duration_s:`)?
 fn looks_like_scenario(text: &str) -> bool {
     let fields: Vec<String> = scan(text).fields.into_iter().map(|f| f.0).collect();
@@ -1151,4 +1134,21 @@ pub fn command_findings(
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn scanner_finds_items() {
+        let t = "(\n  name: \"x\", // c\n  states: [\"A\", \"B\"],\n  transitions: [ (from: \"A\"), (from: \"B\") ],\n)";
+        let l = scan(t);
+        let st = l.fields.iter().find(|f| f.0 == "states").unwrap();
+        assert_eq!(st.3.len(), 2);
+        assert_eq!(&t[st.3[1].clone()], "\"B\"");
+        let tr = l.fields.iter().find(|f| f.0 == "transitions").unwrap();
+        assert_eq!(tr.3.len(), 2);
+        assert_eq!(&t[tr.3[1].clone()], "(from: \"B\")");
+    }
 }

@@ -195,7 +195,7 @@ pub struct ErrorStats {
 }
 
 impl ErrorStats {
-    /// Statistics over `window` (see [`StatsWindow`]); `default()` is the window from the
+    /// Statistics over `window` (see `StatsWindow`); `default()` is the window from the
     /// settle instant.
     pub fn with_window(window: StatsWindow) -> Self {
         Self {

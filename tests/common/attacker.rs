@@ -28,6 +28,9 @@ pub enum Creds {
     Cert { dir: PathBuf, id: String },
 }
 
+/// What an attacker heard and keeps to replay: (key, payload).
+type Captured = Vec<(String, Vec<u8>)>;
+
 /// The attacker's session, what it heard and what it keeps to replay.
 pub struct Attacker {
     session: zenoh::Session,
@@ -35,7 +38,7 @@ pub struct Attacker {
     modules: Vec<String>,
     /// Samples received.
     pub received: Arc<AtomicU64>,
-    captured: Arc<Mutex<Vec<(String, Vec<u8>)>>>,
+    captured: Arc<Mutex<Captured>>,
     _subs: Vec<zenoh::pubsub::Subscriber<()>>,
 }
 

@@ -306,8 +306,8 @@ impl Dbm {
         for &k in keep {
             is_kept[k] = true;
         }
-        for y in 1..n {
-            if is_kept[y] {
+        for (y, &kept) in is_kept.iter().enumerate().skip(1) {
+            if kept {
                 continue;
             }
             for j in 0..n {

@@ -268,11 +268,14 @@ impl Compiler<'_> {
     }
 }
 
+/// The compiled timed properties: each property's goals, every goal, the bounded responses.
+type Compiled = (Vec<PropGoals>, Vec<GoalDef>, Vec<WithinGoal>);
+
 fn compile_all(
     m: &Model,
     files: &[(PathBuf, PropertyFile)],
     res: f64,
-) -> Result<(Vec<PropGoals>, Vec<GoalDef>, Vec<WithinGoal>), VerifyError> {
+) -> Result<Compiled, VerifyError> {
     let mut props: Vec<PropGoals> = vec![];
     let mut goals = vec![];
     let mut withins = vec![];
@@ -557,12 +560,13 @@ pub fn check_timed(p: &TimedPrepared, limits: ZoneLimits) -> Result<TimedReport,
         for (label, gi) in &q.goals {
             let f = g.found[*gi];
             match (q.kind, f) {
-                (TimedKind::Reachable, Some(id)) => {
-                    if trace.is_none() && verdict == Verdict::Holds {
-                        message = "reachable; the trace is a shortest witness".into();
-                        trace = Some(timed_trace(&sys, &g, id, None)?);
-                    }
+                (TimedKind::Reachable, Some(id))
+                    if trace.is_none() && verdict == Verdict::Holds =>
+                {
+                    message = "reachable; the trace is a shortest witness".into();
+                    trace = Some(timed_trace(&sys, &g, id, None)?);
                 }
+                (TimedKind::Reachable, Some(_)) => {}
                 (TimedKind::Reachable, None) if complete => {
                     verdict = Verdict::Violated;
                     message = format!("no reachable state satisfies the goal{}", at(label));

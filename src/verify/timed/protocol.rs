@@ -494,11 +494,11 @@ impl<'a> ProtocolTimed<'a> {
             let cmd = a.transitions[tr as usize]
                 .actions
                 .iter()
-                .filter_map(|x| match x {
+                .rev()
+                .find_map(|x| match x {
                     Act::Command { manoeuvre, .. } => Some(*manoeuvre),
                     _ => None,
-                })
-                .last();
+                });
             if let Some(local) = cmd {
                 man = match self.local_man[i].get(local as usize).copied().flatten() {
                     Some(g) => g as u8 + 2,

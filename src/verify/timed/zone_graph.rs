@@ -133,6 +133,10 @@ struct Expansion<S, L> {
     deadlock: bool,
 }
 
+/// One frontier state's expansion, or the error it met.
+type ExpansionResult<T> =
+    Result<Expansion<<T as TimedSystem>::State, <T as TimedSystem>::Label>, VerifyError>;
+
 fn expand_one<T: TimedSystem>(
     sys: &T,
     max: &[i32],
@@ -282,7 +286,7 @@ pub fn explore<T: TimedSystem>(
             g.stopped = Some(format!("time limit of {s} s hit"));
             break;
         }
-        let exps: Vec<Result<Expansion<T::State, T::Label>, VerifyError>> = pool.install(|| {
+        let exps: Vec<ExpansionResult<T>> = pool.install(|| {
             frontier
                 .par_iter()
                 .map(|&id| {
