@@ -96,6 +96,31 @@ impl From<zenoh::Error> for DistError {
     }
 }
 
+/// zenoh's user/password and public-key authentication are not compiled in (this crate builds
+/// zenoh without `auth_usrpwd` / `auth_pubkey`): zenoh would accept such a section of a
+/// `--zenoh-config` file and enforce nothing, so it is refused (identities are the mTLS
+/// certificates of `--keys`).
+fn refuse_unbuilt_auth(c: &zenoh::Config, file: &std::path::Path) -> Result<(), DistError> {
+    for key in [
+        "transport/auth/usrpwd/user",
+        "transport/auth/usrpwd/password",
+        "transport/auth/usrpwd/dictionary_file",
+        "transport/auth/pubkey/public_key_pem",
+        "transport/auth/pubkey/private_key_pem",
+        "transport/auth/pubkey/public_key_file",
+        "transport/auth/pubkey/private_key_file",
+        "transport/auth/pubkey/known_keys_file",
+    ] {
+        if c.get_json(key).is_ok_and(|v| v != "null") {
+            return Err(DistError::Security(format!(
+                "{}: `{key}` is set, but zenoh's user/password and public-key authentication are not built into flotilla and would not be enforced; fleets authenticate with mTLS (--keys)",
+                file.display()
+            )));
+        }
+    }
+    Ok(())
+}
+
 /// How long a node or the operator console keeps trying to reach the world when it starts
 /// (ms): the world may start after them.
 pub const CONNECT_TIMEOUT_MS: u64 = 60_000;
@@ -155,7 +180,11 @@ impl Connect {
         security::check_endpoints(&self.security, &self.listen)?;
         security::check_endpoints(&self.security, &self.connect)?;
         let mut c = match &self.config_file {
-            Some(p) => zenoh::Config::from_file(p)?,
+            Some(p) => {
+                let c = zenoh::Config::from_file(p)?;
+                refuse_unbuilt_auth(&c, p)?;
+                c
+            }
             None => zenoh::Config::default(),
         };
         security::apply(&mut c, &self.security, who.fleet, who.name, who.modules)?;
@@ -366,4 +395,33 @@ pub fn send_operator(
     std::thread::sleep(Duration::from_millis(100));
     let _ = session.close().wait();
     Ok(())
+}
+
+#[cfg(test)]
+mod auth_tests {
+    use super::*;
+
+    #[test]
+    fn a_zenoh_config_with_usrpwd_is_refused() {
+        let dir = std::env::temp_dir().join(format!("flotilla-usrpwd-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let f = dir.join("z.json5");
+        std::fs::write(
+            &f,
+            "{transport:{auth:{usrpwd:{user:\"u\",password:\"p\"}}}}",
+        )
+        .unwrap();
+        let mut k = Connect::new(vec![], vec!["tcp/127.0.0.1:1".into()], Security::Insecure);
+        k.config_file = Some(f.clone());
+        let who = Identity {
+            fleet: "f",
+            name: "m1",
+            modules: &["m1".to_string()],
+        };
+        let e = k.config(who).unwrap_err().to_string();
+        assert!(e.contains("transport/auth/usrpwd/user"), "{e}");
+        std::fs::write(&f, "{transport:{link:{tx:{lease:5000}}}}").unwrap();
+        assert!(k.config(who).is_ok(), "an ordinary config file is taken");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }
