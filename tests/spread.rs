@@ -151,6 +151,8 @@ fn a_lossy_campaign_has_a_success_rate() {
     assert_eq!(r.all.success_rate, 1.0, "{:?}", r.failures);
     assert!(r.all.success_state_fraction >= 0.75, "{:?}", r.all);
     assert!(r.all.time_to_success_s.p50.unwrap() > 16.0, "{:?}", r.all);
+    // the spread never runs `assemble`: its contract is not reported (it says nothing of it)
+    assert!(r.contracts.is_empty(), "{:?}", r.contracts);
     // an unknown success state is refused before anything runs
     let l = flotilla::sim::LoadedScenario::load(&p).unwrap();
     let e = Plan::new(l, &p, 1, None, vec![], 0.0, &["Cleared".into()]).unwrap_err();

@@ -168,12 +168,18 @@ pub fn reports_for(plan: &super::Plan, runs: &[ManoeuvreRun]) -> Vec<ContractRep
     }
 }
 
-/// Per manoeuvre of `library` with a contract: its stints in `runs` against it.
+/// Per manoeuvre of `library` with a contract that ran at least once: its stints in `runs`
+/// against it.
 pub fn contract_reports(library: &ManoeuvreLibrary, runs: &[ManoeuvreRun]) -> Vec<ContractReport> {
     let mut out = vec![];
     for c in library.specs() {
         let Some(k) = &c.spec.contract else { continue };
         let mine: Vec<&ManoeuvreRun> = runs.iter().filter(|r| r.manoeuvre == c.spec.name).collect();
+        // a manoeuvre the campaign never ran says nothing about its contract (e.g. assemble
+        // in a campaign of automata/spread): not reported, rather than "NOT supported"
+        if mine.is_empty() {
+            continue;
+        }
         let done: Vec<f64> = mine
             .iter()
             .filter(|r| r.completed)
