@@ -56,7 +56,33 @@ pub fn message(text: &str, e: &ron::error::SpannedError) -> String {
     {
         return format!("{field} = {rest}");
     }
+    // a syntax error where the text ends: say so (a truncated file read "Expected comma")
+    if !matches!(e.code, ron::Error::Message(_))
+        && byte_offset(text, e.span.end.line, e.span.end.col) >= text.trim_end().len()
+    {
+        return format!("{m}, at the end of the file: is it truncated?");
+    }
     m
+}
+
+/// The byte offset of 1-based (`line`, `col`) (`col` in characters) in `text`.
+fn byte_offset(text: &str, line: usize, col: usize) -> usize {
+    let start = text
+        .split_inclusive('\n')
+        .take(line.saturating_sub(1))
+        .map(str::len)
+        .sum::<usize>();
+    let line_text = text
+        .get(start..)
+        .unwrap_or("")
+        .split('\n')
+        .next()
+        .unwrap_or("");
+    start
+        + line_text
+            .char_indices()
+            .nth(col.saturating_sub(1))
+            .map_or(line_text.len(), |(i, _)| i)
 }
 
 /// The field name of `name: value` when (`line`, `col`) is within or just after `value`.
@@ -118,5 +144,16 @@ mod tests {
         let s = e.to_string();
         assert!(s.starts_with("x.ron:3:"), "{s}");
         assert!(s.contains('b'), "{s}");
+    }
+
+    #[test]
+    fn a_truncated_file_is_said_to_end_early() {
+        let e = from_str::<P>("(\n  a: 1.0", Path::new("x.ron")).unwrap_err();
+        let s = e.to_string();
+        assert!(s.starts_with("x.ron:2:"), "{s}");
+        assert!(s.contains("end of the file: is it truncated?"), "{s}");
+        // an error inside the file is not
+        let e = from_str::<P>("(\n  a: 1.0,\n  b: 2.0,\n)", Path::new("x.ron")).unwrap_err();
+        assert!(!e.to_string().contains("truncated"), "{e}");
     }
 }
