@@ -587,9 +587,8 @@ pub fn run(
                 });
             } else if session.info().routers_zid().wait().next().is_none() {
                 // the link to the world (this client's router) is gone: its lease ran out or it
-                // closed. The world's liveliness token usually goes at the same time, but a
-                // client does not always get that undeclaration once its only link is gone
-                // (measured: 2 of 3 nodes missed it in one killed-world run)
+                // closed. The world's liveliness token goes with it (above); this is a second
+                // signal that does not depend on the undeclaration reaching us
                 close_in_background(session);
                 return Err(DistError::WorldLost {
                     tick: next_tick,
