@@ -410,4 +410,52 @@ fn semantic_scenario_errors_name_the_field_with_its_position() {
         err.contains("events[0].module") && err.contains("m9"),
         "{err}"
     );
+    // a vessel file that does not exist: the scenario, the field's line and the file are named
+    let text = std::fs::read_to_string(short_scenario(&t.0, "m1"))
+        .unwrap()
+        .replace(
+            "vessel: Builtin(\"module_6ft\"),",
+            "vessel: File(\"no_such_vessel.ron\"),",
+        );
+    std::fs::write(t.0.join("short.ron"), &text).unwrap();
+    let (code, _, err) = flotilla(&[
+        "run",
+        t.0.join("short.ron").to_str().unwrap(),
+        "--out",
+        t.0.join("o").to_str().unwrap(),
+    ]);
+    assert_ne!(code, 0);
+    let line = text
+        .lines()
+        .position(|l| l.contains("no_such_vessel"))
+        .unwrap()
+        + 1;
+    assert!(err.contains(&format!("short.ron:{line}:")), "{err}");
+    assert!(err.contains("no_such_vessel.ron"), "{err}");
+}
+
+#[test]
+fn a_peer_slot_typo_is_reported_as_the_unknown_slot() {
+    let t = Tmp::new("staton");
+    let text = std::fs::read_to_string(root("examples/scenarios/fig9_docking.ron"))
+        .unwrap()
+        .replacen(
+            "peers: {\"station\": \"m2\"}",
+            "peers: {\"staton\": \"m2\"}",
+            1,
+        );
+    let f = t.0.join("typo.ron");
+    std::fs::write(&f, &text).unwrap();
+    let (code, _, err) = flotilla(&[
+        "run",
+        f.to_str().unwrap(),
+        "--out",
+        t.0.join("o").to_str().unwrap(),
+    ]);
+    assert_ne!(code, 0);
+    assert!(
+        err.contains("peer slot `staton`") && err.contains("declares no such peer"),
+        "{err}"
+    );
+    assert!(err.contains("its peer slots: station"), "{err}");
 }

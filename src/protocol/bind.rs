@@ -159,6 +159,26 @@ impl System {
                     role_of[k] = a.role_id(&automata[*r].roles[0]).unwrap_or(NO_ROLE);
                 }
             }
+            // an unknown slot first: a typo (`staton`) is the unknown key, not the slot it
+            // leaves unbound
+            for slot in i.peers.keys() {
+                if !a.peers.iter().any(|p| &p.0 == slot) {
+                    let declared: Vec<&str> = a.peers.iter().map(|p| p.0.as_str()).collect();
+                    return Err(BindError::Peer {
+                        module: i.module.clone(),
+                        slot: slot.clone(),
+                        why: format!(
+                            "automaton `{}` declares no such peer (its peer slots: {})",
+                            a.name,
+                            if declared.is_empty() {
+                                "none".to_string()
+                            } else {
+                                declared.join(", ")
+                            }
+                        ),
+                    });
+                }
+            }
             let mut peers = [0u8; MAX_PEERS];
             for (k, (slot, role)) in a.peers.iter().enumerate() {
                 let perr = |why: String| BindError::Peer {
@@ -181,15 +201,6 @@ impl System {
                     )));
                 }
                 peers[k] = pm as u8;
-            }
-            for slot in i.peers.keys() {
-                if !a.peers.iter().any(|p| &p.0 == slot) {
-                    return Err(BindError::Peer {
-                        module: i.module.clone(),
-                        slot: slot.clone(),
-                        why: format!("automaton `{}` declares no such peer", a.name),
-                    });
-                }
             }
             let mut offsets = vec![];
             for p in &a.offset_params {

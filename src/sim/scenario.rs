@@ -780,7 +780,15 @@ fn resolve_vessel(
         VesselRef::Builtin(name) => {
             VesselParams::builtin(name).map_err(|e| invalid(e.to_string()))?
         }
-        VesselRef::File(rel) => load_vessel_file(&base.join(rel))?,
+        // the vessel file's own errors keep its name and position; the scenario's field that
+        // names the file is added (a missing file named neither before)
+        VesselRef::File(rel) => {
+            load_vessel_file(&base.join(rel)).map_err(|e| ScenarioError::Invalid {
+                file: origin.display().to_string(),
+                what: format!("vessel = File({rel:?}): {e}"),
+                field: Some("vessel".into()),
+            })?
+        }
     };
     p.validate().map_err(|e| invalid(e.to_string()))?;
     Ok(p)
