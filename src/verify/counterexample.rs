@@ -229,6 +229,58 @@ pub(crate) fn counterexample(
     from_path(m, &chosen_path)
 }
 
+/// One step of a path (label `l` from state `from` to `to`) as the reports show it, and its
+/// trigger for the replay when the engine sees it (a discarded duplicate is filtered in the
+/// stack, below the engine: no replay step). Shared by the untimed and the timed traces.
+pub(crate) fn path_step(
+    m: &Model,
+    l: &Label,
+    from: &State,
+    to: &State,
+) -> (CexStep, Option<TriggerRecord>) {
+    let i = l.inst as usize;
+    let a = m.sys.automaton(i);
+    let trigger = trigger_record(m, i, &l.cause);
+    let known = match l.cause {
+        Cause::Recv { code, ch } => m
+            .sys
+            .receive_event(
+                i,
+                m.sys.instances[m.chans[ch as usize].0 as usize].module,
+                m.wire(code),
+            )
+            .is_some(),
+        Cause::Spont(_) => true,
+        Cause::Discard { .. } => false,
+    };
+    let step = CexStep {
+        module: module_name(m, i),
+        from: a.states[from.inst[i].state as usize].clone(),
+        to: a.states[to.inst[i].state as usize].clone(),
+        trigger: trigger.clone(),
+        fired: l.transition.is_some(),
+        sent: l.sends[..l.nsend as usize]
+            .iter()
+            .map(|&(to, code, fate)| {
+                let w = m.wire(code);
+                SentStep {
+                    to: m.sys.modules[to as usize].clone(),
+                    message: m.sys.messages[w.msg as usize].clone(),
+                    payload: w.payload,
+                    fate,
+                    payload_less: !has_payload(m, w.msg),
+                }
+            })
+            .collect(),
+        discarded_duplicate: matches!(l.cause, Cause::Discard { .. }),
+        payload_less: match l.cause {
+            Cause::Recv { code, .. } => !has_payload(m, m.wire(code).msg),
+            _ => false,
+        },
+    };
+    (step, known.then_some(trigger))
+}
+
 /// The counterexample of a concrete path from the initial state: each step's label and the
 /// state after it.
 pub(crate) fn from_path(m: &Model, path: &[(Label, State)]) -> Result<Counterexample, VerifyError> {
@@ -236,54 +288,15 @@ pub(crate) fn from_path(m: &Model, path: &[(Label, State)]) -> Result<Counterexa
     let mut steps = vec![];
     let mut replay = Replay::default();
     for &(l, s2) in path {
-        let i = l.inst as usize;
-        let a = m.sys.automaton(i);
-        let trigger = trigger_record(m, i, &l.cause);
-        let known = match l.cause {
-            Cause::Recv { code, ch } => m
-                .sys
-                .receive_event(
-                    i,
-                    m.sys.instances[m.chans[ch as usize].0 as usize].module,
-                    m.wire(code),
-                )
-                .is_some(),
-            Cause::Spont(_) => true,
-            // The filter runs in the stack, below the engine: no replay step.
-            Cause::Discard { .. } => false,
-        };
-        if known {
+        let (step, replayed) = path_step(m, &l, &cur, &s2);
+        if let Some(trigger) = replayed {
             replay.steps.push(ReplayStep {
                 t_s: replay.steps.len() as f64,
-                module: module_name(m, i),
-                trigger: trigger.clone(),
+                module: step.module.clone(),
+                trigger,
             });
         }
-        steps.push(CexStep {
-            module: module_name(m, i),
-            from: a.states[cur.inst[i].state as usize].clone(),
-            to: a.states[s2.inst[i].state as usize].clone(),
-            trigger,
-            fired: l.transition.is_some(),
-            sent: l.sends[..l.nsend as usize]
-                .iter()
-                .map(|&(to, code, fate)| {
-                    let w = m.wire(code);
-                    SentStep {
-                        to: m.sys.modules[to as usize].clone(),
-                        message: m.sys.messages[w.msg as usize].clone(),
-                        payload: w.payload,
-                        fate,
-                        payload_less: !has_payload(m, w.msg),
-                    }
-                })
-                .collect(),
-            discarded_duplicate: matches!(l.cause, Cause::Discard { .. }),
-            payload_less: match l.cause {
-                Cause::Recv { code, .. } => !has_payload(m, m.wire(code).msg),
-                _ => false,
-            },
-        });
+        steps.push(step);
         cur = s2;
     }
     Ok(Counterexample {

@@ -27,11 +27,11 @@ use serde::Serialize;
 pub use protocol::{ProtocolTimed, TimedOptions};
 pub use zone_graph::{ZoneGraph, ZoneLimits, explore};
 
-use super::counterexample::{describe_state, trigger_record};
+use super::counterexample::describe_state;
 use super::error::Limit;
-use super::model::{Cause, Label, Model};
+use super::model::{Label, Model};
 use super::props::{CheckSpec, PropError, PropertyFile, compile_predicate};
-use super::{CexStep, CheckOptions, Counterexample, SentStep, Verdict, VerifyError, module_name};
+use super::{CexStep, CheckOptions, Counterexample, Verdict, VerifyError, module_name};
 use crate::manoeuvre::ManoeuvreLibrary;
 use crate::protocol::engine::{Replay, ReplayStep};
 use protocol::{GoalDef, WithinGoal};
@@ -420,58 +420,19 @@ pub fn timed_trace(
             sys.decode(&g.states[w[1] as usize]),
         );
         let l = g.labels[w[1] as usize].ok_or(super::Internal::Counterexample(k + 1))?;
-        let i = l.inst as usize;
-        let a = m.sys.automaton(i);
-        let trigger = trigger_record(m, i, &l.cause);
         let tm = times[k];
         let at_s = tm.at.map(|x| secs(x, sys.res));
-        let known = match l.cause {
-            Cause::Recv { code, ch } => m
-                .sys
-                .receive_event(
-                    i,
-                    m.sys.instances[m.chans[ch as usize].0 as usize].module,
-                    m.wire(code),
-                )
-                .is_some(),
-            Cause::Spont(_) => true,
-            Cause::Discard { .. } => false,
-        };
-        if known {
+        let (step, replayed) = super::counterexample::path_step(m, &l, &a0.s, &a1.s);
+        if let Some(trigger) = replayed {
             replay.steps.push(ReplayStep {
                 t_s: at_s.unwrap_or(secs(tm.earliest, sys.res)),
-                module: module_name(m, i),
-                trigger: trigger.clone(),
+                module: step.module.clone(),
+                trigger,
             });
         }
+        let i = l.inst as usize;
         steps.push(TimedStep {
-            step: CexStep {
-                module: module_name(m, i),
-                from: a.states[a0.s.inst[i].state as usize].clone(),
-                to: a.states[a1.s.inst[i].state as usize].clone(),
-                trigger,
-                fired: l.transition.is_some(),
-                sent: l.sends[..l.nsend as usize]
-                    .iter()
-                    .map(|&(to, code, fate)| {
-                        let w = m.wire(code);
-                        SentStep {
-                            to: m.sys.modules[to as usize].clone(),
-                            message: m.sys.messages[w.msg as usize].clone(),
-                            payload: w.payload,
-                            fate,
-                            payload_less: !super::counterexample::has_payload(m, w.msg),
-                        }
-                    })
-                    .collect(),
-                discarded_duplicate: matches!(l.cause, Cause::Discard { .. }),
-                payload_less: match l.cause {
-                    Cause::Recv { code, .. } => {
-                        !super::counterexample::has_payload(m, m.wire(code).msg)
-                    }
-                    _ => false,
-                },
-            },
+            step,
             earliest_s: secs(tm.earliest, sys.res),
             latest_s: tm.latest.map(|x| secs(x, sys.res)),
             at_s,
