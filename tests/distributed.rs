@@ -155,15 +155,7 @@ fn lossy_docking_over_zenoh_docks_and_matches_the_simulator() {
     let scenario = lossy_scenario(&d);
     let (sim_out, fleet_out) = (d.join("run"), d.join("fleet"));
     run_sim(&scenario, &sim_out);
-    let fleet = Proc::spawn(&[
-        "fleet",
-        scenario.to_str().unwrap(),
-        "--out",
-        fleet_out.to_str().unwrap(),
-    ]);
-    let mut seen = Vec::new();
-    let st = fleet.finish(Duration::from_secs(300), &mut seen);
-    assert!(st.success());
+    fleet_to_end(&scenario, &fleet_out);
     let s = summary(&fleet_out);
     let min_sep = s["min_separation_m"].as_f64().unwrap();
     assert!(min_sep >= SAFETY_M, "hulls came within {min_sep} m");

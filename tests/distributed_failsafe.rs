@@ -163,15 +163,7 @@ fn power_loss_under_fleet_is_the_simulators_run() {
     let d = tmp("power_loss");
     let (sim_out, fleet_out) = (d.join("run"), d.join("fleet"));
     run_sim(&scenario, &sim_out);
-    let fleet = Proc::spawn(&[
-        "fleet",
-        scenario.to_str().unwrap(),
-        "--out",
-        fleet_out.to_str().unwrap(),
-    ]);
-    let mut seen = Vec::new();
-    let st = fleet.finish(Duration::from_secs(300), &mut seen);
-    assert!(st.success());
+    fleet_to_end(&scenario, &fleet_out);
     // the lost module is reported `lost_after_s` after the event, as the simulator does
     assert_same(&sim_out, &fleet_out, "log.csv");
     assert_same(&sim_out, &fleet_out, "trace.ron");

@@ -131,6 +131,21 @@ pub fn run_sim(scenario: &Path, out: &Path) {
     assert!(st.success());
 }
 
+/// `flotilla fleet SCENARIO --out OUT` (secured, lock-step) to its end, which must be a
+/// success within 300 s; the fleet's output lines.
+pub fn fleet_to_end(scenario: &Path, out: &Path) -> Vec<String> {
+    let fleet = Proc::spawn(&[
+        "fleet",
+        scenario.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let mut seen = Vec::new();
+    let st = fleet.finish(std::time::Duration::from_secs(300), &mut seen);
+    assert!(st.success(), "fleet failed: {st:?} {seen:?}");
+    seen
+}
+
 pub fn read(p: &Path) -> Vec<u8> {
     std::fs::read(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
 }
