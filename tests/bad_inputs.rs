@@ -390,48 +390,41 @@ fn campaign_merge_finds_its_scenario_creates_out_and_refuses_tampering() {
 #[test]
 fn semantic_scenario_errors_name_the_field_with_its_position() {
     let t = Tmp::new("semantic");
-    let text = std::fs::read_to_string(short_scenario(&t.0, "m1"))
-        .unwrap()
-        .replace(
-            "events: [],",
-            "events: [\n        (at_s: 1.0, module: \"m9\", action: Operator(\"go\")),\n    ],",
-        );
-    std::fs::write(t.0.join("short.ron"), &text).unwrap();
-    let (code, _, err) = flotilla(&[
-        "run",
-        t.0.join("short.ron").to_str().unwrap(),
-        "--out",
-        t.0.join("o").to_str().unwrap(),
-    ]);
-    assert_ne!(code, 0);
-    let line = text.lines().position(|l| l.contains("\"m9\"")).unwrap() + 1;
-    assert!(err.contains(&format!("short.ron:{line}:")), "{err}");
-    assert!(
-        err.contains("events[0].module") && err.contains("m9"),
-        "{err}"
+    // the short scenario with `from` replaced by `to`: `run` must fail naming `short.ron`, the
+    // line holding `marker`, and each of `names`
+    let fails_at = |from: &str, to: &str, marker: &str, names: &[&str]| {
+        let text = std::fs::read_to_string(short_scenario(&t.0, "m1"))
+            .unwrap()
+            .replace(from, to);
+        assert!(text.contains(marker), "the edit did not apply: {from}");
+        std::fs::write(t.0.join("short.ron"), &text).unwrap();
+        let (code, _, err) = flotilla(&[
+            "run",
+            t.0.join("short.ron").to_str().unwrap(),
+            "--out",
+            t.0.join("o").to_str().unwrap(),
+        ]);
+        assert_ne!(code, 0);
+        let line = text.lines().position(|l| l.contains(marker)).unwrap() + 1;
+        assert!(err.contains(&format!("short.ron:{line}:")), "{err}");
+        for n in names {
+            assert!(err.contains(n), "{n} not in: {err}");
+        }
+    };
+    // an event for a module the fleet does not have
+    fails_at(
+        "events: [],",
+        "events: [\n        (at_s: 1.0, module: \"m9\", action: Operator(\"go\")),\n    ],",
+        "\"m9\"",
+        &["events[0].module", "m9"],
     );
     // a vessel file that does not exist: the scenario, the field's line and the file are named
-    let text = std::fs::read_to_string(short_scenario(&t.0, "m1"))
-        .unwrap()
-        .replace(
-            "vessel: Builtin(\"module_6ft\"),",
-            "vessel: File(\"no_such_vessel.ron\"),",
-        );
-    std::fs::write(t.0.join("short.ron"), &text).unwrap();
-    let (code, _, err) = flotilla(&[
-        "run",
-        t.0.join("short.ron").to_str().unwrap(),
-        "--out",
-        t.0.join("o").to_str().unwrap(),
-    ]);
-    assert_ne!(code, 0);
-    let line = text
-        .lines()
-        .position(|l| l.contains("no_such_vessel"))
-        .unwrap()
-        + 1;
-    assert!(err.contains(&format!("short.ron:{line}:")), "{err}");
-    assert!(err.contains("no_such_vessel.ron"), "{err}");
+    fails_at(
+        "vessel: Builtin(\"module_6ft\"),",
+        "vessel: File(\"no_such_vessel.ron\"),",
+        "no_such_vessel",
+        &["vessel", "no_such_vessel.ron"],
+    );
 }
 
 #[test]
