@@ -20,7 +20,8 @@
 //! delivers in (delivery time, send tick, broadcast-before-protocol, sender, link sequence)
 //! order, which is the simulator's (delivery time, global send sequence) order.
 //!
-//! Sessions are zenoh peers; [`Connect`] sets the endpoints (tests and `flotilla fleet` use
+//! The world is a zenoh router and the only listener, nodes and the operator its clients;
+//! [`Connect`] sets the endpoints (tests and `flotilla fleet` use
 //! explicit `quic/127.0.0.1:PORT` endpoints with multicast scouting off) and the security
 //! ([`security`]: mTLS and access control by certificate common name, or plain TCP when asked).
 //! Every input from the wire is bounded and checked ([`guard`]), and each refusal is counted

@@ -1,13 +1,14 @@
 //! Who may talk on the wire, with zenoh's own mechanisms (no cryptography of ours):
 //!
-//! - **mTLS** on every link (`transport/link/tls`): each process presents the certificate of
-//!   its identity (a module's name, [`WORLD`], [`OPERATOR`]) signed by the fleet's CA, and
-//!   accepts only peers whose certificate the same CA signed (`enable_mtls`); plain TCP is not
-//!   accepted at all (`transport/link/protocols: ["quic"]`, TLS 1.3 inside QUIC). A peer without a certificate gets no
-//!   session.
+//! - **mTLS** on every link (QUIC, TLS 1.3, configured with `transport/link/tls`): each process
+//!   presents the certificate of its identity (a module's name, [`WORLD`], [`OPERATOR`]) signed
+//!   by the fleet's CA, and accepts only peers whose certificate the same CA signed
+//!   (`enable_mtls`); nothing else is accepted (`transport/link/protocols: ["quic"]`). A peer
+//!   without a certificate gets no session.
 //! - **Access control** by certificate common name (`access_control`, default deny, applied by
-//!   every process to what arrives from each peer): the world may publish only the
-//!   measurements (and the stop) on `*/meas` and its liveliness token; node `m` only its own
+//!   the world, the fleet's router, to what arrives from each node and the operator): the world
+//!   itself publishes the measurements (and the stop) on `*/meas` and its liveliness token;
+//!   node `m` only its own
 //!   `cmd`, `trace`, liveliness token and the node-to-node keys that name it as the sender
 //!   (`*/msg/m`, `*/state/m`); the operator only `*/op`. Subscriptions likewise: the world to
 //!   `*/cmd` and `*/trace`, node `m` to what is addressed to it (`m/meas`, `m/op`, `m/msg/*`,
