@@ -22,22 +22,20 @@ pub use super::error::SimError;
 
 use super::assemble::{ResolvedEvent, assemble};
 use super::events::{self, OnboardPart};
-use super::log::{Log, LogRow};
+use super::log::Log;
 use super::scenario::LoadedScenario;
-use super::summary::{EdgeSummary, ErrorStats, Summary, record_edge};
+use super::summary::Summary;
 use crate::formation::Formation;
 use crate::manoeuvre::ManoeuvreLibrary;
-use crate::math::{Vec3, pose_error, rotation};
+use crate::math::Vec3;
 use crate::network::{Delivery, Network};
-use crate::onboard::{
-    Incoming, Inputs, MAX_NEIGHBOURS, OnboardError, OnboardStack, Outputs, Payload,
-};
+use crate::onboard::{Incoming, Inputs, MAX_NEIGHBOURS, OnboardStack, Outputs, Payload};
 use crate::plant::VesselModel;
 use crate::protocol::engine::TraceEntry;
 use crate::supervisor::SwitchRecord;
 use crate::types::{ModuleIndex, PeerState, ResolvedCommand};
-use crate::units::TimeStep;
 use crate::world::Hull;
+use crate::world::stepper::{Applied, RunFigures, StepContext, Stepper, WorldModule};
 use rayon::prelude::*;
 use serde::Serialize;
 use std::sync::Arc;
@@ -107,31 +105,11 @@ struct ModuleIo {
     /// False once the module lost power (`PowerLoss`): its stack no longer steps.
     powered: bool,
     out: Outputs,
-    stats: ErrorStats,
-    row: Option<LogRow>,
     error: Option<SimError>,
-    /// The formation edges this module owns (it is their first endpoint), with their metrics.
-    edges: [OwnedEdge; MAX_NEIGHBOURS],
-    /// How many of `edges` are in use.
-    edge_count: usize,
-}
-
-/// A formation edge (a, b) kept by module a, and its relative-pose metrics: peak position
-/// error (m), peak yaw error (rad), last position error (m).
-#[derive(Clone, Copy, Debug, Default)]
-struct OwnedEdge {
-    /// The other endpoint.
-    b: usize,
-    /// Position of the edge in the formation graph's edge order (the summary's order).
-    index: usize,
-    /// δ_ab of eqs (17)–(19) in the formation frame (m, m, rad).
-    delta: Vec3,
-    /// Peak position error (m), peak yaw error (rad), last position error (m).
-    stats: [f64; 3],
 }
 
 impl ModuleIo {
-    fn new(neighbours: usize, window: super::summary::StatsWindow) -> Self {
+    fn new(neighbours: usize) -> Self {
         Self {
             incoming: Vec::with_capacity(neighbours + 8),
             commands: Vec::with_capacity(8),
@@ -140,26 +118,13 @@ impl ModuleIo {
             lost: Vec::with_capacity(4),
             powered: true,
             out: Outputs::default(),
-            stats: ErrorStats::with_window(window),
-            row: None,
             error: None,
-            edges: [OwnedEdge::default(); MAX_NEIGHBOURS],
-            edge_count: 0,
         }
     }
 
     /// Anything for the in-order stage of the step (errors, trace, messages)?
     fn has_report(&self) -> bool {
         self.error.is_some() || !self.out.trace.is_empty() || !self.out.messages.is_empty()
-    }
-
-    /// The relative-pose metrics of this module's edges, from the true poses after the last
-    /// step: this module's `eta` and the others' as published in `previous`.
-    fn record_edges(&mut self, eta: &Vec3, previous: &[Published], heading0: f64) {
-        let heading = heading0 + self.out.status.rotation_rad;
-        for e in &mut self.edges[..self.edge_count] {
-            record_edge(&mut e.stats, eta, &previous[e.b].pose, &e.delta, heading);
-        }
     }
 }
 
@@ -178,12 +143,8 @@ struct StepShared<'a> {
     t: f64,
     /// Time after this step (s): the stamp of this step's broadcasts.
     t_next: f64,
-    /// The control period (checked once, at load).
-    step: TimeStep,
-    band_pos: f64,
-    band_yaw: f64,
-    model: &'a VesselModel,
-    names: &'a [String],
+    /// The world's side of every module's step (model, period, settle band, names).
+    world: &'a StepContext,
     /// Module i's neighbours are `neighbour_ids[neighbour_start[i]..neighbour_start[i + 1]]`
     /// (one flat list: no pointer to chase per module).
     neighbour_ids: &'a [usize],
@@ -195,8 +156,6 @@ struct StepShared<'a> {
     /// Record the edge metrics of the previous step (its time was past
     /// `metrics.relative_from_s`) from the poses in `previous`.
     edge_metrics: bool,
-    /// The formation heading the slots are written at (rad).
-    heading0: f64,
     /// Modules `0..log_modules` write a log row this step (none on steps that are not logged).
     log_modules: usize,
 }
@@ -210,80 +169,56 @@ struct Published {
     pose: Vec3,
 }
 
-/// Step one module: sense, onboard step, actuate, metrics, integrate. Touches only this
-/// module's hull, stack and io, so modules can run on any thread in any order.
+/// Step one module: sense, onboard step, then the world's step ([`StepContext::step_module`]:
+/// actuate, metrics, log row, integrate). Touches only this module's world, stack and io, so
+/// modules can run on any thread in any order.
 fn step_module(
     sh: StepShared,
     i: usize,
-    hull: &mut Hull,
+    world: &mut WorldModule,
     stack: &mut OnboardStack,
     io: &mut ModuleIo,
     publish: &mut Published,
 ) -> Result<(), SimError> {
-    let world_err = |source| SimError::World {
-        module: sh.names[i].clone(),
-        source,
-    };
     if sh.edge_metrics {
         // the previous step's relative-pose errors of the edges this module owns
-        io.record_edges(&hull.state().eta, sh.previous, sh.heading0);
+        world.record_edges(|b| sh.previous[b].pose, sh.world.heading0());
     }
-    let tau = if io.powered {
-        onboard_step(sh, i, hull, stack, io)?
-    } else {
-        // no computer: the thrusters spin down and the hull drifts (logged, not in the stats)
-        hull.actuate_unpowered(sh.step).map_err(world_err)?
-    };
-    // metrics on the true LF pose, body-frame error (against the last set point)
-    let st = &io.out.status;
-    let eta = hull.state().eta;
-    let e = pose_error(&eta, &st.reference.eta);
-    let eb = rotation(eta.z).transpose() * Vec3::new(e.x, e.y, 0.0);
-    let err = Vec3::new(eb.x, eb.y, e.z);
     if io.powered {
-        io.stats
-            .record(sh.t, sh.step.get(), &err, &tau, sh.band_pos, sh.band_yaw);
+        onboard_step(sh, i, world.hull_mut(), stack, io)?;
     }
-    if i < sh.log_modules {
-        // (the row is read only on logged steps, for these modules: the others' rows are
-        // not written, which keeps their lines out of the cache at 10 000 modules)
-        io.row = Some(LogRow {
-            t: sh.t,
-            module: i as u32,
-            eta,
-            nu: hull.state().nu,
-            tau,
-            eta_d: st.reference.eta,
-            err,
-            mode: st.spec as u16,
-        });
-    }
-    if !hull.integrate(sh.model, sh.t, sh.step.get()) {
-        return Err(SimError::Diverged {
-            module: sh.names[i].clone(),
-            t: sh.t,
-        });
-    }
-    publish.pose = hull.state().eta;
+    // without power: no computer, the thrusters spin down and the hull drifts (logged, not in
+    // the stats)
+    let st = &io.out.status;
+    let applied = Applied {
+        command: io.powered.then_some(&io.out.actuator),
+        reference_eta: st.reference.eta,
+        spec: st.spec as u16,
+        rotation_rad: st.rotation_rad,
+        record_stats: io.powered,
+    };
+    // (the row is written only on logged steps, for these modules: the others' rows are not,
+    // which keeps their lines out of the cache at 10 000 modules)
+    sh.world
+        .step_module(i, world, sh.t, applied, i < sh.log_modules)?;
+    publish.pose = world.hull().state().eta;
     if sh.direct {
         publish.broadcast = io.powered.then(|| stack.broadcast(sh.t_next));
     }
     Ok(())
 }
 
-/// Sense, the onboard step, actuate: τ applied.
+/// Sense and the onboard step (the actuator command is left in `io.out`).
 fn onboard_step(
     sh: StepShared,
     i: usize,
     hull: &mut Hull,
     stack: &mut OnboardStack,
     io: &mut ModuleIo,
-) -> Result<Vec3, SimError> {
-    let world_err = |source| SimError::World {
-        module: sh.names[i].clone(),
-        source,
-    };
-    let meas = hull.sense(sh.t, sh.step.get()).map_err(world_err)?;
+) -> Result<(), SimError> {
+    let meas = hull
+        .sense(sh.t, sh.world.step().get())
+        .map_err(|source| sh.world.world_error(i, source))?;
     let mut step = |messages: &[Incoming]| {
         let inputs = Inputs {
             measurement: meas,
@@ -297,7 +232,7 @@ fn onboard_step(
         stack
             .step(sh.t, &inputs, &mut io.out)
             .map_err(|source| SimError::Onboard {
-                module: sh.names[i].clone(),
+                module: sh.world.names()[i].clone(),
                 source,
             })
     };
@@ -326,7 +261,7 @@ fn onboard_step(
     io.operator.clear();
     io.faults.clear();
     io.lost.clear();
-    hull.actuate(&io.out.actuator, sh.step).map_err(world_err)
+    Ok(())
 }
 
 /// A simulation ready to run: the world, the network and one onboard stack per module.
@@ -339,7 +274,8 @@ pub struct Simulation {
     pub model: VesselModel,
     /// The manoeuvre library every supervisor uses.
     pub library: Arc<ManoeuvreLibrary>,
-    hulls: Vec<Hull>,
+    /// The world: hulls, error statistics, log, formation metrics, minimum separation.
+    world: Stepper,
     stacks: Vec<OnboardStack>,
     io: Vec<ModuleIo>,
     network: Option<(Network<Payload>, u64)>,
@@ -363,11 +299,7 @@ pub struct Simulation {
     pub t: f64,
     /// Steps taken.
     pub steps: u64,
-    log: Log,
     trace: Vec<TraceEntry>,
-    /// The formation edges (a, b, δ_ab), in graph order; their metrics are kept by module a.
-    edges: Vec<(usize, usize, Vec3)>,
-    min_separation: f64,
     pool: Option<Arc<rayon::ThreadPool>>,
 }
 
@@ -376,67 +308,27 @@ impl Simulation {
     pub fn new(loaded: LoadedScenario) -> Result<Self, SimError> {
         let a = assemble(&loaded)?;
         let s = &loaded.scenario;
-        let n_log = a.formation.len().min(s.log.max_modules);
-        let steps_total = (s.duration_s / s.dt_s).round() as usize;
-        let log = Log {
-            modules: a.formation.names.clone(),
-            modes: a
-                .library
-                .specs()
-                .iter()
-                .map(|c| c.spec.name.clone())
-                .collect(),
-            // the row count is bounded at load (limits::MAX_LOG_ROWS); reserve at most 64 k
-            // rows up front and let the vector grow past that
-            rows: Vec::with_capacity(
-                ((steps_total / s.log.every_n_steps + 1).saturating_mul(n_log)).min(1 << 16),
-            ),
-        };
-        let edges: Vec<(usize, usize, Vec3)> = a
-            .formation
-            .graph
-            .edge_indices()
-            .filter_map(|e| {
-                let (x, y) = a.formation.graph.edge_endpoints(e)?;
-                Some((
-                    a.formation.graph[x],
-                    a.formation.graph[y],
-                    a.formation.graph[e].delta,
-                ))
-            })
+        let modes = a
+            .library
+            .specs()
+            .iter()
+            .map(|c| c.spec.name.clone())
             .collect();
-        let mut io: Vec<ModuleIo> = a
+        let world = Stepper::new(
+            a.hulls,
+            a.model.clone(),
+            &a.formation,
+            s,
+            modes,
+            (s.duration_s / s.dt_s).round() as u64,
+            a.network.is_some(),
+        )?;
+        let io: Vec<ModuleIo> = a
             .formation
             .neighbours
             .iter()
-            .map(|n| {
-                ModuleIo::new(
-                    n.len(),
-                    super::summary::StatsWindow {
-                        from_s: s.metrics.stats_from_s,
-                        hold_s: s.metrics.stats_hold_s,
-                    },
-                )
-            })
+            .map(|n| ModuleIo::new(n.len()))
             .collect();
-        for (index, &(first, b, delta)) in edges.iter().enumerate() {
-            // an edge's first endpoint is one of its ends' neighbours, and a stack has at most
-            // MAX_NEIGHBOURS of them (checked when the stacks were built)
-            let owner = &mut io[first];
-            if owner.edge_count == MAX_NEIGHBOURS {
-                return Err(SimError::Onboard {
-                    module: a.formation.names[first].clone(),
-                    source: OnboardError::TooManyNeighbours(MAX_NEIGHBOURS + 1),
-                });
-            }
-            owner.edges[owner.edge_count] = OwnedEdge {
-                b,
-                index,
-                delta,
-                stats: [0.0; 3],
-            };
-            owner.edge_count += 1;
-        }
         let mut neighbour_start = Vec::with_capacity(a.formation.neighbours.len() + 1);
         let mut neighbour_ids = Vec::new();
         neighbour_start.push(0);
@@ -448,7 +340,7 @@ impl Simulation {
             formation: a.formation,
             model: a.model,
             library: a.library,
-            hulls: a.hulls,
+            world,
             stacks: a.stacks,
             io,
             network: a.network,
@@ -468,10 +360,7 @@ impl Simulation {
                 .map_or(0.0, |p| p.lost_after_s.get()),
             t: 0.0,
             steps: 0,
-            log,
             trace: Vec::new(),
-            edges,
-            min_separation: f64::INFINITY,
             pool: None,
             loaded,
         };
@@ -479,7 +368,7 @@ impl Simulation {
         sim.previous = sim
             .stacks
             .iter()
-            .zip(&sim.hulls)
+            .zip(sim.world.hulls())
             .map(|(s, h)| Published {
                 // the exchange before the first step: every module's initial estimate at t = 0
                 broadcast: direct.then(|| s.broadcast(0.0)),
@@ -514,7 +403,7 @@ impl Simulation {
 
     /// Module `i`'s hull (true state, actuators), or `None` past the fleet.
     pub fn hull(&self, i: usize) -> Option<&Hull> {
-        self.hulls.get(i)
+        self.world.hull(i)
     }
 
     /// Module `i`'s onboard stack, or `None` past the fleet.
@@ -525,7 +414,7 @@ impl Simulation {
     /// Take the simulation apart into the world's hulls and the onboard stacks, for a host that
     /// steps them itself (a benchmark, a process per vessel).
     pub fn into_parts(self) -> (Vec<Hull>, Vec<OnboardStack>) {
-        (self.hulls, self.stacks)
+        (self.world.into_hulls(), self.stacks)
     }
 
     /// The protocol state of a module's automaton, if it runs one.
@@ -542,11 +431,7 @@ impl Simulation {
                 None => 0..self.stacks.len(),
             };
             for i in range {
-                let world_err = |source| SimError::World {
-                    module: self.formation.names[i].clone(),
-                    source,
-                };
-                events::apply_to_hull(&ev.action, &mut self.hulls[i], self.t).map_err(world_err)?;
+                self.world.apply_event(i, &ev.action, self.t)?;
                 let io = &mut self.io[i];
                 match events::onboard_part(ev) {
                     OnboardPart::None => {}
@@ -598,50 +483,46 @@ impl Simulation {
         }
         // 3. every module: the previous step's edge metrics, sense, onboard step, actuate,
         // integrate, publish
-        let s = &self.loaded.scenario;
-        let dt = s.dt_s.get();
+        let dt = self.loaded.scenario.dt_s.get();
+        let edge_metrics = self
+            .steps
+            .checked_sub(1)
+            .is_some_and(|k| self.metrics_due(k));
+        let log_modules = self.world.log_modules_at(self.steps);
+        let (world, modules) = self.world.split_mut();
         let sh = StepShared {
             t: self.t,
             t_next: (self.steps + 1) as f64 * dt,
-            step: TimeStep::from(s.dt_s),
-            band_pos: s.metrics.settle_pos_m,
-            band_yaw: s.metrics.settle_yaw_deg.to_radians(),
-            model: &self.model,
-            names: &self.formation.names,
+            world,
             neighbour_ids: &self.neighbour_ids,
             neighbour_start: &self.neighbour_start,
             previous: &self.previous,
             direct: self.network.is_none(),
-            edge_metrics: self
-                .steps
-                .checked_sub(1)
-                .is_some_and(|k| self.metrics_due(k)),
-            heading0: self.formation.heading0,
-            log_modules: if self.steps.is_multiple_of(s.log.every_n_steps as u64) {
-                s.log.max_modules
-            } else {
-                0
-            },
+            edge_metrics,
+            log_modules,
         };
         type Module<'m> = (
             usize,
             (
                 (
-                    ((&'m mut Hull, &'m mut OnboardStack), &'m mut ModuleIo),
+                    (
+                        (&'m mut WorldModule, &'m mut OnboardStack),
+                        &'m mut ModuleIo,
+                    ),
                     &'m mut Published,
                 ),
                 &'m mut bool,
             ),
         );
-        let one = |(i, ((((hull, stack), io), publish), report)): Module| {
-            io.error = step_module(sh, i, hull, stack, io, publish).err();
+        let one = |(i, ((((world, stack), io), publish), report)): Module| {
+            io.error = step_module(sh, i, world, stack, io, publish).err();
             *report = io.has_report();
         };
         let n_log = sh.log_modules;
         let parallel = self.stacks.len() >= PARALLEL_MIN_MODULES;
         match &self.pool {
             Some(pool) if parallel => pool.install(|| {
-                self.hulls
+                modules
                     .par_iter_mut()
                     .zip(self.stacks.par_iter_mut())
                     .zip(self.io.par_iter_mut())
@@ -651,8 +532,7 @@ impl Simulation {
                     .with_min_len(PARALLEL_MIN_MODULES / 2)
                     .for_each(one)
             }),
-            _ => self
-                .hulls
+            _ => modules
                 .iter_mut()
                 .zip(self.stacks.iter_mut())
                 .zip(self.io.iter_mut())
@@ -681,13 +561,11 @@ impl Simulation {
                     }
                 }
             }
-            if i < n_log
-                && let Some(row) = io.row
-            {
-                self.log.rows.push(row);
+            if i < n_log {
+                self.world.push_row(i);
             }
         }
-        self.record_separation();
+        self.world.record_separation();
         self.steps += 1;
         self.t = self.steps as f64 * dt;
         // 5. state broadcasts over the network (the direct exchange happened in step 3)
@@ -707,44 +585,12 @@ impl Simulation {
         Ok(())
     }
 
-    /// Hull separation (centre to centre) between every pair, in protocol fleets (small).
-    fn record_separation(&mut self) {
-        if self.network.is_some() {
-            for a in 0..self.hulls.len() {
-                for b in a + 1..self.hulls.len() {
-                    let d = self.hulls[a].state().eta - self.hulls[b].state().eta;
-                    self.min_separation = self.min_separation.min(d.x.hypot(d.y));
-                }
-            }
-        }
-    }
-
     /// Whether step `k`'s formation metrics count (its time, k·dt as `t` is kept, is past
     /// `metrics.relative_from_s`).
     fn metrics_due(&self, k: u64) -> bool {
-        let s = &self.loaded.scenario;
-        k as f64 * s.dt_s.get() >= s.metrics.relative_from_s
-    }
-
-    /// The edge metrics of every step so far, in the graph's edge order: each step records
-    /// those of the step before (step 3), so the last step's are recorded here.
-    fn edge_stats(&mut self) -> Vec<[f64; 3]> {
-        if self
-            .steps
-            .checked_sub(1)
-            .is_some_and(|k| self.metrics_due(k))
-        {
-            for (io, h) in self.io.iter_mut().zip(&self.hulls) {
-                io.record_edges(&h.state().eta, &self.previous, self.formation.heading0);
-            }
-        }
-        let mut stats = vec![[0.0; 3]; self.edges.len()];
-        for io in &self.io {
-            for e in &io.edges[..io.edge_count] {
-                stats[e.index] = e.stats;
-            }
-        }
-        stats
+        self.world
+            .context()
+            .metrics_due(k as f64 * self.loaded.scenario.dt_s.get())
     }
 
     /// Run to the end; `progress` is called with the fraction done about 100 times.
@@ -787,27 +633,13 @@ impl Simulation {
     }
 
     fn finish(mut self, wall_s: f64) -> RunOutput {
-        let edge_stats = self.edge_stats();
-        let s = &self.loaded.scenario;
+        // each step records the edge metrics of the step before (step 3): the last step's
+        // are recorded here, from the poses now (the ones it published)
+        if let Some(k) = self.steps.checked_sub(1) {
+            self.world
+                .record_edges(k as f64 * self.loaded.scenario.dt_s.get());
+        }
         let names = &self.formation.names;
-        let modules = (0..self.stacks.len())
-            .map(|i| {
-                let stack = &self.stacks[i];
-                let mut sum = self.io[i].stats.summary(&names[i], s.dt_s.get());
-                if let Some(t) = self.hulls[i].thrusters() {
-                    let w = t.wear();
-                    sum.peak_thrust_n = w.peak_thrust_n;
-                    sum.thruster_travel_rad = w.angle_travel_rad;
-                    sum.thrust_travel_n = w.thrust_travel_n;
-                }
-                sum.manoeuvre_switches = stack.supervisor().switch_log().len();
-                sum.final_manoeuvre = stack.supervisor().active().to_string();
-                sum.protocol_state = stack.protocol_state().map(str::to_string);
-                sum.refusals = stack.supervisor().refusals().to_vec();
-                sum.contracts_exceeded = stack.supervisor().contracts_exceeded().to_vec();
-                sum
-            })
-            .collect();
         let mut switches: Vec<ModuleSwitch> = self
             .stacks
             .iter()
@@ -823,41 +655,25 @@ impl Simulation {
             })
             .collect();
         switches.sort_by(|a, b| a.switch.t_s.total_cmp(&b.switch.t_s));
-        let summary = Summary {
-            scenario: s.name.clone(),
+        let run = RunFigures {
+            scenario: self.loaded.scenario.name.clone(),
             duration_s: self.t,
             steps: self.steps,
             wall_s,
-            real_time_factor: if wall_s > 0.0 {
-                self.t / wall_s
-            } else {
-                f64::INFINITY
-            },
-            module_count: self.stacks.len(),
-            modules,
-            edges: self
-                .edges
-                .iter()
-                .zip(&edge_stats)
-                .map(|(&(a, b, _), st)| EdgeSummary {
-                    a: names[a].clone(),
-                    b: names[b].clone(),
-                    peak_rel_pos_error_m: st[0],
-                    peak_rel_yaw_error_deg: st[1].to_degrees(),
-                    final_rel_pos_error_m: st[2],
-                })
-                .collect(),
-            peak_relative_pos_error_m: edge_stats.iter().map(|s| s[0]).fold(0.0, f64::max),
-            min_separation_m: self
-                .min_separation
-                .is_finite()
-                .then_some(self.min_separation),
-            final_spacing_error_m: edge_stats.iter().map(|s| s[2]).fold(0.0, f64::max),
             network: self.network.as_ref().map(|(n, _)| n.stats()),
         };
+        let stacks = &self.stacks;
+        let (summary, log) = self.world.finish(run, |i, sum| {
+            let sup = stacks[i].supervisor();
+            sum.manoeuvre_switches = sup.switch_log().len();
+            sum.final_manoeuvre = sup.active().to_string();
+            sum.protocol_state = stacks[i].protocol_state().map(str::to_string);
+            sum.refusals = sup.refusals().to_vec();
+            sum.contracts_exceeded = sup.contracts_exceeded().to_vec();
+        });
         RunOutput {
             summary,
-            log: self.log,
+            log,
             switches,
             protocol_trace: self.trace,
         }

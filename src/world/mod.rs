@@ -8,6 +8,8 @@
 //! then, with the stack's command, [`Hull::actuate`] (the τ the actuators produce) and
 //! [`Hull::integrate`] (RK4 of eqs 1–2 over the period).
 
+pub(crate) mod stepper;
+
 use crate::allocation::{AllocError, MAX_THRUSTERS, ThrusterCommand, ThrusterSpec, Thrusters};
 use crate::estimation::{EstimationError, WaveMotion};
 use crate::math::{Vec3, all_finite, rotation};
