@@ -33,21 +33,20 @@ use zenoh::qos::CongestionControl;
 
 use super::guard::{ActuatorLimits, check_command, check_sent_to};
 use super::refusal::{Reason, Refusals};
-use super::wire::{self, Body, Channel, CmdMsg, FinalMsg, Latency, MeasMsg, Sender};
+use super::wire::{self, Body, Channel, CmdMsg, FinalMsg, Latency, MeasMsg, Sender, TraceMsg};
 use super::{Connect, DistError, Identity, Inbound, StopFlag, recv, subscribe, subscribe_lost};
-use crate::formation::Formation;
-use crate::math::{Vec3, pose_error, rotation};
+use crate::math::Vec3;
 use crate::network::NetworkStats;
 use crate::onboard::ActuatorCommand;
 use crate::protocol::engine::TraceEntry;
-use crate::sim::assemble::assemble;
-use crate::sim::events;
-use crate::sim::log::{Log, LogRow};
+use crate::sim::LoadedScenario;
+use crate::sim::ModuleSummary;
+use crate::sim::assemble::{ResolvedEvent, assemble};
+use crate::sim::log::Log;
 use crate::sim::runner::{ModuleSwitch, RunOutput};
-use crate::sim::scenario::EventAction;
-use crate::sim::{EdgeSummary, ErrorStats, Summary};
-use crate::sim::{LoadedScenario, SimError};
+use crate::sim::scenario::{EventAction, Scenario};
 use crate::supervisor::SwitchRecord;
+use crate::world::stepper::{Applied, RunFigures, Stepper};
 
 /// How the world runs.
 #[derive(Clone, Debug)]
@@ -197,6 +196,364 @@ struct NodeState {
     fig: NodeFigures,
 }
 
+impl NodeState {
+    /// Module `module` of a fleet of `n`, not heard from yet.
+    fn new(module: &str, n: usize, now: Instant) -> Self {
+        Self {
+            alive: true,
+            ready: false,
+            cmd: None,
+            applied: None,
+            reference_eta: Vec3::zeros(),
+            spec: 0,
+            rotation: 0.0,
+            last_heard: now,
+            asked_at: now,
+            cmd_tick: None,
+            trace_tick: None,
+            last_stop: None,
+            final_report: None,
+            traces: 0,
+            switches: Vec::new(),
+            sent_to: vec![0; n],
+            meas_published: None,
+            fig: NodeFigures {
+                module: module.to_string(),
+                missed_deadlines: 0,
+                late_commands: 0,
+                wire_errors: 0,
+                refused: BTreeMap::new(),
+                late_messages: 0,
+                peer_latency: Latency::default(),
+                lost_peers: 0,
+                barrier_timeouts: 0,
+                stale_measurements: 0,
+                reported: false,
+            },
+        }
+    }
+
+    /// Take the command of this tick, checked when it arrived, as the one applied.
+    fn take_command(&mut self, tick: u64, limits: &ActuatorLimits) {
+        match self.cmd.take() {
+            Some(c) => {
+                self.applied = check_command(&c.actuator, limits).ok();
+                self.cmd_tick = Some(tick);
+                self.reference_eta = c.reference_eta;
+                self.spec = c.spec;
+                self.rotation = c.rotation_rad;
+                self.sent_to = c.sent_to;
+            }
+            None if self.alive => self.fig.missed_deadlines += 1,
+            None => {}
+        }
+    }
+
+    /// What the hull is asked this tick: a dead node's hull drifts, its thrusters spin down
+    /// (as a powered-off module's in the simulator); before a node's first command, the same.
+    fn applied(&self) -> Applied<'_> {
+        Applied {
+            command: self.applied.as_ref().filter(|_| self.alive),
+            reference_eta: self.reference_eta,
+            spec: self.spec,
+            rotation_rad: self.rotation,
+            record_stats: self.alive,
+        }
+    }
+}
+
+/// Who refuses in the world's refusal records.
+const WHO: &str = "world";
+
+/// What the world hears from the nodes, checked: their state, the trace, the refusals.
+struct Inbox {
+    fleet: String,
+    names: Vec<String>,
+    /// What each hull's actuators accept.
+    limits: Vec<ActuatorLimits>,
+    /// Manoeuvre specs (a command's `spec` indexes them).
+    specs: usize,
+    realtime: bool,
+    dt: f64,
+    nodes: Vec<NodeState>,
+    errors: Refusals,
+    traces: BTreeMap<(u64, usize), Vec<TraceEntry>>,
+    dead: Vec<DeadNode>,
+    cmd_lat: Vec<f64>,
+    round_trip: Vec<f64>,
+}
+
+impl Inbox {
+    /// One inbound event at tick `tick`.
+    fn handle(&mut self, ev: Inbound, tick: u64) {
+        let (module, ch, bytes) = match ev {
+            Inbound::Sample(m, ch, _, b) => (m, ch, b),
+            Inbound::Foreign(k) => {
+                self.errors
+                    .refuse(WHO, &k, Reason::ForeignKey, &"not a key of this fleet");
+                return;
+            }
+            Inbound::Oversize(k, size) => {
+                let size = format_args!("{size} bytes");
+                self.errors.refuse(WHO, &k, Reason::Oversize, &size);
+                return;
+            }
+            Inbound::Lost(m) if m == wire::WORLD => return,
+            Inbound::Lost(m) => return self.lost(m, tick),
+        };
+        let keyname = wire::key(&self.fleet, &module, ch);
+        let env = match wire::decode(&self.fleet, &bytes) {
+            Ok(e) => e,
+            Err(e) => {
+                self.errors.refuse(WHO, &keyname, Reason::of(&e), &e);
+                return;
+            }
+        };
+        let Some(i) = self.names.iter().position(|x| *x == module) else {
+            let why = &"unknown module";
+            self.errors
+                .refuse(WHO, &keyname, Reason::UnknownModule, why);
+            return;
+        };
+        if env.from != Sender::Node(i as u32) {
+            let why = &"sender does not match the key";
+            self.errors
+                .refuse(WHO, &keyname, Reason::SenderMismatch, why);
+            return;
+        }
+        let recv_ns = wire::wall_ns();
+        match (ch, env.body) {
+            (Channel::Cmd, Body::Ready) => {
+                self.nodes[i].ready = true;
+                self.nodes[i].last_heard = Instant::now();
+            }
+            (Channel::Cmd, Body::Cmd(c)) => {
+                let latency_ns = recv_ns.saturating_sub(env.sent_wall_ns);
+                self.command(i, &keyname, c, tick, recv_ns, latency_ns);
+            }
+            (Channel::Trace, Body::Trace(t)) => self.trace(i, &keyname, t, tick),
+            (Channel::Trace, Body::Final(f)) => {
+                if self.nodes[i].final_report.is_some() {
+                    let why = &"a second final report";
+                    self.errors.refuse(WHO, &keyname, Reason::Replay, why);
+                    return;
+                }
+                self.nodes[i].final_report = Some(*f);
+            }
+            _ => self.errors.refuse(
+                WHO,
+                &keyname,
+                Reason::UnexpectedBody,
+                &"unexpected body on this key",
+            ),
+        }
+    }
+
+    /// Node `m`'s liveliness token went.
+    fn lost(&mut self, m: String, tick: u64) {
+        if let Some(i) = self.names.iter().position(|x| *x == m)
+            && self.nodes[i].alive
+            && self.nodes[i].final_report.is_none()
+        {
+            self.nodes[i].alive = false;
+            eprintln!(
+                "world: node {m} lost (liveliness token gone) at t = {:.2} s",
+                tick as f64 * self.dt
+            );
+            self.dead.push(DeadNode {
+                module: m,
+                tick,
+                t_s: tick as f64 * self.dt,
+                reason: "liveliness token lost (process gone)".into(),
+            });
+        }
+    }
+
+    /// Node `i`'s command `c`, received at `recv_ns` (wall), `latency_ns` after it was sent.
+    fn command(
+        &mut self,
+        i: usize,
+        keyname: &str,
+        c: CmdMsg,
+        tick: u64,
+        recv_ns: u64,
+        latency_ns: u64,
+    ) {
+        // every command is checked against the hull, whatever its tick
+        if let Err(r) = check_command(&c.actuator, &self.limits[i]) {
+            let what = format_args!("{:?}", c.actuator);
+            self.errors.refuse(WHO, keyname, r, &what);
+            return;
+        }
+        if c.tick > tick {
+            let what = format_args!("tick {} at tick {tick}", c.tick);
+            self.errors.refuse(WHO, keyname, Reason::FutureTick, &what);
+            return;
+        }
+        let node = &mut self.nodes[i];
+        if c.tick < tick || node.cmd.is_some() {
+            // after its deadline (realtime) or a repeat (a lock-step resend, a replay): never
+            // applied
+            if c.tick < tick && self.realtime {
+                node.fig.late_commands += 1;
+            }
+            return;
+        }
+        let ticks = node.cmd_tick.map_or(tick + 1, |k| tick - k);
+        if let Err(r) = check_sent_to(&node.sent_to, &c.sent_to, i, ticks) {
+            self.errors.refuse(WHO, keyname, r, &"sent_to counts");
+            return;
+        }
+        if !(crate::math::all_finite(&c.reference_eta) && c.rotation_rad.is_finite())
+            || c.spec as usize >= self.specs
+        {
+            let why = &"reference, rotation or spec";
+            self.errors
+                .refuse(WHO, keyname, Reason::ImplausibleCommand, why);
+            return;
+        }
+        node.last_heard = Instant::now();
+        self.cmd_lat.push(latency_ns as f64 / 1e3);
+        if let Some((k, at)) = node.meas_published
+            && k == tick
+        {
+            self.round_trip
+                .push(recv_ns.saturating_sub(at) as f64 / 1e3);
+        }
+        node.cmd = Some(c);
+    }
+
+    /// Node `i`'s trace message `t`.
+    fn trace(&mut self, i: usize, keyname: &str, t: TraceMsg, tick: u64) {
+        if t.tick > tick {
+            let what = format_args!("trace of tick {}", t.tick);
+            self.errors.refuse(WHO, keyname, Reason::FutureTick, &what);
+            return;
+        }
+        let node = &mut self.nodes[i];
+        if node.trace_tick.is_some_and(|k| t.tick <= k) {
+            let what = format_args!("trace of tick {} again", t.tick);
+            self.errors.refuse(WHO, keyname, Reason::Replay, &what);
+            return;
+        }
+        if t.entries.iter().any(|e| e.module != self.names[i])
+            || t.switches.len() > 64
+            || t.entries.len() > 4096
+        {
+            let why = &"trace entries of another module";
+            self.errors
+                .refuse(WHO, keyname, Reason::SenderMismatch, why);
+            return;
+        }
+        node.last_heard = Instant::now();
+        node.trace_tick = Some(t.tick);
+        node.traces += 1;
+        node.switches.extend(t.switches);
+        if !t.entries.is_empty() {
+            self.traces
+                .entry((t.tick, i))
+                .or_default()
+                .extend(t.entries);
+        }
+    }
+
+    /// Declare dead every node waited for that has been silent for `timeout` since the
+    /// measurement it owes (time the world spent blocked on another node is not its).
+    fn time_out(&mut self, waiting: &[usize], timeout: Duration, tick: u64) {
+        for &i in waiting {
+            let node = &mut self.nodes[i];
+            if node.last_heard.max(node.asked_at).elapsed() > timeout {
+                node.alive = false;
+                eprintln!(
+                    "world: node {} did not answer tick {tick} for {timeout:?}: dead",
+                    self.names[i]
+                );
+                self.dead.push(DeadNode {
+                    module: self.names[i].clone(),
+                    tick,
+                    t_s: tick as f64 * self.dt,
+                    reason: format!("no command for {timeout:?}"),
+                });
+            }
+        }
+    }
+}
+
+/// The world's zenoh side: the session, its subscriptions, the measurement publishers.
+struct Link {
+    session: zenoh::Session,
+    rx: mpsc::Receiver<Inbound>,
+    _subscribers: [zenoh::pubsub::Subscriber<()>; 3],
+    _token: zenoh::liveliness::LivelinessToken,
+    meas_pubs: Vec<Pub>,
+    stop_bytes: Vec<u8>,
+}
+
+impl Link {
+    /// Open the session, subscribe the nodes' commands, traces and liveliness, declare the
+    /// world's token and a measurement publisher per module.
+    fn open(opts: &WorldOptions, names: &[String]) -> Result<Self, DistError> {
+        let fleet = opts.fleet.as_str();
+        let n = names.len();
+        let session = opts.connect.open(Identity {
+            fleet,
+            name: wire::WORLD,
+            modules: names,
+        })?;
+        let (tx, rx) = mpsc::channel();
+        let cmd_key = format!("flotilla/{fleet}/*/cmd");
+        let trace_key = format!("flotilla/{fleet}/*/trace");
+        let subscribers = [
+            subscribe(&session, fleet, &cmd_key, n, tx.clone())?,
+            subscribe(&session, fleet, &trace_key, n, tx.clone())?,
+            subscribe_lost(&session, fleet, tx.clone())?,
+        ];
+        let token = session
+            .liveliness()
+            .declare_token(wire::alive_key(fleet, wire::WORLD))
+            .wait()?;
+        let meas_pubs: Vec<Pub> = names
+            .iter()
+            .map(|m| -> Result<Pub, DistError> {
+                Ok(session
+                    .declare_publisher(wire::key(fleet, m, Channel::Meas))
+                    .congestion_control(CongestionControl::Block)
+                    .express(true)
+                    .wait()?)
+            })
+            .collect::<Result<_, _>>()?;
+        Ok(Self {
+            stop_bytes: wire::seal(fleet, Sender::World, Body::Stop)?,
+            session,
+            rx,
+            _subscribers: subscribers,
+            _token: token,
+            meas_pubs,
+        })
+    }
+}
+
+/// The world process: the [`Stepper`] (hulls, statistics, log, formation metrics), the
+/// scenario's world events, the nodes as heard ([`Inbox`]) and the zenoh [`Link`].
+struct WorldHost<'a> {
+    opts: &'a WorldOptions,
+    scenario: &'a Scenario,
+    world: Stepper,
+    /// The scenario's events with a world part (file order).
+    events: Vec<ResolvedEvent>,
+    next_event: usize,
+    has_network: bool,
+    /// Ticks to run.
+    total: u64,
+    dt: f64,
+    inbox: Inbox,
+    link: Link,
+    tick: u64,
+    overruns: u64,
+    interrupted: bool,
+    loop_start: Instant,
+}
+
 /// Run the world of `loaded` until the end of the scenario (or `stop`).
 pub fn run(
     loaded: LoadedScenario,
@@ -230,413 +587,228 @@ pub fn run_with_checkpoints(
     stop: &StopFlag,
     checkpoint: &mut dyn FnMut(&Checkpoint<'_>),
 ) -> Result<WorldReport, DistError> {
-    let a = assemble(&loaded)?;
-    let s = &loaded.scenario;
-    let dt = s.dt_s.get();
-    let step = crate::units::TimeStep::from(s.dt_s);
-    let n = a.formation.len();
-    let names = a.formation.names.clone();
-    let fleet = opts.fleet.as_str();
-    let mut hulls = a.hulls;
-    let model = a.model;
-    let formation: Formation = a.formation;
-    let has_network = a.network.is_some();
-    let world_events: Vec<_> = a
-        .events
-        .into_iter()
-        .filter(|e| {
-            matches!(
-                e.action,
-                EventAction::Disturbance { .. }
-                    | EventAction::FailThruster(_)
-                    | EventAction::StuckThruster(_)
-                    | EventAction::RestoreThruster(_)
-                    | EventAction::SensorFault { .. }
-            )
-        })
-        .collect();
-    let duration = opts
-        .duration_s
-        .unwrap_or(s.duration_s.get())
-        .min(s.duration_s.get());
-    let total = (duration / dt).round() as u64;
-    let n_log = n.min(s.log.max_modules);
-    let mut log = Log {
-        modules: names.clone(),
-        modes: a
+    let mut host = WorldHost::start(&loaded, opts)?;
+    host.wait_ready(stop)?;
+    let progress_ticks = if opts.progress_every_s > 0.0 {
+        ((opts.progress_every_s / host.dt).round() as u64).max(1)
+    } else {
+        u64::MAX
+    };
+    host.loop_start = Instant::now();
+    let mut last_checkpoint = Instant::now();
+    while host.tick < host.total {
+        if !host.tick(stop)? {
+            host.interrupted = true;
+            break;
+        }
+        if host.tick.is_multiple_of(progress_ticks) {
+            eprintln!("world: t = {:.1} s", host.tick as f64 * host.dt);
+        }
+        if last_checkpoint.elapsed() >= opts.checkpoint_every {
+            checkpoint(&Checkpoint {
+                log: host.world.log(),
+                ticks: host.tick,
+                t_s: host.tick as f64 * host.dt,
+                dead_nodes: &host.inbox.dead,
+                mode: host.mode(),
+            });
+            last_checkpoint = Instant::now();
+        }
+    }
+    let wall_s = host.loop_start.elapsed().as_secs_f64();
+    host.shutdown()?;
+    Ok(host.report(wall_s))
+}
+
+impl<'a> WorldHost<'a> {
+    /// Build the world (the hulls of `loaded`, as the simulator's) and open the zenoh side.
+    fn start(loaded: &'a LoadedScenario, opts: &'a WorldOptions) -> Result<Self, DistError> {
+        let a = assemble(loaded)?;
+        let s = &loaded.scenario;
+        let dt = s.dt_s.get();
+        let names = a.formation.names.clone();
+        let n = names.len();
+        let events: Vec<_> = a
+            .events
+            .into_iter()
+            .filter(|e| {
+                matches!(
+                    e.action,
+                    EventAction::Disturbance { .. }
+                        | EventAction::FailThruster(_)
+                        | EventAction::StuckThruster(_)
+                        | EventAction::RestoreThruster(_)
+                        | EventAction::SensorFault { .. }
+                )
+            })
+            .collect();
+        let duration = opts
+            .duration_s
+            .unwrap_or(s.duration_s.get())
+            .min(s.duration_s.get());
+        let total = (duration / dt).round() as u64;
+        let modes: Vec<String> = a
             .library
             .specs()
             .iter()
             .map(|c| c.spec.name.clone())
-            .collect(),
-        rows: Vec::with_capacity((total as usize / s.log.every_n_steps + 1) * n_log),
-    };
-    let specs = log.modes.len();
-    let edges: Vec<(usize, usize, Vec3)> = formation
-        .graph
-        .edge_indices()
-        .filter_map(|e| {
-            let (x, y) = formation.graph.edge_endpoints(e)?;
-            Some((
-                formation.graph[x],
-                formation.graph[y],
-                formation.graph[e].delta,
-            ))
-        })
-        .collect();
-    let mut edge_stats = vec![[0.0f64; 3]; edges.len()];
-    let mut min_separation = f64::INFINITY;
-    let mut stats = vec![ErrorStats::default(); n];
-    let band_pos = s.metrics.settle_pos_m;
-    let band_yaw = s.metrics.settle_yaw_deg.to_radians();
-    let who = "world";
-
-    // what each hull's actuators accept
-    let limits: Vec<ActuatorLimits> = hulls
-        .iter()
-        .map(|h| match h.thrusters() {
-            Some(t) => {
-                ActuatorLimits::Thrusters(t.specs().iter().map(|x| x.max_thrust_n).collect())
-            }
-            None => ActuatorLimits::Force(s.controller.force_limit),
-        })
-        .collect();
-
-    // zenoh
-    let session = opts.connect.open(Identity {
-        fleet,
-        name: wire::WORLD,
-        modules: &names,
-    })?;
-    let (tx, rx) = mpsc::channel();
-    let _cmd_sub = subscribe(
-        &session,
-        fleet,
-        &format!("flotilla/{fleet}/*/cmd"),
-        n,
-        tx.clone(),
-    )?;
-    let _trace_sub = subscribe(
-        &session,
-        fleet,
-        &format!("flotilla/{fleet}/*/trace"),
-        n,
-        tx.clone(),
-    )?;
-    let _alive_sub = subscribe_lost(&session, fleet, tx.clone())?;
-    let _token = session
-        .liveliness()
-        .declare_token(wire::alive_key(fleet, wire::WORLD))
-        .wait()?;
-    let meas_pubs: Vec<Pub> = names
-        .iter()
-        .map(|m| -> Result<Pub, DistError> {
-            Ok(session
-                .declare_publisher(wire::key(fleet, m, Channel::Meas))
-                .congestion_control(CongestionControl::Block)
-                .express(true)
-                .wait()?)
-        })
-        .collect::<Result<_, _>>()?;
-    let now = Instant::now();
-    let mut nodes: Vec<NodeState> = names
-        .iter()
-        .map(|m| NodeState {
-            alive: true,
-            ready: false,
-            cmd: None,
-            applied: None,
-            reference_eta: Vec3::zeros(),
-            spec: 0,
-            rotation: 0.0,
-            last_heard: now,
-            asked_at: now,
-            cmd_tick: None,
-            trace_tick: None,
-            last_stop: None,
-            final_report: None,
-            traces: 0,
-            switches: Vec::new(),
-            sent_to: vec![0; n],
-            meas_published: None,
-            fig: NodeFigures {
-                module: m.clone(),
-                missed_deadlines: 0,
-                late_commands: 0,
-                wire_errors: 0,
-                refused: BTreeMap::new(),
-                late_messages: 0,
-                peer_latency: Latency::default(),
-                lost_peers: 0,
-                barrier_timeouts: 0,
-                stale_measurements: 0,
-                reported: false,
-            },
-        })
-        .collect();
-    let mut errors = Refusals::default();
-    let mut traces: BTreeMap<(u64, usize), Vec<TraceEntry>> = BTreeMap::new();
-    let mut dead: Vec<DeadNode> = Vec::new();
-    let mut cmd_lat: Vec<f64> = Vec::with_capacity(total as usize * n);
-    let mut round_trip: Vec<f64> = Vec::with_capacity(total as usize * n);
-    let mut tick: u64 = 0;
-
-    // one inbound event; returns nothing, updates the state
-    let mut handle = |ev: Inbound,
-                      nodes: &mut Vec<NodeState>,
-                      tick: u64,
-                      traces: &mut BTreeMap<(u64, usize), Vec<TraceEntry>>,
-                      dead: &mut Vec<DeadNode>| {
-        let (module, ch, bytes) = match ev {
-            Inbound::Sample(m, ch, _, b) => (m, ch, b),
-            Inbound::Foreign(k) => {
-                errors.refuse(who, &k, Reason::ForeignKey, &"not a key of this fleet");
-                return;
-            }
-            Inbound::Oversize(k, size) => {
-                errors.refuse(who, &k, Reason::Oversize, &format_args!("{size} bytes"));
-                return;
-            }
-            Inbound::Lost(m) if m == wire::WORLD => return,
-            Inbound::Lost(m) => {
-                if let Some(i) = names.iter().position(|x| *x == m)
-                    && nodes[i].alive
-                    && nodes[i].final_report.is_none()
-                {
-                    nodes[i].alive = false;
-                    eprintln!(
-                        "world: node {m} lost (liveliness token gone) at t = {:.2} s",
-                        tick as f64 * dt
-                    );
-                    dead.push(DeadNode {
-                        module: m,
-                        tick,
-                        t_s: tick as f64 * dt,
-                        reason: "liveliness token lost (process gone)".into(),
-                    });
+            .collect();
+        let specs = modes.len();
+        let has_network = a.network.is_some();
+        // what each hull's actuators accept
+        let limits: Vec<ActuatorLimits> = a
+            .hulls
+            .iter()
+            .map(|h| match h.thrusters() {
+                Some(t) => {
+                    ActuatorLimits::Thrusters(t.specs().iter().map(|x| x.max_thrust_n).collect())
                 }
-                return;
-            }
+                None => ActuatorLimits::Force(s.controller.force_limit),
+            })
+            .collect();
+        let world = Stepper::new(a.hulls, a.model, &a.formation, s, modes, total, has_network)?;
+        let link = Link::open(opts, &names)?;
+        let now = Instant::now();
+        let nodes = names.iter().map(|m| NodeState::new(m, n, now)).collect();
+        let inbox = Inbox {
+            fleet: opts.fleet.clone(),
+            names,
+            limits,
+            specs,
+            realtime: opts.realtime,
+            dt,
+            nodes,
+            errors: Refusals::default(),
+            traces: BTreeMap::new(),
+            dead: Vec::new(),
+            cmd_lat: Vec::with_capacity(total as usize * n),
+            round_trip: Vec::with_capacity(total as usize * n),
         };
-        let keyname = wire::key(fleet, &module, ch);
-        let env = match wire::decode(fleet, &bytes) {
-            Ok(e) => e,
-            Err(e) => {
-                errors.refuse(who, &keyname, Reason::of(&e), &e);
-                return;
-            }
-        };
-        let Some(i) = names.iter().position(|x| *x == module) else {
-            errors.refuse(who, &keyname, Reason::UnknownModule, &"unknown module");
-            return;
-        };
-        if env.from != Sender::Node(i as u32) {
-            errors.refuse(
-                who,
-                &keyname,
-                Reason::SenderMismatch,
-                &"sender does not match the key",
-            );
-            return;
-        }
-        let recv_ns = wire::wall_ns();
-        let node = &mut nodes[i];
-        match (ch, env.body) {
-            (Channel::Cmd, Body::Ready) => {
-                node.ready = true;
-                node.last_heard = Instant::now();
-            }
-            (Channel::Cmd, Body::Cmd(c)) => {
-                // every command is checked against the hull, whatever its tick
-                if let Err(r) = check_command(&c.actuator, &limits[i]) {
-                    errors.refuse(who, &keyname, r, &format_args!("{:?}", c.actuator));
-                    return;
-                }
-                if c.tick > tick {
-                    errors.refuse(
-                        who,
-                        &keyname,
-                        Reason::FutureTick,
-                        &format_args!("tick {} at tick {tick}", c.tick),
-                    );
-                    return;
-                }
-                if c.tick < tick || node.cmd.is_some() {
-                    // after its deadline (realtime) or a repeat (a lock-step resend, a
-                    // replay): never applied
-                    if c.tick < tick && opts.realtime {
-                        node.fig.late_commands += 1;
-                    }
-                    return;
-                }
-                let ticks = node.cmd_tick.map_or(tick + 1, |k| tick - k);
-                if let Err(r) = check_sent_to(&node.sent_to, &c.sent_to, i, ticks) {
-                    errors.refuse(who, &keyname, r, &"sent_to counts");
-                    return;
-                }
-                if !(crate::math::all_finite(&c.reference_eta) && c.rotation_rad.is_finite())
-                    || c.spec as usize >= specs
-                {
-                    errors.refuse(
-                        who,
-                        &keyname,
-                        Reason::ImplausibleCommand,
-                        &"reference, rotation or spec",
-                    );
-                    return;
-                }
-                node.last_heard = Instant::now();
-                cmd_lat.push(recv_ns.saturating_sub(env.sent_wall_ns) as f64 / 1e3);
-                if let Some((k, at)) = node.meas_published
-                    && k == tick
-                {
-                    round_trip.push(recv_ns.saturating_sub(at) as f64 / 1e3);
-                }
-                node.cmd = Some(c);
-            }
-            (Channel::Trace, Body::Trace(t)) => {
-                if t.tick > tick {
-                    errors.refuse(
-                        who,
-                        &keyname,
-                        Reason::FutureTick,
-                        &format_args!("trace of tick {}", t.tick),
-                    );
-                    return;
-                }
-                if node.trace_tick.is_some_and(|k| t.tick <= k) {
-                    errors.refuse(
-                        who,
-                        &keyname,
-                        Reason::Replay,
-                        &format_args!("trace of tick {} again", t.tick),
-                    );
-                    return;
-                }
-                if t.entries.iter().any(|e| e.module != names[i])
-                    || t.switches.len() > 64
-                    || t.entries.len() > 4096
-                {
-                    errors.refuse(
-                        who,
-                        &keyname,
-                        Reason::SenderMismatch,
-                        &"trace entries of another module",
-                    );
-                    return;
-                }
-                node.last_heard = Instant::now();
-                node.trace_tick = Some(t.tick);
-                node.traces += 1;
-                node.switches.extend(t.switches);
-                if !t.entries.is_empty() {
-                    traces.entry((t.tick, i)).or_default().extend(t.entries);
-                }
-            }
-            (Channel::Trace, Body::Final(f)) => {
-                if node.final_report.is_some() {
-                    errors.refuse(who, &keyname, Reason::Replay, &"a second final report");
-                    return;
-                }
-                node.final_report = Some(*f);
-            }
-            _ => errors.refuse(
-                who,
-                &keyname,
-                Reason::UnexpectedBody,
-                &"unexpected body on this key",
-            ),
-        }
-    };
-
-    // start-up: every node ready and every measurement publisher matched
-    let start = Instant::now();
-    loop {
-        if stop.is_set() {
-            return Err(DistError::Interrupted);
-        }
-        let mut unmatched = Vec::new();
-        for (i, p) in meas_pubs.iter().enumerate() {
-            if !nodes[i].ready || !p.matching_status().wait()?.matching() {
-                unmatched.push(names[i].clone());
-            }
-        }
-        if unmatched.is_empty() {
-            break;
-        }
-        if start.elapsed() > opts.startup_timeout {
-            return Err(DistError::Startup(format!(
-                "nodes not ready: {}",
-                unmatched.join(", ")
-            )));
-        }
-        if let Some(ev) = recv(&rx, Duration::from_millis(50)) {
-            handle(ev, &mut nodes, 0, &mut traces, &mut dead);
-        }
+        Ok(Self {
+            opts,
+            scenario: s,
+            world,
+            events,
+            next_event: 0,
+            has_network,
+            total,
+            dt,
+            inbox,
+            link,
+            tick: 0,
+            overruns: 0,
+            interrupted: false,
+            loop_start: Instant::now(),
+        })
     }
-    eprintln!(
-        "world: {} node(s) ready after {:.2} s; {} ticks {}",
-        n,
-        start.elapsed().as_secs_f64(),
-        total,
-        if opts.realtime {
+
+    /// `"lockstep"` or `"realtime"`.
+    fn mode(&self) -> &'static str {
+        if self.opts.realtime {
             "realtime"
         } else {
-            "lock-step"
+            "lockstep"
         }
-    );
+    }
 
-    let stop_bytes = wire::seal(fleet, Sender::World, Body::Stop)?;
-    let loop_start = Instant::now();
-    let mut last_checkpoint = Instant::now();
-    let mut next_event = 0usize;
-    let mut overruns = 0u64;
-    let mut interrupted = false;
-    let progress_ticks = if opts.progress_every_s > 0.0 {
-        ((opts.progress_every_s / dt).round() as u64).max(1)
-    } else {
-        u64::MAX
-    };
-    while tick < total {
-        if stop.is_set() {
-            interrupted = true;
-            break;
-        }
-        let t = tick as f64 * dt;
-        // world events
-        while let Some(ev) = world_events.get(next_event)
-            && ev.at_s <= t + 1e-9
-        {
-            let range = match ev.module {
-                Some(i) => i..i + 1,
-                None => 0..n,
-            };
-            for i in range {
-                events::apply_to_hull(&ev.action, &mut hulls[i], t).map_err(|source| {
-                    SimError::World {
-                        module: names[i].clone(),
-                        source,
-                    }
-                })?;
+    /// Start-up: every node ready and every measurement publisher matched.
+    fn wait_ready(&mut self, stop: &StopFlag) -> Result<(), DistError> {
+        let start = Instant::now();
+        loop {
+            if stop.is_set() {
+                return Err(DistError::Interrupted);
             }
-            next_event += 1;
+            let mut unmatched = Vec::new();
+            for (i, p) in self.link.meas_pubs.iter().enumerate() {
+                if !self.inbox.nodes[i].ready || !p.matching_status().wait()?.matching() {
+                    unmatched.push(self.inbox.names[i].clone());
+                }
+            }
+            if unmatched.is_empty() {
+                break;
+            }
+            if start.elapsed() > self.opts.startup_timeout {
+                return Err(DistError::Startup(format!(
+                    "nodes not ready: {}",
+                    unmatched.join(", ")
+                )));
+            }
+            if let Some(ev) = recv(&self.link.rx, Duration::from_millis(50)) {
+                self.inbox.handle(ev, 0);
+            }
         }
-        // sense and publish
-        let tick_start = loop_start + Duration::from_secs_f64(tick as f64 * dt);
-        if opts.realtime {
+        eprintln!(
+            "world: {} node(s) ready after {:.2} s; {} ticks {}",
+            self.inbox.nodes.len(),
+            start.elapsed().as_secs_f64(),
+            self.total,
+            if self.opts.realtime {
+                "realtime"
+            } else {
+                "lock-step"
+            }
+        );
+        Ok(())
+    }
+
+    /// One tick: world events, sense and publish, gather the commands, step the world.
+    /// `false`: interrupted by `stop` (the tick is not stepped).
+    fn tick(&mut self, stop: &StopFlag) -> Result<bool, DistError> {
+        if stop.is_set() {
+            return Ok(false);
+        }
+        let t = self.tick as f64 * self.dt;
+        self.apply_events(t)?;
+        let tick_start = self.loop_start + Duration::from_secs_f64(t);
+        if self.opts.realtime {
             let now = Instant::now();
             if tick_start > now {
                 std::thread::sleep(tick_start - now);
             }
         }
+        let meas_all = self.publish_measurements(t)?;
+        let deadline = tick_start + Duration::from_secs_f64(self.dt);
+        if !self.gather_commands(&meas_all, deadline, stop)? {
+            return Ok(false);
+        }
+        self.step_world(t)?;
+        if self.opts.realtime && Instant::now() > deadline + Duration::from_secs_f64(self.dt) {
+            self.overruns += 1;
+        }
+        self.tick += 1;
+        Ok(true)
+    }
+
+    /// The scenario's world events due at `t` (disturbances, thruster and sensor faults).
+    fn apply_events(&mut self, t: f64) -> Result<(), DistError> {
+        while let Some(ev) = self.events.get(self.next_event)
+            && ev.at_s <= t + 1e-9
+        {
+            let range = match ev.module {
+                Some(i) => i..i + 1,
+                None => 0..self.world.len(),
+            };
+            for i in range {
+                self.world.apply_event(i, &ev.action, t)?;
+            }
+            self.next_event += 1;
+        }
+        Ok(())
+    }
+
+    /// Every hull senses; each live node is sent its measurement with the message counts it
+    /// must wait for. Returns the sealed measurements (for resends).
+    fn publish_measurements(&mut self, t: f64) -> Result<Vec<Vec<u8>>, DistError> {
+        let n = self.world.len();
+        let tick = self.tick;
+        let fleet = self.opts.fleet.as_str();
         let meas_all: Vec<Vec<u8>> = (0..n)
             .map(|i| -> Result<Vec<u8>, DistError> {
-                let m = hulls[i].sense(t, dt).map_err(|source| SimError::World {
-                    module: names[i].clone(),
-                    source,
-                })?;
-                let fb = hulls[i].feedback();
-                let expect = (0..n).map(|j| nodes[j].sent_to[i]).collect();
+                let hull = self.world.hull_mut(i);
+                let m = hull.sense(t, self.dt);
+                let m = m.map_err(|source| self.world.context().world_error(i, source))?;
+                let fb = self.world.hull_mut(i).feedback();
+                let expect = (0..n).map(|j| self.inbox.nodes[j].sent_to[i]).collect();
                 Ok(wire::seal(
                     fleet,
                     Sender::World,
@@ -650,291 +822,220 @@ pub fn run_with_checkpoints(
                 )?)
             })
             .collect::<Result<_, _>>()?;
-        for i in 0..n {
-            nodes[i].cmd = None;
-            if nodes[i].alive {
-                nodes[i].meas_published = Some((tick, wire::wall_ns()));
-                nodes[i].asked_at = Instant::now();
-                meas_pubs[i].put(meas_all[i].clone()).wait()?;
+        for (i, node) in self.inbox.nodes.iter_mut().enumerate() {
+            node.cmd = None;
+            if node.alive {
+                node.meas_published = Some((tick, wire::wall_ns()));
+                node.asked_at = Instant::now();
+                self.link.meas_pubs[i].put(meas_all[i].clone()).wait()?;
             }
         }
-        stop_the_dead(&mut nodes, &meas_pubs, &stop_bytes)?;
-        // gather the commands
-        let deadline = tick_start + Duration::from_secs_f64(dt);
+        stop_the_dead(
+            &mut self.inbox.nodes,
+            &self.link.meas_pubs,
+            &self.link.stop_bytes,
+        )?;
+        Ok(meas_all)
+    }
+
+    /// Every live node's command for this tick (lock-step: as soon as all are in; realtime:
+    /// until `deadline`). `false`: interrupted by `stop`.
+    fn gather_commands(
+        &mut self,
+        meas_all: &[Vec<u8>],
+        deadline: Instant,
+        stop: &StopFlag,
+    ) -> Result<bool, DistError> {
+        let realtime = self.opts.realtime;
         let mut last_resend = Instant::now();
         loop {
-            let waiting: Vec<usize> = (0..n)
+            let nodes = &self.inbox.nodes;
+            let waiting: Vec<usize> = (0..nodes.len())
                 .filter(|&i| nodes[i].alive && nodes[i].cmd.is_none())
                 .collect();
             if waiting.is_empty() {
-                break;
+                return Ok(true);
             }
             let now = Instant::now();
-            if opts.realtime && now >= deadline {
-                break;
+            if realtime && now >= deadline {
+                return Ok(true);
             }
             if stop.is_set() {
-                interrupted = true;
-                break;
+                return Ok(false);
             }
-            for &i in &waiting {
-                // silence counts from the measurement the node owes: time the world spent
-                // blocked on another node is not this one's
-                let since = nodes[i].last_heard.max(nodes[i].asked_at);
-                if since.elapsed() > opts.node_timeout {
-                    nodes[i].alive = false;
-                    eprintln!(
-                        "world: node {} did not answer tick {tick} for {:?}: dead",
-                        names[i], opts.node_timeout
-                    );
-                    dead.push(DeadNode {
-                        module: names[i].clone(),
-                        tick,
-                        t_s: t,
-                        reason: format!("no command for {:?}", opts.node_timeout),
-                    });
-                }
-            }
-            if !opts.realtime && last_resend.elapsed() > Duration::from_millis(500) {
+            self.inbox
+                .time_out(&waiting, self.opts.node_timeout, self.tick);
+            if !realtime && last_resend.elapsed() > Duration::from_millis(500) {
                 // a measurement may have gone before the node's subscription: say it again
                 for &i in &waiting {
-                    if nodes[i].alive {
-                        meas_pubs[i].put(meas_all[i].clone()).wait()?;
+                    if self.inbox.nodes[i].alive {
+                        self.link.meas_pubs[i].put(meas_all[i].clone()).wait()?;
                     }
                 }
                 last_resend = Instant::now();
             }
-            let wait = if opts.realtime {
+            let wait = if realtime {
                 deadline.saturating_duration_since(now)
             } else {
                 Duration::from_millis(100)
             };
-            if let Some(ev) = recv(&rx, wait) {
-                handle(ev, &mut nodes, tick, &mut traces, &mut dead);
+            if let Some(ev) = recv(&self.link.rx, wait) {
+                self.inbox.handle(ev, self.tick);
             }
-        }
-        if interrupted {
-            break;
-        }
-        // actuate, record, integrate (module order)
-        let log_this = tick.is_multiple_of(s.log.every_n_steps as u64);
-        for i in 0..n {
-            let node = &mut nodes[i];
-            match node.cmd.take() {
-                Some(c) => {
-                    node.applied = check_command(&c.actuator, &limits[i]).ok();
-                    node.cmd_tick = Some(tick);
-                    node.reference_eta = c.reference_eta;
-                    node.spec = c.spec;
-                    node.rotation = c.rotation_rad;
-                    node.sent_to = c.sent_to;
-                }
-                None if node.alive => node.fig.missed_deadlines += 1,
-                None => {}
-            }
-            let world_err = |source| SimError::World {
-                module: names[i].clone(),
-                source,
-            };
-            // a dead node's hull drifts, its thrusters spin down (as a powered-off module's in
-            // the simulator); before a node's first command, the same
-            let tau = match node.applied {
-                Some(cmd) if node.alive => hulls[i].actuate(&cmd, step).map_err(world_err)?,
-                _ => hulls[i].actuate_unpowered(step).map_err(world_err)?,
-            };
-            let eta = hulls[i].state().eta;
-            let e = pose_error(&eta, &node.reference_eta);
-            let eb = rotation(eta.z).transpose() * Vec3::new(e.x, e.y, 0.0);
-            let err = Vec3::new(eb.x, eb.y, e.z);
-            if node.alive {
-                stats[i].record(t, dt, &err, &tau, band_pos, band_yaw);
-            }
-            if log_this && i < n_log {
-                log.rows.push(LogRow {
-                    t,
-                    module: i as u32,
-                    eta,
-                    nu: hulls[i].state().nu,
-                    tau,
-                    eta_d: node.reference_eta,
-                    err,
-                    mode: node.spec,
-                });
-            }
-            if !hulls[i].integrate(&model, t, dt) {
-                return Err(SimError::Diverged {
-                    module: names[i].clone(),
-                    t,
-                }
-                .into());
-            }
-        }
-        // formation metrics (as the simulator's)
-        if t >= s.metrics.relative_from_s {
-            for (k, &(x, y, d)) in edges.iter().enumerate() {
-                crate::sim::summary::record_edge(
-                    &mut edge_stats[k],
-                    &hulls[x].state().eta,
-                    &hulls[y].state().eta,
-                    &d,
-                    formation.heading0 + nodes[x].rotation,
-                );
-            }
-        }
-        if has_network {
-            for x in 0..n {
-                for y in x + 1..n {
-                    let d = hulls[x].state().eta - hulls[y].state().eta;
-                    min_separation = min_separation.min(d.x.hypot(d.y));
-                }
-            }
-        }
-        if opts.realtime && Instant::now() > deadline + Duration::from_secs_f64(dt) {
-            overruns += 1;
-        }
-        tick += 1;
-        if tick.is_multiple_of(progress_ticks) {
-            eprintln!("world: t = {:.1} s", tick as f64 * dt);
-        }
-        if last_checkpoint.elapsed() >= opts.checkpoint_every {
-            checkpoint(&Checkpoint {
-                log: &log,
-                ticks: tick,
-                t_s: tick as f64 * dt,
-                dead_nodes: &dead,
-                mode: if opts.realtime {
-                    "realtime"
-                } else {
-                    "lockstep"
-                },
-            });
-            last_checkpoint = Instant::now();
         }
     }
-    let wall_s = loop_start.elapsed().as_secs_f64();
-    let t = tick as f64 * dt;
-    // stop the nodes and collect their final reports and every trace message
-    let stop_start = Instant::now();
-    let mut last_stop = Instant::now() - Duration::from_secs(1);
-    loop {
-        let waiting: Vec<usize> = (0..n)
-            .filter(|&i| {
-                nodes[i].alive
-                    && nodes[i]
-                        .final_report
-                        .as_ref()
-                        .is_none_or(|f| nodes[i].traces < f.trace_messages)
+
+    /// In module order, each node's command applied to its hull ([`Stepper::step_module`]:
+    /// actuate, statistics, log row, integrate); then the formation metrics.
+    fn step_world(&mut self, t: f64) -> Result<(), DistError> {
+        let n_log = self.world.log_modules_at(self.tick);
+        for i in 0..self.world.len() {
+            let node = &mut self.inbox.nodes[i];
+            node.take_command(self.tick, &self.inbox.limits[i]);
+            self.world.step_module(i, t, node.applied(), i < n_log)?;
+        }
+        self.world.end_step(t);
+        Ok(())
+    }
+
+    /// Stop the nodes and collect their final reports and every trace message (at most 5 s),
+    /// then close the session.
+    fn shutdown(&mut self) -> Result<(), DistError> {
+        let stop_start = Instant::now();
+        let mut last_stop = Instant::now() - Duration::from_secs(1);
+        loop {
+            let nodes = &self.inbox.nodes;
+            let waiting: Vec<usize> = (0..nodes.len())
+                .filter(|&i| {
+                    nodes[i].alive
+                        && nodes[i]
+                            .final_report
+                            .as_ref()
+                            .is_none_or(|f| nodes[i].traces < f.trace_messages)
+                })
+                .collect();
+            if waiting.is_empty() || stop_start.elapsed() > Duration::from_secs(5) {
+                break;
+            }
+            if last_stop.elapsed() > Duration::from_millis(500) {
+                for &i in &waiting {
+                    if self.inbox.nodes[i].final_report.is_none() {
+                        let stop = self.link.stop_bytes.clone();
+                        self.link.meas_pubs[i].put(stop).wait()?;
+                    }
+                }
+                last_stop = Instant::now();
+            }
+            if let Some(ev) = recv(&self.link.rx, Duration::from_millis(50)) {
+                self.inbox.handle(ev, self.tick);
+            }
+        }
+        let _ = self.link.session.close().wait();
+        Ok(())
+    }
+
+    /// The output, as the simulator's, and the distributed figures; `wall_s`: the tick loop's.
+    fn report(self, wall_s: f64) -> WorldReport {
+        let mode = self.mode();
+        let WorldHost {
+            scenario,
+            world,
+            mut inbox,
+            tick,
+            overruns,
+            interrupted,
+            has_network,
+            dt,
+            ..
+        } = self;
+        let t = tick as f64 * dt;
+        let mut network = NetworkStats::default();
+        for f in inbox.nodes.iter().filter_map(|x| x.final_report.as_ref()) {
+            network.sent += f.sent;
+            network.dropped += f.dropped;
+            network.duplicated += f.duplicated;
+            network.delivered += f.delivered;
+        }
+        let run = RunFigures {
+            scenario: scenario.name.clone(),
+            duration_s: t,
+            steps: tick,
+            wall_s,
+            network: has_network.then_some(network),
+        };
+        let (summary, log) = world.finish(run, |i, sum| node_summary(&mut inbox.nodes[i], sum));
+        let names = &inbox.names;
+        let mut switches: Vec<ModuleSwitch> = inbox
+            .nodes
+            .iter()
+            .enumerate()
+            .flat_map(|(i, node)| {
+                node.switches.iter().map(move |sw| ModuleSwitch {
+                    module: names[i].clone(),
+                    switch: sw.clone(),
+                })
             })
             .collect();
-        if waiting.is_empty() || stop_start.elapsed() > Duration::from_secs(5) {
-            break;
-        }
-        if last_stop.elapsed() > Duration::from_millis(500) {
-            for &i in &waiting {
-                if nodes[i].final_report.is_none() {
-                    meas_pubs[i].put(stop_bytes.clone()).wait()?;
-                }
-            }
-            last_stop = Instant::now();
-        }
-        if let Some(ev) = recv(&rx, Duration::from_millis(50)) {
-            handle(ev, &mut nodes, tick, &mut traces, &mut dead);
+        switches.sort_by(|x, y| x.switch.t_s.total_cmp(&y.switch.t_s));
+        let protocol_trace: Vec<TraceEntry> = std::mem::take(&mut inbox.traces)
+            .into_values()
+            .flatten()
+            .collect();
+        let stats = dist_stats(mode, tick, t, wall_s, overruns, interrupted, inbox);
+        WorldReport {
+            output: RunOutput {
+                summary,
+                log,
+                switches,
+                protocol_trace,
+            },
+            stats,
         }
     }
-    let _ = session.close().wait();
+}
 
-    // the output, as the simulator's finish()
-    let mut network = NetworkStats::default();
-    let modules = (0..n)
-        .map(|i| {
-            let node = &mut nodes[i];
-            let mut sum = stats[i].summary(&names[i], dt);
-            if let Some(th) = hulls[i].thrusters() {
-                let w = th.wear();
-                sum.peak_thrust_n = w.peak_thrust_n;
-                sum.thruster_travel_rad = w.angle_travel_rad;
-                sum.thrust_travel_n = w.thrust_travel_n;
-            }
-            sum.manoeuvre_switches = node.switches.len();
-            match &node.final_report {
-                Some(f) => {
-                    sum.final_manoeuvre = f.final_manoeuvre.clone();
-                    sum.protocol_state = f.protocol_state.clone();
-                    sum.refusals = f.refusals.clone();
-                    network.sent += f.sent;
-                    network.dropped += f.dropped;
-                    network.duplicated += f.duplicated;
-                    network.delivered += f.delivered;
-                    node.fig.wire_errors = f.wire_errors;
-                    node.fig.refused = f.refused.clone();
-                    node.fig.late_messages = f.late_messages;
-                    node.fig.peer_latency = f.peer_latency;
-                    node.fig.lost_peers = f.lost_peers;
-                    node.fig.barrier_timeouts = f.barrier_timeouts;
-                    node.fig.stale_measurements = f.stale_measurements;
-                    node.fig.reported = true;
-                }
-                None => {
-                    sum.final_manoeuvre = node
-                        .switches
-                        .last()
-                        .map_or_else(|| "?".to_string(), |sw| sw.to.clone());
-                    sum.protocol_state = None;
-                }
-            }
-            sum
-        })
-        .collect();
-    let names_ref = &names;
-    let mut switches: Vec<ModuleSwitch> = nodes
-        .iter()
-        .enumerate()
-        .flat_map(|(i, node)| {
-            node.switches.iter().map(move |sw| ModuleSwitch {
-                module: names_ref[i].clone(),
-                switch: sw.clone(),
-            })
-        })
-        .collect();
-    switches.sort_by(|x, y| x.switch.t_s.total_cmp(&y.switch.t_s));
-    let protocol_trace: Vec<TraceEntry> = traces.into_values().flatten().collect();
-    let summary = Summary {
-        scenario: s.name.clone(),
-        duration_s: t,
-        steps: tick,
-        wall_s,
-        real_time_factor: if wall_s > 0.0 {
-            t / wall_s
-        } else {
-            f64::INFINITY
-        },
-        module_count: n,
-        modules,
-        edges: edges
-            .iter()
-            .zip(&edge_stats)
-            .map(|(&(x, y, _), st)| EdgeSummary {
-                a: names[x].clone(),
-                b: names[y].clone(),
-                peak_rel_pos_error_m: st[0],
-                peak_rel_yaw_error_deg: st[1].to_degrees(),
-                final_rel_pos_error_m: st[2],
-            })
-            .collect(),
-        peak_relative_pos_error_m: edge_stats.iter().map(|s| s[0]).fold(0.0, f64::max),
-        min_separation_m: min_separation.is_finite().then_some(min_separation),
-        final_spacing_error_m: edge_stats.iter().map(|s| s[2]).fold(0.0, f64::max),
-        network: has_network.then_some(network),
-    };
-    let figs: Vec<NodeFigures> = nodes.iter().map(|x| x.fig.clone()).collect();
-    let stats = DistStats {
-        mode: if opts.realtime {
-            "realtime"
-        } else {
-            "lockstep"
+/// What node `node` reported into its module's summary (and its figures).
+fn node_summary(node: &mut NodeState, sum: &mut ModuleSummary) {
+    sum.manoeuvre_switches = node.switches.len();
+    match &node.final_report {
+        Some(f) => {
+            sum.final_manoeuvre = f.final_manoeuvre.clone();
+            sum.protocol_state = f.protocol_state.clone();
+            sum.refusals = f.refusals.clone();
+            node.fig.wire_errors = f.wire_errors;
+            node.fig.refused = f.refused.clone();
+            node.fig.late_messages = f.late_messages;
+            node.fig.peer_latency = f.peer_latency;
+            node.fig.lost_peers = f.lost_peers;
+            node.fig.barrier_timeouts = f.barrier_timeouts;
+            node.fig.stale_measurements = f.stale_measurements;
+            node.fig.reported = true;
         }
-        .to_string(),
-        ticks: tick,
+        None => {
+            sum.final_manoeuvre = node
+                .switches
+                .last()
+                .map_or_else(|| "?".to_string(), |sw| sw.to.clone());
+            sum.protocol_state = None;
+        }
+    }
+}
+
+/// The distributed figures of a run of `ticks` ticks (`t` simulated seconds, `wall_s` wall).
+fn dist_stats(
+    mode: &str,
+    ticks: u64,
+    t: f64,
+    wall_s: f64,
+    overruns: u64,
+    interrupted: bool,
+    mut inbox: Inbox,
+) -> DistStats {
+    let figs: Vec<NodeFigures> = inbox.nodes.iter().map(|x| x.fig.clone()).collect();
+    let errors = &inbox.errors;
+    DistStats {
+        mode: mode.to_string(),
+        ticks,
         wall_s,
         sim_s_per_wall_s: if wall_s > 0.0 { t / wall_s } else { 0.0 },
         missed_deadlines: figs.iter().map(|f| f.missed_deadlines).sum(),
@@ -951,21 +1052,12 @@ pub fn run_with_checkpoints(
             }
             all
         },
-        dead_nodes: dead,
-        cmd_latency: Latency::of(&mut cmd_lat),
-        round_trip: Latency::of(&mut round_trip),
+        dead_nodes: std::mem::take(&mut inbox.dead),
+        cmd_latency: Latency::of(&mut inbox.cmd_lat),
+        round_trip: Latency::of(&mut inbox.round_trip),
         nodes: figs,
         interrupted,
-    };
-    Ok(WorldReport {
-        output: RunOutput {
-            summary,
-            log,
-            switches,
-            protocol_trace,
-        },
-        stats,
-    })
+    }
 }
 
 /// Send the stop to every node declared dead, once a second: a stalled process that resumes
