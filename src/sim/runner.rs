@@ -467,6 +467,22 @@ impl Simulation {
     pub fn step(&mut self) -> Result<(), SimError> {
         // 1–2. events and deliveries into the stacks' inputs
         self.apply_events()?;
+        self.deliver();
+        // 3. every module: the previous step's edge metrics, sense, onboard step, actuate,
+        // integrate, publish
+        let n_log = self.step_modules();
+        std::mem::swap(&mut self.previous, &mut self.published);
+        // 4. in module order: errors, trace, sends, log (only the modules that have any)
+        self.in_order(n_log)?;
+        self.world.record_separation();
+        self.steps += 1;
+        self.t = self.steps as f64 * self.loaded.scenario.dt_s.get();
+        // 5. state broadcasts over the network (the direct exchange happened in step 3)
+        self.broadcast_states()
+    }
+
+    /// What the network delivers now, into the receivers' inputs.
+    fn deliver(&mut self) {
         if let Some((net, _)) = &mut self.network {
             self.delivered.clear();
             net.deliver_until(self.t, &mut self.delivered);
@@ -481,8 +497,11 @@ impl Simulation {
                 });
             }
         }
-        // 3. every module: the previous step's edge metrics, sense, onboard step, actuate,
-        // integrate, publish
+    }
+
+    /// Step 3 over every module (on the pool for large fleets); returns how many modules (the
+    /// first ones) logged.
+    fn step_modules(&mut self) -> usize {
         let dt = self.loaded.scenario.dt_s.get();
         let edge_metrics = self
             .steps
@@ -541,8 +560,12 @@ impl Simulation {
                 .enumerate()
                 .for_each(one),
         }
-        std::mem::swap(&mut self.previous, &mut self.published);
-        // 4. in module order: errors, trace, sends, log (only the modules that have any)
+        n_log
+    }
+
+    /// Step 4, in module order: the first error, the trace, the sends, the log rows (only the
+    /// modules that left any, and the `n_log` logged ones).
+    fn in_order(&mut self, n_log: usize) -> Result<(), SimError> {
         for i in 0..self.stacks.len() {
             if !self.reports[i] && i >= n_log {
                 continue;
@@ -565,10 +588,12 @@ impl Simulation {
                 self.world.push_row(i);
             }
         }
-        self.world.record_separation();
-        self.steps += 1;
-        self.t = self.steps as f64 * dt;
-        // 5. state broadcasts over the network (the direct exchange happened in step 3)
+        Ok(())
+    }
+
+    /// Step 5: every powered module's state to its neighbours over the network, every
+    /// `state_period_s`.
+    fn broadcast_states(&mut self) -> Result<(), SimError> {
         if let Some((net, state_every)) = &mut self.network
             && self.steps.is_multiple_of(*state_every)
         {
