@@ -1,5 +1,5 @@
 //! The world side of a step, written once for every host: the simulator
-//! ([`crate::sim::Simulation`]) and the zenoh world ([`crate::distributed::world`]) both step
+//! ([`crate::sim::Simulation`]) and the zenoh world (`distributed::world`) both step
 //! their hulls through a [`Stepper`], so their logs, statistics and summaries are equal by
 //! construction.
 //!
@@ -318,6 +318,7 @@ impl Stepper {
     }
 
     /// Number of modules.
+    #[cfg_attr(not(feature = "zenoh"), allow(dead_code))] // the zenoh world's
     pub fn len(&self) -> usize {
         self.modules.len()
     }
@@ -333,6 +334,7 @@ impl Stepper {
     }
 
     /// Module `i`'s hull, to sense it (panics past the fleet, like indexing).
+    #[cfg_attr(not(feature = "zenoh"), allow(dead_code))] // the zenoh world's
     pub fn hull_mut(&mut self, i: usize) -> &mut Hull {
         &mut self.modules[i].hull
     }
@@ -343,6 +345,7 @@ impl Stepper {
     }
 
     /// The log so far.
+    #[cfg_attr(not(feature = "zenoh"), allow(dead_code))] // the zenoh world's
     pub fn log(&self) -> &Log {
         &self.log
     }
@@ -369,6 +372,7 @@ impl Stepper {
 
     /// [`StepContext::step_module`] for module `i`, its log row (if `log_row`) appended to the
     /// log at once.
+    #[cfg_attr(not(feature = "zenoh"), allow(dead_code))] // the zenoh world's
     pub fn step_module(
         &mut self,
         i: usize,
@@ -421,6 +425,7 @@ impl Stepper {
 
     /// The end of a step at `t_s` over the fleet: [`Self::record_edges`] and
     /// [`Self::record_separation`].
+    #[cfg_attr(not(feature = "zenoh"), allow(dead_code))] // the zenoh world's
     pub fn end_step(&mut self, t_s: f64) {
         self.record_edges(t_s);
         self.record_separation();
