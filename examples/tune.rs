@@ -77,6 +77,10 @@ struct Args {
     /// DSC filter Tω grid.
     #[arg(long, default_value = "0.5,1,2")]
     dsc_t_omega: String,
+    /// DSC surge/sway bias adaptation gain Γ_b grid (eq 25; the DSC's integral-like knob, as κ
+    /// is the PID's); default: the scenario's own Γ_b only. Adaptive law only.
+    #[arg(long)]
+    dsc_gamma_bias: Option<String>,
     /// Yaw grid ω (rad/s), both laws.
     #[arg(long, default_value = "0.5,0.7,0.85,1.0")]
     yaw_omega: String,
@@ -373,12 +377,26 @@ fn main() -> Res<()> {
         DscLaw::Adaptive(_, a) => Some(*a),
         _ => None,
     };
-    let dsc = |w: [f64; 3], rho: [f64; 3], tw: [f64; 3]| -> Res<DscLaw> {
+    // Γ_b (surge, sway) of the candidate; `None`: the scenario's.
+    let dsc = |w: [f64; 3], rho: [f64; 3], tw: [f64; 3], gb: Option<f64>| -> Res<DscLaw> {
         let g = DscGains::pole_placement(&model.m, w, rho, tw, l_r)?;
         Ok(match adapt {
-            Some(a) => DscLaw::Adaptive(g, a),
+            Some(mut a) => {
+                if let Some(gb) = gb {
+                    a.gamma_bias[0] = gb;
+                    a.gamma_bias[1] = gb;
+                }
+                DscLaw::Adaptive(g, a)
+            }
             None => DscLaw::Robust(g),
         })
+    };
+    let gammas: Vec<Option<f64>> = match (&args.dsc_gamma_bias, adapt) {
+        (None, _) => vec![None],
+        (Some(_), None) => {
+            return Err("--dsc-gamma-bias: the scenario's law is not adaptive".into());
+        }
+        (Some(l), Some(_)) => list(l)?.into_iter().map(Some).collect(),
     };
     let pid_base = match pid_law(l_r)? {
         DscLaw::Pid(PidSpec::PolePlacement(t)) => t,
@@ -435,12 +453,19 @@ fn main() -> Res<()> {
     for &w in &list(&args.dsc_omega)? {
         for &rho in &list(&args.dsc_rho)? {
             for &tw in &list(&args.dsc_t_omega)? {
-                let spec = dsc(
-                    [w, w, dsc_yaw.0],
-                    [rho, rho, dsc_yaw.1],
-                    [tw, tw, dsc_yaw.2],
-                )?;
-                push(&mut cs, "dsc", "xy", format!("λ {w} ρ {rho} Tω {tw}"), spec)?;
+                for &gb in &gammas {
+                    let spec = dsc(
+                        [w, w, dsc_yaw.0],
+                        [rho, rho, dsc_yaw.1],
+                        [tw, tw, dsc_yaw.2],
+                        gb,
+                    )?;
+                    let params = match gb {
+                        Some(gb) => format!("λ {w} ρ {rho} Tω {tw} Γ_b {gb}"),
+                        None => format!("λ {w} ρ {rho} Tω {tw}"),
+                    };
+                    push(&mut cs, "dsc", "xy", params, spec)?;
+                }
             }
         }
     }
@@ -476,6 +501,11 @@ fn main() -> Res<()> {
         return Err("unexpected law kinds".into());
     };
     let pt = *pt;
+    // the surge/sway Γ_b of the chosen DSC carries over to the yaw stage
+    let dgb = match (&d_xy.spec, args.dsc_gamma_bias.is_some()) {
+        (DscLaw::Adaptive(_, a), true) => Some(a.gamma_bias[0]),
+        _ => None,
+    };
     for &w in &list(&args.yaw_omega)? {
         for &z in &list(&args.pid_zeta)? {
             let spec = pid(
@@ -487,7 +517,7 @@ fn main() -> Res<()> {
         }
         for &rho in &list(&args.dsc_rho)? {
             for &tw in &list(&args.dsc_t_omega)? {
-                let spec = dsc([dw, dw, w], [drho, drho, rho], [dtw, dtw, tw])?;
+                let spec = dsc([dw, dw, w], [drho, drho, rho], [dtw, dtw, tw], dgb)?;
                 push(
                     &mut cs,
                     "dsc",

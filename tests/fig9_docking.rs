@@ -412,3 +412,41 @@ fn the_middle_module_pays_no_noise_tax_in_coordinated_dp() {
         );
     }
 }
+
+#[test]
+fn the_noise_tax_left_is_the_filtered_neighbour_term_and_shrinks_with_its_filter() {
+    // What remains of the middle module's force std above individual DP (seed 11, +0.29 % with
+    // the shipped T_n = 10 s) is the neighbours' part L_r F(n)/(1 + L_r d) of the normalised
+    // surface: their estimated motion, followed through F. It shrinks monotonically as F's
+    // time constant grows and vanishes only as the coupling's bandwidth does
+    // (docs/control-comparison.md: +0.69 / +0.29 / +0.085 / +0.002 % at T_n = 5 / 10 / 30 /
+    // 1000 s), so "≤ individual DP on every seed" and coordination that acts are in tension.
+    let seed = 11u64;
+    let std_with = |f: &dyn Fn(&mut LoadedScenario)| {
+        let mut l = fig9();
+        l.scenario.seed = seed;
+        f(&mut l);
+        force_std_in(&run(l), 1, "coordinated_dp")
+    };
+    let individual = std_with(&|l| *l.scenario.controller.law.l_r_mut() = [0.0; 3]);
+    let taxes: Vec<f64> = [5.0, 10.0, 30.0, 1000.0]
+        .iter()
+        .map(|&t| {
+            let s = std_with(&|l| {
+                l.scenario.controller.coupling_weighting =
+                    flotilla::control::coordinated::CouplingWeighting::Normalised {
+                        neighbour_filter_s: t,
+                    }
+            });
+            let tax = s / individual - 1.0;
+            println!("seed {seed}, T_n = {t} s: m2 force std {s:.5} N, individual {individual:.5} N ({:+.3} %)", 100.0 * tax);
+            tax
+        })
+        .collect();
+    assert!(
+        taxes.windows(2).all(|w| w[1] < w[0]),
+        "the tax does not shrink with the neighbour filter: {taxes:?}"
+    );
+    assert!(taxes[0] > 0.0, "no tax at T_n = 5 s: {taxes:?}");
+    assert!(taxes[3].abs() < 1e-4, "T_n = 1000 s: {taxes:?}");
+}

@@ -28,7 +28,7 @@ pub enum CouplingWeighting {
     /// neighbour's error enters with weight L_r/(1 + L_r d) < 1/d through F. The coordinated mode
     /// is e = W F T e with W the weighted adjacency (row sums L_r d/(1 + L_r d) < 1) and T the
     /// module's closed loop from an s1 offset to η; it is stable whenever ρ(W)·max|T F| < 1 (small
-    /// gain; `examples/tune.rs --coupling` prints the margin), for any L_r if |T| ≤ 1.
+    /// gain; `examples/tune.rs --margins` prints the phase margins), for any L_r if |T| ≤ 1.
     Normalised {
         /// Time constant of F on the neighbours' part (s), finite and ≥ 0.
         neighbour_filter_s: f64,
