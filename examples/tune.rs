@@ -10,7 +10,8 @@
 //! 1. Surge/sway stage. Each law's surge/sway grid (yaw held at the law's nominal yaw gains):
 //!    PID pole placement ω_n × ζ × κ (k_i = κ ω_n k_p) over the whole grid, ζ down to 0.4 (no
 //!    corner of the baseline's space left out); DSC pole placement λ × ρ × Tω
-//!    (`DscGains::pole_placement`).
+//!    (`DscGains::pole_placement`), optionally × the bias adaptation gain Γ_b of eq (25)
+//!    (`--dsc-gamma-bias`, the DSC's integral-like knob, as κ is the PID's).
 //! 2. A candidate is *admissible* when, on every tuning seed, it settles within `--settle-s`, its
 //!    RMS thrust rate is ≤ `--budget-force` and its RMS moment rate ≤ `--budget-moment`, and it
 //!    also settles within `--settle-s` with the controller's (and observer's) model off by ±30 %
