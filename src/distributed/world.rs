@@ -48,8 +48,8 @@ use crate::sim::assemble::{ResolvedEvent, assemble};
 use crate::sim::log::Log;
 use crate::sim::runner::{ModuleSwitch, RunOutput};
 use crate::sim::scenario::{EventAction, Scenario};
+use crate::sim::stepper::{Applied, RunFigures, Stepper};
 use crate::supervisor::SwitchRecord;
-use crate::world::stepper::{Applied, RunFigures, Stepper};
 
 /// How the world runs.
 #[derive(Clone, Debug)]

@@ -12,6 +12,7 @@ pub mod output;
 pub mod plot;
 pub mod runner;
 pub mod scenario;
+pub(crate) mod stepper;
 pub(crate) mod summary;
 
 pub use error::SimError;

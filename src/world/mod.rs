@@ -6,9 +6,8 @@
 //!
 //! Per control period a host calls, for each hull: [`Hull::sense`] (what the sensors read now),
 //! then, with the stack's command, [`Hull::actuate`] (the τ the actuators produce) and
-//! [`Hull::integrate`] (RK4 of eqs 1–2 over the period).
-
-pub(crate) mod stepper;
+//! [`Hull::integrate`] (RK4 of eqs 1–2 over the period). The world side of a whole fleet's step
+//! (statistics, log, formation metrics, summary) is `sim::stepper::Stepper`, which both hosts use.
 
 use crate::allocation::{AllocError, MAX_THRUSTERS, ThrusterCommand, ThrusterSpec, Thrusters};
 use crate::estimation::{EstimationError, WaveMotion};

@@ -15,18 +15,18 @@
 //! The per-module part touches only that module's [`WorldModule`], so the simulator runs it on
 //! threads; transport (a network, zenoh) stays in the host. Nothing here allocates per step.
 
-use super::{Hull, WorldError};
+use super::SimError;
+use super::Summary;
+use super::log::{Log, LogRow};
+use super::scenario::{EventAction, Scenario};
+use super::summary::{EdgeSummary, ErrorStats, ModuleSummary, StatsWindow, record_edge};
 use crate::formation::Formation;
 use crate::math::{Vec3, pose_error, rotation};
 use crate::network::NetworkStats;
 use crate::onboard::{ActuatorCommand, MAX_NEIGHBOURS, OnboardError};
 use crate::plant::VesselModel;
-use crate::sim::SimError;
-use crate::sim::Summary;
-use crate::sim::log::{Log, LogRow};
-use crate::sim::scenario::{EventAction, Scenario};
-use crate::sim::summary::{EdgeSummary, ErrorStats, ModuleSummary, StatsWindow, record_edge};
 use crate::units::TimeStep;
+use crate::world::{Hull, WorldError};
 
 /// What a module's computer asks of its hull this step.
 #[derive(Clone, Copy, Debug)]
@@ -366,7 +366,7 @@ impl Stepper {
         action: &EventAction,
         t_s: f64,
     ) -> Result<(), SimError> {
-        crate::sim::events::apply_to_hull(action, &mut self.modules[i].hull, t_s)
+        super::events::apply_to_hull(action, &mut self.modules[i].hull, t_s)
             .map_err(|source| self.ctx.world_error(i, source))
     }
 
