@@ -38,7 +38,7 @@ use crate::onboard::{
 use crate::protocol::engine::NumberedMessage;
 use crate::sim::LoadedScenario;
 use crate::sim::SimError;
-use crate::sim::assemble::{ResolvedEvent, assemble};
+use crate::sim::assemble::{ResolvedEvent, build_stack, resolve};
 use crate::sim::events::{self, OnboardPart};
 use crate::types::{PeerState, ResolvedCommand};
 
@@ -115,42 +115,54 @@ fn to_wire(a: &ActuatorCommand) -> WireActuator {
     }
 }
 
-/// Run module `opts.module` of `loaded` until the world stops it (or `stop` is set).
-pub fn run(
-    loaded: LoadedScenario,
-    opts: &NodeOptions,
-    stop: &StopFlag,
-) -> Result<NodeReport, DistError> {
-    let mut a = assemble(&loaded)?;
+/// What a node runs, built from the scenario before any zenoh session is opened: its one
+/// onboard stack (no other module's), its copy of the network model, its events.
+struct Setup {
+    me: usize,
+    names: Vec<String>,
+    neighbours: Vec<usize>,
+    /// Without a protocol, the neighbours' states of the exchange at t = 0.
+    initial: Vec<(usize, PeerState, bool)>,
+    stack: OnboardStack,
+    network: Option<(Network<Payload>, u64)>,
+    /// Other modules' scheduled power losses: (when reported lost, module), by time.
+    scheduled_losses: Vec<(f64, usize)>,
+    /// Per module: has a scheduled power loss.
+    scheduled: Vec<bool>,
+    /// This module's events with an onboard part, by time.
+    events: Vec<ResolvedEvent>,
+}
+
+/// Resolve `loaded` and build module `module`'s part: one stack.
+fn set_up(loaded: &LoadedScenario, module: &str) -> Result<Setup, DistError> {
+    let r = resolve(loaded)?;
     let s = &loaded.scenario;
-    let dt = s.dt_s.get();
-    let n = a.formation.len();
-    let me = a
+    let n = r.len();
+    let me = r
         .formation
-        .index_of(&opts.module)
-        .ok_or_else(|| DistError::UnknownModule(opts.module.clone()))?;
-    let names = a.formation.names.clone();
-    let neighbours: Vec<usize> = a.formation.neighbours[me].iter().map(|&(j, _)| j).collect();
+        .index_of(module)
+        .ok_or_else(|| DistError::UnknownModule(module.to_string()))?;
+    let names = r.formation.names.clone();
+    let neighbours: Vec<usize> = r.formation.neighbours[me].iter().map(|&(j, _)| j).collect();
     // without a protocol the simulator exchanges states directly: the initial exchange at t = 0
-    let initial: Vec<(usize, PeerState, bool)> = if a.network.is_none() {
+    let initial: Vec<(usize, PeerState, bool)> = if r.protocol.is_none() {
         neighbours
             .iter()
             .map(|&j| {
-                let (st, c) = a.stacks[j].broadcast(0.0);
+                let (st, c) = r.modules[j].initial_broadcast();
                 (j, st, c)
             })
             .collect()
     } else {
         Vec::new()
     };
-    let mut stack: OnboardStack = a.stacks.swap_remove(me);
-    drop(a.stacks);
-    let mut network: Option<(Network<Payload>, u64)> = a.network.take();
+    let stack = build_stack(&r, me)?;
+    let network = r.build_network()?;
     // the scenario's power losses of other modules: reported lost to the stack
     // `protocol.lost_after_s` after the event, as the simulator's failure detector does (so
     // `flotilla fleet` of a `PowerLoss` scenario is the simulator's run), not when the token goes
     let lost_after_s = s.protocol.as_ref().map_or(0.0, |p| p.lost_after_s.get());
-    let mut scheduled_losses: Vec<(f64, usize)> = a
+    let mut scheduled_losses: Vec<(f64, usize)> = r
         .events
         .iter()
         .filter(|e| events::onboard_part(e) == OnboardPart::PowerLoss)
@@ -164,12 +176,44 @@ pub fn run(
     let scheduled: Vec<bool> = (0..n)
         .map(|j| scheduled_losses.iter().any(|&(_, x)| x == j))
         .collect();
-    let events: Vec<ResolvedEvent> = a
+    let events: Vec<ResolvedEvent> = r
         .events
         .into_iter()
         .filter(|e| e.module.is_none_or(|m| m == me))
         .filter(|e| events::onboard_part(e) != OnboardPart::None)
         .collect();
+    Ok(Setup {
+        me,
+        names,
+        neighbours,
+        initial,
+        stack,
+        network,
+        scheduled_losses,
+        scheduled,
+        events,
+    })
+}
+
+/// Run module `opts.module` of `loaded` until the world stops it (or `stop` is set).
+pub fn run(
+    loaded: LoadedScenario,
+    opts: &NodeOptions,
+    stop: &StopFlag,
+) -> Result<NodeReport, DistError> {
+    let Setup {
+        me,
+        names,
+        neighbours,
+        initial,
+        mut stack,
+        mut network,
+        mut scheduled_losses,
+        scheduled,
+        events,
+    } = set_up(&loaded, &opts.module)?;
+    let dt = loaded.scenario.dt_s.get();
+    let n = names.len();
     let fleet = opts.fleet.as_str();
     let who = format!("node {}", names[me]);
 
@@ -863,3 +907,62 @@ const MAX_INBOX: usize = 4096;
 const MAX_LATENCY_SAMPLES: usize = 1 << 20;
 /// Longest network-model latency a peer message may carry (s).
 const MAX_LATENCY_S: f64 = 60.0;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::onboard::stacks_built;
+    use crate::sim::assemble::{assemble, build_world};
+
+    fn load(file: &str) -> LoadedScenario {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("examples/scenarios")
+            .join(file);
+        LoadedScenario::load(&path).unwrap()
+    }
+
+    /// Issue 26: a node builds its own stack and no other; the world side builds none. The
+    /// counter is per thread, so tests running in parallel do not disturb it; the simulator's
+    /// `assemble` building every stack shows that it counts.
+    #[test]
+    fn a_node_builds_one_stack_and_the_world_none() {
+        // with a protocol (Fig 9) and without (Fig 5: the initial exchange is direct)
+        for file in ["fig9_docking.ron", "fig5_coordinated_dp.ron"] {
+            let loaded = load(file);
+            let r = resolve(&loaded).unwrap();
+            let n = r.len();
+            assert!(n >= 3, "{file}: {n} modules");
+            let before = stacks_built();
+            let hulls = build_world(&r).unwrap();
+            assert_eq!(hulls.len(), n);
+            assert_eq!(stacks_built() - before, 0, "{file}: the world built stacks");
+            for (i, name) in r.formation.names.iter().enumerate() {
+                let before = stacks_built();
+                let setup = set_up(&loaded, name).unwrap();
+                assert_eq!(stacks_built() - before, 1, "{file}: node {name}");
+                assert_eq!(setup.me, i);
+                assert_eq!(setup.stack.module(), i);
+            }
+            let before = stacks_built();
+            let a = assemble(&loaded).unwrap();
+            assert_eq!(a.stacks.len(), n);
+            assert_eq!(stacks_built() - before, n as u64, "{file}: assemble");
+        }
+    }
+
+    /// The node's initial exchange (no protocol) takes the neighbours' states from their
+    /// configuration, not their stacks: it must be what their stacks would broadcast.
+    #[test]
+    fn the_initial_exchange_is_what_the_neighbours_stacks_broadcast() {
+        let loaded = load("fig5_coordinated_dp.ron");
+        let r = resolve(&loaded).unwrap();
+        assert!(r.protocol.is_none());
+        for (j, m) in r.modules.iter().enumerate() {
+            let stack = build_stack(&r, j).unwrap();
+            assert_eq!(stack.broadcast(0.0), m.initial_broadcast(), "module {j}");
+        }
+        let setup = set_up(&loaded, &r.formation.names[0]).unwrap();
+        assert_eq!(setup.initial.len(), r.formation.neighbours[0].len());
+        assert!(!setup.initial.is_empty());
+    }
+}

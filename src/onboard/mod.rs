@@ -202,6 +202,17 @@ pub struct OnboardStack {
     spec_of_automaton: Vec<SpecId>,
 }
 
+#[cfg(test)]
+thread_local! {
+    static STACKS_BUILT: std::cell::Cell<u64> = const { std::cell::Cell::new(0) };
+}
+
+/// Stacks built on this thread so far (tests: which host builds how many).
+#[cfg(test)]
+pub(crate) fn stacks_built() -> u64 {
+    STACKS_BUILT.with(|k| k.get())
+}
+
 impl OnboardStack {
     /// Build the stack.
     pub fn new(c: StackConfig) -> Result<Self, OnboardError> {
@@ -230,6 +241,8 @@ impl OnboardStack {
                     .collect::<Result<_, _>>()?
             }
         };
+        #[cfg(test)]
+        STACKS_BUILT.with(|k| k.set(k.get() + 1));
         let mut commands = Vec::with_capacity(8 + c.initial_commands.len());
         commands.extend(c.initial_commands);
         let hull = HullState {

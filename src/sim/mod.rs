@@ -4,6 +4,7 @@ pub(crate) mod assemble;
 pub mod counterexample;
 mod error;
 pub(crate) mod events;
+pub(crate) mod resolve;
 pub mod floats;
 pub mod library;
 pub mod log;
