@@ -4,13 +4,13 @@ pub(crate) mod assemble;
 pub mod counterexample;
 mod error;
 pub(crate) mod events;
-pub(crate) mod resolve;
 pub mod floats;
 pub mod library;
 pub mod log;
 pub mod output;
 #[cfg(feature = "plots")]
 pub mod plot;
+pub(crate) mod resolve;
 pub mod runner;
 pub mod scenario;
 pub(crate) mod summary;

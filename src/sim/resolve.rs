@@ -19,8 +19,7 @@ use crate::manoeuvre::{ManoeuvreError, ManoeuvreLibrary};
 use crate::math::{Vec3, rotate_offset, wrap_angle};
 use crate::network::Network;
 use crate::onboard::{
-    FormationFrame, MAX_NEIGHBOURS, NamedConditions, Neighbour, OnboardError, Payload,
-    WindReading,
+    FormationFrame, MAX_NEIGHBOURS, NamedConditions, Neighbour, OnboardError, Payload, WindReading,
 };
 use crate::plant::sensor::Sensor;
 use crate::plant::{Environment, VesselModel};
@@ -307,7 +306,7 @@ pub(crate) fn resolve(loaded: &LoadedScenario) -> Result<Resolved, SimError> {
         seed: s.seed,
         environment: s.environment.clone(),
         sensors: s.sensors,
-        waves: s.waves.clone(),
+        waves: s.waves,
     };
     let mut modules = Vec::with_capacity(formation.len());
     for i in 0..formation.len() {
@@ -399,10 +398,16 @@ pub(crate) fn build_hull(r: &Resolved, i: ModuleIndex) -> Result<Hull, SimError>
     };
     Hull::new(
         m.start,
-        Environment::new(w.environment.clone(), sub_seed(w.seed, i, source::ENVIRONMENT))?,
+        Environment::new(
+            w.environment.clone(),
+            sub_seed(w.seed, i, source::ENVIRONMENT),
+        )?,
         Sensor::new(w.sensors, sub_seed(w.seed, i, source::SENSOR))?,
         waves,
-        r.class.thrusters.as_ref().map(|(specs, _)| specs.as_slice()),
+        r.class
+            .thrusters
+            .as_ref()
+            .map(|(specs, _)| specs.as_slice()),
     )
     .map_err(|source| SimError::World {
         module: m.name.clone(),
@@ -429,13 +434,12 @@ pub(crate) fn build_parts(
             module: m.name.clone(),
             source,
         })?;
-    let supervisor =
-        Supervisor::new(r.library.clone(), r.supervisor).map_err(|source| {
-            SimError::Supervisor {
-                module: m.name.clone(),
-                source,
-            }
-        })?;
+    let supervisor = Supervisor::new(r.library.clone(), r.supervisor).map_err(|source| {
+        SimError::Supervisor {
+            module: m.name.clone(),
+            source,
+        }
+    })?;
     let actuation = match &c.thrusters {
         Some((specs, allocator)) => crate::onboard::Actuation::Thrusters(Box::new(
             Allocator::new(allocator, specs).map_err(|source| SimError::Alloc {
@@ -454,16 +458,11 @@ pub(crate) fn build_parts(
             bias_feedforward,
         } => crate::onboard::Estimator::Observer {
             observer: Box::new(
-                PassiveObserver::new(
-                    gains,
-                    c.believed.m,
-                    c.believed.linear_damping(),
-                    m.start,
-                )
-                .map_err(|source| SimError::Estimation {
-                    module: m.name.clone(),
-                    source,
-                })?,
+                PassiveObserver::new(gains, c.believed.m, c.believed.linear_damping(), m.start)
+                    .map_err(|source| SimError::Estimation {
+                        module: m.name.clone(),
+                        source,
+                    })?,
             ),
             bias_feedforward: *bias_feedforward,
         },
