@@ -44,8 +44,9 @@ use crate::onboard::ActuatorCommand;
 use crate::protocol::engine::TraceEntry;
 use crate::sim::LoadedScenario;
 use crate::sim::ModuleSummary;
-use crate::sim::assemble::{ResolvedEvent, assemble};
+use crate::sim::assemble::build_world;
 use crate::sim::log::Log;
+use crate::sim::resolve::{ResolvedEvent, resolve};
 use crate::sim::runner::{ModuleSwitch, RunOutput};
 use crate::sim::scenario::{EventAction, Scenario};
 use crate::sim::stepper::{Applied, RunFigures, Stepper};
@@ -626,12 +627,14 @@ pub fn run_with_checkpoints(
 impl<'a> WorldHost<'a> {
     /// Build the world (the hulls of `loaded`, as the simulator's) and open the zenoh side.
     fn start(loaded: &'a LoadedScenario, opts: &'a WorldOptions) -> Result<Self, DistError> {
-        let a = assemble(loaded)?;
+        // the world's side only: the hulls, no stack (each node builds its own)
+        let r = resolve(loaded)?;
+        let hulls = build_world(&r)?;
         let s = &loaded.scenario;
         let dt = s.dt_s.get();
-        let names = a.formation.names.clone();
+        let names = r.formation.names.clone();
         let n = names.len();
-        let events: Vec<_> = a
+        let events: Vec<_> = r
             .events
             .into_iter()
             .filter(|e| {
@@ -650,17 +653,16 @@ impl<'a> WorldHost<'a> {
             .unwrap_or(s.duration_s.get())
             .min(s.duration_s.get());
         let total = (duration / dt).round() as u64;
-        let modes: Vec<String> = a
+        let modes: Vec<String> = r
             .library
             .specs()
             .iter()
             .map(|c| c.spec.name.clone())
             .collect();
         let specs = modes.len();
-        let has_network = a.network.is_some();
+        let has_network = r.protocol.is_some();
         // what each hull's actuators accept
-        let limits: Vec<ActuatorLimits> = a
-            .hulls
+        let limits: Vec<ActuatorLimits> = hulls
             .iter()
             .map(|h| match h.thrusters() {
                 Some(t) => {
@@ -669,7 +671,15 @@ impl<'a> WorldHost<'a> {
                 None => ActuatorLimits::Force(s.controller.force_limit),
             })
             .collect();
-        let world = Stepper::new(a.hulls, a.model, &a.formation, s, modes, total, has_network)?;
+        let world = Stepper::new(
+            hulls,
+            r.class.model,
+            &r.formation,
+            s,
+            modes,
+            total,
+            has_network,
+        )?;
         let link = Link::open(opts, &names)?;
         let now = Instant::now();
         let nodes = names.iter().map(|m| NodeState::new(m, n, now)).collect();

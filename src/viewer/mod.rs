@@ -167,8 +167,14 @@ pub struct RunExtras {
 impl RunExtras {
     /// Hull size and berth offsets of a simulation about to run.
     pub fn of(sim: &crate::sim::Simulation) -> RunExtras {
+        Self::of_scenario(&sim.loaded)
+    }
+
+    /// Hull size and berth offsets of a scenario (what [`RunExtras::of`] gives for its
+    /// simulation, without building one: the zenoh world builds no stack).
+    pub fn of_scenario(loaded: &crate::sim::LoadedScenario) -> RunExtras {
         let mut berths = vec![];
-        if let Some(p) = &sim.loaded.scenario.protocol {
+        if let Some(p) = &loaded.scenario.protocol {
             for i in &p.instances {
                 if let Some(st) = i.peers.values().next() {
                     for o in i.offsets.values() {
@@ -178,7 +184,7 @@ impl RunExtras {
             }
         }
         RunExtras {
-            hull_m: (sim.model.params.length_m, sim.model.params.beam_m),
+            hull_m: (loaded.vessel.length_m, loaded.vessel.beam_m),
             berths,
         }
     }

@@ -45,7 +45,7 @@ pub fn world(a: WorldArgs) -> AnyResult<ExitCode> {
     let name = loaded.scenario.name.clone();
     let loaded_force_limit = loaded.scenario.controller.force_limit;
     // the viewer's extras (hull size, berths), as `flotilla run` writes them
-    let extras = flotilla::viewer::RunExtras::of(&flotilla::sim::Simulation::new(loaded.clone())?);
+    let extras = flotilla::viewer::RunExtras::of_scenario(&loaded);
     let out = a.out.unwrap_or_else(|| PathBuf::from("out").join(&name));
     std::fs::create_dir_all(&out)?;
     let mut opts = WorldOptions::new(&a.net.fleet(&name), a.net.connect()?);
