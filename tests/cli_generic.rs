@@ -39,7 +39,8 @@ fn validate_reads_each_file_by_its_kind() {
 
 #[test]
 fn unknown_names_in_properties_are_errors_with_a_span() {
-    use flotilla::protocol::validate::{validate_properties_str, validate_str};
+    use flotilla::protocol::validate::validate_str;
+    use flotilla::verify::validate::validate_properties_str;
     let m = flotilla::protocol::validate::default_manoeuvres();
     let load = |f: &str| {
         let p = Path::new(env!("CARGO_MANIFEST_DIR")).join(f);

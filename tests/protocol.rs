@@ -8,7 +8,7 @@ const MOVING: &str = "automata/docking/moving.ron";
 
 #[test]
 fn shipped_automata_validate_cleanly() {
-    let (n, r) = flotilla::protocol::loader::validate_paths(
+    let (n, r) = flotilla::verify::validate::validate_paths(
         &[STATIONARY.into(), MOVING.into()],
         &flotilla::protocol::loader::ManoeuvreNames::builtin(),
     );

@@ -15,7 +15,7 @@ use std::path::Path;
 fn spread_validates_clean() {
     let names = flotilla::protocol::loader::ManoeuvreNames::builtin();
     let facts = flotilla::verify::commands::Facts::load(None, None).unwrap();
-    let (n, r) = flotilla::protocol::loader::validate_paths_with_table(
+    let (n, r) = flotilla::verify::validate::validate_paths_with_table(
         &["automata/spread".into()],
         &names,
         &facts,

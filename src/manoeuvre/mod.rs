@@ -6,12 +6,14 @@
 //! - [`reference`](mod@reference): minimum-jerk segments and the C² set-point blend;
 //! - [`generators`]: the six reference generators (Off, Dp, CoordinatedDp, Assemble, Separate,
 //!   RotateIntoWind);
-//! - [`spec`]: manoeuvre specs in RON (`automata/manoeuvres/*.ron`) and the validated library.
+//! - [`spec`]: manoeuvre specs in RON (`automata/manoeuvres/*.ron`) and the validated library;
+//! - [`library`]: the shipped specs, embedded.
 //!
 //! The supervisor that runs them is [`crate::supervisor`]. See `docs/manoeuvres.md`.
 
 pub mod condition;
 pub mod generators;
+pub mod library;
 pub mod reference;
 pub mod spec;
 pub mod transitions;

@@ -9,12 +9,8 @@
 //! (`manoeuvres: Dir(..)`), or the folder given to `check`/`validate`/`dot --manoeuvres DIR`.
 
 use super::ir::Compiled;
-use super::validate::{
-    Finding, ValidationReport, default_manoeuvres, read_error, validate_file,
-    validate_properties_str, validate_str,
-};
+use super::validate::{Finding, default_manoeuvres, validate_str};
 use crate::manoeuvre::{ManoeuvreError, ManoeuvreLibrary};
-use miette::{NamedSource, Severity};
 use std::path::{Path, PathBuf};
 
 /// Why automata could not be loaded.
@@ -196,98 +192,6 @@ pub fn load_dir(dir: &Path, names: &ManoeuvreNames) -> Result<Vec<Compiled>, Loa
         });
     }
     load_files(&files.automata, names)
-}
-
-/// Validate files and folders by kind: automata (every `*.ron` that is not a property file)
-/// against `names`, then property files (`properties.ron`, `*.props.ron`)
-/// against the names of the automata given with them. Returns the number of files read and
-/// every finding.
-pub fn validate_paths(paths: &[PathBuf], names: &ManoeuvreNames) -> (usize, ValidationReport) {
-    let mut all = ValidationReport::default();
-    let mut autos = vec![];
-    let mut props = vec![];
-    for p in paths {
-        match collect(std::slice::from_ref(p)) {
-            Ok(f) => {
-                autos.extend(f.automata);
-                props.extend(f.properties);
-            }
-            Err(LoadError::Io { path, source }) => all.errors.push(read_error(&path, &source)),
-            Err(_) => {}
-        }
-    }
-    let m = names.as_strs();
-    let mut compiled = vec![];
-    for f in &autos {
-        let (c, r) = validate_file(f, &m);
-        if let Some((_, c)) = c {
-            compiled.push(c);
-        }
-        all.errors.extend(r.errors);
-        all.warnings.extend(r.warnings);
-    }
-    let automata_ok = all.errors.is_empty();
-    for f in &props {
-        match std::fs::read_to_string(f) {
-            Ok(text) => {
-                if !automata_ok || compiled.is_empty() {
-                    // Names cannot be checked without valid automata: syntax only.
-                    let r = validate_properties_str(&text, f, &[]);
-                    all.errors.extend(r.errors.into_iter().filter(|e| {
-                        e.message.starts_with("invalid property file")
-                            || e.message.contains("duplicate property")
-                    }));
-                    if compiled.is_empty() && automata_ok {
-                        all.warnings.push(Finding {
-                            severity: Severity::Warning,
-                            message: "no automaton given with this property file: only its \
-                                      syntax was checked"
-                                .into(),
-                            path: f.clone(),
-                            line: 1,
-                            col: 1,
-                            label: "here".into(),
-                            help: Some("pass the automata's folder or files too".into()),
-                            src: NamedSource::new(f.display().to_string(), text.clone()),
-                            span: (0, 0).into(),
-                        });
-                    }
-                } else {
-                    let r = validate_properties_str(&text, f, &compiled);
-                    all.errors.extend(r.errors);
-                    all.warnings.extend(r.warnings);
-                }
-            }
-            Err(e) => all.errors.push(read_error(f, &e)),
-        }
-    }
-    (autos.len() + props.len(), all)
-}
-
-/// [`validate_paths`], plus the supervisor's transition table against every automaton that
-/// compiled ([`super::validate::command_findings`], warnings).
-pub fn validate_paths_with_table(
-    paths: &[PathBuf],
-    names: &ManoeuvreNames,
-    facts: &crate::verify::commands::Facts,
-) -> (usize, ValidationReport) {
-    let (n, mut all) = validate_paths(paths, names);
-    let m = names.as_strs();
-    for p in paths {
-        let Ok(f) = collect(std::slice::from_ref(p)) else {
-            continue;
-        };
-        for f in &f.automata {
-            let Ok(text) = std::fs::read_to_string(f) else {
-                continue;
-            };
-            if let (Some((_, c)), _) = super::validate::validate_str(&text, f, &m) {
-                all.warnings
-                    .extend(super::validate::command_findings(&text, f, &c, facts));
-            }
-        }
-    }
-    (n, all)
 }
 
 #[cfg(test)]

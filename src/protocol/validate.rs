@@ -114,7 +114,8 @@ impl ValidationReport {
     pub fn exit_code(&self) -> i32 {
         if self.errors.is_empty() { 0 } else { 1 }
     }
-    fn push(&mut self, f: Finding) {
+    /// File a finding as an error or a warning by its severity.
+    pub(crate) fn push(&mut self, f: Finding) {
         match f.severity {
             Severity::Error => self.errors.push(f),
             _ => self.warnings.push(f),
@@ -265,7 +266,7 @@ fn scan(text: &str) -> Layout {
     lay
 }
 
-fn find_token(text: &str, within: Range<usize>, token: &str) -> Option<Range<usize>> {
+pub(crate) fn find_token(text: &str, within: Range<usize>, token: &str) -> Option<Range<usize>> {
     // an empty token (e.g. `initial: ""`) matches everywhere and would never advance below
     if token.is_empty() {
         return None;
@@ -298,7 +299,7 @@ fn line_col(text: &str, offset: usize) -> (usize, usize) {
     (line, col)
 }
 
-fn offset_of(text: &str, line: usize, col: usize) -> usize {
+pub(crate) fn offset_of(text: &str, line: usize, col: usize) -> usize {
     let mut off = 0;
     for (i, l) in text.split_inclusive('\n').enumerate() {
         if i + 1 == line {
@@ -309,14 +310,25 @@ fn offset_of(text: &str, line: usize, col: usize) -> usize {
     text.len()
 }
 
-struct Src2<'a> {
-    text: &'a str,
+/// A source text with its scanned layout: turns a locus and a token into a span, and a span
+/// into a [`Finding`] (also used by the property-file and table checks of `verify::validate`).
+pub(crate) struct Src2<'a> {
+    pub(crate) text: &'a str,
     path: &'a Path,
     layout: Layout,
 }
 
-impl Src2<'_> {
-    fn range(&self, locus: &Locus, token: Option<&str>) -> Range<usize> {
+impl<'a> Src2<'a> {
+    /// Scan `text` (read from `path`).
+    pub(crate) fn new(text: &'a str, path: &'a Path) -> Self {
+        Self {
+            text,
+            path,
+            layout: scan(text),
+        }
+    }
+
+    pub(crate) fn range(&self, locus: &Locus, token: Option<&str>) -> Range<usize> {
         let (field, item) = match locus {
             Locus::Field(f) => (*f, None),
             Locus::Item(f, i) => (*f, Some(*i)),
@@ -340,7 +352,7 @@ impl Src2<'_> {
         within.start..end.max(within.start)
     }
 
-    fn finding(
+    pub(crate) fn finding(
         &self,
         severity: Severity,
         message: String,
@@ -737,267 +749,6 @@ fn analyse(c: &Compiled, src: &Src2, report: &mut ValidationReport) {
 }
 
 // ---------------------------------------------------------------------------------------------
-// Property files, validated against the automata's names.
-
-/// Validate a property file's text against `automata` (names only, no model is built): RON
-/// syntax and unknown fields; unknown role, state, variable, symbol or peer slot; a `who` that
-/// is neither a bound variable nor a module of the default system (`<role>` for a role without
-/// peer slots, `<role><k>` for a replicated one); duplicate or built-in property names. Every
-/// finding has a span (the offending name inside its property).
-pub fn validate_properties_str(text: &str, path: &Path, automata: &[Compiled]) -> ValidationReport {
-    use crate::verify::props::PropertyFile;
-    let mut report = ValidationReport::default();
-    let src = Src2 {
-        text,
-        path,
-        layout: scan(text),
-    };
-    let file: PropertyFile = match crate::ronfile::options().from_str(text) {
-        Ok(f) => f,
-        Err(e) => {
-            let s = offset_of(text, e.span.start.line, e.span.start.col);
-            let t = offset_of(text, e.span.end.line, e.span.end.col)
-                .max(s + 1)
-                .min(text.len());
-            report.push(src.finding(
-                Severity::Error,
-                format!("invalid property file: {}", e.code),
-                s..t.max(s),
-                "here",
-                None,
-            ));
-            return report;
-        }
-    };
-    // Each property's text: from its name literal to the next property's.
-    let mut starts = vec![];
-    let mut from = 0;
-    for p in &file.properties {
-        let q = format!("\"{}\"", p.name);
-        let at = text[from..]
-            .find(&q)
-            .map(|x| from + x)
-            .unwrap_or(from.min(text.len()));
-        starts.push(at);
-        from = (at + q.len()).min(text.len());
-    }
-    let mut seen: Vec<&str> = vec![];
-    for (k, p) in file.properties.iter().enumerate() {
-        let within = starts[k]..starts.get(k + 1).copied().unwrap_or(text.len());
-        let mut cx = PropCx {
-            automata,
-            src: &src,
-            within,
-            prop: &p.name,
-            env: vec![],
-            report: &mut report,
-        };
-        if p.name.is_empty() {
-            cx.error("empty property name".into(), None);
-        } else if seen.contains(&p.name.as_str())
-            || ["deadlock_freedom", "recoverability"].contains(&p.name.as_str())
-        {
-            cx.error(
-                format!(
-                    "duplicate property name `{}` (or a built-in's name)",
-                    p.name
-                ),
-                Some(&p.name),
-            );
-        }
-        seen.push(&p.name);
-        cx.check(&p.check);
-    }
-    report
-}
-
-struct PropCx<'a, 'r> {
-    automata: &'a [Compiled],
-    src: &'a Src2<'a>,
-    within: Range<usize>,
-    prop: &'a str,
-    env: Vec<(String, usize)>,
-    report: &'r mut ValidationReport,
-}
-
-impl PropCx<'_, '_> {
-    fn error(&mut self, message: String, token: Option<&str>) {
-        let r = token
-            .and_then(|t| find_token(self.src.text, self.within.clone(), t))
-            .unwrap_or_else(|| {
-                let s = self.within.start.min(self.src.text.len());
-                s..(s + 1).min(self.src.text.len()).max(s)
-            });
-        let label = token
-            .map(|t| format!("`{t}`"))
-            .unwrap_or_else(|| "here".into());
-        let f = self.src.finding(
-            Severity::Error,
-            format!("property `{}`: {message}", self.prop),
-            r,
-            &label,
-            None,
-        );
-        self.report.push(f);
-    }
-
-    fn role(&mut self, role: &str) -> Option<usize> {
-        let i = self.automata.iter().position(|a| a.roles[0] == role);
-        if i.is_none() {
-            let known: Vec<&str> = self.automata.iter().map(|a| a.roles[0].as_str()).collect();
-            self.error(
-                format!("unknown role `{role}` (roles: {})", known.join(", ")),
-                Some(role),
-            );
-        }
-        i
-    }
-
-    fn who(&mut self, who: &str) -> Option<usize> {
-        if let Some((_, a)) = self.env.iter().rev().find(|(v, _)| v == who) {
-            return Some(*a);
-        }
-        let found = self.automata.iter().position(|a| {
-            // The checker names the instances of a role `<role>` (one instance of a role
-            // without peer slots) or `<role>1`, `<role>2`, ... (replicated roles).
-            let r = &a.roles[0];
-            (who == r && a.peers.is_empty())
-                || (who.len() > r.len()
-                    && who.starts_with(r.as_str())
-                    && who[r.len()..].bytes().all(|b| b.is_ascii_digit()))
-        });
-        if found.is_none() {
-            let bound: Vec<&str> = self.env.iter().map(|(v, _)| v.as_str()).collect();
-            self.error(
-                format!(
-                    "`{who}` is neither a bound variable ({}) nor a module of a role",
-                    if bound.is_empty() {
-                        "none in scope".to_string()
-                    } else {
-                        bound.join(", ")
-                    }
-                ),
-                Some(who),
-            );
-        }
-        found
-    }
-
-    fn check(&mut self, c: &crate::verify::props::CheckSpec) {
-        use crate::verify::props::CheckSpec;
-        match c {
-            CheckSpec::Invariant(p) | CheckSpec::Reachable(p) | CheckSpec::AlwaysReachable(p) => {
-                self.pred(p)
-            }
-            CheckSpec::ForEach { var, role, check } => {
-                if let Some(a) = self.role(role) {
-                    self.env.push((var.clone(), a));
-                    self.check(check);
-                    self.env.pop();
-                }
-            }
-            // timed checks (`flotilla check --timed`)
-            CheckSpec::Within { from, reach, .. } => {
-                self.pred(from);
-                self.pred(reach);
-            }
-            CheckSpec::NoSpuriousTimeout { role, .. } => {
-                self.role(role);
-            }
-        }
-    }
-
-    fn pred(&mut self, p: &crate::verify::props::PredicateSpec) {
-        use crate::verify::props::{PredicateSpec as Pred, ValueSpec as PValue};
-        match p {
-            Pred::True | Pred::False | Pred::ChannelsEmpty | Pred::Home => {}
-            Pred::InState { who, states } => {
-                if states.is_empty() {
-                    self.error(format!("InState of `{who}` lists no state"), Some(who));
-                }
-                if let Some(a) = self.who(who) {
-                    let a = &self.automata[a];
-                    for s in states {
-                        if a.state_id(s).is_none() {
-                            let msg = format!(
-                                "automaton `{}` has no state `{s}` (states: {})",
-                                a.name,
-                                a.states.join(", ")
-                            );
-                            self.error(msg, Some(s));
-                        }
-                    }
-                }
-            }
-            Pred::VarEq { who, var, value } => {
-                let Some(ai) = self.who(who) else { return };
-                let a = &self.automata[ai];
-                let Some(v) = a.vars.iter().find(|v| &v.name == var) else {
-                    let names: Vec<&str> = a.vars.iter().map(|v| v.name.as_str()).collect();
-                    let msg = format!(
-                        "automaton `{}` has no variable `{var}` (variables: {})",
-                        a.name,
-                        names.join(", ")
-                    );
-                    self.error(msg, Some(var));
-                    return;
-                };
-                let dom = v.dom.clone();
-                let ok = match (&dom, value) {
-                    (Dom::Bool, PValue::Bool(_)) => true,
-                    (Dom::Range(lo, hi), PValue::Int(x)) => x >= lo && x <= hi,
-                    (Dom::Enum(syms), PValue::Sym(s)) => syms.contains(s),
-                    (Dom::Peer(_), PValue::Nobody) => true,
-                    (Dom::Peer(_), PValue::Module(w)) => {
-                        self.who(w);
-                        true
-                    }
-                    _ => false,
-                };
-                if !ok {
-                    self.error(
-                        format!("value {value:?} does not fit variable `{var}` of domain {dom:?}"),
-                        Some(var),
-                    );
-                }
-            }
-            Pred::PeerIs { who, slot, peer } => {
-                if let Some(ai) = self.who(who) {
-                    let a = &self.automata[ai];
-                    if !a.peers.iter().any(|p| &p.0 == slot) {
-                        let msg = format!("automaton `{}` has no peer slot `{slot}`", a.name);
-                        self.error(msg, Some(slot));
-                    }
-                }
-                self.who(peer);
-            }
-            Pred::AtMost {
-                var, role, pred, ..
-            }
-            | Pred::AtLeast {
-                var, role, pred, ..
-            }
-            | Pred::ForAll { var, role, pred }
-            | Pred::Exists { var, role, pred } => {
-                if let Some(a) = self.role(role) {
-                    self.env.push((var.clone(), a));
-                    self.pred(pred);
-                    self.env.pop();
-                }
-            }
-            Pred::And(v) | Pred::Or(v) => {
-                for p in v {
-                    self.pred(p);
-                }
-            }
-            Pred::Not(p) => self.pred(p),
-            Pred::Implies(a, b) => {
-                self.pred(a);
-                self.pred(b);
-            }
-        }
-    }
-}
 
 pub(crate) fn read_error(path: &Path, e: &std::io::Error) -> Finding {
     Finding {
@@ -1017,123 +768,6 @@ pub(crate) fn read_error(path: &Path, e: &std::io::Error) -> Finding {
 fn looks_like_scenario(text: &str) -> bool {
     let fields: Vec<String> = scan(text).fields.into_iter().map(|f| f.0).collect();
     fields.iter().any(|f| f == "fleet") && fields.iter().any(|f| f == "duration_s")
-}
-
-/// The supervisor's transition table against one automaton's commands (warnings; see
-/// [`crate::verify::commands`]): a command refused whenever it is issued (every manoeuvre
-/// that can run then is one the table refuses it from), and a command that can be refused
-/// (pre-conditions, or the table from some manoeuvre) while the state it enters ignores the
-/// `Refused` event, so the automaton would stay there claiming a manoeuvre the vessel is not
-/// running.
-pub fn command_findings(
-    text: &str,
-    path: &Path,
-    c: &Compiled,
-    facts: &crate::verify::commands::Facts,
-) -> Vec<Finding> {
-    use crate::protocol::semantics::Act;
-    let src = Src2 {
-        text,
-        path,
-        layout: scan(text),
-    };
-    let (verdicts, _) = crate::verify::commands::analyse_automaton(facts, c);
-    let mut out = vec![];
-    for v in verdicts {
-        let t = &c.transitions[v.transition as usize];
-        let Some(&Act::Command { manoeuvre, .. }) = t.actions.get(v.action) else {
-            continue;
-        };
-        let name = &c.manoeuvres[manoeuvre as usize];
-        let Some(x) = facts.specs.iter().position(|s| &s.name == name) else {
-            continue;
-        };
-        let spec = &facts.specs[x];
-        let from: Vec<&str> = t
-            .from
-            .iter()
-            .map(|&s| c.states[s as usize].as_str())
-            .collect();
-        let dest = t.to.map(|d| c.states[d as usize].as_str());
-        let dest_name = dest.unwrap_or("(the same state)");
-        let handles = |state: u8| {
-            c.by_state[state as usize].iter().any(|&ti| {
-                matches!(c.transitions[ti as usize].trigger,
-                    CompiledTrigger::Supervisor { kind: super::format::SupervisorKind::Refused, manoeuvre: m }
-                        if m.is_none_or(|m| c.manoeuvres[m as usize] == *name))
-            })
-        };
-        let handled = t.from.iter().all(|&s| handles(t.to.unwrap_or(s)));
-        let running = |list: &[u8]| {
-            list.iter()
-                .map(|&k| format!("`{}`", facts.specs[k as usize].name))
-                .collect::<Vec<_>>()
-                .join(", ")
-        };
-        let r = src.range(
-            &Locus::Item("transitions", v.transition as usize),
-            Some(name.as_str()),
-        );
-        if !v.running.is_empty() && v.refused_from.len() == v.running.len() {
-            let kinds: Vec<String> = v
-                .refused_from
-                .iter()
-                .map(|&k| {
-                    format!(
-                        "{} -> {}",
-                        facts.specs[k as usize].kind.name(),
-                        spec.kind.name()
-                    )
-                })
-                .collect();
-            out.push(src.finding(
-                Severity::Warning,
-                format!(
-                    "transition #{} (from {}) commands `{name}`, which the supervisor always \
-                     refuses here: the manoeuvre running then is {}, and {} by command is not \
-                     in the transition table",
-                    v.transition,
-                    from.join(", "),
-                    running(&v.refused_from),
-                    kinds.join(", ")
-                ),
-                r,
-                "always refused",
-                Some(
-                    "see the table with `flotilla dot --manoeuvres`; command a manoeuvre it allows \
-                     first (e.g. `coordinated_dp` before `rotate_into_wind`), or handle \
-                     Supervisor(event: Refused)"
-                        .into(),
-                ),
-            ));
-        } else if !handled && (spec.refusable || !v.refused_from.is_empty()) {
-            let why = if !v.refused_from.is_empty() {
-                format!(
-                    "the transition table refuses it while {} runs",
-                    running(&v.refused_from)
-                )
-            } else {
-                "its pre-conditions can fail".to_string()
-            };
-            out.push(src.finding(
-                Severity::Warning,
-                format!(
-                    "transition #{} (from {}) commands `{name}` and enters `{dest_name}`, which \
-                     ignores a refusal ({why}): the automaton would stay in `{dest_name}` while \
-                     the vessel keeps its previous manoeuvre",
-                    v.transition,
-                    from.join(", ")
-                ),
-                r,
-                "may be refused",
-                Some(format!(
-                    "add a transition from `{dest_name}` on Supervisor(event: Refused, \
-                     manoeuvre: \"{name}\")"
-                )),
-            ));
-        }
-    }
-    out
 }
 
 #[cfg(test)]

@@ -2,38 +2,12 @@
 //! directory; and loading of user-supplied ones.
 
 use super::scenario::{AutomataSource, ManoeuvreSource};
-use crate::manoeuvre::{ManoeuvreError, ManoeuvreLibrary, ManoeuvreSpec};
+use crate::manoeuvre::{ManoeuvreError, ManoeuvreLibrary};
 use crate::protocol::loader::{self, LoadError, ManoeuvreNames};
 use crate::protocol::semantics::Compiled;
 use std::path::{Path, PathBuf};
 
-/// `automata/manoeuvres/*.ron`, embedded (path, text).
-pub const BUILTIN_MANOEUVRES: [(&str, &str); 6] = [
-    (
-        "automata/manoeuvres/assemble.ron",
-        include_str!("../../automata/manoeuvres/assemble.ron"),
-    ),
-    (
-        "automata/manoeuvres/coordinated_dp.ron",
-        include_str!("../../automata/manoeuvres/coordinated_dp.ron"),
-    ),
-    (
-        "automata/manoeuvres/dp.ron",
-        include_str!("../../automata/manoeuvres/dp.ron"),
-    ),
-    (
-        "automata/manoeuvres/off.ron",
-        include_str!("../../automata/manoeuvres/off.ron"),
-    ),
-    (
-        "automata/manoeuvres/rotate_into_wind.ron",
-        include_str!("../../automata/manoeuvres/rotate_into_wind.ron"),
-    ),
-    (
-        "automata/manoeuvres/separate.ron",
-        include_str!("../../automata/manoeuvres/separate.ron"),
-    ),
-];
+pub use crate::manoeuvre::library::BUILTIN_MANOEUVRES;
 
 /// `automata/docking/*.ron`, embedded (path, text).
 pub const BUILTIN_DOCKING: [(&str, &str); 2] = [
@@ -62,15 +36,7 @@ pub enum LibraryError {
 pub fn manoeuvres(src: &ManoeuvreSource, base: &Path) -> Result<ManoeuvreLibrary, LibraryError> {
     match src {
         ManoeuvreSource::Dir(d) => Ok(ManoeuvreLibrary::load_dir(&base.join(d))?),
-        ManoeuvreSource::Builtin => {
-            let mut specs = Vec::with_capacity(BUILTIN_MANOEUVRES.len());
-            for (path, text) in BUILTIN_MANOEUVRES {
-                let spec: ManoeuvreSpec = crate::ronfile::from_str(text, Path::new(path))
-                    .map_err(ManoeuvreError::from)?;
-                specs.push((spec, PathBuf::from(path)));
-            }
-            Ok(ManoeuvreLibrary::from_specs(specs)?)
-        }
+        ManoeuvreSource::Builtin => Ok(crate::manoeuvre::library::builtin()?),
     }
 }
 

@@ -125,11 +125,8 @@ impl Facts {
     /// The shipped specs (`automata/manoeuvres/`), overridden and extended by the specs of
     /// `dir` (a scenario's `manoeuvres: Dir(..)`, `--manoeuvre-dir`).
     pub fn load(dir: Option<&Path>, initial: Option<&str>) -> Result<Facts, VerifyError> {
-        let builtin = crate::sim::library::manoeuvres(
-            &crate::sim::scenario::ManoeuvreSource::Builtin,
-            Path::new("."),
-        )
-        .map_err(|e| VerifyError::Limit(super::Limit::Manoeuvres(e.to_string())))?;
+        let builtin = crate::manoeuvre::library::builtin()
+            .map_err(|e| VerifyError::Limit(super::Limit::Manoeuvres(e.to_string())))?;
         let extra = match dir {
             None => None,
             Some(d) => Some(

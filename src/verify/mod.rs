@@ -7,7 +7,8 @@
 //! space, the abstractions, the property language and how to read a counterexample.
 //!
 //! Entry points: [`run_check`] (the `flotilla check` command), [`automaton_dot`] and
-//! [`reachable_dot`] (the `flotilla dot` command).
+//! [`reachable_dot`] (the `flotilla dot` command), [`validate::validate_paths_with_table`]
+//! (the `flotilla validate` command).
 
 pub mod commands;
 pub mod explore;
@@ -15,6 +16,7 @@ pub mod model;
 pub mod packed;
 pub mod props;
 pub mod timed;
+pub mod validate;
 
 mod counterexample;
 mod dot;

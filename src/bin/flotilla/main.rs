@@ -559,7 +559,7 @@ fn validate(paths: &[PathBuf], manoeuvre_dir: Option<&Path>) -> AnyResult<ExitCo
     }
     let names = loader::ManoeuvreNames::from_dir(manoeuvre_dir)?;
     let facts = flotilla::verify::commands::Facts::load(manoeuvre_dir, None)?;
-    let (n, report) = loader::validate_paths_with_table(paths, &names, &facts);
+    let (n, report) = flotilla::verify::validate::validate_paths_with_table(paths, &names, &facts);
     if n == 0 && report.errors.is_empty() {
         // issue 12: a folder without .ron files is not "0 file(s), 0 errors"
         return Err(format!(
