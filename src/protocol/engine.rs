@@ -15,7 +15,10 @@
 
 use std::sync::Arc;
 
-pub use super::instance::{NumberedMessage, Outgoing, ProtocolInstance, StepOutput};
+// The runtime types live in `instance`, `message` and `trace`; re-exported here for the
+// imports that name them through the engine.
+pub use super::instance::{ProtocolInstance, StepOutput};
+pub use super::message::{NumberedMessage, Outgoing};
 use super::semantics::{Event, Instance, System, WireMessage};
 use crate::manoeuvre::ManoeuvreLibrary;
 use crate::network::{Delivery, SendOutcome};

@@ -7,7 +7,9 @@
 //! - [`loader`]: the one automata loader (`run`, `check`, `validate`, `dot`): files, folders,
 //!   property files, the manoeuvre names automata may command;
 //! - [`instance`]: one vessel's protocol instance (what its onboard stack runs);
-//! - [`engine`]: all instances of a fleet on one clock (scripted tests, replay);
+//! - [`message`]: the messages it hands to the network (numbered, for the duplicate filter);
+//! - [`engine`]: all instances of a fleet on one clock (scripted tests, replay; it re-exports
+//!   the runtime types of `instance`, `message` and `trace` for older imports);
 //! - [`trace`]: the trace and replay records.
 
 mod bind;
@@ -17,6 +19,7 @@ pub mod format;
 pub mod instance;
 mod ir;
 pub mod loader;
+pub mod message;
 pub mod semantics;
 mod step;
 pub mod trace;

@@ -135,7 +135,7 @@ pub enum TraceEvent {
     },
     /// The duplicate filter discarded a message this module received: its sender's number
     /// for it was not above the last one accepted from that sender (a second copy, or a
-    /// message a later one overtook; [`crate::protocol::instance::NumberedMessage`]).
+    /// message a later one overtook; [`crate::protocol::message::NumberedMessage`]).
     DuplicateDiscarded {
         /// Sender module name.
         from: String,

@@ -4,7 +4,7 @@ use std::fmt;
 
 use serde::Serialize;
 
-use crate::protocol::engine::{Replay, ReplayStep, TriggerRecord};
+use crate::protocol::trace::{Replay, ReplayStep, TriggerRecord};
 
 use super::error::Internal;
 use super::model::{Cause, Fate, Label, Model, State};

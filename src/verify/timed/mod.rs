@@ -33,7 +33,7 @@ use super::model::{Label, Model};
 use super::props::{CheckSpec, PropError, PropertyFile, compile_predicate};
 use super::{CexStep, CheckOptions, Counterexample, Verdict, VerifyError, module_name};
 use crate::manoeuvre::ManoeuvreLibrary;
-use crate::protocol::engine::{Replay, ReplayStep};
+use crate::protocol::trace::{Replay, ReplayStep};
 use protocol::{GoalDef, WithinGoal};
 
 /// What a timed property is.
