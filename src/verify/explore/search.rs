@@ -17,59 +17,7 @@ pub(super) fn explore_w<const W: usize>(
     progress: &mut dyn FnMut(&Progress),
 ) -> Result<Exploration, VerifyError> {
     let t0 = std::time::Instant::now();
-    let max_states = limits.max_states.max(1);
-    let mut table: Table<W> = match limits.bitstate {
-        Some(b) => Table::bitstate(b),
-        None => Table::new(need_edges || limits.por),
-    };
-    let st = m.initial();
-    let mut k0 = [0u64; W];
-    packed.encode(m, &st, &mut k0)?;
-    packed.canon(m, &mut k0);
-    table.insert(&k0, hash(&k0), 0);
-    let n_aut = m.sys.automata.len();
-    let mut x = Merge {
-        m,
-        props,
-        need_edges,
-        max_states,
-        max_seconds: limits.max_seconds,
-        t0,
-        table,
-        keys: k0.to_vec(),
-        parent: vec![0],
-        len: 1,
-        cur: 0,
-        st,
-        states_seen: vec![0u64; n_aut],
-        found: props.iter().map(|p| vec![None; p.goals.len()]).collect(),
-        // Bitsets of goal states for AlwaysReachable goals.
-        targets: props
-            .iter()
-            .map(|p| {
-                if p.kind == CheckKind::AlwaysReachable {
-                    vec![vec![]; p.goals.len()]
-                } else {
-                    vec![]
-                }
-            })
-            .collect(),
-        home: vec![],
-        edges: vec![],
-        transitions: 0,
-        deadlock: None,
-        // With value symmetry the orbits are those of the states reachable from any rotation
-        // of the initial state: their sum is not the unreduced count (`packed/values.rs`).
-        full: (!m.groups.is_empty() && m.values.is_none()).then_some(0),
-        stopped: None,
-        bfs_depth: 0,
-        next_level: 1,
-        next_clock: 1 << 10,
-        succ: Vec::with_capacity(64),
-        evaluated: 0,
-        por_ample: 0,
-        reduced: vec![],
-    };
+    let mut x: Merge<W> = start(m, &mut packed, props, need_edges, &limits, t0)?;
     let atoms = if limits.por {
         Some(crate::verify::por::PorAtoms::new(props, m.n_inst)?)
     } else {
@@ -216,6 +164,85 @@ pub(super) fn explore_w<const W: usize>(
         }
     }
     drop(workers);
+    finish(x, packed, props, need_edges, &limits, progress)
+}
+
+/// The search's state before the first expansion: the initial state stored (id 0) in a
+/// fresh visited set.
+fn start<'a, const W: usize>(
+    m: &'a Model,
+    packed: &mut Packed,
+    props: &'a [CompiledProperty],
+    need_edges: bool,
+    limits: &Limits,
+    t0: std::time::Instant,
+) -> Result<Merge<'a, W>, VerifyError> {
+    let max_states = limits.max_states.max(1);
+    let mut table: Table<W> = match limits.bitstate {
+        Some(b) => Table::bitstate(b),
+        None => Table::new(need_edges || limits.por),
+    };
+    let st = m.initial();
+    let mut k0 = [0u64; W];
+    packed.encode(m, &st, &mut k0)?;
+    packed.canon(m, &mut k0);
+    table.insert(&k0, hash(&k0), 0);
+    let n_aut = m.sys.automata.len();
+    Ok(Merge {
+        m,
+        props,
+        need_edges,
+        max_states,
+        max_seconds: limits.max_seconds,
+        t0,
+        table,
+        keys: k0.to_vec(),
+        parent: vec![0],
+        len: 1,
+        cur: 0,
+        st,
+        states_seen: vec![0u64; n_aut],
+        found: props.iter().map(|p| vec![None; p.goals.len()]).collect(),
+        // Bitsets of goal states for AlwaysReachable goals.
+        targets: props
+            .iter()
+            .map(|p| {
+                if p.kind == CheckKind::AlwaysReachable {
+                    vec![vec![]; p.goals.len()]
+                } else {
+                    vec![]
+                }
+            })
+            .collect(),
+        home: vec![],
+        edges: vec![],
+        transitions: 0,
+        deadlock: None,
+        // With value symmetry the orbits are those of the states reachable from any rotation
+        // of the initial state: their sum is not the unreduced count (`packed/values.rs`).
+        full: (!m.groups.is_empty() && m.values.is_none()).then_some(0),
+        stopped: None,
+        bfs_depth: 0,
+        next_level: 1,
+        next_clock: 1 << 10,
+        succ: Vec::with_capacity(64),
+        evaluated: 0,
+        por_ample: 0,
+        reduced: vec![],
+    })
+}
+
+/// The exploration's result once the search has stopped: BFS levels, the co-reachability
+/// checks on the reverse graph (with edges), the edge graph and the store's size.
+fn finish<const W: usize>(
+    x: Merge<'_, W>,
+    mut packed: Packed,
+    props: &[CompiledProperty],
+    need_edges: bool,
+    limits: &Limits,
+    progress: &mut dyn FnMut(&Progress),
+) -> Result<Exploration, VerifyError> {
+    let t0 = x.t0;
     let Merge {
         table,
         keys,
