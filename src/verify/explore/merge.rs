@@ -232,79 +232,98 @@ impl<const W: usize> Merge<'_, W> {
                 start = end;
                 continue;
             }
-            self.succ.clear();
-            // Partial-order reduction: only the ample set's successors, if every one of them
-            // is new (the cycle proviso); else all of them.
-            let (mut from, mut to) = (start, end);
-            if let Some(&(a, b)) = g.amp.get(n)
-                && b > a
-            {
-                let (lo, hi) = (start + a as usize, start + b as usize);
-                if self.proviso(g, cur, start, lo, hi) {
-                    (from, to) = (lo, hi);
-                    self.por_ample += 1;
-                    set_bit(&mut self.reduced, cur as u32);
-                }
-            }
-            for j in from..to {
-                // An ample successor equal to an earlier successor outside the set is
-                // inserted as that one.
-                let (mut same, mut jj) = (g.same[j], j);
-                if same != SELF && same != UNIQUE && start + (same as usize) < from {
-                    (same, jj) = (UNIQUE, start + same as usize);
-                }
-                let id = match same {
-                    SELF => cur as u64,
-                    UNIQUE => {
-                        let k = &g.succ[jj];
-                        if self.need_edges && self.table.will_grow() {
-                            resolve(&mut self.succ, &self.table.ids);
-                        }
-                        match self.table.insert(k, g.hashes[jj], self.len as u32) {
-                            Some(slot) => PENDING | slot as u64,
-                            None => {
-                                if self.len >= self.max_states {
-                                    self.stopped = Some(Stop::StateBound {
-                                        limit: self.max_states,
-                                    });
-                                    return;
-                                }
-                                let id = self.len as u32;
-                                self.len += 1;
-                                self.keys.extend_from_slice(k);
-                                self.parent.push(cur as u32);
-                                id as u64
-                            }
-                        }
-                    }
-                    first => {
-                        if self.need_edges {
-                            self.succ[first as usize]
-                        } else {
-                            0
-                        }
-                    }
-                };
-                if self.need_edges {
-                    self.succ.push(id);
-                }
-            }
-            if self.need_edges {
-                resolve(&mut self.succ, &self.table.ids);
-            }
-            if self.need_edges {
-                self.succ.sort_unstable();
-                self.succ.dedup();
-                self.edges
-                    .extend(self.succ.iter().map(|&t| (cur as u32, t as u32)));
-            }
-            self.after_expansion(packed, cur, end - start, to - from);
+            let Some(taken) = self.insert_successors(g, n, cur, start, end) else {
+                return;
+            };
+            self.after_expansion(packed, cur, end - start, taken);
             start = end;
         }
         match (self.full.as_mut(), g.orbits) {
             (Some(f), Some(o)) => *f += o,
             _ => self.full = None,
         }
+    }
+
+    /// Store the successors of state `cur` (`g.succ[start..end]`, the `n`th state of the run)
+    /// when edges are kept or partial-order reduction is on: only the ample set's, if the cycle
+    /// proviso holds, and the edges to them. The number taken, or `None` if the state bound
+    /// stopped the search.
+    #[inline]
+    fn insert_successors(
+        &mut self,
+        g: &Generated<W>,
+        n: usize,
+        cur: usize,
+        start: usize,
+        end: usize,
+    ) -> Option<usize> {
+        self.succ.clear();
+        // Partial-order reduction: only the ample set's successors, if every one of them
+        // is new (the cycle proviso); else all of them.
+        let (mut from, mut to) = (start, end);
+        if let Some(&(a, b)) = g.amp.get(n)
+            && b > a
+        {
+            let (lo, hi) = (start + a as usize, start + b as usize);
+            if self.proviso(g, cur, start, lo, hi) {
+                (from, to) = (lo, hi);
+                self.por_ample += 1;
+                set_bit(&mut self.reduced, cur as u32);
+            }
+        }
+        for j in from..to {
+            // An ample successor equal to an earlier successor outside the set is
+            // inserted as that one.
+            let (mut same, mut jj) = (g.same[j], j);
+            if same != SELF && same != UNIQUE && start + (same as usize) < from {
+                (same, jj) = (UNIQUE, start + same as usize);
+            }
+            let id = match same {
+                SELF => cur as u64,
+                UNIQUE => {
+                    let k = &g.succ[jj];
+                    if self.need_edges && self.table.will_grow() {
+                        resolve(&mut self.succ, &self.table.ids);
+                    }
+                    match self.table.insert(k, g.hashes[jj], self.len as u32) {
+                        Some(slot) => PENDING | slot as u64,
+                        None => {
+                            if self.len >= self.max_states {
+                                self.stopped = Some(Stop::StateBound {
+                                    limit: self.max_states,
+                                });
+                                return None;
+                            }
+                            let id = self.len as u32;
+                            self.len += 1;
+                            self.keys.extend_from_slice(k);
+                            self.parent.push(cur as u32);
+                            id as u64
+                        }
+                    }
+                }
+                first => {
+                    if self.need_edges {
+                        self.succ[first as usize]
+                    } else {
+                        0
+                    }
+                }
+            };
+            if self.need_edges {
+                self.succ.push(id);
+            }
+        }
+        if self.need_edges {
+            resolve(&mut self.succ, &self.table.ids);
+        }
+        if self.need_edges {
+            self.succ.sort_unstable();
+            self.succ.dedup();
+            self.edges
+                .extend(self.succ.iter().map(|&t| (cur as u32, t as u32)));
+        }
+        Some(to - from)
     }
 }
 
