@@ -35,7 +35,7 @@ use crate::network::{Delivery, Network};
 use crate::onboard::{
     ActuatorCommand, ActuatorFeedback, Incoming, Inputs, OnboardStack, Outputs, Payload,
 };
-use crate::protocol::engine::NumberedMessage;
+use crate::protocol::message::NumberedMessage;
 use crate::sim::LoadedScenario;
 use crate::sim::SimError;
 use crate::sim::assemble::{ResolvedEvent, build_stack, resolve};

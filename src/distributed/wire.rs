@@ -26,7 +26,7 @@ use serde::{Deserialize, Serialize};
 use crate::allocation::ThrusterState;
 use crate::math::Vec3;
 use crate::plant::sensor::Measurement;
-use crate::protocol::engine::TraceEntry;
+use crate::protocol::trace::TraceEntry;
 use crate::supervisor::SwitchRecord;
 use crate::types::PeerState;
 
@@ -205,7 +205,7 @@ pub enum PeerPayload {
         /// Payload.
         payload: i8,
         /// The sender's number for it (the duplicate filter,
-        /// [`crate::protocol::engine::NumberedMessage`]).
+        /// [`crate::protocol::message::NumberedMessage`]).
         number: u64,
     },
     /// Neighbour state and the sender's coordinated flag.
@@ -539,8 +539,8 @@ mod tests {
 
     #[test]
     fn trace_entries_with_optional_fields_round_trip() {
-        use crate::protocol::engine::{TraceEvent, TriggerRecord};
         use crate::protocol::format::SupervisorKind;
+        use crate::protocol::trace::{TraceEvent, TriggerRecord};
         let entry = |condition: Option<String>| TraceEntry {
             t_s: 121.08,
             module: "m1".into(),

@@ -41,7 +41,7 @@ use super::{Connect, DistError, Identity, Inbound, StopFlag, recv, subscribe, su
 use crate::math::Vec3;
 use crate::network::NetworkStats;
 use crate::onboard::ActuatorCommand;
-use crate::protocol::engine::TraceEntry;
+use crate::protocol::trace::TraceEntry;
 use crate::sim::LoadedScenario;
 use crate::sim::ModuleSummary;
 use crate::sim::assemble::build_world;

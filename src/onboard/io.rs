@@ -6,7 +6,8 @@ use crate::allocation::{MAX_THRUSTERS, ThrusterCommand, ThrusterDirection, Thrus
 use crate::math::Vec3;
 use crate::plant::HullState;
 use crate::plant::sensor::Measurement;
-use crate::protocol::engine::{NumberedMessage, Outgoing, TraceEntry};
+use crate::protocol::message::{NumberedMessage, Outgoing};
+use crate::protocol::trace::TraceEntry;
 use crate::types::{ModuleIndex, PeerState, Reference, ResolvedCommand, SupervisorEvent};
 
 /// What a module sends to another: a protocol message or its state broadcast.

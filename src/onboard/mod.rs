@@ -19,7 +19,7 @@
 //!    coupling until it is heard from again;
 //! 2. the protocol instance: expired timers, delivered protocol messages (delivery order;
 //!    second copies and overtaken messages dropped by its duplicate filter,
-//!    [`crate::protocol::engine::NumberedMessage`]),
+//!    [`crate::protocol::message::NumberedMessage`]),
 //!    modules declared lost, the supervisor's events of the previous step, operator commands, then named conditions as
 //!    evaluated in the previous step; its manoeuvre commands follow `inputs.commands`;
 //! 3. the estimator turns the measurement into η̂, ν̂ (and a bias feed-forward);
@@ -50,8 +50,8 @@ use crate::manoeuvre::{
 };
 use crate::math::Vec3;
 use crate::plant::HullState;
-use crate::protocol::engine::StepOutput;
 use crate::protocol::instance::ProtocolInstance;
+use crate::protocol::instance::StepOutput;
 use crate::supervisor::{Supervisor, SupervisorError};
 use crate::types::{ModuleIndex, PeerState, Reference, ResolvedCommand, SpecId, SupervisorEvent};
 use crate::units::TimeStep;

@@ -21,8 +21,8 @@
 use std::collections::BTreeMap;
 
 use crate::math::Vec3;
-use crate::protocol::engine::{Replay, TriggerRecord};
 use crate::protocol::semantics::System;
+use crate::protocol::trace::{Replay, TriggerRecord};
 
 use super::runner::{RunOutput, SimError, Simulation};
 use super::scenario::{EventAction, Scenario, TimedEvent};

@@ -31,7 +31,7 @@ use crate::math::Vec3;
 use crate::network::{Delivery, Network};
 use crate::onboard::{Incoming, Inputs, MAX_NEIGHBOURS, OnboardStack, Outputs, Payload};
 use crate::plant::VesselModel;
-use crate::protocol::engine::TraceEntry;
+use crate::protocol::trace::TraceEntry;
 use crate::sim::stepper::{Applied, RunFigures, StepContext, Stepper, WorldModule};
 use crate::supervisor::SwitchRecord;
 use crate::types::{ModuleIndex, PeerState, ResolvedCommand};

@@ -14,7 +14,7 @@
 //! logged: 7.1 MB); the page states when it was decimated.
 //! Output is deterministic: the same run gives a byte-identical page.
 
-use crate::protocol::engine::{TraceEntry, TraceEvent, TriggerRecord};
+use crate::protocol::trace::{TraceEntry, TraceEvent, TriggerRecord};
 use crate::sim::RunOutput;
 use crate::verify::CheckReport;
 use crate::verify::model::Fate;
