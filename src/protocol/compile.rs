@@ -1,10 +1,10 @@
 //! Compilation of a RON automaton ([`AutomatonSpec`]) to its [`Compiled`] form: name
 //! resolution and type checks. Every problem is collected; none panics.
 
-use super::format::{
-    ActionSpec, AutomatonSpec, Dest, Domain, Guard, OffsetSpec, Source, TriggerSpec, Value,
-};
+use super::format::{AutomatonSpec, Domain, Guard, Source, Value};
 use super::ir::*;
+
+mod transition;
 
 // ---------------------------------------------------------------------------------------------
 // Compilation (name resolution + type checks). Every problem is collected, none panics.
@@ -400,6 +400,27 @@ impl Compiled {
     /// Resolve and type-check `spec`. `manoeuvres` is the list of known manoeuvre spec names.
     /// All problems are returned together.
     pub fn compile(spec: &AutomatonSpec, manoeuvres: &[&str]) -> Result<Compiled, CompileError> {
+        let mut cx = Compiler::new(spec, manoeuvres);
+        if !cx.header() {
+            return Err(CompileError {
+                name: spec.name.clone(),
+                problems: cx.problems,
+            });
+        }
+        cx.duplicates();
+        cx.declarations();
+        cx.variables();
+        cx.initial_and_flags();
+        for (ti, t) in spec.transitions.iter().enumerate() {
+            cx.transition(ti, t);
+        }
+        cx.finish()
+    }
+}
+
+impl<'a> Compiler<'a> {
+    /// A compiler with the empty [`Compiled`] form of `spec` (states copied, nothing resolved).
+    fn new(spec: &'a AutomatonSpec, manoeuvres: &'a [&'a str]) -> Self {
         let out = Compiled {
             name: spec.name.clone(),
             roles: vec![spec.role.clone()],
@@ -419,18 +440,24 @@ impl Compiled {
             transitions: vec![],
             by_state: vec![vec![]; spec.states.len()],
         };
-        let mut cx = Compiler {
+        Compiler {
             spec,
             out,
             problems: vec![],
             known_manoeuvres: manoeuvres,
             sender_defined: false,
-        };
+        }
+    }
+
+    /// Name and states present; counts within the supported limits. `false` when a limit is
+    /// exceeded (compilation stops there, with the problems found so far).
+    fn header(&mut self) -> bool {
+        let spec = self.spec;
         if spec.name.is_empty() {
-            cx.err(Locus::Field("name"), None, "automaton name is empty".into());
+            self.err(Locus::Field("name"), None, "automaton name is empty".into());
         }
         if spec.states.is_empty() {
-            cx.err(Locus::Field("states"), None, "no states declared".into());
+            self.err(Locus::Field("states"), None, "no states declared".into());
         }
         let limits: [(&'static str, usize, usize); 5] = [
             ("states", spec.states.len(), MAX_STATES),
@@ -441,24 +468,27 @@ impl Compiled {
         ];
         for (f, n, max) in limits {
             if n > max {
-                cx.err(
+                self.err(
                     Locus::Field(f),
                     None,
                     format!("{n} {f} declared, at most {max} supported"),
                 );
-                return Err(CompileError {
-                    name: spec.name.clone(),
-                    problems: cx.problems,
-                });
+                return false;
             }
         }
+        true
+    }
+
+    /// Empty and duplicate names in every declaration list.
+    fn duplicates(&mut self) {
+        let spec = self.spec;
         dup_check(
-            &mut cx,
+            self,
             "states",
             &spec.states.iter().map(String::as_str).collect::<Vec<_>>(),
         );
         dup_check(
-            &mut cx,
+            self,
             "messages",
             &spec
                 .messages
@@ -467,7 +497,7 @@ impl Compiled {
                 .collect::<Vec<_>>(),
         );
         dup_check(
-            &mut cx,
+            self,
             "variables",
             &spec
                 .variables
@@ -476,7 +506,7 @@ impl Compiled {
                 .collect::<Vec<_>>(),
         );
         dup_check(
-            &mut cx,
+            self,
             "timers",
             &spec
                 .timers
@@ -485,7 +515,7 @@ impl Compiled {
                 .collect::<Vec<_>>(),
         );
         dup_check(
-            &mut cx,
+            self,
             "peers",
             &spec
                 .peers
@@ -494,7 +524,7 @@ impl Compiled {
                 .collect::<Vec<_>>(),
         );
         dup_check(
-            &mut cx,
+            self,
             "offset_params",
             &spec
                 .offset_params
@@ -502,66 +532,85 @@ impl Compiled {
                 .map(String::as_str)
                 .collect::<Vec<_>>(),
         );
+    }
 
+    /// Peers, messages (payload domains) and timers.
+    fn declarations(&mut self) {
+        let spec = self.spec;
         for p in &spec.peers {
-            let r = intern(&mut cx.out.roles, &p.role);
-            cx.out.peers.push((p.name.clone(), r));
+            let r = intern(&mut self.out.roles, &p.role);
+            self.out.peers.push((p.name.clone(), r));
         }
         for (i, m) in spec.messages.iter().enumerate() {
             let d = m
                 .payload
                 .as_ref()
-                .map(|d| cx.dom(d, Locus::Item("messages", i)));
-            cx.out.messages.push((m.name.clone(), d));
+                .map(|d| self.dom(d, Locus::Item("messages", i)));
+            self.out.messages.push((m.name.clone(), d));
         }
         for t in &spec.timers {
-            cx.out.timers.push((t.name.clone(), t.duration_s.get()));
+            self.out.timers.push((t.name.clone(), t.duration_s.get()));
         }
+    }
+
+    /// Variables: domains, defaults and initial values.
+    fn variables(&mut self) {
+        let spec = self.spec;
         for (i, v) in spec.variables.iter().enumerate() {
             let locus = Locus::Item("variables", i);
-            let dom = cx.dom(&v.domain, locus.clone());
+            let dom = self.dom(&v.domain, locus.clone());
             let default = match &dom {
                 Dom::Bool => 0,
                 Dom::Range(lo, _) => *lo,
                 Dom::Enum(_) => 0,
                 Dom::Peer(_) => NOBODY,
             };
-            cx.out.vars.push(VarInfo {
+            self.out.vars.push(VarInfo {
                 name: v.name.clone(),
                 dom: dom.clone(),
                 init: default,
             });
             if let Some(init) = &v.initial {
-                let ok_literal = matches!(
-                    init,
-                    Value::Int(_) | Value::Bool(_) | Value::Sym(_) | Value::Nobody
-                );
-                if !ok_literal {
-                    cx.err(
-                        locus.clone(),
-                        Some(&v.name),
-                        format!("initial value of `{}` must be a literal", v.name),
-                    );
-                    continue;
-                }
-                if let Some((mut val, t)) = cx.value(init, None, &locus) {
-                    cx.fits(
-                        init,
-                        &mut val,
-                        t,
-                        &dom,
-                        &format!("initial value of `{}`", v.name),
-                        &locus,
-                    );
-                    if let Operand::Lit(x) = val {
-                        cx.out.vars[i].init = x;
-                    }
-                }
+                self.initial_value(i, &v.name, init, &dom, &locus);
             }
         }
-        match cx.out.state_id(&spec.initial) {
-            Some(i) => cx.out.initial = i,
-            None => cx.err(
+    }
+
+    /// The initial value `init` of variable `i` (`name`, domain `dom`): a literal that fits.
+    fn initial_value(&mut self, i: usize, name: &str, init: &Value, dom: &Dom, locus: &Locus) {
+        let ok_literal = matches!(
+            init,
+            Value::Int(_) | Value::Bool(_) | Value::Sym(_) | Value::Nobody
+        );
+        if !ok_literal {
+            self.err(
+                locus.clone(),
+                Some(name),
+                format!("initial value of `{name}` must be a literal"),
+            );
+            return;
+        }
+        if let Some((mut val, t)) = self.value(init, None, locus) {
+            self.fits(
+                init,
+                &mut val,
+                t,
+                dom,
+                &format!("initial value of `{name}`"),
+                locus,
+            );
+            if let Operand::Lit(x) = val {
+                self.out.vars[i].init = x;
+            }
+        }
+    }
+
+    /// The initial state, and the final and home flags.
+    fn initial_and_flags(&mut self) {
+        let spec = self.spec;
+        match self.out.state_id(&spec.initial) {
+            Some(i) => self.out.initial = i,
+            None => self.err(
                 Locus::Field("initial"),
                 Some(&spec.initial),
                 format!("unknown initial state `{}`", spec.initial),
@@ -572,244 +621,26 @@ impl Compiled {
             ("home_states", &spec.home_states),
         ] {
             for (i, s) in list.iter().enumerate() {
-                let id = cx.state(s, &Locus::Item(field, i));
+                let id = self.state(s, &Locus::Item(field, i));
                 if let Some(flags) = if field == "final_states" {
-                    cx.out.final_states.get_mut(id as usize)
+                    self.out.final_states.get_mut(id as usize)
                 } else {
-                    cx.out.home_states.get_mut(id as usize)
+                    self.out.home_states.get_mut(id as usize)
                 } {
                     *flags = true;
                 }
             }
         }
+    }
 
-        for (ti, t) in spec.transitions.iter().enumerate() {
-            let locus = Locus::Item("transitions", ti);
-            let from: Vec<u8> = t.from.names().iter().map(|s| cx.state(s, &locus)).collect();
-            if from.is_empty() {
-                cx.err(locus.clone(), None, "transition has no source state".into());
-            }
-            let to = t.to.as_ref().map(|s| cx.state(s, &locus));
-            let mut msg: Option<Option<u8>> = None;
-            let trigger = match &t.on {
-                TriggerSpec::Receive { message, from } => {
-                    let m = cx.out.message_id(message);
-                    if m.is_none() {
-                        cx.err(
-                            locus.clone(),
-                            Some(message),
-                            format!("unknown message `{message}`"),
-                        );
-                    }
-                    msg = Some(m);
-                    let src = cx.source(from, &locus);
-                    CompiledTrigger::Receive {
-                        msg: m.unwrap_or(0),
-                        from: src,
-                    }
-                }
-                TriggerSpec::Timeout(n) => match cx.out.timer_id(n) {
-                    Some(i) => CompiledTrigger::Timeout(i),
-                    None => {
-                        cx.err(locus.clone(), Some(n), format!("unknown timer `{n}`"));
-                        CompiledTrigger::Timeout(0)
-                    }
-                },
-                TriggerSpec::Supervisor { event, manoeuvre } => CompiledTrigger::Supervisor {
-                    kind: *event,
-                    manoeuvre: manoeuvre.as_ref().map(|m| cx.manoeuvre(m, &locus)),
-                },
-                TriggerSpec::Operator(o) => {
-                    CompiledTrigger::Operator(intern(&mut cx.out.operators, o))
-                }
-                TriggerSpec::Condition(c) => {
-                    CompiledTrigger::Condition(intern(&mut cx.out.conditions, c))
-                }
-                TriggerSpec::Lost { from } => CompiledTrigger::Lost {
-                    from: cx.source(from, &locus),
-                },
-            };
-            cx.sender_defined = msg.is_some() || matches!(trigger, CompiledTrigger::Lost { .. });
-            let guard = t
-                .guard
-                .as_ref()
-                .map(|g| cx.guard(g, msg, &locus))
-                .unwrap_or(CompiledGuard::True);
-            if t.actions.len() > MAX_ACTIONS {
-                cx.err(
-                    locus.clone(),
-                    None,
-                    format!(
-                        "{} actions, at most {MAX_ACTIONS} per transition",
-                        t.actions.len()
-                    ),
-                );
-            }
-            let mut actions = vec![];
-            for a in &t.actions {
-                match a {
-                    ActionSpec::Send {
-                        message,
-                        to,
-                        payload,
-                    } => {
-                        let Some(m) = cx.out.message_id(message) else {
-                            cx.err(
-                                locus.clone(),
-                                Some(message),
-                                format!("unknown message `{message}`"),
-                            );
-                            continue;
-                        };
-                        let dest = match to {
-                            Dest::Sender => {
-                                if !cx.sender_defined {
-                                    cx.err(
-                                        locus.clone(),
-                                        Some("Sender"),
-                                        "`to: Sender` needs a Receive or Lost trigger".into(),
-                                    );
-                                }
-                                DestC::Sender
-                            }
-                            Dest::Peer(p) => DestC::Peer(cx.peer(p, &locus).unwrap_or(0)),
-                            Dest::Var(v) => {
-                                let i = cx.var(v, &locus).unwrap_or(0);
-                                if !matches!(
-                                    cx.out.vars.get(i as usize).map(|v| &v.dom),
-                                    Some(Dom::Peer(_))
-                                ) {
-                                    cx.err(
-                                        locus.clone(),
-                                        Some(v),
-                                        format!("`to: Var({v})` needs a Peer variable"),
-                                    );
-                                }
-                                DestC::Var(i)
-                            }
-                            Dest::Role(r) => DestC::Role(intern(&mut cx.out.roles, r)),
-                        };
-                        let pd = cx.out.messages[m as usize].1.clone();
-                        let payload = match (payload, pd) {
-                            (None, None) => None,
-                            (Some(_), None) => {
-                                cx.err(
-                                    locus.clone(),
-                                    Some(message),
-                                    format!("message `{message}` carries no payload"),
-                                );
-                                None
-                            }
-                            (None, Some(_)) => {
-                                cx.err(
-                                    locus.clone(),
-                                    Some(message),
-                                    format!("message `{message}` needs a payload"),
-                                );
-                                None
-                            }
-                            (Some(v), Some(d)) => cx.value(v, msg, &locus).map(|(mut val, ty)| {
-                                cx.fits(
-                                    v,
-                                    &mut val,
-                                    ty,
-                                    &d,
-                                    &format!("payload of `{message}`"),
-                                    &locus,
-                                );
-                                val
-                            }),
-                        };
-                        actions.push(Act::Send {
-                            msg: m,
-                            to: dest,
-                            payload,
-                        });
-                    }
-                    ActionSpec::Command {
-                        manoeuvre,
-                        target,
-                        offset,
-                    } => {
-                        let mi = cx.manoeuvre(manoeuvre, &locus);
-                        let target = target.as_ref().and_then(|v| {
-                            let (val, ty) = cx.value(v, msg, &locus)?;
-                            if ty != Ty::Peer {
-                                cx.err(
-                                    locus.clone(),
-                                    None,
-                                    format!("Command target {v:?} is not a peer"),
-                                );
-                            }
-                            Some(val)
-                        });
-                        let offset = offset.as_ref().map(|o| {
-                            let off = match o {
-                                OffsetSpec::Fixed(x, y, p) => {
-                                    if ![x, y, p].iter().all(|v| v.is_finite()) {
-                                        cx.err(locus.clone(), None, format!("offset ({x}, {y}, {p}) is not finite"));
-                                    }
-                                    Offset::Fixed([*x, *y, *p])
-                                }
-                                OffsetSpec::Param(n) => match cx.out.offset_params.iter().position(|p| p == n) {
-                                    Some(i) => Offset::Param(i as u8),
-                                    None => {
-                                        cx.err(locus.clone(), Some(n), format!("unknown offset parameter `{n}` (declare it in `offset_params`)"));
-                                        Offset::Param(0)
-                                    }
-                                },
-                            };
-                            cx.out.offsets.push(off);
-                            (cx.out.offsets.len() - 1) as u8
-                        });
-                        actions.push(Act::Command {
-                            manoeuvre: mi,
-                            target,
-                            offset,
-                        });
-                    }
-                    ActionSpec::StartTimer(n) | ActionSpec::CancelTimer(n) => {
-                        match cx.out.timer_id(n) {
-                            Some(i) => actions.push(if matches!(a, ActionSpec::StartTimer(_)) {
-                                Act::Start(i)
-                            } else {
-                                Act::Cancel(i)
-                            }),
-                            None => cx.err(locus.clone(), Some(n), format!("unknown timer `{n}`")),
-                        }
-                    }
-                    ActionSpec::Set(var, v) => {
-                        let Some(i) = cx.var(var, &locus) else {
-                            continue;
-                        };
-                        let dom = cx.out.vars[i as usize].dom.clone();
-                        if let Some((mut val, ty)) = cx.value(v, msg, &locus) {
-                            cx.fits(v, &mut val, ty, &dom, &format!("Set(`{var}`)"), &locus);
-                            actions.push(Act::Set(i, val));
-                        }
-                    }
-                }
-            }
-            for &f in &from {
-                if let Some(l) = cx.out.by_state.get_mut(f as usize) {
-                    l.push(ti as u16);
-                }
-            }
-            cx.out.transitions.push(Transition {
-                from,
-                trigger,
-                guard,
-                actions,
-                to,
-            });
-        }
-        let _ = cx.spec;
-        if cx.problems.is_empty() {
-            Ok(cx.out)
+    /// The compiled form, or every problem found.
+    fn finish(self) -> Result<Compiled, CompileError> {
+        if self.problems.is_empty() {
+            Ok(self.out)
         } else {
             Err(CompileError {
-                name: spec.name.clone(),
-                problems: cx.problems,
+                name: self.spec.name.clone(),
+                problems: self.problems,
             })
         }
     }
