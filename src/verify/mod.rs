@@ -346,6 +346,25 @@ pub fn check_prepared(
 ) -> Result<CheckReport, VerifyError> {
     let m = &p.model;
     let need_edges = recoverability || p.props.iter().any(|q| q.kind == CheckKind::AlwaysReachable);
+    check_limits(p, recoverability, &limits)?;
+    let t0 = Instant::now();
+    let ex = explore::explore(m, &p.props, need_edges, limits, progress)?;
+    let wall_s = t0.elapsed().as_secs_f64();
+    let verdicts = Verdicts::of(m, &ex);
+    let mut properties = vec![verdicts.deadlock_freedom()?];
+    if recoverability {
+        properties.push(verdicts.recoverability()?);
+    }
+    for (k, q) in p.props.iter().enumerate() {
+        properties.push(verdicts.property(k, q)?);
+    }
+    properties.push(commands_accepted(p, limits.max_states)?);
+    let dead_logic = dead_logic(m, &ex);
+    Ok(report(m, ex, wall_s, properties, dead_logic))
+}
+
+/// Refuse limits the search cannot honour, before exploring.
+fn check_limits(p: &Prepared, recoverability: bool, limits: &Limits) -> Result<(), VerifyError> {
     if let Some(s) = limits.max_seconds
         && !(s.is_finite() && s > 0.0)
     {
@@ -379,91 +398,137 @@ pub fn check_prepared(
         if recoverability {
             return Err(Limit::PorProperty("recoverability".into()).into());
         }
-        if !m.net.lossy {
+        if !p.model.net.lossy {
             return Err(Limit::PorNeedsLossy.into());
         }
     }
-    let t0 = Instant::now();
-    let ex = explore::explore(m, &p.props, need_edges, limits, progress)?;
-    let wall_s = t0.elapsed().as_secs_f64();
-    let n = ex.len;
-    // A bitstate search may have missed states: nothing it did not violate is decided.
-    let complete = ex.stopped.is_none() && ex.bitstate.is_none();
-    let depth = ex.complete_depth;
-    let scope = if ex.bitstate.is_some() {
-        format!(
-            "in the {n} states the bitstate search visited (approximate: states whose bits collided were not explored)"
-        )
-    } else {
-        format!("in the first {n} states, depth {depth}")
-    };
-    let mut properties = vec![];
-    let cex = |id: u32| counterexample(m, &ex, id);
-    let result = |name: &str, kind, verdict, message: String, counterexample| PropertyResult {
+    Ok(())
+}
+
+/// A property's result.
+fn property_result(
+    name: &str,
+    kind: PropertyKind,
+    verdict: Verdict,
+    message: String,
+    counterexample: Option<Counterexample>,
+) -> PropertyResult {
+    PropertyResult {
         name: name.into(),
         kind,
         holds: verdict == Verdict::Holds,
         verdict,
         message,
         counterexample,
-    };
-    properties.push(match (ex.deadlock, complete) {
-        (Some(id), _) => result(
-            "deadlock_freedom",
-            PropertyKind::DeadlockFreedom,
-            Verdict::Violated,
-            "a reachable state has no successor and is not final".into(),
-            Some(cex(id)?),
-        ),
-        (None, true) => result(
-            "deadlock_freedom",
-            PropertyKind::DeadlockFreedom,
-            Verdict::Holds,
-            "every reachable state has a successor or is final".into(),
-            None,
-        ),
-        (None, false) => result(
-            "deadlock_freedom",
-            PropertyKind::DeadlockFreedom,
-            Verdict::Inconclusive,
-            if ex.bitstate.is_some() {
-                format!("no deadlock {scope}")
-            } else {
-                format!(
-                    "no deadlock in the first {} expanded states, depth {}",
-                    ex.expanded,
-                    depth.saturating_sub(1)
-                )
-            },
-            None,
-        ),
-    });
-    if recoverability {
-        properties.push(match (ex.unrecoverable, complete) {
-            (_, false) => result(
+    }
+}
+
+/// The verdicts of one exploration: whether it decided everything, and the scope it covered.
+struct Verdicts<'a> {
+    m: &'a Model,
+    ex: &'a explore::Exploration,
+    /// Every reachable state was explored (a bitstate search may have missed some).
+    complete: bool,
+    /// The states covered, for an inconclusive verdict.
+    scope: String,
+}
+
+impl<'a> Verdicts<'a> {
+    fn of(m: &'a Model, ex: &'a explore::Exploration) -> Self {
+        let n = ex.len;
+        // A bitstate search may have missed states: nothing it did not violate is decided.
+        let complete = ex.stopped.is_none() && ex.bitstate.is_none();
+        let depth = ex.complete_depth;
+        let scope = if ex.bitstate.is_some() {
+            format!(
+                "in the {n} states the bitstate search visited (approximate: states whose bits collided were not explored)"
+            )
+        } else {
+            format!("in the first {n} states, depth {depth}")
+        };
+        Verdicts {
+            m,
+            ex,
+            complete,
+            scope,
+        }
+    }
+
+    fn cex(&self, id: u32) -> Result<Counterexample, VerifyError> {
+        counterexample(self.m, self.ex, id)
+    }
+
+    /// The built-in `deadlock_freedom` property.
+    fn deadlock_freedom(&self) -> Result<PropertyResult, VerifyError> {
+        let ex = self.ex;
+        let scope = &self.scope;
+        Ok(match (ex.deadlock, self.complete) {
+            (Some(id), _) => property_result(
+                "deadlock_freedom",
+                PropertyKind::DeadlockFreedom,
+                Verdict::Violated,
+                "a reachable state has no successor and is not final".into(),
+                Some(self.cex(id)?),
+            ),
+            (None, true) => property_result(
+                "deadlock_freedom",
+                PropertyKind::DeadlockFreedom,
+                Verdict::Holds,
+                "every reachable state has a successor or is final".into(),
+                None,
+            ),
+            (None, false) => property_result(
+                "deadlock_freedom",
+                PropertyKind::DeadlockFreedom,
+                Verdict::Inconclusive,
+                if ex.bitstate.is_some() {
+                    format!("no deadlock {scope}")
+                } else {
+                    format!(
+                        "no deadlock in the first {} expanded states, depth {}",
+                        ex.expanded,
+                        ex.complete_depth.saturating_sub(1)
+                    )
+                },
+                None,
+            ),
+        })
+    }
+
+    /// The `--recoverability` property.
+    fn recoverability(&self) -> Result<PropertyResult, VerifyError> {
+        Ok(match (self.ex.unrecoverable, self.complete) {
+            (_, false) => property_result(
                 "recoverability",
                 PropertyKind::Recoverability,
                 Verdict::Inconclusive,
                 "not decided: needs the complete reachable graph".into(),
                 None,
             ),
-            (None, true) => result(
+            (None, true) => property_result(
                 "recoverability",
                 PropertyKind::Recoverability,
                 Verdict::Holds,
                 "a home state is reachable from every reachable state".into(),
                 None,
             ),
-            (Some(id), true) => result(
+            (Some(id), true) => property_result(
                 "recoverability",
                 PropertyKind::Recoverability,
                 Verdict::Violated,
                 "from the last state of the counterexample no home state is reachable".into(),
-                Some(cex(id)?),
+                Some(self.cex(id)?),
             ),
-        });
+        })
     }
-    for (k, q) in p.props.iter().enumerate() {
+
+    /// Property `k` of the property files (`q`): its goals in order, up to the first violated.
+    fn property(
+        &self,
+        k: usize,
+        q: &props::CompiledProperty,
+    ) -> Result<PropertyResult, VerifyError> {
+        let (complete, scope) = (self.complete, &self.scope);
         let kind = match q.kind {
             CheckKind::Invariant => PropertyKind::Invariant,
             CheckKind::Reachable => PropertyKind::Reachable,
@@ -473,7 +538,7 @@ pub fn check_prepared(
         let mut message = String::new();
         let mut ce = None;
         for (g, (label, _)) in q.goals.iter().enumerate() {
-            let f = ex.found[k][g];
+            let f = self.ex.found[k][g];
             let at = if label.is_empty() {
                 String::new()
             } else {
@@ -486,7 +551,7 @@ pub fn check_prepared(
                 (CheckKind::Invariant, Some(id)) => {
                     verdict = Verdict::Violated;
                     message = format!("violated{at} in the last state of the counterexample");
-                    ce = Some(cex(id)?);
+                    ce = Some(self.cex(id)?);
                 }
                 (CheckKind::AlwaysReachable, _) if !complete => {
                     verdict = Verdict::Inconclusive;
@@ -496,7 +561,7 @@ pub fn check_prepared(
                     verdict = Verdict::Violated;
                     message =
                         format!("goal{at} unreachable from the last state of the counterexample");
-                    ce = Some(cex(id)?);
+                    ce = Some(self.cex(id)?);
                 }
                 (CheckKind::Reachable, None) if complete => {
                     verdict = Verdict::Violated;
@@ -515,7 +580,7 @@ pub fn check_prepared(
                 (CheckKind::Reachable, Some(id)) if verdict == Verdict::Holds && ce.is_none() => {
                     message =
                         "reachable; a shortest witness is in the report's `counterexample` (`--json`)".to_string();
-                    ce = Some(cex(id)?);
+                    ce = Some(self.cex(id)?);
                 }
                 _ => {}
             }
@@ -526,9 +591,12 @@ pub fn check_prepared(
                 _ => "holds".into(),
             };
         }
-        properties.push(result(&q.name, kind, verdict, message, ce));
+        Ok(property_result(&q.name, kind, verdict, message, ce))
     }
-    properties.push(commands_accepted(p, limits.max_states)?);
+}
+
+/// The states never reached and the transitions never fired, per automaton with instances.
+fn dead_logic(m: &Model, ex: &explore::Exploration) -> Vec<DeadLogic> {
     let mut dead_logic = vec![];
     for (ai, a) in m.sys.automata.iter().enumerate() {
         if !m.sys.instances.iter().any(|b| b.automaton == ai) {
@@ -548,8 +616,20 @@ pub fn check_prepared(
             transitions,
         });
     }
+    dead_logic
+}
+
+/// The report of exploration `ex` (`wall_s` seconds) with its `properties` and `dead_logic`.
+fn report(
+    m: &Model,
+    ex: explore::Exploration,
+    wall_s: f64,
+    properties: Vec<PropertyResult>,
+    dead_logic: Vec<DeadLogic>,
+) -> CheckReport {
+    let n = ex.len;
     let bytes = ex.store_bytes + ex.parent.len() * 4;
-    Ok(CheckReport {
+    CheckReport {
         instances: (0..m.n_inst)
             .map(|i| format!("{}: {}", module_name(m, i), m.sys.automaton(i).name))
             .collect(),
@@ -576,7 +656,7 @@ pub fn check_prepared(
         bitstate: ex.bitstate,
         por: ex.por_ample.map(|ample_states| Por { ample_states }),
         duplicate_filter: m.net.duplicate_filter,
-    })
+    }
 }
 
 /// `count / seconds`, or 0 when the time is too short (or not finite) to give a rate: the
