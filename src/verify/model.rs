@@ -193,118 +193,151 @@ pub(super) fn dom_values(d: &Dom, n_modules: usize) -> (i8, u16, bool) {
     }
 }
 
+/// Refuse a system or network the packed state cannot hold.
+fn check_limits(sys: &System, net: &NetOptions) -> Result<(), VerifyError> {
+    let n = sys.instances.len();
+    if n == 0 || n > MAX_INST {
+        return Err(VerifyError::Limit(Limit::Instances(n)));
+    }
+    if net.capacity == 0 || net.capacity > MAX_CAP {
+        return Err(VerifyError::Limit(Limit::Capacity(net.capacity)));
+    }
+    if net.duplicate_filter && !net.duplicating {
+        return Err(VerifyError::Limit(Limit::DuplicateFilterNeedsDuplicating));
+    }
+    for i in 0..n {
+        let a = sys.automaton(i);
+        if a.timers.len() > 16 || a.vars.len() > 8 || a.states.len() > 64 {
+            return Err(VerifyError::Limit(Limit::Automaton(a.name.clone())));
+        }
+    }
+    Ok(())
+}
+
+/// The may-send relation between instances, `can[from][to]` (fixpoint: `Sender` answers
+/// whoever may send to us).
+fn may_send(sys: &System, inst_of_module: &[u8; MAX_SYSTEM_MODULES]) -> Vec<[bool; MAX_INST]> {
+    let n = sys.instances.len();
+    let mut can = vec![[false; MAX_INST]; n];
+    loop {
+        let mut changed = false;
+        for i in 0..n {
+            let a = sys.automaton(i);
+            let b = &sys.instances[i].binding;
+            for t in &a.transitions {
+                for act in &t.actions {
+                    let Act::Send { to, .. } = act else { continue };
+                    let mut dests: Vec<u8> = vec![];
+                    match *to {
+                        DestC::Peer(s) => dests.push(b.peers[s as usize]),
+                        DestC::Role(r) => dests.extend(b.recipients(r)),
+                        DestC::Var(v) => {
+                            if let Dom::Peer(r) = a.vars[v as usize].dom {
+                                dests.extend(b.recipients(r));
+                            }
+                        }
+                        DestC::Sender => {
+                            for (j, row) in can.iter().enumerate() {
+                                if row[i] {
+                                    dests.push(sys.instances[j].module);
+                                }
+                            }
+                        }
+                    }
+                    for m in dests {
+                        let j = inst_of_module[m as usize];
+                        if j != u8::MAX && j as usize != i && !can[i][j as usize] {
+                            can[i][j as usize] = true;
+                            changed = true;
+                        }
+                    }
+                }
+            }
+        }
+        if !changed {
+            return can;
+        }
+    }
+}
+
+/// Channels of the may-send relation `can`, ordered by receiver then sender: the channels
+/// (from, to), the channel index of each pair (`u8::MAX`: none) and each instance's inbound
+/// channels.
+#[allow(clippy::type_complexity)]
+fn channels(
+    can: &[[bool; MAX_INST]],
+) -> Result<(Vec<(u8, u8)>, Vec<[u8; MAX_INST]>, Vec<Vec<u8>>), VerifyError> {
+    let n = can.len();
+    let mut chans = vec![];
+    let mut chan_idx = vec![[u8::MAX; MAX_INST]; n];
+    let mut inbound = vec![vec![]; n];
+    for to in 0..n {
+        for (from, row) in can.iter().enumerate() {
+            if row[to] {
+                if chans.len() >= MAX_CH {
+                    return Err(VerifyError::Limit(Limit::Channels));
+                }
+                chan_idx[from][to] = chans.len() as u8;
+                inbound[to].push(chans.len() as u8);
+                chans.push((from as u8, to as u8));
+            }
+        }
+    }
+    Ok((chans, chan_idx, inbound))
+}
+
+/// Message codes: per global message its first code, lowest payload, number of payload
+/// values and whether the payload is a peer; and the wire message of each code (code 0: an
+/// empty slot).
+#[allow(clippy::type_complexity)]
+fn message_codes(sys: &System) -> (Vec<(u16, i8, u16, bool)>, Vec<WireMessage>) {
+    let nm = sys.modules.len();
+    let mut msg_codes = vec![];
+    let mut decode = vec![WireMessage { msg: 0, payload: 0 }]; // code 0 = empty
+    for (g, name) in sys.messages.iter().enumerate() {
+        let mut lo = 0i8;
+        let mut cnt = 1u16;
+        let mut peer = false;
+        let mut first = true;
+        for a in &sys.automata {
+            if let Some((_, Some(d))) = a.messages.iter().find(|m| &m.0 == name) {
+                let (l, c, p) = dom_values(d, nm);
+                let hi = l as i16 + c as i16 - 1;
+                if first {
+                    (lo, cnt, peer) = (l, c, p);
+                    first = false;
+                } else {
+                    let nlo = lo.min(l);
+                    let nhi = (lo as i16 + cnt as i16 - 1).max(hi);
+                    lo = nlo;
+                    cnt = (nhi - nlo as i16 + 1) as u16;
+                    peer |= p;
+                }
+            }
+        }
+        msg_codes.push((decode.len() as u16, lo, cnt, peer));
+        for k in 0..cnt {
+            decode.push(WireMessage {
+                msg: g as u16,
+                payload: (lo as i16 + k as i16) as i8,
+            });
+        }
+    }
+    (msg_codes, decode)
+}
+
 impl Model {
     /// Build the model of `sys` (every module must run an instance or be a silent receiver).
     pub fn new(sys: System, net: NetOptions, symmetry: bool) -> Result<Model, VerifyError> {
         let n = sys.instances.len();
-        if n == 0 || n > MAX_INST {
-            return Err(VerifyError::Limit(Limit::Instances(n)));
-        }
-        if net.capacity == 0 || net.capacity > MAX_CAP {
-            return Err(VerifyError::Limit(Limit::Capacity(net.capacity)));
-        }
-        if net.duplicate_filter && !net.duplicating {
-            return Err(VerifyError::Limit(Limit::DuplicateFilterNeedsDuplicating));
-        }
+        check_limits(&sys, &net)?;
         let mut inst_of_module = [u8::MAX; MAX_SYSTEM_MODULES];
         for (i, b) in sys.instances.iter().enumerate() {
             inst_of_module[b.module as usize] = i as u8;
         }
-        for i in 0..n {
-            let a = sys.automaton(i);
-            if a.timers.len() > 16 || a.vars.len() > 8 || a.states.len() > 64 {
-                return Err(VerifyError::Limit(Limit::Automaton(a.name.clone())));
-            }
-        }
-        // May-send relation (fixpoint: `Sender` answers whoever may send to us).
-        let mut can = vec![[false; MAX_INST]; n];
-        loop {
-            let mut changed = false;
-            for i in 0..n {
-                let a = sys.automaton(i);
-                let b = &sys.instances[i].binding;
-                for t in &a.transitions {
-                    for act in &t.actions {
-                        let Act::Send { to, .. } = act else { continue };
-                        let mut dests: Vec<u8> = vec![];
-                        match *to {
-                            DestC::Peer(s) => dests.push(b.peers[s as usize]),
-                            DestC::Role(r) => dests.extend(b.recipients(r)),
-                            DestC::Var(v) => {
-                                if let Dom::Peer(r) = a.vars[v as usize].dom {
-                                    dests.extend(b.recipients(r));
-                                }
-                            }
-                            DestC::Sender => {
-                                for (j, row) in can.iter().enumerate() {
-                                    if row[i] {
-                                        dests.push(sys.instances[j].module);
-                                    }
-                                }
-                            }
-                        }
-                        for m in dests {
-                            let j = inst_of_module[m as usize];
-                            if j != u8::MAX && j as usize != i && !can[i][j as usize] {
-                                can[i][j as usize] = true;
-                                changed = true;
-                            }
-                        }
-                    }
-                }
-            }
-            if !changed {
-                break;
-            }
-        }
-        let mut chans = vec![];
-        let mut chan_idx = vec![[u8::MAX; MAX_INST]; n];
-        let mut inbound = vec![vec![]; n];
-        for to in 0..n {
-            for (from, row) in can.iter().enumerate() {
-                if row[to] {
-                    if chans.len() >= MAX_CH {
-                        return Err(VerifyError::Limit(Limit::Channels));
-                    }
-                    chan_idx[from][to] = chans.len() as u8;
-                    inbound[to].push(chans.len() as u8);
-                    chans.push((from as u8, to as u8));
-                }
-            }
-        }
-        // Message codes.
-        let nm = sys.modules.len();
-        let mut msg_codes = vec![];
-        let mut decode = vec![WireMessage { msg: 0, payload: 0 }]; // code 0 = empty
-        for (g, name) in sys.messages.iter().enumerate() {
-            let mut lo = 0i8;
-            let mut cnt = 1u16;
-            let mut peer = false;
-            let mut first = true;
-            for a in &sys.automata {
-                if let Some((_, Some(d))) = a.messages.iter().find(|m| &m.0 == name) {
-                    let (l, c, p) = dom_values(d, nm);
-                    let hi = l as i16 + c as i16 - 1;
-                    if first {
-                        (lo, cnt, peer) = (l, c, p);
-                        first = false;
-                    } else {
-                        let nlo = lo.min(l);
-                        let nhi = (lo as i16 + cnt as i16 - 1).max(hi);
-                        lo = nlo;
-                        cnt = (nhi - nlo as i16 + 1) as u16;
-                        peer |= p;
-                    }
-                }
-            }
-            msg_codes.push((decode.len() as u16, lo, cnt, peer));
-            for k in 0..cnt {
-                decode.push(WireMessage {
-                    msg: g as u16,
-                    payload: (lo as i16 + k as i16) as i8,
-                });
-            }
-        }
+        let can = may_send(&sys, &inst_of_module);
+        let (chans, chan_idx, inbound) = channels(&can)?;
+        let (msg_codes, mut decode) = message_codes(&sys);
         // The duplicate copy: one code past the messages, with a wire message no automaton
         // knows (docs/model-checking.md, "The system that is checked").
         let copy = if net.duplicate_filter {
@@ -313,18 +346,17 @@ impl Model {
         } else {
             u16::MAX
         };
-        let mut peer_vars = vec![];
-        for i in 0..n {
-            let a = sys.automaton(i);
-            peer_vars.push(
-                a.vars
+        let peer_vars: Vec<Vec<u8>> = (0..n)
+            .map(|i| {
+                sys.automaton(i)
+                    .vars
                     .iter()
                     .enumerate()
                     .filter(|v| matches!(v.1.dom, Dom::Peer(_)))
                     .map(|v| v.0 as u8)
-                    .collect(),
-            );
-        }
+                    .collect()
+            })
+            .collect();
         let mut m = Model {
             sys,
             n_inst: n,
@@ -343,33 +375,39 @@ impl Model {
             copy,
         };
         if symmetry {
-            m.groups = m.symmetric_groups();
-            m.key_chans = vec![(vec![], vec![]); n];
-            for g in &m.groups {
-                let mut refs = vec![];
-                for o in 0..n {
-                    if g.contains(&(o as u8)) {
-                        continue;
-                    }
-                    for &v in &m.peer_vars[o] {
-                        refs.push((o as u8, v));
-                    }
-                    for &x in g {
-                        let (out, inn) = (m.chan_idx[x as usize][o], m.chan_idx[o][x as usize]);
-                        if out != u8::MAX {
-                            m.key_chans[x as usize].0.push(out);
-                        }
-                        if inn != u8::MAX {
-                            m.key_chans[x as usize].1.push(inn);
-                        }
-                    }
-                }
-                m.outsider_refs.push(refs);
-            }
+            m.add_symmetry();
         }
         Ok(m)
     }
 
+    /// The symmetric groups, each member's channels to and from outsiders (its key
+    /// channels) and the outsiders' peer variables that may name a member.
+    fn add_symmetry(&mut self) {
+        let n = self.n_inst;
+        self.groups = self.symmetric_groups();
+        self.key_chans = vec![(vec![], vec![]); n];
+        for g in &self.groups {
+            let mut refs = vec![];
+            for o in 0..n {
+                if g.contains(&(o as u8)) {
+                    continue;
+                }
+                for &v in &self.peer_vars[o] {
+                    refs.push((o as u8, v));
+                }
+                for &x in g {
+                    let (out, inn) = (self.chan_idx[x as usize][o], self.chan_idx[o][x as usize]);
+                    if out != u8::MAX {
+                        self.key_chans[x as usize].0.push(out);
+                    }
+                    if inn != u8::MAX {
+                        self.key_chans[x as usize].1.push(inn);
+                    }
+                }
+            }
+            self.outsider_refs.push(refs);
+        }
+    }
     /// Groups of interchangeable instances: same automaton, same peer bindings, peers outside
     /// the group, and a channel structure invariant under swapping members.
     fn symmetric_groups(&self) -> Vec<Vec<u8>> {
