@@ -26,123 +26,18 @@ pub(super) fn explore_w<const W: usize>(
     let ev = Evaluator::new(props, need_edges, atoms);
     let ev = &ev;
     let orbits = x.full.is_some();
-    let threads = limits.threads.max(1);
+    let mut gens = Generators::<W>::new(limits.threads.max(1), &packed);
     let mut next_report = 1usize << 14;
-    // Generation: the calling thread with one thread. With more, each run of states is split
-    // into `threads` consecutive parts: `threads - 1` workers (each with its own memoised
-    // tables) generate the first ones while the calling thread merges the previous run, then
-    // generates the last part itself. Its share adapts so that it finishes with the workers.
-    let n_workers = threads.saturating_sub(1).max(1);
-    let mut workers: Vec<Packed> = (0..threads).map(|_| packed.clone()).collect();
-    let mut memos: Vec<EvalMemo> = (0..threads).map(|_| EvalMemo::new()).collect();
-    let mut ready: Vec<Generated<W>> = (0..threads).map(|_| Generated::new()).collect();
-    let mut next: Vec<Generated<W>> = (0..threads).map(|_| Generated::new()).collect();
-    let mut gen_next = 0usize; // first state not generated yet
-    let mut have_ready = false;
-    let mut buf: Vec<u64> = vec![];
-    // The calling thread's share of a run, in 1/1024ths.
-    let mut own_share: usize = 256;
     while x.stopped.is_none() {
-        if threads == 1 {
-            if x.cur >= x.len {
-                break;
-            }
-            let end = (x.cur + RUN_1).min(x.len);
-            generate(
-                m,
-                &mut workers[0],
-                &mut memos[0],
-                ev,
-                &x.keys[x.cur * W..end * W],
-                orbits,
-                &mut ready[0],
-            )?;
-            x.merge(&packed, ev, &ready[0]);
+        let step = if gens.threads == 1 {
+            gens.run_one(m, &mut x, &packed, ev, orbits)?
         } else {
-            if !have_ready {
-                if gen_next >= x.len {
-                    break;
-                }
-                let end = (gen_next + RUN_N * threads).min(x.len);
-                for r in ready.iter_mut() {
-                    r.clear(orbits);
-                }
-                generate(
-                    m,
-                    &mut workers[0],
-                    &mut memos[0],
-                    ev,
-                    &x.keys[gen_next * W..end * W],
-                    orbits,
-                    &mut ready[0],
-                )?;
-                gen_next = end;
-                have_ready = true;
-                continue;
-            }
-            // Generate the next run (states already stored): its first part on the workers
-            // while the calling thread merges the ready run, then the rest here.
-            let end = (gen_next + RUN_N * threads).min(x.len);
-            let n = end - gen_next;
-            let own = if n < 64 { n } else { n * own_share / 1024 };
-            let split = end - own;
-            buf.clear();
-            buf.extend_from_slice(&x.keys[gen_next * W..split * W]);
-            let per = (split - gen_next).div_ceil(n_workers).max(1);
-            let (own_packed, worker_packed) = workers.split_last_mut().ok_or(Internal::Worker)?;
-            let (own_memo, worker_memo) = memos.split_last_mut().ok_or(Internal::Worker)?;
-            let (own_out, worker_out) = next.split_last_mut().ok_or(Internal::Worker)?;
-            for o in worker_out.iter_mut() {
-                o.clear(orbits);
-            }
-            let (results, main_slower) = std::thread::scope(|s| {
-                let handles: Vec<_> = worker_packed
-                    .iter_mut()
-                    .zip(worker_memo.iter_mut())
-                    .zip(worker_out.iter_mut())
-                    .zip(buf.chunks(per * W))
-                    .map(|(((p, memo), out), ks)| {
-                        s.spawn(move || generate(m, p, memo, ev, ks, orbits, out))
-                    })
-                    .collect();
-                for g in &ready {
-                    if x.stopped.is_none() {
-                        x.merge(&packed, ev, g);
-                    }
-                }
-                let mine = generate(
-                    m,
-                    own_packed,
-                    own_memo,
-                    ev,
-                    &x.keys[split * W..end * W],
-                    orbits,
-                    own_out,
-                );
-                let main_slower = handles.iter().all(|h| h.is_finished());
-                let mut results = vec![mine];
-                results.extend(handles.into_iter().map(|h| {
-                    h.join()
-                        .unwrap_or(Err(VerifyError::Internal(Internal::Worker)))
-                }));
-                (results, main_slower)
-            });
-            for r in results {
-                r?;
-            }
-            if n >= 64 {
-                own_share = if main_slower {
-                    own_share.saturating_sub(16).max(16)
-                } else {
-                    (own_share + 16).min(1024 / threads)
-                };
-            }
-            if end > gen_next {
-                std::mem::swap(&mut ready, &mut next);
-                gen_next = end;
-            } else {
-                have_ready = false;
-            }
+            gens.run_parallel(m, &mut x, &packed, ev, orbits)?
+        };
+        match step {
+            Step::Done => break,
+            Step::Primed => continue,
+            Step::Merged => {}
         }
         if x.cur >= next_report {
             progress(&Progress {
@@ -156,15 +51,190 @@ pub(super) fn explore_w<const W: usize>(
     }
     // A search stopped early leaves stored states unexpanded: their checks are still due.
     x.evaluate_rest(&packed, ev);
-    for w in &workers {
-        for (a, f) in w.fired.iter().enumerate() {
-            for (t, &b) in f.iter().enumerate() {
-                packed.fired[a][t] |= b;
+    gens.fold_fired(&mut packed);
+    finish(x, packed, props, need_edges, &limits, progress)
+}
+
+/// What one round of the search loop did.
+enum Step {
+    /// Every stored state is expanded.
+    Done,
+    /// The first run was generated (nothing merged yet).
+    Primed,
+    /// A run was merged.
+    Merged,
+}
+
+/// Generation: the calling thread with one thread. With more, each run of states is split
+/// into `threads` consecutive parts: `threads - 1` workers (each with its own memoised
+/// tables) generate the first ones while the calling thread merges the previous run, then
+/// generates the last part itself. Its share adapts so that it finishes with the workers.
+struct Generators<const W: usize> {
+    threads: usize,
+    n_workers: usize,
+    workers: Vec<Packed>,
+    memos: Vec<EvalMemo>,
+    ready: Vec<Generated<W>>,
+    next: Vec<Generated<W>>,
+    /// First state not generated yet.
+    gen_next: usize,
+    have_ready: bool,
+    buf: Vec<u64>,
+    /// The calling thread's share of a run, in 1/1024ths.
+    own_share: usize,
+}
+
+impl<const W: usize> Generators<W> {
+    fn new(threads: usize, packed: &Packed) -> Self {
+        Generators {
+            threads,
+            n_workers: threads.saturating_sub(1).max(1),
+            workers: (0..threads).map(|_| packed.clone()).collect(),
+            memos: (0..threads).map(|_| EvalMemo::new()).collect(),
+            ready: (0..threads).map(|_| Generated::new()).collect(),
+            next: (0..threads).map(|_| Generated::new()).collect(),
+            gen_next: 0,
+            have_ready: false,
+            buf: vec![],
+            own_share: 256,
+        }
+    }
+
+    /// One thread: generate the next run of `RUN_1` states and merge it.
+    fn run_one(
+        &mut self,
+        m: &Model,
+        x: &mut Merge<W>,
+        packed: &Packed,
+        ev: &Evaluator,
+        orbits: bool,
+    ) -> Result<Step, VerifyError> {
+        if x.cur >= x.len {
+            return Ok(Step::Done);
+        }
+        let end = (x.cur + RUN_1).min(x.len);
+        generate(
+            m,
+            &mut self.workers[0],
+            &mut self.memos[0],
+            ev,
+            &x.keys[x.cur * W..end * W],
+            orbits,
+            &mut self.ready[0],
+        )?;
+        x.merge(packed, ev, &self.ready[0]);
+        Ok(Step::Merged)
+    }
+
+    /// Several threads: merge the ready run while the next one is generated.
+    fn run_parallel(
+        &mut self,
+        m: &Model,
+        x: &mut Merge<W>,
+        packed: &Packed,
+        ev: &Evaluator,
+        orbits: bool,
+    ) -> Result<Step, VerifyError> {
+        let threads = self.threads;
+        if !self.have_ready {
+            if self.gen_next >= x.len {
+                return Ok(Step::Done);
+            }
+            let end = (self.gen_next + RUN_N * threads).min(x.len);
+            for r in self.ready.iter_mut() {
+                r.clear(orbits);
+            }
+            generate(
+                m,
+                &mut self.workers[0],
+                &mut self.memos[0],
+                ev,
+                &x.keys[self.gen_next * W..end * W],
+                orbits,
+                &mut self.ready[0],
+            )?;
+            self.gen_next = end;
+            self.have_ready = true;
+            return Ok(Step::Primed);
+        }
+        // Generate the next run (states already stored): its first part on the workers
+        // while the calling thread merges the ready run, then the rest here.
+        let gen_next = self.gen_next;
+        let end = (gen_next + RUN_N * threads).min(x.len);
+        let n = end - gen_next;
+        let own = if n < 64 { n } else { n * self.own_share / 1024 };
+        let split = end - own;
+        self.buf.clear();
+        self.buf.extend_from_slice(&x.keys[gen_next * W..split * W]);
+        let per = (split - gen_next).div_ceil(self.n_workers).max(1);
+        let (own_packed, worker_packed) = self.workers.split_last_mut().ok_or(Internal::Worker)?;
+        let (own_memo, worker_memo) = self.memos.split_last_mut().ok_or(Internal::Worker)?;
+        let (own_out, worker_out) = self.next.split_last_mut().ok_or(Internal::Worker)?;
+        for o in worker_out.iter_mut() {
+            o.clear(orbits);
+        }
+        let (buf, ready) = (&self.buf, &self.ready);
+        let (results, main_slower) = std::thread::scope(|s| {
+            let handles: Vec<_> = worker_packed
+                .iter_mut()
+                .zip(worker_memo.iter_mut())
+                .zip(worker_out.iter_mut())
+                .zip(buf.chunks(per * W))
+                .map(|(((p, memo), out), ks)| {
+                    s.spawn(move || generate(m, p, memo, ev, ks, orbits, out))
+                })
+                .collect();
+            for g in ready {
+                if x.stopped.is_none() {
+                    x.merge(packed, ev, g);
+                }
+            }
+            let mine = generate(
+                m,
+                own_packed,
+                own_memo,
+                ev,
+                &x.keys[split * W..end * W],
+                orbits,
+                own_out,
+            );
+            let main_slower = handles.iter().all(|h| h.is_finished());
+            let mut results = vec![mine];
+            results.extend(handles.into_iter().map(|h| {
+                h.join()
+                    .unwrap_or(Err(VerifyError::Internal(Internal::Worker)))
+            }));
+            (results, main_slower)
+        });
+        for r in results {
+            r?;
+        }
+        if n >= 64 {
+            self.own_share = if main_slower {
+                self.own_share.saturating_sub(16).max(16)
+            } else {
+                (self.own_share + 16).min(1024 / threads)
+            };
+        }
+        if end > gen_next {
+            std::mem::swap(&mut self.ready, &mut self.next);
+            self.gen_next = end;
+        } else {
+            self.have_ready = false;
+        }
+        Ok(Step::Merged)
+    }
+
+    /// Fold the transitions each worker fired into `packed`'s.
+    fn fold_fired(self, packed: &mut Packed) {
+        for w in &self.workers {
+            for (a, f) in w.fired.iter().enumerate() {
+                for (t, &b) in f.iter().enumerate() {
+                    packed.fired[a][t] |= b;
+                }
             }
         }
     }
-    drop(workers);
-    finish(x, packed, props, need_edges, &limits, progress)
 }
 
 /// The search's state before the first expansion: the initial state stored (id 0) in a
