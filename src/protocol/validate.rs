@@ -143,127 +143,181 @@ fn trim_end(b: &[u8], s: usize, mut e: usize) -> usize {
 }
 
 fn scan(text: &str) -> Layout {
-    let b = text.as_bytes();
-    let mut depth = 0i32;
-    let mut i = 0;
-    let mut lay = Layout::default();
-    let mut cur_field: Option<usize> = None;
-    let mut item_start: Option<usize> = None;
-    let mut in_list = false;
-    while i < b.len() {
-        let c = b[i];
-        // Comments and strings.
-        if c == b'/' && b.get(i + 1) == Some(&b'/') {
-            while i < b.len() && b[i] != b'\n' {
-                i += 1;
-            }
-            continue;
-        }
-        if c == b'/' && b.get(i + 1) == Some(&b'*') {
-            i += 2;
-            while i + 1 < b.len() && !(b[i] == b'*' && b[i + 1] == b'/') {
-                i += 1;
-            }
-            i += 2;
-            continue;
-        }
-        if c == b'"' {
-            if depth == 2 && in_list && item_start.is_none() {
-                item_start = Some(i);
-            }
-            i += 1;
-            while i < b.len() && b[i] != b'"' {
-                if b[i] == b'\\' {
-                    i += 1;
-                }
-                i += 1;
-            }
-            i += 1;
+    let mut sc = Scanner {
+        text,
+        b: text.as_bytes(),
+        i: 0,
+        depth: 0,
+        lay: Layout::default(),
+        cur_field: None,
+        item_start: None,
+        in_list: false,
+    };
+    while sc.i < sc.b.len() {
+        let c = sc.b[sc.i];
+        if sc.skip_comment_or_string(c) {
             continue;
         }
         match c {
-            b'(' | b'[' | b'{' => {
-                if depth == 1
-                    && c == b'['
-                    && let Some(fi) = cur_field
-                    && lay.fields[fi].2.start == usize::MAX
-                {
-                    in_list = true;
-                }
-                if depth == 1
-                    && let Some(fi) = cur_field
-                    && lay.fields[fi].2.start == usize::MAX
-                {
-                    lay.fields[fi].2.start = i;
-                }
-                if depth == 2 && in_list && item_start.is_none() {
-                    item_start = Some(i);
-                }
-                depth += 1;
-            }
-            b')' | b']' | b'}' => {
-                depth -= 1;
-                if depth == 1 && in_list {
-                    if let (Some(s), Some(fi)) = (item_start.take(), cur_field) {
-                        lay.fields[fi].3.push(s..trim_end(b, s, i));
-                    }
-                    in_list = false;
-                }
-                if depth == 1
-                    && let Some(fi) = cur_field
-                {
-                    lay.fields[fi].2.end = i + 1;
-                }
-            }
-            b',' => {
-                if depth == 2 && in_list {
-                    if let (Some(s), Some(fi)) = (item_start.take(), cur_field) {
-                        lay.fields[fi].3.push(s..trim_end(b, s, i));
-                    }
-                } else if depth == 1 {
-                    cur_field = None;
-                }
-            }
-            _ if depth == 1 && (c.is_ascii_alphabetic() || c == b'_') && cur_field.is_none() => {
-                let s = i;
-                while i < b.len() && (b[i].is_ascii_alphanumeric() || b[i] == b'_') {
-                    i += 1;
-                }
-                let name = &text[s..i];
-                lay.fields
-                    .push((name.to_string(), s..i, usize::MAX..usize::MAX, vec![]));
-                cur_field = Some(lay.fields.len() - 1);
+            b'(' | b'[' | b'{' => sc.open(c),
+            b')' | b']' | b'}' => sc.close(),
+            b',' => sc.comma(),
+            _ if sc.depth == 1
+                && (c.is_ascii_alphabetic() || c == b'_')
+                && sc.cur_field.is_none() =>
+            {
+                sc.field_name();
                 continue;
             }
-            _ => {
-                if depth == 2 && in_list && item_start.is_none() && !c.is_ascii_whitespace() {
-                    item_start = Some(i);
-                }
-                if depth == 1
-                    && let Some(fi) = cur_field
-                    && lay.fields[fi].2.start == usize::MAX
-                    && !c.is_ascii_whitespace()
-                    && c != b':'
-                {
-                    lay.fields[fi].2.start = i;
-                }
-                if depth == 1
-                    && let Some(fi) = cur_field
-                    && !c.is_ascii_whitespace()
-                    && c != b':'
-                {
-                    lay.fields[fi].2.end = i + 1;
-                }
-            }
+            _ => sc.other(c),
         }
-        i += 1;
+        sc.i += 1;
     }
+    let mut lay = sc.lay;
     for f in &mut lay.fields {
         if f.2.start == usize::MAX {
             f.2 = f.1.clone();
         }
     }
     lay
+}
+
+/// The state of [`scan`]: the position, the bracket depth (1: the top-level fields) and the
+/// field and list item being read.
+struct Scanner<'a> {
+    text: &'a str,
+    b: &'a [u8],
+    i: usize,
+    depth: i32,
+    lay: Layout,
+    cur_field: Option<usize>,
+    item_start: Option<usize>,
+    in_list: bool,
+}
+
+impl Scanner<'_> {
+    /// Skip a comment or a string starting at `c` (a string may start a list item); `true`
+    /// when one was skipped.
+    fn skip_comment_or_string(&mut self, c: u8) -> bool {
+        let b = self.b;
+        if c == b'/' && b.get(self.i + 1) == Some(&b'/') {
+            while self.i < b.len() && b[self.i] != b'\n' {
+                self.i += 1;
+            }
+            return true;
+        }
+        if c == b'/' && b.get(self.i + 1) == Some(&b'*') {
+            self.i += 2;
+            while self.i + 1 < b.len() && !(b[self.i] == b'*' && b[self.i + 1] == b'/') {
+                self.i += 1;
+            }
+            self.i += 2;
+            return true;
+        }
+        if c == b'"' {
+            if self.depth == 2 && self.in_list && self.item_start.is_none() {
+                self.item_start = Some(self.i);
+            }
+            self.i += 1;
+            while self.i < b.len() && b[self.i] != b'"' {
+                if b[self.i] == b'\\' {
+                    self.i += 1;
+                }
+                self.i += 1;
+            }
+            self.i += 1;
+            return true;
+        }
+        false
+    }
+
+    /// An opening bracket `c`.
+    fn open(&mut self, c: u8) {
+        let (i, depth) = (self.i, self.depth);
+        if depth == 1
+            && c == b'['
+            && let Some(fi) = self.cur_field
+            && self.lay.fields[fi].2.start == usize::MAX
+        {
+            self.in_list = true;
+        }
+        if depth == 1
+            && let Some(fi) = self.cur_field
+            && self.lay.fields[fi].2.start == usize::MAX
+        {
+            self.lay.fields[fi].2.start = i;
+        }
+        if depth == 2 && self.in_list && self.item_start.is_none() {
+            self.item_start = Some(i);
+        }
+        self.depth += 1;
+    }
+
+    /// A closing bracket.
+    fn close(&mut self) {
+        let i = self.i;
+        self.depth -= 1;
+        if self.depth == 1 && self.in_list {
+            if let (Some(s), Some(fi)) = (self.item_start.take(), self.cur_field) {
+                self.lay.fields[fi].3.push(s..trim_end(self.b, s, i));
+            }
+            self.in_list = false;
+        }
+        if self.depth == 1
+            && let Some(fi) = self.cur_field
+        {
+            self.lay.fields[fi].2.end = i + 1;
+        }
+    }
+
+    /// A comma: ends a list item, or a top-level field.
+    fn comma(&mut self) {
+        if self.depth == 2 && self.in_list {
+            if let (Some(s), Some(fi)) = (self.item_start.take(), self.cur_field) {
+                self.lay.fields[fi].3.push(s..trim_end(self.b, s, self.i));
+            }
+        } else if self.depth == 1 {
+            self.cur_field = None;
+        }
+    }
+
+    /// A top-level field name: read it, and start the field.
+    fn field_name(&mut self) {
+        let b = self.b;
+        let s = self.i;
+        while self.i < b.len() && (b[self.i].is_ascii_alphanumeric() || b[self.i] == b'_') {
+            self.i += 1;
+        }
+        let name = &self.text[s..self.i];
+        self.lay
+            .fields
+            .push((name.to_string(), s..self.i, usize::MAX..usize::MAX, vec![]));
+        self.cur_field = Some(self.lay.fields.len() - 1);
+    }
+
+    /// Any other byte `c`: may start a list item, or extend a top-level field's value.
+    fn other(&mut self, c: u8) {
+        let i = self.i;
+        if self.depth == 2 && self.in_list && self.item_start.is_none() && !c.is_ascii_whitespace()
+        {
+            self.item_start = Some(i);
+        }
+        if self.depth == 1
+            && let Some(fi) = self.cur_field
+            && self.lay.fields[fi].2.start == usize::MAX
+            && !c.is_ascii_whitespace()
+            && c != b':'
+        {
+            self.lay.fields[fi].2.start = i;
+        }
+        if self.depth == 1
+            && let Some(fi) = self.cur_field
+            && !c.is_ascii_whitespace()
+            && c != b':'
+        {
+            self.lay.fields[fi].2.end = i + 1;
+        }
+    }
 }
 
 pub(crate) fn find_token(text: &str, within: Range<usize>, token: &str) -> Option<Range<usize>> {
