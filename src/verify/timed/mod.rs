@@ -459,45 +459,89 @@ pub fn timed_trace(
 pub fn check_timed(p: &TimedPrepared, limits: ZoneLimits) -> Result<TimedReport, VerifyError> {
     let sys = p.system()?;
     let g = explore(&sys, limits)?;
-    let complete = g.stopped.is_none();
-    let scope = format!(
-        "in the first {} symbolic states, depth {}",
-        g.states.len(),
-        g.depth
-    );
-    let mut properties = vec![];
-    let res = |name: &str, kind, verdict, message: String, trace| TimedProperty {
+    let v = TimedVerdicts::of(&sys, &g);
+    let mut properties = vec![v.deadlock_freedom()?];
+    for q in &p.props {
+        properties.push(v.property(q)?);
+    }
+    Ok(timed_report(p, &sys, &g, properties))
+}
+
+/// A timed property's result.
+fn timed_property(
+    name: &str,
+    kind: TimedKind,
+    verdict: Verdict,
+    message: String,
+    trace: Option<TimedTrace>,
+) -> TimedProperty {
+    TimedProperty {
         name: name.into(),
         kind,
         holds: verdict == Verdict::Holds,
         verdict,
         message,
         trace,
-    };
-    properties.push(match (g.deadlock, complete) {
-        (Some(id), _) => res(
-            "deadlock_freedom",
-            TimedKind::DeadlockFreedom,
-            Verdict::Violated,
-            "a reachable symbolic state has no successor and is not final".into(),
-            Some(timed_trace(&sys, &g, id, None)?),
-        ),
-        (None, true) => res(
-            "deadlock_freedom",
-            TimedKind::DeadlockFreedom,
-            Verdict::Holds,
-            "every reachable symbolic state has a successor or is final".into(),
-            None,
-        ),
-        (None, false) => res(
-            "deadlock_freedom",
-            TimedKind::DeadlockFreedom,
-            Verdict::Inconclusive,
-            format!("no deadlock {scope}"),
-            None,
-        ),
-    });
-    for q in &p.props {
+    }
+}
+
+/// The verdicts of one zone-graph exploration.
+struct TimedVerdicts<'r, 's> {
+    sys: &'r ProtocolTimed<'s>,
+    g: &'r ZoneGraph<Box<[u8]>, Label>,
+    /// Every reachable symbolic state was explored.
+    complete: bool,
+    /// The states covered, for an inconclusive verdict.
+    scope: String,
+}
+
+impl<'r, 's> TimedVerdicts<'r, 's> {
+    fn of(sys: &'r ProtocolTimed<'s>, g: &'r ZoneGraph<Box<[u8]>, Label>) -> Self {
+        let complete = g.stopped.is_none();
+        let scope = format!(
+            "in the first {} symbolic states, depth {}",
+            g.states.len(),
+            g.depth
+        );
+        TimedVerdicts {
+            sys,
+            g,
+            complete,
+            scope,
+        }
+    }
+
+    /// The built-in `deadlock_freedom` property.
+    fn deadlock_freedom(&self) -> Result<TimedProperty, VerifyError> {
+        let scope = &self.scope;
+        Ok(match (self.g.deadlock, self.complete) {
+            (Some(id), _) => timed_property(
+                "deadlock_freedom",
+                TimedKind::DeadlockFreedom,
+                Verdict::Violated,
+                "a reachable symbolic state has no successor and is not final".into(),
+                Some(timed_trace(self.sys, self.g, id, None)?),
+            ),
+            (None, true) => timed_property(
+                "deadlock_freedom",
+                TimedKind::DeadlockFreedom,
+                Verdict::Holds,
+                "every reachable symbolic state has a successor or is final".into(),
+                None,
+            ),
+            (None, false) => timed_property(
+                "deadlock_freedom",
+                TimedKind::DeadlockFreedom,
+                Verdict::Inconclusive,
+                format!("no deadlock {scope}"),
+                None,
+            ),
+        })
+    }
+
+    /// Property `q` of the property files: its goals in order, up to the first decided one.
+    fn property(&self, q: &PropGoals) -> Result<TimedProperty, VerifyError> {
+        let (sys, g, complete, scope) = (self.sys, self.g, self.complete, &self.scope);
         let at = |l: &str| {
             if l.is_empty() {
                 String::new()
@@ -509,14 +553,13 @@ pub fn check_timed(p: &TimedPrepared, limits: ZoneLimits) -> Result<TimedReport,
         let mut message = String::new();
         let mut trace = None;
         if q.kind == TimedKind::NotChecked {
-            properties.push(res(
+            return Ok(timed_property(
                 &q.name,
                 q.kind,
                 Verdict::Inconclusive,
                 "AlwaysReachable is not checked by --timed (run the untimed check)".into(),
                 None,
             ));
-            continue;
         }
         for (label, gi) in &q.goals {
             let f = g.found[*gi];
@@ -525,7 +568,7 @@ pub fn check_timed(p: &TimedPrepared, limits: ZoneLimits) -> Result<TimedReport,
                     if trace.is_none() && verdict == Verdict::Holds =>
                 {
                     message = "reachable; the trace is a shortest witness".into();
-                    trace = Some(timed_trace(&sys, &g, id, None)?);
+                    trace = Some(timed_trace(sys, g, id, None)?);
                 }
                 (TimedKind::Reachable, Some(_)) => {}
                 (TimedKind::Reachable, None) if complete => {
@@ -551,7 +594,7 @@ pub fn check_timed(p: &TimedPrepared, limits: ZoneLimits) -> Result<TimedReport,
                         ),
                         _ => format!("violated{} in the last state of the trace", at(label)),
                     };
-                    trace = Some(timed_trace(&sys, &g, id, Some(*gi))?);
+                    trace = Some(timed_trace(sys, g, id, Some(*gi))?);
                     break;
                 }
                 (_, None) if !complete => {
@@ -568,8 +611,17 @@ pub fn check_timed(p: &TimedPrepared, limits: ZoneLimits) -> Result<TimedReport,
                 _ => "holds in every reachable state".into(),
             };
         }
-        properties.push(res(&q.name, q.kind, verdict, message, trace));
+        Ok(timed_property(&q.name, q.kind, verdict, message, trace))
     }
+}
+
+/// The report of zone graph `g` of `sys` with its `properties`.
+fn timed_report(
+    p: &TimedPrepared,
+    sys: &ProtocolTimed<'_>,
+    g: &ZoneGraph<Box<[u8]>, Label>,
+    properties: Vec<TimedProperty>,
+) -> TimedReport {
     let outcome = if properties.iter().any(|p| p.verdict == Verdict::Violated) {
         super::Outcome::Violated
     } else if properties
@@ -591,7 +643,7 @@ pub fn check_timed(p: &TimedPrepared, limits: ZoneLimits) -> Result<TimedReport,
             })
         })
         .collect();
-    Ok(TimedReport {
+    TimedReport {
         instances: (0..p.model.n_inst)
             .map(|i| {
                 format!(
@@ -613,7 +665,7 @@ pub fn check_timed(p: &TimedPrepared, limits: ZoneLimits) -> Result<TimedReport,
         zone_bytes: g.zone_bytes as u64,
         properties,
         outcome,
-    })
+    }
 }
 
 fn fmt_t(x: Option<f64>) -> String {
