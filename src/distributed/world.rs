@@ -8,7 +8,7 @@
 //! command for k (lock-step: as soon as all are in; realtime: at the deadline t + dt on the wall
 //! clock, the last command standing in for a late one); then, in module order, actuate, error
 //! statistics, log row, integrate; then the formation metrics. That world side is the
-//! simulator's own (`world::Stepper`: one step, one set of metrics, one summary for both
+//! simulator's own (`sim::stepper::Stepper`: one step, one set of metrics, one summary for both
 //! hosts); this host adds the transport: start-up (`WorldHost::start`, `wait_ready`), the tick
 //! (`WorldHost::tick`) and shutdown (`WorldHost::shutdown`, `report`).
 //!
