@@ -48,7 +48,7 @@ use crate::sim::assemble::build_world;
 use crate::sim::log::Log;
 use crate::sim::resolve::{ResolvedEvent, resolve};
 use crate::sim::runner::{ModuleSwitch, RunOutput};
-use crate::sim::scenario::{EventAction, Scenario};
+use crate::sim::scenario::Scenario;
 use crate::sim::stepper::{Applied, RunFigures, Stepper};
 use crate::supervisor::SwitchRecord;
 
@@ -637,16 +637,7 @@ impl<'a> WorldHost<'a> {
         let events: Vec<_> = r
             .events
             .into_iter()
-            .filter(|e| {
-                matches!(
-                    e.action,
-                    EventAction::Disturbance { .. }
-                        | EventAction::FailThruster(_)
-                        | EventAction::StuckThruster(_)
-                        | EventAction::RestoreThruster(_)
-                        | EventAction::SensorFault { .. }
-                )
-            })
+            .filter(|e| e.action.touches_hull())
             .collect();
         let duration = opts
             .duration_s

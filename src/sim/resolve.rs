@@ -9,6 +9,8 @@
 use std::sync::Arc;
 
 use super::error::SimError;
+use super::events::ResolvedAction;
+pub(crate) use super::events::ResolvedEvent;
 use super::library::{self, LibraryError};
 use super::scenario::{EstimatorSpec, EventAction, LoadedScenario, Startup, TimedEvent};
 use crate::allocation::{Allocator, AllocatorConfig, ThrusterSpec};
@@ -49,16 +51,6 @@ pub(crate) mod source {
     pub const WAVES: u64 = 3;
     /// The network (module `usize::MAX`).
     pub const NETWORK: u64 = 4;
-}
-
-/// A scenario event with its module resolved to an index.
-#[derive(Clone, Debug)]
-pub(crate) struct ResolvedEvent {
-    pub at_s: f64,
-    pub module: Option<ModuleIndex>,
-    pub action: EventAction,
-    /// A `Command` action's command with its names resolved (once, here).
-    pub command: Option<ResolvedCommand>,
 }
 
 /// The vessel class every module of the fleet shares: its model validated once, the
@@ -204,7 +196,6 @@ pub(crate) fn resolve(loaded: &LoadedScenario) -> Result<Resolved, SimError> {
         },
     };
     let dp = library.dp_id();
-    let centroid = formation.slot_centroid();
     let thrusters: Option<(Vec<ThrusterSpec>, AllocatorConfig)> =
         s.thrusters.as_ref().map(|setup| {
             let specs = if setup.specs.is_empty() {
@@ -215,78 +206,7 @@ pub(crate) fn resolve(loaded: &LoadedScenario) -> Result<Resolved, SimError> {
             (specs, setup.allocator.clone())
         });
     // the protocol: automata bound to the fleet once
-    let protocol = match &s.protocol {
-        None => None,
-        Some(p) => {
-            let names = ManoeuvreNames::with_library(&library);
-            let automata = library::automata(&p.automata, &base, &names)?;
-            // offsets an instance supplies must be ones its automaton declares (a typo would
-            // otherwise be silently ignored)
-            for inst in &p.instances {
-                if let Some(a) = automata.iter().find(|a| a.name == inst.automaton) {
-                    for k in inst.offsets.keys() {
-                        if !a.offset_params.contains(k) {
-                            return Err(SimError::BadInstance {
-                                module: inst.module.clone(),
-                                what: format!(
-                                    "offset '{k}' is not declared by automaton '{}' (offset_params: {:?})",
-                                    a.name, a.offset_params
-                                ),
-                            });
-                        }
-                    }
-                }
-            }
-            // a Peer(role) domain or a Role(role) source naming a role no automaton plays
-            for a in &automata {
-                for r in &a.roles {
-                    if !automata.iter().any(|b| &b.roles[0] == r) {
-                        return Err(SimError::BadInstance {
-                            module: "-".into(),
-                            what: format!(
-                                "automaton '{}' refers to role '{r}', which no automaton plays",
-                                a.name
-                            ),
-                        });
-                    }
-                }
-            }
-            let system = Arc::new(System::bind(automata, &formation.names, &p.instances)?);
-            // checked here, built by each host that sends (`Resolved::build_network`)
-            Network::<Payload>::from_spec(
-                &p.network,
-                &formation.names,
-                sub_seed(s.seed, usize::MAX, source::NETWORK),
-            )?;
-            let state_every = ((p.state_period_s / s.dt_s).round() as u64).max(1);
-            let conditions: NamedConditions = p
-                .conditions
-                .iter()
-                .map(|(k, c)| {
-                    let mut c = c.clone();
-                    c.resolve_peers(&module_of)
-                        .map(|()| (k.clone(), c))
-                        .map_err(|e| match e {
-                            ManoeuvreError::UnknownPeer(p) => ManoeuvreError::Spec {
-                                file: loaded.origin.clone(),
-                                message: format!(
-                                    "protocol.conditions[{k}] names peer '{p}', which is not \
-                                     a module of the fleet"
-                                ),
-                            },
-                            e => e,
-                        })
-                })
-                .collect::<Result<_, _>>()
-                .map_err(LibraryError::from)?;
-            Some(ProtocolConfig {
-                system,
-                conditions,
-                network: p.network.clone(),
-                state_every,
-            })
-        }
-    };
+    let protocol = resolve_protocol(loaded, &formation, &library, &base)?;
     let first = formation.names.first().cloned().unwrap_or_default();
     let control_err = |module: &str| {
         let module = module.to_string();
@@ -308,6 +228,115 @@ pub(crate) fn resolve(loaded: &LoadedScenario) -> Result<Resolved, SimError> {
         sensors: s.sensors,
         waves: s.waves,
     };
+    let modules = module_configs(s, &formation, dp)?;
+    let mut r = Resolved {
+        formation,
+        class,
+        library,
+        supervisor: sup_config,
+        dt: TimeStep::from(s.dt_s),
+        wind: WindReading {
+            from_rad: s.environment.wind.from_rad,
+            speed_m_per_s: s.environment.wind.speed_m_per_s,
+        },
+        modules,
+        world,
+        protocol,
+        events: Vec::new(),
+    };
+    check_parts(&r)?;
+    r.events = resolve_events(&s.events, &r)?;
+    Ok(r)
+}
+
+/// The protocol part of `loaded`, its automata bound to `formation` once, or `None`.
+fn resolve_protocol(
+    loaded: &LoadedScenario,
+    formation: &Formation,
+    library: &ManoeuvreLibrary,
+    base: &std::path::Path,
+) -> Result<Option<ProtocolConfig>, SimError> {
+    let s = &loaded.scenario;
+    let Some(p) = &s.protocol else {
+        return Ok(None);
+    };
+    let module_of = |n: &str| formation.names.iter().position(|m| m == n);
+    let names = ManoeuvreNames::with_library(library);
+    let automata = library::automata(&p.automata, base, &names)?;
+    // offsets an instance supplies must be ones its automaton declares (a typo would
+    // otherwise be silently ignored)
+    for inst in &p.instances {
+        if let Some(a) = automata.iter().find(|a| a.name == inst.automaton) {
+            for k in inst.offsets.keys() {
+                if !a.offset_params.contains(k) {
+                    return Err(SimError::BadInstance {
+                        module: inst.module.clone(),
+                        what: format!(
+                            "offset '{k}' is not declared by automaton '{}' (offset_params: {:?})",
+                            a.name, a.offset_params
+                        ),
+                    });
+                }
+            }
+        }
+    }
+    // a Peer(role) domain or a Role(role) source naming a role no automaton plays
+    for a in &automata {
+        for r in &a.roles {
+            if !automata.iter().any(|b| &b.roles[0] == r) {
+                return Err(SimError::BadInstance {
+                    module: "-".into(),
+                    what: format!(
+                        "automaton '{}' refers to role '{r}', which no automaton plays",
+                        a.name
+                    ),
+                });
+            }
+        }
+    }
+    let system = Arc::new(System::bind(automata, &formation.names, &p.instances)?);
+    // checked here, built by each host that sends (`Resolved::build_network`)
+    Network::<Payload>::from_spec(
+        &p.network,
+        &formation.names,
+        sub_seed(s.seed, usize::MAX, source::NETWORK),
+    )?;
+    let state_every = ((p.state_period_s / s.dt_s).round() as u64).max(1);
+    let conditions: NamedConditions = p
+        .conditions
+        .iter()
+        .map(|(k, c)| {
+            let mut c = c.clone();
+            c.resolve_peers(&module_of)
+                .map(|()| (k.clone(), c))
+                .map_err(|e| match e {
+                    ManoeuvreError::UnknownPeer(p) => ManoeuvreError::Spec {
+                        file: loaded.origin.clone(),
+                        message: format!(
+                            "protocol.conditions[{k}] names peer '{p}', which is not \
+                             a module of the fleet"
+                        ),
+                    },
+                    e => e,
+                })
+        })
+        .collect::<Result<_, _>>()
+        .map_err(LibraryError::from)?;
+    Ok(Some(ProtocolConfig {
+        system,
+        conditions,
+        network: p.network.clone(),
+        state_every,
+    }))
+}
+
+/// One [`ModuleConfig`] per module of `formation` (neighbour limit checked).
+fn module_configs(
+    s: &super::scenario::Scenario,
+    formation: &Formation,
+    dp: crate::types::SpecId,
+) -> Result<Vec<ModuleConfig>, SimError> {
+    let centroid = formation.slot_centroid();
     let mut modules = Vec::with_capacity(formation.len());
     for i in 0..formation.len() {
         let name = formation.names[i].clone();
@@ -348,24 +377,7 @@ pub(crate) fn resolve(loaded: &LoadedScenario) -> Result<Resolved, SimError> {
             initial_commands,
         });
     }
-    let mut r = Resolved {
-        formation,
-        class,
-        library,
-        supervisor: sup_config,
-        dt: TimeStep::from(s.dt_s),
-        wind: WindReading {
-            from_rad: s.environment.wind.from_rad,
-            speed_m_per_s: s.environment.wind.speed_m_per_s,
-        },
-        modules,
-        world,
-        protocol,
-        events: Vec::new(),
-    };
-    check_parts(&r)?;
-    r.events = resolve_events(&s.events, &r)?;
-    Ok(r)
+    Ok(modules)
 }
 
 /// Build, once and for the first module, every part of a hull and of a stack that can refuse
@@ -472,32 +484,72 @@ pub(crate) fn build_parts(
 
 /// The scenario's events, their modules and commands resolved, random thruster failures drawn.
 fn resolve_events(file: &[TimedEvent], r: &Resolved) -> Result<Vec<ResolvedEvent>, SimError> {
-    let (formation, library, seed) = (&r.formation, &r.library, r.world.seed);
-    let thruster_specs = r.class.thrusters.as_ref().map(|(specs, _)| specs);
     let mut events = Vec::with_capacity(file.len());
-    for TimedEvent {
+    for e in file {
+        resolve_event(e, r, &mut events)?;
+    }
+    // stable sort: same-time events keep file order
+    events.sort_by(|a, b| a.at_s.total_cmp(&b.at_s));
+    Ok(events)
+}
+
+/// One file event into `out`: one resolved event, or one per module for a random failure.
+fn resolve_event(
+    TimedEvent {
         at_s,
         module,
         action,
-    } in file
-    {
-        let bad = |what: String| SimError::BadEvent { at_s: *at_s, what };
-        let idx = match module {
-            None => None,
-            Some(n) => Some(
-                formation
-                    .index_of(n)
-                    .ok_or_else(|| bad(format!("unknown module '{n}'")))?,
-            ),
-        };
-        let command = match action {
-            EventAction::Command(c) => {
-                Some(library.resolve(c, |n| formation.index_of(n)).map_err(bad)?)
-            }
-            _ => None,
-        };
-        if let EventAction::FailRandomThruster { from_s, to_s } = action {
-            let Some(specs) = thruster_specs else {
+    }: &TimedEvent,
+    r: &Resolved,
+    out: &mut Vec<ResolvedEvent>,
+) -> Result<(), SimError> {
+    let formation = &r.formation;
+    let thruster_count = r.class.thrusters.as_ref().map(|(specs, _)| specs.len());
+    let bad = |what: String| SimError::BadEvent { at_s: *at_s, what };
+    let idx = match module {
+        None => None,
+        Some(n) => Some(
+            formation
+                .index_of(n)
+                .ok_or_else(|| bad(format!("unknown module '{n}'")))?,
+        ),
+    };
+    // a thruster event needs thrusters, and an index among them
+    let thruster = |k: usize| match thruster_count {
+        None => Err(bad(format!(
+            "thruster {k} event but the scenario has no thrusters section"
+        ))),
+        Some(n) if k >= n => Err(bad(format!(
+            "thruster index {k} out of range: the modules have {n} thrusters (0..{n})"
+        ))),
+        Some(_) => Ok(k),
+    };
+    let action = match action {
+        EventAction::Command(c) => ResolvedAction::Command(
+            r.library
+                .resolve(c, |n| formation.index_of(n))
+                .map_err(bad)?,
+        ),
+        EventAction::Disturbance { duration_s, load } => ResolvedAction::Disturbance {
+            duration_s: duration_s.get(),
+            load: Vec3::from(*load),
+        },
+        EventAction::FailThruster(k) => ResolvedAction::FailThruster(thruster(*k)?),
+        EventAction::RestoreThruster(k) => ResolvedAction::RestoreThruster(thruster(*k)?),
+        EventAction::StuckThruster(k) => ResolvedAction::StuckThruster(thruster(*k)?),
+        EventAction::SensorFault { kind, duration_s } => ResolvedAction::SensorFault {
+            kind: *kind,
+            duration_s: duration_s.get(),
+        },
+        EventAction::Operator(cmd) if r.protocol.is_none() => {
+            return Err(bad(format!(
+                "operator command '{cmd}' but the scenario has no protocol"
+            )));
+        }
+        EventAction::Operator(cmd) => ResolvedAction::Operator(cmd.clone()),
+        EventAction::PowerLoss => ResolvedAction::PowerLoss,
+        EventAction::FailRandomThruster { from_s, to_s } => {
+            let Some(count) = thruster_count else {
                 return Err(bad(
                     "random thruster failure but the scenario has no thrusters section".into(),
                 ));
@@ -508,54 +560,23 @@ fn resolve_events(file: &[TimedEvent], r: &Resolved) -> Result<Vec<ResolvedEvent
             };
             for i in targets {
                 // two uniform draws from the module's own stream: which thruster, and when
-                let a = sub_seed(seed, i, 7);
+                let a = sub_seed(r.world.seed, i, 7);
                 let b = sub_seed(a, i, 8);
-                let k = (a % specs.len() as u64) as usize;
+                let k = (a % count as u64) as usize;
                 let u = (b >> 11) as f64 / (1u64 << 53) as f64;
-                events.push(ResolvedEvent {
+                out.push(ResolvedEvent {
                     at_s: from_s + u * (to_s - from_s),
                     module: Some(i),
-                    action: EventAction::FailThruster(k),
-                    command: None,
+                    action: ResolvedAction::FailThruster(k),
                 });
             }
-            continue;
+            return Ok(());
         }
-        if let EventAction::FailThruster(k)
-        | EventAction::RestoreThruster(k)
-        | EventAction::StuckThruster(k) = action
-        {
-            match thruster_specs {
-                None => {
-                    return Err(bad(format!(
-                        "thruster {k} event but the scenario has no thrusters section"
-                    )));
-                }
-                Some(specs) if *k >= specs.len() => {
-                    return Err(bad(format!(
-                        "thruster index {k} out of range: the modules have {} thrusters (0..{})",
-                        specs.len(),
-                        specs.len()
-                    )));
-                }
-                Some(_) => {}
-            }
-        }
-        if let EventAction::Operator(cmd) = action
-            && r.protocol.is_none()
-        {
-            return Err(bad(format!(
-                "operator command '{cmd}' but the scenario has no protocol"
-            )));
-        }
-        events.push(ResolvedEvent {
-            at_s: *at_s,
-            module: idx,
-            action: action.clone(),
-            command,
-        });
-    }
-    // stable sort: same-time events keep file order
-    events.sort_by(|a, b| a.at_s.total_cmp(&b.at_s));
-    Ok(events)
+    };
+    out.push(ResolvedEvent {
+        at_s: *at_s,
+        module: idx,
+        action,
+    });
+    Ok(())
 }

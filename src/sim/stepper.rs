@@ -17,8 +17,9 @@
 
 use super::SimError;
 use super::Summary;
+use super::events::ResolvedAction;
 use super::log::{Log, LogRow};
-use super::scenario::{EventAction, Scenario};
+use super::scenario::Scenario;
 use super::summary::{EdgeSummary, ErrorStats, ModuleSummary, StatsWindow, record_edge};
 use crate::formation::Formation;
 use crate::math::{Vec3, pose_error, rotation};
@@ -363,7 +364,7 @@ impl Stepper {
     pub fn apply_event(
         &mut self,
         i: usize,
-        action: &EventAction,
+        action: &ResolvedAction,
         t_s: f64,
     ) -> Result<(), SimError> {
         super::events::apply_to_hull(action, &mut self.modules[i].hull, t_s)
