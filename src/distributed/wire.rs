@@ -449,13 +449,41 @@ pub fn encode(e: &Envelope) -> Result<Vec<u8>, WireError> {
 
 /// Encode `body` from `from` in `fleet` with this build's version and the wall clock now.
 pub fn seal(fleet: &str, from: Sender, body: Body) -> Result<Vec<u8>, WireError> {
-    encode(&Envelope {
+    seal_ref(fleet, from, &body)
+}
+
+/// [`seal`] of a borrowed body (the sender keeps it: a node's command keeps its `sent_to`
+/// counts without a copy per tick).
+pub fn seal_ref(fleet: &str, from: Sender, body: &Body) -> Result<Vec<u8>, WireError> {
+    seal_at(fleet, from, wall_ns(), body)
+}
+
+/// An [`Envelope`] borrowed for encoding: the same fields in the same order, so the same bytes
+/// (postcard writes a struct as its fields in order, a `&str` as a `String`).
+#[derive(Serialize)]
+struct EnvelopeRef<'a> {
+    version: u16,
+    fleet: &'a str,
+    from: Sender,
+    sent_wall_ns: u64,
+    body: &'a Body,
+}
+
+/// Encode `body` as [`seal`] does, stamped `sent_wall_ns`.
+fn seal_at(
+    fleet: &str,
+    from: Sender,
+    sent_wall_ns: u64,
+    body: &Body,
+) -> Result<Vec<u8>, WireError> {
+    let e = EnvelopeRef {
         version: SCHEMA_VERSION,
-        fleet: fleet.to_string(),
+        fleet,
         from,
-        sent_wall_ns: wall_ns(),
+        sent_wall_ns,
         body,
-    })
+    };
+    postcard::to_stdvec(&e).map_err(|x| WireError::Decode(x.to_string()))
 }
 
 /// Decode a payload for fleet `fleet`: version first, then fleet, then the rest; no trailing
@@ -510,6 +538,30 @@ mod tests {
             from: Sender::Node(2),
             sent_wall_ns: 7,
             body,
+        }
+    }
+
+    /// A sealed body is the encoded envelope, byte for byte (the borrowed form writes what
+    /// the owned one does).
+    #[test]
+    fn sealing_a_borrowed_body_encodes_the_envelope() {
+        let bodies = [
+            Body::Ready,
+            Body::Stop,
+            Body::Op("dock".into()),
+            Body::Cmd(CmdMsg {
+                tick: 12,
+                actuator: WireActuator::Force(Vec3::new(1.0, -2.0, 0.5)),
+                reference_eta: Vec3::new(3.0, 4.0, 0.25),
+                spec: 2,
+                rotation_rad: 0.125,
+                sent_to: vec![0, 5, 9],
+            }),
+        ];
+        for body in bodies {
+            let sealed = seal_at("f", Sender::Node(2), 7, &body).unwrap();
+            assert_eq!(sealed, encode(&env(body.clone())).unwrap(), "{body:?}");
+            assert_eq!(decode("f", &sealed).unwrap(), env(body));
         }
     }
 

@@ -5,6 +5,7 @@ use std::collections::VecDeque;
 use std::time::{Duration, Instant};
 
 use zenoh::Wait;
+use zenoh::bytes::ZBytes;
 
 use super::link::{Link, put};
 use super::setup::{Setup, set_up};
@@ -58,6 +59,10 @@ pub(super) struct NodeHost<'a> {
     pub(super) op_queue: VecDeque<String>,
     /// Peer messages waiting for their delivery tick.
     pub(super) inbox: Vec<Pending>,
+    /// Phase 2's buffers, reused every tick: the messages due, and those kept (swapped with
+    /// `inbox`).
+    pub(super) due: Vec<Pending>,
+    pub(super) keep: Vec<Pending>,
     /// Per module: peer messages accepted from it.
     pub(super) received_from: Vec<u32>,
     pub(super) latencies: Vec<f64>,
@@ -72,7 +77,7 @@ pub(super) struct NodeHost<'a> {
     pub(super) last_meas_tick: Option<u64>,
     pub(super) last_meas_at: Instant,
     /// The last command published: (tick, sealed bytes).
-    pub(super) last_cmd: Option<(u64, Vec<u8>)>,
+    pub(super) last_cmd: Option<(u64, ZBytes)>,
     pub(super) reported_lost: Vec<bool>,
     pub(super) lost_queue: Vec<usize>,
     pub(super) lost_now: Vec<usize>,
@@ -153,6 +158,8 @@ impl<'a> NodeHost<'a> {
             last_op_ns: 0,
             op_queue: VecDeque::new(),
             inbox: Vec::with_capacity(64),
+            due: Vec::with_capacity(64),
+            keep: Vec::with_capacity(64),
             received_from: vec![0; n],
             latencies: Vec::with_capacity(1 << 16),
             backlog: VecDeque::new(),

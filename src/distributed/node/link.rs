@@ -5,6 +5,7 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use zenoh::Wait;
+use zenoh::bytes::ZBytes;
 use zenoh::qos::CongestionControl;
 
 use super::NodeOptions;
@@ -23,7 +24,7 @@ pub(super) fn publisher(session: &zenoh::Session, key: String) -> Result<Pub, Di
         .wait()?)
 }
 
-pub(super) fn put(p: &Pub, bytes: Vec<u8>) -> Result<(), DistError> {
+pub(super) fn put(p: &Pub, bytes: impl Into<ZBytes>) -> Result<(), DistError> {
     Ok(p.put(bytes).wait()?)
 }
 
@@ -159,7 +160,16 @@ impl Link {
 
     /// `body`, sealed as this node's.
     pub(super) fn seal(&self, body: Body) -> Result<Vec<u8>, DistError> {
-        Ok(wire::seal(&self.fleet, Sender::Node(self.me as u32), body)?)
+        self.seal_ref(&body)
+    }
+
+    /// `body`, borrowed, sealed as this node's.
+    pub(super) fn seal_ref(&self, body: &Body) -> Result<Vec<u8>, DistError> {
+        Ok(wire::seal_ref(
+            &self.fleet,
+            Sender::Node(self.me as u32),
+            body,
+        )?)
     }
 
     /// Publish the network model's deliveries `sends` (emptied), sent at tick `sent_tick` by

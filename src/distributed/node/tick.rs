@@ -2,8 +2,9 @@
 
 use std::time::Instant;
 
+use zenoh::bytes::ZBytes;
+
 use super::host::NodeHost;
-use super::host::Pending;
 use super::link::put;
 use crate::distributed::DistError;
 use crate::distributed::wire::{Body, CmdMsg, MeasMsg, PeerPayload, TraceMsg, WireActuator};
@@ -64,17 +65,19 @@ impl NodeHost<'_> {
     /// Phase 2: the peer messages due at tick `k`, in (delivery time, send tick, broadcasts
     /// before protocol messages, sender, link sequence) order.
     fn deliver(&mut self, k: u64) {
-        let mut due: Vec<Pending> = Vec::new();
-        let mut keep: Vec<Pending> = Vec::with_capacity(self.inbox.len());
+        // the host's buffers: refilled, not allocated (the kept ones become the inbox, the
+        // drained inbox the next tick's `keep`)
+        self.due.clear();
+        self.keep.clear();
         for p in self.inbox.drain(..) {
             if p.msg.deliver_tick <= k {
-                due.push(p);
+                self.due.push(p);
             } else {
-                keep.push(p);
+                self.keep.push(p);
             }
         }
-        self.inbox = keep;
-        due.sort_by(|x, y| {
+        std::mem::swap(&mut self.inbox, &mut self.keep);
+        self.due.sort_by(|x, y| {
             x.msg
                 .deliver_at_s
                 .total_cmp(&y.msg.deliver_at_s)
@@ -83,7 +86,7 @@ impl NodeHost<'_> {
                 .then(x.from.cmp(&y.from))
                 .then(x.msg.link_seq.cmp(&y.msg.link_seq))
         });
-        for p in &due {
+        for p in &self.due {
             let payload = match p.msg.payload {
                 PeerPayload::Protocol {
                     msg,
@@ -102,6 +105,7 @@ impl NodeHost<'_> {
             });
             self.delivered += 1;
         }
+        self.due.clear();
     }
 
     /// Phase 3: peers reported lost since the last tick (scheduled power losses at their
@@ -236,9 +240,15 @@ impl NodeHost<'_> {
             reference_eta: st.reference.eta,
             spec: st.spec as u16,
             rotation_rad: st.rotation_rad,
-            sent_to: self.link.sent_to.clone(),
+            // the link's counts, lent to the command and taken back once it is sealed
+            sent_to: std::mem::take(&mut self.link.sent_to),
         });
-        let bytes = self.link.seal(cmd)?;
+        let sealed = self.link.seal_ref(&cmd);
+        if let Body::Cmd(c) = cmd {
+            self.link.sent_to = c.sent_to;
+        }
+        // kept as shared bytes: saying it again costs no copy
+        let bytes = ZBytes::from(sealed?);
         put(&self.link.cmd_pub, bytes.clone())?;
         self.last_cmd = Some((k, bytes));
         Ok(())
