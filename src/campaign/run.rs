@@ -2,7 +2,8 @@
 //! ([`run_plan`]).
 
 use super::{CampaignError, Plan, PlanSpec, RunId, Shard, contracts};
-use crate::sim::Simulation;
+
+use crate::sim::{RunOutput, Scenario, Simulation};
 use serde::{Deserialize, Serialize};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
@@ -68,23 +69,7 @@ fn finite(x: f64) -> Option<f64> {
 
 /// Run run `k` of the plan.
 pub fn run_one(plan: &Plan, k: u64) -> RunRecord {
-    let id = plan.id(k);
-    let mut rec = RunRecord {
-        id,
-        error: None,
-        ended_home: false,
-        success: false,
-        time_to_success_s: None,
-        min_clearance_m: None,
-        peak_pos_error_m: None,
-        peak_yaw_error_deg: None,
-        peak_force_n: None,
-        thrust_travel_n: None,
-        protocol_states: Vec::new(),
-        powered_off: Vec::new(),
-        steps: 0,
-        manoeuvres: Vec::new(),
-    };
+    let mut rec = RunRecord::empty(plan.id(k));
     let loaded = match plan.scenario_for(k) {
         Ok(l) => l,
         Err(e) => {
@@ -93,25 +78,7 @@ pub fn run_one(plan: &Plan, k: u64) -> RunRecord {
         }
     };
     let length = loaded.vessel.length_m;
-    // modules whose PowerLoss fires within the run (`None`: an event for every module)
-    let sc = &loaded.scenario;
-    let lost: Vec<(Option<String>, f64)> = sc
-        .events
-        .iter()
-        .filter(|e| {
-            matches!(e.action, crate::sim::scenario::EventAction::PowerLoss)
-                && e.at_s < sc.duration_s.get()
-        })
-        .map(|e| (e.module.clone(), e.at_s))
-        .collect();
-    // when `name` lost power, if it did
-    let off_at = |name: &str| {
-        lost.iter()
-            .filter(|(m, _)| m.as_deref().is_none_or(|m| m == name))
-            .map(|(_, t)| *t)
-            .fold(None, |a: Option<f64>, t| Some(a.map_or(t, |a| a.min(t))))
-    };
-    let off = |name: &str| off_at(name).is_some();
+    let lost = PowerLosses::of(&loaded.scenario);
     let contracted = contracts::contracted(&loaded);
     let sim = match Simulation::new(loaded).and_then(|s| s.with_threads(1)) {
         Ok(s) => s,
@@ -120,8 +87,74 @@ pub fn run_one(plan: &Plan, k: u64) -> RunRecord {
             return rec;
         }
     };
-    // per module: (home-state names, has protocol)
-    let homes: Vec<Option<Vec<String>>> = (0..sim.module_count())
+    let homes = home_states(&sim);
+    let out = match sim.run(|_| {}) {
+        Ok(o) => o,
+        Err(e) => {
+            rec.error = Some(e.to_string());
+            return rec;
+        }
+    };
+    rec.steps = out.summary.steps;
+    rec.manoeuvres = contracts::manoeuvre_runs(&out.switches, out.summary.duration_s, &contracted);
+    record_protocol_outcome(&mut rec, plan, &out, &homes, &lost);
+    record_figures(&mut rec, plan, &out, &lost, length);
+    rec
+}
+
+impl RunRecord {
+    /// Run `id`'s record before it ran: no error, no figure.
+    fn empty(id: RunId) -> Self {
+        Self {
+            id,
+            error: None,
+            ended_home: false,
+            success: false,
+            time_to_success_s: None,
+            min_clearance_m: None,
+            peak_pos_error_m: None,
+            peak_yaw_error_deg: None,
+            peak_force_n: None,
+            thrust_travel_n: None,
+            protocol_states: Vec::new(),
+            powered_off: Vec::new(),
+            steps: 0,
+            manoeuvres: Vec::new(),
+        }
+    }
+}
+
+/// The scenario's power losses that fire within the run: (module, `None` for every module;
+/// when).
+struct PowerLosses(Vec<(Option<String>, f64)>);
+
+impl PowerLosses {
+    fn of(sc: &Scenario) -> Self {
+        Self(
+            sc.events
+                .iter()
+                .filter(|e| {
+                    matches!(e.action, crate::sim::scenario::EventAction::PowerLoss)
+                        && e.at_s < sc.duration_s.get()
+                })
+                .map(|e| (e.module.clone(), e.at_s))
+                .collect(),
+        )
+    }
+
+    /// When `name` lost power, if it did.
+    fn off_at(&self, name: &str) -> Option<f64> {
+        self.0
+            .iter()
+            .filter(|(m, _)| m.as_deref().is_none_or(|m| m == name))
+            .map(|(_, t)| *t)
+            .fold(None, |a: Option<f64>, t| Some(a.map_or(t, |a| a.min(t))))
+    }
+}
+
+/// Per module: the home-state names of its automaton, if it runs a protocol.
+fn home_states(sim: &Simulation) -> Vec<Option<Vec<String>>> {
+    (0..sim.module_count())
         .map(|i| {
             let p = sim.stack(i)?.protocol()?;
             let a = p
@@ -138,23 +171,25 @@ pub fn run_one(plan: &Plan, k: u64) -> RunRecord {
                     .collect(),
             )
         })
-        .collect();
-    let out = match sim.run(|_| {}) {
-        Ok(o) => o,
-        Err(e) => {
-            rec.error = Some(e.to_string());
-            return rec;
-        }
-    };
+        .collect()
+}
+
+/// The protocol's outcome: modules powered off, final states, ended home, success and the
+/// time to it.
+fn record_protocol_outcome(
+    rec: &mut RunRecord,
+    plan: &Plan,
+    out: &RunOutput,
+    homes: &[Option<Vec<String>>],
+    lost: &PowerLosses,
+) {
     let s = &out.summary;
-    rec.steps = s.steps;
-    rec.manoeuvres = contracts::manoeuvre_runs(&out.switches, s.duration_s, &contracted);
     let mut home = true;
     let mut docked = true;
     let mut any_protocol = false;
     let mut any_powered = false;
-    for (m, h) in s.modules.iter().zip(&homes) {
-        let powered = !off(&m.id);
+    for (m, h) in s.modules.iter().zip(homes) {
+        let powered = lost.off_at(&m.id).is_none();
         if !powered {
             rec.powered_off.push(m.id.clone());
         }
@@ -181,13 +216,24 @@ pub fn run_one(plan: &Plan, k: u64) -> RunRecord {
             .map(|e| e.t_s)
             .fold(None, |a: Option<f64>, t| Some(a.map_or(t, |a| a.max(t))));
     }
+}
+
+/// The run's figures: clearance (hulls of `length`), peak errors, peak force, thrust travel.
+fn record_figures(
+    rec: &mut RunRecord,
+    plan: &Plan,
+    out: &RunOutput,
+    lost: &PowerLosses,
+    length: f64,
+) {
+    let s = &out.summary;
     rec.min_clearance_m = s.min_separation_m.and_then(|d| finite(d - length));
     // a module's rows count until it lost power (a drifting dead hull is not a control error)
     let until: Vec<f64> = out
         .log
         .modules
         .iter()
-        .map(|m| off_at(m).unwrap_or(f64::INFINITY))
+        .map(|m| lost.off_at(m).unwrap_or(f64::INFINITY))
         .collect();
     let (mut pos, mut yaw) = (None::<f64>, None::<f64>);
     for r in out.log.rows.iter().filter(|r| {
@@ -202,7 +248,6 @@ pub fn run_one(plan: &Plan, k: u64) -> RunRecord {
     rec.peak_yaw_error_deg = yaw.and_then(finite);
     rec.peak_force_n = finite(s.modules.iter().map(|m| m.peak_force_n).fold(0.0, f64::max));
     rec.thrust_travel_n = finite(s.modules.iter().map(|m| m.thrust_travel_n).sum());
-    rec
 }
 
 /// Run the shard's runs on `jobs` threads; `progress` is called with the number done.
