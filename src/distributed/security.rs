@@ -89,14 +89,37 @@ fn list(v: &[String]) -> String {
 /// The zenoh `access_control` section (JSON5) for fleet `fleet` with modules `modules`.
 pub fn acl_json5(fleet: &str, modules: &[String]) -> String {
     let p = format!("flotilla/{fleet}");
-    let mut rules = Vec::new();
-    let mut subjects = Vec::new();
-    let mut policies = Vec::new();
+    let mut acl = Acl::default();
     let mut everyone: Vec<String> = modules.to_vec();
     everyone.push(WORLD.into());
     everyone.push(OPERATOR.into());
-    let rule = |id: &str, messages: &[&str], flow: &str, keys: &[String]| {
-        format!(
+    acl.everyone(&p, &everyone);
+    acl.world(&p);
+    acl.operator(&p);
+    for (i, m) in modules.iter().enumerate() {
+        acl.node(&p, i, m);
+    }
+    format!(
+        "{{enabled:true,default_permission:\"deny\",rules:[{}],subjects:[{}],policies:[{}]}}",
+        acl.rules.join(","),
+        acl.subjects.join(","),
+        acl.policies.join(",")
+    )
+}
+
+/// The world's access control being written: its rules, subjects and policies (JSON5
+/// objects, in order).
+#[derive(Default)]
+struct Acl {
+    rules: Vec<String>,
+    subjects: Vec<String>,
+    policies: Vec<String>,
+}
+
+impl Acl {
+    /// Allow `messages` on `keys` in direction `flow`, as rule `id`.
+    fn rule(&mut self, id: &str, messages: &[&str], flow: &str, keys: &[String]) {
+        self.rules.push(format!(
             "{{id:{},messages:[{}],flows:[{}],permission:\"allow\",key_exprs:{}}}",
             json_str(id),
             messages
@@ -106,13 +129,21 @@ pub fn acl_json5(fleet: &str, modules: &[String]) -> String {
                 .join(","),
             json_str(flow),
             list(keys)
-        )
-    };
-    let subject = |id: &str, cns: &[String]| {
-        format!("{{id:{},cert_common_names:{}}}", json_str(id), list(cns))
-    };
-    let policy = |rules: &[&str], subjects: &[&str]| {
-        format!(
+        ));
+    }
+
+    /// Subject `id`: the certificates named `cns`.
+    fn subject(&mut self, id: &str, cns: &[String]) {
+        self.subjects.push(format!(
+            "{{id:{},cert_common_names:{}}}",
+            json_str(id),
+            list(cns)
+        ));
+    }
+
+    /// `rules` apply to `subjects`.
+    fn policy(&mut self, rules: &[&str], subjects: &[&str]) {
+        self.policies.push(format!(
             "{{rules:[{}],subjects:[{}]}}",
             rules
                 .iter()
@@ -124,76 +155,75 @@ pub fn acl_json5(fleet: &str, modules: &[String]) -> String {
                 .map(|s| json_str(s))
                 .collect::<Vec<_>>()
                 .join(",")
-        )
-    };
-    // what we send is not filtered (the peers filter what they receive from us)
-    rules.push(rule(
-        "egress",
-        &[
-            "put",
-            "delete",
-            "declare_subscriber",
-            "query",
-            "reply",
-            "declare_queryable",
-            "liveliness_token",
-            "liveliness_query",
-            "declare_liveliness_subscriber",
-        ],
-        "egress",
-        &["**".into()],
-    ));
-    subjects.push("{id:\"anyone\"}".to_string());
-    policies.push(policy(&["egress"], &["anyone"]));
-    // every identity may watch the fleet's liveliness tokens
-    rules.push(rule(
-        "watch",
-        &["declare_liveliness_subscriber"],
-        "ingress",
-        &[format!("{p}/*/alive")],
-    ));
-    subjects.push(subject("fleet", &everyone));
-    policies.push(policy(&["watch"], &["fleet"]));
-    // the world subscribes to the commands and traces
-    rules.push(rule(
-        "world_sub",
-        &["declare_subscriber"],
-        "ingress",
-        &[format!("{p}/*/cmd"), format!("{p}/*/trace")],
-    ));
-    // the world: measurements (and stop) and its token
-    rules.push(rule(
-        "world_put",
-        &["put"],
-        "ingress",
-        &[format!("{p}/*/meas")],
-    ));
-    rules.push(rule(
-        "world_token",
-        &["liveliness_token"],
-        "ingress",
-        &[format!("{p}/{WORLD}/alive")],
-    ));
-    subjects.push(subject("id_world", &[WORLD.into()]));
-    policies.push(policy(
-        &["world_put", "world_token", "world_sub"],
-        &["id_world"],
-    ));
-    // the operator console: operator commands
-    rules.push(rule(
-        "operator_put",
-        &["put"],
-        "ingress",
-        &[format!("{p}/*/op")],
-    ));
-    subjects.push(subject("id_operator", &[OPERATOR.into()]));
-    policies.push(policy(&["operator_put"], &["id_operator"]));
-    // each node: its own keys, and node-to-node keys naming it as the sender
-    for (i, m) in modules.iter().enumerate() {
+        ));
+    }
+
+    /// Everyone (prefix `p`): egress unfiltered, and `everyone` may watch the liveliness tokens.
+    fn everyone(&mut self, p: &str, everyone: &[String]) {
+        // what we send is not filtered (the peers filter what they receive from us)
+        self.rule(
+            "egress",
+            &[
+                "put",
+                "delete",
+                "declare_subscriber",
+                "query",
+                "reply",
+                "declare_queryable",
+                "liveliness_token",
+                "liveliness_query",
+                "declare_liveliness_subscriber",
+            ],
+            "egress",
+            &["**".into()],
+        );
+        self.subjects.push("{id:\"anyone\"}".to_string());
+        self.policy(&["egress"], &["anyone"]);
+        // every identity may watch the fleet's liveliness tokens
+        self.rule(
+            "watch",
+            &["declare_liveliness_subscriber"],
+            "ingress",
+            &[format!("{p}/*/alive")],
+        );
+        self.subject("fleet", everyone);
+        self.policy(&["watch"], &["fleet"]);
+    }
+
+    /// The world (prefix `p`): subscribes to the commands and traces, puts the measurements
+    /// (and stop), holds its token.
+    fn world(&mut self, p: &str) {
+        self.rule(
+            "world_sub",
+            &["declare_subscriber"],
+            "ingress",
+            &[format!("{p}/*/cmd"), format!("{p}/*/trace")],
+        );
+        self.rule("world_put", &["put"], "ingress", &[format!("{p}/*/meas")]);
+        self.rule(
+            "world_token",
+            &["liveliness_token"],
+            "ingress",
+            &[format!("{p}/{WORLD}/alive")],
+        );
+        self.subject("id_world", &[WORLD.into()]);
+        self.policy(&["world_put", "world_token", "world_sub"], &["id_world"]);
+    }
+
+    /// The operator console (prefix `p`): operator commands.
+    fn operator(&mut self, p: &str) {
+        self.rule("operator_put", &["put"], "ingress", &[format!("{p}/*/op")]);
+        self.subject("id_operator", &[OPERATOR.into()]);
+        self.policy(&["operator_put"], &["id_operator"]);
+    }
+
+    /// Node `i`, module `m` (prefix `p`): its own keys, node-to-node keys naming it as the
+    /// sender, and what is addressed to it.
+    fn node(&mut self, p: &str, i: usize, m: &String) {
         let put = format!("put_{i}");
         let token = format!("token_{i}");
         let sid = format!("id_{i}");
-        rules.push(rule(
+        self.rule(
             &put,
             &["put"],
             "ingress",
@@ -203,16 +233,16 @@ pub fn acl_json5(fleet: &str, modules: &[String]) -> String {
                 format!("{p}/*/msg/{m}"),
                 format!("{p}/*/state/{m}"),
             ],
-        ));
-        rules.push(rule(
+        );
+        self.rule(
             &token,
             &["liveliness_token"],
             "ingress",
             &[format!("{p}/{m}/alive")],
-        ));
+        );
         // what is addressed to it
         let sub = format!("sub_{i}");
-        rules.push(rule(
+        self.rule(
             &sub,
             &["declare_subscriber"],
             "ingress",
@@ -222,16 +252,10 @@ pub fn acl_json5(fleet: &str, modules: &[String]) -> String {
                 format!("{p}/{m}/msg/*"),
                 format!("{p}/{m}/state/*"),
             ],
-        ));
-        subjects.push(subject(&sid, std::slice::from_ref(m)));
-        policies.push(policy(&[&put, &token, &sub], &[&sid]));
+        );
+        self.subject(&sid, std::slice::from_ref(m));
+        self.policy(&[&put, &token, &sub], &[&sid]);
     }
-    format!(
-        "{{enabled:true,default_permission:\"deny\",rules:[{}],subjects:[{}],policies:[{}]}}",
-        rules.join(","),
-        subjects.join(","),
-        policies.join(",")
-    )
 }
 
 /// The `access_control` section of a node or the operator console: they connect only to the
