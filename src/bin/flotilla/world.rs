@@ -1,7 +1,8 @@
 //! `flotilla world SCENARIO`: the plant, environment and sensors of every module, over zenoh.
 
+use super::AnyResult;
 use super::net::{NetArgs, stop_on_signal};
-use super::{AnyResult, print_summary, write_outputs};
+use super::run::{print_summary, write_outputs};
 use flotilla::distributed::world::{Checkpoint, WorldOptions, WorldReport, run_with_checkpoints};
 use flotilla::sim::LoadedScenario;
 use std::path::{Path, PathBuf};
