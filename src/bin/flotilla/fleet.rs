@@ -5,8 +5,10 @@
 
 use super::AnyResult;
 use super::net::stop_on_signal;
+use flotilla::distributed::StopFlag;
 use flotilla::sim::LoadedScenario;
-use std::path::PathBuf;
+use std::ffi::OsString;
+use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitCode, ExitStatus};
 use std::time::{Duration, Instant};
 
@@ -100,67 +102,119 @@ pub fn fleet(a: FleetArgs) -> AnyResult<ExitCode> {
     let name = loaded.scenario.name.clone();
     let modules = flotilla::formation::Formation::build(&loaded.scenario.fleet)?.names;
     let fleet = a.fleet.clone().unwrap_or_else(|| name.clone());
-    let out = a.out.unwrap_or_else(|| PathBuf::from("out").join(&name));
+    let out = a
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("out").join(&name));
     let ports: Vec<u16> = match a.base_port {
         Some(b) => vec![b],
         None => free_ports(1)?,
     };
     let scheme = if a.insecure { "tcp" } else { "quic" };
-    let ep = |p: u16| format!("{scheme}/127.0.0.1:{p}");
-    let mut _temp_keys = None;
-    let security: Vec<std::ffi::OsString> = if a.insecure {
-        eprintln!("{}", super::net::INSECURE_WARNING);
-        vec!["--insecure".into()]
-    } else {
-        let dir = match &a.keys {
-            Some(k) => k.clone(),
-            None => {
-                let nanos = std::time::SystemTime::now()
-                    .duration_since(std::time::UNIX_EPOCH)
-                    .map_or(0, |d| d.subsec_nanos());
-                let d = std::env::temp_dir()
-                    .join(format!("flotilla-keys-{}-{nanos}", std::process::id()));
-                flotilla::distributed::keys::init(&d, &fleet, &modules)?;
-                _temp_keys = Some(TempKeys(d.clone()));
-                d
-            }
-        };
-        vec!["--keys".into(), dir.into_os_string()]
+    let (security, _temp_keys) = security_args(&a, &fleet, &modules)?;
+    let launch = Launch {
+        exe: std::env::current_exe()?,
+        a: &a,
+        fleet: &fleet,
+        endpoint: format!("{scheme}/127.0.0.1:{}", ports[0]),
+        security,
     };
-    let exe = std::env::current_exe()?;
     let stop = stop_on_signal();
     let mut kids = Children(Vec::new());
-    let mut world = Command::new(&exe);
-    world
-        .arg("world")
-        .arg(&a.scenario)
-        .args(["--fleet", &fleet, "--listen", &ep(ports[0])])
-        .arg("--out")
-        .arg(&out)
-        .args(&security)
-        .env(super::net::WARNED_ENV, "1");
-    if let Some(z) = &a.zenoh_config {
-        world.arg("--zenoh-config").arg(z);
-    }
-    if a.realtime {
-        world.arg("--realtime");
-    }
-    if let Some(d) = a.duration {
-        world.args(["--duration", &d.to_string()]);
-    }
-    if a.json {
-        world.arg("--json");
-    }
-    let w = world.spawn()?;
-    eprintln!("fleet: world pid {} on {}", w.id(), ep(ports[0]));
+    let w = launch.world(&out).spawn()?;
+    eprintln!("fleet: world pid {} on {}", w.id(), launch.endpoint);
     kids.0.push(("world".into(), w, None));
     for m in &modules {
-        let mut c = Command::new(&exe);
+        let child = launch.node(m).spawn()?;
+        eprintln!("fleet: node {m} pid {} (client of the world)", child.id());
+        kids.0.push((m.clone(), child, None));
+    }
+    let world_status = supervise(&mut kids, &stop)?;
+    Ok(match world_status {
+        Some(s) if s.success() => ExitCode::SUCCESS,
+        other => {
+            let why = other.map_or_else(|| "did not finish".to_string(), describe);
+            mark_interrupted(&out, &why, &kids);
+            ExitCode::FAILURE
+        }
+    })
+}
+
+/// The children's security arguments: `--insecure` (said), or `--keys DIR` with the fleet's
+/// keys or an ephemeral set made now (removed when the returned guard goes).
+fn security_args(
+    a: &FleetArgs,
+    fleet: &str,
+    modules: &[String],
+) -> AnyResult<(Vec<OsString>, Option<TempKeys>)> {
+    if a.insecure {
+        eprintln!("{}", super::net::INSECURE_WARNING);
+        return Ok((vec!["--insecure".into()], None));
+    }
+    let mut temp_keys = None;
+    let dir = match &a.keys {
+        Some(k) => k.clone(),
+        None => {
+            let nanos = std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0, |d| d.subsec_nanos());
+            let d =
+                std::env::temp_dir().join(format!("flotilla-keys-{}-{nanos}", std::process::id()));
+            flotilla::distributed::keys::init(&d, fleet, modules)?;
+            temp_keys = Some(TempKeys(d.clone()));
+            d
+        }
+    };
+    Ok((vec!["--keys".into(), dir.into_os_string()], temp_keys))
+}
+
+/// How the children are started: this executable, the fleet's arguments, the world's
+/// endpoint, the security arguments.
+struct Launch<'a> {
+    exe: PathBuf,
+    a: &'a FleetArgs,
+    fleet: &'a str,
+    endpoint: String,
+    security: Vec<OsString>,
+}
+
+impl Launch<'_> {
+    /// `flotilla world`, listening on the endpoint, writing to `out`.
+    fn world(&self, out: &Path) -> Command {
+        let a = self.a;
+        let mut world = Command::new(&self.exe);
+        world
+            .arg("world")
+            .arg(&a.scenario)
+            .args(["--fleet", self.fleet, "--listen", &self.endpoint])
+            .arg("--out")
+            .arg(out)
+            .args(&self.security)
+            .env(super::net::WARNED_ENV, "1");
+        if let Some(z) = &a.zenoh_config {
+            world.arg("--zenoh-config").arg(z);
+        }
+        if a.realtime {
+            world.arg("--realtime");
+        }
+        if let Some(d) = a.duration {
+            world.args(["--duration", &d.to_string()]);
+        }
+        if a.json {
+            world.arg("--json");
+        }
+        world
+    }
+
+    /// `flotilla node` of module `m`, a client of the world.
+    fn node(&self, m: &str) -> Command {
+        let a = self.a;
+        let mut c = Command::new(&self.exe);
         c.arg("node")
             .arg(&a.scenario)
-            .args(["--module", m, "--fleet", &fleet])
-            .args(["--connect", &ep(ports[0])])
-            .args(&security)
+            .args(["--module", m, "--fleet", self.fleet])
+            .args(["--connect", &self.endpoint])
+            .args(&self.security)
             .env(super::net::WARNED_ENV, "1");
         if let Some(z) = &a.zenoh_config {
             c.arg("--zenoh-config").arg(z);
@@ -168,10 +222,14 @@ pub fn fleet(a: FleetArgs) -> AnyResult<ExitCode> {
         if a.realtime {
             c.arg("--realtime");
         }
-        let child = c.spawn()?;
-        eprintln!("fleet: node {m} pid {} (client of the world)", child.id());
-        kids.0.push((m.clone(), child, None));
+        c
     }
+}
+
+/// Wait for every child, saying how each ended; on `stop`, SIGINT to every child; children
+/// that outlive the world (or the stop) by 10 s are killed. The world's exit status, if it
+/// ended.
+fn supervise(kids: &mut Children, stop: &StopFlag) -> AnyResult<Option<ExitStatus>> {
     let mut stopping: Option<Instant> = None;
     let mut world_done: Option<Instant> = None;
     let mut world_status: Option<ExitStatus> = None;
@@ -231,14 +289,7 @@ pub fn fleet(a: FleetArgs) -> AnyResult<ExitCode> {
         }
         std::thread::sleep(Duration::from_millis(50));
     }
-    Ok(match world_status {
-        Some(s) if s.success() => ExitCode::SUCCESS,
-        other => {
-            let why = other.map_or_else(|| "did not finish".to_string(), describe);
-            mark_interrupted(&out, &why, &kids);
-            ExitCode::FAILURE
-        }
-    })
+    Ok(world_status)
 }
 
 /// The world ended without writing its outputs: keep what its last checkpoint wrote (log.csv,
