@@ -270,16 +270,39 @@ fn find_scenario(spec: &campaign::PlanSpec, shard: &Path) -> AnyResult<PathBuf> 
     .into())
 }
 
+/// The campaign's outputs in `out` (runs.csv, the plots, campaign.json) and its report said;
+/// failure if a run failed.
 fn write_report(plan: &Plan, records: Vec<RunRecord>, out: &Path) -> AnyResult<ExitCode> {
-    let w = |name: &str, text: String| -> AnyResult<()> {
-        let f = out.join(name);
-        flotilla::sim::output::write(out, name, text.as_bytes())
-            .map_err(|e| format!("{}: {e}", f.display()).into())
-    };
+    write_text(out, "runs.csv", campaign::runs_csv(plan, &records))?;
+    write_plots(plan, &records, out)?;
+    // docking figures only mean something when the scenario runs a protocol
+    let protocol = records.iter().any(|r| !r.protocol_states.is_empty());
+    let report = Report::from_records(plan, records)?;
+    write_text(
+        out,
+        "campaign.json",
+        serde_json::to_string_pretty(&report)? + "\n",
+    )?;
+    say_report(plan, &report, protocol, out);
+    Ok(if report.failure_count == 0 {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    })
+}
+
+/// `text` written to `out/name` (the error names the file).
+fn write_text(out: &Path, name: &str, text: String) -> AnyResult<()> {
+    let f = out.join(name);
+    flotilla::sim::output::write(out, name, text.as_bytes())
+        .map_err(|e| format!("{}: {e}", f.display()).into())
+}
+
+/// The campaign's plots: time to success, peak position and yaw errors per grid point.
+fn write_plots(plan: &Plan, records: &[RunRecord], out: &Path) -> AnyResult<()> {
     let svg = |name: &str, draw: &dyn Fn(&Path) -> AnyResult<()>| -> AnyResult<()> {
         flotilla::sim::output::write_with(out, name, |p| draw(p))
     };
-    w("runs.csv", campaign::runs_csv(plan, &records))?;
     let times: Vec<f64> = records.iter().filter_map(|r| r.time_to_success_s).collect();
     let states = plan.spec.success_states.join(", ");
     svg("time_to_success.svg", &|p| {
@@ -299,7 +322,7 @@ fn write_report(plan: &Plan, records: Vec<RunRecord>, out: &Path) -> AnyResult<E
     svg("peak_pos_error.svg", &|p| {
         campaign::plot::boxes(
             plan,
-            &records,
+            records,
             |r| r.peak_pos_error_m,
             p,
             &format!("{}: peak position error", plan.spec.scenario),
@@ -310,7 +333,7 @@ fn write_report(plan: &Plan, records: Vec<RunRecord>, out: &Path) -> AnyResult<E
     svg("peak_yaw_error.svg", &|p| {
         campaign::plot::boxes(
             plan,
-            &records,
+            records,
             |r| r.peak_yaw_error_deg,
             p,
             &format!("{}: peak yaw error", plan.spec.scenario),
@@ -318,13 +341,12 @@ fn write_report(plan: &Plan, records: Vec<RunRecord>, out: &Path) -> AnyResult<E
         )?;
         Ok(())
     })?;
-    // docking figures only mean something when the scenario runs a protocol
-    let protocol = records.iter().any(|r| !r.protocol_states.is_empty());
-    let report = Report::from_records(plan, records)?;
-    w(
-        "campaign.json",
-        serde_json::to_string_pretty(&report)? + "\n",
-    )?;
+    Ok(())
+}
+
+/// The report said: the aggregates, each contract, the first failures, what was written.
+fn say_report(plan: &Plan, report: &Report, protocol: bool, out: &Path) {
+    let states = plan.spec.success_states.join(", ");
     let a = &report.all;
     let f = |x: Option<f64>| x.map_or("-".to_string(), |v| format!("{v:.4}"));
     let docking_line = if protocol && !plan.spec.success_states.is_empty() {
@@ -386,9 +408,4 @@ fn write_report(plan: &Plan, records: Vec<RunRecord>, out: &Path) -> AnyResult<E
         "wrote {}/{{campaign.json, runs.csv, time_to_success.svg, peak_pos_error.svg, peak_yaw_error.svg}}",
         out.display()
     );
-    Ok(if report.failure_count == 0 {
-        ExitCode::SUCCESS
-    } else {
-        ExitCode::FAILURE
-    })
 }
