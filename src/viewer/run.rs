@@ -4,7 +4,7 @@
 
 use super::{
     MAX_MESSAGES, MAX_SAMPLES, Message, MessageFate, ModuleInfo, RefusalMark, ReplayData,
-    RunExtras, Series, Span, r3,
+    RunExtras, Series, Span, index_of, r3,
 };
 use crate::protocol::trace::{SentRecord, TraceEntry, TraceEvent, TriggerRecord};
 use crate::sim::log::Log;
@@ -65,11 +65,6 @@ impl ReplayData {
             refusals,
         }
     }
-}
-
-/// Module `n`'s index among the page's modules `names`.
-fn index_of(names: &[String], n: &str) -> Option<usize> {
-    names.iter().position(|x| x == n)
 }
 
 /// The modules shown: the logged ones, then any other module the protocol trace names (and
