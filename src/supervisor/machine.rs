@@ -13,9 +13,10 @@
 //! ```
 //!
 //! Each leaf owns an [`Active`] as state-local data: its spec index, its typed generator, its
-//! target peer and berth, and the `HeldFor` timers of its invariants and termination. Three
-//! events per step, in order: every `Command`, one `Tick` (invariants, then termination), one
-//! `Output` (reference + blend; superstates add the thrust and coupling flags on the way up).
+//! target peer and berth, and the `HeldFor` timers of its invariants and termination. Per step,
+//! in order: every `Command`, then one `Step`: the tick (invariants, then termination) and, if
+//! it did not switch, the output (reference + blend; superstates add the thrust and coupling
+//! flags on the way up); after a switch the new state gets an `Output` of its own.
 
 #![allow(missing_docs)] // statig generates the `State`/`Superstate` enums.
 
@@ -42,8 +43,11 @@ const INITIAL_OFF: usize = usize::MAX;
 pub(crate) enum Event<'a> {
     /// A command from a protocol automaton or an operator.
     Command(&'a ResolvedCommand),
-    /// Evaluate invariants and termination.
-    Tick,
+    /// Evaluate invariants and termination (the tick), then, if they changed nothing, produce
+    /// the set point, in one dispatch (one walk through the machine a step instead of two). A
+    /// tick that transitions (or fails) leaves [`StepCtx::output_done`] false, and the caller
+    /// sends `Output` to the new state.
+    Step,
     /// Produce the set point.
     Output,
 }
@@ -54,6 +58,9 @@ pub(crate) struct StepCtx<'a> {
     pub events: &'a mut Vec<SupervisorEvent>,
     pub out: Setpoint,
     pub error: Option<SupervisorError>,
+    /// Set when a state produced this step's set point (`Output`, or `Step` without a
+    /// transition).
+    pub output_done: bool,
 }
 
 /// State-local data of an active manoeuvre.
@@ -197,8 +204,7 @@ impl Hsm {
     ) -> Outcome<State> {
         match event {
             Event::Command(c) => self.command(c, context),
-            Event::Tick => Handled,
-            Event::Output => {
+            Event::Output | Event::Step => {
                 self.output(m, context);
                 Handled
             }
@@ -211,18 +217,17 @@ impl Hsm {
     fn engaged(&mut self, context: &mut StepCtx<'_>, event: &Event<'_>) -> Outcome<State> {
         match event {
             Event::Command(c) => self.command(c, context),
-            Event::Output => {
+            Event::Output | Event::Step => {
                 context.out.thrust_enabled = true;
                 Handled
             }
-            Event::Tick => Handled,
         }
     }
 
     /// Coordinated: modes that use the neighbour coupling (eqs 17–19).
     #[superstate(superstate = "engaged")]
     fn coordinated(context: &mut StepCtx<'_>, event: &Event<'_>) -> Outcome<State> {
-        if let Event::Output = event {
+        if let Event::Output | Event::Step = event {
             context.out.coupling = true;
         }
         Super
@@ -479,11 +484,18 @@ impl Hsm {
     ) -> Outcome<State> {
         match event {
             Event::Command(_) => Super,
-            Event::Tick => self.tick(m, context),
             Event::Output => {
                 self.output(m, context);
                 Super
             }
+            Event::Step => match self.tick(m, context) {
+                // no transition and no error: the set point from this state, as `Output`
+                Handled if context.error.is_none() => {
+                    self.output(m, context);
+                    Super
+                }
+                other => other,
+            },
         }
     }
 
@@ -610,6 +622,7 @@ impl Hsm {
             }
         };
         self.last_output = Some((r, t));
+        context.output_done = true;
         context.out = Setpoint {
             reference: r,
             thrust_enabled: false,

@@ -246,6 +246,7 @@ impl Supervisor {
                 blending: false,
             },
             error: None,
+            output_done: false,
         };
         if let Some(c) = self.start_cmd.take() {
             self.sm.handle_with_context(&Event::Command(&c), &mut sc);
@@ -259,13 +260,16 @@ impl Supervisor {
                 return Err(e);
             }
         }
-        self.sm.handle_with_context(&Event::Tick, &mut sc);
+        // Tick and Output in one dispatch; Output again only if the Tick switched manoeuvre
+        self.sm.handle_with_context(&Event::Step, &mut sc);
         if let Some(e) = sc.error.take() {
             return Err(e);
         }
-        self.sm.handle_with_context(&Event::Output, &mut sc);
-        if let Some(e) = sc.error.take() {
-            return Err(e);
+        if !sc.output_done {
+            self.sm.handle_with_context(&Event::Output, &mut sc);
+            if let Some(e) = sc.error.take() {
+                return Err(e);
+            }
         }
         Ok(sc.out)
     }
