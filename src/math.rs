@@ -50,16 +50,109 @@ pub fn all_finite(v: &Vec3) -> bool {
     all_finite_slice(v.as_slice())
 }
 
-/// True when every value is finite, without a branch per value: a value is ±∞ or NaN exactly
-/// when its exponent bits are all ones, and the test is an integer OR over the slice (which
-/// the compiler vectorises). The per-step input checks use it as their fast path and search
+/// True when every value is finite, without a branch per value: the sum of x − x over the
+/// slice is 0 exactly when every x is finite (NaN otherwise). The per-step input checks use it as their fast path and search
 /// for the offending value only when it fails.
 #[inline]
 pub fn all_finite_slice(xs: &[f64]) -> bool {
-    const EXPONENT: u64 = 0x7FF0_0000_0000_0000;
-    xs.iter().fold(0u64, |acc, x| {
-        acc | u64::from(x.to_bits() & EXPONENT == EXPONENT)
-    }) == 0
+    // x − x: +0 for a finite x, NaN for ±∞ and NaN (see `non_finite_probe`)
+    xs.iter().fold(0.0, |acc, &x| acc + nan_unless_finite(x)) == 0.0
+}
+
+/// NaN when some component of `v` is ±∞ or NaN, else 0: x − x is +0 for every finite x and
+/// NaN otherwise, so a sum of these over a step's inputs is 0 exactly when all of them are
+/// finite (two instructions a value, no branch, no copy). The per-step input checks use it.
+#[inline]
+pub fn non_finite_probe(v: &Vec3) -> f64 {
+    nan_unless_finite(v.x) + nan_unless_finite(v.y) + nan_unless_finite(v.z)
+}
+
+/// x − x: +0 for a finite x, NaN for ±∞ and NaN (the one-value [`non_finite_probe`]).
+#[inline]
+#[allow(
+    clippy::eq_op,
+    reason = "x − x is the test: NaN exactly when x is not finite"
+)]
+pub fn nan_unless_finite(x: f64) -> f64 {
+    x - x
+}
+
+/// The squared distance `x² + y²` against `r²` with a 0.1 % margin either side, when that
+/// decides how `x.hypot(y)` compares with `r`: `Some(true)` if surely below, `Some(false)`
+/// if surely above, `None` when too close to call (or `r` is not a positive normal radius, or
+/// a value is NaN). The squares' rounding error is ~1e-16 relative and `hypot`'s below one ulp,
+/// far inside the margin, so the answer is the one `hypot` would give.
+#[inline]
+fn hypot_vs(x: f64, y: f64, r: f64) -> Option<bool> {
+    let (s, r2) = (x * x + y * y, r * r);
+    if !(r > 0.0 && r2.is_finite() && r2 >= 1e-200) {
+        return None;
+    }
+    if s < r2 * 0.999 {
+        Some(true)
+    } else if s > r2 * 1.001 {
+        Some(false)
+    } else {
+        None
+    }
+}
+
+/// `x.hypot(y) < r`, exactly, without the libm call unless the squares are within 0.1 % of
+/// `r²` (the per-step gate and condition tests).
+#[inline]
+pub fn hypot_below(x: f64, y: f64, r: f64) -> bool {
+    match hypot_vs(x, y, r) {
+        Some(below) => below,
+        None => x.hypot(y) < r,
+    }
+}
+
+/// `x.hypot(y) > r`, exactly, without the libm call unless the squares are within 0.1 % of
+/// `r²`.
+#[inline]
+pub fn hypot_above(x: f64, y: f64, r: f64) -> bool {
+    match hypot_vs(x, y, r) {
+        Some(below) => !below,
+        None => x.hypot(y) > r,
+    }
+}
+
+/// A rotation J(ψ) kept for the last angle it was asked for: a value that changes rarely (the
+/// formation heading) is rotated by without a `sin_cos` per step. The matrix is the one
+/// [`rotation`] returns for that angle, bit for bit.
+#[derive(Clone, Copy, Debug)]
+pub struct RotationCache {
+    psi_bits: u64,
+    sin: f64,
+    cos: f64,
+}
+
+impl Default for RotationCache {
+    fn default() -> Self {
+        // NaN bits no angle compares equal to as a value; the first `get` fills the cache
+        Self {
+            psi_bits: f64::NAN.to_bits(),
+            sin: f64::NAN,
+            cos: f64::NAN,
+        }
+    }
+}
+
+impl RotationCache {
+    /// J(ψ), from the cache when `psi` is the last angle (bit for bit).
+    #[inline]
+    pub fn get(&mut self, psi: f64) -> Mat3 {
+        if psi.to_bits() != self.psi_bits || psi.is_nan() {
+            let (s, c) = psi.sin_cos();
+            *self = Self {
+                psi_bits: psi.to_bits(),
+                sin: s,
+                cos: c,
+            };
+        }
+        let (s, c) = (self.sin, self.cos);
+        Mat3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0)
+    }
 }
 
 /// The SplitMix64 finaliser: a bijective mix of 64 bits, used to derive independent seeds from
@@ -98,6 +191,55 @@ mod tests {
             assert!(e.norm() < 1e-14);
             assert!((j.determinant() - 1.0).abs() < 1e-14);
         }
+    }
+
+    #[test]
+    fn hypot_comparisons_agree_with_hypot() {
+        let r = 0.5;
+        for i in -300..=300 {
+            for j in [
+                -0.7,
+                -0.3,
+                0.0,
+                1e-170,
+                0.2,
+                0.35355339059327373,
+                0.499,
+                0.5,
+            ] {
+                let x = i as f64 * 0.0021;
+                assert_eq!(hypot_below(x, j, r), x.hypot(j) < r, "{x} {j}");
+                assert_eq!(hypot_above(x, j, r), x.hypot(j) > r, "{x} {j}");
+            }
+        }
+        for (x, y, r) in [
+            (f64::NAN, 0.0, 1.0),
+            (f64::INFINITY, 0.0, 1.0),
+            (3.0, 4.0, 5.0),
+            (3.0, 4.0, -1.0),
+            (1e200, 1e200, 1e300),
+            (1e-160, 0.0, 1e-160),
+        ] {
+            assert_eq!(hypot_below(x, y, r), x.hypot(y) < r, "{x} {y} {r}");
+            assert_eq!(hypot_above(x, y, r), x.hypot(y) > r, "{x} {y} {r}");
+        }
+    }
+
+    #[test]
+    fn rotation_cache_is_rotation_bit_for_bit() {
+        let mut c = RotationCache::default();
+        for psi in [0.3, 0.3, -2.0, f64::NAN, 0.0, -0.0, 1e9] {
+            let (a, b) = (c.get(psi), rotation(psi));
+            for k in 0..9 {
+                assert_eq!(a[k].to_bits(), b[k].to_bits(), "{psi}");
+            }
+        }
+        assert_eq!(non_finite_probe(&Vec3::new(1.0, -2.0, f64::MAX)), 0.0);
+        assert!(non_finite_probe(&Vec3::new(1.0, f64::NAN, 3.0)).is_nan());
+        assert!(non_finite_probe(&Vec3::new(1.0, 2.0, f64::NEG_INFINITY)).is_nan());
+        assert!(all_finite_slice(&[0.0, -0.0, 1e308, -5e-324]));
+        assert!(!all_finite_slice(&[0.0, f64::INFINITY]));
+        assert!(!all_finite_slice(&[f64::NAN, 1.0]));
     }
 
     #[test]

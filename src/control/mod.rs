@@ -529,8 +529,9 @@ impl Controller for Dsc {
 /// Reject NaN/∞ inputs (shared by every law; the time step is a checked [`TimeStep`]).
 pub(crate) fn check_input(input: &ControlInput) -> Result<(), ControlError> {
     let r = input.reference;
-    // fast path (every step): all 21 numbers finite, without a branch per value
-    let vs = [
+    // fast path (every step): all 21 numbers finite, without a branch per value (and
+    // without copying them into one slice first)
+    let probe = [
         &input.eta,
         &input.nu,
         &r.eta,
@@ -538,12 +539,10 @@ pub(crate) fn check_input(input: &ControlInput) -> Result<(), ControlError> {
         &r.eta_ddot,
         &input.coupling,
         &input.feedforward,
-    ];
-    let mut all = [0.0; 21];
-    for (k, v) in vs.iter().enumerate() {
-        all[3 * k..3 * k + 3].copy_from_slice(v.as_slice());
-    }
-    if crate::math::all_finite_slice(&all) {
+    ]
+    .iter()
+    .fold(0.0, |acc, v| acc + crate::math::non_finite_probe(v));
+    if probe == 0.0 {
         return Ok(());
     }
     for (what, v) in [

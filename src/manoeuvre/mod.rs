@@ -91,23 +91,12 @@ impl<'a> ManoeuvreContext<'a> {
     /// Check every number is finite (`dt_s` is a [`TimeStep`], checked when it was built).
     pub fn validate(&self) -> Result<(), ManoeuvreError> {
         // fast path (every step): all finite, checked without a branch per value
-        let (e, n) = (&self.eta, &self.nu);
-        let slot = self.slot.map_or([0.0; 7], |s| {
-            let (o, c) = (s.offset, s.centroid);
-            [o.x, o.y, o.z, c.x, c.y, c.z, s.heading_rad]
+        use crate::math::non_finite_probe as nf;
+        let scalars = Vec3::new(self.t_s, self.wind_from_rad, self.wind_speed_m_per_s);
+        let slot = self.slot.map_or(0.0, |s| {
+            nf(&s.offset) + nf(&s.centroid) + crate::math::nan_unless_finite(s.heading_rad)
         });
-        let scalars = [
-            self.t_s,
-            self.wind_from_rad,
-            self.wind_speed_m_per_s,
-            e.x,
-            e.y,
-            e.z,
-            n.x,
-            n.y,
-            n.z,
-        ];
-        if crate::math::all_finite_slice(&scalars) && crate::math::all_finite_slice(&slot) {
+        if nf(&scalars) + nf(&self.eta) + nf(&self.nu) + slot == 0.0 {
             return Ok(());
         }
         let bad = |what: &str, v: f64| ManoeuvreError::NonFinite {

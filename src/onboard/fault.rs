@@ -11,7 +11,7 @@
 //! really is elsewhere, e.g. after a long coast); a constant wild offset lasting longer than
 //! that is therefore eventually believed: the gate has no redundant sensor to tell them apart.
 
-use crate::math::{Vec3, rotation, wrap_angle};
+use crate::math::{Vec3, hypot_above, non_finite_probe, rotation, wrap_angle};
 use crate::plant::HullState;
 use crate::plant::sensor::Measurement;
 use crate::units::TimeStep;
@@ -92,7 +92,7 @@ impl MeasurementGate {
     }
 
     fn classify(&mut self, m: &Measurement, est: &HullState, dt: f64) -> Option<Rejection> {
-        if !(m.eta.iter().chain(m.nu.iter()).all(|x| x.is_finite())) {
+        if non_finite_probe(&m.eta) + non_finite_probe(&m.nu) != 0.0 {
             self.identical = 0;
             return Some(Rejection::NonFinite);
         }
@@ -106,7 +106,8 @@ impl MeasurementGate {
         }
         let d = rotation(est.eta.z) * est.nu * dt;
         let (px, py, pz) = (est.eta.x + d.x, est.eta.y + d.y, est.eta.z + d.z);
-        let far = (m.eta.x - px).hypot(m.eta.y - py) > GATE_POS_M
+        // `hypot_above`: `hypot(..) > GATE_POS_M`, exactly, without the libm call
+        let far = hypot_above(m.eta.x - px, m.eta.y - py, GATE_POS_M)
             || wrap_angle(m.eta.z - pz).abs() > GATE_YAW_RAD;
         if !far {
             self.far_consistent_s = 0.0;

@@ -2,7 +2,7 @@
 
 use super::{Condition, MAX_HELD_FOR, PeerRef, Timers};
 use crate::manoeuvre::{ManoeuvreContext, ManoeuvreError};
-use crate::math::{Vec3, pose_error, rotation, wrap_angle};
+use crate::math::{Vec3, hypot_below, pose_error, rotation, wrap_angle};
 use crate::types::{ModuleIndex, PeerState};
 
 /// What a condition is evaluated against: the step context plus the manoeuvre's own data.
@@ -111,8 +111,37 @@ impl Condition {
                 Ok(any)
             }
             Condition::Not { condition, .. } => Ok(!condition.eval(env, timers, cursor)?),
-            leaf => Ok(leaf.leaf(env)?.0),
+            leaf => leaf.holds(env),
         }
+    }
+
+    /// A leaf's verdict alone, the per-step path: the same answer as `self.leaf(env)?.0`
+    /// without building the measurement (and, for the distance tests, without `hypot`:
+    /// [`hypot_below`] decides on the squares unless they are within 0.1 % of the bound).
+    #[inline]
+    fn holds(&self, env: &EvalEnv<'_>) -> Result<bool, ManoeuvreError> {
+        let ctx = env.ctx;
+        Ok(match self {
+            Condition::PoseErrorBelow { pos_m, yaw_rad, .. } => {
+                let e = pose_error(&ctx.eta, &env.goal);
+                hypot_below(e.x, e.y, *pos_m) && e.z.abs() < *yaw_rad
+            }
+            Condition::SpeedBelow {
+                m_per_s,
+                yaw_rate_rad_per_s,
+                ..
+            } => hypot_below(ctx.nu.x, ctx.nu.y, *m_per_s) && ctx.nu.z.abs() < *yaw_rate_rad_per_s,
+            Condition::NeighboursFresherThan { s, .. } => {
+                let oldest = ctx
+                    .peers
+                    .iter()
+                    .filter(|p| !p.lost)
+                    .map(|p| p.state.map_or(f64::INFINITY, |st| ctx.t_s - st.stamp_s))
+                    .fold(0.0, f64::max);
+                oldest.is_finite() && oldest < *s
+            }
+            other => other.leaf(env)?.0,
+        })
     }
 
     /// Evaluate a leaf: (satisfied, measurement).
