@@ -147,6 +147,8 @@ pub struct Environment {
     /// The drift process's factors for the last step length: (dt (s), φ = e^{−dt/T},
     /// √(1 − φ²)), computed once per step length instead of every step.
     drift_factors: (f64, f64, f64),
+    /// The spec's current, Earth-fixed (m/s): constant, computed once.
+    current_earth: Vec3,
 }
 
 impl Environment {
@@ -154,11 +156,12 @@ impl Environment {
     pub fn new(spec: EnvironmentSpec, seed: u64) -> Result<Self, EnvironmentError> {
         spec.validate()?;
         Ok(Self {
-            spec,
             gm: Vec3::zeros(),
             rng: ChaCha8Rng::seed_from_u64(seed),
             unit: Normal::new(0.0, 1.0).expect("unit normal"),
             drift_factors: (f64::NAN, 0.0, 0.0),
+            current_earth: spec.current.earth_velocity(),
+            spec,
         })
     }
 
@@ -187,7 +190,7 @@ impl Environment {
 
     /// Earth-fixed current velocity (m/s).
     pub fn current_earth(&self) -> Vec3 {
-        self.spec.current.earth_velocity()
+        self.current_earth
     }
 
     /// Body-frame wind load at heading ψ (N, N, N·m), body length `length_m`.

@@ -8,7 +8,7 @@ pub mod vessel;
 pub use environment::{Environment, EnvironmentSpec};
 pub use vessel::{VesselModel, VesselParams, VesselSpec};
 
-use crate::math::{Vec3, rotation, wrap_angle};
+use crate::math::{Mat3, Vec3, rotation, wrap_angle};
 
 /// The state of one hull: η (Earth-fixed pose) and ν (body velocity).
 #[derive(Clone, Copy, Debug, PartialEq, Default, serde::Serialize, serde::Deserialize)]
@@ -30,7 +30,27 @@ pub fn derivative(
     load_earth: &Vec3,
     current_earth: &Vec3,
 ) -> (Vec3, Vec3) {
-    let j = rotation(s.eta.z);
+    derivative_rotated(
+        model,
+        s,
+        &rotation(s.eta.z),
+        tau_body,
+        load_earth,
+        current_earth,
+    )
+}
+
+/// [`derivative`] with J(ψ) of `s` given (`j` must be `rotation(s.eta.z)`): a host that
+/// already rotated by the hull's heading this step hands it on instead of a second `sin_cos`.
+#[inline]
+pub fn derivative_rotated(
+    model: &VesselModel,
+    s: &HullState,
+    j: &Mat3,
+    tau_body: &Vec3,
+    load_earth: &Vec3,
+    current_earth: &Vec3,
+) -> (Vec3, Vec3) {
     let jt = j.transpose();
     let nu_c = jt * current_earth;
     let nu_r = s.nu - nu_c;
@@ -48,12 +68,35 @@ pub fn rk4_step(
     current_earth: &Vec3,
     h: f64,
 ) -> HullState {
+    rk4_step_rotated(
+        model,
+        s,
+        &rotation(s.eta.z),
+        tau_body,
+        load_earth,
+        current_earth,
+        h,
+    )
+}
+
+/// [`rk4_step`] with J(ψ) of the start state given (`j0` must be `rotation(s.eta.z)`): the
+/// first stage reuses it (the same numbers, one `sin_cos` fewer per step).
+#[inline]
+pub fn rk4_step_rotated(
+    model: &VesselModel,
+    s: &HullState,
+    j0: &Mat3,
+    tau_body: &Vec3,
+    load_earth: &Vec3,
+    current_earth: &Vec3,
+    h: f64,
+) -> HullState {
     let f = |st: &HullState| derivative(model, st, tau_body, load_earth, current_earth);
     let add = |st: &HullState, k: &(Vec3, Vec3), a: f64| HullState {
         eta: st.eta + k.0 * a,
         nu: st.nu + k.1 * a,
     };
-    let k1 = f(s);
+    let k1 = derivative_rotated(model, s, j0, tau_body, load_earth, current_earth);
     let k2 = f(&add(s, &k1, 0.5 * h));
     let k3 = f(&add(s, &k2, 0.5 * h));
     let k4 = f(&add(s, &k3, h));

@@ -21,7 +21,7 @@ use super::log::{Log, LogRow};
 use super::scenario::{EventAction, Scenario};
 use super::summary::{EdgeSummary, ErrorStats, ModuleSummary, StatsWindow, record_edge};
 use crate::formation::Formation;
-use crate::math::{Vec3, pose_error, rotation};
+use crate::math::{RotationCache, Vec3, pose_error, rotation};
 use crate::network::NetworkStats;
 use crate::onboard::{ActuatorCommand, MAX_NEIGHBOURS, OnboardError};
 use crate::plant::VesselModel;
@@ -67,6 +67,9 @@ pub(crate) struct WorldModule {
     edge_count: usize,
     /// The formation rotation of the last step (rad).
     rotation_rad: f64,
+    /// J(formation heading) of the last edge metrics (the heading changes only with
+    /// RotateIntoWind).
+    heading_rotation: RotationCache,
 }
 
 impl WorldModule {
@@ -86,8 +89,10 @@ impl WorldModule {
     pub fn record_edges(&mut self, pose_of: impl Fn(usize) -> Vec3, heading0: f64) {
         let eta = self.hull.state().eta;
         let heading = heading0 + self.rotation_rad;
+        let j = self.heading_rotation.get(heading);
         for e in &mut self.edges[..self.edge_count] {
-            record_edge(&mut e.stats, &eta, &pose_of(e.b), &e.delta, heading);
+            // δ_ab in the Earth frame: `Formation::delta_earth(δ, heading)`, J(heading) δ
+            record_edge(&mut e.stats, &eta, &pose_of(e.b), &(j * e.delta));
         }
     }
 }
@@ -154,7 +159,9 @@ impl StepContext {
         // metrics on the true LF pose, body-frame error (against the last set point)
         let eta = m.hull.state().eta;
         let e = pose_error(&eta, &applied.reference_eta);
-        let eb = rotation(eta.z).transpose() * Vec3::new(e.x, e.y, 0.0);
+        // J(ψ) of the true heading: the body-frame error here and RK4's first stage below
+        let j = rotation(eta.z);
+        let eb = j.transpose() * Vec3::new(e.x, e.y, 0.0);
         let err = Vec3::new(eb.x, eb.y, e.z);
         if applied.record_stats {
             m.stats.record(
@@ -178,7 +185,10 @@ impl StepContext {
                 mode: applied.spec,
             });
         }
-        if !m.hull.integrate(&self.model, t_s, self.step.get()) {
+        if !m
+            .hull
+            .integrate_rotated(&self.model, t_s, self.step.get(), &j)
+        {
             return Err(SimError::Diverged {
                 module: self.names[i].clone(),
                 t: t_s,
@@ -247,6 +257,7 @@ impl Stepper {
                 edges: [OwnedEdge::default(); MAX_NEIGHBOURS],
                 edge_count: 0,
                 rotation_rad: 0.0,
+                heading_rotation: RotationCache::default(),
             })
             .collect();
         let g = &formation.graph;

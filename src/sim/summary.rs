@@ -84,19 +84,12 @@ pub struct StatsWindow {
 
 /// Record one step of a formation edge (a, b) into its running figures `[peak position
 /// error (m), peak yaw error (rad), last position error (m)]`: the error of the relative pose
-/// η_a − η_b against δ_ab of eqs (17)–(19) rotated to the formation heading `heading_rad`.
+/// η_a − η_b against δ_ab of eqs (17)–(19) rotated to the formation heading (`delta_earth`:
+/// `Formation::delta_earth(δ_ab, heading)`, which the caller keeps while the heading holds).
 /// Shared by the simulator and the distributed world, so both report the same figures.
-pub(crate) fn record_edge(
-    stats: &mut [f64; 3],
-    eta_a: &Vec3,
-    eta_b: &Vec3,
-    delta: &Vec3,
-    heading_rad: f64,
-) {
-    let rel = crate::math::pose_error(
-        &crate::math::pose_error(eta_a, eta_b),
-        &crate::formation::Formation::delta_earth(delta, heading_rad),
-    );
+#[inline]
+pub(crate) fn record_edge(stats: &mut [f64; 3], eta_a: &Vec3, eta_b: &Vec3, delta_earth: &Vec3) {
+    let rel = crate::math::pose_error(&crate::math::pose_error(eta_a, eta_b), delta_earth);
     let p = rel.x.hypot(rel.y);
     stats[0] = stats[0].max(p);
     stats[1] = stats[1].max(rel.z.abs());

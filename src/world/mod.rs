@@ -11,10 +11,10 @@
 
 use crate::allocation::{AllocError, MAX_THRUSTERS, ThrusterCommand, ThrusterSpec, Thrusters};
 use crate::estimation::{EstimationError, WaveMotion};
-use crate::math::{Vec3, all_finite, rotation};
+use crate::math::{Mat3, Vec3, all_finite, rotation};
 use crate::onboard::{ActuatorCommand, ActuatorFeedback};
 use crate::plant::sensor::{Measurement, Sensor, SensorFaultKind};
-use crate::plant::{Environment, HullState, VesselModel, rk4_step};
+use crate::plant::{Environment, HullState, VesselModel, rk4_step_rotated};
 use crate::units::TimeStep;
 
 /// Largest |x|, |y| of a hull before the run is declared diverged (m): ten times the largest
@@ -227,6 +227,14 @@ impl Hull {
     /// ([`MAX_STATE_POS_M`], [`MAX_STATE_VEL`]): a diverging run stops there instead of
     /// carrying ~1e308 into the metrics and plots.
     pub fn integrate(&mut self, model: &VesselModel, t_s: f64, dt: f64) -> bool {
+        let j = rotation(self.state.eta.z);
+        self.integrate_rotated(model, t_s, dt, &j)
+    }
+
+    /// [`Self::integrate`] with J(ψ) of the hull's present heading given (`j` must be
+    /// `rotation(self.state().eta.z)`, e.g. the one the host took the body-frame error with):
+    /// the same numbers, one `sin_cos` fewer.
+    pub fn integrate_rotated(&mut self, model: &VesselModel, t_s: f64, dt: f64, j: &Mat3) -> bool {
         let mut load = self.env.advance(dt);
         self.loads.retain(|l| l.until > t_s);
         for l in &self.loads {
@@ -234,9 +242,10 @@ impl Hull {
         }
         let wind_body = self.env.wind_body(self.state.eta.z, model.params.length_m);
         let current = self.env.current_earth();
-        self.state = rk4_step(
+        self.state = rk4_step_rotated(
             model,
             &self.state,
+            j,
             &(self.tau + wind_body),
             &load,
             &current,
