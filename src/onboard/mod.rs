@@ -44,15 +44,14 @@ use crate::allocation::{AllocError, Allocator, MAX_THRUSTERS, ThrusterCommand};
 use crate::control::coordinated::coupling_sum_count;
 use crate::control::{ControlError, ControlInput, Controller, Dsc, saturate};
 use crate::estimation::EstimationError;
-use crate::formation::Formation;
 use crate::manoeuvre::{
     Condition, EvalEnv, FormationSlot, ManoeuvreContext, ManoeuvreError, PeerView, Timers,
 };
-use crate::math::Vec3;
+use crate::math::{RotationCache, Vec3};
 use crate::plant::HullState;
 use crate::protocol::instance::ProtocolInstance;
 use crate::protocol::instance::StepOutput;
-use crate::supervisor::{Supervisor, SupervisorError};
+use crate::supervisor::{Setpoint, Supervisor, SupervisorError};
 use crate::types::{ModuleIndex, PeerState, Reference, ResolvedCommand, SpecId, SupervisorEvent};
 use crate::units::TimeStep;
 
@@ -191,6 +190,9 @@ pub struct OnboardStack {
     reference: Reference,
     coordinated: bool,
     rotation: f64,
+    /// J(formation heading) of the last coupling (the heading changes only with
+    /// RotateIntoWind).
+    heading_rotation: RotationCache,
     commands: Vec<ResolvedCommand>,
     pending_events: Vec<SupervisorEvent>,
     proto_out: StepOutput,
@@ -267,6 +269,7 @@ impl OnboardStack {
             reference: Reference::hold(c.start),
             coordinated: false,
             rotation: 0.0,
+            heading_rotation: RotationCache::default(),
             commands,
             pending_events: Vec::with_capacity(8),
             proto_out: StepOutput {
@@ -357,8 +360,24 @@ impl OnboardStack {
         out.messages.clear();
         out.events.clear();
         out.trace.clear();
-        let dt = self.dt;
-        // 1. inbox
+        self.receive(inputs)?;
+        self.step_protocol(now, inputs, out);
+        // 3. estimator, behind the sensor-fault gate (issue 12, fault.rs): a NaN, wild or
+        // frozen reading is replaced by the estimate's own one-step prediction (coasting)
+        let measurement = self
+            .gate
+            .check(&inputs.measurement, &self.estimate, self.dt);
+        let (estimate, feedforward) =
+            self.estimator
+                .update(&measurement, &inputs.feedback.tau, self.dt)?;
+        self.estimate = estimate;
+        let sp = self.supervise(now, out)?;
+        self.actuate(inputs, &sp, feedforward, out)
+    }
+
+    /// 1. Neighbour states into the inbox (newest kept), modules declared lost, thruster
+    ///    health, the host's manoeuvre commands queued.
+    fn receive(&mut self, inputs: &Inputs) -> Result<(), OnboardError> {
         for m in inputs.messages {
             if let Payload::State(st, c) = m.payload
                 && let Some(k) = self.neighbours.iter().position(|n| n.module == m.from)
@@ -382,7 +401,13 @@ impl OnboardStack {
             }
         }
         self.commands.extend_from_slice(inputs.commands);
-        // 2. protocol
+        Ok(())
+    }
+
+    /// 2. The protocol instance (if any): timers, messages, lost modules, the supervisor's
+    ///    events of the previous step, operator commands, conditions of the previous step; its
+    ///    sends go out, its manoeuvre commands are queued after the host's.
+    fn step_protocol(&mut self, now: f64, inputs: &Inputs, out: &mut Outputs) {
         if let Some(p) = &mut self.protocol {
             let po = &mut self.proto_out;
             po.clear();
@@ -424,21 +449,19 @@ impl OnboardStack {
             }
         }
         self.pending_events.clear();
-        // 3. estimator, behind the sensor-fault gate (issue 12, fault.rs): a NaN, wild or
-        // frozen reading is replaced by the estimate's own one-step prediction (coasting)
-        let measurement = self.gate.check(&inputs.measurement, &self.estimate, dt);
-        let (estimate, feedforward) =
-            self.estimator
-                .update(&measurement, &inputs.feedback.tau, dt)?;
-        self.estimate = estimate;
-        // the manoeuvre layer's view
+    }
+
+    /// 4.–5. The manoeuvre layer's view of this step (estimate, peers, formation slot), the
+    ///    named protocol conditions on it, and the supervisor's set point.
+    fn supervise(&mut self, now: f64, out: &mut Outputs) -> Result<Setpoint, OnboardError> {
+        let n = self.neighbours.len();
         let mut views = [PeerView {
             module: ModuleIndex::MAX,
             name: "",
             state: None,
             lost: false,
         }; MAX_NEIGHBOURS];
-        for (k, ((n, st), &lost)) in self
+        for (k, ((nb, st), &lost)) in self
             .neighbours
             .iter()
             .zip(self.inbox.iter())
@@ -446,8 +469,8 @@ impl OnboardStack {
             .enumerate()
         {
             views[k] = PeerView {
-                module: n.module,
-                name: &n.name,
+                module: nb.module,
+                name: &nb.name,
                 state: if lost { None } else { st.map(|(p, _)| p) },
                 lost,
             };
@@ -459,10 +482,10 @@ impl OnboardStack {
         };
         let ctx = ManoeuvreContext {
             t_s: now,
-            dt_s: dt,
+            dt_s: self.dt,
             eta: self.estimate.eta,
             nu: self.estimate.nu,
-            peers: &views[..self.neighbours.len()],
+            peers: &views[..n],
             wind_from_rad: self.wind.from_rad,
             wind_speed_m_per_s: self.wind.speed_m_per_s,
             slot: Some(slot),
@@ -493,9 +516,22 @@ impl OnboardStack {
         self.reference = sp.reference;
         self.coordinated = sp.coupling;
         self.rotation = sp.formation_rotation_rad;
-        // 6. coupling (eqs 17–19, δ_ij rotated with the formation), DSC, allocation
+        Ok(sp)
+    }
+
+    /// 6. The coupling (eqs 17–19, δ_ij rotated with the formation), the DSC law, and the
+    ///    allocation to thrusters (or per-axis saturation); the status.
+    fn actuate(
+        &mut self,
+        inputs: &Inputs,
+        sp: &Setpoint,
+        feedforward: Vec3,
+        out: &mut Outputs,
+    ) -> Result<(), OnboardError> {
+        let dt = self.dt;
         let heading = self.frame.heading0_rad + self.rotation;
         let (coupling, neighbour_count) = if self.coordinated {
+            let j = self.heading_rotation.get(heading);
             // only neighbours that are themselves in a coordinated mode are in the formation
             coupling_sum_count(
                 &self.estimate.eta,
@@ -505,8 +541,9 @@ impl OnboardStack {
                     .zip(self.lost.iter())
                     .filter(|(_, lost)| !**lost)
                     .filter_map(|((n, p), _)| {
-                        p.filter(|(_, c)| *c)
-                            .map(|(p, _)| (p.eta, Formation::delta_earth(&n.delta, heading)))
+                        // `Formation::delta_earth(δ, heading)` = J(heading) δ, J kept while
+                        // the heading holds
+                        p.filter(|(_, c)| *c).map(|(p, _)| (p.eta, j * n.delta))
                     }),
             )
         } else {
