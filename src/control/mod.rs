@@ -433,9 +433,17 @@ pub enum Dsc {
 pub type FeedbackLaw = Dsc;
 
 impl Dsc {
-    /// Build the controller of `spec` for vessel `p`.
+    /// Build the controller of `spec` for vessel `p` (the believed model: `p` with
+    /// `spec.model_error` applied, [`ControllerModel::from_params`]).
     pub fn from_spec(spec: &ControllerSpec, p: &VesselParams) -> Result<Self, ControlError> {
-        let model = ControllerModel::from_params(p, &spec.model_error)?;
+        Self::from_model(spec, ControllerModel::from_params(p, &spec.model_error)?)
+    }
+
+    /// Build the controller of `spec` over `model`, the believed model with the model error
+    /// already applied (a host that builds it once for the fleet, and hands the same value to
+    /// the observer, `sim::resolve`'s `VesselClass::believed`); `spec.model_error` is not
+    /// applied again.
+    pub fn from_model(spec: &ControllerSpec, model: ControllerModel) -> Result<Self, ControlError> {
         let ff = spec.damping_feedforward;
         let mut lp = CouplingFilter::new(spec.coupling_filter_s)?;
         lp.weighting = coordinated::CouplingShaper::new(spec.coupling_weighting)?;

@@ -429,8 +429,9 @@ pub(crate) fn build_parts(
     SimError,
 > {
     let c = &r.class;
+    // the believed model of the class (the model error applied once, in `resolve`)
     let controller =
-        Dsc::from_spec(&c.controller, &c.model.params).map_err(|source| SimError::Control {
+        Dsc::from_model(&c.controller, c.believed.clone()).map_err(|source| SimError::Control {
             module: m.name.clone(),
             source,
         })?;
