@@ -50,9 +50,12 @@ pub struct Hull {
     state: HullState,
     env: Environment,
     sensor: Sensor,
-    waves: Option<WaveMotion>,
+    /// Boxed: the JONSWAP tables (~1.5 KB) stay out of the hull's lines, and a hull without
+    /// waves carries a pointer's worth.
+    waves: Option<Box<WaveMotion>>,
     last_wave: Option<Vec3>,
-    thrusters: Option<Thrusters>,
+    /// Boxed: ~1 KB of per-thruster tables out of the hull's lines (one pointer without).
+    thrusters: Option<Box<Thrusters>>,
     loads: Vec<ActiveLoad>,
     tau: Vec3,
     /// Active sensor fault and when it ends (s).
@@ -76,9 +79,11 @@ impl Hull {
             },
             env,
             sensor,
-            waves,
+            waves: waves.map(Box::new),
             last_wave: None,
-            thrusters: thrusters.map(Thrusters::new).transpose()?,
+            thrusters: thrusters
+                .map(|t| Thrusters::new(t).map(Box::new))
+                .transpose()?,
             loads: Vec::with_capacity(4),
             tau: Vec3::zeros(),
             fault: None,
@@ -98,7 +103,7 @@ impl Hull {
 
     /// The thruster bank, if the hull has thrusters.
     pub fn thrusters(&self) -> Option<&Thrusters> {
-        self.thrusters.as_ref()
+        self.thrusters.as_deref()
     }
 
     /// What the actuators report to the onboard stack.
