@@ -104,11 +104,7 @@ impl MeasurementGate {
         if self.identical + 1 >= FROZEN_STEPS {
             return Some(Rejection::Frozen);
         }
-        let d = rotation(est.eta.z) * est.nu * dt;
-        let (px, py, pz) = (est.eta.x + d.x, est.eta.y + d.y, est.eta.z + d.z);
-        // `hypot_above`: `hypot(..) > GATE_POS_M`, exactly, without the libm call
-        let far = hypot_above(m.eta.x - px, m.eta.y - py, GATE_POS_M)
-            || wrap_angle(m.eta.z - pz).abs() > GATE_YAW_RAD;
+        let far = far_from_prediction(m, est, dt);
         if !far {
             self.far_consistent_s = 0.0;
             self.last_far = None;
@@ -132,6 +128,47 @@ impl MeasurementGate {
         }
         Some(Rejection::Wild)
     }
+}
+
+/// Is `m` further than the gates from the one-step prediction η̂ + J(ψ̂) ν̂ dt
+/// ([`far_from_prediction_exact`])? The same answer, mostly without J's `sin_cos`: J only
+/// turns ν̂, so the prediction's position lies |ν̂_xy| dt from η̂, and when the triangle
+/// inequality puts the reading's distance clear of [`GATE_POS_M`] by 0.1 % either way (far
+/// beyond the rounding of coordinates below 1e9 m) the position test is settled; the heading
+/// test needs no J (its last row is (0, 0, 1): the predicted heading is ψ̂ + r̂ dt, up to the
+/// sign of a zero, which the test does not see). Anything non-finite, huge or too close to call
+/// takes the exact path.
+#[inline]
+fn far_from_prediction(m: &Measurement, est: &HullState, dt: f64) -> bool {
+    let (e, nu) = (&est.eta, &est.nu);
+    let tame = non_finite_probe(e) + non_finite_probe(nu) == 0.0
+        && e.x
+            .abs()
+            .max(e.y.abs())
+            .max(m.eta.x.abs())
+            .max(m.eta.y.abs())
+            < 1e9;
+    if tame {
+        let (ax, ay) = (m.eta.x - e.x, m.eta.y - e.y);
+        let a = (ax * ax + ay * ay).sqrt();
+        let d = (nu.x * nu.x + nu.y * nu.y).sqrt() * dt;
+        if a + d < GATE_POS_M * 0.999 {
+            return wrap_angle(m.eta.z - (e.z + nu.z * dt)).abs() > GATE_YAW_RAD;
+        }
+        if a - d > GATE_POS_M * 1.001 {
+            return true;
+        }
+    }
+    far_from_prediction_exact(m, est, dt)
+}
+
+/// The gate's test as written: the prediction η̂ + J(ψ̂) ν̂ dt, then `hypot(..) > GATE_POS_M`
+/// ([`hypot_above`], exact) or the heading off by more than [`GATE_YAW_RAD`].
+fn far_from_prediction_exact(m: &Measurement, est: &HullState, dt: f64) -> bool {
+    let d = rotation(est.eta.z) * est.nu * dt;
+    let (px, py, pz) = (est.eta.x + d.x, est.eta.y + d.y, est.eta.z + d.z);
+    hypot_above(m.eta.x - px, m.eta.y - py, GATE_POS_M)
+        || wrap_angle(m.eta.z - pz).abs() > GATE_YAW_RAD
 }
 
 #[cfg(test)]
@@ -168,6 +205,56 @@ mod tests {
         g.check(&at(0.002), &est, dt);
         g.check(&at(0.002), &est, dt);
         assert_eq!(g.last_rejection, Some(Rejection::Frozen));
+    }
+
+    #[test]
+    fn far_test_without_rotation_agrees_with_the_exact_one() {
+        let mut checked = 0;
+        for (i, psi) in [0.0, 0.7, -2.9, 3.1].into_iter().enumerate() {
+            for u in [-1.3, -0.2, 0.0, 0.05, 0.4] {
+                for r in [-0.5, 0.0, 0.3] {
+                    let est = HullState {
+                        eta: Vec3::new(10.0 * i as f64, -3.0, psi),
+                        nu: Vec3::new(u, 0.5 * u - 0.1, r),
+                    };
+                    for k in -60..=60 {
+                        for (dx, dz) in [(0.0, 0.0), (0.3, 0.19), (-0.1, -0.21), (0.2, 0.0)] {
+                            let x = k as f64 * 0.0125;
+                            let m = Measurement {
+                                eta: est.eta + Vec3::new(x, dx + 0.3 * x, dz),
+                                nu: Vec3::zeros(),
+                            };
+                            for dt in [0.01, 0.1] {
+                                assert_eq!(
+                                    far_from_prediction(&m, &est, dt),
+                                    far_from_prediction_exact(&m, &est, dt),
+                                    "{est:?} {m:?} {dt}"
+                                );
+                                checked += 1;
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        assert!(checked > 10_000);
+        // non-finite or huge: the exact path
+        let est = HullState {
+            eta: Vec3::new(f64::NAN, 0.0, 0.0),
+            nu: Vec3::zeros(),
+        };
+        assert_eq!(
+            far_from_prediction(&at(0.1), &est, 0.1),
+            far_from_prediction_exact(&at(0.1), &est, 0.1)
+        );
+        let est = HullState {
+            eta: Vec3::new(2e9, 0.0, 0.0),
+            nu: Vec3::new(f64::INFINITY, 0.0, 0.0),
+        };
+        assert_eq!(
+            far_from_prediction(&at(2e9), &est, 0.1),
+            far_from_prediction_exact(&at(2e9), &est, 0.1)
+        );
     }
 
     #[test]
