@@ -433,9 +433,17 @@ pub enum Dsc {
 pub type FeedbackLaw = Dsc;
 
 impl Dsc {
-    /// Build the controller of `spec` for vessel `p`.
+    /// Build the controller of `spec` for vessel `p` (the believed model: `p` with
+    /// `spec.model_error` applied, [`ControllerModel::from_params`]).
     pub fn from_spec(spec: &ControllerSpec, p: &VesselParams) -> Result<Self, ControlError> {
-        let model = ControllerModel::from_params(p, &spec.model_error)?;
+        Self::from_model(spec, ControllerModel::from_params(p, &spec.model_error)?)
+    }
+
+    /// Build the controller of `spec` over `model`, the believed model with the model error
+    /// already applied (a host that builds it once for the fleet, and hands the same value to
+    /// the observer, `sim::resolve`'s `VesselClass::believed`); `spec.model_error` is not
+    /// applied again.
+    pub fn from_model(spec: &ControllerSpec, model: ControllerModel) -> Result<Self, ControlError> {
         let ff = spec.damping_feedforward;
         let mut lp = CouplingFilter::new(spec.coupling_filter_s)?;
         lp.weighting = coordinated::CouplingShaper::new(spec.coupling_weighting)?;
@@ -529,8 +537,9 @@ impl Controller for Dsc {
 /// Reject NaN/∞ inputs (shared by every law; the time step is a checked [`TimeStep`]).
 pub(crate) fn check_input(input: &ControlInput) -> Result<(), ControlError> {
     let r = input.reference;
-    // fast path (every step): all 21 numbers finite, without a branch per value
-    let vs = [
+    // fast path (every step): all 21 numbers finite, without a branch per value (and
+    // without copying them into one slice first)
+    let probe = [
         &input.eta,
         &input.nu,
         &r.eta,
@@ -538,12 +547,10 @@ pub(crate) fn check_input(input: &ControlInput) -> Result<(), ControlError> {
         &r.eta_ddot,
         &input.coupling,
         &input.feedforward,
-    ];
-    let mut all = [0.0; 21];
-    for (k, v) in vs.iter().enumerate() {
-        all[3 * k..3 * k + 3].copy_from_slice(v.as_slice());
-    }
-    if crate::math::all_finite_slice(&all) {
+    ]
+    .iter()
+    .fold(0.0, |acc, v| acc + crate::math::non_finite_probe(v));
+    if probe == 0.0 {
         return Ok(());
     }
     for (what, v) in [

@@ -11,10 +11,10 @@
 
 use crate::allocation::{AllocError, MAX_THRUSTERS, ThrusterCommand, ThrusterSpec, Thrusters};
 use crate::estimation::{EstimationError, WaveMotion};
-use crate::math::{Vec3, all_finite, rotation};
+use crate::math::{Mat3, Vec3, all_finite, rotation};
 use crate::onboard::{ActuatorCommand, ActuatorFeedback};
 use crate::plant::sensor::{Measurement, Sensor, SensorFaultKind};
-use crate::plant::{Environment, HullState, VesselModel, rk4_step};
+use crate::plant::{Environment, HullState, VesselModel, rk4_step_rotated};
 use crate::units::TimeStep;
 
 /// Largest |x|, |y| of a hull before the run is declared diverged (m): ten times the largest
@@ -50,9 +50,12 @@ pub struct Hull {
     state: HullState,
     env: Environment,
     sensor: Sensor,
-    waves: Option<WaveMotion>,
+    /// Boxed: the JONSWAP tables (~1.5 KB) stay out of the hull's lines, and a hull without
+    /// waves carries a pointer's worth.
+    waves: Option<Box<WaveMotion>>,
     last_wave: Option<Vec3>,
-    thrusters: Option<Thrusters>,
+    /// Boxed: ~1 KB of per-thruster tables out of the hull's lines (one pointer without).
+    thrusters: Option<Box<Thrusters>>,
     loads: Vec<ActiveLoad>,
     tau: Vec3,
     /// Active sensor fault and when it ends (s).
@@ -76,9 +79,11 @@ impl Hull {
             },
             env,
             sensor,
-            waves,
+            waves: waves.map(Box::new),
             last_wave: None,
-            thrusters: thrusters.map(Thrusters::new).transpose()?,
+            thrusters: thrusters
+                .map(|t| Thrusters::new(t).map(Box::new))
+                .transpose()?,
             loads: Vec::with_capacity(4),
             tau: Vec3::zeros(),
             fault: None,
@@ -98,7 +103,7 @@ impl Hull {
 
     /// The thruster bank, if the hull has thrusters.
     pub fn thrusters(&self) -> Option<&Thrusters> {
-        self.thrusters.as_ref()
+        self.thrusters.as_deref()
     }
 
     /// What the actuators report to the onboard stack.
@@ -227,6 +232,14 @@ impl Hull {
     /// ([`MAX_STATE_POS_M`], [`MAX_STATE_VEL`]): a diverging run stops there instead of
     /// carrying ~1e308 into the metrics and plots.
     pub fn integrate(&mut self, model: &VesselModel, t_s: f64, dt: f64) -> bool {
+        let j = rotation(self.state.eta.z);
+        self.integrate_rotated(model, t_s, dt, &j)
+    }
+
+    /// [`Self::integrate`] with J(ψ) of the hull's present heading given (`j` must be
+    /// `rotation(self.state().eta.z)`, e.g. the one the host took the body-frame error with):
+    /// the same numbers, one `sin_cos` fewer.
+    pub fn integrate_rotated(&mut self, model: &VesselModel, t_s: f64, dt: f64, j: &Mat3) -> bool {
         let mut load = self.env.advance(dt);
         self.loads.retain(|l| l.until > t_s);
         for l in &self.loads {
@@ -234,9 +247,10 @@ impl Hull {
         }
         let wind_body = self.env.wind_body(self.state.eta.z, model.params.length_m);
         let current = self.env.current_earth();
-        self.state = rk4_step(
+        self.state = rk4_step_rotated(
             model,
             &self.state,
+            j,
             &(self.tau + wind_body),
             &load,
             &current,
