@@ -193,169 +193,12 @@ impl Formation {
             Some(n) => return Err(FormationError::TooLarge(n.to_string())),
             None => return Err(FormationError::TooLarge("more than 2^64".into())),
         }
-        let mut names = Vec::new();
-        let mut starts = Vec::new();
-        let mut slots = Vec::new();
-        let mut edges: Vec<(usize, usize)> = Vec::new();
-        let pos = |field, v: f64| {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err(FormationError::Bad {
-                    field,
-                    value: v,
-                    why: "must be finite and > 0",
-                })
-            }
-        };
-        let heading0;
-        match spec {
-            FleetSpec::Modules {
-                modules,
-                edges: named,
-            } => {
-                let mut seen = std::collections::HashSet::with_capacity(modules.len());
-                for m in modules {
-                    if !seen.insert(m.name.as_str()) {
-                        return Err(FormationError::DuplicateName(m.name.clone()));
-                    }
-                    names.push(m.name.clone());
-                    starts.push(m.start.to_eta());
-                    slots.push(m.setpoint.to_eta());
-                }
-                heading0 = modules
-                    .first()
-                    .map(|m| m.setpoint.yaw_deg.to_radians())
-                    .unwrap_or(0.0);
-                if named.is_empty() {
-                    edges.extend((1..names.len()).map(|i| (i - 1, i)));
-                } else {
-                    let mut pairs = std::collections::HashSet::with_capacity(named.len());
-                    for (a, b) in named {
-                        let ia = names.iter().position(|n| n == a);
-                        let ib = names.iter().position(|n| n == b);
-                        match (ia, ib) {
-                            (Some(x), Some(y)) if x == y => {
-                                return Err(FormationError::SelfLoop(a.clone()));
-                            }
-                            (Some(x), Some(y)) => {
-                                if !pairs.insert((x.min(y), x.max(y))) {
-                                    return Err(FormationError::DuplicateEdge(
-                                        a.clone(),
-                                        b.clone(),
-                                    ));
-                                }
-                                edges.push((x, y))
-                            }
-                            _ => return Err(FormationError::UnknownModule(a.clone(), b.clone())),
-                        }
-                    }
-                }
-            }
-            FleetSpec::Chain {
-                count,
-                spacing_m,
-                origin,
-                start_offset,
-            } => {
-                pos("spacing_m", *spacing_m)?;
-                let o = origin.to_eta();
-                heading0 = o.z;
-                for i in 0..*count {
-                    let slot = o + rotate_offset(&Vec3::new(i as f64 * spacing_m, 0.0, 0.0), o.z);
-                    push_generated(&mut names, &mut starts, &mut slots, i, slot, start_offset);
-                }
-                edges.extend((1..*count).map(|i| (i - 1, i)));
-            }
-            FleetSpec::Grid {
-                rows,
-                cols,
-                spacing_m,
-                origin,
-                start_offset,
-            } => {
-                pos("spacing_m", *spacing_m)?;
-                let o = origin.to_eta();
-                heading0 = o.z;
-                for r in 0..*rows {
-                    for c in 0..*cols {
-                        let i = r * cols + c;
-                        let slot = o + rotate_offset(
-                            &Vec3::new(r as f64 * spacing_m, c as f64 * spacing_m, 0.0),
-                            o.z,
-                        );
-                        push_generated(&mut names, &mut starts, &mut slots, i, slot, start_offset);
-                        if c > 0 {
-                            edges.push((i - 1, i));
-                        }
-                        if r > 0 {
-                            edges.push((i - cols, i));
-                        }
-                    }
-                }
-            }
-            FleetSpec::Ring {
-                count,
-                radius_m,
-                centre,
-                start_offset,
-            } => {
-                pos("radius_m", *radius_m)?;
-                if *count < 3 {
-                    return Err(FormationError::Bad {
-                        field: "count",
-                        value: *count as f64,
-                        why: "a ring needs ≥ 3 modules",
-                    });
-                }
-                let c = centre.to_eta();
-                heading0 = c.z;
-                for i in 0..*count {
-                    let a = std::f64::consts::TAU * i as f64 / *count as f64;
-                    let off = Vec3::new(radius_m * a.cos(), radius_m * a.sin(), 0.0);
-                    let slot = Vec3::new(c.x, c.y, c.z) + rotate_offset(&off, c.z);
-                    push_generated(&mut names, &mut starts, &mut slots, i, slot, start_offset);
-                }
-                edges.extend((0..*count).map(|i| (i, (i + 1) % count)));
-            }
-        }
-        if names.is_empty() {
+        let p = Placed::of(spec)?;
+        if p.names.is_empty() {
             return Err(FormationError::Empty);
         }
-        for (i, name) in names.iter().enumerate() {
-            for (which, s) in [("start", starts[i]), ("setpoint", slots[i])] {
-                if !(crate::math::all_finite(&s)
-                    && s.x.abs() <= MAX_COORD_M
-                    && s.y.abs() <= MAX_COORD_M)
-                {
-                    return Err(FormationError::PoseOutOfRange {
-                        module: name.clone(),
-                        which,
-                        x: s.x,
-                        y: s.y,
-                        yaw_rad: s.z,
-                    });
-                }
-            }
-        }
-        let mut graph = UnGraph::with_capacity(names.len(), edges.len());
-        let nodes: Vec<NodeIndex> = (0..names.len()).map(|i| graph.add_node(i)).collect();
-        let mut neighbours = vec![Vec::new(); names.len()];
-        let rot_back = |d: Vec3| rotate_offset(&d, -heading0);
-        for &(a, b) in &edges {
-            let delta_ab = rot_back(crate::math::pose_error(&slots[a], &slots[b]));
-            graph.add_edge(nodes[a], nodes[b], Link { delta: delta_ab });
-            neighbours[a].push((b, delta_ab));
-            neighbours[b].push((a, -delta_ab));
-        }
-        Ok(Self {
-            names,
-            starts,
-            slots,
-            heading0,
-            graph,
-            neighbours,
-        })
+        p.check_poses()?;
+        Ok(p.into_formation())
     }
 
     /// Number of modules.
@@ -395,6 +238,225 @@ impl Formation {
         }
         c.z = self.heading0;
         c
+    }
+}
+
+/// The modules of a fleet spec before the neighbour graph: names, start poses, slots, edges
+/// (module indices) and the formation heading.
+#[derive(Default)]
+struct Placed {
+    names: Vec<String>,
+    starts: Vec<Vec3>,
+    slots: Vec<Vec3>,
+    edges: Vec<(usize, usize)>,
+    heading0: f64,
+}
+
+/// `v` must be finite and positive.
+fn positive(field: &'static str, v: f64) -> Result<(), FormationError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(FormationError::Bad {
+            field,
+            value: v,
+            why: "must be finite and > 0",
+        })
+    }
+}
+
+impl Placed {
+    /// Place the modules of `spec`: listed, or generated (chain, grid, ring).
+    fn of(spec: &FleetSpec) -> Result<Placed, FormationError> {
+        let mut p = Placed::default();
+        match spec {
+            FleetSpec::Modules {
+                modules,
+                edges: named,
+            } => return Placed::listed(modules, named),
+            FleetSpec::Chain {
+                count,
+                spacing_m,
+                origin,
+                start_offset,
+            } => {
+                positive("spacing_m", *spacing_m)?;
+                let o = origin.to_eta();
+                p.heading0 = o.z;
+                for i in 0..*count {
+                    let slot = o + rotate_offset(&Vec3::new(i as f64 * spacing_m, 0.0, 0.0), o.z);
+                    push_generated(
+                        &mut p.names,
+                        &mut p.starts,
+                        &mut p.slots,
+                        i,
+                        slot,
+                        start_offset,
+                    );
+                }
+                p.edges.extend((1..*count).map(|i| (i - 1, i)));
+            }
+            FleetSpec::Grid {
+                rows,
+                cols,
+                spacing_m,
+                origin,
+                start_offset,
+            } => {
+                positive("spacing_m", *spacing_m)?;
+                let o = origin.to_eta();
+                p.heading0 = o.z;
+                for r in 0..*rows {
+                    for c in 0..*cols {
+                        let i = r * cols + c;
+                        let slot = o + rotate_offset(
+                            &Vec3::new(r as f64 * spacing_m, c as f64 * spacing_m, 0.0),
+                            o.z,
+                        );
+                        push_generated(
+                            &mut p.names,
+                            &mut p.starts,
+                            &mut p.slots,
+                            i,
+                            slot,
+                            start_offset,
+                        );
+                        if c > 0 {
+                            p.edges.push((i - 1, i));
+                        }
+                        if r > 0 {
+                            p.edges.push((i - cols, i));
+                        }
+                    }
+                }
+            }
+            FleetSpec::Ring {
+                count,
+                radius_m,
+                centre,
+                start_offset,
+            } => {
+                positive("radius_m", *radius_m)?;
+                if *count < 3 {
+                    return Err(FormationError::Bad {
+                        field: "count",
+                        value: *count as f64,
+                        why: "a ring needs ≥ 3 modules",
+                    });
+                }
+                let c = centre.to_eta();
+                p.heading0 = c.z;
+                for i in 0..*count {
+                    let a = std::f64::consts::TAU * i as f64 / *count as f64;
+                    let off = Vec3::new(radius_m * a.cos(), radius_m * a.sin(), 0.0);
+                    let slot = Vec3::new(c.x, c.y, c.z) + rotate_offset(&off, c.z);
+                    push_generated(
+                        &mut p.names,
+                        &mut p.starts,
+                        &mut p.slots,
+                        i,
+                        slot,
+                        start_offset,
+                    );
+                }
+                p.edges.extend((0..*count).map(|i| (i, (i + 1) % count)));
+            }
+        }
+        Ok(p)
+    }
+
+    /// The listed modules, with the named edges (a chain in file order without them).
+    fn listed(
+        modules: &[ModuleSpec],
+        named: &[(String, String)],
+    ) -> Result<Placed, FormationError> {
+        let mut p = Placed::default();
+        let mut seen = std::collections::HashSet::with_capacity(modules.len());
+        for m in modules {
+            if !seen.insert(m.name.as_str()) {
+                return Err(FormationError::DuplicateName(m.name.clone()));
+            }
+            p.names.push(m.name.clone());
+            p.starts.push(m.start.to_eta());
+            p.slots.push(m.setpoint.to_eta());
+        }
+        p.heading0 = modules
+            .first()
+            .map(|m| m.setpoint.yaw_deg.to_radians())
+            .unwrap_or(0.0);
+        if named.is_empty() {
+            p.edges.extend((1..p.names.len()).map(|i| (i - 1, i)));
+        } else {
+            let mut pairs = std::collections::HashSet::with_capacity(named.len());
+            for (a, b) in named {
+                let ia = p.names.iter().position(|n| n == a);
+                let ib = p.names.iter().position(|n| n == b);
+                match (ia, ib) {
+                    (Some(x), Some(y)) if x == y => {
+                        return Err(FormationError::SelfLoop(a.clone()));
+                    }
+                    (Some(x), Some(y)) => {
+                        if !pairs.insert((x.min(y), x.max(y))) {
+                            return Err(FormationError::DuplicateEdge(a.clone(), b.clone()));
+                        }
+                        p.edges.push((x, y))
+                    }
+                    _ => return Err(FormationError::UnknownModule(a.clone(), b.clone())),
+                }
+            }
+        }
+        Ok(p)
+    }
+
+    /// Every start pose and setpoint finite and within [`MAX_COORD_M`].
+    fn check_poses(&self) -> Result<(), FormationError> {
+        let (names, starts, slots) = (&self.names, &self.starts, &self.slots);
+        for (i, name) in names.iter().enumerate() {
+            for (which, s) in [("start", starts[i]), ("setpoint", slots[i])] {
+                if !(crate::math::all_finite(&s)
+                    && s.x.abs() <= MAX_COORD_M
+                    && s.y.abs() <= MAX_COORD_M)
+                {
+                    return Err(FormationError::PoseOutOfRange {
+                        module: name.clone(),
+                        which,
+                        x: s.x,
+                        y: s.y,
+                        yaw_rad: s.z,
+                    });
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The neighbour graph, `δ_ij` in the formation frame.
+    fn into_formation(self) -> Formation {
+        let Placed {
+            names,
+            starts,
+            slots,
+            edges,
+            heading0,
+        } = self;
+        let mut graph = UnGraph::with_capacity(names.len(), edges.len());
+        let nodes: Vec<NodeIndex> = (0..names.len()).map(|i| graph.add_node(i)).collect();
+        let mut neighbours = vec![Vec::new(); names.len()];
+        let rot_back = |d: Vec3| rotate_offset(&d, -heading0);
+        for &(a, b) in &edges {
+            let delta_ab = rot_back(crate::math::pose_error(&slots[a], &slots[b]));
+            graph.add_edge(nodes[a], nodes[b], Link { delta: delta_ab });
+            neighbours[a].push((b, delta_ab));
+            neighbours[b].push((a, -delta_ab));
+        }
+        Formation {
+            names,
+            starts,
+            slots,
+            heading0,
+            graph,
+            neighbours,
+        }
     }
 }
 

@@ -119,12 +119,6 @@ impl System {
                 modules.len()
             )));
         }
-        let midx = |n: &str| {
-            modules
-                .iter()
-                .position(|m| m == n)
-                .ok_or_else(|| BindError::UnknownModule(n.to_string()))
-        };
         let mut messages: Vec<String> = vec![];
         for a in &automata {
             for (m, _) in &a.messages {
@@ -133,110 +127,10 @@ impl System {
                 }
             }
         }
-        // Which automaton runs on which module.
-        let mut runs: Vec<Option<usize>> = vec![None; modules.len()];
-        for i in instances {
-            let m = midx(&i.module)?;
-            let a = automata
-                .iter()
-                .position(|a| a.name == i.automaton)
-                .ok_or_else(|| BindError::UnknownAutomaton {
-                    module: i.module.clone(),
-                    automaton: i.automaton.clone(),
-                })?;
-            if runs[m].replace(a).is_some() {
-                return Err(BindError::DuplicateModule(i.module.clone()));
-            }
-        }
+        let runs = runs_on(&automata, modules, instances)?;
         let mut out = vec![];
         for i in instances {
-            let m = midx(&i.module)?;
-            let ai = runs[m].unwrap_or(0);
-            let a = &automata[ai];
-            let mut role_of = [NO_ROLE; MAX_SYSTEM_MODULES];
-            for (k, r) in runs.iter().enumerate() {
-                if let Some(r) = r {
-                    role_of[k] = a.role_id(&automata[*r].roles[0]).unwrap_or(NO_ROLE);
-                }
-            }
-            // an unknown slot first: a typo (`staton`) is the unknown key, not the slot it
-            // leaves unbound
-            for slot in i.peers.keys() {
-                if !a.peers.iter().any(|p| &p.0 == slot) {
-                    let declared: Vec<&str> = a.peers.iter().map(|p| p.0.as_str()).collect();
-                    return Err(BindError::Peer {
-                        module: i.module.clone(),
-                        slot: slot.clone(),
-                        why: format!(
-                            "automaton `{}` declares no such peer (its peer slots: {})",
-                            a.name,
-                            if declared.is_empty() {
-                                "none".to_string()
-                            } else {
-                                declared.join(", ")
-                            }
-                        ),
-                    });
-                }
-            }
-            let mut peers = [0u8; MAX_PEERS];
-            for (k, (slot, role)) in a.peers.iter().enumerate() {
-                let perr = |why: String| BindError::Peer {
-                    module: i.module.clone(),
-                    slot: slot.clone(),
-                    why,
-                };
-                let target = i
-                    .peers
-                    .get(slot)
-                    .ok_or_else(|| perr("not bound (add it under `peers`)".into()))?;
-                let pm = midx(target)?;
-                if pm == m {
-                    return Err(perr("bound to the module itself".into()));
-                }
-                if role_of[pm] != *role {
-                    return Err(perr(format!(
-                        "module `{target}` does not play role `{}`",
-                        a.roles[*role as usize]
-                    )));
-                }
-                peers[k] = pm as u8;
-            }
-            let mut offsets = vec![];
-            for p in &a.offset_params {
-                let v = i.offsets.get(p).ok_or_else(|| BindError::Offset {
-                    module: i.module.clone(),
-                    param: p.clone(),
-                    why: "not supplied".into(),
-                })?;
-                if !v.iter().all(|x| x.is_finite()) {
-                    return Err(BindError::Offset {
-                        module: i.module.clone(),
-                        param: p.clone(),
-                        why: format!("{v:?} is not finite"),
-                    });
-                }
-                offsets.push(*v);
-            }
-            let to_global: Vec<u16> = a
-                .messages
-                .iter()
-                .map(|(n, _)| messages.iter().position(|x| x == n).unwrap_or(0) as u16)
-                .collect();
-            let from_global = messages.iter().map(|n| a.message_id(n)).collect();
-            out.push(Bound {
-                module: m as u8,
-                automaton: ai,
-                binding: Binding {
-                    module: m as u8,
-                    peers,
-                    role_of,
-                    n_modules: modules.len() as u8,
-                },
-                offsets,
-                to_global,
-                from_global,
-            });
+            out.push(bind_instance(&automata, modules, &runs, &messages, i)?);
         }
         Ok(System {
             automata,
@@ -305,4 +199,151 @@ impl System {
             v.into_iter()
         })
     }
+}
+
+/// The index of module `n`.
+fn module_index(modules: &[String], n: &str) -> Result<usize, BindError> {
+    modules
+        .iter()
+        .position(|m| m == n)
+        .ok_or_else(|| BindError::UnknownModule(n.to_string()))
+}
+
+/// Which automaton runs on which module.
+fn runs_on(
+    automata: &[Compiled],
+    modules: &[String],
+    instances: &[InstanceSpec],
+) -> Result<Vec<Option<usize>>, BindError> {
+    let mut runs: Vec<Option<usize>> = vec![None; modules.len()];
+    for i in instances {
+        let m = module_index(modules, &i.module)?;
+        let a = automata
+            .iter()
+            .position(|a| a.name == i.automaton)
+            .ok_or_else(|| BindError::UnknownAutomaton {
+                module: i.module.clone(),
+                automaton: i.automaton.clone(),
+            })?;
+        if runs[m].replace(a).is_some() {
+            return Err(BindError::DuplicateModule(i.module.clone()));
+        }
+    }
+    Ok(runs)
+}
+
+/// Bind one instance: its module, the roles every module plays for it, its peers, offsets
+/// and message ids.
+fn bind_instance(
+    automata: &[Compiled],
+    modules: &[String],
+    runs: &[Option<usize>],
+    messages: &[String],
+    i: &InstanceSpec,
+) -> Result<Bound, BindError> {
+    let m = module_index(modules, &i.module)?;
+    let ai = runs[m].unwrap_or(0);
+    let a = &automata[ai];
+    let mut role_of = [NO_ROLE; MAX_SYSTEM_MODULES];
+    for (k, r) in runs.iter().enumerate() {
+        if let Some(r) = r {
+            role_of[k] = a.role_id(&automata[*r].roles[0]).unwrap_or(NO_ROLE);
+        }
+    }
+    let peers = bind_peers(a, modules, i, m, &role_of)?;
+    let offsets = bind_offsets(a, i)?;
+    let to_global: Vec<u16> = a
+        .messages
+        .iter()
+        .map(|(n, _)| messages.iter().position(|x| x == n).unwrap_or(0) as u16)
+        .collect();
+    let from_global = messages.iter().map(|n| a.message_id(n)).collect();
+    Ok(Bound {
+        module: m as u8,
+        automaton: ai,
+        binding: Binding {
+            module: m as u8,
+            peers,
+            role_of,
+            n_modules: modules.len() as u8,
+        },
+        offsets,
+        to_global,
+        from_global,
+    })
+}
+
+/// The modules bound to the peer slots of instance `i` (on module `m`) of automaton `a`.
+fn bind_peers(
+    a: &Compiled,
+    modules: &[String],
+    i: &InstanceSpec,
+    m: usize,
+    role_of: &[u8; MAX_SYSTEM_MODULES],
+) -> Result<[u8; MAX_PEERS], BindError> {
+    // an unknown slot first: a typo (`staton`) is the unknown key, not the slot it
+    // leaves unbound
+    for slot in i.peers.keys() {
+        if !a.peers.iter().any(|p| &p.0 == slot) {
+            let declared: Vec<&str> = a.peers.iter().map(|p| p.0.as_str()).collect();
+            return Err(BindError::Peer {
+                module: i.module.clone(),
+                slot: slot.clone(),
+                why: format!(
+                    "automaton `{}` declares no such peer (its peer slots: {})",
+                    a.name,
+                    if declared.is_empty() {
+                        "none".to_string()
+                    } else {
+                        declared.join(", ")
+                    }
+                ),
+            });
+        }
+    }
+    let mut peers = [0u8; MAX_PEERS];
+    for (k, (slot, role)) in a.peers.iter().enumerate() {
+        let perr = |why: String| BindError::Peer {
+            module: i.module.clone(),
+            slot: slot.clone(),
+            why,
+        };
+        let target = i
+            .peers
+            .get(slot)
+            .ok_or_else(|| perr("not bound (add it under `peers`)".into()))?;
+        let pm = module_index(modules, target)?;
+        if pm == m {
+            return Err(perr("bound to the module itself".into()));
+        }
+        if role_of[pm] != *role {
+            return Err(perr(format!(
+                "module `{target}` does not play role `{}`",
+                a.roles[*role as usize]
+            )));
+        }
+        peers[k] = pm as u8;
+    }
+    Ok(peers)
+}
+
+/// The offset parameters of instance `i` of automaton `a`, in declaration order.
+fn bind_offsets(a: &Compiled, i: &InstanceSpec) -> Result<Vec<[f64; 3]>, BindError> {
+    let mut offsets = vec![];
+    for p in &a.offset_params {
+        let v = i.offsets.get(p).ok_or_else(|| BindError::Offset {
+            module: i.module.clone(),
+            param: p.clone(),
+            why: "not supplied".into(),
+        })?;
+        if !v.iter().all(|x| x.is_finite()) {
+            return Err(BindError::Offset {
+                module: i.module.clone(),
+                param: p.clone(),
+                why: format!("{v:?} is not finite"),
+            });
+        }
+        offsets.push(*v);
+    }
+    Ok(offsets)
 }

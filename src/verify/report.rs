@@ -227,6 +227,45 @@ pub(crate) fn describe_transition(a: &Compiled, t: usize) -> String {
 
 impl fmt::Display for CheckReport {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        self.fmt_search(f)?;
+        self.fmt_modes(f)?;
+        self.fmt_properties(f)?;
+        let partial = if self.stopped.is_some() {
+            " (in the states explored)"
+        } else {
+            ""
+        };
+        for d in &self.dead_logic {
+            if d.states.is_empty() && d.transitions.is_empty() {
+                writeln!(f, "dead logic in {}{partial}: none", d.automaton)?;
+                continue;
+            }
+            writeln!(f, "dead logic in {}{partial}:", d.automaton)?;
+            for s in &d.states {
+                writeln!(f, "  state never reached: {s}")?;
+            }
+            for t in &d.transitions {
+                writeln!(f, "  transition never fired: {t}")?;
+            }
+        }
+        writeln!(
+            f,
+            "outcome: {}",
+            match self.outcome {
+                Outcome::Verified => "verified",
+                Outcome::Violated => "violated",
+                Outcome::Inconclusive if self.bitstate.is_some() =>
+                    "inconclusive (approximate bitstate search: nothing proved)",
+                Outcome::Inconclusive => "inconclusive (the search stopped early)",
+            }
+        )?;
+        Ok(())
+    }
+}
+
+impl CheckReport {
+    /// The search: instances, counts, depth, why it stopped, time and layout.
+    fn fmt_search(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         writeln!(f, "instances: {}", self.instances.join(", "))?;
         write!(f, "states: {}", self.states)?;
         if let (Some(full), Some(red)) = (self.full_states, self.reduced_states) {
@@ -268,6 +307,12 @@ impl fmt::Display for CheckReport {
             self.wall_s, self.states_per_s, self.bytes_per_state, self.state_bytes, self.state_bits
         )?;
         writeln!(f, "state layout: {}", self.layout.join("; "))?;
+        Ok(())
+    }
+
+    /// The modes that change what the verdicts mean: duplicate filter, partial-order
+    /// reduction, bitstate search.
+    fn fmt_modes(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         if self.duplicate_filter {
             writeln!(
                 f,
@@ -298,6 +343,11 @@ impl fmt::Display for CheckReport {
                 b.miss_probability
             )?;
         }
+        Ok(())
+    }
+
+    /// The verdicts, with the counterexample (and its replay) of each violated property.
+    fn fmt_properties(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         for p in &self.properties {
             writeln!(
                 f,
@@ -321,35 +371,6 @@ impl fmt::Display for CheckReport {
                 }
             }
         }
-        let partial = if self.stopped.is_some() {
-            " (in the states explored)"
-        } else {
-            ""
-        };
-        for d in &self.dead_logic {
-            if d.states.is_empty() && d.transitions.is_empty() {
-                writeln!(f, "dead logic in {}{partial}: none", d.automaton)?;
-                continue;
-            }
-            writeln!(f, "dead logic in {}{partial}:", d.automaton)?;
-            for s in &d.states {
-                writeln!(f, "  state never reached: {s}")?;
-            }
-            for t in &d.transitions {
-                writeln!(f, "  transition never fired: {t}")?;
-            }
-        }
-        writeln!(
-            f,
-            "outcome: {}",
-            match self.outcome {
-                Outcome::Verified => "verified",
-                Outcome::Violated => "violated",
-                Outcome::Inconclusive if self.bitstate.is_some() =>
-                    "inconclusive (approximate bitstate search: nothing proved)",
-                Outcome::Inconclusive => "inconclusive (the search stopped early)",
-            }
-        )?;
         Ok(())
     }
 }

@@ -1,6 +1,8 @@
 //! Local closures: the local states each automaton can reach under every input, and the
 //! channel alphabets, computed before the search.
 
+use std::collections::{BTreeSet, HashSet};
+
 use super::*;
 
 /// Most local states a [`Codec`] enumerates.
@@ -14,21 +16,43 @@ pub(super) const CODEC_RAW_BITS: u32 = 20;
 /// [`Codec`] when that narrows the field; and per channel, the codes its sender can put on it,
 /// pooled over the channels between the same two automata. Steps that fail here (a value out
 /// of its domain) are skipped: the exploration reports them if they are reachable.
-pub(super) fn closures(
-    m: &Model,
-    inst: &mut [InstLayout],
-) -> (Vec<Codec>, Vec<std::collections::BTreeSet<u16>>) {
-    use std::collections::{BTreeSet, HashSet};
+pub(super) fn closures(m: &Model, inst: &mut [InstLayout]) -> (Vec<Codec>, Vec<BTreeSet<u16>>) {
+    let (mut sets, class_codes) = reach_sets(m, inst);
+    close_under_swaps(m, inst, &mut sets);
+    close_under_rotations(m, inst, &mut sets);
+    let codecs = make_codecs(m, inst, sets);
+    let alpha = (0..m.chans.len())
+        .map(|c| {
+            class_codes
+                .get(&chan_class(m, c))
+                .cloned()
+                .unwrap_or_default()
+        })
+        .collect();
+    (codecs, alpha)
+}
+
+/// Per automaton, the raw local states of the closure (`None`: not encodable, or more than
+/// [`MAX_CODEC`]).
+type Sets = Vec<Option<HashSet<u64>>>;
+
+/// The (sender, receiver) automata of channel `c`: channels between the same two automata
+/// share their alphabet.
+fn chan_class(m: &Model, c: usize) -> (usize, usize) {
+    let (f, t) = m.chans[c];
+    (
+        m.sys.instances[f as usize].automaton,
+        m.sys.instances[t as usize].automaton,
+    )
+}
+
+/// The local states each automaton reaches from its initial state under every input, and
+/// the codes sent per channel class.
+fn reach_sets(m: &Model, inst: &[InstLayout]) -> (Sets, HashMap<(usize, usize), BTreeSet<u16>>) {
     let n_aut = m.sys.automata.len();
-    let mut sets: Vec<Option<HashSet<u64>>> = vec![Some(HashSet::new()); n_aut];
+    let mut sets: Sets = vec![Some(HashSet::new()); n_aut];
     let mut class_codes: HashMap<(usize, usize), BTreeSet<u16>> = HashMap::new();
-    let class = |c: usize| {
-        let (f, t) = m.chans[c];
-        (
-            m.sys.instances[f as usize].automaton,
-            m.sys.instances[t as usize].automaton,
-        )
-    };
+    let class = |c: usize| chan_class(m, c);
     let mut evs = vec![];
     for (i, l) in inst.iter().enumerate() {
         let aut = m.sys.instances[i].automaton;
@@ -83,7 +107,11 @@ pub(super) fn closures(
             (s, _) => *s = None,
         }
     }
-    // Closed under swapping two members of a symmetric group in peer variables.
+    (sets, class_codes)
+}
+
+/// Close the sets under swapping two members of a symmetric group in peer variables.
+fn close_under_swaps(m: &Model, inst: &[InstLayout], sets: &mut Sets) {
     for (aut, set) in sets.iter_mut().enumerate() {
         let Some(set) = set.as_mut() else { continue };
         let Some(i) = (0..m.n_inst).find(|&i| m.sys.instances[i].automaton == aut) else {
@@ -113,6 +141,10 @@ pub(super) fn closures(
             }
         });
     }
+}
+
+/// Close the sets under value symmetry's rotations and resets.
+fn close_under_rotations(m: &Model, inst: &[InstLayout], sets: &mut Sets) {
     // Value symmetry: closed under rotating the rotated variables and resetting an
     // outsider's ownerless ones (`values.rs`); rotations and member swaps act on different
     // variables, so the set stays closed under both.
@@ -147,6 +179,11 @@ pub(super) fn closures(
             });
         }
     }
+}
+
+/// A [`Codec`] per automaton whose closure narrows its field, set in the instance layouts.
+fn make_codecs(m: &Model, inst: &mut [InstLayout], sets: Sets) -> Vec<Codec> {
+    let n_aut = m.sys.automata.len();
     let mut codecs = vec![];
     let mut codec_of: Vec<Option<usize>> = vec![None; n_aut];
     for (aut, set) in sets.into_iter().enumerate() {
@@ -178,17 +215,14 @@ pub(super) fn closures(
             l.fw = bits_for(codecs[c].id_to_raw.len() as u64);
         }
     }
-    let alpha = (0..m.chans.len())
-        .map(|c| class_codes.get(&class(c)).cloned().unwrap_or_default())
-        .collect();
-    (codecs, alpha)
+    codecs
 }
 
 /// Close `set` (raw local states of the instance layout `l`) under `images`: add every
 /// encodable image of every member until nothing new appears (a fixed point). Used for the
 /// member swaps of a symmetric group and for value symmetry's rotations.
 fn close_under(
-    set: &mut std::collections::HashSet<u64>,
+    set: &mut HashSet<u64>,
     l: &InstLayout,
     mut images: impl FnMut(&Instance, &mut Vec<Instance>),
 ) {

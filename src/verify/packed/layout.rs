@@ -145,121 +145,13 @@ impl ChanCodec {
 impl Packed {
     /// Lay out the keys of `m`.
     pub fn new(m: &Model) -> Result<Packed, VerifyError> {
-        let nm = m.sys.modules.len();
-        let mut inst = vec![];
-        for i in 0..m.n_inst {
-            let a = m.sys.automaton(i);
-            let sbits = bits_for(a.states.len() as u64);
-            let tbits = a.timers.len() as u32;
-            let mut w = sbits + tbits;
-            let mut vars = vec![];
-            for v in &a.vars {
-                let (lo, cnt, _) = dom_values(&v.dom, nm);
-                let vb = bits_for(cnt as u64);
-                vars.push(VarEnc {
-                    shift: w as u8,
-                    mask: (1u64 << vb) - 1,
-                    lo: lo as i16,
-                });
-                w += vb;
-            }
-            if w > 64 {
-                return Err(VerifyError::Limit(Limit::LocalStateBits {
-                    automaton: a.name.clone(),
-                    bits: w,
-                }));
-            }
-            inst.push(InstLayout {
-                field: Field::default(),
-                width: w,
-                fw: w,
-                codec: None,
-                smask: (1u64 << sbits) - 1,
-                sbits: sbits as u8,
-                tmask: (1u64 << tbits) - 1,
-                vars,
-            });
-        }
+        let mut inst = inst_layouts(m)?;
         let n_codes = m.decode.len();
         let (codecs, alpha_sets) = closures(m, &mut inst);
-        // Channel alphabets, shared by the channels between the same two automata (a
-        // symmetry permutation moves channel contents between them); all codes when a payload
-        // names a module (remapping may produce any of them).
         let peer_codes = m.msg_codes.iter().any(|c| c.3);
-        let mut alpha = vec![];
-        let mut to_local = vec![];
-        let mut chan_codecs: Vec<ChanCodec> = vec![];
-        for set in &alpha_sets {
-            let mut codes: Vec<u16> = if peer_codes {
-                (1..n_codes as u16).collect()
-            } else {
-                set.iter().copied().collect()
-            };
-            // With the duplicate filter every channel may hold copies: one more code, the
-            // same in every channel of a class, fixed by every permutation and rotation
-            // (docs/model-checking.md, "The system that is checked").
-            if let Some(copy) = m.copy_code()
-                && !codes.contains(&copy)
-            {
-                codes.push(copy);
-            }
-            codes.insert(0, 0);
-            let mut back = vec![0u16; n_codes];
-            for (k, &g) in codes.iter().enumerate() {
-                back[g as usize] = k as u16;
-            }
-            chan_codecs.push(ChanCodec::new(codes.len() as u64 - 1, m.net.capacity));
-            alpha.push(codes);
-            to_local.push(back);
-        }
-        // Fields never straddle a word.
-        let mut word = 0usize;
-        let mut bit = 0u32;
-        let mut used = 0u32;
-        let mut place = |width: u32| -> Field {
-            if bit + width > 64 {
-                word += 1;
-                bit = 0;
-            }
-            let f = Field {
-                word: word as u16,
-                shift: bit as u8,
-                mask: if width == 64 {
-                    u64::MAX
-                } else {
-                    (1u64 << width) - 1
-                },
-            };
-            bit += width;
-            used += width;
-            f
-        };
-        for l in inst.iter_mut() {
-            l.field = place(l.fw);
-        }
+        let (alpha, to_local, chan_codecs) = chan_alphabets(m, &alpha_sets, peer_codes);
+        let (ch, chan_bits, words, used) = place_fields(m, &mut inst, &chan_codecs, &alpha)?;
         let cap = m.net.capacity as u32;
-        let mut ch = vec![];
-        let mut chan_bits = vec![];
-        for (c, q) in chan_codecs.iter().enumerate() {
-            let w = q.bits;
-            if w > 64 {
-                return Err(VerifyError::Limit(Limit::ChannelField {
-                    codes: alpha[c].len() - 1,
-                    capacity: cap,
-                }));
-            }
-            chan_bits.push(w);
-            ch.push(place(w));
-        }
-        let mut words = word + usize::from(bit > 0);
-        if words == 0 || used == 64 * words as u32 {
-            // Keep one bit zero: no key is all ones, so no inverted key (as the visited table
-            // stores them) is all zeros, which marks an empty slot.
-            words += 1;
-        }
-        if words > MAX_WORDS {
-            return Err(VerifyError::Limit(Limit::Words(words)));
-        }
         let tables = inst
             .iter()
             .map(|l| InstTables {
@@ -427,6 +319,146 @@ impl Packed {
         }
         q
     }
+}
+
+/// The raw layout of every instance's local state: state id, one bit per timer, each
+/// variable as an offset into its domain.
+fn inst_layouts(m: &Model) -> Result<Vec<InstLayout>, VerifyError> {
+    let nm = m.sys.modules.len();
+    let mut inst = vec![];
+    for i in 0..m.n_inst {
+        let a = m.sys.automaton(i);
+        let sbits = bits_for(a.states.len() as u64);
+        let tbits = a.timers.len() as u32;
+        let mut w = sbits + tbits;
+        let mut vars = vec![];
+        for v in &a.vars {
+            let (lo, cnt, _) = dom_values(&v.dom, nm);
+            let vb = bits_for(cnt as u64);
+            vars.push(VarEnc {
+                shift: w as u8,
+                mask: (1u64 << vb) - 1,
+                lo: lo as i16,
+            });
+            w += vb;
+        }
+        if w > 64 {
+            return Err(VerifyError::Limit(Limit::LocalStateBits {
+                automaton: a.name.clone(),
+                bits: w,
+            }));
+        }
+        inst.push(InstLayout {
+            field: Field::default(),
+            width: w,
+            fw: w,
+            codec: None,
+            smask: (1u64 << sbits) - 1,
+            sbits: sbits as u8,
+            tmask: (1u64 << tbits) - 1,
+            vars,
+        });
+    }
+    Ok(inst)
+}
+
+/// Per channel: its alphabet (channel-local code → global code), the way back and the
+/// contents encoding.
+fn chan_alphabets(
+    m: &Model,
+    alpha_sets: &[std::collections::BTreeSet<u16>],
+    peer_codes: bool,
+) -> (Vec<Vec<u16>>, Vec<Vec<u16>>, Vec<ChanCodec>) {
+    let n_codes = m.decode.len();
+    // Channel alphabets, shared by the channels between the same two automata (a
+    // symmetry permutation moves channel contents between them); all codes when a payload
+    // names a module (remapping may produce any of them).
+    let mut alpha = vec![];
+    let mut to_local = vec![];
+    let mut chan_codecs: Vec<ChanCodec> = vec![];
+    for set in alpha_sets {
+        let mut codes: Vec<u16> = if peer_codes {
+            (1..n_codes as u16).collect()
+        } else {
+            set.iter().copied().collect()
+        };
+        // With the duplicate filter every channel may hold copies: one more code, the
+        // same in every channel of a class, fixed by every permutation and rotation
+        // (docs/model-checking.md, "The system that is checked").
+        if let Some(copy) = m.copy_code()
+            && !codes.contains(&copy)
+        {
+            codes.push(copy);
+        }
+        codes.insert(0, 0);
+        let mut back = vec![0u16; n_codes];
+        for (k, &g) in codes.iter().enumerate() {
+            back[g as usize] = k as u16;
+        }
+        chan_codecs.push(ChanCodec::new(codes.len() as u64 - 1, m.net.capacity));
+        alpha.push(codes);
+        to_local.push(back);
+    }
+    (alpha, to_local, chan_codecs)
+}
+
+/// Place the instance fields, then the channel fields, in words: the channel fields and
+/// their bits, the words per key and the bits used.
+fn place_fields(
+    m: &Model,
+    inst: &mut [InstLayout],
+    chan_codecs: &[ChanCodec],
+    alpha: &[Vec<u16>],
+) -> Result<(Vec<Field>, Vec<u32>, usize, u32), VerifyError> {
+    // Fields never straddle a word.
+    let mut word = 0usize;
+    let mut bit = 0u32;
+    let mut used = 0u32;
+    let mut place = |width: u32| -> Field {
+        if bit + width > 64 {
+            word += 1;
+            bit = 0;
+        }
+        let f = Field {
+            word: word as u16,
+            shift: bit as u8,
+            mask: if width == 64 {
+                u64::MAX
+            } else {
+                (1u64 << width) - 1
+            },
+        };
+        bit += width;
+        used += width;
+        f
+    };
+    for l in inst.iter_mut() {
+        l.field = place(l.fw);
+    }
+    let cap = m.net.capacity as u32;
+    let mut ch = vec![];
+    let mut chan_bits = vec![];
+    for (c, q) in chan_codecs.iter().enumerate() {
+        let w = q.bits;
+        if w > 64 {
+            return Err(VerifyError::Limit(Limit::ChannelField {
+                codes: alpha[c].len() - 1,
+                capacity: cap,
+            }));
+        }
+        chan_bits.push(w);
+        ch.push(place(w));
+    }
+    let mut words = word + usize::from(bit > 0);
+    if words == 0 || used == 64 * words as u32 {
+        // Keep one bit zero: no key is all ones, so no inverted key (as the visited table
+        // stores them) is all zeros, which marks an empty slot.
+        words += 1;
+    }
+    if words > MAX_WORDS {
+        return Err(VerifyError::Limit(Limit::Words(words)));
+    }
+    Ok((ch, chan_bits, words, used))
 }
 
 pub(super) fn raw_encode(l: &InstLayout, x: &Instance) -> Option<u64> {

@@ -120,47 +120,117 @@ pub(super) fn rot_val(x: i8, k: u8, lo: i8, n: u8) -> i8 {
     (lo as i16 + (off + k as i16) % n as i16) as i8
 }
 
+/// Every global code rotated by each amount: `k * n_codes + code` (a duplicate copy has no
+/// content: every rotation fixes it).
+fn code_rotations(m: &Model, sym: &ValueSym) -> Result<Vec<u16>, VerifyError> {
+    let (lo, n) = (sym.lo, sym.n);
+    let n_codes = m.decode.len();
+    let mut code_rot = vec![0u16; n as usize * n_codes];
+    for k in 0..n {
+        for c in 0..n_codes {
+            let w = m.wire(c as u16);
+            // A duplicate copy has no content: every rotation fixes it.
+            let r = if c != 0 && !m.is_copy(c as u16) && sym.msgs[w.msg as usize] {
+                m.code(crate::protocol::semantics::WireMessage {
+                    msg: w.msg,
+                    payload: rot_val(w.payload, k, lo, n),
+                })?
+            } else {
+                c as u16
+            };
+            code_rot[k as usize * n_codes + c] = r;
+        }
+    }
+    Ok(code_rot)
+}
+
+/// A refusal of value symmetry.
+fn refuse(why: String) -> VerifyError {
+    VerifyError::Limit(Limit::ValueSymmetry(why))
+}
+
+/// The per-instance rotation tables of [`Values`] (fields of the same names).
+#[derive(Default)]
+struct FieldTables {
+    nfv: Vec<usize>,
+    norm: Vec<Vec<u8>>,
+    rot: Vec<Vec<u64>>,
+    owner: Vec<Vec<u8>>,
+    reset: Vec<Vec<u64>>,
+    owners: Vec<usize>,
+}
+
+/// The per-channel rotation tables of [`Values`] (fields of the same names).
+struct ChanTables {
+    chans: Vec<Vec<u8>>,
+    chan_rot: Vec<Vec<u64>>,
+    chan_n: Vec<usize>,
+}
+
+/// The tables of one instance with rotated variables: `rot`, then `norm` (a member) or
+/// `owner` and `reset` (an outsider).
+struct InstRotation {
+    rot: Vec<u64>,
+    norm: Vec<u8>,
+    owner: Vec<u8>,
+    reset: Vec<u64>,
+}
+
 impl Packed {
     /// Build the rotation tables of `m.values` (no-op without value symmetry).
     pub(super) fn values_layout(&mut self, m: &Model) -> Result<(), VerifyError> {
         let Some(sym) = m.values.clone() else {
             return Ok(());
         };
-        let refuse = |why: String| VerifyError::Limit(Limit::ValueSymmetry(why));
         let g = &m.groups[0];
-        let (lo, n) = (sym.lo, sym.n);
         let mut pos = vec![u8::MAX; m.n_inst];
         let mut pos_of_module = [u8::MAX; MAX_SYSTEM_MODULES];
         for (p, &x) in g.iter().enumerate() {
             pos[x as usize] = p as u8;
             pos_of_module[m.sys.instances[x as usize].module as usize] = p as u8;
         }
-        // Global codes.
         let n_codes = m.decode.len();
-        let mut code_rot = vec![0u16; n as usize * n_codes];
-        for k in 0..n {
-            for c in 0..n_codes {
-                let w = m.wire(c as u16);
-                // A duplicate copy has no content: every rotation fixes it.
-                let r = if c != 0 && !m.is_copy(c as u16) && sym.msgs[w.msg as usize] {
-                    m.code(crate::protocol::semantics::WireMessage {
-                        msg: w.msg,
-                        payload: rot_val(w.payload, k, lo, n),
-                    })?
-                } else {
-                    c as u16
-                };
-                code_rot[k as usize * n_codes + c] = r;
-            }
-        }
-        // Fields.
-        let mut nfv = vec![0usize; m.n_inst];
-        let mut norm = vec![vec![]; m.n_inst];
-        let mut rot = vec![vec![]; m.n_inst];
-        let mut owner = vec![vec![]; m.n_inst];
-        let mut reset = vec![vec![]; m.n_inst];
-        let mut owners = vec![];
-        for i in 0..m.n_inst {
+        let code_rot = code_rotations(m, &sym)?;
+        let f = self.field_tables(m, &sym, &pos, &pos_of_module)?;
+        let c = self.chan_tables(m, g, sym.n, &code_rot)?;
+        self.values = Some(Box::new(Values {
+            sym,
+            members: g.clone(),
+            pos,
+            pos_of_module,
+            nfv: f.nfv,
+            norm: f.norm,
+            rot: f.rot,
+            owner: f.owner,
+            reset: f.reset,
+            owners: f.owners,
+            chans: c.chans,
+            chan_rot: c.chan_rot,
+            chan_n: c.chan_n,
+            code_rot,
+            n_codes,
+        }));
+        Ok(())
+    }
+
+    /// The field tables of every instance ([`Packed::inst_rotation`] for those with rotated
+    /// variables).
+    fn field_tables(
+        &self,
+        m: &Model,
+        sym: &ValueSym,
+        pos: &[u8],
+        pos_of_module: &[u8; MAX_SYSTEM_MODULES],
+    ) -> Result<FieldTables, VerifyError> {
+        let mut t = FieldTables {
+            nfv: vec![0usize; m.n_inst],
+            norm: vec![vec![]; m.n_inst],
+            rot: vec![vec![]; m.n_inst],
+            owner: vec![vec![]; m.n_inst],
+            reset: vec![vec![]; m.n_inst],
+            owners: vec![],
+        };
+        for (i, &p) in pos.iter().enumerate() {
             let l = &self.inst[i];
             let count = match l.codec {
                 Some(c) => self.codecs[c].id_to_raw.len(),
@@ -172,9 +242,8 @@ impl Packed {
                     )));
                 }
             };
-            nfv[i] = count;
-            let rv = &sym.vars[i];
-            if rv.is_empty() {
+            t.nfv[i] = count;
+            if sym.vars[i].is_empty() {
                 continue;
             }
             if count > MAX_TABLE {
@@ -183,66 +252,99 @@ impl Packed {
                     m.sys.automaton(i).name
                 )));
             }
-            let a = m.sys.automaton(i);
-            let name = a.name.clone();
-            let field_of = |p: &Packed, x: &Instance, fallback: u64| -> Result<u64, VerifyError> {
-                match p.encode_local(i, x).ok().and_then(|raw| p.fv_of(i, raw)) {
-                    Some(v) => Ok(v),
-                    None if p.inst[i].codec.is_none() => Ok(fallback),
-                    None => Err(refuse(format!(
-                        "a rotated local state of `{name}` is outside its local closure"
-                    ))),
-                }
-            };
-            let member = pos[i] != u8::MAX;
-            let mut r = vec![0u64; n as usize * count];
-            let mut nm = vec![0u8; if member { count } else { 0 }];
-            let mut ow = vec![0u8; if member { 0 } else { count }];
-            let mut rs = vec![0u64; if member { 0 } else { count }];
-            for fv in 0..count {
-                let x = self.decode_local(i, self.raw_of(i, fv as u64));
-                for k in 0..n {
-                    let mut y = x;
-                    for &v in rv {
-                        y.vars[v as usize] = rot_val(x.vars[v as usize], k, lo, n);
-                    }
-                    r[k as usize * count + fv] = if k == 0 {
-                        fv as u64
-                    } else {
-                        field_of(self, &y, fv as u64)?
-                    };
-                }
-                if member {
-                    let off = (x.vars[rv[0] as usize] as i16 - lo as i16).rem_euclid(n as i16);
-                    nm[fv] = ((n as i16 - off) % n as i16) as u8;
-                } else {
-                    let ov = sym.owner[i].map_or(NOBODY, |v| x.vars[v as usize]);
-                    ow[fv] = if ov == NOBODY {
-                        NOBODY_POS
-                    } else if ov >= 0 && pos_of_module[ov as usize] != u8::MAX {
-                        pos_of_module[ov as usize]
-                    } else {
-                        OTHER_POS
-                    };
-                    let mut y = x;
-                    if ow[fv] == NOBODY_POS {
-                        for &v in rv {
-                            y.vars[v as usize] = a.vars[v as usize].init;
-                        }
-                    }
-                    rs[fv] = field_of(self, &y, fv as u64)?;
-                }
-            }
-            rot[i] = r;
+            let member = p != u8::MAX;
+            let r = self.inst_rotation(m, sym, i, count, member, pos_of_module)?;
+            t.rot[i] = r.rot;
             if member {
-                norm[i] = nm;
+                t.norm[i] = r.norm;
             } else {
-                owner[i] = ow;
-                reset[i] = rs;
-                owners.push(i);
+                t.owner[i] = r.owner;
+                t.reset[i] = r.reset;
+                t.owners.push(i);
             }
         }
-        // Channels of the members.
+        Ok(t)
+    }
+
+    /// The tables of instance `i` (`count` field values; a member of the group or not).
+    fn inst_rotation(
+        &self,
+        m: &Model,
+        sym: &ValueSym,
+        i: usize,
+        count: usize,
+        member: bool,
+        pos_of_module: &[u8; MAX_SYSTEM_MODULES],
+    ) -> Result<InstRotation, VerifyError> {
+        let (lo, n) = (sym.lo, sym.n);
+        let rv = &sym.vars[i];
+        let a = m.sys.automaton(i);
+        let name = a.name.clone();
+        let field_of = |p: &Packed, x: &Instance, fallback: u64| -> Result<u64, VerifyError> {
+            match p.encode_local(i, x).ok().and_then(|raw| p.fv_of(i, raw)) {
+                Some(v) => Ok(v),
+                None if p.inst[i].codec.is_none() => Ok(fallback),
+                None => Err(refuse(format!(
+                    "a rotated local state of `{name}` is outside its local closure"
+                ))),
+            }
+        };
+        let mut r = vec![0u64; n as usize * count];
+        let mut nm = vec![0u8; if member { count } else { 0 }];
+        let mut ow = vec![0u8; if member { 0 } else { count }];
+        let mut rs = vec![0u64; if member { 0 } else { count }];
+        for fv in 0..count {
+            let x = self.decode_local(i, self.raw_of(i, fv as u64));
+            for k in 0..n {
+                let mut y = x;
+                for &v in rv {
+                    y.vars[v as usize] = rot_val(x.vars[v as usize], k, lo, n);
+                }
+                r[k as usize * count + fv] = if k == 0 {
+                    fv as u64
+                } else {
+                    field_of(self, &y, fv as u64)?
+                };
+            }
+            if member {
+                let off = (x.vars[rv[0] as usize] as i16 - lo as i16).rem_euclid(n as i16);
+                nm[fv] = ((n as i16 - off) % n as i16) as u8;
+            } else {
+                let ov = sym.owner[i].map_or(NOBODY, |v| x.vars[v as usize]);
+                ow[fv] = if ov == NOBODY {
+                    NOBODY_POS
+                } else if ov >= 0 && pos_of_module[ov as usize] != u8::MAX {
+                    pos_of_module[ov as usize]
+                } else {
+                    OTHER_POS
+                };
+                let mut y = x;
+                if ow[fv] == NOBODY_POS {
+                    for &v in rv {
+                        y.vars[v as usize] = a.vars[v as usize].init;
+                    }
+                }
+                rs[fv] = field_of(self, &y, fv as u64)?;
+            }
+        }
+        Ok(InstRotation {
+            rot: r,
+            norm: nm,
+            owner: ow,
+            reset: rs,
+        })
+    }
+
+    /// The tables of the members' channels to and from outsiders: their contents rotated by
+    /// each amount (`code_rot`: the global codes rotated).
+    fn chan_tables(
+        &self,
+        m: &Model,
+        g: &[u8],
+        n: u8,
+        code_rot: &[u16],
+    ) -> Result<ChanTables, VerifyError> {
+        let n_codes = m.decode.len();
         let mut chans = vec![vec![]; g.len()];
         let mut chan_rot = vec![vec![]; m.chans.len()];
         let mut chan_n = vec![0usize; m.chans.len()];
@@ -283,24 +385,11 @@ impl Packed {
             chan_rot[c] = t;
             chan_n[c] = count;
         }
-        self.values = Some(Box::new(Values {
-            sym,
-            members: g.clone(),
-            pos,
-            pos_of_module,
-            nfv,
-            norm,
-            rot,
-            owner,
-            reset,
-            owners,
+        Ok(ChanTables {
             chans,
             chan_rot,
             chan_n,
-            code_rot,
-            n_codes,
-        }));
-        Ok(())
+        })
     }
 
     /// Rotate every member so that its first rotated variable holds the domain's lowest value
@@ -370,93 +459,43 @@ impl Packed {
         let Some(v) = &self.values else {
             return Ok(());
         };
-        let recv = ev.and_then(|e| e.1);
-        let ev = ev.map(|e| e.0);
-        let (lo, n) = (v.sym.lo, v.sym.n);
-        let rv = &v.sym.vars[i];
         let me = v.pos[i];
         let nmem = v.members.len();
-        let name = &m.sys.automaton(i).name;
-        let fail = |what: &str| {
-            Err(VerifyError::Limit(Limit::ValueSymmetry(format!(
-                "a step of `{name}` ({what}) does not commute with rotating the values; \
-                 check without --value-symmetry"
-            ))))
+        let mut c = Commute {
+            m,
+            v,
+            i,
+            rv: &v.sym.vars[i],
+            me,
+            nmem,
+            lo: v.sym.lo,
+            n: v.sym.n,
+            name: &m.sys.automaton(i).name,
+            x,
+            recv: ev.and_then(|e| e.1),
+            ev: ev.map(|e| e.0),
+            step,
+            spont,
+            want_next: step.next,
+            free: false,
         };
+        let n = c.n;
         // Group elements: a rotation amount per member (a member's own step: only its own
         // amount matters) and, for an ownerless outsider, values for its rotated variables.
-        let owner_of = |y: &Instance| -> u8 {
-            match v.sym.owner[i] {
-                Some(ov) if !rv.is_empty() => {
-                    let o = y.vars[ov as usize];
-                    if o == NOBODY {
-                        NOBODY_POS
-                    } else if o >= 0 && v.pos_of_module[o as usize] != u8::MAX {
-                        v.pos_of_module[o as usize]
-                    } else {
-                        OTHER_POS
-                    }
-                }
-                _ => OTHER_POS,
-            }
-        };
-        let reset = |y: &mut Instance| {
-            if owner_of(y) == NOBODY_POS {
-                for &r in rv {
-                    y.vars[r as usize] = m.sys.automaton(i).vars[r as usize].init;
-                }
-            }
-        };
-        // g applied to a local state of i.
-        let apply = |y: &Instance, ks: &[u8]| -> Instance {
-            let k = if me != u8::MAX {
-                ks[me as usize]
-            } else {
-                match owner_of(y) {
-                    p if (p as usize) < nmem => ks[p as usize],
-                    _ => 0,
-                }
-            };
-            let mut z = *y;
-            for &r in rv {
-                z.vars[r as usize] = rot_val(y.vars[r as usize], k, lo, n);
-            }
-            z
-        };
-        let amount_to = |to: u8, ks: &[u8]| -> u8 {
-            if me != u8::MAX {
-                return ks[me as usize];
-            }
-            match v.pos_of_module.get(to as usize) {
-                Some(&p) if p != u8::MAX => ks[p as usize],
-                _ => 0,
-            }
-        };
-        let sends_of = |s: &Step, ks: Option<&[u8]>| -> Result<Vec<(u8, u16)>, VerifyError> {
-            let mut out = vec![];
-            m.for_each_send(i, &s.outputs, |to, code| {
-                let code = match ks {
-                    Some(ks) => v.rot_code(code, amount_to(to, ks)),
-                    None => code,
-                };
-                out.push((to, code));
-                Ok(())
-            })?;
-            Ok(out)
-        };
         let mut want_next = step.next;
-        reset(&mut want_next);
+        c.reset(&mut want_next);
+        c.want_next = want_next;
         let dims = if me != u8::MAX { 1 } else { nmem };
         let elements = (n as usize).saturating_pow(dims as u32);
         // Assignments of the rotated variables of an ownerless outsider.
-        let free = me == u8::MAX && owner_of(x) == NOBODY_POS;
-        let assignments = if free {
-            (n as usize).saturating_pow(rv.len() as u32)
+        c.free = me == u8::MAX && c.owner_of(x) == NOBODY_POS;
+        let assignments = if c.free {
+            (n as usize).saturating_pow(c.rv.len() as u32)
         } else {
             1
         };
         if elements.saturating_mul(assignments) > MAX_ELEMENTS {
-            return fail("too many group elements to check");
+            return c.fail("too many group elements to check");
         }
         let mut evs = vec![];
         let mut ks = vec![0u8; nmem];
@@ -474,59 +513,167 @@ impl Packed {
                 if e == 0 && a == 0 {
                     continue;
                 }
-                let mut y = apply(x, &ks);
-                if free {
-                    let mut r = a;
-                    for &rvar in rv {
-                        y.vars[rvar as usize] = (lo as i16 + (r % n as usize) as i16) as i8;
-                        r /= n as usize;
-                    }
-                }
-                let ev2 = match recv {
-                    Some((from, code)) => {
-                        let k = if me != u8::MAX {
-                            ks[me as usize]
-                        } else {
-                            match v.pos_of_module.get(from as usize) {
-                                Some(&p) if p != u8::MAX => ks[p as usize],
-                                _ => 0,
-                            }
-                        };
-                        match m.sys.receive_event(i, from, m.wire(v.rot_code(code, k))) {
-                            Some(e2) => e2,
-                            None => return fail("a rotated message is unknown"),
-                        }
-                    }
-                    None => match ev {
-                        Some(e) => *e,
-                        None => Event::Timeout(0), // not fired: only the events are compared
-                    },
-                };
-                if let Some(sp) = spont {
-                    evs.clear();
-                    m.sys.automaton(i).spontaneous_events(&y, &mut evs);
-                    if evs.as_slice() != sp {
-                        return fail("the spontaneous events enabled differ");
-                    }
-                }
-                if ev.is_none() {
-                    continue;
-                }
-                let s2 = m.sys.fire(i, &y, &ev2);
-                if s2.transition != step.transition {
-                    return fail("another transition fires");
-                }
-                let mut got = s2.next;
-                reset(&mut got);
-                let mut want = apply(&want_next, &ks);
-                reset(&mut want);
-                if got != want {
-                    return fail("the next local states differ");
-                }
-                if sends_of(&s2, None)? != sends_of(step, Some(&ks))? {
-                    return fail("the sends differ");
+                c.check_image(&ks, a, &mut evs)?;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// One memoised move under check by [`Packed::check_values`]: instance `i` in local state `x`
+/// (its rotated variables `rv`, its position `me` in the group, `u8::MAX` for an outsider),
+/// the event, the result `step`, and the spontaneous events enabled at `x`.
+struct Commute<'a> {
+    m: &'a Model,
+    v: &'a Values,
+    i: usize,
+    rv: &'a [u8],
+    me: u8,
+    nmem: usize,
+    lo: i8,
+    n: u8,
+    name: &'a str,
+    x: &'a Instance,
+    recv: Option<(u8, u16)>,
+    ev: Option<&'a Event>,
+    step: &'a Step,
+    spont: Option<&'a [Event]>,
+    /// `step.next`, reset.
+    want_next: Instance,
+    /// An ownerless outsider: every assignment of its rotated variables is tried.
+    free: bool,
+}
+
+impl Commute<'_> {
+    fn fail(&self, what: &str) -> Result<(), VerifyError> {
+        Err(VerifyError::Limit(Limit::ValueSymmetry(format!(
+            "a step of `{name}` ({what}) does not commute with rotating the values; \
+             check without --value-symmetry",
+            name = self.name
+        ))))
+    }
+
+    /// The position of the member that owns `y`'s rotated variables.
+    fn owner_of(&self, y: &Instance) -> u8 {
+        let v = self.v;
+        match v.sym.owner[self.i] {
+            Some(ov) if !self.rv.is_empty() => {
+                let o = y.vars[ov as usize];
+                if o == NOBODY {
+                    NOBODY_POS
+                } else if o >= 0 && v.pos_of_module[o as usize] != u8::MAX {
+                    v.pos_of_module[o as usize]
+                } else {
+                    OTHER_POS
                 }
             }
+            _ => OTHER_POS,
+        }
+    }
+
+    fn reset(&self, y: &mut Instance) {
+        if self.owner_of(y) == NOBODY_POS {
+            for &r in self.rv {
+                y.vars[r as usize] = self.m.sys.automaton(self.i).vars[r as usize].init;
+            }
+        }
+    }
+
+    /// The group element `ks` applied to a local state of the instance.
+    fn apply(&self, y: &Instance, ks: &[u8]) -> Instance {
+        let k = if self.me != u8::MAX {
+            ks[self.me as usize]
+        } else {
+            match self.owner_of(y) {
+                p if (p as usize) < self.nmem => ks[p as usize],
+                _ => 0,
+            }
+        };
+        let mut z = *y;
+        for &r in self.rv {
+            z.vars[r as usize] = rot_val(y.vars[r as usize], k, self.lo, self.n);
+        }
+        z
+    }
+
+    fn amount_to(&self, to: u8, ks: &[u8]) -> u8 {
+        if self.me != u8::MAX {
+            return ks[self.me as usize];
+        }
+        match self.v.pos_of_module.get(to as usize) {
+            Some(&p) if p != u8::MAX => ks[p as usize],
+            _ => 0,
+        }
+    }
+
+    fn sends_of(&self, s: &Step, ks: Option<&[u8]>) -> Result<Vec<(u8, u16)>, VerifyError> {
+        let mut out = vec![];
+        self.m.for_each_send(self.i, &s.outputs, |to, code| {
+            let code = match ks {
+                Some(ks) => self.v.rot_code(code, self.amount_to(to, ks)),
+                None => code,
+            };
+            out.push((to, code));
+            Ok(())
+        })?;
+        Ok(out)
+    }
+
+    /// Compare the move with its image under the group element `ks` (and assignment `a` of
+    /// the rotated variables of an ownerless outsider).
+    fn check_image(&self, ks: &[u8], a: usize, evs: &mut Vec<Event>) -> Result<(), VerifyError> {
+        let (m, v, i, n) = (self.m, self.v, self.i, self.n);
+        let mut y = self.apply(self.x, ks);
+        if self.free {
+            let mut r = a;
+            for &rvar in self.rv {
+                y.vars[rvar as usize] = (self.lo as i16 + (r % n as usize) as i16) as i8;
+                r /= n as usize;
+            }
+        }
+        let ev2 = match self.recv {
+            Some((from, code)) => {
+                let k = if self.me != u8::MAX {
+                    ks[self.me as usize]
+                } else {
+                    match v.pos_of_module.get(from as usize) {
+                        Some(&p) if p != u8::MAX => ks[p as usize],
+                        _ => 0,
+                    }
+                };
+                match m.sys.receive_event(i, from, m.wire(v.rot_code(code, k))) {
+                    Some(e2) => e2,
+                    None => return self.fail("a rotated message is unknown"),
+                }
+            }
+            None => match self.ev {
+                Some(e) => *e,
+                None => Event::Timeout(0), // not fired: only the events are compared
+            },
+        };
+        if let Some(sp) = self.spont {
+            evs.clear();
+            m.sys.automaton(i).spontaneous_events(&y, evs);
+            if evs.as_slice() != sp {
+                return self.fail("the spontaneous events enabled differ");
+            }
+        }
+        if self.ev.is_none() {
+            return Ok(());
+        }
+        let s2 = m.sys.fire(i, &y, &ev2);
+        if s2.transition != self.step.transition {
+            return self.fail("another transition fires");
+        }
+        let mut got = s2.next;
+        self.reset(&mut got);
+        let mut want = self.apply(&self.want_next, ks);
+        self.reset(&mut want);
+        if got != want {
+            return self.fail("the next local states differ");
+        }
+        if self.sends_of(&s2, None)? != self.sends_of(self.step, Some(ks))? {
+            return self.fail("the sends differ");
         }
         Ok(())
     }

@@ -79,37 +79,7 @@ pub fn step_times<T: TimedSystem>(
         edges.push(out.into_iter().nth(ei).ok_or(Internal::Counterexample(k))?);
     }
     let len = edges.len();
-    // forward
-    let mut a = vec![];
-    let mut z0 = Dbm::zero(t);
-    let act0 = sys.active(states[0]) | tbit;
-    for x in 1..=t {
-        if act0 & (1u64 << x) == 0 {
-            z0.free(x);
-        }
-    }
-    for at in inv_of(sys, states[0]) {
-        apply_atom(&mut z0, &at);
-    }
-    a.push(z0);
-    let mut f = vec![];
-    for (k, e) in edges.iter().enumerate() {
-        let inv = inv_of(sys, states[k]);
-        let mut u = a[k].clone();
-        u.up();
-        inv.iter().for_each(|x| apply_atom(&mut u, x));
-        e.guard.iter().for_each(|x| apply_atom(&mut u, x));
-        let mut nx = u.clone();
-        apply_edge(&mut nx, e, sys.active(states[k + 1]) | tbit);
-        inv_of(sys, states[k + 1])
-            .iter()
-            .for_each(|x| apply_atom(&mut nx, x));
-        if nx.is_empty() {
-            return Err(Internal::Counterexample(k + 1).into());
-        }
-        f.push(u);
-        a.push(nx);
-    }
+    let (a, f) = forward(sys, &states, &edges, t)?;
     let end = match goal {
         Some(atoms) => {
             let mut u = a[len].clone();
@@ -125,27 +95,7 @@ pub fn step_times<T: TimedSystem>(
         }
         None => None,
     };
-    // backward
-    let mut w: Vec<Dbm> = vec![Dbm::zero(t); len];
-    let mut q = match &end {
-        Some(u) => with(&a[len], |z| {
-            let mut d = u.clone();
-            d.down();
-            intersect(z, &d);
-        }),
-        None => a[len].clone(),
-    };
-    for k in (0..len).rev() {
-        let mut p = pre_edge(&q, &edges[k]);
-        intersect(&mut p, &f[k]);
-        if p.is_empty() {
-            return Err(Internal::Counterexample(k + 1).into());
-        }
-        let mut d = p.clone();
-        d.down();
-        q = with(&a[k], |z| intersect(z, &d));
-        w[k] = p;
-    }
+    let (w, q) = backward(&a, &f, &edges, end.as_ref(), t)?;
     // concrete run: the earliest consistent time, step after step
     let mut out = vec![];
     let mut z = q;
@@ -192,6 +142,83 @@ pub fn step_times<T: TimedSystem>(
         });
     }
     Ok(out)
+}
+
+/// The forward pass along the path (clock `t` measures the time since the start): per state
+/// the zone on entry (`a`, one more than the edges) and per edge the zone it fires from
+/// (`f`: time elapsed, invariant and guard).
+#[allow(clippy::type_complexity)]
+fn forward<T: TimedSystem>(
+    sys: &T,
+    states: &[&T::State],
+    edges: &[Edge<T::State, T::Label>],
+    t: usize,
+) -> Result<(Vec<Dbm>, Vec<Dbm>), VerifyError> {
+    let tbit = 1u64 << t;
+    let mut a = vec![];
+    let mut z0 = Dbm::zero(t);
+    let act0 = sys.active(states[0]) | tbit;
+    for x in 1..=t {
+        if act0 & (1u64 << x) == 0 {
+            z0.free(x);
+        }
+    }
+    for at in inv_of(sys, states[0]) {
+        apply_atom(&mut z0, &at);
+    }
+    a.push(z0);
+    let mut f = vec![];
+    for (k, e) in edges.iter().enumerate() {
+        let inv = inv_of(sys, states[k]);
+        let mut u = a[k].clone();
+        u.up();
+        inv.iter().for_each(|x| apply_atom(&mut u, x));
+        e.guard.iter().for_each(|x| apply_atom(&mut u, x));
+        let mut nx = u.clone();
+        apply_edge(&mut nx, e, sys.active(states[k + 1]) | tbit);
+        inv_of(sys, states[k + 1])
+            .iter()
+            .for_each(|x| apply_atom(&mut nx, x));
+        if nx.is_empty() {
+            return Err(Internal::Counterexample(k + 1).into());
+        }
+        f.push(u);
+        a.push(nx);
+    }
+    Ok((a, f))
+}
+
+/// The backward pass from the last state (or the goal's zone `end`): per edge the zone of
+/// the times it can fire at on a run to the end (`w`), and the initial zone of such runs.
+fn backward<S, L>(
+    a: &[Dbm],
+    f: &[Dbm],
+    edges: &[Edge<S, L>],
+    end: Option<&Dbm>,
+    t: usize,
+) -> Result<(Vec<Dbm>, Dbm), VerifyError> {
+    let len = edges.len();
+    let mut w: Vec<Dbm> = vec![Dbm::zero(t); len];
+    let mut q = match end {
+        Some(u) => with(&a[len], |z| {
+            let mut d = u.clone();
+            d.down();
+            intersect(z, &d);
+        }),
+        None => a[len].clone(),
+    };
+    for k in (0..len).rev() {
+        let mut p = pre_edge(&q, &edges[k]);
+        intersect(&mut p, &f[k]);
+        if p.is_empty() {
+            return Err(Internal::Counterexample(k + 1).into());
+        }
+        let mut d = p.clone();
+        d.down();
+        q = with(&a[k], |z| intersect(z, &d));
+        w[k] = p;
+    }
+    Ok((w, q))
 }
 
 /// `z := z ∩ o` (both canonical, same dimension).

@@ -242,33 +242,7 @@ pub fn explore<T: TimedSystem>(
         wall_s: 0.0,
     };
     let mut index: HashMap<T::State, Vec<u32>> = HashMap::new();
-    // initial symbolic state
-    let s0 = sys.initial();
-    let act0 = sys.active(&s0);
-    let mut z0 = Dbm::zero(n);
-    for x in 1..=n {
-        if act0 & (1u64 << x) == 0 {
-            z0.free(x);
-        }
-    }
-    let mut inv = vec![];
-    sys.invariant(&s0, &mut inv);
-    for a in &inv {
-        apply_atom(&mut z0, a);
-    }
-    z0.up();
-    for a in &inv {
-        apply_atom(&mut z0, a);
-    }
-    z0.extrapolate(&max);
-    let z0 = z0.project(&clock_list(act0));
-    let record = |g: &mut ZoneGraph<T::State, T::Label>, id: u32, bits: u64| {
-        for (k, f) in g.found.iter_mut().enumerate() {
-            if f.is_none() && bits & (1u64 << k) != 0 {
-                *f = Some(id);
-            }
-        }
-    };
+    let (s0, z0) = initial_zone(sys, &max);
     g.zone_bytes += z0.raw().len() * 4;
     g.states.push(s0.clone());
     g.zones.push(z0);
@@ -301,48 +275,14 @@ pub fn explore<T: TimedSystem>(
                 })
                 .collect()
         });
-        let mut next = vec![];
-        let mut full = false;
-        for (&id, ex) in frontier.iter().zip(exps) {
-            let ex = ex?;
-            if !no_expand[id as usize] {
-                g.expanded += 1;
-            }
-            record(&mut g, id, ex.zone_goals);
-            if ex.deadlock && g.deadlock.is_none() {
-                g.deadlock = Some(id);
-            }
-            for sc in ex.succs {
-                g.transitions += 1;
-                let new_goal = (0..ng).any(|k| sc.goals & (1u64 << k) != 0 && g.found[k].is_none());
-                let slot = index.entry(sc.target.clone()).or_default();
-                let covered = slot.iter().any(|&o| g.zones[o as usize].includes(&sc.zone));
-                if covered && !new_goal {
-                    continue;
-                }
-                if full {
-                    continue;
-                }
-                let nid = g.states.len() as u32;
-                slot.push(nid);
-                g.zone_bytes += sc.zone.raw().len() * 4;
-                let bits = sys.state_goals(&sc.target) | sc.goals;
-                g.states.push(sc.target);
-                g.zones.push(sc.zone);
-                g.parent.push((sc.parent, sc.edge));
-                g.labels.push(Some(sc.label));
-                no_expand.push(covered);
-                record(&mut g, nid, bits);
-                next.push(nid);
-                if g.states.len() >= limits.max_states {
-                    full = true;
-                    g.stopped = Some(format!(
-                        "state bound of {} symbolic states hit (raise --max-states)",
-                        limits.max_states
-                    ));
-                }
-            }
-        }
+        let mut layer = Layer {
+            index: &mut index,
+            no_expand: &mut no_expand,
+            next: vec![],
+            full: false,
+        };
+        layer.merge(sys, &mut g, limits.max_states, &frontier, exps)?;
+        let (next, full) = (layer.next, layer.full);
         if full {
             break;
         }
@@ -353,4 +293,104 @@ pub fn explore<T: TimedSystem>(
     }
     g.wall_s = t0.elapsed().as_secs_f64();
     Ok(g)
+}
+
+/// The initial symbolic state: the initial discrete state and its zone (inactive clocks
+/// free, the invariant, time elapsed, the invariant again, extrapolated, projected on the
+/// active clocks).
+fn initial_zone<T: TimedSystem>(sys: &T, max: &[i32]) -> (T::State, Dbm) {
+    let n = sys.clocks();
+    let s0 = sys.initial();
+    let act0 = sys.active(&s0);
+    let mut z0 = Dbm::zero(n);
+    for x in 1..=n {
+        if act0 & (1u64 << x) == 0 {
+            z0.free(x);
+        }
+    }
+    let mut inv = vec![];
+    sys.invariant(&s0, &mut inv);
+    for a in &inv {
+        apply_atom(&mut z0, a);
+    }
+    z0.up();
+    for a in &inv {
+        apply_atom(&mut z0, a);
+    }
+    z0.extrapolate(max);
+    let z0 = z0.project(&clock_list(act0));
+    (s0, z0)
+}
+
+/// Mark state `id` as the first to hit every goal in `bits` not hit before.
+fn record<S, L>(g: &mut ZoneGraph<S, L>, id: u32, bits: u64) {
+    for (k, f) in g.found.iter_mut().enumerate() {
+        if f.is_none() && bits & (1u64 << k) != 0 {
+            *f = Some(id);
+        }
+    }
+}
+
+/// The merge of one BFS layer's expansions into the graph: the states seen per discrete
+/// state, which are covered (kept for a new goal, not expanded), the next frontier, and
+/// whether the state bound was hit.
+struct Layer<'a, S> {
+    index: &'a mut HashMap<S, Vec<u32>>,
+    no_expand: &'a mut Vec<bool>,
+    next: Vec<u32>,
+    full: bool,
+}
+
+impl<S: Clone + Eq + std::hash::Hash> Layer<'_, S> {
+    /// Merge the expansions `exps` of the states `frontier`, in order.
+    fn merge<T: TimedSystem<State = S>>(
+        &mut self,
+        sys: &T,
+        g: &mut ZoneGraph<S, T::Label>,
+        max_states: usize,
+        frontier: &[u32],
+        exps: Vec<ExpansionResult<T>>,
+    ) -> Result<(), VerifyError> {
+        let ng = g.found.len();
+        for (&id, ex) in frontier.iter().zip(exps) {
+            let ex = ex?;
+            if !self.no_expand[id as usize] {
+                g.expanded += 1;
+            }
+            record(g, id, ex.zone_goals);
+            if ex.deadlock && g.deadlock.is_none() {
+                g.deadlock = Some(id);
+            }
+            for sc in ex.succs {
+                g.transitions += 1;
+                let new_goal = (0..ng).any(|k| sc.goals & (1u64 << k) != 0 && g.found[k].is_none());
+                let slot = self.index.entry(sc.target.clone()).or_default();
+                let covered = slot.iter().any(|&o| g.zones[o as usize].includes(&sc.zone));
+                if covered && !new_goal {
+                    continue;
+                }
+                if self.full {
+                    continue;
+                }
+                let nid = g.states.len() as u32;
+                slot.push(nid);
+                g.zone_bytes += sc.zone.raw().len() * 4;
+                let bits = sys.state_goals(&sc.target) | sc.goals;
+                g.states.push(sc.target);
+                g.zones.push(sc.zone);
+                g.parent.push((sc.parent, sc.edge));
+                g.labels.push(Some(sc.label));
+                self.no_expand.push(covered);
+                record(g, nid, bits);
+                self.next.push(nid);
+                if g.states.len() >= max_states {
+                    self.full = true;
+                    g.stopped = Some(format!(
+                        "state bound of {max_states} symbolic states hit (raise --max-states)"
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
 }
