@@ -87,7 +87,7 @@ pub struct Bound {
     /// Local message id → global id.
     pub to_global: Vec<u16>,
     /// Global message id → local id.
-    pub from_global: Vec<Option<u8>>,
+    pub from_global: Vec<Option<MsgId>>,
 }
 
 /// Module index as stored in bindings.
@@ -188,7 +188,7 @@ impl System {
                 _ => return Vec::new().into_iter(),
             };
             let w = WireMessage {
-                msg: b.to_global[msg as usize],
+                msg: b.to_global[msg.index()],
                 payload,
             };
             let v: Vec<(u8, WireMessage)> = match (single, role) {
@@ -242,6 +242,8 @@ fn bind_instance(
     i: &InstanceSpec,
 ) -> Result<Bound, BindError> {
     let m = module_index(modules, &i.module)?;
+    // `runs_on` set the automaton of every instance's module.
+    debug_assert!(runs[m].is_some(), "module `{}` runs no automaton", i.module);
     let ai = runs[m].unwrap_or(0);
     let a = &automata[ai];
     let mut role_of = [NO_ROLE; MAX_SYSTEM_MODULES];
@@ -252,10 +254,18 @@ fn bind_instance(
     }
     let peers = bind_peers(a, modules, i, m, &role_of)?;
     let offsets = bind_offsets(a, i)?;
+    // `messages` holds every message of every automaton.
     let to_global: Vec<u16> = a
         .messages
         .iter()
-        .map(|(n, _)| messages.iter().position(|x| x == n).unwrap_or(0) as u16)
+        .map(|(n, _)| {
+            let g = messages.iter().position(|x| x == n);
+            debug_assert!(
+                g.is_some(),
+                "message `{n}` missing from the system's messages"
+            );
+            g.unwrap_or(0) as u16
+        })
         .collect();
     let from_global = messages.iter().map(|n| a.message_id(n)).collect();
     Ok(Bound {

@@ -13,7 +13,7 @@ mod transition;
 enum Ty {
     Bool,
     Int(i8, i8),
-    Enum(u8), // variable whose domain it is
+    Enum(VarId), // variable whose domain it is
     Peer,
     Sym,
 }
@@ -83,7 +83,7 @@ impl Compiler<'_> {
         }
     }
 
-    fn ty_of_dom(d: &Dom, var: u8) -> Ty {
+    fn ty_of_dom(d: &Dom, var: VarId) -> Ty {
         match d {
             Dom::Bool => Ty::Bool,
             Dom::Range(a, b) => Ty::Int(*a, *b),
@@ -92,7 +92,7 @@ impl Compiler<'_> {
         }
     }
 
-    fn var(&mut self, name: &str, locus: &Locus) -> Option<u8> {
+    fn var(&mut self, name: &str, locus: &Locus) -> Option<VarId> {
         let r = self.out.var_id(name);
         if r.is_none() {
             self.err(
@@ -134,7 +134,7 @@ impl Compiler<'_> {
     fn value(
         &mut self,
         v: &Value,
-        msg: Option<Option<u8>>,
+        msg: Option<Option<MsgId>>,
         locus: &Locus,
     ) -> Option<(Operand, Ty)> {
         Some(match v {
@@ -142,12 +142,12 @@ impl Compiler<'_> {
                 let i = self.var(n, locus)?;
                 (
                     Operand::Var(i),
-                    Self::ty_of_dom(&self.out.vars[i as usize].dom, i),
+                    Self::ty_of_dom(&self.out.vars[i.index()].dom, i),
                 )
             }
             Value::Next(n) => {
                 let i = self.var(n, locus)?;
-                if matches!(self.out.vars[i as usize].dom, Dom::Peer(_)) {
+                if matches!(self.out.vars[i.index()].dom, Dom::Peer(_)) {
                     self.err(
                         locus.clone(),
                         Some(n),
@@ -156,7 +156,7 @@ impl Compiler<'_> {
                 }
                 (
                     Operand::Next(i),
-                    Self::ty_of_dom(&self.out.vars[i as usize].dom, i),
+                    Self::ty_of_dom(&self.out.vars[i.index()].dom, i),
                 )
             }
             Value::Int(x) => {
@@ -187,10 +187,10 @@ impl Compiler<'_> {
                 (Operand::Sender, Ty::Peer)
             }
             Value::Payload => match msg {
-                Some(Some(m)) => match self.out.messages[m as usize].1.clone() {
+                Some(Some(m)) => match self.out.messages[m.index()].1.clone() {
                     Some(d) => (Operand::Payload, Self::payload_ty(&d)),
                     None => {
-                        let name = self.out.messages[m as usize].0.clone();
+                        let name = self.out.messages[m.index()].0.clone();
                         self.err(
                             locus.clone(),
                             Some("Payload"),
@@ -236,7 +236,7 @@ impl Compiler<'_> {
         let resolve = |this: &mut Self, sym: &Value, v: &mut Operand, other: Ty| {
             if let Value::Sym(s) = sym {
                 if let Ty::Enum(var) = other
-                    && let Dom::Enum(names) = &this.out.vars[var as usize].dom
+                    && let Dom::Enum(names) = &this.out.vars[var.index()].dom
                 {
                     match names.iter().position(|n| n == s) {
                         Some(i) => *v = Operand::Lit(i as i8),
@@ -245,7 +245,7 @@ impl Compiler<'_> {
                             Some(s),
                             format!(
                                 "`{s}` is not a symbol of `{}`",
-                                this.out.vars[var as usize].name
+                                this.out.vars[var.index()].name
                             ),
                         ),
                     }
@@ -277,12 +277,12 @@ impl Compiler<'_> {
         }
     }
 
-    fn guard(&mut self, g: &Guard, msg: Option<Option<u8>>, locus: &Locus) -> CompiledGuard {
+    fn guard(&mut self, g: &Guard, msg: Option<Option<MsgId>>, locus: &Locus) -> CompiledGuard {
         match g {
             Guard::True => CompiledGuard::True,
             Guard::Is(n) => match self.var(n, locus) {
                 Some(i) => {
-                    if self.out.vars[i as usize].dom != Dom::Bool {
+                    if self.out.vars[i.index()].dom != Dom::Bool {
                         self.err(
                             locus.clone(),
                             Some(n),
@@ -329,7 +329,7 @@ impl Compiler<'_> {
             (Ty::Bool, Dom::Bool) | (Ty::Peer, Dom::Peer(_)) => true,
             (Ty::Int(a, b), Dom::Range(lo, hi)) => a >= *lo && b <= *hi,
             (Ty::Enum(var), Dom::Enum(names)) => {
-                matches!(&self.out.vars[var as usize].dom, Dom::Enum(n) if n == names)
+                matches!(&self.out.vars[var.index()].dom, Dom::Enum(n) if n == names)
             }
             (Ty::Sym, Dom::Enum(names)) => match v {
                 Value::Sym(s) => match names.iter().position(|n| n == s) {
@@ -367,12 +367,12 @@ impl Compiler<'_> {
         intern(&mut self.out.manoeuvres, name)
     }
 
-    fn state(&mut self, name: &str, locus: &Locus) -> u8 {
+    fn state(&mut self, name: &str, locus: &Locus) -> StateId {
         match self.out.state_id(name) {
             Some(i) => i,
             None => {
                 self.err(locus.clone(), Some(name), format!("unknown state `{name}`"));
-                0
+                StateId(0)
             }
         }
     }
@@ -429,7 +429,7 @@ impl<'a> Compiler<'a> {
             vars: vec![],
             timers: vec![],
             states: spec.states.clone(),
-            initial: 0,
+            initial: StateId(0),
             final_states: vec![false; spec.states.len()],
             home_states: vec![false; spec.states.len()],
             manoeuvres: vec![],
@@ -623,9 +623,9 @@ impl<'a> Compiler<'a> {
             for (i, s) in list.iter().enumerate() {
                 let id = self.state(s, &Locus::Item(field, i));
                 if let Some(flags) = if field == "final_states" {
-                    self.out.final_states.get_mut(id as usize)
+                    self.out.final_states.get_mut(id.index())
                 } else {
-                    self.out.home_states.get_mut(id as usize)
+                    self.out.home_states.get_mut(id.index())
                 } {
                     *flags = true;
                 }

@@ -11,7 +11,8 @@ use std::sync::Arc;
 
 use super::message::{NumberedMessage, Outgoing};
 use super::semantics::{
-    CompiledTrigger, Event, Instance, MAX_TIMERS, Offset, Output, Step, System, WireMessage,
+    CompiledTrigger, Event, Instance, MAX_TIMERS, Offset, Output, Step, System, TimerId,
+    WireMessage,
 };
 use super::trace::{SentRecord, TraceEntry, TraceEvent, TriggerRecord, supervisor_kind};
 use crate::manoeuvre::ManoeuvreLibrary;
@@ -149,13 +150,13 @@ impl ProtocolInstance {
 
     /// Name of the current state.
     pub fn state_name(&self) -> &str {
-        &self.sys.automaton(self.index).states[self.state.state as usize]
+        &self.sys.automaton(self.index).states[self.state.state.index()]
     }
 
     /// Value of variable `var`.
     pub fn var(&self, var: &str) -> Option<i8> {
         let v = self.sys.automaton(self.index).var_id(var)?;
-        Some(self.state.vars[v as usize])
+        Some(self.state.vars[v.index()])
     }
 
     fn module_name(&self, m: ModuleIndex) -> String {
@@ -181,7 +182,7 @@ impl ProtocolInstance {
             module: self.module_name(self.module),
             automaton: a.name.clone(),
             event: TraceEvent::Ignored {
-                state: a.states[self.state.state as usize].clone(),
+                state: a.states[self.state.state.index()].clone(),
                 trigger,
             },
         });
@@ -208,7 +209,7 @@ impl ProtocolInstance {
                 module: self.module_name(self.module),
                 automaton: a.name.clone(),
                 event: TraceEvent::Ignored {
-                    state: a.states[before.state as usize].clone(),
+                    state: a.states[before.state.index()].clone(),
                     trigger,
                 },
             });
@@ -232,8 +233,8 @@ impl ProtocolInstance {
         }
         for o in step.outputs.as_slice() {
             match *o {
-                Output::StartTimer(t) => self.deadlines[t as usize] = t_s + a.timers[t as usize].1,
-                Output::CancelTimer(t) => self.deadlines[t as usize] = f64::INFINITY,
+                Output::StartTimer(t) => self.deadlines[t.index()] = t_s + a.timers[t.index()].1,
+                Output::CancelTimer(t) => self.deadlines[t.index()] = f64::INFINITY,
                 Output::Command {
                     manoeuvre,
                     target,
@@ -264,8 +265,8 @@ impl ProtocolInstance {
             module: self.module_name(self.module),
             automaton: a.name.clone(),
             event: TraceEvent::Transition {
-                from: a.states[before.state as usize].clone(),
-                to: a.states[step.next.state as usize].clone(),
+                from: a.states[before.state.index()].clone(),
+                to: a.states[step.next.state.index()].clone(),
                 trigger,
                 sent,
                 commands,
@@ -277,10 +278,10 @@ impl ProtocolInstance {
     /// Fire every running timer whose deadline is at or before `t_s`, in timer-id order.
     pub fn expire_timers(&mut self, t_s: f64, out: &mut StepOutput, trace: &mut Vec<TraceEntry>) {
         let n = self.sys.automaton(self.index).timers.len();
-        for t in 0..n {
-            if self.state.running & (1 << t) != 0 && self.deadlines[t] <= t_s {
-                self.deadlines[t] = f64::INFINITY;
-                self.offer(t_s, &Event::Timeout(t as u8), out, trace);
+        for t in (0..n).map(TimerId::new) {
+            if self.state.running & t.bit() != 0 && self.deadlines[t.index()] <= t_s {
+                self.deadlines[t.index()] = f64::INFINITY;
+                self.offer(t_s, &Event::Timeout(t), out, trace);
             }
         }
     }
@@ -433,7 +434,7 @@ impl ProtocolInstance {
         let sys = &*self.sys; // a borrow, not an Arc clone: this runs every step
         let a = sys.automaton(self.index);
         self.conds.clear();
-        for &ti in &a.by_state[self.state.state as usize] {
+        for &ti in &a.by_state[self.state.state.index()] {
             if let CompiledTrigger::Condition(c) = a.transitions[ti as usize].trigger
                 && !self.conds.contains(&c)
             {
@@ -452,8 +453,8 @@ impl ProtocolInstance {
     }
 
     /// Stop timer `t` without firing it (replay of a `Timeout`).
-    pub(crate) fn clear_deadline(&mut self, t: u8) {
-        if let Some(d) = self.deadlines.get_mut(t as usize) {
+    pub(crate) fn clear_deadline(&mut self, t: TimerId) {
+        if let Some(d) = self.deadlines.get_mut(t.index()) {
             *d = f64::INFINITY;
         }
     }

@@ -22,6 +22,67 @@ pub const NOBODY: i8 = -1;
 /// Role id of a module that runs no automaton (in [`Binding::role_of`]).
 pub const NO_ROLE: u8 = u8::MAX;
 
+/// Declares an automaton-local id: a `u8` index into one of a [`Compiled`] automaton's
+/// tables, as its own type so that ids of different tables cannot be mixed up. `Debug`
+/// prints the bare number (as the `u8` it replaces did), so diagnostics that show ids
+/// are unchanged.
+macro_rules! local_id {
+    ($(#[$doc:meta])* $name:ident) => {
+        $(#[$doc])*
+        #[derive(Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Default)]
+        #[repr(transparent)]
+        pub struct $name(pub u8);
+
+        impl $name {
+            /// The id of table index `i` (tables have at most 256 entries: the compiler
+            /// refuses larger ones).
+            #[inline]
+            pub fn new(i: usize) -> Self {
+                debug_assert!(i <= u8::MAX as usize, "{} {i} out of range", stringify!($name));
+                Self(i as u8)
+            }
+
+            /// The id as an index into its table.
+            #[inline]
+            pub const fn index(self) -> usize {
+                self.0 as usize
+            }
+        }
+
+        impl std::fmt::Debug for $name {
+            fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                std::fmt::Debug::fmt(&self.0, f)
+            }
+        }
+    };
+}
+
+local_id!(
+    /// A state of an automaton (index into [`Compiled::states`]).
+    StateId
+);
+local_id!(
+    /// A timer of an automaton (index into [`Compiled::timers`]; bit `i` of
+    /// [`Instance::running`]).
+    TimerId
+);
+impl TimerId {
+    /// Its bit in [`Instance::running`].
+    #[inline]
+    pub const fn bit(self) -> u16 {
+        1 << self.0
+    }
+}
+local_id!(
+    /// A message of an automaton, by its local id (index into [`Compiled::messages`]; the
+    /// system's global ids are `u16`, see [`Bound::to_global`]).
+    MsgId
+);
+local_id!(
+    /// A variable of an automaton (index into [`Compiled::vars`] and [`Instance::vars`]).
+    VarId
+);
+
 /// A resolved finite domain.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub enum Dom {
@@ -38,8 +99,8 @@ pub enum Dom {
 /// A resolved value expression.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Operand {
-    /// Variable index.
-    Var(u8),
+    /// Variable.
+    Var(VarId),
     /// Literal (`Nobody` is `Lit(NOBODY)`).
     Lit(i8),
     /// Sender module of the received message.
@@ -49,7 +110,7 @@ pub enum Operand {
     /// Module bound to peer slot.
     Peer(u8),
     /// Variable + 1, wrapping in its range.
-    Next(u8),
+    Next(VarId),
 }
 
 /// Comparison operator.
@@ -97,12 +158,12 @@ pub enum CompiledTrigger {
     /// Message (local id) from a source.
     Receive {
         /// Local message id.
-        msg: u8,
+        msg: MsgId,
         /// Source filter.
         from: SourceFilter,
     },
     /// Timer id.
-    Timeout(u8),
+    Timeout(TimerId),
     /// Supervisor event, optionally for one manoeuvre (local id).
     Supervisor {
         /// Kind.
@@ -129,7 +190,7 @@ pub enum DestC {
     /// Peer slot.
     Peer(u8),
     /// Peer variable.
-    Var(u8),
+    Var(VarId),
     /// Every other module of this local role id.
     Role(u8),
 }
@@ -140,7 +201,7 @@ pub enum Act {
     /// Send.
     Send {
         /// Local message id.
-        msg: u8,
+        msg: MsgId,
         /// Destination.
         to: DestC,
         /// Payload.
@@ -156,11 +217,11 @@ pub enum Act {
         offset: Option<u8>,
     },
     /// Start timer.
-    Start(u8),
+    Start(TimerId),
     /// Cancel timer.
-    Cancel(u8),
+    Cancel(TimerId),
     /// Assign.
-    Set(u8, Operand),
+    Set(VarId, Operand),
 }
 
 /// A resolved offset.
@@ -176,7 +237,7 @@ pub enum Offset {
 #[derive(Clone, Debug, PartialEq)]
 pub struct Transition {
     /// Source states.
-    pub from: Vec<u8>,
+    pub from: Vec<StateId>,
     /// Trigger.
     pub trigger: CompiledTrigger,
     /// Guard.
@@ -184,7 +245,7 @@ pub struct Transition {
     /// Actions.
     pub actions: Vec<Act>,
     /// Target state (`None`: stay in the current state).
-    pub to: Option<u8>,
+    pub to: Option<StateId>,
 }
 
 /// A variable.
@@ -216,7 +277,7 @@ pub struct Compiled {
     /// State names.
     pub states: Vec<String>,
     /// Initial state.
-    pub initial: u8,
+    pub initial: StateId,
     /// Final flags per state.
     pub final_states: Vec<bool>,
     /// Home flags per state.
@@ -271,7 +332,7 @@ pub struct CompileError {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Default)]
 pub struct Instance {
     /// Current state id.
-    pub state: u8,
+    pub state: StateId,
     /// Bit `i` set while timer `i` runs.
     pub running: u16,
     /// Variable values (unused slots 0).
@@ -305,14 +366,14 @@ pub enum Event {
     /// Message `msg` (local id) from module `from` with `payload` (0 if none).
     Receive {
         /// Local message id.
-        msg: u8,
+        msg: MsgId,
         /// Sending module.
         from: u8,
         /// Payload value.
         payload: i8,
     },
     /// Timer expiry.
-    Timeout(u8),
+    Timeout(TimerId),
     /// Supervisor event; `manoeuvre` is the local id, or `None` for a manoeuvre this automaton
     /// does not name.
     Supervisor {
@@ -341,7 +402,7 @@ pub enum Output {
     /// Send `msg` (local id) to `to` with `payload`.
     Send {
         /// Local message id.
-        msg: u8,
+        msg: MsgId,
         /// Receiving module.
         to: u8,
         /// Payload (0 if none).
@@ -350,7 +411,7 @@ pub enum Output {
     /// Send to every other module of local role id `role` (see [`Binding::recipients`]).
     Broadcast {
         /// Local message id.
-        msg: u8,
+        msg: MsgId,
         /// Local role id.
         role: u8,
         /// Payload.
@@ -366,9 +427,9 @@ pub enum Output {
         offset: Option<u8>,
     },
     /// Timer (re)started.
-    StartTimer(u8),
+    StartTimer(TimerId),
     /// Timer cancelled.
-    CancelTimer(u8),
+    CancelTimer(TimerId),
 }
 
 /// Fixed-capacity output buffer.
@@ -380,6 +441,12 @@ pub struct ActionOutputs {
 
 impl ActionOutputs {
     pub(crate) fn push(&mut self, o: Output) {
+        // One output per action, and the compiler refuses more than MAX_ACTIONS actions per
+        // transition: a push beyond is a broken invariant (dropped in release, as before).
+        debug_assert!(
+            (self.len as usize) < MAX_ACTIONS,
+            "more outputs than a transition has actions"
+        );
         if (self.len as usize) < MAX_ACTIONS {
             self.items[self.len as usize] = o;
             self.len += 1;

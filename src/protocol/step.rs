@@ -19,29 +19,29 @@ impl Compiled {
     }
 
     /// Local id of a message name.
-    pub fn message_id(&self, name: &str) -> Option<u8> {
+    pub fn message_id(&self, name: &str) -> Option<MsgId> {
         self.messages
             .iter()
             .position(|m| m.0 == name)
-            .map(|i| i as u8)
+            .map(MsgId::new)
     }
     /// Id of a state name.
-    pub fn state_id(&self, name: &str) -> Option<u8> {
-        self.states.iter().position(|m| m == name).map(|i| i as u8)
+    pub fn state_id(&self, name: &str) -> Option<StateId> {
+        self.states.iter().position(|m| m == name).map(StateId::new)
     }
     /// Id of a timer name.
-    pub fn timer_id(&self, name: &str) -> Option<u8> {
+    pub fn timer_id(&self, name: &str) -> Option<TimerId> {
         self.timers
             .iter()
             .position(|m| m.0 == name)
-            .map(|i| i as u8)
+            .map(TimerId::new)
     }
     /// Id of a variable name.
-    pub fn var_id(&self, name: &str) -> Option<u8> {
+    pub fn var_id(&self, name: &str) -> Option<VarId> {
         self.vars
             .iter()
             .position(|m| m.name == name)
-            .map(|i| i as u8)
+            .map(VarId::new)
     }
     /// Local id of a manoeuvre name.
     pub fn manoeuvre_id(&self, name: &str) -> Option<u8> {
@@ -71,7 +71,7 @@ impl Compiled {
 
     fn val(&self, b: &Binding, inst: &Instance, ev: &Event, v: Operand) -> i8 {
         match v {
-            Operand::Var(i) => inst.vars[i as usize],
+            Operand::Var(i) => inst.vars[i.index()],
             Operand::Lit(x) => x,
             Operand::Sender => match ev {
                 Event::Receive { from, .. } | Event::Lost { from } => *from as i8,
@@ -83,8 +83,8 @@ impl Compiled {
             },
             Operand::Peer(p) => b.peers[p as usize] as i8,
             Operand::Next(i) => {
-                let x = inst.vars[i as usize];
-                match self.vars[i as usize].dom {
+                let x = inst.vars[i.index()];
+                match self.vars[i.index()].dom {
                     Dom::Range(lo, hi) => {
                         if x >= hi {
                             lo
@@ -155,11 +155,11 @@ impl Compiled {
     /// matches and guard holds). A `Timeout` of a stopped timer enables nothing.
     pub fn enabled(&self, b: &Binding, inst: &Instance, ev: &Event) -> Option<u16> {
         if let Event::Timeout(t) = ev
-            && inst.running & (1 << t) == 0
+            && inst.running & t.bit() == 0
         {
             return None;
         }
-        let list = self.by_state.get(inst.state as usize)?;
+        let list = self.by_state.get(inst.state.index())?;
         list.iter().copied().find(|&ti| {
             let tr = &self.transitions[ti as usize];
             self.trigger_matches(b, &tr.trigger, ev) && self.guard_holds(b, inst, ev, &tr.guard)
@@ -172,7 +172,7 @@ impl Compiled {
         let mut outputs = ActionOutputs::default();
         let Some(ti) = self.enabled(b, inst, ev) else {
             if let Event::Timeout(t) = ev {
-                next.running &= !(1 << t);
+                next.running &= !t.bit();
             }
             return Step {
                 transition: None,
@@ -181,7 +181,7 @@ impl Compiled {
             };
         };
         if let Event::Timeout(t) = ev {
-            next.running &= !(1 << t);
+            next.running &= !t.bit();
         }
         let tr = &self.transitions[ti as usize];
         for a in &tr.actions {
@@ -194,7 +194,7 @@ impl Compiled {
                             _ => None,
                         },
                         DestC::Peer(s) => Some(b.peers[s as usize]),
-                        DestC::Var(v) => u8::try_from(next.vars[v as usize]).ok(),
+                        DestC::Var(v) => u8::try_from(next.vars[v.index()]).ok(),
                         DestC::Role(role) => {
                             outputs.push(Output::Broadcast {
                                 msg,
@@ -225,15 +225,15 @@ impl Compiled {
                     });
                 }
                 Act::Start(t) => {
-                    next.running |= 1 << t;
+                    next.running |= t.bit();
                     outputs.push(Output::StartTimer(t));
                 }
                 Act::Cancel(t) => {
-                    next.running &= !(1 << t);
+                    next.running &= !t.bit();
                     outputs.push(Output::CancelTimer(t));
                 }
                 Act::Set(v, val) => {
-                    next.vars[v as usize] = self.val(b, &next, ev, val);
+                    next.vars[v.index()] = self.val(b, &next, ev, val);
                 }
             }
         }
@@ -251,13 +251,13 @@ impl Compiled {
     /// every supervisor/operator/condition trigger of the current state's transitions (for the
     /// checker's nondeterministic environment). Appends to `out`, deduplicated, in a fixed order.
     pub fn spontaneous_events(&self, inst: &Instance, out: &mut Vec<Event>) {
-        for t in 0..self.timers.len() as u8 {
-            if inst.running & (1 << t) != 0 {
+        for t in (0..self.timers.len()).map(TimerId::new) {
+            if inst.running & t.bit() != 0 {
                 out.push(Event::Timeout(t));
             }
         }
         let start = out.len();
-        if let Some(list) = self.by_state.get(inst.state as usize) {
+        if let Some(list) = self.by_state.get(inst.state.index()) {
             for &ti in list {
                 let ev = match self.transitions[ti as usize].trigger {
                     CompiledTrigger::Supervisor { kind, manoeuvre } => {

@@ -50,11 +50,11 @@ impl TriggerRecord {
         let a = sys.automaton(i);
         match *ev {
             Event::Receive { msg, from, payload } => TriggerRecord::Receive {
-                message: a.messages[msg as usize].0.clone(),
+                message: a.messages[msg.index()].0.clone(),
                 from: module_name(sys, from),
                 payload,
             },
-            Event::Timeout(t) => TriggerRecord::Timeout(a.timers[t as usize].0.clone()),
+            Event::Timeout(t) => TriggerRecord::Timeout(a.timers[t.index()].0.clone()),
             Event::Supervisor { kind, manoeuvre } => TriggerRecord::Supervisor {
                 event: kind,
                 manoeuvre: manoeuvre

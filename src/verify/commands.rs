@@ -35,7 +35,7 @@ use std::path::Path;
 use crate::manoeuvre::ManoeuvreLibrary;
 use crate::manoeuvre::transitions::{CauseKind, transition_allowed};
 use crate::protocol::format::SupervisorKind;
-use crate::protocol::semantics::{Act, Compiled, CompiledTrigger, Event, MAX_STATES};
+use crate::protocol::semantics::{Act, Compiled, CompiledTrigger, Event, MAX_STATES, StateId};
 use crate::types::ManoeuvreKind;
 
 use super::VerifyError;
@@ -191,7 +191,7 @@ pub struct RefusedCommand {
     /// The transition (index into the automaton's transitions).
     pub transition: u16,
     /// The state it fired in.
-    pub state: u8,
+    pub state: StateId,
     /// Index of the command among the transition's actions.
     pub action: usize,
     /// The running spec.
@@ -213,21 +213,27 @@ impl RefusedCommand {
             "in state `{}`, transition #{} commands `{}` while `{}` runs: {} -> {} by command \
              is not in the supervisor's transition table (`flotilla dot --manoeuvres`), and \
              state `{}` does not handle Supervisor(event: Refused, manoeuvre: \"{}\")",
-            a.states[self.state as usize],
+            a.states[self.state.index()],
             self.transition,
             c.name,
             r.name,
             r.kind.name(),
             c.kind.name(),
-            a.states[to as usize],
+            a.states[to.index()],
             c.name
         )
     }
 }
 
-fn handles(a: &Compiled, af: &AutomatonFacts, state: u8, kind: SupervisorKind, spec: u8) -> bool {
+fn handles(
+    a: &Compiled,
+    af: &AutomatonFacts,
+    state: StateId,
+    kind: SupervisorKind,
+    spec: u8,
+) -> bool {
     a.by_state
-        .get(state as usize)
+        .get(state.index())
         .into_iter()
         .flatten()
         .any(|&ti| match a.transitions[ti as usize].trigger {
@@ -265,7 +271,7 @@ pub fn step(
     a: &Compiled,
     af: &AutomatonFacts,
     t: Tracker,
-    state: u8,
+    state: StateId,
     ev: StepEvent,
     transition: Option<u16>,
     out: &mut Vec<Tracker>,
@@ -385,7 +391,7 @@ pub fn silent(
     a: &Compiled,
     af: &AutomatonFacts,
     t: Tracker,
-    state: u8,
+    state: StateId,
     out: &mut Vec<Tracker>,
 ) {
     if t.pending != NONE {
@@ -434,7 +440,7 @@ pub fn analyse_automaton(
     a: &Compiled,
 ) -> (Vec<CommandVerdict>, Vec<RefusedCommand>) {
     let af = AutomatonFacts::new(a, facts);
-    let mut seen: HashMap<(u8, Tracker), ()> = HashMap::new();
+    let mut seen: HashMap<(StateId, Tracker), ()> = HashMap::new();
     let init = (
         a.initial,
         Tracker {
@@ -449,11 +455,11 @@ pub fn analyse_automaton(
     let mut out = vec![];
     let mut scratch = vec![];
     while let Some((s, t)) = queue.pop() {
-        let mut succ: Vec<(u8, Tracker)> = vec![];
+        let mut succ: Vec<(StateId, Tracker)> = vec![];
         out.clear();
         silent(facts, a, &af, t, s, &mut out);
         succ.extend(out.iter().map(|&x| (s, x)));
-        for &ti in a.by_state.get(s as usize).into_iter().flatten() {
+        for &ti in a.by_state.get(s.index()).into_iter().flatten() {
             let tr = &a.transitions[ti as usize];
             let ev = match tr.trigger {
                 CompiledTrigger::Supervisor { kind, manoeuvre } => {
@@ -506,7 +512,7 @@ pub fn analyse_automaton(
             succ.extend(out.iter().map(|&x| (to, x)));
         }
         for x in succ {
-            if (x.0 as usize) < MAX_STATES && seen.insert(x, ()).is_none() {
+            if x.0.index() < MAX_STATES && seen.insert(x, ()).is_none() {
                 queue.push(x);
             }
         }

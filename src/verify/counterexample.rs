@@ -151,7 +151,7 @@ pub fn describe_state(m: &Model, s: &State) -> Vec<String> {
         out.push(format!(
             "{}: {} {{{}}}",
             module_name(m, i),
-            a.states[x.state as usize],
+            a.states[x.state.index()],
             parts.join(", ")
         ));
     }
@@ -255,8 +255,8 @@ pub(crate) fn path_step(
     };
     let step = CexStep {
         module: module_name(m, i),
-        from: a.states[from.inst[i].state as usize].clone(),
-        to: a.states[to.inst[i].state as usize].clone(),
+        from: a.states[from.inst[i].state.index()].clone(),
+        to: a.states[to.inst[i].state.index()].clone(),
         trigger: trigger.clone(),
         fired: l.transition.is_some(),
         sent: l.sends[..l.nsend as usize]

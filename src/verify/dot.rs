@@ -21,7 +21,7 @@ pub fn automaton_dot(a: &Compiled) -> String {
         } else {
             attrs.push("shape=circle".to_string());
         }
-        if i == a.initial as usize {
+        if i == a.initial.index() {
             attrs.push("style=bold".to_string());
         }
         s += &format!("  \"{}\" [{}];\n", dot_escape(name), attrs.join(", "));
@@ -39,8 +39,8 @@ pub fn automaton_dot(a: &Compiled) -> String {
             let to = tr.to.unwrap_or(from);
             s += &format!(
                 "  \"{}\" -> \"{}\" [label=\"#{t} {}\"];\n",
-                dot_escape(&a.states[from as usize]),
-                dot_escape(&a.states[to as usize]),
+                dot_escape(&a.states[from.index()]),
+                dot_escape(&a.states[to.index()]),
                 dot_escape(label)
             );
         }

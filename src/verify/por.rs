@@ -58,7 +58,7 @@ pub(crate) enum Atom {
 impl Atom {
     fn eval(self, x: &Instance) -> bool {
         match self {
-            Atom::State(mask) => mask & (1u64 << x.state) != 0,
+            Atom::State(mask) => mask & (1u64 << x.state.0) != 0,
             Atom::Var(v, val) => x.vars[v as usize] == val,
         }
     }

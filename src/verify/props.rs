@@ -327,7 +327,9 @@ impl CompiledPredicate {
     pub fn eval(&self, m: &Model, s: &State) -> bool {
         match self {
             CompiledPredicate::Const(b) => *b,
-            CompiledPredicate::InState(i, mask) => mask & (1u64 << s.inst[*i as usize].state) != 0,
+            CompiledPredicate::InState(i, mask) => {
+                mask & (1u64 << s.inst[*i as usize].state.0) != 0
+            }
             CompiledPredicate::VarEq(i, v, x) => s.inst[*i as usize].vars[*v as usize] == *x,
             CompiledPredicate::And(v) => v.iter().all(|p| p.eval(m, s)),
             CompiledPredicate::Or(v) => v.iter().any(|p| p.eval(m, s)),
@@ -447,7 +449,7 @@ impl CompileContext<'_> {
                             a.states.join(", ")
                         ))
                     })?;
-                    mask |= 1 << id;
+                    mask |= 1 << id.0;
                 }
                 CompiledPredicate::InState(i, mask)
             }
@@ -462,7 +464,7 @@ impl CompileContext<'_> {
                         names.join(", ")
                     ))
                 })?;
-                let dom = &a.vars[v as usize].dom;
+                let dom = &a.vars[v.index()].dom;
                 let x = match (dom, value) {
                     (Dom::Bool, ValueSpec::Bool(b)) => *b as i8,
                     (Dom::Range(lo, hi), ValueSpec::Int(x)) if x >= lo && x <= hi => *x,
@@ -485,7 +487,7 @@ impl CompileContext<'_> {
                         )));
                     }
                 };
-                CompiledPredicate::VarEq(i, v, x)
+                CompiledPredicate::VarEq(i, v.0, x)
             }
             PredicateSpec::PeerIs { who, slot, peer } => {
                 let i = self.who(env, who)?;

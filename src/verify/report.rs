@@ -203,11 +203,11 @@ pub(crate) fn describe_transition(a: &Compiled, t: usize) -> String {
     let from: Vec<&str> = tr
         .from
         .iter()
-        .map(|&s| a.states[s as usize].as_str())
+        .map(|&s| a.states[s.index()].as_str())
         .collect();
     let trig = match tr.trigger {
-        CompiledTrigger::Receive { msg, .. } => format!("Receive({})", a.messages[msg as usize].0),
-        CompiledTrigger::Timeout(x) => format!("Timeout({})", a.timers[x as usize].0),
+        CompiledTrigger::Receive { msg, .. } => format!("Receive({})", a.messages[msg.index()].0),
+        CompiledTrigger::Timeout(x) => format!("Timeout({})", a.timers[x.index()].0),
         CompiledTrigger::Supervisor { kind, manoeuvre } => format!(
             "Supervisor({kind:?}{})",
             manoeuvre
@@ -220,7 +220,7 @@ pub(crate) fn describe_transition(a: &Compiled, t: usize) -> String {
     };
     let to = tr
         .to
-        .map(|s| a.states[s as usize].clone())
+        .map(|s| a.states[s.index()].clone())
         .unwrap_or_else(|| "(stay)".into());
     format!("#{t} [{}] on {trig} -> {to}", from.join(", "))
 }

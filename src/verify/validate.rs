@@ -9,7 +9,7 @@ use super::commands::{Facts, analyse_automaton};
 use super::props::{CheckSpec, PredicateSpec, PropertyFile, ValueSpec};
 use crate::protocol::format::SupervisorKind;
 use crate::protocol::loader::{LoadError, ManoeuvreNames, collect};
-use crate::protocol::semantics::{Act, Compiled, CompiledTrigger, Dom, Locus};
+use crate::protocol::semantics::{Act, Compiled, CompiledTrigger, Dom, Locus, StateId};
 use crate::protocol::validate::{
     Finding, Src2, ValidationReport, find_token, offset_of, read_error, validate_file, validate_str,
 };
@@ -389,12 +389,12 @@ pub fn command_findings(text: &str, path: &Path, c: &Compiled, facts: &Facts) ->
         let from: Vec<&str> = t
             .from
             .iter()
-            .map(|&s| c.states[s as usize].as_str())
+            .map(|&s| c.states[s.index()].as_str())
             .collect();
-        let dest = t.to.map(|d| c.states[d as usize].as_str());
+        let dest = t.to.map(|d| c.states[d.index()].as_str());
         let dest_name = dest.unwrap_or("(the same state)");
-        let handles = |state: u8| {
-            c.by_state[state as usize].iter().any(|&ti| {
+        let handles = |state: StateId| {
+            c.by_state[state.index()].iter().any(|&ti| {
                 matches!(c.transitions[ti as usize].trigger,
                     CompiledTrigger::Supervisor { kind: SupervisorKind::Refused, manoeuvre: m }
                         if m.is_none_or(|m| c.manoeuvres[m as usize] == *name))

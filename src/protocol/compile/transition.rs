@@ -8,7 +8,7 @@ impl Compiler<'_> {
     /// Compile transition `ti` of the spec and index it under its source states.
     pub(super) fn transition(&mut self, ti: usize, t: &TransitionSpec) {
         let locus = Locus::Item("transitions", ti);
-        let from: Vec<u8> = t
+        let from: Vec<StateId> = t
             .from
             .names()
             .iter()
@@ -42,7 +42,7 @@ impl Compiler<'_> {
             }
         }
         for &f in &from {
-            if let Some(l) = self.out.by_state.get_mut(f as usize) {
+            if let Some(l) = self.out.by_state.get_mut(f.index()) {
                 l.push(ti as u16);
             }
         }
@@ -60,8 +60,8 @@ impl Compiler<'_> {
         &mut self,
         on: &TriggerSpec,
         locus: &Locus,
-    ) -> (CompiledTrigger, Option<Option<u8>>) {
-        let mut msg: Option<Option<u8>> = None;
+    ) -> (CompiledTrigger, Option<Option<MsgId>>) {
+        let mut msg: Option<Option<MsgId>> = None;
         let trigger = match on {
             TriggerSpec::Receive { message, from } => {
                 let m = self.out.message_id(message);
@@ -75,7 +75,7 @@ impl Compiler<'_> {
                 msg = Some(m);
                 let src = self.source(from, locus);
                 CompiledTrigger::Receive {
-                    msg: m.unwrap_or(0),
+                    msg: m.unwrap_or_default(),
                     from: src,
                 }
             }
@@ -83,7 +83,7 @@ impl Compiler<'_> {
                 Some(i) => CompiledTrigger::Timeout(i),
                 None => {
                     self.err(locus.clone(), Some(n), format!("unknown timer `{n}`"));
-                    CompiledTrigger::Timeout(0)
+                    CompiledTrigger::Timeout(TimerId(0))
                 }
             },
             TriggerSpec::Supervisor { event, manoeuvre } => CompiledTrigger::Supervisor {
@@ -104,7 +104,7 @@ impl Compiler<'_> {
     }
 
     /// One action; `None` when it cannot be compiled (the problem is recorded).
-    fn action(&mut self, a: &ActionSpec, msg: Option<Option<u8>>, locus: &Locus) -> Option<Act> {
+    fn action(&mut self, a: &ActionSpec, msg: Option<Option<MsgId>>, locus: &Locus) -> Option<Act> {
         match a {
             ActionSpec::Send {
                 message,
@@ -148,7 +148,7 @@ impl Compiler<'_> {
             },
             ActionSpec::Set(var, v) => {
                 let i = self.var(var, locus)?;
-                let dom = self.out.vars[i as usize].dom.clone();
+                let dom = self.out.vars[i.index()].dom.clone();
                 let (mut val, ty) = self.value(v, msg, locus)?;
                 self.fits(v, &mut val, ty, &dom, &format!("Set(`{var}`)"), locus);
                 Some(Act::Set(i, val))
@@ -162,7 +162,7 @@ impl Compiler<'_> {
         message: &str,
         to: &Dest,
         payload: Option<&Value>,
-        msg: Option<Option<u8>>,
+        msg: Option<Option<MsgId>>,
         locus: &Locus,
     ) -> Option<Act> {
         let Some(m) = self.out.message_id(message) else {
@@ -174,7 +174,7 @@ impl Compiler<'_> {
             return None;
         };
         let dest = self.dest(to, locus);
-        let pd = self.out.messages[m as usize].1.clone();
+        let pd = self.out.messages[m.index()].1.clone();
         let payload = match (payload, pd) {
             (None, None) => None,
             (Some(_), None) => {
@@ -227,9 +227,9 @@ impl Compiler<'_> {
             }
             Dest::Peer(p) => DestC::Peer(self.peer(p, locus).unwrap_or(0)),
             Dest::Var(v) => {
-                let i = self.var(v, locus).unwrap_or(0);
+                let i = self.var(v, locus).unwrap_or_default();
                 if !matches!(
-                    self.out.vars.get(i as usize).map(|v| &v.dom),
+                    self.out.vars.get(i.index()).map(|v| &v.dom),
                     Some(Dom::Peer(_))
                 ) {
                     self.err(

@@ -58,12 +58,12 @@ pub(super) fn analyse(c: &Compiled, src: &Src2, report: &mut ValidationReport) {
     let mut seen = vec![false; c.states.len()];
     let mut stack = vec![c.initial];
     while let Some(s) = stack.pop() {
-        if std::mem::replace(&mut seen[s as usize], true) {
+        if std::mem::replace(&mut seen[s.index()], true) {
             continue;
         }
-        for &ti in &c.by_state[s as usize] {
+        for &ti in &c.by_state[s.index()] {
             if let Some(t) = c.transitions[ti as usize].to
-                && !seen[t as usize]
+                && !seen[t.index()]
             {
                 stack.push(t);
             }
@@ -76,7 +76,7 @@ pub(super) fn analyse(c: &Compiled, src: &Src2, report: &mut ValidationReport) {
                 Severity::Warning,
                 format!(
                     "state `{s}` is unreachable from the initial state `{}`",
-                    c.states[c.initial as usize]
+                    c.states[c.initial.index()]
                 ),
                 r,
                 "unreachable",
@@ -93,7 +93,7 @@ pub(super) fn analyse(c: &Compiled, src: &Src2, report: &mut ValidationReport) {
                     .any(|a| matches!(a, crate::protocol::semantics::Act::Start(x) if *x == k))
             });
             if !started {
-                let name = &c.timers[k as usize].0;
+                let name = &c.timers[k.index()].0;
                 let r = src.range(&Locus::Item("transitions", ti), Some(name));
                 report.push(src.finding(
                     Severity::Warning,

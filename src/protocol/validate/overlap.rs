@@ -41,7 +41,7 @@ fn sources_overlap(c: &Compiled, f1: &SourceFilter, f2: &SourceFilter) -> bool {
 
 #[derive(Clone, Copy, PartialEq)]
 enum Atom {
-    Var(u8),
+    Var(VarId),
     Sender,
     Payload,
 }
@@ -82,7 +82,7 @@ pub(super) fn jointly_satisfiable(
         .iter()
         .filter(|a| match a {
             Atom::Sender => true,
-            Atom::Var(i) => matches!(c.vars[*i as usize].dom, Dom::Peer(_)),
+            Atom::Var(i) => matches!(c.vars[i.index()].dom, Dom::Peer(_)),
             Atom::Payload => false,
         })
         .count();
@@ -106,7 +106,7 @@ pub(super) fn jointly_satisfiable(
     let doms: Vec<(i8, i8)> = at
         .iter()
         .map(|a| match a {
-            Atom::Var(i) => match &c.vars[*i as usize].dom {
+            Atom::Var(i) => match &c.vars[i.index()].dom {
                 Dom::Bool => (0, 1),
                 Dom::Range(lo, hi) => (*lo, *hi),
                 Dom::Enum(s) => (0, s.len() as i8 - 1),
@@ -116,7 +116,7 @@ pub(super) fn jointly_satisfiable(
                 Some(p) => (p, p),
                 None => (0, peer_hi),
             },
-            Atom::Payload => match msg.and_then(|m| c.messages[m as usize].1.clone()) {
+            Atom::Payload => match msg.and_then(|m| c.messages[m.index()].1.clone()) {
                 Some(Dom::Range(lo, hi)) => (lo, hi),
                 Some(Dom::Bool) => (0, 1),
                 Some(Dom::Enum(s)) => (0, s.len() as i8 - 1),
@@ -148,7 +148,7 @@ pub(super) fn jointly_satisfiable(
         let (mut from, mut payload) = (0i8, 0i8);
         for (a, v) in at.iter().zip(&cur) {
             match a {
-                Atom::Var(i) => inst.vars[*i as usize] = *v,
+                Atom::Var(i) => inst.vars[i.index()] = *v,
                 Atom::Sender => from = *v,
                 Atom::Payload => payload = *v,
             }

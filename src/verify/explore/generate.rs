@@ -177,7 +177,7 @@ impl<'a> Evaluator<'a> {
     /// and bit `goals` if it is a home state; mark its local states in `seen`.
     pub(super) fn eval(&self, m: &Model, st: &State, flags: &mut [u64], seen: &mut [u64]) {
         for i in 0..m.n_inst {
-            seen[m.sys.instances[i].automaton] |= 1 << st.inst[i].state;
+            seen[m.sys.instances[i].automaton] |= 1 << st.inst[i].state.0;
         }
         if self.home && m.is_home(st) {
             flags[self.goals / 64] |= 1 << (self.goals % 64);

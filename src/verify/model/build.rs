@@ -54,7 +54,7 @@ pub(super) fn may_send(
                         DestC::Peer(s) => dests.push(b.peers[s as usize]),
                         DestC::Role(r) => dests.extend(b.recipients(r)),
                         DestC::Var(v) => {
-                            if let Dom::Peer(r) = a.vars[v as usize].dom {
+                            if let Dom::Peer(r) = a.vars[v.index()].dom {
                                 dests.extend(b.recipients(r));
                             }
                         }

@@ -24,7 +24,7 @@ pub(in crate::verify) use build::dom_values;
 use build::{channels, check_limits, may_send, message_codes};
 
 use crate::protocol::semantics::{
-    Act, DestC, Dom, Event, Instance, MAX_SYSTEM_MODULES, Output, System, WireMessage,
+    Act, DestC, Dom, Event, Instance, MAX_SYSTEM_MODULES, MsgId, Output, System, WireMessage,
 };
 
 use super::VerifyError;
@@ -310,7 +310,7 @@ impl Model {
                 let a = self.sys.automaton(i);
                 let st = s.inst[i].state;
                 if a.home_states.iter().any(|&h| h) {
-                    a.home_states[st as usize]
+                    a.home_states[st.index()]
                 } else {
                     st == a.initial
                 }
@@ -323,7 +323,7 @@ impl Model {
         self.channels_empty(s)
             && (0..self.n_inst).all(|i| {
                 let a = self.sys.automaton(i);
-                let st = s.inst[i].state as usize;
+                let st = s.inst[i].state.index();
                 a.final_states[st] || a.home_states[st]
             })
     }

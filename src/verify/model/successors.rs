@@ -95,13 +95,13 @@ impl Model {
     ) -> Result<(), VerifyError> {
         let b = &self.sys.instances[i];
         let mut n = 0;
-        let mut one = |to: u8, msg: u8, payload: i8| {
+        let mut one = |to: u8, msg: MsgId, payload: i8| {
             if n >= MAX_SENDS {
                 return Err(VerifyError::Limit(Limit::Sends));
             }
             n += 1;
             let code = self.code(WireMessage {
-                msg: b.to_global[msg as usize],
+                msg: b.to_global[msg.index()],
                 payload,
             })?;
             f(to, code)

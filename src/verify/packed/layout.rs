@@ -462,7 +462,7 @@ fn place_fields(
 }
 
 pub(super) fn raw_encode(l: &InstLayout, x: &Instance) -> Option<u64> {
-    let mut v = x.state as u64;
+    let mut v = x.state.0 as u64;
     if v & !l.smask != 0 || x.running as u64 & !l.tmask != 0 {
         return None;
     }
@@ -483,7 +483,7 @@ pub(super) fn raw_decode(l: &InstLayout, v: u64) -> Instance {
         vars[j] = (((v >> e.shift) & e.mask) as i16 + e.lo) as i8;
     }
     Instance {
-        state: (v & l.smask) as u8,
+        state: StateId((v & l.smask) as u8),
         running: ((v >> l.sbits) & l.tmask) as u16,
         vars,
     }

@@ -35,7 +35,7 @@ mod values;
 
 use std::collections::HashMap;
 
-use crate::protocol::semantics::{Event, Instance, MAX_SYSTEM_MODULES, MAX_VARS};
+use crate::protocol::semantics::{Event, Instance, MAX_SYSTEM_MODULES, MAX_VARS, StateId, TimerId};
 
 use super::VerifyError;
 use super::error::{Internal, Limit};

@@ -74,7 +74,7 @@ impl Packed {
         let spont_start = self.spont.len() as u32;
         let evs = std::mem::take(&mut self.evs);
         if self.values.is_some() {
-            let none = m.sys.fire(i, &inst, &Event::Timeout(0));
+            let none = m.sys.fire(i, &inst, &Event::Timeout(TimerId(0)));
             self.check_values(m, i, &inst, None, &none, Some(&evs))?;
         }
         for ev in &evs {

@@ -276,21 +276,21 @@ fn canon_sorts_movers_and_remaps_identities() {
     let p = Packed::new(&m).unwrap();
     assert_eq!(m.groups, vec![vec![0u8, 1]]);
     let st = m.sys.instance_of_module(2).unwrap();
-    let blocked = m.sys.automaton(st).var_id("blocked_for").unwrap() as usize;
+    let blocked = m.sys.automaton(st).var_id("blocked_for").unwrap().index();
     // moving1 (module 0) in Approach, moving2 in Indep, station Blocked for moving1 (its
     // lease running).
     let a = m.sys.automaton(st);
     let mut s = m.initial();
-    s.inst[0].state = 2;
+    s.inst[0].state = StateId(2);
     s.inst[st].state = a.state_id("Blocked").unwrap();
-    s.inst[st].running = 1 << a.timer_id("lease_t").unwrap();
+    s.inst[st].running = a.timer_id("lease_t").unwrap().bit();
     s.inst[st].vars[blocked] = 0;
     let mut k = key(&p, &m, &s);
     p.canon(&m, &mut k[..p.words]);
     let mut c = m.initial();
     p.decode(&m, &k[..p.words], &mut c);
     // Sorted: the Indep mover comes first; the block follows moving1 to slot 1.
-    assert_eq!((c.inst[0].state, c.inst[1].state), (0, 2));
+    assert_eq!((c.inst[0].state, c.inst[1].state), (StateId(0), StateId(2)));
     assert_eq!(c.inst[st].vars[blocked], 1);
     let mut k2 = k;
     p.canon(&m, &mut k2[..p.words]);

@@ -648,7 +648,7 @@ impl Commute<'_> {
             }
             None => match self.ev {
                 Some(e) => *e,
-                None => Event::Timeout(0), // not fired: only the events are compared
+                None => Event::Timeout(TimerId(0)), // not fired: only the events are compared
             },
         };
         if let Some(sp) = self.spont {

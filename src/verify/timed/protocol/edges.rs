@@ -166,7 +166,7 @@ impl ProtocolTimed<'_> {
         for (k, &c) in self.timer_clock[i].iter().enumerate() {
             if inst.running & (1 << k) != 0 {
                 let g = [Atom::new(c as usize, Cmp::Eq, self.timer_dur[i][k])];
-                let ev = Event::Timeout(k as u8);
+                let ev = Event::Timeout(TimerId::new(k));
                 self.step(
                     f,
                     i,

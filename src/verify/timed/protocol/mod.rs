@@ -40,7 +40,7 @@ use super::system::{Atom, Cmp, Edge, TimedSystem};
 use crate::manoeuvre::ManoeuvreLibrary;
 use crate::manoeuvre::spec::EarlyOutcome;
 use crate::protocol::format::SupervisorKind;
-use crate::protocol::semantics::{Act, Event, MAX_VARS};
+use crate::protocol::semantics::{Act, Event, MAX_VARS, StateId, TimerId};
 use crate::verify::VerifyError;
 use crate::verify::error::Limit;
 use crate::verify::model::{Cause, Fate, Label, MAX_CAP, MAX_INST, Model, State};
@@ -129,7 +129,7 @@ pub enum GoalDef {
         /// Instance.
         inst: u8,
         /// Timer.
-        timer: u8,
+        timer: TimerId,
     },
     /// Hit where the monitor `k` waits longer than its bound.
     Within(usize),

@@ -9,7 +9,7 @@ impl ProtocolTimed<'_> {
         for i in 0..self.m.n_inst {
             let x = &f.s.inst[i];
             let nv = self.m.sys.automaton(i).vars.len();
-            v.push(x.state);
+            v.push(x.state.0);
             v.extend_from_slice(&x.running.to_le_bytes());
             v.extend(x.vars[..nv].iter().map(|&b| b as u8));
             v.push(f.man[i]);
@@ -39,7 +39,7 @@ impl ProtocolTimed<'_> {
         for i in 0..self.m.n_inst {
             let nv = self.m.sys.automaton(i).vars.len();
             let x = &mut f.s.inst[i];
-            x.state = b[p];
+            x.state = StateId(b[p]);
             x.running = u16::from_le_bytes([b[p + 1], b[p + 2]]);
             p += 3;
             x.vars = [0; MAX_VARS];

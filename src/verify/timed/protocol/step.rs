@@ -51,9 +51,9 @@ impl ProtocolTimed<'_> {
         if let Some(tr) = l.transition {
             for act in &a.transitions[tr as usize].actions {
                 if let Act::Start(x) = act
-                    && s2.inst[i].running & (1 << x) != 0
+                    && s2.inst[i].running & x.bit() != 0
                 {
-                    resets |= 1u64 << self.timer_clock[i][*x as usize];
+                    resets |= 1u64 << self.timer_clock[i][x.index()];
                 }
             }
         }
