@@ -289,7 +289,7 @@ fn bind_peers(
     modules: &[String],
     i: &InstanceSpec,
     m: usize,
-    role_of: &[u8; MAX_SYSTEM_MODULES],
+    role_of: &[RoleId; MAX_SYSTEM_MODULES],
 ) -> Result<[u8; MAX_PEERS], BindError> {
     // an unknown slot first: a typo (`staton`) is the unknown key, not the slot it
     // leaves unbound
@@ -329,7 +329,7 @@ fn bind_peers(
         if role_of[pm] != *role {
             return Err(perr(format!(
                 "module `{target}` does not play role `{}`",
-                a.roles[*role as usize]
+                a.roles[role.index()]
             )));
         }
         peers[k] = pm as u8;

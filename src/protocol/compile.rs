@@ -27,12 +27,13 @@ struct Compiler<'a> {
     sender_defined: bool,
 }
 
-fn intern(v: &mut Vec<String>, s: &str) -> u8 {
+/// The index of `s` in `v`, appended if new.
+fn intern(v: &mut Vec<String>, s: &str) -> usize {
     if let Some(i) = v.iter().position(|x| x == s) {
-        i as u8
+        i
     } else {
         v.push(s.to_string());
-        (v.len() - 1) as u8
+        v.len() - 1
     }
 }
 
@@ -79,7 +80,7 @@ impl Compiler<'_> {
                 }
                 Dom::Enum(s.clone())
             }
-            Domain::Peer(role) => Dom::Peer(intern(&mut self.out.roles, role)),
+            Domain::Peer(role) => Dom::Peer(RoleId::new(intern(&mut self.out.roles, role))),
         }
     }
 
@@ -108,18 +109,18 @@ impl Compiler<'_> {
     fn source(&mut self, from: &Source, locus: &Locus) -> SourceFilter {
         match from {
             Source::Any => SourceFilter::Any,
-            Source::Role(r) => SourceFilter::Role(intern(&mut self.out.roles, r)),
-            Source::Peer(p) => SourceFilter::Peer(self.peer(p, locus).unwrap_or(0)),
+            Source::Role(r) => SourceFilter::Role(RoleId::new(intern(&mut self.out.roles, r))),
+            Source::Peer(p) => SourceFilter::Peer(self.peer(p, locus).unwrap_or_default()),
         }
     }
 
-    fn peer(&mut self, name: &str, locus: &Locus) -> Option<u8> {
+    fn peer(&mut self, name: &str, locus: &Locus) -> Option<PeerSlot> {
         let r = self
             .out
             .peers
             .iter()
             .position(|p| p.0 == name)
-            .map(|i| i as u8);
+            .map(PeerSlot::new);
         if r.is_none() {
             self.err(
                 locus.clone(),
@@ -352,7 +353,7 @@ impl Compiler<'_> {
         }
     }
 
-    fn manoeuvre(&mut self, name: &str, locus: &Locus) -> u8 {
+    fn manoeuvre(&mut self, name: &str, locus: &Locus) -> ManoeuvreId {
         if !self.known_manoeuvres.contains(&name) {
             let list = self.known_manoeuvres.join(", ");
             self.err(
@@ -364,7 +365,7 @@ impl Compiler<'_> {
                 ),
             );
         }
-        intern(&mut self.out.manoeuvres, name)
+        ManoeuvreId::new(intern(&mut self.out.manoeuvres, name))
     }
 
     fn state(&mut self, name: &str, locus: &Locus) -> StateId {
@@ -538,7 +539,7 @@ impl<'a> Compiler<'a> {
     fn declarations(&mut self) {
         let spec = self.spec;
         for p in &spec.peers {
-            let r = intern(&mut self.out.roles, &p.role);
+            let r = RoleId::new(intern(&mut self.out.roles, &p.role));
             self.out.peers.push((p.name.clone(), r));
         }
         for (i, m) in spec.messages.iter().enumerate() {

@@ -11,8 +11,8 @@ use std::sync::Arc;
 
 use super::message::{NumberedMessage, Outgoing};
 use super::semantics::{
-    CompiledTrigger, Event, Instance, MAX_TIMERS, Offset, Output, Step, System, TimerId,
-    WireMessage,
+    CompiledTrigger, ConditionId, Event, Instance, MAX_TIMERS, ManoeuvreId, Offset, Output, Step,
+    System, TimerId, WireMessage,
 };
 use super::trace::{SentRecord, TraceEntry, TraceEvent, TriggerRecord, supervisor_kind};
 use crate::manoeuvre::ManoeuvreLibrary;
@@ -59,10 +59,10 @@ pub struct ProtocolInstance {
     module: ModuleIndex,
     state: Instance,
     deadlines: [f64; MAX_TIMERS],
-    conds: Vec<u8>,
+    conds: Vec<ConditionId>,
     /// The library's spec ([`crate::types::SpecId`] index) → the automaton's own manoeuvre
     /// id, if it names that spec: resolved once, so a supervisor event is matched by id.
-    manoeuvre_of_spec: Vec<Option<u8>>,
+    manoeuvre_of_spec: Vec<Option<ManoeuvreId>>,
     /// The number of the last message sent (the duplicate filter, [`NumberedMessage`]).
     sent_number: u64,
     /// Per sending module (index): the number of the last message accepted from it.
@@ -240,19 +240,19 @@ impl ProtocolInstance {
                     target,
                     offset,
                 } => {
-                    let offset = offset.map(|k| match &a.offsets[k as usize] {
+                    let offset = offset.map(|k| match &a.offsets[k.index()] {
                         Offset::Fixed(v) => *v,
-                        Offset::Param(p) => sys.instances[i].offsets[*p as usize],
+                        Offset::Param(p) => sys.instances[i].offsets[p.index()],
                     });
                     let cmd = ManoeuvreCommand {
-                        manoeuvre: a.manoeuvres[manoeuvre as usize].clone(),
+                        manoeuvre: a.manoeuvres[manoeuvre.index()].clone(),
                         target: target.map(|m| self.module_name(m as usize)),
                         offset,
                     };
                     commands.push(cmd.clone());
                     out.commands.push((self.module, cmd));
                     out.issued.push(IssuedCommand {
-                        manoeuvre,
+                        manoeuvre: manoeuvre.0,
                         target: target.map(|m| m as ModuleIndex),
                         offset,
                     });
@@ -443,7 +443,7 @@ impl ProtocolInstance {
         }
         let binding = &sys.instances[self.index].binding;
         let hit = self.conds.iter().copied().find(|&c| {
-            holds(c, &a.conditions[c as usize])
+            holds(c.0, &a.conditions[c.index()])
                 && a.enabled(binding, &self.state, &Event::Condition(c))
                     .is_some()
         });

@@ -20,7 +20,7 @@ pub const MAX_STATES: usize = 64;
 /// The `Nobody` peer value.
 pub const NOBODY: i8 = -1;
 /// Role id of a module that runs no automaton (in [`Binding::role_of`]).
-pub const NO_ROLE: u8 = u8::MAX;
+pub const NO_ROLE: RoleId = RoleId(u8::MAX);
 
 /// Declares an automaton-local id: a `u8` index into one of a [`Compiled`] automaton's
 /// tables, as its own type so that ids of different tables cannot be mixed up. `Debug`
@@ -34,11 +34,11 @@ macro_rules! local_id {
         pub struct $name(pub u8);
 
         impl $name {
-            /// The id of table index `i` (tables have at most 256 entries: the compiler
-            /// refuses larger ones).
+            /// The id of table index `i` (truncated to 8 bits, as the bare `u8` ids were: the
+            /// compiler caps states, timers, variables and peers well below 256; the other
+            /// tables are not capped).
             #[inline]
             pub fn new(i: usize) -> Self {
-                debug_assert!(i <= u8::MAX as usize, "{} {i} out of range", stringify!($name));
                 Self(i as u8)
             }
 
@@ -75,12 +75,43 @@ impl TimerId {
 }
 local_id!(
     /// A message of an automaton, by its local id (index into [`Compiled::messages`]; the
-    /// system's global ids are `u16`, see [`Bound::to_global`]).
+    /// system's global ids are `u16`, see
+    /// [`Bound::to_global`](crate::protocol::semantics::Bound::to_global)).
     MsgId
 );
 local_id!(
     /// A variable of an automaton (index into [`Compiled::vars`] and [`Instance::vars`]).
     VarId
+);
+local_id!(
+    /// A role, by an automaton's local role id (index into [`Compiled::roles`]; 0 is the
+    /// automaton's own role).
+    RoleId
+);
+local_id!(
+    /// A peer slot of an automaton (index into [`Compiled::peers`] and [`Binding::peers`]).
+    PeerSlot
+);
+local_id!(
+    /// A manoeuvre an automaton names, by its local id (index into [`Compiled::manoeuvres`]).
+    ManoeuvreId
+);
+local_id!(
+    /// An operator command of an automaton (index into [`Compiled::operators`]).
+    OperatorId
+);
+local_id!(
+    /// A condition of an automaton (index into [`Compiled::conditions`]).
+    ConditionId
+);
+local_id!(
+    /// A command's offset (index into [`Compiled::offsets`]).
+    OffsetId
+);
+local_id!(
+    /// An offset parameter of an automaton (index into [`Compiled::offset_params`] and
+    /// [`Bound::offsets`](crate::protocol::semantics::Bound::offsets)).
+    OffsetParam
 );
 
 /// A resolved finite domain.
@@ -93,7 +124,7 @@ pub enum Dom {
     /// Symbol indices `0..n` (names kept).
     Enum(Vec<String>),
     /// Module of the (local) role id, or [`NOBODY`].
-    Peer(u8),
+    Peer(RoleId),
 }
 
 /// A resolved value expression.
@@ -108,7 +139,7 @@ pub enum Operand {
     /// Payload of the received message.
     Payload,
     /// Module bound to peer slot.
-    Peer(u8),
+    Peer(PeerSlot),
     /// Variable + 1, wrapping in its range.
     Next(VarId),
 }
@@ -147,9 +178,9 @@ pub enum SourceFilter {
     /// Anyone.
     Any,
     /// Local role id.
-    Role(u8),
+    Role(RoleId),
     /// Peer slot.
-    Peer(u8),
+    Peer(PeerSlot),
 }
 
 /// A resolved trigger.
@@ -169,12 +200,12 @@ pub enum CompiledTrigger {
         /// Kind.
         kind: SupervisorKind,
         /// Manoeuvre filter.
-        manoeuvre: Option<u8>,
+        manoeuvre: Option<ManoeuvreId>,
     },
     /// Operator command id.
-    Operator(u8),
+    Operator(OperatorId),
     /// Condition id.
-    Condition(u8),
+    Condition(ConditionId),
     /// A module declared lost by the host, from a source filter.
     Lost {
         /// Source filter.
@@ -188,11 +219,11 @@ pub enum DestC {
     /// Sender of the received message.
     Sender,
     /// Peer slot.
-    Peer(u8),
+    Peer(PeerSlot),
     /// Peer variable.
     Var(VarId),
     /// Every other module of this local role id.
-    Role(u8),
+    Role(RoleId),
 }
 
 /// A resolved action.
@@ -210,11 +241,11 @@ pub enum Act {
     /// Manoeuvre command.
     Command {
         /// Local manoeuvre id.
-        manoeuvre: u8,
+        manoeuvre: ManoeuvreId,
         /// Target peer value.
         target: Option<Operand>,
         /// Offset id (index into [`Compiled::offsets`]).
-        offset: Option<u8>,
+        offset: Option<OffsetId>,
     },
     /// Start timer.
     Start(TimerId),
@@ -230,7 +261,7 @@ pub enum Offset {
     /// Fixed (m, m, rad).
     Fixed([f64; 3]),
     /// Index into [`Compiled::offset_params`].
-    Param(u8),
+    Param(OffsetParam),
 }
 
 /// A resolved transition.
@@ -267,7 +298,7 @@ pub struct Compiled {
     /// Roles by local id; id 0 is this automaton's own role.
     pub roles: Vec<String>,
     /// Peer slots: (name, local role id).
-    pub peers: Vec<(String, u8)>,
+    pub peers: Vec<(String, RoleId)>,
     /// Message names and payload domains, by local id.
     pub messages: Vec<(String, Option<Dom>)>,
     /// Variables.
@@ -348,14 +379,14 @@ pub struct Binding {
     pub peers: [u8; MAX_PEERS],
     /// For every module, its role as a *local* role id of this automaton ([`NO_ROLE`] if the
     /// module plays a role this automaton never names).
-    pub role_of: [u8; MAX_SYSTEM_MODULES],
+    pub role_of: [RoleId; MAX_SYSTEM_MODULES],
     /// Number of modules.
     pub n_modules: u8,
 }
 
 impl Binding {
     /// Modules (other than this one) of local role id `role`, ascending.
-    pub fn recipients(&self, role: u8) -> impl Iterator<Item = u8> + '_ {
+    pub fn recipients(&self, role: RoleId) -> impl Iterator<Item = u8> + '_ {
         (0..self.n_modules).filter(move |&m| m != self.module && self.role_of[m as usize] == role)
     }
 }
@@ -380,12 +411,12 @@ pub enum Event {
         /// Kind.
         kind: SupervisorKind,
         /// Local manoeuvre id.
-        manoeuvre: Option<u8>,
+        manoeuvre: Option<ManoeuvreId>,
     },
     /// Operator command id.
-    Operator(u8),
+    Operator(OperatorId),
     /// Condition id (it holds).
-    Condition(u8),
+    Condition(ConditionId),
     /// Module `from` was declared lost by the host's failure detector.
     Lost {
         /// The lost module.
@@ -413,18 +444,18 @@ pub enum Output {
         /// Local message id.
         msg: MsgId,
         /// Local role id.
-        role: u8,
+        role: RoleId,
         /// Payload.
         payload: i8,
     },
     /// Command a manoeuvre.
     Command {
         /// Local manoeuvre id.
-        manoeuvre: u8,
+        manoeuvre: ManoeuvreId,
         /// Target module.
         target: Option<u8>,
         /// Offset id.
-        offset: Option<u8>,
+        offset: Option<OffsetId>,
     },
     /// Timer (re)started.
     StartTimer(TimerId),

@@ -44,29 +44,29 @@ impl Compiled {
             .map(VarId::new)
     }
     /// Local id of a manoeuvre name.
-    pub fn manoeuvre_id(&self, name: &str) -> Option<u8> {
+    pub fn manoeuvre_id(&self, name: &str) -> Option<ManoeuvreId> {
         self.manoeuvres
             .iter()
             .position(|m| m == name)
-            .map(|i| i as u8)
+            .map(ManoeuvreId::new)
     }
     /// Id of an operator command.
-    pub fn operator_id(&self, name: &str) -> Option<u8> {
+    pub fn operator_id(&self, name: &str) -> Option<OperatorId> {
         self.operators
             .iter()
             .position(|m| m == name)
-            .map(|i| i as u8)
+            .map(OperatorId::new)
     }
     /// Id of a condition.
-    pub fn condition_id(&self, name: &str) -> Option<u8> {
+    pub fn condition_id(&self, name: &str) -> Option<ConditionId> {
         self.conditions
             .iter()
             .position(|m| m == name)
-            .map(|i| i as u8)
+            .map(ConditionId::new)
     }
     /// Local id of a role.
-    pub fn role_id(&self, name: &str) -> Option<u8> {
-        self.roles.iter().position(|m| m == name).map(|i| i as u8)
+    pub fn role_id(&self, name: &str) -> Option<RoleId> {
+        self.roles.iter().position(|m| m == name).map(RoleId::new)
     }
 
     fn val(&self, b: &Binding, inst: &Instance, ev: &Event, v: Operand) -> i8 {
@@ -81,7 +81,7 @@ impl Compiled {
                 Event::Receive { payload, .. } => *payload,
                 _ => 0,
             },
-            Operand::Peer(p) => b.peers[p as usize] as i8,
+            Operand::Peer(p) => b.peers[p.index()] as i8,
             Operand::Next(i) => {
                 let x = inst.vars[i.index()];
                 match self.vars[i.index()].dom {
@@ -193,7 +193,7 @@ impl Compiled {
                             Event::Receive { from, .. } | Event::Lost { from } => Some(*from),
                             _ => None,
                         },
-                        DestC::Peer(s) => Some(b.peers[s as usize]),
+                        DestC::Peer(s) => Some(b.peers[s.index()]),
                         DestC::Var(v) => u8::try_from(next.vars[v.index()]).ok(),
                         DestC::Role(role) => {
                             outputs.push(Output::Broadcast {
@@ -280,6 +280,6 @@ fn source_matches(b: &Binding, from: SourceFilter, f: u8) -> bool {
     match from {
         SourceFilter::Any => true,
         SourceFilter::Role(r) => (f as usize) < MAX_SYSTEM_MODULES && b.role_of[f as usize] == r,
-        SourceFilter::Peer(p) => b.peers[p as usize] == f,
+        SourceFilter::Peer(p) => b.peers[p.index()] == f,
     }
 }

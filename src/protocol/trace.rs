@@ -58,12 +58,12 @@ impl TriggerRecord {
             Event::Supervisor { kind, manoeuvre } => TriggerRecord::Supervisor {
                 event: kind,
                 manoeuvre: manoeuvre
-                    .map(|m| a.manoeuvres[m as usize].clone())
+                    .map(|m| a.manoeuvres[m.index()].clone())
                     .unwrap_or_default(),
                 condition: None,
             },
-            Event::Operator(o) => TriggerRecord::Operator(a.operators[o as usize].clone()),
-            Event::Condition(c) => TriggerRecord::Condition(a.conditions[c as usize].clone()),
+            Event::Operator(o) => TriggerRecord::Operator(a.operators[o.index()].clone()),
+            Event::Condition(c) => TriggerRecord::Condition(a.conditions[c.index()].clone()),
             Event::Lost { from } => TriggerRecord::Lost {
                 from: module_name(sys, from),
             },

@@ -35,7 +35,9 @@ use std::path::Path;
 use crate::manoeuvre::ManoeuvreLibrary;
 use crate::manoeuvre::transitions::{CauseKind, transition_allowed};
 use crate::protocol::format::SupervisorKind;
-use crate::protocol::semantics::{Act, Compiled, CompiledTrigger, Event, MAX_STATES, StateId};
+use crate::protocol::semantics::{
+    Act, Compiled, CompiledTrigger, Event, MAX_STATES, ManoeuvreId, StateId,
+};
 use crate::types::ManoeuvreKind;
 
 use super::VerifyError;
@@ -238,7 +240,7 @@ fn handles(
         .flatten()
         .any(|&ti| match a.transitions[ti as usize].trigger {
             CompiledTrigger::Supervisor { kind: k, manoeuvre } => {
-                k == kind && manoeuvre.is_none_or(|m| af.map[m as usize] == spec)
+                k == kind && manoeuvre.is_none_or(|m| af.map[m.index()] == spec)
             }
             _ => false,
         })
@@ -248,7 +250,7 @@ fn handles(
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum StepEvent {
     /// A supervisor event (its manoeuvre as the automaton's local id, `None`: any).
-    Supervisor(SupervisorKind, Option<u8>),
+    Supervisor(SupervisorKind, Option<ManoeuvreId>),
     /// Anything else (a message, a time-out, an operator command, a condition, a discard).
     Other,
 }
@@ -278,8 +280,9 @@ pub fn step(
     refused: &mut Vec<RefusedCommand>,
     on_command: &mut dyn FnMut(usize, u8, bool),
 ) {
-    let spec_of = |m: Option<u8>| m.map(|m| af.map.get(m as usize).copied().unwrap_or(NONE));
-    let matches = |m: Option<u8>, s: u8| spec_of(m).is_none_or(|x| x == s);
+    let spec_of =
+        |m: Option<ManoeuvreId>| m.map(|m| af.map.get(m.index()).copied().unwrap_or(NONE));
+    let matches = |m: Option<ManoeuvreId>, s: u8| spec_of(m).is_none_or(|x| x == s);
     let base = if t.pending != NONE {
         match ev {
             StepEvent::Supervisor(SupervisorKind::Refused, m) if matches(m, t.pending) => Tracker {
@@ -333,7 +336,7 @@ pub fn step(
         else {
             continue;
         };
-        let x = af.map.get(manoeuvre as usize).copied().unwrap_or(NONE);
+        let x = af.map.get(manoeuvre.index()).copied().unwrap_or(NONE);
         if x == NONE {
             continue;
         }

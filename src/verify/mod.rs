@@ -123,7 +123,7 @@ pub fn build_system_replicated(
         let a = &automata[*ai];
         let mut peers = std::collections::BTreeMap::new();
         for (slot, r) in &a.peers {
-            let role = &a.roles[*r as usize];
+            let role = &a.roles[r.index()];
             let cands: Vec<&String> = specs
                 .iter()
                 .filter(|(aj, _)| &automata[*aj].roles[0] == role)

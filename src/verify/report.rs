@@ -211,11 +211,11 @@ pub(crate) fn describe_transition(a: &Compiled, t: usize) -> String {
         CompiledTrigger::Supervisor { kind, manoeuvre } => format!(
             "Supervisor({kind:?}{})",
             manoeuvre
-                .map(|m| format!(", {}", a.manoeuvres[m as usize]))
+                .map(|m| format!(", {}", a.manoeuvres[m.index()]))
                 .unwrap_or_default()
         ),
-        CompiledTrigger::Operator(o) => format!("Operator({})", a.operators[o as usize]),
-        CompiledTrigger::Condition(c) => format!("Condition({})", a.conditions[c as usize]),
+        CompiledTrigger::Operator(o) => format!("Operator({})", a.operators[o.index()]),
+        CompiledTrigger::Condition(c) => format!("Condition({})", a.conditions[c.index()]),
         CompiledTrigger::Lost { .. } => "Lost".to_string(),
     };
     let to = tr

@@ -381,7 +381,7 @@ pub fn command_findings(text: &str, path: &Path, c: &Compiled, facts: &Facts) ->
         let Some(&Act::Command { manoeuvre, .. }) = t.actions.get(v.action) else {
             continue;
         };
-        let name = &c.manoeuvres[manoeuvre as usize];
+        let name = &c.manoeuvres[manoeuvre.index()];
         let Some(x) = facts.specs.iter().position(|s| &s.name == name) else {
             continue;
         };
@@ -397,7 +397,7 @@ pub fn command_findings(text: &str, path: &Path, c: &Compiled, facts: &Facts) ->
             c.by_state[state.index()].iter().any(|&ti| {
                 matches!(c.transitions[ti as usize].trigger,
                     CompiledTrigger::Supervisor { kind: SupervisorKind::Refused, manoeuvre: m }
-                        if m.is_none_or(|m| c.manoeuvres[m as usize] == *name))
+                        if m.is_none_or(|m| c.manoeuvres[m.index()] == *name))
             })
         };
         let handled = t.from.iter().all(|&s| handles(t.to.unwrap_or(s)));

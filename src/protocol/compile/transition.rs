@@ -91,10 +91,10 @@ impl Compiler<'_> {
                 manoeuvre: manoeuvre.as_ref().map(|m| self.manoeuvre(m, locus)),
             },
             TriggerSpec::Operator(o) => {
-                CompiledTrigger::Operator(intern(&mut self.out.operators, o))
+                CompiledTrigger::Operator(OperatorId::new(intern(&mut self.out.operators, o)))
             }
             TriggerSpec::Condition(c) => {
-                CompiledTrigger::Condition(intern(&mut self.out.conditions, c))
+                CompiledTrigger::Condition(ConditionId::new(intern(&mut self.out.conditions, c)))
             }
             TriggerSpec::Lost { from } => CompiledTrigger::Lost {
                 from: self.source(from, locus),
@@ -225,7 +225,7 @@ impl Compiler<'_> {
                 }
                 DestC::Sender
             }
-            Dest::Peer(p) => DestC::Peer(self.peer(p, locus).unwrap_or(0)),
+            Dest::Peer(p) => DestC::Peer(self.peer(p, locus).unwrap_or_default()),
             Dest::Var(v) => {
                 let i = self.var(v, locus).unwrap_or_default();
                 if !matches!(
@@ -240,12 +240,12 @@ impl Compiler<'_> {
                 }
                 DestC::Var(i)
             }
-            Dest::Role(r) => DestC::Role(intern(&mut self.out.roles, r)),
+            Dest::Role(r) => DestC::Role(RoleId::new(intern(&mut self.out.roles, r))),
         }
     }
 
     /// A Command's offset, appended to the offset table; its index.
-    fn offset(&mut self, o: &OffsetSpec, locus: &Locus) -> u8 {
+    fn offset(&mut self, o: &OffsetSpec, locus: &Locus) -> OffsetId {
         let off = match o {
             OffsetSpec::Fixed(x, y, p) => {
                 if ![x, y, p].iter().all(|v| v.is_finite()) {
@@ -258,18 +258,18 @@ impl Compiler<'_> {
                 Offset::Fixed([*x, *y, *p])
             }
             OffsetSpec::Param(n) => match self.out.offset_params.iter().position(|p| p == n) {
-                Some(i) => Offset::Param(i as u8),
+                Some(i) => Offset::Param(OffsetParam::new(i)),
                 None => {
                     self.err(
                         locus.clone(),
                         Some(n),
                         format!("unknown offset parameter `{n}` (declare it in `offset_params`)"),
                     );
-                    Offset::Param(0)
+                    Offset::Param(OffsetParam(0))
                 }
             },
         };
         self.out.offsets.push(off);
-        (self.out.offsets.len() - 1) as u8
+        OffsetId::new(self.out.offsets.len() - 1)
     }
 }

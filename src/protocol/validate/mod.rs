@@ -33,7 +33,7 @@ use super::format::AutomatonSpec;
 use super::semantics::Binding;
 use super::semantics::{
     CmpOp, Compiled, CompiledGuard, CompiledTrigger, Dom, Event, Instance, Locus, MAX_PEERS,
-    MAX_SYSTEM_MODULES, Operand, SourceFilter, VarId,
+    MAX_SYSTEM_MODULES, Operand, OperatorId, RoleId, SourceFilter, VarId,
 };
 use crate::types::ManoeuvreKind;
 use miette::{Diagnostic, LabeledSpan, NamedSource, Severity, SourceCode, SourceSpan};

@@ -35,7 +35,7 @@ fn sources_overlap(c: &Compiled, f1: &SourceFilter, f2: &SourceFilter) -> bool {
         (SourceFilter::Role(x), SourceFilter::Role(y)) => x == y,
         (SourceFilter::Peer(x), SourceFilter::Peer(y)) => x == y,
         (SourceFilter::Peer(p), SourceFilter::Role(r))
-        | (SourceFilter::Role(r), SourceFilter::Peer(p)) => c.peers[*p as usize].1 == *r,
+        | (SourceFilter::Role(r), SourceFilter::Peer(p)) => c.peers[p.index()].1 == *r,
     }
 }
 
@@ -100,7 +100,7 @@ pub(super) fn jointly_satisfiable(
         }
         | CompiledTrigger::Lost {
             from: SourceFilter::Peer(p),
-        } => Some(*p as i8),
+        } => Some(p.0 as i8),
         _ => None,
     });
     let doms: Vec<(i8, i8)> = at
@@ -139,7 +139,7 @@ pub(super) fn jointly_satisfiable(
     let b = Binding {
         module: (MAX_SYSTEM_MODULES - 1) as u8,
         peers,
-        role_of: [0; MAX_SYSTEM_MODULES],
+        role_of: [RoleId(0); MAX_SYSTEM_MODULES],
         n_modules: MAX_SYSTEM_MODULES as u8,
     };
     let mut cur: Vec<i8> = doms.iter().map(|d| d.0).collect();
@@ -160,7 +160,7 @@ pub(super) fn jointly_satisfiable(
                 payload,
             },
             None if lost => Event::Lost { from: from as u8 },
-            None => Event::Operator(0),
+            None => Event::Operator(OperatorId(0)),
         };
         if c.guard_holds(&b, &inst, &ev, &ta.guard) && c.guard_holds(&b, &inst, &ev, &tb.guard) {
             return Some(true);

@@ -51,7 +51,7 @@ pub(super) fn may_send(
                     let Act::Send { to, .. } = act else { continue };
                     let mut dests: Vec<u8> = vec![];
                     match *to {
-                        DestC::Peer(s) => dests.push(b.peers[s as usize]),
+                        DestC::Peer(s) => dests.push(b.peers[s.index()]),
                         DestC::Role(r) => dests.extend(b.recipients(r)),
                         DestC::Var(v) => {
                             if let Dom::Peer(r) = a.vars[v.index()].dom {

@@ -40,7 +40,7 @@ use super::system::{Atom, Cmp, Edge, TimedSystem};
 use crate::manoeuvre::ManoeuvreLibrary;
 use crate::manoeuvre::spec::EarlyOutcome;
 use crate::protocol::format::SupervisorKind;
-use crate::protocol::semantics::{Act, Event, MAX_VARS, StateId, TimerId};
+use crate::protocol::semantics::{Act, Event, MAX_VARS, ManoeuvreId, StateId, TimerId};
 use crate::verify::VerifyError;
 use crate::verify::error::Limit;
 use crate::verify::model::{Cause, Fate, Label, MAX_CAP, MAX_INST, Model, State};
@@ -169,7 +169,7 @@ pub struct ProtocolTimed<'a> {
     /// The manoeuvre table.
     pub mans: Vec<ManInfo>,
     /// Per instance and manoeuvre: the local id in the instance's automaton.
-    man_local: Vec<Vec<Option<u8>>>,
+    man_local: Vec<Vec<Option<ManoeuvreId>>>,
     /// Per instance and local manoeuvre id: the table index.
     local_man: Vec<Vec<Option<usize>>>,
     /// Goals.

@@ -102,7 +102,7 @@ impl ProtocolTimed<'_> {
                     _ => None,
                 });
             if let Some(local) = cmd {
-                man = match self.local_man[i].get(local as usize).copied().flatten() {
+                man = match self.local_man[i].get(local.index()).copied().flatten() {
                     Some(g) => g as u8 + 2,
                     None => UNKNOWN,
                 };
