@@ -329,7 +329,7 @@ pub struct Compiled {
     pub by_state: Vec<Vec<u16>>,
 }
 
-/// Where in the spec a problem lies (validate.rs turns this into a source span).
+/// Where in the spec a problem lies (`validate/source.rs` turns this into a source span).
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub enum Locus {
     /// A top-level field.

@@ -1,6 +1,6 @@
 //! The checker's transition system: instances + bounded FIFO channels, message codes,
 //! successor enumeration with labels, and the symmetric groups (canonicalisation itself works on
-//! packed keys, in `packed.rs`).
+//! packed keys, in `packed/symmetry/`).
 //!
 //! Semantics (see `docs/model-checking.md`):
 //! - a global step is one instance reacting to one event: a spontaneous event (a running
