@@ -20,7 +20,99 @@ pub const MAX_STATES: usize = 64;
 /// The `Nobody` peer value.
 pub const NOBODY: i8 = -1;
 /// Role id of a module that runs no automaton (in [`Binding::role_of`]).
-pub const NO_ROLE: u8 = u8::MAX;
+pub const NO_ROLE: RoleId = RoleId(u8::MAX);
+
+/// Declares an automaton-local id: a `u8` index into one of a [`Compiled`] automaton's
+/// tables, as its own type so that ids of different tables cannot be mixed up. `Debug`
+/// prints the bare number (as the `u8` it replaces did), so diagnostics that show ids
+/// are unchanged.
+macro_rules! local_id {
+    ($(#[$doc:meta])* $name:ident) => {
+        $(#[$doc])*
+        #[derive(Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Default)]
+        #[repr(transparent)]
+        pub struct $name(pub u8);
+
+        impl $name {
+            /// The id of table index `i` (truncated to 8 bits, as the bare `u8` ids were: the
+            /// compiler caps states, timers, variables and peers well below 256; the other
+            /// tables are not capped).
+            #[inline]
+            pub fn new(i: usize) -> Self {
+                Self(i as u8)
+            }
+
+            /// The id as an index into its table.
+            #[inline]
+            pub const fn index(self) -> usize {
+                self.0 as usize
+            }
+        }
+
+        impl std::fmt::Debug for $name {
+            fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                std::fmt::Debug::fmt(&self.0, f)
+            }
+        }
+    };
+}
+
+local_id!(
+    /// A state of an automaton (index into [`Compiled::states`]).
+    StateId
+);
+local_id!(
+    /// A timer of an automaton (index into [`Compiled::timers`]; bit `i` of
+    /// [`Instance::running`]).
+    TimerId
+);
+impl TimerId {
+    /// Its bit in [`Instance::running`].
+    #[inline]
+    pub const fn bit(self) -> u16 {
+        1 << self.0
+    }
+}
+local_id!(
+    /// A message of an automaton, by its local id (index into [`Compiled::messages`]; the
+    /// system's global ids are `u16`, see
+    /// [`Bound::to_global`](crate::protocol::semantics::Bound::to_global)).
+    MsgId
+);
+local_id!(
+    /// A variable of an automaton (index into [`Compiled::vars`] and [`Instance::vars`]).
+    VarId
+);
+local_id!(
+    /// A role, by an automaton's local role id (index into [`Compiled::roles`]; 0 is the
+    /// automaton's own role).
+    RoleId
+);
+local_id!(
+    /// A peer slot of an automaton (index into [`Compiled::peers`] and [`Binding::peers`]).
+    PeerSlot
+);
+local_id!(
+    /// A manoeuvre an automaton names, by its local id (index into [`Compiled::manoeuvres`]).
+    ManoeuvreId
+);
+local_id!(
+    /// An operator command of an automaton (index into [`Compiled::operators`]).
+    OperatorId
+);
+local_id!(
+    /// A condition of an automaton (index into [`Compiled::conditions`]).
+    ConditionId
+);
+local_id!(
+    /// A command's offset (index into [`Compiled::offsets`]).
+    OffsetId
+);
+local_id!(
+    /// An offset parameter of an automaton (index into [`Compiled::offset_params`] and
+    /// [`Bound::offsets`](crate::protocol::semantics::Bound::offsets)).
+    OffsetParam
+);
 
 /// A resolved finite domain.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -32,14 +124,14 @@ pub enum Dom {
     /// Symbol indices `0..n` (names kept).
     Enum(Vec<String>),
     /// Module of the (local) role id, or [`NOBODY`].
-    Peer(u8),
+    Peer(RoleId),
 }
 
 /// A resolved value expression.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Operand {
-    /// Variable index.
-    Var(u8),
+    /// Variable.
+    Var(VarId),
     /// Literal (`Nobody` is `Lit(NOBODY)`).
     Lit(i8),
     /// Sender module of the received message.
@@ -47,9 +139,9 @@ pub enum Operand {
     /// Payload of the received message.
     Payload,
     /// Module bound to peer slot.
-    Peer(u8),
+    Peer(PeerSlot),
     /// Variable + 1, wrapping in its range.
-    Next(u8),
+    Next(VarId),
 }
 
 /// Comparison operator.
@@ -86,9 +178,9 @@ pub enum SourceFilter {
     /// Anyone.
     Any,
     /// Local role id.
-    Role(u8),
+    Role(RoleId),
     /// Peer slot.
-    Peer(u8),
+    Peer(PeerSlot),
 }
 
 /// A resolved trigger.
@@ -97,23 +189,23 @@ pub enum CompiledTrigger {
     /// Message (local id) from a source.
     Receive {
         /// Local message id.
-        msg: u8,
+        msg: MsgId,
         /// Source filter.
         from: SourceFilter,
     },
     /// Timer id.
-    Timeout(u8),
+    Timeout(TimerId),
     /// Supervisor event, optionally for one manoeuvre (local id).
     Supervisor {
         /// Kind.
         kind: SupervisorKind,
         /// Manoeuvre filter.
-        manoeuvre: Option<u8>,
+        manoeuvre: Option<ManoeuvreId>,
     },
     /// Operator command id.
-    Operator(u8),
+    Operator(OperatorId),
     /// Condition id.
-    Condition(u8),
+    Condition(ConditionId),
     /// A module declared lost by the host, from a source filter.
     Lost {
         /// Source filter.
@@ -127,11 +219,11 @@ pub enum DestC {
     /// Sender of the received message.
     Sender,
     /// Peer slot.
-    Peer(u8),
+    Peer(PeerSlot),
     /// Peer variable.
-    Var(u8),
+    Var(VarId),
     /// Every other module of this local role id.
-    Role(u8),
+    Role(RoleId),
 }
 
 /// A resolved action.
@@ -140,7 +232,7 @@ pub enum Act {
     /// Send.
     Send {
         /// Local message id.
-        msg: u8,
+        msg: MsgId,
         /// Destination.
         to: DestC,
         /// Payload.
@@ -149,18 +241,18 @@ pub enum Act {
     /// Manoeuvre command.
     Command {
         /// Local manoeuvre id.
-        manoeuvre: u8,
+        manoeuvre: ManoeuvreId,
         /// Target peer value.
         target: Option<Operand>,
         /// Offset id (index into [`Compiled::offsets`]).
-        offset: Option<u8>,
+        offset: Option<OffsetId>,
     },
     /// Start timer.
-    Start(u8),
+    Start(TimerId),
     /// Cancel timer.
-    Cancel(u8),
+    Cancel(TimerId),
     /// Assign.
-    Set(u8, Operand),
+    Set(VarId, Operand),
 }
 
 /// A resolved offset.
@@ -169,14 +261,14 @@ pub enum Offset {
     /// Fixed (m, m, rad).
     Fixed([f64; 3]),
     /// Index into [`Compiled::offset_params`].
-    Param(u8),
+    Param(OffsetParam),
 }
 
 /// A resolved transition.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Transition {
     /// Source states.
-    pub from: Vec<u8>,
+    pub from: Vec<StateId>,
     /// Trigger.
     pub trigger: CompiledTrigger,
     /// Guard.
@@ -184,7 +276,7 @@ pub struct Transition {
     /// Actions.
     pub actions: Vec<Act>,
     /// Target state (`None`: stay in the current state).
-    pub to: Option<u8>,
+    pub to: Option<StateId>,
 }
 
 /// A variable.
@@ -206,7 +298,7 @@ pub struct Compiled {
     /// Roles by local id; id 0 is this automaton's own role.
     pub roles: Vec<String>,
     /// Peer slots: (name, local role id).
-    pub peers: Vec<(String, u8)>,
+    pub peers: Vec<(String, RoleId)>,
     /// Message names and payload domains, by local id.
     pub messages: Vec<(String, Option<Dom>)>,
     /// Variables.
@@ -216,7 +308,7 @@ pub struct Compiled {
     /// State names.
     pub states: Vec<String>,
     /// Initial state.
-    pub initial: u8,
+    pub initial: StateId,
     /// Final flags per state.
     pub final_states: Vec<bool>,
     /// Home flags per state.
@@ -237,7 +329,7 @@ pub struct Compiled {
     pub by_state: Vec<Vec<u16>>,
 }
 
-/// Where in the spec a problem lies (validate.rs turns this into a source span).
+/// Where in the spec a problem lies (`validate/source.rs` turns this into a source span).
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub enum Locus {
     /// A top-level field.
@@ -271,7 +363,7 @@ pub struct CompileError {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Default)]
 pub struct Instance {
     /// Current state id.
-    pub state: u8,
+    pub state: StateId,
     /// Bit `i` set while timer `i` runs.
     pub running: u16,
     /// Variable values (unused slots 0).
@@ -287,14 +379,14 @@ pub struct Binding {
     pub peers: [u8; MAX_PEERS],
     /// For every module, its role as a *local* role id of this automaton ([`NO_ROLE`] if the
     /// module plays a role this automaton never names).
-    pub role_of: [u8; MAX_SYSTEM_MODULES],
+    pub role_of: [RoleId; MAX_SYSTEM_MODULES],
     /// Number of modules.
     pub n_modules: u8,
 }
 
 impl Binding {
     /// Modules (other than this one) of local role id `role`, ascending.
-    pub fn recipients(&self, role: u8) -> impl Iterator<Item = u8> + '_ {
+    pub fn recipients(&self, role: RoleId) -> impl Iterator<Item = u8> + '_ {
         (0..self.n_modules).filter(move |&m| m != self.module && self.role_of[m as usize] == role)
     }
 }
@@ -305,26 +397,26 @@ pub enum Event {
     /// Message `msg` (local id) from module `from` with `payload` (0 if none).
     Receive {
         /// Local message id.
-        msg: u8,
+        msg: MsgId,
         /// Sending module.
         from: u8,
         /// Payload value.
         payload: i8,
     },
     /// Timer expiry.
-    Timeout(u8),
+    Timeout(TimerId),
     /// Supervisor event; `manoeuvre` is the local id, or `None` for a manoeuvre this automaton
     /// does not name.
     Supervisor {
         /// Kind.
         kind: SupervisorKind,
         /// Local manoeuvre id.
-        manoeuvre: Option<u8>,
+        manoeuvre: Option<ManoeuvreId>,
     },
     /// Operator command id.
-    Operator(u8),
+    Operator(OperatorId),
     /// Condition id (it holds).
-    Condition(u8),
+    Condition(ConditionId),
     /// Module `from` was declared lost by the host's failure detector.
     Lost {
         /// The lost module.
@@ -341,7 +433,7 @@ pub enum Output {
     /// Send `msg` (local id) to `to` with `payload`.
     Send {
         /// Local message id.
-        msg: u8,
+        msg: MsgId,
         /// Receiving module.
         to: u8,
         /// Payload (0 if none).
@@ -350,25 +442,25 @@ pub enum Output {
     /// Send to every other module of local role id `role` (see [`Binding::recipients`]).
     Broadcast {
         /// Local message id.
-        msg: u8,
+        msg: MsgId,
         /// Local role id.
-        role: u8,
+        role: RoleId,
         /// Payload.
         payload: i8,
     },
     /// Command a manoeuvre.
     Command {
         /// Local manoeuvre id.
-        manoeuvre: u8,
+        manoeuvre: ManoeuvreId,
         /// Target module.
         target: Option<u8>,
         /// Offset id.
-        offset: Option<u8>,
+        offset: Option<OffsetId>,
     },
     /// Timer (re)started.
-    StartTimer(u8),
+    StartTimer(TimerId),
     /// Timer cancelled.
-    CancelTimer(u8),
+    CancelTimer(TimerId),
 }
 
 /// Fixed-capacity output buffer.
@@ -380,6 +472,12 @@ pub struct ActionOutputs {
 
 impl ActionOutputs {
     pub(crate) fn push(&mut self, o: Output) {
+        // One output per action, and the compiler refuses more than MAX_ACTIONS actions per
+        // transition: a push beyond is a broken invariant (dropped in release, as before).
+        debug_assert!(
+            (self.len as usize) < MAX_ACTIONS,
+            "more outputs than a transition has actions"
+        );
         if (self.len as usize) < MAX_ACTIONS {
             self.items[self.len as usize] = o;
             self.len += 1;

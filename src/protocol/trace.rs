@@ -50,20 +50,20 @@ impl TriggerRecord {
         let a = sys.automaton(i);
         match *ev {
             Event::Receive { msg, from, payload } => TriggerRecord::Receive {
-                message: a.messages[msg as usize].0.clone(),
+                message: a.messages[msg.index()].0.clone(),
                 from: module_name(sys, from),
                 payload,
             },
-            Event::Timeout(t) => TriggerRecord::Timeout(a.timers[t as usize].0.clone()),
+            Event::Timeout(t) => TriggerRecord::Timeout(a.timers[t.index()].0.clone()),
             Event::Supervisor { kind, manoeuvre } => TriggerRecord::Supervisor {
                 event: kind,
                 manoeuvre: manoeuvre
-                    .map(|m| a.manoeuvres[m as usize].clone())
+                    .map(|m| a.manoeuvres[m.index()].clone())
                     .unwrap_or_default(),
                 condition: None,
             },
-            Event::Operator(o) => TriggerRecord::Operator(a.operators[o as usize].clone()),
-            Event::Condition(c) => TriggerRecord::Condition(a.conditions[c as usize].clone()),
+            Event::Operator(o) => TriggerRecord::Operator(a.operators[o.index()].clone()),
+            Event::Condition(c) => TriggerRecord::Condition(a.conditions[c.index()].clone()),
             Event::Lost { from } => TriggerRecord::Lost {
                 from: module_name(sys, from),
             },

@@ -35,7 +35,9 @@ use std::path::Path;
 use crate::manoeuvre::ManoeuvreLibrary;
 use crate::manoeuvre::transitions::{CauseKind, transition_allowed};
 use crate::protocol::format::SupervisorKind;
-use crate::protocol::semantics::{Act, Compiled, CompiledTrigger, Event, MAX_STATES};
+use crate::protocol::semantics::{
+    Act, Compiled, CompiledTrigger, Event, MAX_STATES, ManoeuvreId, StateId,
+};
 use crate::types::ManoeuvreKind;
 
 use super::VerifyError;
@@ -191,7 +193,7 @@ pub struct RefusedCommand {
     /// The transition (index into the automaton's transitions).
     pub transition: u16,
     /// The state it fired in.
-    pub state: u8,
+    pub state: StateId,
     /// Index of the command among the transition's actions.
     pub action: usize,
     /// The running spec.
@@ -213,26 +215,32 @@ impl RefusedCommand {
             "in state `{}`, transition #{} commands `{}` while `{}` runs: {} -> {} by command \
              is not in the supervisor's transition table (`flotilla dot --manoeuvres`), and \
              state `{}` does not handle Supervisor(event: Refused, manoeuvre: \"{}\")",
-            a.states[self.state as usize],
+            a.states[self.state.index()],
             self.transition,
             c.name,
             r.name,
             r.kind.name(),
             c.kind.name(),
-            a.states[to as usize],
+            a.states[to.index()],
             c.name
         )
     }
 }
 
-fn handles(a: &Compiled, af: &AutomatonFacts, state: u8, kind: SupervisorKind, spec: u8) -> bool {
+fn handles(
+    a: &Compiled,
+    af: &AutomatonFacts,
+    state: StateId,
+    kind: SupervisorKind,
+    spec: u8,
+) -> bool {
     a.by_state
-        .get(state as usize)
+        .get(state.index())
         .into_iter()
         .flatten()
         .any(|&ti| match a.transitions[ti as usize].trigger {
             CompiledTrigger::Supervisor { kind: k, manoeuvre } => {
-                k == kind && manoeuvre.is_none_or(|m| af.map[m as usize] == spec)
+                k == kind && manoeuvre.is_none_or(|m| af.map[m.index()] == spec)
             }
             _ => false,
         })
@@ -242,7 +250,7 @@ fn handles(a: &Compiled, af: &AutomatonFacts, state: u8, kind: SupervisorKind, s
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum StepEvent {
     /// A supervisor event (its manoeuvre as the automaton's local id, `None`: any).
-    Supervisor(SupervisorKind, Option<u8>),
+    Supervisor(SupervisorKind, Option<ManoeuvreId>),
     /// Anything else (a message, a time-out, an operator command, a condition, a discard).
     Other,
 }
@@ -265,15 +273,16 @@ pub fn step(
     a: &Compiled,
     af: &AutomatonFacts,
     t: Tracker,
-    state: u8,
+    state: StateId,
     ev: StepEvent,
     transition: Option<u16>,
     out: &mut Vec<Tracker>,
     refused: &mut Vec<RefusedCommand>,
     on_command: &mut dyn FnMut(usize, u8, bool),
 ) {
-    let spec_of = |m: Option<u8>| m.map(|m| af.map.get(m as usize).copied().unwrap_or(NONE));
-    let matches = |m: Option<u8>, s: u8| spec_of(m).is_none_or(|x| x == s);
+    let spec_of =
+        |m: Option<ManoeuvreId>| m.map(|m| af.map.get(m.index()).copied().unwrap_or(NONE));
+    let matches = |m: Option<ManoeuvreId>, s: u8| spec_of(m).is_none_or(|x| x == s);
     let base = if t.pending != NONE {
         match ev {
             StepEvent::Supervisor(SupervisorKind::Refused, m) if matches(m, t.pending) => Tracker {
@@ -327,7 +336,7 @@ pub fn step(
         else {
             continue;
         };
-        let x = af.map.get(manoeuvre as usize).copied().unwrap_or(NONE);
+        let x = af.map.get(manoeuvre.index()).copied().unwrap_or(NONE);
         if x == NONE {
             continue;
         }
@@ -385,7 +394,7 @@ pub fn silent(
     a: &Compiled,
     af: &AutomatonFacts,
     t: Tracker,
-    state: u8,
+    state: StateId,
     out: &mut Vec<Tracker>,
 ) {
     if t.pending != NONE {
@@ -434,7 +443,7 @@ pub fn analyse_automaton(
     a: &Compiled,
 ) -> (Vec<CommandVerdict>, Vec<RefusedCommand>) {
     let af = AutomatonFacts::new(a, facts);
-    let mut seen: HashMap<(u8, Tracker), ()> = HashMap::new();
+    let mut seen: HashMap<(StateId, Tracker), ()> = HashMap::new();
     let init = (
         a.initial,
         Tracker {
@@ -449,11 +458,11 @@ pub fn analyse_automaton(
     let mut out = vec![];
     let mut scratch = vec![];
     while let Some((s, t)) = queue.pop() {
-        let mut succ: Vec<(u8, Tracker)> = vec![];
+        let mut succ: Vec<(StateId, Tracker)> = vec![];
         out.clear();
         silent(facts, a, &af, t, s, &mut out);
         succ.extend(out.iter().map(|&x| (s, x)));
-        for &ti in a.by_state.get(s as usize).into_iter().flatten() {
+        for &ti in a.by_state.get(s.index()).into_iter().flatten() {
             let tr = &a.transitions[ti as usize];
             let ev = match tr.trigger {
                 CompiledTrigger::Supervisor { kind, manoeuvre } => {
@@ -506,7 +515,7 @@ pub fn analyse_automaton(
             succ.extend(out.iter().map(|&x| (to, x)));
         }
         for x in succ {
-            if (x.0 as usize) < MAX_STATES && seen.insert(x, ()).is_none() {
+            if x.0.index() < MAX_STATES && seen.insert(x, ()).is_none() {
                 queue.push(x);
             }
         }
