@@ -281,6 +281,7 @@ fn run(
                 delivered: &delivered,
                 supervisor: &sup,
                 operator: &op,
+                lost: &[],
             },
             &NoConditions,
             &mut out,
@@ -610,6 +611,90 @@ fn the_duplicate_filter_discards_repeats_and_forgets_a_lost_sender() {
     // declared lost: a restarted sender numbering from 1 again is heard
     station.lost(2.0, 1, &mut StepOutput::default(), &mut vec![]);
     assert!(!discarded(&mut station, 1));
+}
+
+#[test]
+fn the_engine_offers_lost_events_in_the_instances_order() {
+    use flotilla::protocol::engine::{InstanceInputs, ProtocolInstance};
+    let library = builtin_library();
+    let sys = system(&["left"]);
+    let mut e = Engine::new(sys.clone(), &library);
+    let mut out = StepOutput::default();
+    // left asks to dock (its Request is never delivered): Indep -> Wait
+    let dock = [(1, "dock".to_string())];
+    let first = StepInput {
+        operator: &dock,
+        ..StepInput::default()
+    };
+    e.step(0.0, &first, &NoConditions, &mut out);
+    assert_eq!(e.state_of(1), Some("Wait"));
+    // In one step the station is declared lost to left and left is told to dock again: lost
+    // modules come before operator commands, so Wait -> Indep on Lost, then Indep -> Wait.
+    let lost = [(1, 0)];
+    let second = StepInput {
+        operator: &dock,
+        lost: &lost,
+        ..StepInput::default()
+    };
+    e.step(1.0, &second, &NoConditions, &mut out);
+    assert_eq!(e.state_of(1), Some("Wait"));
+    let at_1: Vec<_> = e
+        .trace()
+        .iter()
+        .filter(|x| x.t_s == 1.0)
+        .map(|x| match &x.event {
+            TraceEvent::Transition {
+                from, to, trigger, ..
+            } => (
+                x.module.as_str(),
+                from.as_str(),
+                to.as_str(),
+                trigger.clone(),
+            ),
+            other => panic!("{other:?}"),
+        })
+        .collect();
+    assert_eq!(
+        at_1,
+        [
+            (
+                "left",
+                "Wait",
+                "Indep",
+                TriggerRecord::Lost {
+                    from: "centre".into()
+                }
+            ),
+            (
+                "left",
+                "Indep",
+                "Wait",
+                TriggerRecord::Operator("dock".into())
+            ),
+        ]
+    );
+    // The same inputs through the instance's own step (the onboard stack's call) give the
+    // same trace for left.
+    let sys = std::sync::Arc::new(sys);
+    let mut left = ProtocolInstance::all(&sys, &library).remove(1);
+    let mut trace = vec![];
+    for (t, lost) in [(0.0, &[][..]), (1.0, &[0][..])] {
+        let inputs = InstanceInputs {
+            received: std::iter::empty::<(usize, NumberedMessage)>(),
+            lost: lost.iter().copied(),
+            supervisor: std::iter::empty::<&SupervisorEvent>(),
+            operator: ["dock"],
+        };
+        left.step(t, inputs, |_, _| false, &mut out, &mut trace);
+    }
+    let engine_left: Vec<_> = e
+        .trace()
+        .iter()
+        .filter(|x| x.module == "left")
+        .cloned()
+        .collect();
+    assert_eq!(trace, engine_left);
+    assert_eq!(left.state_name(), "Wait");
 }
 
 #[test]

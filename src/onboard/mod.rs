@@ -17,7 +17,9 @@
 //! 1. neighbour states in `messages` go into the inbox (newest per neighbour kept); a neighbour
 //!    the host declares lost (`Inputs::lost`) has no state in the peer views and leaves the
 //!    coupling until it is heard from again;
-//! 2. the protocol instance: expired timers, delivered protocol messages (delivery order;
+//! 2. the protocol instance, in the order of
+//!    [`ProtocolInstance::step`](crate::protocol::instance::ProtocolInstance::step): expired
+//!    timers, delivered protocol messages (delivery order;
 //!    second copies and overtaken messages dropped by its duplicate filter,
 //!    [`crate::protocol::message::NumberedMessage`]),
 //!    modules declared lost, the supervisor's events of the previous step, operator commands, then named conditions as
@@ -49,8 +51,8 @@ use crate::manoeuvre::{
 };
 use crate::math::{RotationCache, Vec3};
 use crate::plant::HullState;
-use crate::protocol::instance::ProtocolInstance;
 use crate::protocol::instance::StepOutput;
+use crate::protocol::instance::{InstanceInputs, ProtocolInstance};
 use crate::supervisor::{Setpoint, Supervisor, SupervisorError};
 use crate::types::{ModuleIndex, PeerState, Reference, ResolvedCommand, SpecId, SupervisorEvent};
 use crate::units::TimeStep;
@@ -404,32 +406,27 @@ impl OnboardStack {
         Ok(())
     }
 
-    /// 2. The protocol instance (if any): timers, messages, lost modules, the supervisor's
-    ///    events of the previous step, operator commands, conditions of the previous step; its
-    ///    sends go out, its manoeuvre commands are queued after the host's.
+    /// 2. The protocol instance (if any), in the order of [`ProtocolInstance::step`]: timers,
+    ///    messages, lost modules, the supervisor's events of the previous step, operator
+    ///    commands, conditions of the previous step; its sends go out, its manoeuvre commands
+    ///    are queued after the host's.
     fn step_protocol(&mut self, now: f64, inputs: &Inputs, out: &mut Outputs) {
         if let Some(p) = &mut self.protocol {
             let po = &mut self.proto_out;
             po.clear();
-            let inst = &mut p.instance;
-            inst.expire_timers(now, po, &mut out.trace);
-            for m in inputs.messages {
-                if let Payload::Protocol(w) = m.payload {
-                    inst.receive(now, m.from, w, po, &mut out.trace);
-                }
-            }
-            for &m in inputs.lost {
-                inst.lost(now, m, po, &mut out.trace);
-            }
-            for e in &self.pending_events {
-                inst.supervisor_event(now, e, po, &mut out.trace);
-            }
-            for o in inputs.operator {
-                inst.operator(now, o, po, &mut out.trace);
-            }
+            let inputs = InstanceInputs {
+                received: inputs.messages.iter().filter_map(|m| match m.payload {
+                    Payload::Protocol(w) => Some((m.from, w)),
+                    Payload::State(..) => None,
+                }),
+                lost: inputs.lost.iter().copied(),
+                supervisor: &self.pending_events,
+                operator: inputs.operator.iter().map(String::as_str),
+            };
             let (map, held) = (&self.cond_of_automaton, &self.cond_held);
-            inst.check_conditions(
+            p.instance.step(
                 now,
+                inputs,
                 |id, _| {
                     map.get(id as usize)
                         .copied()

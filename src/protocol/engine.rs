@@ -2,13 +2,10 @@
 //! one clock. The simulator does not use it (each vessel's onboard stack holds its own
 //! instance); it is the harness for scripted protocol tests and for replaying counterexamples.
 //!
-//! Event order within [`Engine::step`] at time `t`, all deterministic:
-//! 1. expired timers, in (instance, timer id) order;
-//! 2. delivered messages, in the order given (the network's delivery order);
-//! 3. supervisor events, in the order given;
-//! 4. operator commands, in the order given;
-//! 5. conditions: per instance, the `Condition` triggers of its current state in file order;
-//!    the first that the host reports true fires (at most one condition per instance per step).
+//! Within [`Engine::step`] at time `t` the phases come in the one order of
+//! [`ProtocolInstance::step`] ([`Phase::ORDER`], the order the onboard stack uses), each phase
+//! across all instances before the next: timers in (instance, timer id) order, deliveries and
+//! lost modules in the order given (the network's delivery order), conditions per instance.
 //!
 //! Every event is traced ([`TraceEntry`]). The host reports network drops with
 //! [`Engine::record_send`].
@@ -17,7 +14,7 @@ use std::sync::Arc;
 
 // The runtime types live in `instance`, `message` and `trace`; re-exported here for the
 // imports that name them through the engine.
-pub use super::instance::{ProtocolInstance, StepOutput};
+pub use super::instance::{InstanceInputs, Phase, ProtocolInstance, StepOutput};
 pub use super::message::{NumberedMessage, Outgoing};
 use super::semantics::{Event, Instance, System, WireMessage};
 use crate::manoeuvre::ManoeuvreLibrary;
@@ -53,6 +50,8 @@ pub struct StepInput<'a> {
     pub supervisor: &'a [(ModuleIndex, SupervisorEvent)],
     /// Operator commands, per module.
     pub operator: &'a [(ModuleIndex, String)],
+    /// Modules the host's failure detector declared lost: (module told, module lost).
+    pub lost: &'a [(ModuleIndex, ModuleIndex)],
 }
 
 /// The fleet-wide protocol engine.
@@ -126,41 +125,55 @@ impl Engine {
         }
     }
 
-    /// Advance to time `t_s` (s): process `input` and conditions in the documented order, fill
-    /// `out` (cleared first).
+    /// Advance to time `t_s` (s): process `input` and conditions in the documented order
+    /// ([`Phase::ORDER`]), fill `out` (cleared first).
     pub fn step(&mut self, t_s: f64, input: &StepInput, host: &dyn Host, out: &mut StepOutput) {
         out.clear();
         let trace = &mut self.trace;
-        for inst in &mut self.insts {
-            inst.expire_timers(t_s, out, trace);
-        }
-        for d in input.delivered {
-            if let Some(i) = u8::try_from(d.to)
-                .ok()
-                .and_then(|m| self.sys.instance_of_module(m))
-            {
-                self.insts[i].receive(t_s, d.from, d.payload, out, trace);
+        let sys = &self.sys;
+        let of = |m: ModuleIndex| u8::try_from(m).ok().and_then(|m| sys.instance_of_module(m));
+        for phase in Phase::ORDER {
+            match phase {
+                Phase::Timers => {
+                    for inst in &mut self.insts {
+                        inst.expire_timers(t_s, out, trace);
+                    }
+                }
+                Phase::Received => {
+                    for d in input.delivered {
+                        if let Some(i) = of(d.to) {
+                            self.insts[i].receive(t_s, d.from, d.payload, out, trace);
+                        }
+                    }
+                }
+                Phase::Lost => {
+                    for &(m, lost) in input.lost {
+                        if let Some(i) = of(m) {
+                            self.insts[i].lost(t_s, lost, out, trace);
+                        }
+                    }
+                }
+                Phase::Supervisor => {
+                    for (m, e) in input.supervisor {
+                        if let Some(i) = of(*m) {
+                            self.insts[i].supervisor_event(t_s, e, out, trace);
+                        }
+                    }
+                }
+                Phase::Operator => {
+                    for (m, name) in input.operator {
+                        if let Some(i) = of(*m) {
+                            self.insts[i].operator(t_s, name, out, trace);
+                        }
+                    }
+                }
+                Phase::Conditions => {
+                    for inst in &mut self.insts {
+                        let module = inst.module();
+                        inst.check_conditions(t_s, |_, c| host.condition(module, c), out, trace);
+                    }
+                }
             }
-        }
-        for (m, e) in input.supervisor {
-            if let Some(i) = u8::try_from(*m)
-                .ok()
-                .and_then(|m| self.sys.instance_of_module(m))
-            {
-                self.insts[i].supervisor_event(t_s, e, out, trace);
-            }
-        }
-        for (m, name) in input.operator {
-            if let Some(i) = u8::try_from(*m)
-                .ok()
-                .and_then(|m| self.sys.instance_of_module(m))
-            {
-                self.insts[i].operator(t_s, name, out, trace);
-            }
-        }
-        for inst in &mut self.insts {
-            let module = inst.module();
-            inst.check_conditions(t_s, |_, c| host.condition(module, c), out, trace);
         }
     }
 

@@ -3,9 +3,10 @@
 //! fleet-wide [`Engine`](super::engine::Engine) is a vector of these, used for scripted tests
 //! and replay.
 //!
-//! Every method offers one kind of event ([`Event`]) and appends what it causes to a
-//! [`StepOutput`] (messages to send, manoeuvre commands) and a trace. The automaton step itself
-//! is the pure [`System::fire`], shared with the model checker.
+//! [`ProtocolInstance::step`] offers one control step's events in the one documented order
+//! ([`Phase::ORDER`]); the other methods offer one kind of event ([`Event`]) each. Every one
+//! appends what it causes to a [`StepOutput`] (messages to send, manoeuvre commands) and a
+//! trace. The automaton step itself is the pure [`System::fire`], shared with the model checker.
 
 use std::sync::Arc;
 
@@ -49,6 +50,51 @@ impl StepOutput {
         self.commands.clear();
         self.issued.clear();
     }
+}
+
+/// One phase of a protocol step: the kinds of event an instance is offered, each kind in its
+/// own phase. [`Phase::ORDER`] is the order of the phases, the one order both the onboard stack
+/// ([`ProtocolInstance::step`]) and the fleet engine
+/// ([`Engine::step`](super::engine::Engine::step)) follow.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Phase {
+    /// Running timers whose deadline has passed.
+    Timers,
+    /// Protocol messages delivered this step.
+    Received,
+    /// Modules the host's failure detector declared lost.
+    Lost,
+    /// The supervisor's events.
+    Supervisor,
+    /// Operator commands.
+    Operator,
+    /// Named conditions.
+    Conditions,
+}
+
+impl Phase {
+    /// The order of one step's phases (see [`ProtocolInstance::step`]).
+    pub const ORDER: [Phase; 6] = [
+        Phase::Timers,
+        Phase::Received,
+        Phase::Lost,
+        Phase::Supervisor,
+        Phase::Operator,
+        Phase::Conditions,
+    ];
+}
+
+/// One step's events for one instance, borrowed from wherever its host keeps them (iterators
+/// over the host's slices: nothing is copied or allocated).
+pub struct InstanceInputs<R, L, S, O> {
+    /// Protocol messages delivered to this instance, in delivery order: (sender, message).
+    pub received: R,
+    /// Modules declared lost, in the order given.
+    pub lost: L,
+    /// The module's supervisor's events, in the order given.
+    pub supervisor: S,
+    /// Operator commands for this instance, in the order given.
+    pub operator: O,
 }
 
 /// The protocol instance running on one module.
@@ -273,6 +319,68 @@ impl ProtocolInstance {
             },
         });
         step
+    }
+
+    /// Offer one step's events at `t_s`, in this order ([`Phase::ORDER`]), all deterministic:
+    /// 1. expired timers, in timer-id order ([`ProtocolInstance::expire_timers`]);
+    /// 2. received protocol messages, in the order given (the network's delivery order), each
+    ///    through the duplicate filter ([`ProtocolInstance::receive`]);
+    /// 3. modules declared lost, in the order given ([`ProtocolInstance::lost`]);
+    /// 4. supervisor events, in the order given ([`ProtocolInstance::supervisor_event`]);
+    /// 5. operator commands, in the order given ([`ProtocolInstance::operator`]);
+    /// 6. conditions: the `Condition` triggers of the current state in file order; the first
+    ///    that `holds` reports true fires (at most one condition per step,
+    ///    [`ProtocolInstance::check_conditions`]).
+    ///
+    /// Effects are appended to `out` (not cleared) and every event is traced.
+    pub fn step<'a, R, L, S, O>(
+        &mut self,
+        t_s: f64,
+        inputs: InstanceInputs<R, L, S, O>,
+        holds: impl Fn(u8, &str) -> bool,
+        out: &mut StepOutput,
+        trace: &mut Vec<TraceEntry>,
+    ) where
+        R: IntoIterator<Item = (ModuleIndex, NumberedMessage)>,
+        L: IntoIterator<Item = ModuleIndex>,
+        S: IntoIterator<Item = &'a SupervisorEvent>,
+        O: IntoIterator<Item = &'a str>,
+    {
+        let InstanceInputs {
+            received,
+            lost,
+            supervisor,
+            operator,
+        } = inputs;
+        // each phase consumes its input once: taken out of an Option (no allocation)
+        let (mut received, mut lost) = (Some(received), Some(lost));
+        let (mut supervisor, mut operator) = (Some(supervisor), Some(operator));
+        for phase in Phase::ORDER {
+            match phase {
+                Phase::Timers => self.expire_timers(t_s, out, trace),
+                Phase::Received => {
+                    for (from, m) in received.take().into_iter().flatten() {
+                        self.receive(t_s, from, m, out, trace);
+                    }
+                }
+                Phase::Lost => {
+                    for m in lost.take().into_iter().flatten() {
+                        self.lost(t_s, m, out, trace);
+                    }
+                }
+                Phase::Supervisor => {
+                    for e in supervisor.take().into_iter().flatten() {
+                        self.supervisor_event(t_s, e, out, trace);
+                    }
+                }
+                Phase::Operator => {
+                    for o in operator.take().into_iter().flatten() {
+                        self.operator(t_s, o, out, trace);
+                    }
+                }
+                Phase::Conditions => self.check_conditions(t_s, &holds, out, trace),
+            }
+        }
     }
 
     /// Fire every running timer whose deadline is at or before `t_s`, in timer-id order.
