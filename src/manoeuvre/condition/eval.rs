@@ -119,7 +119,7 @@ impl Condition {
     /// without building the measurement (and, for the distance tests, without `hypot`:
     /// [`hypot_below`] decides on the squares unless they are within 0.1 % of the bound).
     #[inline]
-    fn holds(&self, env: &EvalEnv<'_>) -> Result<bool, ManoeuvreError> {
+    pub(super) fn holds(&self, env: &EvalEnv<'_>) -> Result<bool, ManoeuvreError> {
         let ctx = env.ctx;
         Ok(match self {
             Condition::PoseErrorBelow { pos_m, yaw_rad, .. } => {
@@ -132,12 +132,7 @@ impl Condition {
                 ..
             } => hypot_below(ctx.nu.x, ctx.nu.y, *m_per_s) && ctx.nu.z.abs() < *yaw_rate_rad_per_s,
             Condition::NeighboursFresherThan { s, .. } => {
-                let oldest = ctx
-                    .peers
-                    .iter()
-                    .filter(|p| !p.lost)
-                    .map(|p| p.state.map_or(f64::INFINITY, |st| ctx.t_s - st.stamp_s))
-                    .fold(0.0, f64::max);
+                let oldest = oldest_neighbour_age_s(ctx);
                 oldest.is_finite() && oldest < *s
             }
             other => other.leaf(env)?.0,
@@ -210,14 +205,7 @@ impl Condition {
                 }
             },
             Condition::NeighboursFresherThan { s, .. } => {
-                // the oldest neighbour state (infinite if one was never received); a neighbour
-                // the host declared lost is out of the formation and not counted
-                let oldest = ctx
-                    .peers
-                    .iter()
-                    .filter(|p| !p.lost)
-                    .map(|p| p.state.map_or(f64::INFINITY, |st| ctx.t_s - st.stamp_s))
-                    .fold(0.0, f64::max);
+                let oldest = oldest_neighbour_age_s(ctx);
                 if oldest.is_finite() {
                     (
                         oldest < *s,
@@ -235,6 +223,16 @@ impl Condition {
             _ => (true, Measure::One(0.0, "")),
         })
     }
+}
+
+/// The age (s) of the oldest neighbour state, infinite if one was never received; a neighbour
+/// the host declared lost is out of the formation and not counted (`NeighboursFresherThan`).
+fn oldest_neighbour_age_s(ctx: &ManoeuvreContext<'_>) -> f64 {
+    ctx.peers
+        .iter()
+        .filter(|p| !p.lost)
+        .map(|p| p.state.map_or(f64::INFINITY, |st| ctx.t_s - st.stamp_s))
+        .fold(0.0, f64::max)
 }
 
 /// Compose a pose with an offset in its own frame: [p + R(ψ)·o_xy, ψ + o_ψ] (heading wrapped).

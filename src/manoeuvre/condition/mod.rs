@@ -444,6 +444,74 @@ mod tests {
         ]
     }
 
+    /// The per-step verdict (`holds`, decided on squares) is the explaining path's (`leaf`,
+    /// with `hypot`) for the leaves it has a fast path for: bounds swept across the measured
+    /// values, down to one ulp either side, and peers fresh, stale, never heard and lost.
+    #[test]
+    fn the_fast_verdict_is_the_explained_one() {
+        let mut bounds = Vec::new();
+        for centre in [0.03_f64, 0.05, 0.5, 0.002] {
+            for k in -40..=40 {
+                bounds.push(centre * (1.0 + k as f64 * 2.5e-5));
+            }
+            bounds.push(f64::from_bits(centre.to_bits() - 1));
+            bounds.push(centre);
+            bounds.push(f64::from_bits(centre.to_bits() + 1));
+        }
+        bounds.extend([0.0, 1e-300, 1e300, f64::INFINITY]);
+        let mut peer_sets = vec![peers()];
+        let mut lost = peers();
+        lost[1].lost = true; // the never-heard neighbour lost: only m2 counts
+        peer_sets.push(lost);
+        peer_sets.push(Vec::new());
+        let mut checked = 0;
+        for p in &peer_sets {
+            let c = ctx(p);
+            let e = env(&c);
+            for &b in &bounds {
+                for cond in [
+                    Condition::PoseErrorBelow {
+                        pos_m: b,
+                        yaw_rad: b,
+                        enabled: true,
+                    },
+                    Condition::PoseErrorBelow {
+                        pos_m: b,
+                        yaw_rad: 1.0,
+                        enabled: true,
+                    },
+                    Condition::SpeedBelow {
+                        m_per_s: b,
+                        yaw_rate_rad_per_s: 1.0,
+                        enabled: true,
+                    },
+                    Condition::SpeedBelow {
+                        m_per_s: 1.0,
+                        yaw_rate_rad_per_s: b,
+                        enabled: true,
+                    },
+                    Condition::NeighboursFresherThan {
+                        s: b,
+                        enabled: true,
+                    },
+                    Condition::NeighboursFresherThan {
+                        s: b * 10.0,
+                        enabled: true,
+                    },
+                ] {
+                    assert_eq!(
+                        cond.holds(&e).unwrap(),
+                        cond.leaf(&e).unwrap().0,
+                        "{cond:?} with {} peers",
+                        p.len()
+                    );
+                    checked += 1;
+                }
+            }
+        }
+        assert!(checked > 1000);
+    }
+
     #[test]
     fn pose_error_below() {
         let p = peers();
