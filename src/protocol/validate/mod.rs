@@ -204,26 +204,22 @@ pub fn validate_file(
         Ok(text) => validate_str(&text, path, manoeuvres),
         Err(e) => {
             let mut r = ValidationReport::default();
-            r.errors.push(Finding {
-                severity: Severity::Error,
-                message: format!("cannot read file: {e}"),
-                path: path.to_path_buf(),
-                line: 0,
-                col: 0,
-                label: String::new(),
-                help: None,
-                src: NamedSource::new(path.display().to_string(), String::new()),
-                span: (0, 0).into(),
-            });
+            r.errors
+                .push(unreadable(path, format!("cannot read file: {e}")));
             (None, r)
         }
     }
 }
 
 pub(crate) fn read_error(path: &Path, e: &std::io::Error) -> Finding {
+    unreadable(path, format!("cannot read: {e}"))
+}
+
+/// An error finding for a file that could not be read (no source to point into).
+fn unreadable(path: &Path, message: String) -> Finding {
     Finding {
         severity: Severity::Error,
-        message: format!("cannot read: {e}"),
+        message,
         path: path.to_path_buf(),
         line: 0,
         col: 0,
