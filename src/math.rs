@@ -117,6 +117,17 @@ pub fn hypot_above(x: f64, y: f64, r: f64) -> bool {
     }
 }
 
+/// `peak.max(x.hypot(y))`, exactly, without the libm call unless the squares are within 0.1 %
+/// of `peak²` or above it (a running peak rises rarely: most samples are surely below).
+#[inline]
+pub fn hypot_max(peak: f64, x: f64, y: f64) -> f64 {
+    if hypot_below(x, y, peak) {
+        peak
+    } else {
+        peak.max(x.hypot(y))
+    }
+}
+
 /// A rotation J(ψ) kept for the last angle it was asked for: a value that changes rarely (the
 /// formation heading) is rotated by without a `sin_cos` per step. The matrix is the one
 /// [`rotation`] returns for that angle, bit for bit.
@@ -222,6 +233,37 @@ mod tests {
         ] {
             assert_eq!(hypot_below(x, y, r), x.hypot(y) < r, "{x} {y} {r}");
             assert_eq!(hypot_above(x, y, r), x.hypot(y) > r, "{x} {y} {r}");
+        }
+    }
+
+    #[test]
+    fn hypot_max_is_the_running_max_of_hypot_bit_for_bit() {
+        // a running peak over a sweep that rises, hovers at the peak and falls, and over the
+        // edge values: the same bits as `peak.max(x.hypot(y))` at every sample
+        let (mut fast, mut slow) = (0.0_f64, 0.0_f64);
+        for i in 0..20_000 {
+            let t = i as f64 * 1e-3;
+            let (x, y) = ((3.0 * t).sin() * t.min(5.0), (1.7 * t).cos() * (0.5 + 1e-4 * t));
+            fast = hypot_max(fast, x, y);
+            slow = slow.max(x.hypot(y));
+            assert_eq!(fast.to_bits(), slow.to_bits(), "{x} {y}");
+        }
+        for (peak, x, y) in [
+            (0.0, 0.0, 0.0),
+            (0.0, 1e-170, 0.0),
+            (5.0, 3.0, 4.0),
+            (5.0, 3.0, 4.000_000_000_000_001),
+            (1.0, f64::NAN, 0.0),
+            (f64::NAN, 3.0, 4.0),
+            (1.0, f64::INFINITY, 0.0),
+            (1e300, 1e200, 1e200),
+            (-1.0, 0.5, 0.0),
+        ] {
+            assert_eq!(
+                hypot_max(peak, x, y).to_bits(),
+                peak.max(x.hypot(y)).to_bits(),
+                "{peak} {x} {y}"
+            );
         }
     }
 

@@ -173,7 +173,9 @@ pub struct StackConfig {
 pub struct OnboardStack {
     module: ModuleIndex,
     dt: TimeStep,
-    neighbours: Vec<Neighbour>,
+    /// The neighbour table, inline: slots `..peer_count` (no heap pointer to chase per step).
+    peers: [PeerSlot; MAX_NEIGHBOURS],
+    peer_count: usize,
     frame: FormationFrame,
     wind: WindReading,
     estimator: Estimator,
@@ -184,10 +186,6 @@ pub struct OnboardStack {
     actuation: Actuation,
     protocol: Option<ProtocolPart>,
     // state
-    inbox: Vec<Option<(PeerState, bool)>>,
-    /// Per neighbour: declared lost by the host (left out of peer views and coupling until a
-    /// state from it arrives again).
-    lost: Vec<bool>,
     estimate: HullState,
     reference: Reference,
     coordinated: bool,
@@ -204,6 +202,32 @@ pub struct OnboardStack {
     cond_of_automaton: Vec<Option<usize>>,
     /// The automaton's manoeuvre id → the library's spec (resolved once).
     spec_of_automaton: Vec<SpecId>,
+}
+
+/// One neighbour in the stack's inline table: who it is, its newest state and whether the host
+/// declared it lost.
+#[derive(Clone, Debug)]
+struct PeerSlot {
+    neighbour: Neighbour,
+    /// Its newest state and whether it is in a coordinated mode.
+    state: Option<(PeerState, bool)>,
+    /// Declared lost by the host (left out of peer views and coupling until a state from it
+    /// arrives again).
+    lost: bool,
+}
+
+impl Default for PeerSlot {
+    fn default() -> Self {
+        Self {
+            neighbour: Neighbour {
+                module: ModuleIndex::MAX,
+                name: String::new(),
+                delta: Vec3::zeros(),
+            },
+            state: None,
+            lost: false,
+        }
+    }
 }
 
 #[cfg(test)]
@@ -249,6 +273,11 @@ impl OnboardStack {
         STACKS_BUILT.with(|k| k.set(k.get() + 1));
         let mut commands = Vec::with_capacity(8 + c.initial_commands.len());
         commands.extend(c.initial_commands);
+        let peer_count = c.neighbours.len();
+        let mut peers: [PeerSlot; MAX_NEIGHBOURS] = Default::default();
+        for (slot, n) in peers.iter_mut().zip(c.neighbours) {
+            slot.neighbour = n;
+        }
         let hull = HullState {
             eta: c.start,
             nu: Vec3::zeros(),
@@ -256,9 +285,8 @@ impl OnboardStack {
         Ok(Self {
             module: c.module,
             dt: c.dt_s,
-            inbox: vec![None; c.neighbours.len()],
-            lost: vec![false; c.neighbours.len()],
-            neighbours: c.neighbours,
+            peers,
+            peer_count,
             frame: c.formation,
             wind: c.wind,
             estimator: c.estimator,
@@ -382,19 +410,23 @@ impl OnboardStack {
     fn receive(&mut self, inputs: &Inputs) -> Result<(), OnboardError> {
         for m in inputs.messages {
             if let Payload::State(st, c) = m.payload
-                && let Some(k) = self.neighbours.iter().position(|n| n.module == m.from)
+                && let Some(slot) = self.peers[..self.peer_count]
+                    .iter_mut()
+                    .find(|p| p.neighbour.module == m.from)
             {
-                let slot = &mut self.inbox[k];
                 // keep the newest (jitter may reorder when links are not FIFO)
-                if slot.is_none_or(|(old, _)| old.stamp_s <= st.stamp_s) {
-                    *slot = Some((st, c));
-                    self.lost[k] = false;
+                if slot.state.is_none_or(|(old, _)| old.stamp_s <= st.stamp_s) {
+                    slot.state = Some((st, c));
+                    slot.lost = false;
                 }
             }
         }
         for &m in inputs.lost {
-            if let Some(k) = self.neighbours.iter().position(|n| n.module == m) {
-                self.lost[k] = true;
+            if let Some(slot) = self.peers[..self.peer_count]
+                .iter_mut()
+                .find(|p| p.neighbour.module == m)
+            {
+                slot.lost = true;
             }
         }
         for &(k, failed) in inputs.thruster_faults {
@@ -451,25 +483,19 @@ impl OnboardStack {
     /// 4.–5. The manoeuvre layer's view of this step (estimate, peers, formation slot), the
     ///    named protocol conditions on it, and the supervisor's set point.
     fn supervise(&mut self, now: f64, out: &mut Outputs) -> Result<Setpoint, OnboardError> {
-        let n = self.neighbours.len();
+        let n = self.peer_count;
         let mut views = [PeerView {
             module: ModuleIndex::MAX,
             name: "",
             state: None,
             lost: false,
         }; MAX_NEIGHBOURS];
-        for (k, ((nb, st), &lost)) in self
-            .neighbours
-            .iter()
-            .zip(self.inbox.iter())
-            .zip(self.lost.iter())
-            .enumerate()
-        {
-            views[k] = PeerView {
-                module: nb.module,
-                name: &nb.name,
-                state: if lost { None } else { st.map(|(p, _)| p) },
-                lost,
+        for (view, p) in views.iter_mut().zip(&self.peers[..n]) {
+            *view = PeerView {
+                module: p.neighbour.module,
+                name: &p.neighbour.name,
+                state: if p.lost { None } else { p.state.map(|(s, _)| s) },
+                lost: p.lost,
             };
         }
         let slot = FormationSlot {
@@ -532,15 +558,15 @@ impl OnboardStack {
             // only neighbours that are themselves in a coordinated mode are in the formation
             coupling_sum_count(
                 &self.estimate.eta,
-                self.neighbours
+                self.peers[..self.peer_count]
                     .iter()
-                    .zip(self.inbox.iter())
-                    .zip(self.lost.iter())
-                    .filter(|(_, lost)| !**lost)
-                    .filter_map(|((n, p), _)| {
+                    .filter(|p| !p.lost)
+                    .filter_map(|p| {
                         // `Formation::delta_earth(δ, heading)` = J(heading) δ, J kept while
                         // the heading holds
-                        p.filter(|(_, c)| *c).map(|(p, _)| (p.eta, j * n.delta))
+                        p.state
+                            .filter(|(_, c)| *c)
+                            .map(|(s, _)| (s.eta, j * p.neighbour.delta))
                     }),
             )
         } else {

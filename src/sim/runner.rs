@@ -23,6 +23,7 @@ pub use super::error::SimError;
 use super::assemble::{ResolvedEvent, assemble};
 use super::events::{self, OnboardPart};
 use super::log::Log;
+use super::prefetch;
 use super::scenario::LoadedScenario;
 use super::summary::Summary;
 use crate::formation::Formation;
@@ -167,6 +168,45 @@ struct Published {
     broadcast: Broadcast,
     /// Its true LF pose after the step (the owners of its formation edges read it).
     pose: Vec3,
+}
+
+/// One contiguous run of modules: (chunk number, ((((worlds, stacks), io), published), reports)).
+type Chunk<'m> = (
+    usize,
+    (
+        (
+            (
+                (&'m mut [WorldModule], &'m mut [OnboardStack]),
+                &'m mut [ModuleIo],
+            ),
+            &'m mut [Published],
+        ),
+        &'m mut [bool],
+    ),
+);
+
+/// Step modules `first..first + stacks.len()` in order, asking for module i + `AHEAD`'s
+/// lines while module i steps ([`prefetch`]: timing only).
+fn step_chunk(
+    sh: StepShared,
+    first: usize,
+    world: &mut [WorldModule],
+    stacks: &mut [OnboardStack],
+    io: &mut [ModuleIo],
+    publish: &mut [Published],
+    report: &mut [bool],
+) {
+    for k in 0..stacks.len() {
+        if k + prefetch::AHEAD < stacks.len() {
+            let a = k + prefetch::AHEAD;
+            prefetch::lines(&stacks[a]);
+            prefetch::lines(&world[a]);
+            prefetch::lines(&io[a]);
+        }
+        let io = &mut io[k];
+        io.error = step_module(sh, first + k, &mut world[k], &mut stacks[k], io, &mut publish[k]).err();
+        report[k] = io.has_report();
+    }
 }
 
 /// Step one module: sense, onboard step, then the world's step ([`StepContext::step_module`]:
@@ -520,45 +560,39 @@ impl Simulation {
             edge_metrics,
             log_modules,
         };
-        type Module<'m> = (
-            usize,
-            (
-                (
-                    (
-                        (&'m mut WorldModule, &'m mut OnboardStack),
-                        &'m mut ModuleIo,
-                    ),
-                    &'m mut Published,
-                ),
-                &'m mut bool,
-            ),
-        );
-        let one = |(i, ((((world, stack), io), publish), report)): Module| {
-            io.error = step_module(sh, i, world, stack, io, publish).err();
-            *report = io.has_report();
-        };
         let n_log = sh.log_modules;
         let parallel = self.stacks.len() >= PARALLEL_MIN_MODULES;
+        let n = self.stacks.len();
+        // contiguous runs of modules, each stepped in order (so the loop can prefetch ahead):
+        // the whole fleet on one thread, else at least PARALLEL_MIN_MODULES / 2 per run and
+        // about eight runs per thread
+        let chunk = match &self.pool {
+            Some(pool) if parallel => (PARALLEL_MIN_MODULES / 2)
+                .max(n.div_ceil(8 * pool.current_num_threads().max(1))),
+            _ => n.max(1),
+        };
+        let run = |(c, ((((world, stacks), io), publish), report)): Chunk| {
+            step_chunk(sh, c * chunk, world, stacks, io, publish, report)
+        };
         match &self.pool {
             Some(pool) if parallel => pool.install(|| {
                 modules
-                    .par_iter_mut()
-                    .zip(self.stacks.par_iter_mut())
-                    .zip(self.io.par_iter_mut())
-                    .zip(self.published.par_iter_mut())
-                    .zip(self.reports.par_iter_mut())
+                    .par_chunks_mut(chunk)
+                    .zip(self.stacks.par_chunks_mut(chunk))
+                    .zip(self.io.par_chunks_mut(chunk))
+                    .zip(self.published.par_chunks_mut(chunk))
+                    .zip(self.reports.par_chunks_mut(chunk))
                     .enumerate()
-                    .with_min_len(PARALLEL_MIN_MODULES / 2)
-                    .for_each(one)
+                    .for_each(run)
             }),
             _ => modules
-                .iter_mut()
-                .zip(self.stacks.iter_mut())
-                .zip(self.io.iter_mut())
-                .zip(self.published.iter_mut())
-                .zip(self.reports.iter_mut())
+                .chunks_mut(chunk)
+                .zip(self.stacks.chunks_mut(chunk))
+                .zip(self.io.chunks_mut(chunk))
+                .zip(self.published.chunks_mut(chunk))
+                .zip(self.reports.chunks_mut(chunk))
                 .enumerate()
-                .for_each(one),
+                .for_each(run),
         }
         n_log
     }

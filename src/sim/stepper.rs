@@ -20,7 +20,7 @@ use super::Summary;
 use super::events::ResolvedAction;
 use super::log::{Log, LogRow};
 use super::scenario::Scenario;
-use super::summary::{EdgeSummary, ErrorStats, ModuleSummary, StatsWindow, record_edge};
+use super::summary::{EdgeSummary, ErrorStats, ModuleSummary, StatsWindow, edge_figures, record_edge};
 use crate::formation::Formation;
 use crate::math::{RotationCache, Vec3, pose_error, rotation};
 use crate::network::NetworkStats;
@@ -53,8 +53,9 @@ struct OwnedEdge {
     index: usize,
     /// δ_ab of eqs (17)–(19) in the formation frame (m, m, rad).
     delta: Vec3,
-    /// Peak position error (m), peak yaw error (rad), last position error (m).
-    stats: [f64; 3],
+    /// Peak position error (m), peak yaw error (rad), last position error's x and y (m)
+    /// ([`record_edge`]).
+    stats: [f64; 4],
 }
 
 /// One module's world: its hull, error statistics, last log row and the formation edges it owns
@@ -282,7 +283,7 @@ impl Stepper {
                 b,
                 index,
                 delta: g[e].delta,
-                stats: [0.0; 3],
+                stats: [0.0; 4],
             };
             owner.edge_count += 1;
         }
@@ -472,7 +473,7 @@ impl Stepper {
         let mut edge_stats = vec![[0.0; 3]; self.edges.len()];
         for m in &self.modules {
             for e in &m.edges[..m.edge_count] {
-                edge_stats[e.index] = e.stats;
+                edge_stats[e.index] = edge_figures(&e.stats);
             }
         }
         let wall_s = run.wall_s;

@@ -83,17 +83,24 @@ pub struct StatsWindow {
 }
 
 /// Record one step of a formation edge (a, b) into its running figures `[peak position
-/// error (m), peak yaw error (rad), last position error (m)]`: the error of the relative pose
+/// error (m), peak yaw error (rad), last position error's x and y (m)]` (the last error's
+/// length is taken once, by [`edge_figures`]): the error of the relative pose
 /// η_a − η_b against δ_ab of eqs (17)–(19) rotated to the formation heading (`delta_earth`:
 /// `Formation::delta_earth(δ_ab, heading)`, which the caller keeps while the heading holds).
 /// Shared by the simulator and the distributed world, so both report the same figures.
 #[inline]
-pub(crate) fn record_edge(stats: &mut [f64; 3], eta_a: &Vec3, eta_b: &Vec3, delta_earth: &Vec3) {
+pub(crate) fn record_edge(stats: &mut [f64; 4], eta_a: &Vec3, eta_b: &Vec3, delta_earth: &Vec3) {
     let rel = crate::math::pose_error(&crate::math::pose_error(eta_a, eta_b), delta_earth);
-    let p = rel.x.hypot(rel.y);
-    stats[0] = stats[0].max(p);
+    stats[0] = crate::math::hypot_max(stats[0], rel.x, rel.y);
     stats[1] = stats[1].max(rel.z.abs());
-    stats[2] = p;
+    stats[2] = rel.x;
+    stats[3] = rel.y;
+}
+
+/// An edge's figures from its [`record_edge`] record: peak position error (m), peak yaw error
+/// (rad), last position error (m).
+pub(crate) fn edge_figures(stats: &[f64; 4]) -> [f64; 3] {
+    [stats[0], stats[1], stats[2].hypot(stats[3])]
 }
 
 /// Serialise a float that is not finite (a NaN statistic with no samples, an unmeasured +inf
@@ -201,7 +208,7 @@ impl ErrorStats {
     /// applied τ, and the band.
     #[inline]
     pub fn record(&mut self, t: f64, dt: f64, e: &Vec3, tau: &Vec3, band_pos: f64, band_yaw: f64) {
-        self.peak_force = self.peak_force.max(tau.x.hypot(tau.y));
+        self.peak_force = crate::math::hypot_max(self.peak_force, tau.x, tau.y);
         if let Some(prev) = self.last_tau {
             let rate = (tau.x - prev.x).abs().max((tau.y - prev.y).abs()) / dt;
             self.peak_rate = self.peak_rate.max(rate);
