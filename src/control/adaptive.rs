@@ -78,7 +78,8 @@ pub struct AdaptiveDsc {
     adapt: AdaptationGains,
     with_damping: bool,
     /// The controller's model D (for the reference damping feed-forward D(ν_r)ν_r).
-    model: ControllerModel,
+    /// The believed model, shared by every module of a class (read-only per step).
+    model: std::sync::Arc<ControllerModel>,
     filter: FilterBank,
     a_hat: Params,
     gamma: Params,
@@ -104,9 +105,10 @@ impl AdaptiveDsc {
     pub fn new(
         gains: DscGains,
         adapt: AdaptationGains,
-        model: ControllerModel,
+        model: impl Into<std::sync::Arc<ControllerModel>>,
         damping_ff: bool,
     ) -> Result<Self, ControlError> {
+        let model = model.into();
         gains.validate()?;
         for (name, v) in [
             ("gamma_mass", adapt.gamma_mass),

@@ -443,7 +443,11 @@ impl Dsc {
     /// already applied (a host that builds it once for the fleet, and hands the same value to
     /// the observer, `sim::resolve`'s `VesselClass::believed`); `spec.model_error` is not
     /// applied again.
-    pub fn from_model(spec: &ControllerSpec, model: ControllerModel) -> Result<Self, ControlError> {
+    pub fn from_model(
+        spec: &ControllerSpec,
+        model: impl Into<std::sync::Arc<ControllerModel>>,
+    ) -> Result<Self, ControlError> {
+        let model = model.into();
         let ff = spec.damping_feedforward;
         let mut lp = CouplingFilter::new(spec.coupling_filter_s)?;
         lp.weighting = coordinated::CouplingShaper::new(spec.coupling_weighting)?;

@@ -21,7 +21,8 @@ use crate::units::TimeStep;
 #[derive(Clone, Debug)]
 pub struct NonlinearDampingDsc {
     gains: NonlinearDampingGains,
-    model: ControllerModel,
+    /// The believed model, shared by every module of a class (read-only per step).
+    model: std::sync::Arc<ControllerModel>,
     damping_ff: bool,
     x2d_bar: Vec3,
     initialised: bool,
@@ -43,9 +44,10 @@ impl NonlinearDampingDsc {
     /// A nonlinear-damping DSC.
     pub fn new(
         gains: NonlinearDampingGains,
-        model: ControllerModel,
+        model: impl Into<std::sync::Arc<ControllerModel>>,
         damping_ff: bool,
     ) -> Result<Self, ControlError> {
+        let model = model.into();
         gains.validate()?;
         Ok(Self {
             gains,

@@ -210,7 +210,8 @@ impl PidSpec {
 #[derive(Clone, Debug)]
 pub struct PidDp {
     gains: PidGains,
-    model: ControllerModel,
+    /// The believed model, shared by every module of a class (read-only per step).
+    model: std::sync::Arc<ControllerModel>,
     damping_ff: bool,
     /// ∫η̃ dt, Earth-fixed (m·s, m·s, rad·s).
     q: Vec3,
@@ -236,9 +237,10 @@ impl PidDp {
     /// `damping_ff` adds D(ν)ν of the model (as for the DSC laws).
     pub fn new(
         gains: PidGains,
-        model: ControllerModel,
+        model: impl Into<std::sync::Arc<ControllerModel>>,
         damping_ff: bool,
     ) -> Result<Self, ControlError> {
+        let model = model.into();
         gains.validate()?;
         let mut q_max = Vec3::repeat(f64::INFINITY);
         for i in 0..3 {

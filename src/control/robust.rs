@@ -17,7 +17,8 @@ use crate::units::TimeStep;
 #[derive(Clone, Debug)]
 pub struct RobustDsc {
     gains: DscGains,
-    model: ControllerModel,
+    /// The believed model, shared by every module of a class (read-only per step).
+    model: std::sync::Arc<ControllerModel>,
     damping_ff: bool,
     filter: FilterBank,
     surfaces: Surfaces,
@@ -38,9 +39,10 @@ impl RobustDsc {
     /// A robust DSC with `gains` and the controller's `model`.
     pub fn new(
         gains: DscGains,
-        model: ControllerModel,
+        model: impl Into<std::sync::Arc<ControllerModel>>,
         damping_ff: bool,
     ) -> Result<Self, ControlError> {
+        let model = model.into();
         gains.validate()?;
         Ok(Self {
             filter: FilterBank::new(gains.t_filter_s),

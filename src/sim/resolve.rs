@@ -60,8 +60,9 @@ pub(crate) struct VesselClass {
     pub model: VesselModel,
     /// The controller as configured.
     pub controller: ControllerSpec,
-    /// What the controller (and the observer) believe: the model times the model error.
-    pub believed: ControllerModel,
+    /// What the controller (and the observer) believe: the model times the model error (one
+    /// copy for the fleet: every module's law reads it, so its lines stay in cache).
+    pub believed: std::sync::Arc<ControllerModel>,
     /// The thrusters and their allocator, or `None`: per-axis saturation at
     /// `controller.force_limit`.
     pub thrusters: Option<(Vec<ThrusterSpec>, AllocatorConfig)>,
@@ -218,7 +219,7 @@ pub(crate) fn resolve(loaded: &LoadedScenario) -> Result<Resolved, SimError> {
     let class = VesselClass {
         model,
         controller: s.controller.clone(),
-        believed,
+        believed: believed.into(),
         thrusters,
         estimator: s.estimator.clone(),
     };
