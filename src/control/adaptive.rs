@@ -74,7 +74,8 @@ pub fn regressor(nu: &Vec3, zdot: &Vec3, psi: f64, with_damping: bool) -> Regres
 /// Adaptive DSC, eqs (21), (25).
 #[derive(Clone, Debug)]
 pub struct AdaptiveDsc {
-    gains: DscGains,
+    /// Shared by the clones of one law (a class's modules): read-only per step.
+    gains: std::sync::Arc<DscGains>,
     adapt: AdaptationGains,
     with_damping: bool,
     /// The controller's model D (for the reference damping feed-forward D(ν_r)ν_r).
@@ -109,6 +110,7 @@ impl AdaptiveDsc {
         damping_ff: bool,
     ) -> Result<Self, ControlError> {
         let model = model.into();
+        let gains = std::sync::Arc::new(gains);
         gains.validate()?;
         for (name, v) in [
             ("gamma_mass", adapt.gamma_mass),

@@ -20,7 +20,8 @@ use crate::units::TimeStep;
 /// Nonlinear-damping DSC, eqs (36)–(41).
 #[derive(Clone, Debug)]
 pub struct NonlinearDampingDsc {
-    gains: NonlinearDampingGains,
+    /// Shared by the clones of one law (a class's modules): read-only per step.
+    gains: std::sync::Arc<NonlinearDampingGains>,
     /// The believed model, shared by every module of a class (read-only per step).
     model: std::sync::Arc<ControllerModel>,
     damping_ff: bool,
@@ -48,6 +49,7 @@ impl NonlinearDampingDsc {
         damping_ff: bool,
     ) -> Result<Self, ControlError> {
         let model = model.into();
+        let gains = std::sync::Arc::new(gains);
         gains.validate()?;
         Ok(Self {
             gains,

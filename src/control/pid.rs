@@ -209,7 +209,8 @@ impl PidSpec {
 /// The nonlinear PID DP law (see the module docs).
 #[derive(Clone, Debug)]
 pub struct PidDp {
-    gains: PidGains,
+    /// Shared by the clones of one law (a class's modules): read-only per step.
+    gains: std::sync::Arc<PidGains>,
     /// The believed model, shared by every module of a class (read-only per step).
     model: std::sync::Arc<ControllerModel>,
     damping_ff: bool,
@@ -241,6 +242,7 @@ impl PidDp {
         damping_ff: bool,
     ) -> Result<Self, ControlError> {
         let model = model.into();
+        let gains = std::sync::Arc::new(gains);
         gains.validate()?;
         let mut q_max = Vec3::repeat(f64::INFINITY);
         for i in 0..3 {

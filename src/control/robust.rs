@@ -16,7 +16,8 @@ use crate::units::TimeStep;
 /// Robust DSC, eq (16).
 #[derive(Clone, Debug)]
 pub struct RobustDsc {
-    gains: DscGains,
+    /// Shared by the clones of one law (a class's modules): read-only per step.
+    gains: std::sync::Arc<DscGains>,
     /// The believed model, shared by every module of a class (read-only per step).
     model: std::sync::Arc<ControllerModel>,
     damping_ff: bool,
@@ -43,6 +44,7 @@ impl RobustDsc {
         damping_ff: bool,
     ) -> Result<Self, ControlError> {
         let model = model.into();
+        let gains = std::sync::Arc::new(gains);
         gains.validate()?;
         Ok(Self {
             filter: FilterBank::new(gains.t_filter_s),

@@ -63,6 +63,9 @@ pub(crate) struct VesselClass {
     /// What the controller (and the observer) believe: the model times the model error (one
     /// copy for the fleet: every module's law reads it, so its lines stay in cache).
     pub believed: std::sync::Arc<ControllerModel>,
+    /// The feedback law as built for the class: each module's law is a clone of it (its
+    /// parameters shared, its state its own).
+    pub law: Dsc,
     /// The thrusters and their allocator, or `None`: per-axis saturation at
     /// `controller.force_limit`.
     pub thrusters: Option<(Vec<ThrusterSpec>, AllocatorConfig)>,
@@ -216,10 +219,13 @@ pub(crate) fn resolve(loaded: &LoadedScenario) -> Result<Resolved, SimError> {
     // the model the controller and the observer believe in, the model error applied once
     let believed = ControllerModel::from_params(&model.params, &s.controller.model_error)
         .map_err(control_err(&first))?;
+    let believed = std::sync::Arc::new(believed);
+    let law = Dsc::from_model(&s.controller, believed.clone()).map_err(control_err(&first))?;
     let class = VesselClass {
         model,
         controller: s.controller.clone(),
-        believed: believed.into(),
+        believed,
+        law,
         thrusters,
         estimator: s.estimator.clone(),
     };
@@ -442,12 +448,8 @@ pub(crate) fn build_parts(
     SimError,
 > {
     let c = &r.class;
-    // the believed model of the class (the model error applied once, in `resolve`)
-    let controller =
-        Dsc::from_model(&c.controller, c.believed.clone()).map_err(|source| SimError::Control {
-            module: m.name.clone(),
-            source,
-        })?;
+    // the class's law (the model error applied once, in `resolve`; parameters shared)
+    let controller = c.law.clone();
     let supervisor = Supervisor::new(r.library.clone(), r.supervisor).map_err(|source| {
         SimError::Supervisor {
             module: m.name.clone(),
