@@ -69,6 +69,7 @@ pub mod math;
 pub mod network;
 pub mod onboard;
 pub mod plant;
+pub(crate) mod prefetch;
 pub mod protocol;
 pub mod ronfile;
 pub mod sim;

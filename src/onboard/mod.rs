@@ -314,6 +314,32 @@ impl OnboardStack {
         })
     }
 
+    /// Ask for the lines a step reads (every field but the unused neighbour slots and the
+    /// protocol part), ahead of the step: the host's module loop calls it for a module a few
+    /// places ahead ([`crate::prefetch`]; timing only).
+    #[inline]
+    pub(crate) fn prefetch(&self) {
+        use crate::prefetch::lines;
+        lines(&self.module);
+        lines(&self.dt);
+        lines(&self.peers[..self.peer_count]);
+        lines(&self.peer_count);
+        lines(&self.frame);
+        lines(&self.wind);
+        lines(&self.estimator);
+        lines(&self.gate);
+        lines(&self.ctrl);
+        lines(&self.supervisor);
+        lines(&self.actuation);
+        lines(&self.estimate);
+        lines(&self.reference);
+        lines(&self.coordinated);
+        lines(&self.rotation);
+        lines(&self.heading_rotation);
+        lines(&self.commands);
+        lines(&self.pending_events);
+    }
+
     /// Module index.
     pub fn module(&self) -> ModuleIndex {
         self.module

@@ -10,7 +10,6 @@ pub mod log;
 pub mod output;
 #[cfg(feature = "plots")]
 pub mod plot;
-pub(crate) mod prefetch;
 pub(crate) mod resolve;
 pub mod runner;
 pub mod scenario;

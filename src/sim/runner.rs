@@ -23,7 +23,7 @@ pub use super::error::SimError;
 use super::assemble::{ResolvedEvent, assemble};
 use super::events::{self, OnboardPart};
 use super::log::Log;
-use super::prefetch;
+use crate::prefetch;
 use super::scenario::LoadedScenario;
 use super::summary::Summary;
 use crate::formation::Formation;
@@ -199,8 +199,8 @@ fn step_chunk(
     for k in 0..stacks.len() {
         if k + prefetch::AHEAD < stacks.len() {
             let a = k + prefetch::AHEAD;
-            prefetch::lines(&stacks[a]);
-            prefetch::lines(&world[a]);
+            stacks[a].prefetch();
+            world[a].prefetch();
             prefetch::lines(&io[a]);
         }
         let io = &mut io[k];

@@ -75,6 +75,19 @@ pub(crate) struct WorldModule {
 }
 
 impl WorldModule {
+    /// Ask for the lines a step reads (the hull, the statistics and the owned edges; not the
+    /// log row, written on logged steps only), ahead of the step ([`crate::prefetch`]).
+    #[inline]
+    pub fn prefetch(&self) {
+        use crate::prefetch::lines;
+        lines(&self.hull);
+        lines(&self.stats);
+        lines(&self.edges[..self.edge_count]);
+        lines(&self.edge_count);
+        lines(&self.rotation_rad);
+        lines(&self.heading_rotation);
+    }
+
     /// The hull.
     pub fn hull(&self) -> &Hull {
         &self.hull

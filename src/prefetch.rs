@@ -8,20 +8,23 @@
 /// How many modules ahead the loop prefetches.
 pub(crate) const AHEAD: usize = 2;
 
-/// Ask the CPU to bring every cache line of `*x` towards L1 (a hint: never faults, changes
-/// nothing but timing; a no-op on targets without a prefetch instruction).
+/// Ask the CPU to bring every cache line `*x` spans towards L1 (a hint: never faults, changes
+/// nothing but timing; a no-op on targets without a prefetch instruction). For a slice, its
+/// elements; for a `Vec` or a `Box`, the handle only.
 #[inline(always)]
-pub(crate) fn lines<T>(x: &T) {
+pub fn lines<T: ?Sized>(x: &T) {
     #[cfg(target_arch = "x86_64")]
     {
         use core::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
-        let p = (x as *const T).cast::<i8>();
-        let mut off = 0;
-        while off < size_of::<T>() {
+        let start = (x as *const T).cast::<i8>();
+        let first = start.wrapping_sub(start as usize % 64);
+        let end = start as usize + size_of_val(x);
+        let mut p = first;
+        while (p as usize) < end {
             // SAFETY: a prefetch is a hint that never faults and reads nothing the program
             // sees; SSE, which it needs, is part of every x86_64 target.
-            unsafe { _mm_prefetch::<_MM_HINT_T0>(p.wrapping_add(off)) };
-            off += 64;
+            unsafe { _mm_prefetch::<_MM_HINT_T0>(p) };
+            p = p.wrapping_add(64);
         }
     }
     #[cfg(not(target_arch = "x86_64"))]
