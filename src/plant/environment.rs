@@ -7,6 +7,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
+use std::sync::Arc;
 
 /// Ocean current: V_c from direction β_c (vessel-data.md G).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, Default)]
@@ -140,7 +141,7 @@ impl EnvironmentSpec {
 /// The running environment of one module: Gauss–Markov state and its seeded RNG.
 #[derive(Clone, Debug)]
 pub struct Environment {
-    spec: EnvironmentSpec,
+    spec: Arc<EnvironmentSpec>,
     gm: Vec3,
     rng: ChaCha8Rng,
     unit: Normal<f64>,
@@ -152,8 +153,13 @@ pub struct Environment {
 }
 
 impl Environment {
-    /// Start the environment of one module from its own seed.
-    pub fn new(spec: EnvironmentSpec, seed: u64) -> Result<Self, EnvironmentError> {
+    /// Start the environment of one module from its own seed (the spec may be shared by the
+    /// fleet: it is read-only per step).
+    pub fn new(
+        spec: impl Into<Arc<EnvironmentSpec>>,
+        seed: u64,
+    ) -> Result<Self, EnvironmentError> {
+        let spec = spec.into();
         spec.validate()?;
         Ok(Self {
             gm: Vec3::zeros(),

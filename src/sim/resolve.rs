@@ -121,7 +121,7 @@ pub(crate) struct WorldConfig {
     /// The scenario seed.
     pub seed: u64,
     /// The environment.
-    pub environment: crate::plant::EnvironmentSpec,
+    pub environment: std::sync::Arc<crate::plant::EnvironmentSpec>,
     /// The sensors.
     pub sensors: crate::plant::sensor::SensorSpec,
     /// Wave-frequency motion, if any.
@@ -231,7 +231,7 @@ pub(crate) fn resolve(loaded: &LoadedScenario) -> Result<Resolved, SimError> {
     };
     let world = WorldConfig {
         seed: s.seed,
-        environment: s.environment.clone(),
+        environment: std::sync::Arc::new(s.environment.clone()),
         sensors: s.sensors,
         waves: s.waves,
     };
