@@ -170,12 +170,14 @@ pub struct StackConfig {
 }
 
 /// One vessel's onboard software.
+///
+/// `repr(C)`: the fields every step reads come first, then the neighbour table (slots
+/// `..peer_count` read), then what only a protocol step reads, so that the lines a step needs
+/// are one address range ([`OnboardStack::prefetch`]).
+#[repr(C)]
 pub struct OnboardStack {
     module: ModuleIndex,
     dt: TimeStep,
-    /// The neighbour table, inline: slots `..peer_count` (no heap pointer to chase per step).
-    peers: [PeerSlot; MAX_NEIGHBOURS],
-    peer_count: usize,
     frame: FormationFrame,
     wind: WindReading,
     estimator: Estimator,
@@ -184,17 +186,21 @@ pub struct OnboardStack {
     ctrl: Dsc,
     supervisor: Supervisor,
     actuation: Actuation,
-    protocol: Option<ProtocolPart>,
     // state
     estimate: HullState,
     reference: Reference,
-    coordinated: bool,
     rotation: f64,
     /// J(formation heading) of the last coupling (the heading changes only with
     /// RotateIntoWind).
     heading_rotation: RotationCache,
     commands: Vec<ResolvedCommand>,
     pending_events: Vec<SupervisorEvent>,
+    coordinated: bool,
+    peer_count: usize,
+    /// The neighbour table, inline: slots `..peer_count` (no heap pointer to chase per step).
+    peers: [PeerSlot; MAX_NEIGHBOURS],
+    // read by protocol steps only
+    protocol: Option<ProtocolPart>,
     proto_out: StepOutput,
     cond_timers: Vec<Timers>,
     cond_held: Vec<bool>,
@@ -314,30 +320,13 @@ impl OnboardStack {
         })
     }
 
-    /// Ask for the lines a step reads (every field but the unused neighbour slots and the
-    /// protocol part), ahead of the step: the host's module loop calls it for a module a few
-    /// places ahead ([`crate::prefetch`]; timing only).
+    /// Ask for the lines a step reads — every field up to the used neighbour slots, not the
+    /// unused ones nor the protocol part (the `repr(C)` order) — ahead of the step: the host's
+    /// module loop calls it for a module a few places ahead ([`crate::prefetch`]; timing only).
     #[inline]
     pub(crate) fn prefetch(&self) {
-        use crate::prefetch::lines;
-        lines(&self.module);
-        lines(&self.dt);
-        lines(&self.peers[..self.peer_count]);
-        lines(&self.peer_count);
-        lines(&self.frame);
-        lines(&self.wind);
-        lines(&self.estimator);
-        lines(&self.gate);
-        lines(&self.ctrl);
-        lines(&self.supervisor);
-        lines(&self.actuation);
-        lines(&self.estimate);
-        lines(&self.reference);
-        lines(&self.coordinated);
-        lines(&self.rotation);
-        lines(&self.heading_rotation);
-        lines(&self.commands);
-        lines(&self.pending_events);
+        crate::prefetch::range(self, std::mem::offset_of!(Self, peers));
+        crate::prefetch::lines(&self.peers[..self.peer_count]);
     }
 
     /// Module index.

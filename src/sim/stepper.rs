@@ -60,32 +60,33 @@ struct OwnedEdge {
 
 /// One module's world: its hull, error statistics, last log row and the formation edges it owns
 /// (it is their first endpoint).
+///
+/// `repr(C)`: what every step reads first, then the owned edges (the first `edge_count`
+/// read), then the log row (written on logged steps only), so that the lines a step needs are
+/// one address range ([`WorldModule::prefetch`]).
 #[derive(Debug)]
+#[repr(C)]
 pub(crate) struct WorldModule {
     hull: Hull,
     stats: ErrorStats,
-    row: Option<LogRow>,
-    edges: [OwnedEdge; MAX_NEIGHBOURS],
-    edge_count: usize,
     /// The formation rotation of the last step (rad).
     rotation_rad: f64,
     /// J(formation heading) of the last edge metrics (the heading changes only with
     /// RotateIntoWind).
     heading_rotation: RotationCache,
+    edge_count: usize,
+    edges: [OwnedEdge; MAX_NEIGHBOURS],
+    row: Option<LogRow>,
 }
 
 impl WorldModule {
-    /// Ask for the lines a step reads (the hull, the statistics and the owned edges; not the
-    /// log row, written on logged steps only), ahead of the step ([`crate::prefetch`]).
+    /// Ask for the lines a step reads — the hull, the statistics and the owned edges, not the
+    /// unused edge slots nor the log row (the `repr(C)` order) — ahead of the step
+    /// ([`crate::prefetch`]).
     #[inline]
     pub fn prefetch(&self) {
-        use crate::prefetch::lines;
-        lines(&self.hull);
-        lines(&self.stats);
-        lines(&self.edges[..self.edge_count]);
-        lines(&self.edge_count);
-        lines(&self.rotation_rad);
-        lines(&self.heading_rotation);
+        crate::prefetch::range(self, std::mem::offset_of!(Self, edges));
+        crate::prefetch::lines(&self.edges[..self.edge_count]);
     }
 
     /// The hull.
