@@ -243,7 +243,10 @@ mod tests {
         let (mut fast, mut slow) = (0.0_f64, 0.0_f64);
         for i in 0..20_000 {
             let t = i as f64 * 1e-3;
-            let (x, y) = ((3.0 * t).sin() * t.min(5.0), (1.7 * t).cos() * (0.5 + 1e-4 * t));
+            let (x, y) = (
+                (3.0 * t).sin() * t.min(5.0),
+                (1.7 * t).cos() * (0.5 + 1e-4 * t),
+            );
             fast = hypot_max(fast, x, y);
             slow = slow.max(x.hypot(y));
             assert_eq!(fast.to_bits(), slow.to_bits(), "{x} {y}");

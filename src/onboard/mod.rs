@@ -509,7 +509,11 @@ impl OnboardStack {
             *view = PeerView {
                 module: p.neighbour.module,
                 name: &p.neighbour.name,
-                state: if p.lost { None } else { p.state.map(|(s, _)| s) },
+                state: if p.lost {
+                    None
+                } else {
+                    p.state.map(|(s, _)| s)
+                },
                 lost: p.lost,
             };
         }

@@ -155,10 +155,7 @@ pub struct Environment {
 impl Environment {
     /// Start the environment of one module from its own seed (the spec may be shared by the
     /// fleet: it is read-only per step).
-    pub fn new(
-        spec: impl Into<Arc<EnvironmentSpec>>,
-        seed: u64,
-    ) -> Result<Self, EnvironmentError> {
+    pub fn new(spec: impl Into<Arc<EnvironmentSpec>>, seed: u64) -> Result<Self, EnvironmentError> {
         let spec = spec.into();
         spec.validate()?;
         Ok(Self {

@@ -23,7 +23,6 @@ pub use super::error::SimError;
 use super::assemble::{ResolvedEvent, assemble};
 use super::events::{self, OnboardPart};
 use super::log::Log;
-use crate::prefetch;
 use super::scenario::LoadedScenario;
 use super::summary::Summary;
 use crate::formation::Formation;
@@ -32,6 +31,7 @@ use crate::math::Vec3;
 use crate::network::{Delivery, Network};
 use crate::onboard::{Incoming, Inputs, MAX_NEIGHBOURS, OnboardStack, Outputs, Payload};
 use crate::plant::VesselModel;
+use crate::prefetch;
 use crate::protocol::trace::TraceEntry;
 use crate::sim::stepper::{Applied, RunFigures, StepContext, Stepper, WorldModule};
 use crate::supervisor::SwitchRecord;
@@ -204,7 +204,15 @@ fn step_chunk(
             prefetch::lines(&io[a]);
         }
         let io = &mut io[k];
-        io.error = step_module(sh, first + k, &mut world[k], &mut stacks[k], io, &mut publish[k]).err();
+        io.error = step_module(
+            sh,
+            first + k,
+            &mut world[k],
+            &mut stacks[k],
+            io,
+            &mut publish[k],
+        )
+        .err();
         report[k] = io.has_report();
     }
 }
@@ -567,8 +575,9 @@ impl Simulation {
         // the whole fleet on one thread, else at least PARALLEL_MIN_MODULES / 2 per run and
         // about eight runs per thread
         let chunk = match &self.pool {
-            Some(pool) if parallel => (PARALLEL_MIN_MODULES / 2)
-                .max(n.div_ceil(8 * pool.current_num_threads().max(1))),
+            Some(pool) if parallel => {
+                (PARALLEL_MIN_MODULES / 2).max(n.div_ceil(8 * pool.current_num_threads().max(1)))
+            }
             _ => n.max(1),
         };
         let run = |(c, ((((world, stacks), io), publish), report)): Chunk| {

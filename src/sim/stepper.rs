@@ -20,7 +20,9 @@ use super::Summary;
 use super::events::ResolvedAction;
 use super::log::{Log, LogRow};
 use super::scenario::Scenario;
-use super::summary::{EdgeSummary, ErrorStats, ModuleSummary, StatsWindow, edge_figures, record_edge};
+use super::summary::{
+    EdgeSummary, ErrorStats, ModuleSummary, StatsWindow, edge_figures, record_edge,
+};
 use crate::formation::Formation;
 use crate::math::{RotationCache, Vec3, pose_error, rotation};
 use crate::network::NetworkStats;
