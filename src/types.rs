@@ -28,8 +28,73 @@ impl Reference {
     }
 }
 
-/// Index of a module in a fleet (0-based, order of the scenario file).
-pub type ModuleIndex = usize;
+/// A module of a fleet, by its index (0-based, the order of the scenario file's `fleet`): the
+/// one module id of the crate (the protocol's bindings, the network's links, the onboard
+/// stack's neighbours, commands' targets and lost notices all carry it). Names become ids once,
+/// when a scenario is resolved; an id is turned back into a name only at the edge.
+///
+/// A `u32` (a fleet has at most [`crate::formation::MAX_FLEET_MODULES`] modules; the zenoh wire
+/// carries module indices as `u32` too). It serializes as the bare number
+/// (`#[serde(transparent)]`: postcard's varint, JSON and RON write the same bytes as for the
+/// `usize` it replaced), and `Debug` and `Display` print the bare index, so every message,
+/// trace and file that shows one reads as before.
+#[repr(transparent)]
+#[derive(Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Default, Serialize, Deserialize)]
+#[serde(transparent)]
+pub struct ModuleId(u32);
+
+impl ModuleId {
+    /// The module at `index` in the fleet. `index` is below
+    /// [`crate::formation::MAX_FLEET_MODULES`] wherever a fleet was validated (checked in debug
+    /// builds; an index beyond `u32` saturates instead of wrapping).
+    #[inline]
+    pub fn new(index: usize) -> Self {
+        debug_assert!(u32::try_from(index).is_ok(), "module index {index} beyond u32");
+        Self(u32::try_from(index).unwrap_or(u32::MAX))
+    }
+
+    /// The module's index in the fleet (what indexes per-module arrays).
+    #[inline]
+    pub const fn index(self) -> usize {
+        self.0 as usize
+    }
+
+    /// The id as the `u32` the zenoh wire carries.
+    #[inline]
+    pub const fn get(self) -> u32 {
+        self.0
+    }
+
+    /// The id of the `u32` the zenoh wire carries.
+    #[inline]
+    pub const fn from_u32(id: u32) -> Self {
+        Self(id)
+    }
+
+    /// The largest id: a placeholder no fleet has (a fleet has at most
+    /// [`crate::formation::MAX_FLEET_MODULES`] modules).
+    pub const MAX: ModuleId = ModuleId(u32::MAX);
+}
+
+impl From<u8> for ModuleId {
+    /// The module a protocol binding names (a system binds at most
+    /// [`crate::protocol::ir::MAX_SYSTEM_MODULES`] modules, by `u8`).
+    fn from(m: u8) -> Self {
+        Self(u32::from(m))
+    }
+}
+
+impl std::fmt::Debug for ModuleId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        std::fmt::Debug::fmt(&self.0, f)
+    }
+}
+
+impl std::fmt::Display for ModuleId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        std::fmt::Display::fmt(&self.0, f)
+    }
+}
 
 /// What a module last received from a peer: its (estimated) pose and velocity and the send time.
 #[derive(Clone, Copy, Debug, PartialEq, Default, Serialize, Deserialize)]
@@ -126,7 +191,7 @@ pub struct ResolvedCommand {
     /// The spec to start.
     pub spec: SpecId,
     /// The peer the manoeuvre is relative to (Assemble, Separate), if any.
-    pub target: Option<ModuleIndex>,
+    pub target: Option<ModuleId>,
     /// Berth or set-point offset [dx (m), dy (m), dψ (rad)] (see [`ManoeuvreCommand::offset`]).
     pub offset: Option<[f64; 3]>,
 }

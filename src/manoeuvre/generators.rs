@@ -6,7 +6,7 @@ use super::condition::compose;
 use super::reference::{MinJerkScalar, MinJerkSegment, SegmentLimits};
 use super::{ManoeuvreContext, ManoeuvreError};
 use crate::math::{Vec3, pose_error, rotation, wrap_angle};
-use crate::types::{ModuleIndex, Reference};
+use crate::types::{ModuleId, Reference};
 use serde::{Deserialize, Serialize};
 
 /// The common interface of the generators.
@@ -129,7 +129,7 @@ pub enum AssemblePhase {
 #[derive(Clone, Debug, PartialEq)]
 pub struct AssembleGen {
     /// The target peer, by module (resolved once, when the manoeuvre is built).
-    target: ModuleIndex,
+    target: ModuleId,
     berth_offset: Vec3,
     standoff_m: f64,
     close: SegmentLimits,
@@ -163,7 +163,7 @@ impl AssembleGen {
     /// (`target` is the peer's module; phase 2 reads its state again, by module).
     pub fn new(
         ctx: &ManoeuvreContext<'_>,
-        target: ModuleIndex,
+        target: ModuleId,
         target_pose: Vec3,
         berth_offset: Vec3,
         p: &AssembleParams,

@@ -32,7 +32,7 @@ use std::path::PathBuf;
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PeerView<'a> {
     /// The peer's module.
-    pub module: crate::types::ModuleIndex,
+    pub module: crate::types::ModuleId,
     /// The peer's name (as in the scenario / protocol automata).
     pub name: &'a str,
     /// Its last received state, `None` if nothing was received yet (or it was declared lost).
@@ -84,7 +84,7 @@ impl<'a> ManoeuvreContext<'a> {
     }
 
     /// The peer entry of module `module`, if the host lists it.
-    pub fn peer_module(&self, module: crate::types::ModuleIndex) -> Option<&PeerView<'a>> {
+    pub fn peer_module(&self, module: crate::types::ModuleId) -> Option<&PeerView<'a>> {
         self.peers.iter().find(|p| p.module == module)
     }
 

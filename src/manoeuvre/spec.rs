@@ -10,7 +10,7 @@ use super::ManoeuvreError;
 use super::condition::Condition;
 use super::generators::{AssembleParams, DpParams, RotateParams, SeparateParams};
 use super::transitions::{CauseKind, transition_allowed};
-use crate::types::{ManoeuvreCommand, ManoeuvreKind, ModuleIndex, ResolvedCommand, SpecId};
+use crate::types::{ManoeuvreCommand, ManoeuvreKind, ModuleId, ResolvedCommand, SpecId};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -304,7 +304,7 @@ impl ManoeuvreLibrary {
     pub fn resolve(
         &self,
         cmd: &ManoeuvreCommand,
-        module_of: impl Fn(&str) -> Option<ModuleIndex>,
+        module_of: impl Fn(&str) -> Option<ModuleId>,
     ) -> Result<ResolvedCommand, String> {
         let spec = self
             .id_of(&cmd.manoeuvre)
@@ -331,7 +331,7 @@ impl ManoeuvreLibrary {
     /// is an error naming the spec and the peer. See [`Condition::resolve_peers`].
     pub fn resolve_peers(
         &mut self,
-        module_of: &impl Fn(&str) -> Option<ModuleIndex>,
+        module_of: &impl Fn(&str) -> Option<ModuleId>,
     ) -> Result<(), ManoeuvreError> {
         for c in &mut self.specs {
             let named = |e: ManoeuvreError| match e {

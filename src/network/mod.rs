@@ -25,7 +25,7 @@ use serde::{Deserialize, Serialize};
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
-use crate::types::ModuleIndex;
+use crate::types::ModuleId;
 
 /// A network configuration error (names the offending value).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -49,7 +49,7 @@ pub enum NetworkError {
     #[error("module index {index} out of range (network has {n} modules)")]
     BadIndex {
         /// The index used.
-        index: ModuleIndex,
+        index: ModuleId,
         /// Number of modules.
         n: usize,
     },
@@ -193,9 +193,9 @@ pub struct Delivery<P> {
     /// Send time (s).
     pub sent_s: f64,
     /// Sender.
-    pub from: ModuleIndex,
+    pub from: ModuleId,
     /// Receiver.
-    pub to: ModuleIndex,
+    pub to: ModuleId,
     /// Global send sequence number (the tie-break).
     pub seq: u64,
     /// True for the second copy of a duplicated message.
@@ -245,9 +245,9 @@ impl<P> Ord for Queued<P> {
 
 /// The seed of sender `from`'s random stream (SplitMix64 finaliser over the network seed and
 /// the index).
-pub fn sender_seed(seed: u64, from: ModuleIndex) -> u64 {
+pub fn sender_seed(seed: u64, from: ModuleId) -> u64 {
     let mut z = seed
-        ^ (from as u64)
+        ^ (from.index() as u64)
             .wrapping_add(1)
             .wrapping_mul(0x9E37_79B9_7F4A_7C15);
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
@@ -276,7 +276,7 @@ impl<P: Clone> Network<P> {
             last_delivery: vec![f64::NEG_INFINITY; n * n],
             queue: BinaryHeap::new(),
             rngs: (0..n)
-                .map(|from| ChaCha8Rng::seed_from_u64(sender_seed(seed, from)))
+                .map(|from| ChaCha8Rng::seed_from_u64(sender_seed(seed, ModuleId::new(from))))
                 .collect(),
             seq: 0,
             stats: NetworkStats::default(),
@@ -297,7 +297,7 @@ impl<P: Clone> Network<P> {
                 .ok_or_else(|| NetworkError::UnknownModule(name.to_string()))
         };
         for o in &spec.links {
-            let (a, b) = (idx(&o.from)?, idx(&o.to)?);
+            let (a, b) = (ModuleId::new(idx(&o.from)?), ModuleId::new(idx(&o.to)?));
             o.link.validate(&format!("{} -> {}", o.from, o.to))?;
             net.set_link(a, b, o.link.clone())?;
             if o.both_ways {
@@ -310,19 +310,19 @@ impl<P: Clone> Network<P> {
     /// Replace the parameters of link `from → to`.
     pub fn set_link(
         &mut self,
-        from: ModuleIndex,
-        to: ModuleIndex,
+        from: ModuleId,
+        to: ModuleId,
         link: LinkSpec,
     ) -> Result<(), NetworkError> {
         self.check(from)?;
         self.check(to)?;
         link.validate(&format!("{from} -> {to}"))?;
-        self.links[from * self.n + to] = link;
+        self.links[from.index() * self.n + to.index()] = link;
         Ok(())
     }
 
-    fn check(&self, i: ModuleIndex) -> Result<(), NetworkError> {
-        if i < self.n {
+    fn check(&self, i: ModuleId) -> Result<(), NetworkError> {
+        if i.index() < self.n {
             Ok(())
         } else {
             Err(NetworkError::BadIndex {
@@ -333,8 +333,9 @@ impl<P: Clone> Network<P> {
     }
 
     /// The parameters of link `from → to`.
-    pub fn link(&self, from: ModuleIndex, to: ModuleIndex) -> Option<&LinkSpec> {
-        (from < self.n && to < self.n).then(|| &self.links[from * self.n + to])
+    pub fn link(&self, from: ModuleId, to: ModuleId) -> Option<&LinkSpec> {
+        (from.index() < self.n && to.index() < self.n)
+            .then(|| &self.links[from.index() * self.n + to.index()])
     }
 
     /// Number of modules.
@@ -356,17 +357,17 @@ impl<P: Clone> Network<P> {
     pub fn send(
         &mut self,
         t_s: f64,
-        from: ModuleIndex,
-        to: ModuleIndex,
+        from: ModuleId,
+        to: ModuleId,
         payload: P,
     ) -> Result<SendOutcome, NetworkError> {
         self.check(from)?;
         self.check(to)?;
         self.stats.sent += 1;
-        let li = from * self.n + to;
+        let li = from.index() * self.n + to.index();
         // Draw all random numbers unconditionally, in a fixed order, so that one link's
         // parameters do not shift another link's random stream differently per branch.
-        let rng = &mut self.rngs[from];
+        let rng = &mut self.rngs[from.index()];
         let u_loss: f64 = rng.random();
         let u_dup: f64 = rng.random();
         let u_j1: f64 = rng.random();
@@ -423,7 +424,7 @@ impl<P: Clone> Network<P> {
                 break;
             }
             let Some(q) = self.queue.pop() else { break };
-            if self.links[q.d.from * self.n + q.d.to].partitioned(q.d.t_s) {
+            if self.links[q.d.from.index() * self.n + q.d.to.index()].partitioned(q.d.t_s) {
                 self.stats.dropped += 1;
                 continue;
             }

@@ -8,7 +8,7 @@ use crate::plant::HullState;
 use crate::plant::sensor::Measurement;
 use crate::protocol::message::{NumberedMessage, Outgoing};
 use crate::protocol::trace::TraceEntry;
-use crate::types::{ModuleIndex, PeerState, Reference, ResolvedCommand, SupervisorEvent};
+use crate::types::{ModuleId, PeerState, Reference, ResolvedCommand, SupervisorEvent};
 
 /// What a module sends to another: a protocol message or its state broadcast.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -23,7 +23,7 @@ pub enum Payload {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Incoming {
     /// Sending module.
-    pub from: ModuleIndex,
+    pub from: ModuleId,
     /// Send time (s, the sender's clock).
     pub sent_s: f64,
     /// The message.
@@ -60,7 +60,7 @@ pub struct Inputs<'a> {
     pub thruster_faults: &'a [(usize, bool)],
     /// Modules the host's failure detector declared lost this period (power loss, process
     /// gone), each reported once: offered to the protocol automaton as `Lost` events.
-    pub lost: &'a [ModuleIndex],
+    pub lost: &'a [ModuleId],
 }
 
 /// The command to the actuators.

@@ -54,7 +54,7 @@ use crate::plant::HullState;
 use crate::protocol::instance::StepOutput;
 use crate::protocol::instance::{InstanceInputs, ProtocolInstance};
 use crate::supervisor::{Setpoint, Supervisor, SupervisorError};
-use crate::types::{ModuleIndex, PeerState, Reference, ResolvedCommand, SpecId, SupervisorEvent};
+use crate::types::{ModuleId, PeerState, Reference, ResolvedCommand, SpecId, SupervisorEvent};
 use crate::units::TimeStep;
 
 /// Most neighbours a module may have (fixed-size peer views: no allocation per step).
@@ -90,7 +90,7 @@ pub enum OnboardError {
 #[derive(Clone, Debug, PartialEq)]
 pub struct Neighbour {
     /// Its module index (the sender id on its messages).
-    pub module: ModuleIndex,
+    pub module: ModuleId,
     /// Its name (the manoeuvre layer's peer name).
     pub name: String,
     /// δ_ij of eqs (17)–(19) in the formation frame (m, m, rad).
@@ -144,7 +144,7 @@ pub struct ProtocolPart {
 /// Everything needed to build a stack (the resolved scenario's view of one module).
 pub struct StackConfig {
     /// Module index.
-    pub module: ModuleIndex,
+    pub module: ModuleId,
     /// Control period (checked when built: finite and > 0).
     pub dt_s: TimeStep,
     /// Pose at start-up (m, m, rad): the estimate and set point until the first step.
@@ -171,7 +171,7 @@ pub struct StackConfig {
 
 /// One vessel's onboard software.
 pub struct OnboardStack {
-    module: ModuleIndex,
+    module: ModuleId,
     dt: TimeStep,
     neighbours: Vec<Neighbour>,
     frame: FormationFrame,
@@ -287,7 +287,7 @@ impl OnboardStack {
     }
 
     /// Module index.
-    pub fn module(&self) -> ModuleIndex {
+    pub fn module(&self) -> ModuleId {
         self.module
     }
 
@@ -453,7 +453,7 @@ impl OnboardStack {
     fn supervise(&mut self, now: f64, out: &mut Outputs) -> Result<Setpoint, OnboardError> {
         let n = self.neighbours.len();
         let mut views = [PeerView {
-            module: ModuleIndex::MAX,
+            module: ModuleId::MAX,
             name: "",
             state: None,
             lost: false,

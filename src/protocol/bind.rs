@@ -2,6 +2,7 @@
 //! offsets, global message ids ([`System`]).
 
 use super::ir::*;
+use crate::types::ModuleId;
 
 // ---------------------------------------------------------------------------------------------
 // Systems: several automata bound to the modules of a fleet.
@@ -77,7 +78,7 @@ pub struct WireMessage {
 #[derive(Clone, Debug, PartialEq)]
 pub struct Bound {
     /// Module it runs on.
-    pub module: ModuleIndexU8,
+    pub module: ModuleId,
     /// Index into [`System::automata`].
     pub automaton: usize,
     /// Its binding.
@@ -89,9 +90,6 @@ pub struct Bound {
     /// Global message id → local id.
     pub from_global: Vec<Option<MsgId>>,
 }
-
-/// Module index as stored in bindings.
-pub type ModuleIndexU8 = u8;
 
 /// Automata bound to a fleet: the unit both the engine and the model checker run.
 #[derive(Clone, Debug, PartialEq)]
@@ -153,7 +151,7 @@ impl System {
     }
 
     /// Instance running on module `m`.
-    pub fn instance_of_module(&self, m: u8) -> Option<usize> {
+    pub fn instance_of_module(&self, m: ModuleId) -> Option<usize> {
         self.instances.iter().position(|b| b.module == m)
     }
 
@@ -269,7 +267,7 @@ fn bind_instance(
         .collect();
     let from_global = messages.iter().map(|n| a.message_id(n)).collect();
     Ok(Bound {
-        module: m as u8,
+        module: ModuleId::new(m),
         automaton: ai,
         binding: Binding {
             module: m as u8,

@@ -19,7 +19,7 @@ pub use super::message::{NumberedMessage, Outgoing};
 use super::semantics::{Event, Instance, System, WireMessage};
 use crate::manoeuvre::ManoeuvreLibrary;
 use crate::network::{Delivery, SendOutcome};
-use crate::types::{ModuleIndex, SupervisorEvent};
+use crate::types::{ModuleId, SupervisorEvent};
 
 pub use super::trace::{
     Replay, ReplayError, ReplayStep, SentRecord, TraceEntry, TraceEvent, TriggerRecord,
@@ -29,14 +29,14 @@ pub use super::trace::{
 /// The host's side of named conditions (manoeuvre vocabulary in the simulator).
 pub trait Host {
     /// Does condition `name` hold for `module` now?
-    fn condition(&self, module: ModuleIndex, name: &str) -> bool;
+    fn condition(&self, module: ModuleId, name: &str) -> bool;
 }
 
 /// A host where no condition ever holds.
 pub struct NoConditions;
 
 impl Host for NoConditions {
-    fn condition(&self, _: ModuleIndex, _: &str) -> bool {
+    fn condition(&self, _: ModuleId, _: &str) -> bool {
         false
     }
 }
@@ -47,11 +47,11 @@ pub struct StepInput<'a> {
     /// Messages the network delivered, in delivery order.
     pub delivered: &'a [Delivery<NumberedMessage>],
     /// Supervisor events, per module (specs of the engine's library).
-    pub supervisor: &'a [(ModuleIndex, SupervisorEvent)],
+    pub supervisor: &'a [(ModuleId, SupervisorEvent)],
     /// Operator commands, per module.
-    pub operator: &'a [(ModuleIndex, String)],
+    pub operator: &'a [(ModuleId, String)],
     /// Modules the host's failure detector declared lost: (module told, module lost).
-    pub lost: &'a [(ModuleIndex, ModuleIndex)],
+    pub lost: &'a [(ModuleId, ModuleId)],
 }
 
 /// The fleet-wide protocol engine.
@@ -84,18 +84,17 @@ impl Engine {
         self.insts.iter().map(|i| *i.state()).collect()
     }
 
-    fn on_module(&self, module: ModuleIndex) -> Option<usize> {
-        let m = u8::try_from(module).ok()?;
-        self.sys.instance_of_module(m)
+    fn on_module(&self, module: ModuleId) -> Option<usize> {
+        self.sys.instance_of_module(module)
     }
 
     /// Name of the current state of the instance on `module`.
-    pub fn state_of(&self, module: ModuleIndex) -> Option<&str> {
+    pub fn state_of(&self, module: ModuleId) -> Option<&str> {
         Some(self.insts[self.on_module(module)?].state_name())
     }
 
     /// Value of variable `var` of the instance on `module`.
-    pub fn var_of(&self, module: ModuleIndex, var: &str) -> Option<i8> {
+    pub fn var_of(&self, module: ModuleId, var: &str) -> Option<i8> {
         self.insts[self.on_module(module)?].var(var)
     }
 
@@ -131,7 +130,7 @@ impl Engine {
         out.clear();
         let trace = &mut self.trace;
         let sys = &self.sys;
-        let of = |m: ModuleIndex| u8::try_from(m).ok().and_then(|m| sys.instance_of_module(m));
+        let of = |m: ModuleId| sys.instance_of_module(m);
         for phase in Phase::ORDER {
             match phase {
                 Phase::Timers => {
@@ -196,7 +195,7 @@ impl Engine {
             .iter()
             .position(|x| x == &s.module)
             .ok_or_else(merr)?;
-        let i = self.on_module(m).ok_or_else(merr)?;
+        let i = self.on_module(ModuleId::new(m)).ok_or_else(merr)?;
         let a = self.sys.automaton(i);
         let nerr = |what, name: &str| ReplayError::Name {
             step: index,

@@ -18,7 +18,7 @@ use super::semantics::{
 use super::trace::{SentRecord, TraceEntry, TraceEvent, TriggerRecord, supervisor_kind};
 use crate::manoeuvre::ManoeuvreLibrary;
 use crate::network::SendOutcome;
-use crate::types::{ManoeuvreCommand, ModuleIndex, SupervisorEvent};
+use crate::types::{ManoeuvreCommand, ModuleId, SupervisorEvent};
 
 /// What the protocol wants done (outputs).
 #[derive(Default, Debug)]
@@ -26,7 +26,7 @@ pub struct StepOutput {
     /// Messages to hand to the network, in order.
     pub sends: Vec<Outgoing>,
     /// Manoeuvre commands, in order, with the module they are for (names, as traced).
-    pub commands: Vec<(ModuleIndex, ManoeuvreCommand)>,
+    pub commands: Vec<(ModuleId, ManoeuvreCommand)>,
     /// The same commands by id, for the module's supervisor: no name is looked up again.
     pub issued: Vec<IssuedCommand>,
 }
@@ -38,7 +38,7 @@ pub struct IssuedCommand {
     /// The automaton's manoeuvre id.
     pub manoeuvre: u8,
     /// The peer module it is relative to, if any.
-    pub target: Option<ModuleIndex>,
+    pub target: Option<ModuleId>,
     /// Berth or set-point offset [dx (m), dy (m), dψ (rad)], if any.
     pub offset: Option<[f64; 3]>,
 }
@@ -102,7 +102,7 @@ pub struct InstanceInputs<R, L, S, O> {
 pub struct ProtocolInstance {
     sys: Arc<System>,
     index: usize,
-    module: ModuleIndex,
+    module: ModuleId,
     state: Instance,
     deadlines: [f64; MAX_TIMERS],
     conds: Vec<ConditionId>,
@@ -131,7 +131,7 @@ impl ProtocolInstance {
                 .map(|c| automaton.manoeuvre_id(&c.spec.name))
                 .collect()
         });
-        let module = sys.instances[index].module as ModuleIndex;
+        let module = sys.instances[index].module;
         let modules = sys.modules.len();
         Self {
             sys,
@@ -150,11 +150,10 @@ impl ProtocolInstance {
     /// module's manoeuvre library (its supervisor's events name its specs).
     pub fn on_module(
         sys: &Arc<System>,
-        module: ModuleIndex,
+        module: ModuleId,
         library: &ManoeuvreLibrary,
     ) -> Option<Self> {
-        let m = u8::try_from(module).ok()?;
-        let i = sys.instance_of_module(m)?;
+        let i = sys.instance_of_module(module)?;
         Some(Self::new(sys.clone(), i, Some(library)))
     }
 
@@ -180,7 +179,7 @@ impl ProtocolInstance {
     }
 
     /// The module it runs on.
-    pub fn module(&self) -> ModuleIndex {
+    pub fn module(&self) -> ModuleId {
         self.module
     }
 
@@ -205,10 +204,10 @@ impl ProtocolInstance {
         Some(self.state.vars[v.index()])
     }
 
-    fn module_name(&self, m: ModuleIndex) -> String {
+    fn module_name(&self, m: ModuleId) -> String {
         self.sys
             .modules
-            .get(m)
+            .get(m.index())
             .cloned()
             .unwrap_or_else(|| format!("#{m}"))
     }
@@ -265,14 +264,14 @@ impl ProtocolInstance {
         let mut commands = vec![];
         for (to, w) in sys.sends(i, &step.outputs) {
             sent.push(SentRecord {
-                to: self.module_name(to as usize),
+                to: self.module_name(ModuleId::from(to)),
                 message: sys.messages[w.msg as usize].clone(),
                 payload: w.payload,
             });
             self.sent_number += 1;
             out.sends.push(Outgoing {
                 from: self.module,
-                to: to as usize,
+                to: ModuleId::from(to),
                 msg: w,
                 number: self.sent_number,
             });
@@ -292,14 +291,14 @@ impl ProtocolInstance {
                     });
                     let cmd = ManoeuvreCommand {
                         manoeuvre: a.manoeuvres[manoeuvre.index()].clone(),
-                        target: target.map(|m| self.module_name(m as usize)),
+                        target: target.map(|m| self.module_name(ModuleId::from(m))),
                         offset,
                     };
                     commands.push(cmd.clone());
                     out.commands.push((self.module, cmd));
                     out.issued.push(IssuedCommand {
                         manoeuvre: manoeuvre.0,
-                        target: target.map(|m| m as ModuleIndex),
+                        target: target.map(ModuleId::from),
                         offset,
                     });
                 }
@@ -341,8 +340,8 @@ impl ProtocolInstance {
         out: &mut StepOutput,
         trace: &mut Vec<TraceEntry>,
     ) where
-        R: IntoIterator<Item = (ModuleIndex, NumberedMessage)>,
-        L: IntoIterator<Item = ModuleIndex>,
+        R: IntoIterator<Item = (ModuleId, NumberedMessage)>,
+        L: IntoIterator<Item = ModuleId>,
         S: IntoIterator<Item = &'a SupervisorEvent>,
         O: IntoIterator<Item = &'a str>,
     {
@@ -400,13 +399,13 @@ impl ProtocolInstance {
     pub fn receive(
         &mut self,
         t_s: f64,
-        from: ModuleIndex,
+        from: ModuleId,
         numbered: NumberedMessage,
         out: &mut StepOutput,
         trace: &mut Vec<TraceEntry>,
     ) {
         let msg = numbered.msg;
-        if let Some(last) = self.accepted_number.get_mut(from) {
+        if let Some(last) = self.accepted_number.get_mut(from.index()) {
             if numbered.number <= *last {
                 trace.push(TraceEntry {
                     t_s,
@@ -422,7 +421,7 @@ impl ProtocolInstance {
             }
             *last = numbered.number;
         }
-        let ev = u8::try_from(from)
+        let ev = u8::try_from(from.get())
             .ok()
             .and_then(|f| self.sys.receive_event(self.index, f, msg));
         match ev {
@@ -495,16 +494,16 @@ impl ProtocolInstance {
     pub fn lost(
         &mut self,
         t_s: f64,
-        lost: ModuleIndex,
+        lost: ModuleId,
         out: &mut StepOutput,
         trace: &mut Vec<TraceEntry>,
     ) {
         // the duplicate filter forgets the lost sender's count: if its process comes back, it
         // numbers from 1 again and must not be muted until it passes its old count
-        if let Some(last) = self.accepted_number.get_mut(lost) {
+        if let Some(last) = self.accepted_number.get_mut(lost.index()) {
             *last = 0;
         }
-        match u8::try_from(lost) {
+        match u8::try_from(lost.get()) {
             Ok(from) => {
                 self.offer(t_s, &Event::Lost { from }, out, trace);
             }

@@ -3,15 +3,15 @@
 //! automaton's message and its sender's number, for the duplicate filter).
 
 use super::semantics::WireMessage;
-use crate::types::ModuleIndex;
+use crate::types::ModuleId;
 
 /// A message to send.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Outgoing {
     /// Sender module.
-    pub from: ModuleIndex,
+    pub from: ModuleId,
     /// Receiver module.
-    pub to: ModuleIndex,
+    pub to: ModuleId,
     /// The message.
     pub msg: WireMessage,
     /// The sender's number for it (see [`NumberedMessage`]).

@@ -14,18 +14,20 @@ use crate::network::Network;
 use crate::onboard::{OnboardStack, Payload, ProtocolPart, StackConfig};
 use crate::plant::VesselModel;
 use crate::protocol::instance::ProtocolInstance;
-use crate::types::ModuleIndex;
+use crate::types::ModuleId;
 use crate::world::Hull;
 
 /// The world side of a resolved scenario: one hull per module, in module order. Builds no
 /// onboard stack.
 pub(crate) fn build_world(r: &Resolved) -> Result<Vec<Hull>, SimError> {
-    (0..r.len()).map(|i| build_hull(r, i)).collect()
+    (0..r.len())
+        .map(|i| build_hull(r, ModuleId::new(i)))
+        .collect()
 }
 
 /// Module `i`'s onboard stack, and nothing else.
-pub(crate) fn build_stack(r: &Resolved, i: ModuleIndex) -> Result<OnboardStack, SimError> {
-    let m = &r.modules[i];
+pub(crate) fn build_stack(r: &Resolved, i: ModuleId) -> Result<OnboardStack, SimError> {
+    let m = &r.modules[i.index()];
     let (controller, supervisor, actuation, estimator) = build_parts(r, m)?;
     let protocol = r.protocol.as_ref().and_then(|p| {
         ProtocolInstance::on_module(&p.system, i, &r.library).map(|instance| ProtocolPart {
@@ -69,7 +71,7 @@ pub(crate) fn assemble(loaded: &super::LoadedScenario) -> Result<Assembled, SimE
     let r = resolve(loaded)?;
     let hulls = build_world(&r)?;
     let stacks = (0..r.len())
-        .map(|i| build_stack(&r, i))
+        .map(|i| build_stack(&r, ModuleId::new(i)))
         .collect::<Result<Vec<_>, _>>()?;
     let network = r.build_network()?;
     Ok(Assembled {

@@ -90,7 +90,7 @@ pub fn module_map(
             .instances
             .iter()
             .filter(|b| checked.automata[b.automaton].name == a)
-            .map(|b| checked.modules[b.module as usize].as_str())
+            .map(|b| checked.modules[b.module.index()].as_str())
             .collect();
         let theirs: Vec<&str> = p
             .instances
@@ -193,7 +193,8 @@ pub fn run_closest_approach(
         .map(|i| {
             (
                 sim.formation.names[i].clone(),
-                sim.protocol_state(i).map(str::to_string),
+                sim.protocol_state(crate::types::ModuleId::new(i))
+                    .map(str::to_string),
             )
         })
         .collect();

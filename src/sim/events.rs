@@ -8,7 +8,7 @@
 
 use crate::math::Vec3;
 use crate::plant::sensor::SensorFaultKind;
-use crate::types::{ModuleIndex, ResolvedCommand};
+use crate::types::{ModuleId, ResolvedCommand};
 use crate::world::{Hull, WorldError};
 
 /// A scenario event resolved (`sim::resolve`): when, for which module, what.
@@ -17,7 +17,7 @@ pub(crate) struct ResolvedEvent {
     /// When (s).
     pub at_s: f64,
     /// The module, or `None`: every module.
-    pub module: Option<ModuleIndex>,
+    pub module: Option<ModuleId>,
     /// What.
     pub action: ResolvedAction,
 }

@@ -28,7 +28,7 @@ use crate::plant::{Environment, VesselModel};
 use crate::protocol::loader::ManoeuvreNames;
 use crate::protocol::semantics::System;
 use crate::supervisor::{StartIn, Supervisor, SupervisorConfig};
-use crate::types::{ModuleIndex, PeerState, ResolvedCommand};
+use crate::types::{ModuleId, PeerState, ResolvedCommand};
 use crate::units::TimeStep;
 use crate::world::Hull;
 
@@ -182,7 +182,13 @@ pub(crate) fn resolve(loaded: &LoadedScenario) -> Result<Resolved, SimError> {
     let model = VesselModel::new(loaded.vessel.clone())?;
     let mut library = library::manoeuvres(&s.manoeuvres, &base)?;
     // the peers the specs' conditions name, by module from here on (names resolved once)
-    let module_of = |n: &str| formation.names.iter().position(|m| m == n);
+    let module_of = |n: &str| {
+        formation
+            .names
+            .iter()
+            .position(|m| m == n)
+            .map(ModuleId::new)
+    };
     library
         .resolve_peers(&module_of)
         .map_err(LibraryError::from)?;
@@ -260,7 +266,13 @@ fn resolve_protocol(
     let Some(p) = &s.protocol else {
         return Ok(None);
     };
-    let module_of = |n: &str| formation.names.iter().position(|m| m == n);
+    let module_of = |n: &str| {
+        formation
+            .names
+            .iter()
+            .position(|m| m == n)
+            .map(ModuleId::new)
+    };
     let names = ManoeuvreNames::with_library(library);
     let automata = library::automata(&p.automata, base, &names)?;
     // offsets an instance supplies must be ones its automaton declares (a typo would
@@ -343,7 +355,7 @@ fn module_configs(
         let neighbours: Vec<Neighbour> = formation.neighbours[i]
             .iter()
             .map(|&(j, delta)| Neighbour {
-                module: j,
+                module: ModuleId::new(j),
                 name: formation.names[j].clone(),
                 delta,
             })
@@ -388,19 +400,19 @@ fn check_parts(r: &Resolved) -> Result<(), SimError> {
     let Some(m) = r.modules.first() else {
         return Ok(());
     };
-    build_hull(r, 0)?;
+    build_hull(r, ModuleId::new(0))?;
     build_parts(r, m)?;
     Ok(())
 }
 
 /// The hull of module `i`.
-pub(crate) fn build_hull(r: &Resolved, i: ModuleIndex) -> Result<Hull, SimError> {
+pub(crate) fn build_hull(r: &Resolved, i: ModuleId) -> Result<Hull, SimError> {
     let w = &r.world;
-    let m = &r.modules[i];
+    let m = &r.modules[i.index()];
     let waves = match &w.waves {
         None => None,
         Some(spec) => Some(
-            WaveMotion::new(spec, sub_seed(w.seed, i, source::WAVES)).map_err(|source| {
+            WaveMotion::new(spec, sub_seed(w.seed, i.index(), source::WAVES)).map_err(|source| {
                 SimError::Estimation {
                     module: m.name.clone(),
                     source,
@@ -412,9 +424,9 @@ pub(crate) fn build_hull(r: &Resolved, i: ModuleIndex) -> Result<Hull, SimError>
         m.start,
         Environment::new(
             w.environment.clone(),
-            sub_seed(w.seed, i, source::ENVIRONMENT),
+            sub_seed(w.seed, i.index(), source::ENVIRONMENT),
         )?,
-        Sensor::new(w.sensors, sub_seed(w.seed, i, source::SENSOR))?,
+        Sensor::new(w.sensors, sub_seed(w.seed, i.index(), source::SENSOR))?,
         waves,
         r.class
             .thrusters
@@ -528,7 +540,7 @@ fn resolve_event(
     let action = match action {
         EventAction::Command(c) => ResolvedAction::Command(
             r.library
-                .resolve(c, |n| formation.index_of(n))
+                .resolve(c, |n| formation.index_of(n).map(ModuleId::new))
                 .map_err(bad)?,
         ),
         EventAction::Disturbance { duration_s, load } => ResolvedAction::Disturbance {
@@ -567,7 +579,7 @@ fn resolve_event(
                 let u = (b >> 11) as f64 / (1u64 << 53) as f64;
                 out.push(ResolvedEvent {
                     at_s: from_s + u * (to_s - from_s),
-                    module: Some(i),
+                    module: Some(ModuleId::new(i)),
                     action: ResolvedAction::FailThruster(k),
                 });
             }
@@ -576,7 +588,7 @@ fn resolve_event(
     };
     out.push(ResolvedEvent {
         at_s: *at_s,
-        module: idx,
+        module: idx.map(ModuleId::new),
         action,
     });
     Ok(())

@@ -34,7 +34,7 @@ use crate::plant::VesselModel;
 use crate::protocol::trace::TraceEntry;
 use crate::sim::stepper::{Applied, RunFigures, StepContext, Stepper, WorldModule};
 use crate::supervisor::SwitchRecord;
-use crate::types::{ModuleIndex, PeerState, ResolvedCommand};
+use crate::types::{ModuleId, PeerState, ResolvedCommand};
 use crate::world::Hull;
 use rayon::prelude::*;
 use serde::Serialize;
@@ -101,7 +101,7 @@ struct ModuleIo {
     commands: Vec<ResolvedCommand>,
     operator: Vec<String>,
     faults: Vec<(usize, bool)>,
-    lost: Vec<ModuleIndex>,
+    lost: Vec<ModuleId>,
     /// False once the module lost power (`PowerLoss`): its stack no longer steps.
     powered: bool,
     out: Outputs,
@@ -245,7 +245,7 @@ fn onboard_step(
             for &j in &sh.neighbour_ids[sh.neighbour_start[i]..sh.neighbour_start[i + 1]] {
                 if let Some((st, c)) = sh.previous[j].broadcast {
                     inbox.push(Incoming {
-                        from: j,
+                        from: ModuleId::new(j),
                         sent_s: st.stamp_s,
                         payload: Payload::State(st, c),
                     });
@@ -292,7 +292,7 @@ pub struct Simulation {
     events: Vec<ResolvedEvent>,
     next_event: usize,
     /// (time, module): a module that lost power, to be declared lost to the others then.
-    lost_notices: Vec<(f64, usize)>,
+    lost_notices: Vec<(f64, ModuleId)>,
     /// Delay of those notices (s): `protocol.lost_after_s`.
     lost_after_s: f64,
     /// Simulation time (s).
@@ -418,8 +418,8 @@ impl Simulation {
     }
 
     /// The protocol state of a module's automaton, if it runs one.
-    pub fn protocol_state(&self, module: usize) -> Option<&str> {
-        self.stacks.get(module)?.protocol_state()
+    pub fn protocol_state(&self, module: ModuleId) -> Option<&str> {
+        self.stacks.get(module.index())?.protocol_state()
     }
 
     fn apply_events(&mut self) -> Result<(), SimError> {
@@ -427,7 +427,7 @@ impl Simulation {
             && ev.at_s <= self.t + 1e-9
         {
             let range = match ev.module {
-                Some(i) => i..i + 1,
+                Some(i) => i.index()..i.index() + 1,
                 None => 0..self.stacks.len(),
             };
             for i in range {
@@ -442,7 +442,7 @@ impl Simulation {
                         io.powered = false;
                         io.out.messages.clear();
                         io.incoming.clear();
-                        self.lost_notices.push((self.t + self.lost_after_s, i));
+                        self.lost_notices.push((self.t + self.lost_after_s, ModuleId::new(i)));
                     }
                     OnboardPart::PowerLoss => {}
                 }
@@ -454,7 +454,7 @@ impl Simulation {
             && at <= self.t + 1e-9
         {
             for (j, io) in self.io.iter_mut().enumerate() {
-                if j != lost && io.powered {
+                if j != lost.index() && io.powered {
                     io.lost.push(lost);
                 }
             }
@@ -487,10 +487,10 @@ impl Simulation {
             self.delivered.clear();
             net.deliver_until(self.t, &mut self.delivered);
             for d in &self.delivered {
-                if !self.io[d.to].powered {
+                if !self.io[d.to.index()].powered {
                     continue; // nobody listens
                 }
-                self.io[d.to].incoming.push(Incoming {
+                self.io[d.to.index()].incoming.push(Incoming {
                     from: d.from,
                     sent_s: d.sent_s,
                     payload: d.payload,
@@ -603,7 +603,7 @@ impl Simulation {
                 }
                 let (st, c) = self.stacks[i].broadcast(self.t);
                 for &(j, _) in &self.formation.neighbours[i] {
-                    net.send(self.t, i, j, Payload::State(st, c))?;
+                    net.send(self.t, ModuleId::new(i), ModuleId::new(j), Payload::State(st, c))?;
                 }
             }
         }

@@ -31,7 +31,7 @@ use crate::manoeuvre::transitions::{CauseKind, transition_allowed};
 use crate::manoeuvre::{ManoeuvreContext, ManoeuvreLibrary};
 use crate::math::Vec3;
 use crate::types::{
-    ManoeuvreKind, ModuleIndex, Reference, ResolvedCommand, SpecId, SupervisorEvent, SwitchCause,
+    ManoeuvreKind, ModuleId, Reference, ResolvedCommand, SpecId, SupervisorEvent, SwitchCause,
 };
 use statig::prelude::*;
 use std::sync::Arc;
@@ -69,7 +69,7 @@ pub struct Active<G> {
     pub spec: usize,
     pub generator: G,
     /// The target peer, by module (resolved when the manoeuvre was built).
-    pub target: Option<ModuleIndex>,
+    pub target: Option<ModuleId>,
     pub berth: Vec3,
     pub inv: Timers,
     pub term: Timers,
@@ -77,7 +77,7 @@ pub struct Active<G> {
 }
 
 impl<G> Active<G> {
-    fn new(spec: usize, generator: G, target: Option<ModuleIndex>, berth: Vec3) -> Self {
+    fn new(spec: usize, generator: G, target: Option<ModuleId>, berth: Vec3) -> Self {
         Self {
             spec,
             generator,
@@ -149,7 +149,7 @@ pub(crate) struct Hsm {
     pub active_spec: usize,
     pub active_kind: ManoeuvreKind,
     /// The target peer of the active manoeuvre (a repeated command compares against it).
-    active_target: Option<ModuleIndex>,
+    active_target: Option<ModuleId>,
     entered_t: f64,
     blend: Option<(Blend, OldRef)>,
     last_output: Option<(Reference, f64)>,
@@ -289,7 +289,7 @@ struct Parts {
     spec: usize,
     kind: ManoeuvreKind,
     goal: Vec3,
-    target: Option<ModuleIndex>,
+    target: Option<ModuleId>,
     berth: Vec3,
 }
 
@@ -424,7 +424,7 @@ impl Hsm {
         let spec = self.lib.get(idx);
         let name = &spec.spec.name;
         let offset = cmd.and_then(|c| c.offset).map(Vec3::from);
-        let target_of = |default: &Option<String>| -> Result<(ModuleIndex, Vec3), String> {
+        let target_of = |default: &Option<String>| -> Result<(ModuleId, Vec3), String> {
             let view = match (cmd.and_then(|c| c.target), default) {
                 (Some(m), _) => ctx
                     .peer_module(m)

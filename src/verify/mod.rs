@@ -670,7 +670,7 @@ pub fn per_second(count: u64, seconds: f64) -> f64 {
 }
 
 pub(crate) fn module_name(m: &Model, i: usize) -> String {
-    m.sys.modules[m.sys.instances[i].module as usize].clone()
+    m.sys.modules[m.sys.instances[i].module.index()].clone()
 }
 
 /// The built-in `commands_accepted` property (see [`commands`]): decided per automaton when

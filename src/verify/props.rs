@@ -407,10 +407,10 @@ impl CompileContext<'_> {
             return Ok(*i);
         }
         let Some(i) = (0..self.m.n_inst)
-            .find(|&i| self.m.sys.modules[self.m.sys.instances[i].module as usize] == who)
+            .find(|&i| self.m.sys.modules[self.m.sys.instances[i].module.index()] == who)
         else {
             let mods: Vec<&str> = (0..self.m.n_inst)
-                .map(|i| self.m.sys.modules[self.m.sys.instances[i].module as usize].as_str())
+                .map(|i| self.m.sys.modules[self.m.sys.instances[i].module.index()].as_str())
                 .collect();
             return Err(self.err(format!(
                 "`{who}` is neither a bound variable nor a module (modules: {})",
@@ -479,7 +479,7 @@ impl CompileContext<'_> {
                     (Dom::Peer(_), ValueSpec::Nobody) => crate::protocol::semantics::NOBODY,
                     (Dom::Peer(_), ValueSpec::Module(w)) => {
                         let j = self.who(env, w)?;
-                        self.m.sys.instances[j as usize].module as i8
+                        self.m.sys.instances[j as usize].binding.module as i8
                     }
                     (d, v) => {
                         return Err(self.err(format!(
@@ -498,7 +498,7 @@ impl CompileContext<'_> {
                 })?;
                 CompiledPredicate::Const(
                     self.m.sys.instances[i as usize].binding.peers[k]
-                        == self.m.sys.instances[j as usize].module,
+                        == self.m.sys.instances[j as usize].binding.module,
                 )
             }
             PredicateSpec::AtMost { n, var, role, pred }
@@ -595,7 +595,7 @@ impl CompileContext<'_> {
                         let names: Vec<&str> = part
                             .iter()
                             .map(|&i| {
-                                self.m.sys.modules[self.m.sys.instances[i as usize].module as usize]
+                                self.m.sys.modules[self.m.sys.instances[i as usize].module.index()]
                                     .as_str()
                             })
                             .collect();
@@ -637,7 +637,7 @@ impl CompileContext<'_> {
                     for i in insts {
                         env.push((var.clone(), i));
                         let mname = self.m.sys.modules
-                            [self.m.sys.instances[i as usize].module as usize]
+                            [self.m.sys.instances[i as usize].module.index()]
                             .clone();
                         let l = if label.is_empty() {
                             mname

@@ -18,7 +18,7 @@ use crate::network::{Delivery, Network};
 use crate::onboard::{Incoming, OnboardStack, Outputs, Payload};
 use crate::sim::LoadedScenario;
 use crate::sim::assemble::ResolvedEvent;
-use crate::types::ResolvedCommand;
+use crate::types::{ModuleId, ResolvedCommand};
 
 pub(super) struct Pending {
     pub(super) from: usize,
@@ -80,7 +80,7 @@ pub(super) struct NodeHost<'a> {
     pub(super) last_cmd: Option<(u64, ZBytes)>,
     pub(super) reported_lost: Vec<bool>,
     pub(super) lost_queue: Vec<usize>,
-    pub(super) lost_now: Vec<usize>,
+    pub(super) lost_now: Vec<ModuleId>,
     // the stack's inputs and outputs, reused every tick
     pub(super) incoming: Vec<Incoming>,
     pub(super) commands: Vec<ResolvedCommand>,
@@ -129,7 +129,7 @@ impl<'a> NodeHost<'a> {
         let mut incoming: Vec<Incoming> = Vec::with_capacity(16);
         for (j, st, c) in initial {
             incoming.push(Incoming {
-                from: j,
+                from: ModuleId::new(j),
                 sent_s: 0.0,
                 payload: Payload::State(st, c),
             });

@@ -195,7 +195,7 @@ impl Link {
                 Payload::State(st, c) => (PeerPayload::State(st, c), Channel::State),
             };
             let msg = PeerMsg {
-                link_seq: self.sent_to[d.to],
+                link_seq: self.sent_to[d.to.index()],
                 deliver_tick: wire::delivery_tick(d.t_s, dt, k + 1),
                 deliver_at_s: d.t_s,
                 sent_tick,
@@ -206,18 +206,18 @@ impl Link {
                 Channel::Msg => &mut self.msg_pubs,
                 _ => &mut self.state_pubs,
             };
-            if pubs[d.to].is_none() {
-                pubs[d.to] = Some(publisher(
+            if pubs[d.to.index()].is_none() {
+                pubs[d.to.index()] = Some(publisher(
                     &self.session,
-                    wire::peer_key(&self.fleet, &names[d.to], ch, &names[self.me]),
+                    wire::peer_key(&self.fleet, &names[d.to.index()], ch, &names[self.me]),
                 )?);
             }
-            if let Some(p) = &pubs[d.to] {
+            if let Some(p) = &pubs[d.to.index()] {
                 put(
                     p,
                     wire::seal(&self.fleet, Sender::Node(self.me as u32), Body::Peer(msg))?,
                 )?;
-                self.sent_to[d.to] += 1;
+                self.sent_to[d.to.index()] += 1;
             }
         }
         Ok(())

@@ -8,7 +8,7 @@ use crate::onboard::{OnboardStack, Payload};
 use crate::sim::LoadedScenario;
 use crate::sim::assemble::{ResolvedEvent, build_stack, resolve};
 use crate::sim::events::{self, OnboardPart};
-use crate::types::PeerState;
+use crate::types::{ModuleId, PeerState};
 
 /// What a node runs, built from the scenario before any zenoh session is opened: its one
 /// onboard stack (no other module's), its copy of the network model, its events.
@@ -51,7 +51,7 @@ pub(super) fn set_up(loaded: &LoadedScenario, module: &str) -> Result<Setup, Dis
     } else {
         Vec::new()
     };
-    let stack = build_stack(&r, me)?;
+    let stack = build_stack(&r, ModuleId::new(me))?;
     let network = r.build_network()?;
     // the scenario's power losses of other modules: reported lost to the stack
     // `protocol.lost_after_s` after the event, as the simulator's failure detector does (so
@@ -63,8 +63,8 @@ pub(super) fn set_up(loaded: &LoadedScenario, module: &str) -> Result<Setup, Dis
         .filter(|e| events::onboard_part(e) == OnboardPart::PowerLoss)
         .filter_map(|e| {
             e.module
-                .filter(|&j| j != me)
-                .map(|j| (e.at_s + lost_after_s, j))
+                .filter(|&j| j.index() != me)
+                .map(|j| (e.at_s + lost_after_s, j.index()))
         })
         .collect();
     scheduled_losses.sort_by(|x, y| x.0.total_cmp(&y.0));
@@ -74,7 +74,7 @@ pub(super) fn set_up(loaded: &LoadedScenario, module: &str) -> Result<Setup, Dis
     let events: Vec<ResolvedEvent> = r
         .events
         .into_iter()
-        .filter(|e| e.module.is_none_or(|m| m == me))
+        .filter(|e| e.module.is_none_or(|m| m.index() == me))
         .filter(|e| events::onboard_part(e) != OnboardPart::None)
         .collect();
     Ok(Setup {

@@ -14,6 +14,7 @@ use crate::protocol::message::NumberedMessage;
 use crate::protocol::trace::TraceEntry;
 use crate::sim::SimError;
 use crate::sim::events::{self, OnboardPart};
+use crate::types::ModuleId;
 
 impl NodeHost<'_> {
     /// Step the pending measurement's tick: phases 1–5 of the module docs.
@@ -99,7 +100,7 @@ impl NodeHost<'_> {
                 PeerPayload::State(st, c) => Payload::State(st, c),
             };
             self.incoming.push(Incoming {
-                from: p.from,
+                from: ModuleId::new(p.from),
                 sent_s: p.msg.sent_s,
                 payload,
             });
@@ -121,7 +122,8 @@ impl NodeHost<'_> {
             self.scheduled_losses.remove(0);
         }
         self.lost_now.clear();
-        self.lost_now.append(&mut self.lost_queue);
+        self.lost_now
+            .extend(self.lost_queue.drain(..).map(ModuleId::new));
         self.lost_peers += self.lost_now.len() as u64;
     }
 
@@ -186,7 +188,7 @@ impl NodeHost<'_> {
                 if (k + 1).is_multiple_of(*every) {
                     let (st, c) = self.stack.broadcast(t1);
                     for &j in &self.neighbours {
-                        net.send(t1, self.me, j, Payload::State(st, c))
+                        net.send(t1, ModuleId::new(self.me), ModuleId::new(j), Payload::State(st, c))
                             .map_err(SimError::Network)?;
                     }
                     net.deliver_until(f64::INFINITY, &mut self.sends);
@@ -200,8 +202,8 @@ impl NodeHost<'_> {
                     self.sends.push(Delivery {
                         t_s: t1,
                         sent_s: t1,
-                        from: self.me,
-                        to: j,
+                        from: ModuleId::new(self.me),
+                        to: ModuleId::new(j),
                         seq: 0,
                         duplicate: false,
                         payload: Payload::State(st, c),

@@ -46,7 +46,7 @@ impl WorldHost<'_> {
             && ev.at_s <= t + 1e-9
         {
             let range = match ev.module {
-                Some(i) => i..i + 1,
+                Some(i) => i.index()..i.index() + 1,
                 None => 0..self.world.len(),
             };
             for i in range {

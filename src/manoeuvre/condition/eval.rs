@@ -3,7 +3,7 @@
 use super::{Condition, MAX_HELD_FOR, PeerRef, Timers};
 use crate::manoeuvre::{ManoeuvreContext, ManoeuvreError};
 use crate::math::{Vec3, hypot_below, pose_error, rotation, wrap_angle};
-use crate::types::{ModuleIndex, PeerState};
+use crate::types::{ModuleId, PeerState};
 
 /// What a condition is evaluated against: the step context plus the manoeuvre's own data.
 #[derive(Clone, Copy, Debug)]
@@ -15,14 +15,15 @@ pub struct EvalEnv<'a> {
     /// The manoeuvre's goal pose (m, m, rad).
     pub goal: Vec3,
     /// The manoeuvre's target peer, by module, if any (resolved when the manoeuvre was built).
-    pub target: Option<ModuleIndex>,
+    pub target: Option<ModuleId>,
     /// The manoeuvre's berth offset in the target's frame (m, m, rad).
     pub berth_offset: Vec3,
 }
 
 impl EvalEnv<'_> {
-    /// The state last received from the peer `p` names: the target by module (an id
-    /// comparison), a named peer by name.
+    /// The state last received from the peer `p` names, found by module (an id comparison,
+    /// never a name lookup): the target, or a peer the resolve step turned into its module
+    /// ([`Condition::resolve_peers`]).
     fn peer(&self, p: &PeerRef) -> Result<Option<PeerState>, ManoeuvreError> {
         let v = match p {
             PeerRef::Target => {
@@ -31,10 +32,12 @@ impl EvalEnv<'_> {
                     .peer_module(m)
                     .ok_or_else(|| ManoeuvreError::UnknownPeer(format!("module #{m}")))?
             }
-            PeerRef::Named(n) => self
-                .ctx
-                .peer(n)
-                .ok_or_else(|| ManoeuvreError::UnknownPeer(n.clone()))?,
+            PeerRef::Named(n) => {
+                // a file shape: the resolve step turned every name into its module before
+                // anything ran, so a name here is a broken invariant
+                debug_assert!(false, "peer '{n}' is not resolved to a module");
+                return Err(ManoeuvreError::UnknownPeer(n.clone()));
+            }
             PeerRef::Module { index, name } => self
                 .ctx
                 .peer_module(*index)
@@ -55,8 +58,9 @@ pub(super) enum Measure {
 }
 
 impl Condition {
-    /// Evaluate, advancing `HeldFor` timers by `env.ctx.dt_s`. Errors: a named peer the host
-    /// does not list, or `Target` when the manoeuvre has none.
+    /// Evaluate, advancing `HeldFor` timers by `env.ctx.dt_s`. Errors: a peer the host does not
+    /// list (or one still by name: [`Condition::resolve_peers`] was not run), or `Target` when
+    /// the manoeuvre has none.
     pub fn evaluate(&self, env: &EvalEnv<'_>, timers: &mut Timers) -> Result<bool, ManoeuvreError> {
         let mut cursor = 0;
         self.eval(env, &mut timers.0, &mut cursor)

@@ -10,7 +10,7 @@
 //! the active manoeuvre (its state-local data), numbered in pre-order.
 
 use super::ManoeuvreError;
-use crate::types::ModuleIndex;
+use crate::types::ModuleId;
 use serde::{Deserialize, Serialize};
 
 /// Maximum number of `HeldFor` nodes in one condition list (validated on load).
@@ -26,7 +26,9 @@ pub struct Timers(pub [f64; MAX_HELD_FOR]);
 pub enum PeerRef {
     /// The manoeuvre's target peer (from the command or the spec's parameters).
     Target,
-    /// A peer by name.
+    /// A peer by name: the file shape only. [`Condition::resolve_peers`] turns it into
+    /// [`PeerRef::Module`] when the scenario is resolved, before anything runs; evaluation
+    /// never looks a name up (a `Named` left at run time is an error, and a debug assertion).
     Named(String),
     /// A named peer resolved to its module once, when the scenario was assembled
     /// ([`Condition::resolve_peers`]): found among the peer views by module, not by name. Not
@@ -34,7 +36,7 @@ pub enum PeerRef {
     #[serde(skip)]
     Module {
         /// The peer's module index.
-        index: ModuleIndex,
+        index: ModuleId,
         /// Its name (explanations and errors say it).
         name: String,
     },
@@ -233,7 +235,7 @@ impl Condition {
     /// `module_of` does not know is an error naming it.
     pub fn resolve_peers(
         &mut self,
-        module_of: &impl Fn(&str) -> Option<ModuleIndex>,
+        module_of: &impl Fn(&str) -> Option<ModuleId>,
     ) -> Result<(), ManoeuvreError> {
         match self {
             Condition::SeparationFromPeerAbove { peer, .. }
@@ -396,7 +398,18 @@ mod tests {
     use super::*;
     use crate::manoeuvre::{ManoeuvreContext, ManoeuvreError, PeerView};
     use crate::math::Vec3;
-    use crate::types::PeerState;
+    use crate::types::{ModuleId, PeerState};
+
+    /// The fleet the test peers belong to (m2 and m3 are this module's peers).
+    const FLEET: [&str; 4] = ["m1", "m2", "m3", "m4"];
+    fn module_of(n: &str) -> Option<ModuleId> {
+        FLEET.iter().position(|m| *m == n).map(ModuleId::new)
+    }
+    /// `c` with its named peers resolved to modules of [`FLEET`], as the config stage does.
+    fn resolved(mut c: Condition) -> Condition {
+        c.resolve_peers(&module_of).unwrap();
+        c
+    }
 
     fn ctx<'a>(peers: &'a [PeerView<'a>]) -> ManoeuvreContext<'a> {
         ManoeuvreContext {
@@ -415,7 +428,7 @@ mod tests {
             ctx: c,
             time_in_manoeuvre_s: 4.0,
             goal: Vec3::new(1.0, 2.03, 0.1),
-            target: Some(1), // m2
+            target: Some(ModuleId::new(1)), // m2
             berth_offset: Vec3::new(-2.0, 0.0, 0.0),
         }
     }
@@ -425,7 +438,7 @@ mod tests {
     fn peers() -> Vec<PeerView<'static>> {
         vec![
             PeerView {
-                module: 1,
+                module: ModuleId::new(1),
                 name: "m2",
                 // Peer at (4, 2) heading π/2: berth offset (−2, 0) in its frame is (4, 0).
                 state: Some(PeerState {
@@ -436,7 +449,7 @@ mod tests {
                 lost: false,
             },
             PeerView {
-                module: 2,
+                module: ModuleId::new(2),
                 name: "m3",
                 state: None,
                 lost: false,
@@ -605,15 +618,15 @@ mod tests {
             enabled: true,
         };
         assert!(eval1(&sep(PeerRef::Target, 2.9), &e));
-        assert!(!eval1(&sep(PeerRef::Named("m2".into()), 3.1), &e));
+        assert!(!eval1(&resolved(sep(PeerRef::Named("m2".into()), 3.1)), &e));
         // Nothing received from m3: false, explained.
-        let c3 = sep(PeerRef::Named("m3".into()), 1.0);
+        let c3 = resolved(sep(PeerRef::Named("m3".into()), 1.0));
         assert!(!eval1(&c3, &e));
         let s = c3.explain(&e, &Timers::default()).unwrap().unwrap();
         assert!(s.contains("m3") && s.contains("nothing received"), "{s}");
-        // Unknown peer: an error naming it.
+        // Unknown peer: refused when resolving, naming it.
         let err = sep(PeerRef::Named("zz".into()), 1.0)
-            .evaluate(&e, &mut Timers::default())
+            .resolve_peers(&module_of)
             .unwrap_err();
         assert!(err.to_string().contains("zz"));
         // Target without a target: error.
@@ -626,49 +639,75 @@ mod tests {
     }
 
     #[test]
-    fn named_peers_resolved_to_modules_evaluate_and_explain_the_same() {
+    fn named_peers_resolved_to_modules_evaluate_by_module_and_read_as_written() {
         let p = peers();
         let c = ctx(&p);
         let e = env(&c);
-        let fleet = ["m1", "m2", "m3", "m4"];
-        let module_of = |n: &str| fleet.iter().position(|m| *m == n);
-        let sep = |name: &str, m| Condition::SeparationFromPeerAbove {
-            peer: PeerRef::Named(name.into()),
+        let sep = |peer: PeerRef, m| Condition::SeparationFromPeerAbove {
+            peer,
             m,
             enabled: true,
         };
         // nested, so the walk reaches every level
-        let tree = |name: &str, m| Condition::All {
+        let tree = |peer: PeerRef, m| Condition::All {
             of: vec![Condition::Not {
-                condition: Box::new(sep(name, m)),
+                condition: Box::new(sep(peer, m)),
                 enabled: true,
             }],
             enabled: true,
         };
-        for (name, m) in [("m2", 3.1), ("m2", 2.9), ("m3", 1.0)] {
-            let named = tree(name, m);
-            let mut resolved = named.clone();
-            resolved.resolve_peers(&module_of).unwrap();
-            assert_ne!(resolved, named);
+        // the environment's target is m2: a resolved `Named("m2")` is the same peer, found by
+        // module
+        for m in [3.1, 2.9] {
+            let named = tree(PeerRef::Named("m2".into()), m);
+            let by_module = resolved(named.clone());
+            assert_ne!(by_module, named);
+            assert!(matches!(
+                &by_module,
+                Condition::All { of, .. } if matches!(&of[0], Condition::Not { condition, .. }
+                    if matches!(&**condition, Condition::SeparationFromPeerAbove {
+                        peer: PeerRef::Module { index, .. }, ..
+                    } if *index == ModuleId::new(1)))
+            ));
             let (mut t1, mut t2) = (Timers::default(), Timers::default());
             assert_eq!(
-                named.evaluate(&e, &mut t1).unwrap(),
-                resolved.evaluate(&e, &mut t2).unwrap(),
-                "{name} {m}"
+                by_module.evaluate(&e, &mut t1).unwrap(),
+                tree(PeerRef::Target, m).evaluate(&e, &mut t2).unwrap(),
+                "{m}"
             );
-            assert_eq!(
-                named.explain(&e, &t1).unwrap(),
-                resolved.explain(&e, &t2).unwrap()
-            );
+            // explanations and renderings say the peer as it was written
+            assert_eq!(format!("{by_module:?}"), format!("{named:?}"));
+            assert_eq!(by_module.render(), named.render());
+            if let Some(s) = by_module.explain(&e, &t1).unwrap() {
+                assert!(s.contains("peer: \"m2\""), "{s}");
+            }
         }
-        // a module of the fleet that is not among this module's peers: the same error as by name
-        let mut m4 = sep("m4", 1.0);
-        m4.resolve_peers(&module_of).unwrap();
+        // a module of the fleet that is not among this module's peers: an error naming it
+        let m4 = resolved(sep(PeerRef::Named("m4".into()), 1.0));
         let err = m4.evaluate(&e, &mut Timers::default()).unwrap_err();
         assert!(err.to_string().contains("m4"), "{err}");
         // a name the fleet does not have: refused when resolving, naming it
-        let err = tree("zz", 1.0).resolve_peers(&module_of).unwrap_err();
+        let err = tree(PeerRef::Named("zz".into()), 1.0)
+            .resolve_peers(&module_of)
+            .unwrap_err();
         assert!(err.to_string().contains("zz"), "{err}");
+    }
+
+    /// Evaluation never looks a name up: a peer left by name (the resolve step skipped) is a
+    /// broken invariant, a debug assertion.
+    #[test]
+    #[cfg(debug_assertions)]
+    #[should_panic(expected = "not resolved to a module")]
+    fn an_unresolved_name_is_not_looked_up() {
+        let p = peers();
+        let c = ctx(&p);
+        let e = env(&c);
+        let _ = Condition::CommsFresherThan {
+            peer: PeerRef::Named("m2".into()),
+            s: 1.0,
+            enabled: true,
+        }
+        .evaluate(&e, &mut Timers::default());
     }
 
     #[test]

@@ -61,7 +61,7 @@ pub(super) fn may_send(
                         DestC::Sender => {
                             for (j, row) in can.iter().enumerate() {
                                 if row[i] {
-                                    dests.push(sys.instances[j].module);
+                                    dests.push(sys.instances[j].binding.module);
                                 }
                             }
                         }

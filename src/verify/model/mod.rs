@@ -198,7 +198,7 @@ impl Model {
         check_limits(&sys, &net)?;
         let mut inst_of_module = [u8::MAX; MAX_SYSTEM_MODULES];
         for (i, b) in sys.instances.iter().enumerate() {
-            inst_of_module[b.module as usize] = i as u8;
+            inst_of_module[b.binding.module as usize] = i as u8;
         }
         let can = may_send(&sys, &inst_of_module);
         let (chans, chan_idx, inbound) = channels(&can)?;
@@ -350,7 +350,7 @@ mod tests {
         let m = model(2, false);
         // Each mover talks to the platform and back; the movers never talk to each other.
         assert_eq!(m.chans.len(), 4);
-        let st = m.sys.instance_of_module(2).unwrap() as u8;
+        let st = m.sys.instance_of_module(crate::types::ModuleId::new(2)).unwrap() as u8;
         assert!(m.chans.iter().all(|&(f, t)| (f == st) != (t == st)));
         assert_eq!(m.inbound[st as usize].len(), 2);
     }

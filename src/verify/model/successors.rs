@@ -51,7 +51,7 @@ impl Model {
                     self.emit(i, Cause::Discard { ch: c }, None, &empty, &s1, &mut f)?;
                     continue;
                 }
-                let from = self.sys.instances[self.chans[c as usize].0 as usize].module;
+                let from = self.sys.instances[self.chans[c as usize].0 as usize].binding.module;
                 let cause = Cause::Recv { ch: c, code };
                 match self.sys.receive_event(i, from, self.wire(code)) {
                     None => self.emit(i, cause, None, &empty, &s1, &mut f)?,
@@ -78,7 +78,7 @@ impl Model {
         };
         match self.chan_idx[i][j] {
             u8::MAX => Err(VerifyError::Internal(Internal::Channel {
-                from: self.sys.modules[self.sys.instances[i].module as usize].clone(),
+                from: self.sys.modules[self.sys.instances[i].module.index()].clone(),
                 to: self.sys.modules[to as usize].clone(),
             })),
             c => Ok(Some(c)),

@@ -61,7 +61,7 @@ impl Model {
             }
             let mods: Vec<u8> = g
                 .iter()
-                .map(|&i| self.sys.instances[i as usize].module)
+                .map(|&i| self.sys.instances[i as usize].binding.module)
                 .collect();
             let a = self.sys.automaton(g[0] as usize);
             let peers_outside =

@@ -68,7 +68,7 @@ fn reach_sets(m: &Model, inst: &[InstLayout]) -> (Sets, HashMap<(usize, usize), 
             evs.clear();
             m.sys.automaton(i).spontaneous_events(&x, &mut evs);
             for &c in &m.inbound[i] {
-                let from = m.sys.instances[m.chans[c as usize].0 as usize].module;
+                let from = m.sys.instances[m.chans[c as usize].0 as usize].binding.module;
                 for code in 1..m.decode.len() as u16 {
                     if m.is_copy(code) {
                         continue; // discarded by the filter, never received
@@ -124,8 +124,8 @@ fn close_under_swaps(m: &Model, inst: &[InstLayout], sets: &mut Sets) {
             for g in &m.groups {
                 for (p, &a) in g.iter().enumerate() {
                     for &b in &g[p + 1..] {
-                        let ma = m.sys.instances[a as usize].module as i8;
-                        let mb = m.sys.instances[b as usize].module as i8;
+                        let ma = m.sys.instances[a as usize].binding.module as i8;
+                        let mb = m.sys.instances[b as usize].binding.module as i8;
                         let mut y = *x;
                         for &v in &m.peer_vars[i] {
                             let val = &mut y.vars[v as usize];

@@ -198,7 +198,7 @@ impl Packed {
 
     /// One line per instance and channel: its bits and what sets them.
     pub fn describe(&self, m: &Model) -> Vec<String> {
-        let name = |i: usize| m.sys.modules[m.sys.instances[i].module as usize].clone();
+        let name = |i: usize| m.sys.modules[m.sys.instances[i].module.index()].clone();
         let mut out = vec![];
         for (i, l) in self.inst.iter().enumerate() {
             out.push(match l.codec {

@@ -187,7 +187,7 @@ impl Packed {
         let mut pos_of_module = [u8::MAX; MAX_SYSTEM_MODULES];
         for (p, &x) in g.iter().enumerate() {
             pos[x as usize] = p as u8;
-            pos_of_module[m.sys.instances[x as usize].module as usize] = p as u8;
+            pos_of_module[m.sys.instances[x as usize].binding.module as usize] = p as u8;
         }
         let n_codes = m.decode.len();
         let code_rot = code_rotations(m, &sym)?;

@@ -24,7 +24,7 @@ impl Packed {
     fn group_layout(&self, m: &Model, gi: usize, g: &[u8]) -> GroupLayout {
         let module_mask = g
             .iter()
-            .fold(0u32, |a, &x| a | 1 << m.sys.instances[x as usize].module);
+            .fold(0u32, |a, &x| a | 1 << m.sys.instances[x as usize].binding.module);
         let layout: Vec<MemberLayout> = g
             .iter()
             .map(|&x| self.member_layout(m, gi, x as usize))
@@ -52,7 +52,7 @@ impl Packed {
         let mut position_of_module = [u8::MAX; MAX_SYSTEM_MODULES];
         for (k, &x) in g.iter().enumerate() {
             position[x as usize] = k as u8;
-            position_of_module[m.sys.instances[x as usize].module as usize] = k as u8;
+            position_of_module[m.sys.instances[x as usize].binding.module as usize] = k as u8;
         }
         let refs = m.outsider_refs[gi]
             .iter()
@@ -84,7 +84,7 @@ impl Packed {
             position_of_module,
             modules: g
                 .iter()
-                .map(|&x| m.sys.instances[x as usize].module)
+                .map(|&x| m.sys.instances[x as usize].binding.module)
                 .collect(),
             fast_perm,
             refs,
@@ -109,7 +109,7 @@ impl Packed {
         for e in &self.peer_vars[x] {
             local_keep &= !(e.mask << e.shift);
         }
-        let me = m.sys.instances[x].module as i16;
+        let me = m.sys.instances[x].binding.module as i16;
         let refs = m.outsider_refs[gi]
             .iter()
             .map(|&(o, v)| {
@@ -154,7 +154,7 @@ impl Packed {
         }
         let mut modules = [0u8; MAX_INST];
         for (k, &x) in g.iter().enumerate() {
-            modules[k] = m.sys.instances[x as usize].module;
+            modules[k] = m.sys.instances[x as usize].binding.module;
         }
         let mut l = Lean {
             n: g.len(),

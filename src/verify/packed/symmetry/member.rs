@@ -157,7 +157,7 @@ impl Packed {
         let mut loc = [0u64; MAX_INST];
         for (new, &old) in perm[..m.n_inst].iter().enumerate() {
             inv[old as usize] = new as u8;
-            map[m.sys.instances[old as usize].module as usize] = m.sys.instances[new].module;
+            map[m.sys.instances[old as usize].module.index()] = m.sys.instances[new].binding.module;
             loc[new] = self.inst[old as usize].field.get(key);
         }
         for (new, &fv) in loc[..m.n_inst].iter().enumerate() {
