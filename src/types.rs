@@ -49,7 +49,10 @@ impl ModuleId {
     /// builds; an index beyond `u32` saturates instead of wrapping).
     #[inline]
     pub fn new(index: usize) -> Self {
-        debug_assert!(u32::try_from(index).is_ok(), "module index {index} beyond u32");
+        debug_assert!(
+            u32::try_from(index).is_ok(),
+            "module index {index} beyond u32"
+        );
         Self(u32::try_from(index).unwrap_or(u32::MAX))
     }
 

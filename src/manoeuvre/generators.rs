@@ -450,7 +450,7 @@ mod tests {
             stamp_s: 0.0,
         };
         let peers = [PeerView {
-            module: 1,
+            module: ModuleId::new(1),
             name: "c",
             state: Some(target),
             lost: false,
@@ -467,7 +467,14 @@ mod tests {
         };
         // Berth 2.1 m astern (−2.1, 0), stand-off at (−4.1, 0); start at (−10, 1).
         let c0 = ctx(0.0, Vec3::new(-10.0, 1.0, 0.0), &peers);
-        let mut g = AssembleGen::new(&c0, 1, target.eta, Vec3::new(-2.1, 0.0, 0.0), &p).unwrap();
+        let mut g = AssembleGen::new(
+            &c0,
+            ModuleId::new(1),
+            target.eta,
+            Vec3::new(-2.1, 0.0, 0.0),
+            &p,
+        )
+        .unwrap();
         assert!((g.standoff() - Vec3::new(-4.1, 0.0, 0.0)).norm() < 1e-12);
         let mut t = 0.0;
         let mut eta = c0.eta;

@@ -438,6 +438,10 @@ impl<P: Clone> Network<P> {
 mod tests {
     use super::*;
 
+    fn m(i: usize) -> ModuleId {
+        ModuleId::new(i)
+    }
+
     fn drain(net: &mut Network<u32>, t: f64) -> Vec<Delivery<u32>> {
         let mut v = Vec::new();
         net.deliver_until(t, &mut v);
@@ -453,7 +457,7 @@ mod tests {
         let mut net = Network::uniform(2, link, 7).unwrap();
         let n = 20_000;
         for i in 0..n {
-            net.send(i as f64 * 0.01, 0, 1, i).unwrap();
+            net.send(i as f64 * 0.01, m(0), m(1), i).unwrap();
         }
         let got = drain(&mut net, 1e9).len() as f64 / n as f64;
         // Binomial std of the delivered fraction: sqrt(0.3*0.7/20000) = 0.0032; 5 sigma = 0.016.
@@ -473,7 +477,7 @@ mod tests {
         };
         let mut net = Network::uniform(3, link, 1).unwrap();
         for i in 0..1000 {
-            net.send(i as f64, 2, 0, i).unwrap();
+            net.send(i as f64, m(2), m(0), i).unwrap();
         }
         let d = drain(&mut net, 1e9);
         assert_eq!(d.len(), 1000);
@@ -491,7 +495,7 @@ mod tests {
             1,
         )
         .unwrap();
-        net2.send(0.0, 0, 1, 9).unwrap();
+        net2.send(0.0, m(0), m(1), 9).unwrap();
         assert!(drain(&mut net2, 0.49).is_empty());
         assert_eq!(drain(&mut net2, 0.5).len(), 1);
     }
@@ -507,7 +511,7 @@ mod tests {
         for fifo in [true, false] {
             let mut net = Network::uniform(2, mk(fifo), 3).unwrap();
             for i in 0..200u32 {
-                net.send(i as f64 * 0.01, 0, 1, i).unwrap();
+                net.send(i as f64 * 0.01, m(0), m(1), i).unwrap();
             }
             let d = drain(&mut net, 1e9);
             let in_order = d.windows(2).all(|w| w[0].payload < w[1].payload);
@@ -530,8 +534,13 @@ mod tests {
         let run = |seed| {
             let mut net = Network::uniform(3, link.clone(), seed).unwrap();
             for i in 0..300u32 {
-                net.send(i as f64 * 0.05, (i % 3) as usize, ((i + 1) % 3) as usize, i)
-                    .unwrap();
+                net.send(
+                    i as f64 * 0.05,
+                    m((i % 3) as usize),
+                    m(((i + 1) % 3) as usize),
+                    i,
+                )
+                .unwrap();
             }
             drain(&mut net, 1e9)
                 .into_iter()
@@ -564,23 +573,23 @@ mod tests {
         let names = vec!["a".to_string(), "b".to_string()];
         let mut net = Network::from_spec(&spec, &names, 0).unwrap();
         assert_eq!(
-            net.send(5.0, 0, 1, 1).unwrap(),
+            net.send(5.0, m(0), m(1), 1).unwrap(),
             SendOutcome::Queued { copies: 1 }
         );
         assert_eq!(
-            net.send(9.7, 0, 1, 2).unwrap(),
+            net.send(9.7, m(0), m(1), 2).unwrap(),
             SendOutcome::Queued { copies: 1 }
         ); // arrives 10.2
         assert_eq!(
-            net.send(15.0, 0, 1, 3).unwrap(),
+            net.send(15.0, m(0), m(1), 3).unwrap(),
             SendOutcome::Dropped(DropReason::Partition)
         );
         assert_eq!(
-            net.send(15.0, 1, 0, 4).unwrap(),
+            net.send(15.0, m(1), m(0), 4).unwrap(),
             SendOutcome::Queued { copies: 1 }
         ); // reverse ok
         assert_eq!(
-            net.send(20.0, 0, 1, 5).unwrap(),
+            net.send(20.0, m(0), m(1), 5).unwrap(),
             SendOutcome::Queued { copies: 1 }
         );
         let got: Vec<u32> = drain(&mut net, 100.0).iter().map(|d| d.payload).collect();
@@ -613,6 +622,6 @@ mod tests {
         .unwrap();
         assert!(e.to_string().contains("latency_s"), "{e}");
         let mut net = Network::<u8>::uniform(2, LinkSpec::default(), 0).unwrap();
-        assert!(net.send(0.0, 0, 5, 1).is_err());
+        assert!(net.send(0.0, m(0), m(5), 1).is_err());
     }
 }

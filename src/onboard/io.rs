@@ -8,7 +8,7 @@ use crate::plant::HullState;
 use crate::plant::sensor::Measurement;
 use crate::protocol::message::{NumberedMessage, Outgoing};
 use crate::protocol::trace::TraceEntry;
-use crate::types::{ModuleId, PeerState, Reference, ResolvedCommand, SupervisorEvent};
+use crate::types::{ModuleId, PeerState, Reference, ResolvedCommand, SpecId, SupervisorEvent};
 
 /// What a module sends to another: a protocol message or its state broadcast.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -94,8 +94,8 @@ pub struct Status {
     pub estimate: HullState,
     /// The (blended) set point η_d, η̇_d, η̈_d.
     pub reference: Reference,
-    /// Library index of the active manoeuvre spec.
-    pub spec: usize,
+    /// The active manoeuvre spec.
+    pub spec: SpecId,
     /// Coordinated coupling on (the module is part of the formation).
     pub coordinated: bool,
     /// Formation rotation θ (rad).
@@ -131,7 +131,7 @@ impl Default for Outputs {
             status: Status {
                 estimate: HullState::default(),
                 reference: Reference::default(),
-                spec: 0,
+                spec: SpecId::from_index(0),
                 coordinated: false,
                 rotation_rad: 0.0,
                 tau_command: Vec3::zeros(),

@@ -412,12 +412,12 @@ pub(crate) fn build_hull(r: &Resolved, i: ModuleId) -> Result<Hull, SimError> {
     let waves = match &w.waves {
         None => None,
         Some(spec) => Some(
-            WaveMotion::new(spec, sub_seed(w.seed, i.index(), source::WAVES)).map_err(|source| {
-                SimError::Estimation {
+            WaveMotion::new(spec, sub_seed(w.seed, i.index(), source::WAVES)).map_err(
+                |source| SimError::Estimation {
                     module: m.name.clone(),
                     source,
-                }
-            })?,
+                },
+            )?,
         ),
     };
     Hull::new(

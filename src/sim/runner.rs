@@ -193,7 +193,7 @@ fn step_module(
     let applied = Applied {
         command: io.powered.then_some(&io.out.actuator),
         reference_eta: st.reference.eta,
-        spec: st.spec as u16,
+        spec: st.spec.index() as u16,
         rotation_rad: st.rotation_rad,
         record_stats: io.powered,
     };
@@ -442,7 +442,8 @@ impl Simulation {
                         io.powered = false;
                         io.out.messages.clear();
                         io.incoming.clear();
-                        self.lost_notices.push((self.t + self.lost_after_s, ModuleId::new(i)));
+                        self.lost_notices
+                            .push((self.t + self.lost_after_s, ModuleId::new(i)));
                     }
                     OnboardPart::PowerLoss => {}
                 }
@@ -603,7 +604,12 @@ impl Simulation {
                 }
                 let (st, c) = self.stacks[i].broadcast(self.t);
                 for &(j, _) in &self.formation.neighbours[i] {
-                    net.send(self.t, ModuleId::new(i), ModuleId::new(j), Payload::State(st, c))?;
+                    net.send(
+                        self.t,
+                        ModuleId::new(i),
+                        ModuleId::new(j),
+                        Payload::State(st, c),
+                    )?;
                 }
             }
         }

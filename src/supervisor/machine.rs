@@ -629,7 +629,7 @@ impl Hsm {
             coupling: false,
             formation_rotation_rad: self.theta,
             kind: self.active_kind,
-            spec: self.resolve(m.spec),
+            spec: SpecId::from_index(self.resolve(m.spec)),
             blending,
         };
     }

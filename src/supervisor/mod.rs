@@ -21,7 +21,9 @@ pub use crate::manoeuvre::transitions::{
 };
 
 use crate::manoeuvre::{ManoeuvreContext, ManoeuvreError, ManoeuvreLibrary};
-use crate::types::{ManoeuvreKind, Reference, ResolvedCommand, SupervisorEvent, SwitchCause};
+use crate::types::{
+    ManoeuvreKind, Reference, ResolvedCommand, SpecId, SupervisorEvent, SwitchCause,
+};
 use machine::{Event, Hsm, StepCtx};
 use serde::{Deserialize, Serialize};
 use statig::prelude::*;
@@ -41,8 +43,8 @@ pub struct Setpoint {
     pub formation_rotation_rad: f64,
     /// Kind of the active manoeuvre.
     pub kind: ManoeuvreKind,
-    /// Library index of the active spec (name: [`Supervisor::active`]).
-    pub spec: usize,
+    /// The active spec (name: [`Supervisor::active`]).
+    pub spec: SpecId,
     /// True while a blend from the previous manoeuvre is in progress.
     pub blending: bool,
 }
@@ -242,7 +244,7 @@ impl Supervisor {
                 coupling: false,
                 formation_rotation_rad: 0.0,
                 kind: ManoeuvreKind::Off,
-                spec: 0,
+                spec: SpecId::from_index(0),
                 blending: false,
             },
             error: None,

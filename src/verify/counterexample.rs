@@ -246,7 +246,9 @@ pub(crate) fn path_step(
             .sys
             .receive_event(
                 i,
-                m.sys.instances[m.chans[ch as usize].0 as usize].binding.module,
+                m.sys.instances[m.chans[ch as usize].0 as usize]
+                    .binding
+                    .module,
                 m.wire(code),
             )
             .is_some(),

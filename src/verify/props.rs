@@ -638,7 +638,7 @@ impl CompileContext<'_> {
                         env.push((var.clone(), i));
                         let mname = self.m.sys.modules
                             [self.m.sys.instances[i as usize].module.index()]
-                            .clone();
+                        .clone();
                         let l = if label.is_empty() {
                             mname
                         } else {

@@ -32,7 +32,7 @@ fn a_node_builds_one_stack_and_the_world_none() {
             let setup = set_up(&loaded, name).unwrap();
             assert_eq!(stacks_built() - before, 1, "{file}: node {name}");
             assert_eq!(setup.me, i);
-            assert_eq!(setup.stack.module(), i);
+            assert_eq!(setup.stack.module(), crate::types::ModuleId::new(i));
         }
         let before = stacks_built();
         let a = assemble(&loaded).unwrap();

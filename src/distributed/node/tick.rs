@@ -188,8 +188,13 @@ impl NodeHost<'_> {
                 if (k + 1).is_multiple_of(*every) {
                     let (st, c) = self.stack.broadcast(t1);
                     for &j in &self.neighbours {
-                        net.send(t1, ModuleId::new(self.me), ModuleId::new(j), Payload::State(st, c))
-                            .map_err(SimError::Network)?;
+                        net.send(
+                            t1,
+                            ModuleId::new(self.me),
+                            ModuleId::new(j),
+                            Payload::State(st, c),
+                        )
+                        .map_err(SimError::Network)?;
                     }
                     net.deliver_until(f64::INFINITY, &mut self.sends);
                     self.link
@@ -240,7 +245,7 @@ impl NodeHost<'_> {
             tick: k,
             actuator: to_wire(&self.out.actuator),
             reference_eta: st.reference.eta,
-            spec: st.spec as u16,
+            spec: st.spec.index() as u16,
             rotation_rad: st.rotation_rad,
             // the link's counts, lent to the command and taken back once it is sealed
             sent_to: std::mem::take(&mut self.link.sent_to),

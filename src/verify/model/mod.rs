@@ -350,7 +350,10 @@ mod tests {
         let m = model(2, false);
         // Each mover talks to the platform and back; the movers never talk to each other.
         assert_eq!(m.chans.len(), 4);
-        let st = m.sys.instance_of_module(crate::types::ModuleId::new(2)).unwrap() as u8;
+        let st = m
+            .sys
+            .instance_of_module(crate::types::ModuleId::new(2))
+            .unwrap() as u8;
         assert!(m.chans.iter().all(|&(f, t)| (f == st) != (t == st)));
         assert_eq!(m.inbound[st as usize].len(), 2);
     }

@@ -51,7 +51,9 @@ impl Model {
                     self.emit(i, Cause::Discard { ch: c }, None, &empty, &s1, &mut f)?;
                     continue;
                 }
-                let from = self.sys.instances[self.chans[c as usize].0 as usize].binding.module;
+                let from = self.sys.instances[self.chans[c as usize].0 as usize]
+                    .binding
+                    .module;
                 let cause = Cause::Recv { ch: c, code };
                 match self.sys.receive_event(i, from, self.wire(code)) {
                     None => self.emit(i, cause, None, &empty, &s1, &mut f)?,

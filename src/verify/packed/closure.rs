@@ -68,7 +68,9 @@ fn reach_sets(m: &Model, inst: &[InstLayout]) -> (Sets, HashMap<(usize, usize), 
             evs.clear();
             m.sys.automaton(i).spontaneous_events(&x, &mut evs);
             for &c in &m.inbound[i] {
-                let from = m.sys.instances[m.chans[c as usize].0 as usize].binding.module;
+                let from = m.sys.instances[m.chans[c as usize].0 as usize]
+                    .binding
+                    .module;
                 for code in 1..m.decode.len() as u16 {
                     if m.is_copy(code) {
                         continue; // discarded by the filter, never received

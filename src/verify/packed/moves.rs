@@ -124,7 +124,9 @@ impl Packed {
             return Ok(known);
         }
         let c = m.inbound[i][k];
-        let from = m.sys.instances[m.chans[c as usize].0 as usize].binding.module;
+        let from = m.sys.instances[m.chans[c as usize].0 as usize]
+            .binding
+            .module;
         let mv = match m.sys.receive_event(i, from, m.wire(code)) {
             None => {
                 let inst = self.decode_local(i, self.raw_of(i, loc));

@@ -275,7 +275,10 @@ fn canon_sorts_movers_and_remaps_identities() {
     let m = model(2, 2, true);
     let p = Packed::new(&m).unwrap();
     assert_eq!(m.groups, vec![vec![0u8, 1]]);
-    let st = m.sys.instance_of_module(crate::types::ModuleId::new(2)).unwrap();
+    let st = m
+        .sys
+        .instance_of_module(crate::types::ModuleId::new(2))
+        .unwrap();
     let blocked = m.sys.automaton(st).var_id("blocked_for").unwrap().index();
     // moving1 (module 0) in Approach, moving2 in Indep, station Blocked for moving1 (its
     // lease running).

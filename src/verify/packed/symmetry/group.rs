@@ -22,9 +22,9 @@ impl Packed {
 
     /// The layout of group `gi` (members `g`).
     fn group_layout(&self, m: &Model, gi: usize, g: &[u8]) -> GroupLayout {
-        let module_mask = g
-            .iter()
-            .fold(0u32, |a, &x| a | 1 << m.sys.instances[x as usize].binding.module);
+        let module_mask = g.iter().fold(0u32, |a, &x| {
+            a | 1 << m.sys.instances[x as usize].binding.module
+        });
         let layout: Vec<MemberLayout> = g
             .iter()
             .map(|&x| self.member_layout(m, gi, x as usize))

@@ -348,7 +348,9 @@ impl ProtocolTimed<'_> {
                 )?;
                 continue;
             }
-            let from = self.m.sys.instances[self.m.chans[c as usize].0 as usize].binding.module;
+            let from = self.m.sys.instances[self.m.chans[c as usize].0 as usize]
+                .binding
+                .module;
             let ev = self.m.sys.receive_event(i, from, self.m.wire(code));
             self.step(
                 f,
