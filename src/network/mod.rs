@@ -25,7 +25,7 @@ use serde::{Deserialize, Serialize};
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
-use crate::types::ModuleIndex;
+use crate::types::ModuleId;
 
 /// A network configuration error (names the offending value).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -49,7 +49,7 @@ pub enum NetworkError {
     #[error("module index {index} out of range (network has {n} modules)")]
     BadIndex {
         /// The index used.
-        index: ModuleIndex,
+        index: ModuleId,
         /// Number of modules.
         n: usize,
     },
@@ -193,9 +193,9 @@ pub struct Delivery<P> {
     /// Send time (s).
     pub sent_s: f64,
     /// Sender.
-    pub from: ModuleIndex,
+    pub from: ModuleId,
     /// Receiver.
-    pub to: ModuleIndex,
+    pub to: ModuleId,
     /// Global send sequence number (the tie-break).
     pub seq: u64,
     /// True for the second copy of a duplicated message.
@@ -245,9 +245,9 @@ impl<P> Ord for Queued<P> {
 
 /// The seed of sender `from`'s random stream (SplitMix64 finaliser over the network seed and
 /// the index).
-pub fn sender_seed(seed: u64, from: ModuleIndex) -> u64 {
+pub fn sender_seed(seed: u64, from: ModuleId) -> u64 {
     let mut z = seed
-        ^ (from as u64)
+        ^ (from.index() as u64)
             .wrapping_add(1)
             .wrapping_mul(0x9E37_79B9_7F4A_7C15);
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
@@ -276,7 +276,7 @@ impl<P: Clone> Network<P> {
             last_delivery: vec![f64::NEG_INFINITY; n * n],
             queue: BinaryHeap::new(),
             rngs: (0..n)
-                .map(|from| ChaCha8Rng::seed_from_u64(sender_seed(seed, from)))
+                .map(|from| ChaCha8Rng::seed_from_u64(sender_seed(seed, ModuleId::new(from))))
                 .collect(),
             seq: 0,
             stats: NetworkStats::default(),
@@ -297,7 +297,7 @@ impl<P: Clone> Network<P> {
                 .ok_or_else(|| NetworkError::UnknownModule(name.to_string()))
         };
         for o in &spec.links {
-            let (a, b) = (idx(&o.from)?, idx(&o.to)?);
+            let (a, b) = (ModuleId::new(idx(&o.from)?), ModuleId::new(idx(&o.to)?));
             o.link.validate(&format!("{} -> {}", o.from, o.to))?;
             net.set_link(a, b, o.link.clone())?;
             if o.both_ways {
@@ -310,19 +310,19 @@ impl<P: Clone> Network<P> {
     /// Replace the parameters of link `from → to`.
     pub fn set_link(
         &mut self,
-        from: ModuleIndex,
-        to: ModuleIndex,
+        from: ModuleId,
+        to: ModuleId,
         link: LinkSpec,
     ) -> Result<(), NetworkError> {
         self.check(from)?;
         self.check(to)?;
         link.validate(&format!("{from} -> {to}"))?;
-        self.links[from * self.n + to] = link;
+        self.links[from.index() * self.n + to.index()] = link;
         Ok(())
     }
 
-    fn check(&self, i: ModuleIndex) -> Result<(), NetworkError> {
-        if i < self.n {
+    fn check(&self, i: ModuleId) -> Result<(), NetworkError> {
+        if i.index() < self.n {
             Ok(())
         } else {
             Err(NetworkError::BadIndex {
@@ -333,8 +333,9 @@ impl<P: Clone> Network<P> {
     }
 
     /// The parameters of link `from → to`.
-    pub fn link(&self, from: ModuleIndex, to: ModuleIndex) -> Option<&LinkSpec> {
-        (from < self.n && to < self.n).then(|| &self.links[from * self.n + to])
+    pub fn link(&self, from: ModuleId, to: ModuleId) -> Option<&LinkSpec> {
+        (from.index() < self.n && to.index() < self.n)
+            .then(|| &self.links[from.index() * self.n + to.index()])
     }
 
     /// Number of modules.
@@ -356,17 +357,17 @@ impl<P: Clone> Network<P> {
     pub fn send(
         &mut self,
         t_s: f64,
-        from: ModuleIndex,
-        to: ModuleIndex,
+        from: ModuleId,
+        to: ModuleId,
         payload: P,
     ) -> Result<SendOutcome, NetworkError> {
         self.check(from)?;
         self.check(to)?;
         self.stats.sent += 1;
-        let li = from * self.n + to;
+        let li = from.index() * self.n + to.index();
         // Draw all random numbers unconditionally, in a fixed order, so that one link's
         // parameters do not shift another link's random stream differently per branch.
-        let rng = &mut self.rngs[from];
+        let rng = &mut self.rngs[from.index()];
         let u_loss: f64 = rng.random();
         let u_dup: f64 = rng.random();
         let u_j1: f64 = rng.random();
@@ -423,7 +424,7 @@ impl<P: Clone> Network<P> {
                 break;
             }
             let Some(q) = self.queue.pop() else { break };
-            if self.links[q.d.from * self.n + q.d.to].partitioned(q.d.t_s) {
+            if self.links[q.d.from.index() * self.n + q.d.to.index()].partitioned(q.d.t_s) {
                 self.stats.dropped += 1;
                 continue;
             }
@@ -436,6 +437,10 @@ impl<P: Clone> Network<P> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn m(i: usize) -> ModuleId {
+        ModuleId::new(i)
+    }
 
     fn drain(net: &mut Network<u32>, t: f64) -> Vec<Delivery<u32>> {
         let mut v = Vec::new();
@@ -452,7 +457,7 @@ mod tests {
         let mut net = Network::uniform(2, link, 7).unwrap();
         let n = 20_000;
         for i in 0..n {
-            net.send(i as f64 * 0.01, 0, 1, i).unwrap();
+            net.send(i as f64 * 0.01, m(0), m(1), i).unwrap();
         }
         let got = drain(&mut net, 1e9).len() as f64 / n as f64;
         // Binomial std of the delivered fraction: sqrt(0.3*0.7/20000) = 0.0032; 5 sigma = 0.016.
@@ -472,7 +477,7 @@ mod tests {
         };
         let mut net = Network::uniform(3, link, 1).unwrap();
         for i in 0..1000 {
-            net.send(i as f64, 2, 0, i).unwrap();
+            net.send(i as f64, m(2), m(0), i).unwrap();
         }
         let d = drain(&mut net, 1e9);
         assert_eq!(d.len(), 1000);
@@ -490,7 +495,7 @@ mod tests {
             1,
         )
         .unwrap();
-        net2.send(0.0, 0, 1, 9).unwrap();
+        net2.send(0.0, m(0), m(1), 9).unwrap();
         assert!(drain(&mut net2, 0.49).is_empty());
         assert_eq!(drain(&mut net2, 0.5).len(), 1);
     }
@@ -506,7 +511,7 @@ mod tests {
         for fifo in [true, false] {
             let mut net = Network::uniform(2, mk(fifo), 3).unwrap();
             for i in 0..200u32 {
-                net.send(i as f64 * 0.01, 0, 1, i).unwrap();
+                net.send(i as f64 * 0.01, m(0), m(1), i).unwrap();
             }
             let d = drain(&mut net, 1e9);
             let in_order = d.windows(2).all(|w| w[0].payload < w[1].payload);
@@ -529,8 +534,13 @@ mod tests {
         let run = |seed| {
             let mut net = Network::uniform(3, link.clone(), seed).unwrap();
             for i in 0..300u32 {
-                net.send(i as f64 * 0.05, (i % 3) as usize, ((i + 1) % 3) as usize, i)
-                    .unwrap();
+                net.send(
+                    i as f64 * 0.05,
+                    m((i % 3) as usize),
+                    m(((i + 1) % 3) as usize),
+                    i,
+                )
+                .unwrap();
             }
             drain(&mut net, 1e9)
                 .into_iter()
@@ -563,23 +573,23 @@ mod tests {
         let names = vec!["a".to_string(), "b".to_string()];
         let mut net = Network::from_spec(&spec, &names, 0).unwrap();
         assert_eq!(
-            net.send(5.0, 0, 1, 1).unwrap(),
+            net.send(5.0, m(0), m(1), 1).unwrap(),
             SendOutcome::Queued { copies: 1 }
         );
         assert_eq!(
-            net.send(9.7, 0, 1, 2).unwrap(),
+            net.send(9.7, m(0), m(1), 2).unwrap(),
             SendOutcome::Queued { copies: 1 }
         ); // arrives 10.2
         assert_eq!(
-            net.send(15.0, 0, 1, 3).unwrap(),
+            net.send(15.0, m(0), m(1), 3).unwrap(),
             SendOutcome::Dropped(DropReason::Partition)
         );
         assert_eq!(
-            net.send(15.0, 1, 0, 4).unwrap(),
+            net.send(15.0, m(1), m(0), 4).unwrap(),
             SendOutcome::Queued { copies: 1 }
         ); // reverse ok
         assert_eq!(
-            net.send(20.0, 0, 1, 5).unwrap(),
+            net.send(20.0, m(0), m(1), 5).unwrap(),
             SendOutcome::Queued { copies: 1 }
         );
         let got: Vec<u32> = drain(&mut net, 100.0).iter().map(|d| d.payload).collect();
@@ -612,6 +622,6 @@ mod tests {
         .unwrap();
         assert!(e.to_string().contains("latency_s"), "{e}");
         let mut net = Network::<u8>::uniform(2, LinkSpec::default(), 0).unwrap();
-        assert!(net.send(0.0, 0, 5, 1).is_err());
+        assert!(net.send(0.0, m(0), m(5), 1).is_err());
     }
 }
