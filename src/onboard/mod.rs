@@ -226,7 +226,7 @@ impl Default for PeerSlot {
     fn default() -> Self {
         Self {
             neighbour: Neighbour {
-                module: ModuleIndex::MAX,
+                module: ModuleId::MAX,
                 name: String::new(),
                 delta: Vec3::zeros(),
             },
