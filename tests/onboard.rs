@@ -58,7 +58,10 @@ fn steady_state_steps_do_not_allocate() {
         2_000,
         "fig9 after docking (coordinated DP)",
     );
-    assert_eq!(sim.protocol_state(1), Some("Coord"));
+    assert_eq!(
+        sim.protocol_state(flotilla::types::ModuleId::new(1)),
+        Some("Coord")
+    );
     // the counter is live: a run from the start allocates (switches, trace entries)
     let mut sim = Simulation::new(scenario("examples/scenarios/fig9_docking.ron", &[])).unwrap();
     let before = counting::count();

@@ -187,7 +187,7 @@ use flotilla::protocol::engine::{
     TriggerRecord,
 };
 use flotilla::protocol::semantics::{InstanceSpec, System};
-use flotilla::types::SupervisorEvent;
+use flotilla::types::{ModuleId, SupervisorEvent};
 use std::collections::BTreeMap;
 
 /// The shipped manoeuvre library (what the mock supervisor's events name).
@@ -255,7 +255,7 @@ fn run(
     let mut net: Network<NumberedMessage> = Network::uniform(n, link, seed).unwrap();
     let mut out = StepOutput::default();
     let mut delivered: Vec<Delivery<NumberedMessage>> = vec![];
-    let mut completes: Vec<(f64, usize)> = vec![];
+    let mut completes: Vec<(f64, ModuleId)> = vec![];
     let steps = (t_end / 0.1).round() as usize;
     for k in 0..=steps {
         let t = k as f64 * 0.1;
@@ -270,10 +270,10 @@ fn run(
                 true
             }
         });
-        let op: Vec<(usize, String)> = ops
+        let op: Vec<(ModuleId, String)> = ops
             .iter()
             .filter(|o| (o.0 - t).abs() < 0.05)
-            .map(|o| (o.1, o.2.to_string()))
+            .map(|o| (ModuleId::new(o.1), o.2.to_string()))
             .collect();
         engine.step(
             t,
@@ -305,10 +305,10 @@ fn run(
 
 /// Nobody is in Approach/Join unless the station is blocked for it; at most one is.
 fn check_invariants(e: &Engine, n: usize) {
-    let blocked = e.var_of(0, "blocked_for").unwrap();
+    let blocked = e.var_of(ModuleId::new(0), "blocked_for").unwrap();
     let mut active = 0;
     for m in 1..n {
-        let s = e.state_of(m).unwrap();
+        let s = e.state_of(ModuleId::new(m)).unwrap();
         if s == "Approach" || s == "Join" {
             active += 1;
             assert_eq!(
@@ -350,8 +350,8 @@ fn nominal_docking_follows_the_handshake() {
         Some(20.0),
         40.0,
     );
-    assert_eq!(r.engine.state_of(0), Some("Coord"));
-    assert_eq!(r.engine.state_of(1), Some("Coord"));
+    assert_eq!(r.engine.state_of(ModuleId::new(0)), Some("Coord"));
+    assert_eq!(r.engine.state_of(ModuleId::new(1)), Some("Coord"));
     assert_eq!(
         sent_messages(&r.trace),
         [
@@ -390,8 +390,8 @@ fn refused_request_returns_the_mover_to_indep() {
         Some(20.0),
         12.0,
     );
-    assert_eq!(r.engine.state_of(1), Some("Approach"));
-    assert_eq!(r.engine.state_of(2), Some("Indep"));
+    assert_eq!(r.engine.state_of(ModuleId::new(1)), Some("Approach"));
+    assert_eq!(r.engine.state_of(ModuleId::new(2)), Some("Indep"));
     let s = sent_messages(&r.trace);
     assert!(s.contains(&"centre>right:Refuse".to_string()), "{s:?}");
     insta::assert_ron_snapshot!("refused_request", r.trace);
@@ -415,8 +415,8 @@ fn time_out_aborts_when_station_never_available() {
     assert_eq!(requests, 1, "{s:?}");
     assert!(s.contains(&"left>centre:Abort".to_string()));
     assert!(s.contains(&"centre>left:AbortAck".to_string()));
-    assert_eq!(r.engine.state_of(1), Some("Indep"));
-    assert_eq!(r.engine.state_of(0), Some("Indep"));
+    assert_eq!(r.engine.state_of(ModuleId::new(1)), Some("Indep"));
+    assert_eq!(r.engine.state_of(ModuleId::new(0)), Some("Indep"));
     // Wait -> Abort exactly one wait_t (5 s) after the request (t = 2 + 5 = 7 s).
     let abort_t = r
         .trace
@@ -453,8 +453,8 @@ fn lossy_link_docks_with_retries() {
         .filter(|e| matches!(e.event, TraceEvent::Dropped { .. }))
         .count();
     assert!(dropped > 0, "seed should lose something");
-    assert_eq!(r.engine.state_of(0), Some("Coord"));
-    assert_eq!(r.engine.state_of(1), Some("Coord"));
+    assert_eq!(r.engine.state_of(ModuleId::new(0)), Some("Coord"));
+    assert_eq!(r.engine.state_of(ModuleId::new(1)), Some("Coord"));
     insta::assert_ron_snapshot!("lossy_docking", r.trace);
 }
 
@@ -483,7 +483,10 @@ fn lossy_runs_never_get_stuck() {
             Some(20.0),
             150.0,
         );
-        let (s, m) = (r.engine.state_of(0).unwrap(), r.engine.state_of(1).unwrap());
+        let (s, m) = (
+            r.engine.state_of(ModuleId::new(0)).unwrap(),
+            r.engine.state_of(ModuleId::new(1)).unwrap(),
+        );
         match (s, m) {
             ("Coord", "Coord") => docked += 1,
             ("AvailableToJoin", "Indep") => {}
@@ -563,7 +566,7 @@ fn duplicating_reordering_links_reach_the_automata_as_lossy_fifo_links() {
                 "seed {seed}: {to} saw {seen} messages from {from}, which sent {sent}"
             );
         }
-        if (1..3).all(|m| r.engine.state_of(m) == Some("Coord")) {
+        if (1..3).all(|m| r.engine.state_of(ModuleId::new(m)) == Some("Coord")) {
             docked += 1;
         }
     }
@@ -593,7 +596,13 @@ fn the_duplicate_filter_discards_repeats_and_forgets_a_lost_sender() {
     let mut trace = vec![];
     let mut discarded = |station: &mut ProtocolInstance, number| {
         trace.clear();
-        station.receive(1.0, 1, numbered(number), &mut out, &mut trace);
+        station.receive(
+            1.0,
+            ModuleId::new(1),
+            numbered(number),
+            &mut out,
+            &mut trace,
+        );
         matches!(
             trace.as_slice(),
             [TraceEntry {
@@ -609,7 +618,12 @@ fn the_duplicate_filter_discards_repeats_and_forgets_a_lost_sender() {
     assert!(discarded(&mut station, 3));
     assert!(!discarded(&mut station, 6));
     // declared lost: a restarted sender numbering from 1 again is heard
-    station.lost(2.0, 1, &mut StepOutput::default(), &mut vec![]);
+    station.lost(
+        2.0,
+        ModuleId::new(1),
+        &mut StepOutput::default(),
+        &mut vec![],
+    );
     assert!(!discarded(&mut station, 1));
 }
 
@@ -621,23 +635,23 @@ fn the_engine_offers_lost_events_in_the_instances_order() {
     let mut e = Engine::new(sys.clone(), &library);
     let mut out = StepOutput::default();
     // left asks to dock (its Request is never delivered): Indep -> Wait
-    let dock = [(1, "dock".to_string())];
+    let dock = [(ModuleId::new(1), "dock".to_string())];
     let first = StepInput {
         operator: &dock,
         ..StepInput::default()
     };
     e.step(0.0, &first, &NoConditions, &mut out);
-    assert_eq!(e.state_of(1), Some("Wait"));
+    assert_eq!(e.state_of(ModuleId::new(1)), Some("Wait"));
     // In one step the station is declared lost to left and left is told to dock again: lost
     // modules come before operator commands, so Wait -> Indep on Lost, then Indep -> Wait.
-    let lost = [(1, 0)];
+    let lost = [(ModuleId::new(1), ModuleId::new(0))];
     let second = StepInput {
         operator: &dock,
         lost: &lost,
         ..StepInput::default()
     };
     e.step(1.0, &second, &NoConditions, &mut out);
-    assert_eq!(e.state_of(1), Some("Wait"));
+    assert_eq!(e.state_of(ModuleId::new(1)), Some("Wait"));
     let at_1: Vec<_> = e
         .trace()
         .iter()
@@ -678,9 +692,9 @@ fn the_engine_offers_lost_events_in_the_instances_order() {
     let sys = std::sync::Arc::new(sys);
     let mut left = ProtocolInstance::all(&sys, &library).remove(1);
     let mut trace = vec![];
-    for (t, lost) in [(0.0, &[][..]), (1.0, &[0][..])] {
+    for (t, lost) in [(0.0, &[][..]), (1.0, &[ModuleId::new(0)][..])] {
         let inputs = InstanceInputs {
-            received: std::iter::empty::<(usize, NumberedMessage)>(),
+            received: std::iter::empty::<(ModuleId, NumberedMessage)>(),
             lost: lost.iter().copied(),
             supervisor: std::iter::empty::<&SupervisorEvent>(),
             operator: ["dock"],
@@ -724,9 +738,9 @@ fn two_competing_movers_one_granted_then_the_other() {
     assert_eq!(first_grants.len(), 1, "{s:?}");
     assert!(s.iter().any(|x| x.ends_with(":Refuse")), "{s:?}");
     // The refused one asks again later and docks too (the station is available from Coord).
-    assert_eq!(r.engine.state_of(0), Some("Coord"));
-    assert_eq!(r.engine.state_of(1), Some("Coord"));
-    assert_eq!(r.engine.state_of(2), Some("Coord"));
+    assert_eq!(r.engine.state_of(ModuleId::new(0)), Some("Coord"));
+    assert_eq!(r.engine.state_of(ModuleId::new(1)), Some("Coord"));
+    assert_eq!(r.engine.state_of(ModuleId::new(2)), Some("Coord"));
     // Nobody is told Welcome unless the station was blocked for it (checked every step too).
     insta::assert_ron_snapshot!("competing_movers", r.trace);
 }

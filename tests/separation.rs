@@ -123,7 +123,8 @@ fn the_supervisors_refusal_reason_reaches_the_protocol_trace() {
     )
     .unwrap();
     let sys = flotilla::verify::build_system(automata, 1).unwrap();
-    let mover = sys.modules.iter().position(|m| m == "moving1").unwrap();
+    let mover =
+        flotilla::types::ModuleId::new(sys.modules.iter().position(|m| m == "moving1").unwrap());
     let library = flotilla::sim::library::manoeuvres(
         &flotilla::sim::scenario::ManoeuvreSource::Builtin,
         Path::new(""),

@@ -121,7 +121,7 @@ impl World {
             s.heading_rad = self.frame0 + self.last.map_or(0.0, |l| l.formation_rotation_rad);
         }
         let peers = [PeerView {
-            module: 1,
+            module: flotilla::types::ModuleId::new(1),
             name: "c",
             state: self.peer,
             lost: false,
@@ -142,7 +142,13 @@ impl World {
             .iter()
             .map(|c| {
                 sup.library()
-                    .resolve(c, |n| Some(if n == "c" { 1 } else { 99 }))
+                    .resolve(c, |n| {
+                        Some(flotilla::types::ModuleId::new(if n == "c" {
+                            1
+                        } else {
+                            99
+                        }))
+                    })
                     .map_err(SupervisorError::InvalidCommand)
             })
             .collect::<Result<_, _>>()?;
@@ -500,7 +506,7 @@ fn setpoint_flags_follow_the_hierarchy() {
     let sp = w.step(&mut s, &[cmd("coordinated_dp")]).unwrap();
     assert!(sp.thrust_enabled && sp.coupling && sp.kind == ManoeuvreKind::CoordinatedDp);
     assert!(sp.blending);
-    assert_eq!(s.library().get(sp.spec).spec.name, "coordinated_dp");
+    assert_eq!(s.library().name(sp.spec), "coordinated_dp");
 }
 
 #[test]

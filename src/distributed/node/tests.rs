@@ -49,7 +49,7 @@ fn the_initial_exchange_is_what_the_neighbours_stacks_broadcast() {
     let r = resolve(&loaded).unwrap();
     assert!(r.protocol.is_none());
     for (j, m) in r.modules.iter().enumerate() {
-        let stack = build_stack(&r, j).unwrap();
+        let stack = build_stack(&r, crate::types::ModuleId::new(j)).unwrap();
         assert_eq!(stack.broadcast(0.0), m.initial_broadcast(), "module {j}");
     }
     let setup = set_up(&loaded, &r.formation.names[0]).unwrap();
