@@ -679,7 +679,7 @@ mod tests {
             assert_eq!(format!("{by_module:?}"), format!("{named:?}"));
             assert_eq!(by_module.render(), named.render());
             if let Some(s) = by_module.explain(&e, &t1).unwrap() {
-                assert!(s.contains("peer: \"m2\""), "{s}");
+                assert!(s.contains("peer: Named(\"m2\")"), "{s}");
             }
         }
         // a module of the fleet that is not among this module's peers: an error naming it
