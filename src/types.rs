@@ -81,7 +81,7 @@ impl ModuleId {
 
 impl From<u8> for ModuleId {
     /// The module a protocol binding names (a system binds at most
-    /// [`crate::protocol::ir::MAX_SYSTEM_MODULES`] modules, by `u8`).
+    /// [`crate::protocol::semantics::MAX_SYSTEM_MODULES`] modules, by `u8`).
     fn from(m: u8) -> Self {
         Self(u32::from(m))
     }
