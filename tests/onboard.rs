@@ -68,6 +68,66 @@ fn steady_state_steps_do_not_allocate() {
     assert!(counting::count() > before);
 }
 
+/// A protocol step that fires a transition (an operator command: a send, a timer started)
+/// and one that ignores an event record them by id: neither allocates (the names are rendered
+/// by the host, at the edge).
+#[test]
+fn a_traced_protocol_step_does_not_allocate() {
+    use flotilla::onboard::{Inputs, Outputs};
+    use flotilla::protocol::instance::OperatorCommand;
+    use flotilla::protocol::trace::{TraceEvent, TriggerRecord};
+    // fig9 until 4 s (m1 asks to dock at 5 s); then m1's stack is stepped by hand
+    let mut sim = Simulation::new(scenario("examples/scenarios/fig9_docking.ron", &[])).unwrap();
+    while sim.t < 4.0 {
+        sim.step().unwrap();
+    }
+    let (t0, dt) = (sim.t, sim.loaded.scenario.dt_s.get());
+    let (mut hulls, mut stacks) = sim.into_parts();
+    let (hull, stack) = (&mut hulls[0], &mut stacks[0]);
+    let sys = stack.protocol().unwrap().system().clone();
+    assert_eq!(stack.protocol_state(), Some("Indep"));
+    let dock = [OperatorCommand::resolve(&sys, 0, "dock")];
+    assert!(matches!(dock[0], OperatorCommand::Known(_)));
+    let mut out = Outputs::default();
+    let mut k = 0;
+    let mut step = |operator: &[OperatorCommand], out: &mut Outputs| {
+        let t = t0 + k as f64 * dt;
+        k += 1;
+        let measurement = hull.sense(t, dt).unwrap();
+        let inputs = Inputs {
+            measurement,
+            feedback: hull.feedback(),
+            operator,
+            ..Inputs::default()
+        };
+        let before = counting::count();
+        stack.step(t, &inputs, out).unwrap();
+        counting::count() - before
+    };
+    for _ in 0..100 {
+        assert_eq!(step(&[], &mut out), 0, "a steady step allocates");
+    }
+    // Indep -> Wait: Request sent, wait_t started
+    assert_eq!(step(&dock, &mut out), 0, "a step that fires a transition allocates");
+    assert_eq!(out.messages.len(), 1);
+    let mut entries = vec![];
+    out.trace.drain_into(&sys, &mut entries);
+    assert!(
+        matches!(&entries[..], [e] if matches!(&e.event, TraceEvent::Transition { from, to, sent, .. }
+            if from == "Indep" && to == "Wait" && sent.len() == 1 && sent[0].message == "Request")),
+        "{entries:?}"
+    );
+    // `dock` again in Wait: ignored
+    assert_eq!(step(&dock, &mut out), 0, "a step that ignores an event allocates");
+    entries.clear();
+    out.trace.drain_into(&sys, &mut entries);
+    assert!(
+        matches!(&entries[..], [e] if matches!(&e.event, TraceEvent::Ignored { state, trigger }
+            if state == "Wait" && *trigger == TriggerRecord::Operator("dock".into()))),
+        "{entries:?}"
+    );
+}
+
 fn csv(out: &RunOutput) -> Vec<u8> {
     let mut v = vec![];
     out.log.write_csv(&mut v).unwrap();

@@ -7,7 +7,8 @@ use crate::math::Vec3;
 use crate::plant::HullState;
 use crate::plant::sensor::Measurement;
 use crate::protocol::message::{NumberedMessage, Outgoing};
-use crate::protocol::trace::TraceEntry;
+use crate::protocol::instance::OperatorCommand;
+use crate::protocol::trace::TraceLog;
 use crate::types::{ModuleIndex, PeerState, Reference, ResolvedCommand, SupervisorEvent};
 
 /// What a module sends to another: a protocol message or its state broadcast.
@@ -54,8 +55,9 @@ pub struct Inputs<'a> {
     pub messages: &'a [Incoming],
     /// Manoeuvre commands for the supervisor (an operator or mission layer), in order.
     pub commands: &'a [ResolvedCommand],
-    /// Operator commands for the protocol automaton (`"dock"`, ...), in order.
-    pub operator: &'a [String],
+    /// Operator commands for the protocol automaton (`"dock"`, ...), in order, resolved
+    /// against the module's automaton ([`OperatorCommand::resolve`]).
+    pub operator: &'a [OperatorCommand],
     /// Thruster health changes reported this period: (thruster index, failed).
     pub thruster_faults: &'a [(usize, bool)],
     /// Modules the host's failure detector declared lost this period (power loss, process
@@ -115,8 +117,9 @@ pub struct Outputs {
     pub messages: Vec<Outgoing>,
     /// Supervisor events of this period (switches, refusals, completions).
     pub events: Vec<SupervisorEvent>,
-    /// Protocol trace entries of this period.
-    pub trace: Vec<TraceEntry>,
+    /// Protocol trace of this period, by id (render it with
+    /// [`TraceLog::drain_into`] and the protocol instance's [`System`](crate::protocol::semantics::System)).
+    pub trace: TraceLog,
     /// Status after this period.
     pub status: Status,
 }
@@ -127,7 +130,7 @@ impl Default for Outputs {
             actuator: ActuatorCommand::Force(Vec3::zeros()),
             messages: Vec::with_capacity(16),
             events: Vec::with_capacity(8),
-            trace: Vec::with_capacity(16),
+            trace: TraceLog::with_capacity(16),
             status: Status {
                 estimate: HullState::default(),
                 reference: Reference::default(),

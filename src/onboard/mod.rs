@@ -421,7 +421,7 @@ impl OnboardStack {
                 }),
                 lost: inputs.lost.iter().copied(),
                 supervisor: &self.pending_events,
-                operator: inputs.operator.iter().map(String::as_str),
+                operator: inputs.operator.iter(),
             };
             let (map, held) = (&self.cond_of_automaton, &self.cond_held);
             p.instance.step(

@@ -181,22 +181,23 @@ impl System {
         outputs: &'a ActionOutputs,
     ) -> impl Iterator<Item = (u8, WireMessage)> + 'a {
         let b = &self.instances[i];
+        // no allocation: a send is one recipient, a broadcast the role's recipients
         outputs.as_slice().iter().flat_map(move |o| {
             let (msg, payload, single, role) = match *o {
                 Output::Send { msg, to, payload } => (msg, payload, Some(to), None),
                 Output::Broadcast { msg, role, payload } => (msg, payload, None, Some(role)),
-                _ => return Vec::new().into_iter(),
+                _ => (MsgId(0), 0, None, None),
             };
-            let w = WireMessage {
+            let w = (single.is_some() || role.is_some()).then(|| WireMessage {
                 msg: b.to_global[msg.index()],
                 payload,
-            };
-            let v: Vec<(u8, WireMessage)> = match (single, role) {
-                (Some(to), _) => vec![(to, w)],
-                (None, Some(r)) => b.binding.recipients(r).map(|m| (m, w)).collect(),
-                _ => vec![],
-            };
-            v.into_iter()
+            });
+            let one = single.zip(w);
+            let many = role
+                .zip(w)
+                .into_iter()
+                .flat_map(move |(r, w)| b.binding.recipients(r).map(move |m| (m, w)));
+            one.into_iter().chain(many)
         })
     }
 }

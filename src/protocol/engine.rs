@@ -7,14 +7,18 @@
 //! across all instances before the next: timers in (instance, timer id) order, deliveries and
 //! lost modules in the order given (the network's delivery order), conditions per instance.
 //!
-//! Every event is traced ([`TraceEntry`]). The host reports network drops with
-//! [`Engine::record_send`].
+//! Every event is traced ([`TraceEntry`]: the instances' records rendered by
+//! [`render`](super::trace::render) as they are pushed, the engine's trace being a
+//! `Vec<TraceEntry>` sink). The host reports network drops with [`Engine::record_send`]. The
+//! engine names the instances' manoeuvre commands too ([`StepOutput::commands`]).
 
 use std::sync::Arc;
 
 // The runtime types live in `instance`, `message` and `trace`; re-exported here for the
 // imports that name them through the engine.
-pub use super::instance::{InstanceInputs, Phase, ProtocolInstance, StepOutput};
+pub use super::instance::{
+    InstanceInputs, OperatorCommand, OperatorInput, Phase, ProtocolInstance, StepOutput,
+};
 pub use super::message::{NumberedMessage, Outgoing};
 use super::semantics::{Event, Instance, System, WireMessage};
 use crate::manoeuvre::ManoeuvreLibrary;
@@ -22,7 +26,7 @@ use crate::network::{Delivery, SendOutcome};
 use crate::types::{ModuleIndex, SupervisorEvent};
 
 pub use super::trace::{
-    Replay, ReplayError, ReplayStep, SentRecord, TraceEntry, TraceEvent, TriggerRecord,
+    Replay, ReplayError, ReplayStep, SentRecord, TraceEntry, TraceEvent, TraceSink, TriggerRecord,
     supervisor_kind,
 };
 
@@ -136,41 +140,51 @@ impl Engine {
             match phase {
                 Phase::Timers => {
                     for inst in &mut self.insts {
-                        inst.expire_timers(t_s, out, trace);
+                        named(inst, out, |inst, out| inst.expire_timers(t_s, out, trace));
                     }
                 }
                 Phase::Received => {
                     for d in input.delivered {
                         if let Some(i) = of(d.to) {
-                            self.insts[i].receive(t_s, d.from, d.payload, out, trace);
+                            named(&mut self.insts[i], out, |inst, out| {
+                                inst.receive(t_s, d.from, d.payload, out, trace)
+                            });
                         }
                     }
                 }
                 Phase::Lost => {
                     for &(m, lost) in input.lost {
                         if let Some(i) = of(m) {
-                            self.insts[i].lost(t_s, lost, out, trace);
+                            named(&mut self.insts[i], out, |inst, out| {
+                                inst.lost(t_s, lost, out, trace)
+                            });
                         }
                     }
                 }
                 Phase::Supervisor => {
                     for (m, e) in input.supervisor {
                         if let Some(i) = of(*m) {
-                            self.insts[i].supervisor_event(t_s, e, out, trace);
+                            named(&mut self.insts[i], out, |inst, out| {
+                                inst.supervisor_event(t_s, e, out, trace)
+                            });
                         }
                     }
                 }
                 Phase::Operator => {
                     for (m, name) in input.operator {
                         if let Some(i) = of(*m) {
-                            self.insts[i].operator(t_s, name, out, trace);
+                            named(&mut self.insts[i], out, |inst, out| {
+                                inst.operator(t_s, name.as_str(), out, trace)
+                            });
                         }
                     }
                 }
                 Phase::Conditions => {
                     for inst in &mut self.insts {
                         let module = inst.module();
-                        inst.check_conditions(t_s, |_, c| host.condition(module, c), out, trace);
+                        named(inst, out, |inst, out| {
+                            inst.check_conditions(t_s, |_, c| host.condition(module, c), out, trace)
+                        });
                     }
                 }
             }
@@ -253,7 +267,10 @@ impl Engine {
         if let Event::Timeout(t) = ev {
             self.insts[i].clear_deadline(t);
         }
-        self.insts[i].offer(s.t_s, &ev, out, &mut self.trace);
+        let trace = &mut self.trace;
+        named(&mut self.insts[i], out, |inst, out| {
+            inst.offer(s.t_s, &ev, None, out, trace);
+        });
         Ok(())
     }
 
@@ -272,4 +289,23 @@ impl Engine {
         }
         Ok(e.take_trace())
     }
+}
+
+/// Run `f` on `inst` and name the manoeuvre commands it issued into `out.commands` (the
+/// engine's callers read them by name; the instance issues them by id only).
+fn named(
+    inst: &mut ProtocolInstance,
+    out: &mut StepOutput,
+    f: impl FnOnce(&mut ProtocolInstance, &mut StepOutput),
+) {
+    let first = out.issued.len();
+    f(inst, out);
+    let StepOutput {
+        commands, issued, ..
+    } = out;
+    commands.extend(
+        issued[first..]
+            .iter()
+            .map(|c| (inst.module(), inst.named_command(c))),
+    );
 }

@@ -12,10 +12,13 @@ use std::sync::Arc;
 
 use super::message::{NumberedMessage, Outgoing};
 use super::semantics::{
-    CompiledTrigger, ConditionId, Event, Instance, MAX_TIMERS, ManoeuvreId, Offset, Output, Step,
-    System, TimerId, WireMessage,
+    CompiledTrigger, ConditionId, Event, Instance, MAX_TIMERS, ManoeuvreId, OperatorId, Output,
+    Step, System, TimerId,
 };
-use super::trace::{SentRecord, TraceEntry, TraceEvent, TriggerRecord, supervisor_kind};
+use super::trace::{
+    Recorded, RecordedTrigger, TraceRecord, TraceSink, command_offset, named_command,
+    supervisor_condition, supervisor_kind,
+};
 use crate::manoeuvre::ManoeuvreLibrary;
 use crate::network::SendOutcome;
 use crate::types::{ManoeuvreCommand, ModuleIndex, SupervisorEvent};
@@ -25,10 +28,69 @@ use crate::types::{ManoeuvreCommand, ModuleIndex, SupervisorEvent};
 pub struct StepOutput {
     /// Messages to hand to the network, in order.
     pub sends: Vec<Outgoing>,
-    /// Manoeuvre commands, in order, with the module they are for (names, as traced).
+    /// Manoeuvre commands by name, in order, with the module they are for (as traced): filled
+    /// by the fleet [`Engine`](super::engine::Engine), the harness whose callers read names;
+    /// an instance fills only [`StepOutput::issued`].
     pub commands: Vec<(ModuleIndex, ManoeuvreCommand)>,
-    /// The same commands by id, for the module's supervisor: no name is looked up again.
+    /// The commands by id, for the module's supervisor: no name is looked up again.
     pub issued: Vec<IssuedCommand>,
+}
+
+/// An operator command resolved against one module's automaton (before the run: a scenario's
+/// events at resolve time, a zenoh node's `op` commands as they arrive): the automaton's id
+/// for it, or a name the automaton does not name (offered as such: ignored, and traced by
+/// that name).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum OperatorCommand {
+    /// A command the module's automaton names.
+    Known(OperatorId),
+    /// A command it does not name (or a module without an automaton).
+    Unknown(Arc<str>),
+}
+
+impl OperatorCommand {
+    /// Command `name` for the automaton `sys` runs on `module` (an unknown name, or a module
+    /// without an instance, gives [`OperatorCommand::Unknown`]).
+    pub fn resolve(sys: &System, module: ModuleIndex, name: &str) -> Self {
+        u8::try_from(module)
+            .ok()
+            .and_then(|m| sys.instance_of_module(m))
+            .and_then(|i| sys.automaton(i).operator_id(name))
+            .map_or_else(|| Self::Unknown(name.into()), Self::Known)
+    }
+}
+
+/// An operator command as an instance is offered it ([`ProtocolInstance::operator`]): already
+/// resolved ([`OperatorCommand`], the onboard stack's input), or a name looked up in the
+/// automaton's table (the test engine's and scripted tests' input).
+pub trait OperatorInput {
+    /// The automaton's id for it, or the name it does not know.
+    fn operator_id<'s>(&'s self, instance: &ProtocolInstance) -> Result<OperatorId, &'s str>;
+}
+
+impl OperatorInput for &str {
+    fn operator_id<'s>(&'s self, instance: &ProtocolInstance) -> Result<OperatorId, &'s str> {
+        instance
+            .sys
+            .automaton(instance.index)
+            .operator_id(self)
+            .ok_or(*self)
+    }
+}
+
+impl OperatorInput for &OperatorCommand {
+    fn operator_id<'s>(&'s self, instance: &ProtocolInstance) -> Result<OperatorId, &'s str> {
+        match self {
+            OperatorCommand::Known(o) => {
+                debug_assert!(
+                    o.index() < instance.sys.automaton(instance.index).operators.len(),
+                    "an operator id resolved against another automaton"
+                );
+                Ok(*o)
+            }
+            OperatorCommand::Unknown(name) => Err(&**name),
+        }
+    }
 }
 
 /// A manoeuvre command as the automaton issued it: its manoeuvre by the automaton's own id
@@ -205,70 +267,64 @@ impl ProtocolInstance {
         Some(self.state.vars[v.index()])
     }
 
-    fn module_name(&self, m: ModuleIndex) -> String {
-        self.sys
-            .modules
-            .get(m)
-            .cloned()
-            .unwrap_or_else(|| format!("#{m}"))
-    }
-
-    fn message_name(&self, w: WireMessage) -> &str {
-        self.sys
-            .messages
-            .get(w.msg as usize)
-            .map(String::as_str)
-            .unwrap_or("?")
-    }
-
-    fn ignored(&self, t_s: f64, trigger: TriggerRecord, trace: &mut Vec<TraceEntry>) {
-        let a = self.sys.automaton(self.index);
-        trace.push(TraceEntry {
+    /// A record of this instance (its module's line).
+    fn record(&self, t_s: f64, what: Recorded) -> TraceRecord {
+        TraceRecord {
             t_s,
-            module: self.module_name(self.module),
-            automaton: a.name.clone(),
-            event: TraceEvent::Ignored {
-                state: a.states[self.state.state.index()].clone(),
-                trigger,
-            },
-        });
+            module: self.module,
+            instance: self.index,
+            what,
+        }
     }
 
-    /// Offer one event at `t_s`, apply it, trace it and emit its effects.
-    pub(crate) fn offer(
+    /// Trace `trigger` as ignored in the current state (with its free text, if any).
+    fn ignored<T: TraceSink + ?Sized>(
+        &self,
+        t_s: f64,
+        trigger: RecordedTrigger,
+        text: Option<&str>,
+        trace: &mut T,
+    ) {
+        let state = self.state.state;
+        let rec = self.record(t_s, Recorded::Ignored { state, trigger });
+        trace.record(&self.sys, rec, text);
+    }
+
+    /// The command `c` this instance issued, by name (as traced).
+    pub fn named_command(&self, c: &IssuedCommand) -> ManoeuvreCommand {
+        named_command(
+            &self.sys,
+            self.index,
+            ManoeuvreId(c.manoeuvre),
+            c.target,
+            c.offset,
+        )
+    }
+
+    /// Offer one event at `t_s`, apply it, trace it (with `text`, a supervisor event's
+    /// failing condition) and emit its effects.
+    pub(crate) fn offer<T: TraceSink + ?Sized>(
         &mut self,
         t_s: f64,
         ev: &Event,
+        text: Option<&str>,
         out: &mut StepOutput,
-        trace: &mut Vec<TraceEntry>,
+        trace: &mut T,
     ) -> Step {
         let i = self.index;
         let before = self.state;
         let step = self.sys.fire(i, &before, ev);
-        let sys = self.sys.clone();
-        let a = sys.automaton(i);
-        let trigger = TriggerRecord::of(&sys, i, ev);
         self.state = step.next;
+        let trigger = RecordedTrigger::Event(*ev);
         if step.transition.is_none() {
-            trace.push(TraceEntry {
-                t_s,
-                module: self.module_name(self.module),
-                automaton: a.name.clone(),
-                event: TraceEvent::Ignored {
-                    state: a.states[before.state.index()].clone(),
-                    trigger,
-                },
-            });
+            let state = before.state;
+            let rec = self.record(t_s, Recorded::Ignored { state, trigger });
+            trace.record(&self.sys, rec, text);
             return step;
         }
-        let mut sent = vec![];
-        let mut commands = vec![];
+        let sys = &*self.sys; // a borrow, not an Arc clone
+        let a = sys.automaton(i);
         for (to, w) in sys.sends(i, &step.outputs) {
-            sent.push(SentRecord {
-                to: self.module_name(to as usize),
-                message: sys.messages[w.msg as usize].clone(),
-                payload: w.payload,
-            });
             self.sent_number += 1;
             out.sends.push(Outgoing {
                 from: self.module,
@@ -285,39 +341,24 @@ impl ProtocolInstance {
                     manoeuvre,
                     target,
                     offset,
-                } => {
-                    let offset = offset.map(|k| match &a.offsets[k.index()] {
-                        Offset::Fixed(v) => *v,
-                        Offset::Param(p) => sys.instances[i].offsets[p.index()],
-                    });
-                    let cmd = ManoeuvreCommand {
-                        manoeuvre: a.manoeuvres[manoeuvre.index()].clone(),
-                        target: target.map(|m| self.module_name(m as usize)),
-                        offset,
-                    };
-                    commands.push(cmd.clone());
-                    out.commands.push((self.module, cmd));
-                    out.issued.push(IssuedCommand {
-                        manoeuvre: manoeuvre.0,
-                        target: target.map(|m| m as ModuleIndex),
-                        offset,
-                    });
-                }
+                } => out.issued.push(IssuedCommand {
+                    manoeuvre: manoeuvre.0,
+                    target: target.map(|m| m as ModuleIndex),
+                    offset: command_offset(sys, i, offset),
+                }),
                 _ => {}
             }
         }
-        trace.push(TraceEntry {
+        let rec = self.record(
             t_s,
-            module: self.module_name(self.module),
-            automaton: a.name.clone(),
-            event: TraceEvent::Transition {
-                from: a.states[before.state.index()].clone(),
-                to: a.states[step.next.state.index()].clone(),
+            Recorded::Transition {
+                from: before.state,
+                to: step.next.state,
                 trigger,
-                sent,
-                commands,
+                outputs: step.outputs,
             },
-        });
+        );
+        trace.record(sys, rec, text);
         step
     }
 
@@ -333,18 +374,20 @@ impl ProtocolInstance {
     ///    [`ProtocolInstance::check_conditions`]).
     ///
     /// Effects are appended to `out` (not cleared) and every event is traced.
-    pub fn step<'a, R, L, S, O>(
+    pub fn step<'a, R, L, S, O, T>(
         &mut self,
         t_s: f64,
         inputs: InstanceInputs<R, L, S, O>,
         holds: impl Fn(u8, &str) -> bool,
         out: &mut StepOutput,
-        trace: &mut Vec<TraceEntry>,
+        trace: &mut T,
     ) where
         R: IntoIterator<Item = (ModuleIndex, NumberedMessage)>,
         L: IntoIterator<Item = ModuleIndex>,
         S: IntoIterator<Item = &'a SupervisorEvent>,
-        O: IntoIterator<Item = &'a str>,
+        O: IntoIterator,
+        O::Item: OperatorInput,
+        T: TraceSink + ?Sized,
     {
         let InstanceInputs {
             received,
@@ -384,12 +427,17 @@ impl ProtocolInstance {
     }
 
     /// Fire every running timer whose deadline is at or before `t_s`, in timer-id order.
-    pub fn expire_timers(&mut self, t_s: f64, out: &mut StepOutput, trace: &mut Vec<TraceEntry>) {
+    pub fn expire_timers<T: TraceSink + ?Sized>(
+        &mut self,
+        t_s: f64,
+        out: &mut StepOutput,
+        trace: &mut T,
+    ) {
         let n = self.sys.automaton(self.index).timers.len();
         for t in (0..n).map(TimerId::new) {
             if self.state.running & t.bit() != 0 && self.deadlines[t.index()] <= t_s {
                 self.deadlines[t.index()] = f64::INFINITY;
-                self.offer(t_s, &Event::Timeout(t), out, trace);
+                self.offer(t_s, &Event::Timeout(t), None, out, trace);
             }
         }
     }
@@ -397,27 +445,19 @@ impl ProtocolInstance {
     /// A protocol message from module `from` arrived. It passes the duplicate filter
     /// ([`NumberedMessage`]) first: a number not above the last accepted from `from` is
     /// discarded (and traced), before the automaton sees it.
-    pub fn receive(
+    pub fn receive<T: TraceSink + ?Sized>(
         &mut self,
         t_s: f64,
         from: ModuleIndex,
         numbered: NumberedMessage,
         out: &mut StepOutput,
-        trace: &mut Vec<TraceEntry>,
+        trace: &mut T,
     ) {
         let msg = numbered.msg;
         if let Some(last) = self.accepted_number.get_mut(from) {
             if numbered.number <= *last {
-                trace.push(TraceEntry {
-                    t_s,
-                    module: self.module_name(self.module),
-                    automaton: self.automaton_name().to_string(),
-                    event: TraceEvent::DuplicateDiscarded {
-                        from: self.module_name(from),
-                        message: self.message_name(msg).to_string(),
-                        payload: msg.payload,
-                    },
-                });
+                let rec = self.record(t_s, Recorded::DuplicateDiscarded { from, msg });
+                trace.record(&self.sys, rec, None);
                 return;
             }
             *last = numbered.number;
@@ -427,28 +467,21 @@ impl ProtocolInstance {
             .and_then(|f| self.sys.receive_event(self.index, f, msg));
         match ev {
             Some(ev) => {
-                self.offer(t_s, &ev, out, trace);
+                self.offer(t_s, &ev, None, out, trace);
             }
-            None => {
-                let trigger = TriggerRecord::Receive {
-                    message: self.message_name(msg).to_string(),
-                    from: self.module_name(from),
-                    payload: msg.payload,
-                };
-                self.ignored(t_s, trigger, trace);
-            }
+            None => self.ignored(t_s, RecordedTrigger::Message { msg, from }, None, trace),
         }
     }
 
     /// The module's supervisor reported `e` (switches are not protocol events and are skipped).
     /// Its spec is matched to the automaton's manoeuvre by id (a spec the automaton does not
     /// name matches only triggers without a manoeuvre filter).
-    pub fn supervisor_event(
+    pub fn supervisor_event<T: TraceSink + ?Sized>(
         &mut self,
         t_s: f64,
         e: &SupervisorEvent,
         out: &mut StepOutput,
-        trace: &mut Vec<TraceEntry>,
+        trace: &mut T,
     ) {
         let Some((kind, spec)) = supervisor_kind(e) else {
             return;
@@ -457,47 +490,37 @@ impl ProtocolInstance {
             kind,
             manoeuvre: self.manoeuvre_of_spec.get(spec.index()).copied().flatten(),
         };
-        let first = trace.len();
-        self.offer(t_s, &ev, out, trace);
-        // The semantic event has no room for text: the trace entries it produced get the
-        // failing condition the supervisor named.
-        if let Some(c) = super::trace::supervisor_condition(e) {
-            for entry in &mut trace[first..] {
-                if let TraceEvent::Transition { trigger, .. } | TraceEvent::Ignored { trigger, .. } =
-                    &mut entry.event
-                    && let TriggerRecord::Supervisor { condition, .. } = trigger
-                {
-                    *condition = Some(c.to_string());
-                }
-            }
-        }
+        // the semantic event has no room for text: the record carries the failing condition
+        // the supervisor named as its free text
+        self.offer(t_s, &ev, supervisor_condition(e), out, trace);
     }
 
-    /// The operator issued command `name`.
-    pub fn operator(
+    /// The operator issued `command` (an [`OperatorCommand`] resolved before the run, or a
+    /// name; one the automaton does not name is ignored, traced by that name).
+    pub fn operator<T: TraceSink + ?Sized>(
         &mut self,
         t_s: f64,
-        name: &str,
+        command: impl OperatorInput,
         out: &mut StepOutput,
-        trace: &mut Vec<TraceEntry>,
+        trace: &mut T,
     ) {
-        match self.sys.automaton(self.index).operator_id(name) {
-            Some(o) => {
-                self.offer(t_s, &Event::Operator(o), out, trace);
+        match command.operator_id(self) {
+            Ok(o) => {
+                self.offer(t_s, &Event::Operator(o), None, out, trace);
             }
-            None => self.ignored(t_s, TriggerRecord::Operator(name.to_string()), trace),
+            Err(name) => self.ignored(t_s, RecordedTrigger::Operator, Some(name), trace),
         }
     }
 
     /// The host's failure detector declares module `lost` gone (power loss, process gone):
     /// offered as a `Lost` event (ignored, and traced so, when no transition takes it). The
     /// duplicate filter forgets the last number accepted from it ([`NumberedMessage`]).
-    pub fn lost(
+    pub fn lost<T: TraceSink + ?Sized>(
         &mut self,
         t_s: f64,
         lost: ModuleIndex,
         out: &mut StepOutput,
-        trace: &mut Vec<TraceEntry>,
+        trace: &mut T,
     ) {
         // the duplicate filter forgets the lost sender's count: if its process comes back, it
         // numbers from 1 again and must not be muted until it passes its old count
@@ -506,15 +529,9 @@ impl ProtocolInstance {
         }
         match u8::try_from(lost) {
             Ok(from) => {
-                self.offer(t_s, &Event::Lost { from }, out, trace);
+                self.offer(t_s, &Event::Lost { from }, None, out, trace);
             }
-            Err(_) => self.ignored(
-                t_s,
-                TriggerRecord::Lost {
-                    from: self.module_name(lost),
-                },
-                trace,
-            ),
+            Err(_) => self.ignored(t_s, RecordedTrigger::Lost(lost), None, trace),
         }
     }
 
@@ -532,12 +549,12 @@ impl ProtocolInstance {
     /// The `Condition` triggers of the current state, in file order: the first that `holds`
     /// reports true (asked with the condition's id and name) and that enables a transition
     /// fires (at most one per step).
-    pub fn check_conditions(
+    pub fn check_conditions<T: TraceSink + ?Sized>(
         &mut self,
         t_s: f64,
         holds: impl Fn(u8, &str) -> bool,
         out: &mut StepOutput,
-        trace: &mut Vec<TraceEntry>,
+        trace: &mut T,
     ) {
         let sys = &*self.sys; // a borrow, not an Arc clone: this runs every step
         let a = sys.automaton(self.index);
@@ -556,7 +573,7 @@ impl ProtocolInstance {
                     .is_some()
         });
         if let Some(c) = hit {
-            self.offer(t_s, &Event::Condition(c), out, trace);
+            self.offer(t_s, &Event::Condition(c), None, out, trace);
         }
     }
 
@@ -569,32 +586,23 @@ impl ProtocolInstance {
 
     /// Record what the network did with a send of this instance (drops and duplicates are
     /// traced; a plain delivery is not).
-    pub fn record_send(
+    pub fn record_send<T: TraceSink + ?Sized>(
         &self,
         t_s: f64,
         o: &Outgoing,
         outcome: SendOutcome,
-        trace: &mut Vec<TraceEntry>,
+        trace: &mut T,
     ) {
-        let event = match outcome {
-            SendOutcome::Dropped(reason) => TraceEvent::Dropped {
-                to: self.module_name(o.to),
-                message: self.message_name(o.msg).to_string(),
-                payload: o.msg.payload,
-                reason,
-            },
-            SendOutcome::Queued { copies } if copies > 1 => TraceEvent::Duplicated {
-                to: self.module_name(o.to),
-                message: self.message_name(o.msg).to_string(),
-                payload: o.msg.payload,
-            },
+        let (to, msg) = (o.to, o.msg);
+        let what = match outcome {
+            SendOutcome::Dropped(reason) => Recorded::Dropped { to, msg, reason },
+            SendOutcome::Queued { copies } if copies > 1 => Recorded::Duplicated { to, msg },
             SendOutcome::Queued { .. } => return,
         };
-        trace.push(TraceEntry {
-            t_s,
-            module: self.module_name(o.from),
-            automaton: self.automaton_name().to_string(),
-            event,
-        });
+        let rec = TraceRecord {
+            module: o.from,
+            ..self.record(t_s, what)
+        };
+        trace.record(&self.sys, rec, None);
     }
 }

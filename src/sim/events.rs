@@ -8,6 +8,7 @@
 
 use crate::math::Vec3;
 use crate::plant::sensor::SensorFaultKind;
+use crate::protocol::instance::OperatorCommand;
 use crate::types::{ModuleIndex, ResolvedCommand};
 use crate::world::{Hull, WorldError};
 
@@ -48,8 +49,9 @@ pub(crate) enum ResolvedAction {
         /// How long (s), ≥ 0.
         duration_s: f64,
     },
-    /// An operator command to the module's automaton.
-    Operator(String),
+    /// An operator command to the module's automaton, resolved against it (one event per
+    /// module: an event for every module is split at resolve time).
+    Operator(OperatorCommand),
     /// The module's computer stops for good.
     PowerLoss,
 }
@@ -77,7 +79,7 @@ pub(crate) enum OnboardPart<'a> {
     /// A manoeuvre command, its names resolved at assembly.
     Command(ResolvedCommand),
     /// An operator command for the automaton.
-    Operator(&'a str),
+    Operator(&'a OperatorCommand),
     /// Thruster `index` failed (`true`) or restored.
     Thruster(usize, bool),
     /// The module's computer stops.
@@ -145,7 +147,7 @@ mod tests {
                 kind: SensorFaultKind::Dropout,
                 duration_s: 1.0,
             },
-            ResolvedAction::Operator("go".into()),
+            ResolvedAction::Operator(OperatorCommand::Unknown("go".into())),
             ResolvedAction::PowerLoss,
         ];
         for a in all {

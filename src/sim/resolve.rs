@@ -25,6 +25,7 @@ use crate::onboard::{
 };
 use crate::plant::sensor::Sensor;
 use crate::plant::{Environment, VesselModel};
+use crate::protocol::instance::OperatorCommand;
 use crate::protocol::loader::ManoeuvreNames;
 use crate::protocol::semantics::System;
 use crate::supervisor::{StartIn, Supervisor, SupervisorConfig};
@@ -494,7 +495,8 @@ fn resolve_events(file: &[TimedEvent], r: &Resolved) -> Result<Vec<ResolvedEvent
     Ok(events)
 }
 
-/// One file event into `out`: one resolved event, or one per module for a random failure.
+/// One file event into `out`: one resolved event, or one per module for a random failure and
+/// for an operator command to every module.
 fn resolve_event(
     TimedEvent {
         at_s,
@@ -542,12 +544,27 @@ fn resolve_event(
             kind: *kind,
             duration_s: duration_s.get(),
         },
-        EventAction::Operator(cmd) if r.protocol.is_none() => {
-            return Err(bad(format!(
-                "operator command '{cmd}' but the scenario has no protocol"
-            )));
+        EventAction::Operator(cmd) => {
+            let Some(p) = &r.protocol else {
+                return Err(bad(format!(
+                    "operator command '{cmd}' but the scenario has no protocol"
+                )));
+            };
+            // resolved against each module's automaton: one event per module (for every
+            // module, in module order, as the hosts offered it to each)
+            let targets = match idx {
+                Some(i) => i..i + 1,
+                None => 0..formation.len(),
+            };
+            for i in targets {
+                out.push(ResolvedEvent {
+                    at_s: *at_s,
+                    module: Some(i),
+                    action: ResolvedAction::Operator(OperatorCommand::resolve(&p.system, i, cmd)),
+                });
+            }
+            return Ok(());
         }
-        EventAction::Operator(cmd) => ResolvedAction::Operator(cmd.clone()),
         EventAction::PowerLoss => ResolvedAction::PowerLoss,
         EventAction::FailRandomThruster { from_s, to_s } => {
             let Some(count) = thruster_count else {

@@ -31,6 +31,7 @@ use crate::math::Vec3;
 use crate::network::{Delivery, Network};
 use crate::onboard::{Incoming, Inputs, MAX_NEIGHBOURS, OnboardStack, Outputs, Payload};
 use crate::plant::VesselModel;
+use crate::protocol::instance::OperatorCommand;
 use crate::protocol::trace::TraceEntry;
 use crate::sim::stepper::{Applied, RunFigures, StepContext, Stepper, WorldModule};
 use crate::supervisor::SwitchRecord;
@@ -99,7 +100,7 @@ pub struct RunOutput {
 struct ModuleIo {
     incoming: Vec<Incoming>,
     commands: Vec<ResolvedCommand>,
-    operator: Vec<String>,
+    operator: Vec<OperatorCommand>,
     faults: Vec<(usize, bool)>,
     lost: Vec<ModuleIndex>,
     /// False once the module lost power (`PowerLoss`): its stack no longer steps.
@@ -436,7 +437,7 @@ impl Simulation {
                 match events::onboard_part(ev) {
                     OnboardPart::None => {}
                     OnboardPart::Command(c) => io.commands.push(c),
-                    OnboardPart::Operator(o) => io.operator.push(o.to_string()),
+                    OnboardPart::Operator(o) => io.operator.push(o.clone()),
                     OnboardPart::Thruster(k, failed) => io.faults.push((k, failed)),
                     OnboardPart::PowerLoss if io.powered => {
                         io.powered = false;
@@ -574,7 +575,10 @@ impl Simulation {
             if let Some(e) = io.error.take() {
                 return Err(e);
             }
-            self.trace.append(&mut io.out.trace);
+            // the names rendered here, at the edge (the stack records by id)
+            if let Some(p) = self.stacks[i].protocol() {
+                io.out.trace.drain_into(p.system(), &mut self.trace);
+            }
             if let Some((net, _)) = &mut self.network {
                 for o in &io.out.messages {
                     let outcome =

@@ -12,6 +12,7 @@ use crate::distributed::wire::{
     self, Body, Channel, FinalMsg, Latency, MeasMsg, PeerMsg, PeerPayload, Sender,
 };
 use crate::distributed::{DistError, Inbound};
+use crate::protocol::instance::OperatorCommand;
 
 impl NodeHost<'_> {
     /// One inbound sample: refused, a lost peer or world, or decoded and dispatched by
@@ -282,6 +283,11 @@ impl NodeHost<'_> {
         }
         self.last_op_ns = sent_wall_ns;
         eprintln!("{who}: operator command '{}'", o.escape_debug());
-        self.op_queue.push_back(o);
+        // resolved against this module's automaton as it arrives (the stack takes ids)
+        let cmd = match self.stack.protocol() {
+            Some(p) => OperatorCommand::resolve(p.system(), self.me, &o),
+            None => OperatorCommand::Unknown(o.into()),
+        };
+        self.op_queue.push_back(cmd);
     }
 }

@@ -16,6 +16,7 @@ use crate::distributed::wire::{Body, MeasMsg, PeerMsg};
 use crate::distributed::{DistError, Inbound, StopFlag, recv};
 use crate::network::{Delivery, Network};
 use crate::onboard::{Incoming, OnboardStack, Outputs, Payload};
+use crate::protocol::instance::OperatorCommand;
 use crate::sim::LoadedScenario;
 use crate::sim::assemble::ResolvedEvent;
 use crate::types::ResolvedCommand;
@@ -56,7 +57,7 @@ pub(super) struct NodeHost<'a> {
     pub(super) errors: Refusals,
     pub(super) guards: Vec<LinkGuard>,
     pub(super) last_op_ns: u64,
-    pub(super) op_queue: VecDeque<String>,
+    pub(super) op_queue: VecDeque<OperatorCommand>,
     /// Peer messages waiting for their delivery tick.
     pub(super) inbox: Vec<Pending>,
     /// Phase 2's buffers, reused every tick: the messages due, and those kept (swapped with
@@ -84,7 +85,7 @@ pub(super) struct NodeHost<'a> {
     // the stack's inputs and outputs, reused every tick
     pub(super) incoming: Vec<Incoming>,
     pub(super) commands: Vec<ResolvedCommand>,
-    pub(super) operator: Vec<String>,
+    pub(super) operator: Vec<OperatorCommand>,
     pub(super) faults: Vec<(usize, bool)>,
     pub(super) out: Outputs,
     pub(super) sends: Vec<Delivery<Payload>>,

@@ -32,7 +32,11 @@ impl NodeHost<'_> {
         // 4. the stack
         self.step_stack(t, m)?;
         // 5. sends through the network model, state broadcast, trace, command
-        let mut entries = std::mem::take(&mut self.out.trace);
+        // the names rendered here, before the wire (which carries `TraceEntry`s)
+        let mut entries = Vec::with_capacity(self.out.trace.len());
+        if let Some(p) = self.stack.protocol() {
+            self.out.trace.drain_into(p.system(), &mut entries);
+        }
         self.send_protocol(k, t, &mut entries)?;
         self.broadcast(k)?;
         self.publish_trace(k, entries)?;
@@ -50,7 +54,7 @@ impl NodeHost<'_> {
             match events::onboard_part(ev) {
                 OnboardPart::None => {}
                 OnboardPart::Command(c) => self.commands.push(c),
-                OnboardPart::Operator(o) => self.operator.push(o.to_string()),
+                OnboardPart::Operator(o) => self.operator.push(o.clone()),
                 OnboardPart::Thruster(x, failed) => self.faults.push((x, failed)),
                 // the computer stops: this process ends (its liveliness token goes,
                 // the world and the other nodes see it gone)
