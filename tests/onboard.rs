@@ -108,7 +108,11 @@ fn a_traced_protocol_step_does_not_allocate() {
         assert_eq!(step(&[], &mut out), 0, "a steady step allocates");
     }
     // Indep -> Wait: Request sent, wait_t started
-    assert_eq!(step(&dock, &mut out), 0, "a step that fires a transition allocates");
+    assert_eq!(
+        step(&dock, &mut out),
+        0,
+        "a step that fires a transition allocates"
+    );
     assert_eq!(out.messages.len(), 1);
     let mut entries = vec![];
     out.trace.drain_into(&sys, &mut entries);
@@ -118,12 +122,27 @@ fn a_traced_protocol_step_does_not_allocate() {
         "{entries:?}"
     );
     // `dock` again in Wait: ignored
-    assert_eq!(step(&dock, &mut out), 0, "a step that ignores an event allocates");
+    assert_eq!(
+        step(&dock, &mut out),
+        0,
+        "a step that ignores an event allocates"
+    );
     entries.clear();
     out.trace.drain_into(&sys, &mut entries);
     assert!(
         matches!(&entries[..], [e] if matches!(&e.event, TraceEvent::Ignored { state, trigger }
             if state == "Wait" && *trigger == TriggerRecord::Operator("dock".into()))),
+        "{entries:?}"
+    );
+    // a command the automaton does not name: ignored, traced by its name (the log's text)
+    let unknown = [OperatorCommand::resolve(&sys, 0, "undock_now")];
+    assert!(matches!(unknown[0], OperatorCommand::Unknown(_)));
+    assert_eq!(step(&unknown, &mut out), 0, "an unknown command allocates");
+    entries.clear();
+    out.trace.drain_into(&sys, &mut entries);
+    assert!(
+        matches!(&entries[..], [e] if matches!(&e.event, TraceEvent::Ignored { state, trigger }
+            if state == "Wait" && *trigger == TriggerRecord::Operator("undock_now".into()))),
         "{entries:?}"
     );
 }

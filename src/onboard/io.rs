@@ -6,8 +6,8 @@ use crate::allocation::{MAX_THRUSTERS, ThrusterCommand, ThrusterDirection, Thrus
 use crate::math::Vec3;
 use crate::plant::HullState;
 use crate::plant::sensor::Measurement;
-use crate::protocol::message::{NumberedMessage, Outgoing};
 use crate::protocol::instance::OperatorCommand;
+use crate::protocol::message::{NumberedMessage, Outgoing};
 use crate::protocol::trace::TraceLog;
 use crate::types::{ModuleIndex, PeerState, Reference, ResolvedCommand, SupervisorEvent};
 

@@ -317,11 +317,11 @@ pub struct TraceLog {
 }
 
 impl TraceLog {
-    /// An empty log with room for `n` records.
+    /// An empty log with room for `n` records (and their text: 64 bytes each).
     pub fn with_capacity(n: usize) -> Self {
         Self {
             records: Vec::with_capacity(n),
-            text: String::new(),
+            text: String::with_capacity(64 * n),
         }
     }
 
@@ -517,5 +517,51 @@ pub fn supervisor_kind(e: &SupervisorEvent) -> Option<(SupervisorKind, SpecId)> 
             Some((SupervisorKind::ContractExceeded, spec))
         }
         SupervisorEvent::Switched { .. } => None,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A record is `Copy` and small: the stack's log holds it inline, names nowhere.
+    #[test]
+    fn a_record_is_copy_and_fixed_size() {
+        fn copy<T: Copy>() {}
+        copy::<TraceRecord>();
+        let n = std::mem::size_of::<TraceRecord>();
+        assert!(n <= 128, "a TraceRecord is {n} bytes");
+    }
+
+    /// The log hands each record its own text back, in order, and forgets both on clear.
+    #[test]
+    fn the_log_keeps_each_records_text() {
+        let sys = System {
+            automata: vec![],
+            modules: vec![],
+            instances: vec![],
+            messages: vec![],
+        };
+        let rec = |t_s| TraceRecord {
+            t_s,
+            module: 0,
+            instance: 0,
+            what: Recorded::Duplicated {
+                to: 1,
+                msg: WireMessage { msg: 0, payload: 0 },
+            },
+        };
+        let mut log = TraceLog::with_capacity(4);
+        log.record(&sys, rec(1.0), Some("too close"));
+        log.record(&sys, rec(2.0), None);
+        log.record(&sys, rec(3.0), Some("go"));
+        let got: Vec<_> = log.iter().map(|(r, t)| (r.t_s, t)).collect();
+        assert_eq!(
+            got,
+            [(1.0, Some("too close")), (2.0, None), (3.0, Some("go"))]
+        );
+        log.clear();
+        assert!(log.is_empty());
+        assert_eq!(log.iter().count(), 0);
     }
 }
