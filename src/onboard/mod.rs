@@ -9,7 +9,8 @@
 //! network.
 //!
 //! The stack does no I/O, reads no clock, draws no random numbers and does not allocate in
-//! steady state (events and trace entries allocate when they happen); given the same inputs it
+//! steady state (supervisor events allocate when they happen; the protocol trace is recorded by
+//! id, `Outputs::trace`, and named by the host); given the same inputs it
 //! produces the same outputs. The simulator ([`crate::sim`]) runs N stacks against a simulated
 //! world; the same stack can run in its own process on a vessel.
 //!

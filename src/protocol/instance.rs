@@ -65,11 +65,11 @@ impl OperatorCommand {
 /// automaton's table (the test engine's and scripted tests' input).
 pub trait OperatorInput {
     /// The automaton's id for it, or the name it does not know.
-    fn operator_id<'s>(&'s self, instance: &ProtocolInstance) -> Result<OperatorId, &'s str>;
+    fn operator_id(&self, instance: &ProtocolInstance) -> Result<OperatorId, &str>;
 }
 
 impl OperatorInput for &str {
-    fn operator_id<'s>(&'s self, instance: &ProtocolInstance) -> Result<OperatorId, &'s str> {
+    fn operator_id(&self, instance: &ProtocolInstance) -> Result<OperatorId, &str> {
         instance
             .sys
             .automaton(instance.index)
@@ -79,7 +79,7 @@ impl OperatorInput for &str {
 }
 
 impl OperatorInput for &OperatorCommand {
-    fn operator_id<'s>(&'s self, instance: &ProtocolInstance) -> Result<OperatorId, &'s str> {
+    fn operator_id(&self, instance: &ProtocolInstance) -> Result<OperatorId, &str> {
         match self {
             OperatorCommand::Known(o) => {
                 debug_assert!(
