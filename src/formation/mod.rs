@@ -186,6 +186,14 @@ pub struct Formation {
 }
 
 impl Formation {
+    /// The module named `name`, if the fleet has one (names are fleet-wide and unique).
+    pub fn module_of(&self, name: &str) -> Option<crate::types::ModuleId> {
+        self.names
+            .iter()
+            .position(|m| m == name)
+            .map(crate::types::ModuleId::new)
+    }
+
     /// Build from a fleet spec.
     pub fn build(spec: &FleetSpec) -> Result<Self, FormationError> {
         match spec.module_count() {

@@ -174,7 +174,7 @@ pub struct StackConfig {
 ///
 /// `repr(C)`: the fields every step reads come first, then the neighbour table (slots
 /// `..peer_count` read), then what only a protocol step reads, so that the lines a step needs
-/// are one address range ([`OnboardStack::prefetch`]).
+/// are one address range (what `prefetch` asks for).
 #[repr(C)]
 pub struct OnboardStack {
     module: ModuleId,

@@ -187,13 +187,7 @@ pub(crate) fn resolve(loaded: &LoadedScenario) -> Result<Resolved, SimError> {
     let model = VesselModel::new(loaded.vessel.clone())?;
     let mut library = library::manoeuvres(&s.manoeuvres, &base)?;
     // the peers the specs' conditions name, by module from here on (names resolved once)
-    let module_of = |n: &str| {
-        formation
-            .names
-            .iter()
-            .position(|m| m == n)
-            .map(ModuleId::new)
-    };
+    let module_of = |n: &str| formation.module_of(n);
     library
         .resolve_peers(&module_of)
         .map_err(LibraryError::from)?;
@@ -274,13 +268,7 @@ fn resolve_protocol(
     let Some(p) = &s.protocol else {
         return Ok(None);
     };
-    let module_of = |n: &str| {
-        formation
-            .names
-            .iter()
-            .position(|m| m == n)
-            .map(ModuleId::new)
-    };
+    let module_of = |n: &str| formation.module_of(n);
     let names = ManoeuvreNames::with_library(library);
     let automata = library::automata(&p.automata, base, &names)?;
     // offsets an instance supplies must be ones its automaton declares (a typo would
