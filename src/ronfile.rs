@@ -113,9 +113,46 @@ fn field_before(text: &str, line: usize, col: usize) -> Option<&str> {
     (!field.is_empty() && !field.starts_with(|c: char| c.is_ascii_digit())).then_some(field)
 }
 
+/// Largest input file read (scenario, vessel, manoeuvre, automaton, property files): 16 MiB.
+/// The shipped ones are a few KB; a bigger file is refused before it is read, so that no input
+/// makes a loader allocate without bound.
+pub const MAX_INPUT_BYTES: u64 = 16 << 20;
+
+/// Read an input file as text: only a regular file (links followed; not a FIFO or a device,
+/// which could block or never end) of at most [`MAX_INPUT_BYTES`]; the error says which and
+/// the size.
+pub fn read_text(path: &Path) -> std::io::Result<String> {
+    use std::io::{Error, ErrorKind, Read};
+    let m = std::fs::metadata(path)?;
+    if !m.is_file() {
+        return Err(Error::new(
+            ErrorKind::InvalidInput,
+            "not a regular file (FIFOs, devices and directories are not read)",
+        ));
+    }
+    if m.len() > MAX_INPUT_BYTES {
+        return Err(Error::new(
+            ErrorKind::InvalidData,
+            format!("{} bytes, at most {MAX_INPUT_BYTES}", m.len()),
+        ));
+    }
+    let mut text = String::new();
+    // bounded again while reading: the file may grow after the check
+    std::fs::File::open(path)?
+        .take(MAX_INPUT_BYTES + 1)
+        .read_to_string(&mut text)?;
+    if text.len() as u64 > MAX_INPUT_BYTES {
+        return Err(Error::new(
+            ErrorKind::InvalidData,
+            format!("more than {MAX_INPUT_BYTES} bytes"),
+        ));
+    }
+    Ok(text)
+}
+
 /// Read and parse a RON file.
 pub fn load<T: DeserializeOwned>(path: &Path) -> Result<T, RonError> {
-    let text = std::fs::read_to_string(path).map_err(|source| RonError::Io {
+    let text = read_text(path).map_err(|source| RonError::Io {
         path: path.to_path_buf(),
         source,
     })?;

@@ -154,6 +154,43 @@ fn view_reads_only_a_bounded_regular_file() {
 }
 
 #[test]
+fn input_files_are_read_only_when_regular_and_bounded() {
+    let t = Tmp::new("input");
+    let big = t.0.join("big.ron");
+    // one byte over the bound (sparse: no disk used): refused before it is read, by every
+    // command that reads an input file, naming the file and the size
+    std::fs::File::create(&big)
+        .unwrap()
+        .set_len(flotilla::ronfile::MAX_INPUT_BYTES + 1)
+        .unwrap();
+    let name = big.to_str().unwrap();
+    for args in [
+        vec!["run", name],
+        vec!["check", name],
+        vec!["validate", name],
+    ] {
+        let (code, _, err) = flotilla(&args);
+        assert_ne!(code, 0, "{args:?}");
+        assert!(err.contains("big.ron"), "{args:?}: {err}");
+        assert!(
+            err.contains(&format!("at most {}", flotilla::ronfile::MAX_INPUT_BYTES)),
+            "{args:?}: {err}"
+        );
+    }
+    // a FIFO would block a plain read for ever
+    let fifo = t.0.join("fifo.ron");
+    let made = Command::new("mkfifo")
+        .arg(&fifo)
+        .status()
+        .is_ok_and(|s| s.success());
+    if made {
+        let (code, _, err) = flotilla(&["run", fifo.to_str().unwrap()]);
+        assert_ne!(code, 0);
+        assert!(err.contains("not a regular file"), "{err}");
+    }
+}
+
+#[test]
 fn module_names_are_safe_path_components() {
     let t = Tmp::new("names");
     for bad in ["../evil", "a/b", ".hidden", ""] {

@@ -163,7 +163,7 @@ pub fn load_file(
     path: &Path,
     names: &ManoeuvreNames,
 ) -> Result<(Compiled, Vec<Finding>), LoadError> {
-    let text = std::fs::read_to_string(path).map_err(|source| LoadError::Io {
+    let text = crate::ronfile::read_text(path).map_err(|source| LoadError::Io {
         path: path.to_path_buf(),
         source,
     })?;

@@ -200,7 +200,7 @@ pub fn load_properties(
 ) -> Result<Vec<(PathBuf, props::PropertyFile)>, VerifyError> {
     let mut out = vec![];
     for f in files {
-        let text = std::fs::read_to_string(f).map_err(|source| VerifyError::Io {
+        let text = crate::ronfile::read_text(f).map_err(|source| VerifyError::Io {
             path: f.clone(),
             source,
         })?;

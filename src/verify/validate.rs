@@ -47,7 +47,7 @@ pub fn validate_paths(paths: &[PathBuf], names: &ManoeuvreNames) -> (usize, Vali
     }
     let automata_ok = all.errors.is_empty();
     for f in &props {
-        match std::fs::read_to_string(f) {
+        match crate::ronfile::read_text(f) {
             Ok(text) => {
                 if !automata_ok || compiled.is_empty() {
                     // Names cannot be checked without valid automata: syntax only.
@@ -97,7 +97,7 @@ pub fn validate_paths_with_table(
             continue;
         };
         for f in &f.automata {
-            let Ok(text) = std::fs::read_to_string(f) else {
+            let Ok(text) = crate::ronfile::read_text(f) else {
                 continue;
             };
             if let (Some((_, c)), _) = validate_str(&text, f, &m) {

@@ -200,7 +200,7 @@ pub fn validate_file(
     path: &Path,
     manoeuvres: &[&str],
 ) -> (Option<(AutomatonSpec, Compiled)>, ValidationReport) {
-    match std::fs::read_to_string(path) {
+    match crate::ronfile::read_text(path) {
         Ok(text) => validate_str(&text, path, manoeuvres),
         Err(e) => {
             let mut r = ValidationReport::default();

@@ -460,7 +460,7 @@ impl LoadedScenario {
 
     /// Load a scenario file.
     pub fn load(path: &Path) -> Result<Self, ScenarioError> {
-        let text = std::fs::read_to_string(path).map_err(|source| RonError::Io {
+        let text = crate::ronfile::read_text(path).map_err(|source| RonError::Io {
             path: path.to_path_buf(),
             source,
         })?;
