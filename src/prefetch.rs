@@ -1,9 +1,10 @@
 //! Software prefetch of the next modules' state (layout only: no effect on any result).
 //!
 //! A module-step touches a few lines in each of its structures (stack, world module, io), and
-//! at 1 000+ modules they come from L3 or memory; the hardware prefetcher does not follow a
-//! 2–4 KB stride or a heap pointer. The module loop asks for module i + [`AHEAD`]'s lines
-//! while it steps module i, so they arrive while the arithmetic runs.
+//! at 1 000+ modules they come from L3 or memory: before this, a `perf` profile of chain_1000
+//! put 19 % of the stack's step on the first load of its neighbour table and 8 % on the first
+//! load of the stack itself. The module loop asks for module i + [`AHEAD`]'s lines while it
+//! steps module i, so they arrive while the arithmetic runs (docs/performance.md, stop 30).
 
 /// How many modules ahead the loop prefetches.
 pub(crate) const AHEAD: usize = 2;
